@@ -1,0 +1,40 @@
+"""Shared test helpers.
+
+Real data sets live in ``../shared/data/<folder>`` relative to the repository
+root (see ``../shared/data/README.md``). Tests that need one call
+:func:`shared_data` (or use the fixture of the same name), which skips the
+test with a message naming the folder when it is missing.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+SHARED_DATA = REPO_ROOT.parent / "shared" / "data"
+
+
+def shared_data(folder: str) -> Path:
+    """Path of ``../shared/data/<folder>``; skips the calling test if missing.
+
+    Parameters
+    ----------
+    folder : str
+        Folder name inside ``../shared/data`` (e.g. ``"FAUST_r5k_BCICP"``).
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    path = SHARED_DATA / folder
+    if not path.is_dir():
+        pytest.skip(f"needs ../shared/data/{folder} (not found)")
+    return path
+
+
+@pytest.fixture(name="shared_data")
+def shared_data_fixture():
+    """Fixture giving the :func:`shared_data` helper: ``shared_data("FAUST_r5k_BCICP")``."""
+    return shared_data
