@@ -1,0 +1,272 @@
+"""Discrete Laplace-Beltrami operators of a triangle mesh.
+
+One plain function per geometric concept, libigl style:
+
+* :func:`cotmatrix` -- the cotangent stiffness matrix ``W`` (positive
+  semidefinite: ``W = -igl.cotmatrix``), the conformal inner product of the
+  hat basis, ``h_c(f, g) = f^T W g``;
+* :func:`massmatrix` -- the lumped mass matrix ``A`` (diagonal; mixed Voronoi
+  after Meyer et al. 2003, or barycentric), the area inner product of the hat
+  basis, ``h_a(f, g) = f^T A g``;
+* :func:`robust_operators` -- the intrinsic-Delaunay "tufted cover" Laplacian
+  of Sharp and Crane 2020 (the ``robust-laplacian`` package), valid on
+  non-manifold and degenerate meshes.
+
+:func:`laplacian_operators` picks between them (``method="auto"``) and says
+which one it used and why, as an :class:`Operators` record.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from .mesh import Mesh
+
+__all__ = [
+    "Operators",
+    "cotmatrix",
+    "massmatrix",
+    "robust_operators",
+    "laplacian_operators",
+    "robust_reasons",
+]
+
+
+def _corner_geometry(vertices, faces):
+    """Edge vectors, squared lengths and cotangents of every triangle corner.
+
+    Returns
+    -------
+    cot : (m, 3) float
+        ``cot[f, i]`` is the cotangent of the angle at corner ``i`` of face ``f``.
+    sq : (m, 3) float
+        ``sq[f, i]`` is the squared length of the edge *opposite* corner ``i``.
+    dbl_area : (m,) float
+        Twice the area of each face.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    # edge opposite corner i
+    e0 = p2 - p1
+    e1 = p0 - p2
+    e2 = p1 - p0
+    sq = np.stack([(e0 * e0).sum(1), (e1 * e1).sum(1), (e2 * e2).sum(1)], axis=1)
+    dbl_area = np.linalg.norm(np.cross(e2, -e1), axis=1)
+    # cot(angle_i) = (|a|^2 + |b|^2 - |opp|^2) / (4 * area) = dot / |cross|
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cot = np.stack(
+            [
+                (sq[:, 1] + sq[:, 2] - sq[:, 0]),
+                (sq[:, 2] + sq[:, 0] - sq[:, 1]),
+                (sq[:, 0] + sq[:, 1] - sq[:, 2]),
+            ],
+            axis=1,
+        ) / (2.0 * dbl_area[:, None])
+    return cot, sq, dbl_area
+
+
+def cotmatrix(vertices, faces) -> sp.csr_matrix:
+    """Cotangent stiffness matrix ``W`` (positive semidefinite).
+
+    ``W[i, j] = -(cot a_ij + cot b_ij) / 2`` for an edge ``ij`` with opposite
+    angles ``a_ij, b_ij``; ``W[i, i] = -sum_j W[i, j]``.  Equal to
+    ``-igl.cotmatrix(V, F)``.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+    faces : (m, 3) array_like of int, 0-based
+
+    Returns
+    -------
+    W : (n, n) scipy.sparse.csr_matrix
+        Symmetric, positive semidefinite on meshes without obtuse-angle
+        pathologies, rows summing to zero (constants in its kernel).
+    """
+    v = np.asarray(vertices)
+    f = np.asarray(faces, dtype=np.int64)
+    n = v.shape[0]
+    cot, _, _ = _corner_geometry(v, f)
+    # corner i is opposite edge (i+1, i+2)
+    ii = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
+    jj = np.concatenate([f[:, 2], f[:, 0], f[:, 1]])
+    w = 0.5 * np.concatenate([cot[:, 0], cot[:, 1], cot[:, 2]])
+    rows = np.concatenate([ii, jj, ii, jj])
+    cols = np.concatenate([jj, ii, ii, jj])
+    vals = np.concatenate([-w, -w, w, w])
+    W = sp.coo_matrix((vals, (rows, cols)), shape=(n, n)).tocsr()
+    W.sum_duplicates()
+    return W
+
+
+def massmatrix(vertices, faces, kind: str = "voronoi") -> sp.csr_matrix:
+    """Lumped (diagonal) mass matrix ``A``.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+    faces : (m, 3) array_like of int, 0-based
+    kind : {"voronoi", "barycentric"}
+        ``"voronoi"``: mixed Voronoi areas of Meyer et al. 2003 (a corner of
+        an obtuse triangle gets half the area if obtuse itself, a quarter
+        otherwise), equal to libigl's ``MASSMATRIX_TYPE_VORONOI``;
+        ``"barycentric"``: one third of each adjacent face's area.
+
+    Returns
+    -------
+    A : (n, n) scipy.sparse.csr_matrix, diagonal, entries summing to the
+        total surface area.
+    """
+    v = np.asarray(vertices)
+    f = np.asarray(faces, dtype=np.int64)
+    n = v.shape[0]
+    cot, sq, dbl_area = _corner_geometry(v, f)
+    area = 0.5 * dbl_area
+    if kind == "barycentric":
+        corner = np.repeat(area[:, None] / 3.0, 3, axis=1)
+    elif kind == "voronoi":
+        # Voronoi area of corner i: (|e_ij|^2 cot k + |e_ik|^2 cot j) / 8, where
+        # the edge ij is opposite corner k.
+        corner = np.empty_like(sq)
+        with np.errstate(invalid="ignore"):  # degenerate faces give NaN; callers check finiteness
+            corner[:, 0] = (sq[:, 2] * cot[:, 2] + sq[:, 1] * cot[:, 1]) / 8.0
+            corner[:, 1] = (sq[:, 0] * cot[:, 0] + sq[:, 2] * cot[:, 2]) / 8.0
+            corner[:, 2] = (sq[:, 1] * cot[:, 1] + sq[:, 0] * cot[:, 0]) / 8.0
+        obtuse = cot < 0  # angle > 90 degrees at that corner
+        any_obtuse = obtuse.any(axis=1)
+        if any_obtuse.any():
+            quarter = np.repeat(area[:, None] / 4.0, 3, axis=1)
+            fix = np.where(obtuse, 2.0 * quarter, quarter)
+            corner[any_obtuse] = fix[any_obtuse]
+    else:
+        raise ValueError(f"unknown mass matrix kind {kind!r}: use 'voronoi' or 'barycentric'")
+    diag = np.bincount(f.ravel(), weights=corner.ravel(), minlength=n)
+    return sp.diags(diag, format="csr")
+
+
+def robust_operators(vertices, faces, mollify_factor: float = 1e-5):
+    """Robust Laplacian of Sharp and Crane 2020 (intrinsic Delaunay, tufted cover).
+
+    Valid on non-manifold, degenerate and boundary meshes; on a good
+    (Delaunay) mesh it is close to :func:`cotmatrix` / :func:`massmatrix`.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like of float
+    faces : (m, 3) array_like of int, 0-based
+    mollify_factor : float
+        Intrinsic mollification of near-degenerate triangles (the package's
+        default is 1e-5 times the mean edge length).
+
+    Returns
+    -------
+    W : (n, n) scipy.sparse.csr_matrix, positive semidefinite stiffness
+    A : (n, n) scipy.sparse.csr_matrix, diagonal lumped mass
+    """
+    import robust_laplacian
+
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    f = np.ascontiguousarray(faces, dtype=np.int64)
+    L, M = robust_laplacian.mesh_laplacian(v, f, mollify_factor=mollify_factor)
+    return sp.csr_matrix(L), sp.csr_matrix(M)
+
+
+@dataclass(frozen=True)
+class Operators:
+    """The stiffness and mass matrices of one mesh and how they were made.
+
+    Attributes
+    ----------
+    stiffness : (n, n) csr_matrix
+        ``W``, positive semidefinite; the conformal inner product of hat functions.
+    mass : (n, n) csr_matrix
+        ``A``, diagonal; the area inner product of hat functions.
+    method : str
+        ``"cotan"`` or ``"robust"``.
+    mass_kind : str
+        ``"voronoi"`` or ``"barycentric"`` (``"robust"`` for the robust Laplacian).
+    reasons : tuple of str
+        Why the robust operator was chosen by ``method="auto"`` (empty otherwise).
+    """
+
+    stiffness: sp.csr_matrix
+    mass: sp.csr_matrix
+    method: str
+    mass_kind: str
+    reasons: tuple = field(default=())
+
+    @property
+    def n_vertices(self) -> int:
+        return self.mass.shape[0]
+
+    @property
+    def mass_diagonal(self) -> np.ndarray:
+        """(n,) the lumped vertex areas."""
+        return self.mass.diagonal()
+
+
+def robust_reasons(mesh: Mesh, *, rel_area_tol: float = 1e-10) -> tuple:
+    """Why the plain cotangent Laplacian would be wrong on ``mesh``.
+
+    Checks non-manifold edges and vertices and near-zero-area faces: on such
+    meshes cotangent weights silently give a wrong spectrum (or infinities).
+
+    Returns
+    -------
+    tuple of str
+        Empty when the cotangent operators are trustworthy.
+    """
+    reasons = []
+    rep = mesh.report
+    if rep.n_nonmanifold_edges:
+        reasons.append(f"{rep.n_nonmanifold_edges} non-manifold edge(s)")
+    if getattr(rep, "n_nonmanifold_vertices", 0):
+        reasons.append(f"{rep.n_nonmanifold_vertices} non-manifold vertex(es)")
+    areas = mesh.face_areas
+    tiny = int(np.count_nonzero(areas <= rel_area_tol * max(areas.mean(), 1e-300)))
+    if tiny:
+        reasons.append(f"{tiny} zero-area face(s)")
+    return tuple(reasons)
+
+
+def laplacian_operators(mesh: Mesh, *, method: str = "auto", mass: str = "voronoi") -> Operators:
+    """Stiffness and mass matrices of a mesh, choosing a valid operator.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    method : {"auto", "cotan", "robust"}
+        ``"auto"`` uses the cotangent Laplacian unless :func:`robust_reasons`
+        finds a fault, then the robust one (and records why); the cotangent
+        result is also rejected if any weight is not finite.
+    mass : {"voronoi", "barycentric"}
+        Lumped mass for the cotangent operator.
+
+    Returns
+    -------
+    Operators
+    """
+    if method not in ("auto", "cotan", "robust"):
+        raise ValueError(f"unknown Laplacian method {method!r}: use 'auto', 'cotan' or 'robust'")
+    reasons: tuple = ()
+    if method == "auto":
+        reasons = robust_reasons(mesh)
+    if method == "cotan" or (method == "auto" and not reasons):
+        W = cotmatrix(mesh.vertices, mesh.faces)
+        A = massmatrix(mesh.vertices, mesh.faces, kind=mass)
+        finite = np.isfinite(W.data).all() and np.isfinite(A.data).all()
+        positive = bool((A.diagonal() > 0).all())
+        if finite and positive:
+            return Operators(W, A, "cotan", mass)
+        if method == "cotan":
+            raise ValueError(
+                f"mesh {mesh.name!r}: cotangent Laplacian has non-finite weights or "
+                "zero vertex areas; use method='robust' (or 'auto')"
+            )
+        reasons = ("non-finite cotangent weights or zero vertex areas",)
+    W, A = robust_operators(mesh.vertices, mesh.faces)
+    return Operators(W, A, "robust", "robust", reasons)

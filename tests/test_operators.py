@@ -1,0 +1,104 @@
+"""Operators: agreement with libigl (the oracle) and the robust fallback."""
+
+import numpy as np
+import pytest
+from conftest import shared_data
+import scipy.sparse.linalg as spla
+
+from shapediffs.mesh import Mesh, load_mesh
+from shapediffs.operators import cotmatrix, laplacian_operators, massmatrix, robust_operators
+
+igl = pytest.importorskip("igl")
+
+
+def _real_meshes(shared_data):
+    faust = shared_data("FAUST_r5k_BCICP")
+    bunny = shared_data("stanford_bunny")
+    paths = [faust / "tr_reg_000.off", faust / "tr_reg_057.off"]
+    paths.append(bunny / "bunny_small_libigl-tests-data.off")
+    return [load_mesh(p, validate=False) for p in paths]
+
+
+@pytest.fixture(scope="module")
+def real_meshes():
+    return _real_meshes(shared_data)
+
+
+def test_cotmatrix_matches_libigl(real_meshes):
+    for mesh in real_meshes:
+        V, F = mesh.vertices, mesh.faces
+        W = cotmatrix(V, F)
+        ref = -igl.cotmatrix(V, F)
+        diff = abs(W - ref).max()
+        assert diff <= 1e-10 * abs(ref).max(), (mesh.name, diff)
+        # symmetric, rows sum to zero
+        assert abs(W - W.T).max() < 1e-12
+        assert np.abs(np.asarray(W.sum(axis=1))).max() < 1e-10
+
+
+@pytest.mark.parametrize("kind,igl_kind", [("voronoi", "MASSMATRIX_TYPE_VORONOI"), ("barycentric", "MASSMATRIX_TYPE_BARYCENTRIC")])
+def test_massmatrix_matches_libigl(real_meshes, kind, igl_kind):
+    for mesh in real_meshes:
+        V, F = mesh.vertices, mesh.faces
+        A = massmatrix(V, F, kind=kind).diagonal()
+        ref = igl.massmatrix(V, F, getattr(igl, igl_kind)).diagonal()
+        assert np.abs(A - ref).max() <= 1e-10 * ref.max(), (mesh.name, kind)
+        assert A.sum() == pytest.approx(mesh.area, rel=1e-12)
+
+
+def _fin_mesh():
+    """Two spheres glued at one vertex (a non-manifold vertex), a fin (a third
+    face on one edge) and a zero-area sliver face."""
+    import trimesh
+
+    ico = trimesh.creation.icosphere(subdivisions=2)
+    v, f = np.asarray(ico.vertices, dtype=float), np.asarray(ico.faces)
+    n = len(v)
+    # second sphere touching the first at vertex 0: reuse index 0 for its vertex 0
+    v2 = -v + 2 * v[0]  # point reflection about v[0]: vertex 0 maps onto v[0]
+    remap = np.arange(n) + n - 1
+    remap[0] = 0
+    keep = np.arange(1, n)
+    V = np.vstack([v, v2[keep]])
+    F = np.vstack([f, remap[f][:, ::-1]])
+    a, b = f[5, 0], f[5, 1]
+    fin = (V[a] + V[b]) / 2 + 0.5 * (V[a] + V[b])
+    V = np.vstack([V, fin[None]])
+    F = np.vstack([F, [[a, b, len(V) - 1]]])
+    p, q = f[40, 0], f[40, 1]
+    V = np.vstack([V, [(V[p] + V[q]) / 2]])
+    F = np.vstack([F, [[p, q, len(V) - 1]]])
+    return Mesh(V, F, name="fin", validate=False)
+
+
+def test_robust_operator_chosen_and_valid_on_bad_mesh():
+    mesh = _fin_mesh()
+    ops = laplacian_operators(mesh, method="auto")
+    assert ops.method == "robust"
+    assert any("non-manifold" in r for r in ops.reasons)
+    assert any("zero-area" in r for r in ops.reasons)
+    lam = spla.eigsh(ops.stiffness, k=4, M=ops.mass, sigma=-1e-6, which="LM")[0]
+    # the glued mesh is connected: exactly one zero eigenvalue, positive rest
+    assert abs(lam[0]) < 1e-8
+    assert lam[1] > 1e-6
+    assert np.isfinite(ops.stiffness.data).all() and (ops.mass.diagonal() > 0).all()
+
+
+def test_plain_cotangent_rejected_on_degenerate_mesh():
+    mesh = _fin_mesh()
+    with pytest.raises(ValueError, match="robust"):
+        laplacian_operators(mesh, method="cotan")
+
+
+def test_auto_uses_cotan_on_good_mesh(real_meshes):
+    ops = laplacian_operators(real_meshes[0])
+    assert ops.method == "cotan" and ops.reasons == ()
+
+
+def test_robust_close_to_cotan_on_good_mesh(real_meshes):
+    mesh = real_meshes[0]
+    W, A = robust_operators(mesh.vertices, mesh.faces)
+    ops = laplacian_operators(mesh, method="cotan")
+    lam_r = spla.eigsh(W, k=6, M=A, sigma=-1e-6)[0]
+    lam_c = spla.eigsh(ops.stiffness, k=6, M=ops.mass, sigma=-1e-6)[0]
+    assert np.allclose(lam_r[1:], lam_c[1:], rtol=0.05)
