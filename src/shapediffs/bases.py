@@ -1,0 +1,374 @@
+"""Function bases on a mesh, each carrying its own inner-product matrices.
+
+A basis ``B`` of ``L^2(S)`` with ``k`` elements represents a function ``f`` on
+the ``n`` vertices of ``S`` by a coefficient vector ``c`` (``k,``) with
+``f = B.reconstruct(c)``.  Every basis exposes the matrices of the two inner
+products of the paper (Definitions 1 and 2) in its own coordinates,
+
+    h_a(f, g) = c_f^T  B.inner_product("area")      c_g
+    h_c(f, g) = c_f^T  B.inner_product("conformal") c_g
+
+so that Eq. 3, ``D = (H^M)^+ F^T H^N F``, is written once (in
+:mod:`shapediffs.differences`) for every combination of bases:
+
+=================  ======================  ======================
+basis              area matrix ``H_a``     conformal ``H_c``
+=================  ======================  ======================
+:class:`LBBasis`   identity ``(k, k)``     ``diag(lambda)``
+:class:`HatBasis`  mass ``A`` ``(n, n)``   stiffness ``W`` ``(n, n)``
+=================  ======================  ======================
+
+The conformal matrices are singular (constants); footnote 1 of the paper
+defines the conformal difference modulo constants, which is what the
+pseudo-inverse :meth:`Basis.solve_inner` computes.
+"""
+
+from __future__ import annotations
+
+import warnings
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.csgraph as csgraph
+import scipy.sparse.linalg as spla
+
+from ._atomic import atomic_open
+from .mesh import Mesh
+from .operators import Operators, laplacian_operators
+
+__all__ = ["Basis", "LBBasis", "HatBasis", "lb_basis", "hat_basis", "normalize_signs"]
+
+KINDS = ("area", "conformal")
+
+
+def _check_kind(kind: str) -> str:
+    if kind not in KINDS:
+        raise ValueError(f"unknown inner product {kind!r}: use 'area' or 'conformal'")
+    return kind
+
+
+class Basis:
+    """Abstract basis of functions on the vertices of one mesh.
+
+    Attributes
+    ----------
+    mesh : Mesh
+    operators : Operators
+        Stiffness ``W`` and mass ``A`` of the mesh (hat-basis inner products).
+    size : int
+        Number of basis functions ``k``.
+    kind : str
+        ``"lb"`` or ``"hat"``.
+    """
+
+    kind = "abstract"
+
+    def __init__(self, mesh: Mesh, operators: Operators):
+        self.mesh = mesh
+        self.operators = operators
+
+    # -- interface -------------------------------------------------------
+    @property
+    def size(self) -> int:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    @property
+    def n_vertices(self) -> int:
+        return self.operators.n_vertices
+
+    def inner_product(self, kind: str):
+        """Matrix ``H`` (``size x size``) of the area or conformal inner product."""
+        raise NotImplementedError
+
+    def solve_inner(self, kind: str, X):
+        """``H^+ X``: apply the pseudo-inverse of the inner-product matrix.
+
+        Parameters
+        ----------
+        kind : {"area", "conformal"}
+        X : (size,) or (size, p) array, or sparse (size, p)
+        """
+        raise NotImplementedError
+
+    def project(self, f):
+        """Coefficients of vertex functions ``f`` (``n,`` or ``n, p``) in this basis."""
+        raise NotImplementedError
+
+    def reconstruct(self, c):
+        """Vertex values (``n,`` or ``n, p``) of coefficients ``c`` (``size,`` or ``size, p``)."""
+        raise NotImplementedError
+
+    def values(self):
+        """The basis functions as columns: (n, size) array (sparse identity for hat)."""
+        raise NotImplementedError
+
+    def __repr__(self):
+        return f"{type(self).__name__}(mesh={self.mesh.name!r}, size={self.size})"
+
+
+# ---------------------------------------------------------------------------
+# Hat basis
+# ---------------------------------------------------------------------------
+
+
+class _StiffnessPinv:
+    """Exact ``W^+ X`` for a symmetric stiffness matrix whose kernel is the
+    indicator functions of the mesh's connected components.
+
+    On each component one vertex is pinned, the reduced (positive definite)
+    system is factorised once, right-hand sides are first projected onto the
+    range of ``W`` and solutions onto the orthogonal complement of the kernel,
+    which is the minimum-norm solution, i.e. the Moore-Penrose pseudo-inverse.
+    """
+
+    def __init__(self, W: sp.csr_matrix):
+        n = W.shape[0]
+        n_comp, labels = csgraph.connected_components(W, directed=False)
+        self.n = n
+        self.labels = labels
+        self.n_comp = n_comp
+        first = np.full(n_comp, -1)
+        order = np.arange(n)[::-1]
+        first[labels[order]] = order  # smallest index of each component
+        keep = np.ones(n, dtype=bool)
+        keep[first] = False
+        self.keep = keep
+        self.counts = np.bincount(labels, minlength=n_comp).astype(np.float64)
+        Wr = sp.csc_matrix(W[keep][:, keep])
+        self._solve = spla.factorized(Wr) if Wr.shape[0] else None
+
+    def _remove_component_means(self, X):
+        sums = np.zeros((self.n_comp, X.shape[1]))
+        np.add.at(sums, self.labels, X)
+        return X - (sums / self.counts[:, None])[self.labels]
+
+    def __call__(self, X):
+        X = np.asarray(X.toarray() if sp.issparse(X) else X, dtype=np.float64)
+        one = X.ndim == 1
+        X2 = X[:, None] if one else X
+        B = self._remove_component_means(X2)
+        Y = np.zeros_like(B)
+        if self._solve is not None:
+            Br = B[self.keep]
+            Y[self.keep] = np.column_stack([self._solve(Br[:, j]) for j in range(Br.shape[1])])
+        Y = self._remove_component_means(Y)
+        return Y[:, 0] if one else Y
+
+
+class HatBasis(Basis):
+    """The finite-element hat (vertex indicator) basis: ``size == n``.
+
+    Inner products: ``H_a = A`` (mass), ``H_c = W`` (stiffness), both sparse.
+    """
+
+    kind = "hat"
+
+    @property
+    def size(self) -> int:
+        return self.n_vertices
+
+    def inner_product(self, kind):
+        return self.operators.mass if _check_kind(kind) == "area" else self.operators.stiffness
+
+    @cached_property
+    def _stiffness_pinv(self):
+        return _StiffnessPinv(self.operators.stiffness)
+
+    def solve_inner(self, kind, X):
+        if _check_kind(kind) == "area":
+            inv = sp.diags(1.0 / self.operators.mass_diagonal)
+            return inv @ X
+        return self._stiffness_pinv(X)
+
+    def project(self, f):
+        return f if sp.issparse(f) else np.asarray(f)
+
+    def reconstruct(self, c):
+        return c if sp.issparse(c) else np.asarray(c)
+
+    def values(self):
+        return sp.identity(self.n_vertices, format="csr")
+
+
+def hat_basis(mesh: Mesh, *, operators: Operators | None = None, method="auto", mass="voronoi") -> HatBasis:
+    """Hat basis of ``mesh`` (operators computed unless given)."""
+    ops = operators if operators is not None else laplacian_operators(mesh, method=method, mass=mass)
+    return HatBasis(mesh, ops)
+
+
+# ---------------------------------------------------------------------------
+# Laplace-Beltrami basis
+# ---------------------------------------------------------------------------
+
+
+def normalize_signs(eigenvectors: np.ndarray, mass_diagonal: np.ndarray) -> np.ndarray:
+    """Fix the sign of each eigenvector deterministically.
+
+    The sign makes the area-weighted third moment ``sum_i a_i phi_i^3``
+    positive; where that is negligible (symmetric functions) the entry of
+    largest magnitude (first such index) is made positive.
+
+    Parameters
+    ----------
+    eigenvectors : (n, k) array
+    mass_diagonal : (n,) array
+
+    Returns
+    -------
+    (n, k) array, a sign-flipped copy.
+    """
+    phi = np.array(eigenvectors, dtype=np.float64, copy=True)
+    third = mass_diagonal @ (phi**3)
+    scale = mass_diagonal @ (np.abs(phi) ** 3)
+    idx = np.argmax(np.abs(phi), axis=0)
+    peak = phi[idx, np.arange(phi.shape[1])]
+    sign = np.where(np.abs(third) > 1e-6 * scale, np.sign(third), np.sign(peak))
+    sign[sign == 0] = 1.0
+    return phi * sign
+
+
+class LBBasis(Basis):
+    """The ``k`` lowest Laplace-Beltrami eigenfunctions, ``W phi = lambda A phi``.
+
+    Eigenvectors are ``A``-orthonormal (``Phi^T A Phi = I``), so the area
+    inner product is the identity and the conformal one ``diag(lambda)``.
+    Eigenvalues below ``1e-10 * lambda_max`` are set to exactly 0 (the constant
+    mode of each connected component).
+
+    Attributes
+    ----------
+    eigenvalues : (k,) array, ascending
+    eigenvectors : (n, k) array
+    """
+
+    kind = "lb"
+
+    def __init__(self, mesh, operators, eigenvalues, eigenvectors, *, info=None):
+        super().__init__(mesh, operators)
+        lam = np.array(eigenvalues, dtype=np.float64)
+        lam[lam < 1e-10 * max(abs(lam).max(), 1e-300)] = 0.0
+        self.eigenvalues = lam
+        self.eigenvectors = np.ascontiguousarray(eigenvectors, dtype=np.float64)
+        self.info = dict(info or {})
+        if self.eigenvectors.shape != (operators.n_vertices, lam.size):
+            raise ValueError(
+                f"eigenvectors have shape {self.eigenvectors.shape}, expected "
+                f"({operators.n_vertices}, {lam.size})"
+            )
+
+    @property
+    def size(self) -> int:
+        return self.eigenvalues.size
+
+    def truncate(self, k: int) -> "LBBasis":
+        """The first ``k`` eigenfunctions as a new basis."""
+        if not 0 < k <= self.size:
+            raise ValueError(f"cannot truncate a basis of size {self.size} to {k}")
+        return LBBasis(self.mesh, self.operators, self.eigenvalues[:k], self.eigenvectors[:, :k], info=self.info)
+
+    def inner_product(self, kind):
+        if _check_kind(kind) == "area":
+            return np.eye(self.size)
+        return np.diag(self.eigenvalues)
+
+    @cached_property
+    def _lam_pinv(self):
+        lam = self.eigenvalues
+        out = np.zeros_like(lam)
+        nz = lam > 0
+        out[nz] = 1.0 / lam[nz]
+        return out
+
+    def solve_inner(self, kind, X):
+        X = X.toarray() if sp.issparse(X) else np.asarray(X)
+        if _check_kind(kind) == "area":
+            return X
+        return self._lam_pinv[:, None] * X if X.ndim == 2 else self._lam_pinv * X
+
+    def project(self, f):
+        f = np.asarray(f, dtype=np.float64)
+        return self.eigenvectors.T @ (self.operators.mass @ f)
+
+    def reconstruct(self, c):
+        return self.eigenvectors @ np.asarray(c)
+
+    def values(self):
+        return self.eigenvectors
+
+    def heat_kernel(self, t: float, vertices=None) -> np.ndarray:
+        """Coefficients of the heat kernel ``k_t(p, .)`` centred at vertices.
+
+        Returns
+        -------
+        (k, len(vertices)) array: column ``j`` is ``exp(-t lambda) * phi(p_j)``.
+        """
+        rows = self.eigenvectors if vertices is None else self.eigenvectors[np.asarray(vertices)]
+        return np.exp(-t * self.eigenvalues)[:, None] * rows.T
+
+
+def _cache_path(cache_dir, mesh: Mesh, ops: Operators, k: int) -> Path:
+    from . import __version__
+
+    major = __version__.split(".")[0]
+    key = f"{mesh.content_hash[:32]}-{ops.method}-{ops.mass_kind}-k{k}-v{major}.npz"
+    return Path(cache_dir) / key
+
+
+def lb_basis(
+    mesh: Mesh,
+    k: int,
+    *,
+    operators: Operators | None = None,
+    method: str = "auto",
+    mass: str = "voronoi",
+    solver: str = "auto",
+    warm_start=None,
+    cache_dir=None,
+) -> LBBasis:
+    """Laplace-Beltrami basis of ``mesh`` with ``k`` eigenpairs.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    k : int
+        Number of eigenpairs (smallest eigenvalues, the zero mode included).
+    operators : Operators, optional
+        Precomputed stiffness and mass; else :func:`laplacian_operators`
+        with ``method`` and ``mass``.
+    solver : str
+        Passed to :func:`shapediffs.eigensolve.eigs_laplacian` as ``method``.
+    warm_start : (n, k') array, optional
+        Approximate eigenvectors (e.g. of a shape with the same tessellation).
+    cache_dir : path, optional
+        Eigenpairs are read from / written to ``cache_dir`` keyed by the mesh
+        content hash, the operator, the mass kind and ``k``.
+
+    Returns
+    -------
+    LBBasis
+    """
+    from .eigensolve import eigs_laplacian
+
+    n = mesh.n_vertices
+    if not 0 < k < n:
+        raise ValueError(f"mesh {mesh.name!r}: k={k} eigenpairs requested, need 0 < k < {n} (vertex count)")
+    ops = operators if operators is not None else laplacian_operators(mesh, method=method, mass=mass)
+    path = _cache_path(cache_dir, mesh, ops, k) if cache_dir is not None else None
+    if path is not None and path.exists():
+        try:
+            with np.load(path) as z:
+                lam, phi = z["eigenvalues"], z["eigenvectors"]
+            if lam.shape == (k,) and phi.shape == (n, k) and np.isfinite(phi).all():
+                return LBBasis(mesh, ops, lam, phi, info={"cache": str(path)})
+        except Exception:  # corrupted cache entry: recompute and overwrite
+            pass
+        warnings.warn(f"eigenpair cache entry {path} is unreadable or stale; recomputing", RuntimeWarning)
+    res = eigs_laplacian(ops.stiffness, ops.mass, k, method=solver, warm_start=warm_start)
+    phi = normalize_signs(res.eigenvectors, ops.mass_diagonal)
+    basis = LBBasis(mesh, ops, res.eigenvalues, phi, info={"method": res.method, "residual": res.residual})
+    if path is not None:
+        with atomic_open(path, "wb") as fh:
+            np.savez(fh, eigenvalues=basis.eigenvalues, eigenvectors=basis.eigenvectors)
+    return basis

@@ -1,0 +1,328 @@
+"""Area and conformal shape differences (Sections 3, 5 and 6 of the paper).
+
+Given a functional map ``F: L^2(M) -> L^2(N)`` the difference of the inner
+products ``h^M`` and ``h^N`` is the operator on ``L^2(M)`` (Eq. 3)
+
+    D = (H^M)^+ F^T H^N F,
+
+with ``H`` the area (``V``) or conformal (``R``) inner-product matrix of the
+respective basis.  This module writes Eq. 3 once; the three basis options
+of Section 5 follow from the bases' own inner products:
+
+=================  ======================  ====================================
+bases (M / N)      ``V``                   ``R``
+=================  ======================  ====================================
+hat / hat          ``A_M^-1 F^T A_N F``    ``W_M^+ F^T W_N F`` (operator only)
+LB / LB            ``F^T F``               ``diag(lam_M)^+ F^T diag(lam_N) F``
+LB / hat           ``F^T A_N F``           ``diag(lam_M)^+ F^T W_N F``
+=================  ======================  ====================================
+
+All differences from one base live in the base's basis, so they can be
+compared, composed, inverted and transported (Section 6).  Conformal
+differences are defined modulo constants (footnote 1): their inverses are
+pseudo-inverses and they vanish on the constant functions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .bases import Basis, HatBasis
+from .maps import FunctionalMap
+
+__all__ = [
+    "ShapeDifference",
+    "shape_difference",
+    "area_difference",
+    "conformal_difference",
+    "shape_differences",
+    "inverse",
+    "compose",
+    "transport",
+    "commutation_residual",
+    "relative_difference",
+    "localize",
+    "area_distortion",
+    "stack",
+]
+
+#: Hat bases larger than this are never turned into a dense conformal matrix.
+DENSE_LIMIT = 4000
+
+
+class ShapeDifference:
+    """A shape difference operator on ``L^2(M)``, in the basis of ``M``.
+
+    Parameters
+    ----------
+    matrix : (k, k) ndarray, sparse matrix or scipy LinearOperator
+        Its matrix in ``basis`` (``k = basis.size``): a function with
+        coefficients ``c`` is mapped to ``matrix @ c``.
+    kind : {"area", "conformal"}
+    basis : Basis
+        The basis of the base shape ``M`` it lives in.
+    target : str, optional
+        Name of the shape ``N`` it compares ``M`` with.
+
+    Notes
+    -----
+    For the hat basis the conformal difference ``W_M^+ K`` is dense ``n x n``;
+    it is then kept as an operator (:meth:`apply` works, :attr:`dense` only for
+    ``n <= DENSE_LIMIT``).
+    """
+
+    def __init__(self, matrix, kind: str, basis: Basis, target: str | None = None):
+        if kind not in ("area", "conformal"):
+            raise ValueError(f"unknown shape difference kind {kind!r}: use 'area' or 'conformal'")
+        k = basis.size
+        if tuple(matrix.shape) != (k, k):
+            raise ValueError(f"shape difference has shape {matrix.shape}, expected ({k}, {k}) for {basis!r}")
+        self.matrix = matrix
+        self.kind = kind
+        self.basis = basis
+        self.target = target
+
+    @property
+    def size(self) -> int:
+        return self.basis.size
+
+    @property
+    def shape(self):
+        return (self.size, self.size)
+
+    @property
+    def base(self) -> str:
+        """Name of the base shape ``M``."""
+        return self.basis.mesh.name
+
+    @property
+    def is_dense(self) -> bool:
+        return isinstance(self.matrix, np.ndarray)
+
+    @property
+    def dense(self) -> np.ndarray:
+        """The matrix as a dense ``(k, k)`` array."""
+        m = self.matrix
+        if isinstance(m, np.ndarray):
+            return m
+        if sp.issparse(m):
+            return m.toarray()
+        if self.size > DENSE_LIMIT:
+            raise MemoryError(
+                f"conformal hat-basis difference on {self.base!r} is {self.size}x{self.size}; refusing to "
+                f"densify beyond {DENSE_LIMIT} (use .apply(), or a Laplace-Beltrami basis on the base)"
+            )
+        return m @ np.eye(self.size)
+
+    def apply(self, rho):
+        """``D rho`` for coefficient vector(s) ``rho`` (``k,`` or ``k, p``) in the base basis."""
+        rho = np.asarray(rho, dtype=np.float64)
+        if isinstance(self.matrix, spla.LinearOperator):
+            return self.matrix.matmat(rho) if rho.ndim == 2 else self.matrix.matvec(rho)
+        return self.matrix @ rho
+
+    def __array__(self, dtype=None, copy=None):
+        a = self.dense
+        return a.astype(dtype) if dtype is not None else a
+
+    def __repr__(self):
+        return f"ShapeDifference({self.kind}, {self.base!r} -> {self.target!r}, size={self.size})"
+
+
+def shape_difference(fmap: FunctionalMap, kind: str) -> ShapeDifference:
+    """Eq. 3: ``D = (H^M)^+ F^T H^N F`` for the area or conformal inner product.
+
+    Parameters
+    ----------
+    fmap : FunctionalMap
+        ``F: L^2(M) -> L^2(N)``, matrix ``(k_N, k_M)``.
+    kind : {"area", "conformal"}
+
+    Returns
+    -------
+    ShapeDifference
+        ``(k_M, k_M)`` operator in the basis of ``M``.
+    """
+    M, N = fmap.source, fmap.target
+    F = fmap.matrix
+    H_N = N.inner_product(kind)
+    gram = F.T @ (H_N @ F)  # F^T H^N F, (k_M, k_M)
+    if sp.issparse(gram):
+        gram = sp.csr_matrix(gram)
+    if isinstance(M, HatBasis) and kind == "conformal":
+        # W_M^+ is dense: keep R = W_M^+ K as an operator
+        K = gram if sp.issparse(gram) else np.asarray(gram)
+        solve = lambda X: M.solve_inner(kind, K @ X)  # noqa: E731
+        k = M.size
+        op = spla.LinearOperator((k, k), matvec=solve, matmat=solve, dtype=np.float64)
+        return ShapeDifference(op, kind, M, target=N.mesh.name)
+    D = M.solve_inner(kind, gram)
+    if sp.issparse(D):
+        D = sp.csr_matrix(D)
+    else:
+        D = np.asarray(D)
+    return ShapeDifference(D, kind, M, target=N.mesh.name)
+
+
+def area_difference(fmap: FunctionalMap) -> ShapeDifference:
+    """Area-based shape difference ``V_{M,N}`` (Eq. 1)."""
+    return shape_difference(fmap, "area")
+
+
+def conformal_difference(fmap: FunctionalMap) -> ShapeDifference:
+    """Conformal shape difference ``R_{M,N}`` (Eq. 2), zero on constants."""
+    return shape_difference(fmap, "conformal")
+
+
+def shape_differences(fmap: FunctionalMap):
+    """Both differences ``(V, R)`` of one functional map."""
+    return area_difference(fmap), conformal_difference(fmap)
+
+
+# ---------------------------------------------------------------------------
+# Functoriality (Section 6)
+# ---------------------------------------------------------------------------
+
+
+def _dense(D):
+    return D.dense if isinstance(D, ShapeDifference) else np.asarray(D, dtype=np.float64)
+
+
+def _like(D, matrix, target=None):
+    if isinstance(D, ShapeDifference):
+        return ShapeDifference(matrix, D.kind, D.basis, target=target if target is not None else D.target)
+    return matrix
+
+
+def _pinv_conformal(A: np.ndarray) -> np.ndarray:
+    return np.linalg.pinv(A, rcond=1e-10, hermitian=False)
+
+
+def inverse(D):
+    """``D^-1``: the difference of the inverse map, transported back to ``M``.
+
+    For conformal differences the pseudo-inverse (operators modulo constants).
+
+    Parameters
+    ----------
+    D : ShapeDifference or (k, k) array
+    """
+    A = _dense(D)
+    kind = getattr(D, "kind", "area")
+    Ainv = _pinv_conformal(A) if kind == "conformal" else np.linalg.inv(A)
+    return _like(D, Ainv)
+
+
+def compose(D1, D2):
+    """``D1 D2``: e.g. ``V_{M,K} = V_{M,N} V_{N,K}`` with ``V_{N,K}`` transported to ``M``."""
+    _check_same(D1, D2)
+    return _like(D1, _dense(D1) @ _dense(D2), target=getattr(D2, "target", None))
+
+
+def _gmat(G):
+    m = G.matrix if isinstance(G, FunctionalMap) else G
+    return m.toarray() if sp.issparse(m) else np.asarray(m, dtype=np.float64)
+
+
+def transport(D, G, basis: Basis | None = None):
+    """Move a difference on ``M2`` to ``M1`` by conjugation: ``G^+ D G``.
+
+    Parameters
+    ----------
+    D : ShapeDifference or (k2, k2) array
+        A difference living on ``M2``.
+    G : FunctionalMap or (k2, k1) array
+        Cross map ``G: L^2(M1) -> L^2(M2)``.
+    basis : Basis, optional
+        Basis of ``M1`` for the result (default: ``G.source``).
+
+    Returns
+    -------
+    ShapeDifference or (k1, k1) array on ``M1``.  For square invertible ``G``
+    this is ``G^-1 D G`` of Section 4; otherwise the least-squares ``G^+``.
+    """
+    Gm = _gmat(G)
+    A = _dense(D)
+    if Gm.shape[0] != A.shape[0]:
+        raise ValueError(f"cross map has shape {Gm.shape} but the difference is {A.shape}: need G: L2(M1)->L2(M2)")
+    if Gm.shape[0] == Gm.shape[1]:
+        out = np.linalg.solve(Gm, A @ Gm)
+    else:
+        out = np.linalg.lstsq(Gm, A @ Gm, rcond=None)[0]
+    if isinstance(D, ShapeDifference):
+        b = basis if basis is not None else (G.source if isinstance(G, FunctionalMap) else None)
+        if b is None:
+            return out
+        return ShapeDifference(out, D.kind, b, target=D.target)
+    return out
+
+
+def commutation_residual(D1, D2, G) -> float:
+    """Inverse-free comparison ``||G D1 - D2 G||_F`` (Section 4).
+
+    Parameters
+    ----------
+    D1 : difference on ``M1`` (``k1 x k1``)
+    D2 : difference on ``M2`` (``k2 x k2``)
+    G : cross map ``L^2(M1) -> L^2(M2)`` (``k2 x k1``)
+    """
+    Gm = _gmat(G)
+    return float(np.linalg.norm(Gm @ _dense(D1) - _dense(D2) @ Gm))
+
+
+def relative_difference(D_i, D_j):
+    """``V_{N_i, N_j} = V_{M,N_i}^-1 V_{M,N_j}``, transported to the base ``M``."""
+    _check_same(D_i, D_j)
+    return _like(D_j, _dense(inverse(D_i)) @ _dense(D_j), target=getattr(D_j, "target", None))
+
+
+def _check_same(D1, D2):
+    if isinstance(D1, ShapeDifference) and isinstance(D2, ShapeDifference):
+        if D1.kind != D2.kind:
+            raise ValueError(f"cannot combine a {D1.kind} and a {D2.kind} difference")
+        if D1.size != D2.size:
+            raise ValueError(f"differences live in bases of different sizes ({D1.size} vs {D2.size})")
+
+
+# ---------------------------------------------------------------------------
+# Localisation (Section 6)
+# ---------------------------------------------------------------------------
+
+
+def localize(D: ShapeDifference, rho):
+    """``D rho``: the difference restricted to a function supported on a region.
+
+    Parameters
+    ----------
+    D : ShapeDifference
+    rho : (k,) coefficients in ``D.basis`` (use ``D.basis.project(f)`` for a vertex function ``f``)
+    """
+    return D.apply(rho)
+
+
+def area_distortion(V: ShapeDifference, chi) -> float:
+    """``area(Omega) / area(T^-1(Omega)) = h_a(chi, chi) / h_a(V chi, chi)``.
+
+    Parameters
+    ----------
+    V : ShapeDifference of kind ``"area"``
+    chi : (k,) coefficients of the indicator function of ``Omega`` in ``V.basis``
+    """
+    if V.kind != "area":
+        raise ValueError("area_distortion needs an area shape difference")
+    chi = np.asarray(chi, dtype=np.float64)
+    H = V.basis.inner_product("area")
+    num = chi @ (H @ chi)
+    den = chi @ (H @ V.apply(chi))
+    return float(num / den)
+
+
+def stack(diffs) -> np.ndarray:
+    """Dense ``(n, k, k)`` array of a sequence of differences on one basis."""
+    mats = [_dense(d) for d in diffs]
+    shapes = {m.shape for m in mats}
+    if len(shapes) != 1:
+        raise ValueError(f"differences have different shapes: {sorted(shapes)}")
+    return np.stack(mats)

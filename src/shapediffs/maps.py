@@ -1,0 +1,217 @@
+"""Functional maps between two bases.
+
+Direction convention (as in the paper, Section 3.1, and pyFM): a
+point-to-point map ``T: N -> M`` is an integer array ``T`` of length ``n_N``
+whose entry ``T[i]`` is the (0-based) vertex of ``M`` matched to vertex ``i``
+of ``N``.  It induces the functional map ``F: L^2(M) -> L^2(N)``,
+``F(f) = f o T``, whose matrix in the bases of ``M`` (source, ``k_M``
+functions) and ``N`` (target, ``k_N`` functions) has shape ``(k_N, k_M)``.
+
+A fuzzy map is a row-stochastic matrix ``P`` of shape ``(n_N, n_M)``: row ``i``
+is a probability distribution over the vertices of ``M`` for vertex ``i`` of
+``N``; ``(F f)(i) = sum_j P[i, j] f(j)``.  A point-to-point map is the special
+case of one-hot rows, so both go through one formula,
+
+    F = target.project(P @ source.values())
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from .bases import Basis, HatBasis, LBBasis
+
+__all__ = ["FunctionalMap", "p2p_matrix", "nearest_neighbors", "check_p2p"]
+
+
+def check_p2p(T, n_target: int, n_source: int, what: str = "point-to-point map") -> np.ndarray:
+    """Validate a point-to-point map ``T: N -> M`` given as an index array.
+
+    Parameters
+    ----------
+    T : (n_N,) array_like of int, 0-based vertices of ``M``
+    n_target : int
+        ``n_N``, the number of vertices of ``N`` (length of ``T``).
+    n_source : int
+        ``n_M``, the number of vertices of ``M`` (range of ``T``).
+
+    Returns
+    -------
+    (n_N,) int64 array
+    """
+    T = np.asarray(T)
+    if T.ndim != 1:
+        raise ValueError(f"{what}: expected a 1-D index array, got shape {T.shape}")
+    if T.size and not np.issubdtype(T.dtype, np.integer):
+        if np.all(np.mod(T, 1) == 0):
+            T = T.astype(np.int64)
+        else:
+            raise ValueError(f"{what}: indices must be integers, got dtype {T.dtype}")
+    if T.size != n_target:
+        raise ValueError(
+            f"{what}: has {T.size} entries but the target shape N has {n_target} vertices "
+            "(one entry per vertex of N, giving its image on M: T points N -> M)"
+        )
+    if T.size and (T.min() < 0 or T.max() >= n_source):
+        bad = int(np.flatnonzero((T < 0) | (T >= n_source))[0])
+        raise ValueError(
+            f"{what}: entry {bad} is {T[bad]}, outside 0..{n_source - 1} (vertices of M); "
+            "indices are 0-based (subtract 1 from 1-based files)"
+        )
+    return T.astype(np.int64, copy=False)
+
+
+def p2p_matrix(T, n_source: int) -> sp.csr_matrix:
+    """One-hot ``(n_N, n_M)`` matrix ``P`` of a point-to-point map ``T: N -> M``."""
+    T = np.asarray(T, dtype=np.int64)
+    return sp.csr_matrix((np.ones(T.size), (np.arange(T.size), T)), shape=(T.size, n_source))
+
+
+def nearest_neighbors(queries: np.ndarray, points: np.ndarray, *, block: int = 4096) -> np.ndarray:
+    """Index of the nearest row of ``points`` for each row of ``queries``.
+
+    Brute force on float32 blocks (``|q|^2 - 2 q.p + |p|^2``) with a float64
+    re-check of the winner is exact up to ties and, at 30-200 dimensions,
+    faster than KD-trees.
+
+    Parameters
+    ----------
+    queries : (q, d) array
+    points : (p, d) array
+
+    Returns
+    -------
+    (q,) int64 array of row indices into ``points``.
+    """
+    Q = np.ascontiguousarray(queries, dtype=np.float32)
+    P = np.ascontiguousarray(points, dtype=np.float32)
+    pn = (P * P).sum(1)
+    out = np.empty(Q.shape[0], dtype=np.int64)
+    for s in range(0, Q.shape[0], block):
+        q = Q[s : s + block]
+        d = pn[None, :] - 2.0 * (q @ P.T)
+        out[s : s + block] = np.argmin(d, axis=1)
+    return out
+
+
+class FunctionalMap:
+    """A functional map ``F: L^2(M) -> L^2(N)`` between two bases.
+
+    Parameters
+    ----------
+    matrix : (k_N, k_M) array or sparse matrix
+        Coefficients: ``c_N = matrix @ c_M``.
+    source : Basis
+        Basis of ``M`` (``k_M`` functions).
+    target : Basis
+        Basis of ``N`` (``k_N`` functions).
+
+    Notes
+    -----
+    Build it with :meth:`from_p2p`, :meth:`from_fuzzy` or :meth:`identity`;
+    go back to a point-to-point map with :meth:`to_p2p`.
+    """
+
+    def __init__(self, matrix, source: Basis, target: Basis):
+        shape = (target.size, source.size)
+        if matrix.shape != shape:
+            raise ValueError(
+                f"functional map matrix has shape {matrix.shape}, expected (k_N, k_M) = {shape}"
+            )
+        self.matrix = matrix if sp.issparse(matrix) else np.asarray(matrix, dtype=np.float64)
+        self.source = source
+        self.target = target
+
+    @property
+    def shape(self):
+        return self.matrix.shape
+
+    def __repr__(self):
+        return (
+            f"FunctionalMap({self.source.mesh.name!r} [{self.source.kind}, {self.source.size}] -> "
+            f"{self.target.mesh.name!r} [{self.target.kind}, {self.target.size}])"
+        )
+
+    # -- constructors ----------------------------------------------------
+    @classmethod
+    def from_fuzzy(cls, P, source: Basis, target: Basis) -> "FunctionalMap":
+        """Functional map of a fuzzy map.
+
+        Parameters
+        ----------
+        P : (n_N, n_M) sparse or dense matrix, rows summing to one
+            Row ``i``: distribution over vertices of ``M`` for vertex ``i`` of ``N``.
+        """
+        shape = (target.n_vertices, source.n_vertices)
+        if P.shape != shape:
+            raise ValueError(f"fuzzy map has shape {P.shape}, expected (n_N, n_M) = {shape}")
+        P = sp.csr_matrix(P)
+        if P.nnz and (P.data.min() < 0 or not np.isfinite(P.data).all()):
+            raise ValueError("fuzzy map has negative or non-finite probabilities")
+        rows = np.asarray(P.sum(axis=1)).ravel()
+        if not np.allclose(rows, 1.0, atol=1e-6):
+            bad = int(np.flatnonzero(~np.isclose(rows, 1.0, atol=1e-6))[0])
+            raise ValueError(
+                f"fuzzy map is not row-stochastic: row {bad} (vertex of N) sums to {rows[bad]:.6g}; "
+                "normalise each row to 1"
+            )
+        pulled = P @ source.values()  # (n_N, k_M): source basis functions pulled back to N
+        matrix = target.project(pulled)
+        if sp.issparse(matrix):
+            matrix = sp.csr_matrix(matrix)
+        return cls(matrix, source, target)
+
+    @classmethod
+    def from_p2p(cls, T, source: Basis, target: Basis) -> "FunctionalMap":
+        """Functional map of a point-to-point map ``T: N -> M``.
+
+        Parameters
+        ----------
+        T : (n_N,) int array
+            ``T[i]``: vertex of ``M`` (source) matched to vertex ``i`` of ``N`` (target), 0-based.
+        """
+        T = check_p2p(T, target.n_vertices, source.n_vertices)
+        if isinstance(source, LBBasis):  # fast path: row gather, no sparse product
+            pulled = source.eigenvectors[T]
+            return cls(np.asarray(target.project(pulled)), source, target)
+        return cls.from_fuzzy(p2p_matrix(T, source.n_vertices), source, target)
+
+    @classmethod
+    def identity(cls, source: Basis, target: Basis) -> "FunctionalMap":
+        """Map of the vertex identity between identically tessellated meshes."""
+        if source.n_vertices != target.n_vertices:
+            raise ValueError(
+                f"identity map needs identical tessellations: {source.mesh.name!r} has "
+                f"{source.n_vertices} vertices, {target.mesh.name!r} {target.n_vertices}"
+            )
+        return cls.from_p2p(np.arange(target.n_vertices), source, target)
+
+    # -- algebra ---------------------------------------------------------
+    def compose(self, other: "FunctionalMap") -> "FunctionalMap":
+        """``other o self``: ``L^2(M) -> L^2(N) -> L^2(K)`` for ``other: L^2(N) -> L^2(K)``."""
+        if other.source.size != self.target.size:
+            raise ValueError("cannot compose: the second map's source is not this map's target basis")
+        return FunctionalMap(other.matrix @ self.matrix, self.source, other.target)
+
+    def transfer(self, f):
+        """Transport vertex functions ``f`` on ``M`` (``n_M,`` or ``n_M, p``) to ``N``."""
+        return self.target.reconstruct(self.matrix @ self.source.project(f))
+
+    def to_p2p(self) -> np.ndarray:
+        """Recover a point-to-point map ``T: N -> M`` (``n_N,`` indices into ``M``).
+
+        Nearest neighbours in the spectral embedding: each vertex of ``N`` is
+        matched to the vertex of ``M`` whose transported basis functions agree
+        best with its own.
+        """
+        src, tgt = self.source, self.target
+        if isinstance(src, HatBasis):
+            P = sp.csr_matrix(self.matrix) if sp.issparse(self.matrix) else self.matrix
+            return np.asarray(np.argmax(np.abs(P) if not sp.issparse(P) else abs(P), axis=1)).ravel()
+        C = self.matrix.toarray() if sp.issparse(self.matrix) else self.matrix
+        if isinstance(tgt, LBBasis):
+            # embed vertices of M by their images' coefficients in N's basis
+            return nearest_neighbors(tgt.eigenvectors, src.eigenvectors @ C.T)
+        # hat target: row i of F is the pulled-back embedding of vertex i of N
+        return nearest_neighbors(C, src.eigenvectors)

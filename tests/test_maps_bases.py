@@ -1,0 +1,164 @@
+"""Bases (LB eigenpairs, hat) and functional maps: construction, round trips, errors."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from conftest import shared_data
+
+from shapediffs.bases import HatBasis, hat_basis, lb_basis, normalize_signs
+from shapediffs.datasets import sphere_bumps
+from shapediffs.differences import shape_differences
+from shapediffs.maps import FunctionalMap, nearest_neighbors
+from shapediffs.mesh import load_mesh
+
+
+@pytest.fixture(scope="module")
+def pair():
+    c = sphere_bumps(3, subdivisions=3)
+    return c.meshes[0], c.meshes[8]
+
+
+def test_lb_basis_properties(pair):
+    M = pair[0]
+    B = lb_basis(M, 40)
+    A = B.operators.mass
+    W = B.operators.stiffness
+    Phi, lam = B.eigenvectors, B.eigenvalues
+    assert Phi.shape == (M.n_vertices, 40)
+    assert np.allclose(Phi.T @ (A @ Phi), np.eye(40), atol=1e-9)  # A-orthonormal
+    assert np.all(np.diff(lam) >= -1e-12) and lam[0] == 0.0  # ascending, exact zero mode
+    resid = W @ Phi - (A @ Phi) * lam
+    assert np.abs(resid).max() < 1e-7 * max(1.0, lam.max())
+    # first eigenvector is the constant 1/sqrt(area)
+    assert np.allclose(np.abs(Phi[:, 0]), 1 / np.sqrt(A.diagonal().sum()), rtol=1e-6)
+    # inner products of the basis
+    assert np.allclose(B.inner_product("area"), np.eye(40))
+    assert np.allclose(np.diag(B.inner_product("conformal")), lam)
+    with pytest.raises(ValueError, match="area"):
+        B.inner_product("volume")
+
+
+def test_sign_normalisation_is_deterministic(pair):
+    M = pair[0]
+    B = lb_basis(M, 20)
+    flipped = B.eigenvectors * np.where(np.arange(20) % 2, -1.0, 1.0)
+    again = normalize_signs(flipped, B.operators.mass_diagonal)
+    assert np.array_equal(again, normalize_signs(B.eigenvectors, B.operators.mass_diagonal))
+
+
+def test_eigenpair_cache(pair, tmp_path):
+    M = pair[0]
+    b1 = lb_basis(M, 25, cache_dir=tmp_path)
+    files = list(tmp_path.glob("*.npz"))
+    assert len(files) == 1 and M.content_hash[:32] in files[0].name
+    b2 = lb_basis(M, 25, cache_dir=tmp_path)
+    assert "cache" in b2.info and np.array_equal(b1.eigenvectors, b2.eigenvectors)
+    # another k or another mesh is another entry
+    lb_basis(M, 26, cache_dir=tmp_path)
+    lb_basis(pair[1], 25, cache_dir=tmp_path)
+    assert len(list(tmp_path.glob("*.npz"))) == 3
+    # a truncated (corrupted) entry is recomputed, not read
+    files[0].write_bytes(files[0].read_bytes()[:100])
+    with pytest.warns(RuntimeWarning, match="recomputing"):
+        b3 = lb_basis(M, 25, cache_dir=tmp_path)
+    assert np.allclose(b3.eigenvectors, b1.eigenvectors, atol=1e-8)
+    assert "cache" not in b3.info
+
+
+def test_lb_basis_rejects_bad_k(pair):
+    with pytest.raises(ValueError, match="k=0"):
+        lb_basis(pair[0], 0)
+
+
+def test_stiffness_pinv_matches_dense(pair):
+    c = sphere_bumps(2, subdivisions=2)
+    B = hat_basis(c.meshes[1])
+    W = B.operators.stiffness.toarray()
+    X = np.random.default_rng(0).normal(size=(W.shape[0], 3))
+    assert np.allclose(B.solve_inner("conformal", X), np.linalg.pinv(W) @ X, atol=1e-9)
+
+
+def test_functional_map_sizes_differ(pair):
+    """64 functions on M and 192 on N: a (192, 64) map and (64, 64) differences."""
+    M, N = pair
+    F = FunctionalMap.identity(lb_basis(M, 64), lb_basis(N, 192))
+    assert F.shape == (192, 64)
+    V, R = shape_differences(F)
+    assert V.shape == (64, 64) and R.shape == (64, 64)
+
+
+def test_p2p_round_trip(pair):
+    M, N = pair
+    BM, BN = lb_basis(M, 60), lb_basis(N, 60)
+    T = np.arange(N.n_vertices)
+    F = FunctionalMap.from_p2p(T, BM, BN)
+    T_back = F.to_p2p()
+    assert T_back.shape == (N.n_vertices,)
+    # nearest neighbours in the 60-dimensional embedding recover the identity almost everywhere
+    assert (T_back == T).mean() > 0.9
+    # hat target: the rows of F are the pulled-back embedding
+    T_hat = FunctionalMap.from_p2p(T, BM, hat_basis(N)).to_p2p()
+    assert (T_hat == T).mean() > 0.99
+    # hat source: exact
+    T_hh = FunctionalMap.from_p2p(T, hat_basis(M), hat_basis(N)).to_p2p()
+    assert np.array_equal(T_hh, T)
+
+
+def test_fuzzy_map_generalises_p2p(pair):
+    M, N = pair
+    BM, BN = lb_basis(M, 20), hat_basis(N)
+    T = np.arange(N.n_vertices)
+    P = sp.csr_matrix((np.ones(T.size), (T, T)), shape=(N.n_vertices, M.n_vertices))
+    assert np.allclose(FunctionalMap.from_fuzzy(P, BM, BN).matrix, FunctionalMap.from_p2p(T, BM, BN).matrix)
+    # a blurred map: rows mix a vertex with its neighbours
+    E = M.edges
+    adj = sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(M.n_vertices,) * 2)
+    adj = (adj + adj.T + sp.identity(M.n_vertices)).tocsr()
+    P2 = sp.diags(1 / np.asarray(adj.sum(1)).ravel()) @ adj
+    Ff = FunctionalMap.from_fuzzy(P2, BM, BN)
+    assert np.isfinite(Ff.matrix).all()
+    with pytest.raises(ValueError, match="row-stochastic"):
+        FunctionalMap.from_fuzzy(adj, BM, BN)
+    with pytest.raises(ValueError, match=r"\(n_N, n_M\)"):
+        FunctionalMap.from_fuzzy(adj[:10], BM, BN)
+
+
+def test_p2p_errors(pair):
+    M, N = pair
+    BM, BN = lb_basis(M, 10), hat_basis(N)
+    n = N.n_vertices
+    with pytest.raises(ValueError, match="one entry per vertex of N"):
+        FunctionalMap.from_p2p(np.arange(n - 1), BM, BN)
+    with pytest.raises(ValueError, match="0-based"):
+        FunctionalMap.from_p2p(np.arange(n) + 1, BM, BN)  # a 1-based file read as 0-based
+    with pytest.raises(ValueError, match="integers"):
+        FunctionalMap.from_p2p(np.full(n, 0.5), BM, BN)
+    with pytest.raises(ValueError, match="identical tessellations"):
+        FunctionalMap.identity(BM, hat_basis(sphere_bumps(2, subdivisions=2).meshes[0]))
+
+
+def test_nearest_neighbors_matches_bruteforce():
+    rng = np.random.default_rng(0)
+    P = rng.normal(size=(500, 30))
+    Q = P[rng.integers(0, 500, 200)] + 1e-3 * rng.normal(size=(200, 30))
+    ref = np.argmin(((Q[:, None, :] - P[None]) ** 2).sum(-1), axis=1)
+    assert np.array_equal(nearest_neighbors(Q, P, block=64), ref)
+
+
+def test_faust_ground_truth_map_round_trip():
+    """A real map (FAUST, from the .vts template files) survives p2p -> F -> p2p
+    for most vertices."""
+    root = shared_data("FAUST_r5k_BCICP")
+    from scipy.spatial import cKDTree
+
+    M = load_mesh(root / "tr_reg_000.off")
+    N = load_mesh(root / "tr_reg_002.off")
+    vM = np.loadtxt(root / "corres" / "tr_reg_000.vts", dtype=np.int64) - 1
+    vN = np.loadtxt(root / "corres" / "tr_reg_002.vts", dtype=np.int64) - 1
+    T = vM[cKDTree(N.vertices[vN]).query(N.vertices)[1]]  # T: N -> M
+    BM, BN = lb_basis(M, 80), lb_basis(N, 80)
+    T_back = FunctionalMap.from_p2p(T, BM, BN).to_p2p()
+    err = np.linalg.norm(M.vertices[T_back] - M.vertices[T], axis=1)
+    # Euclidean error on M (metres): most vertices land within 5 cm of the true image
+    assert np.median(err) < 0.05
+    assert isinstance(hat_basis(N), HatBasis)
