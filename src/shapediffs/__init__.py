@@ -6,3 +6,38 @@ SIGGRAPH 2013.  See ``docs/conventions.md`` for map directions and shapes.
 """
 
 __version__ = "0.1.0"
+
+from .mesh import Mesh, MeshError, MeshWarning, load_mesh, save_mesh  # noqa: E402
+from .operators import Operators, cotmatrix, laplacian_operators, massmatrix, robust_operators  # noqa: E402
+from .bases import Basis, HatBasis, LBBasis, hat_basis, lb_basis  # noqa: E402
+from .maps import FunctionalMap  # noqa: E402
+from .differences import (  # noqa: E402
+    ShapeDifference,
+    area_difference,
+    area_distortion,
+    commutation_residual,
+    compose,
+    conformal_difference,
+    inverse,
+    localize,
+    relative_difference,
+    shape_difference,
+    shape_differences,
+    transport,
+)
+from .collection import DifferenceSet, compute_differences  # noqa: E402
+from .analysis.shape_space import DifferencePCA, variability  # noqa: E402
+from .datasets import sphere_bumps  # noqa: E402
+
+__all__ = [
+    "Mesh", "MeshError", "MeshWarning", "load_mesh", "save_mesh",
+    "Operators", "cotmatrix", "massmatrix", "robust_operators", "laplacian_operators",
+    "Basis", "HatBasis", "LBBasis", "hat_basis", "lb_basis",
+    "FunctionalMap",
+    "ShapeDifference", "shape_difference", "shape_differences", "area_difference", "conformal_difference",
+    "inverse", "compose", "transport", "commutation_residual", "relative_difference", "localize",
+    "area_distortion",
+    "DifferenceSet", "compute_differences",
+    "DifferencePCA", "variability",
+    "sphere_bumps",
+]

@@ -1,0 +1,142 @@
+"""Intrinsic shape space (Section 7.1): PCA of shape differences and variability.
+
+A collection is represented by the differences ``D_i = D_{M, N_i}`` from one
+base shape ``M``; all live in the base's basis, so they can be vectorised and
+analysed together.  The area and conformal differences are analysed
+separately (fit one :class:`DifferencePCA` per kind).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..bases import LBBasis
+from ..differences import stack
+
+__all__ = ["DifferencePCA", "variability", "default_heat_time"]
+
+
+def _as_array(diffs) -> np.ndarray:
+    if isinstance(diffs, np.ndarray):
+        arr = np.asarray(diffs, dtype=np.float64)
+    else:
+        arr = stack(list(diffs))
+    if arr.ndim != 3 or arr.shape[1] != arr.shape[2]:
+        raise ValueError(f"expected differences of shape (n, k, k), got {arr.shape}")
+    return arr
+
+
+class DifferencePCA:
+    """Principal components of a set of shape differences.
+
+    Matrices are vectorised (row-major), centred on their mean and
+    decomposed; each principal component, reshaped to ``(k, k)``, has unit
+    Frobenius norm, so coordinate ranges are commensurable across plots.
+
+    Parameters
+    ----------
+    n_components : int, optional
+        Number of components kept (default: all, ``min(n_shapes, k*k)``).
+
+    Attributes
+    ----------
+    mean_ : (k, k) array
+        The mean difference (the PCA origin).
+    components_ : (c, k, k) array
+        Principal directions ``P_i``, unit Frobenius norm.
+    explained_variance_ : (c,) array
+        Variances ``sigma_i^2`` along the components (``ddof=1``).
+    explained_variance_ratio_ : (c,) array
+        Fractions of the total variance.
+    coords_ : (n, c) array
+        Coordinates of the fitted differences.
+    n_samples_ : int
+    """
+
+    def __init__(self, n_components: int | None = None):
+        self.n_components = n_components
+
+    def fit(self, diffs) -> "DifferencePCA":
+        """Fit on differences: a sequence of :class:`ShapeDifference` or an ``(n, k, k)`` array."""
+        from sklearn.decomposition import PCA
+
+        X3 = _as_array(diffs)
+        n, k, _ = X3.shape
+        if n < 2:
+            raise ValueError("PCA needs at least two shape differences")
+        X = X3.reshape(n, k * k)
+        c = min(n, k * k) if self.n_components is None else int(self.n_components)
+        pca = PCA(n_components=c, svd_solver="full")
+        coords = pca.fit_transform(X)
+        self.mean_ = pca.mean_.reshape(k, k)
+        self.components_ = pca.components_.reshape(-1, k, k)
+        self.explained_variance_ = pca.explained_variance_
+        total = X.var(axis=0, ddof=1).sum()
+        self.explained_variance_ratio_ = pca.explained_variance_ / total if total > 0 else pca.explained_variance_ratio_
+        self.coords_ = coords
+        self.n_samples_ = n
+        self._pca = pca
+        return self
+
+    def transform(self, diffs) -> np.ndarray:
+        """Coordinates ``(n, c)`` of differences in the fitted components."""
+        X3 = _as_array(diffs)
+        return self._pca.transform(X3.reshape(X3.shape[0], -1))
+
+    def fit_transform(self, diffs) -> np.ndarray:
+        return self.fit(diffs).coords_
+
+    def nearest_origin(self, count: int = 4, n_dims: int = 2) -> np.ndarray:
+        """Indices of the ``count`` fitted shapes closest to the PCA origin
+        (the mean) in the first ``n_dims`` coordinates, nearest first."""
+        d = np.linalg.norm(self.coords_[:, :n_dims], axis=1)
+        return np.argsort(d, kind="stable")[:count]
+
+    def variability_operator(self, n_components: int | None = None) -> np.ndarray:
+        """``M = sum_i sigma_i^2 P_i^T P_i`` (``k x k``) of Section 7.1."""
+        c = len(self.explained_variance_) if n_components is None else n_components
+        P = self.components_[:c]
+        s2 = self.explained_variance_[:c]
+        return np.einsum("i,iab,iac->bc", s2, P, P)
+
+
+def default_heat_time(basis: LBBasis) -> float:
+    """A small heat time at which the truncated heat kernel is well resolved:
+    ``t = ln(10) / lambda_max``, so the highest retained frequency is damped
+    ten-fold."""
+    return float(np.log(10.0) / basis.eigenvalues[-1])
+
+
+def variability(pca: DifferencePCA, basis: LBBasis, *, t: float | None = None, n_components=None, block=8192):
+    """Variance function on the base shape (Section 7.1).
+
+    ``var(p) = (f^T M f)^(1/2) / |f|`` with ``f`` the coefficients of the heat
+    kernel at time ``t`` centred at vertex ``p`` and ``M`` the
+    :meth:`DifferencePCA.variability_operator`.
+
+    Parameters
+    ----------
+    pca : DifferencePCA, fitted on differences in ``basis``
+    basis : LBBasis of the base shape
+    t : float, optional
+        Heat time (default :func:`default_heat_time`).
+
+    Returns
+    -------
+    (n_vertices,) array, one value per vertex of the base.
+    """
+    if not isinstance(basis, LBBasis):
+        raise TypeError("variability needs a Laplace-Beltrami basis on the base shape (lb or lb-hat options)")
+    M = pca.variability_operator(n_components)
+    if M.shape[0] != basis.size:
+        raise ValueError(f"PCA was fitted on {M.shape[0]}x{M.shape[0]} differences but the basis has size {basis.size}")
+    t = default_heat_time(basis) if t is None else float(t)
+    decay = np.exp(-t * basis.eigenvalues)
+    out = np.empty(basis.n_vertices)
+    for s in range(0, basis.n_vertices, block):
+        f = decay[:, None] * basis.eigenvectors[s : s + block].T  # (k, b)
+        quad = np.einsum("ab,ab->b", f, M @ f)
+        out[s : s + block] = np.sqrt(np.maximum(quad, 0.0)) / np.linalg.norm(f, axis=0)
+    return out
+
+

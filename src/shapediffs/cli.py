@@ -1,0 +1,72 @@
+"""The ``shapediffs`` command.
+
+``shapediffs demo --out DIR`` runs the main job on the embedded default
+collection.  Further commands (``compute``, ``pca``, ``variability``,
+``explore``, ``analogy``, ``align``) are registered from their own modules
+when present.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from . import __version__
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="shapediffs")
+def main():
+    """Map-based shape differences (Rustamov et al. 2013): compare, explore and analyse 3D shape collections."""
+
+
+@main.command()
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Folder for summary.json, pca_area.png and pca_conformal.png (created if missing).")
+@click.option("-k", "k", type=click.IntRange(2, 500), default=40, show_default=True,
+              help="Laplace-Beltrami eigenfunctions on the base shape.")
+@click.option("--subdivisions", type=click.IntRange(2, 6), default=4, show_default=True,
+              help="Icosphere subdivision level of the shared tessellation (4: 2562 vertices).")
+@click.option("--no-plots", is_flag=True, help="Skip the PNG scatter plots.")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.")
+def demo(out_dir, k, subdivisions, no_plots, as_json):
+    """Figure 3(a) of the paper on the generated two-bump spheres: no input files needed.
+
+    Generates 64 unit spheres with two bumps whose sizes form an 8x8 grid, computes area and
+    conformal shape differences from shape 1 (LB basis on the base, hat basis on the others),
+    runs PCA and writes the summary and the scatter plots to OUT.
+    """
+    from .demo import run_demo
+
+    summary = run_demo(out_dir, k=k, subdivisions=subdivisions, plots=not no_plots)
+    if as_json:
+        click.echo(json.dumps(summary))
+        return
+    for kind in ("area", "conformal"):
+        s = summary[kind]
+        r = s["explained_variance_ratio"]
+        click.echo(
+            f"{kind:9s}: PC1 {100 * r[0]:5.1f}%  PC2 {100 * r[1]:5.1f}%  "
+            f"(together {100 * (r[0] + r[1]):.1f}%), shapes nearest the mean: {s['nearest_origin']}"
+        )
+    total = sum(summary["seconds"].values())
+    click.echo(f"wrote {out_dir}/summary.json{'' if no_plots else ', pca_area.png, pca_conformal.png'} in {total:.1f} s")
+
+
+#: modules that add commands to :func:`main` (each defines ``register(main)``)
+COMMAND_MODULES = ("shapediffs.commands.collections", "shapediffs.commands.applications")
+
+for _mod in COMMAND_MODULES:
+    try:
+        importlib.import_module(_mod).register(main)
+    except ModuleNotFoundError as exc:  # module not written yet
+        if exc.name not in (_mod, _mod.rsplit(".", 1)[0]):
+            raise
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
