@@ -20,6 +20,7 @@ Basis options (Section 5), named as on the command line:
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass, field
 
@@ -158,6 +159,7 @@ def compute_differences(
     solver="auto",
     cache_dir=None,
     progress: bool = False,
+    blas_threads: int | None = 1,
 ) -> DifferenceSet:
     """Differences from a base shape to every shape of a collection, in memory.
 
@@ -173,6 +175,10 @@ def compute_differences(
         See :func:`base_basis` and :func:`member_differences`.
     progress : bool
         Show a progress bar.
+    blas_threads : int or None
+        BLAS threads for the per-member products (small ``k x n`` matrices,
+        where threading gains nothing and spinning threads were measured
+        8-15x slower on a busy 2-core machine); ``None`` leaves BLAS alone.
 
     Returns
     -------
@@ -197,13 +203,16 @@ def compute_differences(
         from tqdm.auto import tqdm
 
         it = tqdm(it, desc="differences", unit="shape")
-    for i in it:
-        V, R, _ = member_differences(
-            B, meshes[i], corr[i], option=option, k_target=k_target, laplacian=laplacian, mass=mass,
-            solver=solver, cache_dir=cache_dir,
-        )
-        area.append(V)
-        conf.append(R)
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(blas_threads) if blas_threads else contextlib.nullcontext():
+        for i in it:
+            V, R, _ = member_differences(
+                B, meshes[i], corr[i], option=option, k_target=k_target, laplacian=laplacian, mass=mass,
+                solver=solver, cache_dir=cache_dir,
+            )
+            area.append(V)
+            conf.append(R)
     seconds["differences"] = time.perf_counter() - t0
     params = dict(option=option, k=B.size, k_target=k_target, laplacian=laplacian, mass=mass)
     return DifferenceSet(names, names[bi], B, area, conf, seconds, params)

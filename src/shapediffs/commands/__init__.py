@@ -1,0 +1,1 @@
+"""Command modules of the ``shapediffs`` CLI; each defines ``register(main)``."""

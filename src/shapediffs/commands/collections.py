@@ -1,0 +1,281 @@
+"""``shapediffs compute``, ``pca`` and ``variability``: collections at scale.
+
+``compute`` reads a collection (folder or manifest, :mod:`shapediffs.sources`)
+into a store (:mod:`shapediffs.store`) in parallel (:mod:`shapediffs.parallel`);
+``pca`` and ``variability`` analyse a store (Section 7.1 of the paper).
+Every output names shapes by name.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+import click
+
+__all__ = ["register", "compute", "pca", "variability", "pca_summary", "variability_summary"]
+
+_ERRORS = (ValueError, RuntimeError, OSError, KeyError)
+
+
+def _fail(exc):
+    msg = str(exc) if not isinstance(exc, KeyError) else str(exc.args[0] if exc.args else exc)
+    notes = getattr(exc, "__notes__", None)
+    if notes:
+        msg += "\n" + "\n".join(notes)
+    raise click.ClickException(msg)
+
+
+# ---------------------------------------------------------------------------
+# compute
+# ---------------------------------------------------------------------------
+
+
+@click.command()
+@click.argument("source", type=click.Path(path_type=str))
+@click.option("--store", required=True, type=str,
+              help="Zarr store to write (a folder path, or an fsspec URL); created if missing, resumed if present.")
+@click.option("--base", default=None, help="Name of the base shape (default: the manifest's base, else the first shape).")
+@click.option("--basis", "option", type=click.Choice(["lb", "lb-hat", "hat"]), default="lb-hat", show_default=True,
+              help="Basis option of Section 5: lb-hat = LB on the base, hat on members; lb = LB on all; hat = hat on all.")
+@click.option("-k", "k", type=click.IntRange(2, 2000), default=64, show_default=True,
+              help="Laplace-Beltrami eigenfunctions on the base.")
+@click.option("--k-target", type=click.IntRange(2, 6000), default=None,
+              help="Eigenfunctions on members with --basis lb (default 3k).")
+@click.option("--workers", type=click.IntRange(1, 1024), default=None,
+              help="Local worker processes (default: the number of CPUs; 1 = this process).")
+@click.option("--scheduler", default=None, envvar="DASK_SCHEDULER_ADDRESS",
+              help="Dask scheduler address tcp://HOST:PORT (or $DASK_SCHEDULER_ADDRESS); workers must reach the store.")
+@click.option("--laplacian", type=click.Choice(["auto", "cotan", "robust"]), default="auto", show_default=True,
+              help="Laplacian: cotangent, robust (Sharp-Crane), or auto (robust where cotangent is unsafe).")
+@click.option("--mass", type=click.Choice(["voronoi", "barycentric"]), default="voronoi", show_default=True,
+              help="Lumped mass of the cotangent Laplacian.")
+@click.option("--solver", default="auto", show_default=True, help="Eigen-solver method (shapediffs.eigensolve).")
+@click.option("--cache-dir", type=click.Path(file_okay=False, path_type=str), default=None,
+              help="Cache of eigenpairs keyed by mesh content (reused across stores).")
+@click.option("--overwrite", is_flag=True, help="Discard an existing store made with other parameters or version.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress bar and no messages.")
+@click.option("--json", "as_json", is_flag=True, help="Print the run report (computed / reused shapes by name) as JSON.")
+def compute(source, store, base, option, k, k_target, workers, scheduler, laplacian, mass, solver, cache_dir,
+            overwrite, quiet, as_json):
+    """Compute the shape differences of a collection into a store.
+
+    SOURCE is a folder of meshes (.off/.obj/.ply/.stl, identical tessellation; shape name = file
+    stem) or a manifest (.toml/.yaml) naming shapes, base and correspondence (identical, p2p,
+    template, fuzzy). Re-running the same command resumes: only shapes without a valid entry
+    (missing, interrupted, corrupted, or whose inputs changed) are computed.
+    """
+    from ..parallel import compute_store
+    from ..sources import load_source
+
+    log = (lambda m: None) if quiet else (lambda m: click.echo(m, err=True))
+    try:
+        src = load_source(source, base=base)
+        report = compute_store(
+            src, store, option=option, k=k, k_target=k_target, laplacian=laplacian, mass=mass, solver=solver,
+            workers=workers, scheduler=scheduler, progress=not quiet, overwrite=overwrite, cache_dir=cache_dir,
+            log=log,
+        )
+    except _ERRORS as exc:
+        _fail(exc)
+    if as_json:
+        click.echo(json.dumps(report))
+    elif not quiet:
+        click.echo(
+            f"{report['store']}: {len(report['names'])} shapes, base {report['base']!r}; computed "
+            f"{len(report['computed'])}, reused {len(report['reused'])} in {report['seconds']['total']:.1f} s"
+        )
+
+
+# ---------------------------------------------------------------------------
+# pca
+# ---------------------------------------------------------------------------
+
+
+def _labels(names, how):
+    if how == "name" or (how == "auto" and max(len(n) for n in names) <= 10):
+        return list(names)
+    return [str(i + 1) for i in range(len(names))]
+
+
+def pca_summary(store, kind="area", *, nearest=4, n_coords=5):
+    """PCA of a store's differences as a JSON-able dict (what ``shapediffs pca --json`` prints).
+
+    Returns
+    -------
+    dict, plus the fitted :class:`~shapediffs.analysis.shape_space.DifferencePCA`
+    """
+    from ..analysis.shape_space import DifferencePCA
+    from ..store import open_store
+
+    st = open_store(store)
+    ds = st.differences()
+    pca = DifferencePCA().fit(ds.arrays(kind))
+    c = min(n_coords, pca.coords_.shape[1])
+    near = pca.nearest_origin(min(nearest, len(ds.names)))
+    summary = {
+        "store": st.location,
+        "kind": kind,
+        "base": ds.base,
+        "option": st.parameters["option"],
+        "k": ds.basis.size,
+        "names": ds.names,
+        "explained_variance_ratio": pca.explained_variance_ratio_.tolist(),
+        "explained_variance": pca.explained_variance_.tolist(),
+        "coords": {n: pca.coords_[i, :c].tolist() for i, n in enumerate(ds.names)},
+        "nearest_mean": [ds.names[i] for i in near],
+    }
+    return summary, pca
+
+
+@click.command()
+@click.argument("store", type=str)
+@click.option("--kind", type=click.Choice(["area", "conformal"]), default="area", show_default=True,
+              help="Which shape differences to analyse.")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=str), default=None,
+              help="Write the scatter plot of the first two components to this PNG.")
+@click.option("--labels", type=click.Choice(["auto", "name", "index"]), default="auto", show_default=True,
+              help="Point labels: shape names, 1-based indices, or names when they are short.")
+@click.option("--nearest", type=click.IntRange(1, 1000), default=4, show_default=True,
+              help="How many shapes nearest the mean to report.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (coordinates by shape name).")
+def pca(store, kind, out, labels, nearest, as_json):
+    """PCA of the area or conformal differences in STORE (Section 7.1).
+
+    Prints the explained variance, every shape's coordinates (by name) and the shapes nearest the
+    mean; --out writes the scatter plot of the first two components.
+    """
+    try:
+        summary, fit = pca_summary(store, kind, nearest=nearest)
+        if out:
+            from ..plots import pca_scatter
+
+            labs = _labels(summary["names"], labels)
+            r = fit.explained_variance_ratio_
+            pca_scatter(fit.coords_, labs, r if r.size > 1 else [r[0], 0.0], out,
+                        title=f"{kind} differences, {len(labs)} shapes (base {summary['base']})")
+            summary["out"] = os.fspath(out)
+            summary["labels"] = labs
+    except _ERRORS as exc:
+        _fail(exc)
+    if as_json:
+        click.echo(json.dumps(summary))
+        return
+    r = summary["explained_variance_ratio"]
+    click.echo(f"{kind} differences: {len(summary['names'])} shapes, base {summary['base']!r} "
+               f"({summary['option']}, k={summary['k']})")
+    click.echo("explained variance: " + "  ".join(f"PC{i + 1} {100 * v:.1f}%" for i, v in enumerate(r[:5])))
+    click.echo("nearest the mean: " + ", ".join(summary["nearest_mean"]))
+    width = max(len(n) for n in summary["names"])
+    click.echo(f"{'shape':<{width}}  {'PC1':>10}  {'PC2':>10}")
+    for n, c in summary["coords"].items():
+        c2 = (c + [0.0, 0.0])[:2]
+        click.echo(f"{n:<{width}}  {c2[0]:10.4g}  {c2[1]:10.4g}")
+    if out:
+        click.echo(f"wrote {out}")
+
+
+# ---------------------------------------------------------------------------
+# variability
+# ---------------------------------------------------------------------------
+
+
+def variability_summary(store, kind="area", *, t=None, n_components=None):
+    """The variance function of Section 7.1 on the base of a store.
+
+    Returns
+    -------
+    (dict, values, base_mesh): the JSON-able summary (``values``: one per base vertex).
+    """
+    from ..analysis.shape_space import DifferencePCA, default_heat_time, variability
+    from ..store import open_store
+
+    st = open_store(store)
+    if st.parameters["option"] == "hat":
+        raise ValueError(f"{st.location}: variability needs a Laplace-Beltrami basis on the base; this store "
+                         "uses --basis hat (recompute with --basis lb-hat or lb)")
+    ds = st.differences()
+    fit = DifferencePCA().fit(ds.arrays(kind))
+    tt = default_heat_time(ds.basis) if t is None else float(t)
+    values = variability(fit, ds.basis, t=tt, n_components=n_components)
+    imax, imin = int(values.argmax()), int(values.argmin())
+    summary = {
+        "store": st.location,
+        "kind": kind,
+        "base": ds.base,
+        "names": ds.names,
+        "n_vertices": int(values.size),
+        "t": tt,
+        "max": {"vertex": imax, "value": float(values[imax])},
+        "min": {"vertex": imin, "value": float(values[imin])},
+        "values": values.tolist(),
+    }
+    return summary, values, ds.basis.mesh
+
+
+#: rotations taking the named axis to +z (the vertical axis of the 3D plots)
+_UP = {"z": ((1, 0, 0), (0, 1, 0), (0, 0, 1)), "y": ((1, 0, 0), (0, 0, -1), (0, 1, 0)),
+       "x": ((0, 0, -1), (0, 1, 0), (1, 0, 0))}
+
+
+def _upright(mesh, up):
+    import numpy as np
+
+    if up == "z":
+        return mesh
+    R = np.array(_UP[up], dtype=np.float64)
+    return mesh.copy(vertices=mesh.vertices @ R.T)
+
+
+@click.command()
+@click.argument("store", type=str)
+@click.option("--kind", type=click.Choice(["area", "conformal"]), default="area", show_default=True,
+              help="Which shape differences to analyse.")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=str), default=None,
+              help="PNG of the base mesh coloured blue (low) to red (high variability), from several viewpoints.")
+@click.option("--t", "t", type=float, default=None,
+              help="Heat-kernel time (default ln(10)/lambda_max of the base basis).")
+@click.option("--components", type=click.IntRange(1, 10000), default=None,
+              help="Principal components summed in M = sum sigma_i^2 P_i^T P_i (default all).")
+@click.option("--views", default="20,-60;20,120;80,0", show_default=True,
+              help="Viewpoints 'elev,azim;elev,azim;...' in degrees.")
+@click.option("--up", type=click.Choice(["x", "y", "z"]), default="z", show_default=True,
+              help="The mesh's up axis, turned upright in the picture (e.g. y for the horse poses).")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (one value per base vertex).")
+def variability(store, kind, out, t, components, views, up, as_json):
+    """Where the collection in STORE varies: the variance function of Section 7.1 on the base shape.
+
+    Needs --out PNG and/or --json.
+    """
+    if not out and not as_json:
+        raise click.UsageError("give --out PNG and/or --json")
+    try:
+        vw = tuple(tuple(float(x) for x in v.split(",")) for v in views.split(";") if v.strip())
+        if not vw or any(len(v) != 2 for v in vw):
+            raise click.BadParameter("use 'elev,azim;elev,azim'", param_hint="--views")
+        summary, values, mesh = variability_summary(store, kind, t=t, n_components=components)
+        if out:
+            from ..plots import render_scalar
+
+            render_scalar(_upright(mesh, up), values, out, views=vw,
+                          title=f"{kind} variability on base {summary['base']!r} ({len(summary['names'])} shapes)")
+            summary["out"] = os.fspath(out)
+    except click.ClickException:
+        raise
+    except _ERRORS as exc:
+        _fail(exc)
+    if as_json:
+        click.echo(json.dumps(summary))
+        return
+    click.echo(f"{kind} variability on base {summary['base']!r} ({summary['n_vertices']} vertices, t={summary['t']:.4g}): "
+               f"max {summary['max']['value']:.4g} at vertex {summary['max']['vertex']}, "
+               f"min {summary['min']['value']:.4g} at vertex {summary['min']['vertex']}")
+    if out:
+        click.echo(f"wrote {out}")
+
+
+def register(main):
+    """Add ``compute``, ``pca`` and ``variability`` to the ``shapediffs`` group."""
+    main.add_command(compute, "compute")
+    main.add_command(pca, "pca")
+    main.add_command(variability, "variability")

@@ -1,0 +1,418 @@
+"""Computing a collection into a store: serially, on local cores, or with Dask.
+
+:func:`compute_store` is what ``shapediffs compute`` runs:
+
+1. hash every input file (sha256) and open / create the store, refusing one
+   written by another package version, basis option or base;
+2. compute the base basis once, in this process (all BLAS threads), and
+   write it to the store unless a valid entry with the same key is there;
+3. find the members without a valid entry (missing, incomplete, stale or
+   failing their checksum) and compute only those, each task reading the
+   base basis from the store, computing the member's operators, functional
+   map and differences and writing its entry (completion record last).
+
+Executors
+---------
+* ``workers=1``: in this process.
+* ``workers=N`` (default ``os.cpu_count()``): a :class:`concurrent.futures.ProcessPoolExecutor`
+  with the ``spawn`` start method; every worker pins its BLAS / OpenMP
+  libraries to one thread (:func:`threadpoolctl.threadpool_limits`), since N
+  processes each running N BLAS threads on N cores are many times slower.
+* ``scheduler="tcp://host:port"`` (or the ``DASK_SCHEDULER_ADDRESS``
+  environment variable on the command line): tasks go to a
+  :mod:`dask.distributed` cluster; workers write straight into the store,
+  so its location must be reachable from every worker (a shared file
+  system or an fsspec URL) and so must the input files.
+
+A progress bar (tqdm, on stderr) shows shapes done / total and the time left.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import time
+import uuid
+from pathlib import Path
+
+__all__ = ["compute_store", "compute_member", "default_workers", "limit_blas_threads", "BLAS_ENV"]
+
+#: environment variables that fix the thread count of BLAS / OpenMP libraries
+BLAS_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS",
+            "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+
+
+def default_workers() -> int:
+    """Local worker processes by default: the number of CPUs."""
+    return os.cpu_count() or 1
+
+
+# ---------------------------------------------------------------------------
+# worker side
+# ---------------------------------------------------------------------------
+
+_LIMITS = []
+_WORKER_SOURCE: list = []
+_BASES: dict = {}
+_SOURCES: dict = {}
+
+
+def limit_blas_threads(n: int = 1) -> None:
+    """Pin this process's BLAS / OpenMP thread pools to ``n`` threads (worker initializer)."""
+    for var in BLAS_ENV:
+        os.environ[var] = str(n)
+    import numpy  # noqa: F401  load the BLAS libraries first: threadpoolctl limits loaded ones
+    import scipy.linalg  # noqa: F401
+    import scipy.sparse.linalg  # noqa: F401
+    from threadpoolctl import threadpool_limits
+
+    _LIMITS.append(threadpool_limits(limits=n))
+
+
+@contextlib.contextmanager
+def _single_thread_env():
+    """Children spawned inside this block start with one BLAS thread."""
+    old = {v: os.environ.get(v) for v in BLAS_ENV}
+    for v in BLAS_ENV:
+        os.environ[v] = "1"
+    try:
+        yield
+    finally:
+        for v, val in old.items():
+            if val is None:
+                os.environ.pop(v, None)
+            else:
+                os.environ[v] = val
+
+
+def _base_basis(location, bkey, bsum):
+    from .store import StoreError, basis_from, read_entry
+
+    key = (location, bkey, bsum)
+    if key not in _BASES:
+        arrays, attrs, rec = read_entry(location, "base", bkey)
+        if rec["checksum"] != bsum:
+            raise StoreError(f"{location}: the base entry changed during the run (another run on this store?); "
+                             "re-run the command")
+        _BASES.clear()
+        _BASES[key] = basis_from(arrays, attrs)
+    return _BASES[key]
+
+
+def _source(src, run):
+    if run not in _SOURCES:  # one Source per process and run: its base mesh stays loaded
+        _SOURCES.clear()
+        _SOURCES[run] = src
+    return _SOURCES[run]
+
+
+def _init_local_worker(source) -> None:
+    """Initializer of the local worker processes: one BLAS thread, the Source shipped once."""
+    limit_blas_threads(1)
+    _WORKER_SOURCE.append(source)
+
+
+def compute_member(task: dict, source=None) -> dict:
+    """Compute one member and write its entry; the unit of work of every executor.
+
+    ``task``: ``store`` (location), ``path`` (group), ``name``, ``key``,
+    ``base_key``, ``base_checksum``, ``params``, ``run`` (a token of the run:
+    meshes are cached per process within one run only).  ``source`` is the
+    :class:`~shapediffs.sources.Source` (default: the one the worker process
+    was started with).
+    """
+    from .collection import member_differences
+    from .store import member_entry, write_entry
+
+    t0 = time.perf_counter()
+    p = task["params"]
+    name = task["name"]
+    src = _source(source if source is not None else _WORKER_SOURCE[-1], task["run"])
+    basis = _base_basis(task["store"], task["base_key"], task["base_checksum"])
+    mesh = src.mesh(name)
+    corr = src.correspondence(name)
+    V, R, fmap = member_differences(
+        basis, mesh, corr, option=p["option"], k_target=p["k_target"], laplacian=p["laplacian"],
+        mass=p["mass"], solver=p["solver"], cache_dir=p.get("cache_dir"),
+    )
+    arrays, attrs = member_entry(name, mesh, V, R, fmap, corr, option=p["option"])
+    write_entry(task["store"], task["path"], arrays, attrs,
+                {"key": task["key"], "base_key": task["base_key"], "base_checksum": task["base_checksum"]})
+    return {"name": name, "seconds": time.perf_counter() - t0, "pid": os.getpid()}
+
+
+def _compute_member_one_thread(task: dict, source=None) -> dict:
+    """:func:`compute_member` with BLAS pinned to one thread (Dask tasks)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return compute_member(task, source)
+
+
+# ---------------------------------------------------------------------------
+# executors
+# ---------------------------------------------------------------------------
+
+
+def _note(exc, name):
+    if hasattr(exc, "add_note"):
+        exc.add_note(f"(while computing shape {name!r}; shapes already in the store are kept: "
+                     "fix the cause and re-run the same command to resume)")
+    return exc
+
+
+def _run_serial(tasks, source, done):
+    for t in tasks:
+        try:
+            res = compute_member(t, source)
+        except Exception as exc:
+            raise _note(exc, t["name"])
+        done(res)
+
+
+def _run_local(tasks, source, workers, done):
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    ctx = mp.get_context("spawn")
+    with _single_thread_env():
+        ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_local_worker,
+                                 initargs=(source,))
+        try:
+            futs = {ex.submit(compute_member, t): t["name"] for t in tasks}
+            pending = set(futs)
+            while pending:
+                finished, pending = wait(pending, return_when=FIRST_EXCEPTION)
+                for f in finished:
+                    exc = f.exception()
+                    if exc is not None:
+                        for g in pending:
+                            g.cancel()
+                        if isinstance(exc, BrokenProcessPool):
+                            raise RuntimeError(
+                                f"a worker process died (killed, or out of memory) while computing "
+                                f"{futs[f]!r}; shapes already written are kept: re-run the same command to resume "
+                                "(with fewer --workers if memory is short)"
+                            ) from exc
+                        raise _note(exc, futs[f])
+                    done(f.result())
+        finally:
+            ex.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_dask(tasks, source, address, done):
+    from distributed import Client, as_completed
+
+    with Client(address, set_as_default=False) as client:
+        src = client.scatter(source, broadcast=True, hash=False)  # shipped once per worker
+        futs = client.map(_compute_member_one_thread, tasks, source=src, pure=False,
+                          key=[f"shapediffs-member-{t['key'][:16]}-{i}" for i, t in enumerate(tasks)])
+        names = {f.key: t["name"] for f, t in zip(futs, tasks)}
+        try:
+            for f in as_completed(futs, loop=client.loop):
+                try:
+                    res = f.result()
+                except Exception as exc:
+                    raise _note(exc, names.get(f.key, "?"))
+                done(res)
+        except BaseException:
+            client.cancel(futs)
+            raise
+
+
+# ---------------------------------------------------------------------------
+# the run
+# ---------------------------------------------------------------------------
+
+
+def _prepare_root(loc, meta_new, overwrite):
+    """Open (or create) the root group and check the existing store's identity."""
+    from . import store as st
+
+    existing = st.read_metadata(loc)
+    if existing is None and not st.is_url(loc):
+        p = Path(loc)
+        if p.exists() and (not p.is_dir() or any(p.iterdir())):
+            raise st.StoreError(
+                f"{loc}: exists and is not a shapediffs store; choose a new --store path "
+                "(--overwrite only replaces shapediffs stores)"
+            )
+    if existing is not None and overwrite:
+        st._open(loc, mode="w")  # empty the store
+        existing = None
+    if existing is not None:
+        faults = []
+        if existing.get("format") != st.FORMAT or existing.get("format_version") != st.FORMAT_VERSION:
+            faults.append(f"store format {existing.get('format')} v{existing.get('format_version')} "
+                          f"(this version writes v{st.FORMAT_VERSION})")
+        if existing.get("package_version") != meta_new["package_version"]:
+            faults.append(f"written by shapediffs {existing.get('package_version')}, this is "
+                          f"{meta_new['package_version']}")
+        old_p = existing.get("parameters", {})
+        if old_p.get("option") != meta_new["parameters"]["option"]:
+            faults.append(f"basis option {old_p.get('option')!r}, asked {meta_new['parameters']['option']!r}")
+        if existing.get("base") != meta_new["base"]:
+            faults.append(f"base {existing.get('base')!r}, asked {meta_new['base']!r}")
+        if faults:
+            raise st.StoreError(
+                f"{loc}: this store was made differently ({'; '.join(faults)}); use a new --store, or "
+                "--overwrite to discard it"
+            )
+    root = st._open(loc, mode="a")
+    return root, existing
+
+
+def compute_store(
+    source,
+    store,
+    *,
+    option: str = "lb-hat",
+    k: int = 64,
+    k_target: int | None = None,
+    laplacian: str = "auto",
+    mass: str = "voronoi",
+    solver: str = "auto",
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+    overwrite: bool = False,
+    cache_dir=None,
+    log=None,
+) -> dict:
+    """Compute a collection's differences into a store, resuming a previous run.
+
+    Parameters
+    ----------
+    source : Source or path
+        A :class:`~shapediffs.sources.Source` or a folder / manifest for
+        :func:`~shapediffs.sources.load_source`.
+    store : path or URL
+        The Zarr store (created if missing).
+    option, k, k_target, laplacian, mass, solver
+        As in :func:`shapediffs.collection.compute_differences`.
+    workers : int, optional
+        Local processes (default ``os.cpu_count()``; 1: this process).
+    scheduler : str, optional
+        Address of a Dask scheduler (``tcp://host:port``): run there instead.
+    progress : bool
+        Progress bar on stderr.
+    overwrite : bool
+        Discard an existing store of other parameters or version.
+    cache_dir : path, optional
+        Eigenpair cache of :func:`shapediffs.bases.lb_basis`.
+    log : callable, optional
+        Called with one-line messages (the CLI prints them unless ``--quiet``).
+
+    Returns
+    -------
+    dict
+        ``store``, ``base``, ``names``, ``base_computed`` (bool), ``computed``
+        and ``reused`` (names), ``invalid`` (name -> why it was recomputed),
+        ``processes`` (ids of the processes that computed shapes), ``seconds``.
+    """
+    from . import __version__
+    from . import store as st
+    from .collection import _check_option, base_basis
+    from .sources import Source, file_sha256, load_source
+
+    log = log or (lambda msg: None)
+    t_start = time.perf_counter()
+    src = source if isinstance(source, Source) else load_source(source)
+    _check_option(option)
+    if option != "hat" and not 0 < int(k):
+        raise ValueError(f"k must be positive, got {k}")
+    loc = st.normalize_location(store)
+    params = dict(option=option, k=None if option == "hat" else int(k),
+                  k_target=None if option != "lb" else (int(k_target) if k_target is not None else 3 * int(k)),
+                  laplacian=laplacian, mass=mass, solver=solver)
+    src._meshes.clear()  # files may have changed since the Source was used
+    run = uuid.uuid4().hex
+    hashes = {p: file_sha256(p) for p in src.files}
+    keys = {n: st.group_key(n) for n in src.names}
+    if len(set(keys.values())) != len(keys):  # pragma: no cover - hash collision
+        raise st.StoreError("two shape names map to one store group; rename one")
+    meta = dict(
+        format=st.FORMAT, format_version=st.FORMAT_VERSION, package_version=__version__, parameters=params,
+        base=src.base, names=list(src.names), keys=keys, correspondence=src.kind, one_based=src.one_based,
+        source=str(src.path), inputs={str(p): h for p, h in hashes.items()}, updated=st.now(), status="running",
+    )
+    root, existing = _prepare_root(loc, meta, overwrite)
+    root.attrs[st.META] = meta
+
+    # -- base -------------------------------------------------------------
+    bkey = st.base_key(hashes[src.mesh_files[src.base]], params)
+    try:
+        bsum = st.read_entry(loc, "base", bkey)[2]["checksum"]
+        why = None
+    except st.InvalidEntry as exc:
+        why = exc.reason
+    base_computed = why is not None
+    if base_computed:
+        log(f"base {src.base!r}: computing its basis ({'hat' if option == 'hat' else f'{k} eigenpairs'})"
+            + ("" if why.startswith("missing") else f" [entry {why}]"))
+        B = base_basis(src.mesh(src.base), option, int(k) if option != "hat" else 1, laplacian=laplacian, mass=mass,
+                       solver=solver, cache_dir=cache_dir)
+        arrays, attrs = st.base_entry(B)
+        bsum = st.write_entry(loc, "base", arrays, attrs, {"key": bkey})["checksum"]
+    _BASES.clear()
+
+    # -- members ----------------------------------------------------------
+    tasks, reused, invalid = [], [], {}
+    wparams = dict(params, cache_dir=None if cache_dir is None else str(Path(cache_dir).absolute()))
+    for n in src.names:
+        mkey = st.member_key(bkey, [hashes[f] for f in src.inputs(n)], params, kind=src.kind,
+                             one_based=src.one_based, is_base=(n == src.base))
+        path = f"shapes/{keys[n]}"
+        try:
+            rec = st.read_entry(loc, path, mkey)[2]  # verifies the checksum
+            # members are tied to the base entry's content: a recomputed base that is not
+            # bit-identical (e.g. another eigen-solver run) makes them stale
+            why = None if rec.get("base_checksum") == bsum else "computed against another base entry"
+        except st.InvalidEntry as exc:
+            why = exc.reason
+        if why is None:
+            reused.append(n)
+            continue
+        if not why.startswith("missing"):
+            invalid[n] = why
+        tasks.append(dict(store=loc, path=path, name=n, key=mkey, base_key=bkey, base_checksum=bsum, params=wparams,
+                          run=run))
+    n_workers = default_workers() if workers is None else max(1, int(workers))
+    where = (f"Dask scheduler {scheduler}" if scheduler else
+             "this process" if n_workers == 1 or len(tasks) <= 1 else f"{min(n_workers, len(tasks))} local processes")
+    log(f"{len(src.names)} shapes: {len(reused)} valid in the store, computing {len(tasks)} on {where}"
+        + (f" ({len(invalid)} invalid: {', '.join(list(invalid)[:3])}{'...' if len(invalid) > 3 else ''})"
+           if invalid else ""))
+    computed, seconds, pids = [], {}, set()
+    if tasks:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(tasks), unit="shape", desc="differences", disable=not progress, file=sys.stderr,
+                   dynamic_ncols=True)
+
+        def done(res):
+            computed.append(res["name"])
+            seconds[res["name"]] = round(res["seconds"], 4)
+            pids.add(res["pid"])
+            bar.set_postfix_str(res["name"][-24:], refresh=False)
+            bar.update(1)
+
+        try:
+            if scheduler:
+                _run_dask(tasks, src, scheduler, done)
+            elif n_workers == 1 or len(tasks) <= 1:
+                _run_serial(tasks, src, done)
+            else:
+                _run_local(tasks, src, min(n_workers, len(tasks)), done)
+        finally:
+            bar.close()
+    order = {n: i for i, n in enumerate(src.names)}
+    computed.sort(key=order.get)
+    meta = dict(meta, status="complete", updated=st.now(),
+                last_run=dict(computed=len(computed), reused=len(reused), base_computed=base_computed))
+    root.attrs[st.META] = meta
+    return dict(store=loc, base=src.base, names=list(src.names), base_computed=base_computed, computed=computed,
+                reused=reused, invalid=invalid, processes=sorted(pids), seconds=dict(total=round(time.perf_counter() - t_start, 3),
+                                                             per_shape=seconds))

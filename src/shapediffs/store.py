@@ -1,0 +1,599 @@
+"""The on-disk store of a collection's differences (a Zarr v3 group).
+
+A store holds, per shape, everything computed for it, so that analyses run
+from the store alone (the input files may be gone) and a killed run resumes
+where it stopped.
+
+Layout
+------
+::
+
+    STORE/                       root group; attribute "shapediffs" = collection metadata
+      base/                      the base shape's basis
+        vertices (n, 3), faces (m, 3)
+        W_data, W_indices, W_indptr   stiffness W (CSR), A (n,) lumped mass diagonal
+        eigenvalues (k,), eigenvectors (n, k)          [options lb, lb-hat]
+      shapes/<key>/              one group per shape (the base included), <key> from the name
+        vertices, faces, W_*, A                           the member's operators
+        eigenvalues, eigenvectors                         [option lb: k_target eigenpairs]
+        fmap (k_N, k_M) | fmap_data/_indices/_indptr      functional map L2(base) -> L2(shape)
+        area (k, k), conformal (k, k)                     [lb, lb-hat] V and R
+        area_data/..., conformal_gram_data/...            [hat] V (CSR) and K = F^T W_N F
+                                                          (R = W_base^+ K, kept as an operator)
+        T (n_shape,)                                      [p2p, template] T: shape -> base
+        P_data/_indices/_indptr                           [fuzzy] the row-stochastic map
+
+Collection metadata (root attribute ``shapediffs``): ``format``,
+``format_version``, ``package_version``, ``parameters`` (option, k,
+k_target, laplacian, mass, solver), ``base``, ``names`` (in order), ``keys``
+(name -> group), ``correspondence``, ``source``, ``inputs`` (file path ->
+sha256 of its bytes), ``updated``.
+
+Completion records and validity
+-------------------------------
+Every entry (``base`` and each shape) is written in one go: the group is
+recreated empty, its arrays are written, and *last* its attribute
+``complete`` is set: ``{"key", "checksum", "arrays", "format_version"}``
+and, for shapes, ``base_key`` and ``base_checksum`` (the base entry they
+were computed against: a member is valid only with that very base).
+``key`` hashes the entry's inputs and parameters (:func:`base_key`,
+:func:`member_key`); ``checksum`` is a SHA-256 of every array (name, dtype,
+shape, bytes) and of the other attributes.  An entry is valid only if the
+record exists, its key is the expected one and the checksum of what is read
+back matches; anything else (a run killed mid-entry, a truncated or edited
+chunk, changed inputs) is recomputed by ``shapediffs compute`` and never
+read by :meth:`CollectionStore.differences`.
+
+Keys
+----
+* base: sha256 of the base mesh file, option, ``k`` (LB options),
+  laplacian and mass;
+* member: the base key, the sha256 of the member's mesh file and of its
+  correspondence files (for a p2p chain: every map file and the meshes it
+  passes through), the correspondence kind and ``one_based``, option,
+  ``k_target`` (option ``lb``), laplacian and mass.
+
+So changing ``k`` or the base file recomputes everything, changing one
+member's mesh or map file recomputes that member only.  A store written by
+another package version, for another basis option or another base is
+refused (:class:`StoreError`): use a new ``--store`` or ``--overwrite``.
+
+URLs
+----
+``STORE`` is a local path or any URL zarr opens through fsspec
+(``s3://bucket/coll.zarr``, ``memory://``...; workers of a distributed run
+must all reach it).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import time
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = [
+    "StoreError",
+    "InvalidEntry",
+    "CollectionStore",
+    "open_store",
+    "FORMAT",
+    "FORMAT_VERSION",
+    "group_key",
+    "base_key",
+    "member_key",
+    "checksum",
+    "write_entry",
+    "read_entry",
+]
+
+FORMAT = "shapediffs-store"
+FORMAT_VERSION = 1
+META = "shapediffs"
+
+
+class StoreError(ValueError):
+    """A store cannot be used as asked (other version / parameters, missing or invalid entries)."""
+
+
+class InvalidEntry(Exception):
+    """An entry of a store is missing, incomplete, stale or corrupted (``reason`` says which)."""
+
+    def __init__(self, path, reason):
+        super().__init__(f"{path}: {reason}")
+        self.path = path
+        self.reason = reason
+
+
+# ---------------------------------------------------------------------------
+# locations
+# ---------------------------------------------------------------------------
+
+
+def is_url(store) -> bool:
+    return isinstance(store, str) and "://" in store and not store.startswith("file://")
+
+
+def normalize_location(store) -> str:
+    """A store location every process can open: URLs as given, local paths absolute."""
+    s = os.fspath(store)
+    if is_url(s):
+        return s
+    if s.startswith("file://"):
+        s = s[len("file://"):]
+    return str(Path(s).absolute())
+
+
+def _open(location, path=None, mode="r", attributes=None):
+    import zarr
+
+    kw = {} if attributes is None else {"attributes": attributes}
+    return zarr.open_group(location, path=path, mode=mode, zarr_format=3, **kw)
+
+
+_SAFE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+
+
+def group_key(name: str) -> str:
+    """The group name of a shape: the name itself when it is a safe path
+    component, else a cleaned prefix and a hash of the name."""
+    if _SAFE.match(name) and name not in (".", ".."):
+        return name
+    clean = re.sub(r"[^A-Za-z0-9_.-]", "_", name)[:40].lstrip("._") or "shape"
+    return f"{clean}-{hashlib.sha256(name.encode()).hexdigest()[:10]}"
+
+
+# ---------------------------------------------------------------------------
+# keys and checksums
+# ---------------------------------------------------------------------------
+
+
+def _hash_json(obj) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def base_key(mesh_sha256: str, params: dict) -> str:
+    """Key of the base entry: base mesh file + option + k + Laplacian options."""
+    option = params["option"]
+    return _hash_json({
+        "role": "base", "format_version": FORMAT_VERSION, "mesh": mesh_sha256, "option": option,
+        "k": None if option == "hat" else int(params["k"]),
+        "laplacian": params["laplacian"], "mass": params["mass"],
+    })
+
+
+def member_key(bkey: str, input_sha256: list, params: dict, *, kind: str, one_based: bool, is_base: bool) -> str:
+    """Key of a member entry: base key, member input files, correspondence kind, options."""
+    option = params["option"]
+    return _hash_json({
+        "role": "member", "format_version": FORMAT_VERSION, "base_key": bkey, "inputs": list(input_sha256),
+        "correspondence": kind, "one_based": bool(one_based) if kind in ("p2p", "template") else None,
+        "is_base": bool(is_base), "option": option,
+        "k_target": params.get("k_target") if option == "lb" else None,
+        "laplacian": params["laplacian"], "mass": params["mass"],
+    })
+
+
+def checksum(arrays: dict, attrs: dict) -> str:
+    """SHA-256 of arrays (sorted by name: name, dtype, shape, C-order bytes) and attributes."""
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    h.update(json.dumps(attrs, sort_keys=True, separators=(",", ":"), default=str).encode())
+    return h.hexdigest()
+
+
+# ---------------------------------------------------------------------------
+# entries
+# ---------------------------------------------------------------------------
+
+
+def put_matrix(arrays: dict, attrs: dict, name: str, M) -> None:
+    """Add a dense array or a sparse matrix (as CSR ``name_data``, ``name_indices``,
+    ``name_indptr``, its shape in ``attrs["sparse"]``) to an entry's arrays."""
+    if sp.issparse(M):
+        C = sp.csr_matrix(M, dtype=np.float64, copy=True)
+        C.sum_duplicates()
+        C.sort_indices()
+        arrays[f"{name}_data"] = np.asarray(C.data, dtype=np.float64)
+        arrays[f"{name}_indices"] = np.asarray(C.indices, dtype=np.int64)
+        arrays[f"{name}_indptr"] = np.asarray(C.indptr, dtype=np.int64)
+        attrs.setdefault("sparse", {})[name] = [int(C.shape[0]), int(C.shape[1])]
+    else:
+        arrays[name] = np.ascontiguousarray(M)
+
+
+def get_matrix(arrays: dict, attrs: dict, name: str):
+    """Inverse of :func:`put_matrix` (``None`` when absent)."""
+    shape = attrs.get("sparse", {}).get(name)
+    if shape is not None:
+        return sp.csr_matrix(
+            (arrays[f"{name}_data"], arrays[f"{name}_indices"], arrays[f"{name}_indptr"]), shape=tuple(shape)
+        )
+    return arrays.get(name)
+
+
+def write_entry(location, path: str, arrays: dict, attrs: dict, record: dict) -> dict:
+    """Write one entry: recreate the group empty, write arrays, then the completion record.
+
+    ``record`` (``key`` and extra fields) is completed with ``checksum`` and ``arrays``
+    and returned.
+    """
+    attrs = json.loads(json.dumps(attrs))  # plain JSON types, and zarr must not alias the caller's dict
+    g = _open(location, path, mode="w", attributes=dict(attrs))
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        chunks = tuple(max(1, s) for s in a.shape) if a.ndim else ()
+        g.create_array(name, data=a, chunks=chunks)
+    rec = dict(record)
+    rec["checksum"] = checksum(arrays, attrs)
+    rec["arrays"] = sorted(arrays)
+    rec["format_version"] = FORMAT_VERSION
+    g.attrs["complete"] = rec  # last: the entry is valid from here on
+    return rec
+
+
+def read_entry(location, path: str, key: str | None = None):
+    """Read and verify one entry.
+
+    Returns
+    -------
+    (arrays, attrs, record)
+
+    Raises
+    ------
+    InvalidEntry
+        Missing, incomplete (no record), stale (other key), unreadable or checksum mismatch.
+    """
+    try:
+        g = _open(location, path, mode="r")
+        attrs = dict(g.attrs)
+    except Exception as exc:
+        raise InvalidEntry(path, f"missing or unreadable ({type(exc).__name__})") from None
+    rec = attrs.pop("complete", None)
+    if not isinstance(rec, dict) or "checksum" not in rec:
+        raise InvalidEntry(path, "incomplete (no completion record)")
+    if key is not None and rec.get("key") != key:
+        raise InvalidEntry(path, "stale (inputs or parameters changed)")
+    arrays = {}
+    try:
+        for name in rec.get("arrays", []):
+            arrays[name] = g[name][...]
+    except Exception as exc:
+        raise InvalidEntry(path, f"array {name!r} unreadable ({type(exc).__name__}: {exc})") from None
+    if checksum(arrays, attrs) != rec["checksum"]:
+        raise InvalidEntry(path, "corrupted (checksum mismatch)")
+    return arrays, attrs, rec
+
+
+def entry_status(location, path: str, key: str | None = None) -> str | None:
+    """``None`` if the entry is valid (for ``key``), else the reason it is not."""
+    try:
+        read_entry(location, path, key)
+    except InvalidEntry as exc:
+        return exc.reason
+    return None
+
+
+# ---------------------------------------------------------------------------
+# conversions between computed objects and entries
+# ---------------------------------------------------------------------------
+
+
+def _mesh_arrays(mesh, arrays):
+    arrays["vertices"] = np.asarray(mesh.vertices, dtype=np.float64)
+    arrays["faces"] = np.asarray(mesh.faces, dtype=np.int64)
+
+
+def _operator_arrays(ops, arrays, attrs):
+    W = sp.csr_matrix(ops.stiffness, dtype=np.float64, copy=True)
+    W.sum_duplicates()
+    W.sort_indices()
+    arrays["W_data"] = W.data
+    arrays["W_indices"] = W.indices.astype(np.int64)
+    arrays["W_indptr"] = W.indptr.astype(np.int64)
+    arrays["A"] = np.asarray(ops.mass_diagonal, dtype=np.float64)
+    attrs["operators"] = {"method": ops.method, "mass_kind": ops.mass_kind, "reasons": list(ops.reasons)}
+
+
+def operators_from(arrays, attrs):
+    """:class:`~shapediffs.operators.Operators` from an entry's arrays."""
+    from .operators import Operators
+
+    n = arrays["A"].size
+    W = sp.csr_matrix((arrays["W_data"], arrays["W_indices"], arrays["W_indptr"]), shape=(n, n))
+    A = sp.diags(arrays["A"], format="csr")
+    o = attrs["operators"]
+    return Operators(W, A, o["method"], o["mass_kind"], tuple(o.get("reasons", ())))
+
+
+def mesh_from(arrays, name):
+    from .mesh import Mesh
+
+    return Mesh(arrays["vertices"], arrays["faces"], name=name, validate=False)
+
+
+def base_entry(basis):
+    """Arrays and attributes of the base entry of a basis (LB or hat)."""
+    arrays, attrs = {}, {"name": basis.mesh.name, "basis": basis.kind, "size": int(basis.size)}
+    _mesh_arrays(basis.mesh, arrays)
+    _operator_arrays(basis.operators, arrays, attrs)
+    if basis.kind == "lb":
+        arrays["eigenvalues"] = basis.eigenvalues
+        arrays["eigenvectors"] = basis.eigenvectors
+        info = {k: v for k, v in getattr(basis, "info", {}).items() if isinstance(v, (str, int, float, bool))}
+        attrs["solver"] = info
+    return arrays, attrs
+
+
+def basis_from(arrays, attrs):
+    """The base :class:`~shapediffs.bases.Basis` of a base entry."""
+    from .bases import HatBasis, LBBasis
+
+    mesh = mesh_from(arrays, attrs["name"])
+    ops = operators_from(arrays, attrs)
+    if attrs["basis"] == "lb":
+        return LBBasis(mesh, ops, arrays["eigenvalues"], arrays["eigenvectors"], info={"store": True})
+    return HatBasis(mesh, ops)
+
+
+def member_entry(name, mesh, V, R, fmap, correspondence, *, option):
+    """Arrays and attributes of one member entry."""
+    arrays, attrs = {}, {"name": name, "option": option, "n_vertices": int(mesh.n_vertices)}
+    _mesh_arrays(mesh, arrays)
+    target = fmap.target
+    _operator_arrays(target.operators, arrays, attrs)
+    if target.kind == "lb":
+        arrays["eigenvalues"] = target.eigenvalues
+        arrays["eigenvectors"] = target.eigenvectors
+    put_matrix(arrays, attrs, "fmap", fmap.matrix)
+    if option == "hat":
+        put_matrix(arrays, attrs, "area", sp.csr_matrix(V.matrix) if sp.issparse(V.matrix) else V.dense)
+        F = fmap.matrix
+        K = F.T @ (target.operators.stiffness @ F)
+        put_matrix(arrays, attrs, "conformal_gram", sp.csr_matrix(K) if sp.issparse(K) else np.asarray(K))
+    else:
+        arrays["area"] = np.asarray(V.dense, dtype=np.float64)
+        arrays["conformal"] = np.asarray(R.dense, dtype=np.float64)
+    if correspondence is None:
+        attrs["correspondence"] = "identical"
+    elif sp.issparse(correspondence):
+        attrs["correspondence"] = "fuzzy"
+        put_matrix(arrays, attrs, "P", correspondence)
+    else:
+        attrs["correspondence"] = "p2p"
+        arrays["T"] = np.asarray(correspondence, dtype=np.int64)
+    return arrays, attrs
+
+
+def differences_from(arrays, attrs, basis, name):
+    """``(V, R)`` :class:`~shapediffs.differences.ShapeDifference` of a member entry."""
+    import scipy.sparse.linalg as spla
+
+    from .differences import ShapeDifference
+
+    if "conformal_gram" in attrs.get("sparse", {}) or "conformal_gram" in arrays:
+        V = get_matrix(arrays, attrs, "area")
+        K = get_matrix(arrays, attrs, "conformal_gram")
+        solve = lambda X: basis.solve_inner("conformal", K @ X)  # noqa: E731
+        k = basis.size
+        op = spla.LinearOperator((k, k), matvec=solve, matmat=solve, dtype=np.float64)
+        return ShapeDifference(V, "area", basis, target=name), ShapeDifference(op, "conformal", basis, target=name)
+    return (ShapeDifference(arrays["area"], "area", basis, target=name),
+            ShapeDifference(arrays["conformal"], "conformal", basis, target=name))
+
+
+# ---------------------------------------------------------------------------
+# reading a store
+# ---------------------------------------------------------------------------
+
+
+def read_metadata(location) -> dict | None:
+    """The collection metadata of a store, ``None`` if there is no store there."""
+    try:
+        root = _open(location, mode="r")
+    except Exception:
+        return None
+    meta = root.attrs.get(META)
+    return dict(meta) if isinstance(meta, dict) else None
+
+
+class CollectionStore:
+    """A store opened for reading (:func:`open_store`).
+
+    Attributes
+    ----------
+    location : str
+    metadata : dict
+        The collection metadata (see the module docstring).
+    names : list of str
+        Shape names in collection order.
+    base : str
+        The base shape's name.
+    parameters : dict
+        option, k, k_target, laplacian, mass, solver.
+    """
+
+    def __init__(self, location, metadata):
+        self.location = location
+        self.metadata = metadata
+        self._base = None
+        self._cache = {}
+
+    def __repr__(self):
+        return f"CollectionStore({self.location!r}, {len(self.names)} shapes, base={self.base!r})"
+
+    @property
+    def names(self) -> list:
+        return list(self.metadata["names"])
+
+    @property
+    def base(self) -> str:
+        return self.metadata["base"]
+
+    @property
+    def parameters(self) -> dict:
+        return dict(self.metadata["parameters"])
+
+    def _path(self, name):
+        keys = self.metadata["keys"]
+        if name not in keys:
+            raise KeyError(f"no shape named {name!r} in store {self.location} (shapes: {', '.join(self.names[:8])}"
+                           f"{', ...' if len(self.names) > 8 else ''})")
+        return f"shapes/{keys[name]}"
+
+    def _base_entry(self):
+        if self._base is None:
+            try:
+                self._base = read_entry(self.location, "base")
+            except InvalidEntry as exc:
+                raise StoreError(
+                    f"{self.location}: the base entry is {exc.reason}; re-run `shapediffs compute` with this --store "
+                    "to recompute it"
+                ) from None
+        return self._base
+
+    def entry(self, name):
+        """Verified ``(arrays, attrs, record)`` of a shape (:class:`StoreError` if invalid)."""
+        path = self._path(name)
+        try:
+            got = read_entry(self.location, path)
+        except InvalidEntry as exc:
+            raise StoreError(
+                f"{self.location}: shape {name!r} ({path}) is {exc.reason}; re-run `shapediffs compute` with this "
+                "--store to (re)compute it"
+            ) from None
+        if got[2].get("base_checksum") != self._base_entry()[2]["checksum"]:
+            raise StoreError(
+                f"{self.location}: shape {name!r} was computed against another base entry; re-run "
+                "`shapediffs compute` with this --store"
+            )
+        return got
+
+    def status(self) -> dict:
+        """Name -> ``None`` (valid) or the reason the entry is not usable."""
+        try:
+            bsum = self._base_entry()[2]["checksum"]
+        except StoreError:
+            return {n: "base entry invalid" for n in self.names}
+        out = {}
+        for n in self.names:
+            try:
+                rec = read_entry(self.location, self._path(n))[2]
+                out[n] = None if rec.get("base_checksum") == bsum else "computed against another base entry"
+            except InvalidEntry as exc:
+                out[n] = exc.reason
+        return out
+
+    def basis(self):
+        """The base shape's basis (LB from the stored eigenpairs, or hat)."""
+        if "basis" not in self._cache:
+            arrays, attrs, _ = self._base_entry()
+            self._cache["basis"] = basis_from(arrays, attrs)
+        return self._cache["basis"]
+
+    def base_mesh(self):
+        """The base :class:`~shapediffs.mesh.Mesh` (from the store)."""
+        return self.basis().mesh
+
+    def mesh(self, name):
+        """The mesh of a shape, as stored."""
+        if name == self.base:
+            return self.base_mesh()
+        arrays, _, _ = self.entry(name)
+        return mesh_from(arrays, name)
+
+    def operators(self, name):
+        """Stiffness and mass of a shape (:class:`~shapediffs.operators.Operators`)."""
+        arrays, attrs, _ = self.entry(name)
+        return operators_from(arrays, attrs)
+
+    def correspondence(self, name):
+        """``T: name -> base`` as given by the source: ``None`` (identical tessellation),
+        an ``(n_shape,)`` int array, or an ``(n_shape, n_base)`` sparse fuzzy map."""
+        arrays, attrs, _ = self.entry(name)
+        kind = attrs.get("correspondence")
+        if kind == "fuzzy":
+            return get_matrix(arrays, attrs, "P")
+        if kind == "p2p":
+            return arrays["T"]
+        return None
+
+    def functional_map(self, name):
+        """The functional map ``F: L2(base) -> L2(name)`` as a :class:`~shapediffs.maps.FunctionalMap`."""
+        from .bases import HatBasis, LBBasis
+        from .maps import FunctionalMap
+
+        arrays, attrs, _ = self.entry(name)
+        mesh = mesh_from(arrays, name)
+        ops = operators_from(arrays, attrs)
+        target = LBBasis(mesh, ops, arrays["eigenvalues"], arrays["eigenvectors"]) if "eigenvalues" in arrays \
+            else HatBasis(mesh, ops)
+        return FunctionalMap(get_matrix(arrays, attrs, "fmap"), self.basis(), target)
+
+    def differences(self, names=None):
+        """All differences as a :class:`~shapediffs.collection.DifferenceSet`.
+
+        Every entry is verified (checksum) first; an invalid or missing one
+        raises :class:`StoreError` naming the shape.
+
+        Parameters
+        ----------
+        names : list of str, optional
+            A subset (in this order); default all shapes.
+        """
+        from .collection import DifferenceSet
+
+        names = self.names if names is None else list(names)
+        basis = self.basis()
+        area, conf, bad = [], [], {}
+        for n in names:  # one verified read per shape
+            try:
+                arrays, attrs, _ = self.entry(n)
+            except StoreError as exc:
+                bad[n] = str(exc)
+                continue
+            V, R = differences_from(arrays, attrs, basis, n)
+            area.append(V)
+            conf.append(R)
+        if bad:
+            first = next(iter(bad))
+            raise StoreError(
+                f"{len(bad)} of {len(names)} shapes are not usable; first: {bad[first]}. Running "
+                f"`shapediffs compute SOURCE --store {self.location}` completes the store"
+            )
+        p = self.parameters
+        params = dict(option=p["option"], k=basis.size, k_target=p.get("k_target"), laplacian=p["laplacian"],
+                      mass=p["mass"], store=self.location)
+        return DifferenceSet(names, self.base, basis, area, conf, {}, params)
+
+
+def open_store(location) -> CollectionStore:
+    """Open a store written by ``shapediffs compute`` (or :func:`shapediffs.parallel.compute_store`).
+
+    Raises
+    ------
+    StoreError
+        No store there, or a store of another format version.
+    """
+    loc = normalize_location(location)
+    meta = read_metadata(loc)
+    if meta is None:
+        raise StoreError(f"{loc}: no shapediffs store here; create one with `shapediffs compute SOURCE --store {loc}`")
+    if meta.get("format") != FORMAT or meta.get("format_version") != FORMAT_VERSION:
+        raise StoreError(
+            f"{loc}: store format {meta.get('format')} v{meta.get('format_version')} is not "
+            f"{FORMAT} v{FORMAT_VERSION}; recompute it with this version (`shapediffs compute ... --overwrite`)"
+        )
+    return CollectionStore(loc, meta)
+
+
+def now() -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%S%z")

@@ -1,0 +1,193 @@
+"""Parallel and distributed runs, and resuming runs that were killed.
+
+Every run is compared with one uninterrupted serial run of the ten horse poses.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zarr
+from click.testing import CliRunner
+
+from conftest import shared_data
+from shapediffs.cli import main
+from shapediffs.parallel import compute_store, default_workers
+
+K = 20
+NAMES = [str(i) for i in range(1, 11)]
+
+
+@pytest.fixture(scope="session")
+def eig_cache(tmp_path_factory):
+    path = tmp_path_factory.getbasetemp() / "eigcache"
+    path.mkdir(exist_ok=True)
+    return path
+
+
+@pytest.fixture(scope="module")
+def horses():
+    return shared_data("horse_poses")
+
+
+@pytest.fixture(scope="module")
+def serial_store(horses, eig_cache, tmp_path_factory):
+    """The reference: all ten horse poses, serial, in this process."""
+    store = tmp_path_factory.mktemp("serial") / "s.zarr"
+    rep = compute_store(horses, store, k=K, workers=1, progress=False, cache_dir=eig_cache)
+    assert rep["computed"] == NAMES and rep["processes"] == [os.getpid()]
+    return store
+
+
+def _contents(store):
+    root = zarr.open_group(str(store), mode="r")
+    out = {}
+
+    def walk(g, prefix):
+        for name, a in g.arrays():
+            out[f"{prefix}{name}"] = a[...]
+        for name, sub in g.groups():
+            walk(sub, f"{prefix}{name}/")
+
+    walk(root, "")
+    return out
+
+
+def assert_same_store(store, ref):
+    a, b = _contents(store), _contents(ref)
+    assert a.keys() == b.keys()
+    for key in b:
+        x, y = a[key], b[key]
+        assert x.dtype == y.dtype and x.shape == y.shape, key
+        if x.dtype.kind == "f":
+            np.testing.assert_allclose(x, y, rtol=0, atol=1e-12 * max(1.0, np.abs(y).max()), err_msg=key)
+        else:
+            np.testing.assert_array_equal(x, y, err_msg=key)
+
+
+def _complete(store):
+    """Names of the shapes whose completion record is on disk (read without zarr)."""
+    done = set()
+    for meta in (Path(store) / "shapes").glob("*/zarr.json"):
+        try:
+            if "complete" in json.loads(meta.read_text()).get("attributes", {}):
+                done.add(meta.parent.name)
+        except (OSError, ValueError):
+            pass
+    return done
+
+
+def _cli(*args):
+    return [sys.executable, "-m", "shapediffs.cli", *map(str, args)]
+
+
+def test_local_processes_equal_serial(horses, serial_store, eig_cache, tmp_path):
+    assert default_workers() == (os.cpu_count() or 1)
+    store = tmp_path / "p.zarr"
+    rep = compute_store(horses, store, k=K, workers=2, progress=False, cache_dir=eig_cache)
+    assert rep["computed"] == NAMES
+    assert len(rep["processes"]) == 2 and os.getpid() not in rep["processes"]
+    assert_same_store(store, serial_store)
+
+
+def test_workers_pin_blas_to_one_thread():
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    from threadpoolctl import threadpool_info
+
+    from shapediffs.parallel import limit_blas_threads
+
+    with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"), initializer=limit_blas_threads) as ex:
+        info = ex.submit(threadpool_info).result()
+    assert info, "no BLAS library seen in the worker"
+    assert all(lib["num_threads"] == 1 for lib in info), info
+
+
+def test_dask_local_cluster_equals_serial(horses, serial_store, eig_cache, tmp_path):
+    from distributed import Client, LocalCluster
+
+    store = tmp_path / "d.zarr"
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        # the scheduler address through the environment, as a user of a cluster would set it
+        res = CliRunner().invoke(
+            main, ["compute", str(horses), "--store", str(store), "-k", K, "--cache-dir", str(eig_cache),
+                   "--json", "--quiet"],
+            env={"DASK_SCHEDULER_ADDRESS": cluster.scheduler_address},
+        )
+        assert res.exit_code == 0, res.output
+        rep = json.loads(res.stdout)
+        with Client(cluster) as client:
+            worker_pids = set(client.run(os.getpid).values())
+    assert rep["computed"] == NAMES
+    assert set(rep["processes"]) <= worker_pids and os.getpid() not in worker_pids  # ran on the cluster
+    assert_same_store(store, serial_store)
+
+
+def test_killed_run_resumes_and_recomputes_only_missing(horses, serial_store, eig_cache, tmp_path):
+    store = tmp_path / "k.zarr"
+    proc = subprocess.Popen(
+        _cli("compute", horses, "--store", store, "-k", K, "--workers", 1, "--cache-dir", eig_cache, "--quiet"),
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True,
+    )
+    try:
+        deadline = time.time() + 120
+        while len(_complete(store)) < 2:
+            assert proc.poll() is None, f"compute ended before it could be killed: {proc.stderr.read().decode()}"
+            assert time.time() < deadline, "no shape was written within 120 s"
+            time.sleep(0.005)
+        os.killpg(proc.pid, signal.SIGKILL)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    done = _complete(store)
+    assert 2 <= len(done) < len(NAMES), done
+    rep = compute_store(horses, store, k=K, workers=1, progress=False, cache_dir=eig_cache)
+    assert not rep["base_computed"]
+    assert set(rep["reused"]) == done
+    assert rep["computed"] == [n for n in NAMES if n not in done]
+    assert_same_store(store, serial_store)
+
+
+def test_killed_worker_fails_cleanly_and_resumes(horses, serial_store, eig_cache, tmp_path):
+    psutil = pytest.importorskip("psutil")
+    store = tmp_path / "w.zarr"
+    proc = subprocess.Popen(
+        _cli("compute", horses, "--store", store, "-k", K, "--workers", 2, "--cache-dir", eig_cache, "--quiet"),
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True,
+    )
+    try:
+        deadline = time.time() + 120
+        victim = None
+        while victim is None:
+            assert proc.poll() is None, f"compute ended before a worker was killed: {proc.stderr.read().decode()}"
+            assert time.time() < deadline, "no shape was written within 120 s"
+            if _complete(store):
+                workers = [c for c in psutil.Process(proc.pid).children()
+                           if "resource_tracker" not in " ".join(c.cmdline())]
+                victim = workers[0] if workers else None
+            time.sleep(0.005)
+        victim.kill()
+        err = proc.communicate(timeout=120)[1].decode()
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    if proc.returncode == 0:
+        pytest.skip("the killed worker had already finished its work")  # pragma: no cover - timing
+    assert proc.returncode == 1
+    assert "a worker process died" in err and "re-run the same command to resume" in err
+    done = _complete(store)
+    rep = compute_store(horses, store, k=K, workers=2, progress=False, cache_dir=eig_cache)
+    assert set(rep["reused"]) == done and set(rep["computed"]) == set(NAMES) - done
+    assert_same_store(store, serial_store)

@@ -1,0 +1,232 @@
+"""The store: layout, completion records and checksums, invalidation, identity checks."""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+
+import numpy as np
+import pytest
+import zarr
+
+from conftest import shared_data
+from shapediffs import load_mesh, save_mesh
+from shapediffs.parallel import compute_store
+from shapediffs.sources import load_source
+from shapediffs.store import StoreError, group_key, open_store
+
+K = 20
+NAMES = ["1", "2", "3", "4"]
+
+
+@pytest.fixture(scope="session")
+def eig_cache(tmp_path_factory):
+    path = tmp_path_factory.getbasetemp() / "eigcache"
+    path.mkdir(exist_ok=True)
+    return path
+
+
+@pytest.fixture()
+def horses(tmp_path):
+    """Four horse poses copied into a folder (identical tessellation)."""
+    data = shared_data("horse_poses")
+    folder = tmp_path / "horses"
+    folder.mkdir()
+    for n in NAMES:
+        shutil.copy(data / f"{n}.obj", folder / f"{n}.obj")
+    return folder
+
+
+def _run(src, store, cache, **kw):
+    kw.setdefault("k", K)
+    return compute_store(src, store, workers=1, progress=False, cache_dir=cache, **kw)
+
+
+def _contents(store):
+    """Every array of every entry, by path (for comparing stores)."""
+    root = zarr.open_group(str(store), mode="r")
+    out = {}
+
+    def walk(g, prefix):
+        for name, a in g.arrays():
+            out[f"{prefix}{name}"] = a[...]
+        for name, sub in g.groups():
+            walk(sub, f"{prefix}{name}/")
+
+    walk(root, "")
+    return out
+
+
+def _chunk_file(store, name, array):
+    files = sorted((store / "shapes" / name / array / "c").rglob("*"))
+    files = [f for f in files if f.is_file()]
+    assert files, f"no chunk file for {name}/{array}"
+    return files[0]
+
+
+def test_layout_metadata_and_api(horses, tmp_path, eig_cache):
+    store = tmp_path / "s.zarr"
+    rep = _run(horses, store, eig_cache)
+    assert rep["computed"] == NAMES and rep["reused"] == [] and rep["base_computed"]
+    st = open_store(store)
+    meta = st.metadata
+    assert meta["format"] == "shapediffs-store" and meta["package_version"]
+    assert meta["names"] == NAMES and meta["base"] == "1" and st.names == NAMES
+    assert meta["parameters"]["option"] == "lb-hat" and meta["parameters"]["k"] == K
+    assert meta["correspondence"] == "identical"
+    for n in NAMES:  # input hashes: sha256 of the file bytes
+        f = horses / f"{n}.obj"
+        assert meta["inputs"][str(f)] == hashlib.sha256(f.read_bytes()).hexdigest()
+    # per shape: operators, functional map, both differences, mesh, completion record
+    g = zarr.open_group(str(store), path="shapes/3", mode="r")
+    have = {name for name, _ in g.arrays()}
+    assert {"W_data", "W_indices", "W_indptr", "A", "fmap", "area", "conformal", "vertices", "faces"} <= have
+    rec = g.attrs["complete"]
+    assert set(rec) >= {"key", "checksum", "arrays", "base_key", "base_checksum"}
+    b = zarr.open_group(str(store), path="base", mode="r")
+    assert b["eigenvectors"].shape == (8431, K) and b["eigenvalues"].shape == (K,)
+    # the API the applications build on
+    mesh = load_mesh(horses / "1.obj")
+    np.testing.assert_array_equal(st.base_mesh().vertices, mesh.vertices)
+    np.testing.assert_array_equal(st.base_mesh().faces, mesh.faces)
+    assert st.correspondence("2") is None
+    ops = st.operators("3")
+    assert ops.stiffness.shape == (8431, 8431) and ops.method == "cotan"
+    F = st.functional_map("3")
+    assert F.matrix.shape == (8431, K)
+    ds = st.differences()
+    assert ds.names == NAMES and ds.base == "1" and ds.basis.size == K
+    assert ds.arrays("area").shape == (4, K, K)
+    assert all(st.status()[n] is None for n in NAMES)
+    # re-running recomputes nothing
+    rep = _run(horses, store, eig_cache)
+    assert rep["computed"] == [] and rep["reused"] == NAMES and not rep["base_computed"]
+
+
+def test_truncated_and_corrupted_entries_are_detected_and_recomputed(horses, tmp_path, eig_cache):
+    store = tmp_path / "s.zarr"
+    _run(horses, store, eig_cache)
+    before = _contents(store)
+    # truncate one chunk of shape 2, flip one byte (same length) in a chunk of shape 4
+    f2 = _chunk_file(store, "2", "area")
+    f2.write_bytes(f2.read_bytes()[: len(f2.read_bytes()) // 2])
+    f4 = _chunk_file(store, "4", "fmap")
+    raw = bytearray(f4.read_bytes())
+    raw[len(raw) // 2] ^= 0xFF
+    f4.write_bytes(bytes(raw))
+    st = open_store(store)
+    status = st.status()
+    assert status["1"] is None and status["3"] is None
+    assert status["2"] is not None and status["4"] is not None
+    with pytest.raises(StoreError, match=r"2 of 4 shapes are not usable; first: .*shape '2'.*re-run `shapediffs compute"):
+        st.differences()
+    with pytest.raises(StoreError, match=r"shape '4' .* is (corrupted \(checksum mismatch\)|array 'fmap' unreadable)"):
+        st.entry("4")
+    rep = _run(horses, store, eig_cache)
+    assert rep["computed"] == ["2", "4"] and rep["reused"] == ["1", "3"]
+    assert set(rep["invalid"]) == {"2", "4"}
+    after = _contents(store)
+    assert after.keys() == before.keys()
+    for key in before:
+        np.testing.assert_array_equal(after[key], before[key], err_msg=key)
+    # an entry without its completion record (a run killed while writing it) is recomputed
+    g = zarr.open_group(str(store), path="shapes/3", mode="a")
+    del g.attrs["complete"]
+    rep = _run(horses, store, eig_cache)
+    assert rep["computed"] == ["3"] and "incomplete" in rep["invalid"]["3"]
+    # a corrupted base is recomputed; the same eigenpairs (cache) keep every member valid
+    fb = sorted(p for p in (store / "base" / "eigenvectors" / "c").rglob("*") if p.is_file())[0]
+    fb.write_bytes(fb.read_bytes()[:100])
+    with pytest.raises(StoreError, match="base entry"):
+        open_store(store).differences()
+    rep = _run(horses, store, eig_cache)
+    assert rep["base_computed"] and rep["computed"] == []
+
+
+def test_changing_one_input_invalidates_exactly_what_depends_on_it(horses, tmp_path, eig_cache):
+    store = tmp_path / "s.zarr"
+    _run(horses, store, eig_cache)
+    old = open_store(store).differences().arrays("area")
+    # a member's file: only that member
+    m3 = load_mesh(horses / "3.obj")
+    save_mesh(m3.copy(vertices=m3.vertices * 1.01), horses / "3.obj")
+    rep = _run(horses, store, eig_cache)
+    assert rep["computed"] == ["3"] and rep["reused"] == ["1", "2", "4"] and not rep["base_computed"]
+    new = open_store(store).differences().arrays("area")
+    np.testing.assert_allclose(new[2], 1.01**2 * old[2], rtol=1e-9)  # V scales with area
+    np.testing.assert_array_equal(new[[0, 1, 3]], old[[0, 1, 3]])
+    # k_target only matters for --basis lb: nothing to do
+    rep = _run(horses, store, eig_cache, k_target=33)
+    assert rep["computed"] == []
+    # k: the base basis and so every member
+    rep = _run(horses, store, eig_cache, k=K - 2)
+    assert rep["base_computed"] and rep["computed"] == NAMES
+    assert open_store(store).differences().basis.size == K - 2
+    # the base's file: everything
+    m1 = load_mesh(horses / "1.obj")
+    save_mesh(m1.copy(vertices=m1.vertices * 1.02), horses / "1.obj")
+    rep = _run(horses, store, eig_cache, k=K - 2)
+    assert rep["base_computed"] and rep["computed"] == NAMES
+    # a new shape is added, a removed one is no longer listed
+    shutil.copy(shared_data("horse_poses") / "7.obj", horses / "7.obj")
+    (horses / "4.obj").unlink()
+    rep = _run(horses, store, eig_cache, k=K - 2)
+    assert rep["computed"] == ["7"] and rep["reused"] == ["1", "2", "3"]
+    assert open_store(store).names == ["1", "2", "3", "7"]
+
+
+def test_other_version_option_or_base_is_refused(horses, tmp_path, eig_cache):
+    store = tmp_path / "s.zarr"
+    _run(horses, store, eig_cache)
+    with pytest.raises(StoreError, match=r"basis option 'lb-hat', asked 'lb'.*new --store, or --overwrite"):
+        _run(horses, store, eig_cache, option="lb")
+    with pytest.raises(StoreError, match=r"base '1', asked '2'"):
+        compute_store(load_source(horses, base="2"), store, k=K, workers=1, progress=False, cache_dir=eig_cache)
+    root = zarr.open_group(str(store), mode="a")
+    meta = dict(root.attrs["shapediffs"])
+    meta["package_version"] = "0.0.1"
+    root.attrs["shapediffs"] = meta
+    with pytest.raises(StoreError, match=r"written by shapediffs 0\.0\.1, this is .*--overwrite"):
+        _run(horses, store, eig_cache)
+    rep = _run(horses, store, eig_cache, overwrite=True)
+    assert rep["computed"] == NAMES
+    # a folder that is not a store is never written into, even with --overwrite
+    other = tmp_path / "mydata"
+    other.mkdir()
+    (other / "notes.txt").write_text("keep me")
+    with pytest.raises(StoreError, match=r"mydata: exists and is not a shapediffs store"):
+        _run(horses, other, eig_cache, overwrite=True)
+    assert (other / "notes.txt").read_text() == "keep me"
+    with pytest.raises(StoreError, match=r"no shapediffs store here"):
+        open_store(tmp_path / "nothing.zarr")
+
+
+def test_hat_option_and_fsspec_url(tmp_path, eig_cache):
+    """Option 1 (hat everywhere) stores sparse matrices; an fsspec URL works like a path."""
+    from shapediffs.datasets import sphere_bumps
+
+    coll = sphere_bumps(2, subdivisions=2)
+    folder = tmp_path / "sph"
+    folder.mkdir()
+    for m in coll.meshes:
+        save_mesh(m, folder / f"{m.name}.off")
+    url = "memory://shapediffs-test/hat.zarr"
+    rep = compute_store(folder, url, option="hat", workers=1, progress=False)
+    assert rep["computed"] == coll.names
+    st = open_store(url)
+    ds = st.differences()
+    from shapediffs.collection import compute_differences
+
+    ref = compute_differences(coll.meshes, option="hat")
+    for i in range(len(coll)):
+        np.testing.assert_allclose(ds.area[i].dense, ref.area[i].dense, atol=1e-12)
+        np.testing.assert_allclose(ds.conformal[i].dense, ref.conformal[i].dense, atol=1e-9)
+    assert compute_store(folder, url, option="hat", workers=1, progress=False)["computed"] == []
+
+
+def test_group_keys_are_safe_and_unique():
+    assert group_key("mesh052") == "mesh052"
+    for name in ("a/b", "..", "__x", "with space", "ünï"):
+        key = group_key(name)
+        assert "/" not in key and not key.startswith(("_", ".")) and key != name
+    assert group_key("a/b") != group_key("a_b")
