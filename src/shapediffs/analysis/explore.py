@@ -1,0 +1,608 @@
+"""Exploring a collection along regions of interest (Section 7.2 of the paper).
+
+A collection is given by its differences ``V_i = V_{M,N_i}``, ``R_i = R_{M,N_i}``
+from one base shape ``M`` (a :class:`~shapediffs.collection.DifferenceSet`).
+A region of interest (ROI) becomes a smooth function ``rho`` on ``M``; by the
+localisation property (Section 6) the vectors ``V_i rho`` and ``R_i rho``
+depend only on how ``N_i`` differs from ``M`` around the ROI.  Their
+concatenation is the **ROI descriptor** of ``N_i``,
+
+    d_i = [ w_a V_i rho ,  w_c R_i rho ]                     (2k,)
+
+and the collection is browsed by comparing descriptors (Euclidean distance):
+
+:func:`sort_by_similarity`
+    members ordered by ``|d_i - d_like|``.
+:func:`faceted_sort`
+    several ROIs at once (Figure 6): each ROI's distances are divided by
+    their median over the collection (so every ROI counts the same whatever
+    its size), then combined by their sum (``combine="sum"``, similar along
+    the ROIs on the whole) or their maximum (``"max"``, similar along *every*
+    ROI).
+:func:`magnify`
+    members closest to ``factor`` times the deformation of a member along the
+    ROI (Figure 7).  The paper says "multiply the localized shape differences
+    by the user specified amount"; but ``V = I`` means *no change*, so
+    multiplying ``V rho`` itself by ``s`` asks for a shape whose area around
+    the ROI is ``s`` times the *base's*, not ``s`` times as deformed.  The
+    meaningful reading, used by default (``mode="deviation"``), scales the
+    deviation from the identity:
+
+        d(s) = d_0 + s (d_like - d_0),     d_0 = [w_a rho, w_c R_0 rho],
+
+    ``R_0`` being the identity modulo constants (the base's own ``R``).
+    ``mode="literal"`` gives ``s d_like`` for comparison; on the two-bump
+    spheres (``tests/test_explore.py``) only the deviation reading returns
+    the shape with ``s`` times the bump growth.
+:func:`interpolate`
+    ``steps`` equally spaced descriptors from ``d_a`` to ``d_b`` (both
+    included) and the member closest to each (Figure 8).
+
+ROIs
+----
+* a vertex list or boolean mask on the base, or on any member ``N`` with its
+  map ``T: N -> M``: the ROI on ``M`` is the set of base vertices hit by the
+  ROI's vertices, ``T[roi]`` (:func:`roi_on_base`);
+* a geodesic ball ``{x : d(centre, x) <= radius}`` on the base, distances by
+  the heat method (:func:`geodesic_ball`, ``potpourri3d``).
+
+The mask ``chi`` is smoothed by heat diffusion for a time ``t``
+(:func:`roi_function`): in a Laplace-Beltrami basis its coefficients are
+``rho = exp(-t lambda) * Phi^T A chi``; the default ``t = ln(10) / lambda_max``
+(:func:`default_roi_time`) damps the highest retained frequency ten-fold, which
+suppresses most of the truncation ringing while blurring the ROI by about one
+wavelength of the basis.  In a hat basis (option ``"hat"``) ``rho`` is one
+backward-Euler heat step ``(A + t W)^-1 A chi`` with default
+``t = 1e-3 * area(M)``.
+
+Descriptors are expressed in coordinates whose Euclidean norm is the
+``L^2(M)`` norm (LB coefficients as they are, hat values times the square
+root of the vertex areas), so distances do not depend on the tessellation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from ..bases import Basis, LBBasis
+
+__all__ = [
+    "geodesic_distance",
+    "geodesic_ball",
+    "roi_on_base",
+    "default_roi_time",
+    "roi_function",
+    "roi_descriptors",
+    "identity_descriptor",
+    "Ranking",
+    "Interpolation",
+    "sort_by_similarity",
+    "faceted_sort",
+    "magnify",
+    "interpolate",
+    "ROIExplorer",
+]
+
+
+# ---------------------------------------------------------------------------
+# Regions of interest
+# ---------------------------------------------------------------------------
+
+
+def geodesic_distance(mesh, sources) -> np.ndarray:
+    """Geodesic distance from one or several vertices (heat method).
+
+    Parameters
+    ----------
+    mesh : Mesh
+    sources : int or sequence of int
+        0-based source vertices.
+
+    Returns
+    -------
+    (n_vertices,) array of distances (in the mesh's units).
+    """
+    import potpourri3d as pp3d
+
+    solver = pp3d.MeshHeatMethodDistanceSolver(np.asarray(mesh.vertices), np.asarray(mesh.faces))
+    src = np.atleast_1d(np.asarray(sources, dtype=np.int64))
+    if src.size == 0:
+        raise ValueError("geodesic_distance needs at least one source vertex")
+    if src.min() < 0 or src.max() >= mesh.n_vertices:
+        raise ValueError(f"source vertex out of range 0..{mesh.n_vertices - 1}: {src.tolist()}")
+    if src.size == 1:
+        d = solver.compute_distance(int(src[0]))
+    else:
+        d = solver.compute_distance_multisource(src.tolist())
+    return np.asarray(d, dtype=np.float64)
+
+
+def geodesic_ball(mesh, center: int, radius: float) -> np.ndarray:
+    """Boolean mask of the vertices within geodesic distance ``radius`` of ``center``.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    center : int, 0-based vertex
+    radius : float, > 0, in the mesh's units
+
+    Returns
+    -------
+    (n_vertices,) bool array (the centre always included).
+    """
+    if not radius > 0:
+        raise ValueError(f"geodesic ball radius must be positive, got {radius}")
+    d = geodesic_distance(mesh, int(center))
+    mask = d <= radius
+    mask[int(center)] = True
+    return mask
+
+
+def roi_on_base(roi, n_base: int, correspondence=None, n_member: int | None = None) -> np.ndarray:
+    """Carry an ROI given on a member (or on the base) to a mask on the base.
+
+    Parameters
+    ----------
+    roi : (n_N,) bool array or sequence of int
+        The ROI on the shape ``N`` it was drawn on: a mask over its vertices,
+        or 0-based vertex indices.
+    n_base : int
+        Number of vertices of the base ``M``.
+    correspondence : (n_N,) int array, optional
+        The member's map ``T: N -> M`` (``None``: the ROI is on the base, or
+        ``N`` has the base's tessellation).
+    n_member : int, optional
+        Number of vertices of ``N`` (for index ROIs, to check the range;
+        default ``len(correspondence)`` or ``n_base``).
+
+    Returns
+    -------
+    (n_base,) bool array: the base vertices hit by the ROI's vertices.
+    """
+    n_N = n_member if n_member is not None else (len(correspondence) if correspondence is not None else n_base)
+    roi = np.asarray(roi)
+    if roi.dtype == bool:
+        if roi.shape != (n_N,):
+            raise ValueError(f"ROI mask has shape {roi.shape}, expected ({n_N},) (one entry per vertex)")
+        idx = np.flatnonzero(roi)
+    else:
+        idx = np.unique(np.asarray(roi, dtype=np.int64).ravel())
+        if idx.size and (idx.min() < 0 or idx.max() >= n_N):
+            raise ValueError(f"ROI vertex out of range 0..{n_N - 1} (indices are 0-based)")
+    if idx.size == 0:
+        raise ValueError("the ROI is empty")
+    if correspondence is not None:
+        T = np.asarray(correspondence, dtype=np.int64)
+        if T.shape != (n_N,):
+            raise ValueError(f"correspondence has shape {T.shape}, expected ({n_N},)")
+        idx = np.unique(T[idx])
+    if idx.max() >= n_base:
+        raise ValueError(f"ROI vertex {idx.max()} beyond the base's {n_base} vertices")
+    mask = np.zeros(n_base, dtype=bool)
+    mask[idx] = True
+    return mask
+
+
+def default_roi_time(basis: Basis) -> float:
+    """Default diffusion time of the ROI indicator.
+
+    ``ln(10) / lambda_max`` for an :class:`LBBasis` (the highest retained
+    frequency damped ten-fold), ``1e-3 * area(M)`` for a hat basis.
+    """
+    if isinstance(basis, LBBasis):
+        return float(np.log(10.0) / basis.eigenvalues[-1])
+    return 1e-3 * float(basis.operators.mass_diagonal.sum())
+
+
+def roi_function(basis: Basis, mask, t: float | None = None) -> np.ndarray:
+    """Smoothed characteristic function ``rho`` of an ROI, in the base basis.
+
+    Parameters
+    ----------
+    basis : Basis
+        Basis of the base shape.
+    mask : (n_vertices,) bool array
+        The ROI on the base (:func:`roi_on_base`, :func:`geodesic_ball`).
+    t : float, optional
+        Heat diffusion time (default :func:`default_roi_time`; ``0``: the
+        plain projection of the indicator).
+
+    Returns
+    -------
+    (k,) array: ``exp(-t lambda) * Phi^T A chi`` for an LB basis, the vertex
+    values ``(A + t W)^-1 A chi`` for a hat basis.
+    """
+    chi = np.asarray(mask)
+    if chi.shape != (basis.n_vertices,):
+        raise ValueError(f"ROI mask has shape {chi.shape}, expected ({basis.n_vertices},)")
+    chi = chi.astype(np.float64)
+    if not chi.any():
+        raise ValueError("the ROI is empty")
+    t = default_roi_time(basis) if t is None else float(t)
+    if t < 0:
+        raise ValueError(f"diffusion time must be >= 0, got {t}")
+    if isinstance(basis, LBBasis):
+        return np.exp(-t * basis.eigenvalues) * basis.project(chi)
+    A = basis.operators.mass
+    if t == 0:
+        return chi
+    K = sp.csc_matrix(A + t * basis.operators.stiffness)
+    return spla.spsolve(K, A @ chi)
+
+
+def _metric_scale(basis: Basis):
+    """Per-coordinate factor making Euclidean norms L2(M) norms."""
+    if isinstance(basis, LBBasis):
+        return None
+    return np.sqrt(basis.operators.mass_diagonal)
+
+
+def _apply(D, rho):
+    if hasattr(D, "apply"):
+        return D.apply(rho)
+    return np.asarray(D) @ rho
+
+
+def roi_descriptors(area, conformal, rho, *, area_weight: float = 1.0, conformal_weight: float = 1.0,
+                    basis: Basis | None = None) -> np.ndarray:
+    """ROI descriptors ``[w_a V_i rho, w_c R_i rho]`` of every member.
+
+    Parameters
+    ----------
+    area, conformal : sequence of ShapeDifference, or (n, k, k) arrays
+        ``V_{M,N_i}`` and ``R_{M,N_i}``; either may be ``None`` when its weight is 0.
+    rho : (k,) array
+        ROI function in the base basis (:func:`roi_function`).
+    area_weight, conformal_weight : float
+        ``w_a``, ``w_c`` (``0`` drops that part: area-only or conformal-only).
+    basis : Basis, optional
+        The base basis (default: taken from the differences); a hat basis
+        scales coordinates by ``sqrt(vertex area)``.
+
+    Returns
+    -------
+    (n, d) array, ``d = 2k`` (``k`` when one weight is 0).
+    """
+    if area_weight < 0 or conformal_weight < 0 or (area_weight == 0 and conformal_weight == 0):
+        raise ValueError("weights must be >= 0 and not both 0")
+    rho = np.asarray(rho, dtype=np.float64)
+    parts = []
+    if basis is None:
+        for seq in (area, conformal):
+            if seq is not None and len(seq) and hasattr(seq[0], "basis"):
+                basis = seq[0].basis
+                break
+    scale = _metric_scale(basis) if basis is not None else None
+    for seq, w in ((area, area_weight), (conformal, conformal_weight)):
+        if w == 0:
+            continue
+        if seq is None:
+            raise ValueError("differences missing for a part with non-zero weight")
+        if isinstance(seq, np.ndarray) and seq.ndim == 3:
+            block = np.einsum("nab,b->na", seq, rho)
+        else:
+            block = np.stack([_apply(D, rho) for D in seq])
+        if scale is not None:
+            block = block * scale
+        parts.append(w * block)
+    return np.concatenate(parts, axis=1)
+
+
+def identity_descriptor(basis: Basis, rho, *, area_weight: float = 1.0, conformal_weight: float = 1.0) -> np.ndarray:
+    """Descriptor of *no change* (the base compared with itself).
+
+    ``[w_a rho, w_c H_c^+ H_c rho]``: ``V = I`` and ``R`` the identity modulo
+    constants (``rho`` without its constant part).
+
+    Returns
+    -------
+    (d,) array, as one row of :func:`roi_descriptors`.
+    """
+    rho = np.asarray(rho, dtype=np.float64)
+    parts = []
+    scale = _metric_scale(basis)
+    if area_weight:
+        parts.append(area_weight * rho)
+    if conformal_weight:
+        H = basis.inner_product("conformal")
+        parts.append(conformal_weight * np.asarray(basis.solve_inner("conformal", H @ rho)).ravel())
+    if scale is not None:
+        parts = [p * scale for p in parts]
+    return np.concatenate(parts)
+
+
+# ---------------------------------------------------------------------------
+# Browsing
+# ---------------------------------------------------------------------------
+
+
+@dataclass
+class Ranking:
+    """Members ordered by distance to a query descriptor.
+
+    Attributes
+    ----------
+    order : (n,) int array
+        Member indices, nearest first.
+    distances : (n,) array
+        Distance of every member to the query, in member order (not sorted).
+    query : (d,) array or None
+        The query descriptor (``None`` for faceted rankings).
+    names : list of str or None
+        Member names, in member order, when known.
+    """
+
+    order: np.ndarray
+    distances: np.ndarray
+    query: np.ndarray | None = None
+    names: list | None = None
+
+    @property
+    def ranked_names(self) -> list:
+        """Names in ranking order (needs ``names``)."""
+        if self.names is None:
+            raise ValueError("this ranking has no names")
+        return [self.names[i] for i in self.order]
+
+    def to_dict(self) -> dict:
+        """JSON-ready ``{"ranking": [{"name", "index", "distance"}, ...]}``."""
+        rows = []
+        for i in self.order:
+            row = {"index": int(i), "distance": float(self.distances[i])}
+            if self.names is not None:
+                row["name"] = self.names[i]
+            rows.append(row)
+        return {"ranking": rows}
+
+
+def _as_descriptors(descriptors) -> np.ndarray:
+    X = np.asarray(descriptors, dtype=np.float64)
+    if X.ndim != 2 or X.shape[0] == 0:
+        raise ValueError(f"expected descriptors of shape (n, d), got {X.shape}")
+    return X
+
+
+def _query(X, like):
+    if np.ndim(like) == 0:
+        i = int(like)
+        if not -X.shape[0] <= i < X.shape[0]:
+            raise IndexError(f"member {i} out of range (n = {X.shape[0]})")
+        return X[i]
+    q = np.asarray(like, dtype=np.float64)
+    if q.shape != X.shape[1:]:
+        raise ValueError(f"query descriptor has shape {q.shape}, expected {X.shape[1:]}")
+    return q
+
+
+def _rank(X, q, names=None) -> Ranking:
+    d = np.linalg.norm(X - q, axis=1)
+    return Ranking(np.argsort(d, kind="stable"), d, q, names)
+
+
+def sort_by_similarity(descriptors, like, *, names=None) -> Ranking:
+    """Members ordered by similarity of their ROI descriptors to ``like``.
+
+    Parameters
+    ----------
+    descriptors : (n, d) array (:func:`roi_descriptors`)
+    like : int or (d,) array
+        Index of the member to compare with, or a descriptor.
+    names : list of str, optional
+
+    Returns
+    -------
+    Ranking (``like`` itself first, at distance 0, when it is a member).
+    """
+    X = _as_descriptors(descriptors)
+    return _rank(X, _query(X, like), names)
+
+
+def faceted_sort(descriptor_sets, like, *, combine: str = "sum", names=None) -> Ranking:
+    """Faceted browsing: similarity along several ROIs at once (Figure 6).
+
+    Each ROI's distances ``d_r(i) = |x_r(i) - x_r(like)|`` are divided by their
+    median over the members (so that a large ROI does not outweigh a small
+    one), then combined into ``sum_r d_r(i)`` (``combine="sum"``) or
+    ``max_r d_r(i)`` (``"max"``: the member must be similar along every ROI).
+
+    Parameters
+    ----------
+    descriptor_sets : sequence of (n, d_r) arrays, one per ROI
+    like : int
+        Index of the member to compare with.
+    combine : {"sum", "max"}
+
+    Returns
+    -------
+    Ranking with the combined (normalised) distances.
+    """
+    if combine not in ("sum", "max"):
+        raise ValueError(f"unknown combine {combine!r}: use 'sum' or 'max'")
+    sets = [_as_descriptors(X) for X in descriptor_sets]
+    if not sets:
+        raise ValueError("faceted_sort needs at least one ROI")
+    if len({X.shape[0] for X in sets}) != 1:
+        raise ValueError("every ROI needs one descriptor per member")
+    if np.ndim(like) != 0:
+        raise TypeError("faceted_sort compares with a member: pass its index")
+    cols = []
+    for X in sets:
+        d = np.linalg.norm(X - _query(X, like), axis=1)
+        med = np.median(d)
+        cols.append(d / med if med > 0 else d)
+    D = np.column_stack(cols)
+    total = D.sum(axis=1) if combine == "sum" else D.max(axis=1)
+    return Ranking(np.argsort(total, kind="stable"), total, None, names)
+
+
+def magnify(descriptors, like, factor: float, *, reference=None, mode: str = "deviation", names=None) -> Ranking:
+    """Members closest to ``factor`` times the deformation of ``like`` along the ROI (Figure 7).
+
+    Parameters
+    ----------
+    descriptors : (n, d) array
+    like : int or (d,) array
+        The member whose deformation (relative to the base) is magnified.
+    factor : float
+        ``s``; ``1`` returns ``like`` itself first, ``0`` the members most like the base.
+    reference : (d,) array
+        Descriptor of *no change* (:func:`identity_descriptor`; the base's own
+        row of ``descriptors`` is the same up to rounding).  Required for
+        ``mode="deviation"``.
+    mode : {"deviation", "literal"}
+        ``"deviation"``: query ``d_0 + s (d_like - d_0)`` (the default, see the
+        module notes); ``"literal"``: ``s d_like``, the paper's sentence read
+        word for word.
+
+    Returns
+    -------
+    Ranking (its ``query`` is the magnified descriptor).
+    """
+    X = _as_descriptors(descriptors)
+    q = _query(X, like)
+    if mode == "deviation":
+        if reference is None:
+            raise ValueError("magnify(mode='deviation') needs the reference (no-change) descriptor")
+        r = np.asarray(reference, dtype=np.float64)
+        if r.shape != q.shape:
+            raise ValueError(f"reference has shape {r.shape}, expected {q.shape}")
+        target = r + float(factor) * (q - r)
+    elif mode == "literal":
+        target = float(factor) * q
+    else:
+        raise ValueError(f"unknown magnify mode {mode!r}: use 'deviation' or 'literal'")
+    return _rank(X, target, names)
+
+
+@dataclass
+class Interpolation:
+    """Members closest to equally spaced descriptors between two members.
+
+    Attributes
+    ----------
+    indices : (steps,) int array
+        The member closest to each sample (repeats are possible).
+    samples : (steps, d) array
+        The sample descriptors, from the first endpoint to the second.
+    distances : (steps,) array
+        Distance of each chosen member to its sample.
+    names : list of str or None
+    """
+
+    indices: np.ndarray
+    samples: np.ndarray
+    distances: np.ndarray
+    names: list | None = None
+
+    @property
+    def chosen_names(self) -> list:
+        if self.names is None:
+            raise ValueError("this interpolation has no names")
+        return [self.names[i] for i in self.indices]
+
+    def to_dict(self) -> dict:
+        rows = []
+        for s, (i, d) in enumerate(zip(self.indices, self.distances)):
+            row = {"step": s, "index": int(i), "distance": float(d)}
+            if self.names is not None:
+                row["name"] = self.names[i]
+            rows.append(row)
+        return {"interpolation": rows}
+
+
+def interpolate(descriptors, a, b, steps: int, *, names=None) -> Interpolation:
+    """Interpolation along the ROI (Figure 8).
+
+    Parameters
+    ----------
+    descriptors : (n, d) array
+    a, b : int or (d,) array
+        Initial and final member (or descriptors).
+    steps : int, >= 2
+        Number of samples, endpoints included: ``d_a + (d_b - d_a) u`` for
+        ``u = 0, 1/(steps-1), ..., 1``.
+
+    Returns
+    -------
+    Interpolation
+    """
+    if int(steps) < 2:
+        raise ValueError(f"interpolate needs steps >= 2, got {steps}")
+    X = _as_descriptors(descriptors)
+    qa, qb = _query(X, a), _query(X, b)
+    u = np.linspace(0.0, 1.0, int(steps))[:, None]
+    S = qa + u * (qb - qa)
+    D = np.linalg.norm(X[None, :, :] - S[:, None, :], axis=2)  # (steps, n)
+    idx = np.argmin(D, axis=1)
+    return Interpolation(idx, S, D[np.arange(len(idx)), idx], names)
+
+
+# ---------------------------------------------------------------------------
+# Convenience: a collection with its ROIs
+# ---------------------------------------------------------------------------
+
+
+class ROIExplorer:
+    """ROI exploration of one :class:`~shapediffs.collection.DifferenceSet`.
+
+    Parameters
+    ----------
+    diffs : DifferenceSet
+        Differences from the base to every member (the base included).
+    rois : sequence of (n_base,) bool arrays
+        ROI masks on the base (:func:`geodesic_ball`, :func:`roi_on_base`).
+    t : float, optional
+        ROI diffusion time (default :func:`default_roi_time`).
+    area_weight, conformal_weight : float
+        Weights of the ``V rho`` and ``R rho`` parts.
+
+    Attributes
+    ----------
+    rhos : list of (k,) arrays, one per ROI
+    descriptors : list of (n, d) arrays, one per ROI
+    references : list of (d,) arrays: the no-change descriptor of each ROI
+    names : list of str
+    """
+
+    def __init__(self, diffs, rois, *, t: float | None = None, area_weight: float = 1.0,
+                 conformal_weight: float = 1.0):
+        rois = [np.asarray(r) for r in rois]
+        if not rois:
+            raise ValueError("ROIExplorer needs at least one ROI")
+        self.diffs = diffs
+        self.names = list(diffs.names)
+        basis = diffs.basis
+        self.t = default_roi_time(basis) if t is None else float(t)
+        self.rhos = [roi_function(basis, m, self.t) for m in rois]
+        kw = dict(area_weight=area_weight, conformal_weight=conformal_weight)
+        self.descriptors = [
+            roi_descriptors(diffs.area if area_weight else None, diffs.conformal if conformal_weight else None,
+                            rho, basis=basis, **kw)
+            for rho in self.rhos
+        ]
+        self.references = [identity_descriptor(basis, rho, **kw) for rho in self.rhos]
+
+    def _index(self, x) -> int:
+        if isinstance(x, str):
+            return self.diffs.index(x)
+        return int(x)
+
+    def sort(self, like, *, combine: str = "sum") -> Ranking:
+        """Members by similarity to ``like`` (name or index) along all ROIs."""
+        i = self._index(like)
+        if len(self.descriptors) == 1:
+            return sort_by_similarity(self.descriptors[0], i, names=self.names)
+        return faceted_sort(self.descriptors, i, combine=combine, names=self.names)
+
+    def magnify(self, like, factor: float, *, roi: int = 0, mode: str = "deviation") -> Ranking:
+        """Members closest to ``factor`` times the deformation of ``like`` along ROI ``roi``."""
+        return magnify(self.descriptors[roi], self._index(like), factor, reference=self.references[roi],
+                       mode=mode, names=self.names)
+
+    def interpolate(self, a, b, steps: int, *, roi: int = 0) -> Interpolation:
+        """Members interpolating from ``a`` to ``b`` along ROI ``roi``."""
+        return interpolate(self.descriptors[roi], self._index(a), self._index(b), steps, names=self.names)

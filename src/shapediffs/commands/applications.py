@@ -1,0 +1,633 @@
+"""``shapediffs explore``, ``analogy`` and ``align``: Sections 7.2 and 7.3 of the paper.
+
+Each command reads a store written by ``shapediffs compute``
+(:mod:`shapediffs.store`) or, for convenience, a source (a folder of meshes or
+a manifest, :mod:`shapediffs.sources`) whose differences are then computed in
+memory (``--basis``, ``-k``).  Every output names shapes by name.
+
+ROI syntax (``explore --roi``, repeatable)
+------------------------------------------
+``ball:VERTEX:RADIUS[@SHAPE]``
+    Geodesic ball (heat method) of ``RADIUS`` (mesh units) around the 0-based
+    ``VERTEX`` of ``SHAPE`` (default: the base).
+``vertices:FILE[@SHAPE]``
+    0-based vertex indices of ``SHAPE`` (default: the base), whitespace or
+    newline separated (``#`` comments allowed).
+
+An ROI on a member is carried to the base by the member's correspondence
+(``T: member -> base``: the base vertices hit by the ROI's vertices; a fuzzy
+map is rounded to its most likely base vertex).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import click
+import numpy as np
+
+__all__ = ["register", "explore", "analogy", "align", "open_collection", "parse_roi", "render_grid", "render_row"]
+
+_ERRORS = (ValueError, RuntimeError, OSError, KeyError, IndexError)
+
+
+def _fail(exc):
+    msg = str(exc) if not isinstance(exc, KeyError) else str(exc.args[0] if exc.args else exc)
+    raise click.ClickException(msg)
+
+
+# ---------------------------------------------------------------------------
+# store or source
+# ---------------------------------------------------------------------------
+
+
+class _Collection:
+    """What the commands need of a collection: names, base, differences, maps, meshes."""
+
+    def __init__(self, location, names, base, diffs, correspondence, mesh, kind):
+        self.location = location
+        self.names = list(names)
+        self.base = base
+        self._diffs = diffs
+        self._corr = correspondence
+        self._mesh = mesh
+        self.kind = kind  # "store" or "source"
+
+    def differences(self):
+        if callable(self._diffs):
+            self._diffs = self._diffs()
+        return self._diffs
+
+    def correspondence(self, name):
+        return self._corr(name)
+
+    def mesh(self, name):
+        return self._mesh(name)
+
+    def base_mesh(self):
+        return self._mesh(self.base)
+
+
+def open_collection(location, *, option: str = "lb-hat", k: int = 40, base: str | None = None) -> _Collection:
+    """A store, or a source whose differences are computed in memory.
+
+    Parameters
+    ----------
+    location : str
+        A store (``shapediffs compute --store``) or a folder / manifest.
+    option, k, base
+        Used only for a source (:func:`shapediffs.collection.compute_differences`).
+    """
+    from ..store import StoreError, open_store
+
+    try:
+        st = open_store(location)
+    except StoreError as exc:
+        store_error = exc
+    else:
+        return _Collection(st.location, st.names, st.base, st.differences, st.correspondence, st.mesh, "store")
+    from ..collection import compute_differences
+    from ..sources import SourceError, load_source
+
+    try:
+        src = load_source(location, base=base)
+    except SourceError as exc:
+        raise click.ClickException(f"{location}: neither a store ({store_error}) nor a source ({exc})") from None
+
+    def diffs():
+        names = src.names
+        meshes = [src.mesh(n) for n in names]
+        corr = [src.correspondence(n) for n in names]
+        if src.kind == "identical":
+            corr = None
+        return compute_differences(meshes, base=src.base, correspondences=corr, option=option, k=k)
+
+    return _Collection(os.fspath(src.path), src.names, src.base, diffs, src.correspondence, src.mesh, "source")
+
+
+def _p2p(corr, n):
+    """A correspondence as an index array (``None`` -> ``None``; fuzzy -> most likely vertex)."""
+    if corr is None:
+        return None
+    if hasattr(corr, "nnz") or np.ndim(corr) == 2:
+        import scipy.sparse as sp
+
+        P = sp.csr_matrix(corr)
+        return np.asarray(P.argmax(axis=1)).ravel().astype(np.int64)
+    return np.asarray(corr, dtype=np.int64)
+
+
+# ---------------------------------------------------------------------------
+# ROIs
+# ---------------------------------------------------------------------------
+
+
+def _read_indices(path) -> np.ndarray:
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ValueError(f"{p}: cannot read the ROI vertex file ({exc.strerror or exc})") from None
+    tokens = []
+    for line in text.splitlines():
+        line = line.split("#", 1)[0]
+        tokens.extend(line.replace(",", " ").split())
+    try:
+        idx = np.array([int(t) for t in tokens], dtype=np.int64)
+    except ValueError:
+        raise ValueError(f"{p}: ROI vertex file must hold integer vertex indices (0-based)") from None
+    if idx.size == 0:
+        raise ValueError(f"{p}: the ROI vertex file is empty")
+    return idx
+
+
+def parse_roi(spec: str, coll) -> tuple[np.ndarray, dict]:
+    """Turn one ``--roi`` spec into a mask on the base.
+
+    Returns
+    -------
+    (mask (n_base,) bool array, info dict for the JSON output)
+    """
+    from ..analysis.explore import geodesic_ball, roi_on_base
+
+    kind, sep, rest = spec.partition(":")
+    if not sep or kind not in ("ball", "vertices"):
+        raise click.BadParameter(f"{spec!r}: use ball:VERTEX:RADIUS[@SHAPE] or vertices:FILE[@SHAPE]",
+                                 param_hint="--roi")
+    shape = coll.base
+    if "@" in rest:
+        rest, shape = rest.rsplit("@", 1)
+        if shape not in coll.names:
+            raise click.BadParameter(f"{spec!r}: no shape named {shape!r}", param_hint="--roi")
+    mesh = coll.mesh(shape)
+    base_mesh = coll.base_mesh()
+    info = {"spec": spec, "shape": shape}
+    if kind == "ball":
+        v, sep, r = rest.partition(":")
+        try:
+            vertex, radius = int(v), float(r)
+        except ValueError:
+            raise click.BadParameter(f"{spec!r}: use ball:VERTEX:RADIUS (an integer vertex, a radius)",
+                                     param_hint="--roi") from None
+        if not 0 <= vertex < mesh.n_vertices:
+            raise click.BadParameter(f"{spec!r}: vertex {vertex} outside 0..{mesh.n_vertices - 1} of {shape!r}",
+                                     param_hint="--roi")
+        if not radius > 0:
+            raise click.BadParameter(f"{spec!r}: the radius must be positive", param_hint="--roi")
+        roi = geodesic_ball(mesh, vertex, radius)
+        info.update(center=vertex, radius=radius)
+    else:
+        roi = _read_indices(rest)
+        info.update(file=rest)
+    corr = None if shape == coll.base else _p2p(coll.correspondence(shape), mesh.n_vertices)
+    mask = roi_on_base(roi, base_mesh.n_vertices, correspondence=corr, n_member=mesh.n_vertices)
+    info["n_roi_vertices"] = int(np.count_nonzero(roi) if roi.dtype == bool else np.unique(roi).size)
+    info["n_base_vertices"] = int(mask.sum())
+    return mask, info
+
+
+# ---------------------------------------------------------------------------
+# pictures
+# ---------------------------------------------------------------------------
+
+#: rotations taking the named axis to +z (the vertical axis of the 3D plots)
+_UP = {"z": ((1, 0, 0), (0, 1, 0), (0, 0, 1)), "y": ((1, 0, 0), (0, 0, -1), (0, 1, 0)),
+       "x": ((0, 0, -1), (0, 1, 0), (1, 0, 0))}
+
+
+#: grey (outside) to red (inside) for painting ROIs
+ROI_COLORS = ("#c9c9cf", "#d62728")
+
+
+def render_grid(rows, path, *, values=None, titles=None, view=(10.0, -90.0), up: str = "z", cmap="roi",
+                vmin=0.0, vmax=1.0, panel_size: float = 2.0, suptitle: str = "", row_labels=None):
+    """Render rows of meshes, optionally painted with per-vertex values.
+
+    Parameters
+    ----------
+    rows : sequence of sequences of Mesh (rows may differ in length)
+    path : output PNG
+    values : same nesting as ``rows`` of (n_i,) arrays or None, optional
+        Painted on each mesh with ``cmap`` over ``[vmin, vmax]`` (``None``: plain grey;
+        the default ``"roi"`` map is grey at 0 and red at 1).
+    titles : same nesting of str, optional
+    view : (elevation, azimuth) in degrees, after turning ``up`` to +z
+    up : {"x", "y", "z"}
+        The meshes' up axis.
+    row_labels : sequence of str, optional
+        Written at the left of each row.
+    """
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    from ..plots import _pyplot, save_figure
+
+    plt = _pyplot()
+    R = np.array(_UP[up], dtype=np.float64)
+    n_rows, n_cols = len(rows), max(len(r) for r in rows)
+    fig = plt.figure(figsize=(panel_size * n_cols, panel_size * 1.2 * n_rows))
+    if cmap == "roi":
+        from matplotlib.colors import LinearSegmentedColormap
+
+        cm = LinearSegmentedColormap.from_list("roi", ROI_COLORS)
+    else:
+        cm = plt.get_cmap(cmap)
+    norm = plt.Normalize(vmin, vmax)
+    e, a = np.radians(view[0]), np.radians(view[1])
+    eye = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+    extent = max((np.ptp(np.asarray(m.vertices) @ R.T, axis=0)).max() for r in rows for m in r) / 2
+    for i, row in enumerate(rows):
+        for j, m in enumerate(row):
+            ax = fig.add_subplot(n_rows, n_cols, i * n_cols + j + 1, projection="3d")
+            v = np.asarray(m.vertices) @ R.T
+            f = np.asarray(m.faces)
+            nrm = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+            nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+            shade = 0.35 + 0.65 * np.abs(nrm @ eye)
+            val = None if values is None else values[i][j]
+            if val is None:
+                c = np.tile([0.79, 0.79, 0.81, 1.0], (len(f), 1))
+            else:
+                c = cm(norm(np.asarray(val, dtype=np.float64)[f].mean(axis=1)))
+            c[:, :3] *= shade[:, None]
+            ax.add_collection3d(Poly3DCollection(v[f], facecolors=c, edgecolors="none", linewidths=0))
+            center = (v.max(0) + v.min(0)) / 2
+            for setlim, cc in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), center):
+                setlim(cc - extent, cc + extent)
+            ax.view_init(elev=view[0], azim=view[1])
+            ax.set_box_aspect((1, 1, 1), zoom=1.45)
+            ax.set_axis_off()
+            if titles is not None and titles[i][j]:
+                ax.set_title(titles[i][j], fontsize=7.5)
+            if j == 0 and row_labels is not None:
+                ax.text2D(-0.05, 0.5, row_labels[i], transform=ax.transAxes, rotation=90, va="center",
+                          ha="right", fontsize=8)
+    height = panel_size * 1.2 * n_rows
+    if suptitle:
+        fig.suptitle(suptitle, fontsize=9, y=0.995)
+    top = 1 - (0.55 if suptitle else 0.3) / height
+    fig.subplots_adjust(wspace=0.0, hspace=0.15, left=0.03 if row_labels else 0.0, right=1, bottom=0, top=top)
+    return save_figure(fig, path, dpi=110)
+
+
+def render_row(meshes, path, *, values=None, titles=None, **kw):
+    """One row of :func:`render_grid`."""
+    return render_grid([list(meshes)], path, values=None if values is None else [list(values)],
+                       titles=None if titles is None else [list(titles)], **kw)
+
+
+def _roi_on(coll, name, mask):
+    """The base ROI pulled back to a member (values in [0, 1]) for painting."""
+    corr = coll.correspondence(name) if name != coll.base else None
+    m = mask.astype(np.float64)
+    if corr is None:
+        return m
+    if hasattr(corr, "nnz") or np.ndim(corr) == 2:
+        return np.asarray(corr @ m).ravel()
+    return m[np.asarray(corr)]
+
+
+def _parse_view(view):
+    try:
+        e, a = (float(x) for x in view.split(","))
+    except ValueError:
+        raise click.BadParameter("use 'ELEV,AZIM' in degrees", param_hint="--view") from None
+    return e, a
+
+
+# ---------------------------------------------------------------------------
+# explore
+# ---------------------------------------------------------------------------
+
+
+def _rows(ranking, top):
+    d = ranking.to_dict()["ranking"]
+    d = d if not top else d[:top]
+    return [{"name": r["name"], "distance": r["distance"]} for r in d]
+
+
+@click.command()
+@click.argument("store", type=str)
+@click.option("--roi", "rois", multiple=True, required=True,
+              help="Region of interest (repeatable): ball:VERTEX:RADIUS[@SHAPE] or vertices:FILE[@SHAPE] "
+                   "(0-based vertices; default SHAPE: the base).")
+@click.option("--like", default=None, help="Sort the collection by similarity to this shape along the ROIs.")
+@click.option("--combine", type=click.Choice(["sum", "max"]), default="sum", show_default=True,
+              help="Several ROIs: sum of median-normalised distances, or their maximum (similar along every ROI).")
+@click.option("--magnify", "magnify_name", default=None,
+              help="Shapes closest to --factor times this shape's deformation (from the base) along the first ROI.")
+@click.option("--factor", type=float, default=2.0, show_default=True, help="Magnification factor.")
+@click.option("--literal", is_flag=True,
+              help="Magnify s V rho itself instead of the deviation from the identity (see docs/applications.md).")
+@click.option("--interpolate", "interp", nargs=2, default=None, metavar="FROM TO",
+              help="Shapes closest to equally spaced descriptors from FROM to TO along the first ROI.")
+@click.option("--steps", type=click.IntRange(2, 1000), default=5, show_default=True,
+              help="Interpolation samples, endpoints included.")
+@click.option("--t", "t", type=float, default=None,
+              help="ROI diffusion time (default ln(10)/lambda_max of the base's LB basis).")
+@click.option("--area-weight", type=click.FloatRange(0), default=1.0, show_default=True)
+@click.option("--conformal-weight", type=click.FloatRange(0), default=1.0, show_default=True)
+@click.option("--top", type=click.IntRange(0), default=10, show_default=True,
+              help="Shapes listed per ranking (0: all).")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=str), default=None,
+              help="PNG: the ROI on the base, then the first ranking's shapes (ROI carried to each).")
+@click.option("--view", default="10,-90", show_default=True, help="Viewpoint 'ELEV,AZIM' for --out.")
+@click.option("--up", type=click.Choice(["x", "y", "z"]), default="z", show_default=True,
+              help="The meshes' up axis for --out.")
+@click.option("--basis", "option", type=click.Choice(["lb", "lb-hat", "hat"]), default="lb-hat", show_default=True,
+              help="Basis option when STORE is a source (folder or manifest) computed in memory.")
+@click.option("-k", "k", type=click.IntRange(2, 2000), default=40, show_default=True,
+              help="Base eigenfunctions when STORE is a source.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (shapes by name).")
+def explore(store, rois, like, combine, magnify_name, factor, literal, interp, steps, t, area_weight,
+            conformal_weight, top, out, view, up, option, k, as_json):
+    """Explore STORE along regions of interest (Section 7.2): sort, magnify, interpolate.
+
+    Each ROI becomes a smoothed indicator rho on the base; shape N_i is described along it by
+    [V_i rho, R_i rho]. Give at least one of --like, --magnify, --interpolate.
+    """
+    from ..analysis.explore import ROIExplorer
+
+    if like is None and magnify_name is None and interp is None:
+        raise click.UsageError("give --like NAME, --magnify NAME and/or --interpolate FROM TO")
+    if area_weight == 0 and conformal_weight == 0:
+        raise click.UsageError("--area-weight and --conformal-weight cannot both be 0")
+    try:
+        vw = _parse_view(view)
+        coll = open_collection(store, option=option, k=k)
+        parsed = [parse_roi(r, coll) for r in rois]
+        masks = [m for m, _ in parsed]
+        diffs = coll.differences()
+        for n in [like, magnify_name, *(interp or ())]:
+            if n is not None:
+                diffs.index(n)
+        ex = ROIExplorer(diffs, masks, t=t, area_weight=area_weight, conformal_weight=conformal_weight)
+        res = {"store": coll.location, "base": diffs.base, "n_shapes": len(diffs.names), "t": ex.t,
+               "weights": {"area": area_weight, "conformal": conformal_weight},
+               "rois": [info for _, info in parsed]}
+        first = None
+        if like is not None:
+            r = ex.sort(like, combine=combine)
+            res["similar"] = {"like": like, "combine": combine if len(masks) > 1 else None, "ranking": _rows(r, top)}
+            first = first or ("similar to " + like, [x["name"] for x in res["similar"]["ranking"]],
+                              [x["distance"] for x in res["similar"]["ranking"]], [])
+        if magnify_name is not None:
+            mode = "literal" if literal else "deviation"
+            r = ex.magnify(magnify_name, factor, mode=mode)
+            res["magnify"] = {"like": magnify_name, "factor": factor, "mode": mode, "ranking": _rows(r, top)}
+            first = first or (f"{factor:g} x the deformation of {magnify_name} (from the base)",
+                              [x["name"] for x in res["magnify"]["ranking"]],
+                              [x["distance"] for x in res["magnify"]["ranking"]], [magnify_name])
+        if interp is not None:
+            it = ex.interpolate(interp[0], interp[1], steps)
+            rows = [{"step": x["step"], "name": x["name"], "distance": x["distance"]}
+                    for x in it.to_dict()["interpolation"]]
+            res["interpolate"] = {"from": interp[0], "to": interp[1], "steps": steps, "shapes": rows}
+            first = first or (f"interpolation from {interp[0]} to {interp[1]}", [x["name"] for x in rows],
+                              [x["distance"] for x in rows], [])
+        if out:
+            label, names, dists, given = first
+            names = names[: max(top, 1) if top else len(names)][:8]
+            union = np.logical_or.reduce(masks)
+            meshes = [coll.base_mesh()] + [coll.mesh(n) for n in given + names]
+            values = [union.astype(float)] + [_roi_on(coll, n, union) for n in given + names]
+            titles = ([f"ROI on {diffs.base}"] + [f"input {n}" for n in given]
+                      + [f"{n}\n{d:.3g}" for n, d in zip(names, dists)])
+            render_row(meshes, out, values=values, titles=titles, view=vw, up=up, suptitle=label)
+            res["out"] = os.fspath(out)
+    except click.ClickException:
+        raise
+    except _ERRORS as exc:
+        _fail(exc)
+    if as_json:
+        click.echo(json.dumps(res))
+        return
+    click.echo(f"{res['n_shapes']} shapes, base {res['base']!r}; "
+               + "; ".join(f"ROI {i['spec']}: {i['n_base_vertices']} base vertices" for i in res["rois"]))
+    for key, title in (("similar", "similar to {like}"), ("magnify", "{factor:g} x the deformation of {like}")):
+        if key in res:
+            click.echo(title.format(**res[key]) + ":")
+            for row in res[key]["ranking"]:
+                click.echo(f"  {row['name']}  {row['distance']:.4g}")
+    if "interpolate" in res:
+        click.echo(f"from {res['interpolate']['from']} to {res['interpolate']['to']}:")
+        for row in res["interpolate"]["shapes"]:
+            click.echo(f"  step {row['step']}: {row['name']}  {row['distance']:.4g}")
+    if out:
+        click.echo(f"wrote {out}")
+
+
+# ---------------------------------------------------------------------------
+# analogy
+# ---------------------------------------------------------------------------
+
+
+def _cross_map_file(path, n_lines, n_range, one_based):
+    from ..sources import read_index_file
+
+    return read_index_file(path, n_lines=n_lines, n_range=n_range, one_based=one_based,
+                           what="cross map (one line per vertex of the second base: its vertex on the first)")
+
+
+@click.command()
+@click.argument("stores", nargs=-1, required=True, type=str)
+@click.option("--a", "a", default=None, help="Shape A (one store).")
+@click.option("--b", "b", default=None, help="Shape B (one store): B is to A ...")
+@click.option("--c", "c", default=None, help="Shape C (one store): ... as ? is to C.")
+@click.option("--cross-map", type=click.Path(exists=True, dir_okay=False, path_type=str), default=None,
+              help="Two stores: point-to-point map T: base2 -> base1, one line per vertex of the second base.")
+@click.option("--one-based", is_flag=True, help="The --cross-map file counts vertices from 1.")
+@click.option("--template", nargs=2, type=click.Path(exists=True, dir_okay=False, path_type=str), default=None,
+              metavar="VTS1 VTS2",
+              help="Two stores: the cross map from the two bases' template files (.vts, 1-based).")
+@click.option("--no-cross-map", is_flag=True,
+              help="Compare conjugation-invariant descriptors only (singular values or spectrum).")
+@click.option("--invariant", type=click.Choice(["singular", "spectrum"]), default="singular", show_default=True,
+              help="Descriptor used with --no-cross-map.")
+@click.option("--method", type=click.Choice(["pca", "commutation"]), default="pca", show_default=True,
+              help="Two stores with a cross map: PCA of the transported differences, or |G V1 - V2 G| distances.")
+@click.option("--area-weight", type=click.FloatRange(0), default=1.0, show_default=True)
+@click.option("--conformal-weight", type=click.FloatRange(0), default=1.0, show_default=True)
+@click.option("--top", type=click.IntRange(0), default=5, show_default=True, help="Candidates listed (0: all).")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=str), default=None,
+              help="PNG: A, B, C and the best three candidates (one store); both collections, matched (two).")
+@click.option("--view", default="10,-90", show_default=True, help="Viewpoint 'ELEV,AZIM' for --out.")
+@click.option("--up", type=click.Choice(["x", "y", "z"]), default="z", show_default=True,
+              help="The meshes' up axis for --out.")
+@click.option("--basis", "option", type=click.Choice(["lb", "lb-hat", "hat"]), default="lb-hat", show_default=True,
+              help="Basis option for sources computed in memory.")
+@click.option("-k", "k", type=click.IntRange(2, 2000), default=40, show_default=True,
+              help="Base eigenfunctions for sources.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (shapes by name).")
+def analogy(stores, a, b, c, cross_map, one_based, template, no_cross_map, invariant, method, area_weight,
+            conformal_weight, top, out, view, up, option, k, as_json):
+    """Shape analogies (Section 7.3).
+
+    \b
+    One store:  shapediffs analogy STORE --a A --b B --c C
+        ranks every shape X for "X is to C as B is to A" (cross map: the store's own maps).
+    Two stores: shapediffs analogy STORE1 STORE2 [--cross-map FILE | --template VTS1 VTS2 | --no-cross-map]
+        matches every member of STORE1 with one of STORE2 (Figure 10): their differences from
+        their bases are compared through the map between the two bases, or by singular values.
+    """
+    from ..analysis import analogies as an
+
+    if area_weight == 0 and conformal_weight == 0:
+        raise click.UsageError("--area-weight and --conformal-weight cannot both be 0")
+    kw = dict(area_weight=area_weight, conformal_weight=conformal_weight)
+    try:
+        if len(stores) == 1:
+            if None in (a, b, c):
+                raise click.UsageError("one store: give --a, --b and --c")
+            if cross_map or template:
+                raise click.UsageError("--cross-map / --template relate two stores; inside one store its maps are used")
+            coll = open_collection(stores[0], option=option, k=k)
+            diffs = coll.differences()
+            r = an.collection_analogy(diffs, a, b, c, invariant=invariant if no_cross_map else None, **kw)
+            rows = r.to_dict()["ranking"]
+            rows = [{"name": x["name"], "score": x["score"]} for x in (rows[:top] if top else rows)]
+            res = {"store": coll.location, "a": a, "b": b, "c": c,
+                   "cross_map": "none" if no_cross_map else "store", "best": r.best, "ranking": rows}
+            if out:
+                best3 = [x["name"] for x in r.to_dict()["ranking"][:3]]
+                meshes = [coll.mesh(x) for x in (a, b, c, *best3)]
+                titles = [f"A {a}", f"B {b}", f"C {c}"] + [f"#{i + 1} {x}" for i, x in enumerate(best3)]
+                render_row(meshes, out, titles=titles, view=_parse_view(view), up=up,
+                           suptitle=f"B is to A as ? is to C (cross map: {res['cross_map']})")
+        elif len(stores) == 2:
+            if any(x is not None for x in (a, b, c)):
+                raise click.UsageError("--a/--b/--c are for one store")
+            if sum(bool(x) for x in (cross_map, template, no_cross_map)) != 1:
+                raise click.UsageError("two stores: give exactly one of --cross-map, --template, --no-cross-map")
+            c1 = open_collection(stores[0], option=option, k=k)
+            c2 = open_collection(stores[1], option=option, k=k)
+            d1, d2 = c1.differences(), c2.differences()
+            if no_cross_map:
+                m = an.invariant_multiple_analogies(d1.area, d2.area, R1=d1.conformal, R2=d2.conformal,
+                                                    method=invariant, names1=d1.names, names2=d2.names, **kw)
+                how = "none"
+            else:
+                from ..faust import read_vts, template_correspondence
+                from ..maps import FunctionalMap
+
+                m1, m2 = c1.base_mesh(), c2.base_mesh()
+                if cross_map:
+                    T = _cross_map_file(cross_map, m2.n_vertices, m1.n_vertices, one_based)
+                    how = os.fspath(cross_map)
+                else:
+                    v1, v2 = read_vts(template[0], m1.n_vertices), read_vts(template[1], m2.n_vertices)
+                    T = template_correspondence(v1, v2, m2.vertices)
+                    how = "template"
+                G = FunctionalMap.from_p2p(T, d1.basis, d2.basis).matrix
+                if hasattr(G, "toarray"):
+                    G = G.toarray()
+                m = an.multiple_analogies(d1.area, d2.area, G, R1=d1.conformal, R2=d2.conformal, method=method,
+                                          names1=d1.names, names2=d2.names, **kw)
+            res = {"stores": [c1.location, c2.location], "bases": [d1.base, d2.base], "cross_map": how,
+                   "method": None if no_cross_map else method, **m.to_dict()}
+            if out:
+                matched = [d2.names[j] if j >= 0 else None for j in m.assignment]
+                rows = [[c1.mesh(x) for x in d1.names], [c2.mesh(x) for x in matched if x is not None]]
+                titles = [list(d1.names), [x for x in matched if x is not None]]
+                render_grid(rows, out, titles=titles, view=_parse_view(view), up=up,
+                            row_labels=["first", "matched"],
+                            suptitle=f"multiple analogies (cross map: {how}, {res['method'] or 'invariants'})")
+        else:
+            raise click.UsageError("give one store (with --a --b --c) or two stores")
+    except click.ClickException:
+        raise
+    except _ERRORS as exc:
+        _fail(exc)
+    if out:
+        res["out"] = os.fspath(out)
+    if as_json:
+        click.echo(json.dumps(res))
+        return
+    if "ranking" in res:
+        click.echo(f"? is to {c} as {b} is to {a}: {res['best']}")
+        for row in res["ranking"]:
+            click.echo(f"  {row['name']}  {row['score']:.4g}")
+    else:
+        for row in res["matches"]:
+            click.echo(f"  {row['name']} -> {row['assigned_name']}  (nearest {row['nearest_name']})")
+    if out:
+        click.echo(f"wrote {out}")
+
+
+# ---------------------------------------------------------------------------
+# align
+# ---------------------------------------------------------------------------
+
+
+@click.command()
+@click.argument("first", type=str)
+@click.argument("second", type=str)
+@click.option("--top", type=click.IntRange(1, 1000), default=2, show_default=True, help="Permutations listed.")
+@click.option("--block", type=click.IntRange(2, 2000), default=20, show_default=True,
+              help="Compare the leading BLOCK x BLOCK part of each difference (the lowest LB frequencies).")
+@click.option("--descriptor", type=click.Choice(["singular", "spectrum"]), default="singular", show_default=True)
+@click.option("--method", type=click.Choice(["auto", "exhaustive", "qap"]), default="auto", show_default=True,
+              help="auto: every permutation for up to 8 shapes, else the quadratic-assignment solver.")
+@click.option("--restarts", type=click.IntRange(1, 10000), default=16, show_default=True, help="QAP starts.")
+@click.option("--seed", type=int, default=0, show_default=True, help="QAP random seed.")
+@click.option("--area-weight", type=click.FloatRange(0), default=1.0, show_default=True)
+@click.option("--conformal-weight", type=click.FloatRange(0), default=1.0, show_default=True)
+@click.option("--basis", "option", type=click.Choice(["lb", "lb-hat"]), default="lb-hat", show_default=True,
+              help="Basis option for sources computed in memory.")
+@click.option("-k", "k", type=click.IntRange(2, 2000), default=30, show_default=True,
+              help="Base eigenfunctions for sources.")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=str), default=None,
+              help="PNG: the first collection, then the second one in the order of each listed permutation.")
+@click.option("--view", default="10,-90", show_default=True, help="Viewpoint 'ELEV,AZIM' for --out.")
+@click.option("--up", type=click.Choice(["x", "y", "z"]), default="z", show_default=True,
+              help="The meshes' up axis for --out.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (pairs of shape names).")
+def align(first, second, top, block, descriptor, method, restarts, seed, area_weight, conformal_weight, option, k,
+          out, view, up, as_json):
+    """Align two collections of n shapes without a map between them (Section 7.3, Figures 12 and 13).
+
+    FIRST and SECOND are stores or sources, each in correspondence internally. Every pair of
+    shapes inside a collection is described by the singular values of its difference
+    V_i^-1 V_j (and R); the permutations whose pairs agree best are listed.
+    """
+    from ..analysis.analogies import align_difference_sets
+
+    if area_weight == 0 and conformal_weight == 0:
+        raise click.UsageError("--area-weight and --conformal-weight cannot both be 0")
+    try:
+        ca = open_collection(first, option=option, k=k)
+        cb = open_collection(second, option=option, k=k)
+        da, db = ca.differences(), cb.differences()
+        al = align_difference_sets(da, db, top=top, method=method, descriptor=descriptor, k=block,
+                                   area_weight=area_weight, conformal_weight=conformal_weight, restarts=restarts,
+                                   seed=seed)
+        res = {"first": ca.location, "second": cb.location, "n": len(da.names), **al.to_dict()}
+        for row in res["alignments"]:
+            row.pop("permutation")
+        if out:
+            rows = [[ca.mesh(x) for x in da.names]] + [[cb.mesh(db.names[j]) for j in p] for p in al.permutations]
+            titles = [list(da.names)] + [[db.names[j] for j in p] for p in al.permutations]
+            labels = ["first"] + [f"#{r + 1} ({s:.3g})" for r, s in enumerate(al.scores)]
+            render_grid(rows, out, titles=titles, view=_parse_view(view), up=up, row_labels=labels,
+                        suptitle="alignment without a cross map: best permutations")
+            res["out"] = os.fspath(out)
+    except click.ClickException:
+        raise
+    except _ERRORS as exc:
+        _fail(exc)
+    if as_json:
+        click.echo(json.dumps(res))
+        return
+    for row in res["alignments"]:
+        click.echo(f"#{row['rank']} score {row['score']:.4g}: "
+                   + ", ".join(f"{x} = {y}" for x, y in row["pairs"]))
+    if out:
+        click.echo(f"wrote {out}")
+
+
+def register(main):
+    """Add ``explore``, ``analogy`` and ``align`` to the ``shapediffs`` group."""
+    main.add_command(explore, "explore")
+    main.add_command(analogy, "analogy")
+    main.add_command(align, "align")

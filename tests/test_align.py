@@ -1,0 +1,170 @@
+"""Aligning two collections without a cross map (Section 7.3, Figures 12 and 13).
+
+Each collection is described by the singular values of its own pairwise
+differences; the best permutation is found exhaustively (n <= 8) or by the
+quadratic-assignment solver (checked against the exhaustive result).
+"""
+
+import itertools
+import time
+
+import numpy as np
+import pytest
+from conftest import shared_data
+
+from shapediffs.analysis.analogies import (
+    EXHAUSTIVE_MAX,
+    _QAP,
+    align_collections,
+    align_difference_sets,
+    leading_block,
+    pair_descriptors,
+    pair_differences,
+    permutation_scores,
+)
+from shapediffs.collection import compute_differences
+from shapediffs.datasets import sphere_bumps
+from shapediffs.faust import FaustBases, alignment_benchmark, load_faust
+
+FAUST_PEOPLE = range(5)
+
+
+def _planted(rng, n, c, noise):
+    """Descriptors of B = those of A permuted by ``perm`` (dB[perm[i], perm[j]] = dA[i, j]) plus noise."""
+    dA = rng.normal(size=(n, n, c))
+    perm = rng.permutation(n)
+    dB = np.empty_like(dA)
+    dB[np.ix_(perm, perm)] = dA
+    return dA, dB + noise * rng.normal(size=dB.shape), perm
+
+
+def test_permutation_scores_definition():
+    rng = np.random.default_rng(0)
+    dA, dB, perm = _planted(rng, 5, 3, 0.1)
+    p = rng.permutation(5)
+    brute = sum(((dA[i, j] - dB[p[i], p[j]]) ** 2).sum() for i in range(5) for j in range(5) if i != j)
+    assert permutation_scores(dA, dB, p) == pytest.approx(brute)
+    assert permutation_scores(dA, dB, [p, perm]).shape == (2,)
+
+
+def test_exhaustive_top_k_is_exact():
+    rng = np.random.default_rng(1)
+    dA, dB, perm = _planted(rng, 6, 4, 0.3)
+    al = align_collections(dA, dB, top=5)
+    assert al.method == "exhaustive" and (al.best == perm).all()
+    allp = np.array(list(itertools.permutations(range(6))))
+    s = permutation_scores(dA, dB, allp)
+    assert np.allclose(al.scores, np.sort(s)[:5])
+    assert (np.diff(al.scores) >= 0).all()
+
+
+def test_swap_gains_match_brute_force():
+    rng = np.random.default_rng(2)
+    dA, dB, _ = _planted(rng, 7, 3, 1.0)
+    q = _QAP(dA, dB)
+    p = rng.permutation(7)
+    G = q.swap_gains(p)
+    for r, s in itertools.combinations(range(7), 2):
+        pp = p.copy()
+        pp[r], pp[s] = pp[s], pp[r]
+        assert q.gain(pp) - q.gain(p) == pytest.approx(G[r, s], abs=1e-9)
+        assert q.score(pp) == pytest.approx(permutation_scores(dA, dB, pp))
+
+
+@pytest.mark.parametrize("seed", [3, 4, 5])
+def test_qap_agrees_with_exhaustive(seed):
+    rng = np.random.default_rng(seed)
+    dA, dB, perm = _planted(rng, EXHAUSTIVE_MAX, 5, 0.8)
+    ex = align_collections(dA, dB, top=2, method="exhaustive")
+    qa = align_collections(dA, dB, top=2, method="qap", seed=seed)
+    assert (ex.permutations[0] == qa.permutations[0]).all()
+    assert ex.scores[0] == pytest.approx(qa.scores[0])
+    assert qa.scores[1] >= ex.scores[1] - 1e-9  # the runner-up is heuristic but never better than exact
+
+
+def test_qap_n50_runs_in_seconds():
+    rng = np.random.default_rng(6)
+    dA, dB, perm = _planted(rng, 50, 40, 1.0)
+    t0 = time.perf_counter()
+    al = align_collections(dA, dB, top=2)
+    dt = time.perf_counter() - t0
+    assert al.method == "qap" and (al.best == perm).all()
+    assert al.scores[0] == pytest.approx(permutation_scores(dA, dB, perm))
+    assert dt < 30, dt
+
+
+def test_pair_differences_are_relative_differences():
+    rng = np.random.default_rng(7)
+    X = np.stack([np.eye(4) + 0.1 * rng.normal(size=(4, 4)) for _ in range(3)])
+    P = pair_differences(X)
+    assert np.allclose(P[1, 2], np.linalg.inv(X[1]) @ X[2])
+    assert np.allclose(P[0, 0], np.eye(4))
+    d = pair_descriptors(X, X, n_zero=0)
+    assert d.shape == (3, 3, 8)
+    assert leading_block(X, 2).shape == (3, 2, 2)
+
+
+# ---------------------------------------------------------------------------
+# spheres against differently tessellated ellipsoids
+# ---------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def grids():
+    a = sphere_bumps(8)
+    b = sphere_bumps(8, tessellation_seed=1, axes=(1.2, 1.0, 0.9), prefix="ellipsoid")
+    # bump one larger than bump two: the swap (i, j) -> (j, i), an isometry of the
+    # spheres, does not map the subset to itself
+    lower = [s for s in range(64) if a.grid_index[s, 0] > a.grid_index[s, 1]]
+    return a, b, lower
+
+
+def _sphere_sets(grids, subset, seed):
+    a, b, _ = grids
+    shuffle = np.random.default_rng(seed).permutation(len(subset))
+    da = compute_differences([a.meshes[i] for i in subset], option="lb-hat", k=30)
+    db = compute_differences([b.meshes[subset[i]] for i in shuffle], option="lb-hat", k=30)
+    return da, db, np.argsort(shuffle)
+
+
+def test_spheres_exhaustive_recovers_grid_order(grids):
+    _, _, lower = grids
+    subset = [lower[i] for i in (0, 3, 7, 11, 15, 19, 23, 27)]
+    da, db, truth = _sphere_sets(grids, subset, 0)
+    al = align_difference_sets(da, db, top=2)
+    assert al.method == "exhaustive"
+    assert (al.best == truth).all()
+    d = al.to_dict()
+    assert d["alignments"][0]["pairs"] == [[da.names[i], db.names[truth[i]]] for i in range(8)]
+    qa = align_difference_sets(da, db, top=2, method="qap")
+    assert (qa.best == truth).all() and qa.scores[0] == pytest.approx(al.scores[0])
+
+
+def test_spheres_qap_recovers_grid_order(grids):
+    _, _, lower = grids
+    da, db, truth = _sphere_sets(grids, lower, 1)  # 28 shapes
+    al = align_difference_sets(da, db, top=2)
+    assert al.method == "qap" and (al.best == truth).all()
+
+
+# ---------------------------------------------------------------------------
+# FAUST: 5 people in pose p against the same 5 in pose q
+# ---------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def faust(tmp_path_factory):
+    folder = shared_data("FAUST_r5k_BCICP")
+    shapes = load_faust(folder, [10 * p + q for p in FAUST_PEOPLE for q in range(10)])
+    cache = tmp_path_factory.getbasetemp() / "faust_lb_cache"  # shared with test_analogies
+    return FaustBases(shapes, k=30, k_target=60, cache_dir=cache)
+
+
+def test_faust_alignment_of_people_across_poses(faust, capsys):
+    r = alignment_benchmark(faust, FAUST_PEOPLE)
+    with capsys.disabled():
+        print(f"\n[measured] FAUST alignment, 5 people in pose p vs the same 5 in pose q (shuffled, no cross map): "
+              f"best permutation right for {r['rate']:.3f} of {r['n']} pose pairs (chance 1/120), "
+              f"second for {r['second_rate']:.3f}")
+    assert r["n"] == 90
+    assert r["rate"] >= 0.85  # measured 0.933
