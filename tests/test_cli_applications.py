@@ -142,6 +142,25 @@ def test_analogy_in_one_store(collections, tmp_path):
     assert res.exit_code != 0 and "--b" in res.output
 
 
+def test_analogy_in_one_store_with_cross_map_file(collections, tmp_path):
+    """--cross-map FILE inside one store: the map C -> A is read from the file
+    (here the identity of the shared tessellation), bases of A and C are
+    computed, and the analogy is solved through that map."""
+    store = collections["root"] / "sph.zarr"
+    from shapediffs.store import open_store
+
+    n = open_store(store).base_mesh().n_vertices
+    cm = tmp_path / "c_to_a.txt"
+    cm.write_text("\n".join(map(str, range(n))) + "\n")
+    res = json.loads(_ok(["analogy", store, "--a", "sphere_01", "--b", "sphere_05", "--c", "sphere_07",
+                          "--cross-map", cm, "--json"]))
+    assert res["best"] == "sphere_11" and res["cross_map"] == str(cm)
+    bad = tmp_path / "short.txt"
+    bad.write_text("0\n1\n")
+    res = _run(["analogy", store, "--a", "sphere_01", "--b", "sphere_05", "--c", "sphere_07", "--cross-map", bad])
+    assert res.exit_code != 0 and "short.txt" in res.output
+
+
 def test_analogy_between_two_stores(collections, tmp_path):
     c = collections
     sph, ell = c["root"] / "sph.zarr", c["root"] / "ell.zarr"

@@ -210,6 +210,65 @@ def collection_analogy(diffs, a, b, c, *, area_weight: float = 1.0, conformal_we
     return rank_analogy(scores, names)
 
 
+def cross_map_analogy(diffs, a, b, c, basis_a, basis_c, T_a, T_c, T_ca, *, area_weight: float = 1.0,
+                      conformal_weight: float = 1.0, candidates=None) -> "Analogy":
+    """One analogy inside a collection with an explicit cross map from ``A`` to ``C``.
+
+    The collection's differences live on its base ``M``. ``V_{A,B}`` and
+    ``V_{C,X}`` are first formed there (relative differences), then carried to
+    ``A`` and ``C`` by conjugation with the functional maps ``F_{M,A}`` and
+    ``F_{M,C}`` induced by the members' maps to the base
+    (``D^A = F_{M,A} D^M F_{M,A}^-1``), and compared through the given cross
+    map ``G: L^2(A) -> L^2(C)`` with :func:`analogy_scores`.
+
+    Parameters
+    ----------
+    diffs : DifferenceSet
+        Differences from the base, in an LB basis of size ``k``.
+    a, b, c : str
+        Names of ``A``, ``B``, ``C``.
+    basis_a, basis_c : LBBasis
+        Bases of ``A`` and ``C`` with ``k`` functions each.
+    T_a, T_c : (n_A,) / (n_C,) int arrays or None
+        The members' maps to the base (``A -> M``; ``None``: identical tessellation).
+    T_ca : (n_C,) int array
+        The cross map as a point-to-point map ``C -> A`` (one entry per vertex of ``C``).
+
+    Returns
+    -------
+    Analogy
+    """
+    from ..maps import FunctionalMap
+
+    k = diffs.basis.size
+    if basis_a.size != k or basis_c.size != k:
+        raise ValueError(f"bases of A and C need {k} functions, like the base's, got {basis_a.size} and {basis_c.size}")
+    ident = lambda B: np.arange(B.n_vertices)  # noqa: E731
+    F_MA = FunctionalMap.from_p2p(ident(basis_a) if T_a is None else T_a, diffs.basis, basis_a).matrix
+    F_MC = FunctionalMap.from_p2p(ident(basis_c) if T_c is None else T_c, diffs.basis, basis_c).matrix
+    G = FunctionalMap.from_p2p(T_ca, basis_a, basis_c).matrix
+    idx = diffs.index
+    ia, ib, ic = idx(a), idx(b), idx(c)
+    cand = list(range(len(diffs.names))) if candidates is None else [idx(x) for x in candidates]
+
+    def on(F, D):  # F D F^-1 for D (k, k) or (n, k, k)
+        return np.linalg.solve(F.T, (F @ D).swapaxes(-1, -2)).swapaxes(-1, -2)
+
+    parts = {}
+    for kind, w, conformal in (("area", area_weight, False), ("conformal", conformal_weight, True)):
+        if not w:
+            parts[kind] = (None, None)
+            continue
+        S = diffs.arrays(kind)
+        inv = (lambda X: np.linalg.pinv(X, rcond=1e-10)) if conformal else np.linalg.inv
+        D_AB = inv(S[ia]) @ S[ib]
+        D_CX = inv(S[ic]) @ S[np.asarray(cand)]
+        parts[kind] = (on(F_MA, D_AB), on(F_MC, D_CX))
+    scores = analogy_scores(parts["area"][0], parts["conformal"][0], parts["area"][1], parts["conformal"][1], G,
+                            area_weight=area_weight, conformal_weight=conformal_weight)
+    return rank_analogy(scores, [diffs.names[i] for i in cand])
+
+
 def _zero_modes(D) -> int:
     basis = getattr(D, "basis", None)
     lam = getattr(basis, "eigenvalues", None)

@@ -436,7 +436,8 @@ def _cross_map_file(path, n_lines, n_range, one_based):
 @click.option("--b", "b", default=None, help="Shape B (one store): B is to A ...")
 @click.option("--c", "c", default=None, help="Shape C (one store): ... as ? is to C.")
 @click.option("--cross-map", type=click.Path(exists=True, dir_okay=False, path_type=str), default=None,
-              help="Two stores: point-to-point map T: base2 -> base1, one line per vertex of the second base.")
+              help="Two stores: point-to-point map T: base2 -> base1, one line per vertex of the second base. "
+                   "One store: the map C -> A, one line per vertex of C (its vertex on A).")
 @click.option("--one-based", is_flag=True, help="The --cross-map file counts vertices from 1.")
 @click.option("--template", nargs=2, type=click.Path(exists=True, dir_okay=False, path_type=str), default=None,
               metavar="VTS1 VTS2",
@@ -465,8 +466,9 @@ def analogy(stores, a, b, c, cross_map, one_based, template, no_cross_map, invar
     """Shape analogies (Section 7.3).
 
     \b
-    One store:  shapediffs analogy STORE --a A --b B --c C
-        ranks every shape X for "X is to C as B is to A" (cross map: the store's own maps).
+    One store:  shapediffs analogy STORE --a A --b B --c C [--cross-map FILE]
+        ranks every shape X for "X is to C as B is to A" (cross map: the store's own maps,
+        or FILE: a point-to-point map C -> A, one line per vertex of C).
     Two stores: shapediffs analogy STORE1 STORE2 [--cross-map FILE | --template VTS1 VTS2 | --no-cross-map]
         matches every member of STORE1 with one of STORE2 (Figure 10): their differences from
         their bases are compared through the map between the two bases, or by singular values.
@@ -480,15 +482,27 @@ def analogy(stores, a, b, c, cross_map, one_based, template, no_cross_map, invar
         if len(stores) == 1:
             if None in (a, b, c):
                 raise click.UsageError("one store: give --a, --b and --c")
-            if cross_map or template:
-                raise click.UsageError("--cross-map / --template relate two stores; inside one store its maps are used")
+            if template:
+                raise click.UsageError("--template relates two stores; inside one store give --cross-map FILE")
             coll = open_collection(stores[0], option=option, k=k)
             diffs = coll.differences()
-            r = an.collection_analogy(diffs, a, b, c, invariant=invariant if no_cross_map else None, **kw)
+            if cross_map:
+                from ..bases import LBBasis, lb_basis
+
+                if not isinstance(diffs.basis, LBBasis):
+                    raise click.UsageError("--cross-map inside one store needs a Laplace-Beltrami basis on the base")
+                mesh_a, mesh_c = coll.mesh(a), coll.mesh(c)
+                T_ca = _cross_map_file(cross_map, mesh_c.n_vertices, mesh_a.n_vertices, one_based)
+                ka = diffs.basis.size
+                r = an.cross_map_analogy(diffs, a, b, c, lb_basis(mesh_a, ka), lb_basis(mesh_c, ka),
+                                         coll.correspondence(a), coll.correspondence(c), T_ca, **kw)
+            else:
+                r = an.collection_analogy(diffs, a, b, c, invariant=invariant if no_cross_map else None, **kw)
             rows = r.to_dict()["ranking"]
             rows = [{"name": x["name"], "score": x["score"]} for x in (rows[:top] if top else rows)]
             res = {"store": coll.location, "a": a, "b": b, "c": c,
-                   "cross_map": "none" if no_cross_map else "store", "best": r.best, "ranking": rows}
+                   "cross_map": os.fspath(cross_map) if cross_map else ("none" if no_cross_map else "store"),
+                   "best": r.best, "ranking": rows}
             if out:
                 best3 = [x["name"] for x in r.to_dict()["ranking"][:3]]
                 meshes = [coll.mesh(x) for x in (a, b, c, *best3)]
