@@ -1,13 +1,15 @@
 """Micro-benchmark of shapediffs.eigensolve: eigsh (ARPACK) vs the filtered block
-Krylov method, plus the floor (one factorisation + the triangular solves the
-krylov path performed).
+Krylov method vs spectrum slicing (band-wise shift-invert ARPACK), plus the
+krylov floor (one factorisation + the triangular solves the krylov path
+performed) and the method ``auto`` picks.
 
     python benchmarks/bench_eigensolve.py [--out benchmarks/results/eigensolve.json]
-        [--ks 64,192,200] [--repeat 2] [--blas-threads 1] [--quick]
+        [--ks 64,192,200] [--repeat 3] [--blas-threads 1] [--quick]
 
 Meshes: a randomly perturbed torus at n ~ 6.5K and ~ 14K (trimesh), and FAUST
 tr_reg_000 (n = 5K) when /work/shared/data/FAUST_r5k_BCICP is present.
-Times are the best of ``--repeat`` runs; BLAS threads are limited with
+Times are the best of ``--repeat`` rounds, the methods interleaved within each
+round (the machine is shared: load drifts); BLAS threads are limited with
 threadpoolctl (default 1: on a shared 2-core machine spinning OpenBLAS threads
 make ARPACK's BLAS-2 work erratic) and reported in the JSON.
 """
@@ -68,6 +70,22 @@ def meshes(quick=False):
     return out
 
 
+METHODS = ("eigsh", "krylov", "slice")
+
+
+def interleaved(W, A, k, repeat):
+    """Best time and result of each method, methods interleaved per round."""
+    best = {m: (np.inf, None) for m in METHODS}
+    for _ in range(repeat):
+        for m in METHODS:
+            t0 = time.perf_counter()
+            r = es.eigs_laplacian(W, A, k, method=m)
+            dt = time.perf_counter() - t0
+            if dt < best[m][0]:
+                best[m] = (dt, r)
+    return best
+
+
 def best_of(fn, repeat):
     best, res = np.inf, None
     for _ in range(repeat):
@@ -119,7 +137,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=os.path.join(HERE, "results", "eigensolve.json"))
     ap.add_argument("--ks", default="64,192,200")
-    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--blas-threads", type=int, default=1)
     ap.add_argument("--quick", action="store_true", help="one small mesh only")
     args = ap.parse_args(argv)
@@ -135,25 +153,36 @@ def main(argv=None):
         for name, W, A in meshes(args.quick):
             n = W.shape[0]
             for k in ks:
-                t_ref, ref = best_of(lambda: es.eigs_laplacian(W, A, k, method="eigsh"), args.repeat)
-                t_kr, kr = best_of(lambda: es.eigs_laplacian(W, A, k, method="krylov"), args.repeat)
+                best = interleaved(W, A, k, args.repeat)
+                (t_ref, ref), (t_kr, kr), (t_sl, sl) = (best[m] for m in METHODS)
                 t_fl, backend = floor_time(W, A, kr, args.repeat)
                 eig, sub = compare(kr, ref, A)
+                eig_sl, sub_sl = compare(sl, ref, A)
+                auto = es._auto_choice(n, k)
+                times = dict(eigsh=t_ref, krylov=t_kr, slice=t_sl)
                 row = dict(
                     mesh=name, n=n, k=k,
-                    eigsh_s=t_ref, krylov_s=t_kr, floor_s=t_fl,
-                    speedup=t_ref / t_kr,
-                    krylov_method=kr.method,
+                    eigsh_s=t_ref, krylov_s=t_kr, slice_s=t_sl, floor_s=t_fl,
+                    speedup=t_ref / t_kr, slice_speedup=t_ref / t_sl,
+                    fastest=min(times, key=times.get), auto=auto,
+                    krylov_method=kr.method, slice_method=sl.method,
                     certified=bool(kr.info.get("certified")),
+                    slice_certified=bool(sl.info.get("certified")),
                     eig_err_rel=eig, subspace_sin=sub,
+                    slice_eig_err_rel=eig_sl, slice_subspace_sin=sub_sl,
                     residual_eigsh=ref.residual, residual_krylov=kr.residual,
+                    residual_slice=sl.residual,
                     n_solves=kr.info.get("n_solves"), degree=kr.info.get("degree"),
                     basis_dim=kr.info.get("basis_dim"),
-                    stages=kr.info.get("seconds"), cholesky_backend=backend,
+                    slice_n_solves=sl.info.get("n_solves"), slice_bands=sl.info.get("n_bands"),
+                    slice_n_factorizations=sl.info.get("n_factorizations"),
+                    stages=kr.info.get("seconds"), slice_stages=sl.info.get("seconds"),
+                    cholesky_backend=backend,
                 )
                 rows.append(row)
                 print(f"{name} k={k}: eigsh {t_ref:.2f}s krylov {t_kr:.2f}s "
-                      f"(x{t_ref / t_kr:.1f}) floor {t_fl:.2f}s", flush=True)
+                      f"slice {t_sl:.2f}s (x{t_ref / t_kr:.1f} / x{t_ref / t_sl:.1f}) "
+                      f"floor {t_fl:.2f}s auto={auto}", flush=True)
     out = dict(
         benchmark="eigensolve", created=time.strftime("%Y-%m-%dT%H:%M:%S"),
         python=platform.python_version(), numpy=np.__version__, scipy=scipy.__version__,
@@ -164,13 +193,18 @@ def main(argv=None):
     )
     atomic_write_json(args.out, out)
     print()
-    print("| mesh | n | k | eigsh s | krylov s | speedup | floor s | solves | deg | m | eig err | sin | cert |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| mesh | n | k | eigsh s | krylov s | slice s | fastest | auto | krylov x | slice x "
+          "| floor s | solves kr/sl | bands | eig err kr/sl | sin kr/sl | cert kr/sl |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    yn = lambda b: "yes" if b else "no"  # noqa: E731
     for r in rows:
         print(f"| {r['mesh']} | {r['n']} | {r['k']} | {r['eigsh_s']:.2f} | {r['krylov_s']:.2f} | "
-              f"{r['speedup']:.1f}x | {r['floor_s']:.2f} | {r['n_solves']} | {r['degree']} | "
-              f"{r['basis_dim']} | {r['eig_err_rel']:.1e} | {r['subspace_sin']:.1e} | "
-              f"{'yes' if r['certified'] else 'no'} |")
+              f"{r['slice_s']:.2f} | {r['fastest']} | {r['auto']} | {r['speedup']:.1f}x | "
+              f"{r['slice_speedup']:.1f}x | {r['floor_s']:.2f} | "
+              f"{r['n_solves']}/{r['slice_n_solves']} | {r['slice_bands']} | "
+              f"{r['eig_err_rel']:.0e}/{r['slice_eig_err_rel']:.0e} | "
+              f"{r['subspace_sin']:.0e}/{r['slice_subspace_sin']:.0e} | "
+              f"{yn(r['certified'])}/{yn(r['slice_certified'])} |")
     print(f"\nwritten {args.out}")
 
 

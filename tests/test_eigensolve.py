@@ -204,7 +204,7 @@ def test_krylov_sphere_repeated(sphere, k):
 
 def test_krylov_bumpy_sphere(bumpy):
     W, A = bumpy
-    res = eigs_laplacian(W, A, 100, method="slice")  # alias
+    res = eigs_laplacian(W, A, 100, method="krylov")
     assert res.method == "krylov" and res.info["certified"]
     _assert_matches(res, _ref(W, A, 100), A, 100)
 
@@ -330,3 +330,161 @@ def test_pure_scipy_backends(monkeypatch):
     assert res.info["cholesky_backend"] == "splu"
     assert res.info["certified"]
     _assert_matches(res, eigs_laplacian(W, A, 20, method="eigsh"), A, 20)
+
+
+# ---------------------------------------------------------------------------
+# spectrum slicing
+# ---------------------------------------------------------------------------
+
+
+def _assert_slice_consistent(res, k):
+    """Band bookkeeping: every accepted band's inertia count matches."""
+    info = res.info
+    assert res.method == "slice"
+    assert info["certified"] is True
+    cert = info["certificate"]
+    assert cert["passed"] and cert["count"] == cert["expected"] >= k
+    done = 0
+    for b in info["slice_bands"]:
+        if "accepted" in b and b["count"] == b["expected"]:
+            assert b["expected"] == done + b["accepted"]
+            done = b["count"]
+    assert done == cert["count"]
+    assert info["n_bands"] >= 1 and info["n_solves"] > 0
+
+
+@pytest.mark.parametrize("k", [30, 100])
+def test_slice_sphere_repeated(sphere, k):
+    W, A = sphere
+    res = eigs_laplacian(W, A, k, method="slice")
+    _assert_slice_consistent(res, k)
+    assert res.residual <= 1e-10
+    assert res.eigenvalues[0] == 0.0
+    _assert_matches(res, _ref(W, A, k), A, k)
+
+
+def test_slice_sphere_small_bands_clusters(sphere, monkeypatch):
+    """Many narrow bands: every edge must land in a gap between multiplets."""
+    import shapediffs.eigensolve as es
+
+    W, A = sphere
+    monkeypatch.setattr(es, "SLICE_BAND", 12)
+    monkeypatch.setattr(es, "SLICE_LOOKAHEAD", 4)
+    res = eigs_laplacian(W, A, 100, method="slice")
+    _assert_slice_consistent(res, 100)
+    assert res.info["n_bands"] >= 6
+    ref = _ref(W, A, 100)
+    lam = ref.eigenvalues
+    scale = lam[-1]
+    for b in res.info["slice_bands"][:-1]:
+        if "edge" in b and b["count"] == b["expected"] and b["count"] < 100:
+            j = b["count"]  # lam[j-1] < edge < lam[j], and not inside a cluster
+            assert lam[j - 1] < b["edge"] < lam[j]
+            assert lam[j] - lam[j - 1] > 1e-6 * scale
+    _assert_matches(res, ref, A, 100)
+
+
+def test_slice_bumpy_and_torus(bumpy, torus):
+    for (W, A), k in ((bumpy, 100), (torus, 64)):
+        res = eigs_laplacian(W, A, k, method="slice")
+        _assert_slice_consistent(res, k)
+        _assert_matches(res, _ref(W, A, k), A, k)
+
+
+def test_slice_small_k(bumpy):
+    W, A = bumpy
+    for k in (2, 5):
+        res = eigs_laplacian(W, A, k, method="slice")
+        _assert_slice_consistent(res, k)
+        _assert_matches(res, eigs_laplacian(W, A, k, method="eigsh"), A, k)
+    res = eigs_laplacian(W, A, 1, method="slice")  # the constant mode alone
+    _assert_slice_consistent(res, 1)
+    lam2 = _ref(W, A, 30).eigenvalues[1]
+    assert abs(res.eigenvalues[0]) < 1e-8 * lam2
+    _assert_orthonormal(res, A)
+    x = res.eigenvectors[:, 0]
+    assert np.ptp(x) < 1e-6 * np.abs(x).max()
+
+
+def test_slice_disconnected_two_zero_modes():
+    a = trimesh.creation.icosphere(subdivisions=3)
+    b = trimesh.creation.icosphere(subdivisions=3, radius=0.7)
+    V = np.vstack([a.vertices, b.vertices + [3.0, 0, 0]])
+    F = np.vstack([a.faces, b.faces + len(a.vertices)])
+    W, A = _problem(*_cot_mass(V, F))
+    res = eigs_laplacian(W, A, 40, method="slice")
+    _assert_slice_consistent(res, 40)
+    assert np.count_nonzero(res.eigenvalues == 0.0) == 2
+    assert res.eigenvalues[2] > 0
+    _assert_matches(res, _ref(W, A, 40), A, 40)
+
+
+@pytest.mark.slow
+def test_slice_faust_k200(faust):
+    W, A = faust
+    res = eigs_laplacian(W, A, 200, method="slice")
+    _assert_slice_consistent(res, 200)
+    assert res.info["n_bands"] >= 3
+    _assert_matches(res, _ref(W, A, 200), A, 200)
+
+
+def test_slice_pure_scipy_backends(monkeypatch):
+    """Without cholespy/qdldl: SuperLU for the SPD band, the shifted solves and
+    the inertia counts."""
+    import shapediffs.eigensolve as es
+
+    monkeypatch.setattr(es, "_cholespy", None)
+    monkeypatch.setattr(es, "_qdldl", None)
+    W, A = _problem(*_bumpy_sphere(3, seed=11))
+    res = eigs_laplacian(W, A, 60, method="slice")
+    _assert_slice_consistent(res, 60)
+    assert res.info["cholesky_backend"] == "splu"
+    assert res.info["n_bands"] >= 2
+    _assert_matches(res, eigs_laplacian(W, A, 60, method="eigsh"), A, 60)
+
+
+def test_slice_iterative_refinement(bumpy, monkeypatch):
+    """The refined shifted solves (used when an LDL^T has a large backward
+    error) give the same pairs, at about twice the solves."""
+    import shapediffs.eigensolve as es
+
+    W, A = bumpy
+    plain = eigs_laplacian(W, A, 60, method="slice")
+    monkeypatch.setattr(es, "_SLICE_FORCE_REFINE", True)
+    res = eigs_laplacian(W, A, 60, method="slice")
+    _assert_slice_consistent(res, 60)
+    assert res.info["n_bands"] >= 2
+    assert res.info["n_solves"] > plain.info["n_solves"]
+    _assert_matches(res, _ref(W, A, 60), A, 60)
+
+
+def test_auto_picks_by_n_and_k(sphere):
+    import shapediffs.eigensolve as es
+
+    assert es._auto_choice(1000, 30) == "dense"
+    assert es._auto_choice(5000, 2000) == "dense"
+    assert es._auto_choice(6500, 64) == "slice"
+    assert es._auto_choice(6500, 200) == "krylov"
+    assert es._auto_choice(6500, 64, warm=True) == "krylov"
+    W, A = sphere
+    res = eigs_laplacian(W, A, 30)  # n = 2562
+    assert res.method == "slice" and res.info["requested"] == "auto"
+
+
+def test_slice_wrong_count_falls_back(bumpy, monkeypatch):
+    """A band whose inertia count disagrees is retried, then eigsh takes over."""
+    import shapediffs.eigensolve as es
+
+    W, A = bumpy
+    orig = es._ShiftedLDL.factor
+
+    def bad(self, tau, rng, slot):
+        cnt, eps, solve = orig(self, tau, rng, slot)
+        return (None if cnt is None else cnt + 1), eps, solve
+
+    monkeypatch.setattr(es._ShiftedLDL, "factor", bad)
+    with pytest.warns(RuntimeWarning, match="slice path failed"):
+        res = eigs_laplacian(W, A, 30, method="slice")
+    assert res.method == "eigsh(fallback)"
+    assert "slice failed" in res.info["fallback"]
+    _assert_matches(res, _ref(W, A, 30), A, 30)

@@ -10,7 +10,7 @@ Methods
 ``"eigsh"``
     The reference: :func:`scipy.sparse.linalg.eigsh` in shift-invert mode with a
     tiny negative shift (ARPACK, single-vector implicitly restarted Lanczos).
-``"krylov"`` (alias ``"slice"``)
+``"krylov"``
     Chebyshev-filtered *block* Krylov method, BLAS-3 throughout:
 
     1. **Spectrum slicing by inertia.**  A sparse ``LDL^T`` factorisation of
@@ -36,23 +36,72 @@ Methods
 
     A failed certificate triggers one re-run with a doubled block and a new
     seed, then a fall back to ``"eigsh"`` (recorded in ``method``/``info``).
+``"slice"``
+    Spectrum slicing with shift-invert ARPACK, band by band from the bottom:
+
+    1. **Bands of ~``SLICE_BAND`` (40) eigenvalues**: ``nb = round((k + 6) /
+       40)`` bands of ``ceil(k / nb)`` eigenvalues each, plus
+       ``SLICE_LOOKAHEAD`` (6) look-ahead values per band.
+    2. **Band 0** (the one containing 0) uses ``sigma = -1e-8 ||C||``: ``W -
+       sigma A`` is SPD and factored by cholespy; ARPACK (``which="LM"`` of
+       ``T = A^{1/2} (W - sigma A)^{-1} A^{1/2}``) returns the smallest pairs.
+    3. **Edges in gaps**: the next edge ``e`` is the midpoint of the widest
+       gap among the band's look-ahead Ritz values (a gap must exceed a relative
+       ``1e-6`` and four residuals, so clusters -- the exact multiplets of a
+       sphere -- are never cut).  When the look-ahead holds no gap of a third
+       of the mean spacing (inside a multiplet), the upper half of the band is
+       searched too (an edge next to an eigenvalue would make the next band's
+       operator ill-conditioned); with no gap at all more values are asked
+       for.  The last band's edge is the widest gap after the k-th cluster.
+       Edges are thus chosen from computed eigenvalues, not from Weyl's law
+       and trial counts (no factorisation is spent on placing them; Weyl's
+       estimate only sets the tolerance scale).  The pairs below ``e`` are
+       accepted.
+    4. **Inertia check**: the ``LDL^T`` of ``W - e A`` (qdldl, the symbolic
+       analysis reused through ``update``; SuperLU with diagonal pivoting
+       otherwise) must have exactly ``#(accepted so far)`` negative pivots
+       (Sylvester) with the gap to ``e`` dominating residuals and the
+       factorisation's backward error; otherwise the band is recomputed (new
+       start vector, larger subspace) and finally the solver falls back to
+       ``"eigsh"``.
+    5. **The next band** reuses that factorisation: ARPACK ``which="LA"`` of
+       the shift-invert operator at ``e`` gives the eigenvalues just above
+       ``e``; the previous band is deflated (projected out of the operator's
+       input), so the eigenvalues just below ``e`` do not compete.  As pivot
+       growth of an unpivoted ``LDL^T`` of an indefinite matrix varies
+       erratically with the shift, up to three points of the gap are tried
+       and, if the backward error still exceeds the residual target, the band
+       is run with one step of iterative refinement per solve.
+    6. **Orthonormality across bands** holds only to ``~ residual / gap``
+       (1e-8 at an edge between two sub-clusters of a sphere multiplet), so
+       each accepted band is orthogonalised against all previous ones (block
+       classical Gram-Schmidt, twice), within itself (Cholesky QR, twice) and
+       Rayleigh-Ritz'ed inside its span (``info["orth_deviation"]`` records
+       the largest deviation found).  The last edge (in a gap after the k-th
+       cluster) is the completeness certificate of below, at no extra
+       factorisation.
 ``"dense"``
     LAPACK on the dense matrix, for small ``n``.
 ``"auto"``
-    ``"dense"`` for tiny problems (n <= 1200 or k > n/4), ``"krylov"`` for
-    k >= 128 (measured 2-4x faster than ARPACK there), ``"eigsh"`` below (ARPACK
-    needs far fewer solves for small k and wins); see
-    ``benchmarks/bench_eigensolve.py``.
+    ``"dense"`` for tiny problems (n <= 1200 or k > n/4); ``"slice"`` for
+    k < 96, ``"krylov"`` for k >= 96 (and whenever a warm start is given).
+    Measured (``benchmarks/bench_eigensolve.py``, n = 5K-14K, one BLAS
+    thread): slicing beats ARPACK by 1.2-1.8x already at k = 10-64 (cholespy /
+    qdldl solves instead of scipy's SuperLU, two bands at k = 64), and the
+    block Krylov method by ~1.3x at k = 64; from k ~ 96 on the block method
+    wins (its BLAS-3 block solves are several times cheaper per right-hand
+    side than the single-vector indefinite ``LDL^T`` solves ARPACK needs).
 
 Accuracy / residual
 -------------------
-All pairs are returned with ``V.T @ A @ V = I`` (to ~1e-14) and
+All pairs are returned with ``V.T @ A @ V = I`` (to ~1e-14; slice: <= 1e-12) and
 
     residual = max_i ||W v_i - lam_i A v_i||_{A^{-1}} / max(|lam_k|, tiny)
 
 (``||v_i||_A = 1``; ``||r||_{A^{-1}} = sqrt(r^T A^{-1} r)``), i.e. the
 backward error in the symmetric standard form ``C = A^{-1/2} W A^{-1/2}``
-relative to the largest returned eigenvalue.  The krylov path iterates until
+relative to the largest returned eigenvalue.  The krylov and slice paths
+require (slice: ARPACK converges to machine precision, then checks)
 ``residual <= tol`` (``tol`` is raised to the round-off floor ``~ 1e3 eps
 ||C|| / lam_k`` when the requested one is unreachable, see
 ``info["tol_effective"]``).  By the standard ``sin theta <= ||r|| / gap``
@@ -77,8 +126,10 @@ inertia says there are no more (up to eigenvalues within ``eps_E`` of
 ``tau``, i.e. above every returned value).  Hence no eigenvalue is missed or
 doubled and the returned ones are the ``k`` smallest (the cut inside a
 cluster of numerically equal eigenvalues is arbitrary, as for any method).
-The "eigsh" and "dense" paths are certified in the same way when
-``certify=True`` is passed explicitly (default: only the krylov paths).
+The "slice" path places its last edge ``tau`` exactly at such a gap and
+checks the same two conditions with that edge's factorisation.  The "eigsh"
+and "dense" paths are certified in the same way when ``certify=True`` is
+passed explicitly (default: only the krylov and slice paths).
 
 Warm start
 ----------
@@ -224,19 +275,40 @@ def _inertia(W, d, tau, rng, n_probe=4):
     (the count is exact for the pencil ``(W - tau A + E, A)``), or
     ``(None, inf)`` when no reliable factorisation could be formed.
     """
-    n = W.shape[0]
     M = (W - tau * sp.diags(d)).tocsc()
     M.sort_indices()
+    cnt, eps, _solve, _obj = _ldl_factor(M, d, rng, n_probe)
+    return cnt, eps
+
+
+def _ldl_factor(M, d, rng, n_probe=4, Mu=None, solver=None):
+    """Sparse ``LDL^T`` of the symmetric (indefinite) ``M = W - tau A``.
+
+    Returns ``(count, eps, solve, obj)``: the number of negative pivots, the
+    backward-error estimate of :func:`_inertia`, a single right-hand-side solve
+    ``x = M^-1 b`` with the same factors, and the backend object (a qdldl
+    solver that can be re-factored with :meth:`update` for a matrix of the
+    same pattern, passed back as ``solver``; ``Mu`` is then its upper
+    triangle).  ``(None, inf, None, None)`` when no reliable factorisation
+    could be formed.
+    """
+    n = M.shape[0]
     s = 1.0 / np.sqrt(d)
     Z = rng.standard_normal((n, n_probe))
+    fail = (None, np.inf, None, None)
     if _qdldl is not None:
         try:
-            solver = _qdldl.Solver(sp.triu(M, format="csc"), upper=True)
+            if Mu is None:
+                Mu = sp.triu(M, format="csc")
+            if solver is None:
+                solver = _qdldl.Solver(Mu, upper=True)
+            else:
+                solver.update(Mu, upper=True)
             L, D, p = solver.factors()
         except Exception:
-            return None, np.inf
+            return fail
         if not np.all(np.isfinite(D)) or np.any(D == 0):
-            return None, np.inf
+            return fail
         Lc = sp.csr_matrix(L)
         # E_scaled z = S (P (I+L) D (I+L)^T P^T - M) S z
         Sz = s[:, None] * Z
@@ -250,7 +322,7 @@ def _inertia(W, d, tau, rng, n_probe=4):
         Ez *= s[:, None]
         eps = float(np.sqrt(np.mean(np.sum(Ez * Ez, axis=0))))
         _LAST_LDL_NNZ[0] = int(L.nnz + n)
-        return int(np.count_nonzero(D < 0)), eps
+        return int(np.count_nonzero(D < 0)), eps, solver.solve, solver
     # SuperLU with symmetric mode and pure diagonal pivoting -> U = D L^T
     try:
         lu = sla.splu(
@@ -260,12 +332,12 @@ def _inertia(W, d, tau, rng, n_probe=4):
             options=dict(SymmetricMode=True),
         )
     except Exception:
-        return None, np.inf
+        return fail
     if not np.array_equal(lu.perm_r, lu.perm_c):
-        return None, np.inf
+        return fail
     D = lu.U.diagonal()
     if not np.all(np.isfinite(D)) or np.any(D == 0):
-        return None, np.inf
+        return fail
     Sz = s[:, None] * Z
     # scipy convention: A = Pr^T L U Pc^T, Pr = [perm_r, arange], Pc = [arange, perm_c]
     w = np.empty_like(Sz)
@@ -275,7 +347,64 @@ def _inertia(W, d, tau, rng, n_probe=4):
     Ez *= s[:, None]
     eps = float(np.sqrt(np.mean(np.sum(Ez * Ez, axis=0))))
     _LAST_LDL_NNZ[0] = int(lu.L.nnz)
-    return int(np.count_nonzero(D < 0)), eps
+    return int(np.count_nonzero(D < 0)), eps, lu.solve, lu
+
+
+class _ShiftedLDL:
+    """Repeated ``LDL^T`` factorisations of ``W - tau A`` for varying ``tau``.
+
+    The pattern (upper triangle, diagonal positions) is built once; with qdldl
+    two solver slots are kept and re-factored with ``update`` (the symbolic
+    analysis / AMD ordering is reused), so that the factorisation of the
+    current band's shift stays usable while the next edge is factored.
+    """
+
+    def __init__(self, W, d):
+        n = W.shape[0]
+        Wo = sp.coo_matrix(W)
+        # explicit (possibly zero) diagonal entries, so that every shift has
+        # the same pattern (coo -> csc sums duplicates without pruning zeros)
+        Wc = sp.csc_matrix((np.r_[Wo.data, np.zeros(n)],
+                            (np.r_[Wo.row, np.arange(n)], np.r_[Wo.col, np.arange(n)])),
+                           shape=(n, n))
+        Wc.sum_duplicates()
+        Wc.sort_indices()
+        up = Wo.row <= Wo.col
+        Wu = sp.csc_matrix((np.r_[Wo.data[up], np.zeros(n)],
+                            (np.r_[Wo.row[up], np.arange(n)], np.r_[Wo.col[up], np.arange(n)])),
+                           shape=(n, n))
+        Wu.sum_duplicates()
+        Wu.sort_indices()
+        self.Wc, self.Wu, self.d = Wc, Wu, d
+        self.pos = Wu.indptr[1:] - 1  # the diagonal closes each sorted upper column
+        self.full_pos = self._full_diag_pos(Wc)
+        self.base_full = Wc.data.copy()
+        self.base_up = Wu.data.copy()
+        self.slots = [None, None]
+
+    @staticmethod
+    def _full_diag_pos(Wc):
+        n = Wc.shape[0]
+        col = np.repeat(np.arange(n), np.diff(Wc.indptr))
+        hit = np.flatnonzero(Wc.indices == col)
+        out = np.empty(n, dtype=np.int64)
+        out[Wc.indices[hit]] = hit
+        return out
+
+    def factor(self, tau, rng, slot):
+        """``(count, eps, solve)`` of ``W - tau A`` into solver slot 0 or 1."""
+        data = self.base_full.copy()
+        data[self.full_pos] -= tau * self.d
+        M = sp.csc_matrix((data, self.Wc.indices, self.Wc.indptr), shape=self.Wc.shape)
+        du = self.base_up.copy()
+        du[self.pos] -= tau * self.d
+        Mu = sp.csc_matrix((du, self.Wu.indices, self.Wu.indptr), shape=self.Wu.shape)
+        cnt, eps, solve, obj = _ldl_factor(M, self.d, rng, Mu=Mu, solver=self.slots[slot])
+        if _qdldl is not None and obj is not None:
+            self.slots[slot] = obj
+        elif obj is None:
+            self.slots[slot] = None  # a failed update: start afresh next time
+        return cnt, eps, solve
 
 
 _LAST_LDL_NNZ = [0]
@@ -740,6 +869,254 @@ def _warm_krylov(P, W, d, Yw, k, wres, tol_eff, seed, timer, info, lam_hint):
 
 
 # ---------------------------------------------------------------------------
+# spectrum slicing: shift-invert ARPACK band by band
+# ---------------------------------------------------------------------------
+
+
+SLICE_BAND = 40  # target number of eigenvalues per band (tuned, see bench)
+SLICE_AUTO_MAX_K = 96  # "auto" picks slice for k below this, krylov above
+_SLICE_FORCE_REFINE = False  # tests: iterative refinement in every shifted band
+SLICE_LOOKAHEAD = 6  # extra eigenvalues per band: room to put the edge in a gap
+
+
+def _slice_edge(th, res, lo):
+    """``j`` (keep ``th[:j]``) at the widest separating gap with ``j >= lo``.
+
+    A gap ``th[j] - th[j-1]`` separates clusters when it exceeds both a
+    relative ``1e-6`` and four times the two residuals (as in
+    :func:`_cluster_end`); ``None`` when no such gap exists in the window.
+    """
+    m = th.size
+    scale = max(abs(th[-1]), np.finfo(float).tiny)
+    best, best_gap = None, -1.0
+    for j in range(max(lo, 1), m):
+        gap = th[j] - th[j - 1]
+        need = max(1e-6 * scale, 4.0 * (res[j] + res[j - 1]))
+        if gap > need and gap > best_gap:
+            best, best_gap = j, gap
+    return best
+
+
+def _slice_orth_band(P, Ys, Yb):
+    """Orthonormalise a new band against the accepted ones and within itself.
+
+    Eigenvectors of eigenvalues separated by a gap ``g`` are orthogonal only
+    up to ~ residual / ``g`` (an edge between two sub-clusters of a sphere
+    multiplet: ~1e-8), ARPACK's vectors within a band to ~1e-15.  Block
+    classical Gram-Schmidt against all previous bands (twice), Cholesky QR
+    (twice) and a Rayleigh-Ritz step inside the band (so that the pairs stay
+    Ritz pairs: mixing by ~1e-8 across a band of width ~0.2 lam_k would
+    otherwise raise their residuals).  Returns ``(theta, Y, res, deviation)``.
+    """
+    Yb = np.array(Yb, order="F", copy=True)
+    dev = 0.0
+    if Ys:
+        Qp = Ys[0] if len(Ys) == 1 else np.hstack(Ys)
+        for it in range(2):
+            Cb = Qp.T @ Yb
+            if it == 0:
+                dev = float(np.abs(Cb).max())
+            Yb -= Qp @ Cb
+    for it in range(2):
+        G = Yb.T @ Yb
+        if it == 0:
+            dev = max(dev, float(np.abs(G - np.eye(G.shape[0])).max()))
+        try:
+            Rc = la.cholesky(0.5 * (G + G.T), lower=False)
+        except la.LinAlgError:
+            Yb = _orthonormalize(Yb)
+            break
+        Yb = la.solve_triangular(Rc, Yb.T, trans="T", lower=False).T
+    # Rayleigh-Ritz inside the band; divide and conquer keeps the rotation
+    # orthogonal to ~1e-16 (MRRR, eigh's default, loses ~1e-14 on clusters)
+    CY = P.C(Yb)
+    H = Yb.T @ CY
+    th, U = la.eigh(0.5 * (H + H.T), driver="evd")
+    Yb = Yb @ U
+    R = P.C(Yb) - Yb * th
+    res = np.sqrt(np.einsum("ij,ij->j", R, R))
+    return th, Yb, res, dev
+
+
+def _slice_solve(P, W, d, k, normC, tol, seed, timer, info, band=None, lookahead=None):
+    """Spectrum slicing (see the module docstring).
+
+    Returns ``(theta, Y, res, cert_ok)`` with ``theta`` ascending (``k' >= k``
+    values, the last band's edge in a gap after the k-th cluster), ``Y``
+    orthonormal in the symmetric form, or ``None`` (reason in
+    ``info["slice_failure"]``).
+    """
+    n = P.n
+    band = int(band or SLICE_BAND)
+    look = int(lookahead or SLICE_LOOKAHEAD)
+    rng = np.random.default_rng(seed)
+    sd = P.sd
+    nb = max(1, int(round((k + look) / band)))
+    mb = int(math.ceil(k / nb))
+    sig0 = -1e-8 * normC  # W - sig0 A is SPD: Cholesky for the first band
+    t0 = time.perf_counter()
+    spd = _SPDSolver((W - sig0 * sp.diags(d)).tocsr())
+    timer.add("factor", time.perf_counter() - t0)
+    info["n_factorizations"] = info.get("n_factorizations", 0) + 1
+    info["cholesky_backend"] = spd.backend
+    t0 = time.perf_counter()
+    ldl = _ShiftedLDL(W, d)
+    timer.add("edge_factor", time.perf_counter() - t0)
+    solve, sigma, cur = spd.solve, sig0, None
+    refine = False
+    # residual the factorisations must allow (tol relative to ~ lambda_k)
+    lam_weyl = 4.0 * math.pi * k / float(d.sum())
+    r_target_floor = 1e3 * _EPS * normC
+    c = 0  # eigenvalues accepted so far (= inertia count at the current edge)
+    thetas, Ys, ress = [], [], []
+    Qt = None  # previous band (rows), deflated from the operator
+    bands = []
+    nsolve = [0]
+    edge = None
+    orth_dev = 0.0
+    while True:
+        remaining = k - c
+        last = remaining <= mb + look // 2
+        want = (remaining if last else mb) + look
+        accepted = None
+        r_target = max(tol * max(sigma, 0.5 * lam_weyl), r_target_floor)
+        for attempt in range(3):
+            if want > n - c - 2:
+                info["slice_failure"] = "problem too small for slicing"
+                return None
+            ncv = min(n - 1, (2 if attempt == 0 else 3) * want + 1)
+
+            def mv(y, solve=solve, Qt=Qt, refine=refine, sigma=sigma):
+                nsolve[0] += 1
+                y = np.ravel(y)
+                if Qt is not None:
+                    y = y - Qt.T @ (Qt @ y)
+                b = np.ascontiguousarray(sd * y)
+                x = solve(b)
+                if refine:  # one step of iterative refinement
+                    nsolve[0] += 1
+                    x += solve(b - (W @ x - sigma * (d * x)))
+                return sd * x
+
+            T = sla.LinearOperator((n, n), matvec=mv, dtype=float)
+            v0 = rng.standard_normal(n)
+            if Qt is not None:
+                v0 -= Qt.T @ (Qt @ v0)
+            t0 = time.perf_counter()
+            ns0 = nsolve[0]
+            try:
+                mu, Y = sla.eigsh(T, want, which="LM" if Qt is None else "LA", ncv=ncv,
+                                  v0=v0, tol=0.0)
+            except (sla.ArpackNoConvergence, sla.ArpackError) as exc:
+                timer.add("arpack", time.perf_counter() - t0)
+                bands.append(dict(sigma=float(sigma), want=int(want), ncv=int(ncv),
+                                  error=type(exc).__name__))
+                continue
+            timer.add("arpack", time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            CY = P.C(Y)
+            th = np.einsum("ij,ij->j", Y, CY)
+            order = np.argsort(th, kind="stable")
+            th, Y, CY = th[order], Y[:, order], CY[:, order]
+            R = CY - Y * th
+            res = np.sqrt(np.einsum("ij,ij->j", R, R))
+            del CY, R
+            j = _slice_edge(th, res, remaining if last else want - look)
+            if not last:
+                # an edge very close to an eigenvalue makes the next band's
+                # shift-invert operator ill-conditioned (less accurate pairs
+                # at the far end of that band): when the look-ahead holds no
+                # gap of at least a third of the mean spacing (inside a
+                # multiplet), search the upper half of the band as well
+                spacing = (th[-1] - th[0]) / max(th.size - 1, 1)
+                if j is None or th[j] - th[j - 1] < spacing / 3.0:
+                    j2 = _slice_edge(th, res, max(1, want // 2))
+                    if j2 is not None and (
+                            j is None or th[j2] - th[j2 - 1] > 2.0 * (th[j] - th[j - 1])):
+                        j = j2
+            timer.add("rayleigh_ritz", time.perf_counter() - t0)
+            rec = dict(sigma=float(sigma), want=int(want), ncv=int(ncv),
+                       n_solves=int(nsolve[0] - ns0))
+            if j is None:  # a cluster wider than the look-ahead: ask for more
+                rec["error"] = "no gap in the look-ahead"
+                bands.append(rec)
+                want += 2 * look
+                continue
+            nxt = 0 if cur is None else 1 - cur
+            # the next band's solves use this factorisation: its backward error
+            # ||E|| shows up as a residual ~ 0.4 ||E|| of the next band's pairs.
+            # pivot growth varies erratically with the shift: try two more
+            # points of the gap before resorting to iterative refinement.
+            cand = None
+            for frac in (0.5, 0.35, 0.65):
+                tau = float(th[j - 1] + frac * (th[j] - th[j - 1]))
+                t0 = time.perf_counter()
+                cnt, eps, solve_next = ldl.factor(tau, rng, nxt)
+                timer.add("edge_factor", time.perf_counter() - t0)
+                info["n_factorizations"] = info.get("n_factorizations", 0) + 1
+                if cnt is None:
+                    continue
+                if cand is None or eps < cand[1]:
+                    cand = (cnt, eps, frac)
+                if last or eps <= r_target:
+                    break
+            if cand is not None and cand[2] != frac:  # re-factor the best one
+                cnt, _, frac = cand
+                tau = float(th[j - 1] + frac * (th[j] - th[j - 1]))
+                t0 = time.perf_counter()
+                cnt, eps, solve_next = ldl.factor(tau, rng, nxt)
+                timer.add("edge_factor", time.perf_counter() - t0)
+                info["n_factorizations"] = info.get("n_factorizations", 0) + 1
+            rnorm = float(np.sqrt(np.sum(res[:j] ** 2)))
+            rec.update(accepted=int(j), edge=tau, count=cnt, expected=int(c + j),
+                       ldl_backward_error=float(eps))
+            bands.append(rec)
+            margin_ok = (th[j - 1] + rnorm + 10 * eps < tau) and (tau + 10 * eps < th[j])
+            if cnt is not None and cnt == c + j and margin_ok:
+                accepted = (th, Y, res, j, tau, cnt, eps, solve_next, nxt)
+                rec["refine_next"] = bool(eps > r_target)
+                break
+            # an eigenvalue was missed (or the edge is unsafe): new start vector,
+            # larger subspace
+        if accepted is None:
+            info["slice_failure"] = "band rejected by the inertia count"
+            info["slice_bands"] = bands
+            return None
+        th, Y, res, j, tau, cnt, eps, solve, cur = accepted
+        refine = eps > r_target or _SLICE_FORCE_REFINE
+        t0 = time.perf_counter()
+        thb, Yb, resb, dev = _slice_orth_band(P, Ys, Y[:, :j])
+        timer.add("orth", time.perf_counter() - t0)
+        orth_dev = max(orth_dev, dev)
+        thetas.append(thb)
+        Ys.append(Yb)
+        ress.append(resb)
+        c = cnt
+        sigma = tau
+        Qt = np.ascontiguousarray(Yb.T)
+        if last:
+            edge = dict(tau=tau, count=cnt, eps=eps, hi=float(th[j]), hi_res=float(res[j]))
+            break
+    info["slice_bands"] = bands
+    info["n_bands"] = len(thetas)
+    info["orth_deviation"] = orth_dev
+    info["n_solves"] = info.get("n_solves", 0) + int(nsolve[0])
+    th = np.concatenate(thetas)
+    Y = np.hstack(Ys)
+    res = np.concatenate(ress)
+    # completeness certificate at the last edge (its factorisation is there)
+    kp = th.size
+    rnorm = float(np.sqrt(np.sum(res ** 2)))
+    cert = dict(expected=int(kp), residual_bound=rnorm, tau=edge["tau"], count=edge["count"],
+                ldl_backward_error=float(edge["eps"]))
+    ok = (edge["count"] == kp and th[-1] + rnorm + 10 * edge["eps"] < edge["tau"]
+          and edge["tau"] + 10 * edge["eps"] < edge["hi"])
+    cert["passed"] = bool(ok)
+    info["certificate"] = cert
+    return th, Y, res, bool(ok)
+
+
+# ---------------------------------------------------------------------------
 # public entry point
 # ---------------------------------------------------------------------------
 
@@ -763,6 +1140,18 @@ def _explicit_residuals(P, lam, X):
     return np.sqrt(np.einsum("ij,ij->j", R, R))
 
 
+def _auto_choice(n, k, warm=False):
+    """The method ``"auto"`` runs for an (n, k) problem."""
+    if n <= 1200 or k > n // 4:
+        return "dense"
+    if warm:  # only the krylov path uses a warm start
+        return "krylov"
+    # measured crossover (benchmarks/bench_eigensolve.py, 2 cores, one BLAS
+    # thread, n = 5K-14K): slicing wins up to k ~ 80, ties at 96, the block
+    # Krylov method wins from k ~ 128 on
+    return "slice" if k < SLICE_AUTO_MAX_K else "krylov"
+
+
 def eigs_laplacian(W, A, k, *, method="auto", tol=1e-10, warm_start=None, seed=0,
                    certify=None):
     """k smallest eigenpairs of ``W phi = lam A phi`` (see module docstring).
@@ -772,12 +1161,13 @@ def eigs_laplacian(W, A, k, *, method="auto", tol=1e-10, warm_start=None, seed=0
     W : (n, n) sparse symmetric PSD matrix.
     A : (n, n) sparse diagonal positive matrix (or its diagonal as an array).
     k : number of eigenpairs.
-    method : "auto" | "krylov" (alias "slice") | "eigsh" | "dense".
+    method : "auto" | "slice" | "krylov" | "eigsh" | "dense".
     tol : relative residual target (definition in the module docstring).
     warm_start : optional (n, k') approximate eigenvectors.
     seed : seed of the random starting block (results are deterministic).
     certify : run the inertia completeness certificate.  Default: True for the
-        krylov paths (where it is part of the method), False for eigsh/dense.
+        krylov and slice paths (where it is part of the method), False for
+        eigsh/dense.  ``certify=False`` lets slice accept an uncertified result.
     """
     t_start = time.perf_counter()
     timer = _Timer()
@@ -791,9 +1181,7 @@ def eigs_laplacian(W, A, k, *, method="auto", tol=1e-10, warm_start=None, seed=0
     k = int(k)
     if not 1 <= k < n:
         raise ValueError(f"need 1 <= k < n (k={k}, n={n})")
-    if method == "slice":
-        method = "krylov"
-    if method not in ("auto", "krylov", "eigsh", "dense"):
+    if method not in ("auto", "krylov", "slice", "eigsh", "dense"):
         raise ValueError(f"unknown method {method!r}")
     P = _Pencil(W, d)
     normC = _norm_est_C(W, d)
@@ -801,13 +1189,7 @@ def eigs_laplacian(W, A, k, *, method="auto", tol=1e-10, warm_start=None, seed=0
     rng = np.random.default_rng(seed + 7919)
 
     if method == "auto":
-        if n <= 1200 or k > n // 4:
-            method = "dense"
-        else:
-            # measured crossover (benchmarks/bench_eigensolve.py, 2 cores):
-            # ARPACK wins for small k, the block method from k ~ 128 on
-            # (a warm start is only used by the krylov path)
-            method = "krylov" if (k >= 128 or warm_start is not None) else "eigsh"
+        method = _auto_choice(n, k, warm_start is not None)
 
     def ref_path(name, reason=None):
         t0 = time.perf_counter()
@@ -836,13 +1218,35 @@ def eigs_laplacian(W, A, k, *, method="auto", tol=1e-10, warm_start=None, seed=0
     if method in ("eigsh", "dense"):
         return ref_path(method)
 
-    # --- krylov path --------------------------------------------------------
     floor = 1e3 * _EPS * normC
     info["normC_bound"] = normC
-    do_cert = True if certify is None else bool(certify)
 
     def tol_eff_for(lamk):
         return max(tol, floor / max(lamk, np.finfo(float).tiny))
+
+    # --- slice path -----------------------------------------------------------
+    if method == "slice":
+        do_cert = True if certify is None else bool(certify)
+        out = _slice_solve(P, W, d, k, normC, tol, seed, timer, info)
+        why = info.get("slice_failure")
+        if out is not None:
+            th, Y, res, cert_ok = out
+            lamk = abs(th[k - 1])
+            te = tol_eff_for(lamk)
+            info["tol_effective"] = te
+            info["certified"] = cert_ok
+            if float(res[:k].max()) / max(lamk, np.finfo(float).tiny) > te:
+                why = "residual"
+            elif do_cert and not cert_ok:
+                why = "inertia certificate failed"
+            else:
+                return _finish(th, Y, res, k, P, "slice", info, timer, t_start, tol)
+        warnings.warn(f"eigs_laplacian: slice path failed ({why}); falling back to eigsh",
+                      RuntimeWarning, stacklevel=2)
+        return ref_path("eigsh", reason=f"slice failed: {why}")
+
+    # --- krylov path --------------------------------------------------------
+    do_cert = True if certify is None else bool(certify)
 
     def accept(th, Y, res, label):
         kwant_local = min(th.size - 1, k + max(4, int(math.ceil(0.03 * k))))
