@@ -1153,7 +1153,28 @@ def _auto_choice(n, k, warm=False):
 
 
 def eigs_laplacian(W, A, k, *, method="auto", tol=1e-10, warm_start=None, seed=0,
-                   certify=None):
+                   certify=None, blas_threads=1):
+    """k smallest eigenpairs of ``W phi = lam A phi``; see :func:`_eigs_laplacian`.
+
+    ``blas_threads`` caps BLAS threads while the krylov and slice paths run
+    (``None``: leave BLAS alone). Their dense work is in blocks of 16-64
+    columns, where threads cost more than they give: measured on 2 cores at
+    n = 6252, k = 192, krylov took 1.28 s with one thread and 1.81 s with two
+    (eigsh, 2.01 s and 1.42 s, keeps the caller's setting).
+    """
+    n = W.shape[0]
+    resolved = _auto_choice(n, int(k), warm_start is not None) if method == "auto" else method
+    kwargs = dict(method=method, tol=tol, warm_start=warm_start, seed=seed, certify=certify)
+    if blas_threads and resolved in ("krylov", "slice"):
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(blas_threads, user_api="blas"):
+            return _eigs_laplacian(W, A, k, **kwargs)
+    return _eigs_laplacian(W, A, k, **kwargs)
+
+
+def _eigs_laplacian(W, A, k, *, method="auto", tol=1e-10, warm_start=None, seed=0,
+                    certify=None):
     """k smallest eigenpairs of ``W phi = lam A phi`` (see module docstring).
 
     Parameters
