@@ -307,6 +307,14 @@ def _rows(ranking, top):
     return [{"name": r["name"], "distance": r["distance"]} for r in d]
 
 
+def _view_options(func):
+    """``--view`` and ``--up``, shared by the commands that draw meshes."""
+    func = click.option("--up", type=click.Choice(["x", "y", "z"]), default="z", show_default=True,
+                        help="The meshes' up axis for --out.")(func)
+    return click.option("--view", default="10,-90", show_default=True,
+                        help="Viewpoint 'ELEV,AZIM' for --out.")(func)
+
+
 @click.command()
 @click.argument("store", type=str)
 @click.option("--roi", "rois", multiple=True, required=True,
@@ -332,9 +340,7 @@ def _rows(ranking, top):
               help="Shapes listed per ranking (0: all).")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=str), default=None,
               help="PNG: the ROI on the base, then the first ranking's shapes (ROI carried to each).")
-@click.option("--view", default="10,-90", show_default=True, help="Viewpoint 'ELEV,AZIM' for --out.")
-@click.option("--up", type=click.Choice(["x", "y", "z"]), default="z", show_default=True,
-              help="The meshes' up axis for --out.")
+@_view_options
 @click.option("--basis", "option", type=click.Choice(["lb", "lb-hat", "hat"]), default="lb-hat", show_default=True,
               help="Basis option when STORE is a source (folder or manifest) computed in memory.")
 @click.option("-k", "k", type=click.IntRange(2, 2000), default=40, show_default=True,
@@ -453,9 +459,7 @@ def _cross_map_file(path, n_lines, n_range, one_based):
 @click.option("--top", type=click.IntRange(0), default=5, show_default=True, help="Candidates listed (0: all).")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=str), default=None,
               help="PNG: A, B, C and the best three candidates (one store); both collections, matched (two).")
-@click.option("--view", default="10,-90", show_default=True, help="Viewpoint 'ELEV,AZIM' for --out.")
-@click.option("--up", type=click.Choice(["x", "y", "z"]), default="z", show_default=True,
-              help="The meshes' up axis for --out.")
+@_view_options
 @click.option("--basis", "option", type=click.Choice(["lb", "lb-hat", "hat"]), default="lb-hat", show_default=True,
               help="Basis option for sources computed in memory.")
 @click.option("-k", "k", type=click.IntRange(2, 2000), default=40, show_default=True,
@@ -593,9 +597,7 @@ def analogy(stores, a, b, c, cross_map, one_based, template, no_cross_map, invar
               help="Base eigenfunctions for sources.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=str), default=None,
               help="PNG: the first collection, then the second one in the order of each listed permutation.")
-@click.option("--view", default="10,-90", show_default=True, help="Viewpoint 'ELEV,AZIM' for --out.")
-@click.option("--up", type=click.Choice(["x", "y", "z"]), default="z", show_default=True,
-              help="The meshes' up axis for --out.")
+@_view_options
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (pairs of shape names).")
 def align(first, second, top, block, descriptor, method, restarts, seed, area_weight, conformal_weight, option, k,
           out, view, up, as_json):
