@@ -18,11 +18,11 @@ manifests go to ``build/`` (not committed); pictures and
 from __future__ import annotations
 
 import json
-import shlex
-import subprocess
 import sys
 import time
 from pathlib import Path
+
+from make_collection_figures import run  # noqa: E402  (the same runner: `shapediffs ...` in a subprocess)
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = "../../shared/data"  # relative to build/, where the manifests are written
@@ -151,15 +151,6 @@ def measure():
         print(key, res[key], flush=True)
     res["seconds"] = time.perf_counter() - t0
     (ROOT / "docs" / "img" / "application_measurements.json").write_text(json.dumps(res, indent=1) + "\n")
-
-
-def run(cmd):
-    args = shlex.split(cmd)
-    assert args[0] == "shapediffs"
-    print(f"$ {cmd}", flush=True)
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "shapediffs.cli", *args[1:]], cwd=ROOT, check=True)
-    print(f"  ({time.perf_counter() - t0:.1f} s)", flush=True)
 
 
 def main(which):

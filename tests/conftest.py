@@ -38,3 +38,20 @@ def shared_data(folder: str) -> Path:
 def shared_data_fixture():
     """Fixture giving the :func:`shared_data` helper: ``shared_data("FAUST_r5k_BCICP")``."""
     return shared_data
+
+
+def store_contents(store) -> dict:
+    """Every array of every entry of a Zarr store, by path (to compare stores)."""
+    import zarr
+
+    root = zarr.open_group(str(store), mode="r")
+    out = {}
+
+    def walk(g, prefix):
+        for name, a in g.arrays():
+            out[f"{prefix}{name}"] = a[...]
+        for name, sub in g.groups():
+            walk(sub, f"{prefix}{name}/")
+
+    walk(root, "")
+    return out

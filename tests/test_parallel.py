@@ -18,7 +18,7 @@ import pytest
 import zarr
 from click.testing import CliRunner
 
-from conftest import shared_data
+from conftest import shared_data, store_contents
 from shapediffs.cli import main
 from shapediffs.parallel import compute_store, default_workers
 
@@ -47,18 +47,7 @@ def serial_store(horses, eig_cache, tmp_path_factory):
     return store
 
 
-def _contents(store):
-    root = zarr.open_group(str(store), mode="r")
-    out = {}
-
-    def walk(g, prefix):
-        for name, a in g.arrays():
-            out[f"{prefix}{name}"] = a[...]
-        for name, sub in g.groups():
-            walk(sub, f"{prefix}{name}/")
-
-    walk(root, "")
-    return out
+_contents = store_contents
 
 
 def assert_same_store(store, ref):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import zarr
 
-from conftest import shared_data
+from conftest import shared_data, store_contents
 from shapediffs import load_mesh, save_mesh
 from shapediffs.parallel import compute_store
 from shapediffs.sources import load_source
@@ -42,19 +42,7 @@ def _run(src, store, cache, **kw):
     return compute_store(src, store, workers=1, progress=False, cache_dir=cache, **kw)
 
 
-def _contents(store):
-    """Every array of every entry, by path (for comparing stores)."""
-    root = zarr.open_group(str(store), mode="r")
-    out = {}
-
-    def walk(g, prefix):
-        for name, a in g.arrays():
-            out[f"{prefix}{name}"] = a[...]
-        for name, sub in g.groups():
-            walk(sub, f"{prefix}{name}/")
-
-    walk(root, "")
-    return out
+_contents = store_contents
 
 
 def _chunk_file(store, name, array):
