@@ -80,14 +80,16 @@ TARGETS = {
 
 FULL = {
     "paper_a": dict(n_vertices=6500, n_shapes=64, option="lb", k=64, k_target=192, pyfmaps_sample=16, seed=1),
-    "paper_b": dict(n_vertices=14000, n_shapes=218, option="lb-hat", k=64, k_target=None, pyfmaps_sample=0, seed=2),
+    "paper_b": dict(n_vertices=14000, n_shapes=218, option="lb-hat", k=64, k_target=None, pyfmaps_sample=0, seed=2,
+                    store_workers=2),
     "parallel": dict(n_shapes=32, workers=2),  # on the paper_a collection
     "scale_vertices": dict(sizes=[5000, 10000, 20000, 50000, 100000], option="lb-hat", k=64),
     "scale_collection": dict(sizes=[16, 32, 64, 128, 256, 512], n_vertices=2562, option="lb-hat", k=64),
 }
 QUICK = {
     "paper_a": dict(n_vertices=362, n_shapes=5, option="lb", k=12, k_target=36, pyfmaps_sample=0, seed=1),
-    "paper_b": dict(n_vertices=642, n_shapes=6, option="lb-hat", k=12, k_target=None, pyfmaps_sample=0, seed=2),
+    "paper_b": dict(n_vertices=642, n_shapes=6, option="lb-hat", k=12, k_target=None, pyfmaps_sample=0, seed=2,
+                    store_workers=2),
     "parallel": dict(n_shapes=4, workers=2),
     "scale_vertices": dict(sizes=[362, 1002], option="lb-hat", k=12),
     "scale_collection": dict(sizes=[4, 8], n_vertices=162, option="lb-hat", k=12),
@@ -585,6 +587,8 @@ def case_paper(name, cfg, tmp, cache, args):
     ours = ours_pipeline(paths, cfg["option"], cfg["k"], cfg["k_target"])
     log(f"{name}: shapediffs end to end {ours['end_to_end_s']:.2f} s {ours['stages_s']}")
     res["ours"] = ours
+    if cfg.get("store_workers"):
+        res["store"] = _store_runs(name, cfg, folder, tmp)
     if not args.no_pyfmaps:
         sample = cfg["pyfmaps_sample"] if args.pyfmaps_sample is None else args.pyfmaps_sample
         log(f"{name}: pyfmaps ({'all members' if not sample else f'{sample} members timed, scaled'})")
@@ -612,11 +616,49 @@ def case_paper(name, cfg, tmp, cache, args):
         "speedup_vs_pyfmaps_target": TARGETS["speedup_vs_pyfmaps"],
         "applies": not args.quick,
         "end_to_end_met": ours["end_to_end_s"] <= tgt["end_to_end_s"],
+        **({f"end_to_end_met_workers_{cfg['store_workers']}":
+            res["store"][f"processes_{cfg['store_workers']}"]["total_s"] <= tgt["end_to_end_s"]}
+           if res.get("store") and "error" not in res["store"] else {}),
         "speedup_vs_pyfmaps_met": (res["ratio_pyfmaps_over_ours"]["end_to_end"] >= TARGETS["speedup_vs_pyfmaps"]
                                    if "ratio_pyfmaps_over_ours" in res else None),
     }
     res["loadavg_after"] = loadavg()
     return res
+
+
+def _store_runs(name, cfg, folder, tmp):
+    """The case's collection through ``shapediffs.parallel.compute_store`` (what ``shapediffs compute``
+    runs), end to end from the files (hashing, loading, operators, base basis, maps, differences and
+    writing the store; no PCA): serially (``workers=1``) and on ``store_workers`` local processes."""
+    try:
+        from shapediffs.parallel import compute_store
+    except Exception as exc:  # pragma: no cover - older package
+        return {"error": f"{type(exc).__name__}: {exc}"}
+    workers = cfg["store_workers"]
+    out = {"how": "shapediffs.parallel.compute_store(folder, store, option, k, workers=N), end to end from the "
+                  "OFF files into a fresh Zarr store (no PCA); `shapediffs compute --workers N`"}
+    for label, w in (("serial", 1), (f"processes_{workers}", workers)):
+        store = Path(tmp) / f"store_{name}_{label}"
+        shutil.rmtree(store, ignore_errors=True)
+        t0 = time.perf_counter()
+        try:
+            r = compute_store(folder, store, option=cfg["option"], k=cfg["k"], k_target=cfg["k_target"],
+                              workers=w, progress=False, solver=_SOLVER["used"] or _SOLVER["requested"])
+        except Exception as exc:
+            import traceback
+
+            traceback.print_exc()
+            out["error"] = f"{label}: {type(exc).__name__}: {exc}"
+            return out
+        finally:
+            dt = time.perf_counter() - t0
+            shutil.rmtree(store, ignore_errors=True)
+        out[label] = {"total_s": _r(dt), "workers": w, "computed": len(r["computed"]),
+                      "member_s_sum": _r(sum(r["seconds"]["per_shape"].values()))}
+        log(f"{name}: compute_store {label}: {dt:.2f} s ({len(r['computed'])} members)")
+    out[f"processes_{workers}"]["speedup_vs_serial"] = _r(out["serial"]["total_s"]
+                                                         / out[f"processes_{workers}"]["total_s"])
+    return out
 
 
 # -- parallel -----------------------------------------------------------------
@@ -994,6 +1036,7 @@ def render_table(results: dict) -> str:
                   f">= {t['speedup_vs_pyfmaps_target']:.0f}x faster than pyfmaps: "
                   + ("–" if t["speedup_vs_pyfmaps_met"] is None else ("met" if t["speedup_vs_pyfmaps_met"] else "not met"))
                   + ("" if t.get("applies", True) else " (quick sizes: targets do not apply)")
+                  + _store_sentence(c, t)
                   + (f". Agreement with pyfmaps: base eigenvalues to {c['agreement']['base_eigenvalues_max_rel_diff']:.1e} "
                      f"(relative), first area-difference spectrum to "
                      f"{c['agreement'].get('first_area_spectrum_max_abs_diff', float('nan')):.1e}."
@@ -1044,6 +1087,21 @@ def render_table(results: dict) -> str:
     elif c:
         lines += [f"**scale_collection**: failed: `{c['error'][:200]}`", ""]
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _store_sentence(c, t) -> str:
+    st = c.get("store")
+    if not st:
+        return ""
+    if "error" in st:
+        return f"; `compute_store`: failed (`{st['error'][:160]}`)"
+    w = next(k for k in st if k.startswith("processes_"))
+    n = w.split("_", 1)[1]
+    met = t.get(f"end_to_end_met_workers_{n}")
+    return (f"; through `shapediffs.parallel.compute_store` (`shapediffs compute`, end to end from the files "
+            f"into a store, no PCA): {_f(st['serial']['total_s'])} s serial, **{_f(st[w]['total_s'])} s with "
+            f"--workers {n}** ({_f(st[w].get('speedup_vs_serial'))}x), target < {t['end_to_end_target_s']:.0f} s "
+            f"with {n} workers: {'met' if met else 'not met'}")
 
 
 PLACEHOLDER = "(run `python benchmarks/run.py` to fill)\n"

@@ -838,7 +838,61 @@ def _check_range_fast(f, lineno, path, n, base):
         )
 
 
+_OFF_ODD_BYTES = (b"#", b"\r", b"\x0b", b"\x0c", b"\x1c", b"\x1d", b"\x1e")
+
+
+def _read_off_fast(path: str, data: bytes):
+    """The common OFF file in two C parses, or None when anything does not fit.
+
+    Fits: ASCII, ``\\n`` line ends, no comments, the line ``OFF`` then the
+    counts line, then exactly ``nv`` vertex lines (>= 3 numbers each) and
+    ``nf`` triangle lines ``3 i j k`` with no blank lines between, and only
+    whitespace after them.  Anything else (and every error) goes to the
+    careful line-by-line path of :func:`_read_off`, which gives the same
+    arrays on the files that fit here.
+    """
+    if not data.isascii() or any(b in data for b in _OFF_ODD_BYTES):
+        return None
+    e0 = data.find(b"\n")
+    e1 = data.find(b"\n", e0 + 1)
+    if e0 < 0 or e1 < 0 or data[:e0].strip() != b"OFF":
+        return None
+    counts = data[e0 + 1 : e1].split()
+    if len(counts) < 2:
+        return None
+    try:
+        nv, nf = int(counts[0]), int(counts[1])
+    except ValueError:
+        return None
+    if nv <= 0 or nf <= 0:
+        return None
+    nl = np.flatnonzero(np.frombuffer(data, dtype=np.uint8, offset=e1 + 1) == 10)
+    if nl.size < nv:
+        return None
+    fstart = e1 + 1 + int(nl[nv - 1]) + 1
+    vblock, fblock = data[e1 + 1 : fstart], data[fstart:]
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            v = np.loadtxt(io.StringIO(vblock.decode("ascii")), dtype=np.float64, ndmin=2)
+            f = np.loadtxt(io.StringIO(fblock.decode("ascii")), dtype=np.int64, ndmin=2)
+    except ValueError:
+        return None
+    # blank lines among the vertices make fewer rows; extra lines after the faces more
+    if v.shape[0] != nv or v.shape[1] < 3 or f.shape != (nf, 4) or not (f[:, 0] == 3).all():
+        return None
+    f = f[:, 1:]
+    if ((f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])).any():
+        return None
+    if f.min() < 0 or f.max() >= nv:
+        return None
+    return v[:, :3], np.ascontiguousarray(f)
+
+
 def _read_off(path: str, data: bytes) -> tuple[np.ndarray, np.ndarray]:
+    fast = _read_off_fast(path, data)
+    if fast is not None:
+        return fast
     text = data.decode("utf-8", errors="replace")
     lines = text.splitlines()
     if "#" in text:

@@ -69,7 +69,7 @@ def _corner_geometry(vertices, faces):
     return cot, sq, dbl_area
 
 
-def cotmatrix(vertices, faces) -> sp.csr_matrix:
+def cotmatrix(vertices, faces, *, _geometry=None) -> sp.csr_matrix:
     """Cotangent stiffness matrix ``W`` (positive semidefinite).
 
     ``W[i, j] = -(cot a_ij + cot b_ij) / 2`` for an edge ``ij`` with opposite
@@ -90,20 +90,25 @@ def cotmatrix(vertices, faces) -> sp.csr_matrix:
     v = np.asarray(vertices)
     f = np.asarray(faces, dtype=np.int64)
     n = v.shape[0]
-    cot, _, _ = _corner_geometry(v, f)
+    cot = (_geometry if _geometry is not None else _corner_geometry(v, f))[0]
     # corner i is opposite edge (i+1, i+2)
     ii = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
     jj = np.concatenate([f[:, 2], f[:, 0], f[:, 1]])
     w = 0.5 * np.concatenate([cot[:, 0], cot[:, 1], cot[:, 2]])
-    rows = np.concatenate([ii, jj, ii, jj])
-    cols = np.concatenate([jj, ii, ii, jj])
-    vals = np.concatenate([-w, -w, w, w])
+    # the diagonal summed here (one entry per vertex of a face) rather than as
+    # 6m duplicate entries: half the entries to sort and sum
+    with np.errstate(invalid="ignore", over="ignore"):  # degenerate faces: inf - inf; callers check finiteness
+        diag = np.bincount(ii, weights=w, minlength=n) + np.bincount(jj, weights=w, minlength=n)
+    used = np.flatnonzero(np.bincount(f.ravel(), minlength=n))
+    rows = np.concatenate([ii, jj, used])
+    cols = np.concatenate([jj, ii, used])
+    vals = np.concatenate([-w, -w, diag[used]])
     W = sp.coo_matrix((vals, (rows, cols)), shape=(n, n)).tocsr()
     W.sum_duplicates()
     return W
 
 
-def massmatrix(vertices, faces, kind: str = "voronoi") -> sp.csr_matrix:
+def massmatrix(vertices, faces, kind: str = "voronoi", *, _geometry=None) -> sp.csr_matrix:
     """Lumped (diagonal) mass matrix ``A``.
 
     Parameters
@@ -124,7 +129,9 @@ def massmatrix(vertices, faces, kind: str = "voronoi") -> sp.csr_matrix:
     v = np.asarray(vertices)
     f = np.asarray(faces, dtype=np.int64)
     n = v.shape[0]
-    cot, sq, dbl_area = _corner_geometry(v, f)
+    if kind not in ("voronoi", "barycentric"):
+        raise ValueError(f"unknown mass matrix kind {kind!r}: use 'voronoi' or 'barycentric'")
+    cot, sq, dbl_area = _geometry if _geometry is not None else _corner_geometry(v, f)
     area = 0.5 * dbl_area
     if kind == "barycentric":
         corner = np.repeat(area[:, None] / 3.0, 3, axis=1)
@@ -256,8 +263,9 @@ def laplacian_operators(mesh: Mesh, *, method: str = "auto", mass: str = "vorono
     if method == "auto":
         reasons = robust_reasons(mesh)
     if method == "cotan" or (method == "auto" and not reasons):
-        W = cotmatrix(mesh.vertices, mesh.faces)
-        A = massmatrix(mesh.vertices, mesh.faces, kind=mass)
+        geometry = _corner_geometry(mesh.vertices, mesh.faces)  # shared by both matrices
+        W = cotmatrix(mesh.vertices, mesh.faces, _geometry=geometry)
+        A = massmatrix(mesh.vertices, mesh.faces, kind=mass, _geometry=geometry)
         finite = np.isfinite(W.data).all() and np.isfinite(A.data).all()
         positive = bool((A.diagonal() > 0).all())
         if finite and positive:
