@@ -231,7 +231,10 @@ def write_entry(location, path: str, arrays: dict, attrs: dict, record: dict) ->
     for name in sorted(arrays):
         a = np.ascontiguousarray(arrays[name])
         chunks = tuple(max(1, s) for s in a.shape) if a.ndim else ()
-        g.create_array(name, data=a, chunks=chunks)
+        # floating-point results (eigenvectors, maps, differences) barely compress and
+        # zstd cost ~40% of an entry's write time; integer arrays (faces, indices) do compress
+        extra = {"compressors": None} if a.dtype.kind == "f" else {}
+        g.create_array(name, data=a, chunks=chunks, **extra)
     rec = dict(record)
     rec["checksum"] = checksum(arrays, attrs)
     rec["arrays"] = sorted(arrays)
