@@ -206,9 +206,8 @@ class FunctionalMap:
         best with its own.
         """
         src, tgt = self.source, self.target
-        if isinstance(src, HatBasis):
-            P = sp.csr_matrix(self.matrix) if sp.issparse(self.matrix) else self.matrix
-            return np.asarray(np.argmax(np.abs(P) if not sp.issparse(P) else abs(P), axis=1)).ravel()
+        if isinstance(src, HatBasis):  # F is (a blur of) the selection matrix itself
+            return np.asarray(abs(self.matrix).argmax(axis=1)).ravel()
         C = self.matrix.toarray() if sp.issparse(self.matrix) else self.matrix
         if isinstance(tgt, LBBasis):
             # embed vertices of M by their images' coefficients in N's basis

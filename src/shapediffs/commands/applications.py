@@ -307,6 +307,17 @@ def _rows(ranking, top):
     return [{"name": r["name"], "distance": r["distance"]} for r in d]
 
 
+def _source_options(func):
+    """``--basis``, ``-k`` (used when a STORE argument is a source computed in memory) and ``--json``."""
+    func = click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (shapes by name).")(func)
+    func = click.option("-k", "k", type=click.IntRange(2, 2000), default=40, show_default=True,
+                        help="Base eigenfunctions when a STORE argument is a source.")(func)
+    return click.option("--basis", "option", type=click.Choice(["lb", "lb-hat", "hat"]), default="lb-hat",
+                        show_default=True,
+                        help="Basis option when a STORE argument is a source (folder or manifest) "
+                             "computed in memory.")(func)
+
+
 def _view_options(func):
     """``--view`` and ``--up``, shared by the commands that draw meshes."""
     func = click.option("--up", type=click.Choice(["x", "y", "z"]), default="z", show_default=True,
@@ -341,11 +352,7 @@ def _view_options(func):
 @click.option("--out", type=click.Path(dir_okay=False, path_type=str), default=None,
               help="PNG: the ROI on the base, then the first ranking's shapes (ROI carried to each).")
 @_view_options
-@click.option("--basis", "option", type=click.Choice(["lb", "lb-hat", "hat"]), default="lb-hat", show_default=True,
-              help="Basis option when STORE is a source (folder or manifest) computed in memory.")
-@click.option("-k", "k", type=click.IntRange(2, 2000), default=40, show_default=True,
-              help="Base eigenfunctions when STORE is a source.")
-@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (shapes by name).")
+@_source_options
 def explore(store, rois, like, combine, magnify_name, factor, literal, interp, steps, t, area_weight,
             conformal_weight, top, out, view, up, option, k, as_json):
     """Explore STORE along regions of interest (Section 7.2): sort, magnify, interpolate.
@@ -460,11 +467,7 @@ def _cross_map_file(path, n_lines, n_range, one_based):
 @click.option("--out", type=click.Path(dir_okay=False, path_type=str), default=None,
               help="PNG: A, B, C and the best three candidates (one store); both collections, matched (two).")
 @_view_options
-@click.option("--basis", "option", type=click.Choice(["lb", "lb-hat", "hat"]), default="lb-hat", show_default=True,
-              help="Basis option for sources computed in memory.")
-@click.option("-k", "k", type=click.IntRange(2, 2000), default=40, show_default=True,
-              help="Base eigenfunctions for sources.")
-@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (shapes by name).")
+@_source_options
 def analogy(stores, a, b, c, cross_map, one_based, template, no_cross_map, invariant, method, area_weight,
             conformal_weight, top, out, view, up, option, k, as_json):
     """Shape analogies (Section 7.3).
