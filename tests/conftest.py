@@ -41,15 +41,19 @@ def shared_data_fixture():
 
 
 def store_contents(store) -> dict:
-    """Every array of every entry of a Zarr store, by path (to compare stores)."""
+    """Every logical array of every complete entry of a store, by path (to compare stores)."""
     import zarr
+
+    from shapediffs.store import read_entry
 
     root = zarr.open_group(str(store), mode="r")
     out = {}
 
     def walk(g, prefix):
-        for name, a in g.arrays():
-            out[f"{prefix}{name}"] = a[...]
+        if "complete" in g.attrs:
+            arrays, _, _ = read_entry(str(store), prefix.rstrip("/"))
+            for name, a in arrays.items():
+                out[f"{prefix}{name}"] = a
         for name, sub in g.groups():
             walk(sub, f"{prefix}{name}/")
 

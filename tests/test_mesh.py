@@ -643,3 +643,20 @@ def test_save_replaces_existing_and_rejects_bad_targets(tmp_path):
     with pytest.raises(TypeError):
         save_mesh(m.to_trimesh(), tmp_path / "x.off")
     assert [p.name for p in tmp_path.iterdir()] == ["t.obj"]
+
+
+def test_topology_is_shared_by_identical_tessellations_only():
+    """Meshes of one tessellation reuse one topology (a cache keyed by the faces' content),
+    and a mesh whose faces differ in one index gets its own, correct report."""
+    from shapediffs.datasets import sphere_bumps
+
+    s = sphere_bumps(2, subdivisions=2).meshes[0]
+    a = Mesh(s.vertices, s.faces)
+    b = Mesh(s.vertices * 2.0, s.faces.copy())
+    assert a.report is b.report and a.edges is b.edges
+    f = s.faces.copy()
+    f[0, 2] = next(x for x in f[5] if x not in f[0])  # re-point one corner: other edges
+    c = Mesh(s.vertices, f, validate=False)
+    fresh = mesh_mod._topology_of(np.ascontiguousarray(f), s.n_vertices)
+    assert c.report == fresh.report and c.report != a.report
+    np.testing.assert_array_equal(c.edges, fresh.edges)

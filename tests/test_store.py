@@ -11,9 +11,10 @@ import zarr
 
 from conftest import shared_data, store_contents
 from shapediffs import load_mesh, save_mesh
+from shapediffs.collection import member_differences
 from shapediffs.parallel import compute_store
 from shapediffs.sources import load_source
-from shapediffs.store import StoreError, group_key, open_store
+from shapediffs.store import CHUNK, StoreError, group_key, open_store, read_entry
 
 K = 20
 NAMES = ["1", "2", "3", "4"]
@@ -45,11 +46,17 @@ def _run(src, store, cache, **kw):
 _contents = store_contents
 
 
-def _chunk_file(store, name, array):
-    files = sorted((store / "shapes" / name / array / "c").rglob("*"))
-    files = [f for f in files if f.is_file()]
-    assert files, f"no chunk file for {name}/{array}"
-    return files[0]
+def _chunk_file(store, name, array, group="shapes"):
+    """The chunk file holding (the start of) logical array ``array`` of an entry, and the
+    byte offset of that array's middle inside it."""
+    rec = zarr.open_group(str(store), path=f"{group}/{name}" if group else name, mode="r").attrs["complete"]
+    L = rec["layout"][array]
+    size = int(np.prod(L["shape"]))
+    mid = L["offset"] + size // 2
+    item = np.dtype(L["in"]).itemsize
+    path = store / group / name / L["in"] / "c" / str(mid // CHUNK)
+    assert path.is_file(), f"no chunk file {path}"
+    return path, (mid % CHUNK) * item
 
 
 def test_layout_metadata_and_api(horses, tmp_path, eig_cache):
@@ -66,13 +73,26 @@ def test_layout_metadata_and_api(horses, tmp_path, eig_cache):
         f = horses / f"{n}.obj"
         assert meta["inputs"][str(f)] == hashlib.sha256(f.read_bytes()).hexdigest()
     # per shape: operators, functional map, both differences, mesh, completion record
+    # on disk: the logical arrays packed into one float and one integer Zarr array
     g = zarr.open_group(str(store), path="shapes/3", mode="r")
-    have = {name for name, _ in g.arrays()}
-    assert {"W_data", "W_indices", "W_indptr", "A", "fmap", "area", "conformal", "vertices", "faces"} <= have
+    assert {name for name, _ in g.arrays()} == {"float64", "int32"}
     rec = g.attrs["complete"]
-    assert set(rec) >= {"key", "checksum", "arrays", "base_key", "base_checksum"}
-    b = zarr.open_group(str(store), path="base", mode="r")
-    assert b["eigenvectors"].shape == (8431, K) and b["eigenvalues"].shape == (K,)
+    assert set(rec) >= {"key", "checksum", "arrays", "layout", "base_key", "base_checksum"}
+    arrays, attrs, _ = read_entry(str(store), "shapes/3")
+    assert set(arrays) == {"W_data", "W_indices", "W_indptr", "A", "area", "conformal", "vertices", "faces"}
+    assert set(arrays) == set(rec["arrays"]) == set(rec["layout"])
+    assert arrays["faces"].dtype == np.int64
+    np.testing.assert_array_equal(arrays["faces"], load_mesh(horses / "3.obj").faces)
+    # the smallest arrays come first: the differences lie in the first chunk
+    assert max(rec["layout"][a]["offset"] for a in ("area", "conformal")) < rec["layout"]["A"]["offset"]
+    # only what is asked for is read, and it is verified
+    part, _, _ = read_entry(str(store), "shapes/3", names=["area", "nothing"])
+    assert list(part) == ["area"]
+    np.testing.assert_array_equal(part["area"], arrays["area"])
+    base, _, _ = read_entry(str(store), "base")
+    assert base["eigenvectors"].shape == (8431, K) and base["eigenvalues"].shape == (K,)
+    # the hat-target functional map is kept factored and rebuilt bit for bit
+    assert attrs["fmap"] == "factored" and "fmap" not in arrays
     # the API the applications build on
     mesh = load_mesh(horses / "1.obj")
     np.testing.assert_array_equal(st.base_mesh().vertices, mesh.vertices)
@@ -82,6 +102,9 @@ def test_layout_metadata_and_api(horses, tmp_path, eig_cache):
     assert ops.stiffness.shape == (8431, 8431) and ops.method == "cotan"
     F = st.functional_map("3")
     assert F.matrix.shape == (8431, K)
+    _, _, F_mem = member_differences(st.basis(), mesh_3 := load_mesh(horses / "3.obj"), None, option="lb-hat")
+    np.testing.assert_array_equal(F.matrix, F_mem.matrix)
+    assert F.target.n_vertices == mesh_3.n_vertices
     ds = st.differences()
     assert ds.names == NAMES and ds.base == "1" and ds.basis.size == K
     assert ds.arrays("area").shape == (4, K, K)
@@ -96,11 +119,11 @@ def test_truncated_and_corrupted_entries_are_detected_and_recomputed(horses, tmp
     _run(horses, store, eig_cache)
     before = _contents(store)
     # truncate one chunk of shape 2, flip one byte (same length) in a chunk of shape 4
-    f2 = _chunk_file(store, "2", "area")
+    f2, _ = _chunk_file(store, "2", "area")
     f2.write_bytes(f2.read_bytes()[: len(f2.read_bytes()) // 2])
-    f4 = _chunk_file(store, "4", "fmap")
+    f4, at = _chunk_file(store, "4", "conformal")
     raw = bytearray(f4.read_bytes())
-    raw[len(raw) // 2] ^= 0xFF
+    raw[at] ^= 0xFF
     f4.write_bytes(bytes(raw))
     st = open_store(store)
     status = st.status()
@@ -108,7 +131,7 @@ def test_truncated_and_corrupted_entries_are_detected_and_recomputed(horses, tmp
     assert status["2"] is not None and status["4"] is not None
     with pytest.raises(StoreError, match=r"2 of 4 shapes are not usable; first: .*shape '2'.*re-run `shapediffs compute"):
         st.differences()
-    with pytest.raises(StoreError, match=r"shape '4' .* is (corrupted \(checksum mismatch\)|array 'fmap' unreadable)"):
+    with pytest.raises(StoreError, match=r"shape '4' .* is corrupted \(checksum mismatch of array 'conformal'\)"):
         st.entry("4")
     rep = _run(horses, store, eig_cache)
     assert rep["computed"] == ["2", "4"] and rep["reused"] == ["1", "3"]
@@ -123,7 +146,7 @@ def test_truncated_and_corrupted_entries_are_detected_and_recomputed(horses, tmp
     rep = _run(horses, store, eig_cache)
     assert rep["computed"] == ["3"] and "incomplete" in rep["invalid"]["3"]
     # a corrupted base is recomputed; the same eigenpairs (cache) keep every member valid
-    fb = sorted(p for p in (store / "base" / "eigenvectors" / "c").rglob("*") if p.is_file())[0]
+    fb, _ = _chunk_file(store, "base", "eigenvectors", group="")
     fb.write_bytes(fb.read_bytes()[:100])
     with pytest.raises(StoreError, match="base entry"):
         open_store(store).differences()

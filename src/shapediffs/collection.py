@@ -136,12 +136,7 @@ def member_differences(
         target = lb_basis(mesh, kt, operators=ops, solver=solver, warm_start=warm_start, cache_dir=cache_dir)
     else:
         target = hat_basis(mesh, operators=ops)
-    if correspondence is None:
-        fmap = FunctionalMap.identity(base, target)
-    elif hasattr(correspondence, "nnz") or (hasattr(correspondence, "ndim") and np.ndim(correspondence) == 2):
-        fmap = FunctionalMap.from_fuzzy(correspondence, base, target)
-    else:
-        fmap = FunctionalMap.from_p2p(correspondence, base, target)
+    fmap = FunctionalMap.from_correspondence(correspondence, base, target)
     V, R = shape_differences(fmap)
     return V, R, fmap
 

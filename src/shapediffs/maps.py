@@ -187,6 +187,23 @@ class FunctionalMap:
             )
         return cls.from_p2p(np.arange(target.n_vertices), source, target)
 
+    @classmethod
+    def from_correspondence(cls, correspondence, source: Basis, target: Basis) -> "FunctionalMap":
+        """The map of a correspondence ``N -> M`` in any of its forms.
+
+        Parameters
+        ----------
+        correspondence : None, (n_N,) int array, or (n_N, n_M) matrix
+            ``None``: identical tessellations (:meth:`identity`); an index
+            array: point-to-point ``T: N -> M`` (:meth:`from_p2p`); a sparse or
+            2-D matrix: a fuzzy map (:meth:`from_fuzzy`).
+        """
+        if correspondence is None:
+            return cls.identity(source, target)
+        if sp.issparse(correspondence) or np.ndim(correspondence) == 2:
+            return cls.from_fuzzy(correspondence, source, target)
+        return cls.from_p2p(correspondence, source, target)
+
     # -- algebra ---------------------------------------------------------
     def compose(self, other: "FunctionalMap") -> "FunctionalMap":
         """``other o self``: ``L^2(M) -> L^2(N) -> L^2(K)`` for ``other: L^2(N) -> L^2(K)``."""

@@ -53,6 +53,7 @@ import io
 import os
 import secrets
 import warnings
+from collections import OrderedDict
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -343,7 +344,29 @@ class _Topology:
     report: MeshReport
 
 
+#: Topologies of the last few face arrays seen, by content: the meshes of a
+#: collection usually share one tessellation, and the topology (13 ms of the
+#: 29 ms a 14K-vertex OFF file took to load) depends on the faces alone.
+_TOPOLOGY_CACHE: "OrderedDict[tuple, _Topology]" = OrderedDict()
+_TOPOLOGY_CACHE_SIZE = 8
+
+
 def _topology(f: np.ndarray, n: int) -> _Topology:
+    """:func:`_topology_of`, cached by the faces' content (a BLAKE2b digest)."""
+    f = np.ascontiguousarray(f, dtype=np.int64)
+    key = (int(n), f.shape, hashlib.blake2b(memoryview(f).cast("B"), digest_size=20).digest())
+    topo = _TOPOLOGY_CACHE.get(key)
+    if topo is None:
+        topo = _topology_of(f, n)
+        _TOPOLOGY_CACHE[key] = topo
+        while len(_TOPOLOGY_CACHE) > _TOPOLOGY_CACHE_SIZE:
+            _TOPOLOGY_CACHE.popitem(last=False)
+    else:
+        _TOPOLOGY_CACHE.move_to_end(key)
+    return topo
+
+
+def _topology_of(f: np.ndarray, n: int) -> _Topology:
     """Edges and :class:`MeshReport` of faces ``f`` (m, 3) over ``n`` vertices.
 
     Half-edge ``h = i * m + j`` runs from corner ``i`` to corner ``i + 1``

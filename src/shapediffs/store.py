@@ -16,12 +16,30 @@ Layout
       shapes/<key>/              one group per shape (the base included), <key> from the name
         vertices, faces, W_*, A                           the member's operators
         eigenvalues, eigenvectors                         [option lb: k_target eigenpairs]
-        fmap (k_N, k_M) | fmap_data/_indices/_indptr      functional map L2(base) -> L2(shape)
+        fmap (k_N, k_M)                                   [lb] functional map L2(base) -> L2(shape)
         area (k, k), conformal (k, k)                     [lb, lb-hat] V and R
         area_data/..., conformal_gram_data/...            [hat] V (CSR) and K = F^T W_N F
                                                           (R = W_base^+ K, kept as an operator)
         T (n_shape,)                                      [p2p, template] T: shape -> base
         P_data/_indices/_indptr                           [fuzzy] the row-stochastic map
+
+These are the *logical* arrays of an entry (what :func:`read_entry`
+returns).  On disk an entry group holds them packed into at most two 1-D
+Zarr arrays, ``float64`` and ``int32`` (``int64`` when an integer does not
+fit), smallest arrays first, in chunks of :data:`CHUNK` values; the
+completion record's ``layout`` gives, per logical array, its dtype, shape,
+packed array, offset and SHA-256.  Zarr spends milliseconds per array it
+creates and per megabyte it writes, so one entry of a dozen separate arrays
+cost ~85 ms to write at 14K vertices, more than computing it; packed, ~15 ms.
+Reading only the differences (:meth:`CollectionStore.differences`) touches
+the first chunk of an entry.
+
+For a hat target (options ``lb-hat`` and ``hat``) the functional map is not
+stored densely: it is the correspondence written in the base's basis (``F =
+P Phi_base``), so the entry keeps it factored (attribute ``fmap =
+"factored"``: the correspondence ``T`` / ``P`` here, ``Phi_base`` in the base
+entry) and :meth:`CollectionStore.functional_map` rebuilds it exactly; dense
+it would be ``n_shape x k`` floats, most of the store.
 
 Collection metadata (root attribute ``shapediffs``): ``format``,
 ``format_version``, ``package_version``, ``parameters`` (option, k,
@@ -32,17 +50,18 @@ sha256 of its bytes), ``updated``.
 Completion records and validity
 -------------------------------
 Every entry (``base`` and each shape) is written in one go: the group is
-recreated empty, its arrays are written, and *last* its attribute
-``complete`` is set: ``{"key", "checksum", "arrays", "format_version"}``
-and, for shapes, ``base_key`` and ``base_checksum`` (the base entry they
-were computed against: a member is valid only with that very base).
-``key`` hashes the entry's inputs and parameters (:func:`base_key`,
-:func:`member_key`); ``checksum`` is a SHA-256 of every array (name, dtype,
-shape, bytes) and of the other attributes.  An entry is valid only if the
-record exists, its key is the expected one and the checksum of what is read
-back matches; anything else (a run killed mid-entry, a truncated or edited
-chunk, changed inputs) is recomputed by ``shapediffs compute`` and never
-read by :meth:`CollectionStore.differences`.
+recreated empty, its packed arrays are written, and *last* its attribute
+``complete`` is set: ``{"key", "layout", "checksum", "arrays",
+"format_version"}`` and, for shapes, ``base_key`` and ``base_checksum``
+(the base entry they were computed against: a member is valid only with
+that very base).  ``key`` hashes the entry's inputs and parameters
+(:func:`base_key`, :func:`member_key`); each layout item carries the SHA-256
+of its array (name, dtype, shape, bytes) and ``checksum`` is a SHA-256 of the
+layout and of the other attributes.  An entry is valid only if the record
+exists, its key is the expected one and every array read back matches its
+SHA-256; anything else (a run killed mid-entry, a truncated or edited chunk,
+changed inputs) is recomputed by ``shapediffs compute`` and never used by
+:meth:`CollectionStore.differences`, which verifies what it reads.
 
 Keys
 ----
@@ -93,7 +112,9 @@ __all__ = [
 ]
 
 FORMAT = "shapediffs-store"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: Elements per chunk of an entry's packed arrays (2 MiB of float64).
+CHUNK = 1 << 18
 META = "shapediffs"
 
 
@@ -179,15 +200,21 @@ def member_key(bkey: str, input_sha256: list, params: dict, *, kind: str, one_ba
     })
 
 
-def checksum(arrays: dict, attrs: dict) -> str:
-    """SHA-256 of arrays (sorted by name: name, dtype, shape, C-order bytes) and attributes."""
+def _array_sha256(name: str, a: np.ndarray) -> str:
     h = hashlib.sha256()
-    for name in sorted(arrays):
-        a = np.ascontiguousarray(arrays[name])
-        h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
-        h.update(a.tobytes())
-    h.update(json.dumps(attrs, sort_keys=True, separators=(",", ":"), default=str).encode())
+    h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
+    h.update(np.ascontiguousarray(a).tobytes())
     return h.hexdigest()
+
+
+def _json(obj) -> bytes:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str).encode()
+
+
+def checksum(layout: dict, attrs: dict) -> str:
+    """SHA-256 of an entry's layout (which holds every array's own SHA-256 of
+    name, dtype, shape and C-order bytes) and of its other attributes."""
+    return hashlib.sha256(_json(layout) + b"|" + _json(attrs)).hexdigest()
 
 
 # ---------------------------------------------------------------------------
@@ -210,6 +237,13 @@ def put_matrix(arrays: dict, attrs: dict, name: str, M) -> None:
         arrays[name] = np.ascontiguousarray(M)
 
 
+def matrix_parts(attrs: dict, name: str) -> list:
+    """Array names :func:`put_matrix` used for ``name`` (to read only those)."""
+    if name in attrs.get("sparse", {}):
+        return [f"{name}_data", f"{name}_indices", f"{name}_indptr"]
+    return [name]
+
+
 def get_matrix(arrays: dict, attrs: dict, name: str):
     """Inverse of :func:`put_matrix` (``None`` when absent)."""
     shape = attrs.get("sparse", {}).get(name)
@@ -220,31 +254,72 @@ def get_matrix(arrays: dict, attrs: dict, name: str):
     return arrays.get(name)
 
 
-def write_entry(location, path: str, arrays: dict, attrs: dict, record: dict) -> dict:
-    """Write one entry: recreate the group empty, write arrays, then the completion record.
+def _pack_dtype(a: np.ndarray) -> str:
+    """The packed array an entry array goes into: ``float64`` or ``int64``."""
+    if a.dtype.kind == "f" and a.dtype.itemsize <= 8:
+        return "float64"
+    if a.dtype.kind in "biu" and (a.dtype.kind != "u" or a.dtype.itemsize < 8):
+        return "int64"
+    raise TypeError(f"cannot store an array of dtype {a.dtype} (float or integer only)")
 
-    ``record`` (``key`` and extra fields) is completed with ``checksum`` and ``arrays``
-    and returned.
+
+def write_entry(location, path: str, arrays: dict, attrs: dict, record: dict) -> dict:
+    """Write one entry: recreate the group empty, write its packed arrays, then the
+    completion record.
+
+    The arrays are packed into (at most) two 1-D Zarr arrays, ``float64`` and
+    ``int32`` (``int64`` if some integer does not fit), small ones first, chunked by :data:`CHUNK` elements; the
+    record's ``layout`` says where each array lies (see the module docstring).
+    ``record`` (``key`` and extra fields) is completed with ``layout``,
+    ``checksum``, ``arrays`` and ``format_version`` and returned.
     """
     attrs = json.loads(json.dumps(attrs))  # plain JSON types, and zarr must not alias the caller's dict
-    g = _open(location, path, mode="w", attributes=dict(attrs))
-    for name in sorted(arrays):
+    layout, parts, fill = {}, {"float64": [], "int64": []}, {"float64": 0, "int64": 0}
+    # small arrays (the differences, eigenvalues) first: reading them touches one chunk
+    for name in sorted(arrays, key=lambda n: (np.size(arrays[n]), n)):
         a = np.ascontiguousarray(arrays[name])
-        chunks = tuple(max(1, s) for s in a.shape) if a.ndim else ()
-        # floating-point results (eigenvectors, maps, differences) barely compress and
-        # zstd cost ~40% of an entry's write time; integer arrays (faces, indices) do compress
-        extra = {"compressors": None} if a.dtype.kind == "f" else {}
-        g.create_array(name, data=a, chunks=chunks, **extra)
+        packed = _pack_dtype(a)
+        layout[name] = {"dtype": a.dtype.str, "shape": list(a.shape), "in": packed, "offset": fill[packed],
+                        "sha256": _array_sha256(name, a)}
+        parts[packed].append(a.ravel())
+        fill[packed] += a.size
+    # integers (faces, CSR indices, maps) as int32 when they all fit: half the bytes
+    ints = parts.pop("int64")
+    if ints and all(p.size == 0 or (p.min() >= -(2**31) and p.max() < 2**31) for p in ints):
+        parts["int32"] = ints
+        for L in layout.values():
+            if L["in"] == "int64":
+                L["in"] = "int32"
+    else:
+        parts["int64"] = ints
+    g = _open(location, path, mode="w", attributes=dict(attrs))
+    for packed, pieces in parts.items():
+        if not pieces:
+            continue
+        data = np.concatenate([p.astype(packed, copy=False) for p in pieces])
+        # uncompressed: the floating-point results barely compress, and zarr's codecs
+        # cost more time than the bytes they save on a local disk
+        g.create_array(packed, data=data, chunks=(max(1, min(CHUNK, data.size)),), compressors=None)
     rec = dict(record)
-    rec["checksum"] = checksum(arrays, attrs)
+    rec["layout"] = layout
+    rec["checksum"] = checksum(layout, attrs)
     rec["arrays"] = sorted(arrays)
     rec["format_version"] = FORMAT_VERSION
     g.attrs["complete"] = rec  # last: the entry is valid from here on
     return rec
 
 
-def read_entry(location, path: str, key: str | None = None):
-    """Read and verify one entry.
+def read_entry(location, path: str, key: str | None = None, names=None):
+    """Read and verify one entry (all of its arrays, or only ``names``).
+
+    Every array read is checked against its SHA-256 in the record, and the
+    record against the entry checksum; reading a few arrays reads only the
+    chunks they lie in.
+
+    Parameters
+    ----------
+    names : iterable of str, optional
+        The arrays wanted (absent ones are skipped); default all.
 
     Returns
     -------
@@ -263,16 +338,42 @@ def read_entry(location, path: str, key: str | None = None):
     rec = attrs.pop("complete", None)
     if not isinstance(rec, dict) or "checksum" not in rec:
         raise InvalidEntry(path, "incomplete (no completion record)")
+    if rec.get("format_version") != FORMAT_VERSION or not isinstance(rec.get("layout"), dict):
+        raise InvalidEntry(path, f"of another format version ({rec.get('format_version')})")
     if key is not None and rec.get("key") != key:
         raise InvalidEntry(path, "stale (inputs or parameters changed)")
+    layout = rec["layout"]
+    if checksum(layout, attrs) != rec["checksum"]:
+        raise InvalidEntry(path, "corrupted (checksum mismatch of its attributes)")
+    wanted = sorted(layout) if names is None else [n for n in dict.fromkeys(names) if n in layout]
     arrays = {}
+    name = None
     try:
-        for name in rec.get("arrays", []):
-            arrays[name] = g[name][...]
+        spans = {}
+        for name in wanted:
+            L = layout[name]
+            size = int(np.prod(L["shape"], dtype=np.int64))
+            lo, hi = spans.get(L["in"], (None, None))
+            spans[L["in"]] = (L["offset"] if lo is None else min(lo, L["offset"]),
+                              L["offset"] + size if hi is None else max(hi, L["offset"] + size))
+        blocks = {}
+        for packed, (lo, hi) in spans.items():
+            name = packed
+            z = g[packed]
+            if z.ndim != 1 or z.shape[0] < hi:
+                raise ValueError(f"packed array holds {z.shape[0]} values, the layout needs {hi}")
+            blocks[packed] = (lo, z[lo:hi] if hi > lo else np.empty(0, dtype=packed))
+        for name in wanted:
+            L = layout[name]
+            lo, block = blocks[L["in"]]
+            size = int(np.prod(L["shape"], dtype=np.int64))
+            a = block[L["offset"] - lo : L["offset"] - lo + size].astype(np.dtype(L["dtype"]), copy=False)
+            arrays[name] = a.reshape(L["shape"])
     except Exception as exc:
         raise InvalidEntry(path, f"array {name!r} unreadable ({type(exc).__name__}: {exc})") from None
-    if checksum(arrays, attrs) != rec["checksum"]:
-        raise InvalidEntry(path, "corrupted (checksum mismatch)")
+    for name in wanted:
+        if _array_sha256(name, arrays[name]) != layout[name]["sha256"]:
+            raise InvalidEntry(path, f"corrupted (checksum mismatch of array {name!r})")
     return arrays, attrs, rec
 
 
@@ -356,7 +457,14 @@ def member_entry(name, mesh, V, R, fmap, correspondence, *, option):
     if target.kind == "lb":
         arrays["eigenvalues"] = target.eigenvalues
         arrays["eigenvectors"] = target.eigenvectors
-    put_matrix(arrays, attrs, "fmap", fmap.matrix)
+    if target.kind == "hat":
+        # F = P Phi_base (or P for option hat) is the correspondence itself in the base's
+        # basis: kept in factored form (the correspondence below and the base entry) and
+        # rebuilt bit for bit by CollectionStore.functional_map; dense, it would be
+        # n_shape x k floats per shape (7 MB at 14K vertices, k = 64), most of the store
+        attrs["fmap"] = "factored"
+    else:
+        put_matrix(arrays, attrs, "fmap", fmap.matrix)
     if option == "hat":
         put_matrix(arrays, attrs, "area", sp.csr_matrix(V.matrix) if sp.issparse(V.matrix) else V.dense)
         F = fmap.matrix
@@ -374,6 +482,20 @@ def member_entry(name, mesh, V, R, fmap, correspondence, *, option):
         attrs["correspondence"] = "p2p"
         arrays["T"] = np.asarray(correspondence, dtype=np.int64)
     return arrays, attrs
+
+
+def _correspondence(arrays, attrs):
+    kind = attrs.get("correspondence")
+    if kind == "fuzzy":
+        return get_matrix(arrays, attrs, "P")
+    if kind == "p2p":
+        return arrays["T"]
+    return None
+
+
+#: Arrays :func:`differences_from` needs (the rest of an entry is not read).
+DIFFERENCE_ARRAYS = ("area", "conformal", "area_data", "area_indices", "area_indptr", "conformal_gram",
+                     "conformal_gram_data", "conformal_gram_indices", "conformal_gram_indptr")
 
 
 def differences_from(arrays, attrs, basis, name):
@@ -463,11 +585,13 @@ class CollectionStore:
                 ) from None
         return self._base
 
-    def entry(self, name):
-        """Verified ``(arrays, attrs, record)`` of a shape (:class:`StoreError` if invalid)."""
+    def entry(self, name, names=None):
+        """Verified ``(arrays, attrs, record)`` of a shape (:class:`StoreError` if invalid).
+
+        ``names``: only these arrays (see :func:`read_entry`); default all."""
         path = self._path(name)
         try:
-            got = read_entry(self.location, path)
+            got = read_entry(self.location, path, names=names)
         except InvalidEntry as exc:
             raise StoreError(
                 f"{self.location}: shape {name!r} ({path}) is {exc.reason}; re-run `shapediffs compute` with this "
@@ -510,24 +634,19 @@ class CollectionStore:
         """The mesh of a shape, as stored."""
         if name == self.base:
             return self.base_mesh()
-        arrays, _, _ = self.entry(name)
+        arrays, _, _ = self.entry(name, names=["vertices", "faces"])
         return mesh_from(arrays, name)
 
     def operators(self, name):
         """Stiffness and mass of a shape (:class:`~shapediffs.operators.Operators`)."""
-        arrays, attrs, _ = self.entry(name)
+        arrays, attrs, _ = self.entry(name, names=["W_data", "W_indices", "W_indptr", "A"])
         return operators_from(arrays, attrs)
 
     def correspondence(self, name):
         """``T: name -> base`` as given by the source: ``None`` (identical tessellation),
         an ``(n_shape,)`` int array, or an ``(n_shape, n_base)`` sparse fuzzy map."""
-        arrays, attrs, _ = self.entry(name)
-        kind = attrs.get("correspondence")
-        if kind == "fuzzy":
-            return get_matrix(arrays, attrs, "P")
-        if kind == "p2p":
-            return arrays["T"]
-        return None
+        arrays, attrs, _ = self.entry(name, names=["T", "P_data", "P_indices", "P_indptr"])
+        return _correspondence(arrays, attrs)
 
     def functional_map(self, name):
         """The functional map ``F: L2(base) -> L2(name)`` as a :class:`~shapediffs.maps.FunctionalMap`."""
@@ -539,6 +658,8 @@ class CollectionStore:
         ops = operators_from(arrays, attrs)
         target = LBBasis(mesh, ops, arrays["eigenvalues"], arrays["eigenvectors"]) if "eigenvalues" in arrays \
             else HatBasis(mesh, ops)
+        if attrs.get("fmap") == "factored":
+            return FunctionalMap.from_correspondence(_correspondence(arrays, attrs), self.basis(), target)
         return FunctionalMap(get_matrix(arrays, attrs, "fmap"), self.basis(), target)
 
     def differences(self, names=None):
@@ -557,9 +678,9 @@ class CollectionStore:
         names = self.names if names is None else list(names)
         basis = self.basis()
         area, conf, bad = [], [], {}
-        for n in names:  # one verified read per shape
+        for n in names:  # one verified read per shape, of the differences only
             try:
-                arrays, attrs, _ = self.entry(n)
+                arrays, attrs, _ = self.entry(n, names=DIFFERENCE_ARRAYS)
             except StoreError as exc:
                 bad[n] = str(exc)
                 continue
