@@ -457,10 +457,11 @@ def _rayleigh_ritz(P, Y0, nwant=None):
     CY0 = P.C(Y0)
     G = Y0.T @ CY0
     G = 0.5 * (G + G.T)
-    if nwant is None or nwant >= G.shape[0]:
-        th, U = la.eigh(G)
-    else:
-        th, U = la.eigh(G, subset_by_index=[0, nwant - 1])
+    # divide and conquer on the whole (small) matrix: ~3x faster than MRRR
+    # ("evr") on a subset of it at m ~ 200-500, one BLAS thread
+    th, U = la.eigh(G, driver="evd")
+    if nwant is not None and nwant < G.shape[0]:
+        th, U = th[:nwant], U[:, :nwant]
     Y = Y0 @ U
     # residuals through the sparse operator: 2 nnz(W) flops per column instead
     # of a dense (n x m x m) product
@@ -644,7 +645,8 @@ def _block_krylov(P, Tapply, X0, kwant, kret, deg, c, scale, tol, m_max, timer, 
             Hs = H[:nbr, :nbr]
             Hs = 0.5 * (Hs + Hs.T)
             ke = min(kret, nbr)
-            psi, S = la.eigh(Hs, subset_by_index=[nbr - ke, nbr - 1])
+            psi, S = la.eigh(Hs, driver="evd")  # all pairs: faster than a subset
+            psi, S = psi[nbr - ke:], S[:, nbr - ke:]
             psi = psi[::-1].copy()
             S = np.asfortranarray(S[:, ::-1])  # positive strides: BLAS path
             rp = np.linalg.norm(R @ S[m:nb, :], axis=0)
@@ -733,7 +735,9 @@ def _cost_degree(k_ret, n, t_solve, t_flop, b, max_deg=6):
     Krylov dimension (FAUST / torus / sphere, b = 16, alpha = 0.3):
     m(d) ~ k_ret * (1.1 + 2 / d_eff) + 400 / d_eff + 2 b, d_eff = d * rate(alpha) /
     rate(0.3) accounting for the shift needed at high degree.
-    Cost: m * d * t_solve (solves) + 3 n m^2 t_flop (Gram-Schmidt + RR).
+    Cost: m * d * t_solve (solves) + 6 n m^2 t_flop (Gram-Schmidt twice, the
+    convergence monitor and RR; fitted to the stage timers at n = 6252, k = 192,
+    one BLAS thread: 3.8e-10 s per n m^2 with t_flop ~ 6-7e-11).
     """
     r03 = math.acosh(_xk(0.3))
     best = None
@@ -741,7 +745,7 @@ def _cost_degree(k_ret, n, t_solve, t_flop, b, max_deg=6):
         alpha = _alpha_for_degree(deg)
         d_eff = deg * math.acosh(_xk(alpha)) / r03
         m = min(k_ret * (1.1 + 2.0 / d_eff) + 400.0 / d_eff + 2 * b, n)
-        cost = m * deg * t_solve + 3.0 * n * m * m * t_flop
+        cost = m * deg * t_solve + 6.0 * n * m * m * t_flop
         if best is None or cost < best[0]:
             best = (cost, deg)
     return best[1]
@@ -779,7 +783,9 @@ def _krylov_solve(W, d, k, tol_eff, seed, timer, info, block=None, deg=None,
     if tau_cut is None:
         info["krylov_failure"] = "could not place the spectral cut"
         return None
-    t_solve = 4.0 * max(_LAST_LDL_NNZ[0], n) / 2.0e9
+    # per right-hand side in blocks: ~4 nnz(L) flops at ~6 GFlop/s (the cholespy
+    # block solves measured 0.15-0.18 ms at nnz(L) = 243K, n = 6252)
+    t_solve = 4.0 * max(_LAST_LDL_NNZ[0], n) / 6.0e9
     if deg is None:
         deg = _cost_degree(kret, n, t_solve, _flop_time(), block)
     alpha = _alpha_for_degree(deg)
