@@ -79,7 +79,8 @@ TARGETS = {
 }
 
 FULL = {
-    "paper_a": dict(n_vertices=6500, n_shapes=64, option="lb", k=64, k_target=192, pyfmaps_sample=16, seed=1),
+    "paper_a": dict(n_vertices=6500, n_shapes=64, option="lb", k=64, k_target=192, pyfmaps_sample=16, seed=1,
+                    store_workers=2),
     "paper_b": dict(n_vertices=14000, n_shapes=218, option="lb-hat", k=64, k_target=None, pyfmaps_sample=0, seed=2,
                     store_workers=2),
     "parallel": dict(n_shapes=32, workers=2),  # on the paper_a collection
@@ -87,7 +88,8 @@ FULL = {
     "scale_collection": dict(sizes=[16, 32, 64, 128, 256, 512], n_vertices=2562, option="lb-hat", k=64),
 }
 QUICK = {
-    "paper_a": dict(n_vertices=362, n_shapes=5, option="lb", k=12, k_target=36, pyfmaps_sample=0, seed=1),
+    "paper_a": dict(n_vertices=362, n_shapes=5, option="lb", k=12, k_target=36, pyfmaps_sample=0, seed=1,
+                    store_workers=2),
     "paper_b": dict(n_vertices=642, n_shapes=6, option="lb-hat", k=12, k_target=None, pyfmaps_sample=0, seed=2,
                     store_workers=2),
     "parallel": dict(n_shapes=4, workers=2),
@@ -600,6 +602,12 @@ def case_paper(name, cfg, tmp, cache, args):
         md = so["maps"] + so["differences"]
         ratio["maps+differences"] = _r(st["maps+differences"] / md) if md > 0 else None
         ratio["end_to_end"] = _r(theirs["end_to_end_s"] / ours["end_to_end_s"])
+        st_runs = res.get("store") or {}
+        for label, run in st_runs.items():
+            # pyfmaps (serial, in memory, no store) over our `shapediffs compute --workers N` run, which
+            # does more (hashes the inputs, writes the store; no PCA): the comparison a user makes
+            if label.startswith("processes_") and run.get("total_s"):
+                ratio[f"end_to_end_{label}"] = _r(theirs["end_to_end_s"] / run["total_s"])
         res["ratio_pyfmaps_over_ours"] = ratio
         res["agreement"] = _agreement(paths, cfg, theirs)
     log(f"{name}: floors")
@@ -621,6 +629,8 @@ def case_paper(name, cfg, tmp, cache, args):
            if res.get("store") and "error" not in res["store"] else {}),
         "speedup_vs_pyfmaps_met": (res["ratio_pyfmaps_over_ours"]["end_to_end"] >= TARGETS["speedup_vs_pyfmaps"]
                                    if "ratio_pyfmaps_over_ours" in res else None),
+        **{f"speedup_vs_pyfmaps_met_{k[len('end_to_end_'):]}": v >= TARGETS["speedup_vs_pyfmaps"]
+           for k, v in res.get("ratio_pyfmaps_over_ours", {}).items() if k.startswith("end_to_end_processes_")},
     }
     res["loadavg_after"] = loadavg()
     return res
@@ -1098,10 +1108,15 @@ def _store_sentence(c, t) -> str:
     w = next(k for k in st if k.startswith("processes_"))
     n = w.split("_", 1)[1]
     met = t.get(f"end_to_end_met_workers_{n}")
+    rp = c.get("ratio_pyfmaps_over_ours", {}).get(f"end_to_end_{w}")
+    pmet = t.get(f"speedup_vs_pyfmaps_met_{w}")
     return (f"; through `shapediffs.parallel.compute_store` (`shapediffs compute`, end to end from the files "
             f"into a store, no PCA): {_f(st['serial']['total_s'])} s serial, **{_f(st[w]['total_s'])} s with "
             f"--workers {n}** ({_f(st[w].get('speedup_vs_serial'))}x), target < {t['end_to_end_target_s']:.0f} s "
-            f"with {n} workers: {'met' if met else 'not met'}")
+            f"with {n} workers: {'met' if met else 'not met'}"
+            + ("" if rp is None else
+               f"; pyfmaps (serial, in memory) / `shapediffs compute --workers {n}`: **{_f(rp)}x** "
+               f"(>= {t['speedup_vs_pyfmaps_target']:.0f}x: {'met' if pmet else 'not met'})"))
 
 
 PLACEHOLDER = "(run `python benchmarks/run.py` to fill)\n"

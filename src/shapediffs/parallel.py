@@ -171,35 +171,64 @@ def _run_serial(tasks, source, done):
         done(res)
 
 
-def _run_local(tasks, source, workers, done):
-    import multiprocessing as mp
-    from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
-    from concurrent.futures.process import BrokenProcessPool
+def _warm_worker() -> int:
+    """A no-op task that makes a fresh worker import what members need."""
+    from . import collection, store  # noqa: F401
 
-    ctx = mp.get_context("spawn")
-    with _single_thread_env():
-        ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_local_worker,
-                                 initargs=(source,))
-        try:
-            futs = {ex.submit(compute_member, t): t["name"] for t in tasks}
-            pending = set(futs)
-            while pending:
-                finished, pending = wait(pending, return_when=FIRST_EXCEPTION)
-                for f in finished:
-                    exc = f.exception()
-                    if exc is not None:
-                        for g in pending:
-                            g.cancel()
-                        if isinstance(exc, BrokenProcessPool):
-                            raise RuntimeError(
-                                f"a worker process died (killed, or out of memory) while computing "
-                                f"{futs[f]!r}; shapes already written are kept: re-run the same command to resume "
-                                "(with fewer --workers if memory is short)"
-                            ) from exc
-                        raise _note(exc, futs[f])
-                    done(f.result())
-        finally:
-            ex.shutdown(wait=True, cancel_futures=True)
+    return os.getpid()
+
+
+class _LocalPool:
+    """Local worker processes (spawned, one BLAS thread each, the Source shipped once).
+
+    Created before the base basis is computed, so that the workers start and
+    import while the parent solves the base's eigenproblem; ``warm`` submits one
+    no-op per worker to make them start now (a ProcessPoolExecutor otherwise
+    starts them at the first real task).
+    """
+
+    def __init__(self, source, workers: int, warm: bool = True):
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        self.workers = workers
+        with _single_thread_env():
+            self.ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                          initializer=_init_local_worker, initargs=(source,))
+            self._warm = [self.ex.submit(_warm_worker) for _ in range(workers)] if warm else []
+
+    def run(self, tasks, done):
+        from concurrent.futures import FIRST_EXCEPTION, wait
+        from concurrent.futures.process import BrokenProcessPool
+
+        futs = {self.ex.submit(compute_member, t): t["name"] for t in tasks}
+        pending = set(futs)
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_EXCEPTION)
+            for f in finished:
+                exc = f.exception()
+                if exc is not None:
+                    for g in pending:
+                        g.cancel()
+                    if isinstance(exc, BrokenProcessPool):
+                        raise RuntimeError(
+                            f"a worker process died (killed, or out of memory) while computing "
+                            f"{futs[f]!r}; shapes already written are kept: re-run the same command to resume "
+                            "(with fewer --workers if memory is short)"
+                        ) from exc
+                    raise _note(exc, futs[f])
+                done(f.result())
+
+    def close(self):
+        self.ex.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_local(tasks, source, workers, done):
+    pool = _LocalPool(source, workers, warm=False)
+    try:
+        pool.run(tasks, done)
+    finally:
+        pool.close()
 
 
 def _run_dask(tasks, source, address, done):
@@ -340,79 +369,89 @@ def compute_store(
     )
     root, existing = _prepare_root(loc, meta, overwrite)
     root.attrs[st.META] = meta
-
-    # -- base -------------------------------------------------------------
-    bkey = st.base_key(hashes[src.mesh_files[src.base]], params)
+    n_workers = default_workers() if workers is None else max(1, int(workers))
+    pool = None
     try:
-        bsum = st.read_entry(loc, "base", bkey)[2]["checksum"]
-        why = None
-    except st.InvalidEntry as exc:
-        why = exc.reason
-    base_computed = why is not None
-    if base_computed:
-        log(f"base {src.base!r}: computing its basis ({'hat' if option == 'hat' else f'{k} eigenpairs'})"
-            + ("" if why.startswith("missing") else f" [entry {why}]"))
-        B = base_basis(src.mesh(src.base), option, int(k) if option != "hat" else 1, laplacian=laplacian, mass=mass,
-                       solver=solver, cache_dir=cache_dir)
-        arrays, attrs = st.base_entry(B)
-        bsum = st.write_entry(loc, "base", arrays, attrs, {"key": bkey})["checksum"]
-    _BASES.clear()
-
-    # -- members ----------------------------------------------------------
-    tasks, reused, invalid = [], [], {}
-    wparams = dict(params, cache_dir=None if cache_dir is None else str(Path(cache_dir).absolute()))
-    for n in src.names:
-        mkey = st.member_key(bkey, [hashes[f] for f in src.inputs(n)], params, kind=src.kind,
-                             one_based=src.one_based, is_base=(n == src.base))
-        path = f"shapes/{keys[n]}"
+        # -- base -------------------------------------------------------------
+        bkey = st.base_key(hashes[src.mesh_files[src.base]], params)
         try:
-            rec = st.read_entry(loc, path, mkey)[2]  # verifies the checksum
-            # members are tied to the base entry's content: a recomputed base that is not
-            # bit-identical (e.g. another eigen-solver run) makes them stale
-            why = None if rec.get("base_checksum") == bsum else "computed against another base entry"
+            bsum = st.read_entry(loc, "base", bkey)[2]["checksum"]
+            why = None
         except st.InvalidEntry as exc:
             why = exc.reason
-        if why is None:
-            reused.append(n)
-            continue
-        if not why.startswith("missing"):
-            invalid[n] = why
-        tasks.append(dict(store=loc, path=path, name=n, key=mkey, base_key=bkey, base_checksum=bsum, params=wparams,
-                          run=run))
-    n_workers = default_workers() if workers is None else max(1, int(workers))
-    where = (f"Dask scheduler {scheduler}" if scheduler else
-             "this process" if n_workers == 1 or len(tasks) <= 1 else f"{min(n_workers, len(tasks))} local processes")
-    log(f"{len(src.names)} shapes: {len(reused)} valid in the store, computing {len(tasks)} on {where}"
-        + (f" ({len(invalid)} invalid: {', '.join(list(invalid)[:3])}{'...' if len(invalid) > 3 else ''})"
-           if invalid else ""))
-    computed, seconds, pids = [], {}, set()
-    if tasks:
-        from tqdm.auto import tqdm
+        base_computed = why is not None
+        if base_computed and not scheduler and n_workers > 1 and len(src.names) > 2:
+            # a new or invalidated base: its members will almost surely be computed too, so
+            # start the workers now, to import while this process solves the base
+            pool = _LocalPool(src, min(n_workers, len(src.names)))
+        if base_computed:
+            log(f"base {src.base!r}: computing its basis ({'hat' if option == 'hat' else f'{k} eigenpairs'})"
+                + ("" if why.startswith("missing") else f" [entry {why}]"))
+            B = base_basis(src.mesh(src.base), option, int(k) if option != "hat" else 1, laplacian=laplacian, mass=mass,
+                           solver=solver, cache_dir=cache_dir)
+            arrays, attrs = st.base_entry(B)
+            bsum = st.write_entry(loc, "base", arrays, attrs, {"key": bkey})["checksum"]
+        _BASES.clear()
 
-        bar = tqdm(total=len(tasks), unit="shape", desc="differences", disable=not progress, file=sys.stderr,
-                   dynamic_ncols=True)
+        # -- members ----------------------------------------------------------
+        tasks, reused, invalid = [], [], {}
+        wparams = dict(params, cache_dir=None if cache_dir is None else str(Path(cache_dir).absolute()))
+        for n in src.names:
+            mkey = st.member_key(bkey, [hashes[f] for f in src.inputs(n)], params, kind=src.kind,
+                                 one_based=src.one_based, is_base=(n == src.base))
+            path = f"shapes/{keys[n]}"
+            try:
+                rec = st.read_entry(loc, path, mkey)[2]  # verifies the checksum
+                # members are tied to the base entry's content: a recomputed base that is not
+                # bit-identical (e.g. another eigen-solver run) makes them stale
+                why = None if rec.get("base_checksum") == bsum else "computed against another base entry"
+            except st.InvalidEntry as exc:
+                why = exc.reason
+            if why is None:
+                reused.append(n)
+                continue
+            if not why.startswith("missing"):
+                invalid[n] = why
+            tasks.append(dict(store=loc, path=path, name=n, key=mkey, base_key=bkey, base_checksum=bsum, params=wparams,
+                              run=run))
+        where = (f"Dask scheduler {scheduler}" if scheduler else
+                 "this process" if n_workers == 1 or len(tasks) <= 1 else f"{min(n_workers, len(tasks))} local processes")
+        log(f"{len(src.names)} shapes: {len(reused)} valid in the store, computing {len(tasks)} on {where}"
+            + (f" ({len(invalid)} invalid: {', '.join(list(invalid)[:3])}{'...' if len(invalid) > 3 else ''})"
+               if invalid else ""))
+        computed, seconds, pids = [], {}, set()
+        if tasks:
+            from tqdm.auto import tqdm
 
-        def done(res):
-            computed.append(res["name"])
-            seconds[res["name"]] = round(res["seconds"], 4)
-            pids.add(res["pid"])
-            bar.set_postfix_str(res["name"][-24:], refresh=False)
-            bar.update(1)
+            bar = tqdm(total=len(tasks), unit="shape", desc="differences", disable=not progress, file=sys.stderr,
+                       dynamic_ncols=True)
 
-        try:
-            if scheduler:
-                _run_dask(tasks, src, scheduler, done)
-            elif n_workers == 1 or len(tasks) <= 1:
-                _run_serial(tasks, src, done)
-            else:
-                _run_local(tasks, src, min(n_workers, len(tasks)), done)
-        finally:
-            bar.close()
-    order = {n: i for i, n in enumerate(src.names)}
-    computed.sort(key=order.get)
-    meta = dict(meta, status="complete", updated=st.now(),
-                last_run=dict(computed=len(computed), reused=len(reused), base_computed=base_computed))
-    root.attrs[st.META] = meta
-    return dict(store=loc, base=src.base, names=list(src.names), base_computed=base_computed, computed=computed,
-                reused=reused, invalid=invalid, processes=sorted(pids), seconds=dict(total=round(time.perf_counter() - t_start, 3),
-                                                             per_shape=seconds))
+            def done(res):
+                computed.append(res["name"])
+                seconds[res["name"]] = round(res["seconds"], 4)
+                pids.add(res["pid"])
+                bar.set_postfix_str(res["name"][-24:], refresh=False)
+                bar.update(1)
+
+            try:
+                if scheduler:
+                    _run_dask(tasks, src, scheduler, done)
+                elif n_workers == 1 or len(tasks) <= 1:
+                    _run_serial(tasks, src, done)
+                elif pool is not None:
+                    pool.run(tasks, done)
+                else:
+                    _run_local(tasks, src, min(n_workers, len(tasks)), done)
+            finally:
+                bar.close()
+        order = {n: i for i, n in enumerate(src.names)}
+        computed.sort(key=order.get)
+        meta = dict(meta, status="complete", updated=st.now(),
+                    last_run=dict(computed=len(computed), reused=len(reused), base_computed=base_computed))
+        root.attrs[st.META] = meta
+        return dict(store=loc, base=src.base, names=list(src.names), base_computed=base_computed, computed=computed,
+                    reused=reused, invalid=invalid, processes=sorted(pids), seconds=dict(total=round(time.perf_counter() - t_start, 3),
+                                                                 per_shape=seconds))
+    finally:
+        if pool is not None:
+            pool.close()
