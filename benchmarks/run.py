@@ -339,6 +339,29 @@ def ours_pipeline(paths, option, k, k_target):
     return out
 
 
+def ours_workers_pipeline(paths, option, k, k_target, workers):
+    """The same work as :func:`ours_pipeline` through ``compute_differences(paths, workers=N)``:
+    the workers read the files and compute the members (pool start-up included), this
+    process solves the base meanwhile; then the same PCA. End to end only (no stages)."""
+    from shapediffs import DifferencePCA
+    from shapediffs.collection import compute_differences
+    import sklearn.decomposition  # noqa: F401
+
+    t0 = time.perf_counter()
+    ds = compute_differences(paths, base=0, option=option, k=k, k_target=k_target, workers=workers)
+    t_diff = time.perf_counter() - t0
+    area = ds.arrays("area")[1:]  # as ours_pipeline: the members, not the base's own identity
+    conf = ds.arrays("conformal")[1:]
+    if len(area) >= 2:
+        DifferencePCA().fit(area)
+        DifferencePCA().fit(conf)
+    wall = time.perf_counter() - t0
+    del ds, area, conf
+    gc.collect()
+    return {"end_to_end_s": _r(wall), "differences_s": _r(t_diff), "workers": workers,
+            "how": f"shapediffs.compute_differences(paths, workers={workers}) + DifferencePCA"}
+
+
 def pyfmaps_pipeline(paths, option, k, k_target, sample=0):
     """The same work with pyfmaps: ``TriMesh.load``, ``compute_operators``, its
     ``laplacian_spectrum`` (what ``TriMesh.process(k)`` runs), ``compute_SD``;
@@ -590,6 +613,9 @@ def case_paper(name, cfg, tmp, cache, args):
     log(f"{name}: shapediffs end to end {ours['end_to_end_s']:.2f} s {ours['stages_s']}")
     res["ours"] = ours
     if cfg.get("store_workers"):
+        w = cfg["store_workers"]
+        res["ours_workers"] = ours_workers_pipeline(paths, cfg["option"], cfg["k"], cfg["k_target"], w)
+        log(f"{name}: shapediffs in memory with {w} workers: {res['ours_workers']['end_to_end_s']:.2f} s")
         res["store"] = _store_runs(name, cfg, folder, tmp)
     if not args.no_pyfmaps:
         sample = cfg["pyfmaps_sample"] if args.pyfmaps_sample is None else args.pyfmaps_sample
@@ -602,6 +628,9 @@ def case_paper(name, cfg, tmp, cache, args):
         md = so["maps"] + so["differences"]
         ratio["maps+differences"] = _r(st["maps+differences"] / md) if md > 0 else None
         ratio["end_to_end"] = _r(theirs["end_to_end_s"] / ours["end_to_end_s"])
+        if res.get("ours_workers"):
+            ratio[f"end_to_end_workers_{res['ours_workers']['workers']}"] = _r(
+                theirs["end_to_end_s"] / res["ours_workers"]["end_to_end_s"])
         st_runs = res.get("store") or {}
         for label, run in st_runs.items():
             # pyfmaps (serial, in memory, no store) over our `shapediffs compute --workers N` run, which
@@ -624,13 +653,16 @@ def case_paper(name, cfg, tmp, cache, args):
         "speedup_vs_pyfmaps_target": TARGETS["speedup_vs_pyfmaps"],
         "applies": not args.quick,
         "end_to_end_met": ours["end_to_end_s"] <= tgt["end_to_end_s"],
+        **({f"end_to_end_met_in_memory_workers_{res['ours_workers']['workers']}":
+            res["ours_workers"]["end_to_end_s"] <= tgt["end_to_end_s"]} if res.get("ours_workers") else {}),
         **({f"end_to_end_met_workers_{cfg['store_workers']}":
             res["store"][f"processes_{cfg['store_workers']}"]["total_s"] <= tgt["end_to_end_s"]}
            if res.get("store") and "error" not in res["store"] else {}),
         "speedup_vs_pyfmaps_met": (res["ratio_pyfmaps_over_ours"]["end_to_end"] >= TARGETS["speedup_vs_pyfmaps"]
                                    if "ratio_pyfmaps_over_ours" in res else None),
         **{f"speedup_vs_pyfmaps_met_{k[len('end_to_end_'):]}": v >= TARGETS["speedup_vs_pyfmaps"]
-           for k, v in res.get("ratio_pyfmaps_over_ours", {}).items() if k.startswith("end_to_end_processes_")},
+           for k, v in res.get("ratio_pyfmaps_over_ours", {}).items()
+           if k.startswith(("end_to_end_processes_", "end_to_end_workers_"))},
     }
     res["loadavg_after"] = loadavg()
     return res
@@ -1038,13 +1070,25 @@ def render_table(results: dict) -> str:
         lines.append(f"| **end to end** | **{_f(c['ours']['end_to_end_s'])}** | {_f(c['floor']['end_to_end_s'])} | "
                      f"{_f(of['end_to_end'])} | {_f(pf['end_to_end_s']) if pf else '–'} | "
                      f"**{_f(rt.get('end_to_end'))}** |")
+        ow = c.get("ours_workers")
+        if ow:
+            wn = ow["workers"]
+            lines.append(f"| **end to end, {wn} workers** (`compute_differences(paths, workers={wn})`) | "
+                         f"**{_f(ow['end_to_end_s'])}** | | | {_f(pf['end_to_end_s']) if pf else '–'} | "
+                         f"**{_f(rt.get(f'end_to_end_workers_{wn}'))}** |")
         lines += ["",
                   f"Target: end to end < {t['end_to_end_target_s']:.0f} s (paper: ~{t['paper_s']:.0f} s"
                   + (f"; one plain eigsh per shape over 2 processes: ~{t['plain_eigsh_2proc_s']:.0f} s"
                      if t.get("plain_eigsh_2proc_s") else "")
-                  + f"): {'met' if t['end_to_end_met'] else 'not met'}; "
-                  f">= {t['speedup_vs_pyfmaps_target']:.0f}x faster than pyfmaps: "
+                  + f"): serially {'met' if t['end_to_end_met'] else 'not met'}"
+                  + (f", with {ow['workers']} workers "
+                     + ("met" if t.get("end_to_end_met_in_memory_workers_%d" % ow["workers"]) else "not met")
+                     if ow else "")
+                  + f"; >= {t['speedup_vs_pyfmaps_target']:.0f}x faster than pyfmaps: serially "
                   + ("–" if t["speedup_vs_pyfmaps_met"] is None else ("met" if t["speedup_vs_pyfmaps_met"] else "not met"))
+                  + (f", with {ow['workers']} workers "
+                     + ("met" if t.get("speedup_vs_pyfmaps_met_workers_%d" % ow["workers"]) else "not met")
+                     if ow and pf else "")
                   + ("" if t.get("applies", True) else " (quick sizes: targets do not apply)")
                   + _store_sentence(c, t)
                   + (f". Agreement with pyfmaps: base eigenvalues to {c['agreement']['base_eigenvalues_max_rel_diff']:.1e} "

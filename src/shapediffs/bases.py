@@ -220,13 +220,18 @@ def normalize_signs(eigenvectors: np.ndarray, mass_diagonal: np.ndarray) -> np.n
     (n, k) array, a sign-flipped copy.
     """
     phi = np.array(eigenvectors, dtype=np.float64, copy=True)
-    third = mass_diagonal @ (phi**3)
-    scale = mass_diagonal @ (np.abs(phi) ** 3)
-    idx = np.argmax(np.abs(phi), axis=0)
-    peak = phi[idx, np.arange(phi.shape[1])]
-    sign = np.where(np.abs(third) > 1e-6 * scale, np.sign(third), np.sign(peak))
+    cube = phi * phi  # in-place products, not phi**3: numpy's float power is ~10x slower
+    cube *= phi
+    third = mass_diagonal @ cube
+    scale = mass_diagonal @ np.abs(cube, out=cube)
+    sign = np.sign(third)
+    weak = np.flatnonzero(~(np.abs(third) > 1e-6 * scale))
+    if weak.size:  # (nearly) symmetric functions: the sign of the largest entry
+        sub = phi[:, weak]
+        sign[weak] = np.sign(sub[np.argmax(np.abs(sub), axis=0), np.arange(weak.size)])
     sign[sign == 0] = 1.0
-    return phi * sign
+    phi *= sign
+    return phi
 
 
 class LBBasis(Basis):

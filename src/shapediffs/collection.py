@@ -23,11 +23,12 @@ from __future__ import annotations
 import contextlib
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from .bases import Basis, hat_basis, lb_basis
-from .differences import shape_differences
+from .differences import difference_from_gram, gram, shape_differences
 from .maps import FunctionalMap
 from .mesh import Mesh
 from .operators import laplacian_operators
@@ -94,6 +95,36 @@ def base_basis(mesh: Mesh, option: str = "lb-hat", k: int = 64, *, laplacian="au
     return lb_basis(mesh, k, operators=ops, solver=solver, cache_dir=cache_dir)
 
 
+def member_map(
+    base: Basis,
+    mesh: Mesh,
+    correspondence=None,
+    *,
+    option: str = "lb-hat",
+    k_target: int | None = None,
+    laplacian="auto",
+    mass="voronoi",
+    solver="auto",
+    warm_start=None,
+    cache_dir=None,
+) -> FunctionalMap:
+    """The functional map ``F: L2(M) -> L2(N)`` from the base to one member.
+
+    Computes the member's operators and basis (LB with ``k_target``
+    eigenpairs for option ``"lb"``, hat otherwise) and the map of the
+    correspondence; arguments as in :func:`member_differences`.
+    """
+    _check_option(option)
+    ops = laplacian_operators(mesh, method=laplacian, mass=mass)
+    if option == "lb":
+        kt = k_target if k_target is not None else 3 * base.size
+        kt = min(kt, mesh.n_vertices - 1)
+        target = lb_basis(mesh, kt, operators=ops, solver=solver, warm_start=warm_start, cache_dir=cache_dir)
+    else:
+        target = hat_basis(mesh, operators=ops)
+    return FunctionalMap.from_correspondence(correspondence, base, target)
+
+
 def member_differences(
     base: Basis,
     mesh: Mesh,
@@ -128,17 +159,51 @@ def member_differences(
     (ShapeDifference, ShapeDifference, FunctionalMap)
         ``V_{M,N}``, ``R_{M,N}`` and the functional map ``F: L2(M) -> L2(N)``.
     """
-    _check_option(option)
-    ops = laplacian_operators(mesh, method=laplacian, mass=mass)
-    if option == "lb":
-        kt = k_target if k_target is not None else 3 * base.size
-        kt = min(kt, mesh.n_vertices - 1)
-        target = lb_basis(mesh, kt, operators=ops, solver=solver, warm_start=warm_start, cache_dir=cache_dir)
-    else:
-        target = hat_basis(mesh, operators=ops)
-    fmap = FunctionalMap.from_correspondence(correspondence, base, target)
+    fmap = member_map(base, mesh, correspondence, option=option, k_target=k_target, laplacian=laplacian,
+                      mass=mass, solver=solver, warm_start=warm_start, cache_dir=cache_dir)
     V, R = shape_differences(fmap)
     return V, R, fmap
+
+
+# -- the in-memory parallel executor ------------------------------------------
+
+_POOL_BASES: dict = {}
+
+
+def _init_pool_worker() -> None:
+    from ._workers import limit_blas_threads
+
+    limit_blas_threads(1)
+
+
+def _warm_pool_worker() -> int:
+    import os
+
+    from . import differences  # noqa: F401
+
+    return os.getpid()
+
+
+def _pool_member(task: dict) -> dict:
+    """One member in a worker: the two Gram matrices ``F^T H^N F`` (small; the parent
+    applies ``(H^M)^+``, so no basis travels back)."""
+    import pickle
+
+    from .mesh import load_mesh
+
+    t0 = time.perf_counter()
+    path = task["base_file"]
+    if path not in _POOL_BASES:
+        _POOL_BASES.clear()
+        with open(path, "rb") as fh:
+            _POOL_BASES[path] = pickle.load(fh)
+    base = _POOL_BASES[path]
+    mesh = task["mesh"]
+    if not isinstance(mesh, Mesh):
+        mesh = load_mesh(mesh)
+    fmap = member_map(base, mesh, task["correspondence"], **task["kw"])
+    return {"index": task["index"], "name": mesh.name, "area": gram(fmap, "area"),
+            "conformal": gram(fmap, "conformal"), "seconds": time.perf_counter() - t0}
 
 
 def compute_differences(
@@ -153,6 +218,7 @@ def compute_differences(
     mass="voronoi",
     solver="auto",
     cache_dir=None,
+    workers: int | None = 1,
     progress: bool = False,
     blas_threads: int | None = 1,
 ) -> DifferenceSet:
@@ -160,7 +226,9 @@ def compute_differences(
 
     Parameters
     ----------
-    meshes : sequence of Mesh
+    meshes : sequence of Mesh or of mesh file paths
+        Paths are read with :func:`~shapediffs.mesh.load_mesh` (by the
+        workers when ``workers > 1``); a path's shape name is its file stem.
     base : int or str
         Index or name of the base shape.
     correspondences : sequence, optional
@@ -168,48 +236,124 @@ def compute_differences(
         or ``None`` overall: identical tessellations).
     option, k, k_target, laplacian, mass, solver, cache_dir
         See :func:`base_basis` and :func:`member_differences`.
+    workers : int or None
+        Local processes for the members (``None``: one per CPU). With more than
+        one, the base basis is computed here while the workers start, each
+        worker (one BLAS thread) computes a member's operators, basis, map and
+        the two Gram matrices ``F^T H^N F``, and this process forms the
+        differences: the result equals the serial one to round-off (bit for
+        bit on this machine). Nothing is written to disk but a temporary copy
+        of the base basis for the workers.
     progress : bool
         Show a progress bar.
     blas_threads : int or None
-        BLAS threads for the per-member products (small ``k x n`` matrices,
-        where threading gains nothing and spinning threads were measured
-        8-15x slower on a busy 2-core machine); ``None`` leaves BLAS alone.
+        BLAS threads for the per-member products in this process (small
+        ``k x n`` matrices, where threading gains nothing and spinning threads
+        were measured 8-15x slower on a busy 2-core machine); ``None`` leaves
+        BLAS alone.
 
     Returns
     -------
     DifferenceSet
     """
-    meshes = list(meshes)
-    names = [m.name for m in meshes]
+    from ._workers import default_workers
+    from .mesh import load_mesh
+
+    items = list(meshes)
+    names = [m.name if isinstance(m, Mesh) else Path(m).stem for m in items]
     if len(set(names)) != len(names):
         raise ValueError("shape names must be unique within a collection")
     bi = names.index(base) if isinstance(base, str) else int(base)
-    corr = list(correspondences) if correspondences is not None else [None] * len(meshes)
-    if len(corr) != len(meshes):
-        raise ValueError(f"{len(corr)} correspondences for {len(meshes)} meshes")
+    corr = list(correspondences) if correspondences is not None else [None] * len(items)
+    if len(corr) != len(items):
+        raise ValueError(f"{len(corr)} correspondences for {len(items)} meshes")
+    n_workers = default_workers() if workers is None else max(1, int(workers))
+    kw = dict(option=option, k_target=k_target, laplacian=laplacian, mass=mass, solver=solver, cache_dir=cache_dir)
     seconds = {}
-    t0 = time.perf_counter()
-    B = base_basis(meshes[bi], option, k, laplacian=laplacian, mass=mass, solver=solver, cache_dir=cache_dir)
-    seconds["base_basis"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    area, conf = [], []
-    it = range(len(meshes))
-    if progress:
-        from tqdm.auto import tqdm
+    pool = None
+    if n_workers > 1 and len(items) > 2:  # start the workers now: they import while the base is solved
+        from ._workers import process_pool
 
-        it = tqdm(it, desc="differences", unit="shape")
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(blas_threads) if blas_threads else contextlib.nullcontext():
-        for i in it:
-            V, R, _ = member_differences(
-                B, meshes[i], corr[i], option=option, k_target=k_target, laplacian=laplacian, mass=mass,
-                solver=solver, cache_dir=cache_dir,
-            )
-            area.append(V)
-            conf.append(R)
-    seconds["differences"] = time.perf_counter() - t0
+        pool = process_pool(min(n_workers, len(items)), _init_pool_worker, warm=_warm_pool_worker)
+    try:
+        t0 = time.perf_counter()
+        base_mesh = items[bi] if isinstance(items[bi], Mesh) else load_mesh(items[bi])
+        B = base_basis(base_mesh, option, k, laplacian=laplacian, mass=mass, solver=solver, cache_dir=cache_dir)
+        seconds["base_basis"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        if pool is None:
+            area, conf = _members_serial(B, items, corr, kw, progress, blas_threads)
+        else:
+            area, conf = _members_pool(pool, B, items, names, corr, kw, progress)
+        seconds["differences"] = time.perf_counter() - t0
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
     params = dict(option=option, k=B.size, k_target=k_target, laplacian=laplacian, mass=mass)
     return DifferenceSet(names, names[bi], B, area, conf, seconds, params)
 
 
+def _members_serial(B, items, corr, kw, progress, blas_threads):
+    from threadpoolctl import threadpool_limits
+
+    from .mesh import load_mesh
+
+    area, conf = [], []
+    it = range(len(items))
+    if progress:
+        from tqdm.auto import tqdm
+
+        it = tqdm(it, desc="differences", unit="shape")
+    with threadpool_limits(blas_threads) if blas_threads else contextlib.nullcontext():
+        for i in it:
+            mesh = items[i] if isinstance(items[i], Mesh) else load_mesh(items[i])
+            V, R, _ = member_differences(B, mesh, corr[i], **kw)
+            area.append(V)
+            conf.append(R)
+    return area, conf
+
+
+def _members_pool(pool, B, items, names, corr, kw, progress):
+    import pickle
+    import tempfile
+    from concurrent.futures import FIRST_EXCEPTION, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    area, conf = [None] * len(items), [None] * len(items)
+    with tempfile.TemporaryDirectory(prefix="shapediffs-") as tmp:
+        base_file = str(Path(tmp) / "base.pickle")
+        with open(base_file, "wb") as fh:
+            pickle.dump(B, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        futs = {pool.submit(_pool_member, dict(index=i, mesh=items[i], correspondence=corr[i], kw=kw,
+                                               base_file=base_file)): i for i in range(len(items))}
+        bar = None
+        if progress:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=len(items), desc="differences", unit="shape")
+        try:
+            pending = set(futs)
+            while pending:
+                finished, pending = wait(pending, return_when=FIRST_EXCEPTION)
+                for f in finished:
+                    exc = f.exception()
+                    if exc is not None:
+                        for g in pending:
+                            g.cancel()
+                        name = names[futs[f]]
+                        if isinstance(exc, BrokenProcessPool):
+                            raise RuntimeError(f"a worker process died (killed, or out of memory) while computing "
+                                               f"{name!r}; use fewer workers if memory is short") from exc
+                        if hasattr(exc, "add_note"):
+                            exc.add_note(f"(while computing shape {name!r})")
+                        raise exc
+                    r = f.result()
+                    i = r["index"]
+                    area[i] = difference_from_gram(B, "area", r["area"], target=names[i])
+                    conf[i] = difference_from_gram(B, "conformal", r["conformal"], target=names[i])
+                    if bar is not None:
+                        bar.update(1)
+        finally:
+            if bar is not None:
+                bar.close()
+    return area, conf

@@ -34,6 +34,8 @@ from .maps import FunctionalMap
 
 __all__ = [
     "ShapeDifference",
+    "gram",
+    "difference_from_gram",
     "shape_difference",
     "area_difference",
     "conformal_difference",
@@ -131,6 +133,36 @@ class ShapeDifference:
         return f"ShapeDifference({self.kind}, {self.base!r} -> {self.target!r}, size={self.size})"
 
 
+def gram(fmap: FunctionalMap, kind: str):
+    """``F^T H^N F``: the target's area or conformal inner product pulled back to ``M``.
+
+    Returns
+    -------
+    (k_M, k_M) ndarray, or sparse for a hat source basis.
+    """
+    F = fmap.matrix
+    H_N = fmap.target.inner_product(kind)
+    G = F.T @ (H_N @ F)
+    return sp.csr_matrix(G) if sp.issparse(G) else np.asarray(G)
+
+
+def difference_from_gram(basis: Basis, kind: str, G, target: str | None = None) -> ShapeDifference:
+    """``D = (H^M)^+ G`` for a Gram matrix ``G = F^T H^N F`` (:func:`gram`).
+
+    On a hat basis the conformal difference is kept as an operator (``W_M^+``
+    is dense). :func:`shape_difference` is this applied to :func:`gram`.
+    """
+    if isinstance(basis, HatBasis) and kind == "conformal":
+        K = G if sp.issparse(G) else np.asarray(G)
+        solve = lambda X: basis.solve_inner(kind, K @ X)  # noqa: E731
+        k = basis.size
+        op = spla.LinearOperator((k, k), matvec=solve, matmat=solve, dtype=np.float64)
+        return ShapeDifference(op, kind, basis, target=target)
+    D = basis.solve_inner(kind, G)
+    D = sp.csr_matrix(D) if sp.issparse(D) else np.asarray(D)
+    return ShapeDifference(D, kind, basis, target=target)
+
+
 def shape_difference(fmap: FunctionalMap, kind: str) -> ShapeDifference:
     """Eq. 3: ``D = (H^M)^+ F^T H^N F`` for the area or conformal inner product.
 
@@ -145,25 +177,7 @@ def shape_difference(fmap: FunctionalMap, kind: str) -> ShapeDifference:
     ShapeDifference
         ``(k_M, k_M)`` operator in the basis of ``M``.
     """
-    M, N = fmap.source, fmap.target
-    F = fmap.matrix
-    H_N = N.inner_product(kind)
-    gram = F.T @ (H_N @ F)  # F^T H^N F, (k_M, k_M)
-    if sp.issparse(gram):
-        gram = sp.csr_matrix(gram)
-    if isinstance(M, HatBasis) and kind == "conformal":
-        # W_M^+ is dense: keep R = W_M^+ K as an operator
-        K = gram if sp.issparse(gram) else np.asarray(gram)
-        solve = lambda X: M.solve_inner(kind, K @ X)  # noqa: E731
-        k = M.size
-        op = spla.LinearOperator((k, k), matvec=solve, matmat=solve, dtype=np.float64)
-        return ShapeDifference(op, kind, M, target=N.mesh.name)
-    D = M.solve_inner(kind, gram)
-    if sp.issparse(D):
-        D = sp.csr_matrix(D)
-    else:
-        D = np.asarray(D)
-    return ShapeDifference(D, kind, M, target=N.mesh.name)
+    return difference_from_gram(fmap.source, kind, gram(fmap, kind), target=fmap.target.mesh.name)
 
 
 def area_difference(fmap: FunctionalMap) -> ShapeDifference:

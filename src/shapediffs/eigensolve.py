@@ -84,13 +84,14 @@ Methods
     LAPACK on the dense matrix, for small ``n``.
 ``"auto"``
     ``"dense"`` for tiny problems (n <= 1200 or k > n/4); ``"slice"`` for
-    k < 96, ``"krylov"`` for k >= 96 (and whenever a warm start is given).
+    k < 48, ``"krylov"`` for k >= 48 (and whenever a warm start is given).
     Measured (``benchmarks/bench_eigensolve.py``, n = 5K-14K, one BLAS
-    thread): slicing beats ARPACK by 1.2-1.8x already at k = 10-64 (cholespy /
-    qdldl solves instead of scipy's SuperLU, two bands at k = 64), and the
-    block Krylov method by ~1.3x at k = 64; from k ~ 96 on the block method
-    wins (its BLAS-3 block solves are several times cheaper per right-hand
-    side than the single-vector indefinite ``LDL^T`` solves ARPACK needs).
+    thread): both beat ARPACK (cholespy / qdldl solves instead of scipy's
+    SuperLU); slicing and the block method tie at k ~ 32; from k ~ 48 on the
+    block method wins (its BLAS-3 block solves are several times cheaper per
+    right-hand side than the single-vector indefinite ``LDL^T`` solves ARPACK
+    needs), 1.5x at k = 64, n = 13692, with block 8 (12 from k = 96) and the
+    Chebyshev degree (4-6) from the cost model.
 
 Accuracy / residual
 -------------------
@@ -448,8 +449,16 @@ class _Pencil:
         self.s = 1.0 / self.sd
         self.n = W.shape[0]
 
+    @property
+    def Cmat(self):
+        """``C`` as a sparse matrix (formed once: applying it then needs no block scaling)."""
+        if getattr(self, "_Cmat", None) is None:
+            S = sp.diags(self.s)
+            self._Cmat = (S @ self.W @ S).tocsr()
+        return self._Cmat
+
     def C(self, Y):
-        return self.s[:, None] * (self.W @ (self.s[:, None] * Y))
+        return self.Cmat @ Y
 
 
 def _rayleigh_ritz(P, Y0, nwant=None):
@@ -751,22 +760,11 @@ def _cost_degree(k_ret, n, t_solve, t_flop, b, max_deg=6):
     return best[1]
 
 
-_FLOP_TIME = None
-
-
-def _flop_time():
-    """Seconds per flop of a GEMM of the shape used by the orthogonalisation."""
-    global _FLOP_TIME
-    if _FLOP_TIME is None:
-        a = np.random.default_rng(1).standard_normal((4000, 256))
-        bb = a[:, :16].copy()
-        a.T @ bb
-        t0 = time.perf_counter()
-        for _ in range(4):
-            a.T @ bb
-        dt = (time.perf_counter() - t0) / 4
-        _FLOP_TIME = max(dt / (2 * 4000 * 256 * 16), 1e-12)
-    return _FLOP_TIME
+#: Seconds per flop of the block Gram-Schmidt GEMMs in the degree cost model: a fixed,
+#: typical one-thread value (measured 6-8e-11 here), not a timing taken at run time,
+#: so that the method's choices -- hence its results, to the last bit -- do not depend
+#: on the machine's load at that moment.
+T_FLOP = 7.0e-11
 
 
 def _krylov_solve(W, d, k, tol_eff, seed, timer, info, block=None, deg=None,
@@ -775,7 +773,9 @@ def _krylov_solve(W, d, k, tol_eff, seed, timer, info, block=None, deg=None,
     n = P.n
     rng = np.random.default_rng(seed)
     if block is None:
-        block = 16 if k >= 24 else 8
+        # measured at n = 6252-13692, one BLAS thread: block 8 beats 16 by 1.3-1.5x at
+        # k = 64 (fewer Krylov vectors for the same filter), 12 is best at k = 128-192
+        block = 12 if k >= 96 else 8
     kwant = k + max(4, int(math.ceil(0.03 * k)))  # k + cluster + gap
     kret = kwant + block
     # the cut first (inertia counts); the LDL fill predicts the solve cost
@@ -787,7 +787,7 @@ def _krylov_solve(W, d, k, tol_eff, seed, timer, info, block=None, deg=None,
     # block solves measured 0.15-0.18 ms at nnz(L) = 243K, n = 6252)
     t_solve = 4.0 * max(_LAST_LDL_NNZ[0], n) / 6.0e9
     if deg is None:
-        deg = _cost_degree(kret, n, t_solve, _flop_time(), block)
+        deg = _cost_degree(kret, n, t_solve, T_FLOP, block)
     alpha = _alpha_for_degree(deg)
     op = _setup_operator(W, d, k, rng, timer, info, lam_hint=lam_hint, alpha=alpha,
                          cut=(tau_cut, ncut))
@@ -818,14 +818,16 @@ def _setup_operator(W, d, k, rng, timer, info, lam_hint=None, alpha=0.3, cut=Non
     info["cut_count"] = ncut
     sigma = -alpha * tau_cut
     t0 = time.perf_counter()
-    solver = _SPDSolver((W - sigma * sp.diags(d)).tocsr())
+    # T = A^1/2 (W - sigma A)^-1 A^1/2 = (C - sigma I)^-1 with C = A^-1/2 W A^-1/2: factor
+    # the scaled matrix (same pattern, same ordering) and apply T without rescaling blocks
+    s = sp.diags(1.0 / np.sqrt(d))
+    solver = _SPDSolver((s @ W @ s - sigma * sp.identity(W.shape[0], format="csr")).tocsr())
     timer.add("factor", time.perf_counter() - t0)
     info["n_factorizations"] = info.get("n_factorizations", 0) + 1
     info["cholesky_backend"] = solver.backend
-    sd = np.sqrt(d)
 
     def Tapply(Y):
-        return sd[:, None] * solver.solve(sd[:, None] * Y)
+        return solver.solve(Y)
 
     c = 1.0 / (tau_cut - sigma)
     xmax = 2.0 * (1.0 / (-sigma)) / c - 1.0
@@ -880,7 +882,7 @@ def _warm_krylov(P, W, d, Yw, k, wres, tol_eff, seed, timer, info, lam_hint):
 
 
 SLICE_BAND = 40  # target number of eigenvalues per band (tuned, see bench)
-SLICE_AUTO_MAX_K = 96  # "auto" picks slice for k below this, krylov above
+SLICE_AUTO_MAX_K = 48  # "auto" picks slice for k below this, krylov above
 _SLICE_FORCE_REFINE = False  # tests: iterative refinement in every shifted band
 SLICE_LOOKAHEAD = 6  # extra eigenvalues per band: room to put the edge in a gap
 
@@ -1153,8 +1155,8 @@ def _auto_choice(n, k, warm=False):
     if warm:  # only the krylov path uses a warm start
         return "krylov"
     # measured crossover (benchmarks/bench_eigensolve.py, 2 cores, one BLAS
-    # thread, n = 5K-14K): slicing wins up to k ~ 80, ties at 96, the block
-    # Krylov method wins from k ~ 128 on
+    # thread, n = 5K-14K): slicing and the block Krylov method tie at k ~ 32,
+    # the block method wins from k ~ 48 on (1.5x at k = 64, n = 13692)
     return "slice" if k < SLICE_AUTO_MAX_K else "krylov"
 
 

@@ -29,61 +29,23 @@ A progress bar (tqdm, on stderr) shows shapes done / total and the time left.
 
 from __future__ import annotations
 
-import contextlib
 import os
 import sys
 import time
 import uuid
 from pathlib import Path
 
+from ._workers import BLAS_ENV, default_workers, limit_blas_threads, process_pool
+
 __all__ = ["compute_store", "compute_member", "default_workers", "limit_blas_threads", "BLAS_ENV"]
-
-#: environment variables that fix the thread count of BLAS / OpenMP libraries
-BLAS_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS",
-            "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
-
-
-def default_workers() -> int:
-    """Local worker processes by default: the number of CPUs."""
-    return os.cpu_count() or 1
-
 
 # ---------------------------------------------------------------------------
 # worker side
 # ---------------------------------------------------------------------------
 
-_LIMITS = []
 _WORKER_SOURCE: list = []
 _BASES: dict = {}
 _SOURCES: dict = {}
-
-
-def limit_blas_threads(n: int = 1) -> None:
-    """Pin this process's BLAS / OpenMP thread pools to ``n`` threads (worker initializer)."""
-    for var in BLAS_ENV:
-        os.environ[var] = str(n)
-    import numpy  # noqa: F401  load the BLAS libraries first: threadpoolctl limits loaded ones
-    import scipy.linalg  # noqa: F401
-    import scipy.sparse.linalg  # noqa: F401
-    from threadpoolctl import threadpool_limits
-
-    _LIMITS.append(threadpool_limits(limits=n))
-
-
-@contextlib.contextmanager
-def _single_thread_env():
-    """Children spawned inside this block start with one BLAS thread."""
-    old = {v: os.environ.get(v) for v in BLAS_ENV}
-    for v in BLAS_ENV:
-        os.environ[v] = "1"
-    try:
-        yield
-    finally:
-        for v, val in old.items():
-            if val is None:
-                os.environ.pop(v, None)
-            else:
-                os.environ[v] = val
 
 
 def _base_basis(location, bkey, bsum):
@@ -188,14 +150,8 @@ class _LocalPool:
     """
 
     def __init__(self, source, workers: int, warm: bool = True):
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
         self.workers = workers
-        with _single_thread_env():
-            self.ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                                          initializer=_init_local_worker, initargs=(source,))
-            self._warm = [self.ex.submit(_warm_worker) for _ in range(workers)] if warm else []
+        self.ex = process_pool(workers, _init_local_worker, (source,), warm=_warm_worker if warm else None)
 
     def run(self, tasks, done):
         from concurrent.futures import FIRST_EXCEPTION, wait

@@ -467,9 +467,9 @@ def member_entry(name, mesh, V, R, fmap, correspondence, *, option):
         put_matrix(arrays, attrs, "fmap", fmap.matrix)
     if option == "hat":
         put_matrix(arrays, attrs, "area", sp.csr_matrix(V.matrix) if sp.issparse(V.matrix) else V.dense)
-        F = fmap.matrix
-        K = F.T @ (target.operators.stiffness @ F)
-        put_matrix(arrays, attrs, "conformal_gram", sp.csr_matrix(K) if sp.issparse(K) else np.asarray(K))
+        from .differences import gram
+
+        put_matrix(arrays, attrs, "conformal_gram", gram(fmap, "conformal"))
     else:
         arrays["area"] = np.asarray(V.dense, dtype=np.float64)
         arrays["conformal"] = np.asarray(R.dense, dtype=np.float64)
@@ -500,17 +500,13 @@ DIFFERENCE_ARRAYS = ("area", "conformal", "area_data", "area_indices", "area_ind
 
 def differences_from(arrays, attrs, basis, name):
     """``(V, R)`` :class:`~shapediffs.differences.ShapeDifference` of a member entry."""
-    import scipy.sparse.linalg as spla
-
-    from .differences import ShapeDifference
+    from .differences import ShapeDifference, difference_from_gram
 
     if "conformal_gram" in attrs.get("sparse", {}) or "conformal_gram" in arrays:
         V = get_matrix(arrays, attrs, "area")
         K = get_matrix(arrays, attrs, "conformal_gram")
-        solve = lambda X: basis.solve_inner("conformal", K @ X)  # noqa: E731
-        k = basis.size
-        op = spla.LinearOperator((k, k), matvec=solve, matmat=solve, dtype=np.float64)
-        return ShapeDifference(V, "area", basis, target=name), ShapeDifference(op, "conformal", basis, target=name)
+        return (ShapeDifference(V, "area", basis, target=name),
+                difference_from_gram(basis, "conformal", K, target=name))
     return (ShapeDifference(arrays["area"], "area", basis, target=name),
             ShapeDifference(arrays["conformal"], "conformal", basis, target=name))
 

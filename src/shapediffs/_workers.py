@@ -1,0 +1,69 @@
+"""Local worker processes: one BLAS thread each, started with ``spawn``.
+
+Shared by the in-memory (:func:`shapediffs.collection.compute_differences`)
+and the store (:func:`shapediffs.parallel.compute_store`) executors.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+
+#: environment variables that fix the thread count of BLAS / OpenMP libraries
+BLAS_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS",
+            "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+
+_LIMITS = []
+
+
+def default_workers() -> int:
+    """Local worker processes by default: the number of CPUs."""
+    return os.cpu_count() or 1
+
+
+def limit_blas_threads(n: int = 1) -> None:
+    """Pin this process's BLAS / OpenMP thread pools to ``n`` threads (worker initializer)."""
+    for var in BLAS_ENV:
+        os.environ[var] = str(n)
+    import numpy  # noqa: F401  load the BLAS libraries first: threadpoolctl limits loaded ones
+    import scipy.linalg  # noqa: F401
+    import scipy.sparse.linalg  # noqa: F401
+    from threadpoolctl import threadpool_limits
+
+    _LIMITS.append(threadpool_limits(limits=n))
+
+
+@contextlib.contextmanager
+def single_thread_env():
+    """Children spawned inside this block start with one BLAS thread."""
+    old = {v: os.environ.get(v) for v in BLAS_ENV}
+    for v in BLAS_ENV:
+        os.environ[v] = "1"
+    try:
+        yield
+    finally:
+        for v, val in old.items():
+            if val is None:
+                os.environ.pop(v, None)
+            else:
+                os.environ[v] = val
+
+
+def process_pool(workers: int, initializer, initargs=(), warm=None):
+    """A ``spawn`` :class:`~concurrent.futures.ProcessPoolExecutor` whose workers start
+    with one BLAS thread and run ``initializer(*initargs)`` (which should call
+    :func:`limit_blas_threads`).
+
+    ``warm``: a no-argument picklable function submitted once per worker, so that
+    the workers start (and import) now rather than at the first real task.
+    """
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    with single_thread_env():
+        ex = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                 initializer=initializer, initargs=tuple(initargs))
+        if warm is not None:
+            for _ in range(workers):
+                ex.submit(warm)
+    return ex
