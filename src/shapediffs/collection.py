@@ -60,7 +60,9 @@ class DifferenceSet:
     area, conformal : list of ShapeDifference
         ``V_{M, N_i}`` and ``R_{M, N_i}`` in the order of ``names``.
     seconds : dict
-        Wall time per stage.
+        Wall time per stage (``base_basis``, ``differences``) and, when
+        computed by workers, ``members_in_workers``: the members' summed time
+        in the workers.
     params : dict
     """
 
@@ -284,7 +286,7 @@ def compute_differences(
         if pool is None:
             area, conf = _members_serial(B, items, corr, kw, progress, blas_threads)
         else:
-            area, conf = _members_pool(pool, B, items, names, corr, kw, progress)
+            area, conf, seconds["members_in_workers"] = _members_pool(pool, B, items, names, corr, kw, progress)
         seconds["differences"] = time.perf_counter() - t0
     finally:
         if pool is not None:
@@ -320,6 +322,7 @@ def _members_pool(pool, B, items, names, corr, kw, progress):
     from concurrent.futures.process import BrokenProcessPool
 
     area, conf = [None] * len(items), [None] * len(items)
+    cpu = [0.0]
     with tempfile.TemporaryDirectory(prefix="shapediffs-") as tmp:
         base_file = str(Path(tmp) / "base.pickle")
         with open(base_file, "wb") as fh:
@@ -348,6 +351,7 @@ def _members_pool(pool, B, items, names, corr, kw, progress):
                             exc.add_note(f"(while computing shape {name!r})")
                         raise exc
                     r = f.result()
+                    cpu[0] += r["seconds"]
                     i = r["index"]
                     area[i] = difference_from_gram(B, "area", r["area"], target=names[i])
                     conf[i] = difference_from_gram(B, "conformal", r["conformal"], target=names[i])
@@ -356,4 +360,4 @@ def _members_pool(pool, B, items, names, corr, kw, progress):
         finally:
             if bar is not None:
                 bar.close()
-    return area, conf
+    return area, conf, cpu[0]
