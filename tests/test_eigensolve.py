@@ -489,3 +489,24 @@ def test_slice_wrong_count_falls_back(bumpy, monkeypatch):
     assert res.method == "eigsh(fallback)"
     assert "slice failed" in res.info["fallback"]
     _assert_matches(res, _ref(W, A, 30), A, 30)
+
+
+def test_krylov_does_not_stall_on_a_perturbed_torus():
+    """Regression: with a filter of too wide a dynamic range (e^13) the k-th eigenvectors
+    were resolved to ~1e-10 only and the block Krylov run stalled just above tol, adding
+    blocks until its space was exhausted (2352 solves instead of ~850). The range is now
+    capped at e^11: residuals a few 1e-12, and the usual work."""
+    import trimesh
+
+    from shapediffs.operators import cotmatrix, massmatrix
+
+    m = trimesh.creation.torus(1.0, 0.4, major_sections=100, minor_sections=65)
+    V = m.vertices + 2e-3 * np.random.default_rng(0).standard_normal(m.vertices.shape)
+    W, A = cotmatrix(V, m.faces), massmatrix(V, m.faces, "barycentric")
+    ref = eigs_laplacian(W, A, 64, method="eigsh")
+    for seed in (0, 1):
+        res = eigs_laplacian(W, A, 64, method="krylov", seed=seed)
+        assert res.method == "krylov" and res.info["certified"]
+        # (e^13 gave 1.1e-11 and 2.2e-11 here, e^11 gives 4.7e-12 for both seeds)
+        assert res.residual < 1e-11 and res.info["n_solves"] < 1200, (res.residual, res.info["n_solves"])
+        np.testing.assert_allclose(res.eigenvalues, ref.eigenvalues, rtol=1e-8, atol=1e-12 * ref.eigenvalues[-1])

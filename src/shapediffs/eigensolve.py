@@ -692,10 +692,10 @@ def _block_krylov(P, Tapply, X0, kwant, kret, deg, c, scale, tol, m_max, timer, 
                 th, Y, CY = th[order], Y[:, order], CY[:, order]
                 Rm = CY - Y * th
                 res = np.sqrt(np.einsum("ij,ij->j", Rm, Rm))
+                lamk = max(abs(th[min(kwant, th.size) - 1]), np.finfo(float).tiny)
                 del CY, Rm
                 timer.add("rayleigh_ritz", time.perf_counter() - t0)
                 result = (th, Y, res)
-                lamk = max(abs(th[min(kwant, th.size) - 1]), np.finfo(float).tiny)
                 if float(res[:kwant].max()) / lamk <= info["tol_effective"] or not have_room:
                     break
                 next_check = nb + w
@@ -724,12 +724,17 @@ def _xk(alpha, lam_rel=0.8):
     return 2.0 * (1.0 + alpha) / (lam_rel + alpha) - 1.0
 
 
-def _alpha_for_degree(deg, max_log_range=13.0):
-    """Smallest shift factor keeping the filter's dynamic range below e^13.
+def _alpha_for_degree(deg, max_log_range=11.0):
+    """Smallest shift factor keeping the filter's dynamic range below e^11.
 
     The range between the amplification of lam = 0 (x_max) and of the k-th
     eigenvalue (~0.8 tau_cut) is cosh(d acosh x_max) / cosh(d acosh x_k);
-    beyond ~1e6 the block orthogonalisation loses the digits we need.
+    the Krylov vectors carry the k-th eigenvectors that much weaker than the
+    bottom ones, so these are resolved to ~ eps e^11 ~ 1e-11 only: a margin
+    of 10 below the default ``tol``. (With e^13, degree 6 was measured to
+    stall residuals at ~1.3e-10 on a perturbed torus, k = 64, and run to the
+    end of the Krylov space; residuals were 1-8e-11 elsewhere, 2-15e-12
+    with e^11, at the same speed.)
     """
     for alpha in (0.3, 0.4, 0.5, 0.7, 1.0, 1.4, 2.0, 3.0, 4.0):
         xmax = 2.0 * (1.0 + alpha) / alpha - 1.0
