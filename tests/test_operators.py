@@ -102,3 +102,27 @@ def test_robust_close_to_cotan_on_good_mesh(real_meshes):
     lam_r = spla.eigsh(W, k=6, M=A, sigma=-1e-6)[0]
     lam_c = spla.eigsh(ops.stiffness, k=6, M=ops.mass, sigma=-1e-6)[0]
     assert np.allclose(lam_r[1:], lam_c[1:], rtol=0.05)
+
+
+def test_stiffness_from_a_cached_pattern_equals_assembly():
+    """laplacian_operators scatters the weights into a sparsity pattern cached per
+    triangulation; it must equal the plain COO assembly, and another triangulation
+    (same sizes, other faces) must not reuse the pattern."""
+    from shapediffs.datasets import sphere_bumps
+
+    a, b = sphere_bumps(2, subdivisions=3).meshes[:2]  # one tessellation, two shapes
+    for m in (a, b):
+        W = laplacian_operators(m).stiffness
+        ref = cotmatrix(m.vertices, m.faces)  # no key: COO -> CSR
+        ref.sort_indices()
+        assert W.has_sorted_indices
+        np.testing.assert_array_equal(W.indptr, ref.indptr)
+        np.testing.assert_array_equal(W.indices, ref.indices)
+        np.testing.assert_allclose(W.data, ref.data, rtol=0, atol=1e-15 * abs(ref.data).max())
+    f = a.faces.copy()
+    f[[0, 1]] = f[[1, 0]]  # same triangles, other order: same pattern, other triplet order
+    f[2] = f[2, [1, 2, 0]]  # and a rotated face
+    c = Mesh(a.vertices, f)
+    assert c._faces_key != a._faces_key
+    np.testing.assert_allclose(laplacian_operators(c).stiffness.toarray(),
+                               laplacian_operators(a).stiffness.toarray(), rtol=0, atol=1e-14)

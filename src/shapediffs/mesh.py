@@ -351,10 +351,21 @@ _TOPOLOGY_CACHE: "OrderedDict[tuple, _Topology]" = OrderedDict()
 _TOPOLOGY_CACHE_SIZE = 8
 
 
-def _topology(f: np.ndarray, n: int) -> _Topology:
-    """:func:`_topology_of`, cached by the faces' content (a BLAKE2b digest)."""
+def faces_key(f: np.ndarray, n: int) -> tuple:
+    """A key of a triangulation's content: ``(n, shape, BLAKE2b digest of the faces)``.
+
+    Equal for the meshes of one tessellation; derived quantities that depend on
+    the faces alone (topology, the stiffness matrix's sparsity pattern) are
+    cached by it.
+    """
     f = np.ascontiguousarray(f, dtype=np.int64)
-    key = (int(n), f.shape, hashlib.blake2b(memoryview(f).cast("B"), digest_size=20).digest())
+    return (int(n), f.shape, hashlib.blake2b(memoryview(f).cast("B"), digest_size=20).digest())
+
+
+def _topology(f: np.ndarray, n: int, key: tuple | None = None) -> _Topology:
+    """:func:`_topology_of`, cached by the faces' content (:func:`faces_key`)."""
+    f = np.ascontiguousarray(f, dtype=np.int64)
+    key = faces_key(f, n) if key is None else key
     topo = _TOPOLOGY_CACHE.get(key)
     if topo is None:
         topo = _topology_of(f, n)
@@ -547,7 +558,9 @@ class Mesh:
             _raise_faults(label, faults + _face_faults(f, v.shape[0]))
             if cr is not None:
                 self.__dict__["_cross"] = cr
-            topo = _topology(f, v.shape[0])
+            key = faces_key(f, v.shape[0])
+            self.__dict__["_faces_key"] = key
+            topo = _topology(f, v.shape[0], key)
             _warn_report(topo.report, label, stacklevel=_caller_stacklevel())
             self.__dict__["_topo"] = topo
         v.flags.writeable = False
@@ -642,7 +655,11 @@ class Mesh:
 
     @cached_property
     def _topo(self) -> _Topology:
-        return _topology(self._faces, self.n_vertices)
+        return _topology(self._faces, self.n_vertices, self._faces_key)
+
+    @cached_property
+    def _faces_key(self) -> tuple:
+        return faces_key(self._faces, self.n_vertices)
 
     @property
     def edges(self) -> np.ndarray:
@@ -714,8 +731,9 @@ class Mesh:
         new._source = source
         new._validate = self._validate
         new._label = label
-        if "_topo" in self.__dict__:
-            new.__dict__["_topo"] = self.__dict__["_topo"]
+        for cached in ("_topo", "_faces_key"):  # the faces are shared
+            if cached in self.__dict__:
+                new.__dict__[cached] = self.__dict__[cached]
         return new
 
     def scaled(self, s) -> "Mesh":

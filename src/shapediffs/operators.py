@@ -18,6 +18,7 @@ which one it used and why, as an :class:`Operators` record.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -69,7 +70,44 @@ def _corner_geometry(vertices, faces):
     return cot, sq, dbl_area
 
 
-def cotmatrix(vertices, faces, *, _geometry=None) -> sp.csr_matrix:
+#: Sparsity patterns of the stiffness matrix of the last few triangulations, by
+#: :func:`shapediffs.mesh.faces_key`: the meshes of a collection usually share one,
+#: and scattering the weights into a known pattern (a bincount) is ~3x cheaper
+#: than assembling COO -> CSR with sorting and duplicate summation.
+_PATTERNS: "OrderedDict[tuple, tuple]" = OrderedDict()
+_PATTERNS_SIZE = 4
+
+
+def _stiffness_pattern(f: np.ndarray, n: int, key: tuple):
+    """``(indptr, indices, slot, used)`` of the cotangent matrix of faces ``f``.
+
+    ``slot[t]`` is the CSR position of triplet ``t`` of the assembly in
+    :func:`cotmatrix` (off-diagonal ``(i, j)``, ``(j, i)`` per corner, then the
+    diagonal of every used vertex).
+    """
+    pat = _PATTERNS.get(key)
+    if pat is not None:
+        _PATTERNS.move_to_end(key)
+        return pat
+    ii = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
+    jj = np.concatenate([f[:, 2], f[:, 0], f[:, 1]])
+    used = np.flatnonzero(np.bincount(f.ravel(), minlength=n))
+    rows = np.concatenate([ii, jj, used])
+    cols = np.concatenate([jj, ii, used])
+    uniq, slot = np.unique(rows * np.int64(n) + cols, return_inverse=True)
+    idx = np.int32 if uniq.size < 2**31 else np.int64  # scipy's own choice for CSR indices
+    indptr = np.zeros(n + 1, dtype=idx)
+    np.cumsum(np.bincount(uniq // n, minlength=n), out=indptr[1:])
+    pat = (indptr, (uniq % n).astype(idx), slot.ravel(), used)
+    for a in pat:
+        a.flags.writeable = False
+    _PATTERNS[key] = pat
+    while len(_PATTERNS) > _PATTERNS_SIZE:
+        _PATTERNS.popitem(last=False)
+    return pat
+
+
+def cotmatrix(vertices, faces, *, _geometry=None, _key=None) -> sp.csr_matrix:
     """Cotangent stiffness matrix ``W`` (positive semidefinite).
 
     ``W[i, j] = -(cot a_ij + cot b_ij) / 2`` for an edge ``ij`` with opposite
@@ -99,6 +137,11 @@ def cotmatrix(vertices, faces, *, _geometry=None) -> sp.csr_matrix:
     # 6m duplicate entries: half the entries to sort and sum
     with np.errstate(invalid="ignore", over="ignore"):  # degenerate faces: inf - inf; callers check finiteness
         diag = np.bincount(ii, weights=w, minlength=n) + np.bincount(jj, weights=w, minlength=n)
+    if _key is not None:  # a known triangulation (laplacian_operators passes the mesh's key)
+        indptr, indices, slot, used = _stiffness_pattern(f, n, _key)
+        vals = np.concatenate([-w, -w, diag[used]])
+        data = np.bincount(slot, weights=vals, minlength=indices.size)
+        return sp.csr_matrix((data, indices.copy(), indptr.copy()), shape=(n, n))
     used = np.flatnonzero(np.bincount(f.ravel(), minlength=n))
     rows = np.concatenate([ii, jj, used])
     cols = np.concatenate([jj, ii, used])
@@ -264,7 +307,7 @@ def laplacian_operators(mesh: Mesh, *, method: str = "auto", mass: str = "vorono
         reasons = robust_reasons(mesh)
     if method == "cotan" or (method == "auto" and not reasons):
         geometry = _corner_geometry(mesh.vertices, mesh.faces)  # shared by both matrices
-        W = cotmatrix(mesh.vertices, mesh.faces, _geometry=geometry)
+        W = cotmatrix(mesh.vertices, mesh.faces, _geometry=geometry, _key=mesh._faces_key)
         A = massmatrix(mesh.vertices, mesh.faces, kind=mass, _geometry=geometry)
         finite = np.isfinite(W.data).all() and np.isfinite(A.data).all()
         positive = bool((A.diagonal() > 0).all())
