@@ -67,6 +67,10 @@ class ShapeDifference:
         The basis of the base shape ``M`` it lives in.
     target : str, optional
         Name of the shape ``N`` it compares ``M`` with.
+    gram : (k, k) array or sparse matrix, optional
+        The Gram matrix ``K = F^T W_N F`` a hat-basis conformal difference
+        ``W_M^+ K`` was formed from (kept by :func:`difference_from_gram`: it is
+        that operator's stored form); ``None`` otherwise.
 
     Notes
     -----
@@ -75,7 +79,7 @@ class ShapeDifference:
     ``n <= DENSE_LIMIT``).
     """
 
-    def __init__(self, matrix, kind: str, basis: Basis, target: str | None = None):
+    def __init__(self, matrix, kind: str, basis: Basis, target: str | None = None, gram=None):
         if kind not in ("area", "conformal"):
             raise ValueError(f"unknown shape difference kind {kind!r}: use 'area' or 'conformal'")
         k = basis.size
@@ -85,6 +89,7 @@ class ShapeDifference:
         self.kind = kind
         self.basis = basis
         self.target = target
+        self.gram = gram
 
     @property
     def size(self) -> int:
@@ -157,7 +162,7 @@ def difference_from_gram(basis: Basis, kind: str, G, target: str | None = None) 
         solve = lambda X: basis.solve_inner(kind, K @ X)  # noqa: E731
         k = basis.size
         op = spla.LinearOperator((k, k), matvec=solve, matmat=solve, dtype=np.float64)
-        return ShapeDifference(op, kind, basis, target=target)
+        return ShapeDifference(op, kind, basis, target=target, gram=K)
     D = basis.solve_inner(kind, G)
     D = sp.csr_matrix(D) if sp.issparse(D) else np.asarray(D)
     return ShapeDifference(D, kind, basis, target=target)

@@ -125,12 +125,18 @@ def _note(exc, name):
 
 
 def _run_serial(tasks, source, done):
-    for t in tasks:
-        try:
-            res = compute_member(t, source)
-        except Exception as exc:
-            raise _note(exc, t["name"])
-        done(res)
+    # one BLAS thread for the members, as in the workers: their products are small
+    # (k x n by n x k), and a second spinning thread made them several times slower
+    # on a busy 2-core machine (the store's serial run took twice the in-memory one)
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        for t in tasks:
+            try:
+                res = compute_member(t, source)
+            except Exception as exc:
+                raise _note(exc, t["name"])
+            done(res)
 
 
 def _warm_worker() -> int:

@@ -469,7 +469,7 @@ def member_entry(name, mesh, V, R, fmap, correspondence, *, option):
         put_matrix(arrays, attrs, "area", sp.csr_matrix(V.matrix) if sp.issparse(V.matrix) else V.dense)
         from .differences import gram
 
-        put_matrix(arrays, attrs, "conformal_gram", gram(fmap, "conformal"))
+        put_matrix(arrays, attrs, "conformal_gram", R.gram if R.gram is not None else gram(fmap, "conformal"))
     else:
         arrays["area"] = np.asarray(V.dense, dtype=np.float64)
         arrays["conformal"] = np.asarray(R.dense, dtype=np.float64)
