@@ -67,3 +67,51 @@ def process_pool(workers: int, initializer, initargs=(), warm=None):
             for _ in range(workers):
                 ex.submit(warm)
     return ex
+
+
+def drain(futs: dict, done, died: str, note: str = "") -> None:
+    """Collect futures as they finish; on the first failure cancel the rest and raise.
+
+    Parameters
+    ----------
+    futs : dict
+        Future -> shape name.
+    done : callable
+        Called with each result, in completion order.
+    died : str
+        What to tell the user when a worker process died (killed, out of memory),
+        after "a worker process died ... while computing NAME; ".
+    note : str
+        Appended to the note naming the shape on a task's exception.
+
+    Raises
+    ------
+    RuntimeError
+        A worker process died.
+    Exception
+        A task's own exception, with a note naming the shape.
+    """
+    from concurrent.futures import FIRST_EXCEPTION, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    pending = set(futs)
+    while pending:
+        finished, pending = wait(pending, return_when=FIRST_EXCEPTION)
+        for f in finished:
+            exc = f.exception()
+            if exc is not None:
+                for g in pending:
+                    g.cancel()
+                name = futs[f]
+                if isinstance(exc, BrokenProcessPool):
+                    raise RuntimeError(f"a worker process died (killed, or out of memory) while computing "
+                                       f"{name!r}; {died}") from exc
+                raise note_shape(exc, name, note)
+            done(f.result())
+
+
+def note_shape(exc: BaseException, name: str, extra: str = "") -> BaseException:
+    """``exc`` with a note naming the shape it was raised for (Python >= 3.11)."""
+    if hasattr(exc, "add_note"):
+        exc.add_note(f"(while computing shape {name!r}{extra})")
+    return exc

@@ -318,8 +318,8 @@ def _members_serial(B, items, corr, kw, progress, blas_threads):
 def _members_pool(pool, B, items, names, corr, kw, progress):
     import pickle
     import tempfile
-    from concurrent.futures import FIRST_EXCEPTION, wait
-    from concurrent.futures.process import BrokenProcessPool
+
+    from ._workers import drain
 
     area, conf = [None] * len(items), [None] * len(items)
     cpu = [0.0]
@@ -328,35 +328,23 @@ def _members_pool(pool, B, items, names, corr, kw, progress):
         with open(base_file, "wb") as fh:
             pickle.dump(B, fh, protocol=pickle.HIGHEST_PROTOCOL)
         futs = {pool.submit(_pool_member, dict(index=i, mesh=items[i], correspondence=corr[i], kw=kw,
-                                               base_file=base_file)): i for i in range(len(items))}
+                                               base_file=base_file)): names[i] for i in range(len(items))}
         bar = None
         if progress:
             from tqdm.auto import tqdm
 
             bar = tqdm(total=len(items), desc="differences", unit="shape")
+
+        def done(r):
+            cpu[0] += r["seconds"]
+            i = r["index"]
+            area[i] = difference_from_gram(B, "area", r["area"], target=names[i])
+            conf[i] = difference_from_gram(B, "conformal", r["conformal"], target=names[i])
+            if bar is not None:
+                bar.update(1)
+
         try:
-            pending = set(futs)
-            while pending:
-                finished, pending = wait(pending, return_when=FIRST_EXCEPTION)
-                for f in finished:
-                    exc = f.exception()
-                    if exc is not None:
-                        for g in pending:
-                            g.cancel()
-                        name = names[futs[f]]
-                        if isinstance(exc, BrokenProcessPool):
-                            raise RuntimeError(f"a worker process died (killed, or out of memory) while computing "
-                                               f"{name!r}; use fewer workers if memory is short") from exc
-                        if hasattr(exc, "add_note"):
-                            exc.add_note(f"(while computing shape {name!r})")
-                        raise exc
-                    r = f.result()
-                    cpu[0] += r["seconds"]
-                    i = r["index"]
-                    area[i] = difference_from_gram(B, "area", r["area"], target=names[i])
-                    conf[i] = difference_from_gram(B, "conformal", r["conformal"], target=names[i])
-                    if bar is not None:
-                        bar.update(1)
+            drain(futs, done, "use fewer workers if memory is short")
         finally:
             if bar is not None:
                 bar.close()

@@ -35,7 +35,7 @@ import time
 import uuid
 from pathlib import Path
 
-from ._workers import BLAS_ENV, default_workers, limit_blas_threads, process_pool
+from ._workers import BLAS_ENV, default_workers, drain, limit_blas_threads, note_shape, process_pool
 
 __all__ = ["compute_store", "compute_member", "default_workers", "limit_blas_threads", "BLAS_ENV"]
 
@@ -117,11 +117,11 @@ def _compute_member_one_thread(task: dict, source=None) -> dict:
 # ---------------------------------------------------------------------------
 
 
+_RESUME = "; shapes already in the store are kept: fix the cause and re-run the same command to resume"
+
+
 def _note(exc, name):
-    if hasattr(exc, "add_note"):
-        exc.add_note(f"(while computing shape {name!r}; shapes already in the store are kept: "
-                     "fix the cause and re-run the same command to resume)")
-    return exc
+    return note_shape(exc, name, _RESUME)
 
 
 def _run_serial(tasks, source, done):
@@ -160,26 +160,9 @@ class _LocalPool:
         self.ex = process_pool(workers, _init_local_worker, (source,), warm=_warm_worker if warm else None)
 
     def run(self, tasks, done):
-        from concurrent.futures import FIRST_EXCEPTION, wait
-        from concurrent.futures.process import BrokenProcessPool
-
-        futs = {self.ex.submit(compute_member, t): t["name"] for t in tasks}
-        pending = set(futs)
-        while pending:
-            finished, pending = wait(pending, return_when=FIRST_EXCEPTION)
-            for f in finished:
-                exc = f.exception()
-                if exc is not None:
-                    for g in pending:
-                        g.cancel()
-                    if isinstance(exc, BrokenProcessPool):
-                        raise RuntimeError(
-                            f"a worker process died (killed, or out of memory) while computing "
-                            f"{futs[f]!r}; shapes already written are kept: re-run the same command to resume "
-                            "(with fewer --workers if memory is short)"
-                        ) from exc
-                    raise _note(exc, futs[f])
-                done(f.result())
+        drain({self.ex.submit(compute_member, t): t["name"] for t in tasks}, done,
+              "shapes already written are kept: re-run the same command to resume (with fewer --workers if "
+              "memory is short)", note=_RESUME)
 
     def close(self):
         self.ex.shutdown(wait=True, cancel_futures=True)
