@@ -221,3 +221,42 @@ def test_in_memory_worker_error_names_the_shape(tmp_path):
     with pytest.raises(Exception, match=paths[2].name) as err:
         compute_differences(paths, option="lb-hat", k=8, workers=2)
     assert paths[2].stem in "".join(getattr(err.value, "__notes__", [])) + str(err.value)
+
+
+def test_drain_reports_results_as_they_come_and_names_the_failing_shape():
+    """The executors' collection loop hands each result on when it is ready (so the
+    progress bar moves), and a failure cancels the rest with the shape named."""
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    from shapediffs._workers import drain
+
+    release = threading.Event()
+
+    def task(name):
+        if name == "slow":  # True: released by the third report, False: timed out
+            return (name, release.wait(3))
+        return name
+
+    seen = []
+
+    def done(r):
+        seen.append(r)
+        if len(seen) == 3:
+            release.set()  # the slow one finishes only after the fast ones were reported
+
+    with ThreadPoolExecutor(2) as ex:
+        futs = {ex.submit(task, n): n for n in ("slow", "a", "b", "c")}
+        drain(futs, done, "never")
+    assert set(seen[:3]) == {"a", "b", "c"} and seen[3] == ("slow", True)
+
+    def bad(name):
+        if name == "x":
+            raise ValueError("broken file")
+        return name
+
+    with ThreadPoolExecutor(1) as ex:
+        futs = {ex.submit(bad, n): n for n in ("x", "y")}
+        with pytest.raises(ValueError, match="broken file") as err:
+            drain(futs, lambda r: None, "never", note="; more")
+    assert "(while computing shape 'x'; more)" in err.value.__notes__

@@ -91,12 +91,14 @@ def drain(futs: dict, done, died: str, note: str = "") -> None:
     Exception
         A task's own exception, with a note naming the shape.
     """
-    from concurrent.futures import FIRST_EXCEPTION, wait
+    from concurrent.futures import FIRST_COMPLETED, wait
     from concurrent.futures.process import BrokenProcessPool
 
     pending = set(futs)
     while pending:
-        finished, pending = wait(pending, return_when=FIRST_EXCEPTION)
+        # FIRST_COMPLETED, not FIRST_EXCEPTION: the latter returns only when every task is
+        # done (if none fails), so results -- and the progress bar -- would all come at the end
+        finished, pending = wait(pending, return_when=FIRST_COMPLETED)
         for f in finished:
             exc = f.exception()
             if exc is not None:
@@ -115,3 +117,17 @@ def note_shape(exc: BaseException, name: str, extra: str = "") -> BaseException:
     if hasattr(exc, "add_note"):
         exc.add_note(f"(while computing shape {name!r}{extra})")
     return exc
+
+
+def submit(ex, fn, arg):
+    """``ex.submit(fn, arg)``, with a clear error when the workers died before any task."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    try:
+        return ex.submit(fn, arg)
+    except BrokenProcessPool as exc:
+        raise RuntimeError(
+            "the worker processes died before their first task; in a script, keep its top-level code under "
+            "`if __name__ == \"__main__\":` (workers are started with spawn, which re-imports the main module), "
+            "or run with one worker"
+        ) from exc

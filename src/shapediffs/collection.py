@@ -319,7 +319,7 @@ def _members_pool(pool, B, items, names, corr, kw, progress):
     import pickle
     import tempfile
 
-    from ._workers import drain
+    from ._workers import drain, submit
 
     area, conf = [None] * len(items), [None] * len(items)
     cpu = [0.0]
@@ -327,8 +327,8 @@ def _members_pool(pool, B, items, names, corr, kw, progress):
         base_file = str(Path(tmp) / "base.pickle")
         with open(base_file, "wb") as fh:
             pickle.dump(B, fh, protocol=pickle.HIGHEST_PROTOCOL)
-        futs = {pool.submit(_pool_member, dict(index=i, mesh=items[i], correspondence=corr[i], kw=kw,
-                                               base_file=base_file)): names[i] for i in range(len(items))}
+        futs = {submit(pool, _pool_member, dict(index=i, mesh=items[i], correspondence=corr[i], kw=kw,
+                                                base_file=base_file)): names[i] for i in range(len(items))}
         bar = None
         if progress:
             from tqdm.auto import tqdm

@@ -35,7 +35,7 @@ import time
 import uuid
 from pathlib import Path
 
-from ._workers import BLAS_ENV, default_workers, drain, limit_blas_threads, note_shape, process_pool
+from ._workers import BLAS_ENV, default_workers, drain, limit_blas_threads, note_shape, process_pool, submit
 
 __all__ = ["compute_store", "compute_member", "default_workers", "limit_blas_threads", "BLAS_ENV"]
 
@@ -160,7 +160,7 @@ class _LocalPool:
         self.ex = process_pool(workers, _init_local_worker, (source,), warm=_warm_worker if warm else None)
 
     def run(self, tasks, done):
-        drain({self.ex.submit(compute_member, t): t["name"] for t in tasks}, done,
+        drain({submit(self.ex, compute_member, t): t["name"] for t in tasks}, done,
               "shapes already written are kept: re-run the same command to resume (with fewer --workers if "
               "memory is short)", note=_RESUME)
 
