@@ -156,7 +156,6 @@ class _LocalPool:
     """
 
     def __init__(self, source, workers: int, warm: bool = True):
-        self.workers = workers
         self.ex = process_pool(workers, _init_local_worker, (source,), warm=_warm_worker if warm else None)
 
     def run(self, tasks, done):

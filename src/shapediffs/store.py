@@ -237,13 +237,6 @@ def put_matrix(arrays: dict, attrs: dict, name: str, M) -> None:
         arrays[name] = np.ascontiguousarray(M)
 
 
-def matrix_parts(attrs: dict, name: str) -> list:
-    """Array names :func:`put_matrix` used for ``name`` (to read only those)."""
-    if name in attrs.get("sparse", {}):
-        return [f"{name}_data", f"{name}_indices", f"{name}_indptr"]
-    return [name]
-
-
 def get_matrix(arrays: dict, attrs: dict, name: str):
     """Inverse of :func:`put_matrix` (``None`` when absent)."""
     shape = attrs.get("sparse", {}).get(name)
