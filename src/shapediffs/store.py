@@ -29,8 +29,8 @@ Zarr arrays, ``float64`` and ``int32`` (``int64`` when an integer does not
 fit), smallest arrays first, in chunks of :data:`CHUNK` values; the
 completion record's ``layout`` gives, per logical array, its dtype, shape,
 packed array, offset and SHA-256.  Zarr spends milliseconds per array it
-creates and per megabyte it writes, so one entry of a dozen separate arrays
-cost ~85 ms to write at 14K vertices, more than computing it; packed, ~15 ms.
+creates and per megabyte it writes, so an entry of a dozen separate arrays
+took longer to write than to compute at 14K vertices.
 Reading only the differences (:meth:`CollectionStore.differences`) touches
 the first chunk of an entry.
 
