@@ -185,6 +185,10 @@ class FunctionalMap:
                 f"identity map needs identical tessellations: {source.mesh.name!r} has "
                 f"{source.n_vertices} vertices, {target.mesh.name!r} {target.n_vertices}"
             )
+        if isinstance(source, LBBasis):  # T = id: the eigenvectors themselves, not a gathered copy
+            pulled = source.eigenvectors.view()
+            pulled.flags.writeable = False  # (for a hat target F is this view: read-only)
+            return cls(np.asarray(target.project(pulled)), source, target)
         return cls.from_p2p(np.arange(target.n_vertices), source, target)
 
     @classmethod
