@@ -204,7 +204,7 @@ def _pool_member(task: dict) -> dict:
     if not isinstance(mesh, Mesh):
         mesh = load_mesh(mesh)
     fmap = member_map(base, mesh, task["correspondence"], **task["kw"])
-    return {"index": task["index"], "name": mesh.name, "area": gram(fmap, "area"),
+    return {"index": task["index"], "area": gram(fmap, "area"),
             "conformal": gram(fmap, "conformal"), "seconds": time.perf_counter() - t0}
 
 

@@ -448,11 +448,12 @@ class _Pencil:
         self.sd = np.sqrt(d)
         self.s = 1.0 / self.sd
         self.n = W.shape[0]
+        self._Cmat = None
 
     @property
     def Cmat(self):
         """``C`` as a sparse matrix (formed once: applying it then needs no block scaling)."""
-        if getattr(self, "_Cmat", None) is None:
+        if self._Cmat is None:
             S = sp.diags(self.s)
             self._Cmat = (S @ self.W @ S).tocsr()
         return self._Cmat
@@ -794,7 +795,7 @@ def _krylov_solve(W, d, k, tol_eff, seed, timer, info, block=None, deg=None,
     if deg is None:
         deg = _cost_degree(kret, n, t_solve, T_FLOP, block)
     alpha = _alpha_for_degree(deg)
-    op = _setup_operator(W, d, k, rng, timer, info, lam_hint=lam_hint, alpha=alpha,
+    op = _setup_operator(P, W, d, k, rng, timer, info, lam_hint=lam_hint, alpha=alpha,
                          cut=(tau_cut, ncut))
     if op is None:
         return None
@@ -812,7 +813,7 @@ def _krylov_solve(W, d, k, tol_eff, seed, timer, info, block=None, deg=None,
     return out
 
 
-def _setup_operator(W, d, k, rng, timer, info, lam_hint=None, alpha=0.3, cut=None):
+def _setup_operator(P, W, d, k, rng, timer, info, lam_hint=None, alpha=0.3, cut=None):
     if cut is None:
         cut = _pick_cut(W, d, k, rng, timer, info, lam_hint=lam_hint)
     tau_cut, ncut = cut
@@ -824,9 +825,8 @@ def _setup_operator(W, d, k, rng, timer, info, lam_hint=None, alpha=0.3, cut=Non
     sigma = -alpha * tau_cut
     t0 = time.perf_counter()
     # T = A^1/2 (W - sigma A)^-1 A^1/2 = (C - sigma I)^-1 with C = A^-1/2 W A^-1/2: factor
-    # the scaled matrix (same pattern, same ordering) and apply T without rescaling blocks
-    s = sp.diags(1.0 / np.sqrt(d))
-    solver = _SPDSolver((s @ W @ s - sigma * sp.identity(W.shape[0], format="csr")).tocsr())
+    # the pencil's scaled matrix (same pattern, same ordering) and apply T without rescaling
+    solver = _SPDSolver((P.Cmat - sigma * sp.identity(P.n, format="csr")).tocsr())
     timer.add("factor", time.perf_counter() - t0)
     info["n_factorizations"] = info.get("n_factorizations", 0) + 1
     info["cholesky_backend"] = solver.backend
@@ -856,7 +856,7 @@ def _warm_krylov(P, W, d, Yw, k, wres, tol_eff, seed, timer, info, lam_hint):
         if dd * math.acosh(_xk(al, lk_rel)) >= need:
             deg = dd
             break
-    op = _setup_operator(W, d, k, rng, timer, info, alpha=_alpha_for_degree(deg), cut=cut)
+    op = _setup_operator(P, W, d, k, rng, timer, info, alpha=_alpha_for_degree(deg), cut=cut)
     if op is None:
         return None
     Tapply, sigma, c, xmax = op
