@@ -9,7 +9,7 @@
 Every picture comes from a ``shapediffs`` command listed below (the same lines
 as in docs/applications.md), run in a subprocess; the Python steps only write
 the inputs (generated meshes, manifests naming the data files) and, for
-``measure``, run the benchmarks of :mod:`shapediffs.faust`.  Stores and
+``measure``, run the experiments of ``benchmarks/faust_experiments.py``.  Stores and
 manifests go to ``build/`` (not committed); pictures and
 ``application_measurements.json`` to ``docs/img/``.  Needs
 ``../shared/data/SCAPE_a_test_DUOFM`` and ``../shared/data/FAUST_r5k_BCICP``.
@@ -127,8 +127,9 @@ def write_faust():
 
 def measure():
     """Accuracies on all 100 FAUST shapes (docs/applications.md, table)."""
-    from shapediffs.faust import (FaustBases, alignment_benchmark, analogy_benchmark, load_faust,
-                                  multiple_analogy_benchmark)
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from faust_experiments import (FaustBases, alignment_benchmark, analogy_benchmark, load_faust,
+                                   multiple_analogy_benchmark)
 
     t0 = time.perf_counter()
     shapes = load_faust(ROOT / "build" / DATA / "FAUST_r5k_BCICP")

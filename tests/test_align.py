@@ -6,7 +6,9 @@ quadratic-assignment solver (checked against the exhaustive result).
 """
 
 import itertools
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,7 +26,9 @@ from shapediffs.analysis.analogies import (
 )
 from shapediffs.collection import compute_differences
 from shapediffs.datasets import sphere_bumps
-from shapediffs.faust import FaustBases, alignment_benchmark, load_faust
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+from faust_experiments import FaustBases, alignment_benchmark, load_faust  # noqa: E402
 
 FAUST_PEOPLE = range(5)
 

@@ -6,6 +6,9 @@ the ``.vts`` files).  The FAUST experiment uses people 0-4 (50 meshes, every
 pose): 5 x 4 ordered person pairs x 10 x 9 ordered pose pairs = 1800 analogies.
 """
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
@@ -23,16 +26,17 @@ from shapediffs.analysis.analogies import (
 )
 from shapediffs.collection import compute_differences
 from shapediffs.datasets import sphere_bumps
-from shapediffs.faust import (
+from shapediffs.correspondence import read_vts, template_correspondence
+from shapediffs.maps import FunctionalMap
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+from faust_experiments import (  # noqa: E402
     FaustBases,
     analogy_benchmark,
     load_faust,
     multiple_analogy_benchmark,
     person_pose,
-    read_vts,
-    template_correspondence,
 )
-from shapediffs.maps import FunctionalMap
 
 FAUST_PEOPLE = range(5)
 

@@ -5,8 +5,7 @@ Implements Rustamov, Ovsjanikov, Azencot, Ben-Chen, Chazal and Guibas,
 SIGGRAPH 2013.  See ``docs/conventions.md`` for map directions and shapes.
 """
 
-__version__ = "0.1.0"
-
+from ._version import __version__
 from .mesh import Mesh, MeshError, MeshWarning, load_mesh, save_mesh  # noqa: E402
 from .operators import Operators, cotmatrix, laplacian_operators, massmatrix, robust_operators  # noqa: E402
 from .bases import Basis, HatBasis, LBBasis, hat_basis, lb_basis  # noqa: E402

@@ -314,7 +314,7 @@ class LBBasis(Basis):
 
 
 def _cache_path(cache_dir, mesh: Mesh, ops: Operators, k: int) -> Path:
-    from . import __version__
+    from ._version import __version__
 
     major = __version__.split(".")[0]
     key = f"{mesh.content_hash[:32]}-{ops.method}-{ops.mass_kind}-k{k}-v{major}.npz"

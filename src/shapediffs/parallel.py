@@ -285,7 +285,7 @@ def compute_store(
         and ``reused`` (names), ``invalid`` (name -> why it was recomputed),
         ``processes`` (ids of the processes that computed shapes), ``seconds``.
     """
-    from . import __version__
+    from ._version import __version__
     from . import store as st
     from .collection import _check_option, base_basis
     from .sources import Source, file_sha256, load_source

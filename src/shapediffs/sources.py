@@ -79,6 +79,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
+from .correspondence import template_to_base
 from .mesh import SUPPORTED_SUFFIXES, Mesh, load_mesh
 
 __all__ = [
@@ -213,37 +214,6 @@ def read_index_file(path, *, n_lines: int | None, n_range: int, one_based: bool 
             "of the image shape); is the file meant for another mesh?"
         )
     return idx
-
-
-def template_to_base(vertices_N: np.ndarray, vts_N: np.ndarray, vts_base: np.ndarray) -> np.ndarray:
-    """Compose two template correspondences into ``T: N -> base``.
-
-    Parameters
-    ----------
-    vertices_N : (n_N, 3) array
-        Vertex positions of ``N``.
-    vts_N, vts_base : (p,) int arrays, 0-based
-        Line ``k``: the vertex of ``N`` (resp. of the base) matching template point ``k``.
-
-    Returns
-    -------
-    (n_N,) int64 array: a vertex matched to template points takes the base vertex of
-    its first (lowest) template point; an unmatched vertex takes the image of the
-    nearest matched vertex of ``N`` (Euclidean, :class:`scipy.spatial.cKDTree`).
-    """
-    from scipy.spatial import cKDTree
-
-    n = vertices_N.shape[0]
-    T = np.full(n, -1, dtype=np.int64)
-    # the first template point of each vertex: assign in reverse so the lowest k wins
-    T[vts_N[::-1]] = vts_base[::-1]
-    matched = np.flatnonzero(T >= 0)
-    missing = np.flatnonzero(T < 0)
-    if missing.size:
-        tree = cKDTree(vertices_N[matched])
-        _, nn = tree.query(vertices_N[missing], k=1)
-        T[missing] = T[matched[nn]]
-    return T
 
 
 # ---------------------------------------------------------------------------

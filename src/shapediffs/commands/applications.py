@@ -529,7 +529,7 @@ def analogy(stores, a, b, c, cross_map, one_based, template, no_cross_map, invar
                                                     method=invariant, names1=d1.names, names2=d2.names, **kw)
                 how = "none"
             else:
-                from ..faust import read_vts, template_correspondence
+                from ..correspondence import read_vts, template_correspondence
                 from ..maps import FunctionalMap
 
                 m1, m2 = c1.base_mesh(), c2.base_mesh()

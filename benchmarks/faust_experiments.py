@@ -1,29 +1,20 @@
-"""A small reader for the FAUST layout (``tr_reg_SSP.off`` + ``corres/tr_reg_SSP.vts``).
+"""FAUST experiments of Section 7.3: analogies, multiple analogies and alignment.
 
-Used by the analogy and alignment experiments (Section 7.3) on
-``../shared/data/FAUST_r5k_BCICP``: 10 people x 10 poses, each mesh remeshed
-on its own (about 5K vertices, no shared tessellation), with ground-truth
-correspondence to a common template given by ``.vts`` files.
+Reads the FAUST layout of ``../shared/data/FAUST_r5k_BCICP`` (``tr_reg_SSP.off``
++ ``corres/tr_reg_SSP.vts``): 10 people x 10 poses, each mesh remeshed on its
+own (about 5K vertices, no shared tessellation), with ground-truth
+correspondence to a common template given by the ``.vts`` files
+(:func:`shapediffs.correspondence.read_vts`).
 
 * Shape index ``SSP`` (``tr_reg_000`` ... ``tr_reg_099``): person
   ``index // 10``, pose ``index % 10`` (:func:`person_pose`).
-* ``corres/X.vts`` (**1-based** on disk, 0-based once read by
-  :func:`read_vts`): line ``k`` is the vertex of ``X`` matching template
-  point ``k``. Several template points may hit the same vertex, and some
-  vertices of ``X`` are hit by none.
+* :class:`FaustBases` computes the LB bases, maps and differences once;
+  :func:`analogy_benchmark`, :func:`alignment_benchmark` and
+  :func:`multiple_analogy_benchmark` run the experiments.
 
-The second half runs the experiments of Section 7.3 on FAUST
-(:class:`FaustBases`, :func:`analogy_benchmark`, :func:`alignment_benchmark`,
-:func:`multiple_analogy_benchmark`); ``tests/test_analogies.py``,
-``tests/test_align.py`` and ``docs/make_application_figures.py measure`` use
-them.
-
-:func:`template_correspondence` turns two ``.vts`` arrays into a
-point-to-point map ``T: Y -> X`` (the package convention, ``docs/conventions.md``):
-each vertex of ``Y`` matched to template point ``k`` goes to ``X``'s vertex for
-``k`` (the first such ``k`` when several template points hit it); vertices of
-``Y`` hit by no template point take the image of the nearest (Euclidean, in
-``Y``'s own coordinates, :class:`scipy.spatial.cKDTree`) matched vertex of ``Y``.
+Used by ``tests/test_analogies.py``, ``tests/test_align.py`` and
+``docs/make_application_figures.py measure`` (which put ``benchmarks/`` on
+``sys.path`` and import this module as ``faust_experiments``).
 """
 
 from __future__ import annotations
@@ -31,19 +22,25 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .mesh import Mesh, load_mesh
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .collection import DifferenceSet
+from shapediffs.analysis.analogies import (
+    align_difference_sets,
+    analogy_scores,
+    invariant_analogy_scores,
+    invariant_multiple_analogies,
+    multiple_analogies,
+)
+from shapediffs.bases import lb_basis
+from shapediffs.collection import DifferenceSet
+from shapediffs.correspondence import read_vts, template_correspondence
+from shapediffs.differences import shape_differences
+from shapediffs.maps import FunctionalMap
+from shapediffs.mesh import Mesh, load_mesh
 
 __all__ = [
-    "read_vts",
     "person_pose",
-    "template_correspondence",
     "FaustShape",
     "load_faust",
     "faust_index",
@@ -54,34 +51,6 @@ __all__ = [
 ]
 
 _NAME = re.compile(r"tr_reg_(\d{3})$")
-
-
-def read_vts(path, n_vertices: int | None = None) -> np.ndarray:
-    """Read a ``.vts`` file (1-based vertex per template point) as 0-based indices.
-
-    Parameters
-    ----------
-    path : path-like
-    n_vertices : int, optional
-        Vertex count of the mesh, to check the range.
-
-    Returns
-    -------
-    (n_template,) int64 array of 0-based vertex indices.
-    """
-    path = Path(path)
-    try:
-        vts = np.loadtxt(path, dtype=np.int64, ndmin=1)
-    except (OSError, ValueError) as exc:
-        raise ValueError(f"{path}: cannot read a .vts file ({exc})") from exc
-    if vts.ndim != 1 or vts.size == 0:
-        raise ValueError(f"{path}: expected one 1-based vertex index per line")
-    if vts.min() < 1:
-        raise ValueError(f"{path}: .vts indices are 1-based, found {vts.min()}")
-    vts = vts - 1
-    if n_vertices is not None and vts.max() >= n_vertices:
-        raise ValueError(f"{path}: index {vts.max() + 1} (1-based) beyond the mesh's {n_vertices} vertices")
-    return vts
 
 
 def faust_index(name: str) -> int:
@@ -96,36 +65,6 @@ def person_pose(name: str) -> tuple[int, int]:
     """``(person, pose) = (index // 10, index % 10)`` of a FAUST name."""
     i = faust_index(name)
     return i // 10, i % 10
-
-
-def template_correspondence(vts_x, vts_y, vertices_y) -> np.ndarray:
-    """Point-to-point map ``T: Y -> X`` from two template correspondences.
-
-    The rule of :func:`shapediffs.sources.template_to_base` (used by the
-    ``template`` correspondence of manifests), with ``X`` in the role of the base.
-
-    Parameters
-    ----------
-    vts_x : (n_template,) int array
-        0-based vertex of ``X`` for each template point.
-    vts_y : (n_template,) int array
-        0-based vertex of ``Y`` for each template point.
-    vertices_y : (n_Y, 3) array
-        Vertex coordinates of ``Y`` (to fill vertices hit by no template point).
-
-    Returns
-    -------
-    (n_Y,) int64 array: ``T[i]`` is the vertex of ``X`` matched to vertex ``i`` of ``Y``.
-    """
-    from .sources import template_to_base
-
-    vts_x = np.asarray(vts_x, dtype=np.int64)
-    vts_y = np.asarray(vts_y, dtype=np.int64)
-    if vts_x.shape != vts_y.shape:
-        raise ValueError(f"template correspondences differ in length: {vts_x.shape} vs {vts_y.shape}")
-    if vts_y.size == 0:
-        raise ValueError("template correspondence matches no vertex")
-    return template_to_base(np.asarray(vertices_y, dtype=np.float64), vts_y, vts_x)
 
 
 @dataclass
@@ -231,8 +170,6 @@ class FaustBases:
 
     def basis(self, index: int, size: int | None = None):
         """The LB basis of shape ``index`` (``size`` functions, default ``k_target``)."""
-        from .bases import lb_basis
-
         if index not in self._bases:
             self._bases[index] = lb_basis(self.shapes[index].mesh, self.k_target, cache_dir=self.cache_dir)
         b = self._bases[index]
@@ -246,19 +183,14 @@ class FaustBases:
         return self._maps[key]
 
     def _difference(self, base: int, member: int):
-        from .differences import shape_differences
-        from .maps import FunctionalMap
-
         key = (base, member)
         if key not in self._diffs:
             fmap = FunctionalMap.from_p2p(self.map(member, base), self.basis(base, self.k), self.basis(member))
             self._diffs[key] = shape_differences(fmap)
         return self._diffs[key]
 
-    def differences(self, base: int, members) -> "DifferenceSet":
+    def differences(self, base: int, members) -> DifferenceSet:
         """Differences from shape ``base`` to ``members`` (indices) as a DifferenceSet."""
-        from .collection import DifferenceSet
-
         members = [int(m) for m in members]
         pairs = [self._difference(base, m) for m in members]
         params = dict(option="lb", k=self.k, k_target=self.k_target, laplacian="auto", mass="voronoi")
@@ -267,8 +199,6 @@ class FaustBases:
 
     def cross_map(self, a: int, c: int) -> np.ndarray:
         """``G: L2(A) -> L2(C)``, ``(k, k)``, from ``T: C -> A``."""
-        from .maps import FunctionalMap
-
         return np.asarray(FunctionalMap.from_p2p(self.map(c, a), self.basis(a, self.k), self.basis(c, self.k)).matrix)
 
 
@@ -301,8 +231,6 @@ def analogy_benchmark(fb: FaustBases, people, poses=range(10), *, cross_map: boo
     dict: ``top1``, ``top3`` (fractions), ``n`` (combinations), ``ranks``
     (rank of the right answer, 0-based, per combination).
     """
-    from .analysis.analogies import analogy_scores, invariant_analogy_scores
-
     people, poses = list(people), list(poses)
     ranks = []
     for s in people:
@@ -345,8 +273,6 @@ def alignment_benchmark(fb: FaustBases, people, poses=range(10), *, seed: int = 
     ``results`` (per pair: ``p``, ``q``, ``correct``, ``rank`` of the truth in
     the ``top`` list or ``None``).
     """
-    from .analysis.analogies import align_difference_sets
-
     people, poses = list(people), list(poses)
     rng = np.random.default_rng(seed)
     n = len(people)
@@ -385,8 +311,6 @@ def multiple_analogy_benchmark(fb: FaustBases, people, poses=range(10), *, base_
     matched to the same pose), ``perfect`` (fraction of person pairs whose
     one-to-one assignment is entirely right), ``n_pairs``.
     """
-    from .analysis.analogies import invariant_multiple_analogies, multiple_analogies
-
     people, poses = list(people), list(poses)
     acc_a, acc_n, perfect = [], [], []
     for s in people:
