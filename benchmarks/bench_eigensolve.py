@@ -32,6 +32,8 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "src"))
 
 from shapediffs import eigensolve as es  # noqa: E402
+from shapediffs.eigensolve.factor import SPDSolver  # noqa: E402
+from shapediffs.eigensolve.solve import auto_choice  # noqa: E402
 
 FAUST = "/work/shared/data/FAUST_r5k_BCICP/tr_reg_000.off"
 
@@ -105,7 +107,7 @@ def floor_time(W, A, r, repeat):
     B = np.random.default_rng(0).standard_normal((W.shape[0], 16))
 
     def run():
-        s = es._SPDSolver((W - sigma * sp.diags(d)).tocsr())
+        s = SPDSolver((W - sigma * sp.diags(d)).tocsr())
         for _ in range(max(1, nsolve // 16)):
             s.solve(B)
         return s.backend
@@ -158,7 +160,7 @@ def main(argv=None):
                 t_fl, backend = floor_time(W, A, kr, args.repeat)
                 eig, sub = compare(kr, ref, A)
                 eig_sl, sub_sl = compare(sl, ref, A)
-                auto = es._auto_choice(n, k)
+                auto = auto_choice(n, k)
                 times = dict(eigsh=t_ref, krylov=t_kr, slice=t_sl)
                 row = dict(
                     mesh=name, n=n, k=k,
@@ -186,7 +188,6 @@ def main(argv=None):
     out = dict(
         benchmark="eigensolve", created=time.strftime("%Y-%m-%dT%H:%M:%S"),
         python=platform.python_version(), numpy=np.__version__, scipy=scipy.__version__,
-        cholespy=es._cholespy is not None, qdldl=es._qdldl is not None,
         blas_threads=args.blas_threads, blas=blas, cpu_count=os.cpu_count(),
         load_avg=os.getloadavg() if hasattr(os, "getloadavg") else None,
         repeat=args.repeat, rows=rows,

@@ -209,41 +209,10 @@ def _rdict(d):
 
 
 # ---------------------------------------------------------------------------
-# eigen-solver (the library's, with a fallback when it is missing)
+# eigen-solver choice (recorded in the results)
 # ---------------------------------------------------------------------------
 
-_SOLVER = {"requested": "auto", "used": None, "module": None}
-
-
-def ensure_eigensolve() -> str:
-    """Make ``shapediffs.eigensolve`` importable; returns "library" or "shim".
-
-    ``shapediffs.bases.lb_basis`` imports ``eigs_laplacian`` from it; when the
-    module is missing (being written), a plain scipy ``eigsh`` shift-invert
-    stand-in is registered so that the harness still runs (recorded in the JSON).
-    """
-    try:
-        import shapediffs.eigensolve  # noqa: F401
-
-        return "library"
-    except ImportError:
-        pass
-    import types
-
-    mod = types.ModuleType("shapediffs.eigensolve")
-
-    def eigs_laplacian(W, A, k, *, method="eigsh", warm_start=None, **_):
-        lam, phi = spla.eigsh(sp.csc_matrix(W), k=k, M=sp.csc_matrix(A), sigma=-1e-2)
-        order = np.argsort(lam)
-        return types.SimpleNamespace(eigenvalues=lam[order], eigenvectors=phi[:, order], method="eigsh-shim",
-                                     residual=float("nan"), info={})
-
-    mod.eigs_laplacian = eigs_laplacian
-    sys.modules["shapediffs.eigensolve"] = mod
-    import shapediffs
-
-    shapediffs.eigensolve = mod
-    return "shim"
+_SOLVER = {"requested": "auto", "used": None}
 
 
 _BLAS_LIMIT = []
@@ -714,7 +683,6 @@ def _worker_init(payload, limit_threads=True):
         from threadpoolctl import threadpool_limits
 
         _WSTATE["limits"] = threadpool_limits(limits=1)
-    ensure_eigensolve()
     from shapediffs import LBBasis, laplacian_operators, load_mesh
 
     mesh = load_mesh(payload["base_path"])
@@ -917,7 +885,6 @@ def _parallel_internal(paths, pa, workers):
 def run_point(spec: dict) -> dict:
     """Child side: the shapediffs pipeline on ``spec['paths']``, peak RSS, optional eigen floor."""
     _SOLVER["requested"] = spec.get("solver", "auto")
-    _SOLVER["module"] = ensure_eigensolve()
     _limit_blas(spec.get("blas_threads"))
     import shapediffs  # noqa: F401  (import cost is not part of the point)
     from shapediffs import laplacian_operators, load_mesh
@@ -1027,8 +994,7 @@ def render_table(results: dict) -> str:
         + ", ".join(f"{b.get('internal_api')} {b.get('version')} ({b.get('num_threads')} threads)"
                     for b in mach.get("blas", [])[:2])
         + f"; BLAS threads: {results.get('blas_threads', 'library default')}"
-        + f"; eigen-solver: {results.get('eigensolver', {}).get('module')} "
-          f"(solver={results.get('eigensolver', {}).get('used')!r}, methods used "
+        + f"; eigen-solver: solver={results.get('eigensolver', {}).get('used')!r} (methods used "
           f"{results.get('eigensolver', {}).get('methods')}).",
         "",
     ]
@@ -1245,7 +1211,6 @@ def main(argv=None) -> int:
     cases = list(args.only or CASES)
     cfgs = QUICK if args.quick else FULL
     _SOLVER["requested"] = args.solver
-    _SOLVER["module"] = ensure_eigensolve()
     _limit_blas(args.blas_threads)
     warnings.filterwarnings("ignore", category=DeprecationWarning)
     argv_shown = sys.argv[1:] if argv is None else list(argv)
@@ -1289,7 +1254,7 @@ def main(argv=None) -> int:
             results["cases"][name] = r
             results["wall_s"] = _r(time.perf_counter() - t_start)
             results["loadavg_end"] = loadavg()
-            results["eigensolver"] = {"module": _SOLVER["module"], "requested": _SOLVER["requested"],
+            results["eigensolver"] = {"requested": _SOLVER["requested"],
                                       "used": _SOLVER["used"] or _SOLVER["requested"],
                                       "methods": _SOLVER.get("methods", {})}
             write_results(out, results)  # after every case: a partial run keeps what it measured

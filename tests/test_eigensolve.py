@@ -318,12 +318,19 @@ def test_info_fields(sphere):
         eigs_laplacian(W, A, 30, method="krylov")
 
 
-def test_pure_scipy_backends(monkeypatch):
-    """Without cholespy/qdldl: SuperLU solves and SuperLU (diagonal pivoting) inertia."""
-    import shapediffs.eigensolve as es
+def _cholespy_fails(monkeypatch):
+    """Make every cholespy factorisation fail, as for a matrix that is not numerically SPD."""
+    from shapediffs.eigensolve import factor
 
-    monkeypatch.setattr(es, "_cholespy", None)
-    monkeypatch.setattr(es, "_qdldl", None)
+    def refuse(*args, **kwargs):
+        raise ValueError("not positive definite")
+
+    monkeypatch.setattr(factor.cholespy, "CholeskySolverD", refuse)
+
+
+def test_superlu_fallback_when_cholesky_fails(monkeypatch):
+    """When cholespy refuses the shifted matrix, SuperLU solves it; same pairs."""
+    _cholespy_fails(monkeypatch)
     W, A = _problem(*_bumpy_sphere(3, seed=11))
     res = eigs_laplacian(W, A, 20, method="krylov")
     assert res.method == "krylov"
@@ -365,11 +372,11 @@ def test_slice_sphere_repeated(sphere, k):
 
 def test_slice_sphere_small_bands_clusters(sphere, monkeypatch):
     """Many narrow bands: every edge must land in a gap between multiplets."""
-    import shapediffs.eigensolve as es
+    from shapediffs.eigensolve import slicing
 
     W, A = sphere
-    monkeypatch.setattr(es, "SLICE_BAND", 12)
-    monkeypatch.setattr(es, "SLICE_LOOKAHEAD", 4)
+    monkeypatch.setattr(slicing, "SLICE_BAND", 12)
+    monkeypatch.setattr(slicing, "SLICE_LOOKAHEAD", 4)
     res = eigs_laplacian(W, A, 100, method="slice")
     _assert_slice_consistent(res, 100)
     assert res.info["n_bands"] >= 6
@@ -431,10 +438,7 @@ def test_slice_faust_k200(faust):
 def test_slice_pure_scipy_backends(monkeypatch):
     """Without cholespy/qdldl: SuperLU for the SPD band, the shifted solves and
     the inertia counts."""
-    import shapediffs.eigensolve as es
-
-    monkeypatch.setattr(es, "_cholespy", None)
-    monkeypatch.setattr(es, "_qdldl", None)
+    _cholespy_fails(monkeypatch)
     W, A = _problem(*_bumpy_sphere(3, seed=11))
     res = eigs_laplacian(W, A, 60, method="slice")
     _assert_slice_consistent(res, 60)
@@ -446,11 +450,13 @@ def test_slice_pure_scipy_backends(monkeypatch):
 def test_slice_iterative_refinement(bumpy, monkeypatch):
     """The refined shifted solves (used when an LDL^T has a large backward
     error) give the same pairs, at about twice the solves."""
-    import shapediffs.eigensolve as es
+    import functools
+
+    from shapediffs.eigensolve import slicing, solve
 
     W, A = bumpy
     plain = eigs_laplacian(W, A, 60, method="slice")
-    monkeypatch.setattr(es, "_SLICE_FORCE_REFINE", True)
+    monkeypatch.setattr(solve, "slice_solve", functools.partial(slicing.slice_solve, force_refine=True))
     res = eigs_laplacian(W, A, 60, method="slice")
     _assert_slice_consistent(res, 60)
     assert res.info["n_bands"] >= 2
@@ -459,14 +465,14 @@ def test_slice_iterative_refinement(bumpy, monkeypatch):
 
 
 def test_auto_picks_by_n_and_k(sphere):
-    import shapediffs.eigensolve as es
+    from shapediffs.eigensolve import solve as es
 
-    assert es._auto_choice(1000, 30) == "dense"
-    assert es._auto_choice(5000, 2000) == "dense"
-    assert es._auto_choice(6500, 32) == "slice"
-    assert es._auto_choice(6500, 64) == "krylov"
-    assert es._auto_choice(6500, 200) == "krylov"
-    assert es._auto_choice(6500, 64, warm=True) == "krylov"
+    assert es.auto_choice(1000, 30) == "dense"
+    assert es.auto_choice(5000, 2000) == "dense"
+    assert es.auto_choice(6500, 32) == "slice"
+    assert es.auto_choice(6500, 64) == "krylov"
+    assert es.auto_choice(6500, 200) == "krylov"
+    assert es.auto_choice(6500, 64, warm=True) == "krylov"
     W, A = sphere
     res = eigs_laplacian(W, A, 30)  # n = 2562
     assert res.method == "slice" and res.info["requested"] == "auto"
@@ -474,16 +480,16 @@ def test_auto_picks_by_n_and_k(sphere):
 
 def test_slice_wrong_count_falls_back(bumpy, monkeypatch):
     """A band whose inertia count disagrees is retried, then eigsh takes over."""
-    import shapediffs.eigensolve as es
+    from shapediffs.eigensolve import factor
 
     W, A = bumpy
-    orig = es._ShiftedLDL.factor
+    orig = factor.ShiftedLDL.factor
 
     def bad(self, tau, rng, slot):
         cnt, eps, solve = orig(self, tau, rng, slot)
         return (None if cnt is None else cnt + 1), eps, solve
 
-    monkeypatch.setattr(es._ShiftedLDL, "factor", bad)
+    monkeypatch.setattr(factor.ShiftedLDL, "factor", bad)
     with pytest.warns(RuntimeWarning, match="slice path failed"):
         res = eigs_laplacian(W, A, 30, method="slice")
     assert res.method == "eigsh(fallback)"
