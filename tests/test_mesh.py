@@ -8,7 +8,8 @@ import warnings
 import numpy as np
 import pytest
 
-from shapediffs import mesh as mesh_mod
+from shapediffs.mesh import checks as mesh_checks
+from shapediffs.mesh import io as mesh_io
 from shapediffs.mesh import (
     Mesh,
     MeshError,
@@ -208,6 +209,8 @@ BAD_FILES = {
     "coincident.off": (off(4, 2, "0 0 0\n1 0 0\n0 1 0\n1 0 0\n" + F_OK), r"zero area.*first: face 1.*validate=False"),
     "unreferenced.off": (off(5, 2, "9 9 9\n" + SQUARE_VTXT + "3 1 2 3\n3 2 4 3\n"), r"1 vertex not used by any face \(first: vertex 0\)"),
     "binary.off": ("OFF BINARY\n", "unsupported OFF variant"),
+    "comment_range.off": ("# c\nOFF\n4 2 0\n\n" + SQUARE_VTXT + "3 0 1 2\n3 1 4 2\n", r"line 10: face 1 refers to vertex 4"),
+    "crlf_short.off": (off(4, 2, "0 0 0\r\n1 0\r\n0 1 0\n1 1 0\n" + F_OK), "line 4.*vertex 1 has 2 coordinates"),
     "range.obj": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n", r"line 4: face 0 refers to vertex 4.*1-based"),
     "zero.obj": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n", "vertex 0.*1-based"),
     "novert.obj": ("# nothing\n", "no vertices"),
@@ -606,7 +609,7 @@ def test_save_is_atomic_when_writer_fails(tmp_path, monkeypatch):
         fh.write(b"OFF\n4 4 0\n0 0")  # half a file ...
         raise RuntimeError("disk on fire")
 
-    monkeypatch.setitem(mesh_mod._WRITERS, ".off", failing)
+    monkeypatch.setitem(mesh_io.WRITERS, ".off", failing)
     with pytest.raises(RuntimeError, match="disk on fire"):
         save_mesh(Mesh(*tetra()), target)
     assert target.read_text() == "ORIGINAL"
@@ -657,6 +660,27 @@ def test_topology_is_shared_by_identical_tessellations_only():
     f = s.faces.copy()
     f[0, 2] = next(x for x in f[5] if x not in f[0])  # re-point one corner: other edges
     c = Mesh(s.vertices, f, validate=False)
-    fresh = mesh_mod._topology_of(np.ascontiguousarray(f), s.n_vertices)
+    fresh = mesh_checks.topology_of(np.ascontiguousarray(f), s.n_vertices)
     assert c.report == fresh.report and c.report != a.report
     np.testing.assert_array_equal(c.edges, fresh.edges)
+
+
+# ---------------------------------------------------------------------------
+# scale invariance
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("scale", [1e-100, 1e100])
+def test_validation_and_geometry_are_scale_invariant(scale):
+    """A mesh scaled by 1e-100 or 1e+100 is not 'zero area' (the squared cross products
+    under- or overflow), and a truly degenerate face is still found at that scale."""
+    m = sphere(2)
+    s = Mesh(m.vertices * scale, m.faces)
+    np.testing.assert_allclose(s.face_areas, m.face_areas * scale**2, rtol=1e-12)
+    np.testing.assert_allclose(s.face_normals, m.face_normals, atol=1e-12)
+    assert not s.zero_area_faces.any()
+    v = m.vertices.copy()
+    v[m.faces[0, 2]] = v[m.faces[0, 0]]  # collapse one corner
+    with pytest.raises(MeshError, match="zero area"):
+        Mesh(v * scale, m.faces)
+    assert Mesh(v * scale, m.faces, validate=False).zero_area_faces.any()

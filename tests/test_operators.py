@@ -2,26 +2,46 @@
 
 import numpy as np
 import pytest
-from conftest import shared_data
 import scipy.sparse.linalg as spla
 
 from shapediffs.mesh import Mesh, load_mesh
 from shapediffs.operators import cotmatrix, laplacian_operators, massmatrix, robust_operators
 
-igl = pytest.importorskip("igl")
+import igl  # noqa: E402  (the oracle: part of the test extra)
+
+from conftest import SHARED_DATA  # noqa: E402
 
 
-def _real_meshes(shared_data):
-    faust = shared_data("FAUST_r5k_BCICP")
-    bunny = shared_data("stanford_bunny")
-    paths = [faust / "tr_reg_000.off", faust / "tr_reg_057.off"]
-    paths.append(bunny / "bunny_small_libigl-tests-data.off")
-    return [load_mesh(p, validate=False) for p in paths]
+def _generated_meshes():
+    """Meshes made here, so that the oracle always runs: a bumpy sphere, a noisy
+    icosphere (obtuse triangles: the Voronoi mass's special case) and an open
+    patch (boundary edges)."""
+    import trimesh
+
+    from shapediffs.datasets import sphere_bumps
+
+    rng = np.random.default_rng(3)
+    ico = trimesh.creation.icosphere(subdivisions=3)
+    noisy = np.asarray(ico.vertices) + 0.02 * rng.standard_normal(ico.vertices.shape)
+    x, y = np.meshgrid(np.linspace(0, 1, 12), np.linspace(0, 1, 9))
+    grid = np.c_[x.ravel(), y.ravel(), 0.1 * np.sin(3 * x.ravel()) * y.ravel()]
+    grid[:, :2] += 0.01 * rng.standard_normal((grid.shape[0], 2))
+    i = np.arange(11)[None, :] + 12 * np.arange(8)[:, None]
+    quads = i.ravel()
+    faces = np.r_[np.c_[quads, quads + 1, quads + 12], np.c_[quads + 1, quads + 13, quads + 12]]
+    return [sphere_bumps(2, subdivisions=3).meshes[1], Mesh(noisy, ico.faces, "noisy"), Mesh(grid, faces, "patch")]
+
+
+def _real_meshes():
+    """The FAUST and bunny meshes when ../shared/data is there (an addition, never a skip)."""
+    faust, bunny = SHARED_DATA / "FAUST_r5k_BCICP", SHARED_DATA / "stanford_bunny"
+    paths = [faust / "tr_reg_000.off", faust / "tr_reg_057.off", bunny / "bunny_small_libigl-tests-data.off"]
+    return [load_mesh(p, validate=False) for p in paths if p.is_file()]
 
 
 @pytest.fixture(scope="module")
 def real_meshes():
-    return _real_meshes(shared_data)
+    return _generated_meshes() + _real_meshes()
 
 
 def test_cotmatrix_matches_libigl(real_meshes):
@@ -123,6 +143,21 @@ def test_stiffness_from_a_cached_pattern_equals_assembly():
     f[[0, 1]] = f[[1, 0]]  # same triangles, other order: same pattern, other triplet order
     f[2] = f[2, [1, 2, 0]]  # and a rotated face
     c = Mesh(a.vertices, f)
-    assert c._faces_key != a._faces_key
+    assert c.triangulation_key != a.triangulation_key
     np.testing.assert_allclose(laplacian_operators(c).stiffness.toarray(),
                                laplacian_operators(a).stiffness.toarray(), rtol=0, atol=1e-14)
+
+
+@pytest.mark.parametrize("scale", [1e-100, 1e100])
+def test_operators_scale_like_the_mesh(scale):
+    """W is scale invariant, A scales by s^2, at scales where squared cross products
+    under- or overflow; the auto choice stays the cotangent operator."""
+    from shapediffs.datasets import sphere_bumps
+    from shapediffs.operators import laplacian_operators
+
+    m = sphere_bumps(2, subdivisions=2).meshes[0]
+    a = laplacian_operators(m)
+    b = laplacian_operators(Mesh(m.vertices * scale, m.faces))
+    assert b.method == "cotan" and not b.reasons
+    assert abs(b.stiffness - a.stiffness).max() <= 1e-12 * abs(a.stiffness).max()
+    np.testing.assert_allclose(b.mass.diagonal(), a.mass.diagonal() * scale**2, rtol=1e-12)

@@ -1,4 +1,10 @@
-"""Atomic file writes: a result either appears whole or the earlier file stays."""
+"""Atomic file writes: a result either appears whole or the earlier file stays.
+
+The one helper for every file the package writes (meshes, eigenpair caches,
+figures, JSON reports): data go to a temporary file beside the target, which is
+fsynced and renamed onto the target with :func:`os.replace`.  The new file gets
+the mode of the file it replaces, or ``0o666`` minus the umask for a new one.
+"""
 
 from __future__ import annotations
 
@@ -17,11 +23,20 @@ def _umask() -> int:
     return mask
 
 
+def _fsync(path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 @contextlib.contextmanager
 def atomic_path(path):
-    """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
+    """Yield a temporary path beside ``path``; fsync and rename it onto ``path`` on success.
 
-    On any exception the temporary file is removed and ``path`` is untouched.
+    The parent directory is created if needed.  On any exception the temporary
+    file is removed and ``path`` is untouched.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -29,7 +44,12 @@ def atomic_path(path):
     os.close(fd)
     try:
         yield Path(tmp)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual mode
+        try:
+            mode = path.stat().st_mode & 0o777
+        except FileNotFoundError:
+            mode = 0o666 & ~_umask()  # mkstemp makes 0600; give the usual mode
+        os.chmod(tmp, mode)
+        _fsync(tmp)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from .mesh import Mesh
+from .mesh import Mesh, row_norms
 
 __all__ = [
     "Operators",
@@ -56,7 +56,9 @@ def _corner_geometry(vertices, faces):
     e1 = p0 - p2
     e2 = p1 - p0
     sq = np.stack([(e0 * e0).sum(1), (e1 * e1).sum(1), (e2 * e2).sum(1)], axis=1)
-    dbl_area = np.linalg.norm(np.cross(e2, -e1), axis=1)
+    cr = np.cross(e2, -e1)
+    with np.errstate(over="ignore", under="ignore"):
+        dbl_area = row_norms(cr, np.linalg.norm(cr, axis=1))
     # cot(angle_i) = (|a|^2 + |b|^2 - |opp|^2) / (4 * area) = dot / |cross|
     with np.errstate(divide="ignore", invalid="ignore"):
         cot = np.stack(
@@ -74,7 +76,7 @@ def _corner_geometry(vertices, faces):
 #: :func:`shapediffs.mesh.faces_key`: the meshes of a collection usually share one,
 #: and scattering the weights into a known pattern (a bincount) is ~3x cheaper
 #: than assembling COO -> CSR with sorting and duplicate summation.
-_PATTERNS: "OrderedDict[tuple, tuple]" = OrderedDict()
+_PATTERNS: OrderedDict[tuple, tuple] = OrderedDict()
 _PATTERNS_SIZE = 4
 
 
@@ -259,11 +261,12 @@ class Operators:
         return self.mass.diagonal()
 
 
-def robust_reasons(mesh: Mesh, *, rel_area_tol: float = 1e-10) -> tuple:
+def robust_reasons(mesh: Mesh) -> tuple:
     """Why the plain cotangent Laplacian would be wrong on ``mesh``.
 
-    Checks non-manifold edges and vertices and near-zero-area faces: on such
-    meshes cotangent weights silently give a wrong spectrum (or infinities).
+    Checks non-manifold edges and vertices and zero-area faces
+    (:attr:`Mesh.zero_area_faces`, the definition of the mesh validation): on
+    such meshes cotangent weights silently give a wrong spectrum (or infinities).
 
     Returns
     -------
@@ -276,8 +279,7 @@ def robust_reasons(mesh: Mesh, *, rel_area_tol: float = 1e-10) -> tuple:
         reasons.append(f"{rep.n_nonmanifold_edges} non-manifold edge(s)")
     if getattr(rep, "n_nonmanifold_vertices", 0):
         reasons.append(f"{rep.n_nonmanifold_vertices} non-manifold vertex(es)")
-    areas = mesh.face_areas
-    tiny = int(np.count_nonzero(areas <= rel_area_tol * max(areas.mean(), 1e-300)))
+    tiny = int(np.count_nonzero(mesh.zero_area_faces))
     if tiny:
         reasons.append(f"{tiny} zero-area face(s)")
     return tuple(reasons)
@@ -307,7 +309,7 @@ def laplacian_operators(mesh: Mesh, *, method: str = "auto", mass: str = "vorono
         reasons = robust_reasons(mesh)
     if method == "cotan" or (method == "auto" and not reasons):
         geometry = _corner_geometry(mesh.vertices, mesh.faces)  # shared by both matrices
-        W = cotmatrix(mesh.vertices, mesh.faces, _geometry=geometry, _key=mesh._faces_key)
+        W = cotmatrix(mesh.vertices, mesh.faces, _geometry=geometry, _key=mesh.triangulation_key)
         A = massmatrix(mesh.vertices, mesh.faces, kind=mass, _geometry=geometry)
         finite = np.isfinite(W.data).all() and np.isfinite(A.data).all()
         positive = bool((A.diagonal() > 0).all())
