@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from shapediffs.analysis.alignment import align_difference_sets, align_pairwise
 from shapediffs.analysis.analogies import (
-    align_difference_sets,
     analogy_scores,
     invariant_analogy_scores,
     invariant_multiple_analogies,
@@ -38,6 +38,7 @@ from shapediffs.correspondence import read_vts, template_correspondence
 from shapediffs.differences import shape_differences
 from shapediffs.maps import FunctionalMap
 from shapediffs.mesh import Mesh, load_mesh
+from shapediffs.pairwise import PairwiseDifferences
 
 __all__ = [
     "person_pose",
@@ -91,7 +92,7 @@ class FaustShape:
     def name(self) -> str:
         return self.mesh.name
 
-    def map_to(self, other: "FaustShape") -> np.ndarray:
+    def map_to(self, other: FaustShape) -> np.ndarray:
         """``T: self -> other`` (one entry per vertex of ``self``, indices into ``other``)."""
         return template_correspondence(other.vts, self.vts, self.mesh.vertices)
 
@@ -197,6 +198,21 @@ class FaustBases:
         return DifferenceSet(self.names(members), self.shapes[base].name, self.basis(base, self.k),
                              [p[0] for p in pairs], [p[1] for p in pairs], {}, params)
 
+    def pairwise(self, indices) -> PairwiseDifferences:
+        """Differences of every ordered pair of shapes ``indices``, the first the base in its own basis."""
+        indices = [int(i) for i in indices]
+        n, k = len(indices), self.k
+        area, conformal = np.empty((n, n, k, k)), np.empty((n, n, k, k))
+        for i, a in enumerate(indices):
+            lam = self.basis(a, k).eigenvalues
+            area[i, i], conformal[i, i] = np.eye(k), np.diag((lam > 0).astype(float))
+            for j, b in enumerate(indices):
+                if i != j:
+                    V, R = self._difference(a, b)
+                    area[i, j], conformal[i, j] = V.dense, R.dense
+        params = dict(option="lb", k=k, k_target=self.k_target)
+        return PairwiseDifferences(tuple(self.names(indices)), area, conformal, 1, params)
+
     def cross_map(self, a: int, c: int) -> np.ndarray:
         """``G: L2(A) -> L2(C)``, ``(k, k)``, from ``T: C -> A``."""
         return np.asarray(FunctionalMap.from_p2p(self.map(c, a), self.basis(a, self.k), self.basis(c, self.k)).matrix)
@@ -258,13 +274,16 @@ def analogy_benchmark(fb: FaustBases, people, poses=range(10), *, cross_map: boo
 
 def alignment_benchmark(fb: FaustBases, people, poses=range(10), *, seed: int = 0, descriptor: str = "singular",
                         n_values: int | None = 20, area_weight: float = 1.0, conformal_weight: float = 1.0,
-                        top: int = 2) -> dict:
+                        top: int = 2, pairwise: bool = True) -> dict:
     """Align "people in pose p" with "the same people in pose q", shuffled, for every ``p != q``.
 
-    The first collection is ``people`` in pose ``p`` (base: the first of
-    them), the second the same people in pose ``q`` in a random order (base:
-    its first shape).  Each collection uses only its internal maps; no map
-    between the collections enters (:func:`~shapediffs.analysis.analogies.align_difference_sets`).
+    The first collection is ``people`` in pose ``p``, the second the same
+    people in pose ``q`` in a random order.  Each collection uses only its
+    internal maps; no map between the collections enters.  ``pairwise``:
+    each pair described by the difference between its two shapes
+    (:func:`~shapediffs.analysis.alignment.align_pairwise`, independent of
+    the bases); otherwise by relative differences on each collection's first
+    shape (:func:`~shapediffs.analysis.alignment.align_difference_sets`).
 
     Returns
     -------
@@ -284,10 +303,12 @@ def alignment_benchmark(fb: FaustBases, people, poses=range(10), *, seed: int = 
             shuffle = rng.permutation(n)  # position b of B holds person people[shuffle[b]]
             a_idx = [_person(s, p) for s in people]
             b_idx = [_person(people[i], q) for i in shuffle]
-            set_a = fb.differences(a_idx[0], a_idx)
-            set_b = fb.differences(b_idx[0], b_idx)
-            al = align_difference_sets(set_a, set_b, top=top, descriptor=descriptor, n_values=n_values,
-                                       area_weight=area_weight, conformal_weight=conformal_weight)
+            kw = dict(top=top, descriptor=descriptor, n_values=n_values, area_weight=area_weight,
+                      conformal_weight=conformal_weight)
+            if pairwise:
+                al = align_pairwise(fb.pairwise(a_idx), fb.pairwise(b_idx), **kw)
+            else:
+                al = align_difference_sets(fb.differences(a_idx[0], a_idx), fb.differences(b_idx[0], b_idx), **kw)
             truth = np.argsort(shuffle)
             hit = [bool((perm == truth).all()) for perm in al.permutations]
             results.append({"p": p, "q": q, "correct": hit[0], "rank": hit.index(True) if any(hit) else None})

@@ -14,18 +14,21 @@ import numpy as np
 import pytest
 from conftest import shared_data
 
-from shapediffs.analysis.analogies import (
+from shapediffs.analysis.alignment import (
     EXHAUSTIVE_MAX,
-    _QAP,
     align_collections,
     align_difference_sets,
+    align_pairwise,
     leading_block,
     pair_descriptors,
     pair_differences,
-    permutation_scores,
+    pairwise_descriptors,
 )
+from shapediffs.analysis.qap import QAP, permutation_scores
+from shapediffs.bases import lb_basis
 from shapediffs.collection import compute_differences
 from shapediffs.datasets import sphere_bumps
+from shapediffs.pairwise import pairwise_differences
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 from faust_experiments import FaustBases, alignment_benchmark, load_faust  # noqa: E402
@@ -65,7 +68,7 @@ def test_exhaustive_top_k_is_exact():
 def test_swap_gains_match_brute_force():
     rng = np.random.default_rng(2)
     dA, dB, _ = _planted(rng, 7, 3, 1.0)
-    q = _QAP(dA, dB)
+    q = QAP(dA, dB)
     p = rng.permutation(7)
     G = q.swap_gains(p)
     for r, s in itertools.combinations(range(7), 2):
@@ -151,6 +154,35 @@ def test_spheres_qap_recovers_grid_order(grids):
     assert al.method == "qap" and (al.best == truth).all()
 
 
+def _ellipsoid_pairs(grids, subset):
+    _, b, _ = grids
+    meshes = [b.meshes[i] for i in subset]
+    bases = [lb_basis(m, 30) for m in meshes]
+    return pairwise_differences(bases, lambda i, j: np.arange(meshes[j].n_vertices), k=30, option="lb-hat")
+
+
+def test_pairwise_alignment_recovers_grid_order_for_any_base(grids):
+    """Spheres against ellipsoids, each collection described by its own pairwise
+    differences: the truth ranks first, and the ranking is the same whichever
+    ellipsoid comes first (the base of a DifferenceSet) and in whatever order."""
+    a, _, lower = grids
+    subset = [lower[i] for i in (0, 3, 7, 11, 15, 19)]
+    meshes = [a.meshes[i] for i in subset]
+    pa = pairwise_differences([lb_basis(m, 30) for m in meshes], lambda i, j: np.arange(meshes[j].n_vertices),
+                              k=30, option="lb-hat")
+    ref = None
+    for seed in range(4):
+        order = np.random.default_rng(seed).permutation(len(subset))
+        pb = _ellipsoid_pairs(grids, [subset[i] for i in order])
+        al = align_pairwise(pa, pb, top=2)
+        assert (al.best == np.argsort(order)).all(), seed
+        got = _named(al, pa, pb)
+        assert ref is None or got == ref
+        ref = got
+    d = pairwise_descriptors(pa, k=10)
+    assert d.shape == (6, 6, 10 + 9)  # conformal part without its constant mode
+
+
 # ---------------------------------------------------------------------------
 # FAUST: 5 people in pose p against the same 5 in pose q
 # ---------------------------------------------------------------------------
@@ -167,8 +199,29 @@ def faust(tmp_path_factory):
 def test_faust_alignment_of_people_across_poses(faust, capsys):
     r = alignment_benchmark(faust, FAUST_PEOPLE)
     with capsys.disabled():
-        print(f"\n[measured] FAUST alignment, 5 people in pose p vs the same 5 in pose q (shuffled, no cross map): "
-              f"best permutation right for {r['rate']:.3f} of {r['n']} pose pairs (chance 1/120), "
-              f"second for {r['second_rate']:.3f}")
+        print(f"\n[measured] FAUST alignment, 5 people in pose p vs the same 5 in pose q (shuffled, no cross map, "
+              f"pairwise differences): best permutation right for {r['rate']:.3f} of {r['n']} pose pairs "
+              f"(chance 1/120), second for {r['second_rate']:.3f}")
     assert r["n"] == 90
-    assert r["rate"] >= 0.85  # measured 0.933
+    assert r["rate"] >= 0.95  # measured 0.978 (88 of 90; relative differences on a base: 0.933)
+
+
+def _named(al, pa, pb, top=2):
+    """The top permutations as sets of (name in A, name in B) pairs, with their scores."""
+    return [(frozenset((pa.names[i], pb.names[j]) for i, j in enumerate(p)), round(float(s), 9))
+            for p, s in zip(al.permutations[:top], al.scores[:top], strict=True)]
+
+
+def test_faust_alignment_does_not_depend_on_base_or_file_order(faust):
+    """Every rotation of either collection's file order (hence every choice of the first
+    shape, which a DifferenceSet would take as its base) gives the same ranking."""
+    people = list(FAUST_PEOPLE)
+    for p, q in ((0, 5), (3, 8), (5, 7)):
+        ref = None
+        for r in range(len(people)):
+            a = [10 * s + p for s in people[r:] + people[:r]]
+            b = [10 * s + q for s in people[-r:] + people[:-r]][::-1]
+            pa, pb = faust.pairwise(a), faust.pairwise(b)
+            got = _named(align_pairwise(pa, pb), pa, pb)
+            assert ref is None or got == ref, (p, q, r)
+            ref = got

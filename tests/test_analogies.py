@@ -22,12 +22,15 @@ from shapediffs.analysis.analogies import (
     invariant_descriptor,
     invariant_multiple_analogies,
     multiple_analogies,
+    pairwise_analogy,
     rank_analogy,
 )
+from shapediffs.bases import lb_basis
 from shapediffs.collection import compute_differences
 from shapediffs.datasets import sphere_bumps
 from shapediffs.correspondence import read_vts, template_correspondence
 from shapediffs.maps import FunctionalMap
+from shapediffs.pairwise import pairwise_differences
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 from faust_experiments import (  # noqa: E402
@@ -131,6 +134,28 @@ def test_collection_analogy_on_the_grid(spheres, invariant):
         r = collection_analogy(d, d.names[s(a)], d.names[s(b)], d.names[s(cc)], invariant=invariant)
         assert tuple(c.grid_index[r.order[0]]) == want, (a, b, cc, invariant)
         assert r.best == d.names[s(want)]
+
+
+def test_pairwise_analogy_on_the_grid_for_any_order(spheres):
+    """Without a cross map, from the differences between the shapes themselves (A the base
+    of V_AB, C of V_CX, each in its own basis): the grid answer, whatever the order of the
+    shapes (so whichever is first, the base of a DifferenceSet)."""
+    c, _ = spheres
+    sub = [8 * i + j for i in range(4) for j in range(4)]  # the 4 x 4 corner of the grid
+    bases = {i: lb_basis(c.meshes[i], 30) for i in sub}
+    # cases that singular values resolve (they cannot tell every bump change from its mirror image)
+    cases = [((0, 1), (0, 3), (2, 0)), ((0, 0), (0, 1), (2, 2)), ((1, 1), (2, 2), (0, 1))]
+    ref = {}
+    for seed in range(3):
+        order = [sub[i] for i in np.random.default_rng(seed).permutation(len(sub))]
+        pw = pairwise_differences([bases[i] for i in order], lambda i, j: np.arange(c.meshes[order[j]].n_vertices),
+                                  [c.names[i] for i in order], k=30, option="lb-hat")
+        for a, b, cc in cases:
+            want = (cc[0] + b[0] - a[0], cc[1] + b[1] - a[1])
+            r = pairwise_analogy(pw, *(c.names[8 * x[0] + x[1]] for x in (a, b, cc)))
+            assert r.best == c.names[8 * want[0] + want[1]], (seed, a, b, cc)
+            by_name = dict(zip(r.names, np.round(r.scores, 9), strict=True))
+            assert ref.setdefault((a, b, cc), by_name) == by_name  # the same scores in every order
 
 
 @pytest.fixture(scope="module")

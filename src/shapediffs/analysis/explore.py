@@ -506,7 +506,7 @@ class Interpolation:
 
     def to_dict(self) -> dict:
         rows = []
-        for s, (i, d) in enumerate(zip(self.indices, self.distances)):
+        for s, (i, d) in enumerate(zip(self.indices, self.distances, strict=True)):
             row = {"step": s, "index": int(i), "distance": float(d)}
             if self.names is not None:
                 row["name"] = self.names[i]

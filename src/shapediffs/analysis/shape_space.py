@@ -56,7 +56,7 @@ class DifferencePCA:
     def __init__(self, n_components: int | None = None):
         self.n_components = n_components
 
-    def fit(self, diffs) -> "DifferencePCA":
+    def fit(self, diffs) -> DifferencePCA:
         """Fit on differences: a sequence of :class:`ShapeDifference` or an ``(n, k, k)`` array."""
         from sklearn.decomposition import PCA
 

@@ -610,7 +610,7 @@ def align(first, second, top, block, descriptor, method, restarts, seed, area_we
     shapes inside a collection is described by the singular values of its difference
     V_i^-1 V_j (and R); the permutations whose pairs agree best are listed.
     """
-    from ..analysis.analogies import align_difference_sets
+    from ..analysis.alignment import align_difference_sets
 
     if area_weight == 0 and conformal_weight == 0:
         raise click.UsageError("--area-weight and --conformal-weight cannot both be 0")
