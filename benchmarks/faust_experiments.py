@@ -324,7 +324,8 @@ def multiple_analogy_benchmark(fb: FaustBases, people, poses=range(10), *, base_
     Collection 1: the poses of ``s`` (base: pose ``base_pose``), collection 2:
     those of ``t``; with ``cross_map`` the map between the two bases comes from
     the ``.vts`` files (:func:`~shapediffs.analysis.analogies.multiple_analogies`
-    with ``method`` "pca" or "commutation"), else singular values only (:func:`~shapediffs.analysis.analogies.invariant_multiple_analogies`).
+    with ``method`` "pca" or "commutation"), else singular values only
+    (:func:`~shapediffs.analysis.analogies.invariant_multiple_analogies`).
 
     Returns
     -------

@@ -128,8 +128,13 @@ def write_faust():
 def measure():
     """Accuracies on all 100 FAUST shapes (docs/applications.md, table)."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
-    from faust_experiments import (FaustBases, alignment_benchmark, analogy_benchmark, load_faust,
-                                   multiple_analogy_benchmark)
+    from faust_experiments import (
+        FaustBases,
+        alignment_benchmark,
+        analogy_benchmark,
+        load_faust,
+        multiple_analogy_benchmark,
+    )
 
     t0 = time.perf_counter()
     shapes = load_faust(ROOT / "build" / DATA / "FAUST_r5k_BCICP")

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.spatial import cKDTree
 from conftest import shared_data
+from scipy.spatial import cKDTree
 from scipy.stats import ortho_group
 
 from shapediffs.analysis.analogies import (
@@ -27,8 +27,8 @@ from shapediffs.analysis.analogies import (
 )
 from shapediffs.bases import lb_basis
 from shapediffs.collection import compute_differences
-from shapediffs.datasets import sphere_bumps
 from shapediffs.correspondence import read_vts, template_correspondence
+from shapediffs.datasets import sphere_bumps
 from shapediffs.maps import FunctionalMap
 from shapediffs.pairwise import pairwise_differences
 
@@ -148,7 +148,7 @@ def test_pairwise_analogy_on_the_grid_for_any_order(spheres):
     ref = {}
     for seed in range(3):
         order = [sub[i] for i in np.random.default_rng(seed).permutation(len(sub))]
-        pw = pairwise_differences([bases[i] for i in order], lambda i, j: np.arange(c.meshes[order[j]].n_vertices),
+        pw = pairwise_differences([bases[i] for i in order], lambda i, j, o=order: np.arange(c.meshes[o[j]].n_vertices),
                                   [c.names[i] for i in order], k=30, option="lb-hat")
         for a, b, cc in cases:
             want = (cc[0] + b[0] - a[0], cc[1] + b[1] - a[1])

@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-from conftest import shared_data
 import scipy.sparse as sp
+from conftest import shared_data
 
 from shapediffs.bases import HatBasis, LBBasis, hat_basis, lb_basis
 from shapediffs.datasets import sphere_bumps
@@ -201,8 +201,7 @@ def test_transport_by_cross_map_recovers_difference(small):
 def test_area_distortion_equals_measured_ratio(tiny):
     M, N = tiny
     opsM = laplacian_operators(M, mass="barycentric")
-    opsN = laplacian_operators(N, mass="barycentric")
-    BM, BN = HatBasis(M, opsM), HatBasis(N, opsN)
+    BM = HatBasis(M, opsM)
     rng = np.random.default_rng(1)
     perm = rng.permutation(N.n_vertices)
     inv = np.argsort(perm)

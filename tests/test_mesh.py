@@ -8,8 +8,6 @@ import warnings
 import numpy as np
 import pytest
 
-from shapediffs.mesh import checks as mesh_checks
-from shapediffs.mesh import io as mesh_io
 from shapediffs.mesh import (
     Mesh,
     MeshError,
@@ -19,6 +17,8 @@ from shapediffs.mesh import (
     load_mesh,
     save_mesh,
 )
+from shapediffs.mesh import checks as mesh_checks
+from shapediffs.mesh import io as mesh_io
 
 # ---------------------------------------------------------------------------
 # helpers
@@ -205,11 +205,18 @@ BAD_FILES = {
     "repeated_quad.off": (off(4, 1, SQUARE_VTXT + "4 0 1 1 2\n"), r"face 0 repeats a vertex"),
     "two_vertex_face.off": (off(4, 2, SQUARE_VTXT + "3 0 1 2\n2 1 3\n"), r"face 1 has 2 vertices"),
     "float_index.off": (off(4, 2, SQUARE_VTXT + "3 0 1 2\n3 1.5 3 2\n"), "integer indices"),
-    "collinear.off": (off(4, 2, "0 0 0\n1 0 0\n0 1 0\n2 0 0\n" + "3 0 1 2\n3 0 1 3\n"), r"1 face with \(numerically\) zero area.*face 1"),
+    "collinear.off": (
+        off(4, 2, "0 0 0\n1 0 0\n0 1 0\n2 0 0\n" + "3 0 1 2\n3 0 1 3\n"),
+        r"1 face with \(numerically\) zero area.*face 1",
+    ),
     "coincident.off": (off(4, 2, "0 0 0\n1 0 0\n0 1 0\n1 0 0\n" + F_OK), r"zero area.*first: face 1.*validate=False"),
-    "unreferenced.off": (off(5, 2, "9 9 9\n" + SQUARE_VTXT + "3 1 2 3\n3 2 4 3\n"), r"1 vertex not used by any face \(first: vertex 0\)"),
+    "unreferenced.off": (
+        off(5, 2, "9 9 9\n" + SQUARE_VTXT + "3 1 2 3\n3 2 4 3\n"), r"1 vertex not used by any face \(first: vertex 0\)"
+    ),
     "binary.off": ("OFF BINARY\n", "unsupported OFF variant"),
-    "comment_range.off": ("# c\nOFF\n4 2 0\n\n" + SQUARE_VTXT + "3 0 1 2\n3 1 4 2\n", r"line 10: face 1 refers to vertex 4"),
+    "comment_range.off": (
+        "# c\nOFF\n4 2 0\n\n" + SQUARE_VTXT + "3 0 1 2\n3 1 4 2\n", r"line 10: face 1 refers to vertex 4"
+    ),
     "crlf_short.off": (off(4, 2, "0 0 0\r\n1 0\r\n0 1 0\n1 1 0\n" + F_OK), "line 4.*vertex 1 has 2 coordinates"),
     "range.obj": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n", r"line 4: face 0 refers to vertex 4.*1-based"),
     "zero.obj": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n", "vertex 0.*1-based"),

@@ -1,15 +1,13 @@
 """Operators: agreement with libigl (the oracle) and the robust fallback."""
 
+import igl  # noqa: E402  (the oracle: part of the test extra)
 import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
+from conftest import SHARED_DATA  # noqa: E402
 
 from shapediffs.mesh import Mesh, load_mesh
 from shapediffs.operators import cotmatrix, laplacian_operators, massmatrix, robust_operators
-
-import igl  # noqa: E402  (the oracle: part of the test extra)
-
-from conftest import SHARED_DATA  # noqa: E402
 
 
 def _generated_meshes():
@@ -56,7 +54,9 @@ def test_cotmatrix_matches_libigl(real_meshes):
         assert np.abs(np.asarray(W.sum(axis=1))).max() < 1e-10
 
 
-@pytest.mark.parametrize("kind,igl_kind", [("voronoi", "MASSMATRIX_TYPE_VORONOI"), ("barycentric", "MASSMATRIX_TYPE_BARYCENTRIC")])
+@pytest.mark.parametrize(
+    "kind,igl_kind", [("voronoi", "MASSMATRIX_TYPE_VORONOI"), ("barycentric", "MASSMATRIX_TYPE_BARYCENTRIC")]
+)
 def test_massmatrix_matches_libigl(real_meshes, kind, igl_kind):
     for mesh in real_meshes:
         V, F = mesh.vertices, mesh.faces

@@ -6,11 +6,11 @@ SIGGRAPH 2013.  See ``docs/conventions.md`` for map directions and shapes.
 """
 
 from ._version import __version__
-from .mesh import Mesh, MeshError, MeshWarning, load_mesh, save_mesh  # noqa: E402
-from .operators import Operators, cotmatrix, laplacian_operators, massmatrix, robust_operators  # noqa: E402
-from .bases import Basis, HatBasis, LBBasis, hat_basis, lb_basis  # noqa: E402
-from .maps import FunctionalMap  # noqa: E402
-from .differences import (  # noqa: E402
+from .analysis.shape_space import DifferencePCA, variability
+from .bases import Basis, HatBasis, LBBasis, hat_basis, lb_basis
+from .collection import DifferenceSet, compute_differences
+from .datasets import sphere_bumps
+from .differences import (
     ShapeDifference,
     area_difference,
     area_distortion,
@@ -24,11 +24,12 @@ from .differences import (  # noqa: E402
     shape_differences,
     transport,
 )
-from .collection import DifferenceSet, compute_differences  # noqa: E402
-from .analysis.shape_space import DifferencePCA, variability  # noqa: E402
-from .datasets import sphere_bumps  # noqa: E402
+from .maps import FunctionalMap
+from .mesh import Mesh, MeshError, MeshWarning, load_mesh, save_mesh
+from .operators import Operators, cotmatrix, laplacian_operators, massmatrix, robust_operators
 
 __all__ = [
+    "__version__",
     "Mesh", "MeshError", "MeshWarning", "load_mesh", "save_mesh",
     "Operators", "cotmatrix", "massmatrix", "robust_operators", "laplacian_operators",
     "Basis", "HatBasis", "LBBasis", "hat_basis", "lb_basis",

@@ -267,7 +267,7 @@ class LBBasis(Basis):
     def size(self) -> int:
         return self.eigenvalues.size
 
-    def truncate(self, k: int) -> "LBBasis":
+    def truncate(self, k: int) -> LBBasis:
         """The first ``k`` eigenfunctions as a new basis."""
         if not 0 < k <= self.size:
             raise ValueError(f"cannot truncate a basis of size {self.size} to {k}")

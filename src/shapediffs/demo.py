@@ -11,9 +11,9 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from ._atomic import write_json
 from .analysis.shape_space import DifferencePCA
 from .collection import compute_differences
-from ._atomic import write_json
 from .datasets import sphere_bumps
 
 __all__ = ["run_demo"]

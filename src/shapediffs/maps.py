@@ -135,7 +135,7 @@ class FunctionalMap:
 
     # -- constructors ----------------------------------------------------
     @classmethod
-    def from_fuzzy(cls, P, source: Basis, target: Basis) -> "FunctionalMap":
+    def from_fuzzy(cls, P, source: Basis, target: Basis) -> FunctionalMap:
         """Functional map of a fuzzy map.
 
         Parameters
@@ -163,7 +163,7 @@ class FunctionalMap:
         return cls(matrix, source, target)
 
     @classmethod
-    def from_p2p(cls, T, source: Basis, target: Basis) -> "FunctionalMap":
+    def from_p2p(cls, T, source: Basis, target: Basis) -> FunctionalMap:
         """Functional map of a point-to-point map ``T: N -> M``.
 
         Parameters
@@ -178,7 +178,7 @@ class FunctionalMap:
         return cls.from_fuzzy(p2p_matrix(T, source.n_vertices), source, target)
 
     @classmethod
-    def identity(cls, source: Basis, target: Basis) -> "FunctionalMap":
+    def identity(cls, source: Basis, target: Basis) -> FunctionalMap:
         """Map of the vertex identity between identically tessellated meshes."""
         if source.n_vertices != target.n_vertices:
             raise ValueError(
@@ -192,7 +192,7 @@ class FunctionalMap:
         return cls.from_p2p(np.arange(target.n_vertices), source, target)
 
     @classmethod
-    def from_correspondence(cls, correspondence, source: Basis, target: Basis) -> "FunctionalMap":
+    def from_correspondence(cls, correspondence, source: Basis, target: Basis) -> FunctionalMap:
         """The map of a correspondence ``N -> M`` in any of its forms.
 
         Parameters
@@ -209,7 +209,7 @@ class FunctionalMap:
         return cls.from_p2p(correspondence, source, target)
 
     # -- algebra ---------------------------------------------------------
-    def compose(self, other: "FunctionalMap") -> "FunctionalMap":
+    def compose(self, other: FunctionalMap) -> FunctionalMap:
         """``other o self``: ``L^2(M) -> L^2(N) -> L^2(K)`` for ``other: L^2(N) -> L^2(K)``."""
         if other.source.size != self.target.size:
             raise ValueError("cannot compose: the second map's source is not this map's target basis")
