@@ -61,11 +61,7 @@ def demo(out_dir, k, subdivisions, no_plots, as_json):
 COMMAND_MODULES = ("shapediffs.commands.collections", "shapediffs.commands.applications")
 
 for _mod in COMMAND_MODULES:
-    try:
-        importlib.import_module(_mod).register(main)
-    except ModuleNotFoundError as exc:  # module not written yet
-        if exc.name not in (_mod, _mod.rsplit(".", 1)[0]):
-            raise
+    importlib.import_module(_mod).register(main)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -105,10 +105,6 @@ class ShapeDifference:
         return self.basis.mesh.name
 
     @property
-    def is_dense(self) -> bool:
-        return isinstance(self.matrix, np.ndarray)
-
-    @property
     def dense(self) -> np.ndarray:
         """The matrix as a dense ``(k, k)`` array."""
         m = self.matrix

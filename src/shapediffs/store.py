@@ -370,15 +370,6 @@ def read_entry(location, path: str, key: str | None = None, names=None):
     return arrays, attrs, rec
 
 
-def entry_status(location, path: str, key: str | None = None) -> str | None:
-    """``None`` if the entry is valid (for ``key``), else the reason it is not."""
-    try:
-        read_entry(location, path, key)
-    except InvalidEntry as exc:
-        return exc.reason
-    return None
-
-
 # ---------------------------------------------------------------------------
 # conversions between computed objects and entries
 # ---------------------------------------------------------------------------

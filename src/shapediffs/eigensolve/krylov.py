@@ -213,10 +213,8 @@ def alpha_for_degree(deg, max_log_range=11.0):
     eigenvalue (~0.8 tau_cut) is cosh(d acosh x_max) / cosh(d acosh x_k);
     the Krylov vectors carry the k-th eigenvectors that much weaker than the
     bottom ones, so these are resolved to ~ eps e^11 ~ 1e-11 only: a margin
-    of 10 below the default ``tol``. (With e^13, degree 6 was measured to
-    stall residuals at ~1.3e-10 on a perturbed torus, k = 64, and run to the
-    end of the Krylov space; residuals were 1-8e-11 elsewhere, 2-15e-12
-    with e^11, at the same speed.)
+    of 10 below the default ``tol`` (a wider range stalls the residuals just
+    above ``tol``: docs/eigensolver.md, "Measured choices").
     """
     for alpha in (0.3, 0.4, 0.5, 0.7, 1.0, 1.4, 2.0, 3.0, 4.0):
         xmax = 2.0 * (1.0 + alpha) / alpha - 1.0
@@ -232,8 +230,7 @@ def cost_degree(k_ret, n, t_solve, t_flop, b, max_deg=6):
     m(d) ~ k_ret * (1.1 + 2 / d_eff) + 400 / d_eff + 2 b, d_eff = d * rate(alpha) /
     rate(0.3) accounting for the shift needed at high degree.
     Cost: m * d * t_solve (solves) + 6 n m^2 t_flop (Gram-Schmidt twice, the
-    convergence monitor and RR; fitted to the stage timers at n = 6252, k = 192,
-    one BLAS thread: 3.8e-10 s per n m^2 with t_flop ~ 6-7e-11).
+    convergence monitor and RR; the fit is in docs/eigensolver.md).
     """
     r03 = math.acosh(chebyshev_argument(0.3))
     best = None
@@ -248,7 +245,7 @@ def cost_degree(k_ret, n, t_solve, t_flop, b, max_deg=6):
 
 
 #: Seconds per flop of the block Gram-Schmidt GEMMs in the degree cost model: a fixed,
-#: typical one-thread value (measured 6-8e-11 here), not a timing taken at run time,
+#: typical one-thread value (docs/eigensolver.md), not a timing taken at run time,
 #: so that the method's choices -- hence its results, to the last bit -- do not depend
 #: on the machine's load at that moment.
 T_FLOP = 7.0e-11

@@ -297,8 +297,8 @@ class Topology:
 
 
 #: Topologies of the last few face arrays seen, by content: the meshes of a
-#: collection usually share one tessellation, and the topology (13 ms of the
-#: 29 ms a 14K-vertex OFF file took to load) depends on the faces alone.
+#: collection usually share one tessellation, and the topology (a large part of
+#: the cost of loading a mesh) depends on the faces alone.
 _TOPOLOGY_CACHE: OrderedDict[tuple, Topology] = OrderedDict()
 
 
