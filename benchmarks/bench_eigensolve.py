@@ -81,7 +81,7 @@ def interleaved(W, A, k, repeat):
     for _ in range(repeat):
         for m in METHODS:
             t0 = time.perf_counter()
-            r = es.eigs_laplacian(W, A, k, method=m)
+            r = es.eigs_laplacian(W, A, k, solver=m)
             dt = time.perf_counter() - t0
             if dt < best[m][0]:
                 best[m] = (dt, r)

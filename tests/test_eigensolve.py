@@ -170,7 +170,7 @@ _REF = {}
 def _ref(W, A, k):
     key = (id(A), k)
     if key not in _REF:
-        _REF[key] = eigs_laplacian(W, A, k, method="eigsh")
+        _REF[key] = eigs_laplacian(W, A, k, solver="eigsh")
     return _REF[key]
 
 
@@ -194,7 +194,7 @@ def test_reference_path_is_sane(sphere):
 @pytest.mark.parametrize("k", [30, 100])
 def test_krylov_sphere_repeated(sphere, k):
     W, A = sphere
-    res = eigs_laplacian(W, A, k, method="krylov")
+    res = eigs_laplacian(W, A, k, solver="krylov")
     assert res.method == "krylov"
     assert res.info["certified"] is True
     assert res.residual <= 1e-10
@@ -204,14 +204,14 @@ def test_krylov_sphere_repeated(sphere, k):
 
 def test_krylov_bumpy_sphere(bumpy):
     W, A = bumpy
-    res = eigs_laplacian(W, A, 100, method="krylov")
+    res = eigs_laplacian(W, A, 100, solver="krylov")
     assert res.method == "krylov" and res.info["certified"]
     _assert_matches(res, _ref(W, A, 100), A, 100)
 
 
 def test_krylov_torus(torus):
     W, A = torus
-    res = eigs_laplacian(W, A, 64, method="krylov")
+    res = eigs_laplacian(W, A, 64, solver="krylov")
     assert res.info["certified"]
     _assert_matches(res, _ref(W, A, 64), A, 64)
 
@@ -219,7 +219,7 @@ def test_krylov_torus(torus):
 @pytest.mark.slow
 def test_krylov_faust_k200(faust):
     W, A = faust
-    res = eigs_laplacian(W, A, 200, method="krylov")
+    res = eigs_laplacian(W, A, 200, solver="krylov")
     assert res.info["certified"]
     assert res.info["certificate"]["count"] == res.info["certificate"]["expected"]
     _assert_matches(res, _ref(W, A, 200), A, 200)
@@ -228,12 +228,12 @@ def test_krylov_faust_k200(faust):
 def test_auto_and_dense(sphere):
     W, A = sphere
     ref = _ref(W, A, 30)
-    res = eigs_laplacian(W, A, 30, method="auto")
+    res = eigs_laplacian(W, A, 30, solver="auto")
     _assert_matches(res, ref, A, 30)
     small = trimesh.creation.icosphere(subdivisions=2)
     Ws, As = _problem(*_cot_mass(small.vertices, small.faces))
-    rd = eigs_laplacian(Ws, As, 20, method="dense")
-    re = eigs_laplacian(Ws, As, 20, method="eigsh")
+    rd = eigs_laplacian(Ws, As, 20, solver="dense")
+    re = eigs_laplacian(Ws, As, 20, solver="eigsh")
     _assert_matches(rd, re, As, 20)
 
 
@@ -243,7 +243,7 @@ def test_disconnected_two_zero_modes():
     V = np.vstack([a.vertices, b.vertices + [3.0, 0, 0]])
     F = np.vstack([a.faces, b.faces + len(a.vertices)])
     W, A = _problem(*_cot_mass(V, F))
-    res = eigs_laplacian(W, A, 40, method="krylov")
+    res = eigs_laplacian(W, A, 40, solver="krylov")
     assert res.info["certified"]
     assert np.count_nonzero(res.eigenvalues == 0.0) == 2
     assert res.eigenvalues[2] > 0
@@ -254,9 +254,9 @@ def test_warm_start_exact_and_perturbed(bumpy):
     W, A = bumpy
     k = 30
     ref = _ref(W, A, k)
-    wide = eigs_laplacian(W, A, k + 10, method="eigsh")
+    wide = eigs_laplacian(W, A, k + 10, solver="eigsh")
     # 1. the converged basis of the same shape: Rayleigh-Ritz only, no solve
-    res = eigs_laplacian(W, A, k, method="krylov", warm_start=wide.eigenvectors)
+    res = eigs_laplacian(W, A, k, solver="krylov", warm_start=wide.eigenvectors)
     assert res.method.startswith("krylov(warm")
     assert res.info["n_solves"] == 0 and res.info["certified"]
     _assert_matches(res, ref, A, k)
@@ -266,8 +266,8 @@ def test_warm_start_exact_and_perturbed(bumpy):
     V = m.vertices * (1.0 + 0.05 * rng.standard_normal((len(m.vertices), 1)))
     V2 = V * (1.0 + 1e-4 * rng.standard_normal((len(V), 1)))
     W2, A2 = _problem(*_cot_mass(V2, m.faces))
-    ref2 = eigs_laplacian(W2, A2, k, method="eigsh")
-    res2 = eigs_laplacian(W2, A2, k, method="krylov", warm_start=wide.eigenvectors)
+    ref2 = eigs_laplacian(W2, A2, k, solver="eigsh")
+    res2 = eigs_laplacian(W2, A2, k, solver="krylov", warm_start=wide.eigenvectors)
     assert res2.method.startswith("krylov")
     assert "warm" in res2.info
     assert res2.info["certified"]
@@ -279,7 +279,7 @@ def test_warm_start_garbage_falls_back(bumpy):
     k = 30
     rng = np.random.default_rng(0)
     garbage = rng.standard_normal((W.shape[0], k + 8))
-    res = eigs_laplacian(W, A, k, method="krylov", warm_start=garbage)
+    res = eigs_laplacian(W, A, k, solver="krylov", warm_start=garbage)
     assert "cold solve" in res.method
     assert "rejected" in res.info["warm"]["outcome"]
     assert res.info["certified"]
@@ -288,16 +288,16 @@ def test_warm_start_garbage_falls_back(bumpy):
 
 def test_deterministic_and_input_validation(sphere):
     W, A = sphere
-    r1 = eigs_laplacian(W, A, 30, method="krylov", seed=1)
-    r2 = eigs_laplacian(W, A, 30, method="krylov", seed=1)
+    r1 = eigs_laplacian(W, A, 30, solver="krylov", seed=1)
+    r2 = eigs_laplacian(W, A, 30, solver="krylov", seed=1)
     assert np.array_equal(r1.eigenvalues, r2.eigenvalues)
     # A given as its diagonal works too
-    r3 = eigs_laplacian(W, A.diagonal(), 30, method="krylov", seed=1)
+    r3 = eigs_laplacian(W, A.diagonal(), 30, solver="krylov", seed=1)
     assert np.allclose(r3.eigenvalues, r1.eigenvalues, rtol=1e-10, atol=1e-12)
     with pytest.raises(ValueError):
         eigs_laplacian(W, A, 0)
     with pytest.raises(ValueError):
-        eigs_laplacian(W, A, 10, method="nope")
+        eigs_laplacian(W, A, 10, solver="nope")
     with pytest.raises(ValueError):
         eigs_laplacian(W, A + sp.eye(W.shape[0], k=1), 10)
     with pytest.raises(ValueError):
@@ -306,7 +306,7 @@ def test_deterministic_and_input_validation(sphere):
 
 def test_info_fields(sphere):
     W, A = sphere
-    res = eigs_laplacian(W, A, 30, method="krylov")
+    res = eigs_laplacian(W, A, 30, solver="krylov")
     info = res.info
     for key in ("n_solves", "n_factorizations", "degree", "block", "basis_dim",
                 "tau_cut", "cut_count", "certificate", "seconds"):
@@ -315,7 +315,7 @@ def test_info_fields(sphere):
     assert info["certificate"]["passed"]
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no fallback warnings on the happy path
-        eigs_laplacian(W, A, 30, method="krylov")
+        eigs_laplacian(W, A, 30, solver="krylov")
 
 
 def _cholespy_fails(monkeypatch):
@@ -332,11 +332,11 @@ def test_superlu_fallback_when_cholesky_fails(monkeypatch):
     """When cholespy refuses the shifted matrix, SuperLU solves it; same pairs."""
     _cholespy_fails(monkeypatch)
     W, A = _problem(*_bumpy_sphere(3, seed=11))
-    res = eigs_laplacian(W, A, 20, method="krylov")
+    res = eigs_laplacian(W, A, 20, solver="krylov")
     assert res.method == "krylov"
     assert res.info["cholesky_backend"] == "splu"
     assert res.info["certified"]
-    _assert_matches(res, eigs_laplacian(W, A, 20, method="eigsh"), A, 20)
+    _assert_matches(res, eigs_laplacian(W, A, 20, solver="eigsh"), A, 20)
 
 
 # ---------------------------------------------------------------------------
@@ -363,7 +363,7 @@ def _assert_slice_consistent(res, k):
 @pytest.mark.parametrize("k", [30, 100])
 def test_slice_sphere_repeated(sphere, k):
     W, A = sphere
-    res = eigs_laplacian(W, A, k, method="slice")
+    res = eigs_laplacian(W, A, k, solver="slice")
     _assert_slice_consistent(res, k)
     assert res.residual <= 1e-10
     assert res.eigenvalues[0] == 0.0
@@ -377,7 +377,7 @@ def test_slice_sphere_small_bands_clusters(sphere, monkeypatch):
     W, A = sphere
     monkeypatch.setattr(slicing, "SLICE_BAND", 12)
     monkeypatch.setattr(slicing, "SLICE_LOOKAHEAD", 4)
-    res = eigs_laplacian(W, A, 100, method="slice")
+    res = eigs_laplacian(W, A, 100, solver="slice")
     _assert_slice_consistent(res, 100)
     assert res.info["n_bands"] >= 6
     ref = _ref(W, A, 100)
@@ -393,7 +393,7 @@ def test_slice_sphere_small_bands_clusters(sphere, monkeypatch):
 
 def test_slice_bumpy_and_torus(bumpy, torus):
     for (W, A), k in ((bumpy, 100), (torus, 64)):
-        res = eigs_laplacian(W, A, k, method="slice")
+        res = eigs_laplacian(W, A, k, solver="slice")
         _assert_slice_consistent(res, k)
         _assert_matches(res, _ref(W, A, k), A, k)
 
@@ -401,10 +401,10 @@ def test_slice_bumpy_and_torus(bumpy, torus):
 def test_slice_small_k(bumpy):
     W, A = bumpy
     for k in (2, 5):
-        res = eigs_laplacian(W, A, k, method="slice")
+        res = eigs_laplacian(W, A, k, solver="slice")
         _assert_slice_consistent(res, k)
-        _assert_matches(res, eigs_laplacian(W, A, k, method="eigsh"), A, k)
-    res = eigs_laplacian(W, A, 1, method="slice")  # the constant mode alone
+        _assert_matches(res, eigs_laplacian(W, A, k, solver="eigsh"), A, k)
+    res = eigs_laplacian(W, A, 1, solver="slice")  # the constant mode alone
     _assert_slice_consistent(res, 1)
     lam2 = _ref(W, A, 30).eigenvalues[1]
     assert abs(res.eigenvalues[0]) < 1e-8 * lam2
@@ -419,7 +419,7 @@ def test_slice_disconnected_two_zero_modes():
     V = np.vstack([a.vertices, b.vertices + [3.0, 0, 0]])
     F = np.vstack([a.faces, b.faces + len(a.vertices)])
     W, A = _problem(*_cot_mass(V, F))
-    res = eigs_laplacian(W, A, 40, method="slice")
+    res = eigs_laplacian(W, A, 40, solver="slice")
     _assert_slice_consistent(res, 40)
     assert np.count_nonzero(res.eigenvalues == 0.0) == 2
     assert res.eigenvalues[2] > 0
@@ -429,7 +429,7 @@ def test_slice_disconnected_two_zero_modes():
 @pytest.mark.slow
 def test_slice_faust_k200(faust):
     W, A = faust
-    res = eigs_laplacian(W, A, 200, method="slice")
+    res = eigs_laplacian(W, A, 200, solver="slice")
     _assert_slice_consistent(res, 200)
     assert res.info["n_bands"] >= 3
     _assert_matches(res, _ref(W, A, 200), A, 200)
@@ -440,11 +440,11 @@ def test_slice_pure_scipy_backends(monkeypatch):
     the inertia counts."""
     _cholespy_fails(monkeypatch)
     W, A = _problem(*_bumpy_sphere(3, seed=11))
-    res = eigs_laplacian(W, A, 60, method="slice")
+    res = eigs_laplacian(W, A, 60, solver="slice")
     _assert_slice_consistent(res, 60)
     assert res.info["cholesky_backend"] == "splu"
     assert res.info["n_bands"] >= 2
-    _assert_matches(res, eigs_laplacian(W, A, 60, method="eigsh"), A, 60)
+    _assert_matches(res, eigs_laplacian(W, A, 60, solver="eigsh"), A, 60)
 
 
 def test_slice_iterative_refinement(bumpy, monkeypatch):
@@ -455,9 +455,9 @@ def test_slice_iterative_refinement(bumpy, monkeypatch):
     from shapediffs.eigensolve import slicing, solve
 
     W, A = bumpy
-    plain = eigs_laplacian(W, A, 60, method="slice")
+    plain = eigs_laplacian(W, A, 60, solver="slice")
     monkeypatch.setattr(solve, "slice_solve", functools.partial(slicing.slice_solve, force_refine=True))
-    res = eigs_laplacian(W, A, 60, method="slice")
+    res = eigs_laplacian(W, A, 60, solver="slice")
     _assert_slice_consistent(res, 60)
     assert res.info["n_bands"] >= 2
     assert res.info["n_solves"] > plain.info["n_solves"]
@@ -491,7 +491,7 @@ def test_slice_wrong_count_falls_back(bumpy, monkeypatch):
 
     monkeypatch.setattr(factor.ShiftedLDL, "factor", bad)
     with pytest.warns(RuntimeWarning, match="slice path failed"):
-        res = eigs_laplacian(W, A, 30, method="slice")
+        res = eigs_laplacian(W, A, 30, solver="slice")
     assert res.method == "eigsh(fallback)"
     assert "slice failed" in res.info["fallback"]
     _assert_matches(res, _ref(W, A, 30), A, 30)
@@ -504,14 +504,14 @@ def test_krylov_does_not_stall_on_a_perturbed_torus():
     capped at e^11: residuals a few 1e-12, and the usual work."""
     import trimesh
 
-    from shapediffs.operators import cotmatrix, massmatrix
+    from shapediffs.operators import massmatrix, stiffness_matrix
 
     m = trimesh.creation.torus(1.0, 0.4, major_sections=100, minor_sections=65)
     V = m.vertices + 2e-3 * np.random.default_rng(0).standard_normal(m.vertices.shape)
-    W, A = cotmatrix(V, m.faces), massmatrix(V, m.faces, "barycentric")
-    ref = eigs_laplacian(W, A, 64, method="eigsh")
+    W, A = stiffness_matrix(V, m.faces), massmatrix(V, m.faces, "barycentric")
+    ref = eigs_laplacian(W, A, 64, solver="eigsh")
     for seed in (0, 1):
-        res = eigs_laplacian(W, A, 64, method="krylov", seed=seed)
+        res = eigs_laplacian(W, A, 64, solver="krylov", seed=seed)
         assert res.method == "krylov" and res.info["certified"]
         # (e^13 gave 1.1e-11 and 2.2e-11 here, e^11 gives 4.7e-12 for both seeds)
         assert res.residual < 1e-11 and res.info["n_solves"] < 1200, (res.residual, res.info["n_solves"])

@@ -7,7 +7,7 @@ import scipy.sparse.linalg as spla
 from conftest import SHARED_DATA  # noqa: E402
 
 from shapediffs.mesh import Mesh, load_mesh
-from shapediffs.operators import cotmatrix, laplacian_operators, massmatrix, robust_operators
+from shapediffs.operators import cotmatrix, laplacian_operators, massmatrix, robust_operators, stiffness_matrix
 
 
 def _generated_meshes():
@@ -42,10 +42,10 @@ def real_meshes():
     return _generated_meshes() + _real_meshes()
 
 
-def test_cotmatrix_matches_libigl(real_meshes):
+def test_stiffness_matrix_matches_libigl(real_meshes):
     for mesh in real_meshes:
         V, F = mesh.vertices, mesh.faces
-        W = cotmatrix(V, F)
+        W = stiffness_matrix(V, F)
         ref = -igl.cotmatrix(V, F)
         diff = abs(W - ref).max()
         assert diff <= 1e-10 * abs(ref).max(), (mesh.name, diff)
@@ -60,7 +60,7 @@ def test_cotmatrix_matches_libigl(real_meshes):
 def test_massmatrix_matches_libigl(real_meshes, kind, igl_kind):
     for mesh in real_meshes:
         V, F = mesh.vertices, mesh.faces
-        A = massmatrix(V, F, kind=kind).diagonal()
+        A = massmatrix(V, F, mass=kind).diagonal()
         ref = igl.massmatrix(V, F, getattr(igl, igl_kind)).diagonal()
         assert np.abs(A - ref).max() <= 1e-10 * ref.max(), (mesh.name, kind)
         assert A.sum() == pytest.approx(mesh.area, rel=1e-12)
@@ -93,7 +93,7 @@ def _fin_mesh():
 
 def test_robust_operator_chosen_and_valid_on_bad_mesh():
     mesh = _fin_mesh()
-    ops = laplacian_operators(mesh, method="auto")
+    ops = laplacian_operators(mesh, laplacian="auto")
     assert ops.method == "robust"
     assert any("non-manifold" in r for r in ops.reasons)
     assert any("zero-area" in r for r in ops.reasons)
@@ -107,7 +107,7 @@ def test_robust_operator_chosen_and_valid_on_bad_mesh():
 def test_plain_cotangent_rejected_on_degenerate_mesh():
     mesh = _fin_mesh()
     with pytest.raises(ValueError, match="robust"):
-        laplacian_operators(mesh, method="cotan")
+        laplacian_operators(mesh, laplacian="cotan")
 
 
 def test_auto_uses_cotan_on_good_mesh(real_meshes):
@@ -118,7 +118,7 @@ def test_auto_uses_cotan_on_good_mesh(real_meshes):
 def test_robust_close_to_cotan_on_good_mesh(real_meshes):
     mesh = real_meshes[0]
     W, A = robust_operators(mesh.vertices, mesh.faces)
-    ops = laplacian_operators(mesh, method="cotan")
+    ops = laplacian_operators(mesh, laplacian="cotan")
     lam_r = spla.eigsh(W, k=6, M=A, sigma=-1e-6)[0]
     lam_c = spla.eigsh(ops.stiffness, k=6, M=ops.mass, sigma=-1e-6)[0]
     assert np.allclose(lam_r[1:], lam_c[1:], rtol=0.05)
@@ -133,7 +133,7 @@ def test_stiffness_from_a_cached_pattern_equals_assembly():
     a, b = sphere_bumps(2, subdivisions=3).meshes[:2]  # one tessellation, two shapes
     for m in (a, b):
         W = laplacian_operators(m).stiffness
-        ref = cotmatrix(m.vertices, m.faces)  # no key: COO -> CSR
+        ref = stiffness_matrix(m.vertices, m.faces)  # no key: COO -> CSR
         ref.sort_indices()
         assert W.has_sorted_indices
         np.testing.assert_array_equal(W.indptr, ref.indptr)
@@ -161,3 +161,26 @@ def test_operators_scale_like_the_mesh(scale):
     assert b.method == "cotan" and not b.reasons
     assert abs(b.stiffness - a.stiffness).max() <= 1e-12 * abs(a.stiffness).max()
     np.testing.assert_allclose(b.mass.diagonal(), a.mass.diagonal() * scale**2, rtol=1e-12)
+
+
+def test_old_names_warn_and_agree():
+    """cotmatrix (the negative of libigl's cotmatrix), massmatrix(kind=) and method= for the
+    Laplacian keep working, with a DeprecationWarning naming the new name."""
+    from shapediffs.bases import hat_basis, lb_basis
+    from shapediffs.datasets import sphere_bumps
+
+    m = sphere_bumps(2, subdivisions=2).meshes[0]
+    with pytest.warns(DeprecationWarning, match="stiffness_matrix"):
+        W = cotmatrix(m.vertices, m.faces)
+    assert abs(W - stiffness_matrix(m.vertices, m.faces)).max() == 0
+    with pytest.warns(DeprecationWarning, match="mass="):
+        A = massmatrix(m.vertices, m.faces, kind="barycentric")
+    assert abs(A - massmatrix(m.vertices, m.faces, "barycentric")).max() == 0
+    with pytest.warns(DeprecationWarning, match="laplacian="):
+        assert laplacian_operators(m, method="robust").method == "robust"
+    with pytest.warns(DeprecationWarning, match="laplacian="):
+        assert hat_basis(m, method="robust").operators.method == "robust"
+    with pytest.warns(DeprecationWarning, match="laplacian="):
+        assert lb_basis(m, 5, method="robust").operators.method == "robust"
+    with pytest.raises(TypeError, match="both"):
+        laplacian_operators(m, laplacian="cotan", method="robust")

@@ -26,12 +26,12 @@ from .differences import (
 )
 from .maps import FunctionalMap
 from .mesh import Mesh, MeshError, MeshWarning, load_mesh, save_mesh
-from .operators import Operators, cotmatrix, laplacian_operators, massmatrix, robust_operators
+from .operators import Operators, cotmatrix, laplacian_operators, massmatrix, robust_operators, stiffness_matrix
 
 __all__ = [
     "__version__",
     "Mesh", "MeshError", "MeshWarning", "load_mesh", "save_mesh",
-    "Operators", "cotmatrix", "massmatrix", "robust_operators", "laplacian_operators",
+    "Operators", "stiffness_matrix", "cotmatrix", "massmatrix", "robust_operators", "laplacian_operators",
     "Basis", "HatBasis", "LBBasis", "hat_basis", "lb_basis",
     "FunctionalMap",
     "ShapeDifference", "shape_difference", "shape_differences", "area_difference", "conformal_difference",

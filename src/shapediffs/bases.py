@@ -35,6 +35,7 @@ import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 
 from ._atomic import atomic_open
+from ._deprecation import renamed_argument
 from .mesh import Mesh
 from .operators import Operators, laplacian_operators
 
@@ -192,9 +193,12 @@ class HatBasis(Basis):
         return sp.identity(self.n_vertices, format="csr")
 
 
-def hat_basis(mesh: Mesh, *, operators: Operators | None = None, method="auto", mass="voronoi") -> HatBasis:
-    """Hat basis of ``mesh`` (operators computed unless given)."""
-    ops = operators if operators is not None else laplacian_operators(mesh, method=method, mass=mass)
+def hat_basis(mesh: Mesh, *, operators: Operators | None = None, laplacian="auto", mass="voronoi",
+              method=None) -> HatBasis:
+    """Hat basis of ``mesh`` (operators computed with ``laplacian`` and ``mass`` unless given; ``method``:
+    deprecated name of ``laplacian``)."""
+    laplacian = renamed_argument(laplacian, method, old="method", new="laplacian", default="auto", where="hat_basis")
+    ops = operators if operators is not None else laplacian_operators(mesh, laplacian=laplacian, mass=mass)
     return HatBasis(mesh, ops)
 
 
@@ -326,11 +330,12 @@ def lb_basis(
     k: int,
     *,
     operators: Operators | None = None,
-    method: str = "auto",
+    laplacian: str = "auto",
     mass: str = "voronoi",
     solver: str = "auto",
     warm_start=None,
     cache_dir=None,
+    method: str | None = None,
 ) -> LBBasis:
     """Laplace-Beltrami basis of ``mesh`` with ``k`` eigenpairs.
 
@@ -341,14 +346,16 @@ def lb_basis(
         Number of eigenpairs (smallest eigenvalues, the zero mode included).
     operators : Operators, optional
         Precomputed stiffness and mass; else :func:`laplacian_operators`
-        with ``method`` and ``mass``.
+        with ``laplacian`` and ``mass``.
     solver : str
-        Passed to :func:`shapediffs.eigensolve.eigs_laplacian` as ``method``.
+        The eigen-solver (:func:`shapediffs.eigensolve.eigs_laplacian`).
     warm_start : (n, k') array, optional
         Approximate eigenvectors (e.g. of a shape with the same tessellation).
     cache_dir : path, optional
         Eigenpairs are read from / written to ``cache_dir`` keyed by the mesh
         content hash, the operator, the mass kind and ``k``.
+    method : str, optional
+        Deprecated name of ``laplacian``.
 
     Returns
     -------
@@ -359,7 +366,8 @@ def lb_basis(
     n = mesh.n_vertices
     if not 0 < k < n:
         raise ValueError(f"mesh {mesh.name!r}: k={k} eigenpairs requested, need 0 < k < {n} (vertex count)")
-    ops = operators if operators is not None else laplacian_operators(mesh, method=method, mass=mass)
+    laplacian = renamed_argument(laplacian, method, old="method", new="laplacian", default="auto", where="lb_basis")
+    ops = operators if operators is not None else laplacian_operators(mesh, laplacian=laplacian, mass=mass)
     path = _cache_path(cache_dir, mesh, ops, k) if cache_dir is not None else None
     if path is not None and path.exists():
         try:
@@ -370,7 +378,7 @@ def lb_basis(
         except Exception:  # corrupted cache entry: recompute and overwrite
             pass
         warnings.warn(f"eigenpair cache entry {path} is unreadable or stale; recomputing", RuntimeWarning)
-    res = eigs_laplacian(ops.stiffness, ops.mass, k, method=solver, warm_start=warm_start)
+    res = eigs_laplacian(ops.stiffness, ops.mass, k, solver=solver, warm_start=warm_start)
     phi = normalize_signs(res.eigenvectors, ops.mass_diagonal)
     basis = LBBasis(mesh, ops, res.eigenvalues, phi, info={"method": res.method, "residual": res.residual})
     if path is not None:

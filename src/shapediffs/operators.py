@@ -12,7 +12,7 @@ One plain function per geometric concept, libigl style:
   of Sharp and Crane 2020 (the ``robust-laplacian`` package), valid on
   non-manifold and degenerate meshes.
 
-:func:`laplacian_operators` picks between them (``method="auto"``) and says
+:func:`laplacian_operators` picks between them (``laplacian="auto"``) and says
 which one it used and why, as an :class:`Operators` record.
 """
 
@@ -24,10 +24,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
+from ._deprecation import renamed_argument, renamed_function
 from .mesh import Mesh, row_norms
 
 __all__ = [
     "Operators",
+    "stiffness_matrix",
     "cotmatrix",
     "massmatrix",
     "robust_operators",
@@ -109,12 +111,14 @@ def _stiffness_pattern(f: np.ndarray, n: int, key: tuple):
     return pat
 
 
-def cotmatrix(vertices, faces, *, _geometry=None, _key=None) -> sp.csr_matrix:
+def stiffness_matrix(vertices, faces, *, _geometry=None, _key=None) -> sp.csr_matrix:
     """Cotangent stiffness matrix ``W`` (positive semidefinite).
 
     ``W[i, j] = -(cot a_ij + cot b_ij) / 2`` for an edge ``ij`` with opposite
     angles ``a_ij, b_ij``; ``W[i, i] = -sum_j W[i, j]``.  Equal to
-    ``-igl.cotmatrix(V, F)``.
+    ``-igl.cotmatrix(V, F)``: libigl's ``cotmatrix`` is negative
+    semidefinite, this is its negative (the deprecated alias
+    :func:`cotmatrix` returns the same as this function).
 
     Parameters
     ----------
@@ -153,24 +157,27 @@ def cotmatrix(vertices, faces, *, _geometry=None, _key=None) -> sp.csr_matrix:
     return W
 
 
-def massmatrix(vertices, faces, kind: str = "voronoi", *, _geometry=None) -> sp.csr_matrix:
+def massmatrix(vertices, faces, mass: str = "voronoi", *, kind: str | None = None, _geometry=None) -> sp.csr_matrix:
     """Lumped (diagonal) mass matrix ``A``.
 
     Parameters
     ----------
     vertices : (n, 3) array_like of float
     faces : (m, 3) array_like of int, 0-based
-    kind : {"voronoi", "barycentric"}
+    mass : {"voronoi", "barycentric"}
         ``"voronoi"``: mixed Voronoi areas of Meyer et al. 2003 (a corner of
         an obtuse triangle gets half the area if obtuse itself, a quarter
         otherwise), equal to libigl's ``MASSMATRIX_TYPE_VORONOI``;
         ``"barycentric"``: one third of each adjacent face's area.
+    kind : str, optional
+        Deprecated name of ``mass``.
 
     Returns
     -------
     A : (n, n) scipy.sparse.csr_matrix, diagonal, entries summing to the
         total surface area.
     """
+    kind = renamed_argument(mass, kind, old="kind", new="mass", default="voronoi", where="massmatrix")
     v = np.asarray(vertices)
     f = np.asarray(faces, dtype=np.int64)
     n = v.shape[0]
@@ -198,6 +205,10 @@ def massmatrix(vertices, faces, kind: str = "voronoi", *, _geometry=None) -> sp.
         raise ValueError(f"unknown mass matrix kind {kind!r}: use 'voronoi' or 'barycentric'")
     diag = np.bincount(f.ravel(), weights=corner.ravel(), minlength=n)
     return sp.diags(diag, format="csr")
+
+
+#: Deprecated name of :func:`stiffness_matrix` (the sign differs from libigl's ``cotmatrix``).
+cotmatrix = renamed_function(stiffness_matrix, "cotmatrix", "it returns -igl.cotmatrix, the positive semidefinite W")
 
 
 def robust_operators(vertices, faces, mollify_factor: float = 1e-5):
@@ -242,7 +253,7 @@ class Operators:
     mass_kind : str
         ``"voronoi"`` or ``"barycentric"`` (``"robust"`` for the robust Laplacian).
     reasons : tuple of str
-        Why the robust operator was chosen by ``method="auto"`` (empty otherwise).
+        Why the robust operator was chosen by ``laplacian="auto"`` (empty otherwise).
     """
 
     stiffness: sp.csr_matrix
@@ -285,23 +296,28 @@ def robust_reasons(mesh: Mesh) -> tuple:
     return tuple(reasons)
 
 
-def laplacian_operators(mesh: Mesh, *, method: str = "auto", mass: str = "voronoi") -> Operators:
+def laplacian_operators(mesh: Mesh, *, laplacian: str = "auto", mass: str = "voronoi",
+                        method: str | None = None) -> Operators:
     """Stiffness and mass matrices of a mesh, choosing a valid operator.
 
     Parameters
     ----------
     mesh : Mesh
-    method : {"auto", "cotan", "robust"}
+    laplacian : {"auto", "cotan", "robust"}
         ``"auto"`` uses the cotangent Laplacian unless :func:`robust_reasons`
         finds a fault, then the robust one (and records why); the cotangent
         result is also rejected if any weight is not finite.
     mass : {"voronoi", "barycentric"}
         Lumped mass for the cotangent operator.
+    method : str, optional
+        Deprecated name of ``laplacian``.
 
     Returns
     -------
     Operators
     """
+    method = renamed_argument(laplacian, method, old="method", new="laplacian", default="auto",
+                              where="laplacian_operators")
     if method not in ("auto", "cotan", "robust"):
         raise ValueError(f"unknown Laplacian method {method!r}: use 'auto', 'cotan' or 'robust'")
     reasons: tuple = ()
@@ -309,8 +325,8 @@ def laplacian_operators(mesh: Mesh, *, method: str = "auto", mass: str = "vorono
         reasons = robust_reasons(mesh)
     if method == "cotan" or (method == "auto" and not reasons):
         geometry = _corner_geometry(mesh.vertices, mesh.faces)  # shared by both matrices
-        W = cotmatrix(mesh.vertices, mesh.faces, _geometry=geometry, _key=mesh.triangulation_key)
-        A = massmatrix(mesh.vertices, mesh.faces, kind=mass, _geometry=geometry)
+        W = stiffness_matrix(mesh.vertices, mesh.faces, _geometry=geometry, _key=mesh.triangulation_key)
+        A = massmatrix(mesh.vertices, mesh.faces, mass, _geometry=geometry)
         finite = np.isfinite(W.data).all() and np.isfinite(A.data).all()
         positive = bool((A.diagonal() > 0).all())
         if finite and positive:
@@ -318,7 +334,7 @@ def laplacian_operators(mesh: Mesh, *, method: str = "auto", mass: str = "vorono
         if method == "cotan":
             raise ValueError(
                 f"mesh {mesh.name!r}: cotangent Laplacian has non-finite weights or "
-                "zero vertex areas; use method='robust' (or 'auto')"
+                "zero vertex areas; use laplacian='robust' (or 'auto')"
             )
         reasons = ("non-finite cotangent weights or zero vertex areas",)
     W, A = robust_operators(mesh.vertices, mesh.faces)

@@ -195,6 +195,6 @@ def source_pairwise_differences(source, *, k: int, k_target: int | None = None, 
     k_target = int(k if k_target is None or option == "lb-hat" else k_target)
     if k_target < k:
         raise ValueError(f"k_target={k_target} is smaller than k={k}")
-    bases = [lb_basis(source.mesh(name), k_target, method=laplacian, mass=mass, solver=solver, cache_dir=cache_dir)
+    bases = [lb_basis(source.mesh(name), k_target, laplacian=laplacian, mass=mass, solver=solver, cache_dir=cache_dir)
              for name in source.names]
     return pairwise_differences(bases, source_pair_map(source), source.names, k=k, option=option)

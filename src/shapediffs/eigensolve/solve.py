@@ -11,6 +11,7 @@ import scipy.linalg as la
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
+from .._deprecation import renamed_argument
 from .certificate import certify_inertia, cluster_end
 from .krylov import krylov_solve, warm_krylov
 from .pencil import (
@@ -58,8 +59,8 @@ def auto_choice(n, k, warm=False):
     return "slice" if k < SLICE_AUTO_MAX_K else "krylov"
 
 
-def eigs_laplacian(W, A, k, *, method="auto", tol=1e-10, warm_start=None, seed=0,
-                   certify=None, blas_threads=1):
+def eigs_laplacian(W, A, k, *, solver="auto", tol=1e-10, warm_start=None, seed=0,
+                   certify=None, blas_threads=1, method=None):
     """The ``k`` smallest eigenpairs of ``W phi = lam A phi`` (docs/eigensolver.md).
 
     Parameters
@@ -68,7 +69,8 @@ def eigs_laplacian(W, A, k, *, method="auto", tol=1e-10, warm_start=None, seed=0
     A : (n, n) sparse diagonal positive matrix (or its diagonal as an array).
     k : int
         Number of eigenpairs, ``1 <= k < n``.
-    method : {"auto", "slice", "krylov", "eigsh", "dense"}
+    solver : {"auto", "slice", "krylov", "eigsh", "dense"}
+        The method (docs/eigensolver.md); :attr:`EigenResult.method` says which ran.
     tol : float
         Relative residual target (definition in docs/eigensolver.md).
     warm_start : (n, k') array, optional
@@ -83,11 +85,14 @@ def eigs_laplacian(W, A, k, *, method="auto", tol=1e-10, warm_start=None, seed=0
         Cap on BLAS threads while the krylov and slice paths run (``None``:
         leave BLAS alone); their dense work is in blocks of 16-64 columns,
         where threads cost more than they give.
+    method : str, optional
+        Deprecated name of ``solver``.
 
     Returns
     -------
     EigenResult
     """
+    method = renamed_argument(solver, method, old="method", new="solver", default="auto", where="eigs_laplacian")
     n = W.shape[0]
     resolved = auto_choice(n, int(k), warm_start is not None) if method == "auto" else method
     kwargs = dict(method=method, tol=tol, warm_start=warm_start, seed=seed, certify=certify)
