@@ -265,14 +265,14 @@ def analogy_benchmark(fb: FaustBases, people, poses=range(10), *, cross_map: boo
                     if cross_map:
                         sc = analogy_scores(V_AB, R_AB, dc.area, dc.conformal, G, **kw)
                     else:
-                        sc = invariant_analogy_scores(V_AB, R_AB, dc.area, dc.conformal, method=invariant, **kw)
+                        sc = invariant_analogy_scores(V_AB, R_AB, dc.area, dc.conformal, invariant=invariant, **kw)
                     order = np.argsort(sc, kind="stable")
                     ranks.append(int(np.flatnonzero(order == poses.index(q))[0]))
     r = np.asarray(ranks)
     return {"top1": float(np.mean(r == 0)), "top3": float(np.mean(r < 3)), "n": int(r.size), "ranks": r}
 
 
-def alignment_benchmark(fb: FaustBases, people, poses=range(10), *, seed: int = 0, descriptor: str = "singular",
+def alignment_benchmark(fb: FaustBases, people, poses=range(10), *, seed: int = 0, invariant: str = "singular",
                         n_values: int | None = 20, area_weight: float = 1.0, conformal_weight: float = 1.0,
                         top: int = 2, pairwise: bool = True) -> dict:
     """Align "people in pose p" with "the same people in pose q", shuffled, for every ``p != q``.
@@ -303,7 +303,7 @@ def alignment_benchmark(fb: FaustBases, people, poses=range(10), *, seed: int = 
             shuffle = rng.permutation(n)  # position b of B holds person people[shuffle[b]]
             a_idx = [_person(s, p) for s in people]
             b_idx = [_person(people[i], q) for i in shuffle]
-            kw = dict(top=top, descriptor=descriptor, n_values=n_values, area_weight=area_weight,
+            kw = dict(top=top, invariant=invariant, n_values=n_values, area_weight=area_weight,
                       conformal_weight=conformal_weight)
             if pairwise:
                 al = align_pairwise(fb.pairwise(a_idx), fb.pairwise(b_idx), **kw)

@@ -82,8 +82,8 @@ def test_invariant_descriptors():
     P = rng.normal(size=(k, k)) + 3 * np.eye(k)
     s = invariant_descriptor(V)
     assert np.allclose(s, invariant_descriptor(Q.T @ V @ Q))  # orthogonal conjugation
-    e = invariant_descriptor(V, method="spectrum")
-    assert np.allclose(e, invariant_descriptor(np.linalg.solve(P, V @ P), method="spectrum"))  # any conjugation
+    e = invariant_descriptor(V, invariant="spectrum")
+    assert np.allclose(e, invariant_descriptor(np.linalg.solve(P, V @ P), invariant="spectrum"))  # any conjugation
     assert (np.diff(s) <= 0).all() and (np.diff(e) <= 0).all()
     R = np.diag(np.r_[0.0, np.linspace(2, 1, k - 1)])
     assert invariant_descriptor(R, kind="conformal").size == k - 1  # the constant mode is dropped

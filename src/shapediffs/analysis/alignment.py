@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._deprecation import renamed_argument
 from .analogies import invariant_descriptor
 from .matrices import as_stack, constant_modes
 from .qap import check_descriptor_pair, exhaustive_alignment, qap_alignment
@@ -80,8 +81,9 @@ def pair_differences(diffs, *, kind: str = "area") -> np.ndarray:
     return np.einsum("iab,jbc->ijac", inv, X)
 
 
-def pair_descriptors(area, conformal=None, *, method: str = "singular", n_values: int | None = None,
-                     area_weight: float = 1.0, conformal_weight: float = 1.0, n_zero: int | None = None) -> np.ndarray:
+def pair_descriptors(area, conformal=None, *, invariant: str = "singular", n_values: int | None = None,
+                     area_weight: float = 1.0, conformal_weight: float = 1.0, n_zero: int | None = None,
+                     method: str | None = None) -> np.ndarray:
     """Conjugation-invariant descriptor of every ordered pair of members.
 
     ``d_{ij} = [sqrt(w_a) s(V_{N_i,N_j}), sqrt(w_c) s(R_{N_i,N_j})]`` with ``s`` the
@@ -94,7 +96,8 @@ def pair_descriptors(area, conformal=None, *, method: str = "singular", n_values
     ----------
     area : (n, k, k) array or sequence of ShapeDifference
     conformal : (n, k, k) array or sequence, optional (needed when ``conformal_weight > 0``)
-    method : {"singular", "spectrum"}
+    invariant : {"singular", "spectrum"}
+        (``method``: its deprecated name)
     n_values : int, optional
         Values kept per part (default all; fewer, the low frequencies, are
         smoother and often more robust).
@@ -106,11 +109,13 @@ def pair_descriptors(area, conformal=None, *, method: str = "singular", n_values
     -------
     (n, n, c) array (the diagonal ``i == j`` is filled but never used).
     """
+    method = renamed_argument(invariant, method, old="method", new="invariant", default="singular",
+                              where="pair_descriptors")
     parts = []
     if area_weight:
         P = pair_differences(area, kind="area")
         n = P.shape[0]
-        vals = np.stack([invariant_descriptor(P[i, j], kind="area", method=method, n_values=n_values)
+        vals = np.stack([invariant_descriptor(P[i, j], kind="area", invariant=method, n_values=n_values)
                          for i in range(n) for j in range(n)]).reshape(n, n, -1)
         parts.append(math.sqrt(area_weight) * vals)
     if conformal_weight:
@@ -121,7 +126,8 @@ def pair_descriptors(area, conformal=None, *, method: str = "singular", n_values
             z = constant_modes(conformal[0]) if not isinstance(conformal, np.ndarray) else 1
         P = pair_differences(conformal, kind="conformal")
         n = P.shape[0]
-        vals = np.stack([invariant_descriptor(P[i, j], kind="conformal", method=method, n_values=n_values, n_zero=z)
+        vals = np.stack([invariant_descriptor(P[i, j], kind="conformal", invariant=method, n_values=n_values,
+                                              n_zero=z)
                          for i in range(n) for j in range(n)]).reshape(n, n, -1)
         parts.append(math.sqrt(conformal_weight) * vals)
     if not parts:
@@ -227,9 +233,10 @@ def leading_block(diffs, k: int | None) -> np.ndarray:
     return X[:, :k, :k]
 
 
-def align_difference_sets(set_a, set_b, *, top: int = 2, method: str = "auto", descriptor: str = "singular",
+def align_difference_sets(set_a, set_b, *, top: int = 2, method: str = "auto", invariant: str = "singular",
                           k: int | None = 20, n_values: int | None = None, area_weight: float = 1.0,
-                          conformal_weight: float = 1.0, restarts: int = 16, seed: int = 0) -> Alignment:
+                          conformal_weight: float = 1.0, restarts: int = 16, seed: int = 0,
+                          descriptor: str | None = None) -> Alignment:
     """:func:`align_collections` on two :class:`~shapediffs.collection.DifferenceSet` objects.
 
     No map between the collections is used: each is described by its own
@@ -248,8 +255,8 @@ def align_difference_sets(set_a, set_b, *, top: int = 2, method: str = "auto", d
     n_values : int, optional
         Singular values kept per part (default all of the block; the
         conformal part drops its constant mode).
-    descriptor, area_weight, conformal_weight
-        See :func:`pair_descriptors`.
+    invariant, area_weight, conformal_weight
+        See :func:`pair_descriptors` (``descriptor``: deprecated name of ``invariant``).
     top, method, restarts, seed
         See :func:`align_collections`.
 
@@ -257,6 +264,8 @@ def align_difference_sets(set_a, set_b, *, top: int = 2, method: str = "auto", d
     -------
     Alignment naming the shapes of both collections.
     """
+    invariant = renamed_argument(invariant, descriptor, old="descriptor", new="invariant", default="singular",
+                                 where="align_difference_sets")
     if len(set_a.names) != len(set_b.names):
         raise ValueError(f"collections differ in size: {len(set_a.names)} vs {len(set_b.names)} shapes")
     kb = min(set_a.basis.size, set_b.basis.size, k if k is not None else 10**9)
@@ -266,14 +275,14 @@ def align_difference_sets(set_a, set_b, *, top: int = 2, method: str = "auto", d
     # the same number of values on both sides, the conformal constant mode dropped
     nz = max(constant_modes(set_a.conformal[0]), constant_modes(set_b.conformal[0])) if conformal_weight else 0
     nv = kb - nz if n_values is None else min(int(n_values), kb - nz)
-    kw = dict(method=descriptor, n_values=nv, area_weight=area_weight, conformal_weight=conformal_weight, n_zero=nz)
+    kw = dict(invariant=invariant, n_values=nv, area_weight=area_weight, conformal_weight=conformal_weight, n_zero=nz)
     dA = pair_descriptors(Va, Ra, **kw)
     dB = pair_descriptors(Vb, Rb, **kw)
     return align_collections(dA, dB, top=top, method=method, restarts=restarts, seed=seed,
                              names_a=set_a.names, names_b=set_b.names)
 
 
-def pairwise_descriptors(pairs, *, method: str = "singular", k: int | None = None, n_values: int | None = None,
+def pairwise_descriptors(pairs, *, invariant: str = "singular", k: int | None = None, n_values: int | None = None,
                          area_weight: float = 1.0, conformal_weight: float = 1.0) -> np.ndarray:
     """Conjugation-invariant descriptor of every ordered pair, from the pair's own difference.
 
@@ -288,7 +297,7 @@ def pairwise_descriptors(pairs, *, method: str = "singular", k: int | None = Non
     Parameters
     ----------
     pairs : PairwiseDifferences
-    method : {"singular", "spectrum"}
+    invariant : {"singular", "spectrum"}
     k : int, optional
         Leading block compared (default: all).
     n_values : int, optional
@@ -309,7 +318,8 @@ def pairwise_descriptors(pairs, *, method: str = "singular", k: int | None = Non
             continue
         z = pairs.n_zero if kind == "conformal" else 0
         nv = kb - z if n_values is None else min(int(n_values), kb - z)
-        vals = np.stack([invariant_descriptor(stack[i, j, :kb, :kb], kind=kind, method=method, n_values=nv, n_zero=z)
+        vals = np.stack([invariant_descriptor(stack[i, j, :kb, :kb], kind=kind, invariant=invariant, n_values=nv,
+                                              n_zero=z)
                          for i in range(n) for j in range(n)]).reshape(n, n, -1)
         parts.append(math.sqrt(w) * vals)
     if not parts:
@@ -317,7 +327,7 @@ def pairwise_descriptors(pairs, *, method: str = "singular", k: int | None = Non
     return np.concatenate(parts, axis=2)
 
 
-def align_pairwise(pairs_a, pairs_b, *, top: int = 2, method: str = "auto", descriptor: str = "singular",
+def align_pairwise(pairs_a, pairs_b, *, top: int = 2, method: str = "auto", invariant: str = "singular",
                    k: int | None = 20, n_values: int | None = None, area_weight: float = 1.0,
                    conformal_weight: float = 1.0, balance: bool = True, restarts: int = 16,
                    seed: int = 0) -> Alignment:
@@ -336,7 +346,7 @@ def align_pairwise(pairs_a, pairs_b, *, top: int = 2, method: str = "auto", desc
     k : int or None
         Leading ``k x k`` block compared (the ``k`` lowest frequencies of each
         shape's LB basis; default 20, ``None``: all).
-    descriptor, n_values, area_weight, conformal_weight
+    invariant, n_values, area_weight, conformal_weight
         See :func:`pairwise_descriptors`.
     balance : bool
         Scale the area and the conformal part of the descriptors so that each
@@ -357,7 +367,7 @@ def align_pairwise(pairs_a, pairs_b, *, top: int = 2, method: str = "auto", desc
         raise ValueError(f"the collections' conformal parts have {pairs_a.n_zero} and {pairs_b.n_zero} constant "
                          "modes (connected components); align collections of the same kind of surface")
     kb = min(pairs_a.area.shape[2], pairs_b.area.shape[2], k if k is not None else 10**9)
-    kw = dict(method=descriptor, k=kb, n_values=n_values)
+    kw = dict(invariant=invariant, k=kb, n_values=n_values)
     n = len(pairs_a.names)
     off = ~np.eye(n, dtype=bool)
     partsA, partsB = [], []

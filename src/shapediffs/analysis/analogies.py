@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from .._deprecation import renamed_argument
 from ..differences import transport
 from .matrices import as_map_matrix, as_matrix, as_stack, constant_modes
 
@@ -141,7 +142,7 @@ def collection_analogy(diffs, a, b, c, *, area_weight: float = 1.0, conformal_we
     if invariant is None:
         scores = analogy_scores(V_AB, R_AB, V_CX, R_CX, np.eye(k), **kw)
     else:
-        scores = invariant_analogy_scores(V_AB, R_AB, V_CX, R_CX, method=invariant,
+        scores = invariant_analogy_scores(V_AB, R_AB, V_CX, R_CX, invariant=invariant,
                                           n_zero=constant_modes(diffs.conformal[0]), **kw)
     names = [diffs.names[i] for i in cand]
     return rank_analogy(scores, names)
@@ -206,8 +207,8 @@ def cross_map_analogy(diffs, a, b, c, basis_a, basis_c, T_a, T_c, T_ca, *, area_
     return rank_analogy(scores, [diffs.names[i] for i in cand])
 
 
-def invariant_descriptor(D, *, kind: str | None = None, method: str = "singular", n_values: int | None = None,
-                         n_zero: int | None = None) -> np.ndarray:
+def invariant_descriptor(D, *, kind: str | None = None, invariant: str = "singular", n_values: int | None = None,
+                         n_zero: int | None = None, method: str | None = None) -> np.ndarray:
     """Conjugation-invariant descriptor of a difference (no cross map needed).
 
     Parameters
@@ -216,7 +217,7 @@ def invariant_descriptor(D, *, kind: str | None = None, method: str = "singular"
     kind : {"area", "conformal"}, optional
         Default ``D.kind`` (arrays: ``"area"``).  Conformal differences vanish
         on constants: their ``n_zero`` smallest values are dropped.
-    method : {"singular", "spectrum"}
+    invariant : {"singular", "spectrum"}
         Singular values, descending (the paper), or eigenvalues sorted
         descending by real part (real parts; the spectrum of ``V`` is real
         and positive for a map that preserves orientation).
@@ -224,11 +225,15 @@ def invariant_descriptor(D, *, kind: str | None = None, method: str = "singular"
         Keep the first (largest) ``n_values`` values.
     n_zero : int, optional
         Number of constant modes (default: zero eigenvalues of ``D.basis``, else 1).
+    method : str, optional
+        Deprecated name of ``invariant``.
 
     Returns
     -------
     (m,) array.
     """
+    method = renamed_argument(invariant, method, old="method", new="invariant", default="singular",
+                              where="invariant_descriptor")
     A = as_matrix(D)
     kind = kind if kind is not None else getattr(D, "kind", "area")
     if method == "singular":
@@ -246,12 +251,13 @@ def invariant_descriptor(D, *, kind: str | None = None, method: str = "singular"
 
 
 def _invariants(stack, kind, method, n_values, n_zero):
-    return np.stack([invariant_descriptor(D, kind=kind, method=method, n_values=n_values, n_zero=n_zero)
+    return np.stack([invariant_descriptor(D, kind=kind, invariant=method, n_values=n_values, n_zero=n_zero)
                      for D in stack])
 
 
-def invariant_analogy_scores(V_AB, R_AB, V_CX, R_CX, *, method: str = "singular", n_values: int | None = None,
-                             area_weight: float = 1.0, conformal_weight: float = 1.0, n_zero: int = 1) -> np.ndarray:
+def invariant_analogy_scores(V_AB, R_AB, V_CX, R_CX, *, invariant: str = "singular", n_values: int | None = None,
+                             area_weight: float = 1.0, conformal_weight: float = 1.0, n_zero: int = 1,
+                             method: str | None = None) -> np.ndarray:
     """Scores of "X is to C as B is to A" without a cross map (lower is better).
 
     ``w_a |s(V_CX) - s(V_AB)|^2 + w_c |s(R_CX) - s(R_AB)|^2`` with ``s`` the
@@ -265,11 +271,15 @@ def invariant_analogy_scores(V_AB, R_AB, V_CX, R_CX, *, method: str = "singular"
         (default ``min(k_A, k_C)``).
     n_zero : int
         Constant modes dropped from conformal descriptors.
+    invariant : {"singular", "spectrum"}
+        See :func:`invariant_descriptor` (``method``: its deprecated name).
 
     Returns
     -------
     (n,) array.
     """
+    method = renamed_argument(invariant, method, old="method", new="invariant", default="singular",
+                              where="invariant_analogy_scores")
     total = None
     for D_AB, D_CX, w, kind in ((V_AB, V_CX, area_weight, "area"), (R_AB, R_CX, conformal_weight, "conformal")):
         if not w:
@@ -278,7 +288,7 @@ def invariant_analogy_scores(V_AB, R_AB, V_CX, R_CX, *, method: str = "singular"
         A = as_matrix(D_AB)
         m = min(A.shape[0], X.shape[1]) - (n_zero if kind == "conformal" else 0)
         m = m if n_values is None else min(m, int(n_values))
-        a = invariant_descriptor(A, kind=kind, method=method, n_values=m, n_zero=n_zero)
+        a = invariant_descriptor(A, kind=kind, invariant=method, n_values=m, n_zero=n_zero)
         x = _invariants(X, kind, method, m, n_zero)
         s = w * ((x - a) ** 2).sum(axis=1)
         total = s if total is None else total + s
@@ -457,14 +467,16 @@ def multiple_analogies(V1, V2, G, *, R1=None, R2=None, method: str = "pca", n_co
     return _match(Dist, names1, names2, Y1, Y2)
 
 
-def invariant_multiple_analogies(V1, V2, *, R1=None, R2=None, method: str = "singular", n_values=None,
+def invariant_multiple_analogies(V1, V2, *, R1=None, R2=None, invariant: str = "singular", n_values=None,
                                  area_weight: float = 1.0, conformal_weight: float = 1.0, n_zero: int = 1,
-                                 names1=None, names2=None) -> MultipleAnalogies:
+                                 names1=None, names2=None, method: str | None = None) -> MultipleAnalogies:
     """Matches between two collections without a cross map: invariant descriptors of ``V^1_i``, ``V^2_j``.
 
     Distances are ``w_a |s(V^1_i) - s(V^2_j)|^2 + w_c |s(R^1_i) - s(R^2_j)|^2`` with
     ``s`` :func:`invariant_descriptor`; see :func:`multiple_analogies` for the rest.
     """
+    method = renamed_argument(invariant, method, old="method", new="invariant", default="singular",
+                              where="invariant_multiple_analogies")
     pairs = [(V1, V2, area_weight, "area")]
     if conformal_weight:
         if R1 is None or R2 is None:
@@ -486,7 +498,7 @@ def invariant_multiple_analogies(V1, V2, *, R1=None, R2=None, method: str = "sin
     return _match(Dist, names1, names2)
 
 
-def pairwise_analogy(pairs, a, b, c, *, candidates=None, method: str = "singular", k: int | None = None,
+def pairwise_analogy(pairs, a, b, c, *, candidates=None, invariant: str = "singular", k: int | None = None,
                      n_values: int | None = None, area_weight: float = 1.0,
                      conformal_weight: float = 1.0) -> Analogy:
     """"? is to C as B is to A" without a cross map, from the pairs' own differences.
@@ -504,7 +516,7 @@ def pairwise_analogy(pairs, a, b, c, *, candidates=None, method: str = "singular
         Names (or indices) of ``A``, ``B`` and ``C``.
     candidates : sequence of str or int, optional
         Shapes ``X`` to rank (default: every shape).
-    method : {"singular", "spectrum"}
+    invariant : {"singular", "spectrum"}
     k : int, optional
         Leading block compared (default: all).
     n_values : int, optional
@@ -521,6 +533,6 @@ def pairwise_analogy(pairs, a, b, c, *, candidates=None, method: str = "singular
     scores = invariant_analogy_scores(pairs.area[ia, ib][blk], pairs.conformal[ia, ib][blk],
                                       pairs.area[ic, cand][(slice(None),) + blk],
                                       pairs.conformal[ic, cand][(slice(None),) + blk],
-                                      method=method, n_values=n_values, area_weight=area_weight,
+                                      invariant=invariant, n_values=n_values, area_weight=area_weight,
                                       conformal_weight=conformal_weight, n_zero=pairs.n_zero)
     return rank_analogy(scores, [pairs.names[i] for i in cand])
