@@ -536,3 +536,21 @@ def pairwise_analogy(pairs, a, b, c, *, candidates=None, invariant: str = "singu
                                       invariant=invariant, n_values=n_values, area_weight=area_weight,
                                       conformal_weight=conformal_weight, n_zero=pairs.n_zero)
     return rank_analogy(scores, [pairs.names[i] for i in cand])
+
+
+#: Names that moved to :mod:`.alignment` and :mod:`.qap` when this module was split.
+_MOVED = {name: "alignment" for name in ("pair_differences", "pair_descriptors", "Alignment", "align_collections",
+                                         "align_difference_sets", "leading_block", "EXHAUSTIVE_MAX")}
+_MOVED["permutation_scores"] = "qap"
+
+
+def __getattr__(name):
+    """The alignment names under their old module, with a DeprecationWarning."""
+    if name in _MOVED:
+        import importlib
+        import warnings
+
+        warnings.warn(f"shapediffs.analysis.analogies.{name} moved to shapediffs.analysis.{_MOVED[name]}",
+                      DeprecationWarning, stacklevel=2)
+        return getattr(importlib.import_module(f".{_MOVED[name]}", __package__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
