@@ -44,6 +44,16 @@ def _check_option(option: str) -> str:
     return option
 
 
+def _check_k_target(k: int, k_target: int) -> None:
+    """Option ``lb``: refuse member bases smaller than the base's (rank-deficient differences)."""
+    if int(k_target) < int(k):
+        raise ValueError(
+            f"k_target={k_target} is smaller than k={k}: with option 'lb' every member needs at least as many "
+            "eigenfunctions as the base, else its functional map has rank < k and the differences are "
+            "rank-deficient; use k_target >= k (default 3 k; --k-target on the command line)"
+        )
+
+
 @dataclass
 class DifferenceSet:
     """Differences from one base to every member of a collection.
@@ -120,6 +130,10 @@ def member_map(
     ops = laplacian_operators(mesh, method=laplacian, mass=mass)
     if option == "lb":
         kt = k_target if k_target is not None else 3 * base.size
+        _check_k_target(base.size, kt)
+        if mesh.n_vertices - 1 < base.size:
+            raise ValueError(f"mesh {mesh.name!r} has {mesh.n_vertices} vertices: at most {mesh.n_vertices - 1} "
+                             f"eigenfunctions, fewer than the base's k={base.size}; use a smaller k or option lb-hat")
         kt = min(kt, mesh.n_vertices - 1)
         target = lb_basis(mesh, kt, operators=ops, solver=solver, warm_start=warm_start, cache_dir=cache_dir)
     else:
@@ -269,6 +283,8 @@ def compute_differences(
     corr = list(correspondences) if correspondences is not None else [None] * len(items)
     if len(corr) != len(items):
         raise ValueError(f"{len(corr)} correspondences for {len(items)} meshes")
+    if option == "lb" and k_target is not None:
+        _check_k_target(k, k_target)
     n_workers = default_workers() if workers is None else max(1, int(workers))
     kw = dict(option=option, k_target=k_target, laplacian=laplacian, mass=mass, solver=solver, cache_dir=cache_dir)
     seconds = {}

@@ -29,15 +29,26 @@ A progress bar (tqdm, on stderr) shows shapes done / total and the time left.
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import os
 import sys
 import time
 import uuid
 from pathlib import Path
 
-from ._workers import BLAS_ENV, default_workers, drain, limit_blas_threads, note_shape, process_pool, submit
+from ._workers import (
+    BLAS_ENV,
+    default_workers,
+    drain,
+    limit_blas_threads,
+    note_shape,
+    process_pool,
+    sigterm_as_interrupt,
+    submit,
+)
 
-__all__ = ["compute_store", "compute_member", "default_workers", "limit_blas_threads", "BLAS_ENV"]
+__all__ = ["compute_store", "compute_member", "default_workers", "limit_blas_threads", "sigterm_as_interrupt", "BLAS_ENV"]
 
 # ---------------------------------------------------------------------------
 # worker side
@@ -94,6 +105,7 @@ def compute_member(task: dict, source=None) -> dict:
     basis = _base_basis(task["store"], task["base_key"], task["base_checksum"])
     mesh = src.mesh(name)
     corr = src.correspondence(name)
+    src.check_unchanged(task["inputs"])  # the entry's key hashes exactly the bytes just parsed
     V, R, fmap = member_differences(
         basis, mesh, corr, option=p["option"], k_target=p["k_target"], laplacian=p["laplacian"],
         mass=p["mass"], solver=p["solver"], cache_dir=p.get("cache_dir"),
@@ -178,7 +190,18 @@ def _run_local(tasks, source, workers, done):
 def _run_dask(tasks, source, address, done):
     from distributed import Client, as_completed
 
-    with Client(address, set_as_default=False) as client:
+    try:
+        client = Client(address, set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise RuntimeError(f"cannot reach the Dask scheduler {address} ({exc}); start it, or run on local processes "
+                           "(--workers N, without --scheduler and DASK_SCHEDULER_ADDRESS)") from None
+    n_done = 0
+    # the client logs its failed reconnections with tracebacks; the loss is reported below in one line
+    quiet = logging.getLogger("distributed.client")
+    level = quiet.level
+    quiet.setLevel(logging.CRITICAL)
+    with contextlib.ExitStack() as stack, client:
+        stack.callback(quiet.setLevel, level)
         src = client.scatter(source, broadcast=True, hash=False)  # shipped once per worker
         futs = client.map(_compute_member_one_thread, tasks, source=src, pure=False,
                           key=[f"shapediffs-member-{t['key'][:16]}-{i}" for i, t in enumerate(tasks)])
@@ -188,11 +211,23 @@ def _run_dask(tasks, source, address, done):
                 try:
                     res = f.result()
                 except Exception as exc:
+                    if client.status != "running":  # the scheduler went away: the futures were cancelled
+                        raise _scheduler_lost(address, n_done, len(tasks)) from None
                     raise _note(exc, names.get(f.key, "?"))
+                n_done += 1
                 done(res)
         except BaseException:
-            client.cancel(futs)
+            with contextlib.suppress(Exception):
+                client.cancel(futs)
             raise
+
+
+def _scheduler_lost(address, n_done, n_tasks) -> RuntimeError:
+    return RuntimeError(
+        f"lost the connection to the Dask scheduler {address} ({n_done} of {n_tasks} shapes were reported done); the store is "
+        "resumable: shapes already written are kept, so start the scheduler again and re-run the same command "
+        "to resume, or re-run it on local processes (--workers N, without --scheduler and DASK_SCHEDULER_ADDRESS)"
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -235,6 +270,51 @@ def _prepare_root(loc, meta_new, overwrite):
             )
     root = st._open(loc, mode="a")
     return root, existing
+
+
+def _writer_lock(loc, log) -> contextlib.ExitStack:
+    """Hold the writer lock of a local store (see :mod:`shapediffs._lock`) until ``.close()``."""
+    from . import store as st
+    from ._lock import store_lock
+
+    stack = contextlib.ExitStack()
+    if not st.is_url(loc):
+        try:
+            stack.enter_context(store_lock(loc, log))
+        except PermissionError as exc:
+            raise st.StoreError(f"{loc}: cannot write here ({exc.strerror}: {exc.filename}); the store or its "
+                                "folder is read-only: make it writable or choose another --store") from None
+    return stack
+
+
+def _inputs_of(src, name, hashes) -> dict:
+    """The files a member's worker reads, with the SHA-256 they had when the run started."""
+    files = [src.mesh_files[src.base], *src.inputs(name)]
+    return {str(p): hashes[p] for p in files if p in hashes}
+
+
+#: collection metadata that must match for a store to be complete for a run
+_IDENTITY = ("format", "format_version", "package_version", "parameters", "base", "names", "keys", "correspondence",
+             "one_based", "inputs")
+
+
+def _up_to_date(loc, meta, bkey, mkeys) -> dict | None:
+    """The run's report if the store already holds a valid entry for every shape (nothing
+    to compute, nothing written), else ``None``."""
+    from . import store as st
+
+    old = st.read_metadata(loc)
+    if old is None or old.get("status") != "complete" or any(old.get(f) != meta[f] for f in _IDENTITY):
+        return None
+    try:
+        bsum = st.read_entry(loc, "base", bkey)[2]["checksum"]
+        for n, mkey in mkeys.items():
+            if st.read_entry(loc, f"shapes/{meta['keys'][n]}", mkey)[2].get("base_checksum") != bsum:
+                return None
+    except st.InvalidEntry:
+        return None
+    return dict(store=loc, base=meta["base"], names=list(meta["names"]), base_computed=False, computed=[],
+                reused=list(meta["names"]), invalid={}, processes=[], seconds=dict(total=0.0, per_shape={}))
 
 
 def compute_store(
@@ -287,7 +367,7 @@ def compute_store(
     """
     from . import __version__
     from . import store as st
-    from .collection import _check_option, base_basis
+    from .collection import _check_k_target, _check_option, base_basis
     from .sources import Source, file_sha256, load_source
 
     log = log or (lambda msg: None)
@@ -300,7 +380,9 @@ def compute_store(
     params = dict(option=option, k=None if option == "hat" else int(k),
                   k_target=None if option != "lb" else (int(k_target) if k_target is not None else 3 * int(k)),
                   laplacian=laplacian, mass=mass, solver=solver)
-    src._meshes.clear()  # files may have changed since the Source was used
+    if option == "lb":
+        _check_k_target(params["k"], params["k_target"])
+    src.reset()  # files may have changed since the Source was used
     run = uuid.uuid4().hex
     hashes = {p: file_sha256(p) for p in src.files}
     keys = {n: st.group_key(n) for n in src.names}
@@ -311,13 +393,22 @@ def compute_store(
         base=src.base, names=list(src.names), keys=keys, correspondence=src.kind, one_based=src.one_based,
         source=str(src.path), inputs={str(p): h for p, h in hashes.items()}, updated=st.now(), status="running",
     )
-    root, existing = _prepare_root(loc, meta, overwrite)
-    root.attrs[st.META] = meta
-    n_workers = default_workers() if workers is None else max(1, int(workers))
+    bkey = st.base_key(hashes[src.mesh_files[src.base]], params)
+    mkeys = {n: st.member_key(bkey, [hashes[f] for f in src.inputs(n)], params, kind=src.kind,
+                              one_based=src.one_based, is_base=(n == src.base)) for n in src.names}
+    if not overwrite:  # a complete store is only read (so a read-only one works too)
+        report = _up_to_date(loc, meta, bkey, mkeys)
+        if report is not None:
+            log(f"{len(src.names)} shapes: all valid in the store, nothing to do")
+            report["seconds"]["total"] = round(time.perf_counter() - t_start, 3)
+            return report
+    lock = _writer_lock(loc, log)
     pool = None
     try:
+        root, _ = _prepare_root(loc, meta, overwrite)
+        root.attrs[st.META] = meta
+        n_workers = default_workers() if workers is None else max(1, int(workers))
         # -- base -------------------------------------------------------------
-        bkey = st.base_key(hashes[src.mesh_files[src.base]], params)
         try:
             bsum = st.read_entry(loc, "base", bkey)[2]["checksum"]
             why = None
@@ -331,7 +422,9 @@ def compute_store(
         if base_computed:
             log(f"base {src.base!r}: computing its basis ({'hat' if option == 'hat' else f'{k} eigenpairs'})"
                 + ("" if why.startswith("missing") else f" [entry {why}]"))
-            B = base_basis(src.mesh(src.base), option, int(k) if option != "hat" else 1, laplacian=laplacian, mass=mass,
+            base_mesh = src.mesh(src.base)
+            src.check_unchanged({str(src.mesh_files[src.base]): hashes[src.mesh_files[src.base]]})
+            B = base_basis(base_mesh, option, int(k) if option != "hat" else 1, laplacian=laplacian, mass=mass,
                            solver=solver, cache_dir=cache_dir)
             arrays, attrs = st.base_entry(B)
             bsum = st.write_entry(loc, "base", arrays, attrs, {"key": bkey})["checksum"]
@@ -341,8 +434,7 @@ def compute_store(
         tasks, reused, invalid = [], [], {}
         wparams = dict(params, cache_dir=None if cache_dir is None else str(Path(cache_dir).absolute()))
         for n in src.names:
-            mkey = st.member_key(bkey, [hashes[f] for f in src.inputs(n)], params, kind=src.kind,
-                                 one_based=src.one_based, is_base=(n == src.base))
+            mkey = mkeys[n]
             path = f"shapes/{keys[n]}"
             try:
                 rec = st.read_entry(loc, path, mkey)[2]  # verifies the checksum
@@ -357,7 +449,7 @@ def compute_store(
             if not why.startswith("missing"):
                 invalid[n] = why
             tasks.append(dict(store=loc, path=path, name=n, key=mkey, base_key=bkey, base_checksum=bsum, params=wparams,
-                              run=run))
+                              run=run, inputs=_inputs_of(src, n, hashes)))
         where = (f"Dask scheduler {scheduler}" if scheduler else
                  "this process" if n_workers == 1 or len(tasks) <= 1 else f"{min(n_workers, len(tasks))} local processes")
         log(f"{len(src.names)} shapes: {len(reused)} valid in the store, computing {len(tasks)} on {where}"
@@ -399,3 +491,4 @@ def compute_store(
     finally:
         if pool is not None:
             pool.close()
+        lock.close()

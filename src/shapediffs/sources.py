@@ -70,6 +70,7 @@ from __future__ import annotations
 
 import glob
 import hashlib
+import io
 import os
 import re
 from collections import deque
@@ -130,14 +131,17 @@ def file_sha256(path) -> str:
 
 
 def read_index_file(path, *, n_lines: int | None, n_range: int, one_based: bool = False,
-                    what: str = "index file", fix_lines: str = "") -> np.ndarray:
+                    what: str = "index file", fix_lines: str = "", digests: dict | None = None) -> np.ndarray:
     """Read a text file of vertex indices, one per line, and validate it.
+
+    Lines starting with ``#`` are comments and are skipped (so is a trailing
+    ``# ...`` after an index); messages give line numbers in the file.
 
     Parameters
     ----------
     path : path
     n_lines : int or None
-        Required number of lines (``None``: any).
+        Required number of indices (``None``: any).
     n_range : int
         Indices must address ``0 .. n_range - 1`` (after the 1-based shift).
     one_based : bool
@@ -146,6 +150,8 @@ def read_index_file(path, *, n_lines: int | None, n_range: int, one_based: bool 
         Description used in messages (e.g. ``"map camel-02 -> camel-01"``).
     fix_lines : str
         What to say when the line count is wrong.
+    digests : dict, optional
+        Gets ``str(path)`` -> SHA-256 of exactly the bytes parsed (the file is read once).
 
     Returns
     -------
@@ -154,29 +160,37 @@ def read_index_file(path, *, n_lines: int | None, n_range: int, one_based: bool 
     path = Path(path)
     if not path.is_file():
         raise SourceError(f"{path}: {what}: file not found; check the path in the manifest")
-    text = path.read_text(errors="replace")
-    lines = [ln.split("#", 1)[0].strip() for ln in text.splitlines()]
-    while lines and not lines[-1]:
-        lines.pop()
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise SourceError(f"{path}: {what}: cannot read the file ({exc.strerror or exc})") from None
+    if digests is not None:
+        digests[str(path)] = hashlib.sha256(data).hexdigest()
+    raw = data.decode("utf-8", errors="replace").splitlines()
+    while raw and not raw[-1].split("#", 1)[0].strip():
+        raw.pop()
+    linenos = [k + 1 for k, ln in enumerate(raw) if not ln.lstrip().startswith("#")]
+    lines = [raw[k - 1].split("#", 1)[0].strip() for k in linenos]
     if any(not ln for ln in lines):
-        k = lines.index("")
-        raise SourceError(f"{path}: {what}: line {k + 1} is empty; expected one vertex index per line")
+        k = linenos[lines.index("")]
+        raise SourceError(f"{path}: {what}: line {k} is empty; expected one vertex index per line")
     try:
         idx = np.array(lines, dtype=np.int64) if lines else np.empty(0, dtype=np.int64)
-    except ValueError:
-        for k, ln in enumerate(lines):
+    except (ValueError, OverflowError):
+        for k, ln in zip(linenos, lines):
             tok = ln.split()
             ok = len(tok) == 1
             if ok:
                 try:
                     v = float(tok[0])
-                    ok = v == int(v)
+                    ok = v == int(v) and -(2**62) < v < 2**62
                 except (ValueError, OverflowError):
                     ok = False
             if not ok:
                 raise SourceError(
-                    f"{path}: {what}: line {k + 1} is {ln[:40]!r}, not one integer vertex index; "
-                    "the file must hold one index per line"
+                    f"{path}: {what}: line {k} is {ln[:40]!r}, not one integer vertex index"
+                    + (" (far too large)" if len(tok) == 1 and tok[0].lstrip("+-").isdigit() else "")
+                    + "; the file must hold one index per line"
                 ) from None
         idx = np.array([int(float(ln)) for ln in lines], dtype=np.int64)
     if n_lines is not None and idx.size != n_lines:
@@ -197,7 +211,7 @@ def read_index_file(path, *, n_lines: int | None, n_range: int, one_based: bool 
         if lo < 1 or hi > n_range:
             bad = int(np.flatnonzero((idx < 1) | (idx > n_range))[0])
             raise SourceError(
-                f"{path}: {what}: line {bad + 1} is {idx[bad]}, outside 1..{n_range} (1-based vertex "
+                f"{path}: {what}: line {linenos[bad]} is {idx[bad]}, outside 1..{n_range} (1-based vertex "
                 "indices of the image shape); is the file meant for another mesh?"
             )
         return idx - 1
@@ -205,11 +219,11 @@ def read_index_file(path, *, n_lines: int | None, n_range: int, one_based: bool 
         bad = int(np.flatnonzero((idx < 0) | (idx >= n_range))[0])
         if hi == n_range and lo >= 1:
             raise SourceError(
-                f"{path}: {what}: line {bad + 1} is {idx[bad]} == the vertex count {n_range} and no index "
+                f"{path}: {what}: line {linenos[bad]} is {idx[bad]} == the vertex count {n_range} and no index "
                 "is 0: the file looks 1-based -> set one_based = true in the manifest"
             )
         raise SourceError(
-            f"{path}: {what}: line {bad + 1} is {idx[bad]}, outside 0..{n_range - 1} (0-based vertex indices "
+            f"{path}: {what}: line {linenos[bad]} is {idx[bad]}, outside 0..{n_range - 1} (0-based vertex indices "
             "of the image shape); is the file meant for another mesh?"
         )
     return idx
@@ -244,6 +258,11 @@ def template_to_base(vertices_N: np.ndarray, vts_N: np.ndarray, vts_base: np.nda
         _, nn = tree.query(vertices_N[missing], k=1)
         T[missing] = T[matched[nn]]
     return T
+
+
+def _stat_key(st) -> tuple:
+    """What changes when a file is written: inode, size, modification and change times."""
+    return (st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
 
 
 # ---------------------------------------------------------------------------
@@ -290,11 +309,34 @@ class Source:
 
     def __post_init__(self):
         self._meshes: dict = {}
+        self._digests: dict = {}  # str(path) -> SHA-256 of the bytes read and parsed
 
     def __getstate__(self):  # ship without loaded meshes
         state = dict(self.__dict__)
         state["_meshes"] = {}
+        state["_digests"] = {}
         return state
+
+    def reset(self) -> None:
+        """Forget the meshes read so far (and the digests of what was read): files may have changed."""
+        self._meshes.clear()
+        self._digests.clear()
+
+    def check_unchanged(self, expected: dict) -> None:
+        """Check that the files read so far had the SHA-256 in ``expected`` (``str(path)`` -> digest).
+
+        Raises
+        ------
+        SourceError
+            A file read by this Source is not the one hashed before (edited since).
+        """
+        for p, h in expected.items():
+            got = self._digests.get(p)
+            if got is not None and got != h:
+                raise SourceError(
+                    f"{p}: changed while `shapediffs compute` ran (its content is not the one hashed when the run "
+                    "started); re-run the same command once the file is final: shapes already written are kept"
+                )
 
     def __setstate__(self, state):
         self.__dict__.update(state)
@@ -387,11 +429,30 @@ class Source:
         self._check_name(name)
         m = self._meshes.pop(name, None)
         if m is None:
-            m = load_mesh(self.mesh_files[name], name=name)
+            m = self._load_mesh(name)
         self._meshes[name] = m  # most recent last
         others = [n for n in self._meshes if n != self.base]
         for n in others[: max(0, len(others) - self.mesh_cache_size)]:
             del self._meshes[n]  # keep the base and the last few meshes only
+        return m
+
+    def _load_mesh(self, name):
+        """Read a mesh and record the SHA-256 of the bytes it was parsed from.
+
+        The file is hashed, parsed, and its status (inode, size, modification and
+        change times) compared before and after: a file edited meanwhile is an error.
+        """
+        p = self.mesh_files[name]
+        try:
+            before = os.stat(p)
+            digest = file_sha256(p)
+        except OSError:
+            return load_mesh(p, name=name)  # load_mesh says what is wrong with the path
+        m = load_mesh(p, name=name)
+        after = os.stat(p)
+        if _stat_key(before) != _stat_key(after):
+            raise SourceError(f"{p}: changed while it was being read; re-run once the file is final")
+        self._digests[str(p)] = digest
         return m
 
     def _n(self, name):
@@ -423,7 +484,7 @@ class Source:
                 t = read_index_file(
                     p, n_lines=self._n(frm), n_range=self._n(to), one_based=self.one_based,
                     what=f"p2p map {frm} -> {to}",
-                    fix_lines=f"one line per vertex of {frm!r}, {self.mesh_files[frm].name}",
+                    fix_lines=f"one line per vertex of {frm!r}, {self.mesh_files[frm].name}", digests=self._digests,
                 )
                 T = t if T is None else t[T]
             return T
@@ -452,14 +513,16 @@ class Source:
         return read_index_file(
             p, n_lines=n_lines, n_range=self._n(name), one_based=self.one_based,
             what=f"template file of {name!r}",
-            fix_lines="the same number of template points as the base's file",
+            fix_lines="the same number of template points as the base's file", digests=self._digests,
         )
 
     def _fuzzy(self, name, p, nb):
         if not p.is_file():
             raise SourceError(f"{p}: fuzzy map of {name!r}: file not found; check the path in the manifest")
         try:
-            P = sp.load_npz(p)
+            data = p.read_bytes()
+            self._digests[str(p)] = hashlib.sha256(data).hexdigest()
+            P = sp.load_npz(io.BytesIO(data))
         except Exception as exc:
             raise SourceError(
                 f"{p}: fuzzy map of {name!r}: not a scipy sparse .npz file ({type(exc).__name__}: {exc}); "
@@ -546,13 +609,21 @@ def _read_manifest(path: Path) -> dict:
         if suf == ".toml":
             import tomllib
 
-            with open(path, "rb") as fh:
-                data = tomllib.load(fh)
+            raw = path.read_bytes()
+            if raw.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte-order mark, as some Windows editors write
+                raw = raw[3:]
+            try:
+                text = raw.decode("utf-8")
+            except UnicodeDecodeError as exc:
+                raise SourceError(f"{path}: manifest is not UTF-8 text ({exc}); save it as UTF-8") from None
+            data = tomllib.loads(text)
         else:
             import yaml
 
             with open(path, "rb") as fh:
                 data = yaml.safe_load(fh)
+    except SourceError:
+        raise
     except OSError as exc:
         raise SourceError(f"{path}: cannot read manifest ({exc.strerror or exc})") from exc
     except Exception as exc:  # tomllib.TOMLDecodeError, yaml.YAMLError

@@ -86,6 +86,7 @@ must all reach it).
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import os
@@ -157,13 +158,15 @@ def _open(location, path=None, mode="r", attributes=None):
     return zarr.open_group(location, path=path, mode=mode, zarr_format=3, **kw)
 
 
+#: names zarr gives its own files in a group folder: never a shape's group
+_RESERVED = ("zarr.json", ".zgroup", ".zattrs", ".zarray", ".zmetadata")
 _SAFE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 
 
 def group_key(name: str) -> str:
     """The group name of a shape: the name itself when it is a safe path
     component, else a cleaned prefix and a hash of the name."""
-    if _SAFE.match(name) and name not in (".", ".."):
+    if _SAFE.match(name) and name not in (".", "..") and name.lower() not in _RESERVED:
         return name
     clean = re.sub(r"[^A-Za-z0-9_.-]", "_", name)[:40].lstrip("._") or "shape"
     return f"{clean}-{hashlib.sha256(name.encode()).hexdigest()[:10]}"
@@ -285,20 +288,28 @@ def write_entry(location, path: str, arrays: dict, attrs: dict, record: dict) ->
                 L["in"] = "int32"
     else:
         parts["int64"] = ints
-    g = _open(location, path, mode="w", attributes=dict(attrs))
-    for packed, pieces in parts.items():
-        if not pieces:
-            continue
-        data = np.concatenate([p.astype(packed, copy=False) for p in pieces])
-        # uncompressed: the floating-point results barely compress, and zarr's codecs
-        # cost more time than the bytes they save on a local disk
-        g.create_array(packed, data=data, chunks=(max(1, min(CHUNK, data.size)),), compressors=None)
     rec = dict(record)
     rec["layout"] = layout
     rec["checksum"] = checksum(layout, attrs)
     rec["arrays"] = sorted(arrays)
     rec["format_version"] = FORMAT_VERSION
-    g.attrs["complete"] = rec  # last: the entry is valid from here on
+    try:
+        g = _open(location, path, mode="w", attributes=dict(attrs))
+        for packed, pieces in parts.items():
+            if not pieces:
+                continue
+            data = np.concatenate([p.astype(packed, copy=False) for p in pieces])
+            # uncompressed: the floating-point results barely compress, and zarr's codecs
+            # cost more time than the bytes they save on a local disk
+            g.create_array(packed, data=data, chunks=(max(1, min(CHUNK, data.size)),), compressors=None)
+        g.attrs["complete"] = rec  # last: the entry is valid from here on
+    except OSError as exc:
+        if exc.errno in (errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC)):
+            raise StoreError(
+                f"{location}: no space left on the device (or over quota) while writing entry {path!r}; free "
+                "space and re-run the same command to resume: the shapes already written are kept"
+            ) from None
+        raise
     return rec
 
 

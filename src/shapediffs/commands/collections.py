@@ -65,17 +65,18 @@ def compute(source, store, base, option, k, k_target, workers, scheduler, laplac
     template, fuzzy). Re-running the same command resumes: only shapes without a valid entry
     (missing, interrupted, corrupted, or whose inputs changed) are computed.
     """
-    from ..parallel import compute_store
+    from ..parallel import compute_store, sigterm_as_interrupt
     from ..sources import load_source
 
     log = (lambda m: None) if quiet else (lambda m: click.echo(m, err=True))
     try:
         src = load_source(source, base=base)
-        report = compute_store(
-            src, store, option=option, k=k, k_target=k_target, laplacian=laplacian, mass=mass, solver=solver,
-            workers=workers, scheduler=scheduler, progress=not quiet, overwrite=overwrite, cache_dir=cache_dir,
-            log=log,
-        )
+        with sigterm_as_interrupt():  # `kill PID` stops the workers and releases the lock, as Ctrl-C does
+            report = compute_store(
+                src, store, option=option, k=k, k_target=k_target, laplacian=laplacian, mass=mass, solver=solver,
+                workers=workers, scheduler=scheduler, progress=not quiet, overwrite=overwrite, cache_dir=cache_dir,
+                log=log,
+            )
     except _ERRORS as exc:
         _fail(exc)
     if as_json:
