@@ -398,3 +398,135 @@ def test_oversized_integer_in_a_map_file(tmp_path):
     src = load_source(manifest)
     with pytest.raises(SourceError, match=r"line 8 .*99999999999999999999999"):
         src.correspondence(paths[1].stem)
+
+
+# ---------------------------------------------------------------------------
+# B2: option lb with fewer member eigenfunctions than the base's
+# ---------------------------------------------------------------------------
+
+
+def test_k_target_smaller_than_k_is_refused(tmp_path):
+    from click.testing import CliRunner
+
+    from shapediffs import load_mesh
+    from shapediffs.cli import main
+    from shapediffs.collection import base_basis, compute_differences, member_differences
+
+    paths = _spheres(tmp_path / "s")
+    with pytest.raises(ValueError, match=r"k_target=5 is smaller than k=10"):
+        compute_store(paths[0].parent, tmp_path / "a.zarr", option="lb", k=10, k_target=5, workers=1, progress=False)
+    assert not (tmp_path / "a.zarr").exists()  # refused before anything was written
+    with pytest.raises(ValueError, match=r"k_target=5 is smaller than k=10"):
+        compute_differences(paths, option="lb", k=10, k_target=5)
+    M, N = load_mesh(paths[0]), load_mesh(paths[1])
+    B = base_basis(M, "lb", 10)
+    with pytest.raises(ValueError, match=r"k_target=5 is smaller than k=10"):
+        member_differences(B, N, option="lb", k_target=5)
+    res = CliRunner().invoke(main, ["compute", str(paths[0].parent), "--store", str(tmp_path / "c.zarr"),
+                                    "--basis", "lb", "-k", "10", "--k-target", "5", "--quiet"])
+    assert res.exit_code == 1 and "Traceback" not in res.output
+    assert "--k-target" in res.output and "k_target=5 is smaller than k=10" in res.output
+
+
+# ---------------------------------------------------------------------------
+# B7: smaller faults
+# ---------------------------------------------------------------------------
+
+
+def _tree_state(folder):
+    return {p: (p.stat().st_mtime_ns, p.read_bytes()) for p in Path(folder).rglob("*") if p.is_file()}
+
+
+def test_complete_store_is_only_read(tmp_path):
+    """compute on a complete store says "nothing to do" and writes nothing (so a read-only store works)."""
+    from click.testing import CliRunner
+
+    from shapediffs.cli import main
+
+    paths = _spheres(tmp_path / "s")
+    store = tmp_path / "c.zarr"
+    compute_store(paths[0].parent, store, k=8, workers=1, progress=False)
+    before = _tree_state(tmp_path)
+    res = CliRunner().invoke(main, ["compute", str(paths[0].parent), "--store", str(store), "-k", "8", "--json"])
+    assert res.exit_code == 0, res.output
+    assert "nothing to do" in res.stderr
+    rep = json.loads(res.stdout)
+    assert rep["computed"] == [] and len(rep["reused"]) == 4 and not rep["base_computed"]
+    assert _tree_state(tmp_path) == before
+    if os.geteuid() != 0:  # root ignores permissions
+        for p in [store, *store.rglob("*")]:
+            p.chmod(p.stat().st_mode & ~0o222)
+        tmp_path.chmod(0o555)
+        try:
+            assert compute_store(paths[0].parent, store, k=8, workers=1, progress=False)["computed"] == []
+        finally:
+            tmp_path.chmod(0o755)
+            for p in [store, *store.rglob("*")]:
+                p.chmod(p.stat().st_mode | 0o200)
+
+
+def test_disk_full_names_the_store_and_says_resume(tmp_path, monkeypatch):
+    import errno
+
+    import zarr
+
+    paths = _spheres(tmp_path / "s")
+    store = tmp_path / "f.zarr"
+    real = zarr.Group.create_array
+    calls = [0]
+
+    def full(self, *a, **kw):
+        calls[0] += 1
+        if calls[0] > 2:  # the base and a first shape fit
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(self, *a, **kw)
+
+    monkeypatch.setattr(zarr.Group, "create_array", full)
+    with pytest.raises(StoreError, match=r"no space left") as err:
+        compute_store(paths[0].parent, store, k=8, workers=1, progress=False)
+    assert str(store) in str(err.value) and "resume" in str(err.value)
+
+
+def test_manifest_with_a_byte_order_mark(tmp_path):
+    paths = _spheres(tmp_path / "s")
+    for suffix, text in ((".toml", 'shapes = ["*.off"]\nbase = "sphere_02"\n'),
+                         (".yaml", 'shapes: ["*.off"]\nbase: sphere_02\n')):
+        manifest = tmp_path / "s" / f"c{suffix}"
+        manifest.write_bytes(b"\xef\xbb\xbf" + text.encode())
+        src = load_source(manifest)
+        assert src.base == "sphere_02" and src.names == [p.stem for p in paths]
+
+
+def test_comment_lines_in_map_files_are_skipped(tmp_path):
+    paths = _spheres(tmp_path / "s")
+    rng = np.random.default_rng(1)
+    T = rng.permutation(162)
+    for p in paths:
+        np.savetxt(p.with_suffix(".txt"), T if p != paths[0] else np.arange(162), fmt="%d")
+    f = paths[1].with_suffix(".txt")
+    lines = f.read_text().splitlines()
+    f.write_text("# map sphere_02 -> sphere_01, 0-based\n" + "\n".join(lines[:5]) + "\n  # halfway\n"
+                 + "\n".join(lines[5:]) + "\n# end\n")
+    manifest = tmp_path / "s" / "c.toml"
+    manifest.write_text('correspondence = "p2p"\nmap = "{name}.txt"\nshapes = ["*.off"]\n')
+    np.testing.assert_array_equal(load_source(manifest).correspondence(paths[1].stem), T)
+    f.write_text(f.read_text().replace(f"\n{lines[7]}\n", "\n162\n", 1))  # file line 10 (two comments above)
+    with pytest.raises(SourceError, match=r"line 10 is 162"):
+        load_source(manifest).correspondence(paths[1].stem)
+
+
+def test_fuzzy_manifest_base_file_may_be_omitted_with_a_pattern(tmp_path):
+    """docs/collections.md: for `fuzzy`, the base's file may be omitted (identity), also with `map = pattern`."""
+    import scipy.sparse as sp
+
+    paths = _spheres(tmp_path / "s")
+    for p in paths[1:]:
+        sp.save_npz(p.with_suffix(".npz"), sp.identity(162, format="csr"))
+    manifest = tmp_path / "s" / "c.toml"
+    manifest.write_text('correspondence = "fuzzy"\nmap = "{name}.npz"\nshapes = ["*.off"]\n')
+    src = load_source(manifest)
+    assert src.base == paths[0].stem
+    assert (src.correspondence(src.base) != sp.identity(162)).nnz == 0
+    paths[2].with_suffix(".npz").unlink()  # a member's file is still required
+    with pytest.raises(SourceError, match=paths[2].stem):
+        load_source(manifest)

@@ -662,7 +662,7 @@ def _manifest_source(path: Path, base) -> Source:
     pattern = data.get("map")
     if pattern is not None and not isinstance(pattern, str):
         raise SourceError(f"{path}: 'map' must be a path pattern such as 'corres/{{name}}.vts'")
-    mesh_files, map_files = {}, {}
+    mesh_files, map_files, unmatched = {}, {}, {}
 
     def add(name, file, mapfile, where):
         p = (root / file) if not os.path.isabs(file) else Path(file)
@@ -674,7 +674,8 @@ def _manifest_source(path: Path, base) -> Source:
         if name in mesh_files:
             raise SourceError(f"{path}: {where}: shape name {name!r} appears twice; names must be unique")
         mesh_files[name] = p
-        if mapfile is None and pattern is not None:
+        from_pattern = mapfile is None and pattern is not None
+        if from_pattern:
             try:
                 mapfile = pattern.format(name=name, stem=p.stem)
             except (KeyError, IndexError, ValueError) as exc:
@@ -683,6 +684,9 @@ def _manifest_source(path: Path, base) -> Source:
             if kind == "identical":
                 raise SourceError(f"{path}: {where}: 'map' given but correspondence = 'identical'; set the correspondence")
             q = (root / mapfile) if not os.path.isabs(mapfile) else Path(mapfile)
+            if from_pattern and kind == "fuzzy" and not q.is_file():
+                unmatched[name] = q  # allowed for the base only (identity), checked below
+                return
             if not q.is_file():
                 raise SourceError(f"{path}: {where}: correspondence file {q} (of shape {name!r}) not found")
             map_files[name] = q
@@ -743,7 +747,8 @@ def _manifest_source(path: Path, base) -> Source:
         if missing:
             raise SourceError(
                 f"{path}: correspondence = 'fuzzy' but shape {missing[0]!r} has no .npz map file "
-                f"({len(missing)} missing); give 'map' per shape or a pattern"
+                + (f"({unmatched[missing[0]]} not found) " if missing[0] in unmatched else "")
+                + f"({len(missing)} missing); give 'map' per shape or a pattern (only the base's may be omitted)"
             )
     elif kind == "p2p":
         src._chains()  # every shape must reach the base
