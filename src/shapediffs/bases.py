@@ -34,6 +34,7 @@ import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 
+from . import _checks as ck
 from ._atomic import atomic_open
 from .mesh import Mesh
 from .operators import Operators, laplacian_operators
@@ -44,9 +45,21 @@ KINDS = ("area", "conformal")
 
 
 def _check_kind(kind: str) -> str:
-    if kind not in KINDS:
+    if not isinstance(kind, str) or kind not in KINDS:
         raise ValueError(f"unknown inner product {kind!r}: use 'area' or 'conformal'")
     return kind
+
+
+def _check_mesh(mesh):
+    ck.instance(mesh, Mesh, "mesh", "a Mesh (shapediffs.load_mesh or Mesh(vertices, faces))")
+
+
+def _rows(x, name, n, what):
+    """``x`` (dense or sparse, 1-D or 2-D) with ``n`` rows of real finite numbers."""
+    x = ck.real_array(x, name, ndim=(1, 2), sparse=True)
+    if x.shape[0] != n:
+        raise ValueError(f"{name} has {x.shape[0]} rows, expected {n} ({what})")
+    return x
 
 
 class Basis:
@@ -183,10 +196,10 @@ class HatBasis(Basis):
         return self._stiffness_pinv(X)
 
     def project(self, f):
-        return f if sp.issparse(f) else np.asarray(f)
+        return _rows(f, "f", self.n_vertices, f"one per vertex of {self.mesh.name!r}")
 
     def reconstruct(self, c):
-        return c if sp.issparse(c) else np.asarray(c)
+        return _rows(c, "c", self.size, "one per basis function")
 
     def values(self):
         return sp.identity(self.n_vertices, format="csr")
@@ -194,6 +207,7 @@ class HatBasis(Basis):
 
 def hat_basis(mesh: Mesh, *, operators: Operators | None = None, method="auto", mass="voronoi") -> HatBasis:
     """Hat basis of ``mesh`` (operators computed unless given)."""
+    _check_mesh(mesh)
     ops = operators if operators is not None else laplacian_operators(mesh, method=method, mass=mass)
     return HatBasis(mesh, ops)
 
@@ -219,7 +233,10 @@ def normalize_signs(eigenvectors: np.ndarray, mass_diagonal: np.ndarray) -> np.n
     -------
     (n, k) array, a sign-flipped copy.
     """
-    phi = np.array(eigenvectors, dtype=np.float64, copy=True)
+    phi = np.array(ck.real_array(eigenvectors, "eigenvectors", ndim=2), dtype=np.float64, copy=True)
+    mass_diagonal = ck.real_array(mass_diagonal, "mass_diagonal", ndim=1)
+    if mass_diagonal.size != phi.shape[0]:
+        raise ValueError(f"mass_diagonal has {mass_diagonal.size} entries, eigenvectors {phi.shape[0]} rows")
     cube = phi * phi  # in-place products, not phi**3: numpy's float power is ~10x slower
     cube *= phi
     third = mass_diagonal @ cube
@@ -269,6 +286,7 @@ class LBBasis(Basis):
 
     def truncate(self, k: int) -> "LBBasis":
         """The first ``k`` eigenfunctions as a new basis."""
+        k = ck.integer(k, "k")
         if not 0 < k <= self.size:
             raise ValueError(f"cannot truncate a basis of size {self.size} to {k}")
         return LBBasis(self.mesh, self.operators, self.eigenvalues[:k], self.eigenvectors[:, :k], info=self.info)
@@ -293,11 +311,11 @@ class LBBasis(Basis):
         return self._lam_pinv[:, None] * X if X.ndim == 2 else self._lam_pinv * X
 
     def project(self, f):
-        f = np.asarray(f, dtype=np.float64)
+        f = _rows(f, "f", self.n_vertices, f"one per vertex of {self.mesh.name!r}")
         return self.eigenvectors.T @ (self.operators.mass @ f)
 
     def reconstruct(self, c):
-        return self.eigenvectors @ np.asarray(c)
+        return self.eigenvectors @ _rows(c, "c", self.size, "one per basis function")
 
     def values(self):
         return self.eigenvectors
@@ -309,7 +327,13 @@ class LBBasis(Basis):
         -------
         (k, len(vertices)) array: column ``j`` is ``exp(-t lambda) * phi(p_j)``.
         """
-        rows = self.eigenvectors if vertices is None else self.eigenvectors[np.asarray(vertices)]
+        t = ck.real_number(t, "t")
+        if vertices is not None:
+            vertices = ck.index_array(np.atleast_1d(vertices), "vertices")
+            if vertices.size and (vertices.min() < -self.n_vertices or vertices.max() >= self.n_vertices):
+                raise ValueError(f"vertices must be vertex indices of {self.mesh.name!r} (0..{self.n_vertices - 1})")
+            vertices = vertices.astype(np.int64)
+        rows = self.eigenvectors if vertices is None else self.eigenvectors[vertices]
         return np.exp(-t * self.eigenvalues)[:, None] * rows.T
 
 
@@ -356,6 +380,8 @@ def lb_basis(
     """
     from .eigensolve import eigs_laplacian
 
+    _check_mesh(mesh)
+    k = ck.integer(k, "k")
     n = mesh.n_vertices
     if not 0 < k < n:
         raise ValueError(f"mesh {mesh.name!r}: k={k} eigenpairs requested, need 0 < k < {n} (vertex count)")

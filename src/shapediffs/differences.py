@@ -29,6 +29,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from . import _checks as ck
 from .bases import Basis, HatBasis
 from .maps import FunctionalMap
 
@@ -80,8 +81,10 @@ class ShapeDifference:
     """
 
     def __init__(self, matrix, kind: str, basis: Basis, target: str | None = None, gram=None):
-        if kind not in ("area", "conformal"):
-            raise ValueError(f"unknown shape difference kind {kind!r}: use 'area' or 'conformal'")
+        _check_kind(kind)
+        ck.instance(basis, Basis, "basis", "a Basis (the base shape's, e.g. shapediffs.lb_basis)")
+        if not isinstance(matrix, spla.LinearOperator):
+            matrix = ck.real_array(matrix, "matrix", ndim=2, sparse=True)
         k = basis.size
         if tuple(matrix.shape) != (k, k):
             raise ValueError(f"shape difference has shape {matrix.shape}, expected ({k}, {k}) for {basis!r}")
@@ -145,6 +148,8 @@ def gram(fmap: FunctionalMap, kind: str):
     -------
     (k_M, k_M) ndarray, or sparse for a hat source basis.
     """
+    _check_fmap(fmap)
+    _check_kind(kind)
     F = fmap.matrix
     H_N = fmap.target.inner_product(kind)
     G = F.T @ (H_N @ F)
@@ -157,8 +162,13 @@ def difference_from_gram(basis: Basis, kind: str, G, target: str | None = None) 
     On a hat basis the conformal difference is kept as an operator (``W_M^+``
     is dense). :func:`shape_difference` is this applied to :func:`gram`.
     """
+    ck.instance(basis, Basis, "basis", "a Basis (the base shape's)")
+    _check_kind(kind)
+    G = ck.real_array(G, "G", ndim=2, sparse=True)
+    if G.shape != (basis.size, basis.size):
+        raise ValueError(f"G has shape {G.shape}, expected ({basis.size}, {basis.size}) for {basis!r}")
     if isinstance(basis, HatBasis) and kind == "conformal":
-        K = G if sp.issparse(G) else np.asarray(G)
+        K = G
         solve = lambda X: basis.solve_inner(kind, K @ X)  # noqa: E731
         k = basis.size
         op = spla.LinearOperator((k, k), matvec=solve, matmat=solve, dtype=np.float64)
@@ -182,21 +192,25 @@ def shape_difference(fmap: FunctionalMap, kind: str) -> ShapeDifference:
     ShapeDifference
         ``(k_M, k_M)`` operator in the basis of ``M``.
     """
+    _check_fmap(fmap)
     return difference_from_gram(fmap.source, kind, gram(fmap, kind), target=fmap.target.mesh.name)
 
 
 def area_difference(fmap: FunctionalMap) -> ShapeDifference:
     """Area-based shape difference ``V_{M,N}`` (Eq. 1)."""
+    _check_fmap(fmap)
     return shape_difference(fmap, "area")
 
 
 def conformal_difference(fmap: FunctionalMap) -> ShapeDifference:
     """Conformal shape difference ``R_{M,N}`` (Eq. 2), zero on constants."""
+    _check_fmap(fmap)
     return shape_difference(fmap, "conformal")
 
 
 def shape_differences(fmap: FunctionalMap):
     """Both differences ``(V, R)`` of one functional map."""
+    _check_fmap(fmap)
     return area_difference(fmap), conformal_difference(fmap)
 
 
@@ -205,8 +219,22 @@ def shape_differences(fmap: FunctionalMap):
 # ---------------------------------------------------------------------------
 
 
-def _dense(D):
-    return D.dense if isinstance(D, ShapeDifference) else np.asarray(D, dtype=np.float64)
+def _dense(D, name="D"):
+    if isinstance(D, ShapeDifference):
+        return D.dense
+    A = ck.real_array(D, name, ndim=2, sparse=True)
+    if A.shape[0] != A.shape[1]:
+        raise ValueError(f"{name} must be a square (k, k) difference, got shape {A.shape}")
+    return A.toarray() if sp.issparse(A) else A
+
+
+def _check_fmap(fmap):
+    ck.instance(fmap, FunctionalMap, "fmap", "a FunctionalMap (e.g. FunctionalMap.from_p2p(T, basis_M, basis_N))")
+
+
+def _check_kind(kind):
+    if not isinstance(kind, str) or kind not in ("area", "conformal"):
+        raise ValueError(f"unknown shape difference kind {kind!r}: use 'area' or 'conformal'")
 
 
 def _like(D, matrix, target=None):
@@ -228,7 +256,7 @@ def inverse(D):
     ----------
     D : ShapeDifference or (k, k) array
     """
-    A = _dense(D)
+    A = _dense(D, "D")
     kind = getattr(D, "kind", "area")
     Ainv = _pinv_conformal(A) if kind == "conformal" else np.linalg.inv(A)
     return _like(D, Ainv)
@@ -236,12 +264,13 @@ def inverse(D):
 
 def compose(D1, D2):
     """``D1 D2``: e.g. ``V_{M,K} = V_{M,N} V_{N,K}`` with ``V_{N,K}`` transported to ``M``."""
-    _check_same(D1, D2)
-    return _like(D1, _dense(D1) @ _dense(D2), target=getattr(D2, "target", None))
+    A1, A2 = _dense(D1, "D1"), _dense(D2, "D2")
+    _check_same(D1, D2, ("D1", "D2"), A1, A2)
+    return _like(D1, A1 @ A2, target=getattr(D2, "target", None))
 
 
 def _gmat(G):
-    m = G.matrix if isinstance(G, FunctionalMap) else G
+    m = G.matrix if isinstance(G, FunctionalMap) else ck.real_array(G, "G", ndim=2, sparse=True)
     return m.toarray() if sp.issparse(m) else np.asarray(m, dtype=np.float64)
 
 
@@ -262,8 +291,10 @@ def transport(D, G, basis: Basis | None = None):
     ShapeDifference or (k1, k1) array on ``M1``.  For square invertible ``G``
     this is ``G^-1 D G`` of Section 4; otherwise the least-squares ``G^+``.
     """
+    if basis is not None:
+        ck.instance(basis, Basis, "basis", "a Basis (of M1) or None")
     Gm = _gmat(G)
-    A = _dense(D)
+    A = _dense(D, "D")
     if Gm.shape[0] != A.shape[0]:
         raise ValueError(f"cross map has shape {Gm.shape} but the difference is {A.shape}: need G: L2(M1)->L2(M2)")
     if Gm.shape[0] == Gm.shape[1]:
@@ -288,21 +319,35 @@ def commutation_residual(D1, D2, G) -> float:
     G : cross map ``L^2(M1) -> L^2(M2)`` (``k2 x k1``)
     """
     Gm = _gmat(G)
-    return float(np.linalg.norm(Gm @ _dense(D1) - _dense(D2) @ Gm))
+    A1, A2 = _dense(D1, "D1"), _dense(D2, "D2")
+    if Gm.shape != (A2.shape[0], A1.shape[0]):
+        raise ValueError(f"G has shape {Gm.shape}, expected (k2, k1) = {(A2.shape[0], A1.shape[0])}: "
+                         "G: L2(M1) -> L2(M2)")
+    return float(np.linalg.norm(Gm @ A1 - A2 @ Gm))
 
 
 def relative_difference(D_i, D_j):
     """``V_{N_i, N_j} = V_{M,N_i}^-1 V_{M,N_j}``, transported to the base ``M``."""
-    _check_same(D_i, D_j)
-    return _like(D_j, _dense(inverse(D_i)) @ _dense(D_j), target=getattr(D_j, "target", None))
+    Ai, Aj = _dense(D_i, "D_i"), _dense(D_j, "D_j")
+    _check_same(D_i, D_j, ("D_i", "D_j"), Ai, Aj)
+    return _like(D_j, _dense(inverse(D_i)) @ Aj, target=getattr(D_j, "target", None))
 
 
-def _check_same(D1, D2):
+def _check_same(D1, D2, names=("D1", "D2"), A1=None, A2=None):
+    """Two differences that can be combined: one kind, one size, one base mesh."""
+    if A1 is not None and A2 is not None and A1.shape != A2.shape:
+        raise ValueError(f"{names[1]} has shape {A2.shape} but {names[0]} {A1.shape}: differences in one basis "
+                         "have one size")
     if isinstance(D1, ShapeDifference) and isinstance(D2, ShapeDifference):
         if D1.kind != D2.kind:
             raise ValueError(f"cannot combine a {D1.kind} and a {D2.kind} difference")
         if D1.size != D2.size:
             raise ValueError(f"differences live in bases of different sizes ({D1.size} vs {D2.size})")
+        if D1.basis is not D2.basis and not ck.same_mesh(D1.basis.mesh, D2.basis.mesh):
+            raise ValueError(
+                f"{names[1]} lives on a different mesh ({D2.base!r}) than {names[0]} ({D1.base!r}); only "
+                "differences from one base combine: transport one first (shapediffs.differences.transport)"
+            )
 
 
 # ---------------------------------------------------------------------------
@@ -318,6 +363,10 @@ def localize(D: ShapeDifference, rho):
     D : ShapeDifference
     rho : (k,) coefficients in ``D.basis`` (use ``D.basis.project(f)`` for a vertex function ``f``)
     """
+    ck.instance(D, ShapeDifference, "D", "a ShapeDifference")
+    rho = ck.real_array(rho, "rho", ndim=(1, 2))
+    if rho.shape[0] != D.size:
+        raise ValueError(f"rho has {rho.shape[0]} coefficients, expected {D.size} (D's basis size)")
     return D.apply(rho)
 
 
@@ -329,9 +378,12 @@ def area_distortion(V: ShapeDifference, chi) -> float:
     V : ShapeDifference of kind ``"area"``
     chi : (k,) coefficients of the indicator function of ``Omega`` in ``V.basis``
     """
+    ck.instance(V, ShapeDifference, "V", "a ShapeDifference")
     if V.kind != "area":
         raise ValueError("area_distortion needs an area shape difference")
-    chi = np.asarray(chi, dtype=np.float64)
+    chi = ck.real_array(chi, "chi", ndim=1)
+    if chi.size != V.size:
+        raise ValueError(f"chi has {chi.size} coefficients, expected {V.size} (V's basis size)")
     H = V.basis.inner_product("area")
     num = chi @ (H @ chi)
     den = chi @ (H @ V.apply(chi))
@@ -340,7 +392,18 @@ def area_distortion(V: ShapeDifference, chi) -> float:
 
 def stack(diffs) -> np.ndarray:
     """Dense ``(n, k, k)`` array of a sequence of differences on one basis."""
-    mats = [_dense(d) for d in diffs]
+    if isinstance(diffs, (str, bytes)):
+        raise TypeError(f"diffs must be a sequence of ShapeDifference or (k, k) arrays, got {type(diffs).__name__}")
+    diffs = list(diffs)
+    if not diffs:
+        raise ValueError("diffs is empty: nothing to stack")
+    mats = [_dense(d, f"diffs[{i}]") for i, d in enumerate(diffs)]
+    first = next((d for d in diffs if isinstance(d, ShapeDifference)), None)
+    for i, d in enumerate(diffs):
+        if isinstance(d, ShapeDifference) and d.basis is not first.basis and not ck.same_mesh(d.basis.mesh,
+                                                                                               first.basis.mesh):
+            raise ValueError(f"diffs[{i}] lives on a different mesh ({d.base!r}) than the first ({first.base!r}); "
+                             "stack differences from one base only")
     shapes = {m.shape for m in mats}
     if len(shapes) != 1:
         raise ValueError(f"differences have different shapes: {sorted(shapes)}")

@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from . import _checks as ck
 from .bases import Basis, HatBasis, LBBasis
 
 __all__ = ["FunctionalMap", "p2p_matrix", "nearest_neighbors", "check_p2p"]
@@ -40,9 +41,7 @@ def check_p2p(T, n_target: int, n_source: int, what: str = "point-to-point map")
     -------
     (n_N,) int64 array
     """
-    T = np.asarray(T)
-    if T.ndim != 1:
-        raise ValueError(f"{what}: expected a 1-D index array, got shape {T.shape}")
+    T = ck.index_array(T, what if what != "point-to-point map" else "point-to-point map T")
     if T.size and not np.issubdtype(T.dtype, np.integer):
         if np.all(np.mod(T, 1) == 0):
             T = T.astype(np.int64)
@@ -64,7 +63,9 @@ def check_p2p(T, n_target: int, n_source: int, what: str = "point-to-point map")
 
 def p2p_matrix(T, n_source: int) -> sp.csr_matrix:
     """One-hot ``(n_N, n_M)`` matrix ``P`` of a point-to-point map ``T: N -> M``."""
-    T = np.asarray(T, dtype=np.int64)
+    n_source = ck.integer(n_source, "n_source", minimum=1)
+    T = np.asarray(ck.index_array(T, "T"))
+    T = check_p2p(T, T.size, n_source, "T")
     return sp.csr_matrix((np.ones(T.size), (np.arange(T.size), T)), shape=(T.size, n_source))
 
 
@@ -84,8 +85,10 @@ def nearest_neighbors(queries: np.ndarray, points: np.ndarray, *, block: int = 4
     -------
     (q,) int64 array of row indices into ``points``.
     """
-    Q = np.ascontiguousarray(queries, dtype=np.float32)
-    P = np.ascontiguousarray(points, dtype=np.float32)
+    Q = np.ascontiguousarray(ck.real_array(queries, "queries", ndim=2), dtype=np.float32)
+    P = np.ascontiguousarray(ck.real_array(points, "points", ndim=2), dtype=np.float32)
+    if P.shape[1] != Q.shape[1] or P.shape[0] == 0:
+        raise ValueError(f"points must be a non-empty (p, {Q.shape[1]}) array like queries, got shape {P.shape}")
     pn = (P * P).sum(1)
     out = np.empty(Q.shape[0], dtype=np.int64)
     for s in range(0, Q.shape[0], block):
@@ -93,6 +96,11 @@ def nearest_neighbors(queries: np.ndarray, points: np.ndarray, *, block: int = 4
         d = pn[None, :] - 2.0 * (q @ P.T)
         out[s : s + block] = np.argmin(d, axis=1)
     return out
+
+
+def _check_bases(source, target):
+    ck.instance(source, Basis, "source", "a Basis (shapediffs.lb_basis or hat_basis)")
+    ck.instance(target, Basis, "target", "a Basis (shapediffs.lb_basis or hat_basis)")
 
 
 class FunctionalMap:
@@ -114,6 +122,8 @@ class FunctionalMap:
     """
 
     def __init__(self, matrix, source: Basis, target: Basis):
+        _check_bases(source, target)
+        matrix = ck.real_array(matrix, "matrix", sparse=True)
         shape = (target.size, source.size)
         if matrix.shape != shape:
             raise ValueError(
@@ -143,6 +153,8 @@ class FunctionalMap:
         P : (n_N, n_M) sparse or dense matrix, rows summing to one
             Row ``i``: distribution over vertices of ``M`` for vertex ``i`` of ``N``.
         """
+        _check_bases(source, target)
+        P = ck.real_array(P, "P", ndim=2, sparse=True, finite=False)
         shape = (target.n_vertices, source.n_vertices)
         if P.shape != shape:
             raise ValueError(f"fuzzy map has shape {P.shape}, expected (n_N, n_M) = {shape}")
@@ -171,7 +183,8 @@ class FunctionalMap:
         T : (n_N,) int array
             ``T[i]``: vertex of ``M`` (source) matched to vertex ``i`` of ``N`` (target), 0-based.
         """
-        T = check_p2p(T, target.n_vertices, source.n_vertices)
+        _check_bases(source, target)
+        T = check_p2p(T, target.n_vertices, source.n_vertices, "T")
         if isinstance(source, LBBasis):  # fast path: row gather, no sparse product
             pulled = source.eigenvectors[T]
             return cls(np.asarray(target.project(pulled)), source, target)
@@ -180,6 +193,7 @@ class FunctionalMap:
     @classmethod
     def identity(cls, source: Basis, target: Basis) -> "FunctionalMap":
         """Map of the vertex identity between identically tessellated meshes."""
+        _check_bases(source, target)
         if source.n_vertices != target.n_vertices:
             raise ValueError(
                 f"identity map needs identical tessellations: {source.mesh.name!r} has "
@@ -202,6 +216,9 @@ class FunctionalMap:
             array: point-to-point ``T: N -> M`` (:meth:`from_p2p`); a sparse or
             2-D matrix: a fuzzy map (:meth:`from_fuzzy`).
         """
+        if isinstance(correspondence, (str, bytes)):
+            raise TypeError(f"correspondence must be None, an index array or a fuzzy matrix, got the string "
+                            f"{correspondence[:40]!r} (read files with shapediffs.sources.load_source)")
         if correspondence is None:
             return cls.identity(source, target)
         if sp.issparse(correspondence) or np.ndim(correspondence) == 2:
@@ -211,12 +228,20 @@ class FunctionalMap:
     # -- algebra ---------------------------------------------------------
     def compose(self, other: "FunctionalMap") -> "FunctionalMap":
         """``other o self``: ``L^2(M) -> L^2(N) -> L^2(K)`` for ``other: L^2(N) -> L^2(K)``."""
+        ck.instance(other, FunctionalMap, "other", "a FunctionalMap")
         if other.source.size != self.target.size:
             raise ValueError("cannot compose: the second map's source is not this map's target basis")
+        if not ck.same_mesh(other.source.mesh, self.target.mesh):
+            raise ValueError(f"cannot compose: other starts on mesh {other.source.mesh.name!r}, this map ends on "
+                             f"mesh {self.target.mesh.name!r}; other must be a map from this map's target shape")
         return FunctionalMap(other.matrix @ self.matrix, self.source, other.target)
 
     def transfer(self, f):
         """Transport vertex functions ``f`` on ``M`` (``n_M,`` or ``n_M, p``) to ``N``."""
+        f = ck.real_array(f, "f", ndim=(1, 2), sparse=True)
+        if f.shape[0] != self.source.n_vertices:
+            raise ValueError(f"f has {f.shape[0]} rows, expected one per vertex of {self.source.mesh.name!r} "
+                             f"({self.source.n_vertices})")
         return self.target.reconstruct(self.matrix @ self.source.project(f))
 
     def to_p2p(self) -> np.ndarray:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import _checks as ck
 from ..bases import LBBasis
 from ..differences import stack
 
@@ -18,9 +19,11 @@ __all__ = ["DifferencePCA", "variability", "default_heat_time"]
 
 def _as_array(diffs) -> np.ndarray:
     if isinstance(diffs, np.ndarray):
-        arr = np.asarray(diffs, dtype=np.float64)
+        arr = ck.real_array(diffs, "diffs")
+    elif isinstance(diffs, (str, bytes)) or not hasattr(diffs, "__iter__"):
+        raise TypeError(f"diffs must be a sequence of ShapeDifference or an (n, k, k) array, got {type(diffs).__name__}")
     else:
-        arr = stack(list(diffs))
+        arr = stack(list(diffs))  # checks each difference and that all live on one base mesh
     if arr.ndim != 3 or arr.shape[1] != arr.shape[2]:
         raise ValueError(f"expected differences of shape (n, k, k), got {arr.shape}")
     return arr
@@ -60,12 +63,15 @@ class DifferencePCA:
         """Fit on differences: a sequence of :class:`ShapeDifference` or an ``(n, k, k)`` array."""
         from sklearn.decomposition import PCA
 
+        nc = None if self.n_components is None else ck.integer(self.n_components, "n_components", minimum=1)
         X3 = _as_array(diffs)
         n, k, _ = X3.shape
         if n < 2:
             raise ValueError("PCA needs at least two shape differences")
         X = X3.reshape(n, k * k)
-        c = min(n, k * k) if self.n_components is None else int(self.n_components)
+        if nc is not None and nc > min(n, k * k):
+            raise ValueError(f"n_components={nc} is more than min(n_shapes, k*k) = {min(n, k * k)}")
+        c = min(n, k * k) if nc is None else nc
         pca = PCA(n_components=c, svd_solver="full")
         coords = pca.fit_transform(X)
         self.mean_ = pca.mean_.reshape(k, k)
@@ -78,9 +84,17 @@ class DifferencePCA:
         self._pca = pca
         return self
 
+    def _check_fitted(self):
+        if not hasattr(self, "components_"):
+            raise ValueError("this DifferencePCA is not fitted yet: call fit(diffs) first")
+
     def transform(self, diffs) -> np.ndarray:
         """Coordinates ``(n, c)`` of differences in the fitted components."""
+        self._check_fitted()
         X3 = _as_array(diffs)
+        if X3.shape[1:] != self.mean_.shape:
+            raise ValueError(f"diffs are {X3.shape[1]}x{X3.shape[2]}, the PCA was fitted on "
+                             f"{self.mean_.shape[0]}x{self.mean_.shape[1]} differences")
         return self._pca.transform(X3.reshape(X3.shape[0], -1))
 
     def fit_transform(self, diffs) -> np.ndarray:
@@ -89,11 +103,17 @@ class DifferencePCA:
     def nearest_origin(self, count: int = 4, n_dims: int = 2) -> np.ndarray:
         """Indices of the ``count`` fitted shapes closest to the PCA origin
         (the mean) in the first ``n_dims`` coordinates, nearest first."""
+        self._check_fitted()
+        count = ck.integer(count, "count", minimum=0)
+        n_dims = ck.integer(n_dims, "n_dims", minimum=1)
         d = np.linalg.norm(self.coords_[:, :n_dims], axis=1)
         return np.argsort(d, kind="stable")[:count]
 
     def variability_operator(self, n_components: int | None = None) -> np.ndarray:
         """``M = sum_i sigma_i^2 P_i^T P_i`` (``k x k``) of Section 7.1."""
+        self._check_fitted()
+        if n_components is not None:
+            n_components = ck.integer(n_components, "n_components", minimum=1)
         c = len(self.explained_variance_) if n_components is None else n_components
         P = self.components_[:c]
         s2 = self.explained_variance_[:c]
@@ -104,6 +124,7 @@ def default_heat_time(basis: LBBasis) -> float:
     """A small heat time at which the truncated heat kernel is well resolved:
     ``t = ln(10) / lambda_max``, so the highest retained frequency is damped
     ten-fold."""
+    ck.instance(basis, LBBasis, "basis", "a Laplace-Beltrami basis (LBBasis)")
     return float(np.log(10.0) / basis.eigenvalues[-1])
 
 
@@ -125,12 +146,14 @@ def variability(pca: DifferencePCA, basis: LBBasis, *, t: float | None = None, n
     -------
     (n_vertices,) array, one value per vertex of the base.
     """
+    ck.instance(pca, DifferencePCA, "pca", "a fitted DifferencePCA")
     if not isinstance(basis, LBBasis):
         raise TypeError("variability needs a Laplace-Beltrami basis on the base shape (lb or lb-hat options)")
+    block = ck.integer(block, "block", minimum=1)
     M = pca.variability_operator(n_components)
     if M.shape[0] != basis.size:
         raise ValueError(f"PCA was fitted on {M.shape[0]}x{M.shape[0]} differences but the basis has size {basis.size}")
-    t = default_heat_time(basis) if t is None else float(t)
+    t = default_heat_time(basis) if t is None else ck.real_number(t, "t", positive=True)
     decay = np.exp(-t * basis.eigenvalues)
     out = np.empty(basis.n_vertices)
     for s in range(0, basis.n_vertices, block):
