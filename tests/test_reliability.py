@@ -137,10 +137,14 @@ def test_sigkill_of_compute_takes_its_workers_down(horses, eig_cache, tmp_path):
     assert set(rep["reused"]) == done and not rep["base_computed"]  # and it resumes
 
 
-def test_sigterm_shuts_compute_down_like_ctrl_c(horses, eig_cache, tmp_path):
+@pytest.mark.parametrize("how", ["SIGTERM to compute", "Ctrl-C in the terminal"])
+def test_sigterm_shuts_compute_down_like_ctrl_c(how, horses, eig_cache, tmp_path):
     store = tmp_path / "t.zarr"
     proc, workers = _start_with_workers(horses, store, eig_cache)
-    os.kill(proc.pid, signal.SIGTERM)
+    if how.startswith("SIGTERM"):
+        os.kill(proc.pid, signal.SIGTERM)
+    else:  # the terminal sends SIGINT to the whole foreground process group
+        os.killpg(proc.pid, signal.SIGINT)
     try:
         _, err = proc.communicate(timeout=60)
     except subprocess.TimeoutExpired:

@@ -2,7 +2,10 @@
 
 :func:`compute_store` is what ``shapediffs compute`` runs:
 
-1. hash every input file (sha256) and open / create the store, refusing one
+1. hash every input file (sha256); if the store already holds a valid entry
+   for every shape, stop there ("nothing to do": nothing is written, no lock
+   taken); else take the store's writer lock (:mod:`shapediffs._lock`: a
+   second writer is refused) and open / create the store, refusing one
    written by another package version, basis option or base;
 2. compute the base basis once, in this process (all BLAS threads), and
    write it to the store unless a valid entry with the same key is there;
@@ -25,6 +28,11 @@ Executors
   system or an fsspec URL) and so must the input files.
 
 A progress bar (tqdm, on stderr) shows shapes done / total and the time left.
+
+Local workers end with this process, even when it is killed with SIGKILL
+(:func:`shapediffs._workers.process_pool`); on Ctrl-C (and SIGTERM under
+:func:`sigterm_as_interrupt`, as ``shapediffs compute`` runs) they are stopped at
+once.  Each worker checks that the files it read are the ones hashed in step 1.
 """
 
 from __future__ import annotations
