@@ -1,4 +1,4 @@
-"""Figures: PCA scatter plots and scalar functions painted on meshes.
+"""Figures: PCA scatter plots, scalar functions painted on meshes, rows of meshes.
 
 Everything renders headless (matplotlib's Agg backend) and is written
 atomically: a figure either appears whole or the earlier file stays.
@@ -12,7 +12,29 @@ import numpy as np
 
 from ._atomic import atomic_path
 
-__all__ = ["pca_scatter", "render_scalar", "save_figure"]
+__all__ = [
+    "ROI_COLORS",
+    "UP_AXES",
+    "pca_scatter",
+    "render_grid",
+    "render_row",
+    "render_scalar",
+    "save_figure",
+    "upright",
+]
+
+
+#: rotations taking the named axis to +z (the vertical axis of the 3D plots)
+UP_AXES = {"z": ((1, 0, 0), (0, 1, 0), (0, 0, 1)), "y": ((1, 0, 0), (0, 0, -1), (0, 1, 0)),
+           "x": ((0, 0, -1), (0, 1, 0), (1, 0, 0))}
+
+
+def upright(mesh, up: str = "z"):
+    """A copy of ``mesh`` rotated so that its ``up`` axis (``"x"``, ``"y"`` or ``"z"``) points to +z."""
+    if up == "z":
+        return mesh
+    R = np.array(UP_AXES[up], dtype=np.float64)
+    return mesh.copy(vertices=mesh.vertices @ R.T)
 
 
 def _pyplot():
@@ -117,3 +139,81 @@ def render_scalar(mesh, values, path, *, views=((20, -60), (20, 120), (80, 0)), 
     if title:
         fig.suptitle(title)
     return save_figure(fig, path)
+
+
+#: grey (outside) to red (inside) for painting ROIs
+ROI_COLORS = ("#c9c9cf", "#d62728")
+
+
+def render_grid(rows, path, *, values=None, titles=None, view=(10.0, -90.0), up: str = "z", cmap="roi",
+                vmin=0.0, vmax=1.0, panel_size: float = 2.0, suptitle: str = "", row_labels=None):
+    """Render rows of meshes, optionally painted with per-vertex values.
+
+    Parameters
+    ----------
+    rows : sequence of sequences of Mesh (rows may differ in length)
+    path : output PNG
+    values : same nesting as ``rows`` of (n_i,) arrays or None, optional
+        Painted on each mesh with ``cmap`` over ``[vmin, vmax]`` (``None``: plain grey;
+        the default ``"roi"`` map is grey at 0 and red at 1).
+    titles : same nesting of str, optional
+    view : (elevation, azimuth) in degrees, after turning ``up`` to +z
+    up : {"x", "y", "z"}
+        The meshes' up axis.
+    row_labels : sequence of str, optional
+        Written at the left of each row.
+    """
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    plt = _pyplot()
+    R = np.array(UP_AXES[up], dtype=np.float64)
+    n_rows, n_cols = len(rows), max(len(r) for r in rows)
+    fig = plt.figure(figsize=(panel_size * n_cols, panel_size * 1.2 * n_rows))
+    if cmap == "roi":
+        from matplotlib.colors import LinearSegmentedColormap
+
+        cm = LinearSegmentedColormap.from_list("roi", ROI_COLORS)
+    else:
+        cm = plt.get_cmap(cmap)
+    norm = plt.Normalize(vmin, vmax)
+    e, a = np.radians(view[0]), np.radians(view[1])
+    eye = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+    extent = max((np.ptp(np.asarray(m.vertices) @ R.T, axis=0)).max() for r in rows for m in r) / 2
+    for i, row in enumerate(rows):
+        for j, m in enumerate(row):
+            ax = fig.add_subplot(n_rows, n_cols, i * n_cols + j + 1, projection="3d")
+            v = np.asarray(m.vertices) @ R.T
+            f = np.asarray(m.faces)
+            nrm = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+            nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+            shade = 0.35 + 0.65 * np.abs(nrm @ eye)
+            val = None if values is None else values[i][j]
+            if val is None:
+                c = np.tile([0.79, 0.79, 0.81, 1.0], (len(f), 1))
+            else:
+                c = cm(norm(np.asarray(val, dtype=np.float64)[f].mean(axis=1)))
+            c[:, :3] *= shade[:, None]
+            ax.add_collection3d(Poly3DCollection(v[f], facecolors=c, edgecolors="none", linewidths=0))
+            center = (v.max(0) + v.min(0)) / 2
+            for setlim, cc in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), center):
+                setlim(cc - extent, cc + extent)
+            ax.view_init(elev=view[0], azim=view[1])
+            ax.set_box_aspect((1, 1, 1), zoom=1.45)
+            ax.set_axis_off()
+            if titles is not None and titles[i][j]:
+                ax.set_title(titles[i][j], fontsize=7.5)
+            if j == 0 and row_labels is not None:
+                ax.text2D(-0.05, 0.5, row_labels[i], transform=ax.transAxes, rotation=90, va="center",
+                          ha="right", fontsize=8)
+    height = panel_size * 1.2 * n_rows
+    if suptitle:
+        fig.suptitle(suptitle, fontsize=9, y=0.995)
+    top = 1 - (0.55 if suptitle else 0.3) / height
+    fig.subplots_adjust(wspace=0.0, hspace=0.15, left=0.03 if row_labels else 0.0, right=1, bottom=0, top=top)
+    return save_figure(fig, path, dpi=110)
+
+
+def render_row(meshes, path, *, values=None, titles=None, **kw):
+    """One row of :func:`render_grid`."""
+    return render_grid([list(meshes)], path, values=None if values is None else [list(values)],
+                       titles=None if titles is None else [list(titles)], **kw)

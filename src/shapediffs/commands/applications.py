@@ -21,90 +21,28 @@ map is rounded to its most likely base vertex).
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
 import click
 import numpy as np
 
-__all__ = ["register", "explore", "analogy", "align", "open_collection", "parse_roi", "render_grid", "render_row"]
+from ..opening import open_collection
+from ..plots import render_grid, render_row
+from ._common import (
+    cli_errors,
+    echo_json,
+    json_option,
+    parse_view,
+    source_options,
+    view_options,
+)
 
-_ERRORS = (ValueError, RuntimeError, OSError, KeyError, IndexError)
-
-
-def _fail(exc):
-    msg = str(exc) if not isinstance(exc, KeyError) else str(exc.args[0] if exc.args else exc)
-    raise click.ClickException(msg)
-
+__all__ = ["align", "analogy", "explore", "parse_roi", "register"]
 
 # ---------------------------------------------------------------------------
-# store or source
+# correspondences
 # ---------------------------------------------------------------------------
-
-
-class _Collection:
-    """What the commands need of a collection: names, base, differences, maps, meshes."""
-
-    def __init__(self, location, names, base, diffs, correspondence, mesh, kind):
-        self.location = location
-        self.names = list(names)
-        self.base = base
-        self._diffs = diffs
-        self._corr = correspondence
-        self._mesh = mesh
-        self.kind = kind  # "store" or "source"
-
-    def differences(self):
-        if callable(self._diffs):
-            self._diffs = self._diffs()
-        return self._diffs
-
-    def correspondence(self, name):
-        return self._corr(name)
-
-    def mesh(self, name):
-        return self._mesh(name)
-
-    def base_mesh(self):
-        return self._mesh(self.base)
-
-
-def open_collection(location, *, option: str = "lb-hat", k: int = 40, base: str | None = None) -> _Collection:
-    """A store, or a source whose differences are computed in memory.
-
-    Parameters
-    ----------
-    location : str
-        A store (``shapediffs compute --store``) or a folder / manifest.
-    option, k, base
-        Used only for a source (:func:`shapediffs.collection.compute_differences`).
-    """
-    from ..store import StoreError, open_store
-
-    try:
-        st = open_store(location)
-    except StoreError as exc:
-        store_error = exc
-    else:
-        return _Collection(st.location, st.names, st.base, st.differences, st.correspondence, st.mesh, "store")
-    from ..collection import compute_differences
-    from ..sources import SourceError, load_source
-
-    try:
-        src = load_source(location, base=base)
-    except SourceError as exc:
-        raise click.ClickException(f"{location}: neither a store ({store_error}) nor a source ({exc})") from None
-
-    def diffs():
-        names = src.names
-        meshes = [src.mesh(n) for n in names]
-        corr = [src.correspondence(n) for n in names]
-        if src.kind == "identical":
-            corr = None
-        return compute_differences(meshes, base=src.base, correspondences=corr, option=option, k=k)
-
-    return _Collection(os.fspath(src.path), src.names, src.base, diffs, src.correspondence, src.mesh, "source")
 
 
 def _p2p(corr, n):
@@ -192,91 +130,6 @@ def parse_roi(spec: str, coll) -> tuple[np.ndarray, dict]:
 # pictures
 # ---------------------------------------------------------------------------
 
-#: rotations taking the named axis to +z (the vertical axis of the 3D plots)
-_UP = {"z": ((1, 0, 0), (0, 1, 0), (0, 0, 1)), "y": ((1, 0, 0), (0, 0, -1), (0, 1, 0)),
-       "x": ((0, 0, -1), (0, 1, 0), (1, 0, 0))}
-
-
-#: grey (outside) to red (inside) for painting ROIs
-ROI_COLORS = ("#c9c9cf", "#d62728")
-
-
-def render_grid(rows, path, *, values=None, titles=None, view=(10.0, -90.0), up: str = "z", cmap="roi",
-                vmin=0.0, vmax=1.0, panel_size: float = 2.0, suptitle: str = "", row_labels=None):
-    """Render rows of meshes, optionally painted with per-vertex values.
-
-    Parameters
-    ----------
-    rows : sequence of sequences of Mesh (rows may differ in length)
-    path : output PNG
-    values : same nesting as ``rows`` of (n_i,) arrays or None, optional
-        Painted on each mesh with ``cmap`` over ``[vmin, vmax]`` (``None``: plain grey;
-        the default ``"roi"`` map is grey at 0 and red at 1).
-    titles : same nesting of str, optional
-    view : (elevation, azimuth) in degrees, after turning ``up`` to +z
-    up : {"x", "y", "z"}
-        The meshes' up axis.
-    row_labels : sequence of str, optional
-        Written at the left of each row.
-    """
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-
-    from ..plots import _pyplot, save_figure
-
-    plt = _pyplot()
-    R = np.array(_UP[up], dtype=np.float64)
-    n_rows, n_cols = len(rows), max(len(r) for r in rows)
-    fig = plt.figure(figsize=(panel_size * n_cols, panel_size * 1.2 * n_rows))
-    if cmap == "roi":
-        from matplotlib.colors import LinearSegmentedColormap
-
-        cm = LinearSegmentedColormap.from_list("roi", ROI_COLORS)
-    else:
-        cm = plt.get_cmap(cmap)
-    norm = plt.Normalize(vmin, vmax)
-    e, a = np.radians(view[0]), np.radians(view[1])
-    eye = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
-    extent = max((np.ptp(np.asarray(m.vertices) @ R.T, axis=0)).max() for r in rows for m in r) / 2
-    for i, row in enumerate(rows):
-        for j, m in enumerate(row):
-            ax = fig.add_subplot(n_rows, n_cols, i * n_cols + j + 1, projection="3d")
-            v = np.asarray(m.vertices) @ R.T
-            f = np.asarray(m.faces)
-            nrm = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-            nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
-            shade = 0.35 + 0.65 * np.abs(nrm @ eye)
-            val = None if values is None else values[i][j]
-            if val is None:
-                c = np.tile([0.79, 0.79, 0.81, 1.0], (len(f), 1))
-            else:
-                c = cm(norm(np.asarray(val, dtype=np.float64)[f].mean(axis=1)))
-            c[:, :3] *= shade[:, None]
-            ax.add_collection3d(Poly3DCollection(v[f], facecolors=c, edgecolors="none", linewidths=0))
-            center = (v.max(0) + v.min(0)) / 2
-            for setlim, cc in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), center):
-                setlim(cc - extent, cc + extent)
-            ax.view_init(elev=view[0], azim=view[1])
-            ax.set_box_aspect((1, 1, 1), zoom=1.45)
-            ax.set_axis_off()
-            if titles is not None and titles[i][j]:
-                ax.set_title(titles[i][j], fontsize=7.5)
-            if j == 0 and row_labels is not None:
-                ax.text2D(-0.05, 0.5, row_labels[i], transform=ax.transAxes, rotation=90, va="center",
-                          ha="right", fontsize=8)
-    height = panel_size * 1.2 * n_rows
-    if suptitle:
-        fig.suptitle(suptitle, fontsize=9, y=0.995)
-    top = 1 - (0.55 if suptitle else 0.3) / height
-    fig.subplots_adjust(wspace=0.0, hspace=0.15, left=0.03 if row_labels else 0.0, right=1, bottom=0, top=top)
-    return save_figure(fig, path, dpi=110)
-
-
-def render_row(meshes, path, *, values=None, titles=None, **kw):
-    """One row of :func:`render_grid`."""
-    return render_grid([list(meshes)], path, values=None if values is None else [list(values)],
-                       titles=None if titles is None else [list(titles)], **kw)
-
-
 def _roi_on(coll, name, mask):
     """The base ROI pulled back to a member (values in [0, 1]) for painting."""
     corr = coll.correspondence(name) if name != coll.base else None
@@ -288,14 +141,6 @@ def _roi_on(coll, name, mask):
     return m[np.asarray(corr)]
 
 
-def _parse_view(view):
-    try:
-        e, a = (float(x) for x in view.split(","))
-    except ValueError:
-        raise click.BadParameter("use 'ELEV,AZIM' in degrees", param_hint="--view") from None
-    return e, a
-
-
 # ---------------------------------------------------------------------------
 # explore
 # ---------------------------------------------------------------------------
@@ -305,25 +150,6 @@ def _rows(ranking, top):
     d = ranking.to_dict()["ranking"]
     d = d if not top else d[:top]
     return [{"name": r["name"], "distance": r["distance"]} for r in d]
-
-
-def _source_options(func):
-    """``--basis``, ``-k`` (used when a STORE argument is a source computed in memory) and ``--json``."""
-    func = click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (shapes by name).")(func)
-    func = click.option("-k", "k", type=click.IntRange(2, 2000), default=40, show_default=True,
-                        help="Base eigenfunctions when a STORE argument is a source.")(func)
-    return click.option("--basis", "option", type=click.Choice(["lb", "lb-hat", "hat"]), default="lb-hat",
-                        show_default=True,
-                        help="Basis option when a STORE argument is a source (folder or manifest) "
-                             "computed in memory.")(func)
-
-
-def _view_options(func):
-    """``--view`` and ``--up``, shared by the commands that draw meshes."""
-    func = click.option("--up", type=click.Choice(["x", "y", "z"]), default="z", show_default=True,
-                        help="The meshes' up axis for --out.")(func)
-    return click.option("--view", default="10,-90", show_default=True,
-                        help="Viewpoint 'ELEV,AZIM' for --out.")(func)
 
 
 @click.command()
@@ -351,10 +177,11 @@ def _view_options(func):
               help="Shapes listed per ranking (0: all).")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=str), default=None,
               help="PNG: the ROI on the base, then the first ranking's shapes (ROI carried to each).")
-@_view_options
-@_source_options
+@view_options
+@source_options
+@json_option()
 def explore(store, rois, like, combine, magnify_name, factor, literal, interp, steps, t, area_weight,
-            conformal_weight, top, out, view, up, option, k, as_json):
+            conformal_weight, top, out, view, up, source, as_json):
     """Explore STORE along regions of interest (Section 7.2): sort, magnify, interpolate.
 
     Each ROI becomes a smoothed indicator rho on the base; shape N_i is described along it by
@@ -366,9 +193,9 @@ def explore(store, rois, like, combine, magnify_name, factor, literal, interp, s
         raise click.UsageError("give --like NAME, --magnify NAME and/or --interpolate FROM TO")
     if area_weight == 0 and conformal_weight == 0:
         raise click.UsageError("--area-weight and --conformal-weight cannot both be 0")
-    try:
-        vw = _parse_view(view)
-        coll = open_collection(store, option=option, k=k)
+    with cli_errors():
+        vw = parse_view(view)
+        coll = open_collection(store, **source)
         parsed = [parse_roi(r, coll) for r in rois]
         masks = [m for m, _ in parsed]
         diffs = coll.differences()
@@ -409,12 +236,8 @@ def explore(store, rois, like, combine, magnify_name, factor, literal, interp, s
                       + [f"{n}\n{d:.3g}" for n, d in zip(names, dists)])
             render_row(meshes, out, values=values, titles=titles, view=vw, up=up, suptitle=label)
             res["out"] = os.fspath(out)
-    except click.ClickException:
-        raise
-    except _ERRORS as exc:
-        _fail(exc)
     if as_json:
-        click.echo(json.dumps(res))
+        echo_json(res)
         return
     click.echo(f"{res['n_shapes']} shapes, base {res['base']!r}; "
                + "; ".join(f"ROI {i['spec']}: {i['n_base_vertices']} base vertices" for i in res["rois"]))
@@ -466,10 +289,11 @@ def _cross_map_file(path, n_lines, n_range, one_based):
 @click.option("--top", type=click.IntRange(0), default=5, show_default=True, help="Candidates listed (0: all).")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=str), default=None,
               help="PNG: A, B, C and the best three candidates (one store); both collections, matched (two).")
-@_view_options
-@_source_options
+@view_options
+@source_options
+@json_option()
 def analogy(stores, a, b, c, cross_map, one_based, template, no_cross_map, invariant, method, area_weight,
-            conformal_weight, top, out, view, up, option, k, as_json):
+            conformal_weight, top, out, view, up, source, as_json):
     """Shape analogies (Section 7.3).
 
     \b
@@ -484,14 +308,14 @@ def analogy(stores, a, b, c, cross_map, one_based, template, no_cross_map, invar
 
     if area_weight == 0 and conformal_weight == 0:
         raise click.UsageError("--area-weight and --conformal-weight cannot both be 0")
-    kw = dict(area_weight=area_weight, conformal_weight=conformal_weight)
-    try:
+    kw = {"area_weight": area_weight, "conformal_weight": conformal_weight}
+    with cli_errors():
         if len(stores) == 1:
             if None in (a, b, c):
                 raise click.UsageError("one store: give --a, --b and --c")
             if template:
                 raise click.UsageError("--template relates two stores; inside one store give --cross-map FILE")
-            coll = open_collection(stores[0], option=option, k=k)
+            coll = open_collection(stores[0], **source)
             diffs = coll.differences()
             if cross_map:
                 from ..bases import LBBasis, lb_basis
@@ -514,15 +338,15 @@ def analogy(stores, a, b, c, cross_map, one_based, template, no_cross_map, invar
                 best3 = [x["name"] for x in r.to_dict()["ranking"][:3]]
                 meshes = [coll.mesh(x) for x in (a, b, c, *best3)]
                 titles = [f"A {a}", f"B {b}", f"C {c}"] + [f"#{i + 1} {x}" for i, x in enumerate(best3)]
-                render_row(meshes, out, titles=titles, view=_parse_view(view), up=up,
+                render_row(meshes, out, titles=titles, view=parse_view(view), up=up,
                            suptitle=f"B is to A as ? is to C (cross map: {res['cross_map']})")
         elif len(stores) == 2:
             if any(x is not None for x in (a, b, c)):
                 raise click.UsageError("--a/--b/--c are for one store")
             if sum(bool(x) for x in (cross_map, template, no_cross_map)) != 1:
                 raise click.UsageError("two stores: give exactly one of --cross-map, --template, --no-cross-map")
-            c1 = open_collection(stores[0], option=option, k=k)
-            c2 = open_collection(stores[1], option=option, k=k)
+            c1 = open_collection(stores[0], **source)
+            c2 = open_collection(stores[1], **source)
             d1, d2 = c1.differences(), c2.differences()
             if no_cross_map:
                 m = an.invariant_multiple_analogies(d1.area, d2.area, R1=d1.conformal, R2=d2.conformal,
@@ -551,19 +375,15 @@ def analogy(stores, a, b, c, cross_map, one_based, template, no_cross_map, invar
                 matched = [d2.names[j] if j >= 0 else None for j in m.assignment]
                 rows = [[c1.mesh(x) for x in d1.names], [c2.mesh(x) for x in matched if x is not None]]
                 titles = [list(d1.names), [x for x in matched if x is not None]]
-                render_grid(rows, out, titles=titles, view=_parse_view(view), up=up,
+                render_grid(rows, out, titles=titles, view=parse_view(view), up=up,
                             row_labels=["first", "matched"],
                             suptitle=f"multiple analogies (cross map: {how}, {res['method'] or 'invariants'})")
         else:
             raise click.UsageError("give one store (with --a --b --c) or two stores")
-    except click.ClickException:
-        raise
-    except _ERRORS as exc:
-        _fail(exc)
     if out:
         res["out"] = os.fspath(out)
     if as_json:
-        click.echo(json.dumps(res))
+        echo_json(res)
         return
     if "ranking" in res:
         click.echo(f"? is to {c} as {b} is to {a}: {res['best']}")
@@ -594,16 +414,13 @@ def analogy(stores, a, b, c, cross_map, one_based, template, no_cross_map, invar
 @click.option("--seed", type=int, default=0, show_default=True, help="QAP random seed.")
 @click.option("--area-weight", type=click.FloatRange(0), default=1.0, show_default=True)
 @click.option("--conformal-weight", type=click.FloatRange(0), default=1.0, show_default=True)
-@click.option("--basis", "option", type=click.Choice(["lb", "lb-hat"]), default="lb-hat", show_default=True,
-              help="Basis option for sources computed in memory.")
-@click.option("-k", "k", type=click.IntRange(2, 2000), default=30, show_default=True,
-              help="Base eigenfunctions for sources.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=str), default=None,
               help="PNG: the first collection, then the second one in the order of each listed permutation.")
-@_view_options
-@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (pairs of shape names).")
-def align(first, second, top, block, descriptor, method, restarts, seed, area_weight, conformal_weight, option, k,
-          out, view, up, as_json):
+@view_options
+@source_options(k=30, choices=("lb", "lb-hat"))
+@json_option("Print the result as JSON (pairs of shape names).")
+def align(first, second, top, block, descriptor, method, restarts, seed, area_weight, conformal_weight, out, view,
+          up, source, as_json):
     """Align two collections of n shapes without a map between them (Section 7.3, Figures 12 and 13).
 
     FIRST and SECOND are stores or sources, each in correspondence internally. Every pair of
@@ -614,9 +431,9 @@ def align(first, second, top, block, descriptor, method, restarts, seed, area_we
 
     if area_weight == 0 and conformal_weight == 0:
         raise click.UsageError("--area-weight and --conformal-weight cannot both be 0")
-    try:
-        ca = open_collection(first, option=option, k=k)
-        cb = open_collection(second, option=option, k=k)
+    with cli_errors():
+        ca = open_collection(first, **source)
+        cb = open_collection(second, **source)
         da, db = ca.differences(), cb.differences()
         al = align_difference_sets(da, db, top=top, method=method, descriptor=descriptor, k=block,
                                    area_weight=area_weight, conformal_weight=conformal_weight, restarts=restarts,
@@ -628,15 +445,11 @@ def align(first, second, top, block, descriptor, method, restarts, seed, area_we
             rows = [[ca.mesh(x) for x in da.names]] + [[cb.mesh(db.names[j]) for j in p] for p in al.permutations]
             titles = [list(da.names)] + [[db.names[j] for j in p] for p in al.permutations]
             labels = ["first"] + [f"#{r + 1} ({s:.3g})" for r, s in enumerate(al.scores)]
-            render_grid(rows, out, titles=titles, view=_parse_view(view), up=up, row_labels=labels,
+            render_grid(rows, out, titles=titles, view=parse_view(view), up=up, row_labels=labels,
                         suptitle="alignment without a cross map: best permutations")
             res["out"] = os.fspath(out)
-    except click.ClickException:
-        raise
-    except _ERRORS as exc:
-        _fail(exc)
     if as_json:
-        click.echo(json.dumps(res))
+        echo_json(res)
         return
     for row in res["alignments"]:
         click.echo(f"#{row['rank']} score {row['score']:.4g}: "

@@ -8,23 +8,14 @@ Every output names shapes by name.
 
 from __future__ import annotations
 
-import json
 import os
 
 import click
 
-__all__ = ["register", "compute", "pca", "variability", "pca_summary", "variability_summary"]
+from ..plots import UP_AXES
+from ._common import cli_errors, echo_json, json_option, parse_views
 
-_ERRORS = (ValueError, RuntimeError, OSError, KeyError)
-
-
-def _fail(exc):
-    msg = str(exc) if not isinstance(exc, KeyError) else str(exc.args[0] if exc.args else exc)
-    notes = getattr(exc, "__notes__", None)
-    if notes:
-        msg += "\n" + "\n".join(notes)
-    raise click.ClickException(msg)
-
+__all__ = ["compute", "pca", "pca_summary", "register", "variability", "variability_summary"]
 
 # ---------------------------------------------------------------------------
 # compute
@@ -55,7 +46,7 @@ def _fail(exc):
               help="Cache of eigenpairs keyed by mesh content (reused across stores).")
 @click.option("--overwrite", is_flag=True, help="Discard an existing store made with other parameters or version.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no messages.")
-@click.option("--json", "as_json", is_flag=True, help="Print the run report (computed / reused shapes by name) as JSON.")
+@json_option("Print the run report (computed / reused shapes by name) as JSON.")
 def compute(source, store, base, option, k, k_target, workers, scheduler, laplacian, mass, solver, cache_dir,
             overwrite, quiet, as_json):
     """Compute the shape differences of a collection into a store.
@@ -69,17 +60,15 @@ def compute(source, store, base, option, k, k_target, workers, scheduler, laplac
     from ..sources import load_source
 
     log = (lambda m: None) if quiet else (lambda m: click.echo(m, err=True))
-    try:
+    with cli_errors():
         src = load_source(source, base=base)
         report = compute_store(
             src, store, option=option, k=k, k_target=k_target, laplacian=laplacian, mass=mass, solver=solver,
             workers=workers, scheduler=scheduler, progress=not quiet, overwrite=overwrite, cache_dir=cache_dir,
             log=log,
         )
-    except _ERRORS as exc:
-        _fail(exc)
     if as_json:
-        click.echo(json.dumps(report))
+        echo_json(report)
     elif not quiet:
         click.echo(
             f"{report['store']}: {len(report['names'])} shapes, base {report['base']!r}; computed "
@@ -138,14 +127,14 @@ def pca_summary(store, kind="area", *, nearest=4, n_coords=5):
               help="Point labels: shape names, 1-based indices, or names when they are short.")
 @click.option("--nearest", type=click.IntRange(1, 1000), default=4, show_default=True,
               help="How many shapes nearest the mean to report.")
-@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (coordinates by shape name).")
+@json_option("Print the result as JSON (coordinates by shape name).")
 def pca(store, kind, out, labels, nearest, as_json):
     """PCA of the area or conformal differences in STORE (Section 7.1).
 
     Prints the explained variance, every shape's coordinates (by name) and the shapes nearest the
     mean; --out writes the scatter plot of the first two components.
     """
-    try:
+    with cli_errors():
         summary, fit = pca_summary(store, kind, nearest=nearest)
         if out:
             from ..plots import pca_scatter
@@ -156,10 +145,8 @@ def pca(store, kind, out, labels, nearest, as_json):
                         title=f"{kind} differences, {len(labs)} shapes (base {summary['base']})")
             summary["out"] = os.fspath(out)
             summary["labels"] = labs
-    except _ERRORS as exc:
-        _fail(exc)
     if as_json:
-        click.echo(json.dumps(summary))
+        echo_json(summary)
         return
     r = summary["explained_variance_ratio"]
     click.echo(f"{kind} differences: {len(summary['names'])} shapes, base {summary['base']!r} "
@@ -213,20 +200,6 @@ def variability_summary(store, kind="area", *, t=None, n_components=None):
     return summary, values, ds.basis.mesh
 
 
-#: rotations taking the named axis to +z (the vertical axis of the 3D plots)
-_UP = {"z": ((1, 0, 0), (0, 1, 0), (0, 0, 1)), "y": ((1, 0, 0), (0, 0, -1), (0, 1, 0)),
-       "x": ((0, 0, -1), (0, 1, 0), (1, 0, 0))}
-
-
-def _upright(mesh, up):
-    import numpy as np
-
-    if up == "z":
-        return mesh
-    R = np.array(_UP[up], dtype=np.float64)
-    return mesh.copy(vertices=mesh.vertices @ R.T)
-
-
 @click.command()
 @click.argument("store", type=str)
 @click.option("--kind", type=click.Choice(["area", "conformal"]), default="area", show_default=True,
@@ -239,9 +212,9 @@ def _upright(mesh, up):
               help="Principal components summed in M = sum sigma_i^2 P_i^T P_i (default all).")
 @click.option("--views", default="20,-60;20,120;80,0", show_default=True,
               help="Viewpoints 'elev,azim;elev,azim;...' in degrees.")
-@click.option("--up", type=click.Choice(["x", "y", "z"]), default="z", show_default=True,
+@click.option("--up", type=click.Choice(sorted(UP_AXES)), default="z", show_default=True,
               help="The mesh's up axis, turned upright in the picture (e.g. y for the horse poses).")
-@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (one value per base vertex).")
+@json_option("Print the result as JSON (one value per base vertex).")
 def variability(store, kind, out, t, components, views, up, as_json):
     """Where the collection in STORE varies: the variance function of Section 7.1 on the base shape.
 
@@ -249,23 +222,17 @@ def variability(store, kind, out, t, components, views, up, as_json):
     """
     if not out and not as_json:
         raise click.UsageError("give --out PNG and/or --json")
-    try:
-        vw = tuple(tuple(float(x) for x in v.split(",")) for v in views.split(";") if v.strip())
-        if not vw or any(len(v) != 2 for v in vw):
-            raise click.BadParameter("use 'elev,azim;elev,azim'", param_hint="--views")
+    vw = parse_views(views)
+    with cli_errors():
         summary, values, mesh = variability_summary(store, kind, t=t, n_components=components)
         if out:
-            from ..plots import render_scalar
+            from ..plots import render_scalar, upright
 
-            render_scalar(_upright(mesh, up), values, out, views=vw,
+            render_scalar(upright(mesh, up), values, out, views=vw,
                           title=f"{kind} variability on base {summary['base']!r} ({len(summary['names'])} shapes)")
             summary["out"] = os.fspath(out)
-    except click.ClickException:
-        raise
-    except _ERRORS as exc:
-        _fail(exc)
     if as_json:
-        click.echo(json.dumps(summary))
+        echo_json(summary)
         return
     click.echo(f"{kind} variability on base {summary['base']!r} ({summary['n_vertices']} vertices, t={summary['t']:.4g}): "
                f"max {summary['max']['value']:.4g} at vertex {summary['max']['vertex']}, "

@@ -1,0 +1,113 @@
+"""Plumbing shared by the ``shapediffs`` subcommands.
+
+Errors become one-line messages (:func:`cli_errors`), ``--json`` prints one
+JSON document on stdout (:func:`json_option`, :func:`echo_json`), and the
+options that travel together are declared once: :func:`source_options`
+(``--basis``, ``-k``: how a source given where a store is expected is computed
+in memory) and :func:`view_options` (``--view``, ``--up``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import json
+
+import click
+
+from ..plots import UP_AXES
+
+__all__ = [
+    "ERRORS",
+    "cli_errors",
+    "echo_json",
+    "fail",
+    "json_option",
+    "parse_view",
+    "parse_views",
+    "source_options",
+    "view_options",
+]
+
+#: exceptions that the library raises for bad input; shown as one-line messages
+ERRORS = (ValueError, RuntimeError, OSError, KeyError, IndexError)
+
+
+def fail(exc: BaseException):
+    """Raise ``exc`` as a :class:`click.ClickException` (its message and notes, no traceback)."""
+    msg = str(exc.args[0] if exc.args else exc) if isinstance(exc, KeyError) else str(exc)
+    notes = getattr(exc, "__notes__", None)
+    if notes:
+        msg += "\n" + "\n".join(notes)
+    raise click.ClickException(msg) from None
+
+
+@contextlib.contextmanager
+def cli_errors():
+    """Turn the library's input errors (:data:`ERRORS`) into one-line ``Error: ...`` messages."""
+    try:
+        yield
+    except click.ClickException:
+        raise
+    except ERRORS as exc:
+        fail(exc)
+
+
+def echo_json(obj) -> None:
+    """Print ``obj`` as one JSON document on stdout."""
+    click.echo(json.dumps(obj))
+
+
+def json_option(help: str = "Print the result as JSON (shapes by name)."):
+    """The ``--json`` flag (parameter ``as_json``)."""
+    return click.option("--json", "as_json", is_flag=True, help=help)
+
+
+def source_options(func=None, *, k: int = 40, choices=("lb", "lb-hat", "hat")):
+    """``--basis`` and ``-k`` for a STORE argument that is a source computed in memory.
+
+    The decorated command receives them as one keyword ``source``, a dict of
+    the keywords of :func:`shapediffs.opening.open_collection`.
+    """
+
+    def decorate(f):
+        @functools.wraps(f)
+        def wrapper(*args, option, k, **kw):
+            return f(*args, source={"option": option, "k": k}, **kw)
+
+        wrapper = click.option("-k", "k", type=click.IntRange(2, 2000), default=k, show_default=True,
+                               help="Base eigenfunctions when a STORE argument is a source.")(wrapper)
+        return click.option("--basis", "option", type=click.Choice(list(choices)), default="lb-hat",
+                            show_default=True,
+                            help="Basis option when a STORE argument is a source (folder or manifest) "
+                                 "computed in memory.")(wrapper)
+
+    return decorate if func is None else decorate(func)
+
+
+def view_options(func):
+    """``--view`` and ``--up``, shared by the commands that draw meshes."""
+    func = click.option("--up", type=click.Choice(sorted(UP_AXES)), default="z", show_default=True,
+                        help="The meshes' up axis for --out.")(func)
+    return click.option("--view", default="10,-90", show_default=True,
+                        help="Viewpoint 'ELEV,AZIM' for --out.")(func)
+
+
+def parse_view(view: str) -> tuple:
+    """``'ELEV,AZIM'`` (degrees) -> ``(elev, azim)``."""
+    try:
+        e, a = (float(x) for x in view.split(","))
+    except ValueError:
+        raise click.BadParameter("use 'ELEV,AZIM' in degrees", param_hint="--view") from None
+    return e, a
+
+
+def parse_views(views: str, param_hint: str = "--views") -> tuple:
+    """``'ELEV,AZIM;ELEV,AZIM;...'`` (degrees) -> tuple of ``(elev, azim)``."""
+    try:
+        vw = tuple(tuple(float(x) for x in v.split(",")) for v in views.split(";") if v.strip())
+    except ValueError:
+        vw = ()
+    if not vw or any(len(v) != 2 for v in vw):
+        raise click.BadParameter("use 'elev,azim;elev,azim'", param_hint=param_hint)
+    return vw
