@@ -42,7 +42,7 @@ def _direct(source, store, cache, names, corr_of, option="lb-hat"):
     ds = open_store(store).differences()
     assert ds.names == list(names)
     base_mesh = load_mesh(source.mesh_files[source.base], name=source.base)
-    B = base_basis(base_mesh, option, K, cache_dir=cache)
+    B = base_basis(base_mesh, option=option, k=K, cache_dir=cache)
     np.testing.assert_array_equal(ds.basis.eigenvectors, B.eigenvectors)
     for i, n in enumerate(names):
         mesh = load_mesh(source.mesh_files[n], name=n)

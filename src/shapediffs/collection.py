@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +33,14 @@ from .maps import FunctionalMap
 from .mesh import Mesh
 from .operators import laplacian_operators
 
-__all__ = ["BASIS_OPTIONS", "DifferenceSet", "base_basis", "member_differences", "compute_differences"]
+__all__ = [
+    "BASIS_OPTIONS",
+    "DifferenceOptions",
+    "DifferenceSet",
+    "base_basis",
+    "compute_differences",
+    "member_differences",
+]
 
 BASIS_OPTIONS = ("lb", "lb-hat", "hat")
 
@@ -42,6 +49,74 @@ def _check_option(option: str) -> str:
     if option not in BASIS_OPTIONS:
         raise ValueError(f"unknown basis option {option!r}: use one of {', '.join(BASIS_OPTIONS)}")
     return option
+
+
+@dataclass(frozen=True)
+class DifferenceOptions:
+    """How a collection's differences are computed: one object from the entry
+    points (:func:`compute_differences`, :func:`shapediffs.parallel.compute_store`,
+    the CLI) to every member task, local or remote.
+
+    Attributes
+    ----------
+    option : {"lb", "lb-hat", "hat"}
+        Basis option of Section 5 (see the module docstring).
+    k : int
+        Eigenfunctions on the base (LB options).
+    k_target : int, optional
+        Eigenfunctions on the members for option ``"lb"`` (default ``3 k``,
+        capped at a member's vertex count minus one).
+    laplacian : str
+        Operator method of :func:`~shapediffs.operators.laplacian_operators`
+        (``"auto"``, ``"cotan"``, ``"robust"``).
+    mass : {"voronoi", "barycentric"}
+    solver : str
+        Eigen-solver method (:func:`shapediffs.eigensolve.eigs_laplacian`).
+    cache_dir : str, optional
+        Eigenpair cache of :func:`~shapediffs.bases.lb_basis` (kept absolute,
+        so that workers in other directories find it).
+    """
+
+    option: str = "lb-hat"
+    k: int = 64
+    k_target: int | None = None
+    laplacian: str = "auto"
+    mass: str = "voronoi"
+    solver: str = "auto"
+    cache_dir: str | None = None
+
+    def __post_init__(self):
+        _check_option(self.option)
+        if int(self.k) <= 0:
+            raise ValueError(f"k must be positive, got {self.k}")
+        object.__setattr__(self, "k", int(self.k))
+        if self.k_target is not None:
+            if int(self.k_target) <= 0:
+                raise ValueError(f"k_target must be positive, got {self.k_target}")
+            object.__setattr__(self, "k_target", int(self.k_target))
+        if self.cache_dir is not None:
+            object.__setattr__(self, "cache_dir", str(Path(self.cache_dir).absolute()))
+
+    @classmethod
+    def of(cls, options: DifferenceOptions | None = None, **fields) -> DifferenceOptions:
+        """``options`` (default: the defaults) with ``fields`` replaced; unknown names raise ``TypeError``."""
+        base = cls() if options is None else options
+        if not isinstance(base, cls):
+            raise TypeError(f"options must be a {cls.__name__}, got {type(base).__name__}")
+        return replace(base, **fields) if fields else base
+
+    def member_k(self, base_size: int, n_vertices: int) -> int:
+        """Eigenfunctions on a member of ``n_vertices`` vertices for option ``"lb"``:
+        ``k_target`` (default three times the base basis size), below ``n_vertices``."""
+        kt = self.k_target if self.k_target is not None else 3 * base_size
+        return min(kt, n_vertices - 1)
+
+    def parameters(self) -> dict:
+        """The options that define the results, as JSON (store metadata and keys)."""
+        return dict(option=self.option, k=None if self.option == "hat" else self.k,
+                    k_target=None if self.option != "lb" else (self.k_target if self.k_target is not None
+                                                               else 3 * self.k),
+                    laplacian=self.laplacian, mass=self.mass, solver=self.solver)
 
 
 @dataclass
@@ -87,59 +162,36 @@ class DifferenceSet:
             raise KeyError(f"no shape named {name!r} in this collection (shapes: {', '.join(self.names[:5])}...)") from None
 
 
-def base_basis(mesh: Mesh, option: str = "lb-hat", k: int = 64, *, laplacian="auto", mass="voronoi",
-               solver="auto", cache_dir=None) -> Basis:
-    """The basis of the base shape for a basis option."""
-    _check_option(option)
-    ops = laplacian_operators(mesh, method=laplacian, mass=mass)
-    if option == "hat":
+def base_basis(mesh: Mesh, options: DifferenceOptions | None = None, **fields) -> Basis:
+    """The basis of the base shape for the options (``fields``: as in :meth:`DifferenceOptions.of`)."""
+    o = DifferenceOptions.of(options, **fields)
+    ops = laplacian_operators(mesh, method=o.laplacian, mass=o.mass)
+    if o.option == "hat":
         return hat_basis(mesh, operators=ops)
-    return lb_basis(mesh, k, operators=ops, solver=solver, cache_dir=cache_dir)
+    return lb_basis(mesh, o.k, operators=ops, solver=o.solver, cache_dir=o.cache_dir)
 
 
-def member_map(
-    base: Basis,
-    mesh: Mesh,
-    correspondence=None,
-    *,
-    option: str = "lb-hat",
-    k_target: int | None = None,
-    laplacian="auto",
-    mass="voronoi",
-    solver="auto",
-    warm_start=None,
-    cache_dir=None,
-) -> FunctionalMap:
+def member_map(base: Basis, mesh: Mesh, correspondence=None, options: DifferenceOptions | None = None,
+               **fields) -> FunctionalMap:
     """The functional map ``F: L2(M) -> L2(N)`` from the base to one member.
 
-    Computes the member's operators and basis (LB with ``k_target``
-    eigenpairs for option ``"lb"``, hat otherwise) and the map of the
-    correspondence; arguments as in :func:`member_differences`.
+    Computes the member's operators and basis (LB with
+    :meth:`DifferenceOptions.member_k` eigenpairs for option ``"lb"``, hat
+    otherwise) and the map of the correspondence; arguments as in
+    :func:`member_differences`.
     """
-    _check_option(option)
-    ops = laplacian_operators(mesh, method=laplacian, mass=mass)
-    if option == "lb":
-        kt = k_target if k_target is not None else 3 * base.size
-        kt = min(kt, mesh.n_vertices - 1)
-        target = lb_basis(mesh, kt, operators=ops, solver=solver, warm_start=warm_start, cache_dir=cache_dir)
+    o = DifferenceOptions.of(options, **fields)
+    ops = laplacian_operators(mesh, method=o.laplacian, mass=o.mass)
+    if o.option == "lb":
+        kt = o.member_k(base.size, mesh.n_vertices)
+        target = lb_basis(mesh, kt, operators=ops, solver=o.solver, cache_dir=o.cache_dir)
     else:
         target = hat_basis(mesh, operators=ops)
     return FunctionalMap.from_correspondence(correspondence, base, target)
 
 
-def member_differences(
-    base: Basis,
-    mesh: Mesh,
-    correspondence=None,
-    *,
-    option: str = "lb-hat",
-    k_target: int | None = None,
-    laplacian="auto",
-    mass="voronoi",
-    solver="auto",
-    warm_start=None,
-    cache_dir=None,
-):
+def member_differences(base: Basis, mesh: Mesh, correspondence=None, options: DifferenceOptions | None = None,
+                       **fields):
     """Area and conformal differences from the base to one member.
 
     Parameters
@@ -152,17 +204,16 @@ def member_differences(
         ``None``: identical tessellation (vertex ``i`` of ``N`` is vertex ``i``
         of ``M``); an index array: the point-to-point map ``T: N -> M``; a
         sparse matrix: a row-stochastic fuzzy map.
-    option : {"lb", "lb-hat", "hat"}
-    k_target : int, optional
-        Basis size on ``N`` for ``option="lb"`` (default ``3 * base.size``).
+    options : DifferenceOptions, optional
+        Default :class:`DifferenceOptions()`; ``fields`` replace some of its
+        fields (e.g. ``option="lb", k_target=90``).
 
     Returns
     -------
     (ShapeDifference, ShapeDifference, FunctionalMap)
         ``V_{M,N}``, ``R_{M,N}`` and the functional map ``F: L2(M) -> L2(N)``.
     """
-    fmap = member_map(base, mesh, correspondence, option=option, k_target=k_target, laplacian=laplacian,
-                      mass=mass, solver=solver, warm_start=warm_start, cache_dir=cache_dir)
+    fmap = member_map(base, mesh, correspondence, DifferenceOptions.of(options, **fields))
     V, R = shape_differences(fmap)
     return V, R, fmap
 
@@ -203,7 +254,7 @@ def _pool_member(task: dict) -> dict:
     mesh = task["mesh"]
     if not isinstance(mesh, Mesh):
         mesh = load_mesh(mesh)
-    fmap = member_map(base, mesh, task["correspondence"], **task["kw"])
+    fmap = member_map(base, mesh, task["correspondence"], task["options"])
     return {"index": task["index"], "area": gram(fmap, "area"),
             "conformal": gram(fmap, "conformal"), "seconds": time.perf_counter() - t0}
 
@@ -213,16 +264,11 @@ def compute_differences(
     base: int | str = 0,
     *,
     correspondences=None,
-    option: str = "lb-hat",
-    k: int = 64,
-    k_target: int | None = None,
-    laplacian="auto",
-    mass="voronoi",
-    solver="auto",
-    cache_dir=None,
+    options: DifferenceOptions | None = None,
     workers: int | None = 1,
     progress: bool = False,
     blas_threads: int | None = 1,
+    **fields,
 ) -> DifferenceSet:
     """Differences from a base shape to every shape of a collection, in memory.
 
@@ -236,8 +282,12 @@ def compute_differences(
     correspondences : sequence, optional
         One entry per mesh as in :func:`member_differences` (``None`` entries
         or ``None`` overall: identical tessellations).
-    option, k, k_target, laplacian, mass, solver, cache_dir
-        See :func:`base_basis` and :func:`member_differences`.
+    options : DifferenceOptions, optional
+        Basis option, sizes, Laplacian and solver (default
+        :class:`DifferenceOptions()`).
+    **fields
+        Fields of :class:`DifferenceOptions` replacing those of ``options``
+        (``option="lb-hat", k=30``, ...).
     workers : int or None
         Local processes for the members (``None``: one per CPU). With more than
         one, the base basis is computed here while the workers start, each
@@ -261,6 +311,7 @@ def compute_differences(
     from ._workers import default_workers
     from .mesh import load_mesh
 
+    opts = DifferenceOptions.of(options, **fields)
     items = list(meshes)
     names = [m.name if isinstance(m, Mesh) else Path(m).stem for m in items]
     if len(set(names)) != len(names):
@@ -270,7 +321,6 @@ def compute_differences(
     if len(corr) != len(items):
         raise ValueError(f"{len(corr)} correspondences for {len(items)} meshes")
     n_workers = default_workers() if workers is None else max(1, int(workers))
-    kw = dict(option=option, k_target=k_target, laplacian=laplacian, mass=mass, solver=solver, cache_dir=cache_dir)
     seconds = {}
     pool = None
     if n_workers > 1 and len(items) > 2:  # start the workers now: they import while the base is solved
@@ -280,22 +330,22 @@ def compute_differences(
     try:
         t0 = time.perf_counter()
         base_mesh = items[bi] if isinstance(items[bi], Mesh) else load_mesh(items[bi])
-        B = base_basis(base_mesh, option, k, laplacian=laplacian, mass=mass, solver=solver, cache_dir=cache_dir)
+        B = base_basis(base_mesh, opts)
         seconds["base_basis"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         if pool is None:
-            area, conf = _members_serial(B, items, corr, kw, progress, blas_threads)
+            area, conf = _members_serial(B, items, corr, opts, progress, blas_threads)
         else:
-            area, conf, seconds["members_in_workers"] = _members_pool(pool, B, items, names, corr, kw, progress)
+            area, conf, seconds["members_in_workers"] = _members_pool(pool, B, items, names, corr, opts, progress)
         seconds["differences"] = time.perf_counter() - t0
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
-    params = dict(option=option, k=B.size, k_target=k_target, laplacian=laplacian, mass=mass)
+    params = dict(option=opts.option, k=B.size, k_target=opts.k_target, laplacian=opts.laplacian, mass=opts.mass)
     return DifferenceSet(names, names[bi], B, area, conf, seconds, params)
 
 
-def _members_serial(B, items, corr, kw, progress, blas_threads):
+def _members_serial(B, items, corr, opts, progress, blas_threads):
     from threadpoolctl import threadpool_limits
 
     from .mesh import load_mesh
@@ -309,13 +359,13 @@ def _members_serial(B, items, corr, kw, progress, blas_threads):
     with threadpool_limits(blas_threads) if blas_threads else contextlib.nullcontext():
         for i in it:
             mesh = items[i] if isinstance(items[i], Mesh) else load_mesh(items[i])
-            V, R, _ = member_differences(B, mesh, corr[i], **kw)
+            V, R, _ = member_differences(B, mesh, corr[i], opts)
             area.append(V)
             conf.append(R)
     return area, conf
 
 
-def _members_pool(pool, B, items, names, corr, kw, progress):
+def _members_pool(pool, B, items, names, corr, opts, progress):
     import pickle
     import tempfile
 
@@ -327,7 +377,7 @@ def _members_pool(pool, B, items, names, corr, kw, progress):
         base_file = str(Path(tmp) / "base.pickle")
         with open(base_file, "wb") as fh:
             pickle.dump(B, fh, protocol=pickle.HIGHEST_PROTOCOL)
-        futs = {submit(pool, _pool_member, dict(index=i, mesh=items[i], correspondence=corr[i], kw=kw,
+        futs = {submit(pool, _pool_member, dict(index=i, mesh=items[i], correspondence=corr[i], options=opts,
                                                 base_file=base_file)): names[i] for i in range(len(items))}
         bar = None
         if progress:

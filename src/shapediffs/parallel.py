@@ -79,7 +79,8 @@ def compute_member(task: dict, source=None) -> dict:
     """Compute one member and write its entry; the unit of work of every executor.
 
     ``task``: ``store`` (location), ``path`` (group), ``name``, ``key``,
-    ``base_key``, ``base_checksum``, ``params``, ``run`` (a token of the run:
+    ``base_key``, ``base_checksum``, ``options`` (the
+    :class:`~shapediffs.collection.DifferenceOptions`), ``run`` (a token of the run:
     meshes are cached per process within one run only).  ``source`` is the
     :class:`~shapediffs.sources.Source` (default: the one the worker process
     was started with).
@@ -88,17 +89,14 @@ def compute_member(task: dict, source=None) -> dict:
     from .store import member_entry, write_entry
 
     t0 = time.perf_counter()
-    p = task["params"]
+    opts = task["options"]
     name = task["name"]
     src = _source(source if source is not None else _WORKER_SOURCE[-1], task["run"])
     basis = _base_basis(task["store"], task["base_key"], task["base_checksum"])
     mesh = src.mesh(name)
     corr = src.correspondence(name)
-    V, R, fmap = member_differences(
-        basis, mesh, corr, option=p["option"], k_target=p["k_target"], laplacian=p["laplacian"],
-        mass=p["mass"], solver=p["solver"], cache_dir=p.get("cache_dir"),
-    )
-    arrays, attrs = member_entry(name, mesh, V, R, fmap, corr, option=p["option"])
+    V, R, fmap = member_differences(basis, mesh, corr, opts)
+    arrays, attrs = member_entry(name, mesh, V, R, fmap, corr, option=opts.option)
     write_entry(task["store"], task["path"], arrays, attrs,
                 {"key": task["key"], "base_key": task["base_key"], "base_checksum": task["base_checksum"]})
     return {"name": name, "seconds": time.perf_counter() - t0, "pid": os.getpid()}
@@ -241,18 +239,13 @@ def compute_store(
     source,
     store,
     *,
-    option: str = "lb-hat",
-    k: int = 64,
-    k_target: int | None = None,
-    laplacian: str = "auto",
-    mass: str = "voronoi",
-    solver: str = "auto",
+    options=None,
     workers: int | None = None,
     scheduler: str | None = None,
     progress: bool = True,
     overwrite: bool = False,
-    cache_dir=None,
     log=None,
+    **fields,
 ) -> dict:
     """Compute a collection's differences into a store, resuming a previous run.
 
@@ -263,8 +256,12 @@ def compute_store(
         :func:`~shapediffs.sources.load_source`.
     store : path or URL
         The Zarr store (created if missing).
-    option, k, k_target, laplacian, mass, solver
-        As in :func:`shapediffs.collection.compute_differences`.
+    options : DifferenceOptions, optional
+        Basis option, sizes, Laplacian, solver and eigenpair cache
+        (:class:`~shapediffs.collection.DifferenceOptions`; default its defaults).
+    **fields
+        Fields of :class:`~shapediffs.collection.DifferenceOptions` replacing
+        those of ``options`` (``option="lb", k=30, cache_dir=...``).
     workers : int, optional
         Local processes (default ``os.cpu_count()``; 1: this process).
     scheduler : str, optional
@@ -273,8 +270,6 @@ def compute_store(
         Progress bar on stderr.
     overwrite : bool
         Discard an existing store of other parameters or version.
-    cache_dir : path, optional
-        Eigenpair cache of :func:`shapediffs.bases.lb_basis`.
     log : callable, optional
         Called with one-line messages (the CLI prints them unless ``--quiet``).
 
@@ -287,19 +282,16 @@ def compute_store(
     """
     from . import __version__
     from . import store as st
-    from .collection import _check_option, base_basis
+    from .collection import DifferenceOptions, base_basis
     from .sources import Source, file_sha256, load_source
 
     log = log or (lambda msg: None)
     t_start = time.perf_counter()
     src = source if isinstance(source, Source) else load_source(source)
-    _check_option(option)
-    if option != "hat" and not 0 < int(k):
-        raise ValueError(f"k must be positive, got {k}")
+    opts = DifferenceOptions.of(options, **fields)
+    option = opts.option
     loc = st.normalize_location(store)
-    params = dict(option=option, k=None if option == "hat" else int(k),
-                  k_target=None if option != "lb" else (int(k_target) if k_target is not None else 3 * int(k)),
-                  laplacian=laplacian, mass=mass, solver=solver)
+    params = opts.parameters()
     src._meshes.clear()  # files may have changed since the Source was used
     run = uuid.uuid4().hex
     hashes = {p: file_sha256(p) for p in src.files}
@@ -329,17 +321,15 @@ def compute_store(
             # start the workers now, to import while this process solves the base
             pool = _LocalPool(src, min(n_workers, len(src.names)))
         if base_computed:
-            log(f"base {src.base!r}: computing its basis ({'hat' if option == 'hat' else f'{k} eigenpairs'})"
+            log(f"base {src.base!r}: computing its basis ({'hat' if option == 'hat' else f'{opts.k} eigenpairs'})"
                 + ("" if why.startswith("missing") else f" [entry {why}]"))
-            B = base_basis(src.mesh(src.base), option, int(k) if option != "hat" else 1, laplacian=laplacian, mass=mass,
-                           solver=solver, cache_dir=cache_dir)
+            B = base_basis(src.mesh(src.base), opts)
             arrays, attrs = st.base_entry(B)
             bsum = st.write_entry(loc, "base", arrays, attrs, {"key": bkey})["checksum"]
         _BASES.clear()
 
         # -- members ----------------------------------------------------------
         tasks, reused, invalid = [], [], {}
-        wparams = dict(params, cache_dir=None if cache_dir is None else str(Path(cache_dir).absolute()))
         for n in src.names:
             mkey = st.member_key(bkey, [hashes[f] for f in src.inputs(n)], params, kind=src.kind,
                                  one_based=src.one_based, is_base=(n == src.base))
@@ -356,7 +346,7 @@ def compute_store(
                 continue
             if not why.startswith("missing"):
                 invalid[n] = why
-            tasks.append(dict(store=loc, path=path, name=n, key=mkey, base_key=bkey, base_checksum=bsum, params=wparams,
+            tasks.append(dict(store=loc, path=path, name=n, key=mkey, base_key=bkey, base_checksum=bsum, options=opts,
                               run=run))
         where = (f"Dask scheduler {scheduler}" if scheduler else
                  "this process" if n_workers == 1 or len(tasks) <= 1 else f"{min(n_workers, len(tasks))} local processes")
