@@ -75,6 +75,9 @@ class DifferenceOptions:
     cache_dir : str, optional
         Eigenpair cache of :func:`~shapediffs.bases.lb_basis` (kept absolute,
         so that workers in other directories find it).
+    matching : MatchOptions, optional
+        Options of :func:`shapediffs.matching.match` for the members whose map
+        is estimated (:class:`Estimate`); default ``MatchOptions()``.
     """
 
     option: str = "lb-hat"
@@ -84,6 +87,7 @@ class DifferenceOptions:
     mass: str = "voronoi"
     solver: str = "auto"
     cache_dir: str | None = None
+    matching: object = None
 
     def __post_init__(self):
         _check_option(self.option)
@@ -111,12 +115,24 @@ class DifferenceOptions:
         kt = self.k_target if self.k_target is not None else 3 * base_size
         return min(kt, n_vertices - 1)
 
-    def parameters(self) -> dict:
-        """The options that define the results, as JSON (store metadata and keys)."""
-        return dict(option=self.option, k=None if self.option == "hat" else self.k,
-                    k_target=None if self.option != "lb" else (self.k_target if self.k_target is not None
-                                                               else 3 * self.k),
-                    laplacian=self.laplacian, mass=self.mass, solver=self.solver)
+    def parameters(self, *, estimate: bool = False) -> dict:
+        """The options that define the results, as JSON (store metadata and keys); with
+        ``estimate``, also the matching options (``matching``) and the LB sizes
+        they need (``match_k``: source, target)."""
+        p = dict(option=self.option, k=None if self.option == "hat" else self.k,
+                 k_target=None if self.option != "lb" else (self.k_target if self.k_target is not None
+                                                            else 3 * self.k),
+                 laplacian=self.laplacian, mass=self.mass, solver=self.solver)
+        if estimate:
+            import json
+            from dataclasses import asdict
+
+            from .matching import MatchOptions
+
+            m = MatchOptions() if self.matching is None else self.matching
+            p["matching"] = json.loads(json.dumps(asdict(m), sort_keys=True, default=str))
+            p["match_k"] = [int(x) for x in match_sizes(m)]
+        return p
 
 
 @dataclass
@@ -139,6 +155,10 @@ class DifferenceSet:
         computed by workers, ``members_in_workers``: the members' summed time
         in the workers.
     params : dict
+    maps : dict
+        Name -> estimated map ``T: name -> base`` (``(n_name,)`` int array) of
+        the shapes whose correspondence was an :class:`Estimate` (and the base,
+        the identity); empty when every map was given.
     """
 
     names: list
@@ -148,6 +168,7 @@ class DifferenceSet:
     conformal: list
     seconds: dict = field(default_factory=dict)
     params: dict = field(default_factory=dict)
+    maps: dict = field(default_factory=dict)
 
     def arrays(self, kind: str) -> np.ndarray:
         """Dense ``(n, k, k)`` stack of the ``"area"`` or ``"conformal"`` differences."""
@@ -162,32 +183,134 @@ class DifferenceSet:
             raise KeyError(f"no shape named {name!r} in this collection (shapes: {', '.join(self.names[:5])}...)") from None
 
 
-def base_basis(mesh: Mesh, options: DifferenceOptions | None = None, **fields) -> Basis:
-    """The basis of the base shape for the options (``fields``: as in :meth:`DifferenceOptions.of`)."""
-    o = DifferenceOptions.of(options, **fields)
-    ops = laplacian_operators(mesh, method=o.laplacian, mass=o.mass)
-    if o.option == "hat":
-        return hat_basis(mesh, operators=ops)
-    return lb_basis(mesh, o.k, operators=ops, solver=o.solver, cache_dir=o.cache_dir)
+@dataclass(frozen=True, eq=False)
+class Estimate:
+    """A member's correspondence to the base that is estimated, not given:
+    :func:`shapediffs.matching.match` from the base ``M`` (source) to the
+    member ``N`` (target), with the LB bases the differences use.
+
+    Attributes
+    ----------
+    landmarks : (L, 2) int array, optional
+        Known pairs: column 0 a vertex of the base, column 1 the vertex of the
+        member matching it (0-based).
+    """
+
+    landmarks: np.ndarray | None = None
 
 
-def member_map(base: Basis, mesh: Mesh, correspondence=None, options: DifferenceOptions | None = None,
-               **fields) -> FunctionalMap:
-    """The functional map ``F: L2(M) -> L2(N)`` from the base to one member.
+def base_bases(mesh: Mesh, options: DifferenceOptions | None = None, *, estimate: bool = False, **fields):
+    """The base's basis for the differences and, when maps are estimated, its LB basis for matching.
 
-    Computes the member's operators and basis (LB with
-    :meth:`DifferenceOptions.member_k` eigenpairs for option ``"lb"``, hat
-    otherwise) and the map of the correspondence; arguments as in
-    :func:`member_differences`.
+    With ``estimate`` the base's eigenproblem is solved once with
+    ``max(k, k_source)`` eigenpairs (``k_source``: what the matching options
+    need, :func:`match_sizes`): the differences use its first ``k`` (option
+    ``"hat"``: the hat basis), matching all of them.
+
+    Returns
+    -------
+    (Basis, LBBasis or None)
     """
     o = DifferenceOptions.of(options, **fields)
     ops = laplacian_operators(mesh, method=o.laplacian, mass=o.mass)
-    if o.option == "lb":
-        kt = o.member_k(base.size, mesh.n_vertices)
-        target = lb_basis(mesh, kt, operators=ops, solver=o.solver, cache_dir=o.cache_dir)
-    else:
-        target = hat_basis(mesh, operators=ops)
-    return FunctionalMap.from_correspondence(correspondence, base, target)
+    if not estimate:
+        B = hat_basis(mesh, operators=ops) if o.option == "hat" else lb_basis(
+            mesh, o.k, operators=ops, solver=o.solver, cache_dir=o.cache_dir)
+        return B, None
+    ks = match_sizes(o.matching)[0]
+    kk = ks if o.option == "hat" else max(o.k, ks)
+    L = lb_basis(mesh, min(kk, mesh.n_vertices - 1), operators=ops, solver=o.solver, cache_dir=o.cache_dir)
+    if o.option == "hat":
+        return hat_basis(mesh, operators=ops), L
+    return (L if L.size == o.k else L.truncate(o.k)), L
+
+
+def base_basis(mesh: Mesh, options: DifferenceOptions | None = None, **fields) -> Basis:
+    """The basis of the base shape for the options (``fields``: as in :meth:`DifferenceOptions.of`)."""
+    return base_bases(mesh, options, **fields)[0]
+
+
+def match_sizes(matching) -> tuple:
+    """``(k_source, k_target)``: the LB basis sizes that :func:`shapediffs.matching.match`
+    needs with these :class:`~shapediffs.matching.MatchOptions` (``None``: the defaults)."""
+    from .matching import MatchOptions
+
+    o = MatchOptions() if matching is None else matching
+    return o.basis_sizes()
+
+
+@dataclass(frozen=True, eq=False)
+class MemberResult:
+    """One member's differences and the correspondence they were computed from.
+
+    Attributes
+    ----------
+    area, conformal : ShapeDifference
+        ``V_{M,N}`` and ``R_{M,N}``.
+    fmap : FunctionalMap
+        ``F: L2(M) -> L2(N)``.
+    correspondence : None, (n_N,) int array or sparse matrix
+        As given, or for an :class:`Estimate` the estimated ``T: N -> M``.
+    match_seconds : dict
+        Per-stage time of the estimation (empty when the map was given).
+    """
+
+    area: object
+    conformal: object
+    fmap: FunctionalMap
+    correspondence: object
+    match_seconds: dict
+
+
+def member_result(base: Basis, mesh: Mesh, correspondence=None, options: DifferenceOptions | None = None, *,
+                  match_basis=None, **fields) -> MemberResult:
+    """A member's differences, its map estimated first when ``correspondence`` is an :class:`Estimate`.
+
+    Parameters
+    ----------
+    base : Basis
+        The base's basis for the differences (:func:`base_bases`).
+    mesh : Mesh
+        The member ``N``.
+    correspondence : None, (n_N,) int array, (n_N, n_M) sparse matrix or Estimate
+        As in :func:`member_differences`; an :class:`Estimate` is replaced by
+        ``T = match(M, N).p2p``, computed with the member's LB basis (solved
+        once: for option ``"lb"`` it also gives the member's basis of the
+        differences, ``max(k_target, k_target of matching)`` eigenpairs).
+    options : DifferenceOptions, optional
+    match_basis : LBBasis, optional
+        The base's LB basis for matching (:func:`base_bases`); needed for an
+        :class:`Estimate`.
+    """
+    fmap, corr, seconds = _member_map(base, mesh, correspondence, DifferenceOptions.of(options, **fields),
+                                      match_basis)
+    V, R = shape_differences(fmap)
+    return MemberResult(V, R, fmap, corr, seconds)
+
+
+def _member_map(base, mesh, correspondence, o, match_basis):
+    """``(F, correspondence, match seconds)`` of one member (see :func:`member_result`)."""
+    ops = laplacian_operators(mesh, method=o.laplacian, mass=o.mass)
+    kt = o.member_k(base.size, mesh.n_vertices) if o.option == "lb" else None
+    target = None
+    seconds = {}
+    if isinstance(correspondence, Estimate):
+        from .matching import match
+
+        if match_basis is None:
+            raise ValueError("estimating a member's map needs the base's LB basis for matching (match_basis=)")
+        km = match_sizes(o.matching)[1]
+        L = lb_basis(mesh, min(max(km, kt or 0), mesh.n_vertices - 1), operators=ops, solver=o.solver,
+                     cache_dir=o.cache_dir)
+        res = match(match_basis.mesh, mesh, options=o.matching, landmarks=correspondence.landmarks,
+                    source_basis=match_basis, target_basis=L)
+        correspondence, seconds = np.asarray(res.p2p, dtype=np.int64), dict(res.seconds)
+        if kt is not None:
+            target = L if L.size == kt else L.truncate(kt)
+    if target is None:
+        target = lb_basis(mesh, kt, operators=ops, solver=o.solver, cache_dir=o.cache_dir) if kt is not None \
+            else hat_basis(mesh, operators=ops)
+    return FunctionalMap.from_correspondence(correspondence, base, target), correspondence, seconds
 
 
 def member_differences(base: Basis, mesh: Mesh, correspondence=None, options: DifferenceOptions | None = None,
@@ -213,9 +336,8 @@ def member_differences(base: Basis, mesh: Mesh, correspondence=None, options: Di
     (ShapeDifference, ShapeDifference, FunctionalMap)
         ``V_{M,N}``, ``R_{M,N}`` and the functional map ``F: L2(M) -> L2(N)``.
     """
-    fmap = member_map(base, mesh, correspondence, DifferenceOptions.of(options, **fields))
-    V, R = shape_differences(fmap)
-    return V, R, fmap
+    r = member_result(base, mesh, correspondence, DifferenceOptions.of(options, **fields))
+    return r.area, r.conformal, r.fmap
 
 
 # -- the in-memory parallel executor ------------------------------------------
@@ -250,13 +372,14 @@ def _pool_member(task: dict) -> dict:
         _POOL_BASES.clear()
         with open(path, "rb") as fh:
             _POOL_BASES[path] = pickle.load(fh)
-    base = _POOL_BASES[path]
+    base, match_basis = _POOL_BASES[path]
     mesh = task["mesh"]
     if not isinstance(mesh, Mesh):
         mesh = load_mesh(mesh)
-    fmap = member_map(base, mesh, task["correspondence"], task["options"])
-    return {"index": task["index"], "area": gram(fmap, "area"),
-            "conformal": gram(fmap, "conformal"), "seconds": time.perf_counter() - t0}
+    fmap, corr, _ = _member_map(base, mesh, task["correspondence"], task["options"], match_basis)
+    return {"index": task["index"], "area": gram(fmap, "area"), "conformal": gram(fmap, "conformal"),
+            "estimated": corr if isinstance(task["correspondence"], Estimate) else None,
+            "seconds": time.perf_counter() - t0}
 
 
 def compute_differences(
@@ -279,9 +402,11 @@ def compute_differences(
         workers when ``workers > 1``); a path's shape name is its file stem.
     base : int or str
         Index or name of the base shape.
-    correspondences : sequence, optional
-        One entry per mesh as in :func:`member_differences` (``None`` entries
-        or ``None`` overall: identical tessellations).
+    correspondences : sequence or "estimate", optional
+        One entry per mesh as in :func:`member_result` (``None`` entries or
+        ``None`` overall: identical tessellations; :class:`Estimate` entries,
+        or ``"estimate"`` for all: maps estimated by
+        :func:`shapediffs.matching.match`, kept in ``DifferenceSet.maps``).
     options : DifferenceOptions, optional
         Basis option, sizes, Laplacian and solver (default
         :class:`DifferenceOptions()`).
@@ -317,9 +442,16 @@ def compute_differences(
     if len(set(names)) != len(names):
         raise ValueError("shape names must be unique within a collection")
     bi = names.index(base) if isinstance(base, str) else int(base)
+    if isinstance(correspondences, str):
+        if correspondences != "estimate":
+            raise ValueError(f"correspondences={correspondences!r}: give a sequence, None or 'estimate'")
+        correspondences = [Estimate()] * len(items)
     corr = list(correspondences) if correspondences is not None else [None] * len(items)
     if len(corr) != len(items):
         raise ValueError(f"{len(corr)} correspondences for {len(items)} meshes")
+    if isinstance(corr[bi], Estimate):
+        corr[bi] = None  # the base's map to itself is the identity
+    estimate = any(isinstance(c, Estimate) for c in corr)
     n_workers = default_workers() if workers is None else max(1, int(workers))
     seconds = {}
     pool = None
@@ -330,27 +462,31 @@ def compute_differences(
     try:
         t0 = time.perf_counter()
         base_mesh = items[bi] if isinstance(items[bi], Mesh) else load_mesh(items[bi])
-        B = base_basis(base_mesh, opts)
+        B, ML = base_bases(base_mesh, opts, estimate=estimate)
         seconds["base_basis"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         if pool is None:
-            area, conf = _members_serial(B, items, corr, opts, progress, blas_threads)
+            area, conf, maps = _members_serial((B, ML), items, corr, opts, progress, blas_threads)
         else:
-            area, conf, seconds["members_in_workers"] = _members_pool(pool, B, items, names, corr, opts, progress)
+            area, conf, maps, seconds["members_in_workers"] = _members_pool(pool, (B, ML), items, names, corr, opts,
+                                                                            progress)
         seconds["differences"] = time.perf_counter() - t0
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
     params = dict(option=opts.option, k=B.size, k_target=opts.k_target, laplacian=opts.laplacian, mass=opts.mass)
-    return DifferenceSet(names, names[bi], B, area, conf, seconds, params)
+    if estimate:
+        maps[bi] = np.arange(B.n_vertices, dtype=np.int64)
+    return DifferenceSet(names, names[bi], B, area, conf, seconds, params, {names[i]: maps[i] for i in sorted(maps)})
 
 
-def _members_serial(B, items, corr, opts, progress, blas_threads):
+def _members_serial(bases, items, corr, opts, progress, blas_threads):
     from threadpoolctl import threadpool_limits
 
     from .mesh import load_mesh
 
-    area, conf = [], []
+    B, ML = bases
+    area, conf, maps = [], [], {}
     it = range(len(items))
     if progress:
         from tqdm.auto import tqdm
@@ -359,24 +495,27 @@ def _members_serial(B, items, corr, opts, progress, blas_threads):
     with threadpool_limits(blas_threads) if blas_threads else contextlib.nullcontext():
         for i in it:
             mesh = items[i] if isinstance(items[i], Mesh) else load_mesh(items[i])
-            V, R, _ = member_differences(B, mesh, corr[i], opts)
-            area.append(V)
-            conf.append(R)
-    return area, conf
+            r = member_result(B, mesh, corr[i], opts, match_basis=ML)
+            area.append(r.area)
+            conf.append(r.conformal)
+            if isinstance(corr[i], Estimate):
+                maps[i] = r.correspondence
+    return area, conf, maps
 
 
-def _members_pool(pool, B, items, names, corr, opts, progress):
+def _members_pool(pool, bases, items, names, corr, opts, progress):
     import pickle
     import tempfile
 
     from ._workers import drain, submit
 
-    area, conf = [None] * len(items), [None] * len(items)
+    B = bases[0]
+    area, conf, maps = [None] * len(items), [None] * len(items), {}
     cpu = [0.0]
     with tempfile.TemporaryDirectory(prefix="shapediffs-") as tmp:
         base_file = str(Path(tmp) / "base.pickle")
         with open(base_file, "wb") as fh:
-            pickle.dump(B, fh, protocol=pickle.HIGHEST_PROTOCOL)
+            pickle.dump(bases, fh, protocol=pickle.HIGHEST_PROTOCOL)
         futs = {submit(pool, _pool_member, dict(index=i, mesh=items[i], correspondence=corr[i], options=opts,
                                                 base_file=base_file)): names[i] for i in range(len(items))}
         bar = None
@@ -390,6 +529,8 @@ def _members_pool(pool, B, items, names, corr, opts, progress):
             i = r["index"]
             area[i] = difference_from_gram(B, "area", r["area"], target=names[i])
             conf[i] = difference_from_gram(B, "conformal", r["conformal"], target=names[i])
+            if r["estimated"] is not None:
+                maps[i] = r["estimated"]
             if bar is not None:
                 bar.update(1)
 
@@ -398,4 +539,4 @@ def _members_pool(pool, B, items, names, corr, opts, progress):
         finally:
             if bar is not None:
                 bar.close()
-    return area, conf, cpu[0]
+    return area, conf, maps, cpu[0]

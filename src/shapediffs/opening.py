@@ -53,7 +53,8 @@ class OpenedCollection:
         return self._mesh(self.base)
 
 
-def open_collection(location, *, option: str = "lb-hat", k: int = 40, base: str | None = None) -> OpenedCollection:
+def open_collection(location, *, option: str = "lb-hat", k: int = 40, base: str | None = None,
+                    maps: str = "given") -> OpenedCollection:
     """A store, or a source whose differences are computed in memory.
 
     Parameters
@@ -62,6 +63,10 @@ def open_collection(location, *, option: str = "lb-hat", k: int = 40, base: str 
         A store (``shapediffs compute --store``) or a folder / manifest.
     option, k, base
         Used only for a source (:func:`shapediffs.collection.compute_differences`).
+    maps : {"given", "estimate"}
+        For a source: its own correspondences, or maps estimated by matching
+        (:func:`shapediffs.sources.load_source`); a store's maps are those it
+        was computed with, so ``"estimate"`` with a store is an error.
 
     Raises
     ------
@@ -75,12 +80,15 @@ def open_collection(location, *, option: str = "lb-hat", k: int = 40, base: str 
     except StoreError as exc:
         store_error = exc
     else:
+        if maps != "given":
+            raise StoreError(f"{st.location}: is a store, whose maps were fixed when it was computed; --maps "
+                             f"{maps} applies to a source (recompute with `shapediffs compute SOURCE --maps {maps}`)")
         return OpenedCollection(st.location, st.names, st.base, st.differences, st.correspondence, st.mesh, "store")
     from .collection import compute_differences
     from .sources import SourceError, load_source
 
     try:
-        src = load_source(location, base=base)
+        src = load_source(location, base=base, maps=maps)
     except SourceError as exc:
         raise SourceError(f"{location}: neither a store ({store_error}) nor a source ({exc})") from None
 
@@ -92,4 +100,8 @@ def open_collection(location, *, option: str = "lb-hat", k: int = 40, base: str 
             corr = None
         return compute_differences(meshes, base=src.base, correspondences=corr, option=option, k=k)
 
+    if src.kind == "estimate":
+        coll = OpenedCollection(os.fspath(src.path), src.names, src.base, diffs, None, src.mesh, "source")
+        coll._corr = lambda name: coll.differences().maps[name]  # known once estimated
+        return coll
     return OpenedCollection(os.fspath(src.path), src.names, src.base, diffs, src.correspondence, src.mesh, "source")

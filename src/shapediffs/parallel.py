@@ -48,8 +48,9 @@ _BASES: dict = {}
 _SOURCES: dict = {}
 
 
-def _base_basis(location, bkey, bsum):
-    from .store import StoreError, basis_from, read_entry
+def _base_bases(location, bkey, bsum):
+    """The base's basis and its LB basis for matching (or ``None``), read once per process."""
+    from .store import StoreError, basis_from, match_basis_from, read_entry
 
     key = (location, bkey, bsum)
     if key not in _BASES:
@@ -58,7 +59,7 @@ def _base_basis(location, bkey, bsum):
             raise StoreError(f"{location}: the base entry changed during the run (another run on this store?); "
                              "re-run the command")
         _BASES.clear()
-        _BASES[key] = basis_from(arrays, attrs)
+        _BASES[key] = (basis_from(arrays, attrs), match_basis_from(arrays, attrs))
     return _BASES[key]
 
 
@@ -85,18 +86,19 @@ def compute_member(task: dict, source=None) -> dict:
     :class:`~shapediffs.sources.Source` (default: the one the worker process
     was started with).
     """
-    from .collection import member_differences
+    from .collection import Estimate, member_result
     from .store import member_entry, write_entry
 
     t0 = time.perf_counter()
     opts = task["options"]
     name = task["name"]
     src = _source(source if source is not None else _WORKER_SOURCE[-1], task["run"])
-    basis = _base_basis(task["store"], task["base_key"], task["base_checksum"])
+    basis, match_basis = _base_bases(task["store"], task["base_key"], task["base_checksum"])
     mesh = src.mesh(name)
     corr = src.correspondence(name)
-    V, R, fmap = member_differences(basis, mesh, corr, opts)
-    arrays, attrs = member_entry(name, mesh, V, R, fmap, corr, option=opts.option)
+    r = member_result(basis, mesh, corr, opts, match_basis=match_basis)
+    arrays, attrs = member_entry(name, mesh, r.area, r.conformal, r.fmap, r.correspondence, option=opts.option,
+                                 estimated=r.match_seconds if isinstance(corr, Estimate) else None)
     write_entry(task["store"], task["path"], arrays, attrs,
                 {"key": task["key"], "base_key": task["base_key"], "base_checksum": task["base_checksum"]})
     return {"name": name, "seconds": time.perf_counter() - t0, "pid": os.getpid()}
@@ -282,7 +284,7 @@ def compute_store(
     """
     from . import __version__
     from . import store as st
-    from .collection import DifferenceOptions, base_basis
+    from .collection import DifferenceOptions, base_bases
     from .sources import Source, file_sha256, load_source
 
     log = log or (lambda msg: None)
@@ -291,7 +293,8 @@ def compute_store(
     opts = DifferenceOptions.of(options, **fields)
     option = opts.option
     loc = st.normalize_location(store)
-    params = opts.parameters()
+    estimate = src.kind == "estimate"
+    params = opts.parameters(estimate=estimate)
     src._meshes.clear()  # files may have changed since the Source was used
     run = uuid.uuid4().hex
     hashes = {p: file_sha256(p) for p in src.files}
@@ -321,10 +324,14 @@ def compute_store(
             # start the workers now, to import while this process solves the base
             pool = _LocalPool(src, min(n_workers, len(src.names)))
         if base_computed:
-            log(f"base {src.base!r}: computing its basis ({'hat' if option == 'hat' else f'{opts.k} eigenpairs'})"
-                + ("" if why.startswith("missing") else f" [entry {why}]"))
-            B = base_basis(src.mesh(src.base), opts)
-            arrays, attrs = st.base_entry(B)
+            what = "hat" if option == "hat" else f"{opts.k} eigenpairs"
+            if estimate:
+                what += f"; {params['match_k'][0]} LB eigenpairs for matching" if option == "hat" else \
+                    f", {max(opts.k, params['match_k'][0])} solved for matching"
+            log(f"base {src.base!r}: computing its basis ({what})" + ("" if why.startswith("missing") else
+                                                                      f" [entry {why}]"))
+            B, ML = base_bases(src.mesh(src.base), opts, estimate=estimate)
+            arrays, attrs = st.base_entry(B, ML)
             bsum = st.write_entry(loc, "base", arrays, attrs, {"key": bkey})["checksum"]
         _BASES.clear()
 

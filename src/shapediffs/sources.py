@@ -17,7 +17,7 @@ Manifest (TOML or YAML)
 -----------------------
 A ``.toml``, ``.yaml`` or ``.yml`` file; paths are relative to the manifest::
 
-    correspondence = "template"   # identical (default) | p2p | template | fuzzy
+    correspondence = "template"   # identical (default) | p2p | template | fuzzy | estimate
     one_based = true              # index files count from 1 (.vts files do)
     base = "mesh052"              # default: the first shape
     map = "corres/{name}.vts"     # per-shape correspondence file (optional pattern)
@@ -33,9 +33,9 @@ A ``.toml``, ``.yaml`` or ``.yml`` file; paths are relative to the manifest::
     file = "maps/2_to_1"
 
 Top-level keys: ``shapes`` (required), ``base``, ``correspondence``,
-``one_based``, ``map``, ``maps``, ``description``.  Shape tables have ``file``
-(required), ``name`` (default: the file stem) and ``map``.  Unknown keys are
-errors.
+``one_based``, ``map``, ``maps``, ``landmarks``, ``description``.  Shape
+tables have ``file`` (required), ``name`` (default: the file stem), ``map``
+and ``landmarks``.  Unknown keys are errors.
 
 Correspondence kinds (``T: N -> base`` as in ``docs/conventions.md``)
 ---------------------------------------------------------------------
@@ -61,6 +61,18 @@ Correspondence kinds (``T: N -> base`` as in ``docs/conventions.md``)
     A ``scipy.sparse.save_npz`` file per shape: an ``(n_shape, n_base)``
     row-stochastic matrix (row ``i``: a distribution over base vertices for
     vertex ``i`` of the shape).  The base's own file may be omitted (identity).
+``estimate``
+    No map files: each member's map to the base is estimated by
+    :func:`shapediffs.matching.match` (base = source, member = target) when
+    the differences are computed; :meth:`Source.correspondence` gives an
+    :class:`~shapediffs.collection.Estimate`.  Optional landmarks: a
+    per-shape file (``landmarks`` in a shape table, or a top-level pattern
+    ``landmarks = "lm/{name}.txt"``) lists ``L`` vertices of that shape, one
+    per line (0-based unless ``one_based``), in an order common to the
+    collection: landmark ``j`` of a member matches landmark ``j`` of the base.
+    When any member has landmarks the base needs a file too, with as many
+    lines.  ``load_source(..., maps="estimate")`` (``--maps estimate``) turns
+    any folder or manifest into this kind: its map files are then ignored.
 
 Errors are :class:`SourceError` (a :class:`ValueError`) naming the file, the
 fault and what to do.
@@ -86,6 +98,7 @@ __all__ = [
     "Source",
     "load_source",
     "CORRESPONDENCES",
+    "MAPS",
     "MANIFEST_SUFFIXES",
     "file_sha256",
     "read_index_file",
@@ -94,12 +107,14 @@ __all__ = [
 ]
 
 #: Correspondence kinds of a manifest.
-CORRESPONDENCES = ("identical", "p2p", "template", "fuzzy")
+CORRESPONDENCES = ("identical", "p2p", "template", "fuzzy", "estimate")
+#: What ``maps=`` of :func:`load_source` (``--maps``) accepts: as the source says, or estimated.
+MAPS = ("given", "estimate")
 #: Suffixes read as manifests.
 MANIFEST_SUFFIXES = (".toml", ".yaml", ".yml")
 
-_TOP_KEYS = {"shapes", "base", "correspondence", "one_based", "map", "maps", "description"}
-_SHAPE_KEYS = {"name", "file", "map"}
+_TOP_KEYS = {"shapes", "base", "correspondence", "one_based", "map", "maps", "landmarks", "description"}
+_SHAPE_KEYS = {"name", "file", "map", "landmarks"}
 _MAP_KEYS = {"from", "to", "file"}
 
 
@@ -264,7 +279,8 @@ class Source:
     base : str
         Name of the base shape.
     kind : str
-        Correspondence kind: ``identical``, ``p2p``, ``template`` or ``fuzzy``.
+        Correspondence kind: ``identical``, ``p2p``, ``template``, ``fuzzy``
+        or ``estimate``.
     one_based : bool
         Index files count from 1.
     mesh_files : dict
@@ -274,6 +290,8 @@ class Source:
         ``template``: ``.vts``; ``fuzzy``: ``.npz``).
     pair_maps : list of (from, to, Path)
         ``p2p`` maps between two shapes.
+    landmark_files : dict
+        Name -> landmark file (``estimate``; see the module docstring).
     """
 
     path: Path
@@ -284,6 +302,7 @@ class Source:
     mesh_files: dict = field(default_factory=dict)
     map_files: dict = field(default_factory=dict)
     pair_maps: list = field(default_factory=list)
+    landmark_files: dict = field(default_factory=dict)
 
     #: meshes kept in memory besides the base (those of the p2p chain being read)
     mesh_cache_size = 4
@@ -316,6 +335,7 @@ class Source:
     def files(self) -> list:
         """Every input file (meshes and correspondence files), for hashing."""
         out = list(self.mesh_files.values()) + list(self.map_files.values()) + [p for _, _, p in self.pair_maps]
+        out += list(self.landmark_files.values())
         seen, uniq = set(), []
         for p in out:
             if p not in seen:
@@ -379,6 +399,8 @@ class Source:
             files += [self.map_files[name], self.map_files[self.base]]
         elif self.kind == "fuzzy" and name in self.map_files:
             files.append(self.map_files[name])
+        elif self.kind == "estimate" and name in self.landmark_files:
+            files += [self.landmark_files[name], self.landmark_files[self.base]]
         return files
 
     # -- content ----------------------------------------------------------
@@ -408,6 +430,9 @@ class Source:
             ``p2p`` and ``template``: ``T[i]`` = base vertex matched to vertex ``i``.
         (n_shape, n_base) scipy.sparse.csr_matrix
             ``fuzzy``: row-stochastic.
+        Estimate
+            ``estimate`` (the base itself: the identity index array), with the
+            landmark pairs ``(base vertex, shape vertex)`` when given.
         """
         self._check_name(name)
         kind = self.kind
@@ -433,6 +458,12 @@ class Source:
             vb = self._vts(self.base, None)
             vn = self._vts(name, vb.size)
             return template_to_base(self.mesh(name).vertices, vn, vb)
+        if kind == "estimate":
+            if name == self.base:
+                return np.arange(nb, dtype=np.int64)
+            from .collection import Estimate
+
+            return Estimate(self.landmarks(name))
         if kind == "fuzzy":
             p = self.map_files.get(name)
             if p is None:
@@ -441,6 +472,33 @@ class Source:
                 raise SourceError(f"{self.path}: shape {name!r} has no fuzzy map file; add 'map' for it")
             return self._fuzzy(name, p, nb)
         raise SourceError(f"{self.path}: unknown correspondence {kind!r}")  # pragma: no cover
+
+    def landmarks(self, name: str):
+        """``(L, 2)`` landmark pairs (column 0: base vertex, column 1: vertex of ``name``),
+        or ``None`` when the shape has no landmark file."""
+        self._check_name(name)
+        p = self.landmark_files.get(name)
+        if p is None:
+            return None
+        if self.base not in self.landmark_files:
+            raise SourceError(f"{self.path}: shape {name!r} has landmarks but the base {self.base!r} has none; give "
+                              "the base a landmark file (its landmark j matches landmark j of every shape)")
+        base_lm = self._landmark_vertices(self.base, None)
+        lm = self._landmark_vertices(name, base_lm.size)
+        return np.column_stack([base_lm, lm])
+
+    def _landmark_vertices(self, name, n_lines):
+        p = self.landmark_files[name]
+        idx = read_index_file(p, n_lines=n_lines, n_range=self._n(name), one_based=self.one_based,
+                              what=f"landmark file of {name!r}",
+                              fix_lines="one line per landmark, as many as the base's landmark file")
+        _, first, counts = np.unique(idx, return_index=True, return_counts=True)
+        if (counts > 1).any():
+            j = int(np.flatnonzero(counts > 1)[0])
+            dup = int(np.flatnonzero(idx == idx[first[j]])[1])
+            raise SourceError(f"{p}: landmark file of {name!r}: line {dup + 1} repeats vertex {int(idx[dup])} "
+                              f"(line {int(first[j]) + 1}); each landmark is a distinct vertex")
+        return idx
 
     def _vts(self, name, n_lines):
         p = self.map_files.get(name)
@@ -571,13 +629,16 @@ def _unknown(path, keys, allowed, where):
         )
 
 
-def _manifest_source(path: Path, base) -> Source:
+def _manifest_source(path: Path, base, estimate: bool = False) -> Source:
     data = _read_manifest(path)
     _unknown(path, data, _TOP_KEYS, "the manifest")
     root = path.parent
     kind = data.get("correspondence", "identical")
     if kind not in CORRESPONDENCES:
         raise SourceError(f"{path}: correspondence = {kind!r} is unknown; use one of {', '.join(CORRESPONDENCES)}")
+    given = kind
+    if estimate:
+        kind = "estimate"
     one_based = data.get("one_based", False)
     if not isinstance(one_based, bool):
         raise SourceError(f"{path}: one_based must be true or false, got {one_based!r}")
@@ -591,9 +652,29 @@ def _manifest_source(path: Path, base) -> Source:
     pattern = data.get("map")
     if pattern is not None and not isinstance(pattern, str):
         raise SourceError(f"{path}: 'map' must be a path pattern such as 'corres/{{name}}.vts'")
-    mesh_files, map_files = {}, {}
+    lm_pattern = data.get("landmarks")
+    if lm_pattern is not None and not isinstance(lm_pattern, str):
+        raise SourceError(f"{path}: 'landmarks' must be a path pattern such as 'landmarks/{{name}}.txt'")
+    mesh_files, map_files, landmark_files = {}, {}, {}
 
-    def add(name, file, mapfile, where):
+    def add_landmarks(name, stem, lmfile, where):
+        if lmfile is None and lm_pattern is not None:
+            try:
+                lmfile = lm_pattern.format(name=name, stem=stem)
+            except (KeyError, IndexError, ValueError) as exc:
+                raise SourceError(f"{path}: 'landmarks' pattern {lm_pattern!r} is invalid ({exc}); use {{name}} or "
+                                  "{stem}") from None
+        if lmfile is None:
+            return
+        if kind != "estimate":
+            raise SourceError(f"{path}: {where}: landmarks are used when maps are estimated; set correspondence = "
+                              "'estimate' (or pass --maps estimate), or remove them")
+        q = (root / lmfile) if not os.path.isabs(lmfile) else Path(lmfile)
+        if not q.is_file():
+            raise SourceError(f"{path}: {where}: landmark file {q} (of shape {name!r}) not found")
+        landmark_files[name] = q
+
+    def add(name, file, mapfile, where, lmfile=None):
         p = (root / file) if not os.path.isabs(file) else Path(file)
         if p.suffix.lower() not in SUPPORTED_SUFFIXES:
             raise SourceError(f"{path}: {where}: {file!r} is not a mesh file ({', '.join(SUPPORTED_SUFFIXES)})")
@@ -603,6 +684,9 @@ def _manifest_source(path: Path, base) -> Source:
         if name in mesh_files:
             raise SourceError(f"{path}: {where}: shape name {name!r} appears twice; names must be unique")
         mesh_files[name] = p
+        add_landmarks(name, p.stem, lmfile, where)
+        if kind == "estimate":
+            return  # maps are estimated: map files (of the manifest's own kind) are not read
         if mapfile is None and pattern is not None:
             try:
                 mapfile = pattern.format(name=name, stem=p.stem)
@@ -632,13 +716,14 @@ def _manifest_source(path: Path, base) -> Source:
             _unknown(path, entry, _SHAPE_KEYS, where)
             if "file" not in entry:
                 raise SourceError(f"{path}: {where} has no 'file' (the mesh path)")
-            add(entry.get("name"), str(entry["file"]), entry.get("map"), where)
+            add(entry.get("name"), str(entry["file"]), entry.get("map"), where,
+                None if entry.get("landmarks") is None else str(entry["landmarks"]))
         else:
             raise SourceError(f"{path}: {where} must be a path or a table, got {entry!r}")
     names = list(mesh_files)
     base = _pick_base(path, names, data.get("base") if base is None else base)
     pair_maps = []
-    maps = data.get("maps", [])
+    maps = [] if estimate else data.get("maps", [])
     if maps and kind != "p2p":
         raise SourceError(f"{path}: 'maps' entries need correspondence = 'p2p' (it is {kind!r})")
     if not isinstance(maps, list):
@@ -659,7 +744,13 @@ def _manifest_source(path: Path, base) -> Source:
         if not q.is_file():
             raise SourceError(f"{path}: {where}: map file {q} ({frm} -> {to}) not found")
         pair_maps.append((frm, to, q))
-    src = Source(path, names, base, kind, one_based, mesh_files, map_files, pair_maps)
+    if landmark_files and base not in landmark_files:
+        raise SourceError(f"{path}: {len(landmark_files)} shape(s) have landmark files but the base {base!r} has none; "
+                          "give the base one (its landmark j matches landmark j of every shape)")
+    if given == "estimate" and (pattern is not None or any(isinstance(e, dict) and "map" in e for e in shapes)):
+        raise SourceError(f"{path}: 'map' given but correspondence = 'estimate' (maps are estimated); remove it or "
+                          "set the correspondence it belongs to")
+    src = Source(path, names, base, kind, one_based, mesh_files, map_files, pair_maps, landmark_files)
     if kind == "template":
         missing = [n for n in names if n not in map_files]
         if missing:
@@ -679,7 +770,7 @@ def _manifest_source(path: Path, base) -> Source:
     return src
 
 
-def load_source(path, *, base: str | None = None) -> Source:
+def load_source(path, *, base: str | None = None, maps: str = "given") -> Source:
     """Read a collection: a folder of meshes or a manifest (TOML / YAML).
 
     Parameters
@@ -690,6 +781,11 @@ def load_source(path, *, base: str | None = None) -> Source:
     base : str, optional
         Name of the base shape; overrides the manifest's ``base``
         (default: the first shape).
+    maps : {"given", "estimate"}
+        ``"given"``: the correspondence the folder (identical) or manifest
+        names; ``"estimate"``: every member's map to the base is estimated
+        (correspondence ``estimate``; a manifest's map files are ignored, its
+        landmark files used).
 
     Returns
     -------
@@ -704,11 +800,16 @@ def load_source(path, *, base: str | None = None) -> Source:
     p = Path(os.fspath(path))
     if not p.exists():
         raise SourceError(f"{p}: not found (current directory: {os.getcwd()}); give a folder of meshes or a manifest")
+    if maps not in MAPS:
+        raise SourceError(f"maps={maps!r} is unknown; use one of {', '.join(MAPS)}")
     p = Path(os.path.abspath(p))  # workers of another process or machine open the same files
     if p.is_dir():
-        return _folder_source(p, base)
+        src = _folder_source(p, base)
+        if maps == "estimate":
+            src.kind = "estimate"
+        return src
     if p.suffix.lower() in MANIFEST_SUFFIXES:
-        return _manifest_source(p, base)
+        return _manifest_source(p, base, estimate=maps == "estimate")
     raise SourceError(
         f"{p}: not a folder and not a manifest ({', '.join(MANIFEST_SUFFIXES)}); point SOURCE at a folder of "
         "meshes or at a collection manifest"

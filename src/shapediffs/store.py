@@ -179,25 +179,34 @@ def _hash_json(obj) -> str:
 
 
 def base_key(mesh_sha256: str, params: dict) -> str:
-    """Key of the base entry: base mesh file + option + k + Laplacian options."""
+    """Key of the base entry: base mesh file + option + k + Laplacian options (+ the LB
+    size matching needs, ``params["match_k"]``, when maps are estimated)."""
     option = params["option"]
-    return _hash_json({
+    fields = {
         "role": "base", "format_version": FORMAT_VERSION, "mesh": mesh_sha256, "option": option,
         "k": None if option == "hat" else int(params["k"]),
         "laplacian": params["laplacian"], "mass": params["mass"],
-    })
+    }
+    if params.get("match_k") is not None:
+        fields["match_k"] = int(params["match_k"][0])
+    return _hash_json(fields)
 
 
 def member_key(bkey: str, input_sha256: list, params: dict, *, kind: str, one_based: bool, is_base: bool) -> str:
-    """Key of a member entry: base key, member input files, correspondence kind, options."""
+    """Key of a member entry: base key, member input files, correspondence kind, options
+    (for ``estimate``: also the matching options, ``params["matching"]``)."""
     option = params["option"]
-    return _hash_json({
+    fields = {
         "role": "member", "format_version": FORMAT_VERSION, "base_key": bkey, "inputs": list(input_sha256),
-        "correspondence": kind, "one_based": bool(one_based) if kind in ("p2p", "template") else None,
+        "correspondence": kind, "one_based": bool(one_based) if kind in ("p2p", "template", "estimate") else None,
         "is_base": bool(is_base), "option": option,
         "k_target": params.get("k_target") if option == "lb" else None,
         "laplacian": params["laplacian"], "mass": params["mass"],
-    })
+    }
+    if kind == "estimate":
+        fields["matching"] = params["matching"]
+        fields["match_k"] = params["match_k"]
+    return _hash_json(fields)
 
 
 def _array_sha256(name: str, a: np.ndarray) -> str:
@@ -417,16 +426,25 @@ def mesh_from(arrays, name):
     return Mesh(arrays["vertices"], arrays["faces"], name=name, validate=False)
 
 
-def base_entry(basis):
-    """Arrays and attributes of the base entry of a basis (LB or hat)."""
+def base_entry(basis, match_basis=None):
+    """Arrays and attributes of the base entry of a basis (LB or hat).
+
+    ``match_basis``: the base's LB basis for matching when maps are estimated
+    (:func:`shapediffs.collection.base_bases`); its eigenpairs are stored in
+    place of the basis' own (which are its first ``size``), attribute
+    ``match_size`` their count.
+    """
     arrays, attrs = {}, {"name": basis.mesh.name, "basis": basis.kind, "size": int(basis.size)}
     _mesh_arrays(basis.mesh, arrays)
     _operator_arrays(basis.operators, arrays, attrs)
-    if basis.kind == "lb":
-        arrays["eigenvalues"] = basis.eigenvalues
-        arrays["eigenvectors"] = basis.eigenvectors
-        info = {k: v for k, v in getattr(basis, "info", {}).items() if isinstance(v, (str, int, float, bool))}
+    lb = match_basis if match_basis is not None else basis if basis.kind == "lb" else None
+    if lb is not None:
+        arrays["eigenvalues"] = lb.eigenvalues
+        arrays["eigenvectors"] = lb.eigenvectors
+        info = {k: v for k, v in getattr(lb, "info", {}).items() if isinstance(v, (str, int, float, bool))}
         attrs["solver"] = info
+    if match_basis is not None:
+        attrs["match_size"] = int(match_basis.size)
     return arrays, attrs
 
 
@@ -437,12 +455,27 @@ def basis_from(arrays, attrs):
     mesh = mesh_from(arrays, attrs["name"])
     ops = operators_from(arrays, attrs)
     if attrs["basis"] == "lb":
-        return LBBasis(mesh, ops, arrays["eigenvalues"], arrays["eigenvectors"], info={"store": True})
+        k = int(attrs["size"])
+        return LBBasis(mesh, ops, arrays["eigenvalues"][:k], arrays["eigenvectors"][:, :k], info={"store": True})
     return HatBasis(mesh, ops)
 
 
-def member_entry(name, mesh, V, R, fmap, correspondence, *, option):
-    """Arrays and attributes of one member entry."""
+def match_basis_from(arrays, attrs):
+    """The base's LB basis for matching of a base entry (``None`` when maps are not estimated)."""
+    from .bases import LBBasis
+
+    if "match_size" not in attrs:
+        return None
+    return LBBasis(mesh_from(arrays, attrs["name"]), operators_from(arrays, attrs), arrays["eigenvalues"],
+                   arrays["eigenvectors"], info={"store": True})
+
+
+def member_entry(name, mesh, V, R, fmap, correspondence, *, option, estimated=None):
+    """Arrays and attributes of one member entry.
+
+    ``estimated``: for a map estimated by matching, its per-stage seconds
+    (the entry's correspondence is then ``"estimate"``: ``T`` as for p2p).
+    """
     arrays, attrs = {}, {"name": name, "option": option, "n_vertices": int(mesh.n_vertices)}
     _mesh_arrays(mesh, arrays)
     target = fmap.target
@@ -472,8 +505,10 @@ def member_entry(name, mesh, V, R, fmap, correspondence, *, option):
         attrs["correspondence"] = "fuzzy"
         put_matrix(arrays, attrs, "P", correspondence)
     else:
-        attrs["correspondence"] = "p2p"
+        attrs["correspondence"] = "p2p" if estimated is None else "estimate"
         arrays["T"] = np.asarray(correspondence, dtype=np.int64)
+        if estimated is not None:
+            attrs["match_seconds"] = {str(k): round(float(v), 4) for k, v in estimated.items()}
     return arrays, attrs
 
 
@@ -481,7 +516,7 @@ def _correspondence(arrays, attrs):
     kind = attrs.get("correspondence")
     if kind == "fuzzy":
         return get_matrix(arrays, attrs, "P")
-    if kind == "p2p":
+    if kind in ("p2p", "estimate"):
         return arrays["T"]
     return None
 

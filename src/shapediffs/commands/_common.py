@@ -23,6 +23,7 @@ __all__ = [
     "echo_json",
     "fail",
     "json_option",
+    "maps_option",
     "parse_view",
     "parse_views",
     "source_options",
@@ -63,8 +64,18 @@ def json_option(help: str = "Print the result as JSON (shapes by name)."):
     return click.option("--json", "as_json", is_flag=True, help=help)
 
 
+MAPS_HELP = ("'given': the correspondences the folder (identical) or manifest names; 'estimate': each member's "
+             "map to the base estimated by matching (as `shapediffs match`), with the manifest's landmarks if any.")
+
+
+def maps_option(help: str = MAPS_HELP):
+    """The ``--maps given|estimate`` choice (parameter ``maps``; :data:`shapediffs.sources.MAPS`)."""
+    return click.option("--maps", "maps", type=click.Choice(["given", "estimate"]), default="given",
+                        show_default=True, help=help)
+
+
 def source_options(func=None, *, k: int = 40, choices=("lb", "lb-hat", "hat")):
-    """``--basis`` and ``-k`` for a STORE argument that is a source computed in memory.
+    """``--basis``, ``-k`` and ``--maps`` for a STORE argument that is a source computed in memory.
 
     The decorated command receives them as one keyword ``source``, a dict of
     the keywords of :func:`shapediffs.opening.open_collection`.
@@ -72,8 +83,10 @@ def source_options(func=None, *, k: int = 40, choices=("lb", "lb-hat", "hat")):
 
     def decorate(f):
         @functools.wraps(f)
-        def wrapper(*args, option, k, **kw):
-            return f(*args, source={"option": option, "k": k}, **kw)
+        def wrapper(*args, option, k, maps, **kw):
+            return f(*args, source={"option": option, "k": k, "maps": maps}, **kw)
+
+        wrapper = maps_option("Maps when a STORE argument is a source: " + MAPS_HELP)(wrapper)
 
         wrapper = click.option("-k", "k", type=click.IntRange(2, 2000), default=k, show_default=True,
                                help="Base eigenfunctions when a STORE argument is a source.")(wrapper)

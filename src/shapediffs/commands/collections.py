@@ -13,7 +13,7 @@ import os
 import click
 
 from ..plots import UP_AXES
-from ._common import cli_errors, echo_json, json_option, parse_views
+from ._common import cli_errors, echo_json, json_option, maps_option, parse_views
 
 __all__ = ["compute", "pca", "pca_summary", "register", "variability", "variability_summary"]
 
@@ -44,24 +44,26 @@ __all__ = ["compute", "pca", "pca_summary", "register", "variability", "variabil
 @click.option("--solver", default="auto", show_default=True, help="Eigen-solver method (shapediffs.eigensolve).")
 @click.option("--cache-dir", type=click.Path(file_okay=False, path_type=str), default=None,
               help="Cache of eigenpairs keyed by mesh content (reused across stores).")
+@maps_option()
 @click.option("--overwrite", is_flag=True, help="Discard an existing store made with other parameters or version.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no messages.")
 @json_option("Print the run report (computed / reused shapes by name) as JSON.")
 def compute(source, store, base, option, k, k_target, workers, scheduler, laplacian, mass, solver, cache_dir,
-            overwrite, quiet, as_json):
+            maps, overwrite, quiet, as_json):
     """Compute the shape differences of a collection into a store.
 
     SOURCE is a folder of meshes (.off/.obj/.ply/.stl, identical tessellation; shape name = file
     stem) or a manifest (.toml/.yaml) naming shapes, base and correspondence (identical, p2p,
-    template, fuzzy). Re-running the same command resumes: only shapes without a valid entry
-    (missing, interrupted, corrupted, or whose inputs changed) are computed.
+    template, fuzzy, estimate). --maps estimate estimates every member's map to the base (in the
+    workers, stored with the differences). Re-running the same command resumes: only shapes without
+    a valid entry (missing, interrupted, corrupted, or whose inputs or options changed) are computed.
     """
     from ..parallel import compute_store
     from ..sources import load_source
 
     log = (lambda m: None) if quiet else (lambda m: click.echo(m, err=True))
     with cli_errors():
-        src = load_source(source, base=base)
+        src = load_source(source, base=base, maps=maps)
         report = compute_store(
             src, store, option=option, k=k, k_target=k_target, laplacian=laplacian, mass=mass, solver=solver,
             workers=workers, scheduler=scheduler, progress=not quiet, overwrite=overwrite, cache_dir=cache_dir,
