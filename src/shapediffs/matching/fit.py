@@ -1,0 +1,276 @@
+"""Functional-map estimation from descriptors: :class:`FitOptions` and :func:`fit_fmap`.
+
+Minimises the energy of :mod:`shapediffs.matching.energy` over ``C``
+``(k_N, k_M)``, ``F: L2(M) -> L2(N)`` (source ``M``, target ``N``), with the
+first column fixed as pyfmaps fixes it: the constant function of ``M`` maps to
+the constant function of ``N``, ``C[:, 0] = (s sqrt(area_N / area_M), 0, ..., 0)``
+(``s`` the sign of the two constant eigenvectors). The energy is quadratic, so
+
+* ``solver="rows"`` (descriptor and Laplacian terms only): each row of ``C`` is
+  an independent ``(k_M - 1)``-unknown linear solve;
+* ``solver="direct"``: one dense solve with the ``(k_N k_M)^2`` Hessian;
+* ``solver="lbfgs"``: scipy's L-BFGS-B on the vectorised value and gradient,
+  exactly as pyfmaps' ``FunctionalMapping.fit`` (same start, same tolerances);
+* ``solver="auto"``: ``rows`` when it applies, else ``direct`` up to
+  ``k_N k_M <= 3600`` (a 28 MB Hessian), else ``lbfgs``.
+
+The direct solvers return the exact minimiser, which L-BFGS approaches to its tolerance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from scipy.optimize import fmin_l_bfgs_b
+
+from ..bases import LBBasis
+from .energy import (
+    FmapEnergy,
+    canonical_scales,
+    laplacian_mask,
+    multiplication_operators,
+    orientation_operators,
+)
+
+__all__ = ["FitOptions", "fit_fmap", "fmap_energy", "initial_fmap"]
+
+SOLVERS = ("auto", "rows", "direct", "lbfgs")
+_DIRECT_MAX = 3600
+
+
+@dataclass(frozen=True)
+class FitOptions:
+    """How :func:`fit_fmap` estimates a functional map (defaults: pyfmaps' README pipeline).
+
+    Attributes
+    ----------
+    k_source, k_target : int
+        Basis sizes ``k_M`` (columns of ``C``) and ``k_N`` (rows).
+    w_descr, w_lap, w_dcomm, w_orient : float
+        Relative weights (>= 0, normalised to sum 1) of descriptor preservation, Laplacian commutativity,
+        descriptor commutativity and orientation preservation; each term is further divided by its canonical
+        scale (:func:`~shapediffs.matching.energy.canonical_scales`), so only the ratios matter.
+    laplacian : {"resolvent", "plain"}
+        Mask of the Laplacian term: the bounded resolvent mask of Ren et al. 2019, or ``(lambda^M - lambda^N)^2``.
+    resolvent_gamma : float
+        Exponent of the resolvent mask, in (0, 1].
+    orientation : {"preserving", "reversing"}
+        Which orientation the ``w_orient`` term favours (reversing: to match a shape with its mirror image).
+    solver : {"auto", "rows", "direct", "lbfgs"}
+        See the module docstring.
+    optinit : {"zeros", "identity"}
+        L-BFGS starting point (its first column is always the fixed constant column).
+    factr, pgtol : float
+        L-BFGS-B stopping tolerances (scipy's meaning; pyfmaps' defaults).
+    """
+
+    k_source: int = 30
+    k_target: int = 30
+    w_descr: float = 1.0
+    w_lap: float = 0.1
+    w_dcomm: float = 1.0
+    w_orient: float = 1.0
+    laplacian: str = "resolvent"
+    resolvent_gamma: float = 0.5
+    orientation: str = "preserving"
+    solver: str = "auto"
+    optinit: str = "zeros"
+    factr: float = 1e7
+    pgtol: float = 1e-5
+
+    def __post_init__(self):
+        for name in ("k_source", "k_target"):
+            k = getattr(self, name)
+            if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 2:
+                raise ValueError(f"FitOptions.{name} must be an integer >= 2, got {k!r}")
+        weights = self.weights
+        if any(not np.isfinite(w) or w < 0 for w in weights) or sum(weights) <= 0:
+            raise ValueError(
+                f"FitOptions weights (w_descr, w_lap, w_dcomm, w_orient) must be >= 0 with a positive "
+                f"sum, got {weights}"
+            )
+        choices = {
+            "laplacian": ("resolvent", "plain"),
+            "orientation": ("preserving", "reversing"),
+            "solver": SOLVERS,
+            "optinit": ("zeros", "identity"),
+        }
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"FitOptions.{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        if not 0 < self.resolvent_gamma <= 1:
+            raise ValueError(f"FitOptions.resolvent_gamma must lie in (0, 1], got {self.resolvent_gamma}")
+        if not (self.factr > 0 and self.pgtol > 0):
+            raise ValueError(f"FitOptions.factr and pgtol must be positive, got {self.factr}, {self.pgtol}")
+
+    @property
+    def weights(self) -> tuple[float, float, float, float]:
+        """``(w_descr, w_lap, w_dcomm, w_orient)`` as floats."""
+        return (float(self.w_descr), float(self.w_lap), float(self.w_dcomm), float(self.w_orient))
+
+
+def _check_inputs(source_basis, target_basis, source_descr, target_descr, options: FitOptions):
+    for role, basis, k, name in (
+        ("source", source_basis, options.k_source, "k_source"),
+        ("target", target_basis, options.k_target, "k_target"),
+    ):
+        if not isinstance(basis, LBBasis):
+            raise TypeError(f"fit_fmap: the {role} basis must be an LBBasis, got {type(basis).__name__}")
+        if k > basis.size:
+            raise ValueError(
+                f"fit_fmap: FitOptions.{name}={k} exceeds the {role} basis size {basis.size} "
+                f"(mesh {basis.mesh.name!r}); compute more eigenpairs or lower {name}"
+            )
+    out = []
+    for role, basis, descr in (("source", source_basis, source_descr), ("target", target_basis, target_descr)):
+        d = np.asarray(descr, dtype=np.float64)
+        d = d[:, None] if d.ndim == 1 else d
+        if d.ndim != 2 or d.shape[0] != basis.n_vertices:
+            raise ValueError(
+                f"fit_fmap: {role} descriptors must be ({basis.n_vertices}, d) (one row per vertex of "
+                f"{basis.mesh.name!r}), got shape {np.shape(descr)}"
+            )
+        if not np.isfinite(d).all():
+            raise ValueError(f"fit_fmap: {role} descriptors contain NaN or infinite values")
+        out.append(d)
+    if out[0].shape[1] != out[1].shape[1]:
+        raise ValueError(
+            f"fit_fmap: source and target descriptors must have the same number of columns, got "
+            f"{out[0].shape[1]} and {out[1].shape[1]}"
+        )
+    return out
+
+
+def fmap_energy(
+    source_basis: LBBasis, target_basis: LBBasis, source_descr, target_descr, options: FitOptions | None = None
+) -> FmapEnergy:
+    """The energy :func:`fit_fmap` minimises, built as pyfmaps builds it.
+
+    Parameters
+    ----------
+    source_basis, target_basis : LBBasis
+        Bases of ``M`` and ``N``; their first ``k_source`` / ``k_target`` eigenpairs are used.
+    source_descr : (n_M, d) array
+    target_descr : (n_N, d) array
+        Per-vertex descriptors (e.g. :func:`~shapediffs.matching.descriptors.wks`), column ``s`` of one
+        corresponding to column ``s`` of the other; used as given (no normalisation here).
+    options : FitOptions, optional
+
+    Returns
+    -------
+    FmapEnergy over ``(k_N, k_M)`` matrices.
+    """
+    options = options or FitOptions()
+    f_m, f_n = _check_inputs(source_basis, target_basis, source_descr, target_descr, options)
+    k_m, k_n = options.k_source, options.k_target
+    phi_m, phi_n = source_basis.eigenvectors[:, :k_m], target_basis.eigenvectors[:, :k_n]
+    a_m, a_n = source_basis.operators.mass_diagonal, target_basis.operators.mass_diagonal
+    a = phi_m.T @ (a_m[:, None] * f_m)
+    b = phi_n.T @ (a_n[:, None] * f_n)
+    w = np.array(options.weights)
+    w = w / w.sum()
+    dcomm = orient = None
+    if w[2] > 0:
+        dcomm = (multiplication_operators(phi_m, a_m, f_m), multiplication_operators(phi_n, a_n, f_n))
+    if w[3] > 0:
+        orient = (
+            orientation_operators(phi_m, source_basis.mesh, f_m),
+            orientation_operators(phi_n, target_basis.mesh, f_n, reversing=options.orientation == "reversing"),
+        )
+    mask = laplacian_mask(
+        source_basis.eigenvalues[:k_m], target_basis.eigenvalues[:k_n], options.laplacian, options.resolvent_gamma
+    )
+    taus = canonical_scales(a, b, mask, dcomm, orient)
+    mu = w / np.array(taus)
+    return FmapEnergy(a, b, mask, mu, dcomm=dcomm, orient=orient)
+
+
+def initial_fmap(source_basis: LBBasis, target_basis: LBBasis, options: FitOptions | None = None) -> np.ndarray:
+    """``(k_N, k_M)`` starting map: zeros or identity, with the fixed constant column (module docstring)."""
+    options = options or FitOptions()
+    k_m, k_n = options.k_source, options.k_target
+    x0 = np.eye(k_n, k_m) if options.optinit == "identity" else np.zeros((k_n, k_m))
+    sign = np.sign(source_basis.eigenvectors[0, 0] * target_basis.eigenvectors[0, 0])
+    ratio = np.sqrt(target_basis.operators.mass.sum() / source_basis.operators.mass.sum())
+    x0[:, 0] = 0.0
+    x0[0, 0] = sign * ratio
+    return x0
+
+
+def _spd_solve(h, r):
+    """Solve ``h x = r`` for symmetric positive semidefinite ``h`` (minimum-norm least squares if singular)."""
+    try:
+        return scipy.linalg.solve(h, r, assume_a="pos", check_finite=False)
+    except (np.linalg.LinAlgError, scipy.linalg.LinAlgError):
+        return np.linalg.lstsq(h, r, rcond=None)[0]
+
+
+def _solve_rows(energy: FmapEnergy, x0):
+    h, r = energy.row_systems()
+    rhs = r[:, 1:] - h[:, 1:, 0] * x0[:, :1]
+    sub = h[:, 1:, 1:]
+    C = x0.copy()
+    try:
+        np.linalg.cholesky(sub)
+        C[:, 1:] = np.linalg.solve(sub, rhs[:, :, None])[:, :, 0]
+    except np.linalg.LinAlgError:
+        C[:, 1:] = np.stack([np.linalg.lstsq(s, v, rcond=None)[0] for s, v in zip(sub, rhs)])
+    return C
+
+
+def _solve_direct(energy: FmapEnergy, x0):
+    h, r = energy.hessian()
+    k_n, k_m = energy.shape
+    free = np.ones((k_n, k_m), dtype=bool)
+    free[:, 0] = False
+    free, fixed = free.ravel(), ~free.ravel()
+    rhs = r[free] - h[np.ix_(free, fixed)] @ x0.ravel()[fixed]
+    C = x0.copy().ravel()
+    C[free] = _spd_solve(h[np.ix_(free, free)], rhs)
+    return C.reshape(k_n, k_m)
+
+
+def _solve_lbfgs(energy: FmapEnergy, x0, options: FitOptions):
+    def objective(x):
+        e, g = energy.value_and_gradient(x)
+        g[:, 0] = 0.0
+        return e, g.ravel()
+
+    x, _, _ = fmin_l_bfgs_b(objective, x0.ravel(), factr=options.factr, pgtol=options.pgtol)
+    return x.reshape(energy.shape)
+
+
+def fit_fmap(
+    source_basis: LBBasis, target_basis: LBBasis, source_descr, target_descr, options: FitOptions | None = None
+) -> np.ndarray:
+    """Estimate the functional map ``F: L2(M) -> L2(N)`` from corresponding descriptors.
+
+    Parameters
+    ----------
+    source_basis : LBBasis
+        Basis of the source ``M`` (at least ``options.k_source`` eigenpairs).
+    target_basis : LBBasis
+        Basis of the target ``N`` (at least ``options.k_target`` eigenpairs).
+    source_descr : (n_M, d) array
+    target_descr : (n_N, d) array
+        Per-vertex descriptors, columns in correspondence: HKS / WKS
+        (:mod:`~shapediffs.matching.descriptors`), landmark kernels, or any features of one's own.
+    options : FitOptions, optional
+
+    Returns
+    -------
+    (k_N, k_M) array ``C``, ``c_N = C @ c_M`` (pyfmaps' ``FM_12`` with mesh1 = ``M``, mesh2 = ``N``).
+    """
+    options = options or FitOptions()
+    energy = fmap_energy(source_basis, target_basis, source_descr, target_descr, options)
+    x0 = initial_fmap(source_basis, target_basis, options)
+    solver = options.solver
+    if solver == "auto":
+        solver = "rows" if energy.separable else ("direct" if x0.size <= _DIRECT_MAX else "lbfgs")
+    if solver == "rows":
+        return _solve_rows(energy, x0)
+    if solver == "direct":
+        return _solve_direct(energy, x0)
+    return _solve_lbfgs(energy, x0, options)
