@@ -127,7 +127,7 @@ class DifferenceOptions:
             import json
             from dataclasses import asdict
 
-            from .matching import MatchOptions
+            from .matching.pipeline import MatchOptions
 
             m = MatchOptions() if self.matching is None else self.matching
             p["matching"] = json.loads(json.dumps(asdict(m), sort_keys=True, default=str))
@@ -233,7 +233,7 @@ def base_basis(mesh: Mesh, options: DifferenceOptions | None = None, **fields) -
 def match_sizes(matching) -> tuple:
     """``(k_source, k_target)``: the LB basis sizes that :func:`shapediffs.matching.match`
     needs with these :class:`~shapediffs.matching.MatchOptions` (``None``: the defaults)."""
-    from .matching import MatchOptions
+    from .matching.pipeline import MatchOptions
 
     o = MatchOptions() if matching is None else matching
     return o.basis_sizes()
@@ -295,7 +295,7 @@ def _member_map(base, mesh, correspondence, o, match_basis):
     target = None
     seconds = {}
     if isinstance(correspondence, Estimate):
-        from .matching import match
+        from .matching.pipeline import match
 
         if match_basis is None:
             raise ValueError("estimating a member's map needs the base's LB basis for matching (match_basis=)")

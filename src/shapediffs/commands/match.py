@@ -113,7 +113,7 @@ def match(source, target, out, fmap_out, landmarks, truth, sym, geodesics, quiet
     written by --out has one line per vertex of TARGET: the 0-based vertex of SOURCE matched
     to it (the convention of p2p maps in manifests).
     """
-    from ..matching import match as match_meshes
+    from ..matching.pipeline import match as match_meshes
     from ..mesh import load_mesh
 
     if sym and len(truth) != 2:
@@ -128,7 +128,7 @@ def match(source, target, out, fmap_out, landmarks, truth, sym, geodesics, quiet
         N = load_mesh(target)
         pairs = None
         if landmarks:
-            from ..matching import read_landmarks
+            from ..matching.landmarks import read_landmarks
 
             if not Path(landmarks).is_file():
                 raise click.ClickException(f"{landmarks}: landmark file not found")
