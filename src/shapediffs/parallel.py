@@ -364,7 +364,8 @@ def compute_store(
         if tasks:
             from tqdm.auto import tqdm
 
-            bar = tqdm(total=len(tasks), unit="shape", desc="differences", disable=not progress, file=sys.stderr,
+            bar = tqdm(total=len(tasks), unit="shape", desc="maps, differences" if estimate else "differences",
+                       disable=not progress, file=sys.stderr,
                        dynamic_ncols=True)
 
             def done(res):

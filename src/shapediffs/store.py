@@ -12,7 +12,9 @@ Layout
       base/                      the base shape's basis
         vertices (n, 3), faces (m, 3)
         W_data, W_indices, W_indptr   stiffness W (CSR), A (n,) lumped mass diagonal
-        eigenvalues (k,), eigenvectors (n, k)          [options lb, lb-hat]
+        eigenvalues (k,), eigenvectors (n, k)          [options lb, lb-hat; estimated maps: the
+                                                        base's LB basis for matching, k' >= k
+                                                        eigenpairs, attribute match_size = k']
       shapes/<key>/              one group per shape (the base included), <key> from the name
         vertices, faces, W_*, A                           the member's operators
         eigenvalues, eigenvectors                         [option lb: k_target eigenpairs]
@@ -20,7 +22,7 @@ Layout
         area (k, k), conformal (k, k)                     [lb, lb-hat] V and R
         area_data/..., conformal_gram_data/...            [hat] V (CSR) and K = F^T W_N F
                                                           (R = W_base^+ K, kept as an operator)
-        T (n_shape,)                                      [p2p, template] T: shape -> base
+        T (n_shape,)                                      [p2p, template, estimate] T: shape -> base
         P_data/_indices/_indptr                           [fuzzy] the row-stochastic map
 
 These are the *logical* arrays of an entry (what :func:`read_entry`
@@ -69,8 +71,11 @@ Keys
   laplacian and mass;
 * member: the base key, the sha256 of the member's mesh file and of its
   correspondence files (for a p2p chain: every map file and the meshes it
-  passes through), the correspondence kind and ``one_based``, option,
-  ``k_target`` (option ``lb``), laplacian and mass.
+  passes through; for ``estimate``: its and the base's landmark files), the
+  correspondence kind and ``one_based``, option, ``k_target`` (option
+  ``lb``), laplacian and mass, and for ``estimate`` the matching options
+  and the basis sizes they need (the base key then includes the base's
+  matching size too).
 
 So changing ``k`` or the base file recomputes everything, changing one
 member's mesh or map file recomputes that member only.  A store written by
