@@ -137,7 +137,8 @@ def run_set(name, args, log):
         A, B = ds["true"].arrays(kind), ds["estimate"].arrays(kind)
         pa, pb = DifferencePCA().fit(A), DifferencePCA().fit(B)
         eye = np.eye(A.shape[1])
-        rel = [float(np.linalg.norm(b - a) / max(np.linalg.norm(a - eye), 1e-300)) for a, b in zip(A[1:], B[1:], strict=True)]
+        rel = [float(np.linalg.norm(b - a) / max(np.linalg.norm(a - eye), 1e-300))
+               for a, b in zip(A[1:], B[1:], strict=True)]
         out[kind] = {
             "explained_variance_ratio_true": [round(float(x), 4) for x in pa.explained_variance_ratio_[:5]],
             "explained_variance_ratio_estimate": [round(float(x), 4) for x in pb.explained_variance_ratio_[:5]],
