@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +33,14 @@ from .maps import FunctionalMap
 from .mesh import Mesh
 from .operators import laplacian_operators
 
-__all__ = ["BASIS_OPTIONS", "DifferenceSet", "base_basis", "member_differences", "compute_differences"]
+__all__ = [
+    "BASIS_OPTIONS",
+    "DifferenceOptions",
+    "DifferenceSet",
+    "base_basis",
+    "compute_differences",
+    "member_differences",
+]
 
 BASIS_OPTIONS = ("lb", "lb-hat", "hat")
 
@@ -52,6 +59,97 @@ def _check_k_target(k: int, k_target: int) -> None:
             "eigenfunctions as the base, else its functional map has rank < k and the differences are "
             "rank-deficient; use k_target >= k (default 3 k; --k-target on the command line)"
         )
+
+
+@dataclass(frozen=True)
+class DifferenceOptions:
+    """How a collection's differences are computed: one object from the entry
+    points (:func:`compute_differences`, :func:`shapediffs.parallel.compute_store`,
+    the CLI) to every member task, local or remote.
+
+    Attributes
+    ----------
+    option : {"lb", "lb-hat", "hat"}
+        Basis option of Section 5 (see the module docstring).
+    k : int
+        Eigenfunctions on the base (LB options).
+    k_target : int, optional
+        Eigenfunctions on the members for option ``"lb"`` (default ``3 k``,
+        capped at a member's vertex count minus one).
+    laplacian : str
+        Operator method of :func:`~shapediffs.operators.laplacian_operators`
+        (``"auto"``, ``"cotan"``, ``"robust"``).
+    mass : {"voronoi", "barycentric"}
+    solver : str
+        Eigen-solver method (:func:`shapediffs.eigensolve.eigs_laplacian`).
+    cache_dir : str, optional
+        Eigenpair cache of :func:`~shapediffs.bases.lb_basis` (kept absolute,
+        so that workers in other directories find it).
+    matching : MatchOptions, optional
+        Options of :func:`shapediffs.matching.match` for the members whose map
+        is estimated (:class:`Estimate`); default ``MatchOptions()``.
+    """
+
+    option: str = "lb-hat"
+    k: int = 64
+    k_target: int | None = None
+    laplacian: str = "auto"
+    mass: str = "voronoi"
+    solver: str = "auto"
+    cache_dir: str | None = None
+    matching: object = None
+
+    def __post_init__(self):
+        _check_option(self.option)
+        if int(self.k) <= 0:
+            raise ValueError(f"k must be positive, got {self.k}")
+        object.__setattr__(self, "k", int(self.k))
+        if self.k_target is not None:
+            if int(self.k_target) <= 0:
+                raise ValueError(f"k_target must be positive, got {self.k_target}")
+            object.__setattr__(self, "k_target", int(self.k_target))
+            if self.option == "lb":
+                _check_k_target(self.k, self.k_target)
+        if self.cache_dir is not None:
+            object.__setattr__(self, "cache_dir", str(Path(self.cache_dir).absolute()))
+
+    @classmethod
+    def of(cls, options: DifferenceOptions | None = None, **fields) -> DifferenceOptions:
+        """``options`` (default: the defaults) with ``fields`` replaced; unknown names raise ``TypeError``."""
+        base = cls() if options is None else options
+        if not isinstance(base, cls):
+            raise TypeError(f"options must be a {cls.__name__}, got {type(base).__name__}")
+        return replace(base, **fields) if fields else base
+
+    def member_k(self, base_size: int, n_vertices: int) -> int:
+        """Eigenfunctions on a member of ``n_vertices`` vertices for option ``"lb"``:
+        ``k_target`` (default three times the base basis size), below ``n_vertices``."""
+        kt = self.k_target if self.k_target is not None else 3 * base_size
+        _check_k_target(base_size, kt)
+        if n_vertices - 1 < base_size:
+            raise ValueError(f"a member has {n_vertices} vertices: at most {n_vertices - 1} eigenfunctions, fewer than "
+                             f"the base's k={base_size}, so its differences would be rank-deficient; use a smaller k "
+                             "or option lb-hat")
+        return min(kt, n_vertices - 1)
+
+    def parameters(self, *, estimate: bool = False) -> dict:
+        """The options that define the results, as JSON (store metadata and keys); with
+        ``estimate``, also the matching options (``matching``) and the LB sizes
+        they need (``match_k``: source, target)."""
+        p = dict(option=self.option, k=None if self.option == "hat" else self.k,
+                 k_target=None if self.option != "lb" else (self.k_target if self.k_target is not None
+                                                            else 3 * self.k),
+                 laplacian=self.laplacian, mass=self.mass, solver=self.solver)
+        if estimate:
+            import json
+            from dataclasses import asdict
+
+            from .matching.pipeline import MatchOptions
+
+            m = MatchOptions() if self.matching is None else self.matching
+            p["matching"] = json.loads(json.dumps(asdict(m), sort_keys=True, default=str))
+            p["match_k"] = [int(x) for x in match_sizes(m)]
+        return p
 
 
 @dataclass
@@ -74,6 +172,10 @@ class DifferenceSet:
         computed by workers, ``members_in_workers``: the members' summed time
         in the workers.
     params : dict
+    maps : dict
+        Name -> estimated map ``T: name -> base`` (``(n_name,)`` int array) of
+        the shapes whose correspondence was an :class:`Estimate` (and the base,
+        the identity); empty when every map was given.
     """
 
     names: list
@@ -83,6 +185,7 @@ class DifferenceSet:
     conformal: list
     seconds: dict = field(default_factory=dict)
     params: dict = field(default_factory=dict)
+    maps: dict = field(default_factory=dict)
 
     def arrays(self, kind: str) -> np.ndarray:
         """Dense ``(n, k, k)`` stack of the ``"area"`` or ``"conformal"`` differences."""
@@ -97,63 +200,141 @@ class DifferenceSet:
             raise KeyError(f"no shape named {name!r} in this collection (shapes: {', '.join(self.names[:5])}...)") from None
 
 
-def base_basis(mesh: Mesh, option: str = "lb-hat", k: int = 64, *, laplacian="auto", mass="voronoi",
-               solver="auto", cache_dir=None) -> Basis:
-    """The basis of the base shape for a basis option."""
-    _check_option(option)
-    ops = laplacian_operators(mesh, method=laplacian, mass=mass)
-    if option == "hat":
-        return hat_basis(mesh, operators=ops)
-    return lb_basis(mesh, k, operators=ops, solver=solver, cache_dir=cache_dir)
+@dataclass(frozen=True, eq=False)
+class Estimate:
+    """A member's correspondence to the base that is estimated, not given:
+    :func:`shapediffs.matching.match` from the base ``M`` (source) to the
+    member ``N`` (target), with the LB bases the differences use.
 
-
-def member_map(
-    base: Basis,
-    mesh: Mesh,
-    correspondence=None,
-    *,
-    option: str = "lb-hat",
-    k_target: int | None = None,
-    laplacian="auto",
-    mass="voronoi",
-    solver="auto",
-    warm_start=None,
-    cache_dir=None,
-) -> FunctionalMap:
-    """The functional map ``F: L2(M) -> L2(N)`` from the base to one member.
-
-    Computes the member's operators and basis (LB with ``k_target``
-    eigenpairs for option ``"lb"``, hat otherwise) and the map of the
-    correspondence; arguments as in :func:`member_differences`.
+    Attributes
+    ----------
+    landmarks : (L, 2) int array, optional
+        Known pairs: column 0 a vertex of the base, column 1 the vertex of the
+        member matching it (0-based).
     """
-    _check_option(option)
-    ops = laplacian_operators(mesh, method=laplacian, mass=mass)
-    if option == "lb":
-        kt = k_target if k_target is not None else 3 * base.size
-        _check_k_target(base.size, kt)
-        if mesh.n_vertices - 1 < base.size:
-            raise ValueError(f"mesh {mesh.name!r} has {mesh.n_vertices} vertices: at most {mesh.n_vertices - 1} "
-                             f"eigenfunctions, fewer than the base's k={base.size}; use a smaller k or option lb-hat")
-        kt = min(kt, mesh.n_vertices - 1)
-        target = lb_basis(mesh, kt, operators=ops, solver=solver, warm_start=warm_start, cache_dir=cache_dir)
-    else:
-        target = hat_basis(mesh, operators=ops)
-    return FunctionalMap.from_correspondence(correspondence, base, target)
+
+    landmarks: np.ndarray | None = None
 
 
-def member_differences(
-    base: Basis,
-    mesh: Mesh,
-    correspondence=None,
-    *,
-    option: str = "lb-hat",
-    k_target: int | None = None,
-    laplacian="auto",
-    mass="voronoi",
-    solver="auto",
-    warm_start=None,
-    cache_dir=None,
-):
+def base_bases(mesh: Mesh, options: DifferenceOptions | None = None, *, estimate: bool = False, **fields):
+    """The base's basis for the differences and, when maps are estimated, its LB basis for matching.
+
+    With ``estimate`` the base's eigenproblem is solved once with
+    ``max(k, k_source)`` eigenpairs (``k_source``: what the matching options
+    need, :func:`match_sizes`): the differences use its first ``k`` (option
+    ``"hat"``: the hat basis), matching all of them.
+
+    Returns
+    -------
+    (Basis, LBBasis or None)
+    """
+    o = DifferenceOptions.of(options, **fields)
+    ops = laplacian_operators(mesh, method=o.laplacian, mass=o.mass)
+    if not estimate:
+        B = hat_basis(mesh, operators=ops) if o.option == "hat" else lb_basis(
+            mesh, o.k, operators=ops, solver=o.solver, cache_dir=o.cache_dir)
+        return B, None
+    ks = match_sizes(o.matching)[0]
+    kk = ks if o.option == "hat" else max(o.k, ks)
+    L = lb_basis(mesh, min(kk, mesh.n_vertices - 1), operators=ops, solver=o.solver, cache_dir=o.cache_dir)
+    if o.option == "hat":
+        return hat_basis(mesh, operators=ops), L
+    return (L if L.size == o.k else L.truncate(o.k)), L
+
+
+def base_basis(mesh: Mesh, options: DifferenceOptions | None = None, **fields) -> Basis:
+    """The basis of the base shape for the options (``fields``: as in :meth:`DifferenceOptions.of`)."""
+    return base_bases(mesh, options, **fields)[0]
+
+
+def match_sizes(matching) -> tuple:
+    """``(k_source, k_target)``: the LB basis sizes that :func:`shapediffs.matching.match`
+    needs with these :class:`~shapediffs.matching.MatchOptions` (``None``: the defaults)."""
+    from .matching.pipeline import MatchOptions
+
+    o = MatchOptions() if matching is None else matching
+    return o.basis_sizes()
+
+
+@dataclass(frozen=True, eq=False)
+class MemberResult:
+    """One member's differences and the correspondence they were computed from.
+
+    Attributes
+    ----------
+    area, conformal : ShapeDifference
+        ``V_{M,N}`` and ``R_{M,N}``.
+    fmap : FunctionalMap
+        ``F: L2(M) -> L2(N)``.
+    correspondence : None, (n_N,) int array or sparse matrix
+        As given, or for an :class:`Estimate` the estimated ``T: N -> M``.
+    match_seconds : dict
+        Per-stage time of the estimation (empty when the map was given).
+    """
+
+    area: object
+    conformal: object
+    fmap: FunctionalMap
+    correspondence: object
+    match_seconds: dict
+
+
+def member_result(base: Basis, mesh: Mesh, correspondence=None, options: DifferenceOptions | None = None, *,
+                  match_basis=None, **fields) -> MemberResult:
+    """A member's differences, its map estimated first when ``correspondence`` is an :class:`Estimate`.
+
+    Parameters
+    ----------
+    base : Basis
+        The base's basis for the differences (:func:`base_bases`).
+    mesh : Mesh
+        The member ``N``.
+    correspondence : None, (n_N,) int array, (n_N, n_M) sparse matrix or Estimate
+        As in :func:`member_differences`; an :class:`Estimate` is replaced by
+        ``T = match(M, N).p2p``, computed with the member's LB basis (solved
+        once: for option ``"lb"`` it also gives the member's basis of the
+        differences, ``max(k_target, k_target of matching)`` eigenpairs).
+    options : DifferenceOptions, optional
+    match_basis : LBBasis, optional
+        The base's LB basis for matching (:func:`base_bases`); needed for an
+        :class:`Estimate`.
+    """
+    fmap, corr, seconds = _member_map(base, mesh, correspondence, DifferenceOptions.of(options, **fields),
+                                      match_basis)
+    V, R = shape_differences(fmap)
+    return MemberResult(V, R, fmap, corr, seconds)
+
+
+def _member_map(base, mesh, correspondence, o, match_basis):
+    """``(F, correspondence, match seconds)`` of one member (see :func:`member_result`)."""
+    ops = laplacian_operators(mesh, method=o.laplacian, mass=o.mass)
+    try:
+        kt = o.member_k(base.size, mesh.n_vertices) if o.option == "lb" else None
+    except ValueError as exc:
+        raise ValueError(f"mesh {mesh.name!r}: {exc}") from None
+    target = None
+    seconds = {}
+    if isinstance(correspondence, Estimate):
+        from .matching.pipeline import match
+
+        if match_basis is None:
+            raise ValueError("estimating a member's map needs the base's LB basis for matching (match_basis=)")
+        km = match_sizes(o.matching)[1]
+        L = lb_basis(mesh, min(max(km, kt or 0), mesh.n_vertices - 1), operators=ops, solver=o.solver,
+                     cache_dir=o.cache_dir)
+        res = match(match_basis.mesh, mesh, options=o.matching, landmarks=correspondence.landmarks,
+                    source_basis=match_basis, target_basis=L)
+        correspondence, seconds = np.asarray(res.p2p, dtype=np.int64), dict(res.seconds)
+        if kt is not None:
+            target = L if L.size == kt else L.truncate(kt)
+    if target is None:
+        target = lb_basis(mesh, kt, operators=ops, solver=o.solver, cache_dir=o.cache_dir) if kt is not None \
+            else hat_basis(mesh, operators=ops)
+    return FunctionalMap.from_correspondence(correspondence, base, target), correspondence, seconds
+
+
+def member_differences(base: Basis, mesh: Mesh, correspondence=None, options: DifferenceOptions | None = None,
+                       **fields):
     """Area and conformal differences from the base to one member.
 
     Parameters
@@ -166,19 +347,17 @@ def member_differences(
         ``None``: identical tessellation (vertex ``i`` of ``N`` is vertex ``i``
         of ``M``); an index array: the point-to-point map ``T: N -> M``; a
         sparse matrix: a row-stochastic fuzzy map.
-    option : {"lb", "lb-hat", "hat"}
-    k_target : int, optional
-        Basis size on ``N`` for ``option="lb"`` (default ``3 * base.size``).
+    options : DifferenceOptions, optional
+        Default :class:`DifferenceOptions()`; ``fields`` replace some of its
+        fields (e.g. ``option="lb", k_target=90``).
 
     Returns
     -------
     (ShapeDifference, ShapeDifference, FunctionalMap)
         ``V_{M,N}``, ``R_{M,N}`` and the functional map ``F: L2(M) -> L2(N)``.
     """
-    fmap = member_map(base, mesh, correspondence, option=option, k_target=k_target, laplacian=laplacian,
-                      mass=mass, solver=solver, warm_start=warm_start, cache_dir=cache_dir)
-    V, R = shape_differences(fmap)
-    return V, R, fmap
+    r = member_result(base, mesh, correspondence, DifferenceOptions.of(options, **fields))
+    return r.area, r.conformal, r.fmap
 
 
 # -- the in-memory parallel executor ------------------------------------------
@@ -213,13 +392,14 @@ def _pool_member(task: dict) -> dict:
         _POOL_BASES.clear()
         with open(path, "rb") as fh:
             _POOL_BASES[path] = pickle.load(fh)
-    base = _POOL_BASES[path]
+    base, match_basis = _POOL_BASES[path]
     mesh = task["mesh"]
     if not isinstance(mesh, Mesh):
         mesh = load_mesh(mesh)
-    fmap = member_map(base, mesh, task["correspondence"], **task["kw"])
-    return {"index": task["index"], "area": gram(fmap, "area"),
-            "conformal": gram(fmap, "conformal"), "seconds": time.perf_counter() - t0}
+    fmap, corr, _ = _member_map(base, mesh, task["correspondence"], task["options"], match_basis)
+    return {"index": task["index"], "area": gram(fmap, "area"), "conformal": gram(fmap, "conformal"),
+            "estimated": corr if isinstance(task["correspondence"], Estimate) else None,
+            "seconds": time.perf_counter() - t0}
 
 
 def compute_differences(
@@ -227,16 +407,11 @@ def compute_differences(
     base: int | str = 0,
     *,
     correspondences=None,
-    option: str = "lb-hat",
-    k: int = 64,
-    k_target: int | None = None,
-    laplacian="auto",
-    mass="voronoi",
-    solver="auto",
-    cache_dir=None,
+    options: DifferenceOptions | None = None,
     workers: int | None = 1,
     progress: bool = False,
     blas_threads: int | None = 1,
+    **fields,
 ) -> DifferenceSet:
     """Differences from a base shape to every shape of a collection, in memory.
 
@@ -247,11 +422,17 @@ def compute_differences(
         workers when ``workers > 1``); a path's shape name is its file stem.
     base : int or str
         Index or name of the base shape.
-    correspondences : sequence, optional
-        One entry per mesh as in :func:`member_differences` (``None`` entries
-        or ``None`` overall: identical tessellations).
-    option, k, k_target, laplacian, mass, solver, cache_dir
-        See :func:`base_basis` and :func:`member_differences`.
+    correspondences : sequence or "estimate", optional
+        One entry per mesh as in :func:`member_result` (``None`` entries or
+        ``None`` overall: identical tessellations; :class:`Estimate` entries,
+        or ``"estimate"`` for all: maps estimated by
+        :func:`shapediffs.matching.match`, kept in ``DifferenceSet.maps``).
+    options : DifferenceOptions, optional
+        Basis option, sizes, Laplacian and solver (default
+        :class:`DifferenceOptions()`).
+    **fields
+        Fields of :class:`DifferenceOptions` replacing those of ``options``
+        (``option="lb-hat", k=30``, ...).
     workers : int or None
         Local processes for the members (``None``: one per CPU). With more than
         one, the base basis is computed here while the workers start, each
@@ -275,18 +456,23 @@ def compute_differences(
     from ._workers import default_workers
     from .mesh import load_mesh
 
+    opts = DifferenceOptions.of(options, **fields)
     items = list(meshes)
     names = [m.name if isinstance(m, Mesh) else Path(m).stem for m in items]
     if len(set(names)) != len(names):
         raise ValueError("shape names must be unique within a collection")
     bi = names.index(base) if isinstance(base, str) else int(base)
+    if isinstance(correspondences, str):
+        if correspondences != "estimate":
+            raise ValueError(f"correspondences={correspondences!r}: give a sequence, None or 'estimate'")
+        correspondences = [Estimate()] * len(items)
     corr = list(correspondences) if correspondences is not None else [None] * len(items)
     if len(corr) != len(items):
         raise ValueError(f"{len(corr)} correspondences for {len(items)} meshes")
-    if option == "lb" and k_target is not None:
-        _check_k_target(k, k_target)
+    if isinstance(corr[bi], Estimate):
+        corr[bi] = None  # the base's map to itself is the identity
+    estimate = any(isinstance(c, Estimate) for c in corr)
     n_workers = default_workers() if workers is None else max(1, int(workers))
-    kw = dict(option=option, k_target=k_target, laplacian=laplacian, mass=mass, solver=solver, cache_dir=cache_dir)
     seconds = {}
     pool = None
     if n_workers > 1 and len(items) > 2:  # start the workers now: they import while the base is solved
@@ -296,27 +482,31 @@ def compute_differences(
     try:
         t0 = time.perf_counter()
         base_mesh = items[bi] if isinstance(items[bi], Mesh) else load_mesh(items[bi])
-        B = base_basis(base_mesh, option, k, laplacian=laplacian, mass=mass, solver=solver, cache_dir=cache_dir)
+        B, ML = base_bases(base_mesh, opts, estimate=estimate)
         seconds["base_basis"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         if pool is None:
-            area, conf = _members_serial(B, items, corr, kw, progress, blas_threads)
+            area, conf, maps = _members_serial((B, ML), items, corr, opts, progress, blas_threads)
         else:
-            area, conf, seconds["members_in_workers"] = _members_pool(pool, B, items, names, corr, kw, progress)
+            area, conf, maps, seconds["members_in_workers"] = _members_pool(pool, (B, ML), items, names, corr, opts,
+                                                                            progress)
         seconds["differences"] = time.perf_counter() - t0
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
-    params = dict(option=option, k=B.size, k_target=k_target, laplacian=laplacian, mass=mass)
-    return DifferenceSet(names, names[bi], B, area, conf, seconds, params)
+    params = dict(option=opts.option, k=B.size, k_target=opts.k_target, laplacian=opts.laplacian, mass=opts.mass)
+    if estimate:
+        maps[bi] = np.arange(B.n_vertices, dtype=np.int64)
+    return DifferenceSet(names, names[bi], B, area, conf, seconds, params, {names[i]: maps[i] for i in sorted(maps)})
 
 
-def _members_serial(B, items, corr, kw, progress, blas_threads):
+def _members_serial(bases, items, corr, opts, progress, blas_threads):
     from threadpoolctl import threadpool_limits
 
     from .mesh import load_mesh
 
-    area, conf = [], []
+    B, ML = bases
+    area, conf, maps = [], [], {}
     it = range(len(items))
     if progress:
         from tqdm.auto import tqdm
@@ -325,25 +515,28 @@ def _members_serial(B, items, corr, kw, progress, blas_threads):
     with threadpool_limits(blas_threads) if blas_threads else contextlib.nullcontext():
         for i in it:
             mesh = items[i] if isinstance(items[i], Mesh) else load_mesh(items[i])
-            V, R, _ = member_differences(B, mesh, corr[i], **kw)
-            area.append(V)
-            conf.append(R)
-    return area, conf
+            r = member_result(B, mesh, corr[i], opts, match_basis=ML)
+            area.append(r.area)
+            conf.append(r.conformal)
+            if isinstance(corr[i], Estimate):
+                maps[i] = r.correspondence
+    return area, conf, maps
 
 
-def _members_pool(pool, B, items, names, corr, kw, progress):
+def _members_pool(pool, bases, items, names, corr, opts, progress):
     import pickle
     import tempfile
 
     from ._workers import drain, submit
 
-    area, conf = [None] * len(items), [None] * len(items)
+    B = bases[0]
+    area, conf, maps = [None] * len(items), [None] * len(items), {}
     cpu = [0.0]
     with tempfile.TemporaryDirectory(prefix="shapediffs-") as tmp:
         base_file = str(Path(tmp) / "base.pickle")
         with open(base_file, "wb") as fh:
-            pickle.dump(B, fh, protocol=pickle.HIGHEST_PROTOCOL)
-        futs = {submit(pool, _pool_member, dict(index=i, mesh=items[i], correspondence=corr[i], kw=kw,
+            pickle.dump(bases, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        futs = {submit(pool, _pool_member, dict(index=i, mesh=items[i], correspondence=corr[i], options=opts,
                                                 base_file=base_file)): names[i] for i in range(len(items))}
         bar = None
         if progress:
@@ -356,6 +549,8 @@ def _members_pool(pool, B, items, names, corr, kw, progress):
             i = r["index"]
             area[i] = difference_from_gram(B, "area", r["area"], target=names[i])
             conf[i] = difference_from_gram(B, "conformal", r["conformal"], target=names[i])
+            if r["estimated"] is not None:
+                maps[i] = r["estimated"]
             if bar is not None:
                 bar.update(1)
 
@@ -364,4 +559,4 @@ def _members_pool(pool, B, items, names, corr, kw, progress):
         finally:
             if bar is not None:
                 bar.close()
-    return area, conf, cpu[0]
+    return area, conf, maps, cpu[0]

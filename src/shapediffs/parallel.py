@@ -67,8 +67,9 @@ _BASES: dict = {}
 _SOURCES: dict = {}
 
 
-def _base_basis(location, bkey, bsum):
-    from .store import StoreError, basis_from, read_entry
+def _base_bases(location, bkey, bsum):
+    """The base's basis and its LB basis for matching (or ``None``), read once per process."""
+    from .store import StoreError, basis_from, match_basis_from, read_entry
 
     key = (location, bkey, bsum)
     if key not in _BASES:
@@ -77,7 +78,7 @@ def _base_basis(location, bkey, bsum):
             raise StoreError(f"{location}: the base entry changed during the run (another run on this store?); "
                              "re-run the command")
         _BASES.clear()
-        _BASES[key] = basis_from(arrays, attrs)
+        _BASES[key] = (basis_from(arrays, attrs), match_basis_from(arrays, attrs))
     return _BASES[key]
 
 
@@ -98,27 +99,26 @@ def compute_member(task: dict, source=None) -> dict:
     """Compute one member and write its entry; the unit of work of every executor.
 
     ``task``: ``store`` (location), ``path`` (group), ``name``, ``key``,
-    ``base_key``, ``base_checksum``, ``params``, ``run`` (a token of the run:
+    ``base_key``, ``base_checksum``, ``options`` (the
+    :class:`~shapediffs.collection.DifferenceOptions`), ``run`` (a token of the run:
     meshes are cached per process within one run only).  ``source`` is the
     :class:`~shapediffs.sources.Source` (default: the one the worker process
     was started with).
     """
-    from .collection import member_differences
+    from .collection import Estimate, member_result
     from .store import member_entry, write_entry
 
     t0 = time.perf_counter()
-    p = task["params"]
+    opts = task["options"]
     name = task["name"]
     src = _source(source if source is not None else _WORKER_SOURCE[-1], task["run"])
-    basis = _base_basis(task["store"], task["base_key"], task["base_checksum"])
+    basis, match_basis = _base_bases(task["store"], task["base_key"], task["base_checksum"])
     mesh = src.mesh(name)
     corr = src.correspondence(name)
     src.check_unchanged(task["inputs"])  # the entry's key hashes exactly the bytes just parsed
-    V, R, fmap = member_differences(
-        basis, mesh, corr, option=p["option"], k_target=p["k_target"], laplacian=p["laplacian"],
-        mass=p["mass"], solver=p["solver"], cache_dir=p.get("cache_dir"),
-    )
-    arrays, attrs = member_entry(name, mesh, V, R, fmap, corr, option=p["option"])
+    r = member_result(basis, mesh, corr, opts, match_basis=match_basis)
+    arrays, attrs = member_entry(name, mesh, r.area, r.conformal, r.fmap, r.correspondence, option=opts.option,
+                                 estimated=r.match_seconds if isinstance(corr, Estimate) else None)
     write_entry(task["store"], task["path"], arrays, attrs,
                 {"key": task["key"], "base_key": task["base_key"], "base_checksum": task["base_checksum"]})
     return {"name": name, "seconds": time.perf_counter() - t0, "pid": os.getpid()}
@@ -329,18 +329,13 @@ def compute_store(
     source,
     store,
     *,
-    option: str = "lb-hat",
-    k: int = 64,
-    k_target: int | None = None,
-    laplacian: str = "auto",
-    mass: str = "voronoi",
-    solver: str = "auto",
+    options=None,
     workers: int | None = None,
     scheduler: str | None = None,
     progress: bool = True,
     overwrite: bool = False,
-    cache_dir=None,
     log=None,
+    **fields,
 ) -> dict:
     """Compute a collection's differences into a store, resuming a previous run.
 
@@ -351,8 +346,12 @@ def compute_store(
         :func:`~shapediffs.sources.load_source`.
     store : path or URL
         The Zarr store (created if missing).
-    option, k, k_target, laplacian, mass, solver
-        As in :func:`shapediffs.collection.compute_differences`.
+    options : DifferenceOptions, optional
+        Basis option, sizes, Laplacian, solver and eigenpair cache
+        (:class:`~shapediffs.collection.DifferenceOptions`; default its defaults).
+    **fields
+        Fields of :class:`~shapediffs.collection.DifferenceOptions` replacing
+        those of ``options`` (``option="lb", k=30, cache_dir=...``).
     workers : int, optional
         Local processes (default ``os.cpu_count()``; 1: this process).
     scheduler : str, optional
@@ -361,8 +360,6 @@ def compute_store(
         Progress bar on stderr.
     overwrite : bool
         Discard an existing store of other parameters or version.
-    cache_dir : path, optional
-        Eigenpair cache of :func:`shapediffs.bases.lb_basis`.
     log : callable, optional
         Called with one-line messages (the CLI prints them unless ``--quiet``).
 
@@ -375,21 +372,17 @@ def compute_store(
     """
     from . import __version__
     from . import store as st
-    from .collection import _check_k_target, _check_option, base_basis
+    from .collection import DifferenceOptions, base_bases
     from .sources import Source, file_sha256, load_source
 
     log = log or (lambda msg: None)
     t_start = time.perf_counter()
     src = source if isinstance(source, Source) else load_source(source)
-    _check_option(option)
-    if option != "hat" and not 0 < int(k):
-        raise ValueError(f"k must be positive, got {k}")
+    opts = DifferenceOptions.of(options, **fields)
+    option = opts.option
     loc = st.normalize_location(store)
-    params = dict(option=option, k=None if option == "hat" else int(k),
-                  k_target=None if option != "lb" else (int(k_target) if k_target is not None else 3 * int(k)),
-                  laplacian=laplacian, mass=mass, solver=solver)
-    if option == "lb":
-        _check_k_target(params["k"], params["k_target"])
+    estimate = src.kind == "estimate"
+    params = opts.parameters(estimate=estimate)
     src.reset()  # files may have changed since the Source was used
     run = uuid.uuid4().hex
     hashes = {p: file_sha256(p) for p in src.files}
@@ -428,19 +421,21 @@ def compute_store(
             # start the workers now, to import while this process solves the base
             pool = _LocalPool(src, min(n_workers, len(src.names)))
         if base_computed:
-            log(f"base {src.base!r}: computing its basis ({'hat' if option == 'hat' else f'{k} eigenpairs'})"
-                + ("" if why.startswith("missing") else f" [entry {why}]"))
+            what = "hat" if option == "hat" else f"{opts.k} eigenpairs"
+            if estimate:
+                what += f"; {params['match_k'][0]} LB eigenpairs for matching" if option == "hat" else \
+                    f", {max(opts.k, params['match_k'][0])} solved for matching"
+            log(f"base {src.base!r}: computing its basis ({what})" + ("" if why.startswith("missing") else
+                                                                      f" [entry {why}]"))
             base_mesh = src.mesh(src.base)
             src.check_unchanged({str(src.mesh_files[src.base]): hashes[src.mesh_files[src.base]]})
-            B = base_basis(base_mesh, option, int(k) if option != "hat" else 1, laplacian=laplacian, mass=mass,
-                           solver=solver, cache_dir=cache_dir)
-            arrays, attrs = st.base_entry(B)
+            B, ML = base_bases(base_mesh, opts, estimate=estimate)
+            arrays, attrs = st.base_entry(B, ML)
             bsum = st.write_entry(loc, "base", arrays, attrs, {"key": bkey})["checksum"]
         _BASES.clear()
 
         # -- members ----------------------------------------------------------
         tasks, reused, invalid = [], [], {}
-        wparams = dict(params, cache_dir=None if cache_dir is None else str(Path(cache_dir).absolute()))
         for n in src.names:
             mkey = mkeys[n]
             path = f"shapes/{keys[n]}"
@@ -456,7 +451,7 @@ def compute_store(
                 continue
             if not why.startswith("missing"):
                 invalid[n] = why
-            tasks.append(dict(store=loc, path=path, name=n, key=mkey, base_key=bkey, base_checksum=bsum, params=wparams,
+            tasks.append(dict(store=loc, path=path, name=n, key=mkey, base_key=bkey, base_checksum=bsum, options=opts,
                               run=run, inputs=_inputs_of(src, n, hashes)))
         where = (f"Dask scheduler {scheduler}" if scheduler else
                  "this process" if n_workers == 1 or len(tasks) <= 1 else f"{min(n_workers, len(tasks))} local processes")
@@ -467,7 +462,8 @@ def compute_store(
         if tasks:
             from tqdm.auto import tqdm
 
-            bar = tqdm(total=len(tasks), unit="shape", desc="differences", disable=not progress, file=sys.stderr,
+            bar = tqdm(total=len(tasks), unit="shape", desc="maps, differences" if estimate else "differences",
+                       disable=not progress, file=sys.stderr,
                        dynamic_ncols=True)
 
             def done(res):

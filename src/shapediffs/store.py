@@ -12,7 +12,9 @@ Layout
       base/                      the base shape's basis
         vertices (n, 3), faces (m, 3)
         W_data, W_indices, W_indptr   stiffness W (CSR), A (n,) lumped mass diagonal
-        eigenvalues (k,), eigenvectors (n, k)          [options lb, lb-hat]
+        eigenvalues (k,), eigenvectors (n, k)          [options lb, lb-hat; estimated maps: the
+                                                        base's LB basis for matching, k' >= k
+                                                        eigenpairs, attribute match_size = k']
       shapes/<key>/              one group per shape (the base included), <key> from the name
         vertices, faces, W_*, A                           the member's operators
         eigenvalues, eigenvectors                         [option lb: k_target eigenpairs]
@@ -20,7 +22,7 @@ Layout
         area (k, k), conformal (k, k)                     [lb, lb-hat] V and R
         area_data/..., conformal_gram_data/...            [hat] V (CSR) and K = F^T W_N F
                                                           (R = W_base^+ K, kept as an operator)
-        T (n_shape,)                                      [p2p, template] T: shape -> base
+        T (n_shape,)                                      [p2p, template, estimate] T: shape -> base
         P_data/_indices/_indptr                           [fuzzy] the row-stochastic map
 
 These are the *logical* arrays of an entry (what :func:`read_entry`
@@ -69,8 +71,11 @@ Keys
   laplacian and mass;
 * member: the base key, the sha256 of the member's mesh file and of its
   correspondence files (for a p2p chain: every map file and the meshes it
-  passes through), the correspondence kind and ``one_based``, option,
-  ``k_target`` (option ``lb``), laplacian and mass.
+  passes through; for ``estimate``: its and the base's landmark files), the
+  correspondence kind and ``one_based``, option, ``k_target`` (option
+  ``lb``), laplacian and mass, and for ``estimate`` the matching options
+  and the basis sizes they need (the base key then includes the base's
+  matching size too).
 
 So changing ``k`` or the base file recomputes everything, changing one
 member's mesh or map file recomputes that member only.  A store written by
@@ -182,25 +187,34 @@ def _hash_json(obj) -> str:
 
 
 def base_key(mesh_sha256: str, params: dict) -> str:
-    """Key of the base entry: base mesh file + option + k + Laplacian options."""
+    """Key of the base entry: base mesh file + option + k + Laplacian options (+ the LB
+    size matching needs, ``params["match_k"]``, when maps are estimated)."""
     option = params["option"]
-    return _hash_json({
+    fields = {
         "role": "base", "format_version": FORMAT_VERSION, "mesh": mesh_sha256, "option": option,
         "k": None if option == "hat" else int(params["k"]),
         "laplacian": params["laplacian"], "mass": params["mass"],
-    })
+    }
+    if params.get("match_k") is not None:
+        fields["match_k"] = int(params["match_k"][0])
+    return _hash_json(fields)
 
 
 def member_key(bkey: str, input_sha256: list, params: dict, *, kind: str, one_based: bool, is_base: bool) -> str:
-    """Key of a member entry: base key, member input files, correspondence kind, options."""
+    """Key of a member entry: base key, member input files, correspondence kind, options
+    (for ``estimate``: also the matching options, ``params["matching"]``)."""
     option = params["option"]
-    return _hash_json({
+    fields = {
         "role": "member", "format_version": FORMAT_VERSION, "base_key": bkey, "inputs": list(input_sha256),
-        "correspondence": kind, "one_based": bool(one_based) if kind in ("p2p", "template") else None,
+        "correspondence": kind, "one_based": bool(one_based) if kind in ("p2p", "template", "estimate") else None,
         "is_base": bool(is_base), "option": option,
         "k_target": params.get("k_target") if option == "lb" else None,
         "laplacian": params["laplacian"], "mass": params["mass"],
-    })
+    }
+    if kind == "estimate":
+        fields["matching"] = params["matching"]
+        fields["match_k"] = params["match_k"]
+    return _hash_json(fields)
 
 
 def _array_sha256(name: str, a: np.ndarray) -> str:
@@ -428,16 +442,25 @@ def mesh_from(arrays, name):
     return Mesh(arrays["vertices"], arrays["faces"], name=name, validate=False)
 
 
-def base_entry(basis):
-    """Arrays and attributes of the base entry of a basis (LB or hat)."""
+def base_entry(basis, match_basis=None):
+    """Arrays and attributes of the base entry of a basis (LB or hat).
+
+    ``match_basis``: the base's LB basis for matching when maps are estimated
+    (:func:`shapediffs.collection.base_bases`); its eigenpairs are stored in
+    place of the basis' own (which are its first ``size``), attribute
+    ``match_size`` their count.
+    """
     arrays, attrs = {}, {"name": basis.mesh.name, "basis": basis.kind, "size": int(basis.size)}
     _mesh_arrays(basis.mesh, arrays)
     _operator_arrays(basis.operators, arrays, attrs)
-    if basis.kind == "lb":
-        arrays["eigenvalues"] = basis.eigenvalues
-        arrays["eigenvectors"] = basis.eigenvectors
-        info = {k: v for k, v in getattr(basis, "info", {}).items() if isinstance(v, (str, int, float, bool))}
+    lb = match_basis if match_basis is not None else basis if basis.kind == "lb" else None
+    if lb is not None:
+        arrays["eigenvalues"] = lb.eigenvalues
+        arrays["eigenvectors"] = lb.eigenvectors
+        info = {k: v for k, v in getattr(lb, "info", {}).items() if isinstance(v, (str, int, float, bool))}
         attrs["solver"] = info
+    if match_basis is not None:
+        attrs["match_size"] = int(match_basis.size)
     return arrays, attrs
 
 
@@ -448,12 +471,27 @@ def basis_from(arrays, attrs):
     mesh = mesh_from(arrays, attrs["name"])
     ops = operators_from(arrays, attrs)
     if attrs["basis"] == "lb":
-        return LBBasis(mesh, ops, arrays["eigenvalues"], arrays["eigenvectors"], info={"store": True})
+        k = int(attrs["size"])
+        return LBBasis(mesh, ops, arrays["eigenvalues"][:k], arrays["eigenvectors"][:, :k], info={"store": True})
     return HatBasis(mesh, ops)
 
 
-def member_entry(name, mesh, V, R, fmap, correspondence, *, option):
-    """Arrays and attributes of one member entry."""
+def match_basis_from(arrays, attrs):
+    """The base's LB basis for matching of a base entry (``None`` when maps are not estimated)."""
+    from .bases import LBBasis
+
+    if "match_size" not in attrs:
+        return None
+    return LBBasis(mesh_from(arrays, attrs["name"]), operators_from(arrays, attrs), arrays["eigenvalues"],
+                   arrays["eigenvectors"], info={"store": True})
+
+
+def member_entry(name, mesh, V, R, fmap, correspondence, *, option, estimated=None):
+    """Arrays and attributes of one member entry.
+
+    ``estimated``: for a map estimated by matching, its per-stage seconds
+    (the entry's correspondence is then ``"estimate"``: ``T`` as for p2p).
+    """
     arrays, attrs = {}, {"name": name, "option": option, "n_vertices": int(mesh.n_vertices)}
     _mesh_arrays(mesh, arrays)
     target = fmap.target
@@ -483,8 +521,10 @@ def member_entry(name, mesh, V, R, fmap, correspondence, *, option):
         attrs["correspondence"] = "fuzzy"
         put_matrix(arrays, attrs, "P", correspondence)
     else:
-        attrs["correspondence"] = "p2p"
+        attrs["correspondence"] = "p2p" if estimated is None else "estimate"
         arrays["T"] = np.asarray(correspondence, dtype=np.int64)
+        if estimated is not None:
+            attrs["match_seconds"] = {str(k): round(float(v), 4) for k, v in estimated.items()}
     return arrays, attrs
 
 
@@ -492,7 +532,7 @@ def _correspondence(arrays, attrs):
     kind = attrs.get("correspondence")
     if kind == "fuzzy":
         return get_matrix(arrays, attrs, "P")
-    if kind == "p2p":
+    if kind in ("p2p", "estimate"):
         return arrays["T"]
     return None
 
