@@ -423,9 +423,10 @@ def test_k_target_smaller_than_k_is_refused(tmp_path):
     with pytest.raises(ValueError, match=r"k_target=5 is smaller than k=10"):
         compute_differences(paths, option="lb", k=10, k_target=5)
     M, N = load_mesh(paths[0]), load_mesh(paths[1])
-    B = base_basis(M, "lb", 10)
+    B = base_basis(M, option="lb", k=10)
     with pytest.raises(ValueError, match=r"k_target=5 is smaller than k=10"):
         member_differences(B, N, option="lb", k_target=5)
+    assert member_differences(B, N, option="lb", k_target=12)[0].size == 10  # k of the options is not B's
     res = CliRunner().invoke(main, ["compute", str(paths[0].parent), "--store", str(tmp_path / "c.zarr"),
                                     "--basis", "lb", "-k", "10", "--k-target", "5", "--quiet"])
     assert res.exit_code == 1 and "Traceback" not in res.output

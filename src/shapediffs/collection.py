@@ -108,8 +108,6 @@ class DifferenceOptions:
             if int(self.k_target) <= 0:
                 raise ValueError(f"k_target must be positive, got {self.k_target}")
             object.__setattr__(self, "k_target", int(self.k_target))
-            if self.option == "lb":
-                _check_k_target(self.k, self.k_target)
         if self.cache_dir is not None:
             object.__setattr__(self, "cache_dir", str(Path(self.cache_dir).absolute()))
 
@@ -457,6 +455,8 @@ def compute_differences(
     from .mesh import load_mesh
 
     opts = DifferenceOptions.of(options, **fields)
+    if opts.option == "lb" and opts.k_target is not None:
+        _check_k_target(opts.k, opts.k_target)  # before any work
     items = list(meshes)
     names = [m.name if isinstance(m, Mesh) else Path(m).stem for m in items]
     if len(set(names)) != len(names):

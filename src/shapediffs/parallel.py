@@ -372,7 +372,7 @@ def compute_store(
     """
     from . import __version__
     from . import store as st
-    from .collection import DifferenceOptions, base_bases
+    from .collection import DifferenceOptions, _check_k_target, base_bases
     from .sources import Source, file_sha256, load_source
 
     log = log or (lambda msg: None)
@@ -380,6 +380,8 @@ def compute_store(
     src = source if isinstance(source, Source) else load_source(source)
     opts = DifferenceOptions.of(options, **fields)
     option = opts.option
+    if option == "lb" and opts.k_target is not None:
+        _check_k_target(opts.k, opts.k_target)  # before anything is written
     loc = st.normalize_location(store)
     estimate = src.kind == "estimate"
     params = opts.parameters(estimate=estimate)
