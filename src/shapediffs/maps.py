@@ -84,14 +84,29 @@ def nearest_neighbors(queries: np.ndarray, points: np.ndarray, *, block: int = 4
     -------
     (q,) int64 array of row indices into ``points``.
     """
-    Q = np.ascontiguousarray(queries, dtype=np.float32)
-    P = np.ascontiguousarray(points, dtype=np.float32)
+    Q64 = np.asarray(queries, dtype=np.float64)
+    P64 = np.asarray(points, dtype=np.float64)
+    Q = np.ascontiguousarray(Q64, dtype=np.float32)
+    P = np.ascontiguousarray(P64, dtype=np.float32)
     pn = (P * P).sum(1)
+    # float32 rounding bound of the scores (with margin): candidates within it of the float32 minimum
+    # are re-checked in float64 (near-identical embeddings, e.g. a shape against a copy of itself)
+    tol = 4.0 * np.finfo(np.float32).eps * np.sqrt(Q.shape[1]) * ((Q64 * Q64).sum(1) + (P64 * P64).sum(1).max())
     out = np.empty(Q.shape[0], dtype=np.int64)
     for s in range(0, Q.shape[0], block):
         q = Q[s : s + block]
         d = pn[None, :] - 2.0 * (q @ P.T)
-        out[s : s + block] = np.argmin(d, axis=1)
+        best = np.argmin(d, axis=1)
+        near = d <= (d[np.arange(best.size), best] + tol[s : s + block])[:, None]
+        ambiguous = np.flatnonzero(np.count_nonzero(near, axis=1) > 1)
+        for c in range(0, ambiguous.size, 256):  # chunks bound the memory of the float64 re-check
+            rows_c = ambiguous[c : c + 256]
+            rows, cols = np.nonzero(near[rows_c])
+            exact = ((Q64[s + rows_c[rows]] - P64[cols]) ** 2).sum(1)
+            order = np.lexsort((exact, rows))  # by row, then distance (stable: lowest index on ties)
+            first = order[np.r_[0, np.flatnonzero(np.diff(rows[order])) + 1]]
+            best[rows_c[rows[first]]] = cols[first]
+        out[s : s + block] = best
     return out
 
 

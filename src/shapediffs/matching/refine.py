@@ -1,0 +1,140 @@
+"""Refinement of a functional map: ICP and ZoomOut.
+
+Every refinement takes a functional map ``C: L2(M) -> L2(N)``, a ``(k_N, k_M)``
+matrix in the first functions of the two Laplace-Beltrami bases (source ``M``,
+target ``N``), and returns the refined ``C`` together with the point-to-point
+map ``T: N -> M`` (``(n_N,)`` int64, vertices of ``M``) it converts to.
+
+* :func:`icp` (Ovsjanikov et al. 2012): alternate the pointwise map and the
+  nearest orthogonal functional map of the same size.
+* :func:`zoomout` (Melzi, Ren, Rodola, Sharma, Wonka, Ovsjanikov 2019):
+  alternate the pointwise map and the functional map of that pointwise map in
+  a basis grown by ``step`` functions per iteration; the same iteration as
+  pyfmaps' ``zoomout_refine`` (pyfmaps' ``FM_12`` is this ``C``; its
+  ``p2p_21`` this ``T``).
+* :func:`shapediffs.matching.discrete.discrete_zoomout`: the same upsampling
+  with the pointwise maps chosen by the Discrete Optimization energy of Ren,
+  Melzi, Wonka, Ovsjanikov 2021 (both directions, bijectivity, orthogonality,
+  proper maps), stronger on near-isometric pairs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .convert import check_fmap, check_lb_basis, fmap_to_p2p, p2p_to_fmap
+
+__all__ = ["icp", "zoomout", "zoomout_sizes"]
+
+
+def zoomout_sizes(k_start: tuple[int, int], k_final, step: int) -> list[tuple[int, int]]:
+    """Basis sizes ``(k_N, k_M)`` of each upsampling iteration.
+
+    Parameters
+    ----------
+    k_start : (k_N, k_M)
+        Shape of the initial map.
+    k_final : int or (k_N, k_M)
+        Final sizes (an int: both); each grows by ``step`` per iteration and
+        stops at its final size.
+    step : int
+        Functions added per iteration (>= 1).
+
+    Returns
+    -------
+    list of (k_N, k_M), one per iteration (the sizes after it).
+    """
+    if int(step) != step or step < 1:
+        raise ValueError(f"zoomout: step must be a positive integer, got {step!r}")
+    kf_N, kf_M = (k_final, k_final) if np.ndim(k_final) == 0 else tuple(k_final)
+    k_N, k_M = k_start
+    if kf_N < k_N or kf_M < k_M:
+        raise ValueError(
+            f"zoomout: final size {(kf_N, kf_M)} is smaller than the initial map's {(k_N, k_M)} (k_N, k_M)"
+        )
+    sizes = []
+    while (k_N, k_M) != (kf_N, kf_M):
+        k_N, k_M = min(k_N + step, kf_N), min(k_M + step, kf_M)
+        sizes.append((k_N, k_M))
+    return sizes
+
+
+def zoomout(C, source_basis, target_basis, k_final, *, step: int = 1, conversion: str = "nn"):
+    """Refine ``C`` by spectral upsampling (ZoomOut).
+
+    Each iteration converts the current ``C`` (``(k_N, k_M)``) to ``T: N -> M``
+    and replaces it by the functional map of ``T`` with ``step`` more
+    functions on each side, ``Phi_N^T A_N Phi_M[T]``, until ``k_final``; the
+    final ``C`` is converted once more.
+
+    Parameters
+    ----------
+    C : (k_N, k_M) array
+        Initial functional map ``L2(M) -> L2(N)``.
+    source_basis, target_basis : LBBasis
+        Bases of ``M`` and ``N`` with at least ``k_final`` functions.
+    k_final : int or (k_N, k_M)
+        Size of the refined map.
+    step : int
+        Functions added per iteration (pyfmaps' ``step``; its ``nit`` is the
+        number of iterations, ``(k_final - k) / step``).
+    conversion : {"nn", "adjoint", "bijective"}
+        How each ``C`` is converted (:func:`~shapediffs.matching.convert.fmap_to_p2p`);
+        ``"nn"`` is ZoomOut's and pyfmaps'.
+
+    Returns
+    -------
+    C : (k_N', k_M') array, the refined map (``k_final``).
+    T : (n_N,) int64 array, ``T: N -> M``, its pointwise map.
+    """
+    C = check_fmap(C, source_basis, target_basis)
+    sizes = zoomout_sizes(C.shape, k_final, step)
+    k_N, k_M = sizes[-1] if sizes else C.shape
+    check_lb_basis(source_basis, k_M, "zoomout: source basis (M)")
+    check_lb_basis(target_basis, k_N, "zoomout: target basis (N)")
+    for k_N, k_M in sizes:
+        T = fmap_to_p2p(C, source_basis, target_basis, method=conversion)
+        C = p2p_to_fmap(T, source_basis, target_basis, k_M, k_N)
+    return C, fmap_to_p2p(C, source_basis, target_basis, method=conversion)
+
+
+def icp(C, source_basis, target_basis, *, n_iter: int = 10, tol: float = 1e-10, conversion: str = "nn"):
+    """Refine ``C`` by the spectral ICP of the original functional maps paper.
+
+    Each iteration converts ``C`` to ``T: N -> M``, takes the functional map of
+    ``T`` at the same size and replaces ``C`` by its nearest orthogonal matrix
+    ``U I V^T`` (``U S V^T`` its SVD); it stops after ``n_iter`` iterations or
+    when no entry changes by more than ``tol``. The same iteration as pyfmaps'
+    ``icp_refine``.
+
+    Parameters
+    ----------
+    C : (k_N, k_M) array
+        Initial functional map ``L2(M) -> L2(N)``.
+    source_basis, target_basis : LBBasis
+        Bases of ``M`` and ``N``.
+    n_iter : int
+        Maximum number of iterations.
+    tol : float
+        Stop when ``max |C_new - C| <= tol``.
+    conversion : {"nn", "adjoint", "bijective"}
+        How each ``C`` is converted (pyfmaps' ``use_adj=True`` is ``"adjoint"``).
+
+    Returns
+    -------
+    C : (k_N, k_M) array, orthogonal (orthonormal columns or rows).
+    T : (n_N,) int64 array, ``T: N -> M``.
+    """
+    C = check_fmap(C, source_basis, target_basis)
+    if int(n_iter) != n_iter or n_iter < 1:
+        raise ValueError(f"icp: n_iter must be a positive integer, got {n_iter!r}")
+    k_N, k_M = C.shape
+    for _ in range(n_iter):
+        T = fmap_to_p2p(C, source_basis, target_basis, method=conversion)
+        U, _, Vt = np.linalg.svd(p2p_to_fmap(T, source_basis, target_basis, k_M, k_N))
+        C_new = U @ np.eye(k_N, k_M) @ Vt
+        done = np.max(np.abs(C_new - C)) <= tol
+        C = C_new
+        if done:
+            break
+    return C, fmap_to_p2p(C, source_basis, target_basis, method=conversion)

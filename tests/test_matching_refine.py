@@ -1,0 +1,167 @@
+"""Conversion and refinement of functional maps (shapediffs.matching.convert / refine / discrete)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import shared_data
+
+from shapediffs.bases import hat_basis, lb_basis
+from shapediffs.matching.convert import fmap_to_p2p, p2p_to_fmap
+from shapediffs.matching.discrete import (
+    DiscreteWeights,
+    discrete_zoomout,
+    farthest_point_samples,
+)
+from shapediffs.matching.refine import icp, zoomout, zoomout_sizes
+from shapediffs.mesh import Mesh, load_mesh
+
+
+def permuted_copy(mesh: Mesh, seed: int = 0):
+    """The mesh with its vertices shuffled (faces reindexed) and ``T: copy -> mesh``."""
+    perm = np.random.default_rng(seed).permutation(mesh.n_vertices)  # new vertex i is old vertex perm[i]
+    inv = np.empty_like(perm)
+    inv[perm] = np.arange(perm.size)
+    return Mesh(mesh.vertices[perm], inv[mesh.faces], name=f"{mesh.name}-perm"), perm
+
+
+@pytest.fixture(scope="module")
+def horses():
+    """Two horse poses (identical tessellation), LB bases with 60 functions, ground truth identity."""
+    folder = shared_data("horse_poses")
+    M, N = load_mesh(folder / "1.obj"), load_mesh(folder / "3.obj")
+    return lb_basis(M, 60), lb_basis(N, 60)
+
+
+@pytest.fixture(scope="module")
+def bunny():
+    mesh = load_mesh(shared_data("stanford_bunny") / "bunny_small_libigl-tests-data.off")
+    copy, perm = permuted_copy(mesh)
+    return lb_basis(mesh, 40), lb_basis(copy, 40), perm
+
+
+def noisy_truth(n: int, neighbours: np.ndarray, fraction: float, seed: int = 1) -> np.ndarray:
+    """The identity map with ``fraction`` of the vertices sent to a random mesh neighbour."""
+    rng = np.random.default_rng(seed)
+    T = np.arange(n)
+    pick = rng.random(n) < fraction
+    T[pick] = neighbours[pick]
+    return T
+
+
+def edge_neighbour(mesh: Mesh) -> np.ndarray:
+    nb = np.arange(mesh.n_vertices)
+    nb[mesh.faces[:, 0]] = mesh.faces[:, 1]
+    return nb
+
+
+def test_conversions_agree_on_the_identity(bunny):
+    BM, BN, perm = bunny
+    C = p2p_to_fmap(perm, BM, BN, 30, 30)  # the map of the true permutation
+    assert np.allclose(C, np.eye(30), atol=1e-6)  # identical bases up to the permutation
+    for method in ("nn", "adjoint", "bijective"):
+        assert np.array_equal(fmap_to_p2p(C, BM, BN, method=method), perm), method
+
+
+def test_p2p_to_fmap_is_functional_map_from_p2p(horses):
+    from shapediffs.maps import FunctionalMap
+
+    BM, BN = horses
+    T = noisy_truth(BM.n_vertices, edge_neighbour(BM.mesh), 0.3)
+    C = p2p_to_fmap(T, BM, BN, 20, 25)
+    full = FunctionalMap.from_p2p(T, BM, BN).matrix
+    assert C.shape == (25, 20)
+    assert np.allclose(C, full[:25, :20])
+
+
+def test_conversion_bad_input(horses):
+    BM, BN = horses
+    with pytest.raises(ValueError, match="unknown conversion"):
+        fmap_to_p2p(np.eye(10), BM, BN, method="closest")
+    with pytest.raises(ValueError, match="100 are needed"):
+        fmap_to_p2p(np.eye(100), BM, BN)
+    with pytest.raises(TypeError, match="LBBasis"):
+        fmap_to_p2p(np.eye(10), hat_basis(BM.mesh), BN)
+    with pytest.raises(ValueError, match="inverse map has shape"):
+        fmap_to_p2p(np.eye(10), BM, BN, method="bijective", inverse=np.eye(9))
+
+
+def test_zoomout_reproduces_pyfmaps(horses):
+    spectral = pytest.importorskip("pyFM.refine.zoomout")
+    BM, BN = horses
+    T0 = noisy_truth(BM.n_vertices, edge_neighbour(BM.mesh), 0.5)
+    C0 = p2p_to_fmap(T0, BM, BN, 20, 20)
+    C, T = zoomout(C0, BM, BN, 50, step=5)
+    C_ref, T_ref = spectral.zoomout_refine(
+        C0, BM.eigenvectors, BN.eigenvectors, nit=6, step=5, A2=BN.operators.mass, return_p2p=True
+    )
+    assert C.shape == C_ref.shape == (50, 50)
+    assert np.mean(T == T_ref) > 0.999  # float32 search vs pyfmaps' float64: rare near-ties only
+    assert np.abs(C - C_ref).max() < 1e-2
+
+
+def test_zoomout_sizes():
+    assert zoomout_sizes((30, 30), 110, 5)[-1] == (110, 110)
+    assert len(zoomout_sizes((30, 30), 110, 5)) == 16
+    assert zoomout_sizes((20, 10), (26, 12), 5) == [(25, 12), (26, 12)]
+    with pytest.raises(ValueError, match="smaller than"):
+        zoomout_sizes((30, 30), 20, 5)
+    with pytest.raises(ValueError, match="step"):
+        zoomout_sizes((30, 30), 40, 0)
+
+
+def test_zoomout_needs_enough_functions(horses):
+    BM, BN = horses
+    with pytest.raises(ValueError, match="80 are needed"):
+        zoomout(np.eye(20), BM, BN, 80, step=5)
+    with pytest.raises(ValueError, match="80 are needed"):
+        discrete_zoomout(np.eye(20), BM, BN, 80, step=5)
+
+
+def test_icp_reproduces_pyfmaps(horses):
+    pyfm_icp = pytest.importorskip("pyFM.refine.icp")
+    BM, BN = horses
+    T0 = noisy_truth(BM.n_vertices, edge_neighbour(BM.mesh), 0.5)
+    C0 = p2p_to_fmap(T0, BM, BN, 20, 20)
+    C, T = icp(C0, BM, BN, n_iter=5)
+    C_ref, T_ref = pyfm_icp.icp_refine(
+        C0, BM.eigenvectors[:, :20], BN.eigenvectors[:, :20], A2=BN.operators.mass, nit=5, return_p2p=True
+    )
+    assert np.allclose(C @ C.T, np.eye(20), atol=1e-10)
+    assert np.mean(T == T_ref) > 0.999
+    assert np.abs(C - C_ref).max() < 1e-2
+
+
+@pytest.mark.parametrize("samples", [None, 800])
+def test_refinements_recover_an_isometry(horses, samples):
+    """Horse poses share one tessellation: from a noisy 20x20 map every refinement ends near the identity."""
+    BM, BN = horses
+    nb = edge_neighbour(BM.mesh)
+    C0 = p2p_to_fmap(noisy_truth(BM.n_vertices, nb, 0.5), BM, BN, 20, 20)
+    T0 = fmap_to_p2p(C0, BM, BN)
+    _, T_zo = zoomout(C0, BM, BN, 60, step=5)
+    _, T_do = discrete_zoomout(C0, BM, BN, 60, step=5, samples=samples)
+    ident = np.arange(BN.n_vertices)
+    hit0, hit_zo, hit_do = (np.mean(T == ident) for T in (T0, T_zo, T_do))
+    assert hit_zo > hit0 and hit_do > hit0
+    assert hit_do >= 0.5
+
+
+def test_discrete_zoomout_exact_on_a_permuted_copy(bunny):
+    BM, BN, perm = bunny
+    C0 = p2p_to_fmap(perm, BM, BN, 10, 10)
+    C, T = discrete_zoomout(C0, BM, BN, 40, step=10, samples=300)
+    assert np.array_equal(T, perm)
+    assert np.allclose(C, np.eye(40), atol=1e-6)
+
+
+def test_discrete_weights_and_samples():
+    with pytest.raises(ValueError, match="orthogonality \\+ bijectivity"):
+        DiscreteWeights(orthogonality=0, bijectivity=0)
+    with pytest.raises(ValueError, match=">= 0"):
+        DiscreteWeights(proper=-1)
+    V = np.random.default_rng(0).normal(size=(500, 3))
+    s = farthest_point_samples(V, 50)
+    assert len(np.unique(s)) == 50
+    perm = np.random.default_rng(1).permutation(500)
+    assert np.array_equal(np.sort(perm[farthest_point_samples(V[perm], 50)]), np.sort(s))
