@@ -1,0 +1,349 @@
+#!/usr/bin/env python
+"""Map estimation, side by side with pyfmaps: accuracy on FAUST_r / SCAPE_r / TOSCA, speed, scale.
+
+    python benchmarks/bench_matching.py [--quick] [--out benchmarks/results/matching.json] [--only CASE ...]
+
+Ours is ``shapediffs.matching.match`` with its defaults; pyfmaps runs its
+README pipeline (``_matching_run.py`` says call for call). Both maps are
+scored by ``shapediffs.matching.evaluate`` with the same geodesics (default:
+edge-flip geodesics, exact for nearby points) against the ``.vts`` ground
+truth and, where the data set has it, the symmetric ``.sym.vts`` one (a map
+closer to the mirror than to the truth counts as a left/right flip).
+
+Cases (``--only`` takes any of them; default: all):
+
+``faust``   the first ``--faust-pairs`` (20) pairs of FAUST_r ``test_pairs.txt``;
+``scape``   ``--scape-pairs`` (10) SCAPE_r pairs (pose i with pose i+10);
+``tosca``   ``--tosca-pairs`` (12) within-class TOSCA humans pairs (round-robin david / michael / victoria);
+``large``   15K-35K-vertex near-isometric pairs: two FAUST pairs refined to >= 20K vertices, two horse-pose
+            pairs (8.4K, the target's vertices shuffled) and the 35K bunny scan against a perturbed, shuffled copy;
+``speed``   one FAUST pair end to end, per stage, best of two runs per tool, beside each stage's floor;
+``scale``   a FAUST pair refined to >= 50K vertices, ours only, in a fresh process: time and peak memory.
+
+Results go to a JSON file (written after every case, atomically); a full run
+of every case also rewrites the matching table of ``docs/benchmarks.md``
+between its markers (``--table-from FILE`` rewrites it from a saved file).
+``--quick`` runs every case on tiny generated meshes (smoke test), never
+touching the docs. Generated meshes go to ``build/bench_matching/``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+if str(HERE) not in sys.path:
+    sys.path.insert(0, str(HERE))
+
+import _matching_data as data
+import _matching_run as mr
+import numpy as np
+
+CASES = ("faust", "scape", "tosca", "large", "speed", "scale")
+DOCS = REPO / "docs" / "benchmarks.md"
+BEGIN, END = "<!-- MATCH:BEGIN -->", "<!-- MATCH:END -->"
+CURVE = np.round(np.linspace(0.0, 0.25, 51), 4)  # thresholds of the cumulative curves (fractions of sqrt(area))
+TARGETS = {"faust_mean_x100": 2.5, "faust_pair_max_x100": 8.0, "speedup_5k": 3.0, "speedup_large": 3.0}
+
+
+def log(msg):
+    print(f"[match {time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
+
+
+def maxrss_mb():
+    return round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1)
+
+
+def _r(x, nd=4):
+    return None if x is None else float(round(float(x), nd))
+
+
+def _tool_record(run, ev):
+    if "error" in run:
+        return {"error": run["error"]}
+    e, s = ev["errors"], ev["sym_errors"]
+    rec = {
+        "total_s": _r(run["total_s"], 3),
+        "stages_s": {k: _r(v, 4) for k, v in run["stages_s"].items()},
+        "k_final": run["k"],
+        "mean_x100": _r(100 * e.mean(), 3),
+        "median_x100": _r(100 * np.median(e), 3),
+        "max_x100": _r(100 * e.max(), 3),
+        "sym_mean_x100": None if s is None else _r(100 * s.mean(), 3),
+        "flipped": None if s is None else bool(s.mean() < e.mean()),
+        "eval_s": _r(ev["eval_s"], 3),
+    }
+    if "raw_stages_s" in run:
+        rec["raw_stages_s"] = {k: _r(v, 4) for k, v in run["raw_stages_s"].items()}
+    return rec
+
+
+def pyfmaps_params(args):
+    return mr.PYFMAPS_QUICK if args.quick else mr.PYFMAPS
+
+
+def run_pairs(pairs, args, *, geodesics="flip"):
+    """Both tools on every pair; per-pair records and the summary over pairs."""
+    records, pooled = [], {"ours": [], "pyfmaps": []}
+    for i, pair in enumerate(pairs):
+        runs = {"ours": mr.guarded(mr.run_ours, pair)}
+        if not args.no_pyfmaps:
+            runs["pyfmaps"] = mr.guarded(lambda p: mr.run_pyfmaps(p, pyfmaps_params(args)), pair)
+        ok = {k: v["T"] for k, v in runs.items() if "error" not in v}
+        evs = mr.score(pair, ok, geodesics=geodesics) if ok else {}
+        rec = {"pair": pair.name, "n_source": data._n_vertices(pair.source),
+               "n_target": data._n_vertices(pair.target), "n_truth": int(pair.truth.size)}
+        for k, run in runs.items():
+            rec[k] = _tool_record(run, evs.get(k))
+            if k in evs:
+                pooled[k].append(evs[k]["errors"])
+        records.append(rec)
+        msg = ", ".join(f"{k} {rec[k].get('mean_x100')} ({rec[k].get('total_s')} s)" if "error" not in rec[k]
+                        else f"{k} ERROR {rec[k]['error']}" for k in runs)
+        log(f"  [{i + 1}/{len(pairs)}] {pair.name} ({rec['n_source']}/{rec['n_target']} v): {msg}")
+    return {"how": sorted({p.how for p in pairs}), "pairs": records, "summary": summarize(records, pooled)}
+
+
+def summarize(records, pooled):
+    out = {}
+    for tool in ("ours", "pyfmaps"):
+        ok = [r[tool] for r in records if tool in r and "error" not in r[tool]]
+        if not ok:
+            continue
+        means = np.array([r["mean_x100"] for r in ok])
+        flips = [r["flipped"] for r in ok if r["flipped"] is not None]
+        pts = np.concatenate(pooled[tool])
+        out[tool] = {
+            "n_pairs": len(ok),
+            "n_failed": sum(1 for r in records if tool in r and "error" in r[tool]),
+            "mean_x100": _r(means.mean(), 3),
+            "median_x100": _r(np.median(means), 3),
+            "max_x100": _r(means.max(), 3),
+            "pairs_above_8": int(np.sum(means > 8.0)),
+            "flips": int(sum(flips)) if flips else None,
+            "point_median_x100": _r(100 * np.median(pts), 3),
+            "mean_total_s": _r(np.mean([r["total_s"] for r in ok]), 3),
+            "curve": {"thresholds": CURVE.tolist(),
+                      "fraction": [_r(x, 4) for x in np.searchsorted(np.sort(pts), CURVE, side="right") / pts.size]},
+        }
+    if "ours" in out and "pyfmaps" in out:
+        out["speedup_pyfmaps_over_ours"] = _r(out["pyfmaps"]["mean_total_s"] / out["ours"]["mean_total_s"], 2)
+    return out
+
+
+# ---------------------------------------------------------------------------
+# cases
+# ---------------------------------------------------------------------------
+
+
+def case_pairs(name, args, work):
+    if args.quick:
+        return run_pairs([data.generated_pair(362, work, seed={"faust": 0, "scape": 1, "tosca": 2}[name])], args)
+    folder = {"faust": data.FAUST, "scape": data.SCAPE, "tosca": data.TOSCA}[name]
+    if msg := data.missing(folder):
+        return {"skipped": msg}
+    pairs = {"faust": lambda: data.faust_pairs(args.faust_pairs), "scape": lambda: data.scape_pairs(args.scape_pairs),
+             "tosca": lambda: data.tosca_pairs(args.tosca_pairs)}[name]()
+    return run_pairs(pairs, args)
+
+
+def case_large(args, work):
+    if args.quick:
+        return run_pairs([data.generated_pair(642, work, seed=3)], args)
+    pairs, skipped = [], []
+    if msg := data.missing(data.FAUST):
+        skipped.append(msg)
+    else:
+        for a, b in data.read_pairs(data.FAUST / "test_pairs.txt")[:2]:
+            pairs.append(data.subdivided_pair(a, b, 20000, work))
+    if msg := data.missing(data.HORSE):
+        skipped.append(msg)
+    else:
+        for s, t in ((1, 2), (3, 7)):
+            pairs.append(data.shuffled_pair(data.HORSE / f"{s}.obj", data.HORSE / f"{t}.obj", work,
+                                            name=f"horse{s}-horse{t}", how="horse poses, target shuffled", seed=s))
+    if msg := data.missing(data.BUNNY):
+        skipped.append(msg)
+    else:
+        b = data.BUNNY / "stanford-bunny.obj"
+        pairs.append(data.shuffled_pair(b, b, work, name="bunny-perturbed", seed=0, noise=0.05,
+                                        how="bunny scan vs a copy: vertices moved by N(0, 0.05 mean edge), shuffled"))
+    out = run_pairs(pairs, args)
+    if skipped:
+        out["skipped"] = skipped
+    return out
+
+
+def case_speed(args, work):
+    if args.quick:
+        pair = data.generated_pair(362, work)
+    elif msg := data.missing(data.FAUST):
+        return {"skipped": msg}
+    else:
+        pair = data.faust_pairs(1)[0]
+    runs = {}
+    for tool, fn in (("ours", mr.run_ours), ("pyfmaps", lambda p: mr.run_pyfmaps(p, pyfmaps_params(args)))):
+        if tool == "pyfmaps" and args.no_pyfmaps:
+            continue
+        best = None
+        for _ in range(1 if args.quick else 2):
+            r = fn(pair)
+            if best is None or r["total_s"] < best["total_s"]:
+                best = r
+        runs[tool] = best
+        log(f"  speed {tool}: {best['total_s']:.2f} s {', '.join(f'{k} {v:.2f}' for k, v in best['stages_s'].items())}")
+    k_final = int(max(runs["ours"]["k"]))
+    k_basis = k_final
+    fl = mr.floors(pair, k_basis, k_final, n_descr=50)
+    out = {"pair": pair.name, "n_source": data._n_vertices(pair.source), "n_target": data._n_vertices(pair.target),
+           "floor": {"stages_s": {k: _r(v, 4) for k, v in fl["stages_s"].items()}, "total_s": _r(fl["total_s"], 4),
+                     "definitions": fl["definitions"]}}
+    for tool, r in runs.items():
+        out[tool] = {"total_s": _r(r["total_s"], 3), "stages_s": {k: _r(v, 4) for k, v in r["stages_s"].items()}}
+    if "pyfmaps" in runs:
+        out["speedup_pyfmaps_over_ours"] = _r(runs["pyfmaps"]["total_s"] / runs["ours"]["total_s"], 2)
+    return out
+
+
+def child_main(spec_json):
+    """Child process of ``case_scale``: ours on one pair, errors on its ground truth, peak RSS."""
+    spec = json.loads(spec_json)
+    import shapediffs.matching  # noqa: F401  (imports before the baseline RSS)
+
+    base = maxrss_mb()
+    pair = data.Pair(spec["name"], Path(spec["source"]), Path(spec["target"]),
+                     np.array(spec["target_vertices"]), np.array(spec["truth"]), None, spec["how"])
+    run = mr.run_ours(pair)
+    peak = maxrss_mb()
+    ev = mr.score(pair, {"ours": run["T"]})["ours"]
+    rec = _tool_record(run, ev)
+    rec.update(peak_rss_mb=peak, rss_after_imports_mb=base, peak_rss_delta_mb=_r(peak - base, 1))
+    print(json.dumps(rec))
+
+
+def case_scale(args, work):
+    if args.quick:
+        pair = data.generated_pair(642, work, seed=4)
+    elif msg := data.missing(data.FAUST):
+        return {"skipped": msg}
+    else:
+        a, b = data.read_pairs(data.FAUST / "test_pairs.txt")[0]
+        pair = data.subdivided_pair(a, b, 50000, work)
+    spec = {"name": pair.name, "source": str(pair.source), "target": str(pair.target), "how": pair.how,
+            "target_vertices": pair.target_vertices.tolist(), "truth": pair.truth.tolist()}
+    proc = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--child", json.dumps(spec)],
+                          check=False, capture_output=True, text=True, cwd=REPO)
+    if proc.returncode != 0:
+        return {"error": proc.stderr[-2000:]}
+    rec = json.loads(proc.stdout.strip().splitlines()[-1])
+    return {"pair": pair.name, "how": pair.how, "n_source": data._n_vertices(pair.source),
+            "n_target": data._n_vertices(pair.target), "ours": rec}
+
+
+def case_geodesics(args, work):
+    """The default (flip) geodesics against MMP and heat on a sample of the first FAUST pair, for our map."""
+    if args.quick:
+        pair = data.generated_pair(362, work)
+    elif msg := data.missing(data.FAUST):
+        return {"skipped": msg}
+    else:
+        pair = data.faust_pairs(1)[0]
+    run = mr.run_ours(pair)
+    return {"pair": pair.name, **mr.geodesics_check(pair, run["T"], 10 if args.quick else 150)}
+
+
+# ---------------------------------------------------------------------------
+# driver
+# ---------------------------------------------------------------------------
+
+
+def machine():
+    import platform
+
+    from run import machine_info
+
+    info = machine_info()
+    info["platform"] = platform.platform()
+    return info
+
+
+def write_json(path: Path, obj):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=1))
+    os.replace(tmp, path)
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--quick", action="store_true", help="tiny generated meshes for every case (smoke test)")
+    p.add_argument("--out", type=Path, help="results JSON (default benchmarks/results/matching.json, "
+                   "matching_quick.json with --quick)")
+    p.add_argument("--only", nargs="+", choices=CASES + ("geodesics",), help="run only these cases")
+    p.add_argument("--docs", choices=("auto", "yes", "no"), default="auto",
+                   help="rewrite the matching table of docs/benchmarks.md (auto: full runs of every case)")
+    p.add_argument("--table-from", type=Path, help="rewrite the docs table from a saved results file; run nothing")
+    p.add_argument("--faust-pairs", type=int, default=20)
+    p.add_argument("--scape-pairs", type=int, default=10)
+    p.add_argument("--tosca-pairs", type=int, default=12)
+    p.add_argument("--no-pyfmaps", action="store_true", help="skip the pyfmaps side")
+    p.add_argument("--work", type=Path, default=REPO / "build" / "bench_matching", help="generated meshes")
+    p.add_argument("--child", help=argparse.SUPPRESS)
+    return p.parse_args(argv)
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    if args.child:
+        child_main(args.child)
+        return 0
+    import _matching_table
+
+    if args.table_from:
+        _matching_table.rewrite_docs(json.loads(args.table_from.read_text()), DOCS, BEGIN, END,
+                                     source=args.table_from)
+        log(f"rewrote the matching table of {DOCS} from {args.table_from}")
+        return 0
+    out = args.out or HERE / "results" / ("matching_quick.json" if args.quick else "matching.json")
+    work = args.work / ("quick" if args.quick else "full")
+    work.mkdir(parents=True, exist_ok=True)
+    cases = args.only or CASES + ("geodesics",)
+    argv_s = " ".join(sys.argv[1:] if argv is None else argv)
+    res = {"schema": 1, "command": f"python benchmarks/bench_matching.py {argv_s}".strip(), "quick": args.quick,
+           "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "loadavg_start": list(os.getloadavg()),
+           "machine": machine(), "targets": TARGETS, "pyfmaps_pipeline": pyfmaps_params(args), "geodesics": "flip",
+           "cases": {}}
+    t0 = time.perf_counter()
+    failed = False
+    for name in cases:
+        log(f"case {name}")
+        fn = {"large": case_large, "speed": case_speed, "scale": case_scale, "geodesics": case_geodesics}.get(name)
+        try:
+            res["cases"][name] = fn(args, work) if fn else case_pairs(name, args, work)
+        except Exception as exc:  # noqa: BLE001  (one failed case is recorded; the others still run)
+            import traceback
+
+            failed = True
+            res["cases"][name] = {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
+            log(f"case {name} failed: {exc}")
+        res["wall_s"] = _r(time.perf_counter() - t0, 1)
+        res["loadavg_end"] = list(os.getloadavg())
+        write_json(out, res)
+    log(f"wrote {out} ({res['wall_s']} s)")
+    full = not args.quick and not args.only and not args.no_pyfmaps
+    if args.docs == "yes" or (args.docs == "auto" and full):
+        _matching_table.rewrite_docs(res, DOCS, BEGIN, END, source=out)
+        log(f"rewrote the matching table of {DOCS}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
