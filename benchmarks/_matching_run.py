@@ -49,7 +49,7 @@ def _stage_of(name: str) -> str:
 
 
 def run_ours(pair) -> dict:
-    from shapediffs.matching import match
+    from shapediffs.matching.pipeline import match
     from shapediffs.mesh import load_mesh
 
     t0 = time.perf_counter()
