@@ -47,7 +47,7 @@ def W():
 
 
 NAN = np.full((K, K), np.nan)
-INF = np.eye(K) * np.inf
+INF = np.diag(np.full(K, np.inf))
 CPLX = np.eye(K) * (1 + 1j)
 
 CASES = {
