@@ -42,8 +42,8 @@ def W():
     VM, RM = shape_differences(F)
     VN, _ = shape_differences(G)
     pca = DifferencePCA().fit([VM, RM, VM])
-    return dict(M=M, N=N, BM=BM, BN=BN, BP=BP, HM=hat_basis(M), F=F, G=G, VM=VM, RM=RM, VN=VN, pca=pca,
-                n=M.n_vertices)
+    return {"M": M, "N": N, "BM": BM, "BN": BN, "BP": BP, "HM": hat_basis(M), "F": F, "G": G, "VM": VM, "RM": RM,
+            "VN": VN, "pca": pca, "n": M.n_vertices}
 
 
 NAN = np.full((K, K), np.nan)

@@ -13,7 +13,7 @@ import numbers
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["instance", "integer", "real_number", "real_array", "index_array", "same_mesh"]
+__all__ = ["index_array", "instance", "integer", "real_array", "real_number", "same_mesh"]
 
 
 def instance(x, cls, name: str, what: str):
