@@ -170,15 +170,18 @@ def test_sigkill_of_a_script_takes_in_memory_workers_down(tmp_path):
             for _ in range(100):
                 compute_differences({[str(p) for p in paths]!r}, option="lb", k=30, k_target=90, workers=2)
     """))
-    proc = _popen([sys.executable, str(script)])
+    # no pipes: surviving workers would hold them open
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    workers = []
     try:
         _wait_for(lambda: len([c for c in _workers_of(proc.pid) if "resource_tracker" not in " ".join(c.cmdline())])
-                  >= 2, proc, "the workers started")
+                  >= 2, None, "the workers started")
         workers = _workers_of(proc.pid)
         time.sleep(0.5)
     finally:
         os.kill(proc.pid, signal.SIGKILL)
-        proc.communicate()
+        proc.wait()
     _assert_gone(workers, "workers of a SIGKILLed script")
 
 
