@@ -385,7 +385,7 @@ def test_dask_scheduler_dying_mid_run_is_one_line_and_says_resume(horses, eig_ca
 def test_shape_named_like_a_store_file(tmp_path):
     paths = _spheres(tmp_path / "s")
     manifest = tmp_path / "s" / "c.toml"
-    names = ["zarr.json", ".zgroup", "shapes", "zarr.json.lock"]
+    names = ["shapes", "zarr.json", ".zgroup", "zarr.json.lock"]  # after a first shape, as on a folder of meshes
     manifest.write_text("shapes = [\n" + "".join(f'  {{ name = "{n}", file = "{p.name}" }},\n'
                                                   for n, p in zip(names, paths)) + "]\n")
     store = tmp_path / "z.zarr"
