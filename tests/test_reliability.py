@@ -217,8 +217,15 @@ def test_second_writer_is_refused_while_the_first_runs(horses, eig_cache, tmp_pa
 
 def test_simultaneous_starts_one_runs_one_is_refused(horses, eig_cache, tmp_path):
     store = tmp_path / "s.zarr"
-    procs = [_popen(_cli("compute", horses, "--store", store, "-k", K, "--workers", 1, "--cache-dir", eig_cache,
-                         "--quiet", *extra)) for extra in ((), ("--basis", "lb", "--overwrite"))]
+    go = tmp_path / "go"
+    # both processes import everything, then wait for one signal: they start compute within a millisecond
+    starter = ("import os, sys, time\nfrom shapediffs.cli import main\nimport shapediffs.parallel\n"
+               f"while not os.path.exists({str(go)!r}):\n    time.sleep(0.001)\nmain(sys.argv[1:])\n")
+    procs = [_popen([sys.executable, "-c", starter, "compute", str(horses), "--store", str(store), "-k", str(K),
+                     "--workers", "1", "--cache-dir", str(eig_cache), "--quiet", *extra])
+             for extra in ((), ("--basis", "lb", "--overwrite"))]
+    time.sleep(3)  # both imported (a late one still finds the first run holding the lock: it runs for seconds)
+    go.touch()
     try:
         res = [p.communicate(timeout=2 * WAIT) for p in procs]
     finally:
