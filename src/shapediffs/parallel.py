@@ -2,7 +2,10 @@
 
 :func:`compute_store` is what ``shapediffs compute`` runs:
 
-1. hash every input file (sha256) and open / create the store, refusing one
+1. hash every input file (sha256); if the store already holds a valid entry
+   for every shape, stop there ("nothing to do": nothing is written, no lock
+   taken); else take the store's writer lock (:mod:`shapediffs._lock`: a
+   second writer is refused) and open / create the store, refusing one
    written by another package version, basis option or base;
 2. compute the base basis once, in this process (all BLAS threads), and
    write it to the store unless a valid entry with the same key is there;
@@ -25,19 +28,35 @@ Executors
   system or an fsspec URL) and so must the input files.
 
 A progress bar (tqdm, on stderr) shows shapes done / total and the time left.
+
+Local workers end with this process, even when it is killed with SIGKILL
+(:func:`shapediffs._workers.process_pool`); on Ctrl-C (and SIGTERM under
+:func:`sigterm_as_interrupt`, as ``shapediffs compute`` runs) they are stopped at
+once.  Each worker checks that the files it read are the ones hashed in step 1.
 """
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import os
 import sys
 import time
 import uuid
 from pathlib import Path
 
-from ._workers import BLAS_ENV, default_workers, drain, limit_blas_threads, note_shape, process_pool, submit
+from ._workers import (
+    BLAS_ENV,
+    default_workers,
+    drain,
+    limit_blas_threads,
+    note_shape,
+    process_pool,
+    sigterm_as_interrupt,
+    submit,
+)
 
-__all__ = ["compute_store", "compute_member", "default_workers", "limit_blas_threads", "BLAS_ENV"]
+__all__ = ["compute_store", "compute_member", "default_workers", "limit_blas_threads", "sigterm_as_interrupt", "BLAS_ENV"]
 
 # ---------------------------------------------------------------------------
 # worker side
@@ -48,8 +67,9 @@ _BASES: dict = {}
 _SOURCES: dict = {}
 
 
-def _base_basis(location, bkey, bsum):
-    from .store import StoreError, basis_from, read_entry
+def _base_bases(location, bkey, bsum):
+    """The base's basis and its LB basis for matching (or ``None``), read once per process."""
+    from .store import StoreError, basis_from, match_basis_from, read_entry
 
     key = (location, bkey, bsum)
     if key not in _BASES:
@@ -58,7 +78,7 @@ def _base_basis(location, bkey, bsum):
             raise StoreError(f"{location}: the base entry changed during the run (another run on this store?); "
                              "re-run the command")
         _BASES.clear()
-        _BASES[key] = basis_from(arrays, attrs)
+        _BASES[key] = (basis_from(arrays, attrs), match_basis_from(arrays, attrs))
     return _BASES[key]
 
 
@@ -79,26 +99,26 @@ def compute_member(task: dict, source=None) -> dict:
     """Compute one member and write its entry; the unit of work of every executor.
 
     ``task``: ``store`` (location), ``path`` (group), ``name``, ``key``,
-    ``base_key``, ``base_checksum``, ``params``, ``run`` (a token of the run:
+    ``base_key``, ``base_checksum``, ``options`` (the
+    :class:`~shapediffs.collection.DifferenceOptions`), ``run`` (a token of the run:
     meshes are cached per process within one run only).  ``source`` is the
     :class:`~shapediffs.sources.Source` (default: the one the worker process
     was started with).
     """
-    from .collection import member_differences
+    from .collection import Estimate, member_result
     from .store import member_entry, write_entry
 
     t0 = time.perf_counter()
-    p = task["params"]
+    opts = task["options"]
     name = task["name"]
     src = _source(source if source is not None else _WORKER_SOURCE[-1], task["run"])
-    basis = _base_basis(task["store"], task["base_key"], task["base_checksum"])
+    basis, match_basis = _base_bases(task["store"], task["base_key"], task["base_checksum"])
     mesh = src.mesh(name)
     corr = src.correspondence(name)
-    V, R, fmap = member_differences(
-        basis, mesh, corr, option=p["option"], k_target=p["k_target"], laplacian=p["laplacian"],
-        mass=p["mass"], solver=p["solver"], cache_dir=p.get("cache_dir"),
-    )
-    arrays, attrs = member_entry(name, mesh, V, R, fmap, corr, option=p["option"])
+    src.check_unchanged(task["inputs"])  # the entry's key hashes exactly the bytes just parsed
+    r = member_result(basis, mesh, corr, opts, match_basis=match_basis)
+    arrays, attrs = member_entry(name, mesh, r.area, r.conformal, r.fmap, r.correspondence, option=opts.option,
+                                 estimated=r.match_seconds if isinstance(corr, Estimate) else None)
     write_entry(task["store"], task["path"], arrays, attrs,
                 {"key": task["key"], "base_key": task["base_key"], "base_checksum": task["base_checksum"]})
     return {"name": name, "seconds": time.perf_counter() - t0, "pid": os.getpid()}
@@ -178,7 +198,18 @@ def _run_local(tasks, source, workers, done):
 def _run_dask(tasks, source, address, done):
     from distributed import Client, as_completed
 
-    with Client(address, set_as_default=False) as client:
+    try:
+        client = Client(address, set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise RuntimeError(f"cannot reach the Dask scheduler {address} ({exc}); start it, or run on local processes "
+                           "(--workers N, without --scheduler and DASK_SCHEDULER_ADDRESS)") from None
+    n_done = 0
+    # the client logs its failed reconnections with tracebacks; the loss is reported below in one line
+    quiet = logging.getLogger("distributed.client")
+    level = quiet.level
+    quiet.setLevel(logging.CRITICAL)
+    with contextlib.ExitStack() as stack, client:
+        stack.callback(quiet.setLevel, level)
         src = client.scatter(source, broadcast=True, hash=False)  # shipped once per worker
         futs = client.map(_compute_member_one_thread, tasks, source=src, pure=False,
                           key=[f"shapediffs-member-{t['key'][:16]}-{i}" for i, t in enumerate(tasks)])
@@ -188,11 +219,23 @@ def _run_dask(tasks, source, address, done):
                 try:
                     res = f.result()
                 except Exception as exc:
+                    if client.status != "running":  # the scheduler went away: the futures were cancelled
+                        raise _scheduler_lost(address, n_done, len(tasks)) from None
                     raise _note(exc, names.get(f.key, "?"))
+                n_done += 1
                 done(res)
         except BaseException:
-            client.cancel(futs)
+            with contextlib.suppress(Exception):
+                client.cancel(futs)
             raise
+
+
+def _scheduler_lost(address, n_done, n_tasks) -> RuntimeError:
+    return RuntimeError(
+        f"lost the connection to the Dask scheduler {address} ({n_done} of {n_tasks} shapes were reported done); the store is "
+        "resumable: shapes already written are kept, so start the scheduler again and re-run the same command "
+        "to resume, or re-run it on local processes (--workers N, without --scheduler and DASK_SCHEDULER_ADDRESS)"
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -237,22 +280,62 @@ def _prepare_root(loc, meta_new, overwrite):
     return root, existing
 
 
+def _writer_lock(loc, log) -> contextlib.ExitStack:
+    """Hold the writer lock of a local store (see :mod:`shapediffs._lock`) until ``.close()``."""
+    from . import store as st
+    from ._lock import store_lock
+
+    stack = contextlib.ExitStack()
+    if not st.is_url(loc):
+        try:
+            stack.enter_context(store_lock(loc, log))
+        except PermissionError as exc:
+            raise st.StoreError(f"{loc}: cannot write here ({exc.strerror}: {exc.filename}); the store or its "
+                                "folder is read-only: make it writable or choose another --store") from None
+    return stack
+
+
+def _inputs_of(src, name, hashes) -> dict:
+    """The files a member's worker reads, with the SHA-256 they had when the run started."""
+    files = [src.mesh_files[src.base], *src.inputs(name)]
+    return {str(p): hashes[p] for p in files if p in hashes}
+
+
+#: collection metadata that must match for a store to be complete for a run
+_IDENTITY = ("format", "format_version", "package_version", "parameters", "base", "names", "keys", "correspondence",
+             "one_based", "inputs")
+
+
+def _up_to_date(loc, meta, bkey, mkeys) -> dict | None:
+    """The run's report if the store already holds a valid entry for every shape (nothing
+    to compute, nothing written), else ``None``."""
+    from . import store as st
+
+    old = st.read_metadata(loc)
+    if old is None or old.get("status") != "complete" or any(old.get(f) != meta[f] for f in _IDENTITY):
+        return None
+    try:
+        bsum = st.read_entry(loc, "base", bkey)[2]["checksum"]
+        for n, mkey in mkeys.items():
+            if st.read_entry(loc, f"shapes/{meta['keys'][n]}", mkey)[2].get("base_checksum") != bsum:
+                return None
+    except st.InvalidEntry:
+        return None
+    return dict(store=loc, base=meta["base"], names=list(meta["names"]), base_computed=False, computed=[],
+                reused=list(meta["names"]), invalid={}, processes=[], seconds=dict(total=0.0, per_shape={}))
+
+
 def compute_store(
     source,
     store,
     *,
-    option: str = "lb-hat",
-    k: int = 64,
-    k_target: int | None = None,
-    laplacian: str = "auto",
-    mass: str = "voronoi",
-    solver: str = "auto",
+    options=None,
     workers: int | None = None,
     scheduler: str | None = None,
     progress: bool = True,
     overwrite: bool = False,
-    cache_dir=None,
     log=None,
+    **fields,
 ) -> dict:
     """Compute a collection's differences into a store, resuming a previous run.
 
@@ -263,8 +346,12 @@ def compute_store(
         :func:`~shapediffs.sources.load_source`.
     store : path or URL
         The Zarr store (created if missing).
-    option, k, k_target, laplacian, mass, solver
-        As in :func:`shapediffs.collection.compute_differences`.
+    options : DifferenceOptions, optional
+        Basis option, sizes, Laplacian, solver and eigenpair cache
+        (:class:`~shapediffs.collection.DifferenceOptions`; default its defaults).
+    **fields
+        Fields of :class:`~shapediffs.collection.DifferenceOptions` replacing
+        those of ``options`` (``option="lb", k=30, cache_dir=...``).
     workers : int, optional
         Local processes (default ``os.cpu_count()``; 1: this process).
     scheduler : str, optional
@@ -273,8 +360,6 @@ def compute_store(
         Progress bar on stderr.
     overwrite : bool
         Discard an existing store of other parameters or version.
-    cache_dir : path, optional
-        Eigenpair cache of :func:`shapediffs.bases.lb_basis`.
     log : callable, optional
         Called with one-line messages (the CLI prints them unless ``--quiet``).
 
@@ -287,20 +372,20 @@ def compute_store(
     """
     from ._version import __version__
     from . import store as st
-    from .collection import _check_option, base_basis
+    from .collection import DifferenceOptions, _check_k_target, base_bases
     from .sources import Source, file_sha256, load_source
 
     log = log or (lambda msg: None)
     t_start = time.perf_counter()
     src = source if isinstance(source, Source) else load_source(source)
-    _check_option(option)
-    if option != "hat" and not 0 < int(k):
-        raise ValueError(f"k must be positive, got {k}")
+    opts = DifferenceOptions.of(options, **fields)
+    option = opts.option
+    if option == "lb" and opts.k_target is not None:
+        _check_k_target(opts.k, opts.k_target)  # before anything is written
     loc = st.normalize_location(store)
-    params = dict(option=option, k=None if option == "hat" else int(k),
-                  k_target=None if option != "lb" else (int(k_target) if k_target is not None else 3 * int(k)),
-                  laplacian=laplacian, mass=mass, solver=solver)
-    src._meshes.clear()  # files may have changed since the Source was used
+    estimate = src.kind == "estimate"
+    params = opts.parameters(estimate=estimate)
+    src.reset()  # files may have changed since the Source was used
     run = uuid.uuid4().hex
     hashes = {p: file_sha256(p) for p in src.files}
     keys = {n: st.group_key(n) for n in src.names}
@@ -311,13 +396,22 @@ def compute_store(
         base=src.base, names=list(src.names), keys=keys, correspondence=src.kind, one_based=src.one_based,
         source=str(src.path), inputs={str(p): h for p, h in hashes.items()}, updated=st.now(), status="running",
     )
-    root, existing = _prepare_root(loc, meta, overwrite)
-    root.attrs[st.META] = meta
-    n_workers = default_workers() if workers is None else max(1, int(workers))
+    bkey = st.base_key(hashes[src.mesh_files[src.base]], params)
+    mkeys = {n: st.member_key(bkey, [hashes[f] for f in src.inputs(n)], params, kind=src.kind,
+                              one_based=src.one_based, is_base=(n == src.base)) for n in src.names}
+    if not overwrite:  # a complete store is only read (so a read-only one works too)
+        report = _up_to_date(loc, meta, bkey, mkeys)
+        if report is not None:
+            log(f"{len(src.names)} shapes: all valid in the store, nothing to do")
+            report["seconds"]["total"] = round(time.perf_counter() - t_start, 3)
+            return report
+    lock = _writer_lock(loc, log)
     pool = None
     try:
+        root, _ = _prepare_root(loc, meta, overwrite)
+        root.attrs[st.META] = meta
+        n_workers = default_workers() if workers is None else max(1, int(workers))
         # -- base -------------------------------------------------------------
-        bkey = st.base_key(hashes[src.mesh_files[src.base]], params)
         try:
             bsum = st.read_entry(loc, "base", bkey)[2]["checksum"]
             why = None
@@ -329,20 +423,23 @@ def compute_store(
             # start the workers now, to import while this process solves the base
             pool = _LocalPool(src, min(n_workers, len(src.names)))
         if base_computed:
-            log(f"base {src.base!r}: computing its basis ({'hat' if option == 'hat' else f'{k} eigenpairs'})"
-                + ("" if why.startswith("missing") else f" [entry {why}]"))
-            B = base_basis(src.mesh(src.base), option, int(k) if option != "hat" else 1, laplacian=laplacian, mass=mass,
-                           solver=solver, cache_dir=cache_dir)
-            arrays, attrs = st.base_entry(B)
+            what = "hat" if option == "hat" else f"{opts.k} eigenpairs"
+            if estimate:
+                what += f"; {params['match_k'][0]} LB eigenpairs for matching" if option == "hat" else \
+                    f", {max(opts.k, params['match_k'][0])} solved for matching"
+            log(f"base {src.base!r}: computing its basis ({what})" + ("" if why.startswith("missing") else
+                                                                      f" [entry {why}]"))
+            base_mesh = src.mesh(src.base)
+            src.check_unchanged({str(src.mesh_files[src.base]): hashes[src.mesh_files[src.base]]})
+            B, ML = base_bases(base_mesh, opts, estimate=estimate)
+            arrays, attrs = st.base_entry(B, ML)
             bsum = st.write_entry(loc, "base", arrays, attrs, {"key": bkey})["checksum"]
         _BASES.clear()
 
         # -- members ----------------------------------------------------------
         tasks, reused, invalid = [], [], {}
-        wparams = dict(params, cache_dir=None if cache_dir is None else str(Path(cache_dir).absolute()))
         for n in src.names:
-            mkey = st.member_key(bkey, [hashes[f] for f in src.inputs(n)], params, kind=src.kind,
-                                 one_based=src.one_based, is_base=(n == src.base))
+            mkey = mkeys[n]
             path = f"shapes/{keys[n]}"
             try:
                 rec = st.read_entry(loc, path, mkey)[2]  # verifies the checksum
@@ -356,8 +453,8 @@ def compute_store(
                 continue
             if not why.startswith("missing"):
                 invalid[n] = why
-            tasks.append(dict(store=loc, path=path, name=n, key=mkey, base_key=bkey, base_checksum=bsum, params=wparams,
-                              run=run))
+            tasks.append(dict(store=loc, path=path, name=n, key=mkey, base_key=bkey, base_checksum=bsum, options=opts,
+                              run=run, inputs=_inputs_of(src, n, hashes)))
         where = (f"Dask scheduler {scheduler}" if scheduler else
                  "this process" if n_workers == 1 or len(tasks) <= 1 else f"{min(n_workers, len(tasks))} local processes")
         log(f"{len(src.names)} shapes: {len(reused)} valid in the store, computing {len(tasks)} on {where}"
@@ -367,7 +464,8 @@ def compute_store(
         if tasks:
             from tqdm.auto import tqdm
 
-            bar = tqdm(total=len(tasks), unit="shape", desc="differences", disable=not progress, file=sys.stderr,
+            bar = tqdm(total=len(tasks), unit="shape", desc="maps, differences" if estimate else "differences",
+                       disable=not progress, file=sys.stderr,
                        dynamic_ncols=True)
 
             def done(res):
@@ -399,3 +497,4 @@ def compute_store(
     finally:
         if pool is not None:
             pool.close()
+        lock.close()

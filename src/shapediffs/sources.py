@@ -17,7 +17,7 @@ Manifest (TOML or YAML)
 -----------------------
 A ``.toml``, ``.yaml`` or ``.yml`` file; paths are relative to the manifest::
 
-    correspondence = "template"   # identical (default) | p2p | template | fuzzy
+    correspondence = "template"   # identical (default) | p2p | template | fuzzy | estimate
     one_based = true              # index files count from 1 (.vts files do)
     base = "mesh052"              # default: the first shape
     map = "corres/{name}.vts"     # per-shape correspondence file (optional pattern)
@@ -33,9 +33,9 @@ A ``.toml``, ``.yaml`` or ``.yml`` file; paths are relative to the manifest::
     file = "maps/2_to_1"
 
 Top-level keys: ``shapes`` (required), ``base``, ``correspondence``,
-``one_based``, ``map``, ``maps``, ``description``.  Shape tables have ``file``
-(required), ``name`` (default: the file stem) and ``map``.  Unknown keys are
-errors.
+``one_based``, ``map``, ``maps``, ``landmarks``, ``description``.  Shape
+tables have ``file`` (required), ``name`` (default: the file stem), ``map``
+and ``landmarks``.  Unknown keys are errors.
 
 Correspondence kinds (``T: N -> base`` as in ``docs/conventions.md``)
 ---------------------------------------------------------------------
@@ -61,6 +61,18 @@ Correspondence kinds (``T: N -> base`` as in ``docs/conventions.md``)
     A ``scipy.sparse.save_npz`` file per shape: an ``(n_shape, n_base)``
     row-stochastic matrix (row ``i``: a distribution over base vertices for
     vertex ``i`` of the shape).  The base's own file may be omitted (identity).
+``estimate``
+    No map files: each member's map to the base is estimated by
+    :func:`shapediffs.matching.match` (base = source, member = target) when
+    the differences are computed; :meth:`Source.correspondence` gives an
+    :class:`~shapediffs.collection.Estimate`.  Optional landmarks: a
+    per-shape file (``landmarks`` in a shape table, or a top-level pattern
+    ``landmarks = "lm/{name}.txt"``) lists ``L`` vertices of that shape, one
+    per line (0-based unless ``one_based``), in an order common to the
+    collection: landmark ``j`` of a member matches landmark ``j`` of the base.
+    When any member has landmarks the base needs a file too, with as many
+    lines.  ``load_source(..., maps="estimate")`` (``--maps estimate``) turns
+    any folder or manifest into this kind: its map files are then ignored.
 
 Errors are :class:`SourceError` (a :class:`ValueError`) naming the file, the
 fault and what to do.
@@ -70,6 +82,7 @@ from __future__ import annotations
 
 import glob
 import hashlib
+import io
 import os
 import re
 from collections import deque
@@ -87,6 +100,7 @@ __all__ = [
     "Source",
     "load_source",
     "CORRESPONDENCES",
+    "MAPS",
     "MANIFEST_SUFFIXES",
     "file_sha256",
     "read_index_file",
@@ -95,12 +109,14 @@ __all__ = [
 ]
 
 #: Correspondence kinds of a manifest.
-CORRESPONDENCES = ("identical", "p2p", "template", "fuzzy")
+CORRESPONDENCES = ("identical", "p2p", "template", "fuzzy", "estimate")
+#: What ``maps=`` of :func:`load_source` (``--maps``) accepts: as the source says, or estimated.
+MAPS = ("given", "estimate")
 #: Suffixes read as manifests.
 MANIFEST_SUFFIXES = (".toml", ".yaml", ".yml")
 
-_TOP_KEYS = {"shapes", "base", "correspondence", "one_based", "map", "maps", "description"}
-_SHAPE_KEYS = {"name", "file", "map"}
+_TOP_KEYS = {"shapes", "base", "correspondence", "one_based", "map", "maps", "landmarks", "description"}
+_SHAPE_KEYS = {"name", "file", "map", "landmarks"}
 _MAP_KEYS = {"from", "to", "file"}
 
 
@@ -131,14 +147,17 @@ def file_sha256(path) -> str:
 
 
 def read_index_file(path, *, n_lines: int | None, n_range: int, one_based: bool = False,
-                    what: str = "index file", fix_lines: str = "") -> np.ndarray:
+                    what: str = "index file", fix_lines: str = "", digests: dict | None = None) -> np.ndarray:
     """Read a text file of vertex indices, one per line, and validate it.
+
+    Lines starting with ``#`` are comments and are skipped (so is a trailing
+    ``# ...`` after an index); messages give line numbers in the file.
 
     Parameters
     ----------
     path : path
     n_lines : int or None
-        Required number of lines (``None``: any).
+        Required number of indices (``None``: any).
     n_range : int
         Indices must address ``0 .. n_range - 1`` (after the 1-based shift).
     one_based : bool
@@ -147,6 +166,8 @@ def read_index_file(path, *, n_lines: int | None, n_range: int, one_based: bool 
         Description used in messages (e.g. ``"map camel-02 -> camel-01"``).
     fix_lines : str
         What to say when the line count is wrong.
+    digests : dict, optional
+        Gets ``str(path)`` -> SHA-256 of exactly the bytes parsed (the file is read once).
 
     Returns
     -------
@@ -155,29 +176,37 @@ def read_index_file(path, *, n_lines: int | None, n_range: int, one_based: bool 
     path = Path(path)
     if not path.is_file():
         raise SourceError(f"{path}: {what}: file not found; check the path in the manifest")
-    text = path.read_text(errors="replace")
-    lines = [ln.split("#", 1)[0].strip() for ln in text.splitlines()]
-    while lines and not lines[-1]:
-        lines.pop()
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise SourceError(f"{path}: {what}: cannot read the file ({exc.strerror or exc})") from None
+    if digests is not None:
+        digests[str(path)] = hashlib.sha256(data).hexdigest()
+    raw = data.decode("utf-8", errors="replace").splitlines()
+    while raw and not raw[-1].split("#", 1)[0].strip():
+        raw.pop()
+    linenos = [k + 1 for k, ln in enumerate(raw) if not ln.lstrip().startswith("#")]
+    lines = [raw[k - 1].split("#", 1)[0].strip() for k in linenos]
     if any(not ln for ln in lines):
-        k = lines.index("")
-        raise SourceError(f"{path}: {what}: line {k + 1} is empty; expected one vertex index per line")
+        k = linenos[lines.index("")]
+        raise SourceError(f"{path}: {what}: line {k} is empty; expected one vertex index per line")
     try:
         idx = np.array(lines, dtype=np.int64) if lines else np.empty(0, dtype=np.int64)
-    except ValueError:
-        for k, ln in enumerate(lines):
+    except (ValueError, OverflowError):
+        for k, ln in zip(linenos, lines):
             tok = ln.split()
             ok = len(tok) == 1
             if ok:
                 try:
                     v = float(tok[0])
-                    ok = v == int(v)
+                    ok = v == int(v) and -(2**62) < v < 2**62
                 except (ValueError, OverflowError):
                     ok = False
             if not ok:
                 raise SourceError(
-                    f"{path}: {what}: line {k + 1} is {ln[:40]!r}, not one integer vertex index; "
-                    "the file must hold one index per line"
+                    f"{path}: {what}: line {k} is {ln[:40]!r}, not one integer vertex index"
+                    + (" (far too large)" if len(tok) == 1 and tok[0].lstrip("+-").isdigit() else "")
+                    + "; the file must hold one index per line"
                 ) from None
         idx = np.array([int(float(ln)) for ln in lines], dtype=np.int64)
     if n_lines is not None and idx.size != n_lines:
@@ -198,7 +227,7 @@ def read_index_file(path, *, n_lines: int | None, n_range: int, one_based: bool 
         if lo < 1 or hi > n_range:
             bad = int(np.flatnonzero((idx < 1) | (idx > n_range))[0])
             raise SourceError(
-                f"{path}: {what}: line {bad + 1} is {idx[bad]}, outside 1..{n_range} (1-based vertex "
+                f"{path}: {what}: line {linenos[bad]} is {idx[bad]}, outside 1..{n_range} (1-based vertex "
                 "indices of the image shape); is the file meant for another mesh?"
             )
         return idx - 1
@@ -206,14 +235,19 @@ def read_index_file(path, *, n_lines: int | None, n_range: int, one_based: bool 
         bad = int(np.flatnonzero((idx < 0) | (idx >= n_range))[0])
         if hi == n_range and lo >= 1:
             raise SourceError(
-                f"{path}: {what}: line {bad + 1} is {idx[bad]} == the vertex count {n_range} and no index "
+                f"{path}: {what}: line {linenos[bad]} is {idx[bad]} == the vertex count {n_range} and no index "
                 "is 0: the file looks 1-based -> set one_based = true in the manifest"
             )
         raise SourceError(
-            f"{path}: {what}: line {bad + 1} is {idx[bad]}, outside 0..{n_range - 1} (0-based vertex indices "
+            f"{path}: {what}: line {linenos[bad]} is {idx[bad]}, outside 0..{n_range - 1} (0-based vertex indices "
             "of the image shape); is the file meant for another mesh?"
         )
     return idx
+
+
+def _stat_key(st) -> tuple:
+    """What changes when a file is written: inode, size, modification and change times."""
+    return (st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
 
 
 # ---------------------------------------------------------------------------
@@ -234,7 +268,8 @@ class Source:
     base : str
         Name of the base shape.
     kind : str
-        Correspondence kind: ``identical``, ``p2p``, ``template`` or ``fuzzy``.
+        Correspondence kind: ``identical``, ``p2p``, ``template``, ``fuzzy``
+        or ``estimate``.
     one_based : bool
         Index files count from 1.
     mesh_files : dict
@@ -244,6 +279,8 @@ class Source:
         ``template``: ``.vts``; ``fuzzy``: ``.npz``).
     pair_maps : list of (from, to, Path)
         ``p2p`` maps between two shapes.
+    landmark_files : dict
+        Name -> landmark file (``estimate``; see the module docstring).
     """
 
     path: Path
@@ -254,17 +291,41 @@ class Source:
     mesh_files: dict = field(default_factory=dict)
     map_files: dict = field(default_factory=dict)
     pair_maps: list = field(default_factory=list)
+    landmark_files: dict = field(default_factory=dict)
 
     #: meshes kept in memory besides the base (those of the p2p chain being read)
     mesh_cache_size = 4
 
     def __post_init__(self):
         self._meshes: dict = {}
+        self._digests: dict = {}  # str(path) -> SHA-256 of the bytes read and parsed
 
     def __getstate__(self):  # ship without loaded meshes
         state = dict(self.__dict__)
         state["_meshes"] = {}
+        state["_digests"] = {}
         return state
+
+    def reset(self) -> None:
+        """Forget the meshes read so far (and the digests of what was read): files may have changed."""
+        self._meshes.clear()
+        self._digests.clear()
+
+    def check_unchanged(self, expected: dict) -> None:
+        """Check that the files read so far had the SHA-256 in ``expected`` (``str(path)`` -> digest).
+
+        Raises
+        ------
+        SourceError
+            A file read by this Source is not the one hashed before (edited since).
+        """
+        for p, h in expected.items():
+            got = self._digests.get(p)
+            if got is not None and got != h:
+                raise SourceError(
+                    f"{p}: changed while `shapediffs compute` ran (its content is not the one hashed when the run "
+                    "started); re-run the same command once the file is final: shapes already written are kept"
+                )
 
     def __setstate__(self, state):
         self.__dict__.update(state)
@@ -286,6 +347,7 @@ class Source:
     def files(self) -> list:
         """Every input file (meshes and correspondence files), for hashing."""
         out = list(self.mesh_files.values()) + list(self.map_files.values()) + [p for _, _, p in self.pair_maps]
+        out += list(self.landmark_files.values())
         seen, uniq = set(), []
         for p in out:
             if p not in seen:
@@ -349,6 +411,8 @@ class Source:
             files += [self.map_files[name], self.map_files[self.base]]
         elif self.kind == "fuzzy" and name in self.map_files:
             files.append(self.map_files[name])
+        elif self.kind == "estimate" and name in self.landmark_files:
+            files += [self.landmark_files[name], self.landmark_files[self.base]]
         return files
 
     # -- content ----------------------------------------------------------
@@ -357,11 +421,30 @@ class Source:
         self._check_name(name)
         m = self._meshes.pop(name, None)
         if m is None:
-            m = load_mesh(self.mesh_files[name], name=name)
+            m = self._load_mesh(name)
         self._meshes[name] = m  # most recent last
         others = [n for n in self._meshes if n != self.base]
         for n in others[: max(0, len(others) - self.mesh_cache_size)]:
             del self._meshes[n]  # keep the base and the last few meshes only
+        return m
+
+    def _load_mesh(self, name):
+        """Read a mesh and record the SHA-256 of the bytes it was parsed from.
+
+        The file is hashed, parsed, and its status (inode, size, modification and
+        change times) compared before and after: a file edited meanwhile is an error.
+        """
+        p = self.mesh_files[name]
+        try:
+            before = os.stat(p)
+            digest = file_sha256(p)
+        except OSError:
+            return load_mesh(p, name=name)  # load_mesh says what is wrong with the path
+        m = load_mesh(p, name=name)
+        after = os.stat(p)
+        if _stat_key(before) != _stat_key(after):
+            raise SourceError(f"{p}: changed while it was being read; re-run once the file is final")
+        self._digests[str(p)] = digest
         return m
 
     def _n(self, name):
@@ -378,6 +461,9 @@ class Source:
             ``p2p`` and ``template``: ``T[i]`` = base vertex matched to vertex ``i``.
         (n_shape, n_base) scipy.sparse.csr_matrix
             ``fuzzy``: row-stochastic.
+        Estimate
+            ``estimate`` (the base itself: the identity index array), with the
+            landmark pairs ``(base vertex, shape vertex)`` when given.
         """
         self._check_name(name)
         kind = self.kind
@@ -393,7 +479,7 @@ class Source:
                 t = read_index_file(
                     p, n_lines=self._n(frm), n_range=self._n(to), one_based=self.one_based,
                     what=f"p2p map {frm} -> {to}",
-                    fix_lines=f"one line per vertex of {frm!r}, {self.mesh_files[frm].name}",
+                    fix_lines=f"one line per vertex of {frm!r}, {self.mesh_files[frm].name}", digests=self._digests,
                 )
                 T = t if T is None else t[T]
             return T
@@ -403,6 +489,12 @@ class Source:
             vb = self._vts(self.base, None)
             vn = self._vts(name, vb.size)
             return template_to_base(self.mesh(name).vertices, vn, vb)
+        if kind == "estimate":
+            if name == self.base:
+                return np.arange(nb, dtype=np.int64)
+            from .collection import Estimate
+
+            return Estimate(self.landmarks(name))
         if kind == "fuzzy":
             p = self.map_files.get(name)
             if p is None:
@@ -411,6 +503,33 @@ class Source:
                 raise SourceError(f"{self.path}: shape {name!r} has no fuzzy map file; add 'map' for it")
             return self._fuzzy(name, p, nb)
         raise SourceError(f"{self.path}: unknown correspondence {kind!r}")  # pragma: no cover
+
+    def landmarks(self, name: str):
+        """``(L, 2)`` landmark pairs (column 0: base vertex, column 1: vertex of ``name``),
+        or ``None`` when the shape has no landmark file."""
+        self._check_name(name)
+        p = self.landmark_files.get(name)
+        if p is None:
+            return None
+        if self.base not in self.landmark_files:
+            raise SourceError(f"{self.path}: shape {name!r} has landmarks but the base {self.base!r} has none; give "
+                              "the base a landmark file (its landmark j matches landmark j of every shape)")
+        base_lm = self._landmark_vertices(self.base, None)
+        lm = self._landmark_vertices(name, base_lm.size)
+        return np.column_stack([base_lm, lm])
+
+    def _landmark_vertices(self, name, n_lines):
+        p = self.landmark_files[name]
+        idx = read_index_file(p, n_lines=n_lines, n_range=self._n(name), one_based=self.one_based,
+                              what=f"landmark file of {name!r}",
+                              fix_lines="one line per landmark, as many as the base's landmark file")
+        _, first, counts = np.unique(idx, return_index=True, return_counts=True)
+        if (counts > 1).any():
+            j = int(np.flatnonzero(counts > 1)[0])
+            dup = int(np.flatnonzero(idx == idx[first[j]])[1])
+            raise SourceError(f"{p}: landmark file of {name!r}: line {dup + 1} repeats vertex {int(idx[dup])} "
+                              f"(line {int(first[j]) + 1}); each landmark is a distinct vertex")
+        return idx
 
     def _vts(self, name, n_lines):
         p = self.map_files.get(name)
@@ -422,14 +541,16 @@ class Source:
         return read_index_file(
             p, n_lines=n_lines, n_range=self._n(name), one_based=self.one_based,
             what=f"template file of {name!r}",
-            fix_lines="the same number of template points as the base's file",
+            fix_lines="the same number of template points as the base's file", digests=self._digests,
         )
 
     def _fuzzy(self, name, p, nb):
         if not p.is_file():
             raise SourceError(f"{p}: fuzzy map of {name!r}: file not found; check the path in the manifest")
         try:
-            P = sp.load_npz(p)
+            data = p.read_bytes()
+            self._digests[str(p)] = hashlib.sha256(data).hexdigest()
+            P = sp.load_npz(io.BytesIO(data))
         except Exception as exc:
             raise SourceError(
                 f"{p}: fuzzy map of {name!r}: not a scipy sparse .npz file ({type(exc).__name__}: {exc}); "
@@ -516,13 +637,21 @@ def _read_manifest(path: Path) -> dict:
         if suf == ".toml":
             import tomllib
 
-            with open(path, "rb") as fh:
-                data = tomllib.load(fh)
+            raw = path.read_bytes()
+            if raw.startswith(b"\xef\xbb\xbf"):  # a UTF-8 byte-order mark, as some Windows editors write
+                raw = raw[3:]
+            try:
+                text = raw.decode("utf-8")
+            except UnicodeDecodeError as exc:
+                raise SourceError(f"{path}: manifest is not UTF-8 text ({exc}); save it as UTF-8") from None
+            data = tomllib.loads(text)
         else:
             import yaml
 
             with open(path, "rb") as fh:
                 data = yaml.safe_load(fh)
+    except SourceError:
+        raise
     except OSError as exc:
         raise SourceError(f"{path}: cannot read manifest ({exc.strerror or exc})") from exc
     except Exception as exc:  # tomllib.TOMLDecodeError, yaml.YAMLError
@@ -541,13 +670,16 @@ def _unknown(path, keys, allowed, where):
         )
 
 
-def _manifest_source(path: Path, base) -> Source:
+def _manifest_source(path: Path, base, estimate: bool = False) -> Source:
     data = _read_manifest(path)
     _unknown(path, data, _TOP_KEYS, "the manifest")
     root = path.parent
     kind = data.get("correspondence", "identical")
     if kind not in CORRESPONDENCES:
         raise SourceError(f"{path}: correspondence = {kind!r} is unknown; use one of {', '.join(CORRESPONDENCES)}")
+    given = kind
+    if estimate:
+        kind = "estimate"
     one_based = data.get("one_based", False)
     if not isinstance(one_based, bool):
         raise SourceError(f"{path}: one_based must be true or false, got {one_based!r}")
@@ -561,9 +693,29 @@ def _manifest_source(path: Path, base) -> Source:
     pattern = data.get("map")
     if pattern is not None and not isinstance(pattern, str):
         raise SourceError(f"{path}: 'map' must be a path pattern such as 'corres/{{name}}.vts'")
-    mesh_files, map_files = {}, {}
+    lm_pattern = data.get("landmarks")
+    if lm_pattern is not None and not isinstance(lm_pattern, str):
+        raise SourceError(f"{path}: 'landmarks' must be a path pattern such as 'landmarks/{{name}}.txt'")
+    mesh_files, map_files, landmark_files, unmatched = {}, {}, {}, {}
 
-    def add(name, file, mapfile, where):
+    def add_landmarks(name, stem, lmfile, where):
+        if lmfile is None and lm_pattern is not None:
+            try:
+                lmfile = lm_pattern.format(name=name, stem=stem)
+            except (KeyError, IndexError, ValueError) as exc:
+                raise SourceError(f"{path}: 'landmarks' pattern {lm_pattern!r} is invalid ({exc}); use {{name}} or "
+                                  "{stem}") from None
+        if lmfile is None:
+            return
+        if kind != "estimate":
+            raise SourceError(f"{path}: {where}: landmarks are used when maps are estimated; set correspondence = "
+                              "'estimate' (or pass --maps estimate), or remove them")
+        q = (root / lmfile) if not os.path.isabs(lmfile) else Path(lmfile)
+        if not q.is_file():
+            raise SourceError(f"{path}: {where}: landmark file {q} (of shape {name!r}) not found")
+        landmark_files[name] = q
+
+    def add(name, file, mapfile, where, lmfile=None):
         p = (root / file) if not os.path.isabs(file) else Path(file)
         if p.suffix.lower() not in SUPPORTED_SUFFIXES:
             raise SourceError(f"{path}: {where}: {file!r} is not a mesh file ({', '.join(SUPPORTED_SUFFIXES)})")
@@ -573,7 +725,11 @@ def _manifest_source(path: Path, base) -> Source:
         if name in mesh_files:
             raise SourceError(f"{path}: {where}: shape name {name!r} appears twice; names must be unique")
         mesh_files[name] = p
-        if mapfile is None and pattern is not None:
+        add_landmarks(name, p.stem, lmfile, where)
+        if kind == "estimate":
+            return  # maps are estimated: map files (of the manifest's own kind) are not read
+        from_pattern = mapfile is None and pattern is not None
+        if from_pattern:
             try:
                 mapfile = pattern.format(name=name, stem=p.stem)
             except (KeyError, IndexError, ValueError) as exc:
@@ -582,6 +738,9 @@ def _manifest_source(path: Path, base) -> Source:
             if kind == "identical":
                 raise SourceError(f"{path}: {where}: 'map' given but correspondence = 'identical'; set the correspondence")
             q = (root / mapfile) if not os.path.isabs(mapfile) else Path(mapfile)
+            if from_pattern and kind == "fuzzy" and not q.is_file():
+                unmatched[name] = q  # allowed for the base only (identity), checked below
+                return
             if not q.is_file():
                 raise SourceError(f"{path}: {where}: correspondence file {q} (of shape {name!r}) not found")
             map_files[name] = q
@@ -602,13 +761,14 @@ def _manifest_source(path: Path, base) -> Source:
             _unknown(path, entry, _SHAPE_KEYS, where)
             if "file" not in entry:
                 raise SourceError(f"{path}: {where} has no 'file' (the mesh path)")
-            add(entry.get("name"), str(entry["file"]), entry.get("map"), where)
+            add(entry.get("name"), str(entry["file"]), entry.get("map"), where,
+                None if entry.get("landmarks") is None else str(entry["landmarks"]))
         else:
             raise SourceError(f"{path}: {where} must be a path or a table, got {entry!r}")
     names = list(mesh_files)
     base = _pick_base(path, names, data.get("base") if base is None else base)
     pair_maps = []
-    maps = data.get("maps", [])
+    maps = [] if estimate else data.get("maps", [])
     if maps and kind != "p2p":
         raise SourceError(f"{path}: 'maps' entries need correspondence = 'p2p' (it is {kind!r})")
     if not isinstance(maps, list):
@@ -629,7 +789,13 @@ def _manifest_source(path: Path, base) -> Source:
         if not q.is_file():
             raise SourceError(f"{path}: {where}: map file {q} ({frm} -> {to}) not found")
         pair_maps.append((frm, to, q))
-    src = Source(path, names, base, kind, one_based, mesh_files, map_files, pair_maps)
+    if landmark_files and base not in landmark_files:
+        raise SourceError(f"{path}: {len(landmark_files)} shape(s) have landmark files but the base {base!r} has none; "
+                          "give the base one (its landmark j matches landmark j of every shape)")
+    if given == "estimate" and (pattern is not None or any(isinstance(e, dict) and "map" in e for e in shapes)):
+        raise SourceError(f"{path}: 'map' given but correspondence = 'estimate' (maps are estimated); remove it or "
+                          "set the correspondence it belongs to")
+    src = Source(path, names, base, kind, one_based, mesh_files, map_files, pair_maps, landmark_files)
     if kind == "template":
         missing = [n for n in names if n not in map_files]
         if missing:
@@ -642,14 +808,15 @@ def _manifest_source(path: Path, base) -> Source:
         if missing:
             raise SourceError(
                 f"{path}: correspondence = 'fuzzy' but shape {missing[0]!r} has no .npz map file "
-                f"({len(missing)} missing); give 'map' per shape or a pattern"
+                + (f"({unmatched[missing[0]]} not found) " if missing[0] in unmatched else "")
+                + f"({len(missing)} missing); give 'map' per shape or a pattern (only the base's may be omitted)"
             )
     elif kind == "p2p":
         src._chains()  # every shape must reach the base
     return src
 
 
-def load_source(path, *, base: str | None = None) -> Source:
+def load_source(path, *, base: str | None = None, maps: str = "given") -> Source:
     """Read a collection: a folder of meshes or a manifest (TOML / YAML).
 
     Parameters
@@ -660,6 +827,11 @@ def load_source(path, *, base: str | None = None) -> Source:
     base : str, optional
         Name of the base shape; overrides the manifest's ``base``
         (default: the first shape).
+    maps : {"given", "estimate"}
+        ``"given"``: the correspondence the folder (identical) or manifest
+        names; ``"estimate"``: every member's map to the base is estimated
+        (correspondence ``estimate``; a manifest's map files are ignored, its
+        landmark files used).
 
     Returns
     -------
@@ -674,11 +846,16 @@ def load_source(path, *, base: str | None = None) -> Source:
     p = Path(os.fspath(path))
     if not p.exists():
         raise SourceError(f"{p}: not found (current directory: {os.getcwd()}); give a folder of meshes or a manifest")
+    if maps not in MAPS:
+        raise SourceError(f"maps={maps!r} is unknown; use one of {', '.join(MAPS)}")
     p = Path(os.path.abspath(p))  # workers of another process or machine open the same files
     if p.is_dir():
-        return _folder_source(p, base)
+        src = _folder_source(p, base)
+        if maps == "estimate":
+            src.kind = "estimate"
+        return src
     if p.suffix.lower() in MANIFEST_SUFFIXES:
-        return _manifest_source(p, base)
+        return _manifest_source(p, base, estimate=maps == "estimate")
     raise SourceError(
         f"{p}: not a folder and not a manifest ({', '.join(MANIFEST_SUFFIXES)}); point SOURCE at a folder of "
         "meshes or at a collection manifest"
