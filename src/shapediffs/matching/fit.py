@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 from scipy.optimize import fmin_l_bfgs_b
+from threadpoolctl import threadpool_limits
 
 from ..bases import LBBasis
 from .energy import (
@@ -264,13 +265,16 @@ def fit_fmap(
     (k_N, k_M) array ``C``, ``c_N = C @ c_M`` (pyfmaps' ``FM_12`` with mesh1 = ``M``, mesh2 = ``N``).
     """
     options = options or FitOptions()
-    energy = fmap_energy(source_basis, target_basis, source_descr, target_descr, options)
-    x0 = initial_fmap(source_basis, target_basis, options)
-    solver = options.solver
-    if solver == "auto":
-        solver = "rows" if energy.separable else ("direct" if x0.size <= _DIRECT_MAX else "lbfgs")
-    if solver == "rows":
-        return _solve_rows(energy, x0)
-    if solver == "direct":
-        return _solve_direct(energy, x0)
-    return _solve_lbfgs(energy, x0, options)
+    # The products here are small or mid-sized (k <= ~60): they run on one BLAS thread, since extra threads gain
+    # little on them and, on a busy machine, mostly wait for each other. Run pairs in parallel for throughput.
+    with threadpool_limits(1, user_api="blas"):
+        energy = fmap_energy(source_basis, target_basis, source_descr, target_descr, options)
+        x0 = initial_fmap(source_basis, target_basis, options)
+        solver = options.solver
+        if solver == "auto":
+            solver = "rows" if energy.separable else ("direct" if x0.size <= _DIRECT_MAX else "lbfgs")
+        if solver == "rows":
+            return _solve_rows(energy, x0)
+        if solver == "direct":
+            return _solve_direct(energy, x0)
+        return _solve_lbfgs(energy, x0, options)
