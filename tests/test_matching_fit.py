@@ -132,9 +132,13 @@ def test_solvers_agree(faust, w):
     energy = fmap_energy(*faust, FitOptions(**base))
     direct = fit_fmap(*faust, FitOptions(solver="direct", **base))
     lbfgs = fit_fmap(*faust, FitOptions(solver="lbfgs", factr=10, pgtol=1e-10, **base))
-    e_direct, e_lbfgs = energy.value(direct), energy.value(lbfgs)
+    cg = fit_fmap(*faust, FitOptions(solver="cg", **base))
+    e_direct, e_lbfgs, e_cg = energy.value(direct), energy.value(lbfgs), energy.value(cg)
     assert e_direct <= e_lbfgs * (1 + 1e-12)
     assert e_lbfgs - e_direct < 1e-6 * e_direct
+    assert abs(e_cg - e_direct) < 1e-12 * e_direct
+    assert np.abs(cg - direct).max() < 1e-6 * np.abs(direct).max()
+    assert np.array_equal(cg[:, 0], direct[:, 0])
     if w[2] == w[3] == 0:
         rows = fit_fmap(*faust, FitOptions(solver="rows", **base))
         assert np.allclose(rows, direct, rtol=1e-8, atol=1e-10)
@@ -143,6 +147,18 @@ def test_solvers_agree(faust, w):
     else:
         with pytest.raises(ValueError, match="couple the rows"):
             fit_fmap(*faust, FitOptions(solver="rows", **base))
+
+
+def test_cg_is_the_default_beyond_the_direct_size(faust):
+    """k_N k_M > 1600: auto runs matrix-free CG to the minimiser (the gradient on the free entries vanishes)."""
+    opts = FitOptions(k_source=45, k_target=40)
+    C = fit_fmap(*faust, opts)
+    assert C.shape == (40, 45)
+    energy = fmap_energy(*faust, opts)
+    x0 = initial_fmap(faust[0], faust[1], opts)
+    assert np.array_equal(C[:, 0], x0[:, 0])
+    g0 = np.linalg.norm(energy.gradient(x0)[:, 1:])
+    assert np.linalg.norm(energy.gradient(C)[:, 1:]) < 1e-9 * g0
 
 
 def test_hessian_is_the_energy(faust):
@@ -157,6 +173,10 @@ def test_hessian_is_the_energy(faust):
         assert energy.value(C) == pytest.approx(0.5 * x @ H @ x - r @ x + energy.value(np.zeros_like(C)), rel=1e-10)
         assert np.allclose(energy.gradient(C).ravel(), H @ x - r, rtol=1e-9, atol=1e-12 * np.abs(r).max())
     assert np.allclose(H, H.T, atol=1e-12 * np.abs(H).max())
+    assert np.allclose(energy.hessian_product(C1).ravel(), H @ C1.ravel(), rtol=1e-10, atol=1e-12 * np.abs(H).max())
+    blocks = energy.row_blocks()
+    for i in range(15):
+        assert np.allclose(blocks[i], H[i * 12 : (i + 1) * 12, i * 12 : (i + 1) * 12], rtol=1e-10, atol=1e-14)
     # central finite difference of the value along a direction
     eps = 1e-6
     fd = (energy.value(C0 + eps * C1) - energy.value(C0 - eps * C1)) / (2 * eps)

@@ -275,6 +275,18 @@ class _OperatorTerm:
         grad -= self._y_rows.T @ np.ascontiguousarray(r.transpose(1, 0, 2)).reshape(d * k_n, k_m)
         return 0.5 * self.mu * float(np.sum(np.square(r))), self.mu * grad
 
+    def row_blocks(self) -> np.ndarray:
+        """``(k_N, k_M, k_M)``: the Hessian's diagonal blocks, one per row ``i`` of ``C``.
+
+        ``mu (sum_s X_s X_s^T + (sum_s Y_s^T Y_s)_ii I - sum_s (Y_s)_ii (X_s + X_s^T))``.
+        """
+        xx = np.einsum("sab,scb->ac", self.x, self.x)
+        yy_diag = np.einsum("sba,sba->a", self.y, self.y)
+        y_diag = np.einsum("sii->si", self.y)
+        blocks = xx[None] + yy_diag[:, None, None] * np.eye(xx.shape[0])[None]
+        blocks -= np.einsum("si,sab->iab", y_diag, self.x + self.x.transpose(0, 2, 1))
+        return self.mu * blocks
+
     def hessian(self) -> np.ndarray:
         """``(k_N k_M, k_N k_M)`` over ``C.ravel()``: ``mu sum_s (I (x) X X^T + Y^T Y (x) I - Y (x) X - Y^T (x) X^T)``."""
         d, k_m, _ = self.x.shape
@@ -369,6 +381,24 @@ class FmapEnergy:
     def gradient(self, C) -> np.ndarray:
         """``dE/dC`` ``(k_N, k_M)``."""
         return self.value_and_gradient(C)[1]
+
+    def hessian_product(self, V) -> np.ndarray:
+        """``H V`` ``(k_N, k_M)`` for a direction ``V`` ``(k_N, k_M)``, without forming ``H``."""
+        V = self._as_matrix(V)
+        out = self.mu[0] * (V @ self.a) @ self.a.T + self.mu[1] * (self.mask * V)
+        for term in self._ops.values():
+            out += term.value_and_gradient(V)[1]  # the operator terms are purely quadratic
+        return out
+
+    def row_blocks(self) -> np.ndarray:
+        """``(k_N, k_M, k_M)``: the diagonal blocks of the Hessian, one per row of ``C`` (a block-Jacobi preconditioner)."""
+        k_n, k_m = self.shape
+        idx = np.arange(k_m)
+        blocks = np.broadcast_to(self.mu[0] * (self.a @ self.a.T), (k_n, k_m, k_m)).copy()
+        blocks[:, idx, idx] += self.mu[1] * self.mask
+        for term in self._ops.values():
+            blocks += term.row_blocks()
+        return blocks
 
     @property
     def separable(self) -> bool:

@@ -8,13 +8,18 @@ the constant function of ``N``, ``C[:, 0] = (s sqrt(area_N / area_M), 0, ..., 0)
 
 * ``solver="rows"`` (descriptor and Laplacian terms only): each row of ``C`` is
   an independent ``(k_M - 1)``-unknown linear solve;
-* ``solver="direct"``: one dense solve with the ``(k_N k_M)^2`` Hessian;
+* ``solver="direct"``: one dense Cholesky solve with the ``(k_N k_M)^2`` Hessian;
+* ``solver="cg"``: conjugate gradients with Hessian products computed from the
+  operators (never forming the Hessian), preconditioned by its diagonal blocks
+  (one per row of ``C``), to a relative residual of ``1e-10``;
 * ``solver="lbfgs"``: scipy's L-BFGS-B on the vectorised value and gradient,
-  exactly as pyfmaps' ``FunctionalMapping.fit`` (same start, same tolerances);
+  exactly as pyfmaps' ``FunctionalMapping.fit`` (same start, same tolerances:
+  the same iterates to round-off);
 * ``solver="auto"``: ``rows`` when it applies, else ``direct`` up to
-  ``k_N k_M <= 3600`` (a 28 MB Hessian), else ``lbfgs``.
+  ``k_N k_M <= 1600`` (e.g. ``k = 40``), else ``cg``.
 
-The direct solvers return the exact minimiser, which L-BFGS approaches to its tolerance.
+``rows`` and ``direct`` return the exact minimiser, ``cg`` one to ``1e-10``;
+L-BFGS approaches it to its tolerance.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 from scipy.optimize import fmin_l_bfgs_b
+from scipy.sparse.linalg import LinearOperator, cg
 from threadpoolctl import threadpool_limits
 
 from ..bases import LBBasis
@@ -37,8 +43,9 @@ from .energy import (
 
 __all__ = ["FitOptions", "fit_fmap", "fmap_energy", "initial_fmap"]
 
-SOLVERS = ("auto", "rows", "direct", "lbfgs")
-_DIRECT_MAX = 3600
+SOLVERS = ("auto", "rows", "direct", "cg", "lbfgs")
+_DIRECT_MAX = 1600
+_CG_RTOL = 1e-10
 
 
 @dataclass(frozen=True)
@@ -59,7 +66,7 @@ class FitOptions:
         Exponent of the resolvent mask, in (0, 1].
     orientation : {"preserving", "reversing"}
         Which orientation the ``w_orient`` term favours (reversing: to match a shape with its mirror image).
-    solver : {"auto", "rows", "direct", "lbfgs"}
+    solver : {"auto", "rows", "direct", "cg", "lbfgs"}
         See the module docstring.
     optinit : {"zeros", "identity"}
         L-BFGS starting point (its first column is always the fixed constant column).
@@ -165,6 +172,11 @@ def fmap_energy(
     """
     options = options or FitOptions()
     f_m, f_n = _check_inputs(source_basis, target_basis, source_descr, target_descr, options)
+    with threadpool_limits(1, user_api="blas"):  # see fit_fmap
+        return _build_energy(source_basis, target_basis, f_m, f_n, options)
+
+
+def _build_energy(source_basis, target_basis, f_m, f_n, options: FitOptions) -> FmapEnergy:
     k_m, k_n = options.k_source, options.k_target
     phi_m, phi_n = source_basis.eigenvectors[:, :k_m], target_basis.eigenvectors[:, :k_n]
     a_m, a_n = source_basis.operators.mass_diagonal, target_basis.operators.mass_diagonal
@@ -233,6 +245,30 @@ def _solve_direct(energy: FmapEnergy, x0):
     return C.reshape(k_n, k_m)
 
 
+def _solve_cg(energy: FmapEnergy, x0):
+    """Block-Jacobi preconditioned conjugate gradients on the free entries (all but column 0), matrix-free."""
+    k_n, k_m = energy.shape
+    blocks = energy.row_blocks()[:, 1:, 1:]
+    try:
+        inv_blocks = np.linalg.inv(blocks)
+    except np.linalg.LinAlgError:
+        inv_blocks = np.linalg.pinv(blocks, hermitian=True)
+    n_free = k_n * (k_m - 1)
+
+    def full(v):
+        V = np.zeros((k_n, k_m))
+        V[:, 1:] = v.reshape(k_n, k_m - 1)
+        return V
+
+    hess = LinearOperator((n_free, n_free), matvec=lambda v: energy.hessian_product(full(v))[:, 1:].ravel())
+    precond = LinearOperator(
+        (n_free, n_free), matvec=lambda v: np.matmul(inv_blocks, v.reshape(k_n, k_m - 1, 1)).ravel()
+    )
+    rhs = -energy.gradient(x0)[:, 1:].ravel()
+    v, _ = cg(hess, rhs, rtol=_CG_RTOL, atol=0.0, maxiter=10 * n_free, M=precond)
+    return x0 + full(v)
+
+
 def _solve_lbfgs(energy: FmapEnergy, x0, options: FitOptions):
     def objective(x):
         e, g = energy.value_and_gradient(x)
@@ -272,9 +308,11 @@ def fit_fmap(
         x0 = initial_fmap(source_basis, target_basis, options)
         solver = options.solver
         if solver == "auto":
-            solver = "rows" if energy.separable else ("direct" if x0.size <= _DIRECT_MAX else "lbfgs")
+            solver = "rows" if energy.separable else ("direct" if x0.size <= _DIRECT_MAX else "cg")
         if solver == "rows":
             return _solve_rows(energy, x0)
         if solver == "direct":
             return _solve_direct(energy, x0)
+        if solver == "cg":
+            return _solve_cg(energy, x0)
         return _solve_lbfgs(energy, x0, options)
