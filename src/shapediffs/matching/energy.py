@@ -312,15 +312,13 @@ class FmapEnergy:
         Laplacian-commutativity mask.
     mu : (4,) floats
         Effective weights ``(mu_descr, mu_lap, mu_dcomm, mu_orient)`` (already divided by the scales).
-    dcomm, orient : pairs of ``(d, k_M, k_M)``, ``(d', k_N, k_N)`` operator stacks, or None
+    dcomm, orient : pairs of ``(d, k_M, k_M)``, ``(d, k_N, k_N)`` operator stacks, or None
         Required when the matching ``mu`` is positive.
 
     Attributes
     ----------
     shape : (k_N, k_M)
     """
-
-    TERMS = ("descr", "lap", "dcomm", "orient")
 
     def __init__(self, a, b, mask, mu, dcomm=None, orient=None):
         self.a = np.ascontiguousarray(a, dtype=np.float64)
