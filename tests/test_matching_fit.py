@@ -226,6 +226,24 @@ def test_orientation_term_separates_a_mirror_image(faust):
     assert resid_rev < 1e-6 * resid_pres
 
 
+def test_operator_blocks_do_not_change_the_operators(monkeypatch):
+    """Large meshes build the operators in blocks (vertices, descriptors): the same numbers as in one piece."""
+    from shapediffs.datasets import sphere_bumps
+    from shapediffs.matching import energy as energy_module
+
+    mesh = sphere_bumps(2, subdivisions=3).meshes[1]
+    phi = np.linalg.qr(np.random.default_rng(2).standard_normal((mesh.n_vertices, 12)))[0]
+    d = np.random.default_rng(3).random((mesh.n_vertices, 7))
+    a = np.full(mesh.n_vertices, 0.5)
+    whole = (energy_module.orientation_operators(phi, mesh, d), energy_module.multiplication_operators(phi, a, d))
+    monkeypatch.setattr(energy_module, "_CHUNK_BYTES", 8 * mesh.n_vertices * 12 * 2)  # 2 descriptors per block
+    blocks = (energy_module.orientation_operators(phi, mesh, d), energy_module.multiplication_operators(phi, a, d))
+    for x, y in zip(whole, blocks):
+        assert np.allclose(x, y, rtol=1e-13, atol=1e-15 * np.abs(x).max())
+    # the multiplication operators are Phi^T A diag(f) Phi
+    assert np.allclose(whole[1][4], phi.T @ (a[:, None] * d[:, 4:5] * phi), rtol=1e-12)
+
+
 def test_initial_map_constant_column(faust):
     bM, bN = faust[0], faust[1]
     x0 = initial_fmap(bM, bN, FitOptions(k_source=10, k_target=12, optinit="identity"))

@@ -48,7 +48,7 @@ __all__ = [
     "resolvent_mask",
 ]
 
-_CHUNK_BYTES = 32 * 2**20
+_CHUNK_BYTES = 64 * 2**20
 
 
 def resolvent_mask(source_eigenvalues, target_eigenvalues, gamma: float = 0.5) -> np.ndarray:
@@ -175,14 +175,19 @@ def orientation_operators(eigenvectors, mesh, descr, *, reversing: bool = False)
     coef, pattern = _orientation_pattern(mesh)
     # ``coef`` rows follow the sorted (row, col) keys, which is the CSR order of ``pattern``: stack the d matrices
     # K_s vertically on that pattern and apply them to Phi in one sparse product.
+    # Blocks of descriptors keep the (block, n, k) intermediate near _CHUNK_BYTES on large meshes.
     values = np.asarray(coef @ descr)  # (nnz, d)
     nnz = pattern.nnz
-    indptr = (pattern.indptr[None, :-1] + nnz * np.arange(d)[:, None]).ravel()
-    stacked = sp.csr_matrix(
-        (values.T.ravel(), np.tile(pattern.indices, d), np.append(indptr, d * nnz)), shape=(d * n, n)
-    )
-    kphi = (stacked @ phi).reshape(d, n, k)
-    out = np.matmul(phi.T[None], kphi)
+    out = np.empty((d, k, k))
+    step = _chunk(d, n * k)
+    for lo in range(0, d, step):
+        c = min(step, d - lo)
+        indptr = (pattern.indptr[None, :-1] + nnz * np.arange(c)[:, None]).ravel()
+        stacked = sp.csr_matrix(
+            (values[:, lo : lo + c].T.ravel(), np.tile(pattern.indices, c), np.append(indptr, c * nnz)),
+            shape=(c * n, n),
+        )
+        out[lo : lo + c] = np.matmul(phi.T[None], (stacked @ phi).reshape(c, n, k))
     return -out if reversing else out
 
 
