@@ -73,9 +73,9 @@ CASES = [
 
 @pytest.mark.parametrize("k_m,k_n,w,laplacian,orientation", CASES)
 def test_energy_and_gradient_match_pyfmaps(faust, k_m, k_n, w, laplacian, orientation):
+    model = _pyfm_model(faust)  # skips without pyfmaps
     from pyFM.optimize import energy_and_grad_std
 
-    model = _pyfm_model(faust)
     args = _pyfm_energy_args(
         model, k_m, k_n, w, resolvent=laplacian == "resolvent", reversing=orientation == "reversing"
     )
