@@ -244,6 +244,17 @@ def test_operator_blocks_do_not_change_the_operators(monkeypatch):
     assert np.allclose(whole[1][4], phi.T @ (a[:, None] * d[:, 4:5] * phi), rtol=1e-12)
 
 
+def test_fit_does_not_depend_on_arbitrary_choices(faust):
+    """Descriptor column order and a common factor on the weights change nothing."""
+    bM, bN, dM, dN = faust
+    opts = FitOptions(k_source=16, k_target=18)
+    C = fit_fmap(bM, bN, dM, dN, opts)
+    order = np.random.default_rng(5).permutation(dM.shape[1])
+    assert np.allclose(fit_fmap(bM, bN, dM[:, order], dN[:, order], opts), C, rtol=1e-9, atol=1e-12)
+    scaled = FitOptions(k_source=16, k_target=18, w_descr=10, w_lap=1, w_dcomm=10, w_orient=10)
+    assert np.allclose(fit_fmap(bM, bN, dM, dN, scaled), C, rtol=1e-9, atol=1e-12)
+
+
 def test_initial_map_constant_column(faust):
     bM, bN = faust[0], faust[1]
     x0 = initial_fmap(bM, bN, FitOptions(k_source=10, k_target=12, optinit="identity"))
