@@ -58,7 +58,8 @@ def demo(out_dir, k, subdivisions, no_plots, as_json):
 
 
 #: modules that add commands to :func:`main` (each defines ``register(main)``)
-COMMAND_MODULES = ("shapediffs.commands.collections", "shapediffs.commands.applications")
+COMMAND_MODULES = ("shapediffs.commands.collections", "shapediffs.commands.applications",
+                   "shapediffs.commands.serve")
 
 for _mod in COMMAND_MODULES:
     try:

@@ -1,0 +1,322 @@
+"""The explorer's HTTP server: a JSON API over :class:`~shapediffs.explorer.state.Explorer` and the page.
+
+Routes (JSON in and out; ``POST`` bodies at most :data:`MAX_BODY` bytes)::
+
+    GET  /                      the single-page app (static files of this package only)
+    GET  /api/meta              names, base, skipped shapes, defaults
+    GET  /api/base              the base as drawn (decimated when large)
+    GET  /api/member?name=N     a member as drawn, with its local area change per vertex
+    POST /api/paint             {region, points, radius, erase} or {region, seed: [x,y,z], radius, erase}
+    POST /api/rank              {regions, like?, area_weight, conformal_weight, combine, order, top}
+    POST /api/magnify           {regions, member, factor, literal, area_weight, conformal_weight, top}
+    POST /api/interpolate       {regions, from, to, steps, area_weight, conformal_weight}
+    GET  /api/pca?kind=K        PCA coordinates and explained variance
+    GET  /api/variability?kind=K
+    GET  /api/analogies         matches with the second store
+    POST /api/ply               {what: region|variability|magnify|interpolate|distortion, ...}: a coloured PLY
+
+Nothing writes to the store or reads outside it: the store is opened
+read-only and the static files are a fixed list. A malformed request (bad
+JSON, NaN, out-of-range vertex, unknown name, oversized body) gets a 4xx
+reply ``{"error": "..."}`` and the server goes on; an unexpected failure
+gets a 500 with the same shape.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import threading
+from http import HTTPStatus
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
+from urllib.parse import parse_qs, urlparse
+
+import numpy as np
+
+from .display import colored_ply, display_mesh
+from .state import Explorer, RequestError, Weights
+
+__all__ = ["LOOPBACK", "MAX_BODY", "ExplorerApp", "make_server"]
+
+#: Largest accepted request body (bytes): a region of every vertex of a 100K-vertex mesh fits.
+MAX_BODY = 4 * 1024 * 1024
+STATIC = Path(__file__).parent / "static"
+_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
+          ".css": "text/css; charset=utf-8", ".txt": "text/plain; charset=utf-8"}
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
+
+
+def _reject_constant(c):
+    raise RequestError(f"numbers must be finite (got {c})")
+
+
+class ExplorerApp:
+    """The API of the explorer on one store: request dicts in, reply dicts (or bytes) out.
+
+    Parameters
+    ----------
+    explorer : Explorer
+    base_faces, member_faces : int
+        Face budgets above which the base / members are decimated for display.
+    """
+
+    def __init__(self, explorer: Explorer, *, base_faces: int = 60000, member_faces: int = 6000):
+        self.ex = explorer
+        self.base_display = display_mesh(explorer.base_mesh, base_faces)
+        self.member_faces = member_faces
+        self._members = {}
+        self._lock = threading.Lock()
+        V = np.asarray(explorer.base_mesh.vertices)
+        self.diagonal = float(np.linalg.norm(V.max(0) - V.min(0)))
+        self.static = {p.relative_to(STATIC).as_posix(): p for p in STATIC.rglob("*") if p.is_file()}
+
+    # -- helpers --------------------------------------------------------
+
+    @staticmethod
+    def _weights(req):
+        return Weights(req.get("area_weight", 1.0), req.get("conformal_weight", 1.0))
+
+    @staticmethod
+    def _top(req):
+        top = req.get("top", 0)
+        if isinstance(top, bool) or not isinstance(top, int) or not 0 <= top <= 100000:
+            raise RequestError(f"top must be an integer >= 0, got {top!r}")
+        return top
+
+    def _values(self, v):
+        return self.base_display.sample(v)
+
+    def member_display(self, name):
+        self.ex.index(name)
+        with self._lock:
+            if name not in self._members:
+                mesh = self.ex.mesh(name)
+                self._members[name] = display_mesh(mesh, self.member_faces)
+            return self._members[name]
+
+    # -- GET ------------------------------------------------------------
+
+    def meta(self) -> dict:
+        ex = self.ex
+        return {"store": ex.store.location, "names": ex.names, "base": ex.base, "skipped": ex.skipped,
+                "n_vertices": ex.n_vertices, "k": ex.basis.size, "option": ex.store.parameters["option"],
+                "brush_radius": 0.06 * self.diagonal, "geodesic_radius": 0.15 * self.diagonal,
+                "diagonal": self.diagonal, "has_second": ex._second_location is not None,
+                "base_decimated": self.base_display.decimated}
+
+    def base(self) -> dict:
+        return self.base_display.payload()
+
+    def member(self, name) -> dict:
+        d = self.member_display(name)
+        T = self.ex.correspondence(name)
+        on_base = d.to_full if T is None else T[d.to_full]
+        uniq, inv = np.unique(on_base, return_inverse=True)
+        vals = self.ex.distortion(name, uniq)[inv]
+        out = {"name": name, **d.payload()}
+        out["values"] = np.round(vals, 6).tolist()
+        return out
+
+    def pca(self, kind) -> dict:
+        return self.ex.pca(kind)
+
+    def variability(self, kind) -> dict:
+        v = self.ex.variability(kind)
+        return {"kind": kind, "values": self._values(v), "max": float(v.max()), "min": float(v.min())}
+
+    def analogies(self) -> dict:
+        return self.ex.analogies()
+
+    # -- POST -----------------------------------------------------------
+
+    def paint(self, req) -> dict:
+        erase = bool(req.get("erase", False))
+        if "seed" in req:
+            vertex = self.nearest(req["seed"])
+            region = self.ex.seed(req.get("region", []), vertex, req.get("radius"), erase=erase)
+            return {"region": region.tolist(), "seed_vertex": vertex}
+        points = req.get("points")
+        if isinstance(points, list) and len(points) > 10000:
+            raise RequestError("at most 10000 stroke points per request")
+        region = self.ex.paint(req.get("region", []), points, req.get("radius"), erase=erase)
+        return {"region": region.tolist()}
+
+    def nearest(self, point) -> int:
+        try:
+            p = np.asarray(point, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise RequestError("a seed is a point [x, y, z]") from None
+        if p.shape != (3,) or not np.isfinite(p).all():
+            raise RequestError("a seed is a point [x, y, z] of finite numbers")
+        V = np.asarray(self.ex.base_mesh.vertices)
+        return int(np.argmin(((V - p) ** 2).sum(1)))
+
+    def rank(self, req) -> dict:
+        regions = req.get("regions")
+        res = self.ex.rank(regions, like=req.get("like"), weights=self._weights(req),
+                           combine=req.get("combine", "sum"), order=req.get("order", "similar"), top=self._top(req))
+        res["values"] = self._values(self.ex.region_values(regions))
+        return res
+
+    def magnify(self, req) -> dict:
+        res = self.ex.magnify(req.get("regions"), req.get("member"), req.get("factor", 2.0),
+                              weights=self._weights(req), literal=bool(req.get("literal", False)),
+                              top=self._top(req))
+        res["values"] = self._values(res["values"])
+        return res
+
+    def interpolate(self, req) -> dict:
+        res = self.ex.interpolate(req.get("regions"), req.get("from"), req.get("to"), req.get("steps", 5),
+                                  weights=self._weights(req))
+        res["values"] = [self._values(v) for v in res["values"]]
+        return res
+
+    def ply(self, req) -> bytes:
+        """The function on screen, on the full mesh, as a coloured PLY."""
+        what = req.get("what")
+        if what == "region":
+            return colored_ply(self.ex.base_mesh, self.ex.region_values(req.get("regions")), name="Reds")
+        if what == "variability":
+            return colored_ply(self.ex.base_mesh, self.ex.variability(req.get("kind", "area")))
+        if what == "magnify":
+            v = self.ex.magnify(req.get("regions"), req.get("member"), req.get("factor", 2.0),
+                                weights=self._weights(req), literal=bool(req.get("literal", False)))["values"]
+            m = float(np.abs(v).max()) or 1.0
+            return colored_ply(self.ex.base_mesh, v, name="RdBu_r", vmin=-m, vmax=m)
+        if what == "interpolate":
+            step = req.get("step", 0)
+            res = self.ex.interpolate(req.get("regions"), req.get("from"), req.get("to"), req.get("steps", 5),
+                                      weights=self._weights(req))
+            if isinstance(step, bool) or not isinstance(step, int) or not 0 <= step < res["steps"]:
+                raise RequestError(f"step must be an integer in 0..{res['steps'] - 1}")
+            v = res["values"][step]
+            m = float(np.abs(v).max()) or 1.0
+            return colored_ply(self.ex.base_mesh, v, name="RdBu_r", vmin=-m, vmax=m)
+        if what == "distortion":
+            name = req.get("name")
+            mesh = self.ex.mesh(name)
+            T = self.ex.correspondence(name)
+            on_base = np.arange(mesh.n_vertices) if T is None else T
+            uniq, inv = np.unique(on_base, return_inverse=True)
+            v = self.ex.distortion(name, uniq)[inv]
+            return colored_ply(mesh, v, name="RdBu_r", vmin=-1, vmax=1)
+        raise RequestError("what must be one of region, variability, magnify, interpolate, distortion")
+
+    # -- dispatch -------------------------------------------------------
+
+    def get(self, path, query):
+        q = {k: v[-1] for k, v in query.items()}
+        if path == "/api/meta":
+            return self.meta()
+        if path == "/api/base":
+            return self.base()
+        if path == "/api/member":
+            return self.member(q.get("name"))
+        if path == "/api/pca":
+            return self.pca(q.get("kind", "area"))
+        if path == "/api/variability":
+            return self.variability(q.get("kind", "area"))
+        if path == "/api/analogies":
+            return self.analogies()
+        return None
+
+    def post(self, path, req):
+        if not isinstance(req, dict):
+            raise RequestError("the request body must be a JSON object")
+        routes = {"/api/paint": self.paint, "/api/rank": self.rank, "/api/magnify": self.magnify,
+                  "/api/interpolate": self.interpolate, "/api/ply": self.ply}
+        f = routes.get(path)
+        return None if f is None else f(req)
+
+
+class _Handler(BaseHTTPRequestHandler):
+    server_version = "shapediffs-explorer"
+    protocol_version = "HTTP/1.1"
+    timeout = 60  # a client that stops sending is dropped, its thread freed
+
+    def log_message(self, fmt, *args):  # quiet by default; errors are logged in _error
+        if getattr(self.server, "verbose", False):
+            super().log_message(fmt, *args)
+
+    @property
+    def app(self) -> ExplorerApp:
+        return self.server.app
+
+    def _send(self, status, body: bytes, ctype: str, extra=None):
+        self.send_response(status)
+        self.send_header("Content-Type", ctype)
+        self.send_header("Content-Length", str(len(body)))
+        self.send_header("Cache-Control", "no-store")
+        self.send_header("X-Content-Type-Options", "nosniff")
+        for k, v in (extra or {}).items():
+            self.send_header(k, v)
+        self.end_headers()
+        self.wfile.write(body)
+
+    def _json(self, status, obj):
+        self._send(status, json.dumps(obj, allow_nan=False).encode(), "application/json")
+
+    def _error(self, status, msg):
+        self._json(status, {"error": msg})
+
+    def _run(self, f):
+        try:
+            out = f()
+        except (RequestError, ValueError, KeyError, IndexError, TypeError) as exc:
+            msg = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
+            return self._error(HTTPStatus.BAD_REQUEST, msg)
+        except Exception as exc:  # noqa: BLE001 (keep serving whatever one request did)
+            print(f"shapediffs serve: internal error on {self.path}: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return self._error(HTTPStatus.INTERNAL_SERVER_ERROR, f"internal error ({type(exc).__name__}: {exc})")
+        if out is None:
+            return self._error(HTTPStatus.NOT_FOUND, f"no such endpoint: {self.path}")
+        if isinstance(out, bytes):
+            return self._send(HTTPStatus.OK, out, "application/octet-stream",
+                              {"Content-Disposition": 'attachment; filename="explorer.ply"'})
+        try:
+            body = json.dumps(out, allow_nan=False).encode()
+        except ValueError:
+            return self._error(HTTPStatus.INTERNAL_SERVER_ERROR, "the result holds non-finite numbers")
+        return self._send(HTTPStatus.OK, body, "application/json")
+
+    def do_GET(self):
+        u = urlparse(self.path)
+        if u.path.startswith("/api/"):
+            return self._run(lambda: self.app.get(u.path, parse_qs(u.query)))
+        name = "index.html" if u.path in ("/", "/index.html") else u.path.removeprefix("/static/")
+        p = self.app.static.get(name) if u.path == "/" or u.path.startswith("/static/") or name == "index.html" \
+            else None
+        if p is None:
+            return self._error(HTTPStatus.NOT_FOUND, f"no such file: {u.path}")
+        self._send(HTTPStatus.OK, p.read_bytes(), _TYPES.get(p.suffix, "application/octet-stream"))
+
+    def do_POST(self):
+        u = urlparse(self.path)
+        try:
+            n = int(self.headers.get("Content-Length", ""))
+        except ValueError:
+            self.close_connection = True
+            return self._error(HTTPStatus.LENGTH_REQUIRED, "a POST needs a Content-Length header")
+        if n < 0 or n > MAX_BODY:
+            self.close_connection = True  # the body is not read
+            return self._error(HTTPStatus.REQUEST_ENTITY_TOO_LARGE, f"request body of {n} bytes exceeds {MAX_BODY}")
+        raw = self.rfile.read(n)
+
+        def handle():
+            try:
+                req = json.loads(raw.decode("utf-8"), parse_constant=_reject_constant)
+            except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+                raise RequestError(f"the request body is not valid JSON ({exc})") from None
+            return self.app.post(u.path, req)
+
+        self._run(handle)
+
+
+def make_server(app: ExplorerApp, host: str = "127.0.0.1", port: int = 8080, *, verbose: bool = False):
+    """A threading HTTP server for ``app`` (call ``serve_forever``; ``port=0`` picks a free port)."""
+    srv = ThreadingHTTPServer((host, port), _Handler)
+    srv.daemon_threads = True
+    srv.app = app
+    srv.verbose = verbose
+    return srv

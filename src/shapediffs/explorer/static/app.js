@@ -1,0 +1,634 @@
+// shapediffs explorer: the page. Every number comes from the server (/api/*); this file draws and paints.
+import * as THREE from 'three';
+import { OrbitControls } from '/static/vendor/OrbitControls.js';
+
+const $ = (id) => document.getElementById(id);
+const S = {
+  meta: null, regions: [[]], cur: 0, lastRank: null, show: 'region', values: null, valueKind: 'region',
+  members: new Map(), cells: [], selected: null, pending: 0, seq: {}, mag: null, interp: null, pca: null,
+};
+
+// ---------------------------------------------------------------- requests
+function status(msg, isError = false) {
+  const el = $('status');
+  el.textContent = msg;
+  el.className = isError ? 'error' : '';
+}
+
+async function api(path, body) {
+  S.pending += 1;
+  try {
+    const init = body === undefined ? {} : {
+      method: 'POST', headers: { 'Content-Type': 'application/json' }, body: JSON.stringify(body) };
+    const r = await fetch(path, init);
+    if (r.headers.get('Content-Type') === 'application/octet-stream') {
+      if (!r.ok) throw new Error(r.statusText);
+      return await r.blob();
+    }
+    const j = await r.json();
+    if (!r.ok) throw new Error(j.error || r.statusText);
+    return j;
+  } finally {
+    S.pending -= 1;
+  }
+}
+
+// latest-wins: a reply to an older request of the same kind is dropped
+function latest(kind) {
+  S.seq[kind] = (S.seq[kind] || 0) + 1;
+  const n = S.seq[kind];
+  return () => S.seq[kind] === n;
+}
+
+// ---------------------------------------------------------------- colours
+const GREY = [0.79, 0.79, 0.81];
+function lerp3(a, b, t) { return [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t]; }
+const MAPS = {
+  region: (x) => lerp3(GREY, [0.84, 0.15, 0.16], x),
+  diverging: (x) => (x < 0.5 ? lerp3([0.13, 0.40, 0.67], [0.97, 0.97, 0.97], x * 2)
+    : lerp3([0.97, 0.97, 0.97], [0.70, 0.09, 0.17], x * 2 - 1)),
+  sequential: (x) => (x < 0.5 ? lerp3([0.23, 0.30, 0.75], [0.87, 0.87, 0.87], x * 2)
+    : lerp3([0.87, 0.87, 0.87], [0.71, 0.02, 0.15], x * 2 - 1)),
+};
+
+// values -> colour attribute; returns the range used
+function paintValues(geom, values, kind) {
+  const col = geom.getAttribute('color');
+  let lo = Infinity, hi = -Infinity;
+  for (const v of values) { if (v < lo) lo = v; if (v > hi) hi = v; }
+  const m = Math.max(Math.abs(lo), Math.abs(hi)) || 1;
+  for (let i = 0; i < values.length; i++) {
+    let x;
+    if (kind === 'region') x = hi > 0 ? Math.max(0, values[i]) / hi : 0;
+    else if (kind === 'diverging') x = 0.5 + 0.5 * values[i] / m;
+    else if (kind === 'fixed') x = 0.5 + 0.5 * Math.max(-1, Math.min(1, values[i]));
+    else x = hi > lo ? (values[i] - lo) / (hi - lo) : 0.5;
+    const c = (kind === 'region' ? MAPS.region : kind === 'sequential' ? MAPS.sequential : MAPS.diverging)(x);
+    col.setXYZ(i, c[0], c[1], c[2]);
+  }
+  col.needsUpdate = true;
+  return [lo, hi];
+}
+
+function plainColours(geom) {
+  const col = geom.getAttribute('color');
+  for (let i = 0; i < col.count; i++) col.setXYZ(i, GREY[0], GREY[1], GREY[2]);
+  col.needsUpdate = true;
+}
+
+function makeMesh(payload) {
+  const g = new THREE.BufferGeometry();
+  g.setAttribute('position', new THREE.Float32BufferAttribute(payload.vertices, 3));
+  g.setAttribute('color', new THREE.Float32BufferAttribute(new Float32Array(payload.vertices.length), 3));
+  g.setIndex(payload.faces);
+  g.computeVertexNormals();
+  g.computeBoundingSphere();
+  plainColours(g);
+  const mat = new THREE.MeshLambertMaterial({ vertexColors: true, side: THREE.DoubleSide });
+  return new THREE.Mesh(g, mat);
+}
+
+function makeScene(mesh) {
+  const scene = new THREE.Scene();
+  scene.add(new THREE.HemisphereLight(0xffffff, 0x777788, 1.6));
+  scene.add(mesh);
+  return scene;
+}
+
+// ---------------------------------------------------------------- the base view
+const base = {};
+function initBase(payload) {
+  const el = $('baseview');
+  base.renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+  base.renderer.setPixelRatio(window.devicePixelRatio);
+  el.appendChild(base.renderer.domElement);
+  base.mesh = makeMesh(payload);
+  base.scene = makeScene(base.mesh);
+  base.scene.background = new THREE.Color(0xffffff);
+  base.light = new THREE.DirectionalLight(0xffffff, 1.4);
+  base.camera = new THREE.PerspectiveCamera(35, 1, 0.01, 1000);
+  base.camera.add(base.light);
+  base.scene.add(base.camera);
+  base.controls = new OrbitControls(base.camera, base.renderer.domElement);
+  base.controls.addEventListener('change', requestRender);
+  base.raycaster = new THREE.Raycaster();
+  const bs = base.mesh.geometry.boundingSphere;
+  base.center = bs.center.clone();
+  base.radius = bs.radius;
+  base.controls.target.copy(base.center);
+  setUp('z');
+  new ResizeObserver(resize).observe(el);
+  resize();
+  bindPainting();
+}
+
+function resize() {
+  const el = $('baseview');
+  base.renderer.setSize(el.clientWidth, el.clientHeight, false);
+  base.camera.aspect = el.clientWidth / Math.max(1, el.clientHeight);
+  base.camera.updateProjectionMatrix();
+  requestRender();
+}
+
+const DEFAULT_DIR = { z: [0, -1, 0.25], y: [0, 0.25, 1], x: [0.25, 0, 1] };
+function setUp(axis) {
+  const up = { x: [1, 0, 0], y: [0, 1, 0], z: [0, 0, 1] }[axis];
+  base.camera.up.set(...up);
+  viewFrom(DEFAULT_DIR[axis]);
+}
+
+function viewFrom(dir) {
+  const d = new THREE.Vector3(...dir).normalize();
+  const dist = base.radius / Math.sin((base.camera.fov * Math.PI) / 360) * 1.1;
+  base.camera.position.copy(base.center).addScaledVector(d, dist);
+  base.controls.target.copy(base.center);
+  base.camera.lookAt(base.center);
+  base.controls.update();
+  requestRender();
+}
+
+function setTool(tool) {
+  const c = base.controls;
+  if (tool === 'rotate') c.mouseButtons = { LEFT: THREE.MOUSE.ROTATE, MIDDLE: THREE.MOUSE.DOLLY, RIGHT: THREE.MOUSE.PAN };
+  else c.mouseButtons = { LEFT: null, MIDDLE: THREE.MOUSE.DOLLY, RIGHT: THREE.MOUSE.ROTATE };
+}
+
+function hit(ev) {
+  const r = base.renderer.domElement.getBoundingClientRect();
+  const p = new THREE.Vector2(((ev.clientX - r.left) / r.width) * 2 - 1, -((ev.clientY - r.top) / r.height) * 2 + 1);
+  base.raycaster.setFromCamera(p, base.camera);
+  const h = base.raycaster.intersectObject(base.mesh, false);
+  return h.length ? h[0].point : null;
+}
+
+function preview(point, erase) {
+  const pos = base.mesh.geometry.getAttribute('position');
+  const col = base.mesh.geometry.getAttribute('color');
+  const r2 = brush() ** 2;
+  const c = erase ? GREY : [0.84, 0.15, 0.16];
+  for (let i = 0; i < pos.count; i++) {
+    const dx = pos.getX(i) - point.x, dy = pos.getY(i) - point.y, dz = pos.getZ(i) - point.z;
+    if (dx * dx + dy * dy + dz * dz <= r2) col.setXYZ(i, c[0], c[1], c[2]);
+  }
+  col.needsUpdate = true;
+  requestRender();
+}
+
+function bindPainting() {
+  const el = base.renderer.domElement;
+  let stroke = null;
+  el.addEventListener('pointerdown', (ev) => {
+    const tool = $('tool').value;
+    if (ev.button !== 0 || tool === 'rotate') return;
+    const p = hit(ev);
+    if (!p) return;
+    if (tool === 'seed') { seed(p); return; }
+    stroke = { points: [p], erase: tool === 'erase' };
+    preview(p, stroke.erase);
+  });
+  el.addEventListener('pointermove', (ev) => {
+    if (!stroke) return;
+    const p = hit(ev);
+    if (!p) return;
+    const last = stroke.points[stroke.points.length - 1];
+    if (p.distanceTo(last) < brush() / 4) return;
+    stroke.points.push(p);
+    preview(p, stroke.erase);
+  });
+  const end = () => {
+    if (!stroke) return;
+    const s = stroke;
+    stroke = null;
+    commitStroke(s);
+  };
+  el.addEventListener('pointerup', end);
+  el.addEventListener('pointerleave', end);
+}
+
+const brush = () => Number($('brush').value) * S.meta.diagonal;
+const georad = () => Number($('georad').value) * S.meta.diagonal;
+
+async function commitStroke(s) {
+  try {
+    const res = await api('/api/paint', {
+      region: S.regions[S.cur], points: s.points.map((p) => [p.x, p.y, p.z]), radius: brush(), erase: s.erase });
+    S.regions[S.cur] = res.region;
+    await rerank();
+  } catch (e) { status(e.message, true); }
+}
+
+async function seed(p) {
+  try {
+    const res = await api('/api/paint', { region: S.regions[S.cur], seed: [p.x, p.y, p.z], radius: georad(),
+      erase: false });
+    S.regions[S.cur] = res.region;
+    await rerank();
+  } catch (e) { status(e.message, true); }
+}
+
+// ---------------------------------------------------------------- small views (one shared canvas)
+const strip = {};
+function initStrip() {
+  strip.renderer = new THREE.WebGLRenderer({ canvas: $('strip'), antialias: true, alpha: true });
+  strip.renderer.setPixelRatio(window.devicePixelRatio);
+  strip.renderer.setScissorTest(true);
+  strip.camera = new THREE.PerspectiveCamera(35, 1, 0.01, 1000);
+  strip.light = new THREE.DirectionalLight(0xffffff, 1.4);
+  strip.camera.add(strip.light);
+  window.addEventListener('resize', requestRender);
+  $('right').addEventListener('scroll', requestRender);
+  for (const d of document.querySelectorAll('details')) d.addEventListener('toggle', requestRender);
+}
+
+async function memberView(name) {
+  if (!S.members.has(name)) {
+    const p = api('/api/member?name=' + encodeURIComponent(name)).then((payload) => {
+      const mesh = makeMesh(payload);
+      paintValues(mesh.geometry, payload.values, 'fixed');
+      const scene = makeScene(mesh);
+      return { mesh, scene, sphere: mesh.geometry.boundingSphere };
+    });
+    S.members.set(name, p);
+    p.catch(() => S.members.delete(name));
+  }
+  return S.members.get(name);
+}
+
+let renderQueued = false;
+function requestRender() {
+  if (renderQueued) return;
+  renderQueued = true;
+  requestAnimationFrame(() => { renderQueued = false; renderAll(); });
+}
+
+function renderAll() {
+  if (base.renderer) base.renderer.render(base.scene, base.camera);
+  if (!strip.renderer) return;
+  const w = window.innerWidth, h = window.innerHeight;
+  strip.renderer.setSize(w, h, false);
+  strip.renderer.setScissor(0, 0, w, h);
+  strip.renderer.setClearColor(0x000000, 0);
+  strip.renderer.clear();
+  const dir = new THREE.Vector3().subVectors(base.camera.position, base.controls.target).normalize();
+  const rightBox = $('right').getBoundingClientRect();
+  for (const item of S.cells) {
+    if (!item.view) continue;
+    const r = item.el.getBoundingClientRect();
+    const top = Math.max(r.top, rightBox.top), bottom = Math.min(r.bottom, rightBox.bottom);
+    if (bottom <= top || r.right < 0 || r.left > w || r.width === 0) continue;
+    const { scene, sphere } = item.view;
+    strip.renderer.setViewport(r.left, h - r.bottom, r.width, r.height);
+    strip.renderer.setScissor(r.left, h - bottom, r.width, bottom - top);
+    strip.camera.aspect = r.width / r.height;
+    strip.camera.up.copy(base.camera.up);
+    const dist = sphere.radius / Math.sin((strip.camera.fov * Math.PI) / 360) * 1.05;
+    strip.camera.position.copy(sphere.center).addScaledVector(dir, dist);
+    strip.camera.lookAt(sphere.center);
+    strip.camera.updateProjectionMatrix();
+    scene.add(strip.camera);
+    strip.renderer.render(scene, strip.camera);
+  }
+}
+
+// ---------------------------------------------------------------- ranking
+function nonEmpty() { return S.regions.filter((r) => r.length > 0); }
+function weights() {
+  const [a, c] = $('facet').value.split(',').map(Number);
+  return { area_weight: a, conformal_weight: c };
+}
+
+async function rerank() {
+  fillRegions();
+  const regions = nonEmpty();
+  const ok = latest('rank');
+  if (!regions.length) {
+    S.lastRank = null;
+    $('ranking').innerHTML = '';
+    $('rankinfo').textContent = 'paint a region on the base';
+    setCells();
+    if (S.show === 'region') { plainColours(base.mesh.geometry); legend(''); requestRender(); }
+    return;
+  }
+  const t0 = performance.now();
+  const like = $('like').value;
+  const res = await api('/api/rank', { regions, like: like || null, order: $('order').value,
+    combine: $('combine').value, ...weights() });
+  if (!ok()) return;
+  S.lastRank = { ...res, regions, facet: weights() };
+  S.regionValues = res.values;
+  const ms = performance.now() - t0;
+  status(`sorted ${res.ranking.length} shapes in ${ms.toFixed(0)} ms`);
+  $('rankinfo').textContent = `${res.ranking.length} shapes, ${res.order === 'similar' ? 'most' : 'least'} ` +
+    `similar to ${res.like} first; regions: ${regions.map((r) => r.length).join(', ')} base vertices; ` +
+    `diffusion time t = ${res.t.toPrecision(3)}. Colours: local area change of each member ` +
+    '(blue smaller, red larger than the base; ±1 = factor 2).';
+  renderRanking(res.ranking);
+  if (S.show === 'region') showValues();
+  refreshMagnify();
+  refreshInterp();
+}
+
+const GRID_CELLS = 24;
+function renderRanking(rows) {
+  const grid = $('ranking');
+  grid.innerHTML = '';
+  const cells = [];
+  rows.slice(0, GRID_CELLS).forEach((row, i) => {
+    const cell = document.createElement('div');
+    cell.className = 'cell';
+    cell.dataset.name = row.name;
+    cell.innerHTML = `<div class="thumb"></div><div class="lab" title="${row.name}">#${i + 1} ${row.name}<br>` +
+      `d = ${row.distance.toPrecision(3)}</div>`;
+    cell.addEventListener('click', () => select(row.name));
+    grid.appendChild(cell);
+    cells.push({ el: cell.querySelector('.thumb'), name: row.name });
+  });
+  S.rankCells = cells;
+  setCells();
+}
+
+function setCells() {
+  const all = [...(S.rankCells && nonEmpty().length ? S.rankCells : [])];
+  if (S.selected) all.push({ el: $('selview'), name: S.selected });
+  S.cells = all;
+  for (const item of all) {
+    memberView(item.name).then((v) => { item.view = v; requestRender(); }).catch((e) => status(e.message, true));
+  }
+  requestRender();
+}
+
+function select(name) {
+  S.selected = name;
+  $('selname').textContent = name;
+  for (const c of document.querySelectorAll('#scatter circle')) c.classList.toggle('sel', c.dataset.name === name);
+  setCells();
+}
+
+// ---------------------------------------------------------------- what the base shows
+function legend(text) { $('legend').textContent = text; }
+
+async function showValues() {
+  const show = S.show;
+  const g = base.mesh.geometry;
+  try {
+    if (show === 'region') {
+      if (!S.lastRank) { plainColours(g); legend('paint a region'); }
+      else { const [, hi] = paintValues(g, S.regionValues, 'region'); legend(`smoothed region function (sum over regions), grey 0 to red ${hi.toPrecision(3)}`); }
+    } else if (show.startsWith('variability:')) {
+      const kind = show.split(':')[1];
+      const res = await api('/api/variability?kind=' + kind);
+      if (S.show !== show) return;
+      paintValues(g, res.values, 'sequential');
+      legend(`${kind} variability (Section 7.1): blue ${res.min.toPrecision(3)} to red ${res.max.toPrecision(3)}`);
+    } else if (show === 'magnify') {
+      if (!S.mag) { plainColours(g); legend('choose a member and a factor'); }
+      else { const [lo, hi] = paintValues(g, S.mag.values, 'diverging'); legend(`${S.mag.factor} x the deformation of ${S.mag.member} along the first region (first descriptor part minus no change): ${lo.toPrecision(3)} to ${hi.toPrecision(3)}`); }
+    } else if (show === 'interpolate') {
+      if (!S.interp) { plainColours(g); legend('choose From and To'); }
+      else {
+        const s = Number($('istep').value);
+        const [lo, hi] = paintValues(g, S.interp.values[Math.min(s, S.interp.values.length - 1)], 'diverging');
+        legend(`interpolation ${S.interp.from} to ${S.interp.to}, step ${s}: ${lo.toPrecision(3)} to ${hi.toPrecision(3)}`);
+      }
+    }
+  } catch (e) { status(e.message, true); }
+  requestRender();
+}
+
+// ---------------------------------------------------------------- magnify and interpolate
+async function refreshMagnify() {
+  const regions = nonEmpty();
+  const member = $('magmember').value;
+  if (!regions.length || !member) return;
+  const ok = latest('mag');
+  try {
+    const res = await api('/api/magnify', { regions, member, factor: Number($('factor').value), top: 5, ...weights() });
+    if (!ok()) return;
+    S.mag = res;
+    $('magresult').textContent = `closest to ${res.factor} x the deformation of ${member}: ` +
+      res.ranking.map((r) => `${r.name} (${r.distance.toPrecision(3)})`).join(', ');
+    if (S.show === 'magnify') showValues();
+  } catch (e) { status(e.message, true); }
+}
+
+async function refreshInterp() {
+  const regions = nonEmpty();
+  const a = $('ifrom').value, b = $('ito').value;
+  if (!regions.length || !a || !b) return;
+  const steps = Math.max(2, Math.min(50, Number($('isteps').value) || 5));
+  $('istep').max = String(steps - 1);
+  const ok = latest('interp');
+  try {
+    const res = await api('/api/interpolate', { regions, from: a, to: b, steps, ...weights() });
+    if (!ok()) return;
+    S.interp = res;
+    const s = Math.min(Number($('istep').value), steps - 1);
+    $('interpresult').innerHTML = res.shapes.map((r) => (r.step === s ? `<b>${r.step}: ${r.name}</b>` : `${r.step}: ${r.name}`)).join(' &middot; ');
+    if (S.show === 'interpolate') showValues();
+  } catch (e) { status(e.message, true); }
+}
+
+// ---------------------------------------------------------------- shape space
+async function loadPca() {
+  const kind = $('pcakind').value;
+  S.pca = await api('/api/pca?kind=' + kind);
+  const n = S.pca.explained_variance_ratio.length;
+  for (const [id, def] of [['pcx', 0], ['pcy', 1]]) {
+    const sel = $(id);
+    const keep = sel.value;
+    sel.innerHTML = '';
+    for (let i = 0; i < n; i++) {
+      const o = document.createElement('option');
+      o.value = String(i);
+      o.textContent = `PC${i + 1} (${(100 * S.pca.explained_variance_ratio[i]).toFixed(1)}%)`;
+      sel.appendChild(o);
+    }
+    sel.value = keep && Number(keep) < n ? keep : String(Math.min(def, n - 1));
+  }
+  drawScatter();
+}
+
+function drawScatter() {
+  const svg = $('scatter');
+  const p = S.pca;
+  const ix = Number($('pcx').value), iy = Number($('pcy').value);
+  const xs = p.coords.map((c) => c[ix]), ys = p.coords.map((c) => c[iy]);
+  const W = 400, H = 300, M = 24;
+  const [x0, x1] = [Math.min(...xs), Math.max(...xs)], [y0, y1] = [Math.min(...ys), Math.max(...ys)];
+  const sx = (v) => M + ((v - x0) / ((x1 - x0) || 1)) * (W - 2 * M);
+  const sy = (v) => H - M - ((v - y0) / ((y1 - y0) || 1)) * (H - 2 * M);
+  const label = p.names.length <= 80;
+  let html = `<text x="${W / 2}" y="${H - 4}" font-size="11" text-anchor="middle">PC${ix + 1}</text>` +
+    `<text x="10" y="${H / 2}" font-size="11" transform="rotate(-90 10 ${H / 2})" text-anchor="middle">PC${iy + 1}</text>`;
+  p.names.forEach((name, i) => {
+    const cls = name === S.selected ? ' class="sel"' : '';
+    html += `<circle${cls} data-name="${name}" cx="${sx(xs[i]).toFixed(1)}" cy="${sy(ys[i]).toFixed(1)}" r="4.5" ` +
+      `fill="${name === S.meta.base ? '#d62728' : '#1f77b4'}"><title>${name}</title></circle>`;
+    if (label) html += `<text x="${(sx(xs[i]) + 5).toFixed(1)}" y="${(sy(ys[i]) - 4).toFixed(1)}" font-size="7" pointer-events="none">${name}</text>`;
+  });
+  svg.innerHTML = html;
+  for (const c of svg.querySelectorAll('circle')) c.addEventListener('click', () => select(c.dataset.name));
+}
+
+// ---------------------------------------------------------------- analogies
+async function loadAnalogies() {
+  try {
+    const res = await api('/api/analogies');
+    let html = `<p>Matches with <code>${res.second}</code> (base ${res.second_base}), by the singular values ` +
+      'of the differences (no cross map), best first:</p><table><tr><th>#</th><th>this store</th><th>matched</th>' +
+      '<th>distance</th><th>nearest</th></tr>';
+    res.matches.forEach((m, i) => {
+      html += `<tr data-name="${m.name}"><td>${i + 1}</td><td><a href="#" data-name="${m.name}">${m.name}</a></td>` +
+        `<td>${m.assigned_name ?? '-'}</td><td>${m.distance === null ? '-' : m.distance.toPrecision(3)}</td>` +
+        `<td>${m.nearest_name}</td></tr>`;
+    });
+    html += '</table>';
+    if (res.alignments) {
+      html += '<p>Best alignments of the two collections (Section 7.3):</p><ol>';
+      for (const a of res.alignments) html += `<li>score ${a.score.toPrecision(4)}: ${a.pairs.map((q) => q.join(' = ')).join(', ')}</li>`;
+      html += '</ol>';
+    }
+    $('analogies').innerHTML = html;
+    for (const a of $('analogies').querySelectorAll('a[data-name]')) {
+      a.addEventListener('click', (ev) => { ev.preventDefault(); select(a.dataset.name); });
+    }
+  } catch (e) { $('analogies').textContent = e.message; }
+}
+
+// ---------------------------------------------------------------- exports
+function download(name, blob) {
+  const a = document.createElement('a');
+  a.href = URL.createObjectURL(blob);
+  a.download = name;
+  document.body.appendChild(a);
+  a.click();
+  setTimeout(() => { URL.revokeObjectURL(a.href); a.remove(); }, 1000);
+}
+
+function bindExports() {
+  $('exp-roi').addEventListener('click', () => {
+    const r = S.regions[S.cur];
+    if (!r.length) { status('the region is empty', true); return; }
+    const text = `# region ${S.cur + 1} on base ${S.meta.base} of ${S.meta.store}\n` +
+      `# 0-based vertices: shapediffs explore STORE --roi vertices:THIS_FILE\n${r.join('\n')}\n`;
+    download(`region_${S.cur + 1}.txt`, new Blob([text], { type: 'text/plain' }));
+  });
+  $('exp-rank').addEventListener('click', () => {
+    if (!S.lastRank) { status('no ranking yet: paint a region', true); return; }
+    const { values, ...rest } = S.lastRank;
+    download('ranking.json', new Blob([JSON.stringify({ store: S.meta.store, base: S.meta.base, ...rest }, null, 1)],
+      { type: 'application/json' }));
+  });
+  $('exp-ply').addEventListener('click', async () => {
+    const show = S.show;
+    const body = { regions: nonEmpty(), ...weights() };
+    if (show === 'region') body.what = 'region';
+    else if (show.startsWith('variability:')) { body.what = 'variability'; body.kind = show.split(':')[1]; }
+    else if (show === 'magnify') Object.assign(body, { what: 'magnify', member: $('magmember').value, factor: Number($('factor').value) });
+    else Object.assign(body, { what: 'interpolate', from: $('ifrom').value, to: $('ito').value,
+      steps: Number($('isteps').value), step: Number($('istep').value) });
+    try { download(`${show.replace(':', '_')}.ply`, await api('/api/ply', body)); } catch (e) { status(e.message, true); }
+  });
+  $('exp-shot').addEventListener('click', () => {
+    base.renderer.render(base.scene, base.camera);
+    base.renderer.domElement.toBlob((b) => download('explorer.png', b), 'image/png');
+  });
+}
+
+// ---------------------------------------------------------------- controls
+function fillNames(id, names, first) {
+  const sel = $(id);
+  sel.innerHTML = '';
+  if (first !== undefined) { const o = document.createElement('option'); o.value = ''; o.textContent = first; sel.appendChild(o); }
+  for (const n of names) { const o = document.createElement('option'); o.value = n; o.textContent = n; sel.appendChild(o); }
+}
+
+function fillRegions() {
+  const sel = $('region');
+  sel.innerHTML = '';
+  S.regions.forEach((r, i) => {
+    const o = document.createElement('option');
+    o.value = String(i);
+    o.textContent = `region ${i + 1} (${r.length})`;
+    sel.appendChild(o);
+  });
+  sel.value = String(S.cur);
+}
+
+function bindControls() {
+  const m = S.meta;
+  $('brush').value = String(m.brush_radius / m.diagonal);
+  $('georad').value = String(m.geodesic_radius / m.diagonal);
+  const upd = () => {
+    $('brushval').textContent = brush().toPrecision(2);
+    $('georadval').textContent = georad().toPrecision(2);
+  };
+  $('brush').addEventListener('input', upd);
+  $('georad').addEventListener('input', upd);
+  upd();
+  $('tool').addEventListener('change', () => setTool($('tool').value));
+  setTool($('tool').value);
+  $('up').addEventListener('change', () => setUp($('up').value));
+  $('region').addEventListener('change', () => { S.cur = Number($('region').value); });
+  $('addregion').addEventListener('click', () => { S.regions.push([]); S.cur = S.regions.length - 1; fillRegions(); });
+  $('clearregion').addEventListener('click', () => { S.regions[S.cur] = []; fillRegions(); rerank().catch((e) => status(e.message, true)); });
+  for (const id of ['facet', 'like', 'order', 'combine']) $(id).addEventListener('change', () => rerank().catch((e) => status(e.message, true)));
+  $('show').addEventListener('change', () => { S.show = $('show').value; showValues(); });
+  $('factor').addEventListener('input', () => {
+    $('factorval').textContent = $('factor').value;
+    S.show = 'magnify'; $('show').value = 'magnify';
+    refreshMagnify();
+  });
+  $('magmember').addEventListener('change', refreshMagnify);
+  for (const id of ['ifrom', 'ito', 'isteps']) $(id).addEventListener('change', refreshInterp);
+  $('istep').addEventListener('input', () => {
+    $('istepval').textContent = $('istep').value;
+    S.show = 'interpolate'; $('show').value = 'interpolate';
+    refreshInterp();
+  });
+  $('pcakind').addEventListener('change', () => loadPca().catch((e) => status(e.message, true)));
+  $('pcx').addEventListener('change', drawScatter);
+  $('pcy').addEventListener('change', drawScatter);
+  $('sel-like').addEventListener('click', () => { if (S.selected) { $('like').value = S.selected; $('order').value = 'similar'; rerank(); } });
+  $('sel-mag').addEventListener('click', () => { if (S.selected) { $('magmember').value = S.selected; refreshMagnify(); } });
+  bindExports();
+}
+
+async function main() {
+  try {
+    S.meta = await api('/api/meta');
+    const m = S.meta;
+    $('storeinfo').textContent = `${m.store}: ${m.names.length} shapes, base ${m.base} (${m.option}, k = ${m.k})` +
+      (Object.keys(m.skipped).length ? `; ${Object.keys(m.skipped).length} not completed` : '') +
+      (m.base_decimated ? '; drawn decimated' : '');
+    fillNames('like', m.names, `the base (${m.base})`);
+    fillNames('magmember', m.names, '(choose)');
+    fillNames('ifrom', m.names, '(choose)');
+    fillNames('ito', m.names, '(choose)');
+    fillRegions();
+    initBase(await api('/api/base'));
+    initStrip();
+    bindControls();
+    await loadPca();
+    if (m.has_second) { $('p-analogy').open = true; await loadAnalogies(); }
+    status('ready: paint a region on the base');
+    legend('paint a region');
+    window.explorer.ready = true;
+  } catch (e) { status(e.message, true); }
+}
+
+// test and scripting hooks (Playwright drives the page through these)
+window.explorer = {
+  ready: false,
+  state: S,
+  idle: () => S.pending === 0,
+  viewFrom,
+  // page coordinates of a 3D point of the base as drawn now
+  project: (xyz) => {
+    const v = new THREE.Vector3(...xyz).project(base.camera);
+    const r = base.renderer.domElement.getBoundingClientRect();
+    return { x: r.left + ((v.x + 1) / 2) * r.width, y: r.top + ((1 - v.y) / 2) * r.height };
+  },
+  rerank,
+};
+main();
