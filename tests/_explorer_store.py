@@ -1,0 +1,48 @@
+"""A small sphere store shared by the explorer tests (built once per test session with `shapediffs compute`).
+
+4 x 4 grid of two-bump spheres (642 vertices), ``k = 30``, base ``sphere_01``;
+row ``(s - 1) // 4`` of ``sphere_s`` is the size of bump one.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+from click.testing import CliRunner
+
+from shapediffs.cli import main
+from shapediffs.datasets import BUMP_CENTERS, sphere_bumps
+from shapediffs.mesh import save_mesh
+
+_CACHE = {}
+
+
+def run_cli(args):
+    res = CliRunner().invoke(main, [str(a) for a in args])
+    assert res.exit_code == 0, res.output
+    return res.output
+
+
+def cli_json(args):
+    return json.loads(run_cli(list(args) + ["--json"]))
+
+
+def sphere_store(tmp_path_factory):
+    """``dict(store=path, source=folder, coll=GeneratedCollection, bump1=vertex, bump2=vertex)``."""
+    if "sph" not in _CACHE:
+        root = tmp_path_factory.mktemp("explorer_store")
+        coll = sphere_bumps(4, subdivisions=3)
+        (root / "sph").mkdir()
+        for m in coll.meshes:
+            save_mesh(m, root / "sph" / f"{m.name}.off")
+        run_cli(["compute", root / "sph", "--store", root / "sph.zarr", "-k", 30, "--workers", 1, "-q"])
+        V = coll.meshes[0].vertices
+        _CACHE["sph"] = dict(store=str(root / "sph.zarr"), source=root / "sph", coll=coll,
+                             bump1=int(np.argmax(V @ BUMP_CENTERS[0])), bump2=int(np.argmax(V @ BUMP_CENTERS[1])))
+    return _CACHE["sph"]
+
+
+def row(name):
+    """Grid row (size of bump one) of sphere_XX in the 4 x 4 grid."""
+    return (int(name.split("_")[1]) - 1) // 4
