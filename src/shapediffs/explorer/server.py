@@ -313,10 +313,14 @@ class _Handler(BaseHTTPRequestHandler):
         self._run(handle)
 
 
+class _Server(ThreadingHTTPServer):
+    daemon_threads = True
+    request_queue_size = 128  # the default 5 resets connections of clients arriving together
+
+
 def make_server(app: ExplorerApp, host: str = "127.0.0.1", port: int = 8080, *, verbose: bool = False):
     """A threading HTTP server for ``app`` (call ``serve_forever``; ``port=0`` picks a free port)."""
-    srv = ThreadingHTTPServer((host, port), _Handler)
-    srv.daemon_threads = True
+    srv = _Server((host, port), _Handler)
     srv.app = app
     srv.verbose = verbose
     return srv
