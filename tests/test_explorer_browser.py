@@ -1,0 +1,165 @@
+"""The explorer in a real browser: Playwright driving Debian's Chromium, WebGL through SwiftShader.
+
+Loads the page on a store of the sphere demo collection (4 x 4 grid), paints
+a stroke over bump one with the mouse, and checks that the top of the ranking
+is the row of shapes with the largest bump one, in the order `shapediffs
+explore` gives for the region the page sent; clicks a PCA point, magnifies,
+exports, and takes screenshots (``SHAPEDIFFS_EXPLORER_SHOTS=DIR`` keeps them).
+
+Needs the ``playwright`` package (the ``test`` extra) and a Chromium binary:
+``chromium-headless-shell`` or ``chromium`` from Debian (``.ci/run`` installs
+it with apt when missing), or ``$SHAPEDIFFS_CHROMIUM``; skips, saying so, when
+none is there.
+"""
+
+import json
+import os
+import shutil
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+from _explorer_store import cli_json, row, sphere_store
+
+from shapediffs.explorer.server import ExplorerApp, make_server
+from shapediffs.explorer.state import Explorer
+
+SWIFTSHADER = ["--use-gl=angle", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"]
+
+
+def chromium_path():
+    """The Chromium binary to drive, or ``None``."""
+    for c in (os.environ.get("SHAPEDIFFS_CHROMIUM"), "chromium-headless-shell", "chromium"):
+        if c and (p := shutil.which(c) or (c if Path(c).is_file() else None)):
+            return p
+    for p in ("/usr/lib/chromium/chromium-headless-shell", "/usr/lib/chromium/chromium"):
+        if Path(p).is_file():
+            return p
+    return None
+
+
+@pytest.fixture(scope="module")
+def browser():
+    sync_api = pytest.importorskip("playwright.sync_api", reason="needs the playwright package (pip install -e .[test])")
+    exe = chromium_path()
+    if exe is None:
+        pytest.skip("needs Chromium: apt-get install chromium-headless-shell (or set SHAPEDIFFS_CHROMIUM)")
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=exe, args=SWIFTSHADER)
+        yield b
+        b.close()
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory):
+    sph = sphere_store(tmp_path_factory)
+    app = ExplorerApp(Explorer(sph["store"]))
+    srv = make_server(app, "127.0.0.1", 0)
+    th = threading.Thread(target=srv.serve_forever, daemon=True)
+    th.start()
+    yield dict(sph=sph, app=app, url=f"http://127.0.0.1:{srv.server_address[1]}/")
+    srv.shutdown()
+    srv.server_close()
+    th.join(timeout=10)
+
+
+def _shots_dir(tmp_path):
+    d = os.environ.get("SHAPEDIFFS_EXPLORER_SHOTS")
+    out = Path(d) if d else tmp_path
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def _red_pixels(png_path):
+    from PIL import Image
+
+    a = np.asarray(Image.open(png_path).convert("RGB")).astype(int)
+    return int(((a[..., 0] > 170) & (a[..., 1] < 120) & (a[..., 2] < 120)).sum())
+
+
+def test_paint_a_stroke_sort_click_pca_magnify_export(browser, served, tmp_path):
+    sph, app = served["sph"], served["app"]
+    shots = _shots_dir(tmp_path)
+    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    errors = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(served["url"])
+    page.wait_for_function("window.explorer && window.explorer.ready", timeout=60000)
+    assert page.locator("#status").inner_text().startswith("ready")
+
+    # look at bump one and drag a stroke across it
+    page.evaluate("window.explorer.viewFrom([1, 0, 0.15])")
+    c = app.ex.base_mesh.vertices[sph["bump1"]]
+    a = page.evaluate("(p) => window.explorer.project(p)", (c * 1.1 + [0, -0.12, 0]).tolist())
+    b = page.evaluate("(p) => window.explorer.project(p)", (c * 1.1 + [0, 0.12, 0]).tolist())
+    page.mouse.move(a["x"], a["y"])
+    page.mouse.down()
+    page.mouse.move(b["x"], b["y"], steps=10)
+    page.mouse.up()
+    page.wait_for_function("window.explorer.state.lastRank !== null && window.explorer.idle()", timeout=60000)
+    region = page.evaluate("window.explorer.state.regions[0]")
+    assert sph["bump1"] in region and sph["bump2"] not in region
+    ranked = page.evaluate("window.explorer.state.lastRank.ranking.map(r => r.name)")
+    # the page's default: least similar to the base first = the largest bump one
+    assert {row(n) for n in ranked[:4]} == {3}
+    roi = tmp_path / "roi.txt"
+    roi.write_text("\n".join(map(str, region)))
+    cli = cli_json(["explore", sph["store"], "--roi", f"vertices:{roi}", "--like", "sphere_01", "--top", 0])
+    assert ranked == [r["name"] for r in cli["similar"]["ranking"]][::-1]
+    # the grid shows that order, and the small views are drawn
+    cells = page.eval_on_selector_all("#ranking .cell", "els => els.map(e => e.dataset.name)")
+    assert cells == ranked[: len(cells)] and len(cells) == 16
+    page.wait_for_function("window.explorer.state.cells.every(c => c.view)", timeout=60000)
+    page.wait_for_timeout(300)
+    page.screenshot(path=str(shots / "explorer_spheres_ranking.png"))
+    page.locator("#baseview").screenshot(path=str(tmp_path / "base.png"))
+    assert _red_pixels(tmp_path / "base.png") > 500  # the region function is drawn on the base (WebGL works)
+
+    # click a PCA point: that shape is shown
+    page.locator("#p-pca").scroll_into_view_if_needed()
+    page.click("#scatter circle[data-name='sphere_16']")
+    page.wait_for_function("window.explorer.state.selected === 'sphere_16' && "
+                           "window.explorer.state.cells.every(c => c.view)", timeout=60000)
+    assert page.locator("#selname").inner_text() == "sphere_16"
+    assert page.locator("#scatter circle.sel").get_attribute("data-name") == "sphere_16"
+
+    # magnify sphere_05 twice along the region: as `explore --magnify`
+    page.select_option("#magmember", "sphere_05")
+    page.fill("#factor", "2")
+    page.dispatch_event("#factor", "input")
+    page.wait_for_function("window.explorer.state.mag && window.explorer.state.mag.member === 'sphere_05' "
+                           "&& window.explorer.idle()", timeout=60000)
+    mag = page.evaluate("window.explorer.state.mag.ranking.map(r => r.name)")
+    cli = cli_json(["explore", sph["store"], "--roi", f"vertices:{roi}", "--magnify", "sphere_05", "--factor", 2,
+                    "--top", 5])
+    assert mag == [r["name"] for r in cli["magnify"]["ranking"]]
+    page.wait_for_timeout(300)
+    page.screenshot(path=str(shots / "explorer_spheres_magnify.png"))
+
+    # exports: the region file is what `explore --roi vertices:FILE` reads; the ranking JSON names the shapes
+    with page.expect_download() as d:
+        page.click("#exp-roi")
+    text = Path(d.value.path()).read_text()
+    assert [int(x) for x in text.split("\n") if x and not x.startswith("#")] == region
+    with page.expect_download() as d:
+        page.click("#exp-rank")
+    assert [r["name"] for r in json.loads(Path(d.value.path()).read_text())["ranking"]] == ranked
+    with page.expect_download() as d:
+        page.click("#exp-shot")
+    assert Path(d.value.path()).read_bytes()[:4] == b"\x89PNG"
+    assert not errors, errors
+    page.close()
+
+
+def test_bad_requests_from_the_page_show_an_error(browser, served):
+    page = browser.new_page()
+    page.goto(served["url"])
+    page.wait_for_function("window.explorer && window.explorer.ready", timeout=60000)
+    # clearing an empty region and exporting it: a message, no crash
+    page.click("#exp-roi")
+    assert "empty" in page.locator("#status").inner_text()
+    st = page.evaluate("fetch('/api/rank', {method: 'POST', body: '{\"regions\": [[-1]]}'})"
+                       ".then(r => r.json().then(j => [r.status, j.error]))")
+    assert st[0] == 400 and "out of range" in st[1]
+    page.close()
