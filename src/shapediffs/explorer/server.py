@@ -25,6 +25,7 @@ gets a 500 with the same shape.
 from __future__ import annotations
 
 import json
+import socket
 import sys
 import threading
 from http import HTTPStatus
@@ -234,6 +235,12 @@ class _Handler(BaseHTTPRequestHandler):
     server_version = "shapediffs-explorer"
     protocol_version = "HTTP/1.1"
     timeout = 60  # a client that stops sending is dropped, its thread freed
+
+    def setup(self):
+        super().setup()
+        # headers and body go out in separate writes: without this, Nagle's algorithm and the
+        # client's delayed ACK add ~40 ms to every reply on a kept-alive connection
+        self.connection.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
 
     def log_message(self, fmt, *args):  # quiet by default; errors are logged in _error
         if getattr(self.server, "verbose", False):
