@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _explorer_store import cli_json, row, sphere_store
+from _explorer_store import cli_json, row, run_cli, sphere_store
+from conftest import shared_data
 
 from shapediffs.explorer.server import ExplorerApp, make_server
 from shapediffs.explorer.state import Explorer
@@ -58,7 +59,7 @@ def served(tmp_path_factory):
     srv = make_server(app, "127.0.0.1", 0)
     th = threading.Thread(target=srv.serve_forever, daemon=True)
     th.start()
-    yield dict(sph=sph, app=app, url=f"http://127.0.0.1:{srv.server_address[1]}/")
+    yield {"sph": sph, "app": app, "url": f"http://127.0.0.1:{srv.server_address[1]}/"}
     srv.shutdown()
     srv.server_close()
     th.join(timeout=10)
@@ -163,3 +164,73 @@ def test_bad_requests_from_the_page_show_an_error(browser, served):
                        ".then(r => r.json().then(j => [r.status, j.error]))")
     assert st[0] == 400 and "out of range" in st[1]
     page.close()
+
+
+#: real collections: source (a folder or a manifest written in the test), the meshes' up axis, a view direction
+REAL = {
+    "horse": {"folder": "horse_poses", "manifest": None, "up": "y", "view": [1.0, 0.15, 0.0]},
+    "scape": {"folder": "SCAPE_a_test_DUOFM", "up": "x", "view": [0.0, 0.15, 1.0],
+                  "manifest": 'correspondence = "template"\none_based = true\nmap = "{root}/corres/{{name}}.vts"\n'
+                           'shapes = ["{root}/mesh0*.off"]\n'},
+}
+
+
+def _drag(page, at, dx=40):
+    page.mouse.move(at["x"] - dx, at["y"])
+    page.mouse.down()
+    page.mouse.move(at["x"] + dx, at["y"], steps=10)
+    page.mouse.up()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(REAL))
+def test_real_collection(browser, tmp_path, name):
+    """Horse poses and SCAPE: paint where the collection varies most, check the ranking, screenshot."""
+    cfg = REAL[name]
+    folder = shared_data(cfg["folder"])
+    source = folder
+    if cfg.get("manifest"):
+        source = tmp_path / f"{name}.toml"
+        source.write_text(cfg["manifest"].format(root=folder.as_posix()))
+    store = tmp_path / f"{name}.zarr"
+    run_cli(["compute", source, "--store", store, "-k", 64, "-q"])
+    ex = Explorer(str(store))
+    app = ExplorerApp(ex)
+    srv = make_server(app, "127.0.0.1", 0)
+    th = threading.Thread(target=srv.serve_forever, daemon=True)
+    th.start()
+    shots = _shots_dir(tmp_path)
+    try:
+        page = browser.new_page(viewport={"width": 1400, "height": 900})
+        page.goto(f"http://127.0.0.1:{srv.server_address[1]}/")
+        page.wait_for_function("window.explorer && window.explorer.ready", timeout=120000)
+        page.select_option("#up", cfg["up"])
+        page.evaluate("(d) => window.explorer.viewFrom(d)", cfg["view"])
+        # paint a stroke through the vertex where the conformal differences vary most (Section 7.1)
+        peak = int(np.argmax(ex.variability("conformal")))
+        _drag(page, page.evaluate("(p) => window.explorer.project(p)", ex.base_mesh.vertices[peak].tolist()))
+        page.wait_for_function("window.explorer.state.lastRank !== null && window.explorer.idle()", timeout=120000)
+        region = page.evaluate("window.explorer.state.regions[0]")
+        ranked = page.evaluate("window.explorer.state.lastRank.ranking.map(r => r.name)")
+        roi = tmp_path / "roi.txt"
+        roi.write_text("\n".join(map(str, region)))
+        cli = cli_json(["explore", store, "--roi", f"vertices:{roi}", "--like", ex.base, "--top", 0])
+        assert ranked == [r["name"] for r in cli["similar"]["ranking"]][::-1]
+        page.wait_for_function("window.explorer.state.cells.every(c => c.view)", timeout=120000)
+        page.wait_for_timeout(300)
+        page.screenshot(path=str(shots / f"explorer_{name}_ranking.png"))
+        # the variability map on the base, and the shape space with the most changed shape picked
+        page.select_option("#show", "variability:conformal")
+        page.wait_for_function("document.getElementById('legend').textContent.startsWith('conformal variability')",
+                               timeout=60000)
+        page.locator("#p-pca").scroll_into_view_if_needed()
+        page.click(f"#scatter circle[data-name='{ranked[0]}']")
+        page.wait_for_function("window.explorer.state.cells.every(c => c.view)", timeout=120000)
+        page.wait_for_timeout(300)
+        assert page.locator("#selname").inner_text() == ranked[0]
+        page.screenshot(path=str(shots / f"explorer_{name}_variability_pca.png"))
+        page.close()
+    finally:
+        srv.shutdown()
+        srv.server_close()
+        th.join(timeout=10)

@@ -31,7 +31,7 @@ def server(tmp_path_factory):
     srv = make_server(app, "127.0.0.1", 0)
     th = threading.Thread(target=srv.serve_forever, daemon=True)
     th.start()
-    yield dict(app=app, port=srv.server_address[1], sph=sph)
+    yield {"app": app, "port": srv.server_address[1], "sph": sph}
     srv.shutdown()
     srv.server_close()
     th.join(timeout=10)

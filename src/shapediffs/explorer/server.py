@@ -157,7 +157,7 @@ class ExplorerApp:
         regions = req.get("regions")
         res = self.ex.rank(regions, like=req.get("like"), weights=self._weights(req),
                            combine=req.get("combine", "sum"), order=req.get("order", "similar"), top=self._top(req))
-        res["values"] = self._values(self.ex.region_values(regions))
+        res["values"] = self._values(res["values"])
         return res
 
     def magnify(self, req) -> dict:
@@ -323,6 +323,18 @@ class _Handler(BaseHTTPRequestHandler):
 class _Server(ThreadingHTTPServer):
     daemon_threads = True
     request_queue_size = 128  # the default 5 resets connections of clients arriving together
+
+    def __init__(self, *args, **kw):
+        super().__init__(*args, **kw)
+        # one BLAS thread while serving: a request's products are small (n x k, k x k), and on a
+        # busy machine threaded BLAS made them 10-20x slower; restored by server_close
+        from threadpoolctl import threadpool_limits
+
+        self._blas = threadpool_limits(limits=1)
+
+    def server_close(self):
+        super().server_close()
+        self._blas.restore_original_limits()
 
 
 def make_server(app: ExplorerApp, host: str = "127.0.0.1", port: int = 8080, *, verbose: bool = False):

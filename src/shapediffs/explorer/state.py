@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..analysis.explore import ROIExplorer, geodesic_ball
+from ..analysis.explore import ROIExplorer, default_roi_time, geodesic_ball, roi_function
 from ..bases import LBBasis
 from ..store import DIFFERENCE_ARRAYS, StoreError, open_store
 
@@ -260,7 +260,8 @@ class Explorer:
 
         ``order="similar"``: most similar first (``explore --like``'s order);
         ``"different"``: least similar first (with ``like`` the base: the
-        shapes that change most in the regions).
+        shapes that change most in the regions). ``values``: the smoothed
+        region functions summed, on the base's vertices (:meth:`region_values`).
         """
         if combine not in ("sum", "max"):
             raise RequestError(f"combine must be 'sum' or 'max', got {combine!r}")
@@ -272,7 +273,8 @@ class Explorer:
         rows = self._rows(ex.sort(like, combine=combine), 0)
         if order == "different":
             rows = rows[::-1]
-        return {"like": like, "order": order, "combine": combine, "t": ex.t, "ranking": rows[:top] if top else rows}
+        return {"like": like, "order": order, "combine": combine, "t": ex.t, "ranking": rows[:top] if top else rows,
+                "values": self.basis.reconstruct(np.sum(ex.rhos, axis=0))}
 
     def _deviation_values(self, ex, query, roi=0):
         """The first part of a query descriptor (area, when weighted) minus that of no change, on the base."""
@@ -312,8 +314,9 @@ class Explorer:
 
     def region_values(self, regions) -> np.ndarray:
         """The smoothed region functions on the base's vertices (their sum over the regions)."""
-        ex = self.roi_explorer(regions)
-        return self.basis.reconstruct(np.sum(ex.rhos, axis=0))
+        t = default_roi_time(self.basis) if self.t is None else self.t
+        rhos = [roi_function(self.basis, self.mask(r), t) for r in self.regions(regions)]
+        return self.basis.reconstruct(np.sum(rhos, axis=0))
 
     # ------------------------------------------------------------------
     # shape space (Section 7.1)

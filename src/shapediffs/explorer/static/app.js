@@ -56,13 +56,18 @@ function paintValues(geom, values, kind) {
   const col = geom.getAttribute('color');
   let lo = Infinity, hi = -Infinity;
   for (const v of values) { if (v < lo) lo = v; if (v > hi) hi = v; }
+  if (kind === 'sequential') { // 2nd to 98th percentile: one spike does not wash out the map
+    const s = Float64Array.from(values).sort();
+    lo = s[Math.floor(0.02 * (s.length - 1))];
+    hi = s[Math.ceil(0.98 * (s.length - 1))];
+  }
   const m = Math.max(Math.abs(lo), Math.abs(hi)) || 1;
   for (let i = 0; i < values.length; i++) {
     let x;
     if (kind === 'region') x = hi > 0 ? Math.max(0, values[i]) / hi : 0;
     else if (kind === 'diverging') x = 0.5 + 0.5 * values[i] / m;
     else if (kind === 'fixed') x = 0.5 + 0.5 * Math.max(-1, Math.min(1, values[i]));
-    else x = hi > lo ? (values[i] - lo) / (hi - lo) : 0.5;
+    else x = hi > lo ? Math.max(0, Math.min(1, (values[i] - lo) / (hi - lo))) : 0.5;
     const c = (kind === 'region' ? MAPS.region : kind === 'sequential' ? MAPS.sequential : MAPS.diverging)(x);
     col.setXYZ(i, c[0], c[1], c[2]);
   }
@@ -378,8 +383,9 @@ async function showValues() {
       const kind = show.split(':')[1];
       const res = await api('/api/variability?kind=' + kind);
       if (S.show !== show) return;
-      paintValues(g, res.values, 'sequential');
-      legend(`${kind} variability (Section 7.1): blue ${res.min.toPrecision(3)} to red ${res.max.toPrecision(3)}`);
+      const [lo, hi] = paintValues(g, res.values, 'sequential');
+      legend(`${kind} variability (Section 7.1), ${res.min.toPrecision(3)} to ${res.max.toPrecision(3)}; ` +
+        `colours blue ${lo.toPrecision(3)} to red ${hi.toPrecision(3)} (2nd to 98th percentile)`);
     } else if (show === 'magnify') {
       if (!S.mag) { plainColours(g); legend('choose a member and a factor'); }
       else { const [lo, hi] = paintValues(g, S.mag.values, 'diverging'); legend(`${S.mag.factor} x the deformation of ${S.mag.member} along the first region (first descriptor part minus no change): ${lo.toPrecision(3)} to ${hi.toPrecision(3)}`); }
