@@ -20,8 +20,9 @@ compute`` (reused when complete). Then, for ``--strokes`` random strokes
 each beside its floor: ``rank`` beside the two ``(218, 64, 64) x (64,)``
 products and the argsort (``descriptor floor``); ``http`` beside an empty
 round trip (``GET`` of an unknown endpoint). There is no peer program to run
-side by side (pyfmaps has no explorer). Times are medians and 90th
-percentiles in milliseconds.
+side by side (pyfmaps has no explorer). Also ``basis.project`` of a region
+with the BLAS threads as found and with the one thread the server sets.
+Times are medians and 90th percentiles in milliseconds.
 """
 
 from __future__ import annotations
@@ -89,7 +90,19 @@ def main(argv=None):
         d = V[rng.integers(len(V), size=2)] - V[i]
         strokes.append([V[i], V[i] + 0.3 * radius * d[0] / np.linalg.norm(d[0]),
                         V[i] + 0.3 * radius * d[1] / np.linalg.norm(d[1])])
-    srv = make_server(app, "127.0.0.1", 0)
+    # the projection of a region onto the basis, with the BLAS threads as found, then as the server sets them
+    chi = np.zeros(ex.n_vertices)
+    chi[:100] = 1.0
+    proj = {"project_blas_default": [], "project_blas_1": []}
+    for _ in range(args.strokes):
+        t = time.perf_counter()
+        ex.basis.project(chi)
+        proj["project_blas_default"].append(time.perf_counter() - t)
+    srv = make_server(app, "127.0.0.1", 0)  # from here on: one BLAS thread
+    for _ in range(args.strokes):
+        t = time.perf_counter()
+        ex.basis.project(chi)
+        proj["project_blas_1"].append(time.perf_counter() - t)
     th = threading.Thread(target=srv.serve_forever, daemon=True)
     th.start()
     conn = http.client.HTTPConnection("127.0.0.1", srv.server_address[1], timeout=60)
@@ -137,7 +150,7 @@ def main(argv=None):
         "collection": {"n_shapes": len(ex.names), "n_vertices": ex.n_vertices, "k": ex.basis.size, "option": "lb-hat"},
         "strokes": args.strokes, "brush_radius": radius, "region_vertices_median": int(np.median(region_sizes)),
         "store_s": round(t_store, 2), "open_s": round(t_open, 2),
-        "stages": {key: _ms(v) for key, v in times.items()},
+        "stages": {key: _ms(v) for key, v in {**times, **proj}.items()},
         "target_ms": 100,
         "machine": {"python": sys.version.split()[0], "platform": platform.platform(), "cpus": os.cpu_count()},
     }
@@ -153,6 +166,8 @@ def main(argv=None):
     for key, floor in (("paint", None), ("rank", "descriptor_floor"), ("region_values", None), ("http", "http_floor")):
         f = f"{floor} | {st[floor]['median_ms']:.2f}" if floor else "- | -"
         print(f"| {key} | {st[key]['median_ms']:.2f} | {st[key]['p90_ms']:.2f} | {f} |")
+    print(f"basis.project of a region: {st['project_blas_default']['median_ms']:.2f} ms with the default BLAS threads, "
+          f"{st['project_blas_1']['median_ms']:.2f} ms with one")
     print(f"wrote {out}")
 
 
