@@ -153,3 +153,61 @@ def test_malformed_requests_get_an_error_and_the_server_goes_on(server):
     assert st == 200 and res["base"] == "sphere_01" and len(res["names"]) == 16
     st, page = _request(port, "GET", "/")
     assert st == 200 and b"shapediffs explorer" in page
+
+
+def _serve(args, timeout=60):
+    """Start `shapediffs serve ARGS --port 0` in a subprocess; return (process, url, stdout lines so far)."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "shapediffs.cli", "serve", *map(str, args), "--port", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines, t0 = [], time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if "serving the explorer on " in line:
+            return proc, line.split("serving the explorer on ")[1].split()[0], lines
+    proc.kill()
+    proc.wait(timeout=10)
+    raise AssertionError("".join(lines))
+
+
+def test_serve_command_binds_loopback_and_warns_otherwise(server):
+    store = server["sph"]["store"]
+    for host, warned in (("127.0.0.1", False), ("127.0.0.2", True)):  # both on loopback; the second is not 'the' one
+        proc, url, lines = _serve([store, "--host", host])
+        try:
+            assert url.startswith(f"http://{host}:")
+            assert ("warning: listening on" in "".join(lines)) == warned
+            port = int(url.rsplit(":", 1)[1].strip("/"))
+            c = http.client.HTTPConnection(host, port, timeout=30)
+            c.request("GET", "/api/meta")
+            assert json.loads(c.getresponse().read())["names"][0] == "sphere_01"
+            c.close()
+        finally:
+            proc.terminate()
+            proc.wait(timeout=20)
+
+
+def test_serve_command_errors_are_one_line(tmp_path):
+    from click.testing import CliRunner
+
+    from shapediffs.cli import main
+
+    res = CliRunner().invoke(main, ["serve", str(tmp_path / "nothing.zarr")])
+    assert res.exit_code != 0 and "no shapediffs store here" in res.output and "Traceback" not in res.output
+    res = CliRunner().invoke(main, ["serve"])
+    assert res.exit_code != 0 and "give a STORE or --demo DIR" in res.output
+
+
+def test_demo_store_is_the_demo_collection(tmp_path):
+    from shapediffs.commands.serve import demo_store
+
+    store = demo_store(tmp_path / "demo", k=10, subdivisions=2, workers=1, quiet=True)
+    ex = Explorer(store)
+    assert len(ex.names) == 64 and ex.base == "sphere_01" and not ex.skipped
+    again = demo_store(tmp_path / "demo", k=10, subdivisions=2, workers=1, quiet=True)  # reused, not recomputed
+    assert again == store

@@ -241,5 +241,13 @@ def test_analogies_with_itself_match_every_shape_to_itself(sph):
     res = ex.analogies()
     assert all(m["name"] == m["assigned_name"] for m in res["matches"])
     assert res["alignments"][0]["pairs"] == [[n, n] for n in ex.names]
+    # the numbers of `analogy STORE1 STORE2 --no-cross-map` and `align STORE1 STORE2`
+    cli = {m["name"]: m for m in cli_json(["analogy", sph["store"], sph["store"], "--no-cross-map"])["matches"]}
+    for m in res["matches"]:
+        assert m["assigned_name"] == cli[m["name"]]["assigned_name"]
+        assert m["distance"] == pytest.approx(cli[m["name"]]["distance"], abs=1e-12)
+    al = cli_json(["align", sph["store"], sph["store"]])["alignments"]
+    assert [a["pairs"] for a in res["alignments"][:2]] == [a["pairs"] for a in al]
+    np.testing.assert_allclose([a["score"] for a in res["alignments"][:2]], [a["score"] for a in al], rtol=1e-9)
     with pytest.raises(RequestError, match="second store"):
         Explorer(sph["store"]).analogies()
