@@ -29,7 +29,7 @@ def main():
     out.mkdir(parents=True, exist_ok=True)
     env = {**os.environ, "SHAPEDIFFS_EXPLORER_SHOTS": str(out), "MPLBACKEND": "Agg"}
     res = subprocess.run([sys.executable, "-m", "pytest", "-q", "-rs", "tests/test_explorer_browser.py"],
-                         cwd=ROOT, env=env, capture_output=True, text=True)
+                         check=False, cwd=ROOT, env=env, capture_output=True, text=True)
     print(res.stdout[-3000:], res.stderr[-2000:], sep="\n")
     if res.returncode != 0 or " skipped" in res.stdout:
         sys.exit("the browser tests did not all pass: figures not (all) made")

@@ -251,3 +251,49 @@ def test_analogies_with_itself_match_every_shape_to_itself(sph):
     np.testing.assert_allclose([a["score"] for a in res["alignments"][:2]], [a["score"] for a in al], rtol=1e-9)
     with pytest.raises(RequestError, match="second store"):
         Explorer(sph["store"]).analogies()
+
+
+def test_a_store_being_computed_is_read_consistently(sph, tmp_path):
+    """Open and reload a store while `shapediffs compute` writes it: only completed shapes, the right numbers."""
+    import subprocess
+    import sys
+    import time
+
+    from shapediffs.datasets import sphere_bumps
+    from shapediffs.mesh import save_mesh
+
+    source, store = tmp_path / "sph36", tmp_path / "live.zarr"
+    source.mkdir()
+    coll = sphere_bumps(6, subdivisions=4)  # 36 shapes of 2562 vertices: long enough to be caught half written
+    for m in coll.meshes:
+        save_mesh(m, source / f"{m.name}.off")
+    proc = subprocess.Popen([sys.executable, "-m", "shapediffs.cli", "compute", str(source), "--store",
+                             str(store), "-k", "30", "--workers", "1", "-q"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    V = coll.meshes[0].vertices
+    reg = np.flatnonzero(V @ [1.0, 0, 0] > 0.9).tolist()  # around bump one
+    snapshots, app, t0 = [], None, time.monotonic()
+    try:
+        while proc.poll() is None and time.monotonic() - t0 < 300:
+            try:
+                if app is None:
+                    app = ExplorerApp(Explorer(str(store)))
+                else:
+                    app.reload()
+            except StoreError:  # no store, no base, or fewer than two shapes yet
+                time.sleep(0.2)
+                continue
+            snapshots.append(app.ex.rank([reg]))
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait(timeout=30)
+    assert proc.returncode == 0, proc.stderr.read()
+    final = {r["name"]: r["distance"] for r in Explorer(str(store)).rank([reg])["ranking"]}
+    assert len(final) == 36
+    assert snapshots, "the store was never readable while being computed"
+    counts = [len(s["ranking"]) for s in snapshots]
+    assert counts == sorted(counts)  # shapes only ever appear
+    for s in snapshots:
+        for r in s["ranking"]:
+            assert r["distance"] == pytest.approx(final[r["name"]], rel=1e-12, abs=1e-15)

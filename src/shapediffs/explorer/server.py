@@ -14,6 +14,7 @@ Routes (JSON in and out; ``POST`` bodies at most :data:`MAX_BODY` bytes)::
     GET  /api/variability?kind=K
     GET  /api/analogies         matches with the second store
     POST /api/ply               {what: region|variability|magnify|interpolate|distortion, ...}: a coloured PLY
+    POST /api/reload            {}: read the store's completed entries again (shapes computed since)
 
 Nothing writes to the store or reads outside it: the store is opened
 read-only and the static files are a fixed list. A malformed request (bad
@@ -52,17 +53,10 @@ def _reject_constant(c):
     raise RequestError(f"numbers must be finite (got {c})")
 
 
-class ExplorerApp:
-    """The API of the explorer on one store: request dicts in, reply dicts (or bytes) out.
+class _View:
+    """The API on one snapshot of a store (one :class:`Explorer`): request dicts in, reply dicts or bytes out."""
 
-    Parameters
-    ----------
-    explorer : Explorer
-    base_faces, member_faces : int
-        Face budgets above which the base / members are decimated for display.
-    """
-
-    def __init__(self, explorer: Explorer, *, base_faces: int = 60000, member_faces: int = 6000):
+    def __init__(self, explorer: Explorer, base_faces: int, member_faces: int):
         self.ex = explorer
         self.base_display = display_mesh(explorer.base_mesh, base_faces)
         self.member_faces = member_faces
@@ -103,7 +97,7 @@ class ExplorerApp:
         return {"store": ex.store.location, "names": ex.names, "base": ex.base, "skipped": ex.skipped,
                 "n_vertices": ex.n_vertices, "k": ex.basis.size, "option": ex.store.parameters["option"],
                 "brush_radius": 0.06 * self.diagonal, "geodesic_radius": 0.15 * self.diagonal,
-                "diagonal": self.diagonal, "has_second": ex._second_location is not None,
+                "diagonal": self.diagonal, "has_second": ex.second is not None,
                 "base_decimated": self.base_display.decimated}
 
     def base(self) -> dict:
@@ -229,6 +223,49 @@ class ExplorerApp:
                   "/api/interpolate": self.interpolate, "/api/ply": self.ply}
         f = routes.get(path)
         return None if f is None else f(req)
+
+
+class ExplorerApp:
+    """The explorer's API on a store: request dicts in, reply dicts (or bytes) out.
+
+    Each request is answered by the current snapshot of the store (a
+    :class:`_View` of one :class:`Explorer`); :meth:`reload` reads the store's
+    completed entries again (say, while ``compute`` is still writing it) and
+    swaps the snapshot, so a request never mixes two. Unknown attributes
+    (``ex``, ``member``, ``rank``, ...) are those of the current snapshot.
+
+    Parameters
+    ----------
+    explorer : Explorer
+    base_faces, member_faces : int
+        Face budgets above which the base / members are decimated for display.
+    """
+
+    def __init__(self, explorer: Explorer, *, base_faces: int = 60000, member_faces: int = 6000):
+        self._faces = (base_faces, member_faces)
+        self._view = _View(explorer, base_faces, member_faces)
+        self._reload_lock = threading.Lock()
+
+    def __getattr__(self, name):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return getattr(self._view, name)
+
+    def reload(self) -> dict:
+        """Read the store again; the new snapshot answers the requests from now on."""
+        with self._reload_lock:
+            old = self._view.ex
+            ex = Explorer(old.store.location, t=old.t, second=old.second)
+            self._view = _View(ex, *self._faces)
+        return self._view.meta()
+
+    def get(self, path, query):
+        return self._view.get(path, query)
+
+    def post(self, path, req):
+        if path == "/api/reload":
+            return self.reload()
+        return self._view.post(path, req)
 
 
 class _Handler(BaseHTTPRequestHandler):

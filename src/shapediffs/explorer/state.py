@@ -127,6 +127,10 @@ class Explorer:
     skipped : dict
         Name -> why it was left out (not completed).
     diffs : DifferenceSet
+    t : float or None
+        The ROI diffusion time asked for (``None``: the default of ``explore``).
+    second : str or None
+        The second store's location.
     """
 
     def __init__(self, store, *, t: float | None = None, second: str | None = None):
@@ -140,7 +144,7 @@ class Explorer:
         self.base_mesh = self.basis.mesh
         self.n_vertices = self.base_mesh.n_vertices
         self.t = t
-        self._second_location = second
+        self.second = second
         self._lock = threading.Lock()
         self._cache = {}
         self._tree = None
@@ -403,15 +407,15 @@ class Explorer:
         """Matches with the second store (no cross map) and, for equal sizes, the best alignments."""
         from ..analysis.analogies import align_difference_sets, invariant_multiple_analogies
 
-        if self._second_location is None:
+        if self.second is None:
             raise RequestError("no second store given (serve STORE --second STORE2)")
         with self._lock:
             if "analogies" not in self._cache:
-                _, d2, skipped = completed_differences(self._second_location)
+                _, d2, skipped = completed_differences(self.second)
                 d1 = self.diffs
                 m = invariant_multiple_analogies(d1.area, d2.area, R1=d1.conformal, R2=d2.conformal,
                                                  names1=d1.names, names2=d2.names)
-                res = {"second": self._second_location, "second_base": d2.base, "second_names": d2.names,
+                res = {"second": self.second, "second_base": d2.base, "second_names": d2.names,
                        "skipped": sorted(skipped), **m.to_dict()}
                 res["matches"].sort(key=lambda r: (r["distance"] is None, r["distance"]))
                 if len(d1.names) == len(d2.names):

@@ -600,17 +600,38 @@ function bindControls() {
   bindExports();
 }
 
+function showMeta(m) {
+  $('storeinfo').textContent = `${m.store}: ${m.names.length} shapes, base ${m.base} (${m.option}, k = ${m.k})` +
+    (Object.keys(m.skipped).length ? `; ${Object.keys(m.skipped).length} not completed (left out)` : '') +
+    (m.base_decimated ? '; drawn decimated' : '');
+  for (const [id, first] of [['like', `the base (${m.base})`], ['magmember', '(choose)'], ['ifrom', '(choose)'],
+    ['ito', '(choose)']]) {
+    const keep = $(id).value;
+    fillNames(id, m.names, first);
+    if (m.names.includes(keep)) $(id).value = keep;
+  }
+}
+
+async function reloadStore() {
+  try {
+    const m = await api('/api/reload', {});
+    if (m.n_vertices !== S.meta.n_vertices || m.base !== S.meta.base) { location.reload(); return; }
+    S.meta = m;
+    S.members.clear();
+    if (S.selected && !m.names.includes(S.selected)) S.selected = null;
+    showMeta(m);
+    await loadPca();
+    await rerank();
+    status(`reloaded: ${m.names.length} shapes`);
+  } catch (e) { status(e.message, true); }
+}
+
 async function main() {
   try {
     S.meta = await api('/api/meta');
     const m = S.meta;
-    $('storeinfo').textContent = `${m.store}: ${m.names.length} shapes, base ${m.base} (${m.option}, k = ${m.k})` +
-      (Object.keys(m.skipped).length ? `; ${Object.keys(m.skipped).length} not completed` : '') +
-      (m.base_decimated ? '; drawn decimated' : '');
-    fillNames('like', m.names, `the base (${m.base})`);
-    fillNames('magmember', m.names, '(choose)');
-    fillNames('ifrom', m.names, '(choose)');
-    fillNames('ito', m.names, '(choose)');
+    showMeta(m);
+    $('reload').addEventListener('click', reloadStore);
     fillRegions();
     initBase(await api('/api/base'));
     initStrip();
