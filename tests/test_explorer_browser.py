@@ -234,3 +234,31 @@ def test_real_collection(browser, tmp_path, name):
         srv.shutdown()
         srv.server_close()
         th.join(timeout=10)
+
+
+def test_analogies_panel_with_a_second_store(browser, tmp_path_factory, tmp_path):
+    """`--second`: the ranked matches are listed with both shapes drawn; the sphere store against itself."""
+    sph = sphere_store(tmp_path_factory)
+    app = ExplorerApp(Explorer(sph["store"], second=sph["store"]))
+    srv = make_server(app, "127.0.0.1", 0)
+    th = threading.Thread(target=srv.serve_forever, daemon=True)
+    th.start()
+    try:
+        page = browser.new_page(viewport={"width": 1400, "height": 900})
+        page.goto(f"http://127.0.0.1:{srv.server_address[1]}/")
+        page.wait_for_function("window.explorer && window.explorer.ready", timeout=60000)
+        rows = page.eval_on_selector_all("#analogies tr[data-name]", "els => els.map(e => e.dataset.name)")
+        assert sorted(rows) == sorted(app.ex.names)
+        pairs = page.eval_on_selector_all(
+            "#analogies tr[data-name]", "els => els.map(e => [e.children[1].innerText, e.children[2].innerText])")
+        assert all(a.strip() == b.strip() for a, b in pairs)  # every shape matched to itself
+        page.wait_for_function("window.explorer.state.cells.length >= 24 && "
+                               "window.explorer.state.cells.every(c => c.view)", timeout=60000)
+        page.locator("#p-analogy").scroll_into_view_if_needed()
+        page.wait_for_timeout(300)
+        page.screenshot(path=str(_shots_dir(tmp_path) / "explorer_spheres_analogies.png"))
+        page.close()
+    finally:
+        srv.shutdown()
+        srv.server_close()
+        th.join(timeout=10)

@@ -6,6 +6,7 @@ Routes (JSON in and out; ``POST`` bodies at most :data:`MAX_BODY` bytes)::
     GET  /api/meta              names, base, skipped shapes, defaults
     GET  /api/base              the base as drawn (decimated when large)
     GET  /api/member?name=N     a member as drawn, with its local area change per vertex
+                                (``&store=second``: a shape of the second store, plain)
     POST /api/paint             {region, points, radius, erase} or {region, seed: [x,y,z], radius, erase}
     POST /api/rank              {regions, like?, area_weight, conformal_weight, combine, order, top}
     POST /api/magnify           {regions, member, factor, literal, area_weight, conformal_weight, top}
@@ -102,6 +103,15 @@ class _View:
 
     def base(self) -> dict:
         return self.base_display.payload()
+
+    def second_member(self, name) -> dict:
+        """A shape of the second store as drawn (plain grey: its differences live on the other base)."""
+        with self._lock:
+            key = ("second", name)
+            if key not in self._members:
+                self._members[key] = display_mesh(self.ex.second_mesh(name), self.member_faces)
+            d = self._members[key]
+        return {"name": name, **d.payload(), "values": [0.0] * d.vertices.shape[0]}
 
     def member(self, name) -> dict:
         d = self.member_display(name)
@@ -207,7 +217,7 @@ class _View:
         if path == "/api/base":
             return self.base()
         if path == "/api/member":
-            return self.member(q.get("name"))
+            return self.second_member(q.get("name")) if q.get("store") == "second" else self.member(q.get("name"))
         if path == "/api/pca":
             return self.pca(q.get("kind", "area"))
         if path == "/api/variability":

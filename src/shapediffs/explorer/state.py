@@ -411,7 +411,8 @@ class Explorer:
             raise RequestError("no second store given (serve STORE --second STORE2)")
         with self._lock:
             if "analogies" not in self._cache:
-                _, d2, skipped = completed_differences(self.second)
+                st2, d2, skipped = completed_differences(self.second)
+                self._cache["second_store"], self._cache["second_names"] = st2, list(d2.names)
                 d1 = self.diffs
                 m = invariant_multiple_analogies(d1.area, d2.area, R1=d1.conformal, R2=d2.conformal,
                                                  names1=d1.names, names2=d2.names)
@@ -425,3 +426,10 @@ class Explorer:
                         row.pop("permutation", None)
                 self._cache["analogies"] = res
             return self._cache["analogies"]
+
+    def second_mesh(self, name):
+        """A shape of the second store, as stored (after :meth:`analogies` has read that store)."""
+        self.analogies()
+        if not isinstance(name, str) or name not in self._cache["second_names"]:
+            raise RequestError(f"no completed shape named {name!r} in the second store {self.second}")
+        return self._cache["second_store"].mesh(name)

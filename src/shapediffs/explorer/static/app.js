@@ -245,18 +245,19 @@ function initStrip() {
   for (const d of document.querySelectorAll('details')) d.addEventListener('toggle', requestRender);
 }
 
-async function memberView(name) {
-  if (!S.members.has(name)) {
-    const p = api('/api/member?name=' + encodeURIComponent(name)).then((payload) => {
+async function memberView(name, store = '') {
+  const key = `${store}:${name}`;
+  if (!S.members.has(key)) {
+    const p = api('/api/member?name=' + encodeURIComponent(name) + (store ? '&store=' + store : '')).then((payload) => {
       const mesh = makeMesh(payload);
       paintValues(mesh.geometry, payload.values, 'fixed');
       const scene = makeScene(mesh);
       return { mesh, scene, sphere: mesh.geometry.boundingSphere };
     });
-    S.members.set(name, p);
-    p.catch(() => S.members.delete(name));
+    S.members.set(key, p);
+    p.catch(() => S.members.delete(key));
   }
-  return S.members.get(name);
+  return S.members.get(key);
 }
 
 let renderQueued = false;
@@ -353,11 +354,12 @@ function renderRanking(rows) {
 }
 
 function setCells() {
-  const all = [...(S.rankCells && nonEmpty().length ? S.rankCells : [])];
+  const all = [...(S.rankCells && nonEmpty().length ? S.rankCells : []), ...(S.anaCells || [])];
   if (S.selected) all.push({ el: $('selview'), name: S.selected });
   S.cells = all;
   for (const item of all) {
-    memberView(item.name).then((v) => { item.view = v; requestRender(); }).catch((e) => status(e.message, true));
+    memberView(item.name, item.store).then((v) => { item.view = v; requestRender(); })
+      .catch((e) => status(e.message, true));
   }
   requestRender();
 }
@@ -483,9 +485,13 @@ async function loadAnalogies() {
     let html = `<p>Matches with <code>${res.second}</code> (base ${res.second_base}), by the singular values ` +
       'of the differences (no cross map), best first:</p><table><tr><th>#</th><th>this store</th><th>matched</th>' +
       '<th>distance</th><th>nearest</th></tr>';
+    const SHOWN = 12;
     res.matches.forEach((m, i) => {
-      html += `<tr data-name="${m.name}"><td>${i + 1}</td><td><a href="#" data-name="${m.name}">${m.name}</a></td>` +
-        `<td>${m.assigned_name ?? '-'}</td><td>${m.distance === null ? '-' : m.distance.toPrecision(3)}</td>` +
+      const thumbs = i < SHOWN;
+      const t1 = thumbs ? `<div class="thumb athumb" data-name="${m.name}" data-store=""></div>` : '';
+      const t2 = thumbs && m.assigned_name ? `<div class="thumb athumb" data-name="${m.assigned_name}" data-store="second"></div>` : '';
+      html += `<tr data-name="${m.name}"><td>${i + 1}</td><td>${t1}<a href="#" data-name="${m.name}">${m.name}</a></td>` +
+        `<td>${t2}${m.assigned_name ?? '-'}</td><td>${m.distance === null ? '-' : m.distance.toPrecision(3)}</td>` +
         `<td>${m.nearest_name}</td></tr>`;
     });
     html += '</table>';
@@ -495,6 +501,9 @@ async function loadAnalogies() {
       html += '</ol>';
     }
     $('analogies').innerHTML = html;
+    S.anaCells = [...$('analogies').querySelectorAll('.athumb')].map((el) => ({ el, name: el.dataset.name,
+      store: el.dataset.store }));
+    setCells();
     for (const a of $('analogies').querySelectorAll('a[data-name]')) {
       a.addEventListener('click', (ev) => { ev.preventDefault(); select(a.dataset.name); });
     }
