@@ -1,6 +1,7 @@
 // shapediffs explorer: the page. Every number comes from the server (/api/*); this file draws and paints.
 import * as THREE from 'three';
 import { OrbitControls } from '/static/vendor/OrbitControls.js';
+import { GREY, makeMesh, makeScene, paintValues, plainColours } from '/static/meshes.js';
 
 const $ = (id) => document.getElementById(id);
 const S = {
@@ -38,66 +39,6 @@ function latest(kind) {
   S.seq[kind] = (S.seq[kind] || 0) + 1;
   const n = S.seq[kind];
   return () => S.seq[kind] === n;
-}
-
-// ---------------------------------------------------------------- colours
-const GREY = [0.79, 0.79, 0.81];
-function lerp3(a, b, t) { return [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t]; }
-const MAPS = {
-  region: (x) => lerp3(GREY, [0.84, 0.15, 0.16], x),
-  diverging: (x) => (x < 0.5 ? lerp3([0.13, 0.40, 0.67], [0.97, 0.97, 0.97], x * 2)
-    : lerp3([0.97, 0.97, 0.97], [0.70, 0.09, 0.17], x * 2 - 1)),
-  sequential: (x) => (x < 0.5 ? lerp3([0.23, 0.30, 0.75], [0.87, 0.87, 0.87], x * 2)
-    : lerp3([0.87, 0.87, 0.87], [0.71, 0.02, 0.15], x * 2 - 1)),
-};
-
-// values -> colour attribute; returns the range used
-function paintValues(geom, values, kind) {
-  const col = geom.getAttribute('color');
-  let lo = Infinity, hi = -Infinity;
-  for (const v of values) { if (v < lo) lo = v; if (v > hi) hi = v; }
-  if (kind === 'sequential') { // 2nd to 98th percentile: one spike does not wash out the map
-    const s = Float64Array.from(values).sort();
-    lo = s[Math.floor(0.02 * (s.length - 1))];
-    hi = s[Math.ceil(0.98 * (s.length - 1))];
-  }
-  const m = Math.max(Math.abs(lo), Math.abs(hi)) || 1;
-  for (let i = 0; i < values.length; i++) {
-    let x;
-    if (kind === 'region') x = hi > 0 ? Math.max(0, values[i]) / hi : 0;
-    else if (kind === 'diverging') x = 0.5 + 0.5 * values[i] / m;
-    else if (kind === 'fixed') x = 0.5 + 0.5 * Math.max(-1, Math.min(1, values[i]));
-    else x = hi > lo ? Math.max(0, Math.min(1, (values[i] - lo) / (hi - lo))) : 0.5;
-    const c = (kind === 'region' ? MAPS.region : kind === 'sequential' ? MAPS.sequential : MAPS.diverging)(x);
-    col.setXYZ(i, c[0], c[1], c[2]);
-  }
-  col.needsUpdate = true;
-  return [lo, hi];
-}
-
-function plainColours(geom) {
-  const col = geom.getAttribute('color');
-  for (let i = 0; i < col.count; i++) col.setXYZ(i, GREY[0], GREY[1], GREY[2]);
-  col.needsUpdate = true;
-}
-
-function makeMesh(payload) {
-  const g = new THREE.BufferGeometry();
-  g.setAttribute('position', new THREE.Float32BufferAttribute(payload.vertices, 3));
-  g.setAttribute('color', new THREE.Float32BufferAttribute(new Float32Array(payload.vertices.length), 3));
-  g.setIndex(payload.faces);
-  g.computeVertexNormals();
-  g.computeBoundingSphere();
-  plainColours(g);
-  const mat = new THREE.MeshLambertMaterial({ vertexColors: true, side: THREE.DoubleSide });
-  return new THREE.Mesh(g, mat);
-}
-
-function makeScene(mesh) {
-  const scene = new THREE.Scene();
-  scene.add(new THREE.HemisphereLight(0xffffff, 0x777788, 1.6));
-  scene.add(mesh);
-  return scene;
 }
 
 // ---------------------------------------------------------------- the base view
