@@ -144,6 +144,9 @@ def test_malformed_requests_get_an_error_and_the_server_goes_on(server):
     # a body just under the limit but far too many stroke points
     st, res = _request(port, "POST", "/api/paint", {"region": [], "points": [[1, 0, 0]] * 20001, "radius": 0.1})
     assert st == 400 and "at most" in res["error"]
+    # the longest stroke with an enormous brush: every vertex, without building point-by-point lists
+    st, res = _request(port, "POST", "/api/paint", {"region": [], "points": [[1, 0, 0]] * 10000, "radius": 1e300})
+    assert st == 200 and res["region"] == list(range(n))
     # no file outside the package's static files
     for path in ("/static/../../store.py", "/etc/passwd", "/static/%2e%2e/state.py", "/../pyproject.toml"):
         st, _ = _request(port, "GET", path)

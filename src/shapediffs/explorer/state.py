@@ -147,7 +147,6 @@ class Explorer:
         self.second = second
         self._lock = threading.Lock()
         self._cache = {}
-        self._tree = None
 
     # ------------------------------------------------------------------
     # validation
@@ -219,12 +218,10 @@ class Explorer:
             raise RequestError(f"stroke points must be a non-empty list of [x, y, z], got shape {P.shape}")
         if not np.isfinite(P).all():
             raise RequestError("stroke points must be finite numbers")
-        with self._lock:
-            if self._tree is None:
-                self._tree = cKDTree(np.asarray(self.base_mesh.vertices))
-        hit = self._tree.query_ball_point(P, r)
-        hit = np.unique(np.concatenate([np.asarray(h, dtype=np.int64) for h in hit])) if len(hit) else hit
-        return self._combine(reg, np.asarray(hit, dtype=np.int64), erase)
+        # each vertex's nearest stroke point: memory O(vertices) whatever the radius and the stroke length
+        d, _ = cKDTree(P).query(np.asarray(self.base_mesh.vertices), distance_upper_bound=r * (1 + 1e-12))
+        hit = np.flatnonzero(d <= r)
+        return self._combine(reg, hit, erase)
 
     def seed(self, region, vertex, radius, *, erase: bool = False) -> np.ndarray:
         """Add (or erase) the geodesic ball of ``radius`` around a clicked base vertex."""
