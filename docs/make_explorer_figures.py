@@ -20,8 +20,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-FIGURES = ("spheres_ranking", "spheres_magnify", "horse_ranking", "horse_variability_pca", "scape_ranking",
-           "scape_variability_pca")
+FIGURES = ("spheres_ranking", "spheres_magnify", "spheres_analogies", "horse_ranking", "horse_variability_pca",
+           "scape_ranking", "scape_variability_pca")
 
 
 def main():
