@@ -195,15 +195,18 @@ def test_serve_command_binds_loopback_and_warns_otherwise(server):
             proc.wait(timeout=20)
 
 
-def test_serve_command_errors_are_one_line(tmp_path):
+def test_serve_command_errors_are_one_line(server, tmp_path):
     from click.testing import CliRunner
 
     from shapediffs.cli import main
 
-    res = CliRunner().invoke(main, ["serve", str(tmp_path / "nothing.zarr")])
-    assert res.exit_code != 0 and "no shapediffs store here" in res.output and "Traceback" not in res.output
-    res = CliRunner().invoke(main, ["serve"])
-    assert res.exit_code != 0 and "give a STORE or --demo DIR" in res.output
+    store = server["sph"]["store"]
+    for args, msg in ((["serve", str(tmp_path / "nothing.zarr")], "no shapediffs store here"),
+                      (["serve"], "give a STORE or --demo DIR"),
+                      (["serve", store, "--second", str(tmp_path / "none.zarr")], "no shapediffs store here"),
+                      (["serve", store, "--port", str(server["port"])], "is in use")):
+        res = CliRunner().invoke(main, args)
+        assert res.exit_code != 0 and msg in res.output and "Traceback" not in res.output, (args, res.output)
 
 
 def test_demo_store_is_the_demo_collection(tmp_path):

@@ -379,9 +379,11 @@ class _Server(ThreadingHTTPServer):
 
         self._blas = threadpool_limits(limits=1)
 
-    def server_close(self):
+    def server_close(self):  # also called by the base class when the bind fails, before _blas exists
         super().server_close()
-        self._blas.restore_original_limits()
+        if getattr(self, "_blas", None) is not None:
+            self._blas.restore_original_limits()
+            self._blas = None
 
 
 def make_server(app: ExplorerApp, host: str = "127.0.0.1", port: int = 8080, *, verbose: bool = False):

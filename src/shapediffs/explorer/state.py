@@ -144,6 +144,8 @@ class Explorer:
         self.base_mesh = self.basis.mesh
         self.n_vertices = self.base_mesh.n_vertices
         self.t = t
+        if second is not None:
+            open_store(second)  # fail now, with the store's own message, not at the first request
         self.second = second
         self._lock = threading.Lock()
         self._cache = {}
