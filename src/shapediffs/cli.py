@@ -58,7 +58,12 @@ def demo(out_dir, k, subdivisions, no_plots, as_json):
 
 
 #: modules that add commands to :func:`main` (each defines ``register(main)``)
-COMMAND_MODULES = ("shapediffs.commands.collections", "shapediffs.commands.applications", "shapediffs.commands.match")
+COMMAND_MODULES = (
+    "shapediffs.commands.collections",
+    "shapediffs.commands.applications",
+    "shapediffs.commands.match",
+    "shapediffs.commands.serve",
+)
 
 for _mod in COMMAND_MODULES:
     importlib.import_module(_mod).register(main)
