@@ -8,7 +8,7 @@ and ``sym[j]`` of ``M`` is its left/right mirror (None where the data set has
 no ``.sym.vts``).
 
 * FAUST_r / TOSCA humans / SCAPE_r: the meshes as shipped, ground truth from
-  ``.vts`` (1-based, read by ``shapediffs.faust.read_vts``): template point
+  ``.vts`` (1-based, read by ``shapediffs.correspondence.read_vts``): template point
   ``k`` gives ``B.vts[k] -> A.vts[k]``.
 * ``subdivided``: a FAUST pair with every mesh refined by
   ``trimesh.remesh.subdivide_to_size`` (edges split until shorter than a
@@ -58,7 +58,7 @@ def missing(folder: Path) -> str | None:
 
 
 def _vts(folder: Path, name: str, n: int, sym: bool):
-    from shapediffs.faust import read_vts
+    from shapediffs.correspondence import read_vts
 
     f = folder / "corres" / (f"{name}.sym.vts" if sym else f"{name}.vts")
     return read_vts(f, n) if f.exists() else None

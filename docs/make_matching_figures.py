@@ -64,7 +64,7 @@ def transfer(out: Path):
     import _matching_data as data
     import _matching_run as mr
 
-    from shapediffs.faust import read_vts, template_correspondence
+    from shapediffs.correspondence import read_vts, template_correspondence
     from shapediffs.matching.evaluate import evaluate_vts
     from shapediffs.mesh import load_mesh
     from shapediffs.plots import save_figure

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from shapediffs.faust import read_vts
+from shapediffs.correspondence import read_vts
 from shapediffs.matching.evaluate import (
     cumulative_curve,
     error_summary,

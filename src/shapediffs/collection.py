@@ -227,7 +227,7 @@ def base_bases(mesh: Mesh, options: DifferenceOptions | None = None, *, estimate
     (Basis, LBBasis or None)
     """
     o = DifferenceOptions.of(options, **fields)
-    ops = laplacian_operators(mesh, method=o.laplacian, mass=o.mass)
+    ops = laplacian_operators(mesh, laplacian=o.laplacian, mass=o.mass)
     if not estimate:
         B = hat_basis(mesh, operators=ops) if o.option == "hat" else lb_basis(
             mesh, o.k, operators=ops, solver=o.solver, cache_dir=o.cache_dir)
@@ -305,7 +305,7 @@ def member_result(base: Basis, mesh: Mesh, correspondence=None, options: Differe
 
 def _member_map(base, mesh, correspondence, o, match_basis):
     """``(F, correspondence, match seconds)`` of one member (see :func:`member_result`)."""
-    ops = laplacian_operators(mesh, method=o.laplacian, mass=o.mass)
+    ops = laplacian_operators(mesh, laplacian=o.laplacian, mass=o.mass)
     try:
         kt = o.member_k(base.size, mesh.n_vertices) if o.option == "lb" else None
     except ValueError as exc:

@@ -34,7 +34,7 @@ Distances between vertices of different connected components are ``inf``.
 
 Ground truth from ``.vts`` files (FAUST, TOSCA, SCAPE): ``X.vts`` line ``k``
 is the 1-based vertex of ``X`` matching template point ``k``
-(:func:`shapediffs.faust.read_vts` reads it 0-based). For a pair (source
+(:func:`shapediffs.correspondence.read_vts` reads it 0-based). For a pair (source
 ``A`` = M, target ``B`` = N), template point ``k`` gives the true pair
 ``B.vts[k] -> A.vts[k]`` (:func:`vts_pairs`); errors are averaged over the
 template points (a vertex hit by several template points counts several
@@ -53,7 +53,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from ..faust import read_vts
+from ..correspondence import read_vts
 from ..maps import check_p2p
 from ..mesh import Mesh
 
@@ -216,7 +216,7 @@ def geodesic_errors(source_mesh: Mesh, T, T_true, *, target_vertices=None, geode
 
 
 def vts_pairs(vts_source, vts_target) -> tuple[np.ndarray, np.ndarray]:
-    """Ground-truth pairs from two 0-based ``.vts`` arrays (as :func:`shapediffs.faust.read_vts` returns).
+    """Ground-truth pairs from two 0-based ``.vts`` arrays (as :func:`shapediffs.correspondence.read_vts` returns).
 
     Parameters
     ----------
@@ -329,7 +329,7 @@ def evaluate_vts(
     T : (n_N,) int
         The map, target -> source.
     vts_source, vts_target : (n_template,) int
-        0-based ``.vts`` arrays of ``M`` and ``N`` (:func:`shapediffs.faust.read_vts`).
+        0-based ``.vts`` arrays of ``M`` and ``N`` (:func:`shapediffs.correspondence.read_vts`).
     sym_source : (n_template,) int, optional
         0-based ``M.sym.vts``: the vertex of ``M`` at the mirror image of each template point.
     geodesics : {"flip", "exact", "heat"}
