@@ -124,7 +124,7 @@ def test_explore_errors(collections):
     res = _run(["explore", store, "--roi", "ball:0:0.5", "--like", "nobody"])
     assert res.exit_code != 0 and "nobody" in res.output
     res = _run(["explore", collections["root"] / "missing.zarr", "--roi", "ball:0:0.5", "--like", "x"])
-    assert res.exit_code != 0 and "neither a store" in res.output
+    assert res.exit_code != 0 and "missing.zarr: no such store or source" in res.output
 
 
 def test_analogy_in_one_store(collections, tmp_path):
@@ -192,6 +192,6 @@ def test_align_stores_and_sources(collections, tmp_path):
     assert sum(second[n] != c["truth"][n] for n in second) >= 2
     # sources directly (computed in memory; the bases need not correspond)
     text = _ok(["align", c["root"] / "sph", c["root"] / "ell", "--top", 1])
-    assert text.startswith("#1 score")
+    assert text.startswith("#1 distance")
     for n, m in c["truth"].items():
         assert f"{n} = {m}" in text

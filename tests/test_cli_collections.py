@@ -88,7 +88,7 @@ def test_pca_plot_and_text(horse_store, tmp_path):
     assert res.exit_code == 0, res.output
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     lines = res.stdout.splitlines()
-    assert lines[0].startswith("area differences: 6 shapes, base '1' (lb-hat, k=20)")
+    assert lines[0] == "area differences: 6 shapes, base '1', k=20; basis lb-hat (auto: one tessellation)"
     assert lines[1].startswith("explained variance: PC1 ")
     assert lines[2].startswith("nearest the mean: ")
     assert [ln.split()[0] for ln in lines[4:4 + len(NAMES)]] == NAMES
@@ -130,8 +130,8 @@ def test_command_errors_name_the_problem(horse_store, tmp_path):
     res = run("compute", folder, "--store", store, "--basis", "lb", "-k", K, "--quiet")
     assert res.exit_code == 1 and "basis option 'lb-hat', asked 'lb'" in res.output and "--overwrite" in res.output
     res = run("pca", tmp_path / "none.zarr")
-    assert res.exit_code == 1 and "none.zarr: no shapediffs store here" in res.output
+    assert res.exit_code == 1 and "none.zarr: no such store or source" in res.output
     res = run("variability", store)
     assert res.exit_code == 2 and "give --out PNG and/or --json" in res.output
-    res = run("variability", store, "--json", "--views", "10")
-    assert res.exit_code != 0 and "--views" in res.output
+    res = run("variability", store, "--json", "--views", "10")  # the old name still works
+    assert res.exit_code != 0 and "--view: use 'ELEV,AZIM;ELEV,AZIM'" in res.output

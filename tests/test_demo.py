@@ -53,7 +53,7 @@ def test_demo_outcome_matches_paper(demo_run):
         assert len(r) == 5
         assert r[0] + r[1] > 0.95, (kind, r)  # two degrees of freedom
         assert abs(r[0] - r[1]) < 0.15, (kind, r)  # both bumps of similar strength range
-        assert sorted(s["nearest_origin"]) == [28, 29, 36, 37]
+        assert sorted(s["nearest_mean"]) == ["sphere_28", "sphere_29", "sphere_36", "sphere_37"]
         coords = np.asarray(s["coords"])
         assert coords.shape == (64, 2)
         assert _grid_fit_r2(coords, grid_index) > 0.97, kind
@@ -73,7 +73,7 @@ def test_demo_console_script(tmp_path):
     )
     assert res.returncode == 0, res.stderr
     summary = json.loads(res.stdout)
-    assert sorted(summary["area"]["nearest_origin"]) == [28, 29, 36, 37]
+    assert sorted(summary["area"]["nearest_mean"]) == ["sphere_28", "sphere_29", "sphere_36", "sphere_37"]
 
 
 def test_pca_components_unit_frobenius():

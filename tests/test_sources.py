@@ -37,8 +37,9 @@ def eig_cache(tmp_path_factory):
     return path
 
 
-def _direct(source, store, cache, names, corr_of, option="lb-hat"):
-    """Compare every stored difference with base_basis + member_differences."""
+def _direct(source, store, cache, names, corr_of, option=None):
+    """Compare every stored difference with base_basis + member_differences (the store's option by default)."""
+    option = option or open_store(store).parameters["option"]
     ds = open_store(store).differences()
     assert ds.names == list(names)
     base_mesh = load_mesh(source.mesh_files[source.base], name=source.base)

@@ -37,8 +37,9 @@ def demo(out_dir, k, subdivisions, no_plots, as_json):
     """Figure 3(a) of the paper on the generated two-bump spheres: no input files needed.
 
     Generates 64 unit spheres with two bumps whose sizes form an 8x8 grid, computes area and
-    conformal shape differences from shape 1 (LB basis on the base, hat basis on the others),
-    runs PCA and writes the summary and the scatter plots to OUT.
+    conformal shape differences from shape 1 (basis auto: one tessellation, so LB on the base and
+    hat functions on the others), runs PCA and writes the summary and the scatter plots to OUT.
+    -k defaults to 40 here (64 elsewhere): the grid of bump sizes needs no more.
     """
     from .demo import run_demo
 
@@ -51,14 +52,18 @@ def demo(out_dir, k, subdivisions, no_plots, as_json):
         r = s["explained_variance_ratio"]
         click.echo(
             f"{kind:9s}: PC1 {100 * r[0]:5.1f}%  PC2 {100 * r[1]:5.1f}%  "
-            f"(together {100 * (r[0] + r[1]):.1f}%), shapes nearest the mean: {s['nearest_origin']}"
+            f"(together {100 * (r[0] + r[1]):.1f}%), shapes nearest the mean: {', '.join(s['nearest_mean'])}"
         )
     total = sum(summary["seconds"].values())
     click.echo(f"wrote {out_dir}/summary.json{'' if no_plots else ', pca_area.png, pca_conformal.png'} in {total:.1f} s")
 
 
 #: modules that add commands to :func:`main` (each defines ``register(main)``)
-COMMAND_MODULES = ("shapediffs.commands.collections", "shapediffs.commands.applications")
+COMMAND_MODULES = (
+    "shapediffs.commands.collections",
+    "shapediffs.commands.applications",
+    "shapediffs.commands.files",
+)
 
 for _mod in COMMAND_MODULES:
     try:

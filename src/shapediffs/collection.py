@@ -16,6 +16,12 @@ Basis options (Section 5), named as on the command line:
 ``"hat"``
     Hat basis everywhere (Option 1): exact but ``n x n``; differences are kept
     as operators, not stacked.
+``"auto"`` (the default)
+    ``"lb-hat"`` for one tessellation (every correspondence the identity:
+    ``None``, a folder or manifest with ``correspondence = "identical"``),
+    ``"lb"`` otherwise (p2p, template, fuzzy maps): a hat basis on the
+    members carries every error of such a map into the difference, while a
+    member's own LB basis smooths it (:func:`resolve_option`).
 """
 
 from __future__ import annotations
@@ -33,15 +39,48 @@ from .maps import FunctionalMap
 from .mesh import Mesh
 from .operators import laplacian_operators
 
-__all__ = ["BASIS_OPTIONS", "DifferenceSet", "base_basis", "member_differences", "compute_differences"]
+__all__ = [
+    "BASIS_OPTIONS",
+    "DifferenceSet",
+    "base_basis",
+    "compute_differences",
+    "member_differences",
+    "option_note",
+    "resolve_option",
+]
 
-BASIS_OPTIONS = ("lb", "lb-hat", "hat")
+BASIS_OPTIONS = ("auto", "lb", "lb-hat", "hat")
 
 
 def _check_option(option: str) -> str:
     if option not in BASIS_OPTIONS:
         raise ValueError(f"unknown basis option {option!r}: use one of {', '.join(BASIS_OPTIONS)}")
     return option
+
+
+def resolve_option(option: str, correspondence: str) -> str:
+    """The basis option used for a collection: ``"auto"`` becomes ``"lb-hat"`` or ``"lb"``.
+
+    Parameters
+    ----------
+    option : {"auto", "lb", "lb-hat", "hat"}
+    correspondence : str
+        The collection's correspondence kind: ``"identical"`` (one
+        tessellation) or any map kind (``"p2p"``, ``"template"``, ``"fuzzy"``, ...).
+    """
+    _check_option(option)
+    if option != "auto":
+        return option
+    return "lb-hat" if correspondence == "identical" else "lb"
+
+
+def option_note(option: str, correspondence: str) -> str:
+    """One line saying which basis option a collection uses and how it relates to ``auto``."""
+    auto = resolve_option("auto", correspondence)
+    why = "one tessellation" if correspondence == "identical" else f"{correspondence} maps between meshes"
+    if option == auto:
+        return f"basis {option} (auto: {why})"
+    return f"basis {option} (given; auto would use {auto} for {why})"
 
 
 @dataclass
@@ -87,9 +126,9 @@ class DifferenceSet:
             raise KeyError(f"no shape named {name!r} in this collection (shapes: {', '.join(self.names[:5])}...)") from None
 
 
-def base_basis(mesh: Mesh, option: str = "lb-hat", k: int = 64, *, laplacian="auto", mass="voronoi",
+def base_basis(mesh: Mesh, option: str = "auto", k: int = 64, *, laplacian="auto", mass="voronoi",
                solver="auto", cache_dir=None) -> Basis:
-    """The basis of the base shape for a basis option."""
+    """The basis of the base shape for a basis option (LB with ``k`` functions unless ``"hat"``)."""
     _check_option(option)
     ops = laplacian_operators(mesh, method=laplacian, mass=mass)
     if option == "hat":
@@ -102,7 +141,7 @@ def member_map(
     mesh: Mesh,
     correspondence=None,
     *,
-    option: str = "lb-hat",
+    option: str = "auto",
     k_target: int | None = None,
     laplacian="auto",
     mass="voronoi",
@@ -116,7 +155,7 @@ def member_map(
     eigenpairs for option ``"lb"``, hat otherwise) and the map of the
     correspondence; arguments as in :func:`member_differences`.
     """
-    _check_option(option)
+    option = resolve_option(option, "identical" if correspondence is None else "map")
     ops = laplacian_operators(mesh, method=laplacian, mass=mass)
     if option == "lb":
         kt = k_target if k_target is not None else 3 * base.size
@@ -132,7 +171,7 @@ def member_differences(
     mesh: Mesh,
     correspondence=None,
     *,
-    option: str = "lb-hat",
+    option: str = "auto",
     k_target: int | None = None,
     laplacian="auto",
     mass="voronoi",
@@ -152,7 +191,8 @@ def member_differences(
         ``None``: identical tessellation (vertex ``i`` of ``N`` is vertex ``i``
         of ``M``); an index array: the point-to-point map ``T: N -> M``; a
         sparse matrix: a row-stochastic fuzzy map.
-    option : {"lb", "lb-hat", "hat"}
+    option : {"auto", "lb", "lb-hat", "hat"}
+        ``"auto"``: ``"lb-hat"`` when ``correspondence`` is ``None``, else ``"lb"``.
     k_target : int, optional
         Basis size on ``N`` for ``option="lb"`` (default ``3 * base.size``).
 
@@ -213,7 +253,7 @@ def compute_differences(
     base: int | str = 0,
     *,
     correspondences=None,
-    option: str = "lb-hat",
+    option: str = "auto",
     k: int = 64,
     k_target: int | None = None,
     laplacian="auto",
@@ -236,7 +276,11 @@ def compute_differences(
     correspondences : sequence, optional
         One entry per mesh as in :func:`member_differences` (``None`` entries
         or ``None`` overall: identical tessellations).
-    option, k, k_target, laplacian, mass, solver, cache_dir
+    option : {"auto", "lb", "lb-hat", "hat"}
+        ``"auto"``: ``"lb-hat"`` when every correspondence is ``None`` (one
+        tessellation), else ``"lb"`` (:func:`resolve_option`); the option used
+        is ``params["option"]`` of the result.
+    k, k_target, laplacian, mass, solver, cache_dir
         See :func:`base_basis` and :func:`member_differences`.
     workers : int or None
         Local processes for the members (``None``: one per CPU). With more than
@@ -269,6 +313,7 @@ def compute_differences(
     corr = list(correspondences) if correspondences is not None else [None] * len(items)
     if len(corr) != len(items):
         raise ValueError(f"{len(corr)} correspondences for {len(items)} meshes")
+    option = resolve_option(option, "identical" if all(c is None for c in corr) else "map")
     n_workers = default_workers() if workers is None else max(1, int(workers))
     kw = dict(option=option, k_target=k_target, laplacian=laplacian, mass=mass, solver=solver, cache_dir=cache_dir)
     seconds = {}

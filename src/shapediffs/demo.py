@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from .analysis.shape_space import DifferencePCA
-from .collection import compute_differences
+from .collection import compute_differences, option_note
 from ._atomic import write_json
 from .datasets import sphere_bumps
 
@@ -43,13 +43,14 @@ def run_demo(out_dir, *, k: int = 40, n: int = 8, subdivisions: int = 4, plots: 
     t0 = time.perf_counter()
     coll = sphere_bumps(n, subdivisions=subdivisions)
     seconds["generate"] = time.perf_counter() - t0
-    ds = compute_differences(coll.meshes, base=0, option="lb-hat", k=k)
+    ds = compute_differences(coll.meshes, base=0, option="auto", k=k)
     seconds.update(ds.seconds)
     numbers = list(range(1, len(coll) + 1))
     summary = {
         "dataset": {"name": "sphere_bumps", **coll.params, "n_vertices": coll.meshes[0].n_vertices},
         "base": {"name": ds.base, "number": 1},
-        "basis": {"option": "lb-hat", "k": ds.basis.size},
+        "basis": {"option": ds.params["option"], "option_note": option_note(ds.params["option"], "identical"),
+                  "k": ds.basis.size},
         "names": ds.names,
         "grid": coll.grid.tolist(),
     }
@@ -61,7 +62,7 @@ def run_demo(out_dir, *, k: int = 40, n: int = 8, subdivisions: int = 4, plots: 
         summary[kind] = {
             "explained_variance_ratio": pca.explained_variance_ratio_[:5].tolist(),
             "coords": pca.coords_[:, :2].tolist(),
-            "nearest_origin": [numbers[i] for i in pca.nearest_origin(4)],
+            "nearest_mean": [ds.names[i] for i in pca.nearest_origin(4)],
         }
     seconds["pca"] = time.perf_counter() - t0
     if plots:

@@ -25,10 +25,16 @@ class OpenedCollection:
         Shape names in collection order.
     base : str
     kind : {"store", "source"}
+    option : str
+        The basis option of the differences (``"auto"`` resolved).
+    correspondence_kind : str
+        ``"identical"``, ``"p2p"``, ``"template"`` or ``"fuzzy"``.
     """
 
-    def __init__(self, location, names, base, diffs, correspondence, mesh, kind):
+    def __init__(self, location, names, base, diffs, correspondence, mesh, kind, option, correspondence_kind):
         self.location = location
+        self.option = option
+        self.correspondence_kind = correspondence_kind
         self.names = list(names)
         self.base = base
         self._diffs = diffs
@@ -52,8 +58,14 @@ class OpenedCollection:
     def base_mesh(self):
         return self._mesh(self.base)
 
+    def option_note(self) -> str:
+        """One line naming the basis option and why (:func:`shapediffs.collection.option_note`)."""
+        from .collection import option_note
 
-def open_collection(location, *, option: str = "lb-hat", k: int = 40, base: str | None = None) -> OpenedCollection:
+        return option_note(self.option, self.correspondence_kind)
+
+
+def open_collection(location, *, option: str = "auto", k: int = 64, base: str | None = None) -> OpenedCollection:
     """A store, or a source whose differences are computed in memory.
 
     Parameters
@@ -61,28 +73,39 @@ def open_collection(location, *, option: str = "lb-hat", k: int = 40, base: str 
     location : str
         A store (``shapediffs compute --store``) or a folder / manifest.
     option, k, base
-        Used only for a source (:func:`shapediffs.collection.compute_differences`).
+        Used only for a source (:func:`shapediffs.collection.compute_differences`;
+        ``"auto"``: ``"lb-hat"`` for one tessellation, ``"lb"`` for maps).
 
     Raises
     ------
     SourceError
         ``location`` is neither a store nor a source (the message gives both reasons).
     """
-    from .store import StoreError, open_store
+    from .store import StoreError, normalize_location, open_store, read_metadata
 
     try:
         st = open_store(location)
     except StoreError as exc:
-        store_error = exc
+        # no store there at all: do not suggest writing a store into what may be a data folder
+        store_error = exc if read_metadata(normalize_location(location)) is not None else None
     else:
-        return OpenedCollection(st.location, st.names, st.base, st.differences, st.correspondence, st.mesh, "store")
-    from .collection import compute_differences
+        return OpenedCollection(st.location, st.names, st.base, st.differences, st.correspondence, st.mesh, "store",
+                                st.parameters["option"], st.metadata["correspondence"])
+    from .collection import compute_differences, resolve_option
     from .sources import SourceError, load_source
 
     try:
         src = load_source(location, base=base)
     except SourceError as exc:
-        raise SourceError(f"{location}: neither a store ({store_error}) nor a source ({exc})") from None
+        if store_error is not None:
+            raise SourceError(f"{location}: neither a store ({store_error}) nor a source ({exc})") from None
+        hint = ("give a store written by `shapediffs compute SOURCE --store build/NAME.zarr`, or a folder of meshes "
+                "or a manifest")
+        if not os.path.exists(location):
+            raise SourceError(f"{location}: no such store or source (current directory: {os.getcwd()}); {hint}") \
+                from None
+        raise SourceError(f"{location}: not a store, and not a source ({exc}); {hint}") from None
+    option = resolve_option(option, src.kind)
 
     def diffs():
         names = src.names
@@ -92,4 +115,5 @@ def open_collection(location, *, option: str = "lb-hat", k: int = 40, base: str 
             corr = None
         return compute_differences(meshes, base=src.base, correspondences=corr, option=option, k=k)
 
-    return OpenedCollection(os.fspath(src.path), src.names, src.base, diffs, src.correspondence, src.mesh, "source")
+    return OpenedCollection(os.fspath(src.path), src.names, src.base, diffs, src.correspondence, src.mesh, "source",
+                            option, src.kind)

@@ -241,7 +241,7 @@ def compute_store(
     source,
     store,
     *,
-    option: str = "lb-hat",
+    option: str = "auto",
     k: int = 64,
     k_target: int | None = None,
     laplacian: str = "auto",
@@ -264,7 +264,8 @@ def compute_store(
     store : path or URL
         The Zarr store (created if missing).
     option, k, k_target, laplacian, mass, solver
-        As in :func:`shapediffs.collection.compute_differences`.
+        As in :func:`shapediffs.collection.compute_differences` (``"auto"``
+        resolved by the source's correspondence kind).
     workers : int, optional
         Local processes (default ``os.cpu_count()``; 1: this process).
     scheduler : str, optional
@@ -281,19 +282,19 @@ def compute_store(
     Returns
     -------
     dict
-        ``store``, ``base``, ``names``, ``base_computed`` (bool), ``computed``
+        ``store``, ``base``, ``names``, ``option`` (the basis option used), ``base_computed`` (bool), ``computed``
         and ``reused`` (names), ``invalid`` (name -> why it was recomputed),
         ``processes`` (ids of the processes that computed shapes), ``seconds``.
     """
     from . import __version__
     from . import store as st
-    from .collection import _check_option, base_basis
+    from .collection import base_basis, resolve_option
     from .sources import Source, file_sha256, load_source
 
     log = log or (lambda msg: None)
     t_start = time.perf_counter()
     src = source if isinstance(source, Source) else load_source(source)
-    _check_option(option)
+    option = resolve_option(option, src.kind)
     if option != "hat" and not 0 < int(k):
         raise ValueError(f"k must be positive, got {k}")
     loc = st.normalize_location(store)
@@ -393,7 +394,7 @@ def compute_store(
         meta = dict(meta, status="complete", updated=st.now(),
                     last_run=dict(computed=len(computed), reused=len(reused), base_computed=base_computed))
         root.attrs[st.META] = meta
-        return dict(store=loc, base=src.base, names=list(src.names), base_computed=base_computed, computed=computed,
+        return dict(store=loc, base=src.base, names=list(src.names), option=option, base_computed=base_computed, computed=computed,
                     reused=reused, invalid=invalid, processes=sorted(pids), seconds=dict(total=round(time.perf_counter() - t_start, 3),
                                                                  per_shape=seconds))
     finally:

@@ -13,7 +13,21 @@ import numpy as np
 from ..bases import LBBasis
 from ..differences import stack
 
-__all__ = ["DifferencePCA", "variability", "default_heat_time"]
+__all__ = [
+    "DOMINANCE_MEAN_FACTOR", "DOMINANCE_MEDIAN_FACTOR",
+    "MIN_MEMBERS_FOR_DOMINANCE",
+    "DifferencePCA",
+    "default_heat_time",
+    "variability",
+]
+
+#: a member dominates the PCA when its squared distance from the mean of the others is at least
+#: this many times the others' mean squared distance from that mean (5x their RMS spread) ...
+DOMINANCE_MEAN_FACTOR = 25.0
+#: ... or this many times their median squared distance (10x their median distance)
+DOMINANCE_MEDIAN_FACTOR = 100.0
+#: fewest members for which :meth:`DifferencePCA.dominant_members` tests anything
+MIN_MEMBERS_FOR_DOMINANCE = 8
 
 
 def _as_array(diffs) -> np.ndarray:
@@ -56,7 +70,7 @@ class DifferencePCA:
     def __init__(self, n_components: int | None = None):
         self.n_components = n_components
 
-    def fit(self, diffs) -> "DifferencePCA":
+    def fit(self, diffs) -> DifferencePCA:
         """Fit on differences: a sequence of :class:`ShapeDifference` or an ``(n, k, k)`` array."""
         from sklearn.decomposition import PCA
 
@@ -91,6 +105,49 @@ class DifferencePCA:
         (the mean) in the first ``n_dims`` coordinates, nearest first."""
         d = np.linalg.norm(self.coords_[:, :n_dims], axis=1)
         return np.argsort(d, kind="stable")[:count]
+
+    def dominant_members(self, n_check: int = 3) -> list:
+        """Fitted members so far from the rest that they dominate the components.
+
+        Rule (leave one out, in the fitted coordinates ``c``): for member
+        ``i``, let ``m`` be the mean of the other members, ``d_i = |c_i - m|^2``
+        and ``e_j = |c_j - m|^2`` for the others ``j``. Member ``i`` dominates
+        when ``d_i >= 25 mean(e)`` (more than 5 times the others' RMS spread)
+        or ``d_i >= 100 median(e)`` (10 times their median distance; the
+        median is blind to further outliers among the others, the mean is
+        steadier when the others spread along one direction only). Only the
+        ``n_check`` members farthest from the mean are tested, and only with
+        at least :data:`MIN_MEMBERS_FOR_DOMINANCE` members. On Gaussian clouds
+        (simulated) it fires for 4-6% of 8-10 members spread along one
+        direction, 1% of 20, and practically never with three or more
+        significant directions, while a member 8 standard deviations out is
+        found 98-100% of the time.
+
+        Returns
+        -------
+        list of dict
+            ``index``, ``distance_ratio`` (``sqrt(d_i / median(e))``: its
+            distance over the others' median distance; ``inf`` when the
+            others coincide) and ``variance_share`` (``|c_i|^2`` over the
+            total), farthest first.
+        """
+        C = self.coords_
+        n = C.shape[0]
+        q = np.einsum("ij,ij->i", C, C)
+        total = q.sum()
+        if n < MIN_MEMBERS_FOR_DOMINANCE or not total > 0:
+            return []
+        out = []
+        for i in np.argsort(-q, kind="stable")[:n_check]:
+            others = np.delete(C, i, axis=0)
+            m = others.mean(axis=0)
+            d = float(np.sum((C[i] - m) ** 2))
+            e = np.sum((others - m) ** 2, axis=1)
+            if d >= DOMINANCE_MEAN_FACTOR * e.mean() or d >= DOMINANCE_MEDIAN_FACTOR * np.median(e):
+                med = float(np.median(e))
+                out.append({"index": int(i), "distance_ratio": float(np.sqrt(d / med)) if med > 0 else float("inf"),
+                            "variance_share": float(q[i] / total)})
+        return out
 
     def variability_operator(self, n_components: int | None = None) -> np.ndarray:
         """``M = sum_i sigma_i^2 P_i^T P_i`` (``k x k``) of Section 7.1."""

@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import json
+import math
 
 import click
 
@@ -28,6 +29,9 @@ __all__ = [
     "source_options",
     "view_options",
 ]
+
+#: the ``--basis`` choices (:data:`shapediffs.collection.BASIS_OPTIONS`), ``auto`` first
+BASIS_CHOICES = ("auto", "lb", "lb-hat", "hat")
 
 #: exceptions that the library raises for bad input; shown as one-line messages
 ERRORS = (ValueError, RuntimeError, OSError, KeyError, IndexError)
@@ -63,7 +67,7 @@ def json_option(help: str = "Print the result as JSON (shapes by name)."):
     return click.option("--json", "as_json", is_flag=True, help=help)
 
 
-def source_options(func=None, *, k: int = 40, choices=("lb", "lb-hat", "hat")):
+def source_options(func=None, *, k: int = 64, choices=BASIS_CHOICES):
     """``--basis`` and ``-k`` for a STORE argument that is a source computed in memory.
 
     The decorated command receives them as one keyword ``source``, a dict of
@@ -77,12 +81,28 @@ def source_options(func=None, *, k: int = 40, choices=("lb", "lb-hat", "hat")):
 
         wrapper = click.option("-k", "k", type=click.IntRange(2, 2000), default=k, show_default=True,
                                help="Base eigenfunctions when a STORE argument is a source.")(wrapper)
-        return click.option("--basis", "option", type=click.Choice(list(choices)), default="lb-hat",
+        return click.option("--basis", "option", type=click.Choice(list(choices)), default="auto",
                             show_default=True,
-                            help="Basis option when a STORE argument is a source (folder or manifest) "
-                                 "computed in memory.")(wrapper)
+                            help="Basis option when a STORE argument is a source (folder or manifest) computed in "
+                                 "memory; auto = lb-hat for one tessellation, lb for maps between meshes.")(wrapper)
 
     return decorate if func is None else decorate(func)
+
+
+def dominance(pca, names) -> list:
+    """The members that dominate a fitted PCA (:meth:`DifferencePCA.dominant_members`), by name, JSON-able."""
+    return [{"name": names[d["index"]],
+             "distance_ratio": d["distance_ratio"] if math.isfinite(d["distance_ratio"]) else None,
+             "variance_share": d["variance_share"]} for d in pca.dominant_members()]
+
+
+def warn(dominant) -> None:
+    """Print one warning line on stderr per dominating member (see :func:`dominance`)."""
+    for d in dominant:
+        ratio = "infinitely" if d["distance_ratio"] is None else f"{d['distance_ratio']:.0f} times"
+        click.echo(f"Warning: shape {d['name']!r} dominates the PCA ({100 * d['variance_share']:.0f}% of the "
+                   f"variance; {ratio} farther from the others than they typically are from each other): check "
+                   "its mesh and map (with maps between different meshes, --basis lb smooths map errors)", err=True)
 
 
 def view_options(func):
@@ -109,5 +129,5 @@ def parse_views(views: str, param_hint: str = "--views") -> tuple:
     except ValueError:
         vw = ()
     if not vw or any(len(v) != 2 for v in vw):
-        raise click.BadParameter("use 'elev,azim;elev,azim'", param_hint=param_hint)
+        raise click.BadParameter("use 'ELEV,AZIM;ELEV,AZIM' in degrees", param_hint=param_hint)
     return vw

@@ -203,7 +203,8 @@ def explore(store, rois, like, combine, magnify_name, factor, literal, interp, s
             if n is not None:
                 diffs.index(n)
         ex = ROIExplorer(diffs, masks, t=t, area_weight=area_weight, conformal_weight=conformal_weight)
-        res = {"store": coll.location, "base": diffs.base, "n_shapes": len(diffs.names), "t": ex.t,
+        res = {"store": coll.location, "base": diffs.base, "n_shapes": len(diffs.names), "option": coll.option,
+               "option_note": coll.option_note(), "t": ex.t,
                "weights": {"area": area_weight, "conformal": conformal_weight},
                "rois": [info for _, info in parsed]}
         first = None
@@ -239,7 +240,7 @@ def explore(store, rois, like, combine, magnify_name, factor, literal, interp, s
     if as_json:
         echo_json(res)
         return
-    click.echo(f"{res['n_shapes']} shapes, base {res['base']!r}; "
+    click.echo(f"{res['n_shapes']} shapes, base {res['base']!r}, {res['option_note']}; "
                + "; ".join(f"ROI {i['spec']}: {i['n_base_vertices']} base vertices" for i in res["rois"]))
     for key, title in (("similar", "similar to {like}"), ("magnify", "{factor:g} x the deformation of {like}")):
         if key in res:
@@ -330,8 +331,9 @@ def analogy(stores, a, b, c, cross_map, one_based, template, no_cross_map, invar
             else:
                 r = an.collection_analogy(diffs, a, b, c, invariant=invariant if no_cross_map else None, **kw)
             rows = r.to_dict()["ranking"]
-            rows = [{"name": x["name"], "score": x["score"]} for x in (rows[:top] if top else rows)]
-            res = {"store": coll.location, "a": a, "b": b, "c": c,
+            rows = [{"name": x["name"], "distance": x["score"]} for x in (rows[:top] if top else rows)]
+            res = {"store": coll.location, "option": coll.option, "option_note": coll.option_note(),
+                   "a": a, "b": b, "c": c,
                    "cross_map": os.fspath(cross_map) if cross_map else ("none" if no_cross_map else "store"),
                    "best": r.best, "ranking": rows}
             if out:
@@ -369,7 +371,9 @@ def analogy(stores, a, b, c, cross_map, one_based, template, no_cross_map, invar
                     G = G.toarray()
                 m = an.multiple_analogies(d1.area, d2.area, G, R1=d1.conformal, R2=d2.conformal, method=method,
                                           names1=d1.names, names2=d2.names, **kw)
-            res = {"stores": [c1.location, c2.location], "bases": [d1.base, d2.base], "cross_map": how,
+            res = {"stores": [c1.location, c2.location], "bases": [d1.base, d2.base],
+                   "options": [c1.option, c2.option], "option_notes": [c1.option_note(), c2.option_note()],
+                   "cross_map": how,
                    "method": None if no_cross_map else method, **m.to_dict()}
             if out:
                 matched = [d2.names[j] if j >= 0 else None for j in m.assignment]
@@ -388,10 +392,11 @@ def analogy(stores, a, b, c, cross_map, one_based, template, no_cross_map, invar
     if "ranking" in res:
         click.echo(f"? is to {c} as {b} is to {a}: {res['best']}")
         for row in res["ranking"]:
-            click.echo(f"  {row['name']}  {row['score']:.4g}")
+            click.echo(f"  {row['name']}  {row['distance']:.4g}")
     else:
         for row in res["matches"]:
             click.echo(f"  {row['name']} -> {row['assigned_name']}  (nearest {row['nearest_name']})")
+    click.echo("; ".join([res["option_note"]] if "option_note" in res else res["option_notes"]))
     if out:
         click.echo(f"wrote {out}")
 
@@ -417,7 +422,7 @@ def analogy(stores, a, b, c, cross_map, one_based, template, no_cross_map, invar
 @click.option("--out", type=click.Path(dir_okay=False, path_type=str), default=None,
               help="PNG: the first collection, then the second one in the order of each listed permutation.")
 @view_options
-@source_options(k=30, choices=("lb", "lb-hat"))
+@source_options(choices=("auto", "lb", "lb-hat"))
 @json_option("Print the result as JSON (pairs of shape names).")
 def align(first, second, top, block, descriptor, method, restarts, seed, area_weight, conformal_weight, out, view,
           up, source, as_json):
@@ -438,9 +443,11 @@ def align(first, second, top, block, descriptor, method, restarts, seed, area_we
         al = align_difference_sets(da, db, top=top, method=method, descriptor=descriptor, k=block,
                                    area_weight=area_weight, conformal_weight=conformal_weight, restarts=restarts,
                                    seed=seed)
-        res = {"first": ca.location, "second": cb.location, "n": len(da.names), **al.to_dict()}
+        res = {"first": ca.location, "second": cb.location, "n": len(da.names), "options": [ca.option, cb.option],
+               "option_notes": [ca.option_note(), cb.option_note()], **al.to_dict()}
         for row in res["alignments"]:
             row.pop("permutation")
+            row["distance"] = row.pop("score")
         if out:
             rows = [[ca.mesh(x) for x in da.names]] + [[cb.mesh(db.names[j]) for j in p] for p in al.permutations]
             titles = [list(da.names)] + [[db.names[j] for j in p] for p in al.permutations]
@@ -452,8 +459,9 @@ def align(first, second, top, block, descriptor, method, restarts, seed, area_we
         echo_json(res)
         return
     for row in res["alignments"]:
-        click.echo(f"#{row['rank']} score {row['score']:.4g}: "
+        click.echo(f"#{row['rank']} distance {row['distance']:.4g}: "
                    + ", ".join(f"{x} = {y}" for x, y in row["pairs"]))
+    click.echo(f"first: {res['option_notes'][0]}; second: {res['option_notes'][1]}")
     if out:
         click.echo(f"wrote {out}")
 

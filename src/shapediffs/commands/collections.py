@@ -12,8 +12,18 @@ import os
 
 import click
 
+from ..opening import open_collection
 from ..plots import UP_AXES
-from ._common import cli_errors, echo_json, json_option, parse_views
+from ._common import (
+    BASIS_CHOICES,
+    cli_errors,
+    dominance,
+    echo_json,
+    json_option,
+    parse_views,
+    source_options,
+    warn,
+)
 
 __all__ = ["compute", "pca", "pca_summary", "register", "variability", "variability_summary"]
 
@@ -27,8 +37,9 @@ __all__ = ["compute", "pca", "pca_summary", "register", "variability", "variabil
 @click.option("--store", required=True, type=str,
               help="Zarr store to write (a folder path, or an fsspec URL); created if missing, resumed if present.")
 @click.option("--base", default=None, help="Name of the base shape (default: the manifest's base, else the first shape).")
-@click.option("--basis", "option", type=click.Choice(["lb", "lb-hat", "hat"]), default="lb-hat", show_default=True,
-              help="Basis option of Section 5: lb-hat = LB on the base, hat on members; lb = LB on all; hat = hat on all.")
+@click.option("--basis", "option", type=click.Choice(BASIS_CHOICES), default="auto", show_default=True,
+              help="Basis option of Section 5: lb-hat = LB on the base, hat on members; lb = LB on all; hat = hat on "
+                   "all; auto = lb-hat for one tessellation, lb for maps between meshes (p2p, template, fuzzy).")
 @click.option("-k", "k", type=click.IntRange(2, 2000), default=64, show_default=True,
               help="Laplace-Beltrami eigenfunctions on the base.")
 @click.option("--k-target", type=click.IntRange(2, 6000), default=None,
@@ -67,12 +78,15 @@ def compute(source, store, base, option, k, k_target, workers, scheduler, laplac
             workers=workers, scheduler=scheduler, progress=not quiet, overwrite=overwrite, cache_dir=cache_dir,
             log=log,
         )
+    from ..collection import option_note
+
+    report["option_note"] = option_note(report["option"], src.kind)
     if as_json:
         echo_json(report)
     elif not quiet:
         click.echo(
-            f"{report['store']}: {len(report['names'])} shapes, base {report['base']!r}; computed "
-            f"{len(report['computed'])}, reused {len(report['reused'])} in {report['seconds']['total']:.1f} s"
+            f"{report['store']}: {len(report['names'])} shapes, base {report['base']!r}, {report['option_note']}; "
+            f"computed {len(report['computed'])}, reused {len(report['reused'])} in {report['seconds']['total']:.1f} s"
         )
 
 
@@ -87,17 +101,18 @@ def _labels(names, how):
     return [str(i + 1) for i in range(len(names))]
 
 
-def pca_summary(store, kind="area", *, nearest=4, n_coords=5):
-    """PCA of a store's differences as a JSON-able dict (what ``shapediffs pca --json`` prints).
+def pca_summary(store, kind="area", *, nearest=4, n_coords=5, source=None):
+    """PCA of a store's (or a source's) differences as a JSON-able dict (what ``shapediffs pca --json`` prints).
+
+    ``source``: keywords of :func:`shapediffs.opening.open_collection` for a source computed in memory.
 
     Returns
     -------
     dict, plus the fitted :class:`~shapediffs.analysis.shape_space.DifferencePCA`
     """
     from ..analysis.shape_space import DifferencePCA
-    from ..store import open_store
 
-    st = open_store(store)
+    st = open_collection(store, **(source or {}))
     ds = st.differences()
     pca = DifferencePCA().fit(ds.arrays(kind))
     c = min(n_coords, pca.coords_.shape[1])
@@ -106,7 +121,9 @@ def pca_summary(store, kind="area", *, nearest=4, n_coords=5):
         "store": st.location,
         "kind": kind,
         "base": ds.base,
-        "option": st.parameters["option"],
+        "option": st.option,
+        "option_note": st.option_note(),
+        "dominant": dominance(pca, ds.names),
         "k": ds.basis.size,
         "names": ds.names,
         "explained_variance_ratio": pca.explained_variance_ratio_.tolist(),
@@ -127,15 +144,18 @@ def pca_summary(store, kind="area", *, nearest=4, n_coords=5):
               help="Point labels: shape names, 1-based indices, or names when they are short.")
 @click.option("--nearest", type=click.IntRange(1, 1000), default=4, show_default=True,
               help="How many shapes nearest the mean to report.")
+@source_options
 @json_option("Print the result as JSON (coordinates by shape name).")
-def pca(store, kind, out, labels, nearest, as_json):
+def pca(store, kind, out, labels, nearest, source, as_json):
     """PCA of the area or conformal differences in STORE (Section 7.1).
 
-    Prints the explained variance, every shape's coordinates (by name) and the shapes nearest the
-    mean; --out writes the scatter plot of the first two components.
+    STORE is a store written by `shapediffs compute`, or a source (folder or manifest) whose
+    differences are computed in memory. Prints the explained variance, every shape's coordinates
+    (by name) and the shapes nearest the mean; --out writes the scatter plot of the first two
+    components.
     """
     with cli_errors():
-        summary, fit = pca_summary(store, kind, nearest=nearest)
+        summary, fit = pca_summary(store, kind, nearest=nearest, source=source)
         if out:
             from ..plots import pca_scatter
 
@@ -145,12 +165,13 @@ def pca(store, kind, out, labels, nearest, as_json):
                         title=f"{kind} differences, {len(labs)} shapes (base {summary['base']})")
             summary["out"] = os.fspath(out)
             summary["labels"] = labs
+    warn(summary["dominant"])
     if as_json:
         echo_json(summary)
         return
     r = summary["explained_variance_ratio"]
-    click.echo(f"{kind} differences: {len(summary['names'])} shapes, base {summary['base']!r} "
-               f"({summary['option']}, k={summary['k']})")
+    click.echo(f"{kind} differences: {len(summary['names'])} shapes, base {summary['base']!r}, k={summary['k']}; "
+               f"{summary['option_note']}")
     click.echo("explained variance: " + "  ".join(f"PC{i + 1} {100 * v:.1f}%" for i, v in enumerate(r[:5])))
     click.echo("nearest the mean: " + ", ".join(summary["nearest_mean"]))
     width = max(len(n) for n in summary["names"])
@@ -167,20 +188,19 @@ def pca(store, kind, out, labels, nearest, as_json):
 # ---------------------------------------------------------------------------
 
 
-def variability_summary(store, kind="area", *, t=None, n_components=None):
-    """The variance function of Section 7.1 on the base of a store.
+def variability_summary(store, kind="area", *, t=None, n_components=None, source=None):
+    """The variance function of Section 7.1 on the base of a store (or a source, see :func:`pca_summary`).
 
     Returns
     -------
     (dict, values, base_mesh): the JSON-able summary (``values``: one per base vertex).
     """
     from ..analysis.shape_space import DifferencePCA, default_heat_time, variability
-    from ..store import open_store
 
-    st = open_store(store)
-    if st.parameters["option"] == "hat":
-        raise ValueError(f"{st.location}: variability needs a Laplace-Beltrami basis on the base; this store "
-                         "uses --basis hat (recompute with --basis lb-hat or lb)")
+    st = open_collection(store, **(source or {}))
+    if st.option == "hat":
+        raise ValueError(f"{st.location}: variability needs a Laplace-Beltrami basis on the base; this "
+                         f"{st.kind} uses --basis hat (use --basis auto, lb-hat or lb)")
     ds = st.differences()
     fit = DifferencePCA().fit(ds.arrays(kind))
     tt = default_heat_time(ds.basis) if t is None else float(t)
@@ -190,6 +210,9 @@ def variability_summary(store, kind="area", *, t=None, n_components=None):
         "store": st.location,
         "kind": kind,
         "base": ds.base,
+        "option": st.option,
+        "option_note": st.option_note(),
+        "dominant": dominance(fit, ds.names),
         "names": ds.names,
         "n_vertices": int(values.size),
         "t": tt,
@@ -197,7 +220,7 @@ def variability_summary(store, kind="area", *, t=None, n_components=None):
         "min": {"vertex": imin, "value": float(values[imin])},
         "values": values.tolist(),
     }
-    return summary, values, ds.basis.mesh
+    return summary, values, st.base_mesh()
 
 
 @click.command()
@@ -210,33 +233,35 @@ def variability_summary(store, kind="area", *, t=None, n_components=None):
               help="Heat-kernel time (default ln(10)/lambda_max of the base basis).")
 @click.option("--components", type=click.IntRange(1, 10000), default=None,
               help="Principal components summed in M = sum sigma_i^2 P_i^T P_i (default all).")
-@click.option("--views", default="20,-60;20,120;80,0", show_default=True,
-              help="Viewpoints 'elev,azim;elev,azim;...' in degrees.")
+@click.option("--view", "--views", "views", default="20,-60;20,120;80,0", show_default=True,
+              help="Viewpoints 'ELEV,AZIM;ELEV,AZIM;...' in degrees, one picture each.")
 @click.option("--up", type=click.Choice(sorted(UP_AXES)), default="z", show_default=True,
               help="The mesh's up axis, turned upright in the picture (e.g. y for the horse poses).")
+@source_options
 @json_option("Print the result as JSON (one value per base vertex).")
-def variability(store, kind, out, t, components, views, up, as_json):
+def variability(store, kind, out, t, components, views, up, source, as_json):
     """Where the collection in STORE varies: the variance function of Section 7.1 on the base shape.
 
-    Needs --out PNG and/or --json.
+    STORE is a store or a source (computed in memory). Needs --out PNG and/or --json.
     """
     if not out and not as_json:
         raise click.UsageError("give --out PNG and/or --json")
-    vw = parse_views(views)
+    vw = parse_views(views, "--view")
     with cli_errors():
-        summary, values, mesh = variability_summary(store, kind, t=t, n_components=components)
+        summary, values, mesh = variability_summary(store, kind, t=t, n_components=components, source=source)
         if out:
             from ..plots import render_scalar, upright
 
             render_scalar(upright(mesh, up), values, out, views=vw,
                           title=f"{kind} variability on base {summary['base']!r} ({len(summary['names'])} shapes)")
             summary["out"] = os.fspath(out)
+    warn(summary["dominant"])
     if as_json:
         echo_json(summary)
         return
     click.echo(f"{kind} variability on base {summary['base']!r} ({summary['n_vertices']} vertices, t={summary['t']:.4g}): "
                f"max {summary['max']['value']:.4g} at vertex {summary['max']['vertex']}, "
-               f"min {summary['min']['value']:.4g} at vertex {summary['min']['vertex']}")
+               f"min {summary['min']['value']:.4g} at vertex {summary['min']['vertex']}; {summary['option_note']}")
     if out:
         click.echo(f"wrote {out}")
 
