@@ -22,6 +22,9 @@ from . import __version__
 @click.version_option(__version__, prog_name="shapediffs")
 def main():
     """Map-based shape differences (Rustamov et al. 2013): compare, explore and analyse 3D shape collections."""
+    from .commands._common import show_warnings
+
+    show_warnings()
 
 
 @main.command()

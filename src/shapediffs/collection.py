@@ -45,6 +45,8 @@ __all__ = [
     "base_basis",
     "compute_differences",
     "member_differences",
+    "mesh_fault",
+    "mesh_warning_summary",
     "option_note",
     "resolve_option",
 ]
@@ -124,6 +126,49 @@ class DifferenceSet:
             return self.names.index(name)
         except ValueError:
             raise KeyError(f"no shape named {name!r} in this collection (shapes: {', '.join(self.names[:5])}...)") from None
+
+
+def mesh_fault(message: str) -> str:
+    """The fault named by a :class:`~shapediffs.mesh.MeshWarning` message, without its file and advice."""
+    head, sep, rest = message.partition(": ")
+    text = rest if sep else head
+    return text.split(". ", 1)[0].rstrip(".")
+
+
+def mesh_warning_summary(faults: dict, n_shapes: int, laplacian: str = "auto", *, where: str = "",
+                         first: int = 3) -> str:
+    """One line summarising the mesh warnings of a collection: counts, the first few names, what was done.
+
+    Parameters
+    ----------
+    faults : dict
+        Shape name -> fault (:func:`mesh_fault`), for the shapes that warned, in collection order.
+    n_shapes : int
+        Shapes in the collection.
+    laplacian : str
+        The ``laplacian`` option used: the line says what it did about non-manifold meshes.
+    where : str
+        The collection (e.g. its path), put first.
+    """
+    def names(group):
+        return ", ".join(group[:first]) + (f" and {len(group) - first} more" if len(group) > first else "")
+
+    nonmanifold = [n for n, f in faults.items() if "non-manifold" in f]
+    split = [n for n, f in faults.items() if "component" in f]
+    other = [n for n in faults if n not in nonmanifold and n not in split]
+    parts = []
+    if nonmanifold:
+        did = {"auto": "--laplacian auto used the robust Laplacian on them",
+               "robust": "the robust Laplacian handles them"}.get(
+            laplacian, f"their --laplacian {laplacian} operators may be unreliable (use --laplacian auto)")
+        parts.append(f"{len(nonmanifold)} of {n_shapes} meshes are non-manifold ({names(nonmanifold)}; e.g. "
+                     f"{nonmanifold[0]}: {faults[nonmanifold[0]]}): {did}")
+    if split:
+        parts.append(f"{len(split)} of {n_shapes} meshes have several connected components ({names(split)}): "
+                     "each has one zero eigenvalue per component")
+    if other:
+        parts.append(f"{len(other)} of {n_shapes} meshes warn ({names(other)}; e.g. {other[0]}: {faults[other[0]]})")
+    return (f"{where}: " if where else "") + "; ".join(parts)
 
 
 def base_basis(mesh: Mesh, option: str = "auto", k: int = 64, *, laplacian="auto", mass="voronoi",

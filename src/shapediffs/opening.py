@@ -10,6 +10,8 @@ memory (:func:`shapediffs.collection.compute_differences`).
 from __future__ import annotations
 
 import os
+import sys
+import warnings
 
 __all__ = ["OpenedCollection", "open_collection"]
 
@@ -65,7 +67,8 @@ class OpenedCollection:
         return option_note(self.option, self.correspondence_kind)
 
 
-def open_collection(location, *, option: str = "auto", k: int = 64, base: str | None = None) -> OpenedCollection:
+def open_collection(location, *, option: str = "auto", k: int = 64, base: str | None = None,
+                    progress: bool = False) -> OpenedCollection:
     """A store, or a source whose differences are computed in memory.
 
     Parameters
@@ -75,6 +78,9 @@ def open_collection(location, *, option: str = "auto", k: int = 64, base: str | 
     option, k, base
         Used only for a source (:func:`shapediffs.collection.compute_differences`;
         ``"auto"``: ``"lb-hat"`` for one tessellation, ``"lb"`` for maps).
+    progress : bool
+        Progress bars on stderr while a source is read and its differences computed.
+        The meshes' :class:`~shapediffs.mesh.MeshWarning` s come as one summary.
 
     Raises
     ------
@@ -91,7 +97,15 @@ def open_collection(location, *, option: str = "auto", k: int = 64, base: str | 
     else:
         return OpenedCollection(st.location, st.names, st.base, st.differences, st.correspondence, st.mesh, "store",
                                 st.parameters["option"], st.metadata["correspondence"])
-    from .collection import compute_differences, resolve_option
+    from tqdm.auto import tqdm
+
+    from .collection import (
+        compute_differences,
+        mesh_fault,
+        mesh_warning_summary,
+        resolve_option,
+    )
+    from .mesh import MeshWarning
     from .sources import SourceError, load_source
 
     try:
@@ -109,11 +123,27 @@ def open_collection(location, *, option: str = "auto", k: int = 64, base: str | 
 
     def diffs():
         names = src.names
-        meshes = [src.mesh(n) for n in names]
-        corr = [src.correspondence(n) for n in names]
+        with warnings.catch_warnings(record=True) as caught:  # one summary instead of one warning per mesh
+            warnings.simplefilter("always", MeshWarning)
+            meshes, corr = [], []
+            for n in tqdm(names, desc="reading", unit="shape", disable=not progress, file=sys.stderr, leave=False):
+                meshes.append(src.mesh(n))
+                corr.append(src.correspondence(n))
+        by_file = {str(p): n for n, p in src.mesh_files.items()}
+        faults = {}
+        for w in caught:
+            if issubclass(w.category, MeshWarning):
+                label = str(w.message).partition(": ")[0]
+                faults[by_file.get(label, label)] = mesh_fault(str(w.message))
+            else:
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        if faults:
+            warnings.warn(mesh_warning_summary(faults, len(names), where=os.fspath(src.path)), MeshWarning,
+                          stacklevel=2)
         if src.kind == "identical":
             corr = None
-        return compute_differences(meshes, base=src.base, correspondences=corr, option=option, k=k)
+        return compute_differences(meshes, base=src.base, correspondences=corr, option=option, k=k,
+                                   progress=progress)
 
     return OpenedCollection(os.fspath(src.path), src.names, src.base, diffs, src.correspondence, src.mesh, "source",
                             option, src.kind)

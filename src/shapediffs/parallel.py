@@ -33,6 +33,7 @@ import os
 import sys
 import time
 import uuid
+import warnings
 from pathlib import Path
 
 from ._workers import BLAS_ENV, default_workers, drain, limit_blas_threads, note_shape, process_pool, submit
@@ -85,6 +86,7 @@ def compute_member(task: dict, source=None) -> dict:
     was started with).
     """
     from .collection import member_differences
+    from .mesh import MeshWarning
     from .store import member_entry, write_entry
 
     t0 = time.perf_counter()
@@ -92,8 +94,12 @@ def compute_member(task: dict, source=None) -> dict:
     name = task["name"]
     src = _source(source if source is not None else _WORKER_SOURCE[-1], task["run"])
     basis = _base_basis(task["store"], task["base_key"], task["base_checksum"])
-    mesh = src.mesh(name)
-    corr = src.correspondence(name)
+    with warnings.catch_warnings(record=True) as caught:  # summarised once per collection by compute_store
+        warnings.simplefilter("always", MeshWarning)
+        mesh = src.mesh(name)
+        corr = src.correspondence(name)
+    _rewarn([w for w in caught if not issubclass(w.category, MeshWarning)])
+    faults = _faults_by_name(src, caught)
     V, R, fmap = member_differences(
         basis, mesh, corr, option=p["option"], k_target=p["k_target"], laplacian=p["laplacian"],
         mass=p["mass"], solver=p["solver"], cache_dir=p.get("cache_dir"),
@@ -101,7 +107,22 @@ def compute_member(task: dict, source=None) -> dict:
     arrays, attrs = member_entry(name, mesh, V, R, fmap, corr, option=p["option"])
     write_entry(task["store"], task["path"], arrays, attrs,
                 {"key": task["key"], "base_key": task["base_key"], "base_checksum": task["base_checksum"]})
-    return {"name": name, "seconds": time.perf_counter() - t0, "pid": os.getpid()}
+    return {"name": name, "seconds": time.perf_counter() - t0, "pid": os.getpid(), "mesh_faults": faults}
+
+
+def _faults_by_name(src, caught) -> dict:
+    """Shape name -> fault of the MeshWarnings in ``caught`` (their messages start with the mesh file)."""
+    from .collection import mesh_fault
+    from .mesh import MeshWarning
+
+    by_file = {str(p): n for n, p in src.mesh_files.items()}
+    return {by_file.get(str(w.message).partition(": ")[0], str(w.message).partition(": ")[0]):
+            mesh_fault(str(w.message)) for w in caught if issubclass(w.category, MeshWarning)}
+
+
+def _rewarn(caught) -> None:
+    for w in caught:
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
 
 
 def _compute_member_one_thread(task: dict, source=None) -> dict:
@@ -282,13 +303,16 @@ def compute_store(
     Returns
     -------
     dict
-        ``store``, ``base``, ``names``, ``option`` (the basis option used), ``base_computed`` (bool), ``computed``
+        ``store``, ``base``, ``names``, ``option`` (the basis option used), ``mesh_faults`` (shape
+        name -> the fault its mesh warned about: one :class:`~shapediffs.mesh.MeshWarning`
+        summarises them at the end instead of one per mesh), ``base_computed`` (bool), ``computed``
         and ``reused`` (names), ``invalid`` (name -> why it was recomputed),
         ``processes`` (ids of the processes that computed shapes), ``seconds``.
     """
     from . import __version__
     from . import store as st
-    from .collection import base_basis, resolve_option
+    from .collection import base_basis, mesh_warning_summary, resolve_option
+    from .mesh import MeshWarning
     from .sources import Source, file_sha256, load_source
 
     log = log or (lambda msg: None)
@@ -313,6 +337,7 @@ def compute_store(
         source=str(src.path), inputs={str(p): h for p, h in hashes.items()}, updated=st.now(), status="running",
     )
     root, existing = _prepare_root(loc, meta, overwrite)
+    faults = {}  # shape name -> its mesh's fault (MeshWarning), summarised once at the end
     root.attrs[st.META] = meta
     n_workers = default_workers() if workers is None else max(1, int(workers))
     pool = None
@@ -332,7 +357,12 @@ def compute_store(
         if base_computed:
             log(f"base {src.base!r}: computing its basis ({'hat' if option == 'hat' else f'{k} eigenpairs'})"
                 + ("" if why.startswith("missing") else f" [entry {why}]"))
-            B = base_basis(src.mesh(src.base), option, int(k) if option != "hat" else 1, laplacian=laplacian, mass=mass,
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", MeshWarning)
+                base_mesh = src.mesh(src.base)
+            _rewarn([w for w in caught if not issubclass(w.category, MeshWarning)])
+            faults.update(_faults_by_name(src, caught))
+            B = base_basis(base_mesh, option, int(k) if option != "hat" else 1, laplacian=laplacian, mass=mass,
                            solver=solver, cache_dir=cache_dir)
             arrays, attrs = st.base_entry(B)
             bsum = st.write_entry(loc, "base", arrays, attrs, {"key": bkey})["checksum"]
@@ -375,6 +405,7 @@ def compute_store(
                 computed.append(res["name"])
                 seconds[res["name"]] = round(res["seconds"], 4)
                 pids.add(res["pid"])
+                faults.update(res.get("mesh_faults", {}))
                 bar.set_postfix_str(res["name"][-24:], refresh=False)
                 bar.update(1)
 
@@ -391,10 +422,15 @@ def compute_store(
                 bar.close()
         order = {n: i for i, n in enumerate(src.names)}
         computed.sort(key=order.get)
+        faults = {n: faults[n] for n in sorted(faults, key=order.get)}
+        if faults:
+            warnings.warn(mesh_warning_summary(faults, len(src.names), laplacian, where=str(src.path)), MeshWarning,
+                          stacklevel=2)
         meta = dict(meta, status="complete", updated=st.now(),
                     last_run=dict(computed=len(computed), reused=len(reused), base_computed=base_computed))
         root.attrs[st.META] = meta
-        return dict(store=loc, base=src.base, names=list(src.names), option=option, base_computed=base_computed, computed=computed,
+        return dict(store=loc, base=src.base, names=list(src.names), option=option, mesh_faults=faults,
+                    base_computed=base_computed, computed=computed,
                     reused=reused, invalid=invalid, processes=sorted(pids), seconds=dict(total=round(time.perf_counter() - t_start, 3),
                                                                  per_shape=seconds))
     finally:

@@ -13,6 +13,7 @@ import contextlib
 import functools
 import json
 import math
+import warnings
 
 import click
 
@@ -77,7 +78,7 @@ def source_options(func=None, *, k: int = 64, choices=BASIS_CHOICES):
     def decorate(f):
         @functools.wraps(f)
         def wrapper(*args, option, k, **kw):
-            return f(*args, source={"option": option, "k": k}, **kw)
+            return f(*args, source={"option": option, "k": k, "progress": True}, **kw)
 
         wrapper = click.option("-k", "k", type=click.IntRange(2, 2000), default=k, show_default=True,
                                help="Base eigenfunctions when a STORE argument is a source.")(wrapper)
@@ -103,6 +104,51 @@ def warn(dominant) -> None:
         click.echo(f"Warning: shape {d['name']!r} dominates the PCA ({100 * d['variance_share']:.0f}% of the "
                    f"variance; {ratio} farther from the others than they typically are from each other): check "
                    "its mesh and map (with maps between different meshes, --basis lb smooths map errors)", err=True)
+
+
+def show_warnings() -> None:
+    """Print the library's warnings as ``Warning: message`` lines on stderr (no source lines)."""
+    from ..mesh import MeshWarning
+
+    original = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, MeshWarning):
+            click.echo(f"Warning: {message}", err=True)
+        else:
+            original(message, category, filename, lineno, file, line)
+
+    if getattr(warnings.showwarning, "__module__", None) != __name__:
+        warnings.showwarning = show
+
+
+@contextlib.contextmanager
+def busy(what: str):
+    """Say on stderr that a long in-memory step runs, with its elapsed time (ticking on a terminal)."""
+    import sys
+    import threading
+    import time
+
+    t0 = time.perf_counter()
+    tty = sys.stderr.isatty()
+    stop = threading.Event()
+
+    def tick():
+        while not stop.wait(0.5):
+            click.echo(f"\r{what}: {time.perf_counter() - t0:.0f} s", err=True, nl=False)
+
+    thread = threading.Thread(target=tick, daemon=True) if tty else None
+    if thread is None:
+        click.echo(f"{what} ...", err=True)
+    else:
+        thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        if thread is not None:
+            thread.join()
+        click.echo(f"{chr(13) if tty else ''}{what}: done in {time.perf_counter() - t0:.1f} s", err=True)
 
 
 def view_options(func):

@@ -30,6 +30,7 @@ import numpy as np
 from ..opening import open_collection
 from ..plots import render_grid, render_row
 from ._common import (
+    busy,
     cli_errors,
     echo_json,
     json_option,
@@ -440,9 +441,13 @@ def align(first, second, top, block, descriptor, method, restarts, seed, area_we
         ca = open_collection(first, **source)
         cb = open_collection(second, **source)
         da, db = ca.differences(), cb.differences()
-        al = align_difference_sets(da, db, top=top, method=method, descriptor=descriptor, k=block,
-                                   area_weight=area_weight, conformal_weight=conformal_weight, restarts=restarts,
-                                   seed=seed)
+        n = len(da.names)
+        how = "every permutation" if method == "exhaustive" or (method == "auto" and n <= 8) else \
+            f"quadratic assignment, {restarts} starts"
+        with busy(f"aligning {n} x {len(db.names)} shapes ({n * (n - 1)} pair descriptors each; {how})"):
+            al = align_difference_sets(da, db, top=top, method=method, descriptor=descriptor, k=block,
+                                       area_weight=area_weight, conformal_weight=conformal_weight,
+                                       restarts=restarts, seed=seed)
         res = {"first": ca.location, "second": cb.location, "n": len(da.names), "options": [ca.option, cb.option],
                "option_notes": [ca.option_note(), cb.option_note()], **al.to_dict()}
         for row in res["alignments"]:
