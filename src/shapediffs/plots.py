@@ -56,16 +56,19 @@ def save_figure(fig, path, dpi: int = 130) -> Path:
     return path
 
 
-def pca_scatter(coords, labels, explained_variance_ratio, path, *, title: str = "", color=None):
-    """Scatter of the first two PCA coordinates with a label at every point.
+def pca_scatter(coords, labels, explained_variance_ratio, path, *, title: str = "", color=None, components=(1, 2)):
+    """Scatter of two PCA coordinates with a label at every point.
 
     Parameters
     ----------
     coords : (n, >=2) array
+        Columns 0 and 1 are drawn (pass ``coords[:, [i, j]]`` for other components).
     labels : sequence of n str/int, drawn next to the points
-    explained_variance_ratio : (>=2,) array, shown as percentages on the axes
+    explained_variance_ratio : (>=2,) array, shown as percentages on the axes (same columns as ``coords``)
     path : output PNG path
     color : (n,) array, optional, colours the points
+    components : (int, int)
+        The 1-based component numbers named on the axes.
     """
     plt = _pyplot()
     coords = np.asarray(coords)
@@ -77,8 +80,8 @@ def pca_scatter(coords, labels, explained_variance_ratio, path, *, title: str = 
     for (x, y), lab in zip(coords[:, :2], labels):
         ax.annotate(str(lab), (x, y), fontsize=6.5, xytext=(2, 2), textcoords="offset points", zorder=3)
     r = np.asarray(explained_variance_ratio)
-    ax.set_xlabel(f"PC 1 ({100 * r[0]:.1f}% of variance)")
-    ax.set_ylabel(f"PC 2 ({100 * r[1]:.1f}% of variance)")
+    ax.set_xlabel(f"PC {components[0]} ({100 * r[0]:.1f}% of variance)")
+    ax.set_ylabel(f"PC {components[1]} ({100 * r[1]:.1f}% of variance)")
     ax.axhline(0, color="0.85", lw=0.8, zorder=1)
     ax.axvline(0, color="0.85", lw=0.8, zorder=1)
     ax.set_aspect("equal", adjustable="datalim")

@@ -14,10 +14,12 @@ from ..bases import LBBasis
 from ..differences import stack
 
 __all__ = [
-    "DOMINANCE_MEAN_FACTOR", "DOMINANCE_MEDIAN_FACTOR",
+    "DOMINANCE_MEAN_FACTOR",
+    "DOMINANCE_MEDIAN_FACTOR",
     "MIN_MEMBERS_FOR_DOMINANCE",
     "DifferencePCA",
     "default_heat_time",
+    "local_distortion",
     "variability",
 ]
 
@@ -197,3 +199,39 @@ def variability(pca: DifferencePCA, basis: LBBasis, *, t: float | None = None, n
     return out
 
 
+
+
+def local_distortion(difference, *, t: float | None = None, block: int = 8192) -> np.ndarray:
+    """How a member distorts the base around each vertex: a shape difference localised by heat kernels.
+
+    ``d(p) = h(D f, f) / h(f, f)`` with ``f`` the coefficients of the heat
+    kernel at time ``t`` centred at vertex ``p`` and ``h`` the inner product
+    of the difference's kind: for the area difference ``V`` the factor by
+    which area near ``p`` grows in the member (``1``: preserved; a uniformly
+    scaled copy gives ``s^2`` everywhere), for the conformal ``R`` the factor
+    of the Dirichlet energy of functions near ``p`` (``1``: angles kept).
+
+    Parameters
+    ----------
+    difference : ShapeDifference
+        In a :class:`~shapediffs.bases.LBBasis` of the base.
+    t : float, optional
+        Heat time (default :func:`default_heat_time`).
+
+    Returns
+    -------
+    (n_vertices,) array, one value per vertex of the base.
+    """
+    basis = difference.basis
+    if not isinstance(basis, LBBasis):
+        raise TypeError("local_distortion needs a Laplace-Beltrami basis on the base shape (lb or lb-hat options)")
+    D = np.asarray(difference.dense, dtype=np.float64)
+    H = np.asarray(basis.inner_product(difference.kind), dtype=np.float64)
+    t = default_heat_time(basis) if t is None else float(t)
+    decay = np.exp(-t * basis.eigenvalues)
+    out = np.empty(basis.n_vertices)
+    HD = H @ D
+    for s in range(0, basis.n_vertices, block):
+        f = decay[:, None] * basis.eigenvectors[s : s + block].T  # (k, b)
+        out[s : s + block] = np.einsum("ab,ab->b", f, HD @ f) / np.einsum("ab,ab->b", f, H @ f)
+    return out

@@ -144,9 +144,11 @@ def pca_summary(store, kind="area", *, nearest=4, n_coords=5, source=None):
               help="Point labels: shape names, 1-based indices, or names when they are short.")
 @click.option("--nearest", type=click.IntRange(1, 1000), default=4, show_default=True,
               help="How many shapes nearest the mean to report.")
+@click.option("--components", default="1,2", show_default=True,
+              help="The two principal components (1-based) of the plot and the table, e.g. 1,3.")
 @source_options
 @json_option("Print the result as JSON (coordinates by shape name).")
-def pca(store, kind, out, labels, nearest, source, as_json):
+def pca(store, kind, out, labels, nearest, components, source, as_json):
     """PCA of the area or conformal differences in STORE (Section 7.1).
 
     STORE is a store written by `shapediffs compute`, or a source (folder or manifest) whose
@@ -154,14 +156,25 @@ def pca(store, kind, out, labels, nearest, source, as_json):
     (by name) and the shapes nearest the mean; --out writes the scatter plot of the first two
     components.
     """
+    try:
+        ci, cj = (int(x) for x in components.split(","))
+    except ValueError:
+        raise click.BadParameter("use two 1-based component numbers 'I,J', e.g. 1,3", param_hint="--components") \
+            from None
+    if min(ci, cj) < 1 or ci == cj:
+        raise click.BadParameter("two different component numbers from 1", param_hint="--components")
     with cli_errors():
-        summary, fit = pca_summary(store, kind, nearest=nearest, source=source)
+        summary, fit = pca_summary(store, kind, nearest=nearest, n_coords=max(5, ci, cj), source=source)
+        n_comp = fit.coords_.shape[1]
+        if max(ci, cj) > n_comp:
+            raise click.BadParameter(f"this PCA has {n_comp} components", param_hint="--components")
+        summary["components"] = [ci, cj]
         if out:
             from ..plots import pca_scatter
 
             labs = _labels(summary["names"], labels)
             r = fit.explained_variance_ratio_
-            pca_scatter(fit.coords_, labs, r if r.size > 1 else [r[0], 0.0], out,
+            pca_scatter(fit.coords_[:, [ci - 1, cj - 1]], labs, r[[ci - 1, cj - 1]], out, components=(ci, cj),
                         title=f"{kind} differences, {len(labs)} shapes (base {summary['base']})")
             summary["out"] = os.fspath(out)
             summary["labels"] = labs
@@ -175,10 +188,9 @@ def pca(store, kind, out, labels, nearest, source, as_json):
     click.echo("explained variance: " + "  ".join(f"PC{i + 1} {100 * v:.1f}%" for i, v in enumerate(r[:5])))
     click.echo("nearest the mean: " + ", ".join(summary["nearest_mean"]))
     width = max(len(n) for n in summary["names"])
-    click.echo(f"{'shape':<{width}}  {'PC1':>10}  {'PC2':>10}")
+    click.echo(f"{'shape':<{width}}  {f'PC{ci}':>10}  {f'PC{cj}':>10}")
     for n, c in summary["coords"].items():
-        c2 = (c + [0.0, 0.0])[:2]
-        click.echo(f"{n:<{width}}  {c2[0]:10.4g}  {c2[1]:10.4g}")
+        click.echo(f"{n:<{width}}  {c[ci - 1]:10.4g}  {c[cj - 1]:10.4g}")
     if out:
         click.echo(f"wrote {out}")
 

@@ -11,9 +11,9 @@ import os
 
 import click
 
-from ._common import cli_errors, echo_json, json_option
+from ._common import cli_errors, echo_json, json_option, source_options
 
-__all__ = ["manifest", "register"]
+__all__ = ["export", "manifest", "register"]
 
 
 @click.command()
@@ -55,6 +55,99 @@ def manifest(folder, out, shapes, map_pattern, pairs, correspondence, one_based,
                f"{' (1-based)' if src.one_based else ''}, base {src.base!r}")
 
 
+def _safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)
+
+
+@click.command()
+@click.argument("store", type=str)
+@click.option("--out", required=True, type=click.Path(file_okay=False, path_type=str),
+              help="Folder for the files (created if missing).")
+@click.option("--kind", type=click.Choice(["area", "conformal", "both"]), default="both", show_default=True,
+              help="Which differences the per-vertex functions use.")
+@click.option("--no-variability", is_flag=True, help="Skip the variability PLY files.")
+@click.option("--roi", "rois", multiple=True,
+              help="Region to write as region_N.ply (repeatable): ball:VERTEX:RADIUS[@SHAPE] or vertices:FILE[@SHAPE].")
+@click.option("--distortion", "members", multiple=True,
+              help="Member whose local distortion of the base to write (repeatable): distortion_KIND_NAME.ply.")
+@click.option("--t", "t", type=float, default=None,
+              help="Heat-kernel time of variability and distortion (default ln(10)/lambda_max of the base basis).")
+@source_options
+@json_option("Print what was written as JSON.")
+def export(store, out, kind, no_variability, rois, members, t, source, as_json):
+    """Write STORE's differences and per-vertex functions for other tools.
+
+    \b
+    OUT/differences.npz          area/NAME and conformal/NAME (k x k, base basis), names, base, eigenvalues
+    OUT/variability_KIND.ply     the base coloured by the variance function (Section 7.1)
+    OUT/region_N.ply             the base with the N-th --roi (red) on grey
+    OUT/distortion_KIND_NAME.ply the base coloured by how member NAME distorts it locally
+                                 (area: growth of area; conformal: of Dirichlet energy; blue < 1 < red)
+    OUT/export.json              the list of files and value ranges
+
+    PLY files are binary, with RGBA vertex colours (MeshLab, Blender) and the values as the vertex
+    property 'quality'; vertices are in the base's order. STORE may be a source (computed in memory).
+    """
+    from pathlib import Path
+
+    import numpy as np
+
+    from .._atomic import write_json
+    from ..analysis.shape_space import DifferencePCA, local_distortion, variability
+    from ..bases import LBBasis
+    from ..export import save_colored_ply, save_differences
+    from ..opening import open_collection
+    from .applications import parse_roi
+
+    kinds = ("area", "conformal") if kind == "both" else (kind,)
+    folder = Path(out)
+    with cli_errors():
+        coll = open_collection(store, **source)
+        ds = coll.differences()
+        for n in members:
+            ds.index(n)
+        folder.mkdir(parents=True, exist_ok=True)
+        files = [{"file": "differences.npz", "what": "differences", "shapes": len(ds.names)}]
+        save_differences(folder / "differences.npz", ds)
+        lb = isinstance(ds.basis, LBBasis)
+        if (members or not no_variability) and not lb:
+            raise ValueError(f"{coll.location}: per-vertex functions need a Laplace-Beltrami basis on the base; "
+                             "this collection uses --basis hat (use auto, lb-hat or lb)")
+        base = coll.base_mesh()
+
+        def ply(name, values, what, **colors):
+            save_colored_ply(folder / name, base, values, **colors)
+            files.append({"file": name, "what": what, "min": float(np.min(values)), "max": float(np.max(values))})
+
+        if not no_variability:
+            for kd in kinds:
+                ply(f"variability_{kd}.ply", variability(DifferencePCA().fit(ds.arrays(kd)), ds.basis, t=t),
+                    f"{kd} variability")
+        for i, spec in enumerate(rois, 1):
+            mask, _ = parse_roi(spec, coll)
+            ply(f"region_{i}.ply", mask.astype(np.float64), f"region {spec}", cmap="Reds", vmin=-0.25, vmax=1.0)
+        for n in members:
+            for kd in kinds:
+                D = (ds.area if kd == "area" else ds.conformal)[ds.index(n)]
+                d = local_distortion(D, t=t)
+                m = float(np.max(np.abs(np.log(d)))) or 1.0
+                name = f"distortion_{kd}_{_safe(n)}.ply"
+                save_colored_ply(folder / name, base, d, color_values=np.log(d), vmin=-m, vmax=m)
+                files.append({"file": name, "what": f"{kd} distortion of {n}", "min": float(d.min()),
+                              "max": float(d.max())})
+        res = {"store": coll.location, "base": ds.base, "option": coll.option, "option_note": coll.option_note(),
+               "out": str(folder), "files": files}
+        write_json(folder / "export.json", res)
+    if as_json:
+        echo_json(res)
+        return
+    click.echo(f"wrote {len(files)} files to {folder} (base {ds.base!r}, {coll.option_note()}):")
+    for f in files:
+        rng = f" [{f['min']:.4g}, {f['max']:.4g}]" if "min" in f else ""
+        click.echo(f"  {f['file']}: {f['what']}{rng}")
+
+
 def register(main):
-    """Add ``manifest`` to the ``shapediffs`` group."""
+    """Add ``manifest`` and ``export`` to the ``shapediffs`` group."""
     main.add_command(manifest, "manifest")
+    main.add_command(export, "export")
