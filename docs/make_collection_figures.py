@@ -4,82 +4,80 @@
     python docs/make_collection_figures.py horse      # only the horse poses
     python docs/make_collection_figures.py fuzzy      # only the Figure 5 experiment
 
-Every picture comes from a ``shapediffs`` command listed in ``COMMANDS`` below
-(the same lines as in docs/collections.md), run in a subprocess; the only
-Python step writes the generated fuzzy-map collection of Figure 5.  Stores
-and generated inputs go to ``build/`` (not committed); pictures to
-``docs/img/``.  Needs ../shared/data/horse_poses.
+The commands are read from the ```bash blocks of docs/collections.md itself
+(the lines naming ``horse`` or ``fuzzy``), so the pictures come from exactly
+the commands the page shows; they write stores, generated inputs and pictures
+under ``build/`` (not committed), and the pictures the page shows are then
+copied from ``build/img/`` to ``docs/img/``.  The one picture made in Python
+here is the distribution of one vertex's fuzzy map.  Needs
+../shared/data/horse_poses.
 """
 
 from __future__ import annotations
 
-import shlex
+import re
+import shutil
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-
-HORSE = [
-    "shapediffs compute ../shared/data/horse_poses --store build/horse.zarr -k 64",
-    "shapediffs pca build/horse.zarr --kind area --out docs/img/horse_pca_area.png",
-    "shapediffs pca build/horse.zarr --kind conformal --out docs/img/horse_pca_conformal.png",
-    "shapediffs variability build/horse.zarr --kind area --up y --t 0.02 --views '5,0;5,180;35,45' "
-    "--out docs/img/horse_variability_area.png",
-    "shapediffs variability build/horse.zarr --kind conformal --up y --t 0.02 --views '5,0;5,180;35,45' "
-    "--out docs/img/horse_variability_conformal.png",
-]
-
-FUZZY = [
-    "shapediffs compute build/fuzzy_spheres/collection.yaml --store build/fuzzy.zarr -k 40",
-    "shapediffs pca build/fuzzy.zarr --kind area --labels index --out docs/img/fuzzy_pca_area.png",
-    "shapediffs pca build/fuzzy.zarr --kind conformal --labels index --out docs/img/fuzzy_pca_conformal.png",
-    "shapediffs variability build/fuzzy.zarr --kind area --views '25,45;90,45' "
-    "--out docs/img/fuzzy_variability_area.png",
-    "shapediffs variability build/fuzzy.zarr --kind conformal --views '25,45;90,45' "
-    "--out docs/img/fuzzy_variability_conformal.png",
-]
-
-COMMANDS = {"horse": HORSE, "fuzzy": FUZZY}
+DOC = ROOT / "docs" / "collections.md"
+PARTS = ("horse", "fuzzy")
 
 
-def write_fuzzy_spheres():
-    """The Figure 5 input: 64 two-bump spheres with noisy Gaussian fuzzy maps to the base,
-    and a picture of the distribution of one vertex (the first image of Figure 5)."""
+def doc_blocks(doc: Path, word: str) -> list:
+    """The ```bash blocks of ``doc`` that mention ``word``, as bash scripts (full commands, not docs-test ones)."""
+    blocks = re.findall(r"^```bash[^\n]*\n(.*?)^```", doc.read_text(), flags=re.DOTALL | re.MULTILINE)
+    return [b for b in blocks if word in b]
+
+
+def run(script: str) -> None:
+    """Run a bash block from the repository root, echoing it."""
+    print(f"$ {script.strip()}", flush=True)
+    t0 = time.perf_counter()
+    subprocess.run(["bash", "-euo", "pipefail", "-c", script], cwd=ROOT, check=True)
+    print(f"  ({time.perf_counter() - t0:.1f} s)", flush=True)
+
+
+def publish(doc: Path) -> None:
+    """Copy the pictures ``doc`` shows (img/NAME.png) from build/img/ to docs/img/."""
+    for name in sorted(set(re.findall(r"\(img/([\w.-]+\.png)\)", doc.read_text()))):
+        src = ROOT / "build" / "img" / name
+        if src.is_file():
+            shutil.copy2(src, ROOT / "docs" / "img" / name)
+            print(f"docs/img/{name} <- build/img/{name}", flush=True)
+
+
+def write_fuzzy_distribution():
+    """The distribution of one vertex's fuzzy map (the first image of Figure 5), to build/img/."""
     import numpy as np
 
     from shapediffs.datasets import sphere_bumps
-    from shapediffs.fuzzy import gaussian_fuzzy_map, write_fuzzy_collection
+    from shapediffs.fuzzy import gaussian_fuzzy_map
     from shapediffs.plots import render_scalar
 
     coll = sphere_bumps(8, subdivisions=4)  # 64 spheres, 2562 vertices
-    write_fuzzy_collection(ROOT / "build" / "fuzzy_spheres", coll.meshes, sigma=0.06, noise=0.5, seed=1)
     M = coll.meshes[0]
     vertex = int(np.argmax(M.vertices @ np.array([0.6, 0.6, 0.53])))
     P = gaussian_fuzzy_map(M, np.full(1, vertex), 0.06, noise=0.5, seed=7)
-    render_scalar(M, P.toarray().ravel(), ROOT / "docs" / "img" / "fuzzy_distribution.png",
+    render_scalar(M, P.toarray().ravel(), ROOT / "build" / "img" / "fuzzy_distribution.png",
                   views=((35, 45),), title=f"fuzzy map of vertex {vertex}")
-
-
-def run(cmd):
-    args = shlex.split(cmd)
-    assert args[0] == "shapediffs"
-    print(f"$ {cmd}", flush=True)
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "shapediffs.cli", *args[1:]], cwd=ROOT, check=True)
-    print(f"  ({time.perf_counter() - t0:.1f} s)", flush=True)
 
 
 def main(which):
     (ROOT / "docs" / "img").mkdir(parents=True, exist_ok=True)
-    (ROOT / "build").mkdir(exist_ok=True)
     for name in which:
+        for block in doc_blocks(DOC, name):
+            run(block)
         if name == "fuzzy":
-            write_fuzzy_spheres()
-        for cmd in COMMANDS[name]:
-            run(cmd)
+            write_fuzzy_distribution()
+    publish(DOC)
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:] or list(COMMANDS))
+    wanted = sys.argv[1:] or list(PARTS)
+    if set(wanted) - set(PARTS):
+        sys.exit(f"unknown part(s) {sorted(set(wanted) - set(PARTS))}; choose from {', '.join(PARTS)}")
+    main(wanted)

@@ -35,8 +35,11 @@ def main():
 @click.option("--subdivisions", type=click.IntRange(2, 6), default=4, show_default=True,
               help="Icosphere subdivision level of the shared tessellation (4: 2562 vertices).")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG scatter plots.")
+@click.option("--meshes", "meshes_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Also write the generated meshes to this folder (OFF, one per shape: a source for the other "
+                   "commands).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.")
-def demo(out_dir, k, subdivisions, no_plots, as_json):
+def demo(out_dir, k, subdivisions, no_plots, meshes_dir, as_json):
     """Figure 3(a) of the paper on the generated two-bump spheres: no input files needed.
 
     Generates 64 unit spheres with two bumps whose sizes form an 8x8 grid, computes area and
@@ -46,7 +49,7 @@ def demo(out_dir, k, subdivisions, no_plots, as_json):
     """
     from .demo import run_demo
 
-    summary = run_demo(out_dir, k=k, subdivisions=subdivisions, plots=not no_plots)
+    summary = run_demo(out_dir, k=k, subdivisions=subdivisions, plots=not no_plots, meshes_dir=meshes_dir)
     if as_json:
         click.echo(json.dumps(summary))
         return

@@ -19,7 +19,8 @@ from .datasets import sphere_bumps
 __all__ = ["run_demo"]
 
 
-def run_demo(out_dir, *, k: int = 40, n: int = 8, subdivisions: int = 4, plots: bool = True) -> dict:
+def run_demo(out_dir, *, k: int = 40, n: int = 8, subdivisions: int = 4, plots: bool = True,
+             meshes_dir=None) -> dict:
     """Run the Figure 3(a) experiment and write its results to ``out_dir``.
 
     Parameters
@@ -32,6 +33,8 @@ def run_demo(out_dir, *, k: int = 40, n: int = 8, subdivisions: int = 4, plots: 
         Grid side (``n * n`` shapes).
     subdivisions : int
         Icosphere level of the shared tessellation.
+    meshes_dir : path, optional
+        Also write the generated meshes there (``<name>.off``).
 
     Returns
     -------
@@ -42,6 +45,12 @@ def run_demo(out_dir, *, k: int = 40, n: int = 8, subdivisions: int = 4, plots: 
     seconds = {}
     t0 = time.perf_counter()
     coll = sphere_bumps(n, subdivisions=subdivisions)
+    if meshes_dir is not None:
+        from .mesh import save_mesh
+
+        Path(meshes_dir).mkdir(parents=True, exist_ok=True)
+        for m in coll.meshes:
+            save_mesh(m, Path(meshes_dir) / f"{m.name}.off")
     seconds["generate"] = time.perf_counter() - t0
     ds = compute_differences(coll.meshes, base=0, option="auto", k=k)
     seconds.update(ds.seconds)

@@ -51,7 +51,7 @@ def _shape_of(token: str, names: list, where: str) -> str:
                       f"{', '.join(names[:6])}{'...' if len(names) > 6 else ''}")
 
 
-def make_manifest(folder, out, *, shapes: str = "*", map: str | None = None, pairs: str | None = None,
+def make_manifest(folder, out, *, shapes=("*",), map: str | None = None, pairs: str | None = None,
                   correspondence: str | None = None, one_based: bool | None = None,
                   base: str | None = None) -> dict:
     """A manifest (as a dict) for the meshes of ``folder``, with paths relative to ``out``'s folder.
@@ -62,9 +62,10 @@ def make_manifest(folder, out, *, shapes: str = "*", map: str | None = None, pai
         Where the meshes are.
     out : path
         Where the manifest will be written (only its folder matters here).
-    shapes : str
-        Glob pattern of the mesh files inside ``folder`` (default: all of
-        ``.off/.obj/.ply/.stl``), in natural name order.
+    shapes : str or sequence of str
+        Glob patterns of the mesh files inside ``folder`` (default: all of
+        ``.off/.obj/.ply/.stl``): the shapes in the order of the patterns,
+        each pattern's matches in natural name order.
     map : str, optional
         Per-shape correspondence file pattern, relative to ``folder``, with
         ``{name}`` (the file stem).
@@ -84,11 +85,14 @@ def make_manifest(folder, out, *, shapes: str = "*", map: str | None = None, pai
     if map is not None and pairs is not None:
         raise SourceError("give either a per-shape map pattern or a pairs pattern, not both")
     root = Path(os.fspath(out)).parent
-    files = [Path(f) for f in glob.glob(str(folder / shapes))]
-    files = sorted((f for f in files if f.suffix.lower() in SUPPORTED_SUFFIXES and f.is_file()),
-                   key=lambda f: natural_key(f.name))
-    if not files:
-        raise SourceError(f"{folder}: no mesh file ({', '.join(SUPPORTED_SUFFIXES)}) matches {shapes!r}")
+    files = []
+    for pattern in [shapes] if isinstance(shapes, str) else list(shapes):
+        hits = [Path(f) for f in glob.glob(str(folder / pattern))]
+        hits = sorted((f for f in hits if f.suffix.lower() in SUPPORTED_SUFFIXES and f.is_file()),
+                      key=lambda f: natural_key(f.name))
+        if not hits:
+            raise SourceError(f"{folder}: no mesh file ({', '.join(SUPPORTED_SUFFIXES)}) matches {pattern!r}")
+        files += [f for f in hits if f not in files]
     names = [f.stem for f in files]
     if correspondence is None:
         suffix = Path(map).suffix.lower() if map else ""

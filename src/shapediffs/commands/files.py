@@ -20,7 +20,9 @@ __all__ = ["export", "manifest", "register"]
 @click.argument("folder", type=click.Path(file_okay=False, path_type=str))
 @click.option("--out", required=True, type=click.Path(dir_okay=False, path_type=str),
               help="Manifest to write (.toml, .yaml or .yml); its paths are relative to it.")
-@click.option("--shapes", default="*", show_default=True, help="Glob pattern of the mesh files inside FOLDER.")
+@click.option("--shapes", multiple=True,
+              help="Glob pattern of mesh files inside FOLDER (repeatable: the shapes in the order given, each "
+                   "pattern's matches in natural name order; default: every mesh file).")
 @click.option("--map", "map_pattern", default=None,
               help="Per-shape correspondence file, relative to FOLDER, with {name} (the file stem), "
                    "e.g. 'corres/{name}.vts'.")
@@ -44,7 +46,7 @@ def manifest(folder, out, shapes, map_pattern, pairs, correspondence, one_based,
     from ..sources import load_source
 
     with cli_errors():
-        m = make_manifest(folder, out, shapes=shapes, map=map_pattern, pairs=pairs, correspondence=correspondence,
+        m = make_manifest(folder, out, shapes=shapes or ("*",), map=map_pattern, pairs=pairs, correspondence=correspondence,
                           one_based=one_based, base=base)
         write_manifest(out, m)
         src = load_source(out)
