@@ -16,6 +16,7 @@ __all__ = [
     "ROI_COLORS",
     "UP_AXES",
     "pca_scatter",
+    "region_outline",
     "render_grid",
     "render_row",
     "render_scalar",
@@ -90,12 +91,44 @@ def pca_scatter(coords, labels, explained_variance_ratio, path, *, title: str = 
     return save_figure(fig, path)
 
 
+def _eye(elev, azim):
+    e, a = np.radians(elev), np.radians(azim)
+    return np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+
+
+def _frame(ax, v, elev, azim, zoom=1.0):
+    """Orthographic view of the box around ``v`` with its true proportions."""
+    lo, hi = v.min(0), v.max(0)
+    span = np.maximum(hi - lo, 1e-9 * max(float(np.ptp(v)), 1e-300))
+    ax.set_xlim(lo[0], lo[0] + span[0])
+    ax.set_ylim(lo[1], lo[1] + span[1])
+    ax.set_zlim(lo[2], lo[2] + span[2])
+    ax.set_proj_type("ortho")
+    ax.view_init(elev=elev, azim=azim)
+    ax.set_box_aspect(tuple(span), zoom=zoom)
+    ax.set_axis_off()
+
+
+def _cropped(fig, pad: int = 4) -> np.ndarray:
+    """The figure's pixels (RGBA), cropped to what is not background."""
+    fig.canvas.draw()
+    img = np.asarray(fig.canvas.buffer_rgba()).copy()
+    ink = (img[..., 3] > 0) & (img[..., :3].min(axis=2) < 250)
+    rows, cols = np.flatnonzero(ink.any(axis=1)), np.flatnonzero(ink.any(axis=0))
+    if rows.size == 0:
+        return img
+    r0, r1 = max(rows[0] - pad, 0), min(rows[-1] + pad + 1, img.shape[0])
+    c0, c1 = max(cols[0] - pad, 0), min(cols[-1] + pad + 1, img.shape[1])
+    return img[r0:r1, c0:c1]
+
+
 def render_scalar(mesh, values, path, *, views=((20, -60), (20, 120), (80, 0)), cmap="coolwarm",
-                  title: str = "", vmin=None, vmax=None):
-    """Paint a per-vertex function on a mesh from several viewpoints.
+                  title: str = "", vmin=None, vmax=None, label: str = "", panel_height: float = 2.6):
+    """Paint a per-vertex function on a mesh from several viewpoints, with a labelled colour bar.
 
     Blue is low, red is high (``coolwarm``). Faces take the mean of their
-    vertices' values.
+    vertices' values. Each view is an orthographic rendering cropped to the
+    mesh, so the panels are framed tightly whatever the mesh's proportions.
 
     Parameters
     ----------
@@ -103,6 +136,10 @@ def render_scalar(mesh, values, path, *, views=((20, -60), (20, 120), (80, 0)), 
     values : (n_vertices,) array
     path : output PNG path
     views : sequence of (elevation, azimuth) in degrees
+    label : str
+        Written along the colour bar (what the colours measure).
+    panel_height : float
+        Height of the pictures in inches.
     """
     plt = _pyplot()
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
@@ -119,26 +156,29 @@ def render_scalar(mesh, values, path, *, views=((20, -60), (20, 120), (80, 0)), 
     # simple Lambert shading keeps the shape readable
     n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-    center = v.mean(0)
-    extent = (v.max(0) - v.min(0)).max() / 2
-    fig = plt.figure(figsize=(3.4 * len(views), 3.6))
-    for i, (elev, azim) in enumerate(views):
-        ax = fig.add_subplot(1, len(views), i + 1, projection="3d")
-        e, a = np.radians(elev), np.radians(azim)
-        eye = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
-        shade = 0.55 + 0.45 * np.abs(n @ eye)
+    pictures = []
+    for elev, azim in views:
+        one = plt.figure(figsize=(6, 6), dpi=130)
+        ax = one.add_axes([0, 0, 1, 1], projection="3d")
+        shade = 0.55 + 0.45 * np.abs(n @ _eye(elev, azim))
         c = colors.copy()
         c[:, :3] *= shade[:, None]
-        pc = Poly3DCollection(v[f], facecolors=c, edgecolors="none", linewidths=0)
-        ax.add_collection3d(pc)
-        ax.set_xlim(center[0] - extent, center[0] + extent)
-        ax.set_ylim(center[1] - extent, center[1] + extent)
-        ax.set_zlim(center[2] - extent, center[2] + extent)
-        ax.view_init(elev=elev, azim=azim)
-        ax.set_box_aspect((1, 1, 1))
+        ax.add_collection3d(Poly3DCollection(v[f], facecolors=c, edgecolors="none", linewidths=0))
+        _frame(ax, v, elev, azim)
+        pictures.append(_cropped(one))
+        plt.close(one)
+    widths = [p.shape[1] / p.shape[0] for p in pictures]
+    bar = 0.08
+    fig = plt.figure(figsize=(panel_height * (sum(widths) + 0.05 * len(widths)) + 1.2,
+                              panel_height + (0.4 if title else 0.1)))
+    grid = fig.add_gridspec(1, len(views) + 1, width_ratios=[*widths, bar], wspace=0.05)
+    for i, p in enumerate(pictures):
+        ax = fig.add_subplot(grid[0, i])
+        ax.imshow(p, interpolation="antialiased")
         ax.set_axis_off()
-    sm = plt.cm.ScalarMappable(norm=norm, cmap=cm)
-    fig.colorbar(sm, ax=fig.axes, shrink=0.6, pad=0.02)
+    cb = fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cm), cax=fig.add_subplot(grid[0, -1]))
+    if label:
+        cb.set_label(label)
     if title:
         fig.suptitle(title)
     return save_figure(fig, path)
@@ -148,8 +188,36 @@ def render_scalar(mesh, values, path, *, views=((20, -60), (20, 120), (80, 0)), 
 ROI_COLORS = ("#c9c9cf", "#d62728")
 
 
+def region_outline(vertices, faces, values, level: float = 0.5, facing=None) -> np.ndarray:
+    """Segments ``(m, 2, 3)`` of the curve where the per-vertex ``values`` cross ``level`` (a region's outline).
+
+    Each face whose vertices lie on both sides contributes the segment between
+    the two points where ``values``, linear on the face, equals ``level``.
+    ``facing`` (a direction) keeps only the faces whose normal points to it.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces)
+    x = np.asarray(values, dtype=np.float64)[f] - level  # (n_faces, 3)
+    above = x > 0
+    mixed = above.any(axis=1) & ~above.all(axis=1)
+    if facing is not None:
+        nrm = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+        mixed &= nrm @ np.asarray(facing, dtype=np.float64) > 0
+    segs = []
+    for fi in np.flatnonzero(mixed):
+        pts = []
+        for a, b in ((0, 1), (1, 2), (2, 0)):
+            if above[fi, a] != above[fi, b]:
+                t = x[fi, a] / (x[fi, a] - x[fi, b])
+                pts.append(v[f[fi, a]] + t * (v[f[fi, b]] - v[f[fi, a]]))
+        if len(pts) == 2:
+            segs.append(pts)
+    return np.asarray(segs, dtype=np.float64).reshape(-1, 2, 3)
+
+
 def render_grid(rows, path, *, values=None, titles=None, view=(10.0, -90.0), up: str = "z", cmap="roi",
-                vmin=0.0, vmax=1.0, panel_size: float = 2.0, suptitle: str = "", row_labels=None):
+                vmin=0.0, vmax=1.0, panel_size: float = 2.0, suptitle: str = "", row_labels=None,
+                outline: bool = False):
     """Render rows of meshes, optionally painted with per-vertex values.
 
     Parameters
@@ -165,8 +233,13 @@ def render_grid(rows, path, *, values=None, titles=None, view=(10.0, -90.0), up:
         The meshes' up axis.
     row_labels : sequence of str, optional
         Written at the left of each row.
+    outline : bool
+        ``values`` are regions (1 inside, 0 outside): draw each as a red
+        outline (:func:`region_outline`, on the faces turned to the viewer)
+        over a faint tint instead of painting it, so the shape inside stays
+        visible.
     """
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
 
     plt = _pyplot()
     R = np.array(UP_AXES[up], dtype=np.float64)
@@ -191,12 +264,23 @@ def render_grid(rows, path, *, values=None, titles=None, view=(10.0, -90.0), up:
             nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
             shade = 0.35 + 0.65 * np.abs(nrm @ eye)
             val = None if values is None else values[i][j]
+            grey = np.tile([0.79, 0.79, 0.81, 1.0], (len(f), 1))
             if val is None:
-                c = np.tile([0.79, 0.79, 0.81, 1.0], (len(f), 1))
+                c = grey
+            elif outline:
+                inside = np.clip(np.asarray(val, dtype=np.float64)[f].mean(axis=1), 0, 1)[:, None]
+                c = grey.copy()
+                c[:, :3] = (1 - 0.18 * inside) * grey[:, :3] + 0.18 * inside * np.array([0.84, 0.15, 0.16])
             else:
                 c = cm(norm(np.asarray(val, dtype=np.float64)[f].mean(axis=1)))
             c[:, :3] *= shade[:, None]
             ax.add_collection3d(Poly3DCollection(v[f], facecolors=c, edgecolors="none", linewidths=0))
+            if val is not None and outline:
+                segs = region_outline(v, f, val, facing=eye)
+                if len(segs):
+                    ax.computed_zorder = False  # the outline over the surface it lies on
+                    ax.add_collection3d(Line3DCollection(segs + 1e-3 * extent * eye, colors=ROI_COLORS[1],
+                                                         linewidths=1.4, zorder=3))
             center = (v.max(0) + v.min(0)) / 2
             for setlim, cc in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), center):
                 setlim(cc - extent, cc + extent)

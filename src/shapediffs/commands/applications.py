@@ -236,7 +236,7 @@ def explore(store, rois, like, combine, magnify_name, factor, literal, interp, s
             values = [union.astype(float)] + [_roi_on(coll, n, union) for n in given + names]
             titles = ([f"ROI on {diffs.base}"] + [f"input {n}" for n in given]
                       + [f"{n}\n{d:.3g}" for n, d in zip(names, dists)])
-            render_row(meshes, out, values=values, titles=titles, view=vw, up=up, suptitle=label)
+            render_row(meshes, out, values=values, titles=titles, view=vw, up=up, suptitle=label, outline=True)
             res["out"] = os.fspath(out)
     if as_json:
         echo_json(res)

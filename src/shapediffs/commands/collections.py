@@ -265,6 +265,7 @@ def variability(store, kind, out, t, components, views, up, source, as_json):
             from ..plots import render_scalar, upright
 
             render_scalar(upright(mesh, up), values, out, views=vw,
+                          label=f"{kind} variability (t = {summary['t']:.3g})",
                           title=f"{kind} variability on base {summary['base']!r} ({len(summary['names'])} shapes)")
             summary["out"] = os.fspath(out)
     warn(summary["dominant"])
