@@ -1,9 +1,10 @@
 """The ``shapediffs`` command.
 
 ``shapediffs demo --out DIR`` runs the main job on the embedded default
-collection.  Further commands (``compute``, ``pca``, ``variability``,
-``explore``, ``analogy``, ``align``) are registered from their own modules
-when present.
+collection.  The other commands (``compute``, ``pca``, ``variability``,
+``explore``, ``analogy``, ``align``, ``manifest``, ``export``) are registered
+from the modules of :data:`COMMAND_MODULES`; their shared plumbing is
+:mod:`shapediffs.commands._common`.
 """
 
 from __future__ import annotations
@@ -72,11 +73,7 @@ COMMAND_MODULES = (
 )
 
 for _mod in COMMAND_MODULES:
-    try:
-        importlib.import_module(_mod).register(main)
-    except ModuleNotFoundError as exc:  # module not written yet
-        if exc.name not in (_mod, _mod.rsplit(".", 1)[0]):
-            raise
+    importlib.import_module(_mod).register(main)
 
 
 if __name__ == "__main__":  # pragma: no cover
