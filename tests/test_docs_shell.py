@@ -91,7 +91,6 @@ def test_the_rules_are_found():
 @pytest.mark.slow
 @pytest.mark.parametrize("doc", DOCS, ids=[d.relative_to(ROOT).as_posix() for d in DOCS])
 def test_doc_shell_blocks_run_from_a_fresh_clone(doc, tmp_path):
-    text = doc.read_text()
     for folder in sorted(set(re.findall(r"\.\./shared/data/([A-Za-z0-9_.-]+)", "".join(bash_blocks(doc))))):
         if not (ROOT.parent / "shared" / "data" / folder).is_dir():
             pytest.skip(f"{doc.name} needs ../shared/data/{folder} (not found)")
@@ -115,4 +114,3 @@ def test_doc_shell_blocks_run_from_a_fresh_clone(doc, tmp_path):
     created = sorted(set(after) - set(before))
     assert not changed and not created, (f"{doc.name}: its commands wrote outside build/: changed {changed[:5]}, "
                                          f"created {created[:5]}")
-    assert text == doc.read_text()
