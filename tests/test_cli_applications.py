@@ -27,7 +27,7 @@ def _run(args):
 def _ok(args):
     res = _run(args)
     assert res.exit_code == 0, res.output
-    return res.output
+    return res.stdout  # progress bars and warnings go to stderr
 
 
 @pytest.fixture(scope="module")
