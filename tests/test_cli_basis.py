@@ -141,3 +141,26 @@ def test_tosca_michael_outlier_with_lb_hat_gone_with_auto(tmp_path):
         _ok("compute", tmp_path / "m.toml", "--store", store, "--basis", option, "-k", 40, "-q")
         res = json.loads(_ok("pca", store, "--kind", "conformal", "--json").stdout)
         assert [d["name"] for d in res["dominant"]] == dominant, res["dominant"]
+
+
+def _rate(rng, n, dims, trials, shift=0.0):
+    """Fraction of Gaussian clouds (n members, ``dims`` unit-variance directions) in which member 0 (moved by
+    ``shift`` times the others' RMS distance from their mean) is flagged, or any member when ``shift`` is 0."""
+    hits = 0
+    for _ in range(trials):
+        X = np.zeros((n, 4, 4))
+        X.reshape(n, 16)[:, :dims] = rng.normal(size=(n, dims))
+        X[0, 0, 0] += shift * np.sqrt(dims)
+        dom = [d["index"] for d in DifferencePCA().fit(X).dominant_members()]
+        hits += (0 in dom) if shift else bool(dom)
+    return hits / trials
+
+
+def test_dominance_rule_rates_stated_in_the_docs():
+    """docs/collections.md: few false alarms on Gaussian clouds; a member 8 times their spread away is found."""
+    rng = np.random.default_rng(0)
+    assert _rate(rng, 10, 3, 300) == 0.0
+    assert _rate(rng, 20, 1, 300) <= 0.02
+    assert _rate(rng, 10, 1, 300) <= 0.08
+    assert _rate(rng, 10, 1, 300, shift=8.0) >= 0.95 and _rate(rng, 10, 3, 300, shift=8.0) >= 0.95
+    assert DifferencePCA().fit(rng.normal(size=(7, 2, 2)) * [[100, 0], [0, 0]]).dominant_members() == []  # < 8

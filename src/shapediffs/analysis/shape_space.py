@@ -122,8 +122,8 @@ class DifferencePCA:
         at least :data:`MIN_MEMBERS_FOR_DOMINANCE` members. On Gaussian clouds
         (simulated) it fires for 4-6% of 8-10 members spread along one
         direction, 1% of 20, and practically never with three or more
-        significant directions, while a member 8 standard deviations out is
-        found 98-100% of the time.
+        significant directions, while a member 8 times the others' RMS distance
+        away is found 95-100% of the time.
 
         Returns
         -------
