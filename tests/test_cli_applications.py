@@ -56,7 +56,7 @@ def collections(tmp_path_factory):
     ub /= np.linalg.norm(ub, axis=1, keepdims=True)
     np.savetxt(root / "cross.txt", cKDTree(ua).query(ub)[1], fmt="%d")
     truth = {sph.names[s]: ell_names[s] for s in range(16)}
-    return dict(root=root, sph=sph, truth=truth, bump1=bump1, bump2=bump2, ell_names=ell_names)
+    return {"root": root, "sph": sph, "truth": truth, "bump1": bump1, "bump2": bump2, "ell_names": ell_names}
 
 
 def _row(name):

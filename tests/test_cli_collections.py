@@ -8,8 +8,8 @@ import shutil
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
 from conftest import shared_data
+
 from shapediffs import load_mesh
 from shapediffs.analysis.shape_space import DifferencePCA
 from shapediffs.cli import main
