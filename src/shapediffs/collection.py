@@ -16,6 +16,12 @@ Basis options (Section 5), named as on the command line:
 ``"hat"``
     Hat basis everywhere (Option 1): exact but ``n x n``; differences are kept
     as operators, not stacked.
+``"auto"`` (the default)
+    ``"lb-hat"`` for one tessellation (every correspondence the identity:
+    ``None``, a folder or manifest with ``correspondence = "identical"``),
+    ``"lb"`` otherwise (p2p, template, fuzzy maps): a hat basis on the
+    members carries every error of such a map into the difference, while a
+    member's own LB basis smooths it (:func:`resolve_option`).
 """
 
 from __future__ import annotations
@@ -40,9 +46,13 @@ __all__ = [
     "base_basis",
     "compute_differences",
     "member_differences",
+    "mesh_fault",
+    "mesh_warning_summary",
+    "option_note",
+    "resolve_option",
 ]
 
-BASIS_OPTIONS = ("lb", "lb-hat", "hat")
+BASIS_OPTIONS = ("auto", "lb", "lb-hat", "hat")
 
 
 def _check_option(option: str) -> str:
@@ -69,8 +79,9 @@ class DifferenceOptions:
 
     Attributes
     ----------
-    option : {"lb", "lb-hat", "hat"}
-        Basis option of Section 5 (see the module docstring).
+    option : {"auto", "lb", "lb-hat", "hat"}
+        Basis option of Section 5 (see the module docstring); ``"auto"`` is
+        resolved per collection by :func:`resolve_option`.
     k : int
         Eigenfunctions on the base (LB options).
     k_target : int, optional
@@ -90,7 +101,7 @@ class DifferenceOptions:
         is estimated (:class:`Estimate`); default ``MatchOptions()``.
     """
 
-    option: str = "lb-hat"
+    option: str = "auto"
     k: int = 64
     k_target: int | None = None
     laplacian: str = "auto"
@@ -148,6 +159,29 @@ class DifferenceOptions:
             p["matching"] = json.loads(json.dumps(asdict(m), sort_keys=True, default=str))
             p["match_k"] = [int(x) for x in match_sizes(m)]
         return p
+def resolve_option(option: str, correspondence: str) -> str:
+    """The basis option used for a collection: ``"auto"`` becomes ``"lb-hat"`` or ``"lb"``.
+
+    Parameters
+    ----------
+    option : {"auto", "lb", "lb-hat", "hat"}
+    correspondence : str
+        The collection's correspondence kind: ``"identical"`` (one
+        tessellation) or any map kind (``"p2p"``, ``"template"``, ``"fuzzy"``, ...).
+    """
+    _check_option(option)
+    if option != "auto":
+        return option
+    return "lb-hat" if correspondence == "identical" else "lb"
+
+
+def option_note(option: str, correspondence: str) -> str:
+    """One line saying which basis option a collection uses and how it relates to ``auto``."""
+    auto = resolve_option("auto", correspondence)
+    why = "one tessellation" if correspondence == "identical" else f"{correspondence} maps between meshes"
+    if option == auto:
+        return f"basis {option} (auto: {why})"
+    return f"basis {option} (given; auto would use {auto} for {why})"
 
 
 @dataclass
@@ -196,6 +230,49 @@ class DifferenceSet:
             return self.names.index(name)
         except ValueError:
             raise KeyError(f"no shape named {name!r} in this collection (shapes: {', '.join(self.names[:5])}...)") from None
+
+
+def mesh_fault(message: str) -> str:
+    """The fault named by a :class:`~shapediffs.mesh.MeshWarning` message, without its file and advice."""
+    head, sep, rest = message.partition(": ")
+    text = rest if sep else head
+    return text.split(". ", 1)[0].rstrip(".")
+
+
+def mesh_warning_summary(faults: dict, n_shapes: int, laplacian: str = "auto", *, where: str = "",
+                         first: int = 3) -> str:
+    """One line summarising the mesh warnings of a collection: counts, the first few names, what was done.
+
+    Parameters
+    ----------
+    faults : dict
+        Shape name -> fault (:func:`mesh_fault`), for the shapes that warned, in collection order.
+    n_shapes : int
+        Shapes in the collection.
+    laplacian : str
+        The ``laplacian`` option used: the line says what it did about non-manifold meshes.
+    where : str
+        The collection (e.g. its path), put first.
+    """
+    def names(group):
+        return ", ".join(group[:first]) + (f" and {len(group) - first} more" if len(group) > first else "")
+
+    nonmanifold = [n for n, f in faults.items() if "non-manifold" in f]
+    split = [n for n, f in faults.items() if "component" in f]
+    other = [n for n in faults if n not in nonmanifold and n not in split]
+    parts = []
+    if nonmanifold:
+        did = {"auto": "--laplacian auto used the robust Laplacian on them",
+               "robust": "the robust Laplacian handles them"}.get(
+            laplacian, f"their --laplacian {laplacian} operators may be unreliable (use --laplacian auto)")
+        parts.append(f"{len(nonmanifold)} of {n_shapes} meshes are non-manifold ({names(nonmanifold)}; e.g. "
+                     f"{nonmanifold[0]}: {faults[nonmanifold[0]]}): {did}")
+    if split:
+        parts.append(f"{len(split)} of {n_shapes} meshes have several connected components ({names(split)}): "
+                     "each has one zero eigenvalue per component")
+    if other:
+        parts.append(f"{len(other)} of {n_shapes} meshes warn ({names(other)}; e.g. {other[0]}: {faults[other[0]]})")
+    return (f"{where}: " if where else "") + "; ".join(parts)
 
 
 @dataclass(frozen=True, eq=False)
@@ -305,6 +382,8 @@ def member_result(base: Basis, mesh: Mesh, correspondence=None, options: Differe
 
 def _member_map(base, mesh, correspondence, o, match_basis):
     """``(F, correspondence, match seconds)`` of one member (see :func:`member_result`)."""
+    if o.option == "auto":
+        o = replace(o, option=resolve_option("auto", "identical" if correspondence is None else "map"))
     ops = laplacian_operators(mesh, laplacian=o.laplacian, mass=o.mass)
     try:
         kt = o.member_k(base.size, mesh.n_vertices) if o.option == "lb" else None
@@ -472,6 +551,7 @@ def compute_differences(
     if isinstance(corr[bi], Estimate):
         corr[bi] = None  # the base's map to itself is the identity
     estimate = any(isinstance(c, Estimate) for c in corr)
+    opts = replace(opts, option=resolve_option(opts.option, "identical" if all(c is None for c in corr) else "map"))
     n_workers = default_workers() if workers is None else max(1, int(workers))
     seconds = {}
     pool = None

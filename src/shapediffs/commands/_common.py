@@ -12,6 +12,8 @@ from __future__ import annotations
 import contextlib
 import functools
 import json
+import math
+import warnings
 
 import click
 
@@ -29,6 +31,9 @@ __all__ = [
     "source_options",
     "view_options",
 ]
+
+#: the ``--basis`` choices (:data:`shapediffs.collection.BASIS_OPTIONS`), ``auto`` first
+BASIS_CHOICES = ("auto", "lb", "lb-hat", "hat")
 
 #: exceptions that the library raises for bad input; shown as one-line messages
 ERRORS = (ValueError, RuntimeError, OSError, KeyError, IndexError)
@@ -74,7 +79,7 @@ def maps_option(help: str = MAPS_HELP):
                         show_default=True, help=help)
 
 
-def source_options(func=None, *, k: int = 40, choices=("lb", "lb-hat", "hat")):
+def source_options(func=None, *, k: int = 64, choices=BASIS_CHOICES):
     """``--basis``, ``-k`` and ``--maps`` for a STORE argument that is a source computed in memory.
 
     The decorated command receives them as one keyword ``source``, a dict of
@@ -84,18 +89,79 @@ def source_options(func=None, *, k: int = 40, choices=("lb", "lb-hat", "hat")):
     def decorate(f):
         @functools.wraps(f)
         def wrapper(*args, option, k, maps, **kw):
-            return f(*args, source={"option": option, "k": k, "maps": maps}, **kw)
+            return f(*args, source={"option": option, "k": k, "maps": maps, "progress": True}, **kw)
 
         wrapper = maps_option("Maps when a STORE argument is a source: " + MAPS_HELP)(wrapper)
 
         wrapper = click.option("-k", "k", type=click.IntRange(2, 2000), default=k, show_default=True,
                                help="Base eigenfunctions when a STORE argument is a source.")(wrapper)
-        return click.option("--basis", "option", type=click.Choice(list(choices)), default="lb-hat",
+        return click.option("--basis", "option", type=click.Choice(list(choices)), default="auto",
                             show_default=True,
-                            help="Basis option when a STORE argument is a source (folder or manifest) "
-                                 "computed in memory.")(wrapper)
+                            help="Basis option when a STORE argument is a source (folder or manifest) computed in "
+                                 "memory; auto = lb-hat for one tessellation, lb for maps between meshes.")(wrapper)
 
     return decorate if func is None else decorate(func)
+
+
+def dominance(pca, names) -> list:
+    """The members that dominate a fitted PCA (:meth:`DifferencePCA.dominant_members`), by name, JSON-able."""
+    return [{"name": names[d["index"]],
+             "distance_ratio": d["distance_ratio"] if math.isfinite(d["distance_ratio"]) else None,
+             "variance_share": d["variance_share"]} for d in pca.dominant_members()]
+
+
+def warn(dominant) -> None:
+    """Print one warning line on stderr per dominating member (see :func:`dominance`)."""
+    for d in dominant:
+        ratio = "infinitely" if d["distance_ratio"] is None else f"{d['distance_ratio']:.0f} times"
+        click.echo(f"Warning: shape {d['name']!r} dominates the PCA ({100 * d['variance_share']:.0f}% of the "
+                   f"variance; {ratio} farther from the others than they typically are from each other): check "
+                   "its mesh and map (with maps between different meshes, --basis lb smooths map errors)", err=True)
+
+
+def show_warnings() -> None:
+    """Print the library's warnings as ``Warning: message`` lines on stderr (no source lines)."""
+    from ..mesh import MeshWarning
+
+    original = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, MeshWarning):
+            click.echo(f"Warning: {message}", err=True)
+        else:
+            original(message, category, filename, lineno, file, line)
+
+    if getattr(warnings.showwarning, "__module__", None) != __name__:
+        warnings.showwarning = show
+
+
+@contextlib.contextmanager
+def busy(what: str):
+    """Say on stderr that a long in-memory step runs, with its elapsed time (ticking on a terminal)."""
+    import sys
+    import threading
+    import time
+
+    t0 = time.perf_counter()
+    tty = sys.stderr.isatty()
+    stop = threading.Event()
+
+    def tick():
+        while not stop.wait(0.5):
+            click.echo(f"\r{what}: {time.perf_counter() - t0:.0f} s", err=True, nl=False)
+
+    thread = threading.Thread(target=tick, daemon=True) if tty else None
+    if thread is None:
+        click.echo(f"{what} ...", err=True)
+    else:
+        thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        if thread is not None:
+            thread.join()
+        click.echo(f"{chr(13) if tty else ''}{what}: done in {time.perf_counter() - t0:.1f} s", err=True)
 
 
 def view_options(func):
@@ -122,5 +188,5 @@ def parse_views(views: str, param_hint: str = "--views") -> tuple:
     except ValueError:
         vw = ()
     if not vw or any(len(v) != 2 for v in vw):
-        raise click.BadParameter("use 'elev,azim;elev,azim'", param_hint=param_hint)
+        raise click.BadParameter("use 'ELEV,AZIM;ELEV,AZIM' in degrees", param_hint=param_hint)
     return vw
