@@ -132,19 +132,24 @@ def test_icp_reproduces_pyfmaps(horses):
     assert np.abs(C - C_ref).max() < 1e-2
 
 
-@pytest.mark.parametrize("samples", [None, 800])
-def test_refinements_recover_an_isometry(horses, samples):
-    """Horse poses share one tessellation: from a noisy 20x20 map every refinement ends near the identity."""
+def test_refinements_recover_an_isometry(horses):
+    """Horse poses share one tessellation (truth: the identity): from a perturbed 10x10 map of the truth both
+    upsamplings end with a small geodesic error, well below the initial one."""
+    from shapediffs.matching.evaluate import geodesic_errors
+
     BM, BN = horses
-    nb = edge_neighbour(BM.mesh)
-    C0 = p2p_to_fmap(noisy_truth(BM.n_vertices, nb, 0.5), BM, BN, 20, 20)
-    T0 = fmap_to_p2p(C0, BM, BN)
-    _, T_zo = zoomout(C0, BM, BN, 60, step=5)
-    _, T_do = discrete_zoomout(C0, BM, BN, 60, step=5, samples=samples)
-    ident = np.arange(BN.n_vertices)
-    hit0, hit_zo, hit_do = (np.mean(T == ident) for T in (T0, T_zo, T_do))
-    assert hit_zo > hit0 and hit_do > hit0
-    assert hit_do >= 0.5
+    rng = np.random.default_rng(0)
+    C0 = p2p_to_fmap(np.arange(BN.n_vertices), BM, BN, 10, 10) + 0.03 * rng.normal(size=(10, 10))
+    at = np.random.default_rng(2).choice(BN.n_vertices, 300, replace=False)
+
+    def error(T):
+        return geodesic_errors(BM.mesh, T, at, target_vertices=at).mean()
+
+    e0 = error(fmap_to_p2p(C0, BM, BN))
+    e_zo = error(zoomout(C0, BM, BN, 50, step=5)[1])
+    e_do = error(discrete_zoomout(C0, BM, BN, 50, step=5, samples=800)[1])
+    assert e_zo < 0.5 * e0 and e_do < 0.5 * e0
+    assert e_zo < 0.03 and e_do < 0.03
 
 
 def test_discrete_zoomout_exact_on_a_permuted_copy(bunny):

@@ -34,6 +34,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 
 from ..maps import nearest_neighbors
 from .convert import check_fmap, check_lb_basis
@@ -93,33 +94,41 @@ def farthest_point_samples(vertices: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
-def _search(x, p, q, w_a, w_b, y, r, w_c, z, u, w_d, queries):
-    """Nearest rows for ``w_a||x - p||^2 + w_b||x - q||^2 + w_c||y - r||^2 + w_d||z - u||^2``.
+def _pointwise(C_ab, C_ba, basis_a, basis_b, k, w: DiscreteWeights, queries, points, lam_a=None, lam_b=None):
+    """``T_ba``: for each vertex ``queries[i]`` of shape ``b``, the vertex of ``a`` (among ``points``, all if None)
+    minimising the weighted pointwise energies (module docstring) for ``C_ab: L2(a) -> L2(b)`` ``(k, k)`` and
+    ``C_ba: L2(b) -> L2(a)``.
 
-    ``x, y, z`` are query rows (the ``queries`` subset of them is searched),
-    ``p, q, r, u`` point rows. The first two terms share the query ``x`` and
-    are merged into one block plus one coordinate,
-    ``s||x - (w_a p + w_b q)/s||^2 + (w_a w_b / s)||p - q||^2`` with ``s = w_a + w_b``.
+    The orthogonality and bijectivity terms share the query ``x = Phi_b`` and are merged exactly,
+    ``w_o||x - p||^2 + w_b||x - q||^2 = s||x - (w_o p + w_b q)/s||^2 + (w_o w_b / s)||p - q||^2`` (``s = w_o + w_b``),
+    into one block plus one coordinate.
     """
-    s = w_a + w_b
-    Q = [np.sqrt(s) * x[queries], np.zeros((len(queries), 1))]
-    P = [(w_a * p + w_b * q) / np.sqrt(s), np.sqrt(w_a * w_b / s * ((p - q) ** 2).sum(1))[:, None]]
-    if w_c > 0:
-        Q.append(np.sqrt(w_c) * y[queries])
-        P.append(np.sqrt(w_c) * r)
-    if w_d > 0:
-        Q.append(np.sqrt(w_d) * z[queries])
-        P.append(np.sqrt(w_d) * u)
-    return nearest_neighbors(np.hstack(Q), np.hstack(P))
+    phi_a = basis_a.eigenvectors[:, :k] if points is None else basis_a.eigenvectors[points, :k]
+    x = basis_b.eigenvectors[queries, :k]
+    p, q = phi_a @ C_ab.T, phi_a @ C_ba
+    w_o, w_b = w.orthogonality, w.bijectivity
+    s = w_o + w_b
+    Q = [np.sqrt(s) * x, np.zeros((x.shape[0], 1))]
+    P = [(w_o * p + w_b * q) / np.sqrt(s), np.sqrt(w_o * w_b / s * ((p - q) ** 2).sum(1))[:, None]]
+    if w.proper > 0:
+        Q.append(np.sqrt(w.proper) * (x @ C_ab))
+        P.append(np.sqrt(w.proper) * phi_a)
+    if w.laplacian > 0:
+        Q.append(np.sqrt(w.laplacian) * ((x * lam_b) @ C_ab))
+        P.append(np.sqrt(w.laplacian) * (phi_a * lam_a))
+    found = nearest_neighbors(np.hstack(Q), np.hstack(P))
+    return found if points is None else points[found]
 
 
-def _fit(phi_to, rows, phi_from_pulled):
-    """Least-squares functional map ``X`` with ``phi_to[rows] X ~ phi_from_pulled``."""
-    return np.linalg.lstsq(phi_to[rows], phi_from_pulled, rcond=None)[0]
+def _fit(basis_to, rows, pulled):
+    """Mass-weighted least-squares map ``X`` (``k_to, k_from``) with ``Phi_to[rows] X ~ pulled``.
 
-
-def _scaled_eigenvalues(basis, k, scale):
-    return basis.eigenvalues[:k] * scale
+    With ``rows`` all vertices this is the projection ``Phi_to^T A pulled`` (``Phi^T A Phi = I``).
+    """
+    k = pulled.shape[1]
+    A = basis_to.eigenvectors[rows, :k]
+    Aw = A * basis_to.operators.mass_diagonal[rows, None]
+    return scipy.linalg.solve(Aw.T @ A, Aw.T @ pulled, assume_a="pos")
 
 
 def discrete_zoomout(
@@ -131,6 +140,7 @@ def discrete_zoomout(
     step: int = 1,
     weights: DiscreteWeights | None = None,
     samples: int | None = 2000,
+    sample_points: bool = False,
 ):
     """Refine ``C`` by the Discrete Optimization energies in a growing basis.
 
@@ -176,38 +186,21 @@ def discrete_zoomout(
         sub_N = farthest_point_samples(target_basis.mesh.vertices, samples)
     area_M = source_basis.operators.mass_diagonal.sum()
     area_N = target_basis.operators.mass_diagonal.sum()
-    phi_M_all, phi_N_all = source_basis.eigenvectors, target_basis.eigenvectors
 
     k = C.shape[0]
-    C12 = C
-    C21 = C.T.copy()  # an orthogonal C's inverse
-    all_N = np.arange(n_N)
-
-    def maps(C12, C21, k, q_N, q_M):
-        phi_M, phi_N = phi_M_all[:, :k], phi_N_all[:, :k]
-        lam_M = lam_N = None
-        if w.laplacian > 0:
+    C12, C21 = C, C.T.copy()  # an orthogonal C's inverse
+    lam_M = lam_N = None
+    pts_M, pts_N = (sub_M, sub_N) if sample_points else (None, None)
+    for k_new in [*sizes, None]:
+        if w.laplacian > 0:  # eigenvalues made scale-free: times the area, over the largest in use
             top = max(source_basis.eigenvalues[k - 1] * area_M, target_basis.eigenvalues[k - 1] * area_N, 1e-300)
-            lam_M = _scaled_eigenvalues(source_basis, k, area_M / top)
-            lam_N = _scaled_eigenvalues(target_basis, k, area_N / top)
-        # T21 (queries: vertices of N; points: vertices of M)
-        y = phi_N @ C12 if w.proper > 0 else None
-        z = (phi_N * lam_N) @ C12 if w.laplacian > 0 else None
-        u = phi_M * lam_M if w.laplacian > 0 else None
-        T21 = _search(phi_N, phi_M @ C12.T, phi_M @ C21, w.orthogonality, w.bijectivity,
-                      y, phi_M, w.proper, z, u, w.laplacian, q_N)
-        # T12 (queries: vertices of M; points: vertices of N)
-        y = phi_M @ C21 if w.proper > 0 else None
-        z = (phi_M * lam_M) @ C21 if w.laplacian > 0 else None
-        u = phi_N * lam_N if w.laplacian > 0 else None
-        T12 = _search(phi_M, phi_N @ C21.T, phi_N @ C12, w.orthogonality, w.bijectivity,
-                      y, phi_N, w.proper, z, u, w.laplacian, q_M)
-        return T21, T12
-
-    for k_new in sizes:
-        T21, T12 = maps(C12, C21, k, sub_N, sub_M)
-        C12 = _fit(phi_N_all[:, :k_new], sub_N, phi_M_all[T21, :k_new])
-        C21 = _fit(phi_M_all[:, :k_new], sub_M, phi_N_all[T12, :k_new])
+            lam_M = source_basis.eigenvalues[:k] * (area_M / top)
+            lam_N = target_basis.eigenvalues[:k] * (area_N / top)
+        if k_new is None:  # the final map: every vertex of N against every vertex of M
+            T21 = _pointwise(C12, C21, source_basis, target_basis, k, w, np.arange(n_N), None, lam_M, lam_N)
+            return C12, T21
+        T21 = _pointwise(C12, C21, source_basis, target_basis, k, w, sub_N, pts_M, lam_M, lam_N)
+        T12 = _pointwise(C21, C12, target_basis, source_basis, k, w, sub_M, pts_N, lam_N, lam_M)
+        C12 = _fit(target_basis, sub_N, source_basis.eigenvectors[T21, :k_new])
+        C21 = _fit(source_basis, sub_M, target_basis.eigenvectors[T12, :k_new])
         k = k_new
-    T21, _ = maps(C12, C21, k, all_N, sub_M[:1])
-    return C12, T21
