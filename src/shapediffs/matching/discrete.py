@@ -140,7 +140,7 @@ def discrete_zoomout(
     step: int = 1,
     weights: DiscreteWeights | None = None,
     samples: int | None = 2000,
-    sample_points: bool = False,
+    sample_points: bool = True,
 ):
     """Refine ``C`` by the Discrete Optimization energies in a growing basis.
 

@@ -14,8 +14,10 @@ Stages (each reported to ``progress`` when it starts and timed in
     Laplacian, descriptor-commutativity and orientation energy
     (:func:`~shapediffs.matching.fit.fit_fmap`).
 ``refine``
-    Discrete Optimization with spectral upsampling (default,
-    :func:`~shapediffs.matching.discrete.discrete_zoomout`), ZoomOut, ICP or nothing.
+    Discrete Optimization with spectral upsampling on farthest-point samples
+    (:func:`~shapediffs.matching.discrete.discrete_zoomout`) up to ``k_discrete``
+    functions, then ZoomOut over all vertices up to ``k_final`` (default); or
+    ZoomOut alone, ICP, or nothing.
 ``convert``
     The point-to-point map ``T: N -> M`` of the final ``C``
     (:func:`~shapediffs.matching.convert.fmap_to_p2p`; the discrete refinement
@@ -73,6 +75,9 @@ class MatchOptions:
         Refinement of the fitted map.
     k_final : int
         Size of the refined map (``discrete``, ``zoomout``).
+    k_discrete : int
+        ``discrete`` only: Discrete Optimization upsamples the fitted map to this size, plain
+        ZoomOut (at full resolution) continues to ``k_final``.
     step : int
         Functions added per upsampling iteration.
     samples : int or None
@@ -82,7 +87,7 @@ class MatchOptions:
     icp_iterations : int
         ``icp`` only.
     conversion : {"nn", "adjoint", "bijective"}
-        How the final ``C`` becomes ``T`` (and each ZoomOut / ICP step); not used by ``discrete``.
+        How the final ``C`` becomes ``T`` (and each ZoomOut / ICP step; the discrete stage uses its own energy).
     """
 
     fit: FitOptions = field(default_factory=FitOptions)
@@ -92,6 +97,7 @@ class MatchOptions:
     descriptor_k: int = 128
     refine: str = "discrete"
     k_final: int = 110
+    k_discrete: int = 80
     step: int = 5
     samples: int | None = 2000
     discrete: DiscreteWeights = field(default_factory=DiscreteWeights)
@@ -116,8 +122,14 @@ class MatchOptions:
             k0 = max(self.fit.k_source, self.fit.k_target)
             if self.k_final < k0:
                 raise ValueError(f"MatchOptions.k_final ({self.k_final}) is smaller than the fitted map ({k0})")
-        if self.refine == "discrete" and self.fit.k_source != self.fit.k_target:
-            raise ValueError("MatchOptions: refine='discrete' needs fit.k_source == fit.k_target")
+        if self.refine == "discrete":
+            if self.fit.k_source != self.fit.k_target:
+                raise ValueError("MatchOptions: refine='discrete' needs fit.k_source == fit.k_target")
+            if not self.fit.k_source <= self.k_discrete <= self.k_final:
+                raise ValueError(
+                    f"MatchOptions.k_discrete ({self.k_discrete}) must lie between the fitted map's size "
+                    f"({self.fit.k_source}) and k_final ({self.k_final})"
+                )
 
     def basis_sizes(self, with_descriptors: bool = True) -> tuple[int, int]:
         """Eigenpairs ``(k_M, k_N)`` the two bases need for these options."""
@@ -279,8 +291,10 @@ def match(
     T = None
     if options.refine == "discrete":
         C, T = discrete_zoomout(
-            C, BM, BN, options.k_final, step=options.step, weights=options.discrete, samples=options.samples
+            C, BM, BN, options.k_discrete, step=options.step, weights=options.discrete, samples=options.samples
         )
+        if options.k_final > options.k_discrete:
+            C, T = zoomout(C, BM, BN, options.k_final, step=options.step, conversion=options.conversion)
     elif options.refine == "zoomout":
         C, T = zoomout(C, BM, BN, options.k_final, step=options.step, conversion=options.conversion)
     elif options.refine == "icp":
