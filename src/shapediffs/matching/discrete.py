@@ -24,9 +24,10 @@ terms share their query rows and are merged exactly into one block plus one
 coordinate, so a search has ``2k + 1`` columns (``3k + 1`` with the Laplacian
 term) instead of ``4k``.
 
-For speed the iterations query only farthest-point samples of each mesh
-(``samples``) against all vertices of the other, and fit each functional map
-to its samples by least squares; the final map is one search over all vertices.
+For speed the iterations match farthest-point samples of each mesh
+(``samples``) to samples of the other and fit each functional map to its
+samples by mass-weighted least squares; the final map is one search over all
+vertices.
 """
 
 from __future__ import annotations
@@ -139,8 +140,8 @@ def discrete_zoomout(
     *,
     step: int = 1,
     weights: DiscreteWeights | None = None,
-    samples: int | None = 2000,
-    sample_points: bool = True,
+    samples: int | None = 1000,
+    final_map: bool = True,
 ):
     """Refine ``C`` by the Discrete Optimization energies in a growing basis.
 
@@ -157,13 +158,17 @@ def discrete_zoomout(
     weights : DiscreteWeights, optional
         Default: orthogonality, bijectivity and proper-map terms, weight 1 each.
     samples : int or None
-        Farthest-point samples per mesh queried during the iterations (the
-        final map is searched over all vertices); ``None``: all vertices.
+        Farthest-point samples per mesh: the iterations match samples of one
+        mesh to samples of the other (the final map is searched over all
+        vertices); ``None``: all vertices.
+    final_map : bool
+        Compute the final pointwise map (else ``T`` is None: for a caller that
+        goes on refining ``C``).
 
     Returns
     -------
     C : (k_final, k_final) array, the refined ``C12: L2(M) -> L2(N)``.
-    T : (n_N,) int64 array, ``T: N -> M``.
+    T : (n_N,) int64 array, ``T: N -> M`` (None without ``final_map``).
     """
     w = weights if weights is not None else DiscreteWeights()
     C = check_fmap(C, source_basis, target_basis)
@@ -190,13 +195,15 @@ def discrete_zoomout(
     k = C.shape[0]
     C12, C21 = C, C.T.copy()  # an orthogonal C's inverse
     lam_M = lam_N = None
-    pts_M, pts_N = (sub_M, sub_N) if sample_points else (None, None)
+    pts_M, pts_N = (sub_M, sub_N) if samples is not None else (None, None)
     for k_new in [*sizes, None]:
         if w.laplacian > 0:  # eigenvalues made scale-free: times the area, over the largest in use
             top = max(source_basis.eigenvalues[k - 1] * area_M, target_basis.eigenvalues[k - 1] * area_N, 1e-300)
             lam_M = source_basis.eigenvalues[:k] * (area_M / top)
             lam_N = target_basis.eigenvalues[:k] * (area_N / top)
         if k_new is None:  # the final map: every vertex of N against every vertex of M
+            if not final_map:
+                return C12, None
             T21 = _pointwise(C12, C21, source_basis, target_basis, k, w, np.arange(n_N), None, lam_M, lam_N)
             return C12, T21
         T21 = _pointwise(C12, C21, source_basis, target_basis, k, w, sub_N, pts_M, lam_M, lam_N)

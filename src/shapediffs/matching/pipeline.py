@@ -79,7 +79,9 @@ class MatchOptions:
         ``discrete`` only: Discrete Optimization upsamples the fitted map to this size, plain
         ZoomOut (at full resolution) continues to ``k_final``.
     step : int
-        Functions added per upsampling iteration.
+        Functions added per ZoomOut iteration.
+    discrete_step : int
+        Functions added per Discrete Optimization iteration.
     samples : int or None
         ``discrete`` only: farthest-point samples per mesh in the iterations (None: all vertices).
     discrete : DiscreteWeights
@@ -99,7 +101,8 @@ class MatchOptions:
     k_final: int = 110
     k_discrete: int = 80
     step: int = 5
-    samples: int | None = 2000
+    discrete_step: int = 2
+    samples: int | None = 1000
     discrete: DiscreteWeights = field(default_factory=DiscreteWeights)
     icp_iterations: int = 10
     conversion: str = "nn"
@@ -112,7 +115,7 @@ class MatchOptions:
         for name, allowed in (("descriptor", DESCRIPTORS), ("refine", REFINEMENTS), ("conversion", CONVERSIONS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"MatchOptions.{name} must be one of {allowed}, got {getattr(self, name)!r}")
-        for name in ("n_descriptors", "descriptor_stride", "step", "icp_iterations"):
+        for name in ("n_descriptors", "descriptor_stride", "step", "discrete_step", "icp_iterations"):
             _positive_int(getattr(self, name), name)
         _positive_int(self.descriptor_k, "descriptor_k", 2)
         _positive_int(self.k_final, "k_final", 2)
@@ -290,10 +293,12 @@ def match(
     stage("refine")
     T = None
     if options.refine == "discrete":
+        more = options.k_final > options.k_discrete
         C, T = discrete_zoomout(
-            C, BM, BN, options.k_discrete, step=options.step, weights=options.discrete, samples=options.samples
+            C, BM, BN, options.k_discrete, step=options.discrete_step, weights=options.discrete,
+            samples=options.samples, final_map=not more,
         )
-        if options.k_final > options.k_discrete:
+        if more:
             C, T = zoomout(C, BM, BN, options.k_final, step=options.step, conversion=options.conversion)
     elif options.refine == "zoomout":
         C, T = zoomout(C, BM, BN, options.k_final, step=options.step, conversion=options.conversion)
