@@ -32,10 +32,12 @@ vertices.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+from threadpoolctl import threadpool_limits
 
 from ..maps import nearest_neighbors
 from .convert import check_fmap, check_lb_basis
@@ -192,22 +194,27 @@ def discrete_zoomout(
     area_M = source_basis.operators.mass_diagonal.sum()
     area_N = target_basis.operators.mass_diagonal.sum()
 
+    pts_M, pts_N = (sub_M, sub_N) if samples is not None else (None, None)
+
+    def scaled_eigenvalues(k):
+        """Eigenvalues made scale-free: times the area, over the largest in use (Laplacian term only)."""
+        if w.laplacian == 0:
+            return None, None
+        top = max(source_basis.eigenvalues[k - 1] * area_M, target_basis.eigenvalues[k - 1] * area_N, 1e-300)
+        return source_basis.eigenvalues[:k] * (area_M / top), target_basis.eigenvalues[:k] * (area_N / top)
+
     k = C.shape[0]
     C12, C21 = C, C.T.copy()  # an orthogonal C's inverse
-    lam_M = lam_N = None
-    pts_M, pts_N = (sub_M, sub_N) if samples is not None else (None, None)
-    for k_new in [*sizes, None]:
-        if w.laplacian > 0:  # eigenvalues made scale-free: times the area, over the largest in use
-            top = max(source_basis.eigenvalues[k - 1] * area_M, target_basis.eigenvalues[k - 1] * area_N, 1e-300)
-            lam_M = source_basis.eigenvalues[:k] * (area_M / top)
-            lam_N = target_basis.eigenvalues[:k] * (area_N / top)
-        if k_new is None:  # the final map: every vertex of N against every vertex of M
-            if not final_map:
-                return C12, None
-            T21 = _pointwise(C12, C21, source_basis, target_basis, k, w, np.arange(n_N), None, lam_M, lam_N)
-            return C12, T21
-        T21 = _pointwise(C12, C21, source_basis, target_basis, k, w, sub_N, pts_M, lam_M, lam_N)
-        T12 = _pointwise(C21, C12, target_basis, source_basis, k, w, sub_M, pts_N, lam_N, lam_M)
-        C12 = _fit(target_basis, sub_N, source_basis.eigenvectors[T21, :k_new])
-        C21 = _fit(source_basis, sub_M, target_basis.eigenvectors[T12, :k_new])
-        k = k_new
+    # the sampled iterations are many small dense products: one BLAS thread is faster (much, on a busy machine)
+    with threadpool_limits(1) if samples is not None else contextlib.nullcontext():
+        for k_new in sizes:
+            lam_M, lam_N = scaled_eigenvalues(k)
+            T21 = _pointwise(C12, C21, source_basis, target_basis, k, w, sub_N, pts_M, lam_M, lam_N)
+            T12 = _pointwise(C21, C12, target_basis, source_basis, k, w, sub_M, pts_N, lam_N, lam_M)
+            C12 = _fit(target_basis, sub_N, source_basis.eigenvectors[T21, :k_new])
+            C21 = _fit(source_basis, sub_M, target_basis.eigenvectors[T12, :k_new])
+            k = k_new
+    if not final_map:
+        return C12, None
+    lam_M, lam_N = scaled_eigenvalues(k)  # the final map: every vertex of N against every vertex of M
+    return C12, _pointwise(C12, C21, source_basis, target_basis, k, w, np.arange(n_N), None, lam_M, lam_N)

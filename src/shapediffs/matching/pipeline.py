@@ -57,7 +57,11 @@ def _positive_int(value, name: str, minimum: int = 1) -> None:
 
 @dataclass(frozen=True)
 class MatchOptions:
-    """How :func:`match` estimates a map (defaults: the accuracy targets of docs/matching.md).
+    """How :func:`match` estimates a map.
+
+    Defaults: WKS (100 energies, every 2nd used, 128 eigenpairs) and pyfmaps' README fit (``k = 30``,
+    ``w_descr=1, w_lap=0.1, w_dcomm=1, w_orient=1``); Discrete Optimization 30 -> 80 (2 functions per
+    iteration, 1000 farthest-point samples per mesh); ZoomOut 80 -> 110 over all vertices (10 per iteration).
 
     Attributes
     ----------
@@ -100,7 +104,7 @@ class MatchOptions:
     refine: str = "discrete"
     k_final: int = 110
     k_discrete: int = 80
-    step: int = 5
+    step: int = 10
     discrete_step: int = 2
     samples: int | None = 1000
     discrete: DiscreteWeights = field(default_factory=DiscreteWeights)
