@@ -22,7 +22,7 @@ the functional maps of the new pointwise maps in a basis grown by ``step``
 functions per iteration, as ZoomOut does. The two orthogonality/bijectivity
 terms share their query rows and are merged exactly into one block plus one
 coordinate, so a search has ``2k + 1`` columns (``3k + 1`` with the Laplacian
-term) instead of ``4k``.
+term) instead of ``3k`` (``4k``).
 
 For speed the iterations match farthest-point samples of each mesh
 (``samples``) to samples of the other and fit each functional map to its
