@@ -48,7 +48,7 @@ __all__ = [
     "resolvent_mask",
 ]
 
-_CHUNK_BYTES = 32 * 2**20
+_CHUNK_BYTES = 64 * 2**20
 
 
 def resolvent_mask(source_eigenvalues, target_eigenvalues, gamma: float = 0.5) -> np.ndarray:
@@ -175,14 +175,19 @@ def orientation_operators(eigenvectors, mesh, descr, *, reversing: bool = False)
     coef, pattern = _orientation_pattern(mesh)
     # ``coef`` rows follow the sorted (row, col) keys, which is the CSR order of ``pattern``: stack the d matrices
     # K_s vertically on that pattern and apply them to Phi in one sparse product.
+    # Blocks of descriptors keep the (block, n, k) intermediate near _CHUNK_BYTES on large meshes.
     values = np.asarray(coef @ descr)  # (nnz, d)
     nnz = pattern.nnz
-    indptr = (pattern.indptr[None, :-1] + nnz * np.arange(d)[:, None]).ravel()
-    stacked = sp.csr_matrix(
-        (values.T.ravel(), np.tile(pattern.indices, d), np.append(indptr, d * nnz)), shape=(d * n, n)
-    )
-    kphi = (stacked @ phi).reshape(d, n, k)
-    out = np.matmul(phi.T[None], kphi)
+    out = np.empty((d, k, k))
+    step = _chunk(d, n * k)
+    for lo in range(0, d, step):
+        c = min(step, d - lo)
+        indptr = (pattern.indptr[None, :-1] + nnz * np.arange(c)[:, None]).ravel()
+        stacked = sp.csr_matrix(
+            (values[:, lo : lo + c].T.ravel(), np.tile(pattern.indices, c), np.append(indptr, c * nnz)),
+            shape=(c * n, n),
+        )
+        out[lo : lo + c] = np.matmul(phi.T[None], (stacked @ phi).reshape(c, n, k))
     return -out if reversing else out
 
 
@@ -275,6 +280,18 @@ class _OperatorTerm:
         grad -= self._y_rows.T @ np.ascontiguousarray(r.transpose(1, 0, 2)).reshape(d * k_n, k_m)
         return 0.5 * self.mu * float(np.sum(np.square(r))), self.mu * grad
 
+    def row_blocks(self) -> np.ndarray:
+        """``(k_N, k_M, k_M)``: the Hessian's diagonal blocks, one per row ``i`` of ``C``.
+
+        ``mu (sum_s X_s X_s^T + (sum_s Y_s^T Y_s)_ii I - sum_s (Y_s)_ii (X_s + X_s^T))``.
+        """
+        xx = np.einsum("sab,scb->ac", self.x, self.x)
+        yy_diag = np.einsum("sba,sba->a", self.y, self.y)
+        y_diag = np.einsum("sii->si", self.y)
+        blocks = xx[None] + yy_diag[:, None, None] * np.eye(xx.shape[0])[None]
+        blocks -= np.einsum("si,sab->iab", y_diag, self.x + self.x.transpose(0, 2, 1))
+        return self.mu * blocks
+
     def hessian(self) -> np.ndarray:
         """``(k_N k_M, k_N k_M)`` over ``C.ravel()``: ``mu sum_s (I (x) X X^T + Y^T Y (x) I - Y (x) X - Y^T (x) X^T)``."""
         d, k_m, _ = self.x.shape
@@ -300,15 +317,13 @@ class FmapEnergy:
         Laplacian-commutativity mask.
     mu : (4,) floats
         Effective weights ``(mu_descr, mu_lap, mu_dcomm, mu_orient)`` (already divided by the scales).
-    dcomm, orient : pairs of ``(d, k_M, k_M)``, ``(d', k_N, k_N)`` operator stacks, or None
+    dcomm, orient : pairs of ``(d, k_M, k_M)``, ``(d, k_N, k_N)`` operator stacks, or None
         Required when the matching ``mu`` is positive.
 
     Attributes
     ----------
     shape : (k_N, k_M)
     """
-
-    TERMS = ("descr", "lap", "dcomm", "orient")
 
     def __init__(self, a, b, mask, mu, dcomm=None, orient=None):
         self.a = np.ascontiguousarray(a, dtype=np.float64)
@@ -369,6 +384,24 @@ class FmapEnergy:
     def gradient(self, C) -> np.ndarray:
         """``dE/dC`` ``(k_N, k_M)``."""
         return self.value_and_gradient(C)[1]
+
+    def hessian_product(self, V) -> np.ndarray:
+        """``H V`` ``(k_N, k_M)`` for a direction ``V`` ``(k_N, k_M)``, without forming ``H``."""
+        V = self._as_matrix(V)
+        out = self.mu[0] * (V @ self.a) @ self.a.T + self.mu[1] * (self.mask * V)
+        for term in self._ops.values():
+            out += term.value_and_gradient(V)[1]  # the operator terms are purely quadratic
+        return out
+
+    def row_blocks(self) -> np.ndarray:
+        """``(k_N, k_M, k_M)``: the diagonal blocks of the Hessian, one per row of ``C`` (a block-Jacobi preconditioner)."""
+        k_n, k_m = self.shape
+        idx = np.arange(k_m)
+        blocks = np.broadcast_to(self.mu[0] * (self.a @ self.a.T), (k_n, k_m, k_m)).copy()
+        blocks[:, idx, idx] += self.mu[1] * self.mask
+        for term in self._ops.values():
+            blocks += term.row_blocks()
+        return blocks
 
     @property
     def separable(self) -> bool:
