@@ -100,11 +100,17 @@ def guarded(fn, pair) -> dict:
         return {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=4)}
 
 
+SYM_POINTS = 1000
+
+
 def score(pair, maps: dict, *, geodesics: str = "flip") -> dict:
     """Errors of each map in ``maps`` (name -> T) against the pair's ground truth (and its mirror).
 
-    All maps' distance queries go to one ``pairwise_geodesics`` call, so that a
-    pair of vertices common to several maps is measured once.
+    Direct errors at every ground-truth point; errors against the symmetric
+    ground truth (only used to tell a left/right flip) at ``SYM_POINTS`` random
+    ones (seeded, the same for every map): far pairs are the slow ones to measure.
+    All queries go to one ``pairwise_geodesics`` call, so that a pair of
+    vertices common to several maps is measured once.
 
     Returns name -> ``{"errors", "sym_errors", "eval_s"}`` (normalised errors).
     """
@@ -112,20 +118,25 @@ def score(pair, maps: dict, *, geodesics: str = "flip") -> dict:
     from shapediffs.mesh import load_mesh
 
     mesh = load_mesh(pair.source)
-    truths = [pair.truth] + ([pair.sym] if pair.sym is not None else [])
+    at = pair.target_vertices
+    sub = np.sort(np.random.default_rng(0).choice(at.size, min(SYM_POINTS, at.size), replace=False))
     a, b, slots = [], [], []
     for name, T in maps.items():
-        for j, truth in enumerate(truths):
-            a.append(np.asarray(T)[pair.target_vertices])
-            b.append(truth)
-            slots.append((name, j))
+        T = np.asarray(T)
+        a.append(T[at])
+        b.append(pair.truth)
+        slots.append((name, "errors"))
+        if pair.sym is not None:
+            a.append(T[at[sub]])
+            b.append(pair.sym[sub])
+            slots.append((name, "sym_errors"))
     t0 = time.perf_counter()
     d = pairwise_geodesics(mesh, np.concatenate(a), np.concatenate(b), geodesics=geodesics) / np.sqrt(mesh.area)
     dt = time.perf_counter() - t0
     out = {name: {"errors": None, "sym_errors": None, "eval_s": dt} for name in maps}
-    n = pair.target_vertices.size
-    for i, (name, j) in enumerate(slots):
-        out[name]["sym_errors" if j else "errors"] = d[i * n:(i + 1) * n]
+    ends = np.cumsum([x.size for x in a])
+    for (name, key), lo, hi in zip(slots, np.r_[0, ends[:-1]], ends):
+        out[name][key] = d[lo:hi]
     return out
 
 

@@ -78,7 +78,7 @@ def _tool_record(run, ev):
         "median_x100": _r(100 * np.median(e), 3),
         "max_x100": _r(100 * e.max(), 3),
         "sym_mean_x100": None if s is None else _r(100 * s.mean(), 3),
-        "flipped": None if s is None else bool(s.mean() < e.mean()),
+        "flipped": None if s is None else bool(s.mean() < e.mean()),  # sym_errors: a subset of the points
         "eval_s": _r(ev["eval_s"], 3),
     }
     if "raw_stages_s" in run:
@@ -295,6 +295,8 @@ def parse_args(argv=None):
     p.add_argument("--scape-pairs", type=int, default=10)
     p.add_argument("--tosca-pairs", type=int, default=12)
     p.add_argument("--no-pyfmaps", action="store_true", help="skip the pyfmaps side")
+    p.add_argument("--update", action="store_true",
+                   help="keep the other cases of an existing --out file (replace only the cases run)")
     p.add_argument("--work", type=Path, default=REPO / "build" / "bench_matching", help="generated meshes")
     p.add_argument("--child", help=argparse.SUPPRESS)
     return p.parse_args(argv)
@@ -321,6 +323,13 @@ def main(argv=None):
            "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "loadavg_start": list(os.getloadavg()),
            "machine": machine(), "targets": TARGETS, "pyfmaps_pipeline": pyfmaps_params(args), "geodesics": "flip",
            "cases": {}}
+    if args.update and out.exists():
+        old = json.loads(out.read_text())
+        res["cases"] = old["cases"]
+        res["runs"] = [*old.get("runs", [{k: old[k] for k in ("command", "started", "loadavg_start", "wall_s")
+                                          if k in old}])]
+    res.setdefault("runs", []).append({"command": res["command"], "started": res["started"], "cases": list(cases),
+                                       "loadavg_start": res["loadavg_start"]})
     t0 = time.perf_counter()
     failed = False
     for name in cases:
@@ -336,9 +345,10 @@ def main(argv=None):
             log(f"case {name} failed: {exc}")
         res["wall_s"] = _r(time.perf_counter() - t0, 1)
         res["loadavg_end"] = list(os.getloadavg())
+        res["runs"][-1].update(wall_s=res["wall_s"], loadavg_end=res["loadavg_end"])
         write_json(out, res)
     log(f"wrote {out} ({res['wall_s']} s)")
-    full = not args.quick and not args.only and not args.no_pyfmaps
+    full = not args.quick and not args.no_pyfmaps and (not args.only or (args.update and set(res["cases"]) >= set(CASES)))
     if args.docs == "yes" or (args.docs == "auto" and full):
         _matching_table.rewrite_docs(res, DOCS, BEGIN, END, source=out)
         log(f"rewrote the matching table of {DOCS}")
