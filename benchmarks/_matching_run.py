@@ -232,3 +232,33 @@ def floors(pair, k_basis: int, k_final: int, n_descr: int) -> dict:
                             "refine": f"one NN query of all target vertices in {k_final} dimensions",
                             "p2p": f"one NN query of all target vertices in {k_final} dimensions"},
             "k_basis": k_basis, "k_final": k_final, "n_descr": n_descr}
+
+
+#: Variants of the refinement case: (name, MatchOptions keywords).
+REFINEMENT_VARIANTS = (
+    ("discrete", {"refine": "discrete"}),
+    ("zoomout", {"refine": "zoomout", "conversion": "nn"}),
+    ("zoomout-adjoint", {"refine": "zoomout", "conversion": "adjoint"}),
+    ("zoomout-bijective", {"refine": "zoomout", "conversion": "bijective"}),
+    ("icp", {"refine": "icp", "conversion": "nn"}),
+    ("none", {"refine": "none", "conversion": "nn"}),
+)
+
+
+def run_refinements(pair) -> dict:
+    """Ours with each refinement / conversion of :data:`REFINEMENT_VARIANTS` on one pair, from the same bases.
+
+    The bases are computed once (by the first variant, at the largest sizes any
+    variant needs) and passed to the others, so that the variants differ only
+    in their ``refine`` and ``convert`` stages. Returns name -> ``{"T", "seconds"}``.
+    """
+    from shapediffs.matching.pipeline import MatchOptions, match
+    from shapediffs.mesh import load_mesh
+
+    a, b = load_mesh(pair.source), load_mesh(pair.target)
+    out, bases = {}, {}
+    for name, kw in REFINEMENT_VARIANTS:
+        res = match(a, b, options=MatchOptions(**kw), **bases)
+        bases = {"source_basis": res.source_basis, "target_basis": res.target_basis}
+        out[name] = {"T": np.asarray(res.p2p), "seconds": {k: float(v) for k, v in res.seconds.items()}}
+    return out

@@ -106,6 +106,21 @@ def geodesics_table(c) -> list[str]:
               f"heat / exact median ratio below 0.05: {_f(c['heat_over_exact_median_ratio_below_0.05'], 3)}.")]
 
 
+def refinements_table(c) -> list[str]:
+    if not c or "summary" not in c:
+        return [f"Refinements: {c.get('skipped') or c.get('error', 'not run')}"] if c else []
+    names = ", ".join(p["pair"] for p in c["pairs"])
+    lines = [f"Ours on {len(c['pairs'])} pairs ({names}), one set of bases per pair, each refinement / conversion:",
+             "", "| refinement (conversion) | mean / median / max x100 | flips | refine + convert (s per pair) |",
+             "|---|---|---|---|"]
+    for name, s in c["summary"].items():
+        kw = c["variants"][name]
+        label = kw["refine"] + (f" ({kw['conversion']})" if "conversion" in kw else "")
+        lines.append(f"| {label}{' (default)' if name == 'discrete' else ''} | {_acc(s)} | {_f(s['flips'])} | "
+                     f"{_f(s['refine_convert_s'], 2)} |")
+    return lines
+
+
 def render(res, source) -> str:
     cases = res["cases"]
     m = res["machine"]
@@ -122,6 +137,7 @@ def render(res, source) -> str:
         "", "### Larger meshes", "", *large_table(cases.get("large")),
         "", "### One 5K pair, per stage", "", *speed_table(cases.get("speed")),
         "", "### A 50K-vertex pair (ours, fresh process)", "", *scale_table(cases.get("scale")),
+        "", "### Refinement methods", "", *refinements_table(cases.get("refinements")),
         "", "### Geodesics used for the errors", "", *geodesics_table(cases.get("geodesics")),
     ]
     return "\n".join(parts) + "\n"

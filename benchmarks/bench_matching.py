@@ -18,7 +18,10 @@ Cases (``--only`` takes any of them; default: all):
 ``large``   15K-35K-vertex near-isometric pairs: two FAUST pairs refined to >= 20K vertices, two horse-pose
             pairs (8.4K, the target's vertices shuffled) and the 35K bunny scan against a perturbed, shuffled copy;
 ``speed``   one FAUST pair end to end, per stage, best of two runs per tool, beside each stage's floor;
-``scale``   a FAUST pair refined to >= 50K vertices, ours only, in a fresh process: time and peak memory.
+``scale``   a FAUST pair refined to >= 50K vertices, ours only, in a fresh process: time and peak memory;
+``refinements`` ours with each refinement / conversion (``_matching_run.REFINEMENT_VARIANTS``) on the first
+            ``--refine-pairs`` (5) FAUST_r pairs, from shared bases;
+``geodesics`` the default (edge-flip) geodesics against MMP and heat on 150 points of the first FAUST_r pair.
 
 Results go to a JSON file (written after every case, atomically); a full run
 of every case also rewrites the matching table of ``docs/benchmarks.md``
@@ -47,7 +50,7 @@ import _matching_data as data
 import _matching_run as mr
 import numpy as np
 
-CASES = ("faust", "scape", "tosca", "large", "speed", "scale")
+CASES = ("faust", "scape", "tosca", "large", "speed", "scale", "refinements", "geodesics")
 DOCS = REPO / "docs" / "benchmarks.md"
 BEGIN, END = "<!-- MATCH:BEGIN -->", "<!-- MATCH:END -->"
 CURVE = np.round(np.linspace(0.0, 0.25, 51), 4)  # thresholds of the cumulative curves (fractions of sqrt(area))
@@ -248,6 +251,40 @@ def case_scale(args, work):
             "n_target": data._n_vertices(pair.target), "ours": rec}
 
 
+def case_refinements(args, work):
+    """Ours with every refinement and conversion on the first ``--refine-pairs`` FAUST_r pairs, shared bases."""
+    if args.quick:
+        pairs = [data.generated_pair(362, work)]
+    elif msg := data.missing(data.FAUST):
+        return {"skipped": msg}
+    else:
+        pairs = data.faust_pairs(args.refine_pairs)
+    per = {name: [] for name, _ in mr.REFINEMENT_VARIANTS}
+    records = []
+    for i, pair in enumerate(pairs):
+        runs = mr.run_refinements(pair)
+        evs = mr.score(pair, {k: v["T"] for k, v in runs.items()})
+        rec = {"pair": pair.name}
+        for name, run in runs.items():
+            e, s = evs[name]["errors"], evs[name]["sym_errors"]
+            rec[name] = {"mean_x100": _r(100 * e.mean(), 3), "max_x100": _r(100 * e.max(), 3),
+                         "flipped": None if s is None else bool(s.mean() < e.mean()),
+                         "seconds": {k: _r(v, 4) for k, v in run["seconds"].items()}}
+            per[name].append(rec[name])
+        records.append(rec)
+        log(f"  [{i + 1}/{len(pairs)}] {pair.name}: "
+            + ", ".join(f"{k} {rec[k]['mean_x100']}" for k in runs))
+    summary = {}
+    for name, recs in per.items():
+        means = np.array([r["mean_x100"] for r in recs])
+        secs = [r["seconds"].get("refine", 0.0) + r["seconds"].get("convert", 0.0) for r in recs]
+        flips = [r["flipped"] for r in recs if r["flipped"] is not None]
+        summary[name] = {"mean_x100": _r(means.mean(), 3), "median_x100": _r(np.median(means), 3),
+                         "max_x100": _r(means.max(), 3), "flips": int(sum(flips)) if flips else None,
+                         "refine_convert_s": _r(np.mean(secs), 3)}
+    return {"variants": {k: v for k, v in mr.REFINEMENT_VARIANTS}, "pairs": records, "summary": summary}
+
+
 def case_geodesics(args, work):
     """The default (flip) geodesics against MMP and heat on a sample of the first FAUST pair, for our map."""
     if args.quick:
@@ -287,13 +324,14 @@ def parse_args(argv=None):
     p.add_argument("--quick", action="store_true", help="tiny generated meshes for every case (smoke test)")
     p.add_argument("--out", type=Path, help="results JSON (default benchmarks/results/matching.json, "
                    "matching_quick.json with --quick)")
-    p.add_argument("--only", nargs="+", choices=CASES + ("geodesics",), help="run only these cases")
+    p.add_argument("--only", nargs="+", choices=CASES, help="run only these cases")
     p.add_argument("--docs", choices=("auto", "yes", "no"), default="auto",
                    help="rewrite the matching table of docs/benchmarks.md (auto: full runs of every case)")
     p.add_argument("--table-from", type=Path, help="rewrite the docs table from a saved results file; run nothing")
     p.add_argument("--faust-pairs", type=int, default=20)
     p.add_argument("--scape-pairs", type=int, default=10)
     p.add_argument("--tosca-pairs", type=int, default=12)
+    p.add_argument("--refine-pairs", type=int, default=5)
     p.add_argument("--no-pyfmaps", action="store_true", help="skip the pyfmaps side")
     p.add_argument("--update", action="store_true",
                    help="keep the other cases of an existing --out file (replace only the cases run)")
@@ -317,7 +355,7 @@ def main(argv=None):
     out = args.out or HERE / "results" / ("matching_quick.json" if args.quick else "matching.json")
     work = args.work / ("quick" if args.quick else "full")
     work.mkdir(parents=True, exist_ok=True)
-    cases = args.only or CASES + ("geodesics",)
+    cases = args.only or CASES
     argv_s = " ".join(sys.argv[1:] if argv is None else argv)
     res = {"schema": 1, "command": f"python benchmarks/bench_matching.py {argv_s}".strip(), "quick": args.quick,
            "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "loadavg_start": list(os.getloadavg()),
@@ -334,7 +372,8 @@ def main(argv=None):
     failed = False
     for name in cases:
         log(f"case {name}")
-        fn = {"large": case_large, "speed": case_speed, "scale": case_scale, "geodesics": case_geodesics}.get(name)
+        fn = {"large": case_large, "speed": case_speed, "scale": case_scale, "refinements": case_refinements,
+              "geodesics": case_geodesics}.get(name)
         try:
             res["cases"][name] = fn(args, work) if fn else case_pairs(name, args, work)
         except Exception as exc:  # noqa: BLE001  (one failed case is recorded; the others still run)

@@ -19,7 +19,7 @@ pytestmark = pytest.mark.slow
 
 REPO = Path(__file__).resolve().parent.parent
 BENCH = REPO / "benchmarks" / "bench_matching.py"
-CASES = ("faust", "scape", "tosca", "large", "speed", "scale", "geodesics")
+CASES = ("faust", "scape", "tosca", "large", "speed", "scale", "refinements", "geodesics")
 STAGES = ("load", "bases", "descriptors", "fit", "refine", "p2p")
 
 
@@ -74,6 +74,13 @@ def test_scale_case_reports_time_and_memory(quick):
     o = quick["cases"]["scale"]["ours"]
     assert o["total_s"] > 0 and o["peak_rss_mb"] > 0
     assert o["mean_x100"] >= 0
+
+
+def test_refinements_case(quick):
+    s = quick["cases"]["refinements"]["summary"]
+    assert {"discrete", "zoomout", "icp", "none"} <= set(s)
+    for v in s.values():
+        assert v["mean_x100"] >= 0
 
 
 def test_geodesics_case(quick):
