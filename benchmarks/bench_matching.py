@@ -336,8 +336,42 @@ def parse_args(argv=None):
     p.add_argument("--update", action="store_true",
                    help="keep the other cases of an existing --out file (replace only the cases run)")
     p.add_argument("--work", type=Path, default=REPO / "build" / "bench_matching", help="generated meshes")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="run the cases in this many processes at once (each pair still runs both tools in turn)")
     p.add_argument("--child", help=argparse.SUPPRESS)
     return p.parse_args(argv)
+
+
+#: Rough relative cost of each full case, to share them between ``--jobs`` processes.
+COST = {"faust": 40, "scape": 10, "tosca": 12, "large": 15, "speed": 4, "scale": 5, "refinements": 8, "geodesics": 2}
+
+
+def run_jobs(args, cases, work):
+    """The cases split over ``args.jobs`` subprocesses of this script (longest first); their results merged."""
+    groups = [[] for _ in range(min(args.jobs, len(cases)))]
+    for name in sorted(cases, key=lambda c: -COST.get(c, 1)):
+        min(groups, key=lambda g: sum(COST.get(c, 1) for c in g)).append(name)
+    keep = [f"--{name.replace('_', '-')}={getattr(args, name)}"
+            for name in ("faust_pairs", "scape_pairs", "tosca_pairs", "refine_pairs", "work")]
+    keep += [flag for flag, on in (("--quick", args.quick), ("--no-pyfmaps", args.no_pyfmaps)) if on]
+    procs = []
+    for i, group in enumerate(groups):
+        part = work / f"part{i}.json"
+        part.unlink(missing_ok=True)
+        cmd = [sys.executable, str(Path(__file__).resolve()), *keep, "--only", *group, "--out", str(part),
+               "--docs", "no"]
+        log(f"job {i}: {' '.join(group)}")
+        procs.append((subprocess.Popen(cmd, cwd=REPO), part))
+    cases_out, runs, failed = {}, [], False
+    for proc, part in procs:
+        failed |= proc.wait() != 0
+        if part.exists():
+            r = json.loads(part.read_text())
+            cases_out.update(r["cases"])
+            runs += r["runs"]
+        else:
+            failed = True
+    return cases_out, runs, failed
 
 
 def main(argv=None):
@@ -370,6 +404,11 @@ def main(argv=None):
                                        "loadavg_start": res["loadavg_start"]})
     t0 = time.perf_counter()
     failed = False
+    if args.jobs > 1:
+        parts, runs, failed = run_jobs(args, cases, work)
+        res["cases"].update(parts)
+        res["runs"][-1]["parts"] = runs
+        cases = []
     for name in cases:
         log(f"case {name}")
         fn = {"large": case_large, "speed": case_speed, "scale": case_scale, "refinements": case_refinements,
@@ -386,6 +425,10 @@ def main(argv=None):
         res["loadavg_end"] = list(os.getloadavg())
         res["runs"][-1].update(wall_s=res["wall_s"], loadavg_end=res["loadavg_end"])
         write_json(out, res)
+    res["wall_s"] = _r(time.perf_counter() - t0, 1)
+    res["loadavg_end"] = list(os.getloadavg())
+    res["runs"][-1].update(wall_s=res["wall_s"], loadavg_end=res["loadavg_end"])
+    write_json(out, res)
     log(f"wrote {out} ({res['wall_s']} s)")
     full = not args.quick and not args.no_pyfmaps and (not args.only or (args.update and set(res["cases"]) >= set(CASES)))
     if args.docs == "yes" or (args.docs == "auto" and full):
