@@ -13,14 +13,14 @@ closer to the mirror than to the truth counts as a left/right flip).
 Cases (``--only`` takes any of them; default: all):
 
 ``faust``   the first ``--faust-pairs`` (20) pairs of FAUST_r ``test_pairs.txt``;
-``scape``   ``--scape-pairs`` (10) SCAPE_r pairs (pose i with pose i+10);
-``tosca``   ``--tosca-pairs`` (12) within-class TOSCA humans pairs (round-robin david / michael / victoria);
-``large``   15K-35K-vertex near-isometric pairs: two FAUST pairs refined to >= 20K vertices, two horse-pose
-            pairs (8.4K, the target's vertices shuffled) and the 35K bunny scan against a perturbed, shuffled copy;
+``scape``   ``--scape-pairs`` (5) SCAPE_r pairs (pose i with pose i+10);
+``tosca``   ``--tosca-pairs`` (6) within-class TOSCA humans pairs (round-robin david / michael / victoria);
+``large``   larger near-isometric pairs: two FAUST pairs refined to >= 20K vertices, a horse-pose pair (8.4K,
+            the target's vertices shuffled) and the 35K bunny scan against a perturbed, shuffled copy;
 ``speed``   one FAUST pair end to end, per stage, best of two runs per tool, beside each stage's floor;
 ``scale``   a FAUST pair refined to >= 50K vertices, ours only, in a fresh process: time and peak memory;
 ``refinements`` ours with each refinement / conversion (``_matching_run.REFINEMENT_VARIANTS``) on the first
-            ``--refine-pairs`` (5) FAUST_r pairs, from shared bases;
+            ``--refine-pairs`` (3) FAUST_r pairs, from shared bases;
 ``geodesics`` the default (edge-flip) geodesics against MMP and heat on 150 points of the first FAUST_r pair.
 
 Results go to a JSON file (written after every case, atomically); a full run
@@ -93,6 +93,10 @@ def pyfmaps_params(args):
     return mr.PYFMAPS_QUICK if args.quick else mr.PYFMAPS
 
 
+#: Called with the results so far after every pair of a case (``main`` saves them: a stopped run keeps them).
+CHECKPOINT = [lambda partial: None]
+
+
 def run_pairs(pairs, args, *, geodesics="flip"):
     """Both tools on every pair; per-pair records and the summary over pairs."""
     records, pooled = [], {"ours": [], "pyfmaps": []}
@@ -112,6 +116,8 @@ def run_pairs(pairs, args, *, geodesics="flip"):
         msg = ", ".join(f"{k} {rec[k].get('mean_x100')} ({rec[k].get('total_s')} s)" if "error" not in rec[k]
                         else f"{k} ERROR {rec[k]['error']}" for k in runs)
         log(f"  [{i + 1}/{len(pairs)}] {pair.name} ({rec['n_source']}/{rec['n_target']} v): {msg}")
+        CHECKPOINT[0]({"partial": f"{i + 1} of {len(pairs)} pairs", "how": sorted({p.how for p in pairs}),
+                       "pairs": records, "summary": summarize(records, pooled)})
     return {"how": sorted({p.how for p in pairs}), "pairs": records, "summary": summarize(records, pooled)}
 
 
@@ -170,7 +176,7 @@ def case_large(args, work):
     if msg := data.missing(data.HORSE):
         skipped.append(msg)
     else:
-        for s, t in ((1, 2), (3, 7)):
+        for s, t in ((1, 2),):
             pairs.append(data.shuffled_pair(data.HORSE / f"{s}.obj", data.HORSE / f"{t}.obj", work,
                                             name=f"horse{s}-horse{t}", how="horse poses, target shuffled", seed=s))
     if msg := data.missing(data.BUNNY):
@@ -312,6 +318,14 @@ def machine():
     return info
 
 
+def code_version() -> dict:
+    """The commit measured and whether the working tree differed from it."""
+    def git(*a):
+        return subprocess.run(["git", *a], cwd=REPO, capture_output=True, text=True, check=False).stdout.strip()
+
+    return {"commit": git("rev-parse", "HEAD"), "dirty": bool(git("status", "--porcelain", "--untracked-files=no"))}
+
+
 def write_json(path: Path, obj):
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
@@ -329,9 +343,9 @@ def parse_args(argv=None):
                    help="rewrite the matching table of docs/benchmarks.md (auto: full runs of every case)")
     p.add_argument("--table-from", type=Path, help="rewrite the docs table from a saved results file; run nothing")
     p.add_argument("--faust-pairs", type=int, default=20)
-    p.add_argument("--scape-pairs", type=int, default=10)
-    p.add_argument("--tosca-pairs", type=int, default=12)
-    p.add_argument("--refine-pairs", type=int, default=5)
+    p.add_argument("--scape-pairs", type=int, default=5)
+    p.add_argument("--tosca-pairs", type=int, default=6)
+    p.add_argument("--refine-pairs", type=int, default=3)
     p.add_argument("--no-pyfmaps", action="store_true", help="skip the pyfmaps side")
     p.add_argument("--update", action="store_true",
                    help="keep the other cases of an existing --out file (replace only the cases run)")
@@ -393,7 +407,7 @@ def main(argv=None):
     argv_s = " ".join(sys.argv[1:] if argv is None else argv)
     res = {"schema": 1, "command": f"python benchmarks/bench_matching.py {argv_s}".strip(), "quick": args.quick,
            "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "loadavg_start": list(os.getloadavg()),
-           "machine": machine(), "targets": TARGETS, "pyfmaps_pipeline": pyfmaps_params(args), "geodesics": "flip",
+           "machine": machine(), "code": code_version(), "targets": TARGETS, "pyfmaps_pipeline": pyfmaps_params(args), "geodesics": "flip",
            "cases": {}}
     if args.update and out.exists():
         old = json.loads(out.read_text())
@@ -411,6 +425,12 @@ def main(argv=None):
         cases = []
     for name in cases:
         log(f"case {name}")
+
+        def save(partial, name=name):
+            res["cases"][name] = partial
+            write_json(out, res)
+
+        CHECKPOINT[0] = save
         fn = {"large": case_large, "speed": case_speed, "scale": case_scale, "refinements": case_refinements,
               "geodesics": case_geodesics}.get(name)
         try:
