@@ -451,7 +451,7 @@ def main(argv=None):
     write_json(out, res)
     log(f"wrote {out} ({res['wall_s']} s)")
     full = not args.quick and not args.no_pyfmaps and (not args.only or (args.update and set(res["cases"]) >= set(CASES)))
-    if args.docs == "yes" or (args.docs == "auto" and full):
+    if args.docs == "yes" or (args.docs == "auto" and full and not failed):
         _matching_table.rewrite_docs(res, DOCS, BEGIN, END, source=out)
         log(f"rewrote the matching table of {DOCS}")
     return 1 if failed else 0
