@@ -33,6 +33,8 @@ def accuracy_table(cases) -> list[str]:
         o, p = c["summary"].get("ours"), c["summary"].get("pyfmaps")
         if o is None:
             continue
+        if c.get("partial"):
+            label += f" (stopped after {c['partial']})"
         pp = p or {}
         lines.append(
             f"| {label} | {o['n_pairs']} | {_acc(o)} | {_acc(p) if p else '-'} | {o['pairs_above_8']}, "
@@ -62,7 +64,8 @@ def speed_table(c) -> list[str]:
     if not c or "ours" not in c:
         return []
     o, fl, p = c["ours"]["stages_s"], c["floor"]["stages_s"], c.get("pyfmaps", {}).get("stages_s", {})
-    lines = [f"Pair {c['pair']} ({c['n_source']} / {c['n_target']} vertices), best of two runs per tool:", "",
+    head = f"Pair {c['pair']} ({c['n_source']} / {c['n_target']} vertices), best of {c.get('repeat', 1)} run(s) per tool:"
+    lines = [head, "",
              "| stage | ours (s) | floor (s) | ours / floor | pyfmaps (s) | pyfmaps / ours | floor is |",
              "|---|---|---|---|---|---|---|"]
     for s in STAGES:

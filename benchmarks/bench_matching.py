@@ -13,14 +13,15 @@ closer to the mirror than to the truth counts as a left/right flip).
 Cases (``--only`` takes any of them; default: all):
 
 ``faust``   the first ``--faust-pairs`` (20) pairs of FAUST_r ``test_pairs.txt``;
-``scape``   ``--scape-pairs`` (5) SCAPE_r pairs (pose i with pose i+10);
-``tosca``   ``--tosca-pairs`` (6) within-class TOSCA humans pairs (round-robin david / michael / victoria);
-``large``   larger near-isometric pairs: two FAUST pairs refined to >= 20K vertices, a horse-pose pair (8.4K,
-            the target's vertices shuffled) and the 35K bunny scan against a perturbed, shuffled copy;
-``speed``   one FAUST pair end to end, per stage, best of two runs per tool, beside each stage's floor;
+``scape``   ``--scape-pairs`` (3) SCAPE_r pairs (pose i with pose i+10);
+``tosca``   ``--tosca-pairs`` (3) within-class TOSCA humans pairs (round-robin david / michael / victoria);
+``large``   larger near-isometric pairs: ``--large-faust-pairs`` (1) FAUST pairs refined to >= 20K vertices, a
+            horse-pose pair (8.4K, the target's vertices shuffled) and the 35K bunny scan against a perturbed,
+            shuffled copy (pyfmaps only up to ``--large-pyfmaps-max`` = 30000 vertices);
+``speed``   one FAUST pair end to end, per stage (best of ``--speed-repeat`` runs per tool), beside each stage's floor;
 ``scale``   a FAUST pair refined to >= 50K vertices, ours only, in a fresh process: time and peak memory;
 ``refinements`` ours with each refinement / conversion (``_matching_run.REFINEMENT_VARIANTS``) on the first
-            ``--refine-pairs`` (3) FAUST_r pairs, from shared bases;
+            ``--refine-pairs`` (2) FAUST_r pairs, from shared bases;
 ``geodesics`` the default (edge-flip) geodesics against MMP and heat on 150 points of the first FAUST_r pair.
 
 Results go to a JSON file (written after every case, atomically); a full run
@@ -40,6 +41,11 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+
+# One BLAS / OpenMP thread per process for both tools unless the caller says otherwise: on a shared 2-core
+# machine multi-threaded BLAS under contention is many times slower (docs/benchmarks.md). Set before numpy loads.
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
@@ -97,12 +103,12 @@ def pyfmaps_params(args):
 CHECKPOINT = [lambda partial: None]
 
 
-def run_pairs(pairs, args, *, geodesics="flip"):
-    """Both tools on every pair; per-pair records and the summary over pairs."""
+def run_pairs(pairs, args, *, geodesics="flip", pyfmaps_max=None):
+    """Both tools on every pair (pyfmaps only up to ``pyfmaps_max`` target vertices); records and summary."""
     records, pooled = [], {"ours": [], "pyfmaps": []}
     for i, pair in enumerate(pairs):
         runs = {"ours": mr.guarded(mr.run_ours, pair)}
-        if not args.no_pyfmaps:
+        if not args.no_pyfmaps and (pyfmaps_max is None or data._n_vertices(pair.target) <= pyfmaps_max):
             runs["pyfmaps"] = mr.guarded(lambda p: mr.run_pyfmaps(p, pyfmaps_params(args)), pair)
         ok = {k: v["T"] for k, v in runs.items() if "error" not in v}
         evs = mr.score(pair, ok, geodesics=geodesics) if ok else {}
@@ -171,7 +177,7 @@ def case_large(args, work):
     if msg := data.missing(data.FAUST):
         skipped.append(msg)
     else:
-        for a, b in data.read_pairs(data.FAUST / "test_pairs.txt")[:2]:
+        for a, b in data.read_pairs(data.FAUST / "test_pairs.txt")[:args.large_faust_pairs]:
             pairs.append(data.subdivided_pair(a, b, 20000, work))
     if msg := data.missing(data.HORSE):
         skipped.append(msg)
@@ -185,7 +191,8 @@ def case_large(args, work):
         b = data.BUNNY / "stanford-bunny.obj"
         pairs.append(data.shuffled_pair(b, b, work, name="bunny-perturbed", seed=0, noise=0.05,
                                         how="bunny scan vs a copy: vertices moved by N(0, 0.05 mean edge), shuffled"))
-    out = run_pairs(pairs, args)
+    out = run_pairs(pairs, args, pyfmaps_max=args.large_pyfmaps_max)
+    out["pyfmaps_max_vertices"] = args.large_pyfmaps_max
     if skipped:
         out["skipped"] = skipped
     return out
@@ -203,7 +210,7 @@ def case_speed(args, work):
         if tool == "pyfmaps" and args.no_pyfmaps:
             continue
         best = None
-        for _ in range(1 if args.quick else 2):
+        for _ in range(args.speed_repeat):
             r = fn(pair)
             if best is None or r["total_s"] < best["total_s"]:
                 best = r
@@ -213,7 +220,7 @@ def case_speed(args, work):
     k_basis = k_final
     fl = mr.floors(pair, k_basis, k_final, n_descr=50)
     out = {"pair": pair.name, "n_source": data._n_vertices(pair.source), "n_target": data._n_vertices(pair.target),
-           "floor": {"stages_s": {k: _r(v, 4) for k, v in fl["stages_s"].items()}, "total_s": _r(fl["total_s"], 4),
+           "repeat": args.speed_repeat, "floor": {"stages_s": {k: _r(v, 4) for k, v in fl["stages_s"].items()}, "total_s": _r(fl["total_s"], 4),
                      "definitions": fl["definitions"]}}
     for tool, r in runs.items():
         out[tool] = {"total_s": _r(r["total_s"], 3), "stages_s": {k: _r(v, 4) for k, v in r["stages_s"].items()}}
@@ -343,13 +350,17 @@ def parse_args(argv=None):
                    help="rewrite the matching table of docs/benchmarks.md (auto: full runs of every case)")
     p.add_argument("--table-from", type=Path, help="rewrite the docs table from a saved results file; run nothing")
     p.add_argument("--faust-pairs", type=int, default=20)
-    p.add_argument("--scape-pairs", type=int, default=5)
-    p.add_argument("--tosca-pairs", type=int, default=6)
-    p.add_argument("--refine-pairs", type=int, default=3)
+    p.add_argument("--scape-pairs", type=int, default=3)
+    p.add_argument("--tosca-pairs", type=int, default=3)
+    p.add_argument("--refine-pairs", type=int, default=2)
+    p.add_argument("--large-faust-pairs", type=int, default=1, help="FAUST_r pairs refined to 20K vertices")
+    p.add_argument("--large-pyfmaps-max", type=int, default=30000,
+                   help="run pyfmaps on the larger pairs only up to this many vertices (the 35K bunny: ours only)")
     p.add_argument("--no-pyfmaps", action="store_true", help="skip the pyfmaps side")
     p.add_argument("--update", action="store_true",
                    help="keep the other cases of an existing --out file (replace only the cases run)")
     p.add_argument("--work", type=Path, default=REPO / "build" / "bench_matching", help="generated meshes")
+    p.add_argument("--speed-repeat", type=int, default=1, help="runs per tool in the speed case (the best is kept)")
     p.add_argument("--jobs", type=int, default=1,
                    help="run the cases in this many processes at once (each pair still runs both tools in turn)")
     p.add_argument("--child", help=argparse.SUPPRESS)
@@ -357,7 +368,7 @@ def parse_args(argv=None):
 
 
 #: Rough relative cost of each full case, to share them between ``--jobs`` processes.
-COST = {"faust": 40, "scape": 10, "tosca": 12, "large": 15, "speed": 4, "scale": 5, "refinements": 8, "geodesics": 2}
+COST = {"faust": 40, "scape": 6, "tosca": 6, "large": 14, "speed": 3, "scale": 5, "refinements": 8, "geodesics": 2}
 
 
 def run_jobs(args, cases, work):
@@ -366,7 +377,8 @@ def run_jobs(args, cases, work):
     for name in sorted(cases, key=lambda c: -COST.get(c, 1)):
         min(groups, key=lambda g: sum(COST.get(c, 1) for c in g)).append(name)
     keep = [f"--{name.replace('_', '-')}={getattr(args, name)}"
-            for name in ("faust_pairs", "scape_pairs", "tosca_pairs", "refine_pairs", "work")]
+            for name in ("speed_repeat", "faust_pairs", "scape_pairs", "tosca_pairs", "refine_pairs", "large_faust_pairs",
+                         "large_pyfmaps_max", "work")]
     keep += [flag for flag, on in (("--quick", args.quick), ("--no-pyfmaps", args.no_pyfmaps)) if on]
     procs = []
     for i, group in enumerate(groups):
