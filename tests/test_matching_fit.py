@@ -73,9 +73,9 @@ CASES = [
 
 @pytest.mark.parametrize("k_m,k_n,w,laplacian,orientation", CASES)
 def test_energy_and_gradient_match_pyfmaps(faust, k_m, k_n, w, laplacian, orientation):
+    model = _pyfm_model(faust)  # skips without pyfmaps
     from pyFM.optimize import energy_and_grad_std
 
-    model = _pyfm_model(faust)
     args = _pyfm_energy_args(
         model, k_m, k_n, w, resolvent=laplacian == "resolvent", reversing=orientation == "reversing"
     )
@@ -224,6 +224,35 @@ def test_orientation_term_separates_a_mirror_image(faust):
     resid_pres = np.linalg.norm(C @ G - np.matmul(H, C))
     resid_rev = np.linalg.norm(C @ G + np.matmul(H, C))
     assert resid_rev < 1e-6 * resid_pres
+
+
+def test_operator_blocks_do_not_change_the_operators(monkeypatch):
+    """Large meshes build the operators in blocks (vertices, descriptors): the same numbers as in one piece."""
+    from shapediffs.datasets import sphere_bumps
+    from shapediffs.matching import energy as energy_module
+
+    mesh = sphere_bumps(2, subdivisions=3).meshes[1]
+    phi = np.linalg.qr(np.random.default_rng(2).standard_normal((mesh.n_vertices, 12)))[0]
+    d = np.random.default_rng(3).random((mesh.n_vertices, 7))
+    a = np.full(mesh.n_vertices, 0.5)
+    whole = (energy_module.orientation_operators(phi, mesh, d), energy_module.multiplication_operators(phi, a, d))
+    monkeypatch.setattr(energy_module, "_CHUNK_BYTES", 8 * mesh.n_vertices * 12 * 2)  # 2 descriptors per block
+    blocks = (energy_module.orientation_operators(phi, mesh, d), energy_module.multiplication_operators(phi, a, d))
+    for x, y in zip(whole, blocks):
+        assert np.allclose(x, y, rtol=1e-13, atol=1e-15 * np.abs(x).max())
+    # the multiplication operators are Phi^T A diag(f) Phi
+    assert np.allclose(whole[1][4], phi.T @ (a[:, None] * d[:, 4:5] * phi), rtol=1e-12)
+
+
+def test_fit_does_not_depend_on_arbitrary_choices(faust):
+    """Descriptor column order and a common factor on the weights change nothing."""
+    bM, bN, dM, dN = faust
+    opts = FitOptions(k_source=16, k_target=18)
+    C = fit_fmap(bM, bN, dM, dN, opts)
+    order = np.random.default_rng(5).permutation(dM.shape[1])
+    assert np.allclose(fit_fmap(bM, bN, dM[:, order], dN[:, order], opts), C, rtol=1e-9, atol=1e-12)
+    scaled = FitOptions(k_source=16, k_target=18, w_descr=10, w_lap=1, w_dcomm=10, w_orient=10)
+    assert np.allclose(fit_fmap(bM, bN, dM, dN, scaled), C, rtol=1e-9, atol=1e-12)
 
 
 def test_initial_map_constant_column(faust):
