@@ -131,9 +131,17 @@ def score(pair, maps: dict, *, geodesics: str = "flip") -> dict:
             b.append(pair.sym[sub])
             slots.append((name, "sym_errors"))
     t0 = time.perf_counter()
-    d = pairwise_geodesics(mesh, np.concatenate(a), np.concatenate(b), geodesics=geodesics) / np.sqrt(mesh.area)
+    used = geodesics
+    try:
+        d = pairwise_geodesics(mesh, np.concatenate(a), np.concatenate(b), geodesics=geodesics)
+    except ValueError as exc:  # flip geodesics on a non-manifold mesh (SCAPE_r has some): heat instead, recorded
+        if geodesics != "flip" or "edge-manifold" not in str(exc):
+            raise
+        used = "heat"
+        d = pairwise_geodesics(mesh, np.concatenate(a), np.concatenate(b), geodesics="heat")
+    d = d / np.sqrt(mesh.area)
     dt = time.perf_counter() - t0
-    out = {name: {"errors": None, "sym_errors": None, "eval_s": dt} for name in maps}
+    out = {name: {"errors": None, "sym_errors": None, "eval_s": dt, "geodesics": used} for name in maps}
     ends = np.cumsum([x.size for x in a])
     for (name, key), lo, hi in zip(slots, np.r_[0, ends[:-1]], ends):
         out[name][key] = d[lo:hi]

@@ -89,6 +89,7 @@ def _tool_record(run, ev):
         "sym_mean_x100": None if s is None else _r(100 * s.mean(), 3),
         "flipped": None if s is None else bool(s.mean() < e.mean()),  # sym_errors: a subset of the points
         "eval_s": _r(ev["eval_s"], 3),
+        "geodesics": ev["geodesics"],
     }
     if "raw_stages_s" in run:
         rec["raw_stages_s"] = {k: _r(v, 4) for k, v in run["raw_stages_s"].items()}

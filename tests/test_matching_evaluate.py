@@ -198,6 +198,20 @@ def test_bad_input_is_named():
         geodesic_errors(m, np.zeros(3, int), np.zeros(2, int), target_vertices=[0, 5])
 
 
+def test_flip_on_a_non_manifold_mesh_is_a_clear_error():
+    m, _ = grid(5)
+    e = np.sort(np.concatenate([m.faces[:, [0, 1]], m.faces[:, [1, 2]], m.faces[:, [2, 0]]]), axis=1)
+    edges, counts = np.unique(e, axis=0, return_counts=True)
+    i, j = edges[np.flatnonzero(counts == 2)[0]]  # an interior edge; a fin on it makes it non-manifold
+    v = np.concatenate([m.vertices, [[0.1, 0.1, 1.0]]])
+    f = np.concatenate([m.faces, [[i, j, len(m.vertices)]]])
+    with pytest.warns(Warning, match="non-manifold"):
+        bad = Mesh(v, f)
+    with pytest.raises(ValueError, match="edge-manifold"):
+        pairwise_geodesics(bad, [0], [24])
+    assert np.isfinite(pairwise_geodesics(bad, [0], [24], geodesics="heat")).all()
+
+
 def test_disconnected_components_are_infinitely_far():
     m, _ = grid(5)
     v = np.concatenate([m.vertices, m.vertices + [5.0, 0, 0]])

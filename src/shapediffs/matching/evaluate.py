@@ -31,6 +31,8 @@ Geodesic distances (``geodesics=``):
   come out about 10 % too small.
 
 Distances between vertices of different connected components are ``inf``.
+``"flip"`` needs an edge-manifold mesh (a clear ``ValueError`` otherwise);
+``"heat"`` (robust Laplacian) also works on non-manifold ones.
 
 Ground truth from ``.vts`` files (FAUST, TOSCA, SCAPE): ``X.vts`` line ``k``
 is the 1-based vertex of ``X`` matching template point ``k``
@@ -147,7 +149,13 @@ def pairwise_geodesics(mesh: Mesh, a, b, *, geodesics: str = "flip") -> np.ndarr
     if geodesics == "flip":
         import potpourri3d as pp3d
 
-        solver = pp3d.EdgeFlipGeodesicSolver(v, f)
+        try:
+            solver = pp3d.EdgeFlipGeodesicSolver(v, f)
+        except RuntimeError as exc:  # geometry-central needs an edge-manifold surface
+            raise ValueError(
+                f"{mesh.source or mesh.name}: geodesics='flip' needs an edge-manifold mesh ({str(exc).strip()}); "
+                "use geodesics='heat' (robust to non-manifold meshes) or 'exact'"
+            ) from exc
         d = np.empty(len(pairs))
         for j, (s, t) in enumerate(pairs):
             path = solver.find_geodesic_path(int(s), int(t))
