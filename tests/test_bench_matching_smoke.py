@@ -64,7 +64,8 @@ def test_pair_cases_score_both_tools(quick, name):
 def test_speed_case_has_every_stage_and_floor(quick):
     c = quick["cases"]["speed"]
     for s in STAGES:
-        assert c["ours"]["stages_s"][s] > 0, s
+        # ours' p2p (convert) stage is ~0 s when the refinement returns its point map, as the default one does
+        assert c["ours"]["stages_s"][s] >= 0 if s == "p2p" else c["ours"]["stages_s"][s] > 0, s
         assert c["pyfmaps"]["stages_s"][s] > 0, s
         assert c["floor"]["stages_s"][s] > 0, s
     assert c["speedup_pyfmaps_over_ours"] > 0
