@@ -100,11 +100,17 @@ def guarded(fn, pair) -> dict:
         return {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=4)}
 
 
+SYM_POINTS = 1000
+
+
 def score(pair, maps: dict, *, geodesics: str = "flip") -> dict:
     """Errors of each map in ``maps`` (name -> T) against the pair's ground truth (and its mirror).
 
-    All maps' distance queries go to one ``pairwise_geodesics`` call, so that a
-    pair of vertices common to several maps is measured once.
+    Direct errors at every ground-truth point; errors against the symmetric
+    ground truth (only used to tell a left/right flip) at ``SYM_POINTS`` random
+    ones (seeded, the same for every map): far pairs are the slow ones to measure.
+    All queries go to one ``pairwise_geodesics`` call, so that a pair of
+    vertices common to several maps is measured once.
 
     Returns name -> ``{"errors", "sym_errors", "eval_s"}`` (normalised errors).
     """
@@ -112,20 +118,33 @@ def score(pair, maps: dict, *, geodesics: str = "flip") -> dict:
     from shapediffs.mesh import load_mesh
 
     mesh = load_mesh(pair.source)
-    truths = [pair.truth] + ([pair.sym] if pair.sym is not None else [])
+    at = pair.target_vertices
+    sub = np.sort(np.random.default_rng(0).choice(at.size, min(SYM_POINTS, at.size), replace=False))
     a, b, slots = [], [], []
     for name, T in maps.items():
-        for j, truth in enumerate(truths):
-            a.append(np.asarray(T)[pair.target_vertices])
-            b.append(truth)
-            slots.append((name, j))
+        T = np.asarray(T)
+        a.append(T[at])
+        b.append(pair.truth)
+        slots.append((name, "errors"))
+        if pair.sym is not None:
+            a.append(T[at[sub]])
+            b.append(pair.sym[sub])
+            slots.append((name, "sym_errors"))
     t0 = time.perf_counter()
-    d = pairwise_geodesics(mesh, np.concatenate(a), np.concatenate(b), geodesics=geodesics) / np.sqrt(mesh.area)
+    used = geodesics
+    try:
+        d = pairwise_geodesics(mesh, np.concatenate(a), np.concatenate(b), geodesics=geodesics)
+    except ValueError as exc:  # flip geodesics on a non-manifold mesh (SCAPE_r has some): heat instead, recorded
+        if geodesics != "flip" or "edge-manifold" not in str(exc):
+            raise
+        used = "heat"
+        d = pairwise_geodesics(mesh, np.concatenate(a), np.concatenate(b), geodesics="heat")
+    d = d / np.sqrt(mesh.area)
     dt = time.perf_counter() - t0
-    out = {name: {"errors": None, "sym_errors": None, "eval_s": dt} for name in maps}
-    n = pair.target_vertices.size
-    for i, (name, j) in enumerate(slots):
-        out[name]["sym_errors" if j else "errors"] = d[i * n:(i + 1) * n]
+    out = {name: {"errors": None, "sym_errors": None, "eval_s": dt, "geodesics": used} for name in maps}
+    ends = np.cumsum([x.size for x in a])
+    for (name, key), lo, hi in zip(slots, np.r_[0, ends[:-1]], ends):
+        out[name][key] = d[lo:hi]
     return out
 
 
@@ -221,3 +240,33 @@ def floors(pair, k_basis: int, k_final: int, n_descr: int) -> dict:
                             "refine": f"one NN query of all target vertices in {k_final} dimensions",
                             "p2p": f"one NN query of all target vertices in {k_final} dimensions"},
             "k_basis": k_basis, "k_final": k_final, "n_descr": n_descr}
+
+
+#: Variants of the refinement case: (name, MatchOptions keywords).
+REFINEMENT_VARIANTS = (
+    ("discrete", {"refine": "discrete"}),
+    ("zoomout", {"refine": "zoomout", "conversion": "nn"}),
+    ("zoomout-adjoint", {"refine": "zoomout", "conversion": "adjoint"}),
+    ("zoomout-bijective", {"refine": "zoomout", "conversion": "bijective"}),
+    ("icp", {"refine": "icp", "conversion": "nn"}),
+    ("none", {"refine": "none", "conversion": "nn"}),
+)
+
+
+def run_refinements(pair) -> dict:
+    """Ours with each refinement / conversion of :data:`REFINEMENT_VARIANTS` on one pair, from the same bases.
+
+    The bases are computed once (by the first variant, at the largest sizes any
+    variant needs) and passed to the others, so that the variants differ only
+    in their ``refine`` and ``convert`` stages. Returns name -> ``{"T", "seconds"}``.
+    """
+    from shapediffs.matching.pipeline import MatchOptions, match
+    from shapediffs.mesh import load_mesh
+
+    a, b = load_mesh(pair.source), load_mesh(pair.target)
+    out, bases = {}, {}
+    for name, kw in REFINEMENT_VARIANTS:
+        res = match(a, b, options=MatchOptions(**kw), **bases)
+        bases = {"source_basis": res.source_basis, "target_basis": res.target_basis}
+        out[name] = {"T": np.asarray(res.p2p), "seconds": {k: float(v) for k, v in res.seconds.items()}}
+    return out

@@ -19,7 +19,7 @@ pytestmark = pytest.mark.slow
 
 REPO = Path(__file__).resolve().parent.parent
 BENCH = REPO / "benchmarks" / "bench_matching.py"
-CASES = ("faust", "scape", "tosca", "large", "speed", "scale", "geodesics")
+CASES = ("faust", "scape", "tosca", "large", "speed", "scale", "refinements", "geodesics")
 STAGES = ("load", "bases", "descriptors", "fit", "refine", "p2p")
 
 
@@ -64,7 +64,8 @@ def test_pair_cases_score_both_tools(quick, name):
 def test_speed_case_has_every_stage_and_floor(quick):
     c = quick["cases"]["speed"]
     for s in STAGES:
-        assert c["ours"]["stages_s"][s] > 0, s
+        # ours' p2p (convert) stage is ~0 s when the refinement returns its point map, as the default one does
+        assert c["ours"]["stages_s"][s] >= 0 if s == "p2p" else c["ours"]["stages_s"][s] > 0, s
         assert c["pyfmaps"]["stages_s"][s] > 0, s
         assert c["floor"]["stages_s"][s] > 0, s
     assert c["speedup_pyfmaps_over_ours"] > 0
@@ -74,6 +75,13 @@ def test_scale_case_reports_time_and_memory(quick):
     o = quick["cases"]["scale"]["ours"]
     assert o["total_s"] > 0 and o["peak_rss_mb"] > 0
     assert o["mean_x100"] >= 0
+
+
+def test_refinements_case(quick):
+    s = quick["cases"]["refinements"]["summary"]
+    assert {"discrete", "zoomout", "icp", "none"} <= set(s)
+    for v in s.values():
+        assert v["mean_x100"] >= 0
 
 
 def test_geodesics_case(quick):
