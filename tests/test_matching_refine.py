@@ -170,3 +170,16 @@ def test_discrete_weights_and_samples():
     assert len(np.unique(s)) == 50
     perm = np.random.default_rng(1).permutation(500)
     assert np.array_equal(np.sort(perm[farthest_point_samples(V[perm], 50)]), np.sort(s))
+
+
+def test_nearest_neighbors_exact_on_near_identical_embeddings():
+    """Large, nearly coincident embeddings (a shape against a copy of itself): the float32 search's near-ties are
+    re-checked in float64, so the result is the exact nearest neighbour (scipy's float64 KD-tree)."""
+    from scipy.spatial import cKDTree
+
+    from shapediffs.maps import nearest_neighbors
+
+    rng = np.random.default_rng(3)
+    P = 10.0 + 0.01 * rng.normal(size=(3000, 40))  # a tight cluster far out: float32 scores lose the differences
+    Q = P[rng.permutation(3000)] + 1e-4 * rng.normal(size=(3000, 40))  # (a plain float32 search misses 9 here)
+    assert np.array_equal(nearest_neighbors(Q, P), cKDTree(P).query(Q)[1])
