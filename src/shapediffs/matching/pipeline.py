@@ -14,8 +14,10 @@ Stages (each reported to ``progress`` when it starts and timed in
     Laplacian, descriptor-commutativity and orientation energy
     (:func:`~shapediffs.matching.fit.fit_fmap`).
 ``refine``
-    Discrete Optimization with spectral upsampling (default,
-    :func:`~shapediffs.matching.discrete.discrete_zoomout`), ZoomOut, ICP or nothing.
+    Discrete Optimization with spectral upsampling on farthest-point samples
+    (:func:`~shapediffs.matching.discrete.discrete_zoomout`) up to ``k_discrete``
+    functions, then ZoomOut over all vertices up to ``k_final`` (default); or
+    ZoomOut alone, ICP, or nothing.
 ``convert``
     The point-to-point map ``T: N -> M`` of the final ``C``
     (:func:`~shapediffs.matching.convert.fmap_to_p2p`; the discrete refinement
@@ -55,7 +57,11 @@ def _positive_int(value, name: str, minimum: int = 1) -> None:
 
 @dataclass(frozen=True)
 class MatchOptions:
-    """How :func:`match` estimates a map (defaults: the accuracy targets of docs/matching.md).
+    """How :func:`match` estimates a map.
+
+    Defaults: WKS (100 energies, every 2nd used, 128 eigenpairs) and pyfmaps' README fit (``k = 30``,
+    ``w_descr=1, w_lap=0.1, w_dcomm=1, w_orient=1``); Discrete Optimization 30 -> 80 (2 functions per
+    iteration, 1000 farthest-point samples per mesh); ZoomOut 80 -> 110 over all vertices (10 per iteration).
 
     Attributes
     ----------
@@ -73,8 +79,13 @@ class MatchOptions:
         Refinement of the fitted map.
     k_final : int
         Size of the refined map (``discrete``, ``zoomout``).
+    k_discrete : int
+        ``discrete`` only: Discrete Optimization upsamples the fitted map to this size, plain
+        ZoomOut (at full resolution) continues to ``k_final``.
     step : int
-        Functions added per upsampling iteration.
+        Functions added per ZoomOut iteration.
+    discrete_step : int
+        Functions added per Discrete Optimization iteration.
     samples : int or None
         ``discrete`` only: farthest-point samples per mesh in the iterations (None: all vertices).
     discrete : DiscreteWeights
@@ -82,7 +93,7 @@ class MatchOptions:
     icp_iterations : int
         ``icp`` only.
     conversion : {"nn", "adjoint", "bijective"}
-        How the final ``C`` becomes ``T`` (and each ZoomOut / ICP step); not used by ``discrete``.
+        How the final ``C`` becomes ``T`` (and each ZoomOut / ICP step; the discrete stage uses its own energy).
     """
 
     fit: FitOptions = field(default_factory=FitOptions)
@@ -92,8 +103,10 @@ class MatchOptions:
     descriptor_k: int = 128
     refine: str = "discrete"
     k_final: int = 110
-    step: int = 5
-    samples: int | None = 2000
+    k_discrete: int = 80
+    step: int = 10
+    discrete_step: int = 2
+    samples: int | None = 1000
     discrete: DiscreteWeights = field(default_factory=DiscreteWeights)
     icp_iterations: int = 10
     conversion: str = "nn"
@@ -106,7 +119,7 @@ class MatchOptions:
         for name, allowed in (("descriptor", DESCRIPTORS), ("refine", REFINEMENTS), ("conversion", CONVERSIONS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"MatchOptions.{name} must be one of {allowed}, got {getattr(self, name)!r}")
-        for name in ("n_descriptors", "descriptor_stride", "step", "icp_iterations"):
+        for name in ("n_descriptors", "descriptor_stride", "step", "discrete_step", "icp_iterations"):
             _positive_int(getattr(self, name), name)
         _positive_int(self.descriptor_k, "descriptor_k", 2)
         _positive_int(self.k_final, "k_final", 2)
@@ -116,8 +129,14 @@ class MatchOptions:
             k0 = max(self.fit.k_source, self.fit.k_target)
             if self.k_final < k0:
                 raise ValueError(f"MatchOptions.k_final ({self.k_final}) is smaller than the fitted map ({k0})")
-        if self.refine == "discrete" and self.fit.k_source != self.fit.k_target:
-            raise ValueError("MatchOptions: refine='discrete' needs fit.k_source == fit.k_target")
+        if self.refine == "discrete":
+            if self.fit.k_source != self.fit.k_target:
+                raise ValueError("MatchOptions: refine='discrete' needs fit.k_source == fit.k_target")
+            if not self.fit.k_source <= self.k_discrete <= self.k_final:
+                raise ValueError(
+                    f"MatchOptions.k_discrete ({self.k_discrete}) must lie between the fitted map's size "
+                    f"({self.fit.k_source}) and k_final ({self.k_final})"
+                )
 
     def basis_sizes(self, with_descriptors: bool = True) -> tuple[int, int]:
         """Eigenpairs ``(k_M, k_N)`` the two bases need for these options."""
@@ -278,9 +297,13 @@ def match(
     stage("refine")
     T = None
     if options.refine == "discrete":
+        more = options.k_final > options.k_discrete
         C, T = discrete_zoomout(
-            C, BM, BN, options.k_final, step=options.step, weights=options.discrete, samples=options.samples
+            C, BM, BN, options.k_discrete, step=options.discrete_step, weights=options.discrete,
+            samples=options.samples, final_map=not more,
         )
+        if more:
+            C, T = zoomout(C, BM, BN, options.k_final, step=options.step, conversion=options.conversion)
     elif options.refine == "zoomout":
         C, T = zoomout(C, BM, BN, options.k_final, step=options.step, conversion=options.conversion)
     elif options.refine == "icp":
