@@ -20,6 +20,7 @@ from shapediffs.bases import lb_basis
 from shapediffs.cli import main
 from shapediffs.collection import DifferenceOptions, Estimate, compute_differences, match_sizes
 from shapediffs.datasets import icosphere
+from shapediffs.matching.fit import FitOptions
 from shapediffs.matching.pipeline import MatchOptions, match
 from shapediffs.operators import laplacian_operators
 from shapediffs.parallel import compute_store
@@ -27,6 +28,8 @@ from shapediffs.sources import SourceError, load_source
 from shapediffs.store import open_store
 
 K = 12
+#: small matching sizes for these 642-vertex meshes (the defaults need 128 eigenpairs per shape)
+SMALL = MatchOptions(fit=FitOptions(k_source=20, k_target=20), descriptor_k=40, k_final=40)
 
 
 def blob(subdivisions=3, bump=0.0, name="blob"):
@@ -69,6 +72,7 @@ def collection(tmp_path_factory):
 def _store(collection, tmp_path, name="st", **kw):
     folder, _ = collection
     store = tmp_path / name
+    kw.setdefault("matching", SMALL)
     rep = compute_store(load_source(folder, maps="estimate"), store, k=K, workers=kw.pop("workers", 1),
                         progress=False, **kw)
     return store, rep
@@ -92,7 +96,7 @@ def test_store_maps_are_exact_on_shuffled_copies_and_resume(collection, tmp_path
         np.testing.assert_allclose(ds.area[i].dense, ref.area[i].dense, atol=1e-8)
         np.testing.assert_allclose(ds.conformal[i].dense, ref.conformal[i].dense, atol=1e-8)
     # resumable: a second run computes nothing
-    again = compute_store(load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False)
+    again = compute_store(load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL)
     assert again["computed"] == [] and again["base_computed"] is False
 
 
@@ -103,14 +107,14 @@ def test_store_maps_equal_match_run_directly(collection, tmp_path):
     st = open_store(store)
     src = load_source(folder)
     base, member = src.mesh("a0"), src.mesh("a3")
-    ks, kt = match_sizes(None)
+    ks, kt = match_sizes(SMALL)
     o = DifferenceOptions()
     B = lb_basis(base, max(K, ks), operators=laplacian_operators(base, method=o.laplacian, mass=o.mass))
     L = lb_basis(member, kt, operators=laplacian_operators(member, method=o.laplacian, mass=o.mass))
-    direct = match(base, member, source_basis=B, target_basis=L)
+    direct = match(base, member, options=SMALL, source_basis=B, target_basis=L)
     np.testing.assert_array_equal(st.correspondence("a3"), direct.p2p)
     # and the in-memory pipeline gives the same maps
-    mem = compute_differences([src.mesh(n) for n in src.names], correspondences="estimate", k=K)
+    mem = compute_differences([src.mesh(n) for n in src.names], correspondences="estimate", k=K, matching=SMALL)
     for n in src.names:
         np.testing.assert_array_equal(mem.maps[n], st.correspondence(n))
     np.testing.assert_allclose(mem.arrays("area"), st.differences().arrays("area"), atol=1e-12)
@@ -118,12 +122,11 @@ def test_store_maps_equal_match_run_directly(collection, tmp_path):
 
 def test_other_matching_options_invalidate_members(collection, tmp_path):
     store, _ = _store(collection, tmp_path)
-    base = MatchOptions()
-    changed = _changed_options(base)
+    changed = _changed_options(SMALL)
     rep = compute_store(load_source(collection[0], maps="estimate"), store, k=K, workers=1, progress=False,
                         matching=changed)
     assert set(rep["computed"]) >= {"a1", "a2", "a3"}
-    assert open_store(store).parameters["matching"] != dataclasses.asdict(base)
+    assert open_store(store).parameters["matching"] == dataclasses.asdict(changed)
 
 
 def _changed_options(opts):
@@ -171,26 +174,34 @@ def test_manifest_estimate_with_landmarks(collection, tmp_path):
     lm.mkdir()
     base_lm = np.array([5, 77, 300, 410, 600])
     (lm / "a0.txt").write_text("\n".join(map(str, base_lm)) + "\n")
-    inv = np.argsort(truth["a1"])  # vertex of a1 at each base vertex
-    (lm / "a1.txt").write_text("\n".join(map(str, inv[base_lm])) + "\n")
+    for n in ("a1", "a2"):
+        inv = np.argsort(truth[n])  # the vertex of n at each base vertex
+        (lm / f"{n}.txt").write_text("\n".join(map(str, inv[base_lm])) + "\n")
     p = _manifest(tmp_path, f"""
         correspondence = "estimate"
         landmarks = "lm/{{name}}.txt"
-        shapes = ["{folder}/a0.off", "{folder}/a1.off"]
+        shapes = ["{folder}/a0.off", "{folder}/a1.off", "{folder}/a2.off"]
     """)
     src = load_source(p)
     assert src.kind == "estimate"
     e = src.correspondence("a1")
     assert isinstance(e, Estimate)
-    np.testing.assert_array_equal(e.landmarks, np.column_stack([base_lm, inv[base_lm]]))
-    np.testing.assert_array_equal(truth["a1"][e.landmarks[:, 1]], e.landmarks[:, 0])
-    rep = compute_store(src, tmp_path / "st", k=K, workers=1, progress=False)
-    assert rep["computed"] == ["a0", "a1"]
-    np.testing.assert_array_equal(open_store(tmp_path / "st").correspondence("a1"), truth["a1"])
-    # a changed landmark file recomputes that member only
-    (lm / "a1.txt").write_text("\n".join(map(str, inv[base_lm[:4]])) + "\n")
+    np.testing.assert_array_equal(e.landmarks[:, 0], base_lm)
+    np.testing.assert_array_equal(truth["a1"][e.landmarks[:, 1]], e.landmarks[:, 0])  # true pairs
+    rep = compute_store(src, tmp_path / "st", k=K, workers=1, progress=False, matching=SMALL)
+    assert rep["computed"] == ["a0", "a1", "a2"]
+    st = open_store(tmp_path / "st")
+    for n in ("a1", "a2"):
+        np.testing.assert_array_equal(st.correspondence(n), truth[n])
+    # an edited landmark file recomputes that member only
+    with open(lm / "a2.txt", "a") as fh:
+        fh.write("# checked by hand\n")
+    rep = compute_store(load_source(p), tmp_path / "st", k=K, workers=1, progress=False, matching=SMALL)
+    assert rep["computed"] == ["a2"] and rep["reused"] == ["a0", "a1"]
+    # a landmark file of another length is an error naming it
+    (lm / "a1.txt").write_text("1\n2\n3\n4\n")
     with pytest.raises(SourceError, match="a1.txt.*4 lines, expected 5"):
-        compute_store(load_source(p), tmp_path / "st", k=K, workers=1, progress=False)
+        compute_store(load_source(p), tmp_path / "st", k=K, workers=1, progress=False, matching=SMALL)
 
 
 @pytest.mark.parametrize("files, message", [
