@@ -22,7 +22,9 @@ and reports, side by side:
   explained variance ratios of both, and the Procrustes disparity
   (:func:`scipy.spatial.procrustes`: rotation, reflection, uniform scale and translation removed;
   0 = same configuration, 1 = unrelated) of the coordinates in the first 2, 3 and 5 components;
-* the relative difference ``|D_est - D_true|_F / |D_true - I|_F`` per shape, mean and max.
+* the relative difference ``|D_est - D_true|_F / |D_true - I|_F`` per shape, mean and max;
+* with ``--routes``: the same for maps routed through each shape's neighbour in the shape space
+  (:func:`shapediffs.routes.route_maps`), side by side with the pairwise ones.
 
 Results go to ``--out`` (JSON). Stores and manifests are written under
 ``build/bench_collection_maps/``. ``--quick`` runs 4 FAUST shapes (a smoke test).
@@ -67,7 +69,7 @@ def _procrustes(a, b, d):
     return float(procrustes(a[:, :d], b[:, :d])[2])
 
 
-def _map_errors(src, st, folder: Path, sym: bool):
+def _map_errors(src, maps, folder: Path, sym: bool):
     from shapediffs.matching.evaluate import geodesic_errors
     from shapediffs.sources import read_index_file
 
@@ -84,7 +86,7 @@ def _map_errors(src, st, folder: Path, sym: bool):
     for n in src.names:
         if n == base:
             continue
-        T = st.correspondence(n)
+        T = maps(n)
         vn = vts(n)
         e = geodesic_errors(bm, T, vb, target_vertices=vn)
         row = {"mean_x100": round(100 * float(e.mean()), 3), "median_x100": round(100 * float(np.median(e)), 3),
@@ -98,7 +100,6 @@ def _map_errors(src, st, folder: Path, sym: bool):
 
 
 def run_set(name, args, log):
-    from shapediffs.analysis.shape_space import DifferencePCA
     from shapediffs.parallel import compute_store
     from shapediffs.sources import load_source
     from shapediffs.store import open_store
@@ -118,23 +119,62 @@ def run_set(name, args, log):
         store = work / f"{kind}.zarr"
         t0 = time.perf_counter()
         rep = compute_store(load_source(manifest, maps=maps), store, k=args.k, workers=args.workers,
-                            progress=False, overwrite=True, log=log)
+                            progress=False, overwrite=not args.reuse, log=log)
         seconds[kind] = round(time.perf_counter() - t0, 2)
         log(f"{name} {kind}: {len(rep['computed'])} shapes computed in {seconds[kind]:.1f} s")
         if rep["computed"] != list(rep["names"]):
             log(f"{name} {kind}: reused {rep['reused']} (stale store?); rerun with a clean build/")
         stores[kind] = open_store(store)
     ds = {k: s.differences() for k, s in stores.items()}
+    ds["estimate_store"] = stores["estimate"]
     out = {"shapes": names, "base": ds["true"].base, "k": args.k, "workers": args.workers,
            "seconds_end_to_end": seconds}
     src = load_source(plain_manifest)
-    errors = _map_errors(src, stores["estimate"], folder, sym)
+    out["map_errors"] = _error_table(_map_errors(src, stores["estimate"].correspondence, folder, sym))
+    _compare(out, ds["true"], ds["estimate"], name, log)
+    if args.routes:
+        out["routes"] = _routes(src, ds, folder, sym, args, name, log)
+    return out
+
+
+def _error_table(errors):
     means = [r["mean_x100"] for r in errors.values()]
-    out["map_errors"] = {"per_shape": errors, "mean_x100": round(float(np.mean(means)), 3),
-                         "max_mean_x100": round(float(np.max(means)), 3),
-                         "flipped": sum(r.get("flipped", False) for r in errors.values())}
+    return {"per_shape": errors, "mean_x100": round(float(np.mean(means)), 3),
+            "max_mean_x100": round(float(np.max(means)), 3),
+            "flipped": sum(r.get("flipped", False) for r in errors.values())}
+
+
+def _routes(src, ds, folder, sym, args, name, log):
+    """Maps routed through each shape's neighbour (shapediffs.routes) vs the pairwise ones."""
+    from shapediffs.bases import lb_basis
+    from shapediffs.collection import compute_differences
+    from shapediffs.matching.pipeline import MatchOptions
+    from shapediffs.routes import route_maps
+
+    t0 = time.perf_counter()
+    meshes = [src.mesh(n) for n in src.names]
+    est = ds["estimate"]
+    ks = MatchOptions().basis_sizes()[0]
+    bases = [lb_basis(m, ks) for m in meshes]
+    t1 = time.perf_counter()
+    pairwise = {n: ds["estimate_store"].correspondence(n) for n in src.names}
+    maps, parent = route_maps(meshes, pairwise, est.arrays("area"), est.arrays("conformal"), bases=bases,
+                              progress=lambda n: log(f"{name} routes: matching {n} to its neighbour"))
+    seconds = {"bases": round(t1 - t0, 2), "routing": round(time.perf_counter() - t1, 2)}
+    routed = compute_differences(meshes, correspondences=[maps[n] for n in src.names], k=args.k)
+    out = {"parent": {n: (src.names[p] if p >= 0 else None) for n, p in zip(src.names, parent, strict=True)},
+           "routed": [n for n, p in zip(src.names, parent, strict=True) if p > 0], "seconds": seconds,
+           "map_errors": _error_table(_map_errors(src, maps.get, folder, sym))}
+    _compare(out, ds["true"], routed, name + " routed", log)
+    log(f"{name} routes: mean error x100 {out['map_errors']['mean_x100']} (routed {out['routed']})")
+    return out
+
+
+def _compare(out, true, est, name, log):
+    from shapediffs.analysis.shape_space import DifferencePCA
+
     for kind in ("area", "conformal"):
-        A, B = ds["true"].arrays(kind), ds["estimate"].arrays(kind)
+        A, B = true.arrays(kind), est.arrays(kind)
         pa, pb = DifferencePCA().fit(A), DifferencePCA().fit(B)
         eye = np.eye(A.shape[1])
         rel = [float(np.linalg.norm(b - a) / max(np.linalg.norm(a - eye), 1e-300))
@@ -147,7 +187,6 @@ def run_set(name, args, log):
         }
         log(f"{name} {kind}: EV true {out[kind]['explained_variance_ratio_true'][:3]} estimate "
             f"{out[kind]['explained_variance_ratio_estimate'][:3]}, Procrustes {out[kind]['procrustes_disparity']}")
-    return out
 
 
 def main(argv=None):
@@ -157,6 +196,8 @@ def main(argv=None):
     p.add_argument("-k", "--k", type=int, default=64)
     p.add_argument("--out", default=None)
     p.add_argument("--quick", action="store_true")
+    p.add_argument("--routes", action="store_true", help="also route the maps through neighbours (shapediffs.routes)")
+    p.add_argument("--reuse", action="store_true", help="reuse the stores of a previous run (resume, no overwrite)")
     args = p.parse_args(argv)
     out_path = Path(args.out or (HERE / "results" / ("collection_maps_quick.json" if args.quick
                                                       else "collection_maps.json")))

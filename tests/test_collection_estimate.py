@@ -282,3 +282,37 @@ def test_cli_explore_source_with_estimated_maps(collection):
     d = [[e["distance"] for e in o["similar"]["ranking"]] for o in out]
     np.testing.assert_allclose(d[0], d[1], rtol=1e-9)
     assert d[0][1] > 0  # the bulged a3 differs from the copies along the ROI
+
+
+# ---------------------------------------------------------------------------
+# beyond pairwise: maps routed through neighbours
+# ---------------------------------------------------------------------------
+
+
+def test_route_tree_follows_the_shape_space():
+    from shapediffs.routes import route_tree
+
+    eye = np.eye(3)
+    steps = [0.0, 1.0, 2.1, 1.2]  # on a line: the tree is 0 - 1 - 3 - 2
+    area = np.stack([eye + s * np.diag([1.0, 0, 0]) for s in steps])
+    conf = np.stack([eye] * 4)
+    np.testing.assert_array_equal(route_tree(area, conf), [-1, 0, 3, 1])
+
+
+def test_route_maps_through_a_neighbour():
+    """base -> a1 (small bulge) -> a2 (large bulge): a2 is routed through a1 and matched as well."""
+    from shapediffs.routes import route_maps
+
+    base = blob(name="b0")
+    a1, t1 = shuffled(blob(bump=0.15), 4, "b1")
+    a2, t2 = shuffled(blob(bump=0.4), 5, "b2")
+    meshes = [base, a1, a2]
+    ds = compute_differences(meshes, correspondences="estimate", k=K, matching=SMALL)
+    maps, parent = route_maps(meshes, ds.maps, ds.arrays("area"), ds.arrays("conformal"), options=SMALL)
+    np.testing.assert_array_equal(parent, [-1, 0, 1])
+    np.testing.assert_array_equal(maps["b1"], ds.maps["b1"])  # a child of the base keeps its pairwise map
+    # the bulge is not an isometry: errors (Euclidean, on the base, / sqrt(area)) rather than exact matches
+    X, scale = base.vertices, np.sqrt(base.area)
+    routed = np.linalg.norm(X[maps["b2"]] - X[t2], axis=1).mean() / scale
+    direct = np.linalg.norm(X[ds.maps["b2"]] - X[t2], axis=1).mean() / scale
+    assert routed < 0.06 and routed <= direct
