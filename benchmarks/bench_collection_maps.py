@@ -1,7 +1,7 @@
 """Estimated maps through the collection pipeline: do they give the shape space of the true maps?
 
-    python benchmarks/bench_collection_maps.py [--sets faust,scape] [--workers 2] [-k 64]
-        [--out benchmarks/results/collection_maps.json] [--quick]
+    python benchmarks/bench_collection_maps.py [--sets faust,scape] [--workers 2] [-k 64] [--basis lb-hat]
+        [--routes] [--reuse] [--out benchmarks/results/collection_maps.json] [--quick]
 
 For each collection (FAUST person 0, poses ``tr_reg_000 .. 009``; SCAPE, the 20 test poses
 ``mesh052 .. mesh071``; both in ``../shared/data``) it computes two stores with
@@ -116,9 +116,9 @@ def run_set(name, args, log):
     stores = {}
     seconds = {}
     for kind, manifest, maps in (("true", truth_manifest, "given"), ("estimate", plain_manifest, "estimate")):
-        store = work / f"{kind}.zarr"
+        store = work / f"{kind}-{args.basis}-k{args.k}.zarr"
         t0 = time.perf_counter()
-        rep = compute_store(load_source(manifest, maps=maps), store, k=args.k, workers=args.workers,
+        rep = compute_store(load_source(manifest, maps=maps), store, option=args.basis, k=args.k, workers=args.workers,
                             progress=False, overwrite=not args.reuse, log=log)
         seconds[kind] = round(time.perf_counter() - t0, 2)
         log(f"{name} {kind}: {len(rep['computed'])} shapes computed in {seconds[kind]:.1f} s")
@@ -127,7 +127,7 @@ def run_set(name, args, log):
         stores[kind] = open_store(store)
     ds = {k: s.differences() for k, s in stores.items()}
     ds["estimate_store"] = stores["estimate"]
-    out = {"shapes": names, "base": ds["true"].base, "k": args.k, "workers": args.workers,
+    out = {"shapes": names, "base": ds["true"].base, "basis": args.basis, "k": args.k, "workers": args.workers,
            "seconds_end_to_end": seconds}
     src = load_source(plain_manifest)
     out["map_errors"] = _error_table(_map_errors(src, stores["estimate"].correspondence, folder, sym))
@@ -161,7 +161,7 @@ def _routes(src, ds, folder, sym, args, name, log):
     maps, parent = route_maps(meshes, pairwise, est.arrays("area"), est.arrays("conformal"), bases=bases,
                               progress=lambda n: log(f"{name} routes: matching {n} to its neighbour"))
     seconds = {"bases": round(t1 - t0, 2), "routing": round(time.perf_counter() - t1, 2)}
-    routed = compute_differences(meshes, correspondences=[maps[n] for n in src.names], k=args.k)
+    routed = compute_differences(meshes, correspondences=[maps[n] for n in src.names], option=args.basis, k=args.k)
     out = {"parent": {n: (src.names[p] if p >= 0 else None) for n, p in zip(src.names, parent, strict=True)},
            "routed": [n for n, p in zip(src.names, parent, strict=True) if p > 0], "seconds": seconds,
            "map_errors": _error_table(_map_errors(src, maps.get, folder, sym))}
@@ -194,6 +194,7 @@ def main(argv=None):
     p.add_argument("--sets", default="faust,scape")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("-k", "--k", type=int, default=64)
+    p.add_argument("--basis", choices=("lb", "lb-hat"), default="lb-hat", help="basis option of the differences")
     p.add_argument("--out", default=None)
     p.add_argument("--quick", action="store_true")
     p.add_argument("--routes", action="store_true", help="also route the maps through neighbours (shapediffs.routes)")
