@@ -122,7 +122,7 @@ def run_set(name, args, log):
                             progress=False, overwrite=not args.reuse, log=log)
         seconds[kind] = round(time.perf_counter() - t0, 2)
         log(f"{name} {kind}: {len(rep['computed'])} shapes computed in {seconds[kind]:.1f} s")
-        if rep["computed"] != list(rep["names"]):
+        if rep["computed"] != list(rep["names"]) and not args.reuse:
             log(f"{name} {kind}: reused {rep['reused']} (stale store?); rerun with a clean build/")
         stores[kind] = open_store(store)
     ds = {k: s.differences() for k, s in stores.items()}
