@@ -148,6 +148,24 @@ def test_serial_equals_two_workers(collection, tmp_path):
     np.testing.assert_array_equal(a.differences().arrays("conformal"), b.differences().arrays("conformal"))
 
 
+def test_dask_cluster_equals_serial(collection, tmp_path):
+    """The maps are estimated in the Dask workers too (options and Source shipped to them)."""
+    import os
+
+    from distributed import Client, LocalCluster
+
+    s1, _ = _store(collection, tmp_path, "serial", workers=1)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        s2, rep = _store(collection, tmp_path, "dask", scheduler=cluster.scheduler_address)
+        with Client(cluster) as client:
+            worker_pids = set(client.run(os.getpid).values())
+    assert set(rep["processes"]) <= worker_pids and os.getpid() not in worker_pids
+    a, b = open_store(s1), open_store(s2)
+    for n in a.names:
+        np.testing.assert_array_equal(a.correspondence(n), b.correspondence(n))
+    np.testing.assert_array_equal(a.differences().arrays("area"), b.differences().arrays("area"))
+
+
 def test_option_lb_and_hat_with_estimated_maps(collection, tmp_path):
     folder, truth = collection
     for option in ("lb", "hat"):
