@@ -217,7 +217,7 @@ def base_bases(mesh: Mesh, options: DifferenceOptions | None = None, *, estimate
         B = hat_basis(mesh, operators=ops) if o.option == "hat" else lb_basis(
             mesh, o.k, operators=ops, solver=o.solver, cache_dir=o.cache_dir)
         return B, None
-    ks = match_sizes(o.matching)[0]
+    ks = _check_match_size(mesh, match_sizes(o.matching)[0])
     kk = ks if o.option == "hat" else max(o.k, ks)
     L = lb_basis(mesh, min(kk, mesh.n_vertices - 1), operators=ops, solver=o.solver, cache_dir=o.cache_dir)
     if o.option == "hat":
@@ -237,6 +237,13 @@ def match_sizes(matching) -> tuple:
 
     o = MatchOptions() if matching is None else matching
     return o.basis_sizes()
+
+
+def _check_match_size(mesh: Mesh, k: int) -> int:
+    if k >= mesh.n_vertices:
+        raise ValueError(f"mesh {mesh.name!r} has {mesh.n_vertices} vertices, too few for the {k} eigenfunctions "
+                         "map estimation needs; lower MatchOptions.k_final / descriptor_k")
+    return k
 
 
 @dataclass(frozen=True, eq=False)
@@ -299,7 +306,7 @@ def _member_map(base, mesh, correspondence, o, match_basis):
 
         if match_basis is None:
             raise ValueError("estimating a member's map needs the base's LB basis for matching (match_basis=)")
-        km = match_sizes(o.matching)[1]
+        km = _check_match_size(mesh, match_sizes(o.matching)[1])
         L = lb_basis(mesh, min(max(km, kt or 0), mesh.n_vertices - 1), operators=ops, solver=o.solver,
                      cache_dir=o.cache_dir)
         res = match(match_basis.mesh, mesh, options=o.matching, landmarks=correspondence.landmarks,
