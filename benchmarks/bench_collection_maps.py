@@ -82,17 +82,19 @@ def _map_errors(src, maps, folder: Path, sym: bool):
 
     vb = vts(base)
     vb_sym = vts(base, ".sym.vts") if sym else None
-    out = {}
+    # edge-flip geodesics need a manifold mesh (SCAPE's have non-manifold edges): heat method there
+    geo = "flip" if bm.report.is_manifold else "heat"
+    out = {"geodesics": geo}
     for n in src.names:
         if n == base:
             continue
         T = maps(n)
         vn = vts(n)
-        e = geodesic_errors(bm, T, vb, target_vertices=vn)
+        e = geodesic_errors(bm, T, vb, target_vertices=vn, geodesics=geo)
         row = {"mean_x100": round(100 * float(e.mean()), 3), "median_x100": round(100 * float(np.median(e)), 3),
                "max_x100": round(100 * float(e.max()), 3)}
         if vb_sym is not None:
-            es = geodesic_errors(bm, T, vb_sym, target_vertices=vn)
+            es = geodesic_errors(bm, T, vb_sym, target_vertices=vn, geodesics=geo)
             row["sym_mean_x100"] = round(100 * float(es.mean()), 3)
             row["flipped"] = bool(es.mean() < e.mean())
         out[n] = row
@@ -138,8 +140,10 @@ def run_set(name, args, log):
 
 
 def _error_table(errors):
+    errors = dict(errors)
+    geo = errors.pop("geodesics")
     means = [r["mean_x100"] for r in errors.values()]
-    return {"per_shape": errors, "mean_x100": round(float(np.mean(means)), 3),
+    return {"geodesics": geo, "per_shape": errors, "mean_x100": round(float(np.mean(means)), 3),
             "max_mean_x100": round(float(np.max(means)), 3),
             "flipped": sum(r.get("flipped", False) for r in errors.values())}
 
@@ -184,6 +188,10 @@ def _compare(out, true, est, name, log):
             "explained_variance_ratio_estimate": [round(float(x), 4) for x in pb.explained_variance_ratio_[:5]],
             "procrustes_disparity": {str(d): round(_procrustes(pa.coords_, pb.coords_, d), 4) for d in (2, 3, 5)},
             "relative_difference": {"mean": round(float(np.mean(rel)), 4), "max": round(float(np.max(rel)), 4)},
+            "deviation_from_identity": {  # |D - I|_F per shape: where a map distorts most
+                "true": {n: round(float(np.linalg.norm(a - eye)), 2) for n, a in zip(true.names, A, strict=True)},
+                "estimate": {n: round(float(np.linalg.norm(b - eye)), 2) for n, b in zip(est.names, B, strict=True)},
+            },
         }
         log(f"{name} {kind}: EV true {out[kind]['explained_variance_ratio_true'][:3]} estimate "
             f"{out[kind]['explained_variance_ratio_estimate'][:3]}, Procrustes {out[kind]['procrustes_disparity']}")
