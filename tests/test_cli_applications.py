@@ -27,7 +27,7 @@ def _run(args):
 def _ok(args):
     res = _run(args)
     assert res.exit_code == 0, res.output
-    return res.output
+    return res.stdout  # progress bars and warnings go to stderr
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +56,7 @@ def collections(tmp_path_factory):
     ub /= np.linalg.norm(ub, axis=1, keepdims=True)
     np.savetxt(root / "cross.txt", cKDTree(ua).query(ub)[1], fmt="%d")
     truth = {sph.names[s]: ell_names[s] for s in range(16)}
-    return dict(root=root, sph=sph, truth=truth, bump1=bump1, bump2=bump2, ell_names=ell_names)
+    return {"root": root, "sph": sph, "truth": truth, "bump1": bump1, "bump2": bump2, "ell_names": ell_names}
 
 
 def _row(name):
@@ -124,7 +124,7 @@ def test_explore_errors(collections):
     res = _run(["explore", store, "--roi", "ball:0:0.5", "--like", "nobody"])
     assert res.exit_code != 0 and "nobody" in res.output
     res = _run(["explore", collections["root"] / "missing.zarr", "--roi", "ball:0:0.5", "--like", "x"])
-    assert res.exit_code != 0 and "neither a store" in res.output
+    assert res.exit_code != 0 and "missing.zarr: no such store or source" in res.output
 
 
 def test_analogy_in_one_store(collections, tmp_path):
@@ -192,6 +192,6 @@ def test_align_stores_and_sources(collections, tmp_path):
     assert sum(second[n] != c["truth"][n] for n in second) >= 2
     # sources directly (computed in memory; the bases need not correspond)
     text = _ok(["align", c["root"] / "sph", c["root"] / "ell", "--top", 1])
-    assert text.startswith("#1 score")
+    assert text.startswith("#1 distance")
     for n, m in c["truth"].items():
         assert f"{n} = {m}" in text

@@ -12,14 +12,15 @@ import time
 from pathlib import Path
 
 from .analysis.shape_space import DifferencePCA
-from .collection import compute_differences
+from .collection import compute_differences, option_note
 from ._atomic import write_json
 from .datasets import sphere_bumps
 
 __all__ = ["run_demo"]
 
 
-def run_demo(out_dir, *, k: int = 40, n: int = 8, subdivisions: int = 4, plots: bool = True) -> dict:
+def run_demo(out_dir, *, k: int = 40, n: int = 8, subdivisions: int = 4, plots: bool = True,
+             meshes_dir=None) -> dict:
     """Run the Figure 3(a) experiment and write its results to ``out_dir``.
 
     Parameters
@@ -32,6 +33,8 @@ def run_demo(out_dir, *, k: int = 40, n: int = 8, subdivisions: int = 4, plots: 
         Grid side (``n * n`` shapes).
     subdivisions : int
         Icosphere level of the shared tessellation.
+    meshes_dir : path, optional
+        Also write the generated meshes there (``<name>.off``).
 
     Returns
     -------
@@ -42,14 +45,21 @@ def run_demo(out_dir, *, k: int = 40, n: int = 8, subdivisions: int = 4, plots: 
     seconds = {}
     t0 = time.perf_counter()
     coll = sphere_bumps(n, subdivisions=subdivisions)
+    if meshes_dir is not None:
+        from .mesh import save_mesh
+
+        Path(meshes_dir).mkdir(parents=True, exist_ok=True)
+        for m in coll.meshes:
+            save_mesh(m, Path(meshes_dir) / f"{m.name}.off")
     seconds["generate"] = time.perf_counter() - t0
-    ds = compute_differences(coll.meshes, base=0, option="lb-hat", k=k)
+    ds = compute_differences(coll.meshes, base=0, option="auto", k=k)
     seconds.update(ds.seconds)
     numbers = list(range(1, len(coll) + 1))
     summary = {
         "dataset": {"name": "sphere_bumps", **coll.params, "n_vertices": coll.meshes[0].n_vertices},
         "base": {"name": ds.base, "number": 1},
-        "basis": {"option": "lb-hat", "k": ds.basis.size},
+        "basis": {"option": ds.params["option"], "option_note": option_note(ds.params["option"], "identical"),
+                  "k": ds.basis.size},
         "names": ds.names,
         "grid": coll.grid.tolist(),
     }
@@ -61,7 +71,7 @@ def run_demo(out_dir, *, k: int = 40, n: int = 8, subdivisions: int = 4, plots: 
         summary[kind] = {
             "explained_variance_ratio": pca.explained_variance_ratio_[:5].tolist(),
             "coords": pca.coords_[:, :2].tolist(),
-            "nearest_origin": [numbers[i] for i in pca.nearest_origin(4)],
+            "nearest_mean": [ds.names[i] for i in pca.nearest_origin(4)],
         }
     seconds["pca"] = time.perf_counter() - t0
     if plots:

@@ -10,6 +10,8 @@ memory (:func:`shapediffs.collection.compute_differences`).
 from __future__ import annotations
 
 import os
+import sys
+import warnings
 
 __all__ = ["OpenedCollection", "open_collection"]
 
@@ -25,10 +27,16 @@ class OpenedCollection:
         Shape names in collection order.
     base : str
     kind : {"store", "source"}
+    option : str
+        The basis option of the differences (``"auto"`` resolved).
+    correspondence_kind : str
+        ``"identical"``, ``"p2p"``, ``"template"`` or ``"fuzzy"``.
     """
 
-    def __init__(self, location, names, base, diffs, correspondence, mesh, kind):
+    def __init__(self, location, names, base, diffs, correspondence, mesh, kind, option, correspondence_kind):
         self.location = location
+        self.option = option
+        self.correspondence_kind = correspondence_kind
         self.names = list(names)
         self.base = base
         self._diffs = diffs
@@ -52,9 +60,15 @@ class OpenedCollection:
     def base_mesh(self):
         return self._mesh(self.base)
 
+    def option_note(self) -> str:
+        """One line naming the basis option and why (:func:`shapediffs.collection.option_note`)."""
+        from .collection import option_note
 
-def open_collection(location, *, option: str = "lb-hat", k: int = 40, base: str | None = None,
-                    maps: str = "given") -> OpenedCollection:
+        return option_note(self.option, self.correspondence_kind)
+
+
+def open_collection(location, *, option: str = "auto", k: int = 64, base: str | None = None,
+                    maps: str = "given", progress: bool = False) -> OpenedCollection:
     """A store, or a source whose differences are computed in memory.
 
     Parameters
@@ -62,7 +76,11 @@ def open_collection(location, *, option: str = "lb-hat", k: int = 40, base: str 
     location : str
         A store (``shapediffs compute --store``) or a folder / manifest.
     option, k, base
-        Used only for a source (:func:`shapediffs.collection.compute_differences`).
+        Used only for a source (:func:`shapediffs.collection.compute_differences`;
+        ``"auto"``: ``"lb-hat"`` for one tessellation, ``"lb"`` for maps).
+    progress : bool
+        Progress bars on stderr while a source is read and its differences computed.
+        The meshes' :class:`~shapediffs.mesh.MeshWarning` s come as one summary.
     maps : {"given", "estimate"}
         For a source: its own correspondences, or maps estimated by matching
         (:func:`shapediffs.sources.load_source`); a store's maps are those it
@@ -73,35 +91,71 @@ def open_collection(location, *, option: str = "lb-hat", k: int = 40, base: str 
     SourceError
         ``location`` is neither a store nor a source (the message gives both reasons).
     """
-    from .store import StoreError, open_store
+    from .store import StoreError, normalize_location, open_store, read_metadata
 
     try:
         st = open_store(location)
     except StoreError as exc:
-        store_error = exc
+        # no store there at all: do not suggest writing a store into what may be a data folder
+        store_error = exc if read_metadata(normalize_location(location)) is not None else None
     else:
         if maps != "given":
             raise StoreError(f"{st.location}: is a store, whose maps were fixed when it was computed; --maps "
                              f"{maps} applies to a source (recompute with `shapediffs compute SOURCE --maps {maps}`)")
-        return OpenedCollection(st.location, st.names, st.base, st.differences, st.correspondence, st.mesh, "store")
-    from .collection import compute_differences
+        return OpenedCollection(st.location, st.names, st.base, st.differences, st.correspondence, st.mesh, "store",
+                                st.parameters["option"], st.metadata["correspondence"])
+    from tqdm.auto import tqdm
+
+    from .collection import (
+        compute_differences,
+        mesh_fault,
+        mesh_warning_summary,
+        resolve_option,
+    )
+    from .mesh import MeshWarning
     from .sources import SourceError, load_source
 
     try:
         src = load_source(location, base=base, maps=maps)
     except SourceError as exc:
-        raise SourceError(f"{location}: neither a store ({store_error}) nor a source ({exc})") from None
+        if store_error is not None:
+            raise SourceError(f"{location}: neither a store ({store_error}) nor a source ({exc})") from None
+        hint = ("give a store written by `shapediffs compute SOURCE --store build/NAME.zarr`, or a folder of meshes "
+                "or a manifest")
+        if not os.path.exists(location):
+            raise SourceError(f"{location}: no such store or source (current directory: {os.getcwd()}); {hint}") \
+                from None
+        raise SourceError(f"{location}: not a store, and not a source ({exc}); {hint}") from None
+    option = resolve_option(option, src.kind)
 
     def diffs():
         names = src.names
-        meshes = [src.mesh(n) for n in names]
-        corr = [src.correspondence(n) for n in names]
+        with warnings.catch_warnings(record=True) as caught:  # one summary instead of one warning per mesh
+            warnings.simplefilter("always", MeshWarning)
+            meshes, corr = [], []
+            for n in tqdm(names, desc="reading", unit="shape", disable=not progress, file=sys.stderr, leave=False):
+                meshes.append(src.mesh(n))
+                corr.append(src.correspondence(n))
+        by_file = {str(p): n for n, p in src.mesh_files.items()}
+        faults = {}
+        for w in caught:
+            if issubclass(w.category, MeshWarning):
+                label = str(w.message).partition(": ")[0]
+                faults[by_file.get(label, label)] = mesh_fault(str(w.message))
+            else:
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        if faults:
+            warnings.warn(mesh_warning_summary(faults, len(names), where=os.fspath(src.path)), MeshWarning,
+                          stacklevel=2)
         if src.kind == "identical":
             corr = None
-        return compute_differences(meshes, base=src.base, correspondences=corr, option=option, k=k)
+        return compute_differences(meshes, base=src.base, correspondences=corr, option=option, k=k,
+                                   progress=progress)
 
     if src.kind == "estimate":
-        coll = OpenedCollection(os.fspath(src.path), src.names, src.base, diffs, None, src.mesh, "source")
+        coll = OpenedCollection(os.fspath(src.path), src.names, src.base, diffs, None, src.mesh, "source", option,
+                                src.kind)
         coll._corr = lambda name: coll.differences().maps[name]  # known once estimated
         return coll
-    return OpenedCollection(os.fspath(src.path), src.names, src.base, diffs, src.correspondence, src.mesh, "source")
+    return OpenedCollection(os.fspath(src.path), src.names, src.base, diffs, src.correspondence, src.mesh, "source",
+                            option, src.kind)

@@ -33,6 +33,7 @@ import os
 import sys
 import time
 import uuid
+import warnings
 from pathlib import Path
 
 from ._workers import BLAS_ENV, default_workers, drain, limit_blas_threads, note_shape, process_pool, submit
@@ -87,6 +88,7 @@ def compute_member(task: dict, source=None) -> dict:
     was started with).
     """
     from .collection import Estimate, member_result
+    from .mesh import MeshWarning
     from .store import member_entry, write_entry
 
     t0 = time.perf_counter()
@@ -94,14 +96,33 @@ def compute_member(task: dict, source=None) -> dict:
     name = task["name"]
     src = _source(source if source is not None else _WORKER_SOURCE[-1], task["run"])
     basis, match_basis = _base_bases(task["store"], task["base_key"], task["base_checksum"])
-    mesh = src.mesh(name)
-    corr = src.correspondence(name)
+    with warnings.catch_warnings(record=True) as caught:  # summarised once per collection by compute_store
+        warnings.simplefilter("always", MeshWarning)
+        mesh = src.mesh(name)
+        corr = src.correspondence(name)
+    _rewarn([w for w in caught if not issubclass(w.category, MeshWarning)])
+    faults = _faults_by_name(src, caught)
     r = member_result(basis, mesh, corr, opts, match_basis=match_basis)
     arrays, attrs = member_entry(name, mesh, r.area, r.conformal, r.fmap, r.correspondence, option=opts.option,
                                  estimated=r.match_seconds if isinstance(corr, Estimate) else None)
     write_entry(task["store"], task["path"], arrays, attrs,
                 {"key": task["key"], "base_key": task["base_key"], "base_checksum": task["base_checksum"]})
-    return {"name": name, "seconds": time.perf_counter() - t0, "pid": os.getpid()}
+    return {"name": name, "seconds": time.perf_counter() - t0, "pid": os.getpid(), "mesh_faults": faults}
+
+
+def _faults_by_name(src, caught) -> dict:
+    """Shape name -> fault of the MeshWarnings in ``caught`` (their messages start with the mesh file)."""
+    from .collection import mesh_fault
+    from .mesh import MeshWarning
+
+    by_file = {str(p): n for n, p in src.mesh_files.items()}
+    return {by_file.get(str(w.message).partition(": ")[0], str(w.message).partition(": ")[0]):
+            mesh_fault(str(w.message)) for w in caught if issubclass(w.category, MeshWarning)}
+
+
+def _rewarn(caught) -> None:
+    for w in caught:
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
 
 
 def _compute_member_one_thread(task: dict, source=None) -> dict:
@@ -278,19 +299,23 @@ def compute_store(
     Returns
     -------
     dict
-        ``store``, ``base``, ``names``, ``base_computed`` (bool), ``computed``
+        ``store``, ``base``, ``names``, ``option`` (the basis option used), ``mesh_faults`` (shape
+        name -> the fault its mesh warned about: one :class:`~shapediffs.mesh.MeshWarning`
+        summarises them at the end instead of one per mesh), ``base_computed`` (bool), ``computed``
         and ``reused`` (names), ``invalid`` (name -> why it was recomputed),
         ``processes`` (ids of the processes that computed shapes), ``seconds``.
     """
     from . import __version__
     from . import store as st
-    from .collection import DifferenceOptions, base_bases
+    from .collection import DifferenceOptions, base_bases, mesh_warning_summary, resolve_option
+    from .mesh import MeshWarning
     from .sources import Source, file_sha256, load_source
 
     log = log or (lambda msg: None)
     t_start = time.perf_counter()
     src = source if isinstance(source, Source) else load_source(source)
     opts = DifferenceOptions.of(options, **fields)
+    opts = DifferenceOptions.of(opts, option=resolve_option(opts.option, src.kind))
     option = opts.option
     loc = st.normalize_location(store)
     estimate = src.kind == "estimate"
@@ -307,6 +332,7 @@ def compute_store(
         source=str(src.path), inputs={str(p): h for p, h in hashes.items()}, updated=st.now(), status="running",
     )
     root, existing = _prepare_root(loc, meta, overwrite)
+    faults = {}  # shape name -> its mesh's fault (MeshWarning), summarised once at the end
     root.attrs[st.META] = meta
     n_workers = default_workers() if workers is None else max(1, int(workers))
     pool = None
@@ -330,7 +356,12 @@ def compute_store(
                     f", {max(opts.k, params['match_k'][0])} solved for matching"
             log(f"base {src.base!r}: computing its basis ({what})" + ("" if why.startswith("missing") else
                                                                       f" [entry {why}]"))
-            B, ML = base_bases(src.mesh(src.base), opts, estimate=estimate)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", MeshWarning)
+                base_mesh = src.mesh(src.base)
+            _rewarn([w for w in caught if not issubclass(w.category, MeshWarning)])
+            faults.update(_faults_by_name(src, caught))
+            B, ML = base_bases(base_mesh, opts, estimate=estimate)
             arrays, attrs = st.base_entry(B, ML)
             bsum = st.write_entry(loc, "base", arrays, attrs, {"key": bkey})["checksum"]
         _BASES.clear()
@@ -372,6 +403,7 @@ def compute_store(
                 computed.append(res["name"])
                 seconds[res["name"]] = round(res["seconds"], 4)
                 pids.add(res["pid"])
+                faults.update(res.get("mesh_faults", {}))
                 bar.set_postfix_str(res["name"][-24:], refresh=False)
                 bar.update(1)
 
@@ -388,10 +420,15 @@ def compute_store(
                 bar.close()
         order = {n: i for i, n in enumerate(src.names)}
         computed.sort(key=order.get)
+        faults = {n: faults[n] for n in sorted(faults, key=order.get)}
+        if faults:
+            warnings.warn(mesh_warning_summary(faults, len(src.names), opts.laplacian, where=str(src.path)),
+                          MeshWarning, stacklevel=2)
         meta = dict(meta, status="complete", updated=st.now(),
                     last_run=dict(computed=len(computed), reused=len(reused), base_computed=base_computed))
         root.attrs[st.META] = meta
-        return dict(store=loc, base=src.base, names=list(src.names), base_computed=base_computed, computed=computed,
+        return dict(store=loc, base=src.base, names=list(src.names), option=option, mesh_faults=faults,
+                    base_computed=base_computed, computed=computed,
                     reused=reused, invalid=invalid, processes=sorted(pids), seconds=dict(total=round(time.perf_counter() - t_start, 3),
                                                                  per_shape=seconds))
     finally:
