@@ -67,7 +67,7 @@ def test_one_line_per_target_vertex_on_different_meshes(pair, tmp_path):
     assert r.exit_code == 0, r.output
     T = np.loadtxt(out, dtype=np.int64)
     assert T.shape == (small.n_vertices,) and T.min() >= 0 and T.max() < M.n_vertices
-    rep = json.loads(r.output)
+    rep = json.loads(r.stdout)
     assert rep["n_source"] == M.n_vertices and rep["n_target"] == small.n_vertices
 
 
@@ -81,7 +81,7 @@ def test_fmap_file_is_the_target_by_source_matrix(pair):
     res = match(M, N)
     assert F.shape == res.fmap.shape
     np.testing.assert_allclose(F, res.fmap, atol=1e-10)
-    assert json.loads(r.output)["fmap_shape"] == list(F.shape)
+    assert json.loads(r.stdout)["fmap_shape"] == list(F.shape)
     # direction: F takes the coefficients of f on SOURCE to those of f o T on TARGET
     kn, km = F.shape
     phi_m = res.source_basis.eigenvectors[:, :km]
@@ -97,7 +97,7 @@ def test_truth_prints_zero_error_for_the_exact_map(pair):
     truth.write_text("\n".join(map(str, perm)) + "\n")
     r = run(root / "source.off", root / "target.off", "--truth", truth, "--json")
     assert r.exit_code == 0, r.output
-    err = json.loads(r.output)["error"]["direct"]
+    err = json.loads(r.stdout)["error"]["direct"]
     assert err["mean"] == 0.0 and err["n"] == perm.size
     r = run(root / "source.off", root / "target.off", "--truth", truth, "--quiet")
     assert "mean geodesic error 0.00" in r.output
@@ -114,7 +114,7 @@ def test_truth_from_vts_files_with_sym(pair):
     r = run(root / "source.off", root / "target.off", "--truth", root / "s.vts", "--truth", root / "t.vts",
             "--sym", root / "s.sym.vts", "--json")
     assert r.exit_code == 0, r.output
-    err = json.loads(r.output)["error"]
+    err = json.loads(r.stdout)["error"]
     assert err["direct"]["mean"] == 0.0 and err["sym"]["mean"] > 0 and err["flipped"] is False
 
 
@@ -141,7 +141,7 @@ def test_landmarks_are_used(pair, tmp_path):
     lm.write_text("".join(f"{v} {inv[v]}\n" for v in (0, 100, 300, 500)))
     r = run(root / "source.off", root / "target.off", "--landmarks", lm, "--out", tmp_path / "T.txt", "--json")
     assert r.exit_code == 0, r.output
-    assert json.loads(r.output)["landmarks"] == 4
+    assert json.loads(r.stdout)["landmarks"] == 4
     np.testing.assert_array_equal(np.loadtxt(tmp_path / "T.txt", dtype=np.int64), perm)
 
 

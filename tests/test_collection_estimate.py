@@ -274,10 +274,10 @@ def test_cli_compute_maps_estimate_resumes(collection, tmp_path):
     assert r.exit_code == 0, r.output
     import json
 
-    assert json.loads(r.output)["computed"] == ["a0", "a1", "a2", "a3"]
+    assert json.loads(r.stdout)["computed"] == ["a0", "a1", "a2", "a3"]
     np.testing.assert_array_equal(open_store(store).correspondence("a1"), truth["a1"])
     r = CliRunner().invoke(main, args)
-    assert r.exit_code == 0 and json.loads(r.output)["computed"] == []
+    assert r.exit_code == 0 and json.loads(r.stdout)["computed"] == []
     # a store's maps are fixed: --maps estimate applies to sources only
     explore = ["explore", "--roi", "ball:10:0.6@a1", "--like", "a2", "--json"]
     r = CliRunner().invoke(main, [*explore, str(store), "--maps", "estimate"])
@@ -295,7 +295,7 @@ def test_cli_explore_source_with_estimated_maps(collection):
         r = CliRunner().invoke(main, ["explore", str(folder), "--maps", "estimate", "-k", str(K), "--roi", roi,
                                       "--like", "a3", "--json"])
         assert r.exit_code == 0, r.output
-        out.append(json.loads(r.output))
+        out.append(json.loads(r.stdout))
     assert out[0]["rois"][0]["n_base_vertices"] == out[1]["rois"][0]["n_base_vertices"] > 0
     d = [[e["distance"] for e in o["similar"]["ranking"]] for o in out]
     np.testing.assert_allclose(d[0], d[1], rtol=1e-9)
