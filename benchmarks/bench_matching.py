@@ -13,12 +13,16 @@ closer to the mirror than to the truth counts as a left/right flip).
 Cases (``--only`` takes any of them; default: all):
 
 ``faust``   the first ``--faust-pairs`` (20) pairs of FAUST_r ``test_pairs.txt``;
-``scape``   ``--scape-pairs`` (10) SCAPE_r pairs (pose i with pose i+10);
-``tosca``   ``--tosca-pairs`` (12) within-class TOSCA humans pairs (round-robin david / michael / victoria);
-``large``   15K-35K-vertex near-isometric pairs: two FAUST pairs refined to >= 20K vertices, two horse-pose
-            pairs (8.4K, the target's vertices shuffled) and the 35K bunny scan against a perturbed, shuffled copy;
-``speed``   one FAUST pair end to end, per stage, best of two runs per tool, beside each stage's floor;
-``scale``   a FAUST pair refined to >= 50K vertices, ours only, in a fresh process: time and peak memory.
+``scape``   ``--scape-pairs`` (3) SCAPE_r pairs (pose i with pose i+10);
+``tosca``   ``--tosca-pairs`` (3) within-class TOSCA humans pairs (round-robin david / michael / victoria);
+``large``   larger near-isometric pairs: ``--large-faust-pairs`` (1) FAUST pairs refined to >= 20K vertices, a
+            horse-pose pair (8.4K, the target's vertices shuffled) and the 35K bunny scan against a perturbed,
+            shuffled copy (pyfmaps only up to ``--large-pyfmaps-max`` = 30000 vertices);
+``speed``   one FAUST pair end to end, per stage (best of ``--speed-repeat`` runs per tool), beside each stage's floor;
+``scale``   a FAUST pair refined to >= 50K vertices, ours only, in a fresh process: time and peak memory;
+``refinements`` ours with each refinement / conversion (``_matching_run.REFINEMENT_VARIANTS``) on the first
+            ``--refine-pairs`` (2) FAUST_r pairs, from shared bases;
+``geodesics`` the default (edge-flip) geodesics against MMP and heat on 150 points of the first FAUST_r pair.
 
 Results go to a JSON file (written after every case, atomically); a full run
 of every case also rewrites the matching table of ``docs/benchmarks.md``
@@ -38,6 +42,11 @@ import sys
 import time
 from pathlib import Path
 
+# One BLAS / OpenMP thread per process for both tools unless the caller says otherwise: on a shared 2-core
+# machine multi-threaded BLAS under contention is many times slower (docs/benchmarks.md). Set before numpy loads.
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 if str(HERE) not in sys.path:
@@ -47,7 +56,7 @@ import _matching_data as data
 import _matching_run as mr
 import numpy as np
 
-CASES = ("faust", "scape", "tosca", "large", "speed", "scale")
+CASES = ("faust", "scape", "tosca", "large", "speed", "scale", "refinements", "geodesics")
 DOCS = REPO / "docs" / "benchmarks.md"
 BEGIN, END = "<!-- MATCH:BEGIN -->", "<!-- MATCH:END -->"
 CURVE = np.round(np.linspace(0.0, 0.25, 51), 4)  # thresholds of the cumulative curves (fractions of sqrt(area))
@@ -78,8 +87,9 @@ def _tool_record(run, ev):
         "median_x100": _r(100 * np.median(e), 3),
         "max_x100": _r(100 * e.max(), 3),
         "sym_mean_x100": None if s is None else _r(100 * s.mean(), 3),
-        "flipped": None if s is None else bool(s.mean() < e.mean()),
+        "flipped": None if s is None else bool(s.mean() < e.mean()),  # sym_errors: a subset of the points
         "eval_s": _r(ev["eval_s"], 3),
+        "geodesics": ev["geodesics"],
     }
     if "raw_stages_s" in run:
         rec["raw_stages_s"] = {k: _r(v, 4) for k, v in run["raw_stages_s"].items()}
@@ -90,12 +100,16 @@ def pyfmaps_params(args):
     return mr.PYFMAPS_QUICK if args.quick else mr.PYFMAPS
 
 
-def run_pairs(pairs, args, *, geodesics="flip"):
-    """Both tools on every pair; per-pair records and the summary over pairs."""
+#: Called with the results so far after every pair of a case (``main`` saves them: a stopped run keeps them).
+CHECKPOINT = [lambda partial: None]
+
+
+def run_pairs(pairs, args, *, geodesics="flip", pyfmaps_max=None):
+    """Both tools on every pair (pyfmaps only up to ``pyfmaps_max`` target vertices); records and summary."""
     records, pooled = [], {"ours": [], "pyfmaps": []}
     for i, pair in enumerate(pairs):
         runs = {"ours": mr.guarded(mr.run_ours, pair)}
-        if not args.no_pyfmaps:
+        if not args.no_pyfmaps and (pyfmaps_max is None or data._n_vertices(pair.target) <= pyfmaps_max):
             runs["pyfmaps"] = mr.guarded(lambda p: mr.run_pyfmaps(p, pyfmaps_params(args)), pair)
         ok = {k: v["T"] for k, v in runs.items() if "error" not in v}
         evs = mr.score(pair, ok, geodesics=geodesics) if ok else {}
@@ -109,6 +123,8 @@ def run_pairs(pairs, args, *, geodesics="flip"):
         msg = ", ".join(f"{k} {rec[k].get('mean_x100')} ({rec[k].get('total_s')} s)" if "error" not in rec[k]
                         else f"{k} ERROR {rec[k]['error']}" for k in runs)
         log(f"  [{i + 1}/{len(pairs)}] {pair.name} ({rec['n_source']}/{rec['n_target']} v): {msg}")
+        CHECKPOINT[0]({"partial": f"{i + 1} of {len(pairs)} pairs", "how": sorted({p.how for p in pairs}),
+                       "pairs": records, "summary": summarize(records, pooled)})
     return {"how": sorted({p.how for p in pairs}), "pairs": records, "summary": summarize(records, pooled)}
 
 
@@ -162,12 +178,12 @@ def case_large(args, work):
     if msg := data.missing(data.FAUST):
         skipped.append(msg)
     else:
-        for a, b in data.read_pairs(data.FAUST / "test_pairs.txt")[:2]:
+        for a, b in data.read_pairs(data.FAUST / "test_pairs.txt")[:args.large_faust_pairs]:
             pairs.append(data.subdivided_pair(a, b, 20000, work))
     if msg := data.missing(data.HORSE):
         skipped.append(msg)
     else:
-        for s, t in ((1, 2), (3, 7)):
+        for s, t in ((1, 2),):
             pairs.append(data.shuffled_pair(data.HORSE / f"{s}.obj", data.HORSE / f"{t}.obj", work,
                                             name=f"horse{s}-horse{t}", how="horse poses, target shuffled", seed=s))
     if msg := data.missing(data.BUNNY):
@@ -176,7 +192,8 @@ def case_large(args, work):
         b = data.BUNNY / "stanford-bunny.obj"
         pairs.append(data.shuffled_pair(b, b, work, name="bunny-perturbed", seed=0, noise=0.05,
                                         how="bunny scan vs a copy: vertices moved by N(0, 0.05 mean edge), shuffled"))
-    out = run_pairs(pairs, args)
+    out = run_pairs(pairs, args, pyfmaps_max=args.large_pyfmaps_max)
+    out["pyfmaps_max_vertices"] = args.large_pyfmaps_max
     if skipped:
         out["skipped"] = skipped
     return out
@@ -194,7 +211,7 @@ def case_speed(args, work):
         if tool == "pyfmaps" and args.no_pyfmaps:
             continue
         best = None
-        for _ in range(1 if args.quick else 2):
+        for _ in range(args.speed_repeat):
             r = fn(pair)
             if best is None or r["total_s"] < best["total_s"]:
                 best = r
@@ -204,7 +221,7 @@ def case_speed(args, work):
     k_basis = k_final
     fl = mr.floors(pair, k_basis, k_final, n_descr=50)
     out = {"pair": pair.name, "n_source": data._n_vertices(pair.source), "n_target": data._n_vertices(pair.target),
-           "floor": {"stages_s": {k: _r(v, 4) for k, v in fl["stages_s"].items()}, "total_s": _r(fl["total_s"], 4),
+           "repeat": args.speed_repeat, "floor": {"stages_s": {k: _r(v, 4) for k, v in fl["stages_s"].items()}, "total_s": _r(fl["total_s"], 4),
                      "definitions": fl["definitions"]}}
     for tool, r in runs.items():
         out[tool] = {"total_s": _r(r["total_s"], 3), "stages_s": {k: _r(v, 4) for k, v in r["stages_s"].items()}}
@@ -248,6 +265,40 @@ def case_scale(args, work):
             "n_target": data._n_vertices(pair.target), "ours": rec}
 
 
+def case_refinements(args, work):
+    """Ours with every refinement and conversion on the first ``--refine-pairs`` FAUST_r pairs, shared bases."""
+    if args.quick:
+        pairs = [data.generated_pair(362, work)]
+    elif msg := data.missing(data.FAUST):
+        return {"skipped": msg}
+    else:
+        pairs = data.faust_pairs(args.refine_pairs)
+    per = {name: [] for name, _ in mr.REFINEMENT_VARIANTS}
+    records = []
+    for i, pair in enumerate(pairs):
+        runs = mr.run_refinements(pair)
+        evs = mr.score(pair, {k: v["T"] for k, v in runs.items()})
+        rec = {"pair": pair.name}
+        for name, run in runs.items():
+            e, s = evs[name]["errors"], evs[name]["sym_errors"]
+            rec[name] = {"mean_x100": _r(100 * e.mean(), 3), "max_x100": _r(100 * e.max(), 3),
+                         "flipped": None if s is None else bool(s.mean() < e.mean()),
+                         "seconds": {k: _r(v, 4) for k, v in run["seconds"].items()}}
+            per[name].append(rec[name])
+        records.append(rec)
+        log(f"  [{i + 1}/{len(pairs)}] {pair.name}: "
+            + ", ".join(f"{k} {rec[k]['mean_x100']}" for k in runs))
+    summary = {}
+    for name, recs in per.items():
+        means = np.array([r["mean_x100"] for r in recs])
+        secs = [r["seconds"].get("refine", 0.0) + r["seconds"].get("convert", 0.0) for r in recs]
+        flips = [r["flipped"] for r in recs if r["flipped"] is not None]
+        summary[name] = {"mean_x100": _r(means.mean(), 3), "median_x100": _r(np.median(means), 3),
+                         "max_x100": _r(means.max(), 3), "flips": int(sum(flips)) if flips else None,
+                         "refine_convert_s": _r(np.mean(secs), 3)}
+    return {"variants": {k: v for k, v in mr.REFINEMENT_VARIANTS}, "pairs": records, "summary": summary}
+
+
 def case_geodesics(args, work):
     """The default (flip) geodesics against MMP and heat on a sample of the first FAUST pair, for our map."""
     if args.quick:
@@ -275,6 +326,14 @@ def machine():
     return info
 
 
+def code_version() -> dict:
+    """The commit measured and whether the working tree differed from it."""
+    def git(*a):
+        return subprocess.run(["git", *a], cwd=REPO, capture_output=True, text=True, check=False).stdout.strip()
+
+    return {"commit": git("rev-parse", "HEAD"), "dirty": bool(git("status", "--porcelain", "--untracked-files=no"))}
+
+
 def write_json(path: Path, obj):
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
@@ -287,17 +346,59 @@ def parse_args(argv=None):
     p.add_argument("--quick", action="store_true", help="tiny generated meshes for every case (smoke test)")
     p.add_argument("--out", type=Path, help="results JSON (default benchmarks/results/matching.json, "
                    "matching_quick.json with --quick)")
-    p.add_argument("--only", nargs="+", choices=CASES + ("geodesics",), help="run only these cases")
+    p.add_argument("--only", nargs="+", choices=CASES, help="run only these cases")
     p.add_argument("--docs", choices=("auto", "yes", "no"), default="auto",
                    help="rewrite the matching table of docs/benchmarks.md (auto: full runs of every case)")
     p.add_argument("--table-from", type=Path, help="rewrite the docs table from a saved results file; run nothing")
     p.add_argument("--faust-pairs", type=int, default=20)
-    p.add_argument("--scape-pairs", type=int, default=10)
-    p.add_argument("--tosca-pairs", type=int, default=12)
+    p.add_argument("--scape-pairs", type=int, default=3)
+    p.add_argument("--tosca-pairs", type=int, default=3)
+    p.add_argument("--refine-pairs", type=int, default=2)
+    p.add_argument("--large-faust-pairs", type=int, default=1, help="FAUST_r pairs refined to 20K vertices")
+    p.add_argument("--large-pyfmaps-max", type=int, default=30000,
+                   help="run pyfmaps on the larger pairs only up to this many vertices (the 35K bunny: ours only)")
     p.add_argument("--no-pyfmaps", action="store_true", help="skip the pyfmaps side")
+    p.add_argument("--update", action="store_true",
+                   help="keep the other cases of an existing --out file (replace only the cases run)")
     p.add_argument("--work", type=Path, default=REPO / "build" / "bench_matching", help="generated meshes")
+    p.add_argument("--speed-repeat", type=int, default=1, help="runs per tool in the speed case (the best is kept)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="run the cases in this many processes at once (each pair still runs both tools in turn)")
     p.add_argument("--child", help=argparse.SUPPRESS)
     return p.parse_args(argv)
+
+
+#: Rough relative cost of each full case, to share them between ``--jobs`` processes.
+COST = {"faust": 40, "scape": 6, "tosca": 6, "large": 14, "speed": 3, "scale": 5, "refinements": 8, "geodesics": 2}
+
+
+def run_jobs(args, cases, work):
+    """The cases split over ``args.jobs`` subprocesses of this script (longest first); their results merged."""
+    groups = [[] for _ in range(min(args.jobs, len(cases)))]
+    for name in sorted(cases, key=lambda c: -COST.get(c, 1)):
+        min(groups, key=lambda g: sum(COST.get(c, 1) for c in g)).append(name)
+    keep = [f"--{name.replace('_', '-')}={getattr(args, name)}"
+            for name in ("speed_repeat", "faust_pairs", "scape_pairs", "tosca_pairs", "refine_pairs", "large_faust_pairs",
+                         "large_pyfmaps_max", "work")]
+    keep += [flag for flag, on in (("--quick", args.quick), ("--no-pyfmaps", args.no_pyfmaps)) if on]
+    procs = []
+    for i, group in enumerate(groups):
+        part = work / f"part{i}.json"
+        part.unlink(missing_ok=True)
+        cmd = [sys.executable, str(Path(__file__).resolve()), *keep, "--only", *group, "--out", str(part),
+               "--docs", "no"]
+        log(f"job {i}: {' '.join(group)}")
+        procs.append((subprocess.Popen(cmd, cwd=REPO), part))
+    cases_out, runs, failed = {}, [], False
+    for proc, part in procs:
+        failed |= proc.wait() != 0
+        if part.exists():
+            r = json.loads(part.read_text())
+            cases_out.update(r["cases"])
+            runs += r["runs"]
+        else:
+            failed = True
+    return cases_out, runs, failed
 
 
 def main(argv=None):
@@ -315,17 +416,36 @@ def main(argv=None):
     out = args.out or HERE / "results" / ("matching_quick.json" if args.quick else "matching.json")
     work = args.work / ("quick" if args.quick else "full")
     work.mkdir(parents=True, exist_ok=True)
-    cases = args.only or CASES + ("geodesics",)
+    cases = args.only or CASES
     argv_s = " ".join(sys.argv[1:] if argv is None else argv)
     res = {"schema": 1, "command": f"python benchmarks/bench_matching.py {argv_s}".strip(), "quick": args.quick,
            "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "loadavg_start": list(os.getloadavg()),
-           "machine": machine(), "targets": TARGETS, "pyfmaps_pipeline": pyfmaps_params(args), "geodesics": "flip",
+           "machine": machine(), "code": code_version(), "targets": TARGETS, "pyfmaps_pipeline": pyfmaps_params(args), "geodesics": "flip",
            "cases": {}}
+    if args.update and out.exists():
+        old = json.loads(out.read_text())
+        res["cases"] = old["cases"]
+        res["runs"] = [*old.get("runs", [{k: old[k] for k in ("command", "started", "loadavg_start", "wall_s")
+                                          if k in old}])]
+    res.setdefault("runs", []).append({"command": res["command"], "started": res["started"], "cases": list(cases),
+                                       "loadavg_start": res["loadavg_start"]})
     t0 = time.perf_counter()
     failed = False
+    if args.jobs > 1:
+        parts, runs, failed = run_jobs(args, cases, work)
+        res["cases"].update(parts)
+        res["runs"][-1]["parts"] = runs
+        cases = []
     for name in cases:
         log(f"case {name}")
-        fn = {"large": case_large, "speed": case_speed, "scale": case_scale, "geodesics": case_geodesics}.get(name)
+
+        def save(partial, name=name):
+            res["cases"][name] = partial
+            write_json(out, res)
+
+        CHECKPOINT[0] = save
+        fn = {"large": case_large, "speed": case_speed, "scale": case_scale, "refinements": case_refinements,
+              "geodesics": case_geodesics}.get(name)
         try:
             res["cases"][name] = fn(args, work) if fn else case_pairs(name, args, work)
         except Exception as exc:  # noqa: BLE001  (one failed case is recorded; the others still run)
@@ -336,10 +456,15 @@ def main(argv=None):
             log(f"case {name} failed: {exc}")
         res["wall_s"] = _r(time.perf_counter() - t0, 1)
         res["loadavg_end"] = list(os.getloadavg())
+        res["runs"][-1].update(wall_s=res["wall_s"], loadavg_end=res["loadavg_end"])
         write_json(out, res)
+    res["wall_s"] = _r(time.perf_counter() - t0, 1)
+    res["loadavg_end"] = list(os.getloadavg())
+    res["runs"][-1].update(wall_s=res["wall_s"], loadavg_end=res["loadavg_end"])
+    write_json(out, res)
     log(f"wrote {out} ({res['wall_s']} s)")
-    full = not args.quick and not args.only and not args.no_pyfmaps
-    if args.docs == "yes" or (args.docs == "auto" and full):
+    full = not args.quick and not args.no_pyfmaps and (not args.only or (args.update and set(res["cases"]) >= set(CASES)))
+    if args.docs == "yes" or (args.docs == "auto" and full and not failed):
         _matching_table.rewrite_docs(res, DOCS, BEGIN, END, source=out)
         log(f"rewrote the matching table of {DOCS}")
     return 1 if failed else 0
