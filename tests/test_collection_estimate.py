@@ -29,7 +29,7 @@ from shapediffs.store import open_store
 
 K = 12
 #: small matching sizes for these 642-vertex meshes (the defaults need 128 eigenpairs per shape)
-SMALL = MatchOptions(fit=FitOptions(k_source=20, k_target=20), descriptor_k=40, k_final=40)
+SMALL = MatchOptions(fit=FitOptions(k_source=20, k_target=20), descriptor_k=40, k_discrete=30, k_final=40)
 
 
 def blob(subdivisions=3, bump=0.0, name="blob"):
@@ -325,7 +325,7 @@ def test_route_maps_through_a_neighbour():
     a1, t1 = shuffled(blob(bump=0.15), 4, "b1")
     a2, t2 = shuffled(blob(bump=0.4), 5, "b2")
     meshes = [base, a1, a2]
-    ds = compute_differences(meshes, correspondences="estimate", k=K, matching=SMALL)
+    ds = compute_differences(meshes, correspondences="estimate", option="lb-hat", k=K, matching=SMALL)
     maps, parent = route_maps(meshes, ds.maps, ds.arrays("area"), ds.arrays("conformal"), options=SMALL)
     np.testing.assert_array_equal(parent, [-1, 0, 1])
     np.testing.assert_array_equal(maps["b1"], ds.maps["b1"])  # a child of the base keeps its pairwise map

@@ -107,11 +107,16 @@ def route_maps(meshes, pairwise: dict, area, conformal, *, options=None, bases=N
         S = match(meshes[p], meshes[i], options=o, source_basis=bases[p], target_basis=bases[i]).p2p
         T = maps[names[p]][S]
         C0 = p2p_to_fmap(T, bases[0], bases[i], k0, k0)
-        if o.refine == "zoomout":
-            _, T = zoomout(C0, bases[0], bases[i], o.k_final, step=o.step, conversion=o.conversion)
-        elif o.refine == "discrete":
-            _, T = discrete_zoomout(C0, bases[0], bases[i], o.k_final, step=o.step, weights=o.discrete,
-                                    samples=o.samples)
+        # the refinement of match() (its "refine" stage), from the composed map
+        C = C0
+        if o.refine == "discrete":
+            more = o.k_final > o.k_discrete
+            C, T = discrete_zoomout(C, bases[0], bases[i], o.k_discrete, step=o.discrete_step, weights=o.discrete,
+                                    samples=o.samples, final_map=not more)
+            if more:
+                C, T = zoomout(C, bases[0], bases[i], o.k_final, step=o.step, conversion=o.conversion)
+        elif o.refine == "zoomout":
+            _, T = zoomout(C, bases[0], bases[i], o.k_final, step=o.step, conversion=o.conversion)
         maps[names[i]] = np.asarray(T, dtype=np.int64)
     return maps, parent
 
