@@ -20,6 +20,7 @@ from shapediffs.bases import lb_basis
 from shapediffs.cli import main
 from shapediffs.collection import DifferenceOptions, Estimate, compute_differences, match_sizes
 from shapediffs.datasets import icosphere
+from shapediffs.matching.fit import FitOptions
 from shapediffs.matching.pipeline import MatchOptions, match
 from shapediffs.operators import laplacian_operators
 from shapediffs.parallel import compute_store
@@ -27,6 +28,8 @@ from shapediffs.sources import SourceError, load_source
 from shapediffs.store import open_store
 
 K = 12
+#: small matching sizes for these 642-vertex meshes (the defaults need 128 eigenpairs per shape)
+SMALL = MatchOptions(fit=FitOptions(k_source=20, k_target=20), descriptor_k=40, k_discrete=30, k_final=40)
 
 
 def blob(subdivisions=3, bump=0.0, name="blob"):
@@ -69,6 +72,7 @@ def collection(tmp_path_factory):
 def _store(collection, tmp_path, name="st", **kw):
     folder, _ = collection
     store = tmp_path / name
+    kw.setdefault("matching", SMALL)
     rep = compute_store(load_source(folder, maps="estimate"), store, k=K, workers=kw.pop("workers", 1),
                         progress=False, **kw)
     return store, rep
@@ -92,7 +96,7 @@ def test_store_maps_are_exact_on_shuffled_copies_and_resume(collection, tmp_path
         np.testing.assert_allclose(ds.area[i].dense, ref.area[i].dense, atol=1e-8)
         np.testing.assert_allclose(ds.conformal[i].dense, ref.conformal[i].dense, atol=1e-8)
     # resumable: a second run computes nothing
-    again = compute_store(load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False)
+    again = compute_store(load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL)
     assert again["computed"] == [] and again["base_computed"] is False
 
 
@@ -103,14 +107,14 @@ def test_store_maps_equal_match_run_directly(collection, tmp_path):
     st = open_store(store)
     src = load_source(folder)
     base, member = src.mesh("a0"), src.mesh("a3")
-    ks, kt = match_sizes(None)
+    ks, kt = match_sizes(SMALL)
     o = DifferenceOptions()
     B = lb_basis(base, max(K, ks), operators=laplacian_operators(base, method=o.laplacian, mass=o.mass))
     L = lb_basis(member, kt, operators=laplacian_operators(member, method=o.laplacian, mass=o.mass))
-    direct = match(base, member, source_basis=B, target_basis=L)
+    direct = match(base, member, options=SMALL, source_basis=B, target_basis=L)
     np.testing.assert_array_equal(st.correspondence("a3"), direct.p2p)
     # and the in-memory pipeline gives the same maps
-    mem = compute_differences([src.mesh(n) for n in src.names], correspondences="estimate", k=K)
+    mem = compute_differences([src.mesh(n) for n in src.names], correspondences="estimate", k=K, matching=SMALL)
     for n in src.names:
         np.testing.assert_array_equal(mem.maps[n], st.correspondence(n))
     np.testing.assert_allclose(mem.arrays("area"), st.differences().arrays("area"), atol=1e-12)
@@ -118,12 +122,11 @@ def test_store_maps_equal_match_run_directly(collection, tmp_path):
 
 def test_other_matching_options_invalidate_members(collection, tmp_path):
     store, _ = _store(collection, tmp_path)
-    base = MatchOptions()
-    changed = _changed_options(base)
+    changed = _changed_options(SMALL)
     rep = compute_store(load_source(collection[0], maps="estimate"), store, k=K, workers=1, progress=False,
                         matching=changed)
     assert set(rep["computed"]) >= {"a1", "a2", "a3"}
-    assert open_store(store).parameters["matching"] != dataclasses.asdict(base)
+    assert open_store(store).parameters["matching"] == dataclasses.asdict(changed)
 
 
 def _changed_options(opts):
@@ -143,6 +146,24 @@ def test_serial_equals_two_workers(collection, tmp_path):
     for n in a.names:
         np.testing.assert_array_equal(a.correspondence(n), b.correspondence(n))
     np.testing.assert_array_equal(a.differences().arrays("conformal"), b.differences().arrays("conformal"))
+
+
+def test_dask_cluster_equals_serial(collection, tmp_path):
+    """The maps are estimated in the Dask workers too (options and Source shipped to them)."""
+    import os
+
+    from distributed import Client, LocalCluster
+
+    s1, _ = _store(collection, tmp_path, "serial", workers=1)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        s2, rep = _store(collection, tmp_path, "dask", scheduler=cluster.scheduler_address)
+        with Client(cluster) as client:
+            worker_pids = set(client.run(os.getpid).values())
+    assert set(rep["processes"]) <= worker_pids and os.getpid() not in worker_pids
+    a, b = open_store(s1), open_store(s2)
+    for n in a.names:
+        np.testing.assert_array_equal(a.correspondence(n), b.correspondence(n))
+    np.testing.assert_array_equal(a.differences().arrays("area"), b.differences().arrays("area"))
 
 
 def test_option_lb_and_hat_with_estimated_maps(collection, tmp_path):
@@ -171,26 +192,34 @@ def test_manifest_estimate_with_landmarks(collection, tmp_path):
     lm.mkdir()
     base_lm = np.array([5, 77, 300, 410, 600])
     (lm / "a0.txt").write_text("\n".join(map(str, base_lm)) + "\n")
-    inv = np.argsort(truth["a1"])  # vertex of a1 at each base vertex
-    (lm / "a1.txt").write_text("\n".join(map(str, inv[base_lm])) + "\n")
+    for n in ("a1", "a2"):
+        inv = np.argsort(truth[n])  # the vertex of n at each base vertex
+        (lm / f"{n}.txt").write_text("\n".join(map(str, inv[base_lm])) + "\n")
     p = _manifest(tmp_path, f"""
         correspondence = "estimate"
         landmarks = "lm/{{name}}.txt"
-        shapes = ["{folder}/a0.off", "{folder}/a1.off"]
+        shapes = ["{folder}/a0.off", "{folder}/a1.off", "{folder}/a2.off"]
     """)
     src = load_source(p)
     assert src.kind == "estimate"
     e = src.correspondence("a1")
     assert isinstance(e, Estimate)
-    np.testing.assert_array_equal(e.landmarks, np.column_stack([base_lm, inv[base_lm]]))
-    np.testing.assert_array_equal(truth["a1"][e.landmarks[:, 1]], e.landmarks[:, 0])
-    rep = compute_store(src, tmp_path / "st", k=K, workers=1, progress=False)
-    assert rep["computed"] == ["a0", "a1"]
-    np.testing.assert_array_equal(open_store(tmp_path / "st").correspondence("a1"), truth["a1"])
-    # a changed landmark file recomputes that member only
-    (lm / "a1.txt").write_text("\n".join(map(str, inv[base_lm[:4]])) + "\n")
+    np.testing.assert_array_equal(e.landmarks[:, 0], base_lm)
+    np.testing.assert_array_equal(truth["a1"][e.landmarks[:, 1]], e.landmarks[:, 0])  # true pairs
+    rep = compute_store(src, tmp_path / "st", k=K, workers=1, progress=False, matching=SMALL)
+    assert rep["computed"] == ["a0", "a1", "a2"]
+    st = open_store(tmp_path / "st")
+    for n in ("a1", "a2"):
+        np.testing.assert_array_equal(st.correspondence(n), truth[n])
+    # an edited landmark file recomputes that member only
+    with open(lm / "a2.txt", "a") as fh:
+        fh.write("# checked by hand\n")
+    rep = compute_store(load_source(p), tmp_path / "st", k=K, workers=1, progress=False, matching=SMALL)
+    assert rep["computed"] == ["a2"] and rep["reused"] == ["a0", "a1"]
+    # a landmark file of another length is an error naming it
+    (lm / "a1.txt").write_text("1\n2\n3\n4\n")
     with pytest.raises(SourceError, match="a1.txt.*4 lines, expected 5"):
-        compute_store(load_source(p), tmp_path / "st", k=K, workers=1, progress=False)
+        compute_store(load_source(p), tmp_path / "st", k=K, workers=1, progress=False, matching=SMALL)
 
 
 @pytest.mark.parametrize("files, message", [
@@ -245,10 +274,10 @@ def test_cli_compute_maps_estimate_resumes(collection, tmp_path):
     assert r.exit_code == 0, r.output
     import json
 
-    assert json.loads(r.output)["computed"] == ["a0", "a1", "a2", "a3"]
+    assert json.loads(r.stdout)["computed"] == ["a0", "a1", "a2", "a3"]
     np.testing.assert_array_equal(open_store(store).correspondence("a1"), truth["a1"])
     r = CliRunner().invoke(main, args)
-    assert r.exit_code == 0 and json.loads(r.output)["computed"] == []
+    assert r.exit_code == 0 and json.loads(r.stdout)["computed"] == []
     # a store's maps are fixed: --maps estimate applies to sources only
     explore = ["explore", "--roi", "ball:10:0.6@a1", "--like", "a2", "--json"]
     r = CliRunner().invoke(main, [*explore, str(store), "--maps", "estimate"])
@@ -266,8 +295,42 @@ def test_cli_explore_source_with_estimated_maps(collection):
         r = CliRunner().invoke(main, ["explore", str(folder), "--maps", "estimate", "-k", str(K), "--roi", roi,
                                       "--like", "a3", "--json"])
         assert r.exit_code == 0, r.output
-        out.append(json.loads(r.output))
+        out.append(json.loads(r.stdout))
     assert out[0]["rois"][0]["n_base_vertices"] == out[1]["rois"][0]["n_base_vertices"] > 0
     d = [[e["distance"] for e in o["similar"]["ranking"]] for o in out]
     np.testing.assert_allclose(d[0], d[1], rtol=1e-9)
     assert d[0][1] > 0  # the bulged a3 differs from the copies along the ROI
+
+
+# ---------------------------------------------------------------------------
+# beyond pairwise: maps routed through neighbours
+# ---------------------------------------------------------------------------
+
+
+def test_route_tree_follows_the_shape_space():
+    from shapediffs.routes import route_tree
+
+    eye = np.eye(3)
+    steps = [0.0, 1.0, 2.1, 1.2]  # on a line: the tree is 0 - 1 - 3 - 2
+    area = np.stack([eye + s * np.diag([1.0, 0, 0]) for s in steps])
+    conf = np.stack([eye] * 4)
+    np.testing.assert_array_equal(route_tree(area, conf), [-1, 0, 3, 1])
+
+
+def test_route_maps_through_a_neighbour():
+    """base -> a1 (small bulge) -> a2 (large bulge): a2 is routed through a1 and matched as well."""
+    from shapediffs.routes import route_maps
+
+    base = blob(name="b0")
+    a1, t1 = shuffled(blob(bump=0.15), 4, "b1")
+    a2, t2 = shuffled(blob(bump=0.4), 5, "b2")
+    meshes = [base, a1, a2]
+    ds = compute_differences(meshes, correspondences="estimate", option="lb-hat", k=K, matching=SMALL)
+    maps, parent = route_maps(meshes, ds.maps, ds.arrays("area"), ds.arrays("conformal"), options=SMALL)
+    np.testing.assert_array_equal(parent, [-1, 0, 1])
+    np.testing.assert_array_equal(maps["b1"], ds.maps["b1"])  # a child of the base keeps its pairwise map
+    # the bulge is not an isometry: errors (Euclidean, on the base, / sqrt(area)) rather than exact matches
+    X, scale = base.vertices, np.sqrt(base.area)
+    routed = np.linalg.norm(X[maps["b2"]] - X[t2], axis=1).mean() / scale
+    direct = np.linalg.norm(X[ds.maps["b2"]] - X[t2], axis=1).mean() / scale
+    assert routed < 0.06 and routed <= direct

@@ -19,9 +19,9 @@ Basis options (Section 5), named as on the command line:
 ``"auto"`` (the default)
     ``"lb-hat"`` for one tessellation (every correspondence the identity:
     ``None``, a folder or manifest with ``correspondence = "identical"``),
-    ``"lb"`` otherwise (p2p, template, fuzzy maps): a hat basis on the
-    members carries every error of such a map into the difference, while a
-    member's own LB basis smooths it (:func:`resolve_option`).
+    ``"lb"`` otherwise (p2p, template, fuzzy maps, estimated maps): a hat basis
+    on the members carries every error of such a map into the difference,
+    while a member's own LB basis smooths it (:func:`resolve_option`).
 """
 
 from __future__ import annotations
@@ -69,6 +69,29 @@ def _check_k_target(k: int, k_target: int) -> None:
             "eigenfunctions as the base, else its functional map has rank < k and the differences are "
             "rank-deficient; use k_target >= k (default 3 k; --k-target on the command line)"
         )
+def resolve_option(option: str, correspondence: str) -> str:
+    """The basis option used for a collection: ``"auto"`` becomes ``"lb-hat"`` or ``"lb"``.
+
+    Parameters
+    ----------
+    option : {"auto", "lb", "lb-hat", "hat"}
+    correspondence : str
+        The collection's correspondence kind: ``"identical"`` (one
+        tessellation) or any map kind (``"p2p"``, ``"template"``, ``"fuzzy"``, ...).
+    """
+    _check_option(option)
+    if option != "auto":
+        return option
+    return "lb-hat" if correspondence == "identical" else "lb"
+
+
+def option_note(option: str, correspondence: str) -> str:
+    """One line saying which basis option a collection uses and how it relates to ``auto``."""
+    auto = resolve_option("auto", correspondence)
+    why = "one tessellation" if correspondence == "identical" else f"{correspondence} maps between meshes"
+    if option == auto:
+        return f"basis {option} (auto: {why})"
+    return f"basis {option} (given; auto would use {auto} for {why})"
 
 
 @dataclass(frozen=True)
@@ -159,29 +182,6 @@ class DifferenceOptions:
             p["matching"] = json.loads(json.dumps(asdict(m), sort_keys=True, default=str))
             p["match_k"] = [int(x) for x in match_sizes(m)]
         return p
-def resolve_option(option: str, correspondence: str) -> str:
-    """The basis option used for a collection: ``"auto"`` becomes ``"lb-hat"`` or ``"lb"``.
-
-    Parameters
-    ----------
-    option : {"auto", "lb", "lb-hat", "hat"}
-    correspondence : str
-        The collection's correspondence kind: ``"identical"`` (one
-        tessellation) or any map kind (``"p2p"``, ``"template"``, ``"fuzzy"``, ...).
-    """
-    _check_option(option)
-    if option != "auto":
-        return option
-    return "lb-hat" if correspondence == "identical" else "lb"
-
-
-def option_note(option: str, correspondence: str) -> str:
-    """One line saying which basis option a collection uses and how it relates to ``auto``."""
-    auto = resolve_option("auto", correspondence)
-    why = "one tessellation" if correspondence == "identical" else f"{correspondence} maps between meshes"
-    if option == auto:
-        return f"basis {option} (auto: {why})"
-    return f"basis {option} (given; auto would use {auto} for {why})"
 
 
 @dataclass
@@ -309,7 +309,7 @@ def base_bases(mesh: Mesh, options: DifferenceOptions | None = None, *, estimate
         B = hat_basis(mesh, operators=ops) if o.option == "hat" else lb_basis(
             mesh, o.k, operators=ops, solver=o.solver, cache_dir=o.cache_dir)
         return B, None
-    ks = match_sizes(o.matching)[0]
+    ks = _check_match_size(mesh, match_sizes(o.matching)[0])
     kk = ks if o.option == "hat" else max(o.k, ks)
     L = lb_basis(mesh, min(kk, mesh.n_vertices - 1), operators=ops, solver=o.solver, cache_dir=o.cache_dir)
     if o.option == "hat":
@@ -329,6 +329,13 @@ def match_sizes(matching) -> tuple:
 
     o = MatchOptions() if matching is None else matching
     return o.basis_sizes()
+
+
+def _check_match_size(mesh: Mesh, k: int) -> int:
+    if k >= mesh.n_vertices:
+        raise ValueError(f"mesh {mesh.name!r} has {mesh.n_vertices} vertices, too few for the {k} eigenfunctions "
+                         "map estimation needs; lower MatchOptions.k_final / descriptor_k")
+    return k
 
 
 @dataclass(frozen=True, eq=False)
@@ -396,7 +403,7 @@ def _member_map(base, mesh, correspondence, o, match_basis):
 
         if match_basis is None:
             raise ValueError("estimating a member's map needs the base's LB basis for matching (match_basis=)")
-        km = match_sizes(o.matching)[1]
+        km = _check_match_size(mesh, match_sizes(o.matching)[1])
         L = lb_basis(mesh, min(max(km, kt or 0), mesh.n_vertices - 1), operators=ops, solver=o.solver,
                      cache_dir=o.cache_dir)
         res = match(match_basis.mesh, mesh, options=o.matching, landmarks=correspondence.landmarks,
@@ -506,7 +513,9 @@ def compute_differences(
         :func:`shapediffs.matching.match`, kept in ``DifferenceSet.maps``).
     options : DifferenceOptions, optional
         Basis option, sizes, Laplacian and solver (default
-        :class:`DifferenceOptions()`).
+        :class:`DifferenceOptions()`); option ``"auto"`` becomes ``"lb-hat"``
+        when every correspondence is ``None`` (one tessellation), else ``"lb"``
+        (:func:`resolve_option`); the option used is ``params["option"]``.
     **fields
         Fields of :class:`DifferenceOptions` replacing those of ``options``
         (``option="lb-hat", k=30``, ...).

@@ -524,8 +524,8 @@ def compute_store(
         computed.sort(key=order.get)
         faults = {n: faults[n] for n in sorted(faults, key=order.get)}
         if faults:
-            warnings.warn(mesh_warning_summary(faults, len(src.names), opts.laplacian, where=str(src.path)), MeshWarning,
-                          stacklevel=2)
+            warnings.warn(mesh_warning_summary(faults, len(src.names), opts.laplacian, where=str(src.path)),
+                          MeshWarning, stacklevel=2)
         meta = dict(meta, status="complete", updated=st.now(),
                     last_run=dict(computed=len(computed), reused=len(reused), base_computed=base_computed))
         root.attrs[st.META] = meta
