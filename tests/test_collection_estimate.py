@@ -109,8 +109,8 @@ def test_store_maps_equal_match_run_directly(collection, tmp_path):
     base, member = src.mesh("a0"), src.mesh("a3")
     ks, kt = match_sizes(SMALL)
     o = DifferenceOptions()
-    B = lb_basis(base, max(K, ks), operators=laplacian_operators(base, method=o.laplacian, mass=o.mass))
-    L = lb_basis(member, kt, operators=laplacian_operators(member, method=o.laplacian, mass=o.mass))
+    B = lb_basis(base, max(K, ks), operators=laplacian_operators(base, laplacian=o.laplacian, mass=o.mass))
+    L = lb_basis(member, kt, operators=laplacian_operators(member, laplacian=o.laplacian, mass=o.mass))
     direct = match(base, member, options=SMALL, source_basis=B, target_basis=L)
     np.testing.assert_array_equal(st.correspondence("a3"), direct.p2p)
     # and the in-memory pipeline gives the same maps
