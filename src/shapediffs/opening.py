@@ -13,6 +13,8 @@ import os
 import sys
 import warnings
 
+import numpy as np
+
 __all__ = ["OpenedCollection", "open_collection"]
 
 
@@ -33,8 +35,10 @@ class OpenedCollection:
         ``"identical"``, ``"p2p"``, ``"template"`` or ``"fuzzy"``.
     """
 
-    def __init__(self, location, names, base, diffs, correspondence, mesh, kind, option, correspondence_kind):
+    def __init__(self, location, names, base, diffs, correspondence, mesh, kind, option, correspondence_kind,
+                 pairwise=None):
         self.location = location
+        self._pairwise = pairwise
         self.option = option
         self.correspondence_kind = correspondence_kind
         self.names = list(names)
@@ -59,6 +63,28 @@ class OpenedCollection:
 
     def base_mesh(self):
         return self._mesh(self.base)
+
+    def pairwise(self, k: int | None = None, *, pairs=None):
+        """:class:`~shapediffs.pairwise.PairwiseDifferences` of every ordered pair of shapes (Section 7.3).
+
+        Each pair ``(N_i, N_j)`` gets the differences of the map between the
+        two shapes themselves, ``N_i`` the base in the first ``k`` functions
+        of its own LB basis (default and at most: the collection's ``k``),
+        the member side as the collection's option (``lb``: its LB basis of
+        ``k_target`` functions; ``lb-hat`` and ``hat``: its hat basis).  No
+        result depends on which shape is the collection's base.  The map
+        ``T: N_j -> N_i`` is
+
+        * the identity for one tessellation;
+        * for a template source, the two template files composed directly;
+        * otherwise (p2p, template store, estimated maps) through the base:
+          :func:`~shapediffs.pairwise.through_base_pair_map` of the shapes'
+          maps to the base.
+
+        Fuzzy maps are refused.  ``pairs``: only these ordered pairs of
+        indices (the others NaN).
+        """
+        return self._pairwise(k, pairs)
 
     def option_note(self) -> str:
         """One line naming the basis option and why (:func:`shapediffs.collection.option_note`)."""
@@ -103,7 +129,8 @@ def open_collection(location, *, option: str = "auto", k: int = 64, base: str | 
             raise StoreError(f"{st.location}: is a store, whose maps were fixed when it was computed; --maps "
                              f"{maps} applies to a source (recompute with `shapediffs compute SOURCE --maps {maps}`)")
         return OpenedCollection(st.location, st.names, st.base, st.differences, st.correspondence, st.mesh, "store",
-                                st.parameters["option"], st.metadata["correspondence"])
+                                st.parameters["option"], st.metadata["correspondence"],
+                                pairwise=lambda kk, pairs: _store_pairwise(st, kk, pairs))
     from tqdm.auto import tqdm
 
     from .collection import (
@@ -152,10 +179,54 @@ def open_collection(location, *, option: str = "auto", k: int = 64, base: str | 
         return compute_differences(meshes, base=src.base, correspondences=corr, option=option, k=k,
                                    progress=progress)
 
+    def pairwise(kk, pairs):
+        from .pairwise import source_pair_map, through_base_pair_map
+
+        names = list(src.names)
+        if src.kind == "estimate":
+            pair_map = through_base_pair_map(src.mesh(src.base).vertices, lambda i: coll.correspondence(names[i]))
+        else:
+            pair_map = source_pair_map(src)
+        return _pairwise([(src.mesh(n), None) for n in names], pair_map, option, k, None, kk, pairs)
+
+    coll = OpenedCollection(os.fspath(src.path), src.names, src.base, diffs, src.correspondence, src.mesh, "source",
+                            option, src.kind, pairwise=pairwise)
     if src.kind == "estimate":
-        coll = OpenedCollection(os.fspath(src.path), src.names, src.base, diffs, None, src.mesh, "source", option,
-                                src.kind)
         coll._corr = lambda name: coll.differences().maps[name]  # known once estimated
-        return coll
-    return OpenedCollection(os.fspath(src.path), src.names, src.base, diffs, src.correspondence, src.mesh, "source",
-                            option, src.kind)
+    return coll
+
+
+def _pairwise(shapes, pair_map, option, k, k_target, block, pairs, solver="auto"):
+    """Pairwise differences of ``shapes`` (``(mesh, operators or None)``) as a collection of
+    option ``option`` with ``k`` base and ``k_target`` member functions (default ``3 k``, as
+    :class:`~shapediffs.collection.DifferenceOptions`), the base side cut to ``block``."""
+    from .bases import lb_basis
+    from .pairwise import pairwise_differences
+
+    kb = int(k) if block is None else min(int(block), int(k))
+    opt = "lb" if option == "lb" else "lb-hat"
+    size = (int(k_target) if k_target is not None else 3 * int(k)) if opt == "lb" else kb
+    bases = [lb_basis(m, min(size, m.n_vertices - 1), operators=ops, solver=solver) for m, ops in shapes]
+    return pairwise_differences(bases, pair_map, [m.name for m, _ in shapes], k=kb, option=opt, pairs=pairs)
+
+
+def _store_pairwise(st, block, pairs):
+    """:meth:`OpenedCollection.pairwise` of a store: each shape's LB basis from its stored mesh and operators."""
+    from .pairwise import through_base_pair_map
+
+    p = st.parameters
+    kind = st.metadata["correspondence"]
+    if kind == "fuzzy":
+        raise ValueError(f"{st.location}: pairwise differences need point maps; this store's maps are fuzzy")
+    names, base = st.names, st.base
+    shapes = [(st.mesh(n), st.basis().operators if n == base else st.operators(n)) for n in names]
+    if kind == "identical":
+        def pair_map(i, j):
+            return np.arange(shapes[j][0].n_vertices, dtype=np.int64)
+    else:
+        def corr(i):
+            return np.arange(shapes[i][0].n_vertices) if names[i] == base else st.correspondence(names[i])
+
+        pair_map = through_base_pair_map(st.base_mesh().vertices, corr)
+    k = p["k"] if p.get("k") is not None else (block or 20)
+    return _pairwise(shapes, pair_map, p["option"], k, p.get("k_target"), block, pairs, solver=p.get("solver", "auto"))

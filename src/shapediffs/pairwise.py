@@ -31,7 +31,8 @@ from .correspondence import template_to_base
 from .differences import shape_differences
 from .maps import FunctionalMap
 
-__all__ = ["PairwiseDifferences", "pairwise_differences", "source_pair_map", "source_pairwise_differences"]
+__all__ = ["PairwiseDifferences", "pairwise_differences", "through_base_pair_map", "source_pair_map",
+           "source_pairwise_differences"]
 
 OPTIONS = ("lb", "lb-hat")
 
@@ -81,7 +82,7 @@ class PairwiseDifferences:
 
 
 def pairwise_differences(bases: Sequence[LBBasis], pair_map: Callable[[int, int], np.ndarray], names=None, *,
-                         k: int, option: str = "lb") -> PairwiseDifferences:
+                         k: int, option: str = "lb", pairs=None) -> PairwiseDifferences:
     """Differences of every ordered pair ``(i, j)``, ``N_i`` the base in its own basis.
 
     Parameters
@@ -97,6 +98,9 @@ def pairwise_differences(bases: Sequence[LBBasis], pair_map: Callable[[int, int]
         Functions of the base side (the first ``k`` of ``bases[i]``).
     option : {"lb", "lb-hat"}
         The member's basis: its LB basis (``lb``) or its hat basis (``lb-hat``).
+    pairs : iterable of (i, j), optional
+        Compute only these ordered pairs (e.g. those one analogy compares);
+        the other off-diagonal entries are NaN.  Default: every pair.
 
     Returns
     -------
@@ -113,13 +117,14 @@ def pairwise_differences(bases: Sequence[LBBasis], pair_map: Callable[[int, int]
     names = tuple(b.mesh.name for b in bases) if names is None else tuple(str(x) for x in names)
     heads = [b.truncate(k) if b.size > k else b for b in bases]
     members = [hat_basis(b.mesh, operators=b.operators) for b in bases] if option == "lb-hat" else list(bases)
-    area = np.empty((n, n, k, k))
-    conformal = np.empty((n, n, k, k))
+    todo = {(i, j) for i in range(n) for j in range(n)} if pairs is None else {(int(i), int(j)) for i, j in pairs}
+    area = np.full((n, n, k, k), np.nan)
+    conformal = np.full((n, n, k, k), np.nan)
     for i in range(n):
         area[i, i] = np.eye(k)
         conformal[i, i] = np.diag((heads[i].eigenvalues > 0).astype(float))
         for j in range(n):
-            if i == j:
+            if i == j or (i, j) not in todo:
                 continue
             V, R = shape_differences(FunctionalMap.from_p2p(pair_map(i, j), heads[i], members[j]))
             area[i, j] = V.dense
@@ -128,6 +133,28 @@ def pairwise_differences(bases: Sequence[LBBasis], pair_map: Callable[[int, int]
     k_target = min(b.size for b in bases)
     params = dict(option=option, k=k, k_target=k_target if option == "lb" else None)
     return PairwiseDifferences(names, area, conformal, max(n_zero, 1), params)
+
+
+def through_base_pair_map(base_vertices, correspondence: Callable[[int], np.ndarray]) -> Callable[[int, int],
+                                                                                                  np.ndarray]:
+    """``pair_map(i, j)`` (``T: N_j -> N_i``) from each shape's point map to the base ``M``.
+
+    ``correspondence(i)`` is ``T_i: N_i -> M`` (an int array of length ``n_i``).
+    Vertex ``v`` of ``N_j`` goes to the vertex of ``N_i`` whose image in ``M``
+    is nearest (Euclidean, in ``M``'s coordinates, ``base_vertices``
+    ``(n_M, 3)``) to the image of ``v``: the composition ``T_i^-1 o T_j``
+    with ``T_i^-1`` made a point map by nearest neighbours.
+    """
+    from scipy.spatial import cKDTree
+
+    base_v = np.asarray(base_vertices, dtype=np.float64)
+
+    def through_base(i, j):
+        Ti, Tj = np.asarray(correspondence(i)), np.asarray(correspondence(j))
+        _, nn = cKDTree(base_v[Ti]).query(base_v[Tj], k=1)
+        return np.asarray(nn, dtype=np.int64)
+
+    return through_base
 
 
 def source_pair_map(source) -> Callable[[int, int], np.ndarray]:
@@ -139,13 +166,11 @@ def source_pair_map(source) -> Callable[[int, int], np.ndarray]:
       independent of the collection's base;
     * ``p2p``: through the base ``M``: vertex ``v`` of ``N_j`` goes to the vertex
       of ``N_i`` whose image in ``M`` is nearest (Euclidean, in ``M``'s
-      coordinates) to the image of ``v``.  The maps given go through ``M``, so
-      this one does too.
+      coordinates) to the image of ``v`` (:func:`through_base_pair_map`).  The
+      maps given go through ``M``, so this one does too.
 
     Fuzzy sources are refused (their maps do not compose into point maps).
     """
-    from scipy.spatial import cKDTree
-
     from .sources import read_index_file
 
     names = list(source.names)
@@ -171,30 +196,24 @@ def source_pair_map(source) -> Callable[[int, int], np.ndarray]:
 
         return template_pair
     if kind == "p2p":
-        base_v = source.mesh(source.base).vertices
-
-        def through_base(i, j):
-            Ti, Tj = source.correspondence(names[i]), source.correspondence(names[j])
-            _, nn = cKDTree(base_v[Ti]).query(base_v[Tj], k=1)
-            return np.asarray(nn, dtype=np.int64)
-
-        return through_base
+        return through_base_pair_map(source.mesh(source.base).vertices, lambda i: source.correspondence(names[i]))
     raise ValueError(f"{source.path}: pairwise maps need an identical, template or p2p correspondence, not {kind!r}")
 
 
 def source_pairwise_differences(source, *, k: int, k_target: int | None = None, option: str = "lb",
                                 laplacian: str = "auto", mass: str = "voronoi", solver: str = "auto",
-                                cache_dir=None) -> PairwiseDifferences:
+                                cache_dir=None, pairs=None) -> PairwiseDifferences:
     """:func:`pairwise_differences` of every shape of a source (folder or manifest).
 
     Each shape gets one LB basis with ``k_target`` functions (default ``k``;
     option ``lb``) or ``k`` (option ``lb-hat``), computed with
     :func:`~shapediffs.bases.lb_basis` (``laplacian``, ``mass``, ``solver``,
-    ``cache_dir`` as there); the maps come from :func:`source_pair_map`.
+    ``cache_dir`` as there); the maps come from :func:`source_pair_map`;
+    ``pairs`` as in :func:`pairwise_differences`.
     """
     k_target = int(k if k_target is None or option == "lb-hat" else k_target)
     if k_target < k:
         raise ValueError(f"k_target={k_target} is smaller than k={k}")
     bases = [lb_basis(source.mesh(name), k_target, laplacian=laplacian, mass=mass, solver=solver, cache_dir=cache_dir)
              for name in source.names]
-    return pairwise_differences(bases, source_pair_map(source), source.names, k=k, option=option)
+    return pairwise_differences(bases, source_pair_map(source), source.names, k=k, option=option, pairs=pairs)

@@ -235,7 +235,7 @@ def explore(store, rois, like, combine, magnify_name, factor, literal, interp, s
             meshes = [coll.base_mesh()] + [coll.mesh(n) for n in given + names]
             values = [union.astype(float)] + [_roi_on(coll, n, union) for n in given + names]
             titles = ([f"ROI on {diffs.base}"] + [f"input {n}" for n in given]
-                      + [f"{n}\n{d:.3g}" for n, d in zip(names, dists)])
+                      + [f"{n}\n{d:.3g}" for n, d in zip(names, dists, strict=False)])
             render_row(meshes, out, values=values, titles=titles, view=vw, up=up, suptitle=label, outline=True)
             res["out"] = os.fspath(out)
     if as_json:
@@ -259,6 +259,14 @@ def explore(store, rois, like, combine, magnify_name, factor, literal, interp, s
 # ---------------------------------------------------------------------------
 # analogy
 # ---------------------------------------------------------------------------
+
+
+def _index(names, name, option):
+    """Position of a shape in a collection, or a one-line error naming the option."""
+    if name not in names:
+        raise click.BadParameter(f"no shape named {name!r} (shapes: {', '.join(names[:8])}"
+                                 f"{', ...' if len(names) > 8 else ''})", param_hint=option)
+    return names.index(name)
 
 
 def _cross_map_file(path, n_lines, n_range, one_based):
@@ -317,8 +325,10 @@ def analogy(stores, a, b, c, cross_map, one_based, template, no_cross_map, invar
                 raise click.UsageError("one store: give --a, --b and --c")
             if template:
                 raise click.UsageError("--template relates two stores; inside one store give --cross-map FILE")
+            if cross_map and no_cross_map:
+                raise click.UsageError("give --cross-map FILE or --no-cross-map, not both")
             coll = open_collection(stores[0], **source)
-            diffs = coll.differences()
+            diffs = None if no_cross_map else coll.differences()
             if cross_map:
                 from ..bases import LBBasis, lb_basis
 
@@ -329,8 +339,14 @@ def analogy(stores, a, b, c, cross_map, one_based, template, no_cross_map, invar
                 ka = diffs.basis.size
                 r = an.cross_map_analogy(diffs, a, b, c, lb_basis(mesh_a, ka), lb_basis(mesh_c, ka),
                                          coll.correspondence(a), coll.correspondence(c), T_ca, **kw)
+            elif no_cross_map:  # each pair's own difference: independent of the base
+                names = coll.names
+                ia, ib, ic = (_index(names, x, "--" + w) for x, w in ((a, "a"), (b, "b"), (c, "c")))
+                with busy(f"pairwise differences of {a}->{b} and {c}->every shape"):
+                    pairs = coll.pairwise(pairs=[(ia, ib)] + [(ic, j) for j in range(len(names))])
+                r = an.pairwise_analogy(pairs, a, b, c, invariant=invariant, **kw)
             else:
-                r = an.collection_analogy(diffs, a, b, c, invariant=invariant if no_cross_map else None, **kw)
+                r = an.collection_analogy(diffs, a, b, c, **kw)
             rows = r.to_dict()["ranking"]
             rows = [{"name": x["name"], "distance": x["score"]} for x in (rows[:top] if top else rows)]
             res = {"store": coll.location, "option": coll.option, "option_note": coll.option_note(),
@@ -353,7 +369,7 @@ def analogy(stores, a, b, c, cross_map, one_based, template, no_cross_map, invar
             d1, d2 = c1.differences(), c2.differences()
             if no_cross_map:
                 m = an.invariant_multiple_analogies(d1.area, d2.area, R1=d1.conformal, R2=d2.conformal,
-                                                    method=invariant, names1=d1.names, names2=d2.names, **kw)
+                                                    invariant=invariant, names1=d1.names, names2=d2.names, **kw)
                 how = "none"
             else:
                 from ..correspondence import read_vts, template_correspondence
@@ -429,33 +445,39 @@ def align(first, second, top, block, descriptor, method, restarts, seed, area_we
           up, source, as_json):
     """Align two collections of n shapes without a map between them (Section 7.3, Figures 12 and 13).
 
-    FIRST and SECOND are stores or sources, each in correspondence internally. Every pair of
-    shapes inside a collection is described by the singular values of its difference
-    V_i^-1 V_j (and R); the permutations whose pairs agree best are listed.
+    FIRST and SECOND are stores or sources, each in correspondence internally. Every ordered pair
+    of shapes inside a collection is described by the singular values of the differences of the
+    map between the two shapes themselves (the first as base, in its own LB basis), so that
+    nothing depends on which shape is a collection's base or on the file order; the
+    permutations whose pairs agree best are listed.
     """
-    from ..analysis.alignment import align_difference_sets
+    from ..analysis.alignment import align_pairwise
 
     if area_weight == 0 and conformal_weight == 0:
         raise click.UsageError("--area-weight and --conformal-weight cannot both be 0")
     with cli_errors():
         ca = open_collection(first, **source)
         cb = open_collection(second, **source)
-        da, db = ca.differences(), cb.differences()
-        n = len(da.names)
+        n = len(ca.names)
+        if n != len(cb.names):
+            raise click.UsageError(f"the collections differ in size: {n} vs {len(cb.names)} shapes")
         how = "every permutation" if method == "exhaustive" or (method == "auto" and n <= 8) else \
             f"quadratic assignment, {restarts} starts"
-        with busy(f"aligning {n} x {len(db.names)} shapes ({n * (n - 1)} pair descriptors each; {how})"):
-            al = align_difference_sets(da, db, top=top, method=method, descriptor=descriptor, k=block,
-                                       area_weight=area_weight, conformal_weight=conformal_weight,
-                                       restarts=restarts, seed=seed)
-        res = {"first": ca.location, "second": cb.location, "n": len(da.names), "options": [ca.option, cb.option],
-               "option_notes": [ca.option_note(), cb.option_note()], **al.to_dict()}
+        with busy(f"pairwise differences of {n} x {n - 1} ordered pairs, twice"):
+            pa, pb = ca.pairwise(block), cb.pairwise(block)
+        with busy(f"aligning {n} x {n} shapes ({how})"):
+            al = align_pairwise(pa, pb, top=top, method=method, invariant=descriptor, k=block,
+                                area_weight=area_weight, conformal_weight=conformal_weight,
+                                restarts=restarts, seed=seed)
+        res = {"first": ca.location, "second": cb.location, "n": n, "options": [ca.option, cb.option],
+               "option_notes": [ca.option_note(), cb.option_note()], "pairwise": [pa.params, pb.params],
+               **al.to_dict()}
         for row in res["alignments"]:
             row.pop("permutation")
             row["distance"] = row.pop("score")
         if out:
-            rows = [[ca.mesh(x) for x in da.names]] + [[cb.mesh(db.names[j]) for j in p] for p in al.permutations]
-            titles = [list(da.names)] + [[db.names[j] for j in p] for p in al.permutations]
+            rows = [[ca.mesh(x) for x in pa.names]] + [[cb.mesh(pb.names[j]) for j in p] for p in al.permutations]
+            titles = [list(pa.names)] + [[pb.names[j] for j in p] for p in al.permutations]
             labels = ["first"] + [f"#{r + 1} ({s:.3g})" for r, s in enumerate(al.scores)]
             render_grid(rows, out, titles=titles, view=parse_view(view), up=up, row_labels=labels,
                         suptitle="alignment without a cross map: best permutations")
