@@ -245,11 +245,6 @@ def read_index_file(path, *, n_lines: int | None, n_range: int, one_based: bool 
     return idx
 
 
-def _stat_key(st) -> tuple:
-    """What changes when a file is written: inode, size, modification and change times."""
-    return (st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
-
-
 # ---------------------------------------------------------------------------
 # Source
 # ---------------------------------------------------------------------------
@@ -429,22 +424,14 @@ class Source:
         return m
 
     def _load_mesh(self, name):
-        """Read a mesh and record the SHA-256 of the bytes it was parsed from.
-
-        The file is hashed, parsed, and its status (inode, size, modification and
-        change times) compared before and after: a file edited meanwhile is an error.
-        """
+        """Read a mesh file once, record the SHA-256 of its bytes and parse those same bytes."""
         p = self.mesh_files[name]
         try:
-            before = os.stat(p)
-            digest = file_sha256(p)
+            data = Path(p).read_bytes()
         except OSError:
             return load_mesh(p, name=name)  # load_mesh says what is wrong with the path
-        m = load_mesh(p, name=name)
-        after = os.stat(p)
-        if _stat_key(before) != _stat_key(after):
-            raise SourceError(f"{p}: changed while it was being read; re-run once the file is final")
-        self._digests[str(p)] = digest
+        m = load_mesh(p, name=name, data=data)
+        self._digests[str(p)] = hashlib.sha256(data).hexdigest()
         return m
 
     def _n(self, name):

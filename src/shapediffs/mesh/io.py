@@ -412,7 +412,7 @@ def checked_suffix(path: str, action: str) -> str:
     return suf
 
 
-def load_mesh(path, name=None, *, validate=True) -> Mesh:
+def load_mesh(path, name=None, *, validate=True, data: bytes | None = None) -> Mesh:
     """Read a triangle mesh from an OFF, OBJ, PLY or STL file.
 
     Parameters
@@ -423,6 +423,10 @@ def load_mesh(path, name=None, *, validate=True) -> Mesh:
         Mesh name; default: the file stem.
     validate : bool, default True
         See :class:`Mesh`.
+    data : bytes, optional
+        The file's content, already read: parsed instead of reading ``path``
+        (which then only gives the format, the default name and the messages),
+        so that a caller can hash exactly the bytes that are parsed.
 
     Returns
     -------
@@ -460,19 +464,24 @@ def load_mesh(path, name=None, *, validate=True) -> Mesh:
     spath = os.fspath(path)
     suf = checked_suffix(spath, "read")
     p = Path(spath)
-    if not p.exists():
+    if data is not None:
+        if not isinstance(data, (bytes, bytearray, memoryview)):
+            raise TypeError(f"data must be the file's bytes, got {type(data).__name__}")
+        data = bytes(data)
+    elif not p.exists():
         raise MeshError(
             f"{spath}: file not found (current directory: {os.getcwd()}); "
             "check the path"
         )
-    if p.is_dir():
+    elif p.is_dir():
         raise MeshError(f"{spath}: is a directory, not a mesh file")
-    try:
-        data = p.read_bytes()
-    except OSError as exc:
-        raise MeshError(
-            f"{spath}: cannot read file ({exc.strerror or exc}); check permissions"
-        ) from exc
+    else:
+        try:
+            data = p.read_bytes()
+        except OSError as exc:
+            raise MeshError(
+                f"{spath}: cannot read file ({exc.strerror or exc}); check permissions"
+            ) from exc
     if not data.strip():
         raise MeshError(f"{spath}: file is empty (0 bytes of mesh data)")
     v, f = READERS[suf](spath, data)
