@@ -44,6 +44,7 @@ __all__ = [
     "DifferenceOptions",
     "DifferenceSet",
     "base_basis",
+    "check_k_target",
     "compute_differences",
     "member_differences",
     "mesh_fault",
@@ -61,7 +62,7 @@ def _check_option(option: str) -> str:
     return option
 
 
-def _check_k_target(k: int, k_target: int) -> None:
+def check_k_target(k: int, k_target: int) -> None:
     """Option ``lb``: refuse member bases smaller than the base's (rank-deficient differences)."""
     if int(k_target) < int(k):
         raise ValueError(
@@ -134,7 +135,7 @@ class DifferenceOptions:
         """Eigenfunctions on a member of ``n_vertices`` vertices for option ``"lb"``:
         ``k_target`` (default three times the base basis size), below ``n_vertices``."""
         kt = self.k_target if self.k_target is not None else 3 * base_size
-        _check_k_target(base_size, kt)
+        check_k_target(base_size, kt)
         if n_vertices - 1 < base_size:
             raise ValueError(f"a member has {n_vertices} vertices: at most {n_vertices - 1} eigenfunctions, fewer than "
                              f"the base's k={base_size}, so its differences would be rank-deficient; use a smaller k "
@@ -535,7 +536,7 @@ def compute_differences(
 
     opts = DifferenceOptions.of(options, **fields)
     if opts.option == "lb" and opts.k_target is not None:
-        _check_k_target(opts.k, opts.k_target)  # before any work
+        check_k_target(opts.k, opts.k_target)  # before any work
     items = list(meshes)
     names = [m.name if isinstance(m, Mesh) else Path(m).stem for m in items]
     if len(set(names)) != len(names):

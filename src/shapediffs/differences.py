@@ -35,6 +35,7 @@ from .maps import FunctionalMap
 
 __all__ = [
     "ShapeDifference",
+    "as_matrix",
     "gram",
     "difference_from_gram",
     "shape_difference",
@@ -215,7 +216,14 @@ def shape_differences(fmap: FunctionalMap):
 # ---------------------------------------------------------------------------
 
 
-def _dense(D, name="D"):
+def as_matrix(D, name: str = "D") -> np.ndarray:
+    """Dense ``(k, k)`` float array of a :class:`ShapeDifference` or of a square (dense or sparse) array.
+
+    Raises
+    ------
+    TypeError, ValueError
+        ``D`` (named ``name`` in the message) is not a real, finite, square matrix.
+    """
     if isinstance(D, ShapeDifference):
         return D.dense
     A = ck.real_array(D, name, ndim=2, sparse=True)
@@ -252,7 +260,7 @@ def inverse(D):
     ----------
     D : ShapeDifference or (k, k) array
     """
-    A = _dense(D, "D")
+    A = as_matrix(D, "D")
     kind = getattr(D, "kind", "area")
     Ainv = _pinv_conformal(A) if kind == "conformal" else np.linalg.inv(A)
     return _like(D, Ainv)
@@ -260,7 +268,7 @@ def inverse(D):
 
 def compose(D1, D2):
     """``D1 D2``: e.g. ``V_{M,K} = V_{M,N} V_{N,K}`` with ``V_{N,K}`` transported to ``M``."""
-    A1, A2 = _dense(D1, "D1"), _dense(D2, "D2")
+    A1, A2 = as_matrix(D1, "D1"), as_matrix(D2, "D2")
     _check_same(D1, D2, ("D1", "D2"), A1, A2)
     return _like(D1, A1 @ A2, target=getattr(D2, "target", None))
 
@@ -290,7 +298,7 @@ def transport(D, G, basis: Basis | None = None):
     if basis is not None:
         ck.instance(basis, Basis, "basis", "a Basis (of M1) or None")
     Gm = _gmat(G)
-    A = _dense(D, "D")
+    A = as_matrix(D, "D")
     if Gm.shape[0] != A.shape[0]:
         raise ValueError(f"cross map has shape {Gm.shape} but the difference is {A.shape}: need G: L2(M1)->L2(M2)")
     if Gm.shape[0] == Gm.shape[1]:
@@ -315,7 +323,7 @@ def commutation_residual(D1, D2, G) -> float:
     G : cross map ``L^2(M1) -> L^2(M2)`` (``k2 x k1``)
     """
     Gm = _gmat(G)
-    A1, A2 = _dense(D1, "D1"), _dense(D2, "D2")
+    A1, A2 = as_matrix(D1, "D1"), as_matrix(D2, "D2")
     if Gm.shape != (A2.shape[0], A1.shape[0]):
         raise ValueError(f"G has shape {Gm.shape}, expected (k2, k1) = {(A2.shape[0], A1.shape[0])}: "
                          "G: L2(M1) -> L2(M2)")
@@ -324,9 +332,9 @@ def commutation_residual(D1, D2, G) -> float:
 
 def relative_difference(D_i, D_j):
     """``V_{N_i, N_j} = V_{M,N_i}^-1 V_{M,N_j}``, transported to the base ``M``."""
-    Ai, Aj = _dense(D_i, "D_i"), _dense(D_j, "D_j")
+    Ai, Aj = as_matrix(D_i, "D_i"), as_matrix(D_j, "D_j")
     _check_same(D_i, D_j, ("D_i", "D_j"), Ai, Aj)
-    return _like(D_j, _dense(inverse(D_i)) @ Aj, target=getattr(D_j, "target", None))
+    return _like(D_j, as_matrix(inverse(D_i)) @ Aj, target=getattr(D_j, "target", None))
 
 
 def _check_same(D1, D2, names=("D1", "D2"), A1=None, A2=None):
@@ -393,7 +401,7 @@ def stack(diffs) -> np.ndarray:
     diffs = list(diffs)
     if not diffs:
         raise ValueError("diffs is empty: nothing to stack")
-    mats = [_dense(d, f"diffs[{i}]") for i, d in enumerate(diffs)]
+    mats = [as_matrix(d, f"diffs[{i}]") for i, d in enumerate(diffs)]
     first = next((d for d in diffs if isinstance(d, ShapeDifference)), None)
     for i, d in enumerate(diffs):
         if isinstance(d, ShapeDifference) and d.basis is not first.basis and not ck.same_mesh(d.basis.mesh,

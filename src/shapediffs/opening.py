@@ -189,10 +189,12 @@ def open_collection(location, *, option: str = "auto", k: int = 64, base: str | 
             pair_map = source_pair_map(src)
         return _pairwise([(src.mesh(n), None) for n in names], pair_map, option, k, None, kk, pairs)
 
-    coll = OpenedCollection(os.fspath(src.path), src.names, src.base, diffs, src.correspondence, src.mesh, "source",
-                            option, src.kind, pairwise=pairwise)
-    if src.kind == "estimate":
-        coll._corr = lambda name: coll.differences().maps[name]  # known once estimated
+    def estimated(name):  # known once the maps are estimated
+        return coll.differences().maps[name]
+
+    corr = estimated if src.kind == "estimate" else src.correspondence
+    coll = OpenedCollection(os.fspath(src.path), src.names, src.base, diffs, corr, src.mesh, "source", option,
+                            src.kind, pairwise=pairwise)
     return coll
 
 

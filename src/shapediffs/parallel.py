@@ -278,7 +278,7 @@ def _prepare_root(loc, meta_new, overwrite):
                 "(--overwrite only replaces shapediffs stores)"
             )
     if existing is not None and overwrite:
-        st._open(loc, mode="w")  # empty the store
+        st.open_group(loc, mode="w")  # empty the store
         existing = None
     if existing is not None:
         faults = []
@@ -298,7 +298,7 @@ def _prepare_root(loc, meta_new, overwrite):
                 f"{loc}: this store was made differently ({'; '.join(faults)}); use a new --store, or "
                 "--overwrite to discard it"
             )
-    root = st._open(loc, mode="a")
+    root = st.open_group(loc, mode="a")
     return root, existing
 
 
@@ -397,7 +397,7 @@ def compute_store(
     """
     from ._version import __version__
     from . import store as st
-    from .collection import DifferenceOptions, _check_k_target, base_bases, mesh_warning_summary, resolve_option
+    from .collection import DifferenceOptions, base_bases, check_k_target, mesh_warning_summary, resolve_option
     from .mesh import MeshWarning
     from .sources import Source, file_sha256, load_source
 
@@ -408,7 +408,7 @@ def compute_store(
     opts = replace(opts, option=resolve_option(opts.option, src.kind))
     option = opts.option
     if option == "lb" and opts.k_target is not None:
-        _check_k_target(opts.k, opts.k_target)  # before anything is written
+        check_k_target(opts.k, opts.k_target)  # before anything is written
     loc = st.normalize_location(store)
     estimate = src.kind == "estimate"
     params = opts.parameters(estimate=estimate)

@@ -156,7 +156,8 @@ def normalize_location(store) -> str:
     return str(Path(s).absolute())
 
 
-def _open(location, path=None, mode="r", attributes=None):
+def open_group(location, path=None, mode="r", attributes=None):
+    """The zarr (format 3) group ``path`` of the store at ``location`` (default its root), opened with ``mode``."""
     import zarr
 
     kw = {} if attributes is None else {"attributes": attributes}
@@ -308,7 +309,7 @@ def write_entry(location, path: str, arrays: dict, attrs: dict, record: dict) ->
     rec["arrays"] = sorted(arrays)
     rec["format_version"] = FORMAT_VERSION
     try:
-        g = _open(location, path, mode="w", attributes=dict(attrs))
+        g = open_group(location, path, mode="w", attributes=dict(attrs))
         for packed, pieces in parts.items():
             if not pieces:
                 continue
@@ -349,7 +350,7 @@ def read_entry(location, path: str, key: str | None = None, names=None):
         Missing, incomplete (no record), stale (other key), unreadable or checksum mismatch.
     """
     try:
-        g = _open(location, path, mode="r")
+        g = open_group(location, path, mode="r")
         attrs = dict(g.attrs)
     except Exception as exc:
         raise InvalidEntry(path, f"missing or unreadable ({type(exc).__name__})") from None
@@ -554,7 +555,7 @@ def differences_from(arrays, attrs, basis, name):
 def read_metadata(location) -> dict | None:
     """The collection metadata of a store, ``None`` if there is no store there."""
     try:
-        root = _open(location, mode="r")
+        root = open_group(location, mode="r")
     except Exception:
         return None
     meta = root.attrs.get(META)

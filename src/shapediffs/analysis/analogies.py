@@ -42,8 +42,8 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from .._deprecation import renamed_argument
-from ..differences import transport
-from .matrices import as_map_matrix, as_matrix, as_stack, constant_modes
+from ..differences import as_matrix, transport
+from .matrices import as_map_matrix, as_stack, constant_modes
 
 __all__ = [
     "analogy_scores",

@@ -1,17 +1,15 @@
-"""Matrices from what the analyses accept: a ShapeDifference, a FunctionalMap or an array."""
+"""Matrices from what the analyses accept: a ShapeDifference, a FunctionalMap or an array.
+
+One difference becomes a matrix by :func:`shapediffs.differences.as_matrix`.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["as_matrix", "as_stack", "as_map_matrix", "constant_modes"]
+from ..differences import as_matrix
 
-
-def as_matrix(D) -> np.ndarray:
-    """Dense (k, k) float array of a ShapeDifference or array."""
-    if hasattr(D, "dense"):
-        return np.asarray(D.dense, dtype=np.float64)
-    return np.asarray(D, dtype=np.float64)
+__all__ = ["as_stack", "as_map_matrix", "constant_modes"]
 
 
 def as_stack(diffs) -> np.ndarray:
