@@ -289,7 +289,8 @@ def _cross_map_file(path, n_lines, n_range, one_based):
               metavar="VTS1 VTS2",
               help="Two stores: the cross map from the two bases' template files (.vts, 1-based).")
 @click.option("--no-cross-map", is_flag=True,
-              help="Compare conjugation-invariant descriptors only (singular values or spectrum).")
+              help="Compare conjugation-invariant descriptors only (singular values or spectrum); one store: "
+                   "of each pair's own differences (A -> B, C -> X), independent of the base.")
 @click.option("--invariant", type=click.Choice(["singular", "spectrum"]), default="singular", show_default=True,
               help="Descriptor used with --no-cross-map.")
 @click.option("--method", type=click.Choice(["pca", "commutation"]), default="pca", show_default=True,
