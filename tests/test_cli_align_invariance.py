@@ -110,6 +110,15 @@ def test_align_store_equals_source_and_ranks_the_true_permutation(collections):
     _same(_alignment(src), _alignment(res))
 
 
+def test_align_with_estimated_maps(collections):
+    """Folders read with --maps estimate: each shape's estimated map to its base, composed through the base."""
+    folders = [collections[x][0][0].parent for x in ("a", "b")]
+    res = json.loads(_ok(["align", *folders, "--maps", "estimate", "-k", K, "--block", BLOCK, "--json"]))
+    assert [p["option"] for p in res["pairwise"]] == ["lb", "lb"]
+    best = dict(map(tuple, res["alignments"][0]["pairs"]))
+    assert best == {n: "b" + n[1:] for n in best}
+
+
 def _analogy(res):
     return [(r["name"], r["distance"]) for r in res["ranking"]]
 
