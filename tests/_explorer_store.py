@@ -21,7 +21,7 @@ _CACHE = {}
 def run_cli(args):
     res = CliRunner().invoke(main, [str(a) for a in args])
     assert res.exit_code == 0, res.output
-    return res.output
+    return res.stdout  # progress and notes go to stderr
 
 
 def cli_json(args):

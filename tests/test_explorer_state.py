@@ -248,7 +248,7 @@ def test_analogies_with_itself_match_every_shape_to_itself(sph):
         assert m["distance"] == pytest.approx(cli[m["name"]]["distance"], abs=1e-12)
     al = cli_json(["align", sph["store"], sph["store"]])["alignments"]
     assert [a["pairs"] for a in res["alignments"][:2]] == [a["pairs"] for a in al]
-    np.testing.assert_allclose([a["score"] for a in res["alignments"][:2]], [a["score"] for a in al], rtol=1e-9)
+    np.testing.assert_allclose([a["score"] for a in res["alignments"][:2]], [a["distance"] for a in al], rtol=1e-9)
     with pytest.raises(RequestError, match="second store"):
         Explorer(sph["store"]).analogies()
 

@@ -19,8 +19,9 @@ requests by calling the analyses:
   ``variability`` (Section 7.1);
 * :meth:`Explorer.analogies`: matches with a second store
   (:func:`~shapediffs.analysis.analogies.invariant_multiple_analogies`, no
-  cross map) and, for collections of equal size, the best alignments
-  (:func:`~shapediffs.analysis.analogies.align_difference_sets`).
+  cross map) and, for complete collections of equal size, the best alignments
+  (:func:`~shapediffs.analysis.alignment.align_pairwise` of
+  :meth:`shapediffs.opening.OpenedCollection.pairwise`, as ``shapediffs align``).
 
 Regions travel as sorted 0-based vertex indices of the base (what ``explore
 --roi vertices:FILE`` reads). Every number is computed on the full meshes; a
@@ -37,6 +38,9 @@ import numpy as np
 from ..analysis.explore import ROIExplorer, default_roi_time, geodesic_ball, roi_function
 from ..bases import LBBasis
 from ..store import DIFFERENCE_ARRAYS, StoreError, open_store
+
+#: Leading LB functions compared by the alignment (``shapediffs align --block``'s default).
+ALIGN_BLOCK = 20
 
 __all__ = ["Explorer", "RequestError", "Weights", "completed_differences"]
 
@@ -404,7 +408,9 @@ class Explorer:
 
     def analogies(self) -> dict:
         """Matches with the second store (no cross map) and, for equal sizes, the best alignments."""
-        from ..analysis.analogies import align_difference_sets, invariant_multiple_analogies
+        from ..analysis.alignment import align_pairwise
+        from ..analysis.analogies import invariant_multiple_analogies
+        from ..opening import open_collection
 
         if self.second is None:
             raise RequestError("no second store given (serve STORE --second STORE2)")
@@ -418,8 +424,11 @@ class Explorer:
                 res = {"second": self.second, "second_base": d2.base, "second_names": d2.names,
                        "skipped": sorted(skipped), **m.to_dict()}
                 res["matches"].sort(key=lambda r: (r["distance"] is None, r["distance"]))
-                if len(d1.names) == len(d2.names):
-                    al = align_difference_sets(d1, d2, top=3)
+                if len(d1.names) == len(d2.names) and not self.skipped and not skipped:
+                    # as `shapediffs align`: each pair's own differences, independent of the bases
+                    pa = open_collection(self.store.location).pairwise(ALIGN_BLOCK)
+                    pb = open_collection(st2.location).pairwise(ALIGN_BLOCK)
+                    al = align_pairwise(pa, pb, top=3, k=ALIGN_BLOCK)
                     res["alignments"] = al.to_dict()["alignments"]
                     for row in res["alignments"]:
                         row.pop("permutation", None)
