@@ -266,7 +266,7 @@ def test_cli_explore_source_with_estimated_maps(collection):
         r = CliRunner().invoke(main, ["explore", str(folder), "--maps", "estimate", "-k", str(K), "--roi", roi,
                                       "--like", "a3", "--json"])
         assert r.exit_code == 0, r.output
-        out.append(json.loads(r.output))
+        out.append(json.loads(r.stdout))  # progress goes to stderr
     assert out[0]["rois"][0]["n_base_vertices"] == out[1]["rois"][0]["n_base_vertices"] > 0
     d = [[e["distance"] for e in o["similar"]["ranking"]] for o in out]
     np.testing.assert_allclose(d[0], d[1], rtol=1e-9)
