@@ -143,15 +143,24 @@ def through_base_pair_map(base_vertices, correspondence: Callable[[int], np.ndar
     Vertex ``v`` of ``N_j`` goes to the vertex of ``N_i`` whose image in ``M``
     is nearest (Euclidean, in ``M``'s coordinates, ``base_vertices``
     ``(n_M, 3)``) to the image of ``v``: the composition ``T_i^-1 o T_j``
-    with ``T_i^-1`` made a point map by nearest neighbours.
+    with ``T_i^-1`` made a point map by nearest neighbours.  Each
+    ``correspondence(i)`` is called once (the images are kept: ``n`` arrays
+    of ``(n_i, 3)`` floats).
     """
     from scipy.spatial import cKDTree
 
     base_v = np.asarray(base_vertices, dtype=np.float64)
+    images, trees = {}, {}  # each shape's map read once, its images' tree built once
+
+    def image(i):
+        if i not in images:
+            images[i] = base_v[np.asarray(correspondence(i))]
+        return images[i]
 
     def through_base(i, j):
-        Ti, Tj = np.asarray(correspondence(i)), np.asarray(correspondence(j))
-        _, nn = cKDTree(base_v[Ti]).query(base_v[Tj], k=1)
+        if i not in trees:
+            trees[i] = cKDTree(image(i))
+        _, nn = trees[i].query(image(j), k=1)
         return np.asarray(nn, dtype=np.int64)
 
     return through_base
