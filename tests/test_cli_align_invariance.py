@@ -162,7 +162,7 @@ def test_faust_align_cli_is_independent_of_file_order(tmp_path):
         path.write_text(f'correspondence = "template"\none_based = true\nshapes = [{shapes}]\n')
         return path
 
-    args = ["-k", 60, "--basis", "lb", "--block", 20, "--json"]
+    args = ["-k", 20, "--basis", "lb", "--block", 20, "--json"]  # k_target = 3 k = 60, as the benchmark
     for p, q in ((0, 5), (3, 8)):
         ref = None
         for r in range(2):
