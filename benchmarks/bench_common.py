@@ -17,7 +17,7 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 
 
-CASES = ("paper_a", "paper_b", "parallel", "scale_vertices", "scale_collection")
+CASES = ("paper_a", "paper_b", "real", "parallel", "scale_vertices", "scale_collection")
 
 
 DOCS = REPO / "docs" / "benchmarks.md"
@@ -43,6 +43,9 @@ FULL = {
                     store_workers=2),
     "paper_b": dict(n_vertices=14000, n_shapes=218, option="lb-hat", k=64, k_target=None, pyfmaps_sample=0, seed=2,
                     store_workers=2),
+    # real OBJ files, one tessellation (../shared/data/horse_poses): both options of the paper cases
+    "real": dict(folder="horse_poses", n_shapes=None, repeat=3, warm_members=4, warm_margin=40,
+                 runs=[dict(option="lb", k=64, k_target=192), dict(option="lb-hat", k=64)]),
     "parallel": dict(n_shapes=32, workers=2),  # on the paper_a collection
     "scale_vertices": dict(sizes=[5000, 10000, 20000, 50000, 100000], option="lb-hat", k=64),
     "scale_collection": dict(sizes=[16, 32, 64, 128, 256, 512], n_vertices=2562, option="lb-hat", k=64),
@@ -54,6 +57,8 @@ QUICK = {
                     store_workers=2),
     "paper_b": dict(n_vertices=642, n_shapes=6, option="lb-hat", k=12, k_target=None, pyfmaps_sample=0, seed=2,
                     store_workers=2),
+    "real": dict(folder="horse_poses", n_shapes=3, repeat=1, warm_members=1, warm_margin=8,
+                 runs=[dict(option="lb", k=12, k_target=36), dict(option="lb-hat", k=12)]),
     "parallel": dict(n_shapes=4, workers=2),
     "scale_vertices": dict(sizes=[362, 1002], option="lb-hat", k=12),
     "scale_collection": dict(sizes=[4, 8], n_vertices=162, option="lb-hat", k=12),

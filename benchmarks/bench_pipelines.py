@@ -219,8 +219,9 @@ def eigen_floor(W, A, k, repeat=2):
             "fill_nnz": int(box["lu"].L.nnz + box["lu"].U.nnz)}
 
 
-def stage_floors(paths, option, k, k_target):
-    """Per-stage floors for the whole case (per-shape floors times the shape count)."""
+def stage_floors(paths, option, k, k_target, parse=parse_floor):
+    """Per-stage floors for the whole case (per-shape floors times the shape count; ``parse``: the
+    load floor of one file, :func:`parse_floor` for the generated OFF files)."""
     from shapediffs import laplacian_operators, load_mesh
 
     n_files, n_members = len(paths), len(paths) - 1
@@ -231,7 +232,7 @@ def stage_floors(paths, option, k, k_target):
     a = ops.mass_diagonal
     rng = np.random.default_rng(0)
     kt = min(k_target if k_target is not None else 3 * k, n - 1) if option == "lb" else None
-    t_load = best_of(lambda: parse_floor(paths[-1]))
+    t_load = best_of(lambda: parse(paths[-1]))
     trip = triplets(mesh)
     t_ops = best_of(lambda: assembly_floor(*trip))
     eig_base = eigen_floor(W, A, k)

@@ -109,6 +109,13 @@ def render_table(results: dict) -> str:
                      f"{c['agreement'].get('first_area_spectrum_max_abs_diff', float('nan')):.1e}."
                      if c.get("agreement") else "."),
                   ""]
+    c = cases.get("real")
+    if c and "error" not in c:
+        from bench_real import render_real
+
+        lines += render_real(c, fmt)
+    elif c:
+        lines += [f"**real**: failed: `{c['error'][:200]}`", ""]
     c = cases.get("parallel")
     if c and "error" not in c:
         cf = c["config"]

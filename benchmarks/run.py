@@ -53,6 +53,7 @@ if str(HERE) not in sys.path:  # the bench_* modules and _meshes, also for worke
 
 from bench_cases import case_paper, case_parallel, case_scale_collection, case_scale_vertices, run_point
 from bench_common import CASES, DOCS, FULL, QUICK, SOLVER, TARGETS, limit_blas, loadavg, log, machine_info, rnd
+from bench_real import case_real
 from bench_report import json_default, render_table, write_docs_table, write_results
 
 
@@ -127,6 +128,8 @@ def main(argv=None) -> int:
             try:
                 if name in ("paper_a", "paper_b"):
                     r = case_paper(name, cfgs[name], tmp, cache, args)
+                elif name == "real":
+                    r = case_real(cfgs[name], args)
                 elif name == "parallel":
                     r = case_parallel(cfgs[name], tmp, cache, args)
                 elif name == "scale_vertices":
