@@ -24,6 +24,7 @@ DOCS = REPO / "docs" / "benchmarks.md"
 
 
 BEGIN, END = "<!-- BENCH:BEGIN -->", "<!-- BENCH:END -->"
+REAL_MARKERS = ("<!-- BENCH-REAL:BEGIN -->", "<!-- BENCH-REAL:END -->")
 
 
 STAGES = ("load", "operators", "eigenpairs", "maps", "differences", "pca")

@@ -109,13 +109,6 @@ def render_table(results: dict) -> str:
                      f"{c['agreement'].get('first_area_spectrum_max_abs_diff', float('nan')):.1e}."
                      if c.get("agreement") else "."),
                   ""]
-    c = cases.get("real")
-    if c and "error" not in c:
-        from bench_real import render_real
-
-        lines += render_real(c, fmt)
-    elif c:
-        lines += [f"**real**: failed: `{c['error'][:200]}`", ""]
     c = cases.get("parallel")
     if c and "error" not in c:
         cf = c["config"]
@@ -186,16 +179,30 @@ def store_sentence(c, t) -> str:
 PLACEHOLDER = "(run `python benchmarks/run.py` to fill)\n"
 
 
-def write_docs_table(table: str, path: Path = DOCS) -> None:
+def render_real_section(results: dict) -> str:
+    """The ``real`` case's section of docs/benchmarks.md (its own markers: ``--only real`` updates it alone)."""
+    from bench_real import render_real
+
+    c = results["cases"]["real"]
+    mach = results.get("machine", {})
+    head = [f"Made by `{results.get('command')}` on {results.get('started', '?')} ({mach.get('cpu_model')}, "
+            f"{mach.get('cpu_count')} CPUs; load average {results.get('loadavg_start')} at the start, "
+            f"{results.get('loadavg_end')} at the end: on a busy machine the numbers are noisy).", ""]
+    body = [f"**real**: failed: `{c['error'][:200]}`", ""] if "error" in c else render_real(c, fmt)
+    return "\n".join(head + body).rstrip() + "\n"
+
+
+def write_docs_table(table: str, path: Path = DOCS, markers=(BEGIN, END)) -> None:
     from shapediffs._atomic import atomic_open
 
-    text = path.read_text() if path.exists() else f"# Benchmarks\n\n{BEGIN}\n{END}\n"
-    if BEGIN not in text or END not in text:
-        text = text.rstrip() + f"\n\n{BEGIN}\n{END}\n"
-    head, rest = text.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
+    begin, end = markers
+    text = path.read_text() if path.exists() else f"# Benchmarks\n\n{begin}\n{end}\n"
+    if begin not in text or end not in text:
+        text = text.rstrip() + f"\n\n{begin}\n{end}\n"
+    head, rest = text.split(begin, 1)
+    _, tail = rest.split(end, 1)
     with atomic_open(path) as fh:
-        fh.write(f"{head}{BEGIN}\n{table}{END}{tail}")
+        fh.write(f"{head}{begin}\n{table}{end}{tail}")
 
 
 def json_default(o):

@@ -52,9 +52,22 @@ if str(HERE) not in sys.path:  # the bench_* modules and _meshes, also for worke
     sys.path.insert(0, str(HERE))
 
 from bench_cases import case_paper, case_parallel, case_scale_collection, case_scale_vertices, run_point
-from bench_common import CASES, DOCS, FULL, QUICK, SOLVER, TARGETS, limit_blas, loadavg, log, machine_info, rnd
+from bench_common import (
+    CASES,
+    DOCS,
+    FULL,
+    QUICK,
+    REAL_MARKERS,
+    SOLVER,
+    TARGETS,
+    limit_blas,
+    loadavg,
+    log,
+    machine_info,
+    rnd,
+)
 from bench_real import case_real
-from bench_report import json_default, render_table, write_docs_table, write_results
+from bench_report import json_default, render_real_section, render_table, write_docs_table, write_results
 
 
 def parse_args(argv=None):
@@ -94,8 +107,11 @@ def main(argv=None) -> int:
         return 0
     if args.table_from:
         results = json.loads(args.table_from.read_text())
-        write_docs_table(render_table(results))
-        log(f"wrote the table of {DOCS} from {args.table_from}")
+        if set(results["cases"]) - {"real"}:
+            write_docs_table(render_table(results))
+        if "real" in results["cases"]:
+            write_docs_table(render_real_section(results), markers=REAL_MARKERS)
+        log(f"wrote {DOCS} from {args.table_from}")
         return 0
     out = args.out or (HERE / "results" / ("quick.json" if args.quick else "latest.json"))
     cases = list(args.only or CASES)
@@ -155,6 +171,9 @@ def main(argv=None) -> int:
     if write_docs:
         write_docs_table(render_table(results))
         log(f"wrote the table of {DOCS}")
+    if "real" in results["cases"] and not args.quick and args.docs != "no":
+        write_docs_table(render_real_section(results), markers=REAL_MARKERS)
+        log(f"wrote the real-files section of {DOCS}")
     print(render_table(results))
     return 1 if failed else 0
 
