@@ -92,6 +92,8 @@ def case_real(cfg, args) -> dict:
         log(f"real: {folder} is missing (see /work/shared/data/README.md); case skipped")
         return {"skipped": f"{folder} is missing"}
     paths = collection_paths(folder, cfg.get("n_shapes"))
+    if args.real_repeat:
+        cfg = dict(cfg, repeat=int(args.real_repeat))
     res = {"config": dict(cfg, files=[p.name for p in paths], base=paths[0].name), "runs": {},
            "loadavg_before": loadavg()}
     for run in cfg["runs"]:

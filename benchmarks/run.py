@@ -86,6 +86,8 @@ def parse_args(argv=None):
     ap.add_argument("--pyfmaps-sample", type=int, default=None,
                     help="time pyfmaps' per-member eigen-solves on this many members and scale (0: all; "
                          "default 16 for paper_a, all for paper_b)")
+    ap.add_argument("--real-repeat", type=int, default=None, metavar="N",
+                    help="alternating runs of each pipeline in the real case (default 3; medians kept)")
     ap.add_argument("--parallel-shapes", type=int, default=None,
                     help="shapes of the paper_a collection used by the parallel case (default 32)")
     ap.add_argument("--parallel-internal", action="store_true",
