@@ -24,10 +24,12 @@ def ours_pipeline(paths, option, k, k_target):
     """shapediffs, stage by stage: base = paths[0], members = paths[1:] (identity correspondence).
 
     Members are streamed as :func:`shapediffs.compute_differences` does (read,
-    operators, basis, map, differences, then dropped), each step's time added
-    to its stage; PCA runs on the stacked area and conformal differences.
+    operators, basis, map, differences, then dropped, with its default of one
+    BLAS thread for the member loop), each step's time added to its stage; PCA
+    runs on the stacked area and conformal differences.
     """
     import sklearn.decomposition  # noqa: F401  imported before the clock (DifferencePCA imports it lazily)
+    from threadpoolctl import threadpool_limits
 
     from shapediffs import DifferencePCA, FunctionalMap, hat_basis, laplacian_operators, load_mesh, shape_differences
 
@@ -41,20 +43,21 @@ def ours_pipeline(paths, option, k, k_target):
         B = lb(base, k, ops)
     kt = min(k_target if k_target is not None else 3 * k, base.n_vertices - 1)
     area, conf = [], []
-    for p in paths[1:]:
-        with T("load"):
-            m = load_mesh(p)
-        with T("operators"):
-            o = laplacian_operators(m)
-        with T("eigenpairs"):
-            t = lb(m, kt, o) if option == "lb" else hat_basis(m, operators=o)
-        with T("maps"):
-            f = FunctionalMap.identity(B, t)
-        with T("differences"):
-            V, R = shape_differences(f)
-            area.append(np.asarray(V.dense))
-            conf.append(np.asarray(R.dense))
-        del m, o, t, f, V, R
+    with threadpool_limits(1, user_api="blas"):  # compute_differences(blas_threads=1), its default
+        for p in paths[1:]:
+            with T("load"):
+                m = load_mesh(p)
+            with T("operators"):
+                o = laplacian_operators(m)
+            with T("eigenpairs"):
+                t = lb(m, kt, o) if option == "lb" else hat_basis(m, operators=o)
+            with T("maps"):
+                f = FunctionalMap.identity(B, t)
+            with T("differences"):
+                V, R = shape_differences(f)
+                area.append(np.asarray(V.dense))
+                conf.append(np.asarray(R.dense))
+            del m, o, t, f, V, R
     for s in STAGES:
         T.seconds.setdefault(s, 0.0)
     with T("pca"):
