@@ -52,8 +52,22 @@ if str(HERE) not in sys.path:  # the bench_* modules and _meshes, also for worke
     sys.path.insert(0, str(HERE))
 
 from bench_cases import case_paper, case_parallel, case_scale_collection, case_scale_vertices, run_point
-from bench_common import CASES, DOCS, FULL, QUICK, SOLVER, TARGETS, limit_blas, loadavg, log, machine_info, rnd
-from bench_report import json_default, render_table, write_docs_table, write_results
+from bench_common import (
+    CASES,
+    DOCS,
+    FULL,
+    QUICK,
+    REAL_MARKERS,
+    SOLVER,
+    TARGETS,
+    limit_blas,
+    loadavg,
+    log,
+    machine_info,
+    rnd,
+)
+from bench_real import case_real
+from bench_report import json_default, render_real_section, render_table, write_docs_table, write_results
 
 
 def parse_args(argv=None):
@@ -72,6 +86,8 @@ def parse_args(argv=None):
     ap.add_argument("--pyfmaps-sample", type=int, default=None,
                     help="time pyfmaps' per-member eigen-solves on this many members and scale (0: all; "
                          "default 16 for paper_a, all for paper_b)")
+    ap.add_argument("--real-repeat", type=int, default=None, metavar="N",
+                    help="alternating runs of each pipeline in the real case (default 3; medians kept)")
     ap.add_argument("--parallel-shapes", type=int, default=None,
                     help="shapes of the paper_a collection used by the parallel case (default 32)")
     ap.add_argument("--parallel-internal", action="store_true",
@@ -93,8 +109,11 @@ def main(argv=None) -> int:
         return 0
     if args.table_from:
         results = json.loads(args.table_from.read_text())
-        write_docs_table(render_table(results))
-        log(f"wrote the table of {DOCS} from {args.table_from}")
+        if set(results["cases"]) - {"real"}:
+            write_docs_table(render_table(results))
+        if "real" in results["cases"]:
+            write_docs_table(render_real_section(results), markers=REAL_MARKERS)
+        log(f"wrote {DOCS} from {args.table_from}")
         return 0
     out = args.out or (HERE / "results" / ("quick.json" if args.quick else "latest.json"))
     cases = list(args.only or CASES)
@@ -127,6 +146,8 @@ def main(argv=None) -> int:
             try:
                 if name in ("paper_a", "paper_b"):
                     r = case_paper(name, cfgs[name], tmp, cache, args)
+                elif name == "real":
+                    r = case_real(cfgs[name], args)
                 elif name == "parallel":
                     r = case_parallel(cfgs[name], tmp, cache, args)
                 elif name == "scale_vertices":
@@ -152,6 +173,9 @@ def main(argv=None) -> int:
     if write_docs:
         write_docs_table(render_table(results))
         log(f"wrote the table of {DOCS}")
+    if "real" in results["cases"] and not args.quick and args.docs != "no":
+        write_docs_table(render_real_section(results), markers=REAL_MARKERS)
+        log(f"wrote the real-files section of {DOCS}")
     print(render_table(results))
     return 1 if failed else 0
 
