@@ -162,14 +162,14 @@ def geodesics_check(pair, T, n_points: int, seed: int = 0) -> dict:
         res[g + "_s"] = time.perf_counter() - t0
     ex = res["exact"]
     near = ex < 0.05
+    pos = near & (ex > 0)
     return {
         "n_points": int(sub.size),
         "mean_x100": {g: float(100 * res[g].mean()) for g in ("flip", "heat", "exact")},
         "seconds": {g: float(res[g + "_s"]) for g in ("flip", "heat", "exact")},
         "flip_minus_exact_max_x100": float(100 * np.max(res["flip"] - ex)),
         "flip_minus_exact_max_x100_below_0.05": float(100 * np.max((res["flip"] - ex)[near])) if near.any() else None,
-        "heat_over_exact_median_ratio_below_0.05": float(np.median(res["heat"][near] / ex[near]))
-        if (near & (ex > 0)).any() else None,
+        "heat_over_exact_median_ratio_below_0.05": float(np.median(res["heat"][pos] / ex[pos])) if pos.any() else None,
     }
 
 

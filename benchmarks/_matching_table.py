@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 STAGES = ("load", "bases", "descriptors", "fit", "refine", "p2p")
-NAMES = {"faust": "FAUST_r", "scape": "SCAPE_r", "tosca": "TOSCA humans", "large": "larger meshes (15K-35K)"}
+NAMES = {"faust": "FAUST_r", "scape": "SCAPE_r", "tosca": "TOSCA humans", "large": "larger meshes (8K-35K)"}
 
 
 def _f(x, nd=2):
@@ -18,6 +18,12 @@ def _f(x, nd=2):
 
 def _acc(s):
     return f"{_f(s['mean_x100'])} / {_f(s['median_x100'])} / {_f(s['max_x100'])}"
+
+
+def speedup(c):
+    """pyfmaps' total time over ours on the pairs both ran."""
+    both = [r for r in c.get("pairs", []) if all("total_s" in r.get(t, {}) for t in ("ours", "pyfmaps"))]
+    return sum(r["pyfmaps"]["total_s"] for r in both) / sum(r["ours"]["total_s"] for r in both) if both else None
 
 
 def accuracy_table(cases) -> list[str]:
@@ -39,7 +45,7 @@ def accuracy_table(cases) -> list[str]:
         lines.append(
             f"| {label} | {o['n_pairs']} | {_acc(o)} | {_acc(p) if p else '-'} | {o['pairs_above_8']}, "
             f"{pp.get('pairs_above_8', '-')} | {_f(o['flips'])}, {_f(pp.get('flips'))} | {_f(o['mean_total_s'], 1)}, "
-            f"{_f(pp.get('mean_total_s'), 1)} | {_f(c['summary'].get('speedup_pyfmaps_over_ours'), 1)}x |")
+            f"{_f(pp.get('mean_total_s'), 1)} | {_f(speedup(c), 1)}x |")
     return lines
 
 
@@ -124,12 +130,17 @@ def refinements_table(c) -> list[str]:
     return lines
 
 
+def runs_text(res) -> str:
+    runs = res.get("runs") or [{"command": res["command"], "started": res["started"], "wall_s": res.get("wall_s")}]
+    return " then ".join(f"`{r['command']}` (started {r['started']}, {r.get('wall_s')} s)" for r in runs)
+
+
 def render(res, source) -> str:
     cases = res["cases"]
     m = res["machine"]
     la0, la1 = res.get("loadavg_start"), res.get("loadavg_end")
     parts = [
-        (f"Made by `{res['command']}` (results: `{source}`), started {res['started']}, {res.get('wall_s')} s; "
+        (f"Made by {runs_text(res)} (results: `{source}`); "
         f"{m.get('cpu_model')}, {m.get('cpu_count')} CPUs; load average {la0 and round(la0[0], 1)} at the start, "
         f"{la1 and round(la1[0], 1)} at the end. **The machine was shared with other jobs**: times are noisy, "
         "both tools ran side by side under the same load. Errors: mean geodesic error x100, normalised by "

@@ -150,8 +150,10 @@ def summarize(records, pooled):
             "curve": {"thresholds": CURVE.tolist(),
                       "fraction": [_r(x, 4) for x in np.searchsorted(np.sort(pts), CURVE, side="right") / pts.size]},
         }
-    if "ours" in out and "pyfmaps" in out:
-        out["speedup_pyfmaps_over_ours"] = _r(out["pyfmaps"]["mean_total_s"] / out["ours"]["mean_total_s"], 2)
+    both = [r for r in records if all(t in r and "error" not in r[t] for t in ("ours", "pyfmaps"))]
+    if both:  # on the pairs both tools ran
+        out["speedup_pyfmaps_over_ours"] = _r(sum(r["pyfmaps"]["total_s"] for r in both)
+                                              / sum(r["ours"]["total_s"] for r in both), 2)
     return out
 
 

@@ -110,7 +110,9 @@ def curves(out: Path, results: Path):
                 continue
             t = 100 * np.asarray(s["curve"]["thresholds"])
             ax.plot(t, s["curve"]["fraction"], style, label=f"{tool} (mean {s['mean_x100']:.2f})")
-        ax.set_title(f"{names[key]}, {c['summary']['ours']['n_pairs']} pairs", fontsize=9)
+        n_o, n_p = (c["summary"].get(t, {}).get("n_pairs") for t in ("ours", "pyfmaps"))
+        extra = f" (pyfmaps {n_p})" if n_p is not None and n_p != n_o else ""
+        ax.set_title(f"{names[key]}, {n_o} pairs{extra}", fontsize=9)
         ax.set_xlabel("geodesic error x100 (of sqrt(area))")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="lower right")
