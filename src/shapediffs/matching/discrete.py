@@ -22,19 +22,22 @@ the functional maps of the new pointwise maps in a basis grown by ``step``
 functions per iteration, as ZoomOut does. The two orthogonality/bijectivity
 terms share their query rows and are merged exactly into one block plus one
 coordinate, so a search has ``2k + 1`` columns (``3k + 1`` with the Laplacian
-term) instead of ``4k``.
+term) instead of ``3k`` (``4k``).
 
-For speed the iterations query only farthest-point samples of each mesh
-(``samples``) against all vertices of the other, and fit each functional map
-to its samples by least squares; the final map is one search over all vertices.
+For speed the iterations match farthest-point samples of each mesh
+(``samples``) to samples of the other and fit each functional map to its
+samples by mass-weighted least squares; the final map is one search over all
+vertices.
 """
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+from threadpoolctl import threadpool_limits
 
 from ..maps import nearest_neighbors
 from .convert import check_fmap, check_lb_basis
@@ -139,8 +142,8 @@ def discrete_zoomout(
     *,
     step: int = 1,
     weights: DiscreteWeights | None = None,
-    samples: int | None = 2000,
-    sample_points: bool = True,
+    samples: int | None = 1000,
+    final_map: bool = True,
 ):
     """Refine ``C`` by the Discrete Optimization energies in a growing basis.
 
@@ -157,13 +160,17 @@ def discrete_zoomout(
     weights : DiscreteWeights, optional
         Default: orthogonality, bijectivity and proper-map terms, weight 1 each.
     samples : int or None
-        Farthest-point samples per mesh queried during the iterations (the
-        final map is searched over all vertices); ``None``: all vertices.
+        Farthest-point samples per mesh: the iterations match samples of one
+        mesh to samples of the other (the final map is searched over all
+        vertices); ``None``: all vertices.
+    final_map : bool
+        Compute the final pointwise map (else ``T`` is None: for a caller that
+        goes on refining ``C``).
 
     Returns
     -------
     C : (k_final, k_final) array, the refined ``C12: L2(M) -> L2(N)``.
-    T : (n_N,) int64 array, ``T: N -> M``.
+    T : (n_N,) int64 array, ``T: N -> M`` (None without ``final_map``).
     """
     w = weights if weights is not None else DiscreteWeights()
     C = check_fmap(C, source_basis, target_basis)
@@ -187,20 +194,27 @@ def discrete_zoomout(
     area_M = source_basis.operators.mass_diagonal.sum()
     area_N = target_basis.operators.mass_diagonal.sum()
 
+    pts_M, pts_N = (sub_M, sub_N) if samples is not None else (None, None)
+
+    def scaled_eigenvalues(k):
+        """Eigenvalues made scale-free: times the area, over the largest in use (Laplacian term only)."""
+        if w.laplacian == 0:
+            return None, None
+        top = max(source_basis.eigenvalues[k - 1] * area_M, target_basis.eigenvalues[k - 1] * area_N, 1e-300)
+        return source_basis.eigenvalues[:k] * (area_M / top), target_basis.eigenvalues[:k] * (area_N / top)
+
     k = C.shape[0]
     C12, C21 = C, C.T.copy()  # an orthogonal C's inverse
-    lam_M = lam_N = None
-    pts_M, pts_N = (sub_M, sub_N) if sample_points else (None, None)
-    for k_new in [*sizes, None]:
-        if w.laplacian > 0:  # eigenvalues made scale-free: times the area, over the largest in use
-            top = max(source_basis.eigenvalues[k - 1] * area_M, target_basis.eigenvalues[k - 1] * area_N, 1e-300)
-            lam_M = source_basis.eigenvalues[:k] * (area_M / top)
-            lam_N = target_basis.eigenvalues[:k] * (area_N / top)
-        if k_new is None:  # the final map: every vertex of N against every vertex of M
-            T21 = _pointwise(C12, C21, source_basis, target_basis, k, w, np.arange(n_N), None, lam_M, lam_N)
-            return C12, T21
-        T21 = _pointwise(C12, C21, source_basis, target_basis, k, w, sub_N, pts_M, lam_M, lam_N)
-        T12 = _pointwise(C21, C12, target_basis, source_basis, k, w, sub_M, pts_N, lam_N, lam_M)
-        C12 = _fit(target_basis, sub_N, source_basis.eigenvectors[T21, :k_new])
-        C21 = _fit(source_basis, sub_M, target_basis.eigenvectors[T12, :k_new])
-        k = k_new
+    # the sampled iterations are many small dense products: one BLAS thread is faster (much, on a busy machine)
+    with threadpool_limits(1) if samples is not None else contextlib.nullcontext():
+        for k_new in sizes:
+            lam_M, lam_N = scaled_eigenvalues(k)
+            T21 = _pointwise(C12, C21, source_basis, target_basis, k, w, sub_N, pts_M, lam_M, lam_N)
+            T12 = _pointwise(C21, C12, target_basis, source_basis, k, w, sub_M, pts_N, lam_N, lam_M)
+            C12 = _fit(target_basis, sub_N, source_basis.eigenvectors[T21, :k_new])
+            C21 = _fit(source_basis, sub_M, target_basis.eigenvectors[T12, :k_new])
+            k = k_new
+    if not final_map:
+        return C12, None
+    lam_M, lam_N = scaled_eigenvalues(k)  # the final map: every vertex of N against every vertex of M
+    return C12, _pointwise(C12, C21, source_basis, target_basis, k, w, np.arange(n_N), None, lam_M, lam_N)

@@ -57,7 +57,11 @@ def _positive_int(value, name: str, minimum: int = 1) -> None:
 
 @dataclass(frozen=True)
 class MatchOptions:
-    """How :func:`match` estimates a map (defaults: the accuracy targets of docs/matching.md).
+    """How :func:`match` estimates a map.
+
+    Defaults: WKS (100 energies, every 2nd used, 128 eigenpairs) and pyfmaps' README fit (``k = 30``,
+    ``w_descr=1, w_lap=0.1, w_dcomm=1, w_orient=1``); Discrete Optimization 30 -> 80 (2 functions per
+    iteration, 1000 farthest-point samples per mesh); ZoomOut 80 -> 110 over all vertices (10 per iteration).
 
     Attributes
     ----------
@@ -79,7 +83,9 @@ class MatchOptions:
         ``discrete`` only: Discrete Optimization upsamples the fitted map to this size, plain
         ZoomOut (at full resolution) continues to ``k_final``.
     step : int
-        Functions added per upsampling iteration.
+        Functions added per ZoomOut iteration.
+    discrete_step : int
+        Functions added per Discrete Optimization iteration.
     samples : int or None
         ``discrete`` only: farthest-point samples per mesh in the iterations (None: all vertices).
     discrete : DiscreteWeights
@@ -98,8 +104,9 @@ class MatchOptions:
     refine: str = "discrete"
     k_final: int = 110
     k_discrete: int = 80
-    step: int = 5
-    samples: int | None = 2000
+    step: int = 10
+    discrete_step: int = 2
+    samples: int | None = 1000
     discrete: DiscreteWeights = field(default_factory=DiscreteWeights)
     icp_iterations: int = 10
     conversion: str = "nn"
@@ -112,7 +119,7 @@ class MatchOptions:
         for name, allowed in (("descriptor", DESCRIPTORS), ("refine", REFINEMENTS), ("conversion", CONVERSIONS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"MatchOptions.{name} must be one of {allowed}, got {getattr(self, name)!r}")
-        for name in ("n_descriptors", "descriptor_stride", "step", "icp_iterations"):
+        for name in ("n_descriptors", "descriptor_stride", "step", "discrete_step", "icp_iterations"):
             _positive_int(getattr(self, name), name)
         _positive_int(self.descriptor_k, "descriptor_k", 2)
         _positive_int(self.k_final, "k_final", 2)
@@ -290,10 +297,12 @@ def match(
     stage("refine")
     T = None
     if options.refine == "discrete":
+        more = options.k_final > options.k_discrete
         C, T = discrete_zoomout(
-            C, BM, BN, options.k_discrete, step=options.step, weights=options.discrete, samples=options.samples
+            C, BM, BN, options.k_discrete, step=options.discrete_step, weights=options.discrete,
+            samples=options.samples, final_map=not more,
         )
-        if options.k_final > options.k_discrete:
+        if more:
             C, T = zoomout(C, BM, BN, options.k_final, step=options.step, conversion=options.conversion)
     elif options.refine == "zoomout":
         C, T = zoomout(C, BM, BN, options.k_final, step=options.step, conversion=options.conversion)
