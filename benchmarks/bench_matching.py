@@ -430,7 +430,7 @@ def main(argv=None):
         res["runs"] = [*old.get("runs", [{k: old[k] for k in ("command", "started", "loadavg_start", "wall_s")
                                           if k in old}])]
     res.setdefault("runs", []).append({"command": res["command"], "started": res["started"], "cases": list(cases),
-                                       "loadavg_start": res["loadavg_start"]})
+                                       "loadavg_start": res["loadavg_start"], "code": res["code"]})
     t0 = time.perf_counter()
     failed = False
     if args.jobs > 1:
