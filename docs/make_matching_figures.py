@@ -125,12 +125,14 @@ def curves(out: Path, results: Path):
 
 def main(argv=None):
     p = argparse.ArgumentParser(description="pictures of docs/matching.md")
-    p.add_argument("what", nargs="*", choices=("transfer", "curves"), default=None)
+    p.add_argument("what", nargs="*", help="transfer and/or curves (default: both)")
     p.add_argument("--out", type=Path, default=ROOT / "docs" / "img")
     p.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "matching.json")
     args = p.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     what = args.what or ("transfer", "curves")
+    if bad := sorted(set(what) - {"transfer", "curves"}):
+        p.error(f"unknown figure(s) {', '.join(bad)}: choose transfer and/or curves")
     if "curves" in what:
         curves(args.out, args.results)
     if "transfer" in what:
