@@ -150,8 +150,10 @@ def summarize(records, pooled):
             "curve": {"thresholds": CURVE.tolist(),
                       "fraction": [_r(x, 4) for x in np.searchsorted(np.sort(pts), CURVE, side="right") / pts.size]},
         }
-    if "ours" in out and "pyfmaps" in out:
-        out["speedup_pyfmaps_over_ours"] = _r(out["pyfmaps"]["mean_total_s"] / out["ours"]["mean_total_s"], 2)
+    both = [r for r in records if all(t in r and "error" not in r[t] for t in ("ours", "pyfmaps"))]
+    if both:  # on the pairs both tools ran
+        out["speedup_pyfmaps_over_ours"] = _r(sum(r["pyfmaps"]["total_s"] for r in both)
+                                              / sum(r["ours"]["total_s"] for r in both), 2)
     return out
 
 
@@ -428,7 +430,7 @@ def main(argv=None):
         res["runs"] = [*old.get("runs", [{k: old[k] for k in ("command", "started", "loadavg_start", "wall_s")
                                           if k in old}])]
     res.setdefault("runs", []).append({"command": res["command"], "started": res["started"], "cases": list(cases),
-                                       "loadavg_start": res["loadavg_start"]})
+                                       "loadavg_start": res["loadavg_start"], "code": res["code"]})
     t0 = time.perf_counter()
     failed = False
     if args.jobs > 1:

@@ -110,7 +110,9 @@ def curves(out: Path, results: Path):
                 continue
             t = 100 * np.asarray(s["curve"]["thresholds"])
             ax.plot(t, s["curve"]["fraction"], style, label=f"{tool} (mean {s['mean_x100']:.2f})")
-        ax.set_title(f"{names[key]}, {c['summary']['ours']['n_pairs']} pairs", fontsize=9)
+        n_o, n_p = (c["summary"].get(t, {}).get("n_pairs") for t in ("ours", "pyfmaps"))
+        extra = f" (pyfmaps {n_p})" if n_p is not None and n_p != n_o else ""
+        ax.set_title(f"{names[key]}, {n_o} pairs{extra}", fontsize=9)
         ax.set_xlabel("geodesic error x100 (of sqrt(area))")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="lower right")
@@ -123,12 +125,14 @@ def curves(out: Path, results: Path):
 
 def main(argv=None):
     p = argparse.ArgumentParser(description="pictures of docs/matching.md")
-    p.add_argument("what", nargs="*", choices=("transfer", "curves"), default=None)
+    p.add_argument("what", nargs="*", help="transfer and/or curves (default: both)")
     p.add_argument("--out", type=Path, default=ROOT / "docs" / "img")
     p.add_argument("--results", type=Path, default=ROOT / "benchmarks" / "results" / "matching.json")
     args = p.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     what = args.what or ("transfer", "curves")
+    if bad := sorted(set(what) - {"transfer", "curves"}):
+        p.error(f"unknown figure(s) {', '.join(bad)}: choose transfer and/or curves")
     if "curves" in what:
         curves(args.out, args.results)
     if "transfer" in what:
