@@ -199,14 +199,14 @@ def floors(pair, k_basis: int, k_final: int, n_descr: int) -> dict:
 
     * load: reading both files and parsing their numbers (``np.fromstring``);
     * bases: per mesh one sparse factorisation of ``W + sigma A`` and ``3 k``
-      solve pairs (``run.eigen_floor``, the floor of the collection benchmarks);
+      solve pairs (``bench_pipelines.eigen_floor``, the floor of the collection benchmarks);
     * descriptors: per mesh one GEMM ``(phi**2) @ weights``, ``(n, k) x (k, n_descr)``;
     * fit: per mesh projecting the descriptors, ``phi.T @ (a * D)``, ``(k, n) x (n, n_descr)``;
     * refine and p2p: one nearest-neighbour query of every target vertex among
       the source vertices in ``k_final`` dimensions (``maps.nearest_neighbors``,
       the float32 block kernel).
     """
-    from run import eigen_floor
+    from bench_pipelines import eigen_floor
 
     from shapediffs.maps import nearest_neighbors
     from shapediffs.mesh import load_mesh

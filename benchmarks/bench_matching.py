@@ -321,7 +321,7 @@ def case_geodesics(args, work):
 def machine():
     import platform
 
-    from run import machine_info
+    from bench_common import machine_info
 
     info = machine_info()
     info["platform"] = platform.platform()

@@ -67,7 +67,7 @@ def test_isometric_poses_with_shuffled_vertices():
 def test_faust_pair_different_sizes_no_flip():
     """A FAUST_r test pair (two people, independent 5K remeshings): accurate and not left/right flipped."""
     folder = shared_data("FAUST_r5k_BCICP")
-    from shapediffs.faust import read_vts
+    from shapediffs.correspondence import read_vts
 
     a, b = "tr_reg_000", "tr_reg_004"
     M, N = load_mesh(folder / f"{a}.off"), load_mesh(folder / f"{b}.off")
