@@ -1,0 +1,144 @@
+"""The on-disk store of a collection's differences (a Zarr v3 group).
+
+A store holds, per shape, everything computed for it, so that analyses run
+from the store alone (the input files may be gone) and a killed run resumes
+where it stopped.
+
+Layout
+------
+::
+
+    STORE/                       root group; attribute "shapediffs" = collection metadata
+      base/                      the base shape's basis
+        vertices (n, 3), faces (m, 3)
+        W_data, W_indices, W_indptr   stiffness W (CSR), A (n,) lumped mass diagonal
+        eigenvalues (k,), eigenvectors (n, k)          [options lb, lb-hat; estimated maps: the
+                                                        base's LB basis for matching, k' >= k
+                                                        eigenpairs, attribute match_size = k']
+      shapes/<key>/              one group per shape (the base included), <key> from the name
+        vertices, faces, W_*, A                           the member's operators
+        eigenvalues, eigenvectors                         [option lb: k_target eigenpairs]
+        fmap (k_N, k_M)                                   [lb] functional map L2(base) -> L2(shape)
+        area (k, k), conformal (k, k)                     [lb, lb-hat] V and R
+        area_data/..., conformal_gram_data/...            [hat] V (CSR) and K = F^T W_N F
+                                                          (R = W_base^+ K, kept as an operator)
+        T (n_shape,)                                      [p2p, template, estimate] T: shape -> base
+        P_data/_indices/_indptr                           [fuzzy] the row-stochastic map
+
+These are the *logical* arrays of an entry (what :func:`read_entry`
+returns).  On disk an entry group holds them packed into at most two 1-D
+Zarr arrays, ``float64`` and ``int32`` (``int64`` when an integer does not
+fit), smallest arrays first, in chunks of :data:`CHUNK` values; the
+completion record's ``layout`` gives, per logical array, its dtype, shape,
+packed array, offset and SHA-256.  Zarr spends milliseconds per array it
+creates and per megabyte it writes, so an entry of a dozen separate arrays
+took longer to write than to compute at 14K vertices.
+Reading only the differences (:meth:`CollectionStore.differences`) touches
+the first chunk of an entry.
+
+For a hat target (options ``lb-hat`` and ``hat``) the functional map is not
+stored densely: it is the correspondence written in the base's basis (``F =
+P Phi_base``), so the entry keeps it factored (attribute ``fmap =
+"factored"``: the correspondence ``T`` / ``P`` here, ``Phi_base`` in the base
+entry) and :meth:`CollectionStore.functional_map` rebuilds it exactly; dense
+it would be ``n_shape x k`` floats, most of the store.
+
+Collection metadata (root attribute ``shapediffs``): ``format``,
+``format_version``, ``package_version``, ``parameters`` (option, k,
+k_target, laplacian, mass, solver), ``base``, ``names`` (in order), ``keys``
+(name -> group), ``correspondence``, ``source``, ``inputs`` (file path ->
+sha256 of its bytes), ``updated``.
+
+Completion records and validity
+-------------------------------
+Every entry (``base`` and each shape) is written in one go: the group is
+recreated empty, its packed arrays are written, and *last* its attribute
+``complete`` is set: ``{"key", "layout", "checksum", "arrays",
+"format_version"}`` and, for shapes, ``base_key`` and ``base_checksum``
+(the base entry they were computed against: a member is valid only with
+that very base).  ``key`` hashes the entry's inputs and parameters
+(:func:`base_key`, :func:`member_key`); each layout item carries the SHA-256
+of its array (name, dtype, shape, bytes) and ``checksum`` is a SHA-256 of the
+layout and of the other attributes.  An entry is valid only if the record
+exists, its key is the expected one and every array read back matches its
+SHA-256; anything else (a run killed mid-entry, a truncated or edited chunk,
+changed inputs) is recomputed by ``shapediffs compute`` and never used by
+:meth:`CollectionStore.differences`, which verifies what it reads.
+
+Keys
+----
+* base: sha256 of the base mesh file, option, ``k`` (LB options),
+  laplacian and mass;
+* member: the base key, the sha256 of the member's mesh file and of its
+  correspondence files (for a p2p chain: every map file and the meshes it
+  passes through; for ``estimate``: its and the base's landmark files), the
+  correspondence kind and ``one_based``, option, ``k_target`` (option
+  ``lb``), laplacian and mass, and for ``estimate`` the matching options
+  and the basis sizes they need (the base key then includes the base's
+  matching size too).
+
+So changing ``k`` or the base file recomputes everything, changing one
+member's mesh or map file recomputes that member only.  A store written by
+another package version, for another basis option or another base is
+refused (:class:`StoreError`): use a new ``--store`` or ``--overwrite``.
+
+URLs
+----
+``STORE`` is a local path or any URL zarr opens through fsspec
+(``s3://bucket/coll.zarr``, ``memory://``...; workers of a distributed run
+must all reach it).
+"""
+
+
+from __future__ import annotations
+
+from .entries import (  # noqa: F401  (the names below __all__: used by the workers and the faces)
+    CHUNK,
+    FORMAT,
+    FORMAT_VERSION,
+    META,
+    InvalidEntry,
+    StoreError,
+    base_key,
+    checksum,
+    get_matrix,
+    group_key,
+    is_url,
+    member_key,
+    normalize_location,
+    now,
+    open_group,
+    put_matrix,
+    read_entry,
+    write_entry,
+)
+from .layout import (  # noqa: F401
+    DIFFERENCE_ARRAYS,
+    CollectionStore,
+    base_entry,
+    basis_from,
+    differences_from,
+    match_basis_from,
+    member_entry,
+    mesh_from,
+    open_store,
+    operators_from,
+    read_metadata,
+)
+
+__all__ = [
+    "StoreError",
+    "InvalidEntry",
+    "CollectionStore",
+    "open_store",
+    "FORMAT",
+    "FORMAT_VERSION",
+    "group_key",
+    "base_key",
+    "member_key",
+    "checksum",
+    "write_entry",
+    "read_entry",
+]
+
+
