@@ -1,0 +1,221 @@
+"""The in-memory executor: :func:`compute_differences` on this process or on a pool of local processes."""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from ..differences import difference_from_gram, gram
+from ..mesh import Mesh
+from .members import DifferenceSet, Estimate, base_bases, member_map, member_result
+from .options import DifferenceOptions, check_k_target, resolve_option
+
+# -- the in-memory parallel executor ------------------------------------------
+
+_POOL_BASES: dict = {}
+
+
+def _init_pool_worker() -> None:
+    from .._workers import limit_blas_threads
+
+    limit_blas_threads(1)
+
+
+def _warm_pool_worker() -> int:
+    import os
+
+    from .. import differences  # noqa: F401
+
+    return os.getpid()
+
+
+def _pool_member(task: dict) -> dict:
+    """One member in a worker: the two Gram matrices ``F^T H^N F`` (small; the parent
+    applies ``(H^M)^+``, so no basis travels back)."""
+    import pickle
+
+    from ..mesh import load_mesh
+
+    t0 = time.perf_counter()
+    path = task["base_file"]
+    if path not in _POOL_BASES:
+        _POOL_BASES.clear()
+        with open(path, "rb") as fh:
+            _POOL_BASES[path] = pickle.load(fh)
+    base, match_basis = _POOL_BASES[path]
+    mesh = task["mesh"]
+    if not isinstance(mesh, Mesh):
+        mesh = load_mesh(mesh)
+    fmap, corr, _ = member_map(base, mesh, task["correspondence"], task["options"], match_basis)
+    return {"index": task["index"], "area": gram(fmap, "area"), "conformal": gram(fmap, "conformal"),
+            "estimated": corr if isinstance(task["correspondence"], Estimate) else None,
+            "seconds": time.perf_counter() - t0}
+
+
+def compute_differences(
+    meshes,
+    base: int | str = 0,
+    *,
+    correspondences=None,
+    options: DifferenceOptions | None = None,
+    workers: int | None = 1,
+    progress: bool = False,
+    blas_threads: int | None = 1,
+    **fields,
+) -> DifferenceSet:
+    """Differences from a base shape to every shape of a collection, in memory.
+
+    Parameters
+    ----------
+    meshes : sequence of Mesh or of mesh file paths
+        Paths are read with :func:`~shapediffs.mesh.load_mesh` (by the
+        workers when ``workers > 1``); a path's shape name is its file stem.
+    base : int or str
+        Index or name of the base shape.
+    correspondences : sequence or "estimate", optional
+        One entry per mesh as in :func:`member_result` (``None`` entries or
+        ``None`` overall: identical tessellations; :class:`Estimate` entries,
+        or ``"estimate"`` for all: maps estimated by
+        :func:`shapediffs.matching.match`, kept in ``DifferenceSet.maps``).
+    options : DifferenceOptions, optional
+        Basis option, sizes, Laplacian and solver (default
+        :class:`DifferenceOptions()`); option ``"auto"`` becomes ``"lb-hat"``
+        when every correspondence is ``None`` (one tessellation), else ``"lb"``
+        (:func:`resolve_option`); the option used is ``params["option"]``.
+    **fields
+        Fields of :class:`DifferenceOptions` replacing those of ``options``
+        (``option="lb-hat", k=30``, ...).
+    workers : int or None
+        Local processes for the members (``None``: one per CPU). With more than
+        one, the base basis is computed here while the workers start, each
+        worker (one BLAS thread) computes a member's operators, basis, map and
+        the two Gram matrices ``F^T H^N F``, and this process forms the
+        differences: the result equals the serial one to round-off (bit for
+        bit on this machine). Nothing is written to disk but a temporary copy
+        of the base basis for the workers.
+    progress : bool
+        Show a progress bar.
+    blas_threads : int or None
+        BLAS threads for the per-member products in this process (small
+        ``k x n`` matrices, where threading gains nothing and spinning threads
+        were measured 8-15x slower on a busy 2-core machine); ``None`` leaves
+        BLAS alone.
+
+    Returns
+    -------
+    DifferenceSet
+    """
+    from .._workers import default_workers
+    from ..mesh import load_mesh
+
+    opts = DifferenceOptions.of(options, **fields)
+    if opts.option == "lb" and opts.k_target is not None:
+        check_k_target(opts.k, opts.k_target)  # before any work
+    items = list(meshes)
+    names = [m.name if isinstance(m, Mesh) else Path(m).stem for m in items]
+    if len(set(names)) != len(names):
+        raise ValueError("shape names must be unique within a collection")
+    bi = names.index(base) if isinstance(base, str) else int(base)
+    if isinstance(correspondences, str):
+        if correspondences != "estimate":
+            raise ValueError(f"correspondences={correspondences!r}: give a sequence, None or 'estimate'")
+        correspondences = [Estimate()] * len(items)
+    corr = list(correspondences) if correspondences is not None else [None] * len(items)
+    if len(corr) != len(items):
+        raise ValueError(f"{len(corr)} correspondences for {len(items)} meshes")
+    if isinstance(corr[bi], Estimate):
+        corr[bi] = None  # the base's map to itself is the identity
+    estimate = any(isinstance(c, Estimate) for c in corr)
+    opts = replace(opts, option=resolve_option(opts.option, "identical" if all(c is None for c in corr) else "map"))
+    n_workers = default_workers() if workers is None else max(1, int(workers))
+    seconds = {}
+    pool = None
+    if n_workers > 1 and len(items) > 2:  # start the workers now: they import while the base is solved
+        from .._workers import process_pool
+
+        pool = process_pool(min(n_workers, len(items)), _init_pool_worker, warm=_warm_pool_worker)
+    try:
+        t0 = time.perf_counter()
+        base_mesh = items[bi] if isinstance(items[bi], Mesh) else load_mesh(items[bi])
+        B, ML = base_bases(base_mesh, opts, estimate=estimate)
+        seconds["base_basis"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        if pool is None:
+            area, conf, maps = _members_serial((B, ML), items, corr, opts, progress, blas_threads)
+        else:
+            area, conf, maps, seconds["members_in_workers"] = _members_pool(pool, (B, ML), items, names, corr, opts,
+                                                                            progress)
+        seconds["differences"] = time.perf_counter() - t0
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+    params = dict(option=opts.option, k=B.size, k_target=opts.k_target, laplacian=opts.laplacian, mass=opts.mass)
+    if estimate:
+        maps[bi] = np.arange(B.n_vertices, dtype=np.int64)
+    return DifferenceSet(names, names[bi], B, area, conf, seconds, params, {names[i]: maps[i] for i in sorted(maps)})
+
+
+def _members_serial(bases, items, corr, opts, progress, blas_threads):
+    from threadpoolctl import threadpool_limits
+
+    from ..mesh import load_mesh
+
+    B, ML = bases
+    area, conf, maps = [], [], {}
+    it = range(len(items))
+    if progress:
+        from tqdm.auto import tqdm
+
+        it = tqdm(it, desc="differences", unit="shape")
+    with threadpool_limits(blas_threads) if blas_threads else contextlib.nullcontext():
+        for i in it:
+            mesh = items[i] if isinstance(items[i], Mesh) else load_mesh(items[i])
+            r = member_result(B, mesh, corr[i], opts, match_basis=ML)
+            area.append(r.area)
+            conf.append(r.conformal)
+            if isinstance(corr[i], Estimate):
+                maps[i] = r.correspondence
+    return area, conf, maps
+
+
+def _members_pool(pool, bases, items, names, corr, opts, progress):
+    import pickle
+    import tempfile
+
+    from .._workers import drain, submit
+
+    B = bases[0]
+    area, conf, maps = [None] * len(items), [None] * len(items), {}
+    cpu = [0.0]
+    with tempfile.TemporaryDirectory(prefix="shapediffs-") as tmp:
+        base_file = str(Path(tmp) / "base.pickle")
+        with open(base_file, "wb") as fh:
+            pickle.dump(bases, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        futs = {submit(pool, _pool_member, dict(index=i, mesh=items[i], correspondence=corr[i], options=opts,
+                                                base_file=base_file)): names[i] for i in range(len(items))}
+        bar = None
+        if progress:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=len(items), desc="differences", unit="shape")
+
+        def done(r):
+            cpu[0] += r["seconds"]
+            i = r["index"]
+            area[i] = difference_from_gram(B, "area", r["area"], target=names[i])
+            conf[i] = difference_from_gram(B, "conformal", r["conformal"], target=names[i])
+            if r["estimated"] is not None:
+                maps[i] = r["estimated"]
+            if bar is not None:
+                bar.update(1)
+
+        try:
+            drain(futs, done, "use fewer workers if memory is short")
+        finally:
+            if bar is not None:
+                bar.close()
+    return area, conf, maps, cpu[0]

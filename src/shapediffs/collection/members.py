@@ -1,0 +1,223 @@
+"""The base's bases and one member's differences: :class:`DifferenceSet`, :class:`Estimate`, :func:`member_result`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..bases import Basis, hat_basis, lb_basis
+from ..differences import shape_differences
+from ..maps import FunctionalMap
+from ..mesh import Mesh
+from ..operators import laplacian_operators
+from .options import DifferenceOptions, match_sizes, resolve_option
+
+
+@dataclass
+class DifferenceSet:
+    """Differences from one base to every member of a collection.
+
+    Attributes
+    ----------
+    names : list of str
+        Member names, in collection order (the base included, its differences
+        being the identity).
+    base : str
+        Name of the base shape.
+    basis : Basis
+        The base's basis; every difference is a ``(k, k)`` matrix in it.
+    area, conformal : list of ShapeDifference
+        ``V_{M, N_i}`` and ``R_{M, N_i}`` in the order of ``names``.
+    seconds : dict
+        Wall time per stage (``base_basis``, ``differences``) and, when
+        computed by workers, ``members_in_workers``: the members' summed time
+        in the workers.
+    params : dict
+    maps : dict
+        Name -> estimated map ``T: name -> base`` (``(n_name,)`` int array) of
+        the shapes whose correspondence was an :class:`Estimate` (and the base,
+        the identity); empty when every map was given.
+    """
+
+    names: list
+    base: str
+    basis: Basis
+    area: list
+    conformal: list
+    seconds: dict = field(default_factory=dict)
+    params: dict = field(default_factory=dict)
+    maps: dict = field(default_factory=dict)
+
+    def arrays(self, kind: str) -> np.ndarray:
+        """Dense ``(n, k, k)`` stack of the ``"area"`` or ``"conformal"`` differences."""
+        from ..differences import stack
+
+        return stack(self.area if kind == "area" else self.conformal)
+
+    def index(self, name: str) -> int:
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(f"no shape named {name!r} in this collection "
+                           f"(shapes: {', '.join(self.names[:5])}...)") from None
+
+
+@dataclass(frozen=True, eq=False)
+class Estimate:
+    """A member's correspondence to the base that is estimated, not given:
+    :func:`shapediffs.matching.match` from the base ``M`` (source) to the
+    member ``N`` (target), with the LB bases the differences use.
+
+    Attributes
+    ----------
+    landmarks : (L, 2) int array, optional
+        Known pairs: column 0 a vertex of the base, column 1 the vertex of the
+        member matching it (0-based).
+    """
+
+    landmarks: np.ndarray | None = None
+
+
+def base_bases(mesh: Mesh, options: DifferenceOptions | None = None, *, estimate: bool = False, **fields):
+    """The base's basis for the differences and, when maps are estimated, its LB basis for matching.
+
+    With ``estimate`` the base's eigenproblem is solved once with
+    ``max(k, k_source)`` eigenpairs (``k_source``: what the matching options
+    need, :func:`match_sizes`): the differences use its first ``k`` (option
+    ``"hat"``: the hat basis), matching all of them.
+
+    Returns
+    -------
+    (Basis, LBBasis or None)
+    """
+    o = DifferenceOptions.of(options, **fields)
+    ops = laplacian_operators(mesh, laplacian=o.laplacian, mass=o.mass)
+    if not estimate:
+        B = hat_basis(mesh, operators=ops) if o.option == "hat" else lb_basis(
+            mesh, o.k, operators=ops, solver=o.solver, cache_dir=o.cache_dir)
+        return B, None
+    ks = _check_match_size(mesh, match_sizes(o.matching)[0])
+    kk = ks if o.option == "hat" else max(o.k, ks)
+    L = lb_basis(mesh, min(kk, mesh.n_vertices - 1), operators=ops, solver=o.solver, cache_dir=o.cache_dir)
+    if o.option == "hat":
+        return hat_basis(mesh, operators=ops), L
+    return (L if L.size == o.k else L.truncate(o.k)), L
+
+
+def base_basis(mesh: Mesh, options: DifferenceOptions | None = None, **fields) -> Basis:
+    """The basis of the base shape for the options (``fields``: as in :meth:`DifferenceOptions.of`)."""
+    return base_bases(mesh, options, **fields)[0]
+
+
+def _check_match_size(mesh: Mesh, k: int) -> int:
+    if k >= mesh.n_vertices:
+        raise ValueError(f"mesh {mesh.name!r} has {mesh.n_vertices} vertices, too few for the {k} eigenfunctions "
+                         "map estimation needs; lower MatchOptions.k_final / descriptor_k")
+    return k
+
+
+@dataclass(frozen=True, eq=False)
+class MemberResult:
+    """One member's differences and the correspondence they were computed from.
+
+    Attributes
+    ----------
+    area, conformal : ShapeDifference
+        ``V_{M,N}`` and ``R_{M,N}``.
+    fmap : FunctionalMap
+        ``F: L2(M) -> L2(N)``.
+    correspondence : None, (n_N,) int array or sparse matrix
+        As given, or for an :class:`Estimate` the estimated ``T: N -> M``.
+    match_seconds : dict
+        Per-stage time of the estimation (empty when the map was given).
+    """
+
+    area: object
+    conformal: object
+    fmap: FunctionalMap
+    correspondence: object
+    match_seconds: dict
+
+
+def member_result(base: Basis, mesh: Mesh, correspondence=None, options: DifferenceOptions | None = None, *,
+                  match_basis=None, **fields) -> MemberResult:
+    """A member's differences, its map estimated first when ``correspondence`` is an :class:`Estimate`.
+
+    Parameters
+    ----------
+    base : Basis
+        The base's basis for the differences (:func:`base_bases`).
+    mesh : Mesh
+        The member ``N``.
+    correspondence : None, (n_N,) int array, (n_N, n_M) sparse matrix or Estimate
+        As in :func:`member_differences`; an :class:`Estimate` is replaced by
+        ``T = match(M, N).p2p``, computed with the member's LB basis (solved
+        once: for option ``"lb"`` it also gives the member's basis of the
+        differences, ``max(k_target, k_target of matching)`` eigenpairs).
+    options : DifferenceOptions, optional
+    match_basis : LBBasis, optional
+        The base's LB basis for matching (:func:`base_bases`); needed for an
+        :class:`Estimate`.
+    """
+    fmap, corr, seconds = member_map(base, mesh, correspondence, DifferenceOptions.of(options, **fields),
+                                      match_basis)
+    V, R = shape_differences(fmap)
+    return MemberResult(V, R, fmap, corr, seconds)
+
+
+def member_map(base, mesh, correspondence, o, match_basis):
+    """``(F, correspondence, match seconds)`` of one member (see :func:`member_result`)."""
+    if o.option == "auto":
+        o = replace(o, option=resolve_option("auto", "identical" if correspondence is None else "map"))
+    ops = laplacian_operators(mesh, laplacian=o.laplacian, mass=o.mass)
+    try:
+        kt = o.member_k(base.size, mesh.n_vertices) if o.option == "lb" else None
+    except ValueError as exc:
+        raise ValueError(f"mesh {mesh.name!r}: {exc}") from None
+    target = None
+    seconds = {}
+    if isinstance(correspondence, Estimate):
+        from ..matching.pipeline import match
+
+        if match_basis is None:
+            raise ValueError("estimating a member's map needs the base's LB basis for matching (match_basis=)")
+        km = _check_match_size(mesh, match_sizes(o.matching)[1])
+        L = lb_basis(mesh, min(max(km, kt or 0), mesh.n_vertices - 1), operators=ops, solver=o.solver,
+                     cache_dir=o.cache_dir)
+        res = match(match_basis.mesh, mesh, options=o.matching, landmarks=correspondence.landmarks,
+                    source_basis=match_basis, target_basis=L)
+        correspondence, seconds = np.asarray(res.p2p, dtype=np.int64), dict(res.seconds)
+        if kt is not None:
+            target = L if L.size == kt else L.truncate(kt)
+    if target is None:
+        target = lb_basis(mesh, kt, operators=ops, solver=o.solver, cache_dir=o.cache_dir) if kt is not None \
+            else hat_basis(mesh, operators=ops)
+    return FunctionalMap.from_correspondence(correspondence, base, target), correspondence, seconds
+
+
+def member_differences(base: Basis, mesh: Mesh, correspondence=None, options: DifferenceOptions | None = None,
+                       **fields):
+    """Area and conformal differences from the base to one member.
+
+    Parameters
+    ----------
+    base : Basis
+        Basis of the base shape ``M`` (from :func:`base_basis`).
+    mesh : Mesh
+        The member ``N``.
+    correspondence : None, (n_N,) int array, or (n_N, n_M) sparse matrix
+        ``None``: identical tessellation (vertex ``i`` of ``N`` is vertex ``i``
+        of ``M``); an index array: the point-to-point map ``T: N -> M``; a
+        sparse matrix: a row-stochastic fuzzy map.
+    options : DifferenceOptions, optional
+        Default :class:`DifferenceOptions()`; ``fields`` replace some of its
+        fields (e.g. ``option="lb", k_target=90``).
+
+    Returns
+    -------
+    (ShapeDifference, ShapeDifference, FunctionalMap)
+        ``V_{M,N}``, ``R_{M,N}`` and the functional map ``F: L2(M) -> L2(N)``.
+    """
+    r = member_result(base, mesh, correspondence, DifferenceOptions.of(options, **fields))
+    return r.area, r.conformal, r.fmap

@@ -1,0 +1,192 @@
+"""Basis options of a collection (:class:`DifferenceOptions`, option resolution) and mesh-warning summaries.
+
+The options are described in :mod:`shapediffs.collection`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+BASIS_OPTIONS = ("auto", "lb", "lb-hat", "hat")
+
+
+def _check_option(option: str) -> str:
+    if option not in BASIS_OPTIONS:
+        raise ValueError(f"unknown basis option {option!r}: use one of {', '.join(BASIS_OPTIONS)}")
+    return option
+
+
+def check_k_target(k: int, k_target: int) -> None:
+    """Option ``lb``: refuse member bases smaller than the base's (rank-deficient differences)."""
+    if int(k_target) < int(k):
+        raise ValueError(
+            f"k_target={k_target} is smaller than k={k}: with option 'lb' every member needs at least as many "
+            "eigenfunctions as the base, else its functional map has rank < k and the differences are "
+            "rank-deficient; use k_target >= k (default 3 k; --k-target on the command line)"
+        )
+def resolve_option(option: str, correspondence: str) -> str:
+    """The basis option used for a collection: ``"auto"`` becomes ``"lb-hat"`` or ``"lb"``.
+
+    Parameters
+    ----------
+    option : {"auto", "lb", "lb-hat", "hat"}
+    correspondence : str
+        The collection's correspondence kind: ``"identical"`` (one
+        tessellation) or any map kind (``"p2p"``, ``"template"``, ``"fuzzy"``, ...).
+    """
+    _check_option(option)
+    if option != "auto":
+        return option
+    return "lb-hat" if correspondence == "identical" else "lb"
+
+
+def option_note(option: str, correspondence: str) -> str:
+    """One line saying which basis option a collection uses and how it relates to ``auto``."""
+    auto = resolve_option("auto", correspondence)
+    why = "one tessellation" if correspondence == "identical" else f"{correspondence} maps between meshes"
+    if option == auto:
+        return f"basis {option} (auto: {why})"
+    return f"basis {option} (given; auto would use {auto} for {why})"
+
+
+@dataclass(frozen=True)
+class DifferenceOptions:
+    """How a collection's differences are computed: one object from the entry
+    points (:func:`compute_differences`, :func:`shapediffs.parallel.compute_store`,
+    the CLI) to every member task, local or remote.
+
+    Attributes
+    ----------
+    option : {"auto", "lb", "lb-hat", "hat"}
+        Basis option of Section 5 (see the module docstring); ``"auto"`` is
+        resolved per collection by :func:`resolve_option`.
+    k : int
+        Eigenfunctions on the base (LB options).
+    k_target : int, optional
+        Eigenfunctions on the members for option ``"lb"`` (default ``3 k``,
+        capped at a member's vertex count minus one).
+    laplacian : str
+        Operator method of :func:`~shapediffs.operators.laplacian_operators`
+        (``"auto"``, ``"cotan"``, ``"robust"``).
+    mass : {"voronoi", "barycentric"}
+    solver : str
+        Eigen-solver method (:func:`shapediffs.eigensolve.eigs_laplacian`).
+    cache_dir : str, optional
+        Eigenpair cache of :func:`~shapediffs.bases.lb_basis` (kept absolute,
+        so that workers in other directories find it).
+    matching : MatchOptions, optional
+        Options of :func:`shapediffs.matching.match` for the members whose map
+        is estimated (:class:`Estimate`); default ``MatchOptions()``.
+    """
+
+    option: str = "auto"
+    k: int = 64
+    k_target: int | None = None
+    laplacian: str = "auto"
+    mass: str = "voronoi"
+    solver: str = "auto"
+    cache_dir: str | None = None
+    matching: object = None
+
+    def __post_init__(self):
+        _check_option(self.option)
+        if int(self.k) <= 0:
+            raise ValueError(f"k must be positive, got {self.k}")
+        object.__setattr__(self, "k", int(self.k))
+        if self.k_target is not None:
+            if int(self.k_target) <= 0:
+                raise ValueError(f"k_target must be positive, got {self.k_target}")
+            object.__setattr__(self, "k_target", int(self.k_target))
+        if self.cache_dir is not None:
+            object.__setattr__(self, "cache_dir", str(Path(self.cache_dir).absolute()))
+
+    @classmethod
+    def of(cls, options: DifferenceOptions | None = None, **fields) -> DifferenceOptions:
+        """``options`` (default: the defaults) with ``fields`` replaced; unknown names raise ``TypeError``."""
+        base = cls() if options is None else options
+        if not isinstance(base, cls):
+            raise TypeError(f"options must be a {cls.__name__}, got {type(base).__name__}")
+        return replace(base, **fields) if fields else base
+
+    def member_k(self, base_size: int, n_vertices: int) -> int:
+        """Eigenfunctions on a member of ``n_vertices`` vertices for option ``"lb"``:
+        ``k_target`` (default three times the base basis size), below ``n_vertices``."""
+        kt = self.k_target if self.k_target is not None else 3 * base_size
+        check_k_target(base_size, kt)
+        if n_vertices - 1 < base_size:
+            raise ValueError(f"a member has {n_vertices} vertices: at most {n_vertices - 1} eigenfunctions, fewer than "
+                             f"the base's k={base_size}, so its differences would be rank-deficient; use a smaller k "
+                             "or option lb-hat")
+        return min(kt, n_vertices - 1)
+
+    def parameters(self, *, estimate: bool = False) -> dict:
+        """The options that define the results, as JSON (store metadata and keys); with
+        ``estimate``, also the matching options (``matching``) and the LB sizes
+        they need (``match_k``: source, target)."""
+        p = dict(option=self.option, k=None if self.option == "hat" else self.k,
+                 k_target=None if self.option != "lb" else (self.k_target if self.k_target is not None
+                                                            else 3 * self.k),
+                 laplacian=self.laplacian, mass=self.mass, solver=self.solver)
+        if estimate:
+            import json
+            from dataclasses import asdict
+
+            from ..matching.pipeline import MatchOptions
+
+            m = MatchOptions() if self.matching is None else self.matching
+            p["matching"] = json.loads(json.dumps(asdict(m), sort_keys=True, default=str))
+            p["match_k"] = [int(x) for x in match_sizes(m)]
+        return p
+
+
+def match_sizes(matching) -> tuple:
+    """``(k_source, k_target)``: the LB basis sizes that :func:`shapediffs.matching.match`
+    needs with these :class:`~shapediffs.matching.MatchOptions` (``None``: the defaults)."""
+    from ..matching.pipeline import MatchOptions
+
+    o = MatchOptions() if matching is None else matching
+    return o.basis_sizes()
+
+
+def mesh_fault(message: str) -> str:
+    """The fault named by a :class:`~shapediffs.mesh.MeshWarning` message, without its file and advice."""
+    head, sep, rest = message.partition(": ")
+    text = rest if sep else head
+    return text.split(". ", 1)[0].rstrip(".")
+
+
+def mesh_warning_summary(faults: dict, n_shapes: int, laplacian: str = "auto", *, where: str = "",
+                         first: int = 3) -> str:
+    """One line summarising the mesh warnings of a collection: counts, the first few names, what was done.
+
+    Parameters
+    ----------
+    faults : dict
+        Shape name -> fault (:func:`mesh_fault`), for the shapes that warned, in collection order.
+    n_shapes : int
+        Shapes in the collection.
+    laplacian : str
+        The ``laplacian`` option used: the line says what it did about non-manifold meshes.
+    where : str
+        The collection (e.g. its path), put first.
+    """
+    def names(group):
+        return ", ".join(group[:first]) + (f" and {len(group) - first} more" if len(group) > first else "")
+
+    nonmanifold = [n for n, f in faults.items() if "non-manifold" in f]
+    split = [n for n, f in faults.items() if "component" in f]
+    other = [n for n in faults if n not in nonmanifold and n not in split]
+    parts = []
+    if nonmanifold:
+        did = {"auto": "--laplacian auto used the robust Laplacian on them",
+               "robust": "the robust Laplacian handles them"}.get(
+            laplacian, f"their --laplacian {laplacian} operators may be unreliable (use --laplacian auto)")
+        parts.append(f"{len(nonmanifold)} of {n_shapes} meshes are non-manifold ({names(nonmanifold)}; e.g. "
+                     f"{nonmanifold[0]}: {faults[nonmanifold[0]]}): {did}")
+    if split:
+        parts.append(f"{len(split)} of {n_shapes} meshes have several connected components ({names(split)}): "
+                     "each has one zero eigenvalue per component")
+    if other:
+        parts.append(f"{len(other)} of {n_shapes} meshes warn ({names(other)}; e.g. {other[0]}: {faults[other[0]]})")
+    return (f"{where}: " if where else "") + "; ".join(parts)
