@@ -36,7 +36,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     # map estimation: descriptors, energies, solvers, refinement, evaluation.
     ("matching", ("matching",)),
     ("differences", ("differences",)),
-    # Patterns, not a list of files: collection, sources and store are being split into several modules.
+    # Patterns: collection, sources and store may each be a package or several modules (store_io, ...).
     # pairwise: every pair's differences from a source's correspondences (imports sources.read_index_file);
     # routes: maps routed through the collection's shape space; export: a DifferenceSet to files;
     # _lock: the store's writer lock (imports store.StoreError); _workers: the local processes.
