@@ -98,14 +98,15 @@ def tosca_pairs(n: int) -> list[Pair]:
     by_class: dict[str, list] = {}
     for a, b in read_pairs(TOSCA / "test_pairs_humans.txt"):
         by_class.setdefault(a.rstrip("0123456789"), []).append((a, b))
-    order = [p for group in zip(*by_class.values()) for p in group]
+    order = [p for group in zip(*by_class.values(), strict=False) for p in group]
     return [vts_pair(TOSCA, a, b, how="TOSCA humans test_pairs_humans.txt") for a, b in order[:n]]
 
 
 def scape_pairs(n: int) -> list[Pair]:
     """``n`` pairs ``(mesh{052+i}, mesh{062+i})`` of SCAPE_r's 20 test poses (no ``.sym.vts`` there)."""
-    return [vts_pair(SCAPE, f"mesh{52 + i:03d}", f"mesh{62 + i:03d}", how="SCAPE_r test poses i, i+10")
-            for i in range(n)]
+    return [
+        vts_pair(SCAPE, f"mesh{52 + i:03d}", f"mesh{62 + i:03d}", how="SCAPE_r test poses i, i+10") for i in range(n)
+    ]
 
 
 def write_off(path: Path, vertices, faces) -> Path:
@@ -138,8 +139,9 @@ def subdivided_pair(a: str, b: str, n_min: int, work: Path) -> Pair:
         if not p.exists():
             write_off(p, *_refine(FAUST / f"{name}.off", n_min))
         out.append(p)
-    pair = vts_pair(FAUST, a, b, how=f"FAUST_r refined to >= {n_min} vertices (subdivide_to_size)",
-                    source=out[0], target=out[1])
+    pair = vts_pair(
+        FAUST, a, b, how=f"FAUST_r refined to >= {n_min} vertices (subdivide_to_size)", source=out[0], target=out[1]
+    )
     return pair
 
 
@@ -154,8 +156,17 @@ def _clean(path: Path):
     return np.asarray(t.vertices)[used], remap[t.faces]
 
 
-def shuffled_pair(source_path: Path, target_path: Path, work: Path, *, name: str, how: str, seed: int,
-                  noise: float = 0.0, n_eval: int = 5000) -> Pair:
+def shuffled_pair(
+    source_path: Path,
+    target_path: Path,
+    work: Path,
+    *,
+    name: str,
+    how: str,
+    seed: int,
+    noise: float = 0.0,
+    n_eval: int = 5000,
+) -> Pair:
     """Source and target of one tessellation; the target's vertices permuted (and optionally perturbed).
 
     ``noise`` moves every target vertex by a Gaussian of that many mean edge
@@ -183,5 +194,4 @@ def generated_pair(n_vertices: int, work: Path, seed: int = 0) -> Pair:
     (v0, v1), faces = _meshes.deformed_family(n_vertices, 2, seed=seed)
     a = write_off(work / f"gen{n_vertices}_a.off", v0, faces)
     b = write_off(work / f"gen{n_vertices}_b.off", v1, faces)
-    return shuffled_pair(a, b, work, name=f"generated{n_vertices}", how="generated deformed spheres (quick)",
-                         seed=seed)
+    return shuffled_pair(a, b, work, name=f"generated{n_vertices}", how="generated deformed spheres (quick)", seed=seed)

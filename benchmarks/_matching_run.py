@@ -21,7 +21,16 @@ import traceback
 import numpy as np
 
 STAGES = ("load", "bases", "descriptors", "fit", "refine", "p2p")
-PYFMAPS = {"K": 30, "w_descr": 1.0, "w_lap": 0.1, "w_dcomm": 1.0, "w_orient": 1.0, "nit": 16, "step": 5, "k_process": 200}
+PYFMAPS = {
+    "K": 30,
+    "w_descr": 1.0,
+    "w_lap": 0.1,
+    "w_dcomm": 1.0,
+    "w_orient": 1.0,
+    "nit": 16,
+    "step": 5,
+    "k_process": 200,
+}
 #: ``--quick`` only (smoke test on tiny meshes): smaller sizes, same calls.
 PYFMAPS_QUICK = {**PYFMAPS, "K": 10, "nit": 4, "k_process": 40}
 
@@ -40,9 +49,19 @@ class _Clock:
 def _stage_of(name: str) -> str:
     """Our pipeline's stage names mapped onto the benchmark's six (unknown names kept)."""
     n = name.lower()
-    for key, stage in (("load", "load"), ("basis", "bases"), ("bases", "bases"), ("eig", "bases"),
-                       ("descr", "descriptors"), ("fit", "fit"), ("refine", "refine"), ("zoom", "refine"),
-                       ("icp", "refine"), ("p2p", "p2p"), ("convert", "p2p")):
+    for key, stage in (
+        ("load", "load"),
+        ("basis", "bases"),
+        ("bases", "bases"),
+        ("eig", "bases"),
+        ("descr", "descriptors"),
+        ("fit", "fit"),
+        ("refine", "refine"),
+        ("zoom", "refine"),
+        ("icp", "refine"),
+        ("p2p", "p2p"),
+        ("convert", "p2p"),
+    ):
         if key in n:
             return stage
     return name
@@ -62,8 +81,13 @@ def run_ours(pair) -> dict:
     for k, v in res.seconds.items():
         s = _stage_of(k)
         stages[s] = stages.get(s, 0.0) + float(v)
-    return {"T": np.asarray(res.p2p), "stages_s": stages, "total_s": total, "raw_stages_s": dict(res.seconds),
-            "k": [int(res.fmap.shape[0]), int(res.fmap.shape[1])]}
+    return {
+        "T": np.asarray(res.p2p),
+        "stages_s": stages,
+        "total_s": total,
+        "raw_stages_s": dict(res.seconds),
+        "k": [int(res.fmap.shape[0]), int(res.fmap.shape[1])],
+    }
 
 
 def run_pyfmaps(pair, params=None) -> dict:
@@ -88,8 +112,12 @@ def run_pyfmaps(pair, params=None) -> dict:
     clock.lap("refine")
     T = model.get_p2p(fm)
     clock.lap("p2p")
-    return {"T": np.asarray(T, dtype=np.int64), "stages_s": clock.seconds, "total_s": time.perf_counter() - t0,
-            "k": list(fm.shape)}
+    return {
+        "T": np.asarray(T, dtype=np.int64),
+        "stages_s": clock.seconds,
+        "total_s": time.perf_counter() - t0,
+        "k": list(fm.shape),
+    }
 
 
 def guarded(fn, pair) -> dict:
@@ -143,7 +171,7 @@ def score(pair, maps: dict, *, geodesics: str = "flip") -> dict:
     dt = time.perf_counter() - t0
     out = {name: {"errors": None, "sym_errors": None, "eval_s": dt, "geodesics": used} for name in maps}
     ends = np.cumsum([x.size for x in a])
-    for (name, key), lo, hi in zip(slots, np.r_[0, ends[:-1]], ends):
+    for (name, key), lo, hi in zip(slots, np.r_[0, ends[:-1]], ends, strict=False):
         out[name][key] = d[lo:hi]
     return out
 
@@ -232,14 +260,21 @@ def floors(pair, k_basis: int, k_final: int, n_descr: int) -> dict:
     xt = rng.standard_normal((sizes[1], k_final))
     nn = _best(lambda: nearest_neighbors(xt, xs), repeat=2)
     out.update(refine=nn, p2p=nn)
-    return {"stages_s": out, "total_s": sum(out.values()),
-            "definitions": {"load": "read + np.fromstring of both files",
-                            "bases": f"per mesh: one SuperLU factorisation of W + sigma A and {3 * k_basis} solves",
-                            "descriptors": f"per mesh: (phi**2) @ W, ({'n'}, {k_basis}) x ({k_basis}, {n_descr})",
-                            "fit": f"per mesh: phi.T @ (a * D), ({k_basis}, n) x (n, {n_descr})",
-                            "refine": f"one NN query of all target vertices in {k_final} dimensions",
-                            "p2p": f"one NN query of all target vertices in {k_final} dimensions"},
-            "k_basis": k_basis, "k_final": k_final, "n_descr": n_descr}
+    return {
+        "stages_s": out,
+        "total_s": sum(out.values()),
+        "definitions": {
+            "load": "read + np.fromstring of both files",
+            "bases": f"per mesh: one SuperLU factorisation of W + sigma A and {3 * k_basis} solves",
+            "descriptors": f"per mesh: (phi**2) @ W, ({'n'}, {k_basis}) x ({k_basis}, {n_descr})",
+            "fit": f"per mesh: phi.T @ (a * D), ({k_basis}, n) x (n, {n_descr})",
+            "refine": f"one NN query of all target vertices in {k_final} dimensions",
+            "p2p": f"one NN query of all target vertices in {k_final} dimensions",
+        },
+        "k_basis": k_basis,
+        "k_final": k_final,
+        "n_descr": n_descr,
+    }
 
 
 #: Variants of the refinement case: (name, MatchOptions keywords).

@@ -30,9 +30,7 @@ __all__ = [
 ]
 
 #: Bump directions (fixed, so that every collection deforms the same way).
-_BUMP_DIRS = np.array(
-    [[0.8, 0.5, 0.33], [-0.6, 0.7, -0.39], [0.1, -0.9, 0.42], [-0.3, -0.2, -0.93]]
-)
+_BUMP_DIRS = np.array([[0.8, 0.5, 0.33], [-0.6, 0.7, -0.39], [0.1, -0.9, 0.42], [-0.3, -0.2, -0.93]])
 _BUMP_DIRS = _BUMP_DIRS / np.linalg.norm(_BUMP_DIRS, axis=1, keepdims=True)
 
 
@@ -50,16 +48,45 @@ def frequency_for(n_vertices: int) -> int:
 def _icosahedron():
     p = (1.0 + 5.0**0.5) / 2.0
     v = np.array(
-        [[-1, p, 0], [1, p, 0], [-1, -p, 0], [1, -p, 0],
-         [0, -1, p], [0, 1, p], [0, -1, -p], [0, 1, -p],
-         [p, 0, -1], [p, 0, 1], [-p, 0, -1], [-p, 0, 1]],
+        [
+            [-1, p, 0],
+            [1, p, 0],
+            [-1, -p, 0],
+            [1, -p, 0],
+            [0, -1, p],
+            [0, 1, p],
+            [0, -1, -p],
+            [0, 1, -p],
+            [p, 0, -1],
+            [p, 0, 1],
+            [-p, 0, -1],
+            [-p, 0, 1],
+        ],
         dtype=np.float64,
     )
     f = np.array(
-        [[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11],
-         [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8],
-         [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9],
-         [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]],
+        [
+            [0, 11, 5],
+            [0, 5, 1],
+            [0, 1, 7],
+            [0, 7, 10],
+            [0, 10, 11],
+            [1, 5, 9],
+            [5, 11, 4],
+            [11, 10, 2],
+            [10, 7, 6],
+            [7, 1, 8],
+            [3, 9, 4],
+            [3, 4, 2],
+            [3, 2, 6],
+            [3, 6, 8],
+            [3, 8, 9],
+            [4, 9, 5],
+            [2, 4, 11],
+            [6, 2, 10],
+            [8, 6, 7],
+            [9, 8, 1],
+        ],
         dtype=np.int64,
     )
     return v / np.linalg.norm(v, axis=1, keepdims=True), f
@@ -94,7 +121,7 @@ def geodesic_sphere(nu: int):
     tris = np.array(tris, dtype=np.int64)
     a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
     wi, wj = ij[:, 0] / nu, ij[:, 1] / nu
-    pts = (a[:, None, :] + (b - a)[:, None, :] * wi[None, :, None] + (c - a)[:, None, :] * wj[None, :, None])
+    pts = a[:, None, :] + (b - a)[:, None, :] * wi[None, :, None] + (c - a)[:, None, :] * wj[None, :, None]
     pts = pts.reshape(-1, 3)
     faces = (tris[None, :, :] + (np.arange(len(F)) * len(ij))[:, None, None]).reshape(-1, 3)
     key = np.round(pts * 1e9).astype(np.int64)

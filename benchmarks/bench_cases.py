@@ -59,15 +59,28 @@ def agreement(paths, cfg, theirs):
     from shapediffs.collection import member_differences
 
     base, first = load_mesh(paths[0]), load_mesh(paths[1])
-    B = lb_basis(base, cfg["k"], operators=laplacian_operators(base, mass="barycentric"),
-                 solver=SOLVER["used"] or SOLVER["requested"])
-    V, _, _ = member_differences(B, first, None, option=cfg["option"], k_target=cfg["k_target"], mass="barycentric",
-                                 solver=SOLVER["used"] or SOLVER["requested"])
+    B = lb_basis(
+        base,
+        cfg["k"],
+        operators=laplacian_operators(base, mass="barycentric"),
+        solver=SOLVER["used"] or SOLVER["requested"],
+    )
+    V, _, _ = member_differences(
+        B,
+        first,
+        None,
+        option=cfg["option"],
+        k_target=cfg["k_target"],
+        mass="barycentric",
+        solver=SOLVER["used"] or SOLVER["requested"],
+    )
     la, lb_ = B.eigenvalues, np.sort(theirs["base_eigenvalues"])
     m = min(la.size, lb_.size)
     nz = slice(1, m)
-    out = {"how": "shapediffs with mass='barycentric' (pyfmaps' mass) vs pyfmaps",
-           "base_eigenvalues_max_rel_diff": float(np.max(np.abs(la[nz] - lb_[nz]) / np.abs(lb_[nz])))}
+    out = {
+        "how": "shapediffs with mass='barycentric' (pyfmaps' mass) vs pyfmaps",
+        "base_eigenvalues_max_rel_diff": float(np.max(np.abs(la[nz] - lb_[nz]) / np.abs(lb_[nz]))),
+    }
     if theirs["first_area"] is not None:
         ea = np.linalg.eigvalsh(0.5 * (V.dense + V.dense.T))
         eb = np.linalg.eigvalsh(0.5 * (theirs["first_area"] + theirs["first_area"].T))
@@ -95,8 +108,14 @@ def warm_up(tmp, option, with_pyfmaps):
 def case_paper(name, cfg, tmp, cache, args):
     folder, paths, n = make_collection(tmp, name, cfg["n_vertices"], cfg["n_shapes"], cfg["seed"], cache)
     warm_up(tmp, cfg["option"], not args.no_pyfmaps)
-    res = {"config": dict(cfg, n_vertices_actual=n, members=len(paths) - 1,
-                          mesh="geodesic icosphere, smoothly deformed (benchmarks/_meshes.py), ASCII OFF")}
+    res = {
+        "config": dict(
+            cfg,
+            n_vertices_actual=n,
+            members=len(paths) - 1,
+            mesh="geodesic icosphere, smoothly deformed (benchmarks/_meshes.py), ASCII OFF",
+        )
+    }
     res["loadavg_before"] = loadavg()
     log(f"{name}: shapediffs ({cfg['option']}, k={cfg['k']}, k_target={cfg['k_target']}, {len(paths)} shapes)")
     ours = ours_pipeline(paths, cfg["option"], cfg["k"], cfg["k_target"])
@@ -120,7 +139,8 @@ def case_paper(name, cfg, tmp, cache, args):
         ratio["end_to_end"] = rnd(theirs["end_to_end_s"] / ours["end_to_end_s"])
         if res.get("ours_workers"):
             ratio[f"end_to_end_workers_{res['ours_workers']['workers']}"] = rnd(
-                theirs["end_to_end_s"] / res["ours_workers"]["end_to_end_s"])
+                theirs["end_to_end_s"] / res["ours_workers"]["end_to_end_s"]
+            )
         st_runs = res.get("store") or {}
         for label, run in st_runs.items():
             # pyfmaps (serial, in memory, no store) over our `shapediffs compute --workers N` run, which
@@ -132,8 +152,9 @@ def case_paper(name, cfg, tmp, cache, args):
     log(f"{name}: floors")
     floors = stage_floors(paths, cfg["option"], cfg["k"], cfg["k_target"])
     res["floor"] = floors
-    res["ours_over_floor"] = {s: rnd(ours["stages_s"][s] / floors["stages_s"][s]) if floors["stages_s"][s] else None
-                              for s in STAGES}
+    res["ours_over_floor"] = {
+        s: rnd(ours["stages_s"][s] / floors["stages_s"][s]) if floors["stages_s"][s] else None for s in STAGES
+    }
     res["ours_over_floor"]["end_to_end"] = rnd(ours["end_to_end_s"] / floors["end_to_end_s"])
     tgt = TARGETS[name]
     res["targets"] = {
@@ -143,16 +164,36 @@ def case_paper(name, cfg, tmp, cache, args):
         "speedup_vs_pyfmaps_target": TARGETS["speedup_vs_pyfmaps"],
         "applies": not args.quick,
         "end_to_end_met": ours["end_to_end_s"] <= tgt["end_to_end_s"],
-        **({f"end_to_end_met_in_memory_workers_{res['ours_workers']['workers']}":
-            res["ours_workers"]["end_to_end_s"] <= tgt["end_to_end_s"]} if res.get("ours_workers") else {}),
-        **({f"end_to_end_met_workers_{cfg['store_workers']}":
-            res["store"][f"processes_{cfg['store_workers']}"]["total_s"] <= tgt["end_to_end_s"]}
-           if res.get("store") and "error" not in res["store"] else {}),
-        "speedup_vs_pyfmaps_met": (res["ratio_pyfmaps_over_ours"]["end_to_end"] >= TARGETS["speedup_vs_pyfmaps"]
-                                   if "ratio_pyfmaps_over_ours" in res else None),
-        **{f"speedup_vs_pyfmaps_met_{k[len('end_to_end_'):]}": v >= TARGETS["speedup_vs_pyfmaps"]
-           for k, v in res.get("ratio_pyfmaps_over_ours", {}).items()
-           if k.startswith(("end_to_end_processes_", "end_to_end_workers_"))},
+        **(
+            {
+                f"end_to_end_met_in_memory_workers_{res['ours_workers']['workers']}": res["ours_workers"][
+                    "end_to_end_s"
+                ]
+                <= tgt["end_to_end_s"]
+            }
+            if res.get("ours_workers")
+            else {}
+        ),
+        **(
+            {
+                f"end_to_end_met_workers_{cfg['store_workers']}": res["store"][f"processes_{cfg['store_workers']}"][
+                    "total_s"
+                ]
+                <= tgt["end_to_end_s"]
+            }
+            if res.get("store") and "error" not in res["store"]
+            else {}
+        ),
+        "speedup_vs_pyfmaps_met": (
+            res["ratio_pyfmaps_over_ours"]["end_to_end"] >= TARGETS["speedup_vs_pyfmaps"]
+            if "ratio_pyfmaps_over_ours" in res
+            else None
+        ),
+        **{
+            f"speedup_vs_pyfmaps_met_{k[len('end_to_end_') :]}": v >= TARGETS["speedup_vs_pyfmaps"]
+            for k, v in res.get("ratio_pyfmaps_over_ours", {}).items()
+            if k.startswith(("end_to_end_processes_", "end_to_end_workers_"))
+        },
     }
     res["loadavg_after"] = loadavg()
     return res
@@ -167,15 +208,25 @@ def store_runs(name, cfg, folder, tmp):
     except Exception as exc:  # pragma: no cover - older package
         return {"error": f"{type(exc).__name__}: {exc}"}
     workers = cfg["store_workers"]
-    out = {"how": "shapediffs.parallel.compute_store(folder, store, option, k, workers=N), end to end from the "
-                  "OFF files into a fresh Zarr store (no PCA); `shapediffs compute --workers N`"}
+    out = {
+        "how": "shapediffs.parallel.compute_store(folder, store, option, k, workers=N), end to end from the "
+        "OFF files into a fresh Zarr store (no PCA); `shapediffs compute --workers N`"
+    }
     for label, w in (("serial", 1), (f"processes_{workers}", workers)):
         store = Path(tmp) / f"store_{name}_{label}"
         shutil.rmtree(store, ignore_errors=True)
         t0 = time.perf_counter()
         try:
-            r = compute_store(folder, store, option=cfg["option"], k=cfg["k"], k_target=cfg["k_target"],
-                              workers=w, progress=False, solver=SOLVER["used"] or SOLVER["requested"])
+            r = compute_store(
+                folder,
+                store,
+                option=cfg["option"],
+                k=cfg["k"],
+                k_target=cfg["k_target"],
+                workers=w,
+                progress=False,
+                solver=SOLVER["used"] or SOLVER["requested"],
+            )
         except Exception as exc:
             import traceback
 
@@ -185,11 +236,16 @@ def store_runs(name, cfg, folder, tmp):
         finally:
             dt = time.perf_counter() - t0
             shutil.rmtree(store, ignore_errors=True)
-        out[label] = {"total_s": rnd(dt), "workers": w, "computed": len(r["computed"]),
-                      "member_s_sum": rnd(sum(r["seconds"]["per_shape"].values()))}
+        out[label] = {
+            "total_s": rnd(dt),
+            "workers": w,
+            "computed": len(r["computed"]),
+            "member_s_sum": rnd(sum(r["seconds"]["per_shape"].values())),
+        }
         log(f"{name}: compute_store {label}: {dt:.2f} s ({len(r['computed'])} members)")
-    out[f"processes_{workers}"]["speedup_vs_serial"] = rnd(out["serial"]["total_s"]
-                                                         / out[f"processes_{workers}"]["total_s"])
+    out[f"processes_{workers}"]["speedup_vs_serial"] = rnd(
+        out["serial"]["total_s"] / out[f"processes_{workers}"]["total_s"]
+    )
     return out
 
 
@@ -220,8 +276,9 @@ def worker_task(path):
     cfg = WSTATE["cfg"]
     t0 = time.perf_counter()
     m = load_mesh(path)
-    V, R, _ = member_differences(WSTATE["base"], m, None, option=cfg["option"], k_target=cfg["k_target"],
-                                 solver=cfg["solver"])
+    V, R, _ = member_differences(
+        WSTATE["base"], m, None, option=cfg["option"], k_target=cfg["k_target"], solver=cfg["solver"]
+    )
     return np.asarray(V.dense), np.asarray(R.dense), time.perf_counter() - t0
 
 
@@ -240,8 +297,9 @@ def dask_cluster(workers):
 
     from distributed import LocalCluster
 
-    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                        silence_logs=logging.ERROR)
+    return LocalCluster(
+        n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR
+    )
 
 
 def case_parallel(cfg, tmp, cache, args):
@@ -260,26 +318,36 @@ def case_parallel(cfg, tmp, cache, args):
             except OSError:
                 shutil.copy(p, q)
         subpaths.append(q)
-    res = {"config": dict(option=pa["option"], k=pa["k"], k_target=pa["k_target"], n_shapes=n_shapes,
-                          n_vertices=n, workers=workers),
-           "loadavg_before": loadavg()}
-    internal = ("benchmark-internal: member_differences per task; ProcessPoolExecutor(spawn) + "
-                "threadpool_limits(1); dask LocalCluster(n_workers=2, threads_per_worker=1) client.map")
+    res = {
+        "config": dict(
+            option=pa["option"], k=pa["k"], k_target=pa["k_target"], n_shapes=n_shapes, n_vertices=n, workers=workers
+        ),
+        "loadavg_before": loadavg(),
+    }
+    internal = (
+        "benchmark-internal: member_differences per task; ProcessPoolExecutor(spawn) + "
+        "threadpool_limits(1); dask LocalCluster(n_workers=2, threads_per_worker=1) client.map"
+    )
     if not args.parallel_internal:
         try:
             res["modes"] = parallel_library(sub, pa, workers, tmp)
-            res["backend"] = ("shapediffs.parallel.compute_store (what `shapediffs compute --workers N` / "
-                              "`--scheduler` run): base in-process, members as tasks writing a Zarr store")
+            res["backend"] = (
+                "shapediffs.parallel.compute_store (what `shapediffs compute --workers N` / "
+                "`--scheduler` run): base in-process, members as tasks writing a Zarr store"
+            )
         except Exception as exc:
             import traceback
 
             traceback.print_exc()
             res["library_error"] = f"{type(exc).__name__}: {exc}"
-            log(f"parallel: shapediffs.parallel.compute_store failed ({res['library_error'][:120]}); "
-                "using the benchmark's own pool")
+            log(
+                f"parallel: shapediffs.parallel.compute_store failed ({res['library_error'][:120]}); "
+                "using the benchmark's own pool"
+            )
     if "modes" not in res:
-        res["backend"] = internal + (" (shapediffs.parallel failed)" if "library_error" in res else
-                                     " (shapediffs.parallel not used)")
+        res["backend"] = internal + (
+            " (shapediffs.parallel failed)" if "library_error" in res else " (shapediffs.parallel not used)"
+        )
         res["modes"] = parallel_internal(subpaths, pa, workers)
     serial = res["modes"]["serial"]["total_s"]
     for m in res["modes"].values():
@@ -292,8 +360,13 @@ def case_parallel(cfg, tmp, cache, args):
 def parallel_library(folder, pa, workers, tmp):
     from shapediffs.parallel import compute_store
 
-    common = dict(option=pa["option"], k=pa["k"], k_target=pa["k_target"], progress=False,
-                  solver=SOLVER["used"] or SOLVER["requested"])
+    common = dict(
+        option=pa["option"],
+        k=pa["k"],
+        k_target=pa["k_target"],
+        progress=False,
+        solver=SOLVER["used"] or SOLVER["requested"],
+    )
     modes = {}
 
     def one(label, **kw):
@@ -304,8 +377,11 @@ def parallel_library(folder, pa, workers, tmp):
         dt = time.perf_counter() - t0
         shutil.rmtree(store, ignore_errors=True)
         log(f"parallel {label}: {dt:.2f} s ({len(out['computed'])} members)")
-        return {"total_s": rnd(dt), "computed": len(out["computed"]),
-                "member_s_sum": rnd(sum(out["seconds"]["per_shape"].values()))}
+        return {
+            "total_s": rnd(dt),
+            "computed": len(out["computed"]),
+            "member_s_sum": rnd(sum(out["seconds"]["per_shape"].values())),
+        }
 
     modes["serial"] = one("serial", workers=1)
     modes[f"processes_{workers}"] = one(f"processes_{workers}", workers=workers)
@@ -336,9 +412,15 @@ def parallel_internal(paths, pa, workers):
     base_mesh = load_mesh(paths[0])
     B = lb(base_mesh, pa["k"], laplacian_operators(base_mesh))
     t_base = time.perf_counter() - t0
-    payload = dict(base_path=str(paths[0]), eigenvalues=B.eigenvalues, eigenvectors=B.eigenvectors,
-                   option=pa["option"], k_target=pa["k_target"], solver=SOLVER["used"] or SOLVER["requested"],
-                   key=f"{paths[0]}-{time.time()}")
+    payload = dict(
+        base_path=str(paths[0]),
+        eigenvalues=B.eigenvalues,
+        eigenvectors=B.eigenvectors,
+        option=pa["option"],
+        k_target=pa["k_target"],
+        solver=SOLVER["used"] or SOLVER["requested"],
+        key=f"{paths[0]}-{time.time()}",
+    )
     modes = {}
     t0 = time.perf_counter()
     worker_init(payload, limit_threads=False)
@@ -351,11 +433,14 @@ def parallel_internal(paths, pa, workers):
         return float(max(np.abs(a[0] - b[0]).max() for a, b in zip(ref, out, strict=True)))
 
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=worker_init,
-                             initargs=(payload,)) as ex:
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=mp.get_context("spawn"), initializer=worker_init, initargs=(payload,)
+    ) as ex:
         out = list(ex.map(worker_task, [str(p) for p in paths]))
-    modes[f"processes_{workers}"] = {"total_s": rnd(t_base + time.perf_counter() - t0),
-                                     "max_abs_diff_vs_serial": check(out)}
+    modes[f"processes_{workers}"] = {
+        "total_s": rnd(t_base + time.perf_counter() - t0),
+        "max_abs_diff_vs_serial": check(out),
+    }
     log(f"parallel processes: {modes[f'processes_{workers}']['total_s']:.2f} s")
     from distributed import Client
 
@@ -368,9 +453,12 @@ def parallel_internal(paths, pa, workers):
         fut = client.scatter(payload, broadcast=True)
         futs = client.map(dask_task, [fut] * len(paths), [str(p) for p in paths], pure=False)
         out = client.gather(futs)
-        modes[f"dask_{workers}"] = {"total_s": rnd(t_base + time.perf_counter() - t0),
-                                    "cluster_startup_s": rnd(startup), "max_abs_diff_vs_serial": check(out),
-                                    "note": "total_s excludes cluster_startup_s"}
+        modes[f"dask_{workers}"] = {
+            "total_s": rnd(t_base + time.perf_counter() - t0),
+            "cluster_startup_s": rnd(startup),
+            "max_abs_diff_vs_serial": check(out),
+            "note": "total_s excludes cluster_startup_s",
+        }
     finally:
         client.close()
         cluster.close()
@@ -394,10 +482,17 @@ def run_point(spec: dict) -> dict:
     rss0 = maxrss_mb()
     out = ours_pipeline(spec["paths"], spec["option"], spec["k"], spec.get("k_target"))
     rss1 = maxrss_mb()
-    res = {"stages_s": out["stages_s"], "end_to_end_s": out["end_to_end_s"], "n_vertices": out["n_vertices"],
-           "n_shapes": len(spec["paths"]), "rss_after_imports_mb": rss0, "peak_rss_mb": rss1,
-           "peak_rss_delta_mb": round(rss1 - rss0, 1), "eigen_methods": SOLVER.get("methods", {}),
-           "warm_up_s": rnd(t_warm)}
+    res = {
+        "stages_s": out["stages_s"],
+        "end_to_end_s": out["end_to_end_s"],
+        "n_vertices": out["n_vertices"],
+        "n_shapes": len(spec["paths"]),
+        "rss_after_imports_mb": rss0,
+        "peak_rss_mb": rss1,
+        "peak_rss_delta_mb": round(rss1 - rss0, 1),
+        "eigen_methods": SOLVER.get("methods", {}),
+        "warm_up_s": rnd(t_warm),
+    }
     if spec.get("floor"):
         m = load_mesh(spec["paths"][0])
         ops = laplacian_operators(m)
@@ -413,7 +508,7 @@ def spawn_point(spec, timeout):
     line = [ln for ln in p.stdout.splitlines() if ln.startswith("BENCH_POINT ")]
     if p.returncode != 0 or not line:
         raise RuntimeError(f"benchmark point failed (rc={p.returncode}):\n{p.stderr[-3000:]}")
-    res = json.loads(line[-1][len("BENCH_POINT "):])
+    res = json.loads(line[-1][len("BENCH_POINT ") :])
     res["subprocess_wall_s"] = rnd(wall)
     methods = SOLVER.setdefault("methods", {})
     for m, c in res.get("eigen_methods", {}).items():
@@ -422,20 +517,36 @@ def spawn_point(spec, timeout):
 
 
 def case_scale_vertices(cfg, tmp, args):
-    res = {"config": dict(cfg, pair="base + one member, identity map", measure="fresh subprocess per point; "
-                          "peak RSS = getrusage(RUSAGE_SELF).ru_maxrss in the child"),
-           "loadavg_before": loadavg(), "points": []}
+    res = {
+        "config": dict(
+            cfg,
+            pair="base + one member, identity map",
+            measure="fresh subprocess per point; peak RSS = getrusage(RUSAGE_SELF).ru_maxrss in the child",
+        ),
+        "loadavg_before": loadavg(),
+        "points": [],
+    }
     for n in cfg["sizes"]:
         folder = Path(tmp) / f"scale_v_{n}"
         paths, actual = _meshes.write_collection(folder, n, 2, seed=3)
         log(f"scale_vertices: {actual} vertices")
-        pt = spawn_point(dict(paths=[str(p) for p in paths], option=cfg["option"], k=cfg["k"], floor=True,
-                               solver=SOLVER["requested"], blas_threads=args.blas_threads),
-                          timeout=args.point_timeout)
+        pt = spawn_point(
+            dict(
+                paths=[str(p) for p in paths],
+                option=cfg["option"],
+                k=cfg["k"],
+                floor=True,
+                solver=SOLVER["requested"],
+                blas_threads=args.blas_threads,
+            ),
+            timeout=args.point_timeout,
+        )
         pt["target_vertices"] = n
         res["points"].append(pt)
-        log(f"  -> {pt['end_to_end_s']:.2f} s, peak {pt['peak_rss_mb']:.0f} MiB, eigen floor "
-            f"{pt['eigen_floor']['total_s']:.2f} s")
+        log(
+            f"  -> {pt['end_to_end_s']:.2f} s, peak {pt['peak_rss_mb']:.0f} MiB, eigen floor "
+            f"{pt['eigen_floor']['total_s']:.2f} s"
+        )
         shutil.rmtree(folder, ignore_errors=True)
     res["loadavg_after"] = loadavg()
     return res
@@ -447,13 +558,26 @@ def case_scale_collection(cfg, tmp, args):
     t0 = time.perf_counter()
     paths, actual = _meshes.write_collection(folder, cfg["n_vertices"], nmax, seed=4)
     log(f"scale_collection: generated {nmax} shapes of {actual} vertices in {time.perf_counter() - t0:.1f} s")
-    res = {"config": dict(cfg, n_vertices_actual=actual, measure="fresh subprocess per point; peak RSS = "
-                          "getrusage(RUSAGE_SELF).ru_maxrss in the child"),
-           "loadavg_before": loadavg(), "points": []}
+    res = {
+        "config": dict(
+            cfg,
+            n_vertices_actual=actual,
+            measure="fresh subprocess per point; peak RSS = getrusage(RUSAGE_SELF).ru_maxrss in the child",
+        ),
+        "loadavg_before": loadavg(),
+        "points": [],
+    }
     for n in cfg["sizes"]:
-        pt = spawn_point(dict(paths=[str(p) for p in paths[:n]], option=cfg["option"], k=cfg["k"],
-                               solver=SOLVER["requested"], blas_threads=args.blas_threads),
-                          timeout=args.point_timeout)
+        pt = spawn_point(
+            dict(
+                paths=[str(p) for p in paths[:n]],
+                option=cfg["option"],
+                k=cfg["k"],
+                solver=SOLVER["requested"],
+                blas_threads=args.blas_threads,
+            ),
+            timeout=args.point_timeout,
+        )
         pt["per_shape_s"] = rnd(pt["end_to_end_s"] / n)
         res["points"].append(pt)
         log(f"scale_collection: {n} shapes -> {pt['end_to_end_s']:.2f} s, peak {pt['peak_rss_mb']:.0f} MiB")

@@ -77,8 +77,13 @@ def _map_errors(src, maps, folder: Path, sym: bool):
     bm = src.mesh(base)
 
     def vts(name, suffix=".vts"):
-        return read_index_file(folder / "corres" / f"{name}{suffix}", n_lines=None, n_range=src.mesh(name).n_vertices,
-                               one_based=True, what="template")
+        return read_index_file(
+            folder / "corres" / f"{name}{suffix}",
+            n_lines=None,
+            n_range=src.mesh(name).n_vertices,
+            one_based=True,
+            what="template",
+        )
 
     vb = vts(base)
     vb_sym = vts(base, ".sym.vts") if sym else None
@@ -91,8 +96,11 @@ def _map_errors(src, maps, folder: Path, sym: bool):
         T = maps(n)
         vn = vts(n)
         e = geodesic_errors(bm, T, vb, target_vertices=vn, geodesics=geo)
-        row = {"mean_x100": round(100 * float(e.mean()), 3), "median_x100": round(100 * float(np.median(e)), 3),
-               "max_x100": round(100 * float(e.max()), 3)}
+        row = {
+            "mean_x100": round(100 * float(e.mean()), 3),
+            "median_x100": round(100 * float(np.median(e)), 3),
+            "max_x100": round(100 * float(e.max()), 3),
+        }
         if vb_sym is not None:
             es = geodesic_errors(bm, T, vb_sym, target_vertices=vn, geodesics=geo)
             row["sym_mean_x100"] = round(100 * float(es.mean()), 3)
@@ -120,8 +128,16 @@ def run_set(name, args, log):
     for kind, manifest, maps in (("true", truth_manifest, "given"), ("estimate", plain_manifest, "estimate")):
         store = work / f"{kind}-{args.basis}-k{args.k}.zarr"
         t0 = time.perf_counter()
-        rep = compute_store(load_source(manifest, maps=maps), store, option=args.basis, k=args.k, workers=args.workers,
-                            progress=False, overwrite=not args.reuse, log=log)
+        rep = compute_store(
+            load_source(manifest, maps=maps),
+            store,
+            option=args.basis,
+            k=args.k,
+            workers=args.workers,
+            progress=False,
+            overwrite=not args.reuse,
+            log=log,
+        )
         seconds[kind] = round(time.perf_counter() - t0, 2)
         log(f"{name} {kind}: {len(rep['computed'])} shapes computed in {seconds[kind]:.1f} s")
         if rep["computed"] != list(rep["names"]) and not args.reuse:
@@ -129,8 +145,14 @@ def run_set(name, args, log):
         stores[kind] = open_store(store)
     ds = {k: s.differences() for k, s in stores.items()}
     ds["estimate_store"] = stores["estimate"]
-    out = {"shapes": names, "base": ds["true"].base, "basis": args.basis, "k": args.k, "workers": args.workers,
-           "seconds_end_to_end": seconds}
+    out = {
+        "shapes": names,
+        "base": ds["true"].base,
+        "basis": args.basis,
+        "k": args.k,
+        "workers": args.workers,
+        "seconds_end_to_end": seconds,
+    }
     src = load_source(plain_manifest)
     out["map_errors"] = _error_table(_map_errors(src, stores["estimate"].correspondence, folder, sym))
     _compare(out, ds["true"], ds["estimate"], name, log)
@@ -143,9 +165,13 @@ def _error_table(errors):
     errors = dict(errors)
     geo = errors.pop("geodesics")
     means = [r["mean_x100"] for r in errors.values()]
-    return {"geodesics": geo, "per_shape": errors, "mean_x100": round(float(np.mean(means)), 3),
-            "max_mean_x100": round(float(np.max(means)), 3),
-            "flipped": sum(r.get("flipped", False) for r in errors.values())}
+    return {
+        "geodesics": geo,
+        "per_shape": errors,
+        "mean_x100": round(float(np.mean(means)), 3),
+        "max_mean_x100": round(float(np.max(means)), 3),
+        "flipped": sum(r.get("flipped", False) for r in errors.values()),
+    }
 
 
 def _routes(src, ds, folder, sym, args, name, log):
@@ -162,13 +188,22 @@ def _routes(src, ds, folder, sym, args, name, log):
     bases = [lb_basis(m, ks) for m in meshes]
     t1 = time.perf_counter()
     pairwise = {n: ds["estimate_store"].correspondence(n) for n in src.names}
-    maps, parent = route_maps(meshes, pairwise, est.arrays("area"), est.arrays("conformal"), bases=bases,
-                              progress=lambda n: log(f"{name} routes: matching {n} to its neighbour"))
+    maps, parent = route_maps(
+        meshes,
+        pairwise,
+        est.arrays("area"),
+        est.arrays("conformal"),
+        bases=bases,
+        progress=lambda n: log(f"{name} routes: matching {n} to its neighbour"),
+    )
     seconds = {"bases": round(t1 - t0, 2), "routing": round(time.perf_counter() - t1, 2)}
     routed = compute_differences(meshes, correspondences=[maps[n] for n in src.names], option=args.basis, k=args.k)
-    out = {"parent": {n: (src.names[p] if p >= 0 else None) for n, p in zip(src.names, parent, strict=True)},
-           "routed": [n for n, p in zip(src.names, parent, strict=True) if p > 0], "seconds": seconds,
-           "map_errors": _error_table(_map_errors(src, maps.get, folder, sym))}
+    out = {
+        "parent": {n: (src.names[p] if p >= 0 else None) for n, p in zip(src.names, parent, strict=True)},
+        "routed": [n for n, p in zip(src.names, parent, strict=True) if p > 0],
+        "seconds": seconds,
+        "map_errors": _error_table(_map_errors(src, maps.get, folder, sym)),
+    }
     _compare(out, ds["true"], routed, name + " routed", log)
     log(f"{name} routes: mean error x100 {out['map_errors']['mean_x100']} (routed {out['routed']})")
     return out
@@ -181,8 +216,10 @@ def _compare(out, true, est, name, log):
         A, B = true.arrays(kind), est.arrays(kind)
         pa, pb = DifferencePCA().fit(A), DifferencePCA().fit(B)
         eye = np.eye(A.shape[1])
-        rel = [float(np.linalg.norm(b - a) / max(np.linalg.norm(a - eye), 1e-300))
-               for a, b in zip(A[1:], B[1:], strict=True)]
+        rel = [
+            float(np.linalg.norm(b - a) / max(np.linalg.norm(a - eye), 1e-300))
+            for a, b in zip(A[1:], B[1:], strict=True)
+        ]
         out[kind] = {
             "explained_variance_ratio_true": [round(float(x), 4) for x in pa.explained_variance_ratio_[:5]],
             "explained_variance_ratio_estimate": [round(float(x), 4) for x in pb.explained_variance_ratio_[:5]],
@@ -193,8 +230,10 @@ def _compare(out, true, est, name, log):
                 "estimate": {n: round(float(np.linalg.norm(b - eye)), 2) for n, b in zip(est.names, B, strict=True)},
             },
         }
-        log(f"{name} {kind}: EV true {out[kind]['explained_variance_ratio_true'][:3]} estimate "
-            f"{out[kind]['explained_variance_ratio_estimate'][:3]}, Procrustes {out[kind]['procrustes_disparity']}")
+        log(
+            f"{name} {kind}: EV true {out[kind]['explained_variance_ratio_true'][:3]} estimate "
+            f"{out[kind]['explained_variance_ratio_estimate'][:3]}, Procrustes {out[kind]['procrustes_disparity']}"
+        )
 
 
 def main(argv=None):
@@ -208,15 +247,18 @@ def main(argv=None):
     p.add_argument("--routes", action="store_true", help="also route the maps through neighbours (shapediffs.routes)")
     p.add_argument("--reuse", action="store_true", help="reuse the stores of a previous run (resume, no overwrite)")
     args = p.parse_args(argv)
-    out_path = Path(args.out or (HERE / "results" / ("collection_maps_quick.json" if args.quick
-                                                      else "collection_maps.json")))
+    out_path = Path(
+        args.out or (HERE / "results" / ("collection_maps_quick.json" if args.quick else "collection_maps.json"))
+    )
 
     def log(msg):
         print(msg, file=sys.stderr, flush=True)
 
-    res = {"command": "python benchmarks/bench_collection_maps.py " + " ".join(argv or sys.argv[1:]),
-           "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
-           "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    res = {
+        "command": "python benchmarks/bench_collection_maps.py " + " ".join(argv or sys.argv[1:]),
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
     for name in args.sets.split(","):
         res[name] = run_set(name.strip(), args, log)
         from shapediffs._atomic import write_json

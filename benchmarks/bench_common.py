@@ -40,13 +40,21 @@ TARGETS = {
 
 
 FULL = {
-    "paper_a": dict(n_vertices=6500, n_shapes=64, option="lb", k=64, k_target=192, pyfmaps_sample=16, seed=1,
-                    store_workers=2),
-    "paper_b": dict(n_vertices=14000, n_shapes=218, option="lb-hat", k=64, k_target=None, pyfmaps_sample=0, seed=2,
-                    store_workers=2),
+    "paper_a": dict(
+        n_vertices=6500, n_shapes=64, option="lb", k=64, k_target=192, pyfmaps_sample=16, seed=1, store_workers=2
+    ),
+    "paper_b": dict(
+        n_vertices=14000, n_shapes=218, option="lb-hat", k=64, k_target=None, pyfmaps_sample=0, seed=2, store_workers=2
+    ),
     # real OBJ files, one tessellation (../shared/data/horse_poses): both options of the paper cases
-    "real": dict(folder="horse_poses", n_shapes=None, repeat=3, warm_members=4, warm_margin=40,
-                 runs=[dict(option="lb", k=64, k_target=192), dict(option="lb-hat", k=64)]),
+    "real": dict(
+        folder="horse_poses",
+        n_shapes=None,
+        repeat=3,
+        warm_members=4,
+        warm_margin=40,
+        runs=[dict(option="lb", k=64, k_target=192), dict(option="lb-hat", k=64)],
+    ),
     "parallel": dict(n_shapes=32, workers=2),  # on the paper_a collection
     "scale_vertices": dict(sizes=[5000, 10000, 20000, 50000, 100000], option="lb-hat", k=64),
     "scale_collection": dict(sizes=[16, 32, 64, 128, 256, 512], n_vertices=2562, option="lb-hat", k=64),
@@ -54,12 +62,20 @@ FULL = {
 
 
 QUICK = {
-    "paper_a": dict(n_vertices=362, n_shapes=5, option="lb", k=12, k_target=36, pyfmaps_sample=0, seed=1,
-                    store_workers=2),
-    "paper_b": dict(n_vertices=642, n_shapes=6, option="lb-hat", k=12, k_target=None, pyfmaps_sample=0, seed=2,
-                    store_workers=2),
-    "real": dict(folder="horse_poses", n_shapes=3, repeat=1, warm_members=1, warm_margin=8,
-                 runs=[dict(option="lb", k=12, k_target=36), dict(option="lb-hat", k=12)]),
+    "paper_a": dict(
+        n_vertices=362, n_shapes=5, option="lb", k=12, k_target=36, pyfmaps_sample=0, seed=1, store_workers=2
+    ),
+    "paper_b": dict(
+        n_vertices=642, n_shapes=6, option="lb-hat", k=12, k_target=None, pyfmaps_sample=0, seed=2, store_workers=2
+    ),
+    "real": dict(
+        folder="horse_poses",
+        n_shapes=3,
+        repeat=1,
+        warm_members=1,
+        warm_margin=8,
+        runs=[dict(option="lb", k=12, k_target=36), dict(option="lb-hat", k=12)],
+    ),
     "parallel": dict(n_shapes=4, workers=2),
     "scale_vertices": dict(sizes=[362, 1002], option="lb-hat", k=12),
     "scale_collection": dict(sizes=[4, 8], n_vertices=162, option="lb-hat", k=12),
@@ -98,8 +114,10 @@ def machine_info() -> dict:
     except AttributeError:  # pragma: no cover
         affinity = None
     blas = [
-        {k: d.get(k) for k in ("user_api", "internal_api", "num_threads", "version", "threading_layer",
-                               "architecture", "prefix")}
+        {
+            k: d.get(k)
+            for k in ("user_api", "internal_api", "num_threads", "version", "threading_layer", "architecture", "prefix")
+        }
         for d in threadpool_info()
     ]
     return {
@@ -110,8 +128,22 @@ def machine_info() -> dict:
         "cpu_affinity": affinity,
         "memory_gib": mem,
         "python": platform.python_version(),
-        "versions": {m: package_version(m) for m in ("shapediffs", "numpy", "scipy", "scikit-learn", "pyfmaps", "dask",
-                                               "distributed", "zarr", "threadpoolctl", "libigl", "trimesh")},
+        "versions": {
+            m: package_version(m)
+            for m in (
+                "shapediffs",
+                "numpy",
+                "scipy",
+                "scikit-learn",
+                "pyfmaps",
+                "dask",
+                "distributed",
+                "zarr",
+                "threadpoolctl",
+                "libigl",
+                "trimesh",
+            )
+        },
         "numpy": np.__version__,
         "scipy": scipy.__version__,
         "blas": blas,

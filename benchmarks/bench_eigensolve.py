@@ -149,8 +149,7 @@ def main(argv=None):
     rows = []
     with threadpool_limits(args.blas_threads):
         blas = [
-            {k: i.get(k) for k in ("internal_api", "num_threads", "version", "architecture")}
-            for i in threadpool_info()
+            {k: i.get(k) for k in ("internal_api", "num_threads", "version", "architecture")} for i in threadpool_info()
         ]
         for name, W, A in meshes(args.quick):
             n = W.shape[0]
@@ -163,49 +162,76 @@ def main(argv=None):
                 auto = auto_choice(n, k)
                 times = dict(eigsh=t_ref, krylov=t_kr, slice=t_sl)
                 row = dict(
-                    mesh=name, n=n, k=k,
-                    eigsh_s=t_ref, krylov_s=t_kr, slice_s=t_sl, floor_s=t_fl,
-                    speedup=t_ref / t_kr, slice_speedup=t_ref / t_sl,
-                    fastest=min(times, key=times.get), auto=auto,
-                    krylov_method=kr.method, slice_method=sl.method,
+                    mesh=name,
+                    n=n,
+                    k=k,
+                    eigsh_s=t_ref,
+                    krylov_s=t_kr,
+                    slice_s=t_sl,
+                    floor_s=t_fl,
+                    speedup=t_ref / t_kr,
+                    slice_speedup=t_ref / t_sl,
+                    fastest=min(times, key=times.get),
+                    auto=auto,
+                    krylov_method=kr.method,
+                    slice_method=sl.method,
                     certified=bool(kr.info.get("certified")),
                     slice_certified=bool(sl.info.get("certified")),
-                    eig_err_rel=eig, subspace_sin=sub,
-                    slice_eig_err_rel=eig_sl, slice_subspace_sin=sub_sl,
-                    residual_eigsh=ref.residual, residual_krylov=kr.residual,
+                    eig_err_rel=eig,
+                    subspace_sin=sub,
+                    slice_eig_err_rel=eig_sl,
+                    slice_subspace_sin=sub_sl,
+                    residual_eigsh=ref.residual,
+                    residual_krylov=kr.residual,
                     residual_slice=sl.residual,
-                    n_solves=kr.info.get("n_solves"), degree=kr.info.get("degree"),
+                    n_solves=kr.info.get("n_solves"),
+                    degree=kr.info.get("degree"),
                     basis_dim=kr.info.get("basis_dim"),
-                    slice_n_solves=sl.info.get("n_solves"), slice_bands=sl.info.get("n_bands"),
+                    slice_n_solves=sl.info.get("n_solves"),
+                    slice_bands=sl.info.get("n_bands"),
                     slice_n_factorizations=sl.info.get("n_factorizations"),
-                    stages=kr.info.get("seconds"), slice_stages=sl.info.get("seconds"),
+                    stages=kr.info.get("seconds"),
+                    slice_stages=sl.info.get("seconds"),
                     cholesky_backend=backend,
                 )
                 rows.append(row)
-                print(f"{name} k={k}: eigsh {t_ref:.2f}s krylov {t_kr:.2f}s "
-                      f"slice {t_sl:.2f}s (x{t_ref / t_kr:.1f} / x{t_ref / t_sl:.1f}) "
-                      f"floor {t_fl:.2f}s auto={auto}", flush=True)
+                print(
+                    f"{name} k={k}: eigsh {t_ref:.2f}s krylov {t_kr:.2f}s "
+                    f"slice {t_sl:.2f}s (x{t_ref / t_kr:.1f} / x{t_ref / t_sl:.1f}) "
+                    f"floor {t_fl:.2f}s auto={auto}",
+                    flush=True,
+                )
     out = dict(
-        benchmark="eigensolve", created=time.strftime("%Y-%m-%dT%H:%M:%S"),
-        python=platform.python_version(), numpy=np.__version__, scipy=scipy.__version__,
-        blas_threads=args.blas_threads, blas=blas, cpu_count=os.cpu_count(),
+        benchmark="eigensolve",
+        created=time.strftime("%Y-%m-%dT%H:%M:%S"),
+        python=platform.python_version(),
+        numpy=np.__version__,
+        scipy=scipy.__version__,
+        blas_threads=args.blas_threads,
+        blas=blas,
+        cpu_count=os.cpu_count(),
         load_avg=os.getloadavg() if hasattr(os, "getloadavg") else None,
-        repeat=args.repeat, rows=rows,
+        repeat=args.repeat,
+        rows=rows,
     )
     atomic_write_json(args.out, out)
     print()
-    print("| mesh | n | k | eigsh s | krylov s | slice s | fastest | auto | krylov x | slice x "
-          "| floor s | solves kr/sl | bands | eig err kr/sl | sin kr/sl | cert kr/sl |")
+    print(
+        "| mesh | n | k | eigsh s | krylov s | slice s | fastest | auto | krylov x | slice x "
+        "| floor s | solves kr/sl | bands | eig err kr/sl | sin kr/sl | cert kr/sl |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     yn = lambda b: "yes" if b else "no"  # noqa: E731
     for r in rows:
-        print(f"| {r['mesh']} | {r['n']} | {r['k']} | {r['eigsh_s']:.2f} | {r['krylov_s']:.2f} | "
-              f"{r['slice_s']:.2f} | {r['fastest']} | {r['auto']} | {r['speedup']:.1f}x | "
-              f"{r['slice_speedup']:.1f}x | {r['floor_s']:.2f} | "
-              f"{r['n_solves']}/{r['slice_n_solves']} | {r['slice_bands']} | "
-              f"{r['eig_err_rel']:.0e}/{r['slice_eig_err_rel']:.0e} | "
-              f"{r['subspace_sin']:.0e}/{r['slice_subspace_sin']:.0e} | "
-              f"{yn(r['certified'])}/{yn(r['slice_certified'])} |")
+        print(
+            f"| {r['mesh']} | {r['n']} | {r['k']} | {r['eigsh_s']:.2f} | {r['krylov_s']:.2f} | "
+            f"{r['slice_s']:.2f} | {r['fastest']} | {r['auto']} | {r['speedup']:.1f}x | "
+            f"{r['slice_speedup']:.1f}x | {r['floor_s']:.2f} | "
+            f"{r['n_solves']}/{r['slice_n_solves']} | {r['slice_bands']} | "
+            f"{r['eig_err_rel']:.0e}/{r['slice_eig_err_rel']:.0e} | "
+            f"{r['subspace_sin']:.0e}/{r['slice_subspace_sin']:.0e} | "
+            f"{yn(r['certified'])}/{yn(r['slice_certified'])} |"
+        )
     print(f"\nwritten {args.out}")
 
 

@@ -88,8 +88,9 @@ def main(argv=None):
     for _ in range(args.strokes):
         i = rng.integers(len(V))
         d = V[rng.integers(len(V), size=2)] - V[i]
-        strokes.append([V[i], V[i] + 0.3 * radius * d[0] / np.linalg.norm(d[0]),
-                        V[i] + 0.3 * radius * d[1] / np.linalg.norm(d[1])])
+        strokes.append(
+            [V[i], V[i] + 0.3 * radius * d[0] / np.linalg.norm(d[0]), V[i] + 0.3 * radius * d[1] / np.linalg.norm(d[1])]
+        )
     # the projection of a region onto the basis, with the BLAS threads as found, then as the server sets them
     chi = np.zeros(ex.n_vertices)
     chi[:100] = 1.0
@@ -146,10 +147,14 @@ def main(argv=None):
     srv.shutdown()
     srv.server_close()
     res = {
-        "case": "explorer re-sort after a stroke", "quick": args.quick,
+        "case": "explorer re-sort after a stroke",
+        "quick": args.quick,
         "collection": {"n_shapes": len(ex.names), "n_vertices": ex.n_vertices, "k": ex.basis.size, "option": "lb-hat"},
-        "strokes": args.strokes, "brush_radius": radius, "region_vertices_median": int(np.median(region_sizes)),
-        "store_s": round(t_store, 2), "open_s": round(t_open, 2),
+        "strokes": args.strokes,
+        "brush_radius": radius,
+        "region_vertices_median": int(np.median(region_sizes)),
+        "store_s": round(t_store, 2),
+        "open_s": round(t_open, 2),
         "stages": {key: _ms(v) for key, v in {**times, **proj}.items()},
         "target_ms": 100,
         "machine": {"python": sys.version.split()[0], "platform": platform.platform(), "cpus": os.cpu_count()},
@@ -160,14 +165,18 @@ def main(argv=None):
     tmp.write_text(json.dumps(res, indent=1))
     os.replace(tmp, out)
     st = res["stages"]
-    print(f"{res['collection']['n_shapes']} shapes x {ex.n_vertices} vertices, k = {ex.basis.size}; "
-          f"median region {res['region_vertices_median']} vertices")
+    print(
+        f"{res['collection']['n_shapes']} shapes x {ex.n_vertices} vertices, k = {ex.basis.size}; "
+        f"median region {res['region_vertices_median']} vertices"
+    )
     print("| stage | median (ms) | p90 (ms) | floor | floor median (ms) |\n|---|---|---|---|---|")
     for key, floor in (("paint", None), ("rank", "descriptor_floor"), ("region_values", None), ("http", "http_floor")):
         f = f"{floor} | {st[floor]['median_ms']:.2f}" if floor else "- | -"
         print(f"| {key} | {st[key]['median_ms']:.2f} | {st[key]['p90_ms']:.2f} | {f} |")
-    print(f"basis.project of a region: {st['project_blas_default']['median_ms']:.2f} ms with the default BLAS threads, "
-          f"{st['project_blas_1']['median_ms']:.2f} ms with one")
+    print(
+        f"basis.project of a region: {st['project_blas_default']['median_ms']:.2f} ms with the default BLAS threads, "
+        f"{st['project_blas_1']['median_ms']:.2f} ms with one"
+    )
     print(f"wrote {out}")
 
 

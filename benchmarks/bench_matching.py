@@ -113,18 +113,32 @@ def run_pairs(pairs, args, *, geodesics="flip", pyfmaps_max=None):
             runs["pyfmaps"] = mr.guarded(lambda p: mr.run_pyfmaps(p, pyfmaps_params(args)), pair)
         ok = {k: v["T"] for k, v in runs.items() if "error" not in v}
         evs = mr.score(pair, ok, geodesics=geodesics) if ok else {}
-        rec = {"pair": pair.name, "n_source": data._n_vertices(pair.source),
-               "n_target": data._n_vertices(pair.target), "n_truth": int(pair.truth.size)}
+        rec = {
+            "pair": pair.name,
+            "n_source": data._n_vertices(pair.source),
+            "n_target": data._n_vertices(pair.target),
+            "n_truth": int(pair.truth.size),
+        }
         for k, run in runs.items():
             rec[k] = _tool_record(run, evs.get(k))
             if k in evs:
                 pooled[k].append(evs[k]["errors"])
         records.append(rec)
-        msg = ", ".join(f"{k} {rec[k].get('mean_x100')} ({rec[k].get('total_s')} s)" if "error" not in rec[k]
-                        else f"{k} ERROR {rec[k]['error']}" for k in runs)
+        msg = ", ".join(
+            f"{k} {rec[k].get('mean_x100')} ({rec[k].get('total_s')} s)"
+            if "error" not in rec[k]
+            else f"{k} ERROR {rec[k]['error']}"
+            for k in runs
+        )
         log(f"  [{i + 1}/{len(pairs)}] {pair.name} ({rec['n_source']}/{rec['n_target']} v): {msg}")
-        CHECKPOINT[0]({"partial": f"{i + 1} of {len(pairs)} pairs", "how": sorted({p.how for p in pairs}),
-                       "pairs": records, "summary": summarize(records, pooled)})
+        CHECKPOINT[0](
+            {
+                "partial": f"{i + 1} of {len(pairs)} pairs",
+                "how": sorted({p.how for p in pairs}),
+                "pairs": records,
+                "summary": summarize(records, pooled),
+            }
+        )
     return {"how": sorted({p.how for p in pairs}), "pairs": records, "summary": summarize(records, pooled)}
 
 
@@ -147,13 +161,16 @@ def summarize(records, pooled):
             "flips": int(sum(flips)) if flips else None,
             "point_median_x100": _r(100 * np.median(pts), 3),
             "mean_total_s": _r(np.mean([r["total_s"] for r in ok]), 3),
-            "curve": {"thresholds": CURVE.tolist(),
-                      "fraction": [_r(x, 4) for x in np.searchsorted(np.sort(pts), CURVE, side="right") / pts.size]},
+            "curve": {
+                "thresholds": CURVE.tolist(),
+                "fraction": [_r(x, 4) for x in np.searchsorted(np.sort(pts), CURVE, side="right") / pts.size],
+            },
         }
     both = [r for r in records if all(t in r and "error" not in r[t] for t in ("ours", "pyfmaps"))]
     if both:  # on the pairs both tools ran
-        out["speedup_pyfmaps_over_ours"] = _r(sum(r["pyfmaps"]["total_s"] for r in both)
-                                              / sum(r["ours"]["total_s"] for r in both), 2)
+        out["speedup_pyfmaps_over_ours"] = _r(
+            sum(r["pyfmaps"]["total_s"] for r in both) / sum(r["ours"]["total_s"] for r in both), 2
+        )
     return out
 
 
@@ -168,8 +185,11 @@ def case_pairs(name, args, work):
     folder = {"faust": data.FAUST, "scape": data.SCAPE, "tosca": data.TOSCA}[name]
     if msg := data.missing(folder):
         return {"skipped": msg}
-    pairs = {"faust": lambda: data.faust_pairs(args.faust_pairs), "scape": lambda: data.scape_pairs(args.scape_pairs),
-             "tosca": lambda: data.tosca_pairs(args.tosca_pairs)}[name]()
+    pairs = {
+        "faust": lambda: data.faust_pairs(args.faust_pairs),
+        "scape": lambda: data.scape_pairs(args.scape_pairs),
+        "tosca": lambda: data.tosca_pairs(args.tosca_pairs),
+    }[name]()
     return run_pairs(pairs, args)
 
 
@@ -180,20 +200,37 @@ def case_large(args, work):
     if msg := data.missing(data.FAUST):
         skipped.append(msg)
     else:
-        for a, b in data.read_pairs(data.FAUST / "test_pairs.txt")[:args.large_faust_pairs]:
+        for a, b in data.read_pairs(data.FAUST / "test_pairs.txt")[: args.large_faust_pairs]:
             pairs.append(data.subdivided_pair(a, b, 20000, work))
     if msg := data.missing(data.HORSE):
         skipped.append(msg)
     else:
         for s, t in ((1, 2),):
-            pairs.append(data.shuffled_pair(data.HORSE / f"{s}.obj", data.HORSE / f"{t}.obj", work,
-                                            name=f"horse{s}-horse{t}", how="horse poses, target shuffled", seed=s))
+            pairs.append(
+                data.shuffled_pair(
+                    data.HORSE / f"{s}.obj",
+                    data.HORSE / f"{t}.obj",
+                    work,
+                    name=f"horse{s}-horse{t}",
+                    how="horse poses, target shuffled",
+                    seed=s,
+                )
+            )
     if msg := data.missing(data.BUNNY):
         skipped.append(msg)
     else:
         b = data.BUNNY / "stanford-bunny.obj"
-        pairs.append(data.shuffled_pair(b, b, work, name="bunny-perturbed", seed=0, noise=0.05,
-                                        how="bunny scan vs a copy: vertices moved by N(0, 0.05 mean edge), shuffled"))
+        pairs.append(
+            data.shuffled_pair(
+                b,
+                b,
+                work,
+                name="bunny-perturbed",
+                seed=0,
+                noise=0.05,
+                how="bunny scan vs a copy: vertices moved by N(0, 0.05 mean edge), shuffled",
+            )
+        )
     out = run_pairs(pairs, args, pyfmaps_max=args.large_pyfmaps_max)
     out["pyfmaps_max_vertices"] = args.large_pyfmaps_max
     if skipped:
@@ -222,9 +259,17 @@ def case_speed(args, work):
     k_final = int(max(runs["ours"]["k"]))
     k_basis = k_final
     fl = mr.floors(pair, k_basis, k_final, n_descr=50)
-    out = {"pair": pair.name, "n_source": data._n_vertices(pair.source), "n_target": data._n_vertices(pair.target),
-           "repeat": args.speed_repeat, "floor": {"stages_s": {k: _r(v, 4) for k, v in fl["stages_s"].items()}, "total_s": _r(fl["total_s"], 4),
-                     "definitions": fl["definitions"]}}
+    out = {
+        "pair": pair.name,
+        "n_source": data._n_vertices(pair.source),
+        "n_target": data._n_vertices(pair.target),
+        "repeat": args.speed_repeat,
+        "floor": {
+            "stages_s": {k: _r(v, 4) for k, v in fl["stages_s"].items()},
+            "total_s": _r(fl["total_s"], 4),
+            "definitions": fl["definitions"],
+        },
+    }
     for tool, r in runs.items():
         out[tool] = {"total_s": _r(r["total_s"], 3), "stages_s": {k: _r(v, 4) for k, v in r["stages_s"].items()}}
     if "pyfmaps" in runs:
@@ -238,8 +283,15 @@ def child_main(spec_json):
     import shapediffs.matching  # noqa: F401  (imports before the baseline RSS)
 
     base = maxrss_mb()
-    pair = data.Pair(spec["name"], Path(spec["source"]), Path(spec["target"]),
-                     np.array(spec["target_vertices"]), np.array(spec["truth"]), None, spec["how"])
+    pair = data.Pair(
+        spec["name"],
+        Path(spec["source"]),
+        Path(spec["target"]),
+        np.array(spec["target_vertices"]),
+        np.array(spec["truth"]),
+        None,
+        spec["how"],
+    )
     run = mr.run_ours(pair)
     peak = maxrss_mb()
     ev = mr.score(pair, {"ours": run["T"]})["ours"]
@@ -256,15 +308,31 @@ def case_scale(args, work):
     else:
         a, b = data.read_pairs(data.FAUST / "test_pairs.txt")[0]
         pair = data.subdivided_pair(a, b, 50000, work)
-    spec = {"name": pair.name, "source": str(pair.source), "target": str(pair.target), "how": pair.how,
-            "target_vertices": pair.target_vertices.tolist(), "truth": pair.truth.tolist()}
-    proc = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--child", json.dumps(spec)],
-                          check=False, capture_output=True, text=True, cwd=REPO)
+    spec = {
+        "name": pair.name,
+        "source": str(pair.source),
+        "target": str(pair.target),
+        "how": pair.how,
+        "target_vertices": pair.target_vertices.tolist(),
+        "truth": pair.truth.tolist(),
+    }
+    proc = subprocess.run(
+        [sys.executable, str(Path(__file__).resolve()), "--child", json.dumps(spec)],
+        check=False,
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )
     if proc.returncode != 0:
         return {"error": proc.stderr[-2000:]}
     rec = json.loads(proc.stdout.strip().splitlines()[-1])
-    return {"pair": pair.name, "how": pair.how, "n_source": data._n_vertices(pair.source),
-            "n_target": data._n_vertices(pair.target), "ours": rec}
+    return {
+        "pair": pair.name,
+        "how": pair.how,
+        "n_source": data._n_vertices(pair.source),
+        "n_target": data._n_vertices(pair.target),
+        "ours": rec,
+    }
 
 
 def case_refinements(args, work):
@@ -283,21 +351,27 @@ def case_refinements(args, work):
         rec = {"pair": pair.name}
         for name, run in runs.items():
             e, s = evs[name]["errors"], evs[name]["sym_errors"]
-            rec[name] = {"mean_x100": _r(100 * e.mean(), 3), "max_x100": _r(100 * e.max(), 3),
-                         "flipped": None if s is None else bool(s.mean() < e.mean()),
-                         "seconds": {k: _r(v, 4) for k, v in run["seconds"].items()}}
+            rec[name] = {
+                "mean_x100": _r(100 * e.mean(), 3),
+                "max_x100": _r(100 * e.max(), 3),
+                "flipped": None if s is None else bool(s.mean() < e.mean()),
+                "seconds": {k: _r(v, 4) for k, v in run["seconds"].items()},
+            }
             per[name].append(rec[name])
         records.append(rec)
-        log(f"  [{i + 1}/{len(pairs)}] {pair.name}: "
-            + ", ".join(f"{k} {rec[k]['mean_x100']}" for k in runs))
+        log(f"  [{i + 1}/{len(pairs)}] {pair.name}: " + ", ".join(f"{k} {rec[k]['mean_x100']}" for k in runs))
     summary = {}
     for name, recs in per.items():
         means = np.array([r["mean_x100"] for r in recs])
         secs = [r["seconds"].get("refine", 0.0) + r["seconds"].get("convert", 0.0) for r in recs]
         flips = [r["flipped"] for r in recs if r["flipped"] is not None]
-        summary[name] = {"mean_x100": _r(means.mean(), 3), "median_x100": _r(np.median(means), 3),
-                         "max_x100": _r(means.max(), 3), "flips": int(sum(flips)) if flips else None,
-                         "refine_convert_s": _r(np.mean(secs), 3)}
+        summary[name] = {
+            "mean_x100": _r(means.mean(), 3),
+            "median_x100": _r(np.median(means), 3),
+            "max_x100": _r(means.max(), 3),
+            "flips": int(sum(flips)) if flips else None,
+            "refine_convert_s": _r(np.mean(secs), 3),
+        }
     return {"variants": {k: v for k, v in mr.REFINEMENT_VARIANTS}, "pairs": records, "summary": summary}
 
 
@@ -330,6 +404,7 @@ def machine():
 
 def code_version() -> dict:
     """The commit measured and whether the working tree differed from it."""
+
     def git(*a):
         return subprocess.run(["git", *a], cwd=REPO, capture_output=True, text=True, check=False).stdout.strip()
 
@@ -346,26 +421,44 @@ def write_json(path: Path, obj):
 def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--quick", action="store_true", help="tiny generated meshes for every case (smoke test)")
-    p.add_argument("--out", type=Path, help="results JSON (default benchmarks/results/matching.json, "
-                   "matching_quick.json with --quick)")
+    p.add_argument(
+        "--out",
+        type=Path,
+        help="results JSON (default benchmarks/results/matching.json, matching_quick.json with --quick)",
+    )
     p.add_argument("--only", nargs="+", choices=CASES, help="run only these cases")
-    p.add_argument("--docs", choices=("auto", "yes", "no"), default="auto",
-                   help="rewrite the matching table of docs/benchmarks.md (auto: full runs of every case)")
+    p.add_argument(
+        "--docs",
+        choices=("auto", "yes", "no"),
+        default="auto",
+        help="rewrite the matching table of docs/benchmarks.md (auto: full runs of every case)",
+    )
     p.add_argument("--table-from", type=Path, help="rewrite the docs table from a saved results file; run nothing")
     p.add_argument("--faust-pairs", type=int, default=20)
     p.add_argument("--scape-pairs", type=int, default=3)
     p.add_argument("--tosca-pairs", type=int, default=3)
     p.add_argument("--refine-pairs", type=int, default=2)
     p.add_argument("--large-faust-pairs", type=int, default=1, help="FAUST_r pairs refined to 20K vertices")
-    p.add_argument("--large-pyfmaps-max", type=int, default=30000,
-                   help="run pyfmaps on the larger pairs only up to this many vertices (the 35K bunny: ours only)")
+    p.add_argument(
+        "--large-pyfmaps-max",
+        type=int,
+        default=30000,
+        help="run pyfmaps on the larger pairs only up to this many vertices (the 35K bunny: ours only)",
+    )
     p.add_argument("--no-pyfmaps", action="store_true", help="skip the pyfmaps side")
-    p.add_argument("--update", action="store_true",
-                   help="keep the other cases of an existing --out file (replace only the cases run)")
+    p.add_argument(
+        "--update",
+        action="store_true",
+        help="keep the other cases of an existing --out file (replace only the cases run)",
+    )
     p.add_argument("--work", type=Path, default=REPO / "build" / "bench_matching", help="generated meshes")
     p.add_argument("--speed-repeat", type=int, default=1, help="runs per tool in the speed case (the best is kept)")
-    p.add_argument("--jobs", type=int, default=1,
-                   help="run the cases in this many processes at once (each pair still runs both tools in turn)")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="run the cases in this many processes at once (each pair still runs both tools in turn)",
+    )
     p.add_argument("--child", help=argparse.SUPPRESS)
     return p.parse_args(argv)
 
@@ -379,16 +472,35 @@ def run_jobs(args, cases, work):
     groups = [[] for _ in range(min(args.jobs, len(cases)))]
     for name in sorted(cases, key=lambda c: -COST.get(c, 1)):
         min(groups, key=lambda g: sum(COST.get(c, 1) for c in g)).append(name)
-    keep = [f"--{name.replace('_', '-')}={getattr(args, name)}"
-            for name in ("speed_repeat", "faust_pairs", "scape_pairs", "tosca_pairs", "refine_pairs", "large_faust_pairs",
-                         "large_pyfmaps_max", "work")]
+    keep = [
+        f"--{name.replace('_', '-')}={getattr(args, name)}"
+        for name in (
+            "speed_repeat",
+            "faust_pairs",
+            "scape_pairs",
+            "tosca_pairs",
+            "refine_pairs",
+            "large_faust_pairs",
+            "large_pyfmaps_max",
+            "work",
+        )
+    ]
     keep += [flag for flag, on in (("--quick", args.quick), ("--no-pyfmaps", args.no_pyfmaps)) if on]
     procs = []
     for i, group in enumerate(groups):
         part = work / f"part{i}.json"
         part.unlink(missing_ok=True)
-        cmd = [sys.executable, str(Path(__file__).resolve()), *keep, "--only", *group, "--out", str(part),
-               "--docs", "no"]
+        cmd = [
+            sys.executable,
+            str(Path(__file__).resolve()),
+            *keep,
+            "--only",
+            *group,
+            "--out",
+            str(part),
+            "--docs",
+            "no",
+        ]
         log(f"job {i}: {' '.join(group)}")
         procs.append((subprocess.Popen(cmd, cwd=REPO), part))
     cases_out, runs, failed = {}, [], False
@@ -411,8 +523,7 @@ def main(argv=None):
     import _matching_table
 
     if args.table_from:
-        _matching_table.rewrite_docs(json.loads(args.table_from.read_text()), DOCS, BEGIN, END,
-                                     source=args.table_from)
+        _matching_table.rewrite_docs(json.loads(args.table_from.read_text()), DOCS, BEGIN, END, source=args.table_from)
         log(f"rewrote the matching table of {DOCS} from {args.table_from}")
         return 0
     out = args.out or HERE / "results" / ("matching_quick.json" if args.quick else "matching.json")
@@ -420,17 +531,34 @@ def main(argv=None):
     work.mkdir(parents=True, exist_ok=True)
     cases = args.only or CASES
     argv_s = " ".join(sys.argv[1:] if argv is None else argv)
-    res = {"schema": 1, "command": f"python benchmarks/bench_matching.py {argv_s}".strip(), "quick": args.quick,
-           "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "loadavg_start": list(os.getloadavg()),
-           "machine": machine(), "code": code_version(), "targets": TARGETS, "pyfmaps_pipeline": pyfmaps_params(args), "geodesics": "flip",
-           "cases": {}}
+    res = {
+        "schema": 1,
+        "command": f"python benchmarks/bench_matching.py {argv_s}".strip(),
+        "quick": args.quick,
+        "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "loadavg_start": list(os.getloadavg()),
+        "machine": machine(),
+        "code": code_version(),
+        "targets": TARGETS,
+        "pyfmaps_pipeline": pyfmaps_params(args),
+        "geodesics": "flip",
+        "cases": {},
+    }
     if args.update and out.exists():
         old = json.loads(out.read_text())
         res["cases"] = old["cases"]
-        res["runs"] = [*old.get("runs", [{k: old[k] for k in ("command", "started", "loadavg_start", "wall_s")
-                                          if k in old}])]
-    res.setdefault("runs", []).append({"command": res["command"], "started": res["started"], "cases": list(cases),
-                                       "loadavg_start": res["loadavg_start"], "code": res["code"]})
+        res["runs"] = [
+            *old.get("runs", [{k: old[k] for k in ("command", "started", "loadavg_start", "wall_s") if k in old}])
+        ]
+    res.setdefault("runs", []).append(
+        {
+            "command": res["command"],
+            "started": res["started"],
+            "cases": list(cases),
+            "loadavg_start": res["loadavg_start"],
+            "code": res["code"],
+        }
+    )
     t0 = time.perf_counter()
     failed = False
     if args.jobs > 1:
@@ -446,8 +574,13 @@ def main(argv=None):
             write_json(out, res)
 
         CHECKPOINT[0] = save
-        fn = {"large": case_large, "speed": case_speed, "scale": case_scale, "refinements": case_refinements,
-              "geodesics": case_geodesics}.get(name)
+        fn = {
+            "large": case_large,
+            "speed": case_speed,
+            "scale": case_scale,
+            "refinements": case_refinements,
+            "geodesics": case_geodesics,
+        }.get(name)
         try:
             res["cases"][name] = fn(args, work) if fn else case_pairs(name, args, work)
         except Exception as exc:  # noqa: BLE001  (one failed case is recorded; the others still run)
@@ -465,7 +598,9 @@ def main(argv=None):
     res["runs"][-1].update(wall_s=res["wall_s"], loadavg_end=res["loadavg_end"])
     write_json(out, res)
     log(f"wrote {out} ({res['wall_s']} s)")
-    full = not args.quick and not args.no_pyfmaps and (not args.only or (args.update and set(res["cases"]) >= set(CASES)))
+    full = (
+        not args.quick and not args.no_pyfmaps and (not args.only or (args.update and set(res["cases"]) >= set(CASES)))
+    )
     if args.docs == "yes" or (args.docs == "auto" and full and not failed):
         _matching_table.rewrite_docs(res, DOCS, BEGIN, END, source=out)
         log(f"rewrote the matching table of {DOCS}")

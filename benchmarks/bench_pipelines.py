@@ -100,8 +100,12 @@ def ours_workers_pipeline(paths, option, k, k_target, workers):
     wall = time.perf_counter() - t0
     del ds, area, conf
     gc.collect()
-    return {"end_to_end_s": rnd(wall), "differences_s": rnd(t_diff), "workers": workers,
-            "how": f"shapediffs.compute_differences(paths, workers={workers}) + DifferencePCA"}
+    return {
+        "end_to_end_s": rnd(wall),
+        "differences_s": rnd(t_diff),
+        "workers": workers,
+        "how": f"shapediffs.compute_differences(paths, workers={workers}) + DifferencePCA",
+    }
 
 
 def pyfmaps_pipeline(paths, option, k, k_target, sample=0):
@@ -170,8 +174,8 @@ def pyfmaps_pipeline(paths, option, k, k_target, sample=0):
         "base_eigenvalues": np.asarray(base.eigenvalues),
         "first_area": np.asarray(sds[0][0]) if sds else None,
         "how": "TriMesh.load; TriMesh.compute_operators(); pyFM.mesh.laplacian.laplacian_spectrum(W, A, k) "
-               "(= TriMesh.process(k) minus its operator rebuild); "
-               f"compute_SD(base, m, k1, k2, p2p=None, SD_type={sd_type!r}); sklearn PCA",
+        "(= TriMesh.process(k) minus its operator rebuild); "
+        f"compute_SD(base, m, k1, k2, p2p=None, SD_type={sd_type!r}); sklearn PCA",
     }
     del base, sds
     gc.collect()
@@ -218,8 +222,13 @@ def eigen_floor(W, A, k, repeat=2):
     t_f = best_of(fact, repeat)
     X = np.random.default_rng(0).standard_normal((S.shape[0], 3 * k))
     t_s = best_of(lambda: box["lu"].solve(X), repeat)
-    return {"factorization_s": rnd(t_f), "solves_s": rnd(t_s), "total_s": rnd(t_f + t_s), "n_rhs": 3 * k,
-            "fill_nnz": int(box["lu"].L.nnz + box["lu"].U.nnz)}
+    return {
+        "factorization_s": rnd(t_f),
+        "solves_s": rnd(t_s),
+        "total_s": rnd(t_f + t_s),
+        "n_rhs": 3 * k,
+        "fill_nnz": int(box["lu"].L.nnz + box["lu"].U.nnz),
+    }
 
 
 def stage_floors(paths, option, k, k_target, parse=parse_floor):
@@ -271,7 +280,7 @@ def stage_floors(paths, option, k, k_target, parse=parse_floor):
             "load": "read the file bytes + numpy parse of every number (np.fromstring), per file",
             "operators": "COO->CSR assembly of the 12m stiffness triplets + mass bincount, per shape",
             "eigenpairs": "SuperLU factorisation of W + sigma A and one block solve of 3k right-hand sides, "
-                          "per eigen-solve (base: k, members: k_target)",
+            "per eigen-solve (base: k, members: k_target)",
             "maps": "lb: one (k_t x n) @ (n x k) product; hat: the row gather Phi[T], per member",
             "differences": "lb: F^T F and F^T diag(lam) F; hat: Phi^T A Phi and Phi^T (W Phi), per member",
             "pca": "two thin SVDs of the centred (members x k^2) matrices",

@@ -70,20 +70,32 @@ def warm_vs_cold(paths, k, margin, n_members):
             warm = eigs_laplacian(o.stiffness, o.mass, k, warm_start=wide.eigenvectors)
             t_warm = time.perf_counter() - t0
             lam_c, lam_w = cold.eigenvalues, warm.eigenvalues
-            rows.append({
-                "member": p.name, "cold_s": rnd(t_cold), "warm_s": rnd(t_warm),
-                "warm_over_cold": rnd(t_warm / t_cold), "warm_method": warm.method,
-                "warm_rr_residual": rnd(warm.info.get("warm", {}).get("rr_residual")),
-                "warm_outcome": warm.info.get("warm", {}).get("outcome"),
-                "eigenvalues_max_rel_diff": float(np.max(np.abs(lam_w[1:] - lam_c[1:]) / lam_c[1:])),
-                "cold_seconds": rnd_dict(cold.info.get("seconds", {})),
-            })
+            rows.append(
+                {
+                    "member": p.name,
+                    "cold_s": rnd(t_cold),
+                    "warm_s": rnd(t_warm),
+                    "warm_over_cold": rnd(t_warm / t_cold),
+                    "warm_method": warm.method,
+                    "warm_rr_residual": rnd(warm.info.get("warm", {}).get("rr_residual")),
+                    "warm_outcome": warm.info.get("warm", {}).get("outcome"),
+                    "eigenvalues_max_rel_diff": float(np.max(np.abs(lam_w[1:] - lam_c[1:]) / lam_c[1:])),
+                    "cold_seconds": rnd_dict(cold.info.get("seconds", {})),
+                }
+            )
     done = [r for r in rows if "skipped" not in r]
-    return {"k": k, "margin": margin, "base_wide_solve_s": rnd(t_wide), "members": rows,
-            "median_warm_over_cold": rnd(statistics.median(r["warm_over_cold"] for r in done)) if done else None,
-            "median_warm_rr_residual": rnd(statistics.median(r["warm_rr_residual"] for r in done
-                                                             if r["warm_rr_residual"] is not None))
-            if done else None}
+    return {
+        "k": k,
+        "margin": margin,
+        "base_wide_solve_s": rnd(t_wide),
+        "members": rows,
+        "median_warm_over_cold": rnd(statistics.median(r["warm_over_cold"] for r in done)) if done else None,
+        "median_warm_rr_residual": rnd(
+            statistics.median(r["warm_rr_residual"] for r in done if r["warm_rr_residual"] is not None)
+        )
+        if done
+        else None,
+    }
 
 
 def case_real(cfg, args) -> dict:
@@ -94,8 +106,11 @@ def case_real(cfg, args) -> dict:
     paths = collection_paths(folder, cfg.get("n_shapes"))
     if args.real_repeat:
         cfg = dict(cfg, repeat=int(args.real_repeat))
-    res = {"config": dict(cfg, files=[p.name for p in paths], base=paths[0].name), "runs": {},
-           "loadavg_before": loadavg()}
+    res = {
+        "config": dict(cfg, files=[p.name for p in paths], base=paths[0].name),
+        "runs": {},
+        "loadavg_before": loadavg(),
+    }
     for run in cfg["runs"]:
         option, k, kt = run["option"], run["k"], run.get("k_target")
         label = option
@@ -116,18 +131,22 @@ def case_real(cfg, args) -> dict:
             md = so["maps"] + so["differences"]
             ratio["maps+differences"] = rnd(st["maps+differences"] / md) if md > 0 else None
             ratio["end_to_end"] = rnd(r["pyfmaps"]["end_to_end_s"] / r["ours"]["end_to_end_s"])
-            ratio["end_to_end_per_run"] = [rnd(b / a) for a, b in zip(r["ours"]["end_to_end_runs_s"],
-                                                                      r["pyfmaps"]["end_to_end_runs_s"], strict=True)]
+            ratio["end_to_end_per_run"] = [
+                rnd(b / a)
+                for a, b in zip(r["ours"]["end_to_end_runs_s"], r["pyfmaps"]["end_to_end_runs_s"], strict=True)
+            ]
             r["ratio_pyfmaps_over_ours"] = ratio
         floors = stage_floors(paths, option, k, kt, parse=parse_floor_any)
         r["floor"] = floors
-        r["ours_over_floor"] = {s: rnd(r["ours"]["stages_s"][s] / floors["stages_s"][s])
-                                if floors["stages_s"][s] else None for s in STAGES}
+        r["ours_over_floor"] = {
+            s: rnd(r["ours"]["stages_s"][s] / floors["stages_s"][s]) if floors["stages_s"][s] else None for s in STAGES
+        }
         r["ours_over_floor"]["end_to_end"] = rnd(r["ours"]["end_to_end_s"] / floors["end_to_end_s"])
         if option == "lb" and cfg.get("warm_members"):
             log(f"real/{label}: warm start vs cold on {cfg['warm_members']} members")
-            r["warm_start"] = warm_vs_cold(paths, min(kt or 3 * k, ours[0]["n_vertices"] - 2), cfg["warm_margin"],
-                                           cfg["warm_members"])
+            r["warm_start"] = warm_vs_cold(
+                paths, min(kt or 3 * k, ours[0]["n_vertices"] - 2), cfg["warm_margin"], cfg["warm_members"]
+            )
         res["runs"][label] = r
     res["loadavg_after"] = loadavg()
     return res
@@ -138,36 +157,51 @@ def render_real(c: dict, fmt) -> list[str]:
     if "skipped" in c:
         return [f"**real**: skipped ({c['skipped']})", ""]
     cf = c["config"]
-    lines = [f"**(c) real files: `../shared/data/{cf['folder']}`** — {len(cf['files'])} shapes (base "
-             f"`{cf['base']}`), medians of {cf['repeat']} alternating runs of each pipeline; load average "
-             f"{c['loadavg_before']} before, {c['loadavg_after']} after", ""]
+    lines = [
+        f"**(c) real files: `../shared/data/{cf['folder']}`** — {len(cf['files'])} shapes (base "
+        f"`{cf['base']}`), medians of {cf['repeat']} alternating runs of each pipeline; load average "
+        f"{c['loadavg_before']} before, {c['loadavg_after']} after",
+        "",
+    ]
     for label, r in c["runs"].items():
         run = next(x for x in cf["runs"] if x["option"] == label)
         pf, rt = r.get("pyfmaps"), r.get("ratio_pyfmaps_over_ours", {})
         o, fl, of = r["ours"]["stages_s"], r["floor"]["stages_s"], r["ours_over_floor"]
         ps = pf["stages_s"] if pf else {}
-        lines += [f"`{label}`, k={run['k']}" + (f", k_target={run['k_target']}" if run.get("k_target") else "")
-                  + f", {r['ours']['n_vertices']} vertices", "",
-                  "| stage | shapediffs (s) | floor (s) | shapediffs / floor | pyfmaps (s) | pyfmaps / shapediffs |",
-                  "|---|---:|---:|---:|---:|---:|"]
+        lines += [
+            f"`{label}`, k={run['k']}"
+            + (f", k_target={run['k_target']}" if run.get("k_target") else "")
+            + f", {r['ours']['n_vertices']} vertices",
+            "",
+            "| stage | shapediffs (s) | floor (s) | shapediffs / floor | pyfmaps (s) | pyfmaps / shapediffs |",
+            "|---|---:|---:|---:|---:|---:|",
+        ]
         for s in STAGES:
             if s == "maps":
-                lines.append(f"| maps+differences | {fmt(o['maps'] + o['differences'])} | "
-                             f"{fmt(fl['maps'] + fl['differences'])} | "
-                             f"{fmt((o['maps'] + o['differences']) / max(fl['maps'] + fl['differences'], 1e-12))}"
-                             f" | {fmt(ps.get('maps+differences'))} | {fmt(rt.get('maps+differences'))} |")
+                lines.append(
+                    f"| maps+differences | {fmt(o['maps'] + o['differences'])} | "
+                    f"{fmt(fl['maps'] + fl['differences'])} | "
+                    f"{fmt((o['maps'] + o['differences']) / max(fl['maps'] + fl['differences'], 1e-12))}"
+                    f" | {fmt(ps.get('maps+differences'))} | {fmt(rt.get('maps+differences'))} |"
+                )
             elif s != "differences":
-                lines.append(f"| {s} | {fmt(o[s])} | {fmt(fl[s])} | {fmt(of[s])} | {fmt(ps.get(s))} | "
-                             f"{fmt(rt.get(s))} |")
-        lines.append(f"| **end to end** | **{fmt(r['ours']['end_to_end_s'])}** | {fmt(r['floor']['end_to_end_s'])} | "
-                     f"{fmt(of['end_to_end'])} | {fmt(pf['end_to_end_s']) if pf else '–'} | "
-                     f"**{fmt(rt.get('end_to_end'))}** (per run: {rt.get('end_to_end_per_run', '–')}) |")
+                lines.append(
+                    f"| {s} | {fmt(o[s])} | {fmt(fl[s])} | {fmt(of[s])} | {fmt(ps.get(s))} | {fmt(rt.get(s))} |"
+                )
+        lines.append(
+            f"| **end to end** | **{fmt(r['ours']['end_to_end_s'])}** | {fmt(r['floor']['end_to_end_s'])} | "
+            f"{fmt(of['end_to_end'])} | {fmt(pf['end_to_end_s']) if pf else '–'} | "
+            f"**{fmt(rt.get('end_to_end'))}** (per run: {rt.get('end_to_end_per_run', '–')}) |"
+        )
         lines.append("")
         w = r.get("warm_start")
         if w and w.get("median_warm_over_cold") is not None:
-            lines += [f"Warm start of the member eigen-solves (k={w['k']}) from the base's {w['k'] + w['margin']} "
-                      f"eigenvectors, beside a cold solve of the same member: warm / cold time "
-                      f"{fmt(w['median_warm_over_cold'])} (median of {len(w['members'])}), Rayleigh-Ritz relative "
-                      f"residual of the warm block {w['median_warm_rr_residual']:.2g} (median); outcome: "
-                      f"{w['members'][0]['warm_outcome']}.", ""]
+            lines += [
+                f"Warm start of the member eigen-solves (k={w['k']}) from the base's {w['k'] + w['margin']} "
+                f"eigenvectors, beside a cold solve of the same member: warm / cold time "
+                f"{fmt(w['median_warm_over_cold'])} (median of {len(w['members'])}), Rayleigh-Ritz relative "
+                f"residual of the warm block {w['median_warm_rr_residual']:.2g} (median); outcome: "
+                f"{w['members'][0]['warm_outcome']}.",
+                "",
+            ]
     return lines

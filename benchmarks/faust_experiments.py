@@ -195,8 +195,15 @@ class FaustBases:
         members = [int(m) for m in members]
         pairs = [self._difference(base, m) for m in members]
         params = dict(option="lb", k=self.k, k_target=self.k_target, laplacian="auto", mass="voronoi")
-        return DifferenceSet(self.names(members), self.shapes[base].name, self.basis(base, self.k),
-                             [p[0] for p in pairs], [p[1] for p in pairs], {}, params)
+        return DifferenceSet(
+            self.names(members),
+            self.shapes[base].name,
+            self.basis(base, self.k),
+            [p[0] for p in pairs],
+            [p[1] for p in pairs],
+            {},
+            params,
+        )
 
     def pairwise(self, indices) -> PairwiseDifferences:
         """Differences of every ordered pair of shapes ``indices``, the first the base in its own basis."""
@@ -222,9 +229,17 @@ def _person(p, pose):
     return 10 * int(p) + int(pose)
 
 
-def analogy_benchmark(fb: FaustBases, people, poses=range(10), *, cross_map: bool = True,
-                      invariant: str = "singular", area_weight: float = 1.0, conformal_weight: float = 1.0) -> dict:
-    """"Pose q of s is to pose p of s as ? is to pose p of t", for every combination.
+def analogy_benchmark(
+    fb: FaustBases,
+    people,
+    poses=range(10),
+    *,
+    cross_map: bool = True,
+    invariant: str = "singular",
+    area_weight: float = 1.0,
+    conformal_weight: float = 1.0,
+) -> dict:
+    """ "Pose q of s is to pose p of s as ? is to pose p of t", for every combination.
 
     For persons ``s != t`` in ``people`` and poses ``p != q`` in ``poses``:
     ``A = (s, p)``, ``B = (s, q)``, ``C = (t, p)``, candidates every pose of
@@ -272,9 +287,19 @@ def analogy_benchmark(fb: FaustBases, people, poses=range(10), *, cross_map: boo
     return {"top1": float(np.mean(r == 0)), "top3": float(np.mean(r < 3)), "n": int(r.size), "ranks": r}
 
 
-def alignment_benchmark(fb: FaustBases, people, poses=range(10), *, seed: int = 0, invariant: str = "singular",
-                        n_values: int | None = 20, area_weight: float = 1.0, conformal_weight: float = 1.0,
-                        top: int = 2, pairwise: bool = True) -> dict:
+def alignment_benchmark(
+    fb: FaustBases,
+    people,
+    poses=range(10),
+    *,
+    seed: int = 0,
+    invariant: str = "singular",
+    n_values: int | None = 20,
+    area_weight: float = 1.0,
+    conformal_weight: float = 1.0,
+    top: int = 2,
+    pairwise: bool = True,
+) -> dict:
     """Align "people in pose p" with "the same people in pose q", shuffled, for every ``p != q``.
 
     The first collection is ``people`` in pose ``p``, the second the same
@@ -303,8 +328,13 @@ def alignment_benchmark(fb: FaustBases, people, poses=range(10), *, seed: int = 
             shuffle = rng.permutation(n)  # position b of B holds person people[shuffle[b]]
             a_idx = [_person(s, p) for s in people]
             b_idx = [_person(people[i], q) for i in shuffle]
-            kw = dict(top=top, invariant=invariant, n_values=n_values, area_weight=area_weight,
-                      conformal_weight=conformal_weight)
+            kw = dict(
+                top=top,
+                invariant=invariant,
+                n_values=n_values,
+                area_weight=area_weight,
+                conformal_weight=conformal_weight,
+            )
             if pairwise:
                 al = align_pairwise(fb.pairwise(a_idx), fb.pairwise(b_idx), **kw)
             else:
@@ -317,8 +347,16 @@ def alignment_benchmark(fb: FaustBases, people, poses=range(10), *, seed: int = 
     return {"rate": float(ok.mean()), "second_rate": float(second.mean()), "n": len(results), "results": results}
 
 
-def multiple_analogy_benchmark(fb: FaustBases, people, poses=range(10), *, base_pose: int = 0,
-                               cross_map: bool = True, method: str = "pca", n_components: int | None = None) -> dict:
+def multiple_analogy_benchmark(
+    fb: FaustBases,
+    people,
+    poses=range(10),
+    *,
+    base_pose: int = 0,
+    cross_map: bool = True,
+    method: str = "pca",
+    n_components: int | None = None,
+) -> dict:
     """Match the poses of person ``s`` with those of person ``t`` (Figure 10), every ``s != t``.
 
     Collection 1: the poses of ``s`` (base: pose ``base_pose``), collection 2:
@@ -343,13 +381,18 @@ def multiple_analogy_benchmark(fb: FaustBases, people, poses=range(10), *, base_
             d2 = fb.differences(_person(t, base_pose), [_person(t, x) for x in poses])
             if cross_map:
                 G = fb.cross_map(_person(s, base_pose), _person(t, base_pose))
-                m = multiple_analogies(d1.area, d2.area, G, R1=d1.conformal, R2=d2.conformal, method=method,
-                                       n_components=n_components)
+                m = multiple_analogies(
+                    d1.area, d2.area, G, R1=d1.conformal, R2=d2.conformal, method=method, n_components=n_components
+                )
             else:
                 m = invariant_multiple_analogies(d1.area, d2.area, R1=d1.conformal, R2=d2.conformal)
             right = np.arange(len(poses))
             acc_a.append(np.mean(m.assignment == right))
             acc_n.append(np.mean(m.nearest == right))
             perfect.append(bool((m.assignment == right).all()))
-    return {"assignment_accuracy": float(np.mean(acc_a)), "nearest_accuracy": float(np.mean(acc_n)),
-            "perfect": float(np.mean(perfect)), "n_pairs": len(acc_a)}
+    return {
+        "assignment_accuracy": float(np.mean(acc_a)),
+        "nearest_accuracy": float(np.mean(acc_n)),
+        "perfect": float(np.mean(perfect)),
+        "n_pairs": len(acc_a),
+    }

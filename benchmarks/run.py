@@ -71,30 +71,61 @@ from bench_report import json_default, render_real_section, render_table, write_
 
 
 def parse_args(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog="cases: " + ", ".join(CASES))
+    ap = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="cases: " + ", ".join(CASES),
+    )
     ap.add_argument("--quick", action="store_true", help="tiny versions of every case (smoke test, < 1 minute)")
-    ap.add_argument("--out", type=Path, default=None,
-                    help="results JSON (default benchmarks/results/latest.json; quick.json with --quick)")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="results JSON (default benchmarks/results/latest.json; quick.json with --quick)",
+    )
     ap.add_argument("--only", nargs="+", choices=CASES, metavar="CASE", help=f"run only these ({', '.join(CASES)})")
-    ap.add_argument("--docs", choices=("auto", "yes", "no"), default="auto",
-                    help="rewrite the table in docs/benchmarks.md (auto: on full runs of every case)")
+    ap.add_argument(
+        "--docs",
+        choices=("auto", "yes", "no"),
+        default="auto",
+        help="rewrite the table in docs/benchmarks.md (auto: on full runs of every case)",
+    )
     ap.add_argument("--table-from", type=Path, metavar="JSON", help="only rewrite the docs table from a results file")
     ap.add_argument("--solver", default="auto", help="eigen-solver method for lb_basis (default auto)")
     ap.add_argument("--no-pyfmaps", action="store_true", help="skip the pyfmaps side of paper_a / paper_b")
-    ap.add_argument("--pyfmaps-sample", type=int, default=None,
-                    help="time pyfmaps' per-member eigen-solves on this many members and scale (0: all; "
-                         "default 16 for paper_a, all for paper_b)")
-    ap.add_argument("--real-repeat", type=int, default=None, metavar="N",
-                    help="alternating runs of each pipeline in the real case (default 3; medians kept)")
-    ap.add_argument("--parallel-shapes", type=int, default=None,
-                    help="shapes of the paper_a collection used by the parallel case (default 32)")
-    ap.add_argument("--parallel-internal", action="store_true",
-                    help="parallel case: use the benchmark's own process pool / Dask map, not shapediffs.parallel")
-    ap.add_argument("--blas-threads", type=int, default=None, metavar="N",
-                    help="limit BLAS/OpenMP to N threads in the benchmark processes (threadpoolctl; default: "
-                         "the libraries' own default, usually one per core)")
+    ap.add_argument(
+        "--pyfmaps-sample",
+        type=int,
+        default=None,
+        help="time pyfmaps' per-member eigen-solves on this many members and scale (0: all; "
+        "default 16 for paper_a, all for paper_b)",
+    )
+    ap.add_argument(
+        "--real-repeat",
+        type=int,
+        default=None,
+        metavar="N",
+        help="alternating runs of each pipeline in the real case (default 3; medians kept)",
+    )
+    ap.add_argument(
+        "--parallel-shapes",
+        type=int,
+        default=None,
+        help="shapes of the paper_a collection used by the parallel case (default 32)",
+    )
+    ap.add_argument(
+        "--parallel-internal",
+        action="store_true",
+        help="parallel case: use the benchmark's own process pool / Dask map, not shapediffs.parallel",
+    )
+    ap.add_argument(
+        "--blas-threads",
+        type=int,
+        default=None,
+        metavar="N",
+        help="limit BLAS/OpenMP to N threads in the benchmark processes (threadpoolctl; default: "
+        "the libraries' own default, usually one per core)",
+    )
     ap.add_argument("--point-timeout", type=float, default=900.0, help="seconds allowed per scaling point")
     ap.add_argument("--keep-meshes", type=Path, default=None, help="write the generated meshes here and keep them")
     ap.add_argument("--_point", help=argparse.SUPPRESS)
@@ -135,8 +166,11 @@ def main(argv=None) -> int:
         "cases": {},
     }
     t_start = time.perf_counter()
-    tmp_ctx = (contextlib.nullcontext(str(args.keep_meshes)) if args.keep_meshes
-               else tempfile.TemporaryDirectory(prefix="shapediffs-bench-"))
+    tmp_ctx = (
+        contextlib.nullcontext(str(args.keep_meshes))
+        if args.keep_meshes
+        else tempfile.TemporaryDirectory(prefix="shapediffs-bench-")
+    )
     cache: dict = {}
     failed = []
     with tmp_ctx as tmp:
@@ -164,9 +198,11 @@ def main(argv=None) -> int:
             results["cases"][name] = r
             results["wall_s"] = rnd(time.perf_counter() - t_start)
             results["loadavg_end"] = loadavg()
-            results["eigensolver"] = {"requested": SOLVER["requested"],
-                                      "used": SOLVER["used"] or SOLVER["requested"],
-                                      "methods": SOLVER.get("methods", {})}
+            results["eigensolver"] = {
+                "requested": SOLVER["requested"],
+                "used": SOLVER["used"] or SOLVER["requested"],
+                "methods": SOLVER.get("methods", {}),
+            }
             write_results(out, results)  # after every case: a partial run keeps what it measured
     log(f"wrote {out} ({results['wall_s']:.0f} s)")
     write_docs = args.docs == "yes" or (args.docs == "auto" and not args.quick and not args.only)

@@ -66,18 +66,23 @@ def measure():
     fb = FaustBases(shapes, k=30, k_target=60, cache_dir=ROOT / "build" / "eig")
     people = range(10)
     res = {"k": 30, "k_target": 60}
-    for key, kw in (("analogy_cross_map", {}), ("analogy_singular", {"cross_map": False}),
-                    ("analogy_spectrum", {"cross_map": False, "invariant": "spectrum"})):
+    for key, kw in (
+        ("analogy_cross_map", {}),
+        ("analogy_singular", {"cross_map": False}),
+        ("analogy_spectrum", {"cross_map": False, "invariant": "spectrum"}),
+    ):
         r = analogy_benchmark(fb, people, **kw)
         res[key] = {"top1": r["top1"], "top3": r["top3"], "n": r["n"]}
         print(key, res[key], flush=True)
-    for key, ppl in (("align_people0-4", range(5)), ("align_people5-9", range(5, 10)),
-                     ("align_people0-9", range(10))):
+    for key, ppl in (("align_people0-4", range(5)), ("align_people5-9", range(5, 10)), ("align_people0-9", range(10))):
         r = alignment_benchmark(fb, ppl)
         res[key] = {"rate": r["rate"], "second_rate": r["second_rate"], "n": r["n"]}
         print(key, res[key], flush=True)
-    for key, kw in (("multiple_pca", {"method": "pca"}), ("multiple_commutation", {"method": "commutation"}),
-                    ("multiple_singular", {"cross_map": False})):
+    for key, kw in (
+        ("multiple_pca", {"method": "pca"}),
+        ("multiple_commutation", {"method": "commutation"}),
+        ("multiple_singular", {"cross_map": False}),
+    ):
         res[key] = multiple_analogy_benchmark(fb, people, **kw)
         print(key, res[key], flush=True)
     res["seconds"] = time.perf_counter() - t0

@@ -62,8 +62,14 @@ def write_fuzzy_distribution():
     M = coll.meshes[0]
     vertex = int(np.argmax(M.vertices @ np.array([0.6, 0.6, 0.53])))
     P = gaussian_fuzzy_map(M, np.full(1, vertex), 0.06, noise=0.5, seed=7)
-    render_scalar(M, P.toarray().ravel(), ROOT / "build" / "img" / "fuzzy_distribution.png",
-                  views=((35, 45),), title=f"fuzzy map of vertex {vertex}", label="weight of each vertex")
+    render_scalar(
+        M,
+        P.toarray().ravel(),
+        ROOT / "build" / "img" / "fuzzy_distribution.png",
+        views=((35, 45),),
+        title=f"fuzzy map of vertex {vertex}",
+        label="weight of each vertex",
+    )
 
 
 def main(which):

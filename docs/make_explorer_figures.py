@@ -20,16 +20,29 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-FIGURES = ("spheres_ranking", "spheres_magnify", "spheres_analogies", "horse_ranking", "horse_variability_pca",
-           "scape_ranking", "scape_variability_pca")
+FIGURES = (
+    "spheres_ranking",
+    "spheres_magnify",
+    "spheres_analogies",
+    "horse_ranking",
+    "horse_variability_pca",
+    "scape_ranking",
+    "scape_variability_pca",
+)
 
 
 def main():
     out = ROOT / "docs" / "img"
     out.mkdir(parents=True, exist_ok=True)
     env = {**os.environ, "SHAPEDIFFS_EXPLORER_SHOTS": str(out), "MPLBACKEND": "Agg"}
-    res = subprocess.run([sys.executable, "-m", "pytest", "-q", "-rs", "tests/test_explorer_browser.py"],
-                         check=False, cwd=ROOT, env=env, capture_output=True, text=True)
+    res = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-rs", "tests/test_explorer_browser.py"],
+        check=False,
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
     print(res.stdout[-3000:], res.stderr[-2000:], sep="\n")
     if res.returncode != 0 or " skipped" in res.stdout:
         sys.exit("the browser tests did not all pass: figures not (all) made")

@@ -52,7 +52,7 @@ def _draw(ax, mesh, rgb, title):
     c = np.clip(rgb[f].mean(axis=1) * shade[:, None], 0, 1)
     ax.add_collection3d(Poly3DCollection(v[f], facecolors=c, edgecolors="none", linewidths=0))
     lo, hi = v.min(0), v.max(0)
-    for set_lim, a, b in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), lo, hi):
+    for set_lim, a, b in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), lo, hi, strict=False):
         set_lim(a, b)
     ax.view_init(elev=5, azim=-90)
     ax.set_box_aspect(hi - lo, zoom=1.05)
@@ -76,9 +76,11 @@ def transfer(out: Path):
     va = read_vts(FAUST / "corres" / f"{a.name}.vts", a.n_vertices)
     vb = read_vts(FAUST / "corres" / f"{b.name}.vts", b.n_vertices)
     sa = read_vts(FAUST / "corres" / f"{a.name}.sym.vts", a.n_vertices)
-    maps = {"ground truth (.vts)": template_correspondence(va, vb, b.vertices),
-            "ours": mr.run_ours(pair)["T"],
-            "pyfmaps": mr.run_pyfmaps(pair)["T"]}
+    maps = {
+        "ground truth (.vts)": template_correspondence(va, vb, b.vertices),
+        "ours": mr.run_ours(pair)["T"],
+        "pyfmaps": mr.run_pyfmaps(pair)["T"],
+    }
     lo, hi = a.vertices.min(0), a.vertices.max(0)
     rgb = (a.vertices - lo) / (hi - lo)
     plt = _pyplot()
@@ -86,7 +88,9 @@ def transfer(out: Path):
     _draw(fig.add_subplot(1, 4, 1, projection="3d"), a, rgb, f"source {a.name}: xyz as RGB")
     for i, (name, T) in enumerate(maps.items()):
         ev = evaluate_vts(a, T, va, vb, sym_source=sa)
-        title = f"{b.name}: {name}\nerror x100 {100 * ev.errors.mean():.2f} (vs mirror {100 * ev.sym_errors.mean():.1f})"
+        title = (
+            f"{b.name}: {name}\nerror x100 {100 * ev.errors.mean():.2f} (vs mirror {100 * ev.sym_errors.mean():.1f})"
+        )
         _draw(fig.add_subplot(1, 4, i + 2, projection="3d"), b, rgb[T], title)
     fig.subplots_adjust(wspace=0.0)
     path = save_figure(fig, out / "matching_transfer.png")
@@ -103,7 +107,7 @@ def curves(out: Path, results: Path):
         raise SystemExit(f"{results}: no accuracy cases (faust / scape / tosca / large) to plot")
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(cases), figsize=(3.3 * len(cases), 3.1), sharey=True, squeeze=False)
-    for ax, (key, c) in zip(axes[0], cases):
+    for ax, (key, c) in zip(axes[0], cases, strict=False):
         for tool, style in (("ours", "-"), ("pyfmaps", "--")):
             s = c["summary"].get(tool)
             if s is None:

@@ -38,8 +38,13 @@ def sphere_store(tmp_path_factory):
             save_mesh(m, root / "sph" / f"{m.name}.off")
         run_cli(["compute", root / "sph", "--store", root / "sph.zarr", "-k", 30, "--workers", 1, "-q"])
         V = coll.meshes[0].vertices
-        _CACHE["sph"] = {"store": str(root / "sph.zarr"), "source": root / "sph", "coll": coll,
-                             "bump1": int(np.argmax(V @ BUMP_CENTERS[0])), "bump2": int(np.argmax(V @ BUMP_CENTERS[1]))}
+        _CACHE["sph"] = {
+            "store": str(root / "sph.zarr"),
+            "source": root / "sph",
+            "coll": coll,
+            "bump1": int(np.argmax(V @ BUMP_CENTERS[0])),
+            "bump2": int(np.argmax(V @ BUMP_CENTERS[1])),
+        }
     return _CACHE["sph"]
 
 

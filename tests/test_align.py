@@ -168,8 +168,9 @@ def test_pairwise_alignment_recovers_grid_order_for_any_base(grids):
     a, _, lower = grids
     subset = [lower[i] for i in (0, 3, 7, 11, 15, 19)]
     meshes = [a.meshes[i] for i in subset]
-    pa = pairwise_differences([lb_basis(m, 30) for m in meshes], lambda i, j: np.arange(meshes[j].n_vertices),
-                              k=30, option="lb-hat")
+    pa = pairwise_differences(
+        [lb_basis(m, 30) for m in meshes], lambda i, j: np.arange(meshes[j].n_vertices), k=30, option="lb-hat"
+    )
     ref = None
     for seed in range(4):
         order = np.random.default_rng(seed).permutation(len(subset))
@@ -199,17 +200,21 @@ def faust(tmp_path_factory):
 def test_faust_alignment_of_people_across_poses(faust, capsys):
     r = alignment_benchmark(faust, FAUST_PEOPLE)
     with capsys.disabled():
-        print(f"\n[measured] FAUST alignment, 5 people in pose p vs the same 5 in pose q (shuffled, no cross map, "
-              f"pairwise differences): best permutation right for {r['rate']:.3f} of {r['n']} pose pairs "
-              f"(chance 1/120), second for {r['second_rate']:.3f}")
+        print(
+            f"\n[measured] FAUST alignment, 5 people in pose p vs the same 5 in pose q (shuffled, no cross map, "
+            f"pairwise differences): best permutation right for {r['rate']:.3f} of {r['n']} pose pairs "
+            f"(chance 1/120), second for {r['second_rate']:.3f}"
+        )
     assert r["n"] == 90
     assert r["rate"] >= 0.95  # measured 0.978 (88 of 90; relative differences on a base: 0.933)
 
 
 def _named(al, pa, pb, top=2):
     """The top permutations as sets of (name in A, name in B) pairs, with their scores."""
-    return [(frozenset((pa.names[i], pb.names[j]) for i, j in enumerate(p)), round(float(s), 9))
-            for p, s in zip(al.permutations[:top], al.scores[:top], strict=True)]
+    return [
+        (frozenset((pa.names[i], pb.names[j]) for i, j in enumerate(p)), round(float(s), 9))
+        for p, s in zip(al.permutations[:top], al.scores[:top], strict=True)
+    ]
 
 
 def test_faust_alignment_does_not_depend_on_base_or_file_order(faust):

@@ -120,8 +120,13 @@ def spheres():
     return c, compute_differences(c.meshes, option="lb-hat", k=30)
 
 
-CASES = [((0, 0), (1, 0), (3, 4)), ((0, 0), (0, 2), (5, 1)), ((2, 2), (3, 2), (4, 5)),
-         ((1, 1), (2, 3), (3, 3)), ((4, 4), (3, 4), (6, 2))]
+CASES = [
+    ((0, 0), (1, 0), (3, 4)),
+    ((0, 0), (0, 2), (5, 1)),
+    ((2, 2), (3, 2), (4, 5)),
+    ((1, 1), (2, 3), (3, 3)),
+    ((4, 4), (3, 4), (6, 2)),
+]
 
 
 @pytest.mark.parametrize("invariant", [None, "singular"])
@@ -148,8 +153,13 @@ def test_pairwise_analogy_on_the_grid_for_any_order(spheres):
     ref = {}
     for seed in range(3):
         order = [sub[i] for i in np.random.default_rng(seed).permutation(len(sub))]
-        pw = pairwise_differences([bases[i] for i in order], lambda i, j, o=order: np.arange(c.meshes[o[j]].n_vertices),
-                                  [c.names[i] for i in order], k=30, option="lb-hat")
+        pw = pairwise_differences(
+            [bases[i] for i in order],
+            lambda i, j, o=order: np.arange(c.meshes[o[j]].n_vertices),
+            [c.names[i] for i in order],
+            k=30,
+            option="lb-hat",
+        )
         for a, b, cc in cases:
             want = (cc[0] + b[0] - a[0], cc[1] + b[1] - a[1])
             r = pairwise_analogy(pw, *(c.names[8 * x[0] + x[1]] for x in (a, b, cc)))
@@ -185,8 +195,9 @@ def sphere_and_ellipsoid():
 def test_multiple_analogies_sphere_to_ellipsoid(sphere_and_ellipsoid):
     da, db, G, truth, _ = sphere_and_ellipsoid
     for method in ("pca", "commutation"):
-        m = multiple_analogies(da.area, db.area, G, R1=da.conformal, R2=db.conformal, method=method,
-                               names1=da.names, names2=db.names)
+        m = multiple_analogies(
+            da.area, db.area, G, R1=da.conformal, R2=db.conformal, method=method, names1=da.names, names2=db.names
+        )
         assert (m.assignment == truth).all(), method
         assert np.mean(m.nearest == truth) >= 0.75, method
         rows = m.to_dict()["matches"]
@@ -235,10 +246,13 @@ def test_faust_cross_map_is_nearly_orthogonal(faust):
 
 
 def test_faust_analogies_with_cross_map(faust, capsys):
-    """"pose q of s is to pose p of s as ? is to pose p of t": pose q of t, among t's 10 poses."""
+    """ "pose q of s is to pose p of s as ? is to pose p of t": pose q of t, among t's 10 poses."""
     r = analogy_benchmark(faust, FAUST_PEOPLE)
-    _report(capsys, f"FAUST analogies with the .vts cross map: top-1 {r['top1']:.3f}, top-3 {r['top3']:.3f} "
-                    f"over {r['n']} analogies (people 0-4, all pose pairs; chance 0.1 / 0.3)")
+    _report(
+        capsys,
+        f"FAUST analogies with the .vts cross map: top-1 {r['top1']:.3f}, top-3 {r['top3']:.3f} "
+        f"over {r['n']} analogies (people 0-4, all pose pairs; chance 0.1 / 0.3)",
+    )
     assert r["n"] == 5 * 4 * 10 * 9
     assert r["top3"] >= 0.9  # measured 0.947
     assert r["top1"] >= 0.65  # measured 0.728
@@ -246,8 +260,11 @@ def test_faust_analogies_with_cross_map(faust, capsys):
 
 def test_faust_analogies_without_cross_map(faust, capsys):
     r = analogy_benchmark(faust, FAUST_PEOPLE, cross_map=False)
-    _report(capsys, f"FAUST analogies without a cross map (singular values): top-1 {r['top1']:.3f}, "
-                    f"top-3 {r['top3']:.3f} over {r['n']} analogies")
+    _report(
+        capsys,
+        f"FAUST analogies without a cross map (singular values): top-1 {r['top1']:.3f}, "
+        f"top-3 {r['top3']:.3f} over {r['n']} analogies",
+    )
     assert r["top3"] >= 0.7  # measured 0.771
     assert r["top1"] >= 0.4  # measured 0.498
 
@@ -255,12 +272,18 @@ def test_faust_analogies_without_cross_map(faust, capsys):
 def test_faust_multiple_analogies(faust, capsys):
     """Figure 10 on FAUST: the 10 poses of person s matched with those of person t."""
     res = {}
-    for name, kw in (("pca", dict(method="pca")), ("commutation", dict(method="commutation")),
-                     ("no map", dict(cross_map=False))):
+    for name, kw in (
+        ("pca", dict(method="pca")),
+        ("commutation", dict(method="commutation")),
+        ("no map", dict(cross_map=False)),
+    ):
         res[name] = r = multiple_analogy_benchmark(faust, FAUST_PEOPLE, **kw)
-        _report(capsys, f"FAUST multiple analogies ({name}): one-to-one {r['assignment_accuracy']:.3f}, "
-                        f"nearest {r['nearest_accuracy']:.3f}, all 10 poses right in {r['perfect']:.2f} of "
-                        f"{r['n_pairs']} person pairs")
+        _report(
+            capsys,
+            f"FAUST multiple analogies ({name}): one-to-one {r['assignment_accuracy']:.3f}, "
+            f"nearest {r['nearest_accuracy']:.3f}, all 10 poses right in {r['perfect']:.2f} of "
+            f"{r['n_pairs']} person pairs",
+        )
     assert res["pca"]["assignment_accuracy"] >= 0.9  # measured 0.96
     assert res["commutation"]["assignment_accuracy"] >= 0.9  # measured 0.98
     assert res["no map"]["assignment_accuracy"] >= 0.6  # measured 0.75

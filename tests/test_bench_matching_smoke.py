@@ -30,8 +30,14 @@ def quick(tmp_path_factory):
     out = tmp / "quick.json"
     docs = REPO / "docs" / "benchmarks.md"
     before = docs.read_text()
-    proc = subprocess.run([sys.executable, str(BENCH), "--quick", "--out", str(out), "--work", str(tmp / "work")],
-                          check=False, cwd=REPO, capture_output=True, text=True, timeout=900)
+    proc = subprocess.run(
+        [sys.executable, str(BENCH), "--quick", "--out", str(out), "--work", str(tmp / "work")],
+        check=False,
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert proc.returncode == 0, f"bench_matching.py --quick failed:\n{proc.stderr[-4000:]}"
     assert docs.read_text() == before, "--quick must not rewrite docs/benchmarks.md"
     return json.loads(out.read_text())

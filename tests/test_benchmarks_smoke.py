@@ -28,8 +28,9 @@ def quick_results(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench") / "quick.json"
     docs = REPO / "docs" / "benchmarks.md"
     before = docs.read_text() if docs.exists() else None
-    proc = subprocess.run([sys.executable, str(RUN), "--quick", "--out", str(out)], cwd=REPO,
-                          capture_output=True, text=True, timeout=900)
+    proc = subprocess.run(
+        [sys.executable, str(RUN), "--quick", "--out", str(out)], cwd=REPO, capture_output=True, text=True, timeout=900
+    )
     assert proc.returncode == 0, f"benchmarks/run.py --quick failed:\n{proc.stderr[-4000:]}"
     after = docs.read_text() if docs.exists() else None
     assert before == after, "--quick must not rewrite docs/benchmarks.md"

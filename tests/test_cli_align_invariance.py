@@ -130,8 +130,25 @@ def test_analogy_without_cross_map_is_independent_of_base_and_file_order(collect
     for man, store in collections[label]:
         for where in (man, store):
             extra = ["-k", K] if where == man else []
-            res = json.loads(_ok(["analogy", where, "--a", q["a"], "--b", q["b"], "--c", q["c"], "--no-cross-map",
-                                  "--top", 0, "--json", *extra]))
+            res = json.loads(
+                _ok(
+                    [
+                        "analogy",
+                        where,
+                        "--a",
+                        q["a"],
+                        "--b",
+                        q["b"],
+                        "--c",
+                        q["c"],
+                        "--no-cross-map",
+                        "--top",
+                        0,
+                        "--json",
+                        *extra,
+                    ]
+                )
+            )
             assert res["cross_map"] == "none"
             got = _analogy(res)
             ref = ref or got
@@ -157,8 +174,11 @@ def test_faust_align_cli_is_independent_of_file_order(tmp_path):
     folder = os.path.abspath(FAUST)
 
     def manifest(indices, path):
-        shapes = ", ".join(f'{{ name = "p{i // 10}", file = "{folder}/tr_reg_{i:03d}.off", '
-                           f'map = "{folder}/corres/tr_reg_{i:03d}.vts" }}' for i in indices)
+        shapes = ", ".join(
+            f'{{ name = "p{i // 10}", file = "{folder}/tr_reg_{i:03d}.off", '
+            f'map = "{folder}/corres/tr_reg_{i:03d}.vts" }}'
+            for i in indices
+        )
         path.write_text(f'correspondence = "template"\none_based = true\nshapes = [{shapes}]\n')
         return path
 

@@ -41,12 +41,11 @@ def collections(tmp_path_factory):
     for m in sph.meshes:
         save_mesh(m, root / "sph" / f"{m.name}.off")
     ell_names = [f"ell_{perm[s] + 1:02d}" for s in range(16)]
-    for m, n in zip(ell.meshes, ell_names):
+    for m, n in zip(ell.meshes, ell_names, strict=False):
         save_mesh(m.copy(name=n), root / "ell" / f"{n}.off")
     _ok(["compute", root / "sph", "--store", root / "sph.zarr", "-k", 30, "--workers", 1, "-q"])
     # the ellipsoid store's base is the ellipsoid version of sphere_01
-    _ok(["compute", root / "ell", "--store", root / "ell.zarr", "-k", 30, "--workers", 1, "-q",
-         "--base", ell_names[0]])
+    _ok(["compute", root / "ell", "--store", root / "ell.zarr", "-k", 30, "--workers", 1, "-q", "--base", ell_names[0]])
     base = sph.meshes[0]
     bump1 = int(np.argmax(base.vertices @ BUMP_CENTERS[0]))
     bump2 = int(np.argmax(base.vertices @ BUMP_CENTERS[1]))
@@ -66,8 +65,19 @@ def _row(name):
 
 def test_explore_sort_by_roi(collections):
     c = collections
-    out = _ok(["explore", c["root"] / "sph.zarr", "--roi", f"ball:{c['bump1']}:0.5", "--like", "sphere_06",
-               "--top", 0, "--json"])
+    out = _ok(
+        [
+            "explore",
+            c["root"] / "sph.zarr",
+            "--roi",
+            f"ball:{c['bump1']}:0.5",
+            "--like",
+            "sphere_06",
+            "--top",
+            0,
+            "--json",
+        ]
+    )
     res = json.loads(out)
     assert res["base"] == "sphere_01" and res["rois"][0]["n_base_vertices"] > 10
     names = [r["name"] for r in res["similar"]["ranking"]]
@@ -83,8 +93,26 @@ def test_explore_sort_by_roi(collections):
 def test_explore_magnify_interpolate_and_facets(collections, tmp_path):
     c = collections
     store = c["root"] / "sph.zarr"
-    res = json.loads(_ok(["explore", store, "--roi", f"ball:{c['bump1']}:0.5", "--magnify", "sphere_05",
-                          "--factor", 2, "--interpolate", "sphere_01", "sphere_13", "--steps", 4, "--json"]))
+    res = json.loads(
+        _ok(
+            [
+                "explore",
+                store,
+                "--roi",
+                f"ball:{c['bump1']}:0.5",
+                "--magnify",
+                "sphere_05",
+                "--factor",
+                2,
+                "--interpolate",
+                "sphere_01",
+                "sphere_13",
+                "--steps",
+                4,
+                "--json",
+            ]
+        )
+    )
     # bump one: sizes 0.1, 0.217, 0.333, 0.45; sphere_05 is 0.117 above the base, twice that is row 2
     assert _row(res["magnify"]["ranking"][0]["name"]) == 2
     assert res["magnify"]["mode"] == "deviation"
@@ -92,31 +120,83 @@ def test_explore_magnify_interpolate_and_facets(collections, tmp_path):
     assert shapes[0] == "sphere_01" and shapes[-1] == "sphere_13"
     assert [_row(n) for n in shapes] == [0, 1, 2, 3]
     # two ROIs, similar along both
-    res = json.loads(_ok(["explore", store, "--roi", f"ball:{c['bump1']}:0.5", "--roi", f"ball:{c['bump2']}:0.5",
-                          "--like", "sphere_06", "--combine", "max", "--top", 9, "--json"]))
+    res = json.loads(
+        _ok(
+            [
+                "explore",
+                store,
+                "--roi",
+                f"ball:{c['bump1']}:0.5",
+                "--roi",
+                f"ball:{c['bump2']}:0.5",
+                "--like",
+                "sphere_06",
+                "--combine",
+                "max",
+                "--top",
+                9,
+                "--json",
+            ]
+        )
+    )
     near = {r["name"] for r in res["similar"]["ranking"]}
     grid = {f"sphere_{1 + 4 * i + j:02d}" for i in range(3) for j in range(3)}  # the 3x3 block around (1, 1)
     assert near == grid and res["similar"]["combine"] == "max"
     # an ROI as a vertex file on a member, and a picture
     (tmp_path / "roi.txt").write_text("# bump one\n" + "\n".join(str(v) for v in [c["bump1"]]) + "\n")
     png = tmp_path / "explore.png"
-    res = json.loads(_ok(["explore", store, "--roi", f"vertices:{tmp_path / 'roi.txt'}@sphere_16",
-                          "--like", "sphere_06", "--out", png, "--top", 3, "--json"]))
+    res = json.loads(
+        _ok(
+            [
+                "explore",
+                store,
+                "--roi",
+                f"vertices:{tmp_path / 'roi.txt'}@sphere_16",
+                "--like",
+                "sphere_06",
+                "--out",
+                png,
+                "--top",
+                3,
+                "--json",
+            ]
+        )
+    )
     assert res["rois"][0]["shape"] == "sphere_16" and res["rois"][0]["n_base_vertices"] == 1
     assert png.stat().st_size > 1000 and res["out"] == str(png)
 
 
 def test_explore_from_a_source_folder(collections):
     c = collections
-    res = json.loads(_ok(["explore", c["root"] / "sph", "-k", 30, "--roi", f"ball:{c['bump1']}:0.5",
-                          "--like", "sphere_11", "--top", 4, "--json"]))
+    res = json.loads(
+        _ok(
+            [
+                "explore",
+                c["root"] / "sph",
+                "-k",
+                30,
+                "--roi",
+                f"ball:{c['bump1']}:0.5",
+                "--like",
+                "sphere_11",
+                "--top",
+                4,
+                "--json",
+            ]
+        )
+    )
     assert {_row(r["name"]) for r in res["similar"]["ranking"]} == {2}
 
 
 def test_explore_errors(collections):
     store = collections["root"] / "sph.zarr"
-    for roi, msg in (("disc:1:2", "ball:VERTEX:RADIUS"), ("ball:x:0.5", "integer vertex"),
-                     ("ball:99999:0.5", "outside"), ("ball:0:-1", "positive"), ("ball:0:0.5@nobody", "nobody")):
+    for roi, msg in (
+        ("disc:1:2", "ball:VERTEX:RADIUS"),
+        ("ball:x:0.5", "integer vertex"),
+        ("ball:99999:0.5", "outside"),
+        ("ball:0:-1", "positive"),
+        ("ball:0:0.5@nobody", "nobody"),
+    ):
         res = _run(["explore", store, "--roi", roi, "--like", "sphere_02"])
         assert res.exit_code != 0 and msg in res.output, (roi, res.output)
     res = _run(["explore", store, "--roi", "ball:0:0.5"])
@@ -131,8 +211,9 @@ def test_analogy_in_one_store(collections, tmp_path):
     store = collections["root"] / "sph.zarr"
     # sphere_05 = sphere_01 with bump one grown a step; sphere_07 (1, 2) grown a step is sphere_11 (2, 2)
     for extra in ([], ["--no-cross-map"]):
-        res = json.loads(_ok(["analogy", store, "--a", "sphere_01", "--b", "sphere_05", "--c", "sphere_07",
-                              "--json", *extra]))
+        res = json.loads(
+            _ok(["analogy", store, "--a", "sphere_01", "--b", "sphere_05", "--c", "sphere_07", "--json", *extra])
+        )
         assert res["best"] == "sphere_11" and res["ranking"][0]["name"] == "sphere_11"
         assert len(res["ranking"]) == 5
     png = tmp_path / "analogy.png"
@@ -152,8 +233,9 @@ def test_analogy_in_one_store_with_cross_map_file(collections, tmp_path):
     n = open_store(store).base_mesh().n_vertices
     cm = tmp_path / "c_to_a.txt"
     cm.write_text("\n".join(map(str, range(n))) + "\n")
-    res = json.loads(_ok(["analogy", store, "--a", "sphere_01", "--b", "sphere_05", "--c", "sphere_07",
-                          "--cross-map", cm, "--json"]))
+    res = json.loads(
+        _ok(["analogy", store, "--a", "sphere_01", "--b", "sphere_05", "--c", "sphere_07", "--cross-map", cm, "--json"])
+    )
     assert res["best"] == "sphere_11" and res["cross_map"] == str(cm)
     bad = tmp_path / "short.txt"
     bad.write_text("0\n1\n")
@@ -164,8 +246,10 @@ def test_analogy_in_one_store_with_cross_map_file(collections, tmp_path):
 def test_analogy_between_two_stores(collections, tmp_path):
     c = collections
     sph, ell = c["root"] / "sph.zarr", c["root"] / "ell.zarr"
-    for extra in (["--cross-map", c["root"] / "cross.txt"],
-                  ["--cross-map", c["root"] / "cross.txt", "--method", "commutation"]):
+    for extra in (
+        ["--cross-map", c["root"] / "cross.txt"],
+        ["--cross-map", c["root"] / "cross.txt", "--method", "commutation"],
+    ):
         res = json.loads(_ok(["analogy", sph, ell, "--json", *extra]))
         got = {r["name"]: r["assigned_name"] for r in res["matches"]}
         assert got == c["truth"], extra
@@ -181,8 +265,7 @@ def test_analogy_between_two_stores(collections, tmp_path):
 def test_align_stores_and_sources(collections, tmp_path):
     c = collections
     png = tmp_path / "align.png"
-    res = json.loads(_ok(["align", c["root"] / "sph.zarr", c["root"] / "ell.zarr", "--top", 2, "--json",
-                          "--out", png]))
+    res = json.loads(_ok(["align", c["root"] / "sph.zarr", c["root"] / "ell.zarr", "--top", 2, "--json", "--out", png]))
     assert png.stat().st_size > 1000
     assert res["n"] == 16 and res["method"] == "qap"
     best = dict(map(tuple, res["alignments"][0]["pairs"]))

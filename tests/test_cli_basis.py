@@ -61,17 +61,22 @@ def test_api_auto_uses_lb_hat_without_maps_and_lb_with_maps(spheres):
     ident = [np.arange(m.n_vertices) for m in meshes]
     ds_maps = compute_differences(meshes, k=10, correspondences=ident)
     assert ds_maps.params["option"] == "lb"
-    assert np.allclose(ds_maps.arrays("area"), compute_differences(meshes, k=10, correspondences=ident,
-                                                                   option="lb").arrays("area"))
+    assert np.allclose(
+        ds_maps.arrays("area"), compute_differences(meshes, k=10, correspondences=ident, option="lb").arrays("area")
+    )
 
 
 def test_cli_auto_is_stated_in_every_report(spheres, tmp_path):
     root, _ = spheres
-    rep = json.loads(_ok("compute", root / "sph", "--store", tmp_path / "a.zarr", "-k", 10, "--workers", 1,
-                         "-q", "--json").stdout)
+    rep = json.loads(
+        _ok("compute", root / "sph", "--store", tmp_path / "a.zarr", "-k", 10, "--workers", 1, "-q", "--json").stdout
+    )
     assert rep["option"] == "lb-hat" and rep["option_note"] == "basis lb-hat (auto: one tessellation)"
-    rep = json.loads(_ok("compute", root / "p2p.toml", "--store", tmp_path / "b.zarr", "-k", 10, "--workers", 1,
-                         "-q", "--json").stdout)
+    rep = json.loads(
+        _ok(
+            "compute", root / "p2p.toml", "--store", tmp_path / "b.zarr", "-k", 10, "--workers", 1, "-q", "--json"
+        ).stdout
+    )
     assert rep["option"] == "lb" and "auto" in rep["option_note"]
     for store, option in (("a.zarr", "lb-hat"), ("b.zarr", "lb")):
         for cmd in (["pca"], ["variability", "--t", "0.05"]):
@@ -80,12 +85,14 @@ def test_cli_auto_is_stated_in_every_report(spheres, tmp_path):
         text = _ok("pca", tmp_path / store).stdout
         assert f"basis {option} (auto" in text.splitlines()[0]
     # a source computed in memory says it too
-    res = json.loads(_ok("explore", root / "p2p.toml", "--roi", "ball:0:0.5", "--like", "sphere_02", "-k", 10,
-                         "--json").stdout)
+    res = json.loads(
+        _ok("explore", root / "p2p.toml", "--roi", "ball:0:0.5", "--like", "sphere_02", "-k", 10, "--json").stdout
+    )
     assert res["option"] == "lb" and "auto" in res["option_note"]
     # an explicit choice that differs from auto says so
-    res = json.loads(_ok("align", root / "p2p.toml", root / "p2p.toml", "--basis", "lb-hat", "-k", 10, "--block", 6,
-                         "--json").stdout)
+    res = json.loads(
+        _ok("align", root / "p2p.toml", root / "p2p.toml", "--basis", "lb-hat", "-k", 10, "--block", 6, "--json").stdout
+    )
     assert res["options"] == ["lb-hat", "lb-hat"] and "given; auto would use lb" in res["option_notes"][0]
 
 
@@ -109,8 +116,9 @@ def test_a_broken_map_dominates_the_pca_and_is_named_whatever_the_order(spheres)
     meshes, corr = _noisy_collection(coll, bad=5)
     names = [m.name for m in meshes]
     for order in (np.arange(9), np.random.default_rng(3).permutation(9)):
-        ds = compute_differences([meshes[i] for i in order], base=names[0],
-                                 correspondences=[corr[i] for i in order], k=12, option="lb-hat")
+        ds = compute_differences(
+            [meshes[i] for i in order], base=names[0], correspondences=[corr[i] for i in order], k=12, option="lb-hat"
+        )
         dom = DifferencePCA().fit(ds.arrays("conformal")).dominant_members()
         assert [ds.names[d["index"]] for d in dom] == [names[5]]
         assert dom[0]["variance_share"] > 0.5
@@ -120,12 +128,23 @@ def test_pca_warns_naming_the_member(spheres, tmp_path):
     root, coll = spheres
     meshes, corr = _noisy_collection(coll, bad=5)
     rows = []
-    for m, T in zip(meshes, corr):
+    for m, T in zip(meshes, corr, strict=False):
         np.savetxt(tmp_path / f"{m.name}.txt", T, fmt="%d")
         rows.append(f'    {{ file = "{(root / "sph" / m.name).as_posix()}.off", map = "{m.name}.txt" }},')
     (tmp_path / "bad.toml").write_text('correspondence = "p2p"\nshapes = [\n' + "\n".join(rows) + "\n]\n")
-    _ok("compute", tmp_path / "bad.toml", "--store", tmp_path / "bad.zarr", "--basis", "lb-hat", "-k", 12,
-        "--workers", 1, "-q")
+    _ok(
+        "compute",
+        tmp_path / "bad.toml",
+        "--store",
+        tmp_path / "bad.zarr",
+        "--basis",
+        "lb-hat",
+        "-k",
+        12,
+        "--workers",
+        1,
+        "-q",
+    )
     res = _ok("pca", tmp_path / "bad.zarr", "--kind", "conformal", "--json")
     assert [d["name"] for d in json.loads(res.stdout)["dominant"]] == ["sphere_06"]
     assert "Warning: shape 'sphere_06' dominates the PCA" in res.stderr

@@ -91,7 +91,7 @@ def test_pca_plot_and_text(horse_store, tmp_path):
     assert lines[0] == "area differences: 6 shapes, base '1', k=20; basis lb-hat (auto: one tessellation)"
     assert lines[1].startswith("explained variance: PC1 ")
     assert lines[2].startswith("nearest the mean: ")
-    assert [ln.split()[0] for ln in lines[4:4 + len(NAMES)]] == NAMES
+    assert [ln.split()[0] for ln in lines[4 : 4 + len(NAMES)]] == NAMES
     assert f"wrote {png}" in res.stdout
     res = run("pca", store, "--out", tmp_path / "idx.png", "--labels", "index", "--json")
     out = json.loads(res.stdout)

@@ -31,8 +31,7 @@ def test_per_shape_maps_and_order(tmp_path):
     for i in (1, 2, 3):
         np.savetxt(d / "maps" / f"shape-{i:02d}.txt", perm if i == 2 else np.arange(nv), fmt="%d")
     out = tmp_path / "build" / "m.toml"
-    res = _run("manifest", d, "--shapes", "shape-03.off", "--shapes", "*.off", "--map", "maps/{name}.txt",
-               "--out", out)
+    res = _run("manifest", d, "--shapes", "shape-03.off", "--shapes", "*.off", "--map", "maps/{name}.txt", "--out", out)
     assert res.exit_code == 0, res.output
     assert "3 shapes, correspondence p2p, base 'shape-03'" in res.output
     src = load_source(out)
@@ -73,8 +72,16 @@ def test_real_template_and_pair_collections(tmp_path):
     src = load_source(tmp_path / "camel.toml")
     assert len(src.names) == 10 and src.kind == "p2p"
     assert all(len(src.map_chain(n)) >= 1 for n in src.names if n != src.base)
-    res = _run("manifest", tosca, "--shapes", "david*.off", "--map", "corres/{name}.vts", "--out",
-               tmp_path / "david.toml")
+    res = _run(
+        "manifest", tosca, "--shapes", "david*.off", "--map", "corres/{name}.vts", "--out", tmp_path / "david.toml"
+    )
     assert res.exit_code == 0 and "correspondence template (1-based)" in res.output
-    assert load_source(tmp_path / "david.toml").names == ["david0", "david1", "david6", "david10", "david11",
-                                                         "david12", "david13"]  # natural order
+    assert load_source(tmp_path / "david.toml").names == [
+        "david0",
+        "david1",
+        "david6",
+        "david10",
+        "david11",
+        "david12",
+        "david13",
+    ]  # natural order

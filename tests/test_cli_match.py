@@ -111,19 +111,31 @@ def test_truth_from_vts_files_with_sym(pair):
     (root / "s.vts").write_text("\n".join(str(v + 1) for v in pts) + "\n")
     (root / "t.vts").write_text("\n".join(str(inv[v] + 1) for v in pts) + "\n")
     (root / "s.sym.vts").write_text("\n".join(str(v + 1) for v in pts[::-1]) + "\n")
-    r = run(root / "source.off", root / "target.off", "--truth", root / "s.vts", "--truth", root / "t.vts",
-            "--sym", root / "s.sym.vts", "--json")
+    r = run(
+        root / "source.off",
+        root / "target.off",
+        "--truth",
+        root / "s.vts",
+        "--truth",
+        root / "t.vts",
+        "--sym",
+        root / "s.sym.vts",
+        "--json",
+    )
     assert r.exit_code == 0, r.output
     err = json.loads(r.stdout)["error"]
     assert err["direct"]["mean"] == 0.0 and err["sym"]["mean"] > 0 and err["flipped"] is False
 
 
-@pytest.mark.parametrize("text, message", [
-    ("1 2\n3\n", "line 2: expected two vertex indices"),
-    ("1 2\n1 5\n", "line 2"),  # source vertex 1 used twice
-    ("1 2\n5 99999\n", "line 2"),  # out of range
-    ("a b\n", "line 1"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("1 2\n3\n", "line 2: expected two vertex indices"),
+        ("1 2\n1 5\n", "line 2"),  # source vertex 1 used twice
+        ("1 2\n5 99999\n", "line 2"),  # out of range
+        ("a b\n", "line 1"),
+    ],
+)
 def test_bad_landmark_files_give_one_line_naming_the_file(pair, tmp_path, text, message):
     root, _, _, _ = pair
     lm = tmp_path / "lm.txt"

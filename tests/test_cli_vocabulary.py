@@ -72,8 +72,7 @@ def test_rankings_say_distance_and_name_shapes(spheres):
     root = spheres
     store = root / "s.zarr"
     ex = json.loads(_ok("explore", store, "--roi", "ball:0:0.5", "--like", "sphere_02", "--json").stdout)
-    an = json.loads(_ok("analogy", store, "--a", "sphere_01", "--b", "sphere_02", "--c", "sphere_04",
-                        "--json").stdout)
+    an = json.loads(_ok("analogy", store, "--a", "sphere_01", "--b", "sphere_02", "--c", "sphere_04", "--json").stdout)
     al = json.loads(_ok("align", store, store, "--block", 6, "--json").stdout)
     for rows in (ex["similar"]["ranking"], an["ranking"], al["alignments"]):
         assert rows and all("distance" in r and "score" not in r for r in rows)

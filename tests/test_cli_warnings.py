@@ -25,8 +25,15 @@ def _with_fin(mesh):
 
 def _run(*args, cwd):
     env = dict(os.environ, PYTHONWARNINGS="default")
-    return subprocess.run([sys.executable, "-m", "shapediffs.cli", *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd, env=env, timeout=600, check=False)
+    return subprocess.run(
+        [sys.executable, "-m", "shapediffs.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=env,
+        timeout=600,
+        check=False,
+    )
 
 
 @pytest.mark.filterwarnings("ignore::shapediffs.MeshWarning")  # the fins made here
@@ -39,8 +46,11 @@ def test_one_summary_per_collection_from_workers_and_in_memory(tmp_path):
     assert res.returncode == 0, res.stderr
     warn = [ln for ln in res.stderr.splitlines() if "non-manifold" in ln]
     assert len(warn) == 1, res.stderr
-    assert warn[0].startswith("Warning: ") and "9 of 9 meshes are non-manifold (sphere_01, sphere_02, sphere_03 " \
-        "and 6 more" in warn[0] and "--laplacian auto used the robust Laplacian on them" in warn[0]
+    assert (
+        warn[0].startswith("Warning: ")
+        and "9 of 9 meshes are non-manifold (sphere_01, sphere_02, sphere_03 and 6 more" in warn[0]
+        and "--laplacian auto used the robust Laplacian on them" in warn[0]
+    )
     assert "MeshWarning" not in res.stderr and "load_mesh(" not in res.stderr  # no source lines
     report = json.loads(res.stdout)
     assert sorted(report["mesh_faults"]) == sorted(m.name for m in coll.meshes)
@@ -70,8 +80,9 @@ def test_long_in_memory_steps_show_progress(tmp_path):
     (tmp_path / "s").mkdir()
     for m in coll.meshes:
         save_mesh(m, tmp_path / "s" / f"{m.name}.off")
-    res = CliRunner().invoke(main, ["explore", str(tmp_path / "s"), "--roi", "ball:0:0.5", "--like", "sphere_02",
-                                    "-k", "8", "--json"])
+    res = CliRunner().invoke(
+        main, ["explore", str(tmp_path / "s"), "--roi", "ball:0:0.5", "--like", "sphere_02", "-k", "8", "--json"]
+    )
     assert res.exit_code == 0, res.output
     assert "differences: 100%" in res.stderr and "9/9" in res.stderr
     json.loads(res.stdout)  # progress goes to stderr only

@@ -37,8 +37,12 @@ def blob(subdivisions=3, bump=0.0, name="blob"):
     adds a smooth local bulge (a non-isometric deformation)."""
     v, f = icosphere(subdivisions)
     x, y, z = v.T
-    r = (1 + 0.25 * np.sin(2 * x + 0.5) * np.cos(1.5 * y - 0.3) + 0.15 * np.sin(3 * z + 1.1 * x)
-         + bump * np.exp(-8 * ((x - 0.6) ** 2 + (y - 0.5) ** 2 + (z - 0.6) ** 2)))
+    r = (
+        1
+        + 0.25 * np.sin(2 * x + 0.5) * np.cos(1.5 * y - 0.3)
+        + 0.15 * np.sin(3 * z + 1.1 * x)
+        + bump * np.exp(-8 * ((x - 0.6) ** 2 + (y - 0.5) ** 2 + (z - 0.6) ** 2))
+    )
     return Mesh(v * r[:, None] * np.array([1.3, 1.0, 0.8]), f, name=name)
 
 
@@ -73,8 +77,9 @@ def _store(collection, tmp_path, name="st", **kw):
     folder, _ = collection
     store = tmp_path / name
     kw.setdefault("matching", SMALL)
-    rep = compute_store(load_source(folder, maps="estimate"), store, k=K, workers=kw.pop("workers", 1),
-                        progress=False, **kw)
+    rep = compute_store(
+        load_source(folder, maps="estimate"), store, k=K, workers=kw.pop("workers", 1), progress=False, **kw
+    )
     return store, rep
 
 
@@ -123,8 +128,9 @@ def test_store_maps_equal_match_run_directly(collection, tmp_path):
 def test_other_matching_options_invalidate_members(collection, tmp_path):
     store, _ = _store(collection, tmp_path)
     changed = _changed_options(SMALL)
-    rep = compute_store(load_source(collection[0], maps="estimate"), store, k=K, workers=1, progress=False,
-                        matching=changed)
+    rep = compute_store(
+        load_source(collection[0], maps="estimate"), store, k=K, workers=1, progress=False, matching=changed
+    )
     assert set(rep["computed"]) >= {"a1", "a2", "a3"}
     assert open_store(store).parameters["matching"] == dataclasses.asdict(changed)
 
@@ -195,11 +201,14 @@ def test_manifest_estimate_with_landmarks(collection, tmp_path):
     for n in ("a1", "a2"):
         inv = np.argsort(truth[n])  # the vertex of n at each base vertex
         (lm / f"{n}.txt").write_text("\n".join(map(str, inv[base_lm])) + "\n")
-    p = _manifest(tmp_path, f"""
+    p = _manifest(
+        tmp_path,
+        f"""
         correspondence = "estimate"
         landmarks = "lm/{{name}}.txt"
         shapes = ["{folder}/a0.off", "{folder}/a1.off", "{folder}/a2.off"]
-    """)
+    """,
+    )
     src = load_source(p)
     assert src.kind == "estimate"
     e = src.correspondence("a1")
@@ -222,22 +231,28 @@ def test_manifest_estimate_with_landmarks(collection, tmp_path):
         compute_store(load_source(p), tmp_path / "st", k=K, workers=1, progress=False, matching=SMALL)
 
 
-@pytest.mark.parametrize("files, message", [
-    ({"a0": "5\n7\n", "a1": "5\n5\n"}, r"a1.txt: landmark file of 'a1': line 2 repeats vertex 5"),
-    ({"a0": "5\n7\n", "a1": "5\n99999\n"}, r"a1.txt: landmark file of 'a1': line 2 is 99999, outside"),
-    ({"a0": "5\n7\n", "a1": "5\nx\n"}, r"a1.txt: landmark file of 'a1': line 2 is 'x'"),
-])
+@pytest.mark.parametrize(
+    "files, message",
+    [
+        ({"a0": "5\n7\n", "a1": "5\n5\n"}, r"a1.txt: landmark file of 'a1': line 2 repeats vertex 5"),
+        ({"a0": "5\n7\n", "a1": "5\n99999\n"}, r"a1.txt: landmark file of 'a1': line 2 is 99999, outside"),
+        ({"a0": "5\n7\n", "a1": "5\nx\n"}, r"a1.txt: landmark file of 'a1': line 2 is 'x'"),
+    ],
+)
 def test_bad_landmark_files_name_the_file(collection, tmp_path, files, message):
     folder, _ = collection
     lm = tmp_path / "lm"
     lm.mkdir()
     for n, text in files.items():
         (lm / f"{n}.txt").write_text(text)
-    p = _manifest(tmp_path, f"""
+    p = _manifest(
+        tmp_path,
+        f"""
         correspondence = "estimate"
         landmarks = "lm/{{name}}.txt"
         shapes = ["{folder}/a0.off", "{folder}/a1.off"]
-    """)
+    """,
+    )
     with pytest.raises(SourceError, match=message):
         load_source(p).correspondence("a1")
 
@@ -245,15 +260,21 @@ def test_bad_landmark_files_name_the_file(collection, tmp_path, files, message):
 def test_manifest_errors(collection, tmp_path):
     folder, _ = collection
     (tmp_path / "a1.txt").write_text("3\n")
-    p = _manifest(tmp_path, f"""
+    p = _manifest(
+        tmp_path,
+        f"""
         correspondence = "estimate"
         shapes = ["{folder}/a0.off", {{ file = "{folder}/a1.off", landmarks = "a1.txt" }}]
-    """)
+    """,
+    )
     with pytest.raises(SourceError, match="the base 'a0' has none"):
         load_source(p)
-    p = _manifest(tmp_path, f"""
+    p = _manifest(
+        tmp_path,
+        f"""
         shapes = ["{folder}/a0.off", {{ file = "{folder}/a1.off", landmarks = "a1.txt" }}]
-    """)
+    """,
+    )
     with pytest.raises(SourceError, match="landmarks are used when maps are estimated"):
         load_source(p)
     with pytest.raises(SourceError, match="maps='guess' is unknown"):
@@ -268,8 +289,20 @@ def test_manifest_errors(collection, tmp_path):
 def test_cli_compute_maps_estimate_resumes(collection, tmp_path):
     folder, truth = collection
     store = tmp_path / "cli-store"
-    args = ["compute", str(folder), "--store", str(store), "--maps", "estimate", "-k", str(K), "--workers", "1",
-            "--quiet", "--json"]
+    args = [
+        "compute",
+        str(folder),
+        "--store",
+        str(store),
+        "--maps",
+        "estimate",
+        "-k",
+        str(K),
+        "--workers",
+        "1",
+        "--quiet",
+        "--json",
+    ]
     r = CliRunner().invoke(main, args)
     assert r.exit_code == 0, r.output
     import json
@@ -292,8 +325,9 @@ def test_cli_explore_source_with_estimated_maps(collection):
     v2 = int(np.argsort(truth["a2"])[truth["a1"][10]])  # the vertex of a2 at vertex 10 of a1 (both copies of a0)
     out = []
     for roi in ("ball:10:0.6@a1", f"ball:{v2}:0.6@a2"):
-        r = CliRunner().invoke(main, ["explore", str(folder), "--maps", "estimate", "-k", str(K), "--roi", roi,
-                                      "--like", "a3", "--json"])
+        r = CliRunner().invoke(
+            main, ["explore", str(folder), "--maps", "estimate", "-k", str(K), "--roi", roi, "--like", "a3", "--json"]
+        )
         assert r.exit_code == 0, r.output
         out.append(json.loads(r.stdout))  # progress goes to stderr
     assert out[0]["rois"][0]["n_base_vertices"] == out[1]["rois"][0]["n_base_vertices"] > 0

@@ -69,7 +69,9 @@ def test_demo_console_script(tmp_path):
     """The installed command runs as a user would type it."""
     res = subprocess.run(
         [sys.executable, "-m", "shapediffs.cli", "demo", "--out", str(tmp_path), "--no-plots", "--json"],
-        capture_output=True, text=True, timeout=300,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert res.returncode == 0, res.stderr
     summary = json.loads(res.stdout)

@@ -160,9 +160,7 @@ def test_transport_and_commutation_agree(lb3):
     D2 = area_difference(FunctionalMap.identity(BN, BK)).dense
     Gm = G.matrix
     # conjugation and the inverse-free form measure the same discrepancy
-    assert commutation_residual(D1, D2, G) == pytest.approx(
-        np.linalg.norm(Gm @ (D1 - transport(D2, G))), rel=1e-10
-    )
+    assert commutation_residual(D1, D2, G) == pytest.approx(np.linalg.norm(Gm @ (D1 - transport(D2, G))), rel=1e-10)
     # a difference transported exactly commutes
     D2_exact = Gm @ D1 @ np.linalg.inv(Gm)
     assert commutation_residual(D1, D2_exact, G) < 1e-9

@@ -62,8 +62,11 @@ def _tracked_files() -> list:
         res = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True)
     except (OSError, subprocess.CalledProcessError):  # not a git checkout: everything but build outputs
         skip = {"build", ".venv", ".git", "__pycache__", ".pytest_cache"}
-        return [p.relative_to(ROOT).as_posix() for p in ROOT.rglob("*")
-                if p.is_file() and not skip & set(p.relative_to(ROOT).parts)]
+        return [
+            p.relative_to(ROOT).as_posix()
+            for p in ROOT.rglob("*")
+            if p.is_file() and not skip & set(p.relative_to(ROOT).parts)
+        ]
     return [f for f in res.stdout.decode().split("\0") if f and (ROOT / f).is_file()]
 
 
@@ -105,12 +108,22 @@ def test_doc_shell_blocks_run_from_a_fresh_clone(doc, tmp_path):
     env["PATH"] = f"{bindir}{os.pathsep}{env.get('PATH', '')}"
     for i, code in enumerate(bash_blocks(doc), 1):
         script = for_the_test(code)
-        res = subprocess.run(["bash", "-euo", "pipefail", "-c", script], cwd=clone, env=env, capture_output=True,
-                             text=True, timeout=1200, check=False)
-        assert res.returncode == 0, (f"{doc.name}, bash block {i} failed (exit {res.returncode}):\n{script}\n"
-                                     f"--- stderr ---\n{res.stderr[-4000:]}")
+        res = subprocess.run(
+            ["bash", "-euo", "pipefail", "-c", script],
+            cwd=clone,
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=1200,
+            check=False,
+        )
+        assert res.returncode == 0, (
+            f"{doc.name}, bash block {i} failed (exit {res.returncode}):\n{script}\n"
+            f"--- stderr ---\n{res.stderr[-4000:]}"
+        )
     after = _snapshot(clone)
     changed = sorted(k for k in before if before[k] != after.get(k))
     created = sorted(set(after) - set(before))
-    assert not changed and not created, (f"{doc.name}: its commands wrote outside build/: changed {changed[:5]}, "
-                                         f"created {created[:5]}")
+    assert not changed and not created, (
+        f"{doc.name}: its commands wrote outside build/: changed {changed[:5]}, created {created[:5]}"
+    )

@@ -308,8 +308,17 @@ def test_info_fields(sphere):
     W, A = sphere
     res = eigs_laplacian(W, A, 30, solver="krylov")
     info = res.info
-    for key in ("n_solves", "n_factorizations", "degree", "block", "basis_dim",
-                "tau_cut", "cut_count", "certificate", "seconds"):
+    for key in (
+        "n_solves",
+        "n_factorizations",
+        "degree",
+        "block",
+        "basis_dim",
+        "tau_cut",
+        "cut_count",
+        "certificate",
+        "seconds",
+    ):
         assert key in info, key
     assert info["seconds"]["total"] > 0
     assert info["certificate"]["passed"]

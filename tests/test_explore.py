@@ -110,7 +110,7 @@ def test_base_descriptor_is_the_identity(spheres):
     ref = identity_descriptor(d.basis, rho)
     assert np.allclose(ref[: rho.size], rho)
     assert ref[rho.size] == 0  # R is zero on constants
-    assert np.allclose(ref[rho.size + 1:], rho[1:])
+    assert np.allclose(ref[rho.size + 1 :], rho[1:])
 
 
 def test_magnify_deviation_returns_three_times_the_bump(spheres):

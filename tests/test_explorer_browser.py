@@ -42,7 +42,9 @@ def chromium_path():
 
 @pytest.fixture(scope="module")
 def browser():
-    sync_api = pytest.importorskip("playwright.sync_api", reason="needs the playwright package (pip install -e .[test])")
+    sync_api = pytest.importorskip(
+        "playwright.sync_api", reason="needs the playwright package (pip install -e .[test])"
+    )
     exe = chromium_path()
     if exe is None:
         pytest.skip("needs Chromium: apt-get install chromium-headless-shell (or set SHAPEDIFFS_CHROMIUM)")
@@ -120,8 +122,10 @@ def test_paint_a_stroke_sort_click_pca_magnify_export(browser, served, tmp_path)
     # click a PCA point: that shape is shown
     page.locator("#p-pca").scroll_into_view_if_needed()
     page.click("#scatter circle[data-name='sphere_16']")
-    page.wait_for_function("window.explorer.state.selected === 'sphere_16' && "
-                           "window.explorer.state.cells.every(c => c.view)", timeout=60000)
+    page.wait_for_function(
+        "window.explorer.state.selected === 'sphere_16' && window.explorer.state.cells.every(c => c.view)",
+        timeout=60000,
+    )
     assert page.locator("#selname").inner_text() == "sphere_16"
     assert page.locator("#scatter circle.sel").get_attribute("data-name") == "sphere_16"
 
@@ -129,11 +133,14 @@ def test_paint_a_stroke_sort_click_pca_magnify_export(browser, served, tmp_path)
     page.select_option("#magmember", "sphere_05")
     page.fill("#factor", "2")
     page.dispatch_event("#factor", "input")
-    page.wait_for_function("window.explorer.state.mag && window.explorer.state.mag.member === 'sphere_05' "
-                           "&& window.explorer.idle()", timeout=60000)
+    page.wait_for_function(
+        "window.explorer.state.mag && window.explorer.state.mag.member === 'sphere_05' && window.explorer.idle()",
+        timeout=60000,
+    )
     mag = page.evaluate("window.explorer.state.mag.ranking.map(r => r.name)")
-    cli = cli_json(["explore", sph["store"], "--roi", f"vertices:{roi}", "--magnify", "sphere_05", "--factor", 2,
-                    "--top", 5])
+    cli = cli_json(
+        ["explore", sph["store"], "--roi", f"vertices:{roi}", "--magnify", "sphere_05", "--factor", 2, "--top", 5]
+    )
     assert mag == [r["name"] for r in cli["magnify"]["ranking"]]
     page.wait_for_timeout(300)
     page.screenshot(path=str(shots / "explorer_spheres_magnify.png"))
@@ -160,8 +167,10 @@ def test_bad_requests_from_the_page_show_an_error(browser, served):
     # clearing an empty region and exporting it: a message, no crash
     page.click("#exp-roi")
     assert "empty" in page.locator("#status").inner_text()
-    st = page.evaluate("fetch('/api/rank', {method: 'POST', body: '{\"regions\": [[-1]]}'})"
-                       ".then(r => r.json().then(j => [r.status, j.error]))")
+    st = page.evaluate(
+        "fetch('/api/rank', {method: 'POST', body: '{\"regions\": [[-1]]}'})"
+        ".then(r => r.json().then(j => [r.status, j.error]))"
+    )
     assert st[0] == 400 and "out of range" in st[1]
     page.close()
 
@@ -169,9 +178,13 @@ def test_bad_requests_from_the_page_show_an_error(browser, served):
 #: real collections: source (a folder or a manifest written in the test), the meshes' up axis, a view direction
 REAL = {
     "horse": {"folder": "horse_poses", "manifest": None, "up": "y", "view": [1.0, 0.15, 0.0]},
-    "scape": {"folder": "SCAPE_a_test_DUOFM", "up": "x", "view": [0.0, 0.15, 1.0],
-                  "manifest": 'correspondence = "template"\none_based = true\nmap = "{root}/corres/{{name}}.vts"\n'
-                           'shapes = ["{root}/mesh0*.off"]\n'},
+    "scape": {
+        "folder": "SCAPE_a_test_DUOFM",
+        "up": "x",
+        "view": [0.0, 0.15, 1.0],
+        "manifest": 'correspondence = "template"\none_based = true\nmap = "{root}/corres/{{name}}.vts"\n'
+        'shapes = ["{root}/mesh0*.off"]\n',
+    },
 }
 
 
@@ -221,8 +234,9 @@ def test_real_collection(browser, tmp_path, name):
         page.screenshot(path=str(shots / f"explorer_{name}_ranking.png"))
         # the variability map on the base, and the shape space with the most changed shape picked
         page.select_option("#show", "variability:conformal")
-        page.wait_for_function("document.getElementById('legend').textContent.startsWith('conformal variability')",
-                               timeout=60000)
+        page.wait_for_function(
+            "document.getElementById('legend').textContent.startsWith('conformal variability')", timeout=60000
+        )
         page.locator("#p-pca").scroll_into_view_if_needed()
         page.click(f"#scatter circle[data-name='{ranked[0]}']")
         page.wait_for_function("window.explorer.state.cells.every(c => c.view)", timeout=120000)
@@ -250,10 +264,12 @@ def test_analogies_panel_with_a_second_store(browser, tmp_path_factory, tmp_path
         rows = page.eval_on_selector_all("#analogies tr[data-name]", "els => els.map(e => e.dataset.name)")
         assert sorted(rows) == sorted(app.ex.names)
         pairs = page.eval_on_selector_all(
-            "#analogies tr[data-name]", "els => els.map(e => [e.children[1].innerText, e.children[2].innerText])")
+            "#analogies tr[data-name]", "els => els.map(e => [e.children[1].innerText, e.children[2].innerText])"
+        )
         assert all(a.strip() == b.strip() for a, b in pairs)  # every shape matched to itself
-        page.wait_for_function("window.explorer.state.cells.length >= 24 && "
-                               "window.explorer.state.cells.every(c => c.view)", timeout=60000)
+        page.wait_for_function(
+            "window.explorer.state.cells.length >= 24 && window.explorer.state.cells.every(c => c.view)", timeout=60000
+        )
         page.locator("#p-analogy").scroll_into_view_if_needed()
         page.wait_for_timeout(300)
         page.screenshot(path=str(_shots_dir(tmp_path) / "explorer_spheres_analogies.png"))

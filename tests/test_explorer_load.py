@@ -76,16 +76,18 @@ def test_twenty_clients_painting_at_once(server):
     def client(c):
         try:
             for i in range(STROKES):
-                st, res = _request(port, "POST", "/api/paint",
-                                   {"region": [], "points": _stroke(app, c, i), "radius": 0.25})
+                st, res = _request(
+                    port, "POST", "/api/paint", {"region": [], "points": _stroke(app, c, i), "radius": 0.25}
+                )
                 assert st == 200, res
                 assert res["region"] == expected[c, i][0]
                 st, res = _request(port, "POST", "/api/rank", {"regions": [res["region"]], "order": "different"})
                 assert st == 200, res
                 exp = expected[c, i][1]["ranking"]
                 assert [r["name"] for r in res["ranking"]] == [r["name"] for r in exp]
-                np.testing.assert_allclose([r["distance"] for r in res["ranking"]], [r["distance"] for r in exp],
-                                           rtol=1e-12, atol=1e-15)
+                np.testing.assert_allclose(
+                    [r["distance"] for r in res["ranking"]], [r["distance"] for r in exp], rtol=1e-12, atol=1e-15
+                )
                 assert len(res["values"]) == app.ex.n_vertices
         except Exception as exc:  # noqa: BLE001 (reported below, with the client)
             errors.append((c, repr(exc)))
@@ -118,8 +120,12 @@ def test_malformed_requests_get_an_error_and_the_server_goes_on(server):
         ("/api/paint", {"region": [], "points": [[1, 0, 0]], "radius": "big"}, 400, "number"),
         ("/api/paint", {"region": [], "seed": [1, "a", 0], "radius": 0.1}, 400, "seed"),
         ("/api/magnify", {"regions": [[1, 2]], "member": "sphere_02", "factor": 1e9}, 400, "factor"),
-        ("/api/interpolate", {"regions": [[1, 2]], "from": "sphere_01", "to": "sphere_02", "steps": 10**6},
-         400, "steps"),
+        (
+            "/api/interpolate",
+            {"regions": [[1, 2]], "from": "sphere_01", "to": "sphere_02", "steps": 10**6},
+            400,
+            "steps",
+        ),
         ("/api/ply", {"what": "/etc/passwd"}, 400, "what"),
         ("/api/nothing", {}, 404, "no such endpoint"),
     ]
@@ -163,8 +169,12 @@ def _serve(args, timeout=60):
     import subprocess
     import sys
 
-    proc = subprocess.Popen([sys.executable, "-m", "shapediffs.cli", "serve", *map(str, args), "--port", "0"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "shapediffs.cli", "serve", *map(str, args), "--port", "0"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     lines, t0 = [], time.monotonic()
     while time.monotonic() - t0 < timeout:
         line = proc.stdout.readline()
@@ -201,10 +211,12 @@ def test_serve_command_errors_are_one_line(server, tmp_path):
     from shapediffs.cli import main
 
     store = server["sph"]["store"]
-    for args, msg in ((["serve", str(tmp_path / "nothing.zarr")], "no shapediffs store here"),
-                      (["serve"], "give a STORE or --demo DIR"),
-                      (["serve", store, "--second", str(tmp_path / "none.zarr")], "no shapediffs store here"),
-                      (["serve", store, "--port", str(server["port"])], "is in use")):
+    for args, msg in (
+        (["serve", str(tmp_path / "nothing.zarr")], "no shapediffs store here"),
+        (["serve"], "give a STORE or --demo DIR"),
+        (["serve", store, "--second", str(tmp_path / "none.zarr")], "no shapediffs store here"),
+        (["serve", store, "--port", str(server["port"])], "is in use"),
+    ):
         res = CliRunner().invoke(main, args)
         assert res.exit_code != 0 and msg in res.output and "Traceback" not in res.output, (args, res.output)
 

@@ -50,8 +50,9 @@ def _assert_rows(ours, theirs):
     np.testing.assert_allclose([r["distance"] for r in ours], [r["distance"] for r in theirs], rtol=1e-9, atol=1e-12)
 
 
-@pytest.mark.parametrize("weights,flags", [((1, 1), []), ((1, 0), ["--conformal-weight", 0]),
-                                           ((0, 1), ["--area-weight", 0])])
+@pytest.mark.parametrize(
+    "weights,flags", [((1, 1), []), ((1, 0), ["--conformal-weight", 0]), ((0, 1), ["--area-weight", 0])]
+)
 def test_rank_is_explore_like(ex, sph, tmp_path, weights, flags):
     reg = _ball(ex, sph["bump1"], 0.5)
     roi = _roi_file(tmp_path, reg)
@@ -65,8 +66,22 @@ def test_faceted_sort_two_regions_is_explore(ex, sph, tmp_path):
     r1, r2 = _ball(ex, sph["bump1"], 0.5), _ball(ex, sph["bump2"], 0.5)
     f1, f2 = _roi_file(tmp_path, r1, "a.txt"), _roi_file(tmp_path, r2, "b.txt")
     for combine in ("sum", "max"):
-        cli = cli_json(["explore", sph["store"], "--roi", f"vertices:{f1}", "--roi", f"vertices:{f2}",
-                        "--like", "sphere_11", "--combine", combine, "--top", 0])
+        cli = cli_json(
+            [
+                "explore",
+                sph["store"],
+                "--roi",
+                f"vertices:{f1}",
+                "--roi",
+                f"vertices:{f2}",
+                "--like",
+                "sphere_11",
+                "--combine",
+                combine,
+                "--top",
+                0,
+            ]
+        )
         ours = ex.rank([r1.tolist(), r2.tolist()], like="sphere_11", combine=combine)
         _assert_rows(ours["ranking"], cli["similar"]["ranking"])
     # similar along both bumps: sphere_11 itself, then its grid neighbours
@@ -82,8 +97,9 @@ def test_stroke_over_bump_ranks_the_largest_bumps_first(ex, sph, tmp_path):
     res = ex.rank([reg.tolist()], order="different")
     top = _names(res["ranking"][:4])
     assert {row(n) for n in top} == {3}
-    cli = cli_json(["explore", sph["store"], "--roi", f"vertices:{_roi_file(tmp_path, reg)}", "--like", ex.base,
-                    "--top", 0])
+    cli = cli_json(
+        ["explore", sph["store"], "--roi", f"vertices:{_roi_file(tmp_path, reg)}", "--like", ex.base, "--top", 0]
+    )
     _assert_rows(res["ranking"], cli["similar"]["ranking"][::-1])
     assert res["ranking"][-1]["name"] == ex.base and res["ranking"][-1]["distance"] == pytest.approx(0, abs=1e-12)
 
@@ -103,8 +119,9 @@ def test_paint_and_erase_are_balls_on_the_full_mesh(ex, sph):
 def test_magnify_and_interpolate_are_explore(ex, sph, tmp_path):
     reg = _ball(ex, sph["bump1"], 0.5)
     roi = _roi_file(tmp_path, reg)
-    cli = cli_json(["explore", sph["store"], "--roi", f"vertices:{roi}", "--magnify", "sphere_05", "--factor", 2,
-                    "--top", 0])
+    cli = cli_json(
+        ["explore", sph["store"], "--roi", f"vertices:{roi}", "--magnify", "sphere_05", "--factor", 2, "--top", 0]
+    )
     ours = ex.magnify([reg.tolist()], "sphere_05", 2.0)
     _assert_rows(ours["ranking"], cli["magnify"]["ranking"])
     assert row(ours["ranking"][0]["name"]) == 2  # twice the bump growth of row 1
@@ -112,12 +129,19 @@ def test_magnify_and_interpolate_are_explore(ex, sph, tmp_path):
     v = ours["values"]
     assert v.shape == (ex.n_vertices,) and v[sph["bump1"]] > 0.5 * v.max() > 0
     assert abs(v[sph["bump2"]]) < 0.1 * v.max()
-    cli = cli_json(["explore", sph["store"], "--roi", f"vertices:{roi}", "--interpolate", "sphere_01", "sphere_13",
-                    "--steps", 4])
+    cli = cli_json(
+        ["explore", sph["store"], "--roi", f"vertices:{roi}", "--interpolate", "sphere_01", "sphere_13", "--steps", 4]
+    )
     it = ex.interpolate([reg.tolist()], "sphere_01", "sphere_13", 4)
-    assert [(r["step"], r["name"]) for r in it["shapes"]] == [(r["step"], r["name"]) for r in cli["interpolate"]["shapes"]]
-    np.testing.assert_allclose([r["distance"] for r in it["shapes"]], [r["distance"] for r in cli["interpolate"]["shapes"]],
-                               rtol=1e-9, atol=1e-12)
+    assert [(r["step"], r["name"]) for r in it["shapes"]] == [
+        (r["step"], r["name"]) for r in cli["interpolate"]["shapes"]
+    ]
+    np.testing.assert_allclose(
+        [r["distance"] for r in it["shapes"]],
+        [r["distance"] for r in cli["interpolate"]["shapes"]],
+        rtol=1e-9,
+        atol=1e-12,
+    )
     assert np.allclose(it["values"][0], 0, atol=1e-9)  # the base itself: no change
 
 
@@ -267,9 +291,25 @@ def test_a_store_being_computed_is_read_consistently(sph, tmp_path):
     coll = sphere_bumps(6, subdivisions=4)  # 36 shapes of 2562 vertices: long enough to be caught half written
     for m in coll.meshes:
         save_mesh(m, source / f"{m.name}.off")
-    proc = subprocess.Popen([sys.executable, "-m", "shapediffs.cli", "compute", str(source), "--store",
-                             str(store), "-k", "30", "--workers", "1", "-q"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "shapediffs.cli",
+            "compute",
+            str(source),
+            "--store",
+            str(store),
+            "-k",
+            "30",
+            "--workers",
+            "1",
+            "-q",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     V = coll.meshes[0].vertices
     reg = np.flatnonzero(V @ [1.0, 0, 0] > 0.9).tolist()  # around bump one
     snapshots, app, t0 = [], None, time.monotonic()

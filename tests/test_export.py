@@ -44,11 +44,18 @@ def test_local_distortion_identities():
 
 def test_export_writes_npz_and_ply_that_read_back(store, tmp_path):
     out = tmp_path / "exp"
-    res = json.loads(_ok("export", store, "--out", out, "--roi", "ball:0:0.6", "--distortion", "sphere_05",
-                         "--json").stdout)
+    res = json.loads(
+        _ok("export", store, "--out", out, "--roi", "ball:0:0.6", "--distortion", "sphere_05", "--json").stdout
+    )
     files = {f["file"] for f in res["files"]}
-    assert files == {"differences.npz", "variability_area.ply", "variability_conformal.ply", "region_1.ply",
-                     "distortion_area_sphere_05.ply", "distortion_conformal_sphere_05.ply"}
+    assert files == {
+        "differences.npz",
+        "variability_area.ply",
+        "variability_conformal.ply",
+        "region_1.ply",
+        "distortion_area_sphere_05.ply",
+        "distortion_conformal_sphere_05.ply",
+    }
     assert json.loads((out / "export.json").read_text()) == res
     st = open_store(store)
     ds = st.differences()
@@ -59,8 +66,10 @@ def test_export_writes_npz_and_ply_that_read_back(store, tmp_path):
         np.testing.assert_array_equal(back["conformal"][n], ds.conformal[i].dense)
     base = st.base_mesh()
     var = json.loads(_ok("variability", store, "--kind", "conformal", "--json").stdout)["values"]
-    for name, values in (("variability_conformal.ply", var),
-                         ("distortion_area_sphere_05.ply", local_distortion(ds.area[ds.index("sphere_05")]))):
+    for name, values in (
+        ("variability_conformal.ply", var),
+        ("distortion_area_sphere_05.ply", local_distortion(ds.area[ds.index("sphere_05")])),
+    ):
         ply = trimesh.load(out / name, process=False)
         np.testing.assert_allclose(ply.vertices, base.vertices, atol=1e-6)  # float32 in the file, base order
         np.testing.assert_array_equal(ply.faces, base.faces)

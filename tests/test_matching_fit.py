@@ -238,7 +238,7 @@ def test_operator_blocks_do_not_change_the_operators(monkeypatch):
     whole = (energy_module.orientation_operators(phi, mesh, d), energy_module.multiplication_operators(phi, a, d))
     monkeypatch.setattr(energy_module, "_CHUNK_BYTES", 8 * mesh.n_vertices * 12 * 2)  # 2 descriptors per block
     blocks = (energy_module.orientation_operators(phi, mesh, d), energy_module.multiplication_operators(phi, a, d))
-    for x, y in zip(whole, blocks):
+    for x, y in zip(whole, blocks, strict=False):
         assert np.allclose(x, y, rtol=1e-13, atol=1e-15 * np.abs(x).max())
     # the multiplication operators are Phi^T A diag(f) Phi
     assert np.allclose(whole[1][4], phi.T @ (a[:, None] * d[:, 4:5] * phi), rtol=1e-12)

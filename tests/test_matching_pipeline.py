@@ -45,8 +45,9 @@ def test_permuted_copy_is_matched_exactly(bunny):
 def test_every_refinement_matches_a_permuted_copy(bunny, refine):
     copy, perm = permuted_copy(bunny, seed=3)
     BM, BN = lb_basis(bunny, 60), lb_basis(copy, 60)
-    res = match(bunny, copy, options=MatchOptions(refine=refine, descriptor_k=60, k_final=60),
-                source_basis=BM, target_basis=BN)
+    res = match(
+        bunny, copy, options=MatchOptions(refine=refine, descriptor_k=60, k_final=60), source_basis=BM, target_basis=BN
+    )
     assert res.source_basis is BM and res.target_basis is BN
     assert np.array_equal(res.p2p, perm)
 
@@ -74,7 +75,10 @@ def test_faust_pair_different_sizes_no_flip():
     assert M.n_vertices != N.n_vertices
     res = match(M, N)
     ev = evaluate_vts(
-        M, res.p2p, read_vts(folder / "corres" / f"{a}.vts"), read_vts(folder / "corres" / f"{b}.vts"),
+        M,
+        res.p2p,
+        read_vts(folder / "corres" / f"{a}.vts"),
+        read_vts(folder / "corres" / f"{b}.vts"),
         sym_source=read_vts(folder / "corres" / f"{a}.sym.vts"),
     )
     assert ev.errors.mean() < 0.03

@@ -122,10 +122,7 @@ def test_stl_from_trimesh_ascii(tmp_path):
 
 def test_off_polygons_are_triangulated_in_order(tmp_path):
     # a quad, then a triangle, then a pentagon (convex), all in one file
-    body = (
-        "0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n3 1 0\n2.5 2 0\n1.5 2 0\n"
-        "4 0 1 2 3\n3 1 4 2\n5 4 5 6 7 2\n"
-    )
+    body = "0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n3 1 0\n2.5 2 0\n1.5 2 0\n4 0 1 2 3\n3 1 4 2\n5 4 5 6 7 2\n"
     p = write(tmp_path, "poly.off", off(8, 3, body))
     m = load_mesh(p)
     np.testing.assert_array_equal(
@@ -211,11 +208,13 @@ BAD_FILES = {
     ),
     "coincident.off": (off(4, 2, "0 0 0\n1 0 0\n0 1 0\n1 0 0\n" + F_OK), r"zero area.*first: face 1.*validate=False"),
     "unreferenced.off": (
-        off(5, 2, "9 9 9\n" + SQUARE_VTXT + "3 1 2 3\n3 2 4 3\n"), r"1 vertex not used by any face \(first: vertex 0\)"
+        off(5, 2, "9 9 9\n" + SQUARE_VTXT + "3 1 2 3\n3 2 4 3\n"),
+        r"1 vertex not used by any face \(first: vertex 0\)",
     ),
     "binary.off": ("OFF BINARY\n", "unsupported OFF variant"),
     "comment_range.off": (
-        "# c\nOFF\n4 2 0\n\n" + SQUARE_VTXT + "3 0 1 2\n3 1 4 2\n", r"line 10: face 1 refers to vertex 4"
+        "# c\nOFF\n4 2 0\n\n" + SQUARE_VTXT + "3 0 1 2\n3 1 4 2\n",
+        r"line 10: face 1 refers to vertex 4",
     ),
     "crlf_short.off": (off(4, 2, "0 0 0\r\n1 0\r\n0 1 0\n1 1 0\n" + F_OK), "line 4.*vertex 1 has 2 coordinates"),
     "range.obj": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n", r"line 4: face 0 refers to vertex 4.*1-based"),
@@ -579,9 +578,7 @@ def test_validation_is_fast():
     k = 316
     u, w = np.meshgrid(np.arange(k), np.arange(k), indexing="ij")
     th, ph = 2 * np.pi * u / k, 2 * np.pi * w / k
-    v = np.stack(
-        [(2 + np.cos(ph)) * np.cos(th), (2 + np.cos(ph)) * np.sin(th), np.sin(ph)], -1
-    ).reshape(-1, 3)
+    v = np.stack([(2 + np.cos(ph)) * np.cos(th), (2 + np.cos(ph)) * np.sin(th), np.sin(ph)], -1).reshape(-1, 3)
 
     def idx(a, b):
         return (a % k) * k + (b % k)

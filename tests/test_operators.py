@@ -144,8 +144,9 @@ def test_stiffness_from_a_cached_pattern_equals_assembly():
     f[2] = f[2, [1, 2, 0]]  # and a rotated face
     c = Mesh(a.vertices, f)
     assert c.triangulation_key != a.triangulation_key
-    np.testing.assert_allclose(laplacian_operators(c).stiffness.toarray(),
-                               laplacian_operators(a).stiffness.toarray(), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(
+        laplacian_operators(c).stiffness.toarray(), laplacian_operators(a).stiffness.toarray(), rtol=0, atol=1e-14
+    )
 
 
 @pytest.mark.parametrize("scale", [1e-100, 1e100])

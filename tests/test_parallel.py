@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
 from conftest import shared_data, store_contents
+
 from shapediffs.cli import main
 from shapediffs.parallel import compute_store, default_workers
 
@@ -107,8 +107,19 @@ def test_dask_local_cluster_equals_serial(horses, serial_store, eig_cache, tmp_p
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         # the scheduler address through the environment, as a user of a cluster would set it
         res = CliRunner().invoke(
-            main, ["compute", str(horses), "--store", str(store), "-k", K, "--cache-dir", str(eig_cache),
-                   "--json", "--quiet"],
+            main,
+            [
+                "compute",
+                str(horses),
+                "--store",
+                str(store),
+                "-k",
+                K,
+                "--cache-dir",
+                str(eig_cache),
+                "--json",
+                "--quiet",
+            ],
             env={"DASK_SCHEDULER_ADDRESS": cluster.scheduler_address},
         )
         assert res.exit_code == 0, res.output
@@ -124,7 +135,9 @@ def test_killed_run_resumes_and_recomputes_only_missing(horses, serial_store, ei
     store = tmp_path / "k.zarr"
     proc = subprocess.Popen(
         _cli("compute", horses, "--store", store, "-k", K, "--workers", 1, "--cache-dir", eig_cache, "--quiet"),
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
     )
     try:
         deadline = time.time() + 120
@@ -152,7 +165,9 @@ def test_killed_worker_fails_cleanly_and_resumes(horses, serial_store, eig_cache
     store = tmp_path / "w.zarr"
     proc = subprocess.Popen(
         _cli("compute", horses, "--store", store, "-k", K, "--workers", 2, "--cache-dir", eig_cache, "--quiet"),
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
     )
     try:
         deadline = time.time() + 120
@@ -161,8 +176,9 @@ def test_killed_worker_fails_cleanly_and_resumes(horses, serial_store, eig_cache
             assert proc.poll() is None, f"compute ended before a worker was killed: {proc.stderr.read().decode()}"
             assert time.time() < deadline, "no shape was written within 120 s"
             if _complete(store):
-                workers = [c for c in psutil.Process(proc.pid).children()
-                           if "resource_tracker" not in " ".join(c.cmdline())]
+                workers = [
+                    c for c in psutil.Process(proc.pid).children() if "resource_tracker" not in " ".join(c.cmdline())
+                ]
                 victim = workers[0] if workers else None
             time.sleep(0.005)
         victim.kill()
@@ -199,7 +215,7 @@ def test_in_memory_workers_equal_serial(option, tmp_path):
     par = compute_differences(paths, workers=2, **kw)
     assert par.names == ref.names == [p.stem for p in paths] and par.base == ref.base
     for kind in ("area", "conformal"):
-        for a, b in zip(getattr(par, kind), getattr(ref, kind)):
+        for a, b in zip(getattr(par, kind), getattr(ref, kind), strict=False):
             assert a.target == b.target
             np.testing.assert_allclose(a.dense, b.dense, rtol=0, atol=1e-12 * max(1.0, np.abs(b.dense).max()))
     if option != "hat":  # and the meshes given as objects, not paths

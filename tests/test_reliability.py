@@ -112,8 +112,9 @@ def _assert_gone(procs, what):
 
 
 def _start_with_workers(horses, store, eig_cache, *extra):
-    proc = _popen(_cli("compute", horses, "--store", store, "-k", K, "--workers", 2, "--cache-dir", eig_cache,
-                       "--quiet", *extra))
+    proc = _popen(
+        _cli("compute", horses, "--store", store, "-k", K, "--workers", 2, "--cache-dir", eig_cache, "--quiet", *extra)
+    )
     try:
         _wait_for(lambda: len(_workers_of(proc.pid)) >= 2 and _complete(store), proc, "a shape was written")
     except BaseException:
@@ -163,20 +164,26 @@ def test_sigkill_of_a_script_takes_in_memory_workers_down(tmp_path):
     """compute_differences(workers=2) from a script: SIGKILL of the script ends its workers."""
     paths = _spheres(tmp_path / "s", n=3, subdivisions=4)
     script = tmp_path / "run.py"
-    script.write_text(textwrap.dedent(f"""
+    script.write_text(
+        textwrap.dedent(f"""
         from shapediffs.collection import compute_differences
 
         if __name__ == "__main__":
             for _ in range(100):
                 compute_differences({[str(p) for p in paths]!r}, option="lb", k=30, k_target=90, workers=2)
-    """))
+    """)
+    )
     # no pipes: surviving workers would hold them open
-    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, str(script)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
     workers = []
     try:
-        _wait_for(lambda: len([c for c in _workers_of(proc.pid) if "resource_tracker" not in " ".join(c.cmdline())])
-                  >= 2, None, "the workers started")
+        _wait_for(
+            lambda: len([c for c in _workers_of(proc.pid) if "resource_tracker" not in " ".join(c.cmdline())]) >= 2,
+            None,
+            "the workers started",
+        )
         workers = _workers_of(proc.pid)
         time.sleep(0.5)
     finally:
@@ -196,7 +203,10 @@ def test_second_writer_is_refused_while_the_first_runs(horses, eig_cache, tmp_pa
     try:
         second = subprocess.run(
             _cli("compute", horses, "--store", store, "-k", 12, "--overwrite", "--workers", 1, "--quiet"),
-            capture_output=True, text=True, timeout=WAIT, check=False,
+            capture_output=True,
+            text=True,
+            timeout=WAIT,
+            check=False,
         )
         out, err = first.communicate(timeout=WAIT)
     finally:
@@ -219,11 +229,32 @@ def test_simultaneous_starts_one_runs_one_is_refused(horses, eig_cache, tmp_path
     store = tmp_path / "s.zarr"
     go = tmp_path / "go"
     # both processes import everything, then wait for one signal: they start compute within a millisecond
-    starter = ("import os, sys, time\nfrom shapediffs.cli import main\nimport shapediffs.parallel\n"
-               f"while not os.path.exists({str(go)!r}):\n    time.sleep(0.001)\nmain(sys.argv[1:])\n")
-    procs = [_popen([sys.executable, "-c", starter, "compute", str(horses), "--store", str(store), "-k", str(K),
-                     "--workers", "1", "--cache-dir", str(eig_cache), "--quiet", *extra])
-             for extra in ((), ("--basis", "lb", "--overwrite"))]
+    starter = (
+        "import os, sys, time\nfrom shapediffs.cli import main\nimport shapediffs.parallel\n"
+        f"while not os.path.exists({str(go)!r}):\n    time.sleep(0.001)\nmain(sys.argv[1:])\n"
+    )
+    procs = [
+        _popen(
+            [
+                sys.executable,
+                "-c",
+                starter,
+                "compute",
+                str(horses),
+                "--store",
+                str(store),
+                "-k",
+                str(K),
+                "--workers",
+                "1",
+                "--cache-dir",
+                str(eig_cache),
+                "--quiet",
+                *extra,
+            ]
+        )
+        for extra in ((), ("--basis", "lb", "--overwrite"))
+    ]
     time.sleep(3)  # both imported (a late one still finds the first run holding the lock: it runs for seconds)
     go.touch()
     try:
@@ -248,8 +279,9 @@ def test_stale_lock_is_taken_over_and_readers_need_no_lock(tmp_path):
 
     paths = _spheres(tmp_path / "s")
     store = tmp_path / "x.zarr"
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True,
-                          check=True)
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True, check=True
+    )
     pid = int(dead.stdout)
     assert not psutil.pid_exists(pid)
     import socket
@@ -328,13 +360,16 @@ def test_input_edited_during_compute_is_never_stored_under_the_old_hash(which, t
 def test_worker_death_message_names_the_guard_only_when_it_is_the_cause(tmp_path):
     paths = _spheres(tmp_path / "s", n=2, subdivisions=3)
     unguarded = tmp_path / "unguarded.py"
-    unguarded.write_text(textwrap.dedent(f"""
+    unguarded.write_text(
+        textwrap.dedent(f"""
         from shapediffs.collection import compute_differences
         compute_differences({[str(p) for p in paths]!r}, option="lb-hat", k=8, workers=2)
-    """))
+    """)
+    )
     # a guarded script whose workers are killed (as by the OOM killer) while they start
     guarded = tmp_path / "guarded.py"
-    guarded.write_text(textwrap.dedent(f"""
+    guarded.write_text(
+        textwrap.dedent(f"""
         import os, signal
         from shapediffs.parallel import compute_store
         from shapediffs.sources import Source, load_source
@@ -350,7 +385,8 @@ def test_worker_death_message_names_the_guard_only_when_it_is_the_cause(tmp_path
             s = load_source({str(paths[0].parent)!r})
             src = Doomed(s.path, s.names, s.base, s.kind, s.one_based, s.mesh_files)
             compute_store(src, {str(tmp_path / "g.zarr")!r}, k=8, workers=2, progress=False)
-    """))
+    """)
+    )
     errs = {}
     for script in (unguarded, guarded):
         r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=WAIT, check=False)
@@ -371,8 +407,9 @@ def test_dask_scheduler_dying_mid_run_is_one_line_and_says_resume(horses, eig_ca
     sched = _popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"])
     worker = _popen([dask, "worker", addr, "--nthreads", "1", "--nworkers", "1", "--no-dashboard"])
     store = tmp_path / "d.zarr"
-    run = _popen(_cli("compute", horses, "--store", store, "-k", K, "--scheduler", addr, "--cache-dir", eig_cache,
-                      "--quiet"))
+    run = _popen(
+        _cli("compute", horses, "--store", store, "-k", K, "--scheduler", addr, "--cache-dir", eig_cache, "--quiet")
+    )
     try:
         _wait_for(lambda: _complete(store), run, "a shape was written on the cluster")
         os.killpg(sched.pid, signal.SIGKILL)
@@ -393,8 +430,11 @@ def test_shape_named_like_a_store_file(tmp_path):
     paths = _spheres(tmp_path / "s")
     manifest = tmp_path / "s" / "c.toml"
     names = ["shapes", "zarr.json", ".zgroup", "zarr.json.lock"]  # after a first shape, as on a folder of meshes
-    manifest.write_text("shapes = [\n" + "".join(f'  {{ name = "{n}", file = "{p.name}" }},\n'
-                                                  for n, p in zip(names, paths)) + "]\n")
+    manifest.write_text(
+        "shapes = [\n"
+        + "".join(f'  {{ name = "{n}", file = "{p.name}" }},\n' for n, p in zip(names, paths, strict=False))
+        + "]\n"
+    )
     store = tmp_path / "z.zarr"
     rep = compute_store(manifest, store, k=8, workers=1, progress=False)
     assert rep["computed"] == names
@@ -437,8 +477,22 @@ def test_k_target_smaller_than_k_is_refused(tmp_path):
     with pytest.raises(ValueError, match=r"k_target=5 is smaller than k=10"):
         member_differences(B, N, option="lb", k_target=5)
     assert member_differences(B, N, option="lb", k_target=12)[0].size == 10  # k of the options is not B's
-    res = CliRunner().invoke(main, ["compute", str(paths[0].parent), "--store", str(tmp_path / "c.zarr"),
-                                    "--basis", "lb", "-k", "10", "--k-target", "5", "--quiet"])
+    res = CliRunner().invoke(
+        main,
+        [
+            "compute",
+            str(paths[0].parent),
+            "--store",
+            str(tmp_path / "c.zarr"),
+            "--basis",
+            "lb",
+            "-k",
+            "10",
+            "--k-target",
+            "5",
+            "--quiet",
+        ],
+    )
     assert res.exit_code == 1 and "Traceback" not in res.output
     assert "--k-target" in res.output and "k_target=5 is smaller than k=10" in res.output
 
@@ -504,8 +558,10 @@ def test_disk_full_names_the_store_and_says_resume(tmp_path, monkeypatch):
 
 def test_manifest_with_a_byte_order_mark(tmp_path):
     paths = _spheres(tmp_path / "s")
-    for suffix, text in ((".toml", 'shapes = ["*.off"]\nbase = "sphere_02"\n'),
-                         (".yaml", 'shapes: ["*.off"]\nbase: sphere_02\n')):
+    for suffix, text in (
+        (".toml", 'shapes = ["*.off"]\nbase = "sphere_02"\n'),
+        (".yaml", 'shapes: ["*.off"]\nbase: sphere_02\n'),
+    ):
         manifest = tmp_path / "s" / f"c{suffix}"
         manifest.write_bytes(b"\xef\xbb\xbf" + text.encode())
         src = load_source(manifest)
@@ -520,8 +576,13 @@ def test_comment_lines_in_map_files_are_skipped(tmp_path):
         np.savetxt(p.with_suffix(".txt"), T if p != paths[0] else np.arange(162), fmt="%d")
     f = paths[1].with_suffix(".txt")
     lines = f.read_text().splitlines()
-    f.write_text("# map sphere_02 -> sphere_01, 0-based\n" + "\n".join(lines[:5]) + "\n  # halfway\n"
-                 + "\n".join(lines[5:]) + "\n# end\n")
+    f.write_text(
+        "# map sphere_02 -> sphere_01, 0-based\n"
+        + "\n".join(lines[:5])
+        + "\n  # halfway\n"
+        + "\n".join(lines[5:])
+        + "\n# end\n"
+    )
     manifest = tmp_path / "s" / "c.toml"
     manifest.write_text('correspondence = "p2p"\nmap = "{name}.txt"\nshapes = ["*.off"]\n')
     np.testing.assert_array_equal(load_source(manifest).correspondence(paths[1].stem), T)

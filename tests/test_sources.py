@@ -13,8 +13,8 @@ import textwrap
 import numpy as np
 import pytest
 import scipy.sparse as sp
-
 from conftest import shared_data
+
 from shapediffs import Mesh, load_mesh, save_mesh
 from shapediffs.collection import base_basis, member_differences
 from shapediffs.datasets import icosphere, sphere_bumps
@@ -71,8 +71,9 @@ def test_folder_identical_horse(tmp_path, eig_cache):
     for n in ("3", "5", "8"):
         shutil.copy(data / f"{n}.obj", tmp_path / "m" / f"{n}.obj")
     man = tmp_path / "horses.toml"
-    man.write_text('base = "5"\nshapes = ["m/8.obj", "m/3.obj", {name = "five", file = "m/5.obj"}]\n'
-                   'correspondence = "identical"\n')
+    man.write_text(
+        'base = "5"\nshapes = ["m/8.obj", "m/3.obj", {name = "five", file = "m/5.obj"}]\ncorrespondence = "identical"\n'
+    )
     with pytest.raises(SourceError, match="'5' is not one of the shapes"):
         load_source(man)
     man.write_text(man.read_text().replace('base = "5"', 'base = "five"'))
@@ -93,12 +94,14 @@ def test_folder_identical_horse(tmp_path, eig_cache):
 def test_template_vts_one_based_scape(tmp_path, eig_cache):
     data = shared_data("SCAPE_a_test_DUOFM")
     man = tmp_path / "scape.yaml"
-    man.write_text(textwrap.dedent(f"""\
+    man.write_text(
+        textwrap.dedent(f"""\
         correspondence: template
         one_based: true
         map: "{data}/corres/{{name}}.vts"
         shapes: ["{data}/mesh05[234].off"]
-        """))
+        """)
+    )
     src = load_source(man)
     assert src.names == ["mesh052", "mesh053", "mesh054"] and src.base == "mesh052"
 
@@ -135,12 +138,11 @@ def test_template_vts_one_based_scape(tmp_path, eig_cache):
 def test_p2p_map_chain_camel(tmp_path, eig_cache):
     data = shared_data("camel_gallop_pyfm")
     names = [f"camel-gallop-{i:02d}" for i in (1, 2, 3, 4)]
-    lines = ['correspondence = "p2p"', f'shapes = [{", ".join(repr(str(data / (n + ".off"))) for n in names)}]']
+    lines = ['correspondence = "p2p"', f"shapes = [{', '.join(repr(str(data / (n + '.off'))) for n in names)}]"]
     for f in sorted((data / "maps").iterdir()):
         i, j = (int(x) for x in f.name.split("_to_"))
         if i <= 4 and j <= 4:
-            lines += ["[[maps]]", f'from = "camel-gallop-{i:02d}"', f'to = "camel-gallop-{j:02d}"',
-                      f'file = "{f}"']
+            lines += ["[[maps]]", f'from = "camel-gallop-{i:02d}"', f'to = "camel-gallop-{j:02d}"', f'file = "{f}"']
     man = tmp_path / "camel.toml"
     man.write_text("\n".join(lines) + "\n")
     src = load_source(man)
@@ -261,7 +263,9 @@ def test_manifest_key_errors(spheres):
     _write(m, 'shapes = ["a.off"\n')
     with pytest.raises(SourceError, match=r"m\.toml: manifest is not valid TOML"):
         load_source(m)
-    y = _write(spheres / "m.yaml", "shapes: [a.off, b.off]\ncorrespondence: p2p\nmaps:\n  - {from: b, to: q, file: x}\n")
+    y = _write(
+        spheres / "m.yaml", "shapes: [a.off, b.off]\ncorrespondence: p2p\nmaps:\n  - {from: b, to: q, file: x}\n"
+    )
     with pytest.raises(SourceError, match=r"m\.yaml: maps\[0\] names shape 'q', which is not in 'shapes'"):
         load_source(y)
     _write(y, "shapes: [a.off, b.off]\ncorrespondence: p2p\nmaps:\n  - {from: b, to: a, file: nothere.txt}\n")
@@ -278,16 +282,22 @@ def test_manifest_key_errors(spheres):
 def test_p2p_file_errors(spheres):
     m = spheres / "p.toml"
     t = spheres / "b_to_a.txt"
-    _write(m, """\
+    _write(
+        m,
+        """\
         correspondence = "p2p"
         shapes = ["a.off", {file = "b.off", map = "b_to_a.txt"}]
-        """)
+        """,
+    )
     good = np.arange(162) % 42
     t.write_text("\n".join(map(str, good)) + "\n")
     np.testing.assert_array_equal(load_source(m).correspondence("b"), good)
     t.write_text("\n".join(map(str, good[:100])) + "\n")
-    with pytest.raises(SourceError, match=r"b_to_a\.txt: p2p map b -> a: has 100 lines, expected 162 "
-                                          r"\(one line per vertex of 'b', b\.off\)"):
+    with pytest.raises(
+        SourceError,
+        match=r"b_to_a\.txt: p2p map b -> a: has 100 lines, expected 162 "
+        r"\(one line per vertex of 'b', b\.off\)",
+    ):
         load_source(m).correspondence("b")
     bad = good.copy()
     bad[7] = 50
@@ -295,8 +305,11 @@ def test_p2p_file_errors(spheres):
     with pytest.raises(SourceError, match=r"b_to_a\.txt: p2p map b -> a: line 8 is 50, outside 0\.\.41"):
         load_source(m).correspondence("b")
     t.write_text("\n".join(map(str, good + 1)) + "\n")  # a 1-based file read as 0-based
-    with pytest.raises(SourceError, match=r"line \d+ is 42 == the vertex count 42 and no index is 0: the file looks "
-                                          r"1-based -> set one_based = true"):
+    with pytest.raises(
+        SourceError,
+        match=r"line \d+ is 42 == the vertex count 42 and no index is 0: the file looks "
+        r"1-based -> set one_based = true",
+    ):
         load_source(m).correspondence("b")
     m.write_text(m.read_text() + "one_based = true\n")
     np.testing.assert_array_equal(load_source(m).correspondence("b"), good)
@@ -307,7 +320,9 @@ def test_p2p_file_errors(spheres):
     with pytest.raises(SourceError, match=r"b_to_a\.txt: p2p map b -> a: line 3 is 'three', not one integer"):
         load_source(m).correspondence("b")
     # no chain of maps from c to the base
-    _write(m, """\
+    _write(
+        m,
+        """\
         correspondence = "p2p"
         shapes = ["a.off", "b.off", "c.off"]
         [[maps]]
@@ -318,7 +333,8 @@ def test_p2p_file_errors(spheres):
         from = "a"
         to = "c"
         file = "b_to_a.txt"
-        """)
+        """,
+    )
     with pytest.raises(SourceError, match=r"p\.toml: no chain of p2p maps leads from 'c' to the base 'a'"):
         load_source(m)
 
@@ -327,8 +343,10 @@ def test_template_and_fuzzy_file_errors(spheres):
     (spheres / "corres").mkdir()
     (spheres / "corres" / "a.vts").write_text("\n".join(str(i) for i in range(1, 43)) + "\n")
     (spheres / "corres" / "b.vts").write_text("\n".join(str(i) for i in range(1, 40)) + "\n")
-    y = _write(spheres / "t.yaml", "shapes: [a.off, b.off]\ncorrespondence: template\none_based: true\n"
-                                   "map: 'corres/{name}.vts'\n")
+    y = _write(
+        spheres / "t.yaml",
+        "shapes: [a.off, b.off]\ncorrespondence: template\none_based: true\nmap: 'corres/{name}.vts'\n",
+    )
     with pytest.raises(SourceError, match=r"b\.vts: template file of 'b': has 39 lines, expected 42"):
         load_source(y).correspondence("b")
     _write(y, "shapes: [a.off, {file: b.off, map: corres/b.vts}]\ncorrespondence: template\n")

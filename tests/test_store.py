@@ -8,8 +8,8 @@ import shutil
 import numpy as np
 import pytest
 import zarr
-
 from conftest import shared_data, store_contents
+
 from shapediffs import load_mesh, save_mesh
 from shapediffs.collection import member_differences
 from shapediffs.parallel import compute_store
@@ -129,7 +129,9 @@ def test_truncated_and_corrupted_entries_are_detected_and_recomputed(horses, tmp
     status = st.status()
     assert status["1"] is None and status["3"] is None
     assert status["2"] is not None and status["4"] is not None
-    with pytest.raises(StoreError, match=r"2 of 4 shapes are not usable; first: .*shape '2'.*re-run `shapediffs compute"):
+    with pytest.raises(
+        StoreError, match=r"2 of 4 shapes are not usable; first: .*shape '2'.*re-run `shapediffs compute"
+    ):
         st.differences()
     with pytest.raises(StoreError, match=r"shape '4' .* is corrupted \(checksum mismatch of array 'conformal'\)"):
         st.entry("4")

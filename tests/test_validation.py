@@ -42,8 +42,21 @@ def W():
     VM, RM = shape_differences(F)
     VN, _ = shape_differences(G)
     pca = DifferencePCA().fit([VM, RM, VM])
-    return {"M": M, "N": N, "BM": BM, "BN": BN, "BP": BP, "HM": hat_basis(M), "F": F, "G": G, "VM": VM, "RM": RM,
-            "VN": VN, "pca": pca, "n": M.n_vertices}
+    return {
+        "M": M,
+        "N": N,
+        "BM": BM,
+        "BN": BN,
+        "BP": BP,
+        "HM": hat_basis(M),
+        "F": F,
+        "G": G,
+        "VM": VM,
+        "RM": RM,
+        "VN": VN,
+        "pca": pca,
+        "n": M.n_vertices,
+    }
 
 
 NAN = np.full((K, K), np.nan)
@@ -53,7 +66,11 @@ CPLX = np.eye(K) * (1 + 1j)
 CASES = {
     # maps.py
     "fmap nan": (lambda w: FunctionalMap(np.full((3 * K, K), np.nan), w["BM"], w["BP"]), ValueError, "matrix.*NaN"),
-    "fmap inf": (lambda w: FunctionalMap(np.full((3 * K, K), np.inf), w["BM"], w["BP"]), ValueError, "matrix.*infinite"),
+    "fmap inf": (
+        lambda w: FunctionalMap(np.full((3 * K, K), np.inf), w["BM"], w["BP"]),
+        ValueError,
+        "matrix.*infinite",
+    ),
     "fmap complex": (lambda w: FunctionalMap(np.ones((3 * K, K)) * 1j, w["BM"], w["BP"]), TypeError, "matrix.*complex"),
     "fmap string": (lambda w: FunctionalMap("F", w["BM"], w["BP"]), TypeError, "matrix"),
     "fmap list": (lambda w: FunctionalMap([[1.0]], w["BM"], w["BP"]), ValueError, "matrix.*shape"),
@@ -69,11 +86,17 @@ CASES = {
     "fuzzy string": (lambda w: FunctionalMap.from_fuzzy("P", w["BM"], w["BP"]), TypeError, "P"),
     "fuzzy target": (lambda w: FunctionalMap.from_fuzzy(sp.identity(w["n"]), w["BM"], 3), TypeError, "target"),
     "identity source": (lambda w: FunctionalMap.identity("BM", w["BP"]), TypeError, "source"),
-    "correspondence string": (lambda w: FunctionalMap.from_correspondence("T.txt", w["BM"], w["BP"]), TypeError,
-                              "correspondence"),
+    "correspondence string": (
+        lambda w: FunctionalMap.from_correspondence("T.txt", w["BM"], w["BP"]),
+        TypeError,
+        "correspondence",
+    ),
     "compose other": (lambda w: w["F"].compose(np.eye(K)), TypeError, "other"),
-    "compose meshes": (lambda w: FunctionalMap.identity(w["BN"], w["BN"]).compose(
-        FunctionalMap.identity(w["BM"], w["BP"])), ValueError, "other.*mesh"),
+    "compose meshes": (
+        lambda w: FunctionalMap.identity(w["BN"], w["BN"]).compose(FunctionalMap.identity(w["BM"], w["BP"])),
+        ValueError,
+        "other.*mesh",
+    ),
     "transfer string": (lambda w: w["F"].transfer("f"), TypeError, "f"),
     "transfer length": (lambda w: w["F"].transfer(np.ones(5)), ValueError, "f"),
     "nn string": (lambda w: nearest_neighbors("q", np.ones((3, 2))), TypeError, "queries"),
@@ -127,10 +150,8 @@ CASES = {
     "pca nan": (lambda w: DifferencePCA().fit(np.full((3, K, K), np.nan)), ValueError, "diffs.*NaN"),
     "pca complex": (lambda w: DifferencePCA().fit(np.ones((3, K, K)) * 1j), TypeError, "diffs.*complex"),
     "pca string": (lambda w: DifferencePCA().fit("diffs"), TypeError, "diffs"),
-    "pca n_components": (lambda w: DifferencePCA(n_components="2").fit(np.ones((3, K, K))), TypeError,
-                         "n_components"),
-    "pca n_components 0": (lambda w: DifferencePCA(n_components=0).fit(np.ones((3, K, K))), ValueError,
-                           "n_components"),
+    "pca n_components": (lambda w: DifferencePCA(n_components="2").fit(np.ones((3, K, K))), TypeError, "n_components"),
+    "pca n_components 0": (lambda w: DifferencePCA(n_components=0).fit(np.ones((3, K, K))), ValueError, "n_components"),
     "pca unfitted": (lambda w: DifferencePCA().transform(np.ones((3, K, K))), ValueError, "fit"),
     "pca transform k": (lambda w: w["pca"].transform(np.ones((3, 4, 4))), ValueError, "diffs"),
     "pca nearest": (lambda w: w["pca"].nearest_origin("2"), TypeError, "count"),

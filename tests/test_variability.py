@@ -43,5 +43,3 @@ def test_store_variability_equals_in_memory(spheres, tmp_path):
         # the variance function is basis independent, so compare values directly
         ref = variability(DifferencePCA().fit(ds.arrays(kind)), ref_basis, t=out["t"])
         np.testing.assert_allclose(out["values"], ref, rtol=1e-6, atol=1e-9 * ref.max())
-
-

@@ -46,8 +46,10 @@ def real_number(t, name: str, *, positive: bool = False) -> float:
 def _kind_check(a, name):
     kind = a.dtype.kind
     if kind == "c":
-        raise TypeError(f"{name} is complex ({a.dtype}); shape differences and maps are real: pass the real part "
-                        "if the imaginary part is round-off")
+        raise TypeError(
+            f"{name} is complex ({a.dtype}); shape differences and maps are real: pass the real part "
+            "if the imaginary part is round-off"
+        )
     if kind == "b":
         raise TypeError(f"{name} is boolean; expected real numbers")
     if kind not in "iuf":
@@ -92,8 +94,10 @@ def index_array(T, name: str) -> np.ndarray:
         raise TypeError(f"{name} must be an array of vertex indices, got {type(T).__name__}")
     a = np.asarray(T)
     if a.dtype.kind == "b":
-        raise TypeError(f"{name} is a boolean array; a point-to-point map holds vertex indices "
-                        "(np.flatnonzero turns a mask into indices)")
+        raise TypeError(
+            f"{name} is a boolean array; a point-to-point map holds vertex indices "
+            "(np.flatnonzero turns a mask into indices)"
+        )
     if a.dtype.kind not in "iuf":
         raise TypeError(f"{name} must hold integer vertex indices, got dtype {a.dtype}")
     if a.ndim != 1:
@@ -107,5 +111,9 @@ def same_mesh(a, b) -> bool:
     """Whether two meshes are the same surface: one object, or equal vertices and faces."""
     if a is b:
         return True
-    return (a.n_vertices == b.n_vertices and a.faces.shape == b.faces.shape
-            and np.array_equal(a.faces, b.faces) and np.array_equal(a.vertices, b.vertices))
+    return (
+        a.n_vertices == b.n_vertices
+        and a.faces.shape == b.faces.shape
+        and np.array_equal(a.faces, b.faces)
+        and np.array_equal(a.vertices, b.vertices)
+    )

@@ -28,8 +28,11 @@ def renamed_function(func, old: str, why: str = ""):
 
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
-        warnings.warn(f"{old} is renamed {func.__name__}{' (' + why + ')' if why else ''}; the old name will go",
-                      DeprecationWarning, stacklevel=2)
+        warnings.warn(
+            f"{old} is renamed {func.__name__}{' (' + why + ')' if why else ''}; the old name will go",
+            DeprecationWarning,
+            stacklevel=2,
+        )
         return func(*args, **kwargs)
 
     wrapper.__name__ = wrapper.__qualname__ = old

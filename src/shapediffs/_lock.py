@@ -117,8 +117,13 @@ def store_lock(location: str, log=None):
             os.close(fd)
             _refuse(location, path, holder)
         holder = _read_holder(fd)
-        if got is None and holder.get("host") == host and isinstance(holder.get("pid"), int) \
-                and holder["pid"] != os.getpid() and _pid_alive(holder["pid"]):  # pragma: no cover - no flock
+        if (
+            got is None
+            and holder.get("host") == host
+            and isinstance(holder.get("pid"), int)
+            and holder["pid"] != os.getpid()
+            and _pid_alive(holder["pid"])
+        ):  # pragma: no cover - no flock
             os.close(fd)
             _refuse(location, path, holder)
         # a releasing holder unlinks the file while holding it: make sure we locked the one at `path`
@@ -134,8 +139,17 @@ def store_lock(location: str, log=None):
             log(f"{location}: took over a stale lock of {_describe(holder)} (that run is no longer running)")
         os.ftruncate(fd, 0)
         os.lseek(fd, 0, os.SEEK_SET)
-        os.write(fd, json.dumps({"pid": os.getpid(), "host": host, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                                 "command": " ".join(sys.argv)[:500]}).encode())
+        os.write(
+            fd,
+            json.dumps(
+                {
+                    "pid": os.getpid(),
+                    "host": host,
+                    "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                    "command": " ".join(sys.argv)[:500],
+                }
+            ).encode(),
+        )
         os.fsync(fd)
     except BaseException:
         os.close(fd)

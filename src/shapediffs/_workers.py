@@ -14,8 +14,14 @@ import time
 import weakref
 
 #: environment variables that fix the thread count of BLAS / OpenMP libraries
-BLAS_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS",
-            "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+BLAS_ENV = (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "BLIS_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+)
 
 _LIMITS = []
 
@@ -121,8 +127,12 @@ def process_pool(workers: int, initializer, initargs=(), warm=None):
     ctx = mp.get_context("spawn")
     started = ctx.Value("i", 0)
     with single_thread_env():
-        ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init,
-                                 initargs=(os.getpid(), started, initializer, tuple(initargs)))
+        ex = ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=ctx,
+            initializer=_worker_init,
+            initargs=(os.getpid(), started, initializer, tuple(initargs)),
+        )
         ex.shapediffs_started = started
         # the worker processes, kept to read their exit codes once the pool broke
         ex.shapediffs_processes = getattr(ex, "_processes", None)
@@ -216,7 +226,7 @@ def _broken(ex, exc, name=None, died: str = "") -> RuntimeError:
         return RuntimeError(
             "the worker processes died while starting" + why + ": this script's top-level code runs again in "
             "every worker (they are started with spawn, which re-imports the main module); put it under "
-            "`if __name__ == \"__main__\":`, or run with one worker"
+            '`if __name__ == "__main__":`, or run with one worker'
         )
     if never_started:
         return RuntimeError(

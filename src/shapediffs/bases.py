@@ -206,8 +206,9 @@ class HatBasis(Basis):
         return sp.identity(self.n_vertices, format="csr")
 
 
-def hat_basis(mesh: Mesh, *, operators: Operators | None = None, laplacian="auto", mass="voronoi",
-              method=None) -> HatBasis:
+def hat_basis(
+    mesh: Mesh, *, operators: Operators | None = None, laplacian="auto", mass="voronoi", method=None
+) -> HatBasis:
     """Hat basis of ``mesh`` (operators computed with ``laplacian`` and ``mass`` unless given; ``method``:
     deprecated name of ``laplacian``)."""
     _check_mesh(mesh)
@@ -280,8 +281,7 @@ class LBBasis(Basis):
         self.info = dict(info or {})
         if self.eigenvectors.shape != (operators.n_vertices, lam.size):
             raise ValueError(
-                f"eigenvectors have shape {self.eigenvectors.shape}, expected "
-                f"({operators.n_vertices}, {lam.size})"
+                f"eigenvectors have shape {self.eigenvectors.shape}, expected ({operators.n_vertices}, {lam.size})"
             )
 
     @property

@@ -29,16 +29,36 @@ def main():
 
 
 @main.command()
-@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), required=True,
-              help="Folder for summary.json, pca_area.png and pca_conformal.png (created if missing).")
-@click.option("-k", "k", type=click.IntRange(2, 500), default=40, show_default=True,
-              help="Laplace-Beltrami eigenfunctions on the base shape.")
-@click.option("--subdivisions", type=click.IntRange(2, 6), default=4, show_default=True,
-              help="Icosphere subdivision level of the shared tessellation (4: 2562 vertices).")
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="Folder for summary.json, pca_area.png and pca_conformal.png (created if missing).",
+)
+@click.option(
+    "-k",
+    "k",
+    type=click.IntRange(2, 500),
+    default=40,
+    show_default=True,
+    help="Laplace-Beltrami eigenfunctions on the base shape.",
+)
+@click.option(
+    "--subdivisions",
+    type=click.IntRange(2, 6),
+    default=4,
+    show_default=True,
+    help="Icosphere subdivision level of the shared tessellation (4: 2562 vertices).",
+)
 @click.option("--no-plots", is_flag=True, help="Skip the PNG scatter plots.")
-@click.option("--meshes", "meshes_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="Also write the generated meshes to this folder (OFF, one per shape: a source for the other "
-                   "commands).")
+@click.option(
+    "--meshes",
+    "meshes_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Also write the generated meshes to this folder (OFF, one per shape: a source for the other commands).",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout.")
 def demo(out_dir, k, subdivisions, no_plots, meshes_dir, as_json):
     """Figure 3(a) of the paper on the generated two-bump spheres: no input files needed.
@@ -62,7 +82,9 @@ def demo(out_dir, k, subdivisions, no_plots, meshes_dir, as_json):
             f"(together {100 * (r[0] + r[1]):.1f}%), shapes nearest the mean: {', '.join(s['nearest_mean'])}"
         )
     total = sum(summary["seconds"].values())
-    click.echo(f"wrote {out_dir}/summary.json{'' if no_plots else ', pca_area.png, pca_conformal.png'} in {total:.1f} s")
+    click.echo(
+        f"wrote {out_dir}/summary.json{'' if no_plots else ', pca_area.png, pca_conformal.png'} in {total:.1f} s"
+    )
 
 
 #: modules that add commands to :func:`main` (each defines ``register(main)``)

@@ -19,8 +19,7 @@ from .datasets import sphere_bumps
 __all__ = ["run_demo"]
 
 
-def run_demo(out_dir, *, k: int = 40, n: int = 8, subdivisions: int = 4, plots: bool = True,
-             meshes_dir=None) -> dict:
+def run_demo(out_dir, *, k: int = 40, n: int = 8, subdivisions: int = 4, plots: bool = True, meshes_dir=None) -> dict:
     """Run the Figure 3(a) experiment and write its results to ``out_dir``.
 
     Parameters
@@ -58,8 +57,11 @@ def run_demo(out_dir, *, k: int = 40, n: int = 8, subdivisions: int = 4, plots: 
     summary = {
         "dataset": {"name": "sphere_bumps", **coll.params, "n_vertices": coll.meshes[0].n_vertices},
         "base": {"name": ds.base, "number": 1},
-        "basis": {"option": ds.params["option"], "option_note": option_note(ds.params["option"], "identical"),
-                  "k": ds.basis.size},
+        "basis": {
+            "option": ds.params["option"],
+            "option_note": option_note(ds.params["option"], "identical"),
+            "k": ds.basis.size,
+        },
         "names": ds.names,
         "grid": coll.grid.tolist(),
     }
@@ -80,7 +82,10 @@ def run_demo(out_dir, *, k: int = 40, n: int = 8, subdivisions: int = 4, plots: 
         t0 = time.perf_counter()
         for kind, pca in pcas.items():
             pca_scatter(
-                pca.coords_, numbers, pca.explained_variance_ratio_, out / f"pca_{kind}.png",
+                pca.coords_,
+                numbers,
+                pca.explained_variance_ratio_,
+                out / f"pca_{kind}.png",
                 title=f"{kind} shape differences ({len(coll)} bumpy spheres)",
             )
         seconds["plots"] = time.perf_counter() - t0

@@ -325,8 +325,9 @@ def commutation_residual(D1, D2, G) -> float:
     Gm = _gmat(G)
     A1, A2 = as_matrix(D1, "D1"), as_matrix(D2, "D2")
     if Gm.shape != (A2.shape[0], A1.shape[0]):
-        raise ValueError(f"G has shape {Gm.shape}, expected (k2, k1) = {(A2.shape[0], A1.shape[0])}: "
-                         "G: L2(M1) -> L2(M2)")
+        raise ValueError(
+            f"G has shape {Gm.shape}, expected (k2, k1) = {(A2.shape[0], A1.shape[0])}: G: L2(M1) -> L2(M2)"
+        )
     return float(np.linalg.norm(Gm @ A1 - A2 @ Gm))
 
 
@@ -340,8 +341,9 @@ def relative_difference(D_i, D_j):
 def _check_same(D1, D2, names=("D1", "D2"), A1=None, A2=None):
     """Two differences that can be combined: one kind, one size, one base mesh."""
     if A1 is not None and A2 is not None and A1.shape != A2.shape:
-        raise ValueError(f"{names[1]} has shape {A2.shape} but {names[0]} {A1.shape}: differences in one basis "
-                         "have one size")
+        raise ValueError(
+            f"{names[1]} has shape {A2.shape} but {names[0]} {A1.shape}: differences in one basis have one size"
+        )
     if isinstance(D1, ShapeDifference) and isinstance(D2, ShapeDifference):
         if D1.kind != D2.kind:
             raise ValueError(f"cannot combine a {D1.kind} and a {D2.kind} difference")
@@ -404,10 +406,15 @@ def stack(diffs) -> np.ndarray:
     mats = [as_matrix(d, f"diffs[{i}]") for i, d in enumerate(diffs)]
     first = next((d for d in diffs if isinstance(d, ShapeDifference)), None)
     for i, d in enumerate(diffs):
-        if isinstance(d, ShapeDifference) and d.basis is not first.basis and not ck.same_mesh(d.basis.mesh,
-                                                                                               first.basis.mesh):
-            raise ValueError(f"diffs[{i}] lives on a different mesh ({d.base!r}) than the first ({first.base!r}); "
-                             "stack differences from one base only")
+        if (
+            isinstance(d, ShapeDifference)
+            and d.basis is not first.basis
+            and not ck.same_mesh(d.basis.mesh, first.basis.mesh)
+        ):
+            raise ValueError(
+                f"diffs[{i}] lives on a different mesh ({d.base!r}) than the first ({first.base!r}); "
+                "stack differences from one base only"
+            )
     shapes = {m.shape for m in mats}
     if len(shapes) != 1:
         raise ValueError(f"differences have different shapes: {sorted(shapes)}")

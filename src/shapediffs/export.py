@@ -28,10 +28,13 @@ def save_differences(path, ds) -> Path:
     """
     from .differences import stack
 
-    arrays = {"names": np.array(ds.names), "base": np.array(ds.base),
-              "eigenvalues": np.asarray(getattr(ds.basis, "eigenvalues", np.empty(0)), dtype=np.float64)}
+    arrays = {
+        "names": np.array(ds.names),
+        "base": np.array(ds.base),
+        "eigenvalues": np.asarray(getattr(ds.basis, "eigenvalues", np.empty(0)), dtype=np.float64),
+    }
     for kind in ("area", "conformal"):
-        for name, D in zip(ds.names, stack(ds.area if kind == "area" else ds.conformal)):
+        for name, D in zip(ds.names, stack(ds.area if kind == "area" else ds.conformal), strict=False):
             arrays[f"{kind}/{name}"] = D
     path = Path(os.fspath(path))
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
@@ -40,7 +43,10 @@ def save_differences(path, ds) -> Path:
 
 
 def load_differences(path) -> dict:
-    """Read a file of :func:`save_differences`: ``{"names", "base", "eigenvalues", "area": {name: D}, "conformal": ...}``."""
+    """Read a file of :func:`save_differences`.
+
+    Returns ``{"names", "base", "eigenvalues", "area": {name: D}, "conformal": ...}``.
+    """
     with np.load(os.fspath(path), allow_pickle=False) as z:
         names = [str(n) for n in z["names"]]
         out = {"names": names, "base": str(z["base"]), "eigenvalues": z["eigenvalues"]}
@@ -61,8 +67,7 @@ def colors_of(values, *, cmap: str = "coolwarm", vmin=None, vmax=None) -> np.nda
     return np.round(255 * rgba).astype(np.uint8)
 
 
-def save_colored_ply(path, mesh, values, *, cmap: str = "coolwarm", vmin=None, vmax=None,
-                     color_values=None) -> Path:
+def save_colored_ply(path, mesh, values, *, cmap: str = "coolwarm", vmin=None, vmax=None, color_values=None) -> Path:
     """Write ``mesh`` as a binary PLY with ``values`` (one per vertex) as colours and as ``quality``.
 
     ``color_values`` (default ``values``) are what the colours show over
@@ -74,9 +79,12 @@ def save_colored_ply(path, mesh, values, *, cmap: str = "coolwarm", vmin=None, v
     v = np.asarray(values, dtype=np.float64)
     if v.shape != (mesh.n_vertices,):
         raise ValueError(f"values: need one per vertex of {mesh.name!r} ({mesh.n_vertices}), got shape {v.shape}")
-    tm = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), process=False,
-                         vertex_colors=colors_of(v if color_values is None else color_values, cmap=cmap, vmin=vmin,
-                                                 vmax=vmax))
+    tm = trimesh.Trimesh(
+        np.asarray(mesh.vertices),
+        np.asarray(mesh.faces),
+        process=False,
+        vertex_colors=colors_of(v if color_values is None else color_values, cmap=cmap, vmin=vmin, vmax=vmax),
+    )
     tm.vertex_attributes["quality"] = v
     path = Path(os.fspath(path))
     data = tm.export(file_type="ply", include_attributes=True)

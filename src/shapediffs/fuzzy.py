@@ -57,11 +57,13 @@ def within_radius(mesh, centers, radius: float, metric: str = "euclidean", *, bl
 
         e = np.asarray(mesh.edges)
         w = np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1)
-        G = sp.csr_matrix((np.concatenate([w, w]), (np.concatenate([e[:, 0], e[:, 1]]),
-                                                   np.concatenate([e[:, 1], e[:, 0]]))), shape=(n, n))
+        G = sp.csr_matrix(
+            (np.concatenate([w, w]), (np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]]))),
+            shape=(n, n),
+        )
         uniq, inv = np.unique(centers, return_inverse=True)
         for s in range(0, uniq.size, block):
-            D = dijkstra(G, directed=False, indices=uniq[s: s + block], limit=radius)
+            D = dijkstra(G, directed=False, indices=uniq[s : s + block], limit=radius)
             for r in range(D.shape[0]):
                 js = np.flatnonzero(np.isfinite(D[r]))
                 for i in np.flatnonzero(inv == s + r):
@@ -76,8 +78,9 @@ def within_radius(mesh, centers, radius: float, metric: str = "euclidean", *, bl
     return D
 
 
-def gaussian_fuzzy_map(mesh_M, T, sigma: float, *, noise: float = 0.0, cutoff: float = 3.0,
-                       metric: str = "euclidean", seed=None) -> sp.csr_matrix:
+def gaussian_fuzzy_map(
+    mesh_M, T, sigma: float, *, noise: float = 0.0, cutoff: float = 3.0, metric: str = "euclidean", seed=None
+) -> sp.csr_matrix:
     """A noisy Gaussian fuzzy map ``N -> M`` around a point-to-point map ``T: N -> M``.
 
     Row ``i`` is the distribution over vertices ``j`` of ``M``
@@ -122,9 +125,18 @@ def gaussian_fuzzy_map(mesh_M, T, sigma: float, *, noise: float = 0.0, cutoff: f
     return sp.csr_matrix(P)
 
 
-def write_fuzzy_collection(folder, meshes, *, sigma: float, noise: float = 0.5, cutoff: float = 3.0,
-                           metric: str = "euclidean", seed: int = 0, base: int = 0,
-                           base_map: bool = True) -> Path:
+def write_fuzzy_collection(
+    folder,
+    meshes,
+    *,
+    sigma: float,
+    noise: float = 0.5,
+    cutoff: float = 3.0,
+    metric: str = "euclidean",
+    seed: int = 0,
+    base: int = 0,
+    base_map: bool = True,
+) -> Path:
     """Write an identically tessellated collection as a ``fuzzy`` manifest.
 
     Each mesh goes to ``folder/<name>.off``, its noisy Gaussian fuzzy map to
@@ -154,14 +166,19 @@ def write_fuzzy_collection(folder, meshes, *, sigma: float, noise: float = 0.5, 
         if i != base or base_map:
             if m.n_vertices != M.n_vertices:
                 raise ValueError(f"{m.name}: write_fuzzy_collection needs one tessellation (true map = identity)")
-            P = gaussian_fuzzy_map(M, np.arange(m.n_vertices), sigma, noise=noise, cutoff=cutoff, metric=metric,
-                                   seed=rng)
+            P = gaussian_fuzzy_map(
+                M, np.arange(m.n_vertices), sigma, noise=noise, cutoff=cutoff, metric=metric, seed=rng
+            )
             sp.save_npz(folder / "maps" / f"{m.name}.npz", P)
             entry["map"] = f"maps/{m.name}.npz"
         shapes.append(entry)
-    manifest = {"correspondence": "fuzzy", "base": M.name, "shapes": shapes,
-                "description": f"noisy Gaussian fuzzy maps (sigma={sigma}, noise={noise}, cutoff={cutoff}, "
-                               f"metric={metric}, seed={seed})"}
+    manifest = {
+        "correspondence": "fuzzy",
+        "base": M.name,
+        "shapes": shapes,
+        "description": f"noisy Gaussian fuzzy maps (sigma={sigma}, noise={noise}, cutoff={cutoff}, "
+        f"metric={metric}, seed={seed})",
+    }
     path = folder / "collection.yaml"
     path.write_text(yaml.safe_dump(manifest, sort_keys=False))
     return path

@@ -45,15 +45,27 @@ def _shape_of(token: str, names: list, where: str) -> str:
         if len(hits) == 1:
             return hits[0]
         if len(hits) > 1:
-            raise SourceError(f"{where}: number {token} matches several shapes ({', '.join(hits[:4])}); "
-                              "name the shapes in the map files instead")
-    raise SourceError(f"{where}: {token!r} is not a shape name (nor the number in one); shapes: "
-                      f"{', '.join(names[:6])}{'...' if len(names) > 6 else ''}")
+            raise SourceError(
+                f"{where}: number {token} matches several shapes ({', '.join(hits[:4])}); "
+                "name the shapes in the map files instead"
+            )
+    raise SourceError(
+        f"{where}: {token!r} is not a shape name (nor the number in one); shapes: "
+        f"{', '.join(names[:6])}{'...' if len(names) > 6 else ''}"
+    )
 
 
-def make_manifest(folder, out, *, shapes=("*",), map: str | None = None, pairs: str | None = None,
-                  correspondence: str | None = None, one_based: bool | None = None,
-                  base: str | None = None) -> dict:
+def make_manifest(
+    folder,
+    out,
+    *,
+    shapes=("*",),
+    map: str | None = None,
+    pairs: str | None = None,
+    correspondence: str | None = None,
+    one_based: bool | None = None,
+    base: str | None = None,
+) -> dict:
     """A manifest (as a dict) for the meshes of ``folder``, with paths relative to ``out``'s folder.
 
     Parameters
@@ -88,16 +100,25 @@ def make_manifest(folder, out, *, shapes=("*",), map: str | None = None, pairs: 
     files = []
     for pattern in [shapes] if isinstance(shapes, str) else list(shapes):
         hits = [Path(f) for f in glob.glob(str(folder / pattern))]
-        hits = sorted((f for f in hits if f.suffix.lower() in SUPPORTED_SUFFIXES and f.is_file()),
-                      key=lambda f: natural_key(f.name))
+        hits = sorted(
+            (f for f in hits if f.suffix.lower() in SUPPORTED_SUFFIXES and f.is_file()),
+            key=lambda f: natural_key(f.name),
+        )
         if not hits:
             raise SourceError(f"{folder}: no mesh file ({', '.join(SUPPORTED_SUFFIXES)}) matches {pattern!r}")
         files += [f for f in hits if f not in files]
     names = [f.stem for f in files]
     if correspondence is None:
         suffix = Path(map).suffix.lower() if map else ""
-        correspondence = ("template" if suffix == ".vts" else "fuzzy" if suffix == ".npz" else
-                          "p2p" if (map or pairs) else "identical")
+        correspondence = (
+            "template"
+            if suffix == ".vts"
+            else "fuzzy"
+            if suffix == ".npz"
+            else "p2p"
+            if (map or pairs)
+            else "identical"
+        )
     if one_based is None:
         one_based = bool(map) and Path(map).suffix.lower() == ".vts"
     manifest = {"description": f"made by shapediffs manifest from {folder}", "correspondence": correspondence}
@@ -112,14 +133,20 @@ def make_manifest(folder, out, *, shapes=("*",), map: str | None = None, pairs: 
             raise SourceError(f"map pattern {map!r} has no {{name}} field (e.g. 'corres/{{name}}.vts')")
         missing = [n for n in names if not (folder / map.format(name=n)).is_file()]
         if missing and not (correspondence == "fuzzy" and missing == [base or names[0]]):
-            raise SourceError(f"{folder / map.format(name=missing[0])}: no such file (map of shape {missing[0]!r}; "
-                              f"{len(missing)} of {len(names)} shapes lack one); check the pattern")
+            raise SourceError(
+                f"{folder / map.format(name=missing[0])}: no such file (map of shape {missing[0]!r}; "
+                f"{len(missing)} of {len(names)} shapes lack one); check the pattern"
+            )
         manifest["map"] = _rel(folder, root) + "/" + map
     manifest["shapes"] = [_rel(f, root) for f in files]
     if pairs is not None:
         if "{from}" not in pairs or "{to}" not in pairs:
-            raise SourceError(f"pairs pattern {pairs!r} needs {{from}} and {{to}} fields (e.g. 'maps/{{from}}_to_{{to}}')")
-        rx = re.compile("^" + re.escape(pairs).replace(r"\{from\}", "(?P<a>.+?)").replace(r"\{to\}", "(?P<b>.+?)") + "$")
+            raise SourceError(
+                f"pairs pattern {pairs!r} needs {{from}} and {{to}} fields (e.g. 'maps/{{from}}_to_{{to}}')"
+            )
+        rx = re.compile(
+            "^" + re.escape(pairs).replace(r"\{from\}", "(?P<a>.+?)").replace(r"\{to\}", "(?P<b>.+?)") + "$"
+        )
         hits = sorted(glob.glob(str(folder / pairs.replace("{from}", "*").replace("{to}", "*"))), key=natural_key)
         entries = []
         for h in hits:
@@ -127,8 +154,13 @@ def make_manifest(folder, out, *, shapes=("*",), map: str | None = None, pairs: 
             if m is None:
                 continue
             where = f"{h}"
-            entries.append({"from": _shape_of(m["a"], names, where), "to": _shape_of(m["b"], names, where),
-                            "file": _rel(Path(h), root)})
+            entries.append(
+                {
+                    "from": _shape_of(m["a"], names, where),
+                    "to": _shape_of(m["b"], names, where),
+                    "file": _rel(Path(h), root),
+                }
+            )
         if not entries:
             raise SourceError(f"{folder}: no file matches the pairs pattern {pairs!r}")
         manifest["maps"] = entries

@@ -141,9 +141,7 @@ class FunctionalMap:
         matrix = ck.real_array(matrix, "matrix", sparse=True)
         shape = (target.size, source.size)
         if matrix.shape != shape:
-            raise ValueError(
-                f"functional map matrix has shape {matrix.shape}, expected (k_N, k_M) = {shape}"
-            )
+            raise ValueError(f"functional map matrix has shape {matrix.shape}, expected (k_N, k_M) = {shape}")
         self.matrix = matrix if sp.issparse(matrix) else np.asarray(matrix, dtype=np.float64)
         self.source = source
         self.target = target
@@ -232,8 +230,10 @@ class FunctionalMap:
             2-D matrix: a fuzzy map (:meth:`from_fuzzy`).
         """
         if isinstance(correspondence, (str, bytes)):
-            raise TypeError(f"correspondence must be None, an index array or a fuzzy matrix, got the string "
-                            f"{correspondence[:40]!r} (read files with shapediffs.sources.load_source)")
+            raise TypeError(
+                f"correspondence must be None, an index array or a fuzzy matrix, got the string "
+                f"{correspondence[:40]!r} (read files with shapediffs.sources.load_source)"
+            )
         if correspondence is None:
             return cls.identity(source, target)
         if sp.issparse(correspondence) or np.ndim(correspondence) == 2:
@@ -247,16 +247,20 @@ class FunctionalMap:
         if other.source.size != self.target.size:
             raise ValueError("cannot compose: the second map's source is not this map's target basis")
         if not ck.same_mesh(other.source.mesh, self.target.mesh):
-            raise ValueError(f"cannot compose: other starts on mesh {other.source.mesh.name!r}, this map ends on "
-                             f"mesh {self.target.mesh.name!r}; other must be a map from this map's target shape")
+            raise ValueError(
+                f"cannot compose: other starts on mesh {other.source.mesh.name!r}, this map ends on "
+                f"mesh {self.target.mesh.name!r}; other must be a map from this map's target shape"
+            )
         return FunctionalMap(other.matrix @ self.matrix, self.source, other.target)
 
     def transfer(self, f):
         """Transport vertex functions ``f`` on ``M`` (``n_M,`` or ``n_M, p``) to ``N``."""
         f = ck.real_array(f, "f", ndim=(1, 2), sparse=True)
         if f.shape[0] != self.source.n_vertices:
-            raise ValueError(f"f has {f.shape[0]} rows, expected one per vertex of {self.source.mesh.name!r} "
-                             f"({self.source.n_vertices})")
+            raise ValueError(
+                f"f has {f.shape[0]} rows, expected one per vertex of {self.source.mesh.name!r} "
+                f"({self.source.n_vertices})"
+            )
         return self.target.reconstruct(self.matrix @ self.source.project(f))
 
     def to_p2p(self) -> np.ndarray:

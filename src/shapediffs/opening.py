@@ -35,8 +35,9 @@ class OpenedCollection:
         ``"identical"``, ``"p2p"``, ``"template"`` or ``"fuzzy"``.
     """
 
-    def __init__(self, location, names, base, diffs, correspondence, mesh, kind, option, correspondence_kind,
-                 pairwise=None):
+    def __init__(
+        self, location, names, base, diffs, correspondence, mesh, kind, option, correspondence_kind, pairwise=None
+    ):
         self.location = location
         self._pairwise = pairwise
         self.option = option
@@ -93,8 +94,9 @@ class OpenedCollection:
         return option_note(self.option, self.correspondence_kind)
 
 
-def open_collection(location, *, option: str = "auto", k: int = 64, base: str | None = None,
-                    maps: str = "given", progress: bool = False) -> OpenedCollection:
+def open_collection(
+    location, *, option: str = "auto", k: int = 64, base: str | None = None, maps: str = "given", progress: bool = False
+) -> OpenedCollection:
     """A store, or a source whose differences are computed in memory.
 
     Parameters
@@ -126,11 +128,22 @@ def open_collection(location, *, option: str = "auto", k: int = 64, base: str | 
         store_error = exc if read_metadata(normalize_location(location)) is not None else None
     else:
         if maps != "given":
-            raise StoreError(f"{st.location}: is a store, whose maps were fixed when it was computed; --maps "
-                             f"{maps} applies to a source (recompute with `shapediffs compute SOURCE --maps {maps}`)")
-        return OpenedCollection(st.location, st.names, st.base, st.differences, st.correspondence, st.mesh, "store",
-                                st.parameters["option"], st.metadata["correspondence"],
-                                pairwise=lambda kk, pairs: _store_pairwise(st, kk, pairs))
+            raise StoreError(
+                f"{st.location}: is a store, whose maps were fixed when it was computed; --maps "
+                f"{maps} applies to a source (recompute with `shapediffs compute SOURCE --maps {maps}`)"
+            )
+        return OpenedCollection(
+            st.location,
+            st.names,
+            st.base,
+            st.differences,
+            st.correspondence,
+            st.mesh,
+            "store",
+            st.parameters["option"],
+            st.metadata["correspondence"],
+            pairwise=lambda kk, pairs: _store_pairwise(st, kk, pairs),
+        )
     from tqdm.auto import tqdm
 
     from .collection import (
@@ -147,11 +160,14 @@ def open_collection(location, *, option: str = "auto", k: int = 64, base: str | 
     except SourceError as exc:
         if store_error is not None:
             raise SourceError(f"{location}: neither a store ({store_error}) nor a source ({exc})") from None
-        hint = ("give a store written by `shapediffs compute SOURCE --store build/NAME.zarr`, or a folder of meshes "
-                "or a manifest")
+        hint = (
+            "give a store written by `shapediffs compute SOURCE --store build/NAME.zarr`, or a folder of meshes "
+            "or a manifest"
+        )
         if not os.path.exists(location):
-            raise SourceError(f"{location}: no such store or source (current directory: {os.getcwd()}); {hint}") \
-                from None
+            raise SourceError(
+                f"{location}: no such store or source (current directory: {os.getcwd()}); {hint}"
+            ) from None
         raise SourceError(f"{location}: not a store, and not a source ({exc}); {hint}") from None
     option = resolve_option(option, src.kind)
 
@@ -172,12 +188,12 @@ def open_collection(location, *, option: str = "auto", k: int = 64, base: str | 
             else:
                 warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         if faults:
-            warnings.warn(mesh_warning_summary(faults, len(names), where=os.fspath(src.path)), MeshWarning,
-                          stacklevel=2)
+            warnings.warn(
+                mesh_warning_summary(faults, len(names), where=os.fspath(src.path)), MeshWarning, stacklevel=2
+            )
         if src.kind == "identical":
             corr = None
-        return compute_differences(meshes, base=src.base, correspondences=corr, option=option, k=k,
-                                   progress=progress)
+        return compute_differences(meshes, base=src.base, correspondences=corr, option=option, k=k, progress=progress)
 
     def pairwise(kk, pairs):
         from .pairwise import source_pair_map, through_base_pair_map
@@ -193,8 +209,9 @@ def open_collection(location, *, option: str = "auto", k: int = 64, base: str | 
         return coll.differences().maps[name]
 
     corr = estimated if src.kind == "estimate" else src.correspondence
-    coll = OpenedCollection(os.fspath(src.path), src.names, src.base, diffs, corr, src.mesh, "source", option,
-                            src.kind, pairwise=pairwise)
+    coll = OpenedCollection(
+        os.fspath(src.path), src.names, src.base, diffs, corr, src.mesh, "source", option, src.kind, pairwise=pairwise
+    )
     return coll
 
 
@@ -223,9 +240,11 @@ def _store_pairwise(st, block, pairs):
     names, base = st.names, st.base
     shapes = [(st.mesh(n), st.basis().operators if n == base else st.operators(n)) for n in names]
     if kind == "identical":
+
         def pair_map(i, j):
             return np.arange(shapes[j][0].n_vertices, dtype=np.int64)
     else:
+
         def corr(i):
             return np.arange(shapes[i][0].n_vertices) if names[i] == base else st.correspondence(names[i])
 

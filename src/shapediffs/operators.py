@@ -296,8 +296,9 @@ def robust_reasons(mesh: Mesh) -> tuple:
     return tuple(reasons)
 
 
-def laplacian_operators(mesh: Mesh, *, laplacian: str = "auto", mass: str = "voronoi",
-                        method: str | None = None) -> Operators:
+def laplacian_operators(
+    mesh: Mesh, *, laplacian: str = "auto", mass: str = "voronoi", method: str | None = None
+) -> Operators:
     """Stiffness and mass matrices of a mesh, choosing a valid operator.
 
     Parameters
@@ -316,8 +317,9 @@ def laplacian_operators(mesh: Mesh, *, laplacian: str = "auto", mass: str = "vor
     -------
     Operators
     """
-    method = renamed_argument(laplacian, method, old="method", new="laplacian", default="auto",
-                              where="laplacian_operators")
+    method = renamed_argument(
+        laplacian, method, old="method", new="laplacian", default="auto", where="laplacian_operators"
+    )
     if method not in ("auto", "cotan", "robust"):
         raise ValueError(f"unknown Laplacian method {method!r}: use 'auto', 'cotan' or 'robust'")
     reasons: tuple = ()

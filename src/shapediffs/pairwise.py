@@ -31,8 +31,13 @@ from .correspondence import template_to_base
 from .differences import shape_differences
 from .maps import FunctionalMap
 
-__all__ = ["PairwiseDifferences", "pairwise_differences", "through_base_pair_map", "source_pair_map",
-           "source_pairwise_differences"]
+__all__ = [
+    "PairwiseDifferences",
+    "pairwise_differences",
+    "through_base_pair_map",
+    "source_pair_map",
+    "source_pairwise_differences",
+]
 
 OPTIONS = ("lb", "lb-hat")
 
@@ -81,8 +86,15 @@ class PairwiseDifferences:
             raise KeyError(f"no shape named {name!r} (shapes: {', '.join(self.names[:8])})") from None
 
 
-def pairwise_differences(bases: Sequence[LBBasis], pair_map: Callable[[int, int], np.ndarray], names=None, *,
-                         k: int, option: str = "lb", pairs=None) -> PairwiseDifferences:
+def pairwise_differences(
+    bases: Sequence[LBBasis],
+    pair_map: Callable[[int, int], np.ndarray],
+    names=None,
+    *,
+    k: int,
+    option: str = "lb",
+    pairs=None,
+) -> PairwiseDifferences:
     """Differences of every ordered pair ``(i, j)``, ``N_i`` the base in its own basis.
 
     Parameters
@@ -135,8 +147,9 @@ def pairwise_differences(bases: Sequence[LBBasis], pair_map: Callable[[int, int]
     return PairwiseDifferences(names, area, conformal, max(n_zero, 1), params)
 
 
-def through_base_pair_map(base_vertices, correspondence: Callable[[int], np.ndarray]) -> Callable[[int, int],
-                                                                                                  np.ndarray]:
+def through_base_pair_map(
+    base_vertices, correspondence: Callable[[int], np.ndarray]
+) -> Callable[[int, int], np.ndarray]:
     """``pair_map(i, j)`` (``T: N_j -> N_i``) from each shape's point map to the base ``M``.
 
     ``correspondence(i)`` is ``T_i: N_i -> M`` (an int array of length ``n_i``).
@@ -192,15 +205,21 @@ def source_pair_map(source) -> Callable[[int, int], np.ndarray]:
         def read(name):
             if name not in vts:
                 mesh = source.mesh(name)
-                vts[name] = read_index_file(source.map_files[name], n_lines=None, n_range=mesh.n_vertices,
-                                            one_based=source.one_based, what=f"template file of {name!r}")
+                vts[name] = read_index_file(
+                    source.map_files[name],
+                    n_lines=None,
+                    n_range=mesh.n_vertices,
+                    one_based=source.one_based,
+                    what=f"template file of {name!r}",
+                )
             return vts[name]
 
         def template_pair(i, j):
             a, b = read(names[i]), read(names[j])
             if a.size != b.size:
-                raise ValueError(f"template files of {names[i]!r} and {names[j]!r} differ in length "
-                                 f"({a.size} vs {b.size})")
+                raise ValueError(
+                    f"template files of {names[i]!r} and {names[j]!r} differ in length ({a.size} vs {b.size})"
+                )
             return template_to_base(source.mesh(names[j]).vertices, b, a)
 
         return template_pair
@@ -209,9 +228,18 @@ def source_pair_map(source) -> Callable[[int, int], np.ndarray]:
     raise ValueError(f"{source.path}: pairwise maps need an identical, template or p2p correspondence, not {kind!r}")
 
 
-def source_pairwise_differences(source, *, k: int, k_target: int | None = None, option: str = "lb",
-                                laplacian: str = "auto", mass: str = "voronoi", solver: str = "auto",
-                                cache_dir=None, pairs=None) -> PairwiseDifferences:
+def source_pairwise_differences(
+    source,
+    *,
+    k: int,
+    k_target: int | None = None,
+    option: str = "lb",
+    laplacian: str = "auto",
+    mass: str = "voronoi",
+    solver: str = "auto",
+    cache_dir=None,
+    pairs=None,
+) -> PairwiseDifferences:
     """:func:`pairwise_differences` of every shape of a source (folder or manifest).
 
     Each shape gets one LB basis with ``k_target`` functions (default ``k``;
@@ -223,6 +251,8 @@ def source_pairwise_differences(source, *, k: int, k_target: int | None = None, 
     k_target = int(k if k_target is None or option == "lb-hat" else k_target)
     if k_target < k:
         raise ValueError(f"k_target={k_target} is smaller than k={k}")
-    bases = [lb_basis(source.mesh(name), k_target, laplacian=laplacian, mass=mass, solver=solver, cache_dir=cache_dir)
-             for name in source.names]
+    bases = [
+        lb_basis(source.mesh(name), k_target, laplacian=laplacian, mass=mass, solver=solver, cache_dir=cache_dir)
+        for name in source.names
+    ]
     return pairwise_differences(bases, source_pair_map(source), source.names, k=k, option=option, pairs=pairs)

@@ -58,7 +58,14 @@ from ._workers import (
     submit,
 )
 
-__all__ = ["compute_store", "compute_member", "default_workers", "limit_blas_threads", "sigterm_as_interrupt", "BLAS_ENV"]
+__all__ = [
+    "compute_store",
+    "compute_member",
+    "default_workers",
+    "limit_blas_threads",
+    "sigterm_as_interrupt",
+    "BLAS_ENV",
+]
 
 # ---------------------------------------------------------------------------
 # worker side
@@ -77,8 +84,9 @@ def _base_bases(location, bkey, bsum):
     if key not in _BASES:
         arrays, attrs, rec = read_entry(location, "base", bkey)
         if rec["checksum"] != bsum:
-            raise StoreError(f"{location}: the base entry changed during the run (another run on this store?); "
-                             "re-run the command")
+            raise StoreError(
+                f"{location}: the base entry changed during the run (another run on this store?); re-run the command"
+            )
         _BASES.clear()
         _BASES[key] = (basis_from(arrays, attrs), match_basis_from(arrays, attrs))
     return _BASES[key]
@@ -124,10 +132,23 @@ def compute_member(task: dict, source=None) -> dict:
     faults = _faults_by_name(src, caught)
     src.check_unchanged(task["inputs"])  # the entry's key hashes exactly the bytes just parsed
     r = member_result(basis, mesh, corr, opts, match_basis=match_basis)
-    arrays, attrs = member_entry(name, mesh, r.area, r.conformal, r.fmap, r.correspondence, option=opts.option,
-                                 estimated=r.match_seconds if isinstance(corr, Estimate) else None)
-    write_entry(task["store"], task["path"], arrays, attrs,
-                {"key": task["key"], "base_key": task["base_key"], "base_checksum": task["base_checksum"]})
+    arrays, attrs = member_entry(
+        name,
+        mesh,
+        r.area,
+        r.conformal,
+        r.fmap,
+        r.correspondence,
+        option=opts.option,
+        estimated=r.match_seconds if isinstance(corr, Estimate) else None,
+    )
+    write_entry(
+        task["store"],
+        task["path"],
+        arrays,
+        attrs,
+        {"key": task["key"], "base_key": task["base_key"], "base_checksum": task["base_checksum"]},
+    )
     return {"name": name, "seconds": time.perf_counter() - t0, "pid": os.getpid(), "mesh_faults": faults}
 
 
@@ -137,8 +158,11 @@ def _faults_by_name(src, caught) -> dict:
     from .mesh import MeshWarning
 
     by_file = {str(p): n for n, p in src.mesh_files.items()}
-    return {by_file.get(str(w.message).partition(": ")[0], str(w.message).partition(": ")[0]):
-            mesh_fault(str(w.message)) for w in caught if issubclass(w.category, MeshWarning)}
+    return {
+        by_file.get(str(w.message).partition(": ")[0], str(w.message).partition(": ")[0]): mesh_fault(str(w.message))
+        for w in caught
+        if issubclass(w.category, MeshWarning)
+    }
 
 
 def _rewarn(caught) -> None:
@@ -177,7 +201,7 @@ def _run_serial(tasks, source, done):
             try:
                 res = compute_member(t, source)
             except Exception as exc:
-                raise _note(exc, t["name"])
+                raise _note(exc, t["name"])  # noqa: B904 - the caught exception itself, with a note
             done(res)
 
 
@@ -201,9 +225,13 @@ class _LocalPool:
         self.ex = process_pool(workers, _init_local_worker, (source,), warm=_warm_worker if warm else None)
 
     def run(self, tasks, done):
-        drain({submit(self.ex, compute_member, t): t["name"] for t in tasks}, done,
-              "shapes already written are kept: re-run the same command to resume (with fewer --workers if "
-              "memory is short)", note=_RESUME)
+        drain(
+            {submit(self.ex, compute_member, t): t["name"] for t in tasks},
+            done,
+            "shapes already written are kept: re-run the same command to resume (with fewer --workers if "
+            "memory is short)",
+            note=_RESUME,
+        )
 
     def close(self):
         self.ex.shutdown(wait=True, cancel_futures=True)
@@ -223,8 +251,10 @@ def _run_dask(tasks, source, address, done):
     try:
         client = Client(address, set_as_default=False)
     except (OSError, TimeoutError) as exc:
-        raise RuntimeError(f"cannot reach the Dask scheduler {address} ({exc}); start it, or run on local processes "
-                           "(--workers N, without --scheduler and DASK_SCHEDULER_ADDRESS)") from None
+        raise RuntimeError(
+            f"cannot reach the Dask scheduler {address} ({exc}); start it, or run on local processes "
+            "(--workers N, without --scheduler and DASK_SCHEDULER_ADDRESS)"
+        ) from None
     n_done = 0
     # the client logs its failed reconnections with tracebacks; the loss is reported below in one line
     quiet = logging.getLogger("distributed.client")
@@ -233,9 +263,14 @@ def _run_dask(tasks, source, address, done):
     with contextlib.ExitStack() as stack, client:
         stack.callback(quiet.setLevel, level)
         src = client.scatter(source, broadcast=True, hash=False)  # shipped once per worker
-        futs = client.map(_compute_member_one_thread, tasks, source=src, pure=False,
-                          key=[f"shapediffs-member-{t['key'][:16]}-{i}" for i, t in enumerate(tasks)])
-        names = {f.key: t["name"] for f, t in zip(futs, tasks)}
+        futs = client.map(
+            _compute_member_one_thread,
+            tasks,
+            source=src,
+            pure=False,
+            key=[f"shapediffs-member-{t['key'][:16]}-{i}" for i, t in enumerate(tasks)],
+        )
+        names = {f.key: t["name"] for f, t in zip(futs, tasks, strict=False)}
         try:
             for f in as_completed(futs, loop=client.loop):
                 try:
@@ -243,7 +278,7 @@ def _run_dask(tasks, source, address, done):
                 except Exception as exc:
                     if client.status != "running":  # the scheduler went away: the futures were cancelled
                         raise _scheduler_lost(address, n_done, len(tasks)) from None
-                    raise _note(exc, names.get(f.key, "?"))
+                    raise _note(exc, names.get(f.key, "?"))  # noqa: B904 - the caught exception itself, with a note
                 n_done += 1
                 done(res)
         except BaseException:
@@ -254,9 +289,10 @@ def _run_dask(tasks, source, address, done):
 
 def _scheduler_lost(address, n_done, n_tasks) -> RuntimeError:
     return RuntimeError(
-        f"lost the connection to the Dask scheduler {address} ({n_done} of {n_tasks} shapes were reported done); the store is "
-        "resumable: shapes already written are kept, so start the scheduler again and re-run the same command "
-        "to resume, or re-run it on local processes (--workers N, without --scheduler and DASK_SCHEDULER_ADDRESS)"
+        f"lost the connection to the Dask scheduler {address} ({n_done} of {n_tasks} shapes were reported done); "
+        "the store is resumable: shapes already written are kept, so start the scheduler again and re-run the "
+        "same command to resume, or re-run it on local processes (--workers N, without --scheduler and "
+        "DASK_SCHEDULER_ADDRESS)"
     )
 
 
@@ -283,11 +319,14 @@ def _prepare_root(loc, meta_new, overwrite):
     if existing is not None:
         faults = []
         if existing.get("format") != st.FORMAT or existing.get("format_version") != st.FORMAT_VERSION:
-            faults.append(f"store format {existing.get('format')} v{existing.get('format_version')} "
-                          f"(this version writes v{st.FORMAT_VERSION})")
+            faults.append(
+                f"store format {existing.get('format')} v{existing.get('format_version')} "
+                f"(this version writes v{st.FORMAT_VERSION})"
+            )
         if existing.get("package_version") != meta_new["package_version"]:
-            faults.append(f"written by shapediffs {existing.get('package_version')}, this is "
-                          f"{meta_new['package_version']}")
+            faults.append(
+                f"written by shapediffs {existing.get('package_version')}, this is {meta_new['package_version']}"
+            )
         old_p = existing.get("parameters", {})
         if old_p.get("option") != meta_new["parameters"]["option"]:
             faults.append(f"basis option {old_p.get('option')!r}, asked {meta_new['parameters']['option']!r}")
@@ -312,8 +351,10 @@ def _writer_lock(loc, log) -> contextlib.ExitStack:
         try:
             stack.enter_context(store_lock(loc, log))
         except PermissionError as exc:
-            raise st.StoreError(f"{loc}: cannot write here ({exc.strerror}: {exc.filename}); the store or its "
-                                "folder is read-only: make it writable or choose another --store") from None
+            raise st.StoreError(
+                f"{loc}: cannot write here ({exc.strerror}: {exc.filename}); the store or its "
+                "folder is read-only: make it writable or choose another --store"
+            ) from None
     return stack
 
 
@@ -324,8 +365,18 @@ def _inputs_of(src, name, hashes) -> dict:
 
 
 #: collection metadata that must match for a store to be complete for a run
-_IDENTITY = ("format", "format_version", "package_version", "parameters", "base", "names", "keys", "correspondence",
-             "one_based", "inputs")
+_IDENTITY = (
+    "format",
+    "format_version",
+    "package_version",
+    "parameters",
+    "base",
+    "names",
+    "keys",
+    "correspondence",
+    "one_based",
+    "inputs",
+)
 
 
 def _up_to_date(loc, meta, bkey, mkeys) -> dict | None:
@@ -343,8 +394,17 @@ def _up_to_date(loc, meta, bkey, mkeys) -> dict | None:
                 return None
     except st.InvalidEntry:
         return None
-    return dict(store=loc, base=meta["base"], names=list(meta["names"]), base_computed=False, computed=[],
-                reused=list(meta["names"]), invalid={}, processes=[], seconds=dict(total=0.0, per_shape={}))
+    return dict(
+        store=loc,
+        base=meta["base"],
+        names=list(meta["names"]),
+        base_computed=False,
+        computed=[],
+        reused=list(meta["names"]),
+        invalid={},
+        processes=[],
+        seconds=dict(total=0.0, per_shape={}),
+    )
 
 
 def compute_store(
@@ -395,8 +455,8 @@ def compute_store(
         and ``reused`` (names), ``invalid`` (name -> why it was recomputed),
         ``processes`` (ids of the processes that computed shapes), ``seconds``.
     """
-    from ._version import __version__
     from . import store as st
+    from ._version import __version__
     from .collection import DifferenceOptions, base_bases, check_k_target, mesh_warning_summary, resolve_option
     from .mesh import MeshWarning
     from .sources import Source, file_sha256, load_source
@@ -419,13 +479,32 @@ def compute_store(
     if len(set(keys.values())) != len(keys):  # pragma: no cover - hash collision
         raise st.StoreError("two shape names map to one store group; rename one")
     meta = dict(
-        format=st.FORMAT, format_version=st.FORMAT_VERSION, package_version=__version__, parameters=params,
-        base=src.base, names=list(src.names), keys=keys, correspondence=src.kind, one_based=src.one_based,
-        source=str(src.path), inputs={str(p): h for p, h in hashes.items()}, updated=st.now(), status="running",
+        format=st.FORMAT,
+        format_version=st.FORMAT_VERSION,
+        package_version=__version__,
+        parameters=params,
+        base=src.base,
+        names=list(src.names),
+        keys=keys,
+        correspondence=src.kind,
+        one_based=src.one_based,
+        source=str(src.path),
+        inputs={str(p): h for p, h in hashes.items()},
+        updated=st.now(),
+        status="running",
     )
     bkey = st.base_key(hashes[src.mesh_files[src.base]], params)
-    mkeys = {n: st.member_key(bkey, [hashes[f] for f in src.inputs(n)], params, kind=src.kind,
-                              one_based=src.one_based, is_base=(n == src.base)) for n in src.names}
+    mkeys = {
+        n: st.member_key(
+            bkey,
+            [hashes[f] for f in src.inputs(n)],
+            params,
+            kind=src.kind,
+            one_based=src.one_based,
+            is_base=(n == src.base),
+        )
+        for n in src.names
+    }
     if not overwrite:  # a complete store is only read (so a read-only one works too)
         report = _up_to_date(loc, meta, bkey, mkeys)
         if report is not None:
@@ -454,10 +533,15 @@ def compute_store(
         if base_computed:
             what = "hat" if option == "hat" else f"{opts.k} eigenpairs"
             if estimate:
-                what += f"; {params['match_k'][0]} LB eigenpairs for matching" if option == "hat" else \
-                    f", {max(opts.k, params['match_k'][0])} solved for matching"
-            log(f"base {src.base!r}: computing its basis ({what})" + ("" if why.startswith("missing") else
-                                                                      f" [entry {why}]"))
+                what += (
+                    f"; {params['match_k'][0]} LB eigenpairs for matching"
+                    if option == "hat"
+                    else f", {max(opts.k, params['match_k'][0])} solved for matching"
+                )
+            log(
+                f"base {src.base!r}: computing its basis ({what})"
+                + ("" if why.startswith("missing") else f" [entry {why}]")
+            )
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always", MeshWarning)
                 base_mesh = src.mesh(src.base)
@@ -486,20 +570,46 @@ def compute_store(
                 continue
             if not why.startswith("missing"):
                 invalid[n] = why
-            tasks.append(dict(store=loc, path=path, name=n, key=mkey, base_key=bkey, base_checksum=bsum, options=opts,
-                              run=run, inputs=_inputs_of(src, n, hashes)))
-        where = (f"Dask scheduler {scheduler}" if scheduler else
-                 "this process" if n_workers == 1 or len(tasks) <= 1 else f"{min(n_workers, len(tasks))} local processes")
-        log(f"{len(src.names)} shapes: {len(reused)} valid in the store, computing {len(tasks)} on {where}"
-            + (f" ({len(invalid)} invalid: {', '.join(list(invalid)[:3])}{'...' if len(invalid) > 3 else ''})"
-               if invalid else ""))
+            tasks.append(
+                dict(
+                    store=loc,
+                    path=path,
+                    name=n,
+                    key=mkey,
+                    base_key=bkey,
+                    base_checksum=bsum,
+                    options=opts,
+                    run=run,
+                    inputs=_inputs_of(src, n, hashes),
+                )
+            )
+        where = (
+            f"Dask scheduler {scheduler}"
+            if scheduler
+            else "this process"
+            if n_workers == 1 or len(tasks) <= 1
+            else f"{min(n_workers, len(tasks))} local processes"
+        )
+        log(
+            f"{len(src.names)} shapes: {len(reused)} valid in the store, computing {len(tasks)} on {where}"
+            + (
+                f" ({len(invalid)} invalid: {', '.join(list(invalid)[:3])}{'...' if len(invalid) > 3 else ''})"
+                if invalid
+                else ""
+            )
+        )
         computed, seconds, pids = [], {}, set()
         if tasks:
             from tqdm.auto import tqdm
 
-            bar = tqdm(total=len(tasks), unit="shape", desc="maps, differences" if estimate else "differences",
-                       disable=not progress, file=sys.stderr,
-                       dynamic_ncols=True)
+            bar = tqdm(
+                total=len(tasks),
+                unit="shape",
+                desc="maps, differences" if estimate else "differences",
+                disable=not progress,
+                file=sys.stderr,
+                dynamic_ncols=True,
+            )
 
             def done(res):
                 computed.append(res["name"])
@@ -524,15 +634,31 @@ def compute_store(
         computed.sort(key=order.get)
         faults = {n: faults[n] for n in sorted(faults, key=order.get)}
         if faults:
-            warnings.warn(mesh_warning_summary(faults, len(src.names), opts.laplacian, where=str(src.path)),
-                          MeshWarning, stacklevel=2)
-        meta = dict(meta, status="complete", updated=st.now(),
-                    last_run=dict(computed=len(computed), reused=len(reused), base_computed=base_computed))
+            warnings.warn(
+                mesh_warning_summary(faults, len(src.names), opts.laplacian, where=str(src.path)),
+                MeshWarning,
+                stacklevel=2,
+            )
+        meta = dict(
+            meta,
+            status="complete",
+            updated=st.now(),
+            last_run=dict(computed=len(computed), reused=len(reused), base_computed=base_computed),
+        )
         root.attrs[st.META] = meta
-        return dict(store=loc, base=src.base, names=list(src.names), option=option, mesh_faults=faults,
-                    base_computed=base_computed, computed=computed,
-                    reused=reused, invalid=invalid, processes=sorted(pids), seconds=dict(total=round(time.perf_counter() - t_start, 3),
-                                                                 per_shape=seconds))
+        return dict(
+            store=loc,
+            base=src.base,
+            names=list(src.names),
+            option=option,
+            mesh_faults=faults,
+            base_computed=base_computed,
+            computed=computed,
+            reused=reused,
+            invalid=invalid,
+            processes=sorted(pids),
+            seconds=dict(total=round(time.perf_counter() - t_start, 3), per_shape=seconds),
+        )
     finally:
         if pool is not None:
             pool.close()

@@ -26,8 +26,11 @@ __all__ = [
 
 
 #: rotations taking the named axis to +z (the vertical axis of the 3D plots)
-UP_AXES = {"z": ((1, 0, 0), (0, 1, 0), (0, 0, 1)), "y": ((1, 0, 0), (0, 0, -1), (0, 1, 0)),
-           "x": ((0, 0, -1), (0, 1, 0), (1, 0, 0))}
+UP_AXES = {
+    "z": ((1, 0, 0), (0, 1, 0), (0, 0, 1)),
+    "y": ((1, 0, 0), (0, 0, -1), (0, 1, 0)),
+    "x": ((0, 0, -1), (0, 1, 0), (1, 0, 0)),
+}
 
 
 def upright(mesh, up: str = "z"):
@@ -78,7 +81,7 @@ def pca_scatter(coords, labels, explained_variance_ratio, path, *, title: str = 
         ax.scatter(coords[:, 0], coords[:, 1], s=14, color="tab:blue", zorder=2)
     else:
         ax.scatter(coords[:, 0], coords[:, 1], s=14, c=color, cmap="viridis", zorder=2)
-    for (x, y), lab in zip(coords[:, :2], labels):
+    for (x, y), lab in zip(coords[:, :2], labels, strict=False):
         ax.annotate(str(lab), (x, y), fontsize=6.5, xytext=(2, 2), textcoords="offset points", zorder=3)
     r = np.asarray(explained_variance_ratio)
     ax.set_xlabel(f"PC {components[0]} ({100 * r[0]:.1f}% of variance)")
@@ -122,8 +125,19 @@ def _cropped(fig, pad: int = 4) -> np.ndarray:
     return img[r0:r1, c0:c1]
 
 
-def render_scalar(mesh, values, path, *, views=((20, -60), (20, 120), (80, 0)), cmap="coolwarm",
-                  title: str = "", vmin=None, vmax=None, label: str = "", panel_height: float = 2.6):
+def render_scalar(
+    mesh,
+    values,
+    path,
+    *,
+    views=((20, -60), (20, 120), (80, 0)),
+    cmap="coolwarm",
+    title: str = "",
+    vmin=None,
+    vmax=None,
+    label: str = "",
+    panel_height: float = 2.6,
+):
     """Paint a per-vertex function on a mesh from several viewpoints, with a labelled colour bar.
 
     Blue is low, red is high (``coolwarm``). Faces take the mean of their
@@ -169,8 +183,9 @@ def render_scalar(mesh, values, path, *, views=((20, -60), (20, 120), (80, 0)), 
         plt.close(one)
     widths = [p.shape[1] / p.shape[0] for p in pictures]
     bar = 0.08
-    fig = plt.figure(figsize=(panel_height * (sum(widths) + 0.05 * len(widths)) + 1.2,
-                              panel_height + (0.4 if title else 0.1)))
+    fig = plt.figure(
+        figsize=(panel_height * (sum(widths) + 0.05 * len(widths)) + 1.2, panel_height + (0.4 if title else 0.1))
+    )
     grid = fig.add_gridspec(1, len(views) + 1, width_ratios=[*widths, bar], wspace=0.05)
     for i, p in enumerate(pictures):
         ax = fig.add_subplot(grid[0, i])
@@ -215,9 +230,22 @@ def region_outline(vertices, faces, values, level: float = 0.5, facing=None) -> 
     return np.asarray(segs, dtype=np.float64).reshape(-1, 2, 3)
 
 
-def render_grid(rows, path, *, values=None, titles=None, view=(10.0, -90.0), up: str = "z", cmap="roi",
-                vmin=0.0, vmax=1.0, panel_size: float = 2.0, suptitle: str = "", row_labels=None,
-                outline: bool = False):
+def render_grid(
+    rows,
+    path,
+    *,
+    values=None,
+    titles=None,
+    view=(10.0, -90.0),
+    up: str = "z",
+    cmap="roi",
+    vmin=0.0,
+    vmax=1.0,
+    panel_size: float = 2.0,
+    suptitle: str = "",
+    row_labels=None,
+    outline: bool = False,
+):
     """Render rows of meshes, optionally painted with per-vertex values.
 
     Parameters
@@ -279,10 +307,11 @@ def render_grid(rows, path, *, values=None, titles=None, view=(10.0, -90.0), up:
                 segs = region_outline(v, f, val, facing=eye)
                 if len(segs):
                     ax.computed_zorder = False  # the outline over the surface it lies on
-                    ax.add_collection3d(Line3DCollection(segs + 1e-3 * extent * eye, colors=ROI_COLORS[1],
-                                                         linewidths=1.4, zorder=3))
+                    ax.add_collection3d(
+                        Line3DCollection(segs + 1e-3 * extent * eye, colors=ROI_COLORS[1], linewidths=1.4, zorder=3)
+                    )
             center = (v.max(0) + v.min(0)) / 2
-            for setlim, cc in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), center):
+            for setlim, cc in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), center, strict=False):
                 setlim(cc - extent, cc + extent)
             ax.view_init(elev=view[0], azim=view[1])
             ax.set_box_aspect((1, 1, 1), zoom=1.45)
@@ -290,8 +319,9 @@ def render_grid(rows, path, *, values=None, titles=None, view=(10.0, -90.0), up:
             if titles is not None and titles[i][j]:
                 ax.set_title(titles[i][j], fontsize=7.5)
             if j == 0 and row_labels is not None:
-                ax.text2D(-0.05, 0.5, row_labels[i], transform=ax.transAxes, rotation=90, va="center",
-                          ha="right", fontsize=8)
+                ax.text2D(
+                    -0.05, 0.5, row_labels[i], transform=ax.transAxes, rotation=90, va="center", ha="right", fontsize=8
+                )
     height = panel_size * 1.2 * n_rows
     if suptitle:
         fig.suptitle(suptitle, fontsize=9, y=0.995)
@@ -302,5 +332,10 @@ def render_grid(rows, path, *, values=None, titles=None, view=(10.0, -90.0), up:
 
 def render_row(meshes, path, *, values=None, titles=None, **kw):
     """One row of :func:`render_grid`."""
-    return render_grid([list(meshes)], path, values=None if values is None else [list(values)],
-                       titles=None if titles is None else [list(titles)], **kw)
+    return render_grid(
+        [list(meshes)],
+        path,
+        values=None if values is None else [list(values)],
+        titles=None if titles is None else [list(titles)],
+        **kw,
+    )

@@ -111,8 +111,16 @@ def route_maps(meshes, pairwise: dict, area, conformal, *, options=None, bases=N
         C = C0
         if o.refine == "discrete":
             more = o.k_final > o.k_discrete
-            C, T = discrete_zoomout(C, bases[0], bases[i], o.k_discrete, step=o.discrete_step, weights=o.discrete,
-                                    samples=o.samples, final_map=not more)
+            C, T = discrete_zoomout(
+                C,
+                bases[0],
+                bases[i],
+                o.k_discrete,
+                step=o.discrete_step,
+                weights=o.discrete,
+                samples=o.samples,
+                final_map=not more,
+            )
             if more:
                 C, T = zoomout(C, bases[0], bases[i], o.k_final, step=o.step, conversion=o.conversion)
         elif o.refine == "zoomout":

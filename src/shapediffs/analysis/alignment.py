@@ -81,9 +81,17 @@ def pair_differences(diffs, *, kind: str = "area") -> np.ndarray:
     return np.einsum("iab,jbc->ijac", inv, X)
 
 
-def pair_descriptors(area, conformal=None, *, invariant: str = "singular", n_values: int | None = None,
-                     area_weight: float = 1.0, conformal_weight: float = 1.0, n_zero: int | None = None,
-                     method: str | None = None) -> np.ndarray:
+def pair_descriptors(
+    area,
+    conformal=None,
+    *,
+    invariant: str = "singular",
+    n_values: int | None = None,
+    area_weight: float = 1.0,
+    conformal_weight: float = 1.0,
+    n_zero: int | None = None,
+    method: str | None = None,
+) -> np.ndarray:
     """Conjugation-invariant descriptor of every ordered pair of members.
 
     ``d_{ij} = [sqrt(w_a) s(V_{N_i,N_j}), sqrt(w_c) s(R_{N_i,N_j})]`` with ``s`` the
@@ -109,14 +117,20 @@ def pair_descriptors(area, conformal=None, *, invariant: str = "singular", n_val
     -------
     (n, n, c) array (the diagonal ``i == j`` is filled but never used).
     """
-    method = renamed_argument(invariant, method, old="method", new="invariant", default="singular",
-                              where="pair_descriptors")
+    method = renamed_argument(
+        invariant, method, old="method", new="invariant", default="singular", where="pair_descriptors"
+    )
     parts = []
     if area_weight:
         P = pair_differences(area, kind="area")
         n = P.shape[0]
-        vals = np.stack([invariant_descriptor(P[i, j], kind="area", invariant=method, n_values=n_values)
-                         for i in range(n) for j in range(n)]).reshape(n, n, -1)
+        vals = np.stack(
+            [
+                invariant_descriptor(P[i, j], kind="area", invariant=method, n_values=n_values)
+                for i in range(n)
+                for j in range(n)
+            ]
+        ).reshape(n, n, -1)
         parts.append(math.sqrt(area_weight) * vals)
     if conformal_weight:
         if conformal is None:
@@ -126,9 +140,13 @@ def pair_descriptors(area, conformal=None, *, invariant: str = "singular", n_val
             z = constant_modes(conformal[0]) if not isinstance(conformal, np.ndarray) else 1
         P = pair_differences(conformal, kind="conformal")
         n = P.shape[0]
-        vals = np.stack([invariant_descriptor(P[i, j], kind="conformal", invariant=method, n_values=n_values,
-                                              n_zero=z)
-                         for i in range(n) for j in range(n)]).reshape(n, n, -1)
+        vals = np.stack(
+            [
+                invariant_descriptor(P[i, j], kind="conformal", invariant=method, n_values=n_values, n_zero=z)
+                for i in range(n)
+                for j in range(n)
+            ]
+        ).reshape(n, n, -1)
         parts.append(math.sqrt(conformal_weight) * vals)
     if not parts:
         raise ValueError("both weights are zero")
@@ -172,8 +190,9 @@ class Alignment:
         return {"method": self.method, "alignments": out, "info": self.info}
 
 
-def align_collections(dA, dB, *, top: int = 2, method: str = "auto", restarts: int = 16, seed: int = 0,
-                      names_a=None, names_b=None) -> Alignment:
+def align_collections(
+    dA, dB, *, top: int = 2, method: str = "auto", restarts: int = 16, seed: int = 0, names_a=None, names_b=None
+) -> Alignment:
     """Best permutations aligning two collections from their pair descriptors.
 
     Parameters
@@ -213,8 +232,14 @@ def align_collections(dA, dB, *, top: int = 2, method: str = "auto", restarts: i
         perms, scores, info = qap_alignment(dA, dB, top, restarts, seed)
     else:
         raise ValueError(f"unknown method {method!r}: use 'auto', 'exhaustive' or 'qap'")
-    return Alignment(perms, scores, method, None if names_a is None else list(names_a),
-                     None if names_b is None else list(names_b), info)
+    return Alignment(
+        perms,
+        scores,
+        method,
+        None if names_a is None else list(names_a),
+        None if names_b is None else list(names_b),
+        info,
+    )
 
 
 def leading_block(diffs, k: int | None) -> np.ndarray:
@@ -233,10 +258,21 @@ def leading_block(diffs, k: int | None) -> np.ndarray:
     return X[:, :k, :k]
 
 
-def align_difference_sets(set_a, set_b, *, top: int = 2, method: str = "auto", invariant: str = "singular",
-                          k: int | None = 20, n_values: int | None = None, area_weight: float = 1.0,
-                          conformal_weight: float = 1.0, restarts: int = 16, seed: int = 0,
-                          descriptor: str | None = None) -> Alignment:
+def align_difference_sets(
+    set_a,
+    set_b,
+    *,
+    top: int = 2,
+    method: str = "auto",
+    invariant: str = "singular",
+    k: int | None = 20,
+    n_values: int | None = None,
+    area_weight: float = 1.0,
+    conformal_weight: float = 1.0,
+    restarts: int = 16,
+    seed: int = 0,
+    descriptor: str | None = None,
+) -> Alignment:
     """:func:`align_collections` on two :class:`~shapediffs.collection.DifferenceSet` objects.
 
     No map between the collections is used: each is described by its own
@@ -264,8 +300,9 @@ def align_difference_sets(set_a, set_b, *, top: int = 2, method: str = "auto", i
     -------
     Alignment naming the shapes of both collections.
     """
-    invariant = renamed_argument(invariant, descriptor, old="descriptor", new="invariant", default="singular",
-                                 where="align_difference_sets")
+    invariant = renamed_argument(
+        invariant, descriptor, old="descriptor", new="invariant", default="singular", where="align_difference_sets"
+    )
     if len(set_a.names) != len(set_b.names):
         raise ValueError(f"collections differ in size: {len(set_a.names)} vs {len(set_b.names)} shapes")
     kb = min(set_a.basis.size, set_b.basis.size, k if k is not None else 10**9)
@@ -278,12 +315,20 @@ def align_difference_sets(set_a, set_b, *, top: int = 2, method: str = "auto", i
     kw = dict(invariant=invariant, n_values=nv, area_weight=area_weight, conformal_weight=conformal_weight, n_zero=nz)
     dA = pair_descriptors(Va, Ra, **kw)
     dB = pair_descriptors(Vb, Rb, **kw)
-    return align_collections(dA, dB, top=top, method=method, restarts=restarts, seed=seed,
-                             names_a=set_a.names, names_b=set_b.names)
+    return align_collections(
+        dA, dB, top=top, method=method, restarts=restarts, seed=seed, names_a=set_a.names, names_b=set_b.names
+    )
 
 
-def pairwise_descriptors(pairs, *, invariant: str = "singular", k: int | None = None, n_values: int | None = None,
-                         area_weight: float = 1.0, conformal_weight: float = 1.0) -> np.ndarray:
+def pairwise_descriptors(
+    pairs,
+    *,
+    invariant: str = "singular",
+    k: int | None = None,
+    n_values: int | None = None,
+    area_weight: float = 1.0,
+    conformal_weight: float = 1.0,
+) -> np.ndarray:
     """Conjugation-invariant descriptor of every ordered pair, from the pair's own difference.
 
     ``d_{ij} = [sqrt(w_a) s(V_{N_i,N_j}), sqrt(w_c) s(R_{N_i,N_j})]`` with ``s`` the
@@ -318,19 +363,34 @@ def pairwise_descriptors(pairs, *, invariant: str = "singular", k: int | None = 
             continue
         z = pairs.n_zero if kind == "conformal" else 0
         nv = kb - z if n_values is None else min(int(n_values), kb - z)
-        vals = np.stack([invariant_descriptor(stack[i, j, :kb, :kb], kind=kind, invariant=invariant, n_values=nv,
-                                              n_zero=z)
-                         for i in range(n) for j in range(n)]).reshape(n, n, -1)
+        vals = np.stack(
+            [
+                invariant_descriptor(stack[i, j, :kb, :kb], kind=kind, invariant=invariant, n_values=nv, n_zero=z)
+                for i in range(n)
+                for j in range(n)
+            ]
+        ).reshape(n, n, -1)
         parts.append(math.sqrt(w) * vals)
     if not parts:
         raise ValueError("both weights are zero")
     return np.concatenate(parts, axis=2)
 
 
-def align_pairwise(pairs_a, pairs_b, *, top: int = 2, method: str = "auto", invariant: str = "singular",
-                   k: int | None = 20, n_values: int | None = None, area_weight: float = 1.0,
-                   conformal_weight: float = 1.0, balance: bool = True, restarts: int = 16,
-                   seed: int = 0) -> Alignment:
+def align_pairwise(
+    pairs_a,
+    pairs_b,
+    *,
+    top: int = 2,
+    method: str = "auto",
+    invariant: str = "singular",
+    k: int | None = 20,
+    n_values: int | None = None,
+    area_weight: float = 1.0,
+    conformal_weight: float = 1.0,
+    balance: bool = True,
+    restarts: int = 16,
+    seed: int = 0,
+) -> Alignment:
     """Align two collections from the differences between their own shapes (Section 7.3).
 
     Each collection is described by :func:`pairwise_descriptors` of its
@@ -364,8 +424,10 @@ def align_pairwise(pairs_a, pairs_b, *, top: int = 2, method: str = "auto", inva
     if len(pairs_a.names) != len(pairs_b.names):
         raise ValueError(f"collections differ in size: {len(pairs_a.names)} vs {len(pairs_b.names)} shapes")
     if pairs_a.n_zero != pairs_b.n_zero:
-        raise ValueError(f"the collections' conformal parts have {pairs_a.n_zero} and {pairs_b.n_zero} constant "
-                         "modes (connected components); align collections of the same kind of surface")
+        raise ValueError(
+            f"the collections' conformal parts have {pairs_a.n_zero} and {pairs_b.n_zero} constant "
+            "modes (connected components); align collections of the same kind of surface"
+        )
     kb = min(pairs_a.area.shape[2], pairs_b.area.shape[2], k if k is not None else 10**9)
     kw = dict(invariant=invariant, k=kb, n_values=n_values)
     n = len(pairs_a.names)
@@ -385,5 +447,13 @@ def align_pairwise(pairs_a, pairs_b, *, top: int = 2, method: str = "auto", inva
     if not partsA:
         raise ValueError("both weights are zero")
     dA, dB = np.concatenate(partsA, axis=2), np.concatenate(partsB, axis=2)
-    return align_collections(dA, dB, top=top, method=method, restarts=restarts, seed=seed,
-                             names_a=list(pairs_a.names), names_b=list(pairs_b.names))
+    return align_collections(
+        dA,
+        dB,
+        top=top,
+        method=method,
+        restarts=restarts,
+        seed=seed,
+        names_a=list(pairs_a.names),
+        names_b=list(pairs_b.names),
+    )

@@ -98,8 +98,17 @@ def analogy_scores(V_AB, R_AB, V_CX, R_CX, G, *, area_weight: float = 1.0, confo
     return total
 
 
-def collection_analogy(diffs, a, b, c, *, area_weight: float = 1.0, conformal_weight: float = 1.0,
-                       candidates=None, invariant: str | None = None) -> Analogy:
+def collection_analogy(
+    diffs,
+    a,
+    b,
+    c,
+    *,
+    area_weight: float = 1.0,
+    conformal_weight: float = 1.0,
+    candidates=None,
+    invariant: str | None = None,
+) -> Analogy:
     """One analogy inside a collection: "? is to C as B is to A".
 
     All differences are relative differences on the base ``M``
@@ -142,14 +151,28 @@ def collection_analogy(diffs, a, b, c, *, area_weight: float = 1.0, conformal_we
     if invariant is None:
         scores = analogy_scores(V_AB, R_AB, V_CX, R_CX, np.eye(k), **kw)
     else:
-        scores = invariant_analogy_scores(V_AB, R_AB, V_CX, R_CX, invariant=invariant,
-                                          n_zero=constant_modes(diffs.conformal[0]), **kw)
+        scores = invariant_analogy_scores(
+            V_AB, R_AB, V_CX, R_CX, invariant=invariant, n_zero=constant_modes(diffs.conformal[0]), **kw
+        )
     names = [diffs.names[i] for i in cand]
     return rank_analogy(scores, names)
 
 
-def cross_map_analogy(diffs, a, b, c, basis_a, basis_c, T_a, T_c, T_ca, *, area_weight: float = 1.0,
-                      conformal_weight: float = 1.0, candidates=None) -> Analogy:
+def cross_map_analogy(
+    diffs,
+    a,
+    b,
+    c,
+    basis_a,
+    basis_c,
+    T_a,
+    T_c,
+    T_ca,
+    *,
+    area_weight: float = 1.0,
+    conformal_weight: float = 1.0,
+    candidates=None,
+) -> Analogy:
     """One analogy inside a collection with an explicit cross map from ``A`` to ``C``.
 
     The collection's differences live on its base ``M``. ``V_{A,B}`` and
@@ -202,13 +225,27 @@ def cross_map_analogy(diffs, a, b, c, basis_a, basis_c, T_a, T_c, T_ca, *, area_
         D_AB = inv(S[ia]) @ S[ib]
         D_CX = inv(S[ic]) @ S[np.asarray(cand)]
         parts[kind] = (on(F_MA, D_AB), on(F_MC, D_CX))
-    scores = analogy_scores(parts["area"][0], parts["conformal"][0], parts["area"][1], parts["conformal"][1], G,
-                            area_weight=area_weight, conformal_weight=conformal_weight)
+    scores = analogy_scores(
+        parts["area"][0],
+        parts["conformal"][0],
+        parts["area"][1],
+        parts["conformal"][1],
+        G,
+        area_weight=area_weight,
+        conformal_weight=conformal_weight,
+    )
     return rank_analogy(scores, [diffs.names[i] for i in cand])
 
 
-def invariant_descriptor(D, *, kind: str | None = None, invariant: str = "singular", n_values: int | None = None,
-                         n_zero: int | None = None, method: str | None = None) -> np.ndarray:
+def invariant_descriptor(
+    D,
+    *,
+    kind: str | None = None,
+    invariant: str = "singular",
+    n_values: int | None = None,
+    n_zero: int | None = None,
+    method: str | None = None,
+) -> np.ndarray:
     """Conjugation-invariant descriptor of a difference (no cross map needed).
 
     Parameters
@@ -232,8 +269,9 @@ def invariant_descriptor(D, *, kind: str | None = None, invariant: str = "singul
     -------
     (m,) array.
     """
-    method = renamed_argument(invariant, method, old="method", new="invariant", default="singular",
-                              where="invariant_descriptor")
+    method = renamed_argument(
+        invariant, method, old="method", new="invariant", default="singular", where="invariant_descriptor"
+    )
     A = as_matrix(D)
     kind = kind if kind is not None else getattr(D, "kind", "area")
     if method == "singular":
@@ -251,13 +289,24 @@ def invariant_descriptor(D, *, kind: str | None = None, invariant: str = "singul
 
 
 def _invariants(stack, kind, method, n_values, n_zero):
-    return np.stack([invariant_descriptor(D, kind=kind, invariant=method, n_values=n_values, n_zero=n_zero)
-                     for D in stack])
+    return np.stack(
+        [invariant_descriptor(D, kind=kind, invariant=method, n_values=n_values, n_zero=n_zero) for D in stack]
+    )
 
 
-def invariant_analogy_scores(V_AB, R_AB, V_CX, R_CX, *, invariant: str = "singular", n_values: int | None = None,
-                             area_weight: float = 1.0, conformal_weight: float = 1.0, n_zero: int = 1,
-                             method: str | None = None) -> np.ndarray:
+def invariant_analogy_scores(
+    V_AB,
+    R_AB,
+    V_CX,
+    R_CX,
+    *,
+    invariant: str = "singular",
+    n_values: int | None = None,
+    area_weight: float = 1.0,
+    conformal_weight: float = 1.0,
+    n_zero: int = 1,
+    method: str | None = None,
+) -> np.ndarray:
     """Scores of "X is to C as B is to A" without a cross map (lower is better).
 
     ``w_a |s(V_CX) - s(V_AB)|^2 + w_c |s(R_CX) - s(R_AB)|^2`` with ``s`` the
@@ -278,8 +327,9 @@ def invariant_analogy_scores(V_AB, R_AB, V_CX, R_CX, *, invariant: str = "singul
     -------
     (n,) array.
     """
-    method = renamed_argument(invariant, method, old="method", new="invariant", default="singular",
-                              where="invariant_analogy_scores")
+    method = renamed_argument(
+        invariant, method, old="method", new="invariant", default="singular", where="invariant_analogy_scores"
+    )
     total = None
     for D_AB, D_CX, w, kind in ((V_AB, V_CX, area_weight, "area"), (R_AB, R_CX, conformal_weight, "conformal")):
         if not w:
@@ -364,8 +414,12 @@ class MultipleAnalogies:
         rows = []
         for i in range(len(self.assignment)):
             j, nn = int(self.assignment[i]), int(self.nearest[i])
-            row = {"index": i, "assigned": j, "nearest": nn,
-                   "distance": float(self.distances[i, j]) if j >= 0 else None}
+            row = {
+                "index": i,
+                "assigned": j,
+                "nearest": nn,
+                "distance": float(self.distances[i, j]) if j >= 0 else None,
+            }
             if self.names1 is not None:
                 row["name"] = self.names1[i]
             if self.names2 is not None:
@@ -380,13 +434,32 @@ def _match(Dist, names1, names2, coords1=None, coords2=None) -> MultipleAnalogie
     assignment = np.full(Dist.shape[0], -1, dtype=np.int64)
     assignment[rows] = cols
     nearest = np.argmin(Dist, axis=1)
-    return MultipleAnalogies(assignment, nearest, Dist, coords1, coords2,
-                             None if names1 is None else list(names1), None if names2 is None else list(names2))
+    return MultipleAnalogies(
+        assignment,
+        nearest,
+        Dist,
+        coords1,
+        coords2,
+        None if names1 is None else list(names1),
+        None if names2 is None else list(names2),
+    )
 
 
-def multiple_analogies(V1, V2, G, *, R1=None, R2=None, method: str = "pca", n_components: int | None = None,
-                       transport_by: str = "orthogonal", area_weight: float = 1.0, conformal_weight: float = 1.0,
-                       names1=None, names2=None) -> MultipleAnalogies:
+def multiple_analogies(
+    V1,
+    V2,
+    G,
+    *,
+    R1=None,
+    R2=None,
+    method: str = "pca",
+    n_components: int | None = None,
+    transport_by: str = "orthogonal",
+    area_weight: float = 1.0,
+    conformal_weight: float = 1.0,
+    names1=None,
+    names2=None,
+) -> MultipleAnalogies:
     """All analogies between two parallel collections with a map between their bases (Figure 10).
 
     Parameters
@@ -467,16 +540,29 @@ def multiple_analogies(V1, V2, G, *, R1=None, R2=None, method: str = "pca", n_co
     return _match(Dist, names1, names2, Y1, Y2)
 
 
-def invariant_multiple_analogies(V1, V2, *, R1=None, R2=None, invariant: str = "singular", n_values=None,
-                                 area_weight: float = 1.0, conformal_weight: float = 1.0, n_zero: int = 1,
-                                 names1=None, names2=None, method: str | None = None) -> MultipleAnalogies:
+def invariant_multiple_analogies(
+    V1,
+    V2,
+    *,
+    R1=None,
+    R2=None,
+    invariant: str = "singular",
+    n_values=None,
+    area_weight: float = 1.0,
+    conformal_weight: float = 1.0,
+    n_zero: int = 1,
+    names1=None,
+    names2=None,
+    method: str | None = None,
+) -> MultipleAnalogies:
     """Matches between two collections without a cross map: invariant descriptors of ``V^1_i``, ``V^2_j``.
 
     Distances are ``w_a |s(V^1_i) - s(V^2_j)|^2 + w_c |s(R^1_i) - s(R^2_j)|^2`` with
     ``s`` :func:`invariant_descriptor`; see :func:`multiple_analogies` for the rest.
     """
-    method = renamed_argument(invariant, method, old="method", new="invariant", default="singular",
-                              where="invariant_multiple_analogies")
+    method = renamed_argument(
+        invariant, method, old="method", new="invariant", default="singular", where="invariant_multiple_analogies"
+    )
     pairs = [(V1, V2, area_weight, "area")]
     if conformal_weight:
         if R1 is None or R2 is None:
@@ -498,10 +584,20 @@ def invariant_multiple_analogies(V1, V2, *, R1=None, R2=None, invariant: str = "
     return _match(Dist, names1, names2)
 
 
-def pairwise_analogy(pairs, a, b, c, *, candidates=None, invariant: str = "singular", k: int | None = None,
-                     n_values: int | None = None, area_weight: float = 1.0,
-                     conformal_weight: float = 1.0) -> Analogy:
-    """"? is to C as B is to A" without a cross map, from the pairs' own differences.
+def pairwise_analogy(
+    pairs,
+    a,
+    b,
+    c,
+    *,
+    candidates=None,
+    invariant: str = "singular",
+    k: int | None = None,
+    n_values: int | None = None,
+    area_weight: float = 1.0,
+    conformal_weight: float = 1.0,
+) -> Analogy:
+    """ "? is to C as B is to A" without a cross map, from the pairs' own differences.
 
     ``V_{A,B}`` (``A`` the base, in ``A``'s own basis) and ``V_{C,X}`` (``C``
     the base) come from :class:`~shapediffs.pairwise.PairwiseDifferences`, so
@@ -530,17 +626,33 @@ def pairwise_analogy(pairs, a, b, c, *, candidates=None, invariant: str = "singu
     cand = list(range(len(pairs.names))) if candidates is None else [pairs.index(x) for x in candidates]
     kb = pairs.area.shape[2] if k is None else min(int(k), pairs.area.shape[2])
     blk = np.s_[:kb, :kb]
-    scores = invariant_analogy_scores(pairs.area[ia, ib][blk], pairs.conformal[ia, ib][blk],
-                                      pairs.area[ic, cand][(slice(None),) + blk],
-                                      pairs.conformal[ic, cand][(slice(None),) + blk],
-                                      invariant=invariant, n_values=n_values, area_weight=area_weight,
-                                      conformal_weight=conformal_weight, n_zero=pairs.n_zero)
+    scores = invariant_analogy_scores(
+        pairs.area[ia, ib][blk],
+        pairs.conformal[ia, ib][blk],
+        pairs.area[ic, cand][(slice(None),) + blk],
+        pairs.conformal[ic, cand][(slice(None),) + blk],
+        invariant=invariant,
+        n_values=n_values,
+        area_weight=area_weight,
+        conformal_weight=conformal_weight,
+        n_zero=pairs.n_zero,
+    )
     return rank_analogy(scores, [pairs.names[i] for i in cand])
 
 
 #: Names that moved to :mod:`.alignment` and :mod:`.qap` when this module was split.
-_MOVED = {name: "alignment" for name in ("pair_differences", "pair_descriptors", "Alignment", "align_collections",
-                                         "align_difference_sets", "leading_block", "EXHAUSTIVE_MAX")}
+_MOVED = {
+    name: "alignment"
+    for name in (
+        "pair_differences",
+        "pair_descriptors",
+        "Alignment",
+        "align_collections",
+        "align_difference_sets",
+        "leading_block",
+        "EXHAUSTIVE_MAX",
+    )
+}
 _MOVED["permutation_scores"] = "qap"
 
 
@@ -550,7 +662,10 @@ def __getattr__(name):
         import importlib
         import warnings
 
-        warnings.warn(f"shapediffs.analysis.analogies.{name} moved to shapediffs.analysis.{_MOVED[name]}",
-                      DeprecationWarning, stacklevel=2)
+        warnings.warn(
+            f"shapediffs.analysis.analogies.{name} moved to shapediffs.analysis.{_MOVED[name]}",
+            DeprecationWarning,
+            stacklevel=2,
+        )
         return getattr(importlib.import_module(f".{_MOVED[name]}", __package__), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -247,8 +247,9 @@ def _apply(D, rho):
     return np.asarray(D) @ rho
 
 
-def roi_descriptors(area, conformal, rho, *, area_weight: float = 1.0, conformal_weight: float = 1.0,
-                    basis: Basis | None = None) -> np.ndarray:
+def roi_descriptors(
+    area, conformal, rho, *, area_weight: float = 1.0, conformal_weight: float = 1.0, basis: Basis | None = None
+) -> np.ndarray:
     """ROI descriptors ``[w_a V_i rho, w_c R_i rho]`` of every member.
 
     Parameters
@@ -568,8 +569,7 @@ class ROIExplorer:
     names : list of str
     """
 
-    def __init__(self, diffs, rois, *, t: float | None = None, area_weight: float = 1.0,
-                 conformal_weight: float = 1.0):
+    def __init__(self, diffs, rois, *, t: float | None = None, area_weight: float = 1.0, conformal_weight: float = 1.0):
         rois = [np.asarray(r) for r in rois]
         if not rois:
             raise ValueError("ROIExplorer needs at least one ROI")
@@ -580,8 +580,13 @@ class ROIExplorer:
         self.rhos = [roi_function(basis, m, self.t) for m in rois]
         kw = dict(area_weight=area_weight, conformal_weight=conformal_weight)
         self.descriptors = [
-            roi_descriptors(diffs.area if area_weight else None, diffs.conformal if conformal_weight else None,
-                            rho, basis=basis, **kw)
+            roi_descriptors(
+                diffs.area if area_weight else None,
+                diffs.conformal if conformal_weight else None,
+                rho,
+                basis=basis,
+                **kw,
+            )
             for rho in self.rhos
         ]
         self.references = [identity_descriptor(basis, rho, **kw) for rho in self.rhos]
@@ -600,8 +605,14 @@ class ROIExplorer:
 
     def magnify(self, like, factor: float, *, roi: int = 0, mode: str = "deviation") -> Ranking:
         """Members closest to ``factor`` times the deformation of ``like`` along ROI ``roi``."""
-        return magnify(self.descriptors[roi], self._index(like), factor, reference=self.references[roi],
-                       mode=mode, names=self.names)
+        return magnify(
+            self.descriptors[roi],
+            self._index(like),
+            factor,
+            reference=self.references[roi],
+            mode=mode,
+            names=self.names,
+        )
 
     def interpolate(self, a, b, steps: int, *, roi: int = 0) -> Interpolation:
         """Members interpolating from ``a`` to ``b`` along ROI ``roi``."""

@@ -223,6 +223,9 @@ def qap_alignment(dA, dB, top, restarts, seed):
     perms = np.array(keys, dtype=np.int64)
     scores = permutation_scores(dA, dB, perms)  # exact rescoring
     o = np.lexsort((np.arange(len(scores)), scores))
-    info = {"restarts": int(len(starts) + len(starts_perm)), "candidates": int(len(found)),
-            "seconds": time.perf_counter() - t0}
+    info = {
+        "restarts": int(len(starts) + len(starts_perm)),
+        "candidates": int(len(found)),
+        "seconds": time.perf_counter() - t0,
+    }
     return perms[o], scores[o], info

@@ -37,7 +37,9 @@ def _as_array(diffs) -> np.ndarray:
     if isinstance(diffs, np.ndarray):
         arr = ck.real_array(diffs, "diffs")
     elif isinstance(diffs, (str, bytes)) or not hasattr(diffs, "__iter__"):
-        raise TypeError(f"diffs must be a sequence of ShapeDifference or an (n, k, k) array, got {type(diffs).__name__}")
+        raise TypeError(
+            f"diffs must be a sequence of ShapeDifference or an (n, k, k) array, got {type(diffs).__name__}"
+        )
     else:
         arr = stack(list(diffs))  # checks each difference and that all live on one base mesh
     if arr.ndim != 3 or arr.shape[1] != arr.shape[2]:
@@ -109,8 +111,10 @@ class DifferencePCA:
         self._check_fitted()
         X3 = _as_array(diffs)
         if X3.shape[1:] != self.mean_.shape:
-            raise ValueError(f"diffs are {X3.shape[1]}x{X3.shape[2]}, the PCA was fitted on "
-                             f"{self.mean_.shape[0]}x{self.mean_.shape[1]} differences")
+            raise ValueError(
+                f"diffs are {X3.shape[1]}x{X3.shape[2]}, the PCA was fitted on "
+                f"{self.mean_.shape[0]}x{self.mean_.shape[1]} differences"
+            )
         return self._pca.transform(X3.reshape(X3.shape[0], -1))
 
     def fit_transform(self, diffs) -> np.ndarray:
@@ -164,8 +168,13 @@ class DifferencePCA:
             e = np.sum((others - m) ** 2, axis=1)
             if d >= DOMINANCE_MEAN_FACTOR * e.mean() or d >= DOMINANCE_MEDIAN_FACTOR * np.median(e):
                 med = float(np.median(e))
-                out.append({"index": int(i), "distance_ratio": float(np.sqrt(d / med)) if med > 0 else float("inf"),
-                            "variance_share": float(q[i] / total)})
+                out.append(
+                    {
+                        "index": int(i),
+                        "distance_ratio": float(np.sqrt(d / med)) if med > 0 else float("inf"),
+                        "variance_share": float(q[i] / total),
+                    }
+                )
         return out
 
     def variability_operator(self, n_components: int | None = None) -> np.ndarray:
@@ -220,8 +229,6 @@ def variability(pca: DifferencePCA, basis: LBBasis, *, t: float | None = None, n
         quad = np.einsum("ab,ab->b", f, M @ f)
         out[s : s + block] = np.sqrt(np.maximum(quad, 0.0)) / np.linalg.norm(f, axis=0)
     return out
-
-
 
 
 def local_distortion(difference, *, t: float | None = None, block: int = 8192) -> np.ndarray:

@@ -61,4 +61,3 @@ __all__ = [
     "option_note",
     "resolve_option",
 ]
-

@@ -51,9 +51,13 @@ def _pool_member(task: dict) -> dict:
     if not isinstance(mesh, Mesh):
         mesh = load_mesh(mesh)
     fmap, corr, _ = member_map(base, mesh, task["correspondence"], task["options"], match_basis)
-    return {"index": task["index"], "area": gram(fmap, "area"), "conformal": gram(fmap, "conformal"),
-            "estimated": corr if isinstance(task["correspondence"], Estimate) else None,
-            "seconds": time.perf_counter() - t0}
+    return {
+        "index": task["index"],
+        "area": gram(fmap, "area"),
+        "conformal": gram(fmap, "conformal"),
+        "estimated": corr if isinstance(task["correspondence"], Estimate) else None,
+        "seconds": time.perf_counter() - t0,
+    }
 
 
 def compute_differences(
@@ -147,8 +151,9 @@ def compute_differences(
         if pool is None:
             area, conf, maps = _members_serial((B, ML), items, corr, opts, progress, blas_threads)
         else:
-            area, conf, maps, seconds["members_in_workers"] = _members_pool(pool, (B, ML), items, names, corr, opts,
-                                                                            progress)
+            area, conf, maps, seconds["members_in_workers"] = _members_pool(
+                pool, (B, ML), items, names, corr, opts, progress
+            )
         seconds["differences"] = time.perf_counter() - t0
     finally:
         if pool is not None:
@@ -195,8 +200,14 @@ def _members_pool(pool, bases, items, names, corr, opts, progress):
         base_file = str(Path(tmp) / "base.pickle")
         with open(base_file, "wb") as fh:
             pickle.dump(bases, fh, protocol=pickle.HIGHEST_PROTOCOL)
-        futs = {submit(pool, _pool_member, dict(index=i, mesh=items[i], correspondence=corr[i], options=opts,
-                                                base_file=base_file)): names[i] for i in range(len(items))}
+        futs = {
+            submit(
+                pool,
+                _pool_member,
+                dict(index=i, mesh=items[i], correspondence=corr[i], options=opts, base_file=base_file),
+            ): names[i]
+            for i in range(len(items))
+        }
         bar = None
         if progress:
             from tqdm.auto import tqdm

@@ -59,8 +59,9 @@ class DifferenceSet:
         try:
             return self.names.index(name)
         except ValueError:
-            raise KeyError(f"no shape named {name!r} in this collection "
-                           f"(shapes: {', '.join(self.names[:5])}...)") from None
+            raise KeyError(
+                f"no shape named {name!r} in this collection (shapes: {', '.join(self.names[:5])}...)"
+            ) from None
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,8 +95,11 @@ def base_bases(mesh: Mesh, options: DifferenceOptions | None = None, *, estimate
     o = DifferenceOptions.of(options, **fields)
     ops = laplacian_operators(mesh, laplacian=o.laplacian, mass=o.mass)
     if not estimate:
-        B = hat_basis(mesh, operators=ops) if o.option == "hat" else lb_basis(
-            mesh, o.k, operators=ops, solver=o.solver, cache_dir=o.cache_dir)
+        B = (
+            hat_basis(mesh, operators=ops)
+            if o.option == "hat"
+            else lb_basis(mesh, o.k, operators=ops, solver=o.solver, cache_dir=o.cache_dir)
+        )
         return B, None
     ks = _check_match_size(mesh, match_sizes(o.matching)[0])
     kk = ks if o.option == "hat" else max(o.k, ks)
@@ -112,8 +116,10 @@ def base_basis(mesh: Mesh, options: DifferenceOptions | None = None, **fields) -
 
 def _check_match_size(mesh: Mesh, k: int) -> int:
     if k >= mesh.n_vertices:
-        raise ValueError(f"mesh {mesh.name!r} has {mesh.n_vertices} vertices, too few for the {k} eigenfunctions "
-                         "map estimation needs; lower MatchOptions.k_final / descriptor_k")
+        raise ValueError(
+            f"mesh {mesh.name!r} has {mesh.n_vertices} vertices, too few for the {k} eigenfunctions "
+            "map estimation needs; lower MatchOptions.k_final / descriptor_k"
+        )
     return k
 
 
@@ -140,8 +146,15 @@ class MemberResult:
     match_seconds: dict
 
 
-def member_result(base: Basis, mesh: Mesh, correspondence=None, options: DifferenceOptions | None = None, *,
-                  match_basis=None, **fields) -> MemberResult:
+def member_result(
+    base: Basis,
+    mesh: Mesh,
+    correspondence=None,
+    options: DifferenceOptions | None = None,
+    *,
+    match_basis=None,
+    **fields,
+) -> MemberResult:
     """A member's differences, its map estimated first when ``correspondence`` is an :class:`Estimate`.
 
     Parameters
@@ -160,8 +173,7 @@ def member_result(base: Basis, mesh: Mesh, correspondence=None, options: Differe
         The base's LB basis for matching (:func:`base_bases`); needed for an
         :class:`Estimate`.
     """
-    fmap, corr, seconds = member_map(base, mesh, correspondence, DifferenceOptions.of(options, **fields),
-                                      match_basis)
+    fmap, corr, seconds = member_map(base, mesh, correspondence, DifferenceOptions.of(options, **fields), match_basis)
     V, R = shape_differences(fmap)
     return MemberResult(V, R, fmap, corr, seconds)
 
@@ -183,21 +195,32 @@ def member_map(base, mesh, correspondence, o, match_basis):
         if match_basis is None:
             raise ValueError("estimating a member's map needs the base's LB basis for matching (match_basis=)")
         km = _check_match_size(mesh, match_sizes(o.matching)[1])
-        L = lb_basis(mesh, min(max(km, kt or 0), mesh.n_vertices - 1), operators=ops, solver=o.solver,
-                     cache_dir=o.cache_dir)
-        res = match(match_basis.mesh, mesh, options=o.matching, landmarks=correspondence.landmarks,
-                    source_basis=match_basis, target_basis=L)
+        L = lb_basis(
+            mesh, min(max(km, kt or 0), mesh.n_vertices - 1), operators=ops, solver=o.solver, cache_dir=o.cache_dir
+        )
+        res = match(
+            match_basis.mesh,
+            mesh,
+            options=o.matching,
+            landmarks=correspondence.landmarks,
+            source_basis=match_basis,
+            target_basis=L,
+        )
         correspondence, seconds = np.asarray(res.p2p, dtype=np.int64), dict(res.seconds)
         if kt is not None:
             target = L if L.size == kt else L.truncate(kt)
     if target is None:
-        target = lb_basis(mesh, kt, operators=ops, solver=o.solver, cache_dir=o.cache_dir) if kt is not None \
+        target = (
+            lb_basis(mesh, kt, operators=ops, solver=o.solver, cache_dir=o.cache_dir)
+            if kt is not None
             else hat_basis(mesh, operators=ops)
+        )
     return FunctionalMap.from_correspondence(correspondence, base, target), correspondence, seconds
 
 
-def member_differences(base: Basis, mesh: Mesh, correspondence=None, options: DifferenceOptions | None = None,
-                       **fields):
+def member_differences(
+    base: Basis, mesh: Mesh, correspondence=None, options: DifferenceOptions | None = None, **fields
+):
     """Area and conformal differences from the base to one member.
 
     Parameters

@@ -25,6 +25,8 @@ def check_k_target(k: int, k_target: int) -> None:
             "eigenfunctions as the base, else its functional map has rank < k and the differences are "
             "rank-deficient; use k_target >= k (default 3 k; --k-target on the command line)"
         )
+
+
 def resolve_option(option: str, correspondence: str) -> str:
     """The basis option used for a collection: ``"auto"`` becomes ``"lb-hat"`` or ``"lb"``.
 
@@ -115,19 +117,25 @@ class DifferenceOptions:
         kt = self.k_target if self.k_target is not None else 3 * base_size
         check_k_target(base_size, kt)
         if n_vertices - 1 < base_size:
-            raise ValueError(f"a member has {n_vertices} vertices: at most {n_vertices - 1} eigenfunctions, fewer than "
-                             f"the base's k={base_size}, so its differences would be rank-deficient; use a smaller k "
-                             "or option lb-hat")
+            raise ValueError(
+                f"a member has {n_vertices} vertices: at most {n_vertices - 1} eigenfunctions, fewer than "
+                f"the base's k={base_size}, so its differences would be rank-deficient; use a smaller k "
+                "or option lb-hat"
+            )
         return min(kt, n_vertices - 1)
 
     def parameters(self, *, estimate: bool = False) -> dict:
         """The options that define the results, as JSON (store metadata and keys); with
         ``estimate``, also the matching options (``matching``) and the LB sizes
         they need (``match_k``: source, target)."""
-        p = dict(option=self.option, k=None if self.option == "hat" else self.k,
-                 k_target=None if self.option != "lb" else (self.k_target if self.k_target is not None
-                                                            else 3 * self.k),
-                 laplacian=self.laplacian, mass=self.mass, solver=self.solver)
+        p = dict(
+            option=self.option,
+            k=None if self.option == "hat" else self.k,
+            k_target=None if self.option != "lb" else (self.k_target if self.k_target is not None else 3 * self.k),
+            laplacian=self.laplacian,
+            mass=self.mass,
+            solver=self.solver,
+        )
         if estimate:
             import json
             from dataclasses import asdict
@@ -156,8 +164,9 @@ def mesh_fault(message: str) -> str:
     return text.split(". ", 1)[0].rstrip(".")
 
 
-def mesh_warning_summary(faults: dict, n_shapes: int, laplacian: str = "auto", *, where: str = "",
-                         first: int = 3) -> str:
+def mesh_warning_summary(
+    faults: dict, n_shapes: int, laplacian: str = "auto", *, where: str = "", first: int = 3
+) -> str:
     """One line summarising the mesh warnings of a collection: counts, the first few names, what was done.
 
     Parameters
@@ -171,6 +180,7 @@ def mesh_warning_summary(faults: dict, n_shapes: int, laplacian: str = "auto", *
     where : str
         The collection (e.g. its path), put first.
     """
+
     def names(group):
         return ", ".join(group[:first]) + (f" and {len(group) - first} more" if len(group) > first else "")
 
@@ -179,14 +189,19 @@ def mesh_warning_summary(faults: dict, n_shapes: int, laplacian: str = "auto", *
     other = [n for n in faults if n not in nonmanifold and n not in split]
     parts = []
     if nonmanifold:
-        did = {"auto": "--laplacian auto used the robust Laplacian on them",
-               "robust": "the robust Laplacian handles them"}.get(
-            laplacian, f"their --laplacian {laplacian} operators may be unreliable (use --laplacian auto)")
-        parts.append(f"{len(nonmanifold)} of {n_shapes} meshes are non-manifold ({names(nonmanifold)}; e.g. "
-                     f"{nonmanifold[0]}: {faults[nonmanifold[0]]}): {did}")
+        did = {
+            "auto": "--laplacian auto used the robust Laplacian on them",
+            "robust": "the robust Laplacian handles them",
+        }.get(laplacian, f"their --laplacian {laplacian} operators may be unreliable (use --laplacian auto)")
+        parts.append(
+            f"{len(nonmanifold)} of {n_shapes} meshes are non-manifold ({names(nonmanifold)}; e.g. "
+            f"{nonmanifold[0]}: {faults[nonmanifold[0]]}): {did}"
+        )
     if split:
-        parts.append(f"{len(split)} of {n_shapes} meshes have several connected components ({names(split)}): "
-                     "each has one zero eigenvalue per component")
+        parts.append(
+            f"{len(split)} of {n_shapes} meshes have several connected components ({names(split)}): "
+            "each has one zero eigenvalue per component"
+        )
     if other:
         parts.append(f"{len(other)} of {n_shapes} meshes warn ({names(other)}; e.g. {other[0]}: {faults[other[0]]})")
     return (f"{where}: " if where else "") + "; ".join(parts)

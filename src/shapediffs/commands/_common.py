@@ -69,14 +69,17 @@ def json_option(help: str = "Print the result as JSON (shapes by name)."):
     return click.option("--json", "as_json", is_flag=True, help=help)
 
 
-MAPS_HELP = ("'given': the correspondences the folder (identical) or manifest names; 'estimate': each member's "
-             "map to the base estimated by matching (as `shapediffs match`), with the manifest's landmarks if any.")
+MAPS_HELP = (
+    "'given': the correspondences the folder (identical) or manifest names; 'estimate': each member's "
+    "map to the base estimated by matching (as `shapediffs match`), with the manifest's landmarks if any."
+)
 
 
 def maps_option(help: str = MAPS_HELP):
     """The ``--maps given|estimate`` choice (parameter ``maps``; :data:`shapediffs.sources.MAPS`)."""
-    return click.option("--maps", "maps", type=click.Choice(["given", "estimate"]), default="given",
-                        show_default=True, help=help)
+    return click.option(
+        "--maps", "maps", type=click.Choice(["given", "estimate"]), default="given", show_default=True, help=help
+    )
 
 
 def source_options(func=None, *, k: int = 64, choices=BASIS_CHOICES):
@@ -93,30 +96,49 @@ def source_options(func=None, *, k: int = 64, choices=BASIS_CHOICES):
 
         wrapper = maps_option("Maps when a STORE argument is a source: " + MAPS_HELP)(wrapper)
 
-        wrapper = click.option("-k", "k", type=click.IntRange(2, 2000), default=k, show_default=True,
-                               help="Base eigenfunctions when a STORE argument is a source.")(wrapper)
-        return click.option("--basis", "option", type=click.Choice(list(choices)), default="auto",
-                            show_default=True,
-                            help="Basis option when a STORE argument is a source (folder or manifest) computed in "
-                                 "memory; auto = lb-hat for one tessellation, lb for maps between meshes.")(wrapper)
+        wrapper = click.option(
+            "-k",
+            "k",
+            type=click.IntRange(2, 2000),
+            default=k,
+            show_default=True,
+            help="Base eigenfunctions when a STORE argument is a source.",
+        )(wrapper)
+        return click.option(
+            "--basis",
+            "option",
+            type=click.Choice(list(choices)),
+            default="auto",
+            show_default=True,
+            help="Basis option when a STORE argument is a source (folder or manifest) computed in "
+            "memory; auto = lb-hat for one tessellation, lb for maps between meshes.",
+        )(wrapper)
 
     return decorate if func is None else decorate(func)
 
 
 def dominance(pca, names) -> list:
     """The members that dominate a fitted PCA (:meth:`DifferencePCA.dominant_members`), by name, JSON-able."""
-    return [{"name": names[d["index"]],
-             "distance_ratio": d["distance_ratio"] if math.isfinite(d["distance_ratio"]) else None,
-             "variance_share": d["variance_share"]} for d in pca.dominant_members()]
+    return [
+        {
+            "name": names[d["index"]],
+            "distance_ratio": d["distance_ratio"] if math.isfinite(d["distance_ratio"]) else None,
+            "variance_share": d["variance_share"],
+        }
+        for d in pca.dominant_members()
+    ]
 
 
 def warn(dominant) -> None:
     """Print one warning line on stderr per dominating member (see :func:`dominance`)."""
     for d in dominant:
         ratio = "infinitely" if d["distance_ratio"] is None else f"{d['distance_ratio']:.0f} times"
-        click.echo(f"Warning: shape {d['name']!r} dominates the PCA ({100 * d['variance_share']:.0f}% of the "
-                   f"variance; {ratio} farther from the others than they typically are from each other): check "
-                   "its mesh and map (with maps between different meshes, --basis lb smooths map errors)", err=True)
+        click.echo(
+            f"Warning: shape {d['name']!r} dominates the PCA ({100 * d['variance_share']:.0f}% of the "
+            f"variance; {ratio} farther from the others than they typically are from each other): check "
+            "its mesh and map (with maps between different meshes, --basis lb smooths map errors)",
+            err=True,
+        )
 
 
 def show_warnings() -> None:
@@ -166,10 +188,14 @@ def busy(what: str):
 
 def view_options(func):
     """``--view`` and ``--up``, shared by the commands that draw meshes."""
-    func = click.option("--up", type=click.Choice(sorted(UP_AXES)), default="z", show_default=True,
-                        help="The meshes' up axis for --out.")(func)
-    return click.option("--view", default="10,-90", show_default=True,
-                        help="Viewpoint 'ELEV,AZIM' for --out.")(func)
+    func = click.option(
+        "--up",
+        type=click.Choice(sorted(UP_AXES)),
+        default="z",
+        show_default=True,
+        help="The meshes' up axis for --out.",
+    )(func)
+    return click.option("--view", default="10,-90", show_default=True, help="Viewpoint 'ELEV,AZIM' for --out.")(func)
 
 
 def parse_view(view: str) -> tuple:

@@ -35,33 +35,93 @@ __all__ = ["compute", "pca", "pca_summary", "register", "variability", "variabil
 
 @click.command()
 @click.argument("source", type=click.Path(path_type=str))
-@click.option("--store", required=True, type=str,
-              help="Zarr store to write (a folder path, or an fsspec URL); created if missing, resumed if present.")
-@click.option("--base", default=None, help="Name of the base shape (default: the manifest's base, else the first shape).")
-@click.option("--basis", "option", type=click.Choice(BASIS_CHOICES), default="auto", show_default=True,
-              help="Basis option of Section 5: lb-hat = LB on the base, hat on members; lb = LB on all; hat = hat on "
-                   "all; auto = lb-hat for one tessellation, lb for maps between meshes (p2p, template, fuzzy).")
-@click.option("-k", "k", type=click.IntRange(2, 2000), default=64, show_default=True,
-              help="Laplace-Beltrami eigenfunctions on the base.")
-@click.option("--k-target", type=click.IntRange(2, 6000), default=None,
-              help="Eigenfunctions on members with --basis lb (default 3k).")
-@click.option("--workers", type=click.IntRange(1, 1024), default=None,
-              help="Local worker processes (default: the number of CPUs; 1 = this process).")
-@click.option("--scheduler", default=None, envvar="DASK_SCHEDULER_ADDRESS",
-              help="Dask scheduler address tcp://HOST:PORT (or $DASK_SCHEDULER_ADDRESS); workers must reach the store.")
-@click.option("--laplacian", type=click.Choice(["auto", "cotan", "robust"]), default="auto", show_default=True,
-              help="Laplacian: cotangent, robust (Sharp-Crane), or auto (robust where cotangent is unsafe).")
-@click.option("--mass", type=click.Choice(["voronoi", "barycentric"]), default="voronoi", show_default=True,
-              help="Lumped mass of the cotangent Laplacian.")
+@click.option(
+    "--store",
+    required=True,
+    type=str,
+    help="Zarr store to write (a folder path, or an fsspec URL); created if missing, resumed if present.",
+)
+@click.option(
+    "--base", default=None, help="Name of the base shape (default: the manifest's base, else the first shape)."
+)
+@click.option(
+    "--basis",
+    "option",
+    type=click.Choice(BASIS_CHOICES),
+    default="auto",
+    show_default=True,
+    help="Basis option of Section 5: lb-hat = LB on the base, hat on members; lb = LB on all; hat = hat on "
+    "all; auto = lb-hat for one tessellation, lb for maps between meshes (p2p, template, fuzzy).",
+)
+@click.option(
+    "-k",
+    "k",
+    type=click.IntRange(2, 2000),
+    default=64,
+    show_default=True,
+    help="Laplace-Beltrami eigenfunctions on the base.",
+)
+@click.option(
+    "--k-target",
+    type=click.IntRange(2, 6000),
+    default=None,
+    help="Eigenfunctions on members with --basis lb (default 3k).",
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(1, 1024),
+    default=None,
+    help="Local worker processes (default: the number of CPUs; 1 = this process).",
+)
+@click.option(
+    "--scheduler",
+    default=None,
+    envvar="DASK_SCHEDULER_ADDRESS",
+    help="Dask scheduler address tcp://HOST:PORT (or $DASK_SCHEDULER_ADDRESS); workers must reach the store.",
+)
+@click.option(
+    "--laplacian",
+    type=click.Choice(["auto", "cotan", "robust"]),
+    default="auto",
+    show_default=True,
+    help="Laplacian: cotangent, robust (Sharp-Crane), or auto (robust where cotangent is unsafe).",
+)
+@click.option(
+    "--mass",
+    type=click.Choice(["voronoi", "barycentric"]),
+    default="voronoi",
+    show_default=True,
+    help="Lumped mass of the cotangent Laplacian.",
+)
 @click.option("--solver", default="auto", show_default=True, help="Eigen-solver method (shapediffs.eigensolve).")
-@click.option("--cache-dir", type=click.Path(file_okay=False, path_type=str), default=None,
-              help="Cache of eigenpairs keyed by mesh content (reused across stores).")
+@click.option(
+    "--cache-dir",
+    type=click.Path(file_okay=False, path_type=str),
+    default=None,
+    help="Cache of eigenpairs keyed by mesh content (reused across stores).",
+)
 @maps_option()
 @click.option("--overwrite", is_flag=True, help="Discard an existing store made with other parameters or version.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no messages.")
 @json_option("Print the run report (computed / reused shapes by name) as JSON.")
-def compute(source, store, base, option, k, k_target, workers, scheduler, laplacian, mass, solver, cache_dir,
-            maps, overwrite, quiet, as_json):
+def compute(
+    source,
+    store,
+    base,
+    option,
+    k,
+    k_target,
+    workers,
+    scheduler,
+    laplacian,
+    mass,
+    solver,
+    cache_dir,
+    maps,
+    overwrite,
+    quiet,
+    as_json,
+):
     """Compute the shape differences of a collection into a store.
 
     SOURCE is a folder of meshes (.off/.obj/.ply/.stl, identical tessellation; shape name = file
@@ -78,8 +138,19 @@ def compute(source, store, base, option, k, k_target, workers, scheduler, laplac
         src = load_source(source, base=base, maps=maps)
         with sigterm_as_interrupt():  # `kill PID` stops the workers and releases the lock, as Ctrl-C does
             report = compute_store(
-                src, store, option=option, k=k, k_target=k_target, laplacian=laplacian, mass=mass, solver=solver,
-                workers=workers, scheduler=scheduler, progress=not quiet, overwrite=overwrite, cache_dir=cache_dir,
+                src,
+                store,
+                option=option,
+                k=k,
+                k_target=k_target,
+                laplacian=laplacian,
+                mass=mass,
+                solver=solver,
+                workers=workers,
+                scheduler=scheduler,
+                progress=not quiet,
+                overwrite=overwrite,
+                cache_dir=cache_dir,
                 log=log,
             )
     from ..collection import option_note
@@ -140,16 +211,39 @@ def pca_summary(store, kind="area", *, nearest=4, n_coords=5, source=None):
 
 @click.command()
 @click.argument("store", type=str)
-@click.option("--kind", type=click.Choice(["area", "conformal"]), default="area", show_default=True,
-              help="Which shape differences to analyse.")
-@click.option("--out", type=click.Path(dir_okay=False, path_type=str), default=None,
-              help="Write the scatter plot of the first two components to this PNG.")
-@click.option("--labels", type=click.Choice(["auto", "name", "index"]), default="auto", show_default=True,
-              help="Point labels: shape names, 1-based indices, or names when they are short.")
-@click.option("--nearest", type=click.IntRange(1, 1000), default=4, show_default=True,
-              help="How many shapes nearest the mean to report.")
-@click.option("--components", default="1,2", show_default=True,
-              help="The two principal components (1-based) of the plot and the table, e.g. 1,3.")
+@click.option(
+    "--kind",
+    type=click.Choice(["area", "conformal"]),
+    default="area",
+    show_default=True,
+    help="Which shape differences to analyse.",
+)
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=str),
+    default=None,
+    help="Write the scatter plot of the first two components to this PNG.",
+)
+@click.option(
+    "--labels",
+    type=click.Choice(["auto", "name", "index"]),
+    default="auto",
+    show_default=True,
+    help="Point labels: shape names, 1-based indices, or names when they are short.",
+)
+@click.option(
+    "--nearest",
+    type=click.IntRange(1, 1000),
+    default=4,
+    show_default=True,
+    help="How many shapes nearest the mean to report.",
+)
+@click.option(
+    "--components",
+    default="1,2",
+    show_default=True,
+    help="The two principal components (1-based) of the plot and the table, e.g. 1,3.",
+)
 @source_options
 @json_option("Print the result as JSON (coordinates by shape name).")
 def pca(store, kind, out, labels, nearest, components, source, as_json):
@@ -163,8 +257,9 @@ def pca(store, kind, out, labels, nearest, components, source, as_json):
     try:
         ci, cj = (int(x) for x in components.split(","))
     except ValueError:
-        raise click.BadParameter("use two 1-based component numbers 'I,J', e.g. 1,3", param_hint="--components") \
-            from None
+        raise click.BadParameter(
+            "use two 1-based component numbers 'I,J', e.g. 1,3", param_hint="--components"
+        ) from None
     if min(ci, cj) < 1 or ci == cj:
         raise click.BadParameter("two different component numbers from 1", param_hint="--components")
     with cli_errors():
@@ -178,8 +273,14 @@ def pca(store, kind, out, labels, nearest, components, source, as_json):
 
             labs = _labels(summary["names"], labels)
             r = fit.explained_variance_ratio_
-            pca_scatter(fit.coords_[:, [ci - 1, cj - 1]], labs, r[[ci - 1, cj - 1]], out, components=(ci, cj),
-                        title=f"{kind} differences, {len(labs)} shapes (base {summary['base']})")
+            pca_scatter(
+                fit.coords_[:, [ci - 1, cj - 1]],
+                labs,
+                r[[ci - 1, cj - 1]],
+                out,
+                components=(ci, cj),
+                title=f"{kind} differences, {len(labs)} shapes (base {summary['base']})",
+            )
             summary["out"] = os.fspath(out)
             summary["labels"] = labs
     warn(summary["dominant"])
@@ -187,8 +288,10 @@ def pca(store, kind, out, labels, nearest, components, source, as_json):
         echo_json(summary)
         return
     r = summary["explained_variance_ratio"]
-    click.echo(f"{kind} differences: {len(summary['names'])} shapes, base {summary['base']!r}, k={summary['k']}; "
-               f"{summary['option_note']}")
+    click.echo(
+        f"{kind} differences: {len(summary['names'])} shapes, base {summary['base']!r}, k={summary['k']}; "
+        f"{summary['option_note']}"
+    )
     click.echo("explained variance: " + "  ".join(f"PC{i + 1} {100 * v:.1f}%" for i, v in enumerate(r[:5])))
     click.echo("nearest the mean: " + ", ".join(summary["nearest_mean"]))
     width = max(len(n) for n in summary["names"])
@@ -215,8 +318,10 @@ def variability_summary(store, kind="area", *, t=None, n_components=None, source
 
     st = open_collection(store, **(source or {}))
     if st.option == "hat":
-        raise ValueError(f"{st.location}: variability needs a Laplace-Beltrami basis on the base; this "
-                         f"{st.kind} uses --basis hat (use --basis auto, lb-hat or lb)")
+        raise ValueError(
+            f"{st.location}: variability needs a Laplace-Beltrami basis on the base; this "
+            f"{st.kind} uses --basis hat (use --basis auto, lb-hat or lb)"
+        )
     ds = st.differences()
     fit = DifferencePCA().fit(ds.arrays(kind))
     tt = default_heat_time(ds.basis) if t is None else float(t)
@@ -241,18 +346,43 @@ def variability_summary(store, kind="area", *, t=None, n_components=None, source
 
 @click.command()
 @click.argument("store", type=str)
-@click.option("--kind", type=click.Choice(["area", "conformal"]), default="area", show_default=True,
-              help="Which shape differences to analyse.")
-@click.option("--out", type=click.Path(dir_okay=False, path_type=str), default=None,
-              help="PNG of the base mesh coloured blue (low) to red (high variability), from several viewpoints.")
-@click.option("--t", "t", type=float, default=None,
-              help="Heat-kernel time (default ln(10)/lambda_max of the base basis).")
-@click.option("--components", type=click.IntRange(1, 10000), default=None,
-              help="Principal components summed in M = sum sigma_i^2 P_i^T P_i (default all).")
-@click.option("--view", "--views", "views", default="20,-60;20,120;80,0", show_default=True,
-              help="Viewpoints 'ELEV,AZIM;ELEV,AZIM;...' in degrees, one picture each.")
-@click.option("--up", type=click.Choice(sorted(UP_AXES)), default="z", show_default=True,
-              help="The mesh's up axis, turned upright in the picture (e.g. y for the horse poses).")
+@click.option(
+    "--kind",
+    type=click.Choice(["area", "conformal"]),
+    default="area",
+    show_default=True,
+    help="Which shape differences to analyse.",
+)
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=str),
+    default=None,
+    help="PNG of the base mesh coloured blue (low) to red (high variability), from several viewpoints.",
+)
+@click.option(
+    "--t", "t", type=float, default=None, help="Heat-kernel time (default ln(10)/lambda_max of the base basis)."
+)
+@click.option(
+    "--components",
+    type=click.IntRange(1, 10000),
+    default=None,
+    help="Principal components summed in M = sum sigma_i^2 P_i^T P_i (default all).",
+)
+@click.option(
+    "--view",
+    "--views",
+    "views",
+    default="20,-60;20,120;80,0",
+    show_default=True,
+    help="Viewpoints 'ELEV,AZIM;ELEV,AZIM;...' in degrees, one picture each.",
+)
+@click.option(
+    "--up",
+    type=click.Choice(sorted(UP_AXES)),
+    default="z",
+    show_default=True,
+    help="The mesh's up axis, turned upright in the picture (e.g. y for the horse poses).",
+)
 @source_options
 @json_option("Print the result as JSON (one value per base vertex).")
 def variability(store, kind, out, t, components, views, up, source, as_json):
@@ -268,17 +398,24 @@ def variability(store, kind, out, t, components, views, up, source, as_json):
         if out:
             from ..plots import render_scalar, upright
 
-            render_scalar(upright(mesh, up), values, out, views=vw,
-                          label=f"{kind} variability (t = {summary['t']:.3g})",
-                          title=f"{kind} variability on base {summary['base']!r} ({len(summary['names'])} shapes)")
+            render_scalar(
+                upright(mesh, up),
+                values,
+                out,
+                views=vw,
+                label=f"{kind} variability (t = {summary['t']:.3g})",
+                title=f"{kind} variability on base {summary['base']!r} ({len(summary['names'])} shapes)",
+            )
             summary["out"] = os.fspath(out)
     warn(summary["dominant"])
     if as_json:
         echo_json(summary)
         return
-    click.echo(f"{kind} variability on base {summary['base']!r} ({summary['n_vertices']} vertices, t={summary['t']:.4g}): "
-               f"max {summary['max']['value']:.4g} at vertex {summary['max']['vertex']}, "
-               f"min {summary['min']['value']:.4g} at vertex {summary['min']['vertex']}; {summary['option_note']}")
+    click.echo(
+        f"{kind} variability on base {summary['base']!r} ({summary['n_vertices']} vertices, t={summary['t']:.4g}): "
+        f"max {summary['max']['value']:.4g} at vertex {summary['max']['vertex']}, "
+        f"min {summary['min']['value']:.4g} at vertex {summary['min']['vertex']}; {summary['option_note']}"
+    )
     if out:
         click.echo(f"wrote {out}")
 

@@ -18,19 +18,36 @@ __all__ = ["export", "manifest", "register"]
 
 @click.command()
 @click.argument("folder", type=click.Path(file_okay=False, path_type=str))
-@click.option("--out", required=True, type=click.Path(dir_okay=False, path_type=str),
-              help="Manifest to write (.toml, .yaml or .yml); its paths are relative to it.")
-@click.option("--shapes", multiple=True,
-              help="Glob pattern of mesh files inside FOLDER (repeatable: the shapes in the order given, each "
-                   "pattern's matches in natural name order; default: every mesh file).")
-@click.option("--map", "map_pattern", default=None,
-              help="Per-shape correspondence file, relative to FOLDER, with {name} (the file stem), "
-                   "e.g. 'corres/{name}.vts'.")
-@click.option("--pairs", default=None,
-              help="Point-to-point maps between shapes, relative to FOLDER, with {from} and {to} (a shape name "
-                   "or the number in it), e.g. 'maps/{from}_to_{to}'.")
-@click.option("--correspondence", type=click.Choice(["identical", "p2p", "template", "fuzzy"]), default=None,
-              help="Default: template for .vts maps, fuzzy for .npz, p2p for other maps, identical without maps.")
+@click.option(
+    "--out",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=str),
+    help="Manifest to write (.toml, .yaml or .yml); its paths are relative to it.",
+)
+@click.option(
+    "--shapes",
+    multiple=True,
+    help="Glob pattern of mesh files inside FOLDER (repeatable: the shapes in the order given, each "
+    "pattern's matches in natural name order; default: every mesh file).",
+)
+@click.option(
+    "--map",
+    "map_pattern",
+    default=None,
+    help="Per-shape correspondence file, relative to FOLDER, with {name} (the file stem), e.g. 'corres/{name}.vts'.",
+)
+@click.option(
+    "--pairs",
+    default=None,
+    help="Point-to-point maps between shapes, relative to FOLDER, with {from} and {to} (a shape name "
+    "or the number in it), e.g. 'maps/{from}_to_{to}'.",
+)
+@click.option(
+    "--correspondence",
+    type=click.Choice(["identical", "p2p", "template", "fuzzy"]),
+    default=None,
+    help="Default: template for .vts maps, fuzzy for .npz, p2p for other maps, identical without maps.",
+)
 @click.option("--one-based/--zero-based", default=None, help="Index files count from 1 (default: .vts files do).")
 @click.option("--base", default=None, help="Name of the base shape (default: the first).")
 @json_option("Print the manifest as JSON.")
@@ -46,15 +63,25 @@ def manifest(folder, out, shapes, map_pattern, pairs, correspondence, one_based,
     from ..sources import load_source
 
     with cli_errors():
-        m = make_manifest(folder, out, shapes=shapes or ("*",), map=map_pattern, pairs=pairs, correspondence=correspondence,
-                          one_based=one_based, base=base)
+        m = make_manifest(
+            folder,
+            out,
+            shapes=shapes or ("*",),
+            map=map_pattern,
+            pairs=pairs,
+            correspondence=correspondence,
+            one_based=one_based,
+            base=base,
+        )
         write_manifest(out, m)
         src = load_source(out)
     if as_json:
         echo_json(m)
         return
-    click.echo(f"wrote {os.fspath(out)}: {len(src.names)} shapes, correspondence {src.kind}"
-               f"{' (1-based)' if src.one_based else ''}, base {src.base!r}")
+    click.echo(
+        f"wrote {os.fspath(out)}: {len(src.names)} shapes, correspondence {src.kind}"
+        f"{' (1-based)' if src.one_based else ''}, base {src.base!r}"
+    )
 
 
 def _safe(name: str) -> str:
@@ -63,17 +90,39 @@ def _safe(name: str) -> str:
 
 @click.command()
 @click.argument("store", type=str)
-@click.option("--out", required=True, type=click.Path(file_okay=False, path_type=str),
-              help="Folder for the files (created if missing).")
-@click.option("--kind", type=click.Choice(["area", "conformal", "both"]), default="both", show_default=True,
-              help="Which differences the per-vertex functions use.")
+@click.option(
+    "--out",
+    required=True,
+    type=click.Path(file_okay=False, path_type=str),
+    help="Folder for the files (created if missing).",
+)
+@click.option(
+    "--kind",
+    type=click.Choice(["area", "conformal", "both"]),
+    default="both",
+    show_default=True,
+    help="Which differences the per-vertex functions use.",
+)
 @click.option("--no-variability", is_flag=True, help="Skip the variability PLY files.")
-@click.option("--roi", "rois", multiple=True,
-              help="Region to write as region_N.ply (repeatable): ball:VERTEX:RADIUS[@SHAPE] or vertices:FILE[@SHAPE].")
-@click.option("--distortion", "members", multiple=True,
-              help="Member whose local distortion of the base to write (repeatable): distortion_KIND_NAME.ply.")
-@click.option("--t", "t", type=float, default=None,
-              help="Heat-kernel time of variability and distortion (default ln(10)/lambda_max of the base basis).")
+@click.option(
+    "--roi",
+    "rois",
+    multiple=True,
+    help="Region to write as region_N.ply (repeatable): ball:VERTEX:RADIUS[@SHAPE] or vertices:FILE[@SHAPE].",
+)
+@click.option(
+    "--distortion",
+    "members",
+    multiple=True,
+    help="Member whose local distortion of the base to write (repeatable): distortion_KIND_NAME.ply.",
+)
+@click.option(
+    "--t",
+    "t",
+    type=float,
+    default=None,
+    help="Heat-kernel time of variability and distortion (default ln(10)/lambda_max of the base basis).",
+)
 @source_options
 @json_option("Print what was written as JSON.")
 def export(store, out, kind, no_variability, rois, members, t, source, as_json):
@@ -113,8 +162,10 @@ def export(store, out, kind, no_variability, rois, members, t, source, as_json):
         save_differences(folder / "differences.npz", ds)
         lb = isinstance(ds.basis, LBBasis)
         if (members or not no_variability) and not lb:
-            raise ValueError(f"{coll.location}: per-vertex functions need a Laplace-Beltrami basis on the base; "
-                             "this collection uses --basis hat (use auto, lb-hat or lb)")
+            raise ValueError(
+                f"{coll.location}: per-vertex functions need a Laplace-Beltrami basis on the base; "
+                "this collection uses --basis hat (use auto, lb-hat or lb)"
+            )
         base = coll.base_mesh()
 
         def ply(name, values, what, **colors):
@@ -123,8 +174,11 @@ def export(store, out, kind, no_variability, rois, members, t, source, as_json):
 
         if not no_variability:
             for kd in kinds:
-                ply(f"variability_{kd}.ply", variability(DifferencePCA().fit(ds.arrays(kd)), ds.basis, t=t),
-                    f"{kd} variability")
+                ply(
+                    f"variability_{kd}.ply",
+                    variability(DifferencePCA().fit(ds.arrays(kd)), ds.basis, t=t),
+                    f"{kd} variability",
+                )
         for i, spec in enumerate(rois, 1):
             mask, _ = parse_roi(spec, coll)
             ply(f"region_{i}.ply", mask.astype(np.float64), f"region {spec}", cmap="Reds", vmin=-0.25, vmax=1.0)
@@ -135,10 +189,17 @@ def export(store, out, kind, no_variability, rois, members, t, source, as_json):
                 m = float(np.max(np.abs(np.log(d)))) or 1.0
                 name = f"distortion_{kd}_{_safe(n)}.ply"
                 save_colored_ply(folder / name, base, d, color_values=np.log(d), vmin=-m, vmax=m)
-                files.append({"file": name, "what": f"{kd} distortion of {n}", "min": float(d.min()),
-                              "max": float(d.max())})
-        res = {"store": coll.location, "base": ds.base, "option": coll.option, "option_note": coll.option_note(),
-               "out": str(folder), "files": files}
+                files.append(
+                    {"file": name, "what": f"{kd} distortion of {n}", "min": float(d.min()), "max": float(d.max())}
+                )
+        res = {
+            "store": coll.location,
+            "base": ds.base,
+            "option": coll.option,
+            "option_note": coll.option_note(),
+            "out": str(folder),
+            "files": files,
+        }
         write_json(folder / "export.json", res)
     if as_json:
         echo_json(res)

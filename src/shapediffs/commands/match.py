@@ -52,19 +52,29 @@ def read_truth(files, n_source: int, n_target: int, *, one_based: bool = False):
 
     files = [Path(f) for f in files]
     if len(files) == 1:
-        T_true = read_index_file(files[0], n_lines=n_target, n_range=n_source, one_based=one_based,
-                                 what="ground-truth map TARGET -> SOURCE",
-                                 fix_lines="one line per vertex of TARGET")
+        T_true = read_index_file(
+            files[0],
+            n_lines=n_target,
+            n_range=n_source,
+            one_based=one_based,
+            what="ground-truth map TARGET -> SOURCE",
+            fix_lines="one line per vertex of TARGET",
+        )
         return None, T_true
     if len(files) == 2:
-        vs = read_index_file(files[0], n_lines=None, n_range=n_source, one_based=True,
-                             what="ground truth (.vts of SOURCE)")
-        vt = read_index_file(files[1], n_lines=vs.size, n_range=n_target, one_based=True,
-                             what="ground truth (.vts of TARGET)",
-                             fix_lines="as many template points as the SOURCE .vts")
+        vs = read_index_file(
+            files[0], n_lines=None, n_range=n_source, one_based=True, what="ground truth (.vts of SOURCE)"
+        )
+        vt = read_index_file(
+            files[1],
+            n_lines=vs.size,
+            n_range=n_target,
+            one_based=True,
+            what="ground truth (.vts of TARGET)",
+            fix_lines="as many template points as the SOURCE .vts",
+        )
         return vt, vs
-    raise click.BadParameter("give one vertex-map file or two .vts files (SOURCE.vts TARGET.vts)",
-                             param_hint="--truth")
+    raise click.BadParameter("give one vertex-map file or two .vts files (SOURCE.vts TARGET.vts)", param_hint="--truth")
 
 
 class _Stages:
@@ -90,20 +100,46 @@ class _Stages:
 @click.command()
 @click.argument("source", type=click.Path(dir_okay=False, path_type=str))
 @click.argument("target", type=click.Path(dir_okay=False, path_type=str))
-@click.option("--out", type=click.Path(dir_okay=False, path_type=str), default=None,
-              help="Write T: TARGET -> SOURCE here: one line per vertex of TARGET, its 0-based vertex of SOURCE.")
-@click.option("--fmap", "fmap_out", type=click.Path(dir_okay=False, path_type=str), default=None,
-              help="Save the functional map F: L2(SOURCE) -> L2(TARGET), a (k_TARGET, k_SOURCE) array (.npy).")
-@click.option("--landmarks", type=click.Path(dir_okay=False, path_type=str), default=None,
-              help="Known pairs: a text file, two 0-based vertices per line (SOURCE vertex, TARGET vertex).")
-@click.option("--truth", multiple=True, type=click.Path(dir_okay=False, path_type=str),
-              help="Ground truth, to print the mean geodesic error: a vertex-map file TARGET -> SOURCE (0-based), "
-                   "or --truth SOURCE.vts --truth TARGET.vts.")
-@click.option("--sym", type=click.Path(dir_okay=False, path_type=str), default=None,
-              help="With .vts ground truth: SOURCE.sym.vts (the left/right mirror), to print the error against "
-                   "the mirrored truth too (a flipped map is close to it).")
-@click.option("--geodesics", type=click.Choice(["flip", "exact", "heat"]), default="flip", show_default=True,
-              help="Geodesic distances of the error (see shapediffs.matching.evaluate).")
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=str),
+    default=None,
+    help="Write T: TARGET -> SOURCE here: one line per vertex of TARGET, its 0-based vertex of SOURCE.",
+)
+@click.option(
+    "--fmap",
+    "fmap_out",
+    type=click.Path(dir_okay=False, path_type=str),
+    default=None,
+    help="Save the functional map F: L2(SOURCE) -> L2(TARGET), a (k_TARGET, k_SOURCE) array (.npy).",
+)
+@click.option(
+    "--landmarks",
+    type=click.Path(dir_okay=False, path_type=str),
+    default=None,
+    help="Known pairs: a text file, two 0-based vertices per line (SOURCE vertex, TARGET vertex).",
+)
+@click.option(
+    "--truth",
+    multiple=True,
+    type=click.Path(dir_okay=False, path_type=str),
+    help="Ground truth, to print the mean geodesic error: a vertex-map file TARGET -> SOURCE (0-based), "
+    "or --truth SOURCE.vts --truth TARGET.vts.",
+)
+@click.option(
+    "--sym",
+    type=click.Path(dir_okay=False, path_type=str),
+    default=None,
+    help="With .vts ground truth: SOURCE.sym.vts (the left/right mirror), to print the error against "
+    "the mirrored truth too (a flipped map is close to it).",
+)
+@click.option(
+    "--geodesics",
+    type=click.Choice(["flip", "exact", "heat"]),
+    default="flip",
+    show_default=True,
+    help="Geodesic distances of the error (see shapediffs.matching.evaluate).",
+)
 @click.option("--quiet", "-q", is_flag=True, help="No stage display.")
 @json_option("Print the result (sizes, files written, seconds per stage, errors) as JSON.")
 def match(source, target, out, fmap_out, landmarks, truth, sym, geodesics, quiet, as_json):
@@ -138,18 +174,32 @@ def match(source, target, out, fmap_out, landmarks, truth, sym, geodesics, quiet
         if sym:
             from ..sources import read_index_file
 
-            sym_truth = read_index_file(sym, n_lines=gt[1].size, n_range=M.n_vertices, one_based=True,
-                                        what="symmetric ground truth (.sym.vts of SOURCE)",
-                                        fix_lines="as many template points as the SOURCE .vts")
+            sym_truth = read_index_file(
+                sym,
+                n_lines=gt[1].size,
+                n_range=M.n_vertices,
+                one_based=True,
+                what="symmetric ground truth (.sym.vts of SOURCE)",
+                fix_lines="as many template points as the SOURCE .vts",
+            )
         if not quiet and not as_json:
-            click.echo(f"matching {Path(target).name} ({N.n_vertices} vertices) -> {Path(source).name} "
-                       f"({M.n_vertices} vertices)", err=True)
+            click.echo(
+                f"matching {Path(target).name} ({N.n_vertices} vertices) -> {Path(source).name} "
+                f"({M.n_vertices} vertices)",
+                err=True,
+            )
         res = match_meshes(M, N, landmarks=pairs, progress=stages)
         stages.finish()
         T = np.asarray(res.p2p, dtype=np.int64)
-        report = {"source": source, "target": target, "n_source": M.n_vertices, "n_target": N.n_vertices,
-                  "fmap_shape": list(np.shape(res.fmap)), "landmarks": 0 if pairs is None else int(len(pairs)),
-                  "seconds": {str(k): round(float(v), 4) for k, v in res.seconds.items()}}
+        report = {
+            "source": source,
+            "target": target,
+            "n_source": M.n_vertices,
+            "n_target": N.n_vertices,
+            "fmap_shape": list(np.shape(res.fmap)),
+            "landmarks": 0 if pairs is None else int(len(pairs)),
+            "seconds": {str(k): round(float(v), 4) for k, v in res.seconds.items()},
+        }
         if out:
             report["out"] = str(write_p2p(out, T))
         if fmap_out:
@@ -182,16 +232,21 @@ def _errors(M, T, gt, sym_truth, geodesics) -> dict:
 
 def _print(report) -> None:
     k = report["fmap_shape"]
-    click.echo(f"T: {Path(report['target']).name} -> {Path(report['source']).name} ({report['n_target']} lines), "
-               f"functional map {k[0]} x {k[1]}, {report['seconds']['total']:.1f} s")
+    click.echo(
+        f"T: {Path(report['target']).name} -> {Path(report['source']).name} ({report['n_target']} lines), "
+        f"functional map {k[0]} x {k[1]}, {report['seconds']['total']:.1f} s"
+    )
     err = report.get("error")
     if err:
         d = err["direct"]
-        line = f"mean geodesic error {100 * d['mean']:.2f} (x100, median {100 * d['median']:.2f}, max " \
-               f"{100 * d['max']:.2f}, over {d['n']} points)"
+        line = (
+            f"mean geodesic error {100 * d['mean']:.2f} (x100, median {100 * d['median']:.2f}, max "
+            f"{100 * d['max']:.2f}, over {d['n']} points)"
+        )
         if "sym" in err:
-            line += f"; against the mirrored truth {100 * err['sym']['mean']:.2f}" + \
-                    (" -- the map looks flipped left/right" if err["flipped"] else "")
+            line += f"; against the mirrored truth {100 * err['sym']['mean']:.2f}" + (
+                " -- the map looks flipped left/right" if err["flipped"] else ""
+            )
         click.echo(line)
     for key, what in (("out", "map"), ("fmap", "functional map")):
         if key in report:

@@ -46,19 +46,43 @@ def demo_store(folder, *, k: int = 40, subdivisions: int = 4, workers: int | Non
 
 @click.command()
 @click.argument("store", type=str, required=False)
-@click.option("--host", default="127.0.0.1", show_default=True,
-              help="Address to listen on; anything but loopback exposes the explorer to the network.")
+@click.option(
+    "--host",
+    default="127.0.0.1",
+    show_default=True,
+    help="Address to listen on; anything but loopback exposes the explorer to the network.",
+)
 @click.option("--port", type=click.IntRange(0, 65535), default=8080, show_default=True, help="Port (0: any free port).")
 @click.option("--open", "open_browser", is_flag=True, help="Open the page in the default browser.")
 @click.option("--second", default=None, type=str, help="A second store, for analogies and alignment.")
-@click.option("--t", "t", type=float, default=None,
-              help="ROI diffusion time (default ln(10)/lambda_max of the base's LB basis, as in `explore`).")
-@click.option("--demo", "demo_dir", type=click.Path(file_okay=False, path_type=str), default=None,
-              help="Serve the embedded demo collection: write its meshes and store under this folder first.")
-@click.option("--base-faces", type=click.IntRange(100), default=60000, show_default=True,
-              help="Faces above which the base is decimated for display (numbers use the full mesh).")
-@click.option("--member-faces", type=click.IntRange(100), default=6000, show_default=True,
-              help="Faces above which the members' small views are decimated.")
+@click.option(
+    "--t",
+    "t",
+    type=float,
+    default=None,
+    help="ROI diffusion time (default ln(10)/lambda_max of the base's LB basis, as in `explore`).",
+)
+@click.option(
+    "--demo",
+    "demo_dir",
+    type=click.Path(file_okay=False, path_type=str),
+    default=None,
+    help="Serve the embedded demo collection: write its meshes and store under this folder first.",
+)
+@click.option(
+    "--base-faces",
+    type=click.IntRange(100),
+    default=60000,
+    show_default=True,
+    help="Faces above which the base is decimated for display (numbers use the full mesh).",
+)
+@click.option(
+    "--member-faces",
+    type=click.IntRange(100),
+    default=6000,
+    show_default=True,
+    help="Faces above which the members' small views are decimated.",
+)
 @click.option("--verbose", is_flag=True, help="Log every request.")
 def serve(store, host, port, open_browser, second, t, demo_dir, base_faces, member_faces, verbose):
     """Explore STORE interactively in the browser: paint a region, sort, magnify, shape space.
@@ -86,10 +110,15 @@ def serve(store, host, port, open_browser, second, t, demo_dir, base_faces, memb
     ex = app.ex
     url = f"http://{host if ':' not in host else f'[{host}]'}:{srv.server_address[1]}/"
     if host not in LOOPBACK:
-        click.echo(f"warning: listening on {host}: anyone who reaches this port can browse the collection "
-                   "(use the default 127.0.0.1 and an SSH tunnel instead)", err=True)
-    click.echo(f"{ex.store.location}: {len(ex.names)} shapes, base {ex.base!r}"
-               + (f"; {len(ex.skipped)} not completed, left out" if ex.skipped else ""))
+        click.echo(
+            f"warning: listening on {host}: anyone who reaches this port can browse the collection "
+            "(use the default 127.0.0.1 and an SSH tunnel instead)",
+            err=True,
+        )
+    click.echo(
+        f"{ex.store.location}: {len(ex.names)} shapes, base {ex.base!r}"
+        + (f"; {len(ex.skipped)} not completed, left out" if ex.skipped else "")
+    )
     click.echo(f"serving the explorer on {url}  (Ctrl-C stops)", err=False)
     if open_browser:
         import webbrowser

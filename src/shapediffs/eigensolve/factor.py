@@ -119,15 +119,16 @@ class ShiftedLDL:
         Wo = sp.coo_matrix(W)
         # explicit (possibly zero) diagonal entries, so that every shift has
         # the same pattern (coo -> csc sums duplicates without pruning zeros)
-        Wc = sp.csc_matrix((np.r_[Wo.data, np.zeros(n)],
-                            (np.r_[Wo.row, np.arange(n)], np.r_[Wo.col, np.arange(n)])),
-                           shape=(n, n))
+        Wc = sp.csc_matrix(
+            (np.r_[Wo.data, np.zeros(n)], (np.r_[Wo.row, np.arange(n)], np.r_[Wo.col, np.arange(n)])), shape=(n, n)
+        )
         Wc.sum_duplicates()
         Wc.sort_indices()
         up = Wo.row <= Wo.col
-        Wu = sp.csc_matrix((np.r_[Wo.data[up], np.zeros(n)],
-                            (np.r_[Wo.row[up], np.arange(n)], np.r_[Wo.col[up], np.arange(n)])),
-                           shape=(n, n))
+        Wu = sp.csc_matrix(
+            (np.r_[Wo.data[up], np.zeros(n)], (np.r_[Wo.row[up], np.arange(n)], np.r_[Wo.col[up], np.arange(n)])),
+            shape=(n, n),
+        )
         Wu.sum_duplicates()
         Wu.sort_indices()
         self.Wc, self.Wu, self.d = Wc, Wu, d

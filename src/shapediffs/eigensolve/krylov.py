@@ -144,7 +144,7 @@ def block_krylov(P, Tapply, X0, kwant, kret, deg, c, scale, tol, m_max, timer, r
             Hs = 0.5 * (Hs + Hs.T)
             ke = min(kret, nbr)
             psi, S = la.eigh(Hs, driver="evd")  # all pairs: faster than a subset
-            psi, S = psi[nbr - ke:], S[:, nbr - ke:]
+            psi, S = psi[nbr - ke :], S[:, nbr - ke :]
             psi = psi[::-1].copy()
             S = np.asfortranarray(S[:, ::-1])  # positive strides: BLAS path
             rp = np.linalg.norm(R @ S[m:nb, :], axis=0)
@@ -277,13 +277,11 @@ def krylov_solve(W, d, k, tol_eff, seed, timer, info, block=None, lam_hint=None)
     Tapply, sigma, c, xmax = setup_operator(P, tau_cut, ncut, alpha, timer, info)
     X0 = rng.standard_normal((n, block))
     scale = 1.0 / cheb_value(deg, xmax)
-    info.update(sigma=float(sigma), degree=int(deg), block=int(block),
-                alpha=float(alpha), t_solve_model=float(t_solve))
+    info.update(sigma=float(sigma), degree=int(deg), block=int(block), alpha=float(alpha), t_solve_model=float(t_solve))
     m_max = int(4 * kret + 10 * block)
     m_max = min(m_max, n - block)
     tol_mon = max(tol_eff, 1e-14)
-    out = block_krylov(P, Tapply, X0, kwant, kret, deg, c, scale, tol_mon, m_max,
-                        timer, rng, info)
+    out = block_krylov(P, Tapply, X0, kwant, kret, deg, c, scale, tol_mon, m_max, timer, rng, info)
     return out
 
 

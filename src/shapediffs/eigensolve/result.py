@@ -45,5 +45,4 @@ def finish(theta, Y, res, k, P, method, info, timer, t_start, tol):
     residual = float(np.max(res[:k]) / lamk) if k else 0.0
     info["seconds"] = dict(timer.t)
     info["seconds"]["total"] = time.perf_counter() - t_start
-    return EigenResult(eigenvalues=lam, eigenvectors=X, method=method,
-                       residual=residual, info=info)
+    return EigenResult(eigenvalues=lam, eigenvectors=X, method=method, residual=residual, info=info)

@@ -146,12 +146,10 @@ def slice_solve(P, W, d, k, normC, tol, seed, timer, info, force_refine=False):
             t0 = time.perf_counter()
             ns0 = nsolve[0]
             try:
-                mu, Y = sla.eigsh(T, want, which="LM" if Qt is None else "LA", ncv=ncv,
-                                  v0=v0, tol=0.0)
+                mu, Y = sla.eigsh(T, want, which="LM" if Qt is None else "LA", ncv=ncv, v0=v0, tol=0.0)
             except (sla.ArpackNoConvergence, sla.ArpackError) as exc:
                 timer.add("arpack", time.perf_counter() - t0)
-                bands.append(dict(sigma=float(sigma), want=int(want), ncv=int(ncv),
-                                  error=type(exc).__name__))
+                bands.append(dict(sigma=float(sigma), want=int(want), ncv=int(ncv), error=type(exc).__name__))
                 continue
             timer.add("arpack", time.perf_counter() - t0)
             t0 = time.perf_counter()
@@ -166,12 +164,10 @@ def slice_solve(P, W, d, k, normC, tol, seed, timer, info, force_refine=False):
                 spacing = (th[-1] - th[0]) / max(th.size - 1, 1)
                 if j is None or th[j] - th[j - 1] < spacing / 3.0:
                     j2 = slice_edge(th, res, max(1, want // 2))
-                    if j2 is not None and (
-                            j is None or th[j2] - th[j2 - 1] > 2.0 * (th[j] - th[j - 1])):
+                    if j2 is not None and (j is None or th[j2] - th[j2 - 1] > 2.0 * (th[j] - th[j - 1])):
                         j = j2
             timer.add("rayleigh_ritz", time.perf_counter() - t0)
-            rec = dict(sigma=float(sigma), want=int(want), ncv=int(ncv),
-                       n_solves=int(nsolve[0] - ns0))
+            rec = dict(sigma=float(sigma), want=int(want), ncv=int(ncv), n_solves=int(nsolve[0] - ns0))
             if j is None:  # a cluster wider than the look-ahead: ask for more
                 rec["error"] = "no gap in the look-ahead"
                 bands.append(rec)
@@ -203,8 +199,7 @@ def slice_solve(P, W, d, k, normC, tol, seed, timer, info, force_refine=False):
                 timer.add("edge_factor", time.perf_counter() - t0)
                 info["n_factorizations"] = info.get("n_factorizations", 0) + 1
             rnorm = float(np.sqrt(np.sum(res[:j] ** 2)))
-            rec.update(accepted=int(j), edge=tau, count=cnt, expected=int(c + j),
-                       ldl_backward_error=float(eps))
+            rec.update(accepted=int(j), edge=tau, count=cnt, expected=int(c + j), ldl_backward_error=float(eps))
             bands.append(rec)
             margin_ok = (th[j - 1] + rnorm + 10 * eps < tau) and (tau + 10 * eps < th[j])
             if cnt is not None and cnt == c + j and margin_ok:
@@ -241,11 +236,19 @@ def slice_solve(P, W, d, k, normC, tol, seed, timer, info, force_refine=False):
     res = np.concatenate(ress)
     # completeness certificate at the last edge (its factorisation is there)
     kp = th.size
-    rnorm = float(np.sqrt(np.sum(res ** 2)))
-    cert = dict(expected=int(kp), residual_bound=rnorm, tau=edge["tau"], count=edge["count"],
-                ldl_backward_error=float(edge["eps"]))
-    ok = (edge["count"] == kp and th[-1] + rnorm + 10 * edge["eps"] < edge["tau"]
-          and edge["tau"] + 10 * edge["eps"] < edge["hi"])
+    rnorm = float(np.sqrt(np.sum(res**2)))
+    cert = dict(
+        expected=int(kp),
+        residual_bound=rnorm,
+        tau=edge["tau"],
+        count=edge["count"],
+        ldl_backward_error=float(edge["eps"]),
+    )
+    ok = (
+        edge["count"] == kp
+        and th[-1] + rnorm + 10 * edge["eps"] < edge["tau"]
+        and edge["tau"] + 10 * edge["eps"] < edge["hi"]
+    )
     cert["passed"] = bool(ok)
     info["certificate"] = cert
     return th, Y, res, bool(ok)

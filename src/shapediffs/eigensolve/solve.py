@@ -59,8 +59,9 @@ def auto_choice(n, k, warm=False):
     return "slice" if k < SLICE_AUTO_MAX_K else "krylov"
 
 
-def eigs_laplacian(W, A, k, *, solver="auto", tol=1e-10, warm_start=None, seed=0,
-                   certify=None, blas_threads=1, method=None):
+def eigs_laplacian(
+    W, A, k, *, solver="auto", tol=1e-10, warm_start=None, seed=0, certify=None, blas_threads=1, method=None
+):
     """The ``k`` smallest eigenpairs of ``W phi = lam A phi`` (docs/eigensolver.md).
 
     Parameters
@@ -104,8 +105,7 @@ def eigs_laplacian(W, A, k, *, solver="auto", tol=1e-10, warm_start=None, seed=0
     return _eigs_laplacian(W, A, k, **kwargs)
 
 
-def _eigs_laplacian(W, A, k, *, method="auto", tol=1e-10, warm_start=None, seed=0,
-                    certify=None):
+def _eigs_laplacian(W, A, k, *, method="auto", tol=1e-10, warm_start=None, seed=0, certify=None):
     """:func:`eigs_laplacian` with BLAS threads as they are."""
     t_start = time.perf_counter()
     timer = Timer()
@@ -179,8 +179,7 @@ def _eigs_laplacian(W, A, k, *, method="auto", tol=1e-10, warm_start=None, seed=
                 why = "inertia certificate failed"
             else:
                 return finish(th, Y, res, k, P, "slice", info, timer, t_start, tol)
-        warnings.warn(f"eigs_laplacian: slice path failed ({why}); falling back to eigsh",
-                      RuntimeWarning, stacklevel=2)
+        warnings.warn(f"eigs_laplacian: slice path failed ({why}); falling back to eigsh", RuntimeWarning, stacklevel=2)
         return ref_path("eigsh", reason=f"slice failed: {why}")
 
     # --- krylov path --------------------------------------------------------
@@ -235,8 +234,7 @@ def _eigs_laplacian(W, A, k, *, method="auto", tol=1e-10, warm_start=None, seed=
                     lam_hint = float(lamk)
                 if wres <= 1e-3:
                     info["tol_effective"] = tol_eff_for(lamk)
-                    out = warm_krylov(P, W, d, Y, k, wres, info["tol_effective"], seed,
-                                       timer, info, lam_hint)
+                    out = warm_krylov(P, W, d, Y, k, wres, info["tol_effective"], seed, timer, info, lam_hint)
                     why = info.get("krylov_failure", "warm Krylov failed")
                     if out is not None:
                         res_ok, why = accept(*out, "krylov(warm: filtered step)")
@@ -256,10 +254,10 @@ def _eigs_laplacian(W, A, k, *, method="auto", tol=1e-10, warm_start=None, seed=
     attempts = [dict(block=None, seed=seed), dict(block=32, seed=seed + 1)]
     why = None
     for i, att in enumerate(attempts):
-        info["tol_effective"] = tol_eff_for(lam_hint) if lam_hint else tol_eff_for(
-            4 * math.pi * k / d.sum())
-        out = krylov_solve(W, d, k, info["tol_effective"], att["seed"], timer, info,
-                            block=att["block"], lam_hint=lam_hint)
+        info["tol_effective"] = tol_eff_for(lam_hint) if lam_hint else tol_eff_for(4 * math.pi * k / d.sum())
+        out = krylov_solve(
+            W, d, k, info["tol_effective"], att["seed"], timer, info, block=att["block"], lam_hint=lam_hint
+        )
         if out is None:
             why = info.get("krylov_failure", "krylov failed")
             continue
@@ -267,6 +265,5 @@ def _eigs_laplacian(W, A, k, *, method="auto", tol=1e-10, warm_start=None, seed=
         if res_ok is not None:
             return res_ok
         info.setdefault("krylov_rejections", []).append(why)
-    warnings.warn(f"eigs_laplacian: krylov path failed ({why}); falling back to eigsh",
-                  RuntimeWarning, stacklevel=2)
+    warnings.warn(f"eigs_laplacian: krylov path failed ({why}); falling back to eigsh", RuntimeWarning, stacklevel=2)
     return ref_path("eigsh", reason=f"krylov failed: {why}")

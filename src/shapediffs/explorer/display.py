@@ -32,9 +32,12 @@ class DisplayMesh:
 
     def payload(self, values=None) -> dict:
         """JSON-ready ``{"vertices": flat, "faces": flat, "values": flat?}`` (floats rounded to 5 digits)."""
-        out = {"vertices": np.round(self.vertices.astype(np.float64), 5).ravel().tolist(),
-               "faces": self.faces.astype(np.int64).ravel().tolist(), "n_full": self.n_full,
-               "decimated": self.decimated}
+        out = {
+            "vertices": np.round(self.vertices.astype(np.float64), 5).ravel().tolist(),
+            "faces": self.faces.astype(np.int64).ravel().tolist(),
+            "n_full": self.n_full,
+            "decimated": self.decimated,
+        }
         if values is not None:
             out["values"] = self.sample(values)
         return out
@@ -56,8 +59,9 @@ def display_mesh(mesh, max_faces: int) -> DisplayMesh:
     import fast_simplification
     from scipy.spatial import cKDTree
 
-    Vd, Fd = fast_simplification.simplify(V.astype(np.float32), F.astype(np.int32),
-                                          target_reduction=1.0 - max_faces / F.shape[0])
+    Vd, Fd = fast_simplification.simplify(
+        V.astype(np.float32), F.astype(np.int32), target_reduction=1.0 - max_faces / F.shape[0]
+    )
     Vd = np.asarray(Vd, dtype=np.float64)
     to_full = cKDTree(V).query(Vd)[1].astype(np.int64)
     return DisplayMesh(Vd, np.asarray(Fd, dtype=np.int64), to_full, V.shape[0])
@@ -82,11 +86,13 @@ def colored_ply(mesh, values, *, name="coolwarm", vmin=None, vmax=None) -> bytes
     if v.shape != (V.shape[0],):
         raise ValueError(f"expected {V.shape[0]} vertex values, got shape {v.shape}")
     rgba = colormap(v, name, vmin, vmax)
-    head = (f"ply\nformat binary_little_endian 1.0\ncomment shapediffs explorer export\n"
-            f"element vertex {V.shape[0]}\nproperty float x\nproperty float y\nproperty float z\n"
-            "property uchar red\nproperty uchar green\nproperty uchar blue\nproperty uchar alpha\n"
-            f"property float quality\nelement face {F.shape[0]}\nproperty list uchar int vertex_indices\n"
-            "end_header\n").encode()
+    head = (
+        f"ply\nformat binary_little_endian 1.0\ncomment shapediffs explorer export\n"
+        f"element vertex {V.shape[0]}\nproperty float x\nproperty float y\nproperty float z\n"
+        "property uchar red\nproperty uchar green\nproperty uchar blue\nproperty uchar alpha\n"
+        f"property float quality\nelement face {F.shape[0]}\nproperty list uchar int vertex_indices\n"
+        "end_header\n"
+    ).encode()
     vt = np.dtype([("p", "<f4", 3), ("c", "u1", 4), ("q", "<f4")])
     va = np.empty(V.shape[0], dtype=vt)
     va["p"], va["c"], va["q"] = V, rgba, v

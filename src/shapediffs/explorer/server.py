@@ -45,8 +45,12 @@ __all__ = ["LOOPBACK", "MAX_BODY", "ExplorerApp", "make_server"]
 #: Largest accepted request body (bytes): a region of every vertex of a 100K-vertex mesh fits.
 MAX_BODY = 4 * 1024 * 1024
 STATIC = Path(__file__).parent / "static"
-_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
-          ".css": "text/css; charset=utf-8", ".txt": "text/plain; charset=utf-8"}
+_TYPES = {
+    ".html": "text/html; charset=utf-8",
+    ".js": "text/javascript; charset=utf-8",
+    ".css": "text/css; charset=utf-8",
+    ".txt": "text/plain; charset=utf-8",
+}
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
@@ -95,11 +99,20 @@ class _View:
 
     def meta(self) -> dict:
         ex = self.ex
-        return {"store": ex.store.location, "names": ex.names, "base": ex.base, "skipped": ex.skipped,
-                "n_vertices": ex.n_vertices, "k": ex.basis.size, "option": ex.store.parameters["option"],
-                "brush_radius": 0.06 * self.diagonal, "geodesic_radius": 0.15 * self.diagonal,
-                "diagonal": self.diagonal, "has_second": ex.second is not None,
-                "base_decimated": self.base_display.decimated}
+        return {
+            "store": ex.store.location,
+            "names": ex.names,
+            "base": ex.base,
+            "skipped": ex.skipped,
+            "n_vertices": ex.n_vertices,
+            "k": ex.basis.size,
+            "option": ex.store.parameters["option"],
+            "brush_radius": 0.06 * self.diagonal,
+            "geodesic_radius": 0.15 * self.diagonal,
+            "diagonal": self.diagonal,
+            "has_second": ex.second is not None,
+            "base_decimated": self.base_display.decimated,
+        }
 
     def base(self) -> dict:
         return self.base_display.payload()
@@ -159,21 +172,33 @@ class _View:
 
     def rank(self, req) -> dict:
         regions = req.get("regions")
-        res = self.ex.rank(regions, like=req.get("like"), weights=self._weights(req),
-                           combine=req.get("combine", "sum"), order=req.get("order", "similar"), top=self._top(req))
+        res = self.ex.rank(
+            regions,
+            like=req.get("like"),
+            weights=self._weights(req),
+            combine=req.get("combine", "sum"),
+            order=req.get("order", "similar"),
+            top=self._top(req),
+        )
         res["values"] = self._values(res["values"])
         return res
 
     def magnify(self, req) -> dict:
-        res = self.ex.magnify(req.get("regions"), req.get("member"), req.get("factor", 2.0),
-                              weights=self._weights(req), literal=bool(req.get("literal", False)),
-                              top=self._top(req))
+        res = self.ex.magnify(
+            req.get("regions"),
+            req.get("member"),
+            req.get("factor", 2.0),
+            weights=self._weights(req),
+            literal=bool(req.get("literal", False)),
+            top=self._top(req),
+        )
         res["values"] = self._values(res["values"])
         return res
 
     def interpolate(self, req) -> dict:
-        res = self.ex.interpolate(req.get("regions"), req.get("from"), req.get("to"), req.get("steps", 5),
-                                  weights=self._weights(req))
+        res = self.ex.interpolate(
+            req.get("regions"), req.get("from"), req.get("to"), req.get("steps", 5), weights=self._weights(req)
+        )
         res["values"] = [self._values(v) for v in res["values"]]
         return res
 
@@ -185,14 +210,20 @@ class _View:
         if what == "variability":
             return colored_ply(self.ex.base_mesh, self.ex.variability(req.get("kind", "area")))
         if what == "magnify":
-            v = self.ex.magnify(req.get("regions"), req.get("member"), req.get("factor", 2.0),
-                                weights=self._weights(req), literal=bool(req.get("literal", False)))["values"]
+            v = self.ex.magnify(
+                req.get("regions"),
+                req.get("member"),
+                req.get("factor", 2.0),
+                weights=self._weights(req),
+                literal=bool(req.get("literal", False)),
+            )["values"]
             m = float(np.abs(v).max()) or 1.0
             return colored_ply(self.ex.base_mesh, v, name="RdBu_r", vmin=-m, vmax=m)
         if what == "interpolate":
             step = req.get("step", 0)
-            res = self.ex.interpolate(req.get("regions"), req.get("from"), req.get("to"), req.get("steps", 5),
-                                      weights=self._weights(req))
+            res = self.ex.interpolate(
+                req.get("regions"), req.get("from"), req.get("to"), req.get("steps", 5), weights=self._weights(req)
+            )
             if isinstance(step, bool) or not isinstance(step, int) or not 0 <= step < res["steps"]:
                 raise RequestError(f"step must be an integer in 0..{res['steps'] - 1}")
             v = res["values"][step]
@@ -229,8 +260,13 @@ class _View:
     def post(self, path, req):
         if not isinstance(req, dict):
             raise RequestError("the request body must be a JSON object")
-        routes = {"/api/paint": self.paint, "/api/rank": self.rank, "/api/magnify": self.magnify,
-                  "/api/interpolate": self.interpolate, "/api/ply": self.ply}
+        routes = {
+            "/api/paint": self.paint,
+            "/api/rank": self.rank,
+            "/api/magnify": self.magnify,
+            "/api/interpolate": self.interpolate,
+            "/api/ply": self.ply,
+        }
         f = routes.get(path)
         return None if f is None else f(req)
 
@@ -326,8 +362,12 @@ class _Handler(BaseHTTPRequestHandler):
         if out is None:
             return self._error(HTTPStatus.NOT_FOUND, f"no such endpoint: {self.path}")
         if isinstance(out, bytes):
-            return self._send(HTTPStatus.OK, out, "application/octet-stream",
-                              {"Content-Disposition": 'attachment; filename="explorer.ply"'})
+            return self._send(
+                HTTPStatus.OK,
+                out,
+                "application/octet-stream",
+                {"Content-Disposition": 'attachment; filename="explorer.ply"'},
+            )
         try:
             body = json.dumps(out, allow_nan=False).encode()
         except ValueError:
@@ -339,8 +379,11 @@ class _Handler(BaseHTTPRequestHandler):
         if u.path.startswith("/api/"):
             return self._run(lambda: self.app.get(u.path, parse_qs(u.query)))
         name = "index.html" if u.path in ("/", "/index.html") else u.path.removeprefix("/static/")
-        p = self.app.static.get(name) if u.path == "/" or u.path.startswith("/static/") or name == "index.html" \
+        p = (
+            self.app.static.get(name)
+            if u.path == "/" or u.path.startswith("/static/") or name == "index.html"
             else None
+        )
         if p is None:
             return self._error(HTTPStatus.NOT_FOUND, f"no such file: {u.path}")
         self._send(HTTPStatus.OK, p.read_bytes(), _TYPES.get(p.suffix, "application/octet-stream"))

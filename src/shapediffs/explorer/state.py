@@ -91,8 +91,10 @@ def completed_differences(store, retries: int = 3):
                 continue
             ok.append(name)
         if len(ok) < 2:
-            raise StoreError(f"{st.location}: {len(ok)} completed shape(s); the explorer needs at least two "
-                             f"(run `shapediffs compute SOURCE --store {st.location}`)")
+            raise StoreError(
+                f"{st.location}: {len(ok)} completed shape(s); the explorer needs at least two "
+                f"(run `shapediffs compute SOURCE --store {st.location}`)"
+            )
         try:
             return st, st.differences(ok), skipped
         except StoreError as exc:  # an entry changed under us: scan again
@@ -140,8 +142,10 @@ class Explorer:
     def __init__(self, store, *, t: float | None = None, second: str | None = None):
         self.store, self.diffs, self.skipped = completed_differences(store)
         if not isinstance(self.diffs.basis, LBBasis):
-            raise StoreError(f"{self.store.location}: the explorer needs a Laplace-Beltrami basis on the base; this "
-                             "store uses --basis hat (recompute with --basis lb-hat or lb)")
+            raise StoreError(
+                f"{self.store.location}: the explorer needs a Laplace-Beltrami basis on the base; this "
+                "store uses --basis hat (recompute with --basis lb-hat or lb)"
+            )
         self.names = list(self.diffs.names)
         self.base = self.diffs.base
         self.basis = self.diffs.basis
@@ -261,8 +265,16 @@ class Explorer:
         rows = [{"name": r["name"], "distance": r["distance"]} for r in ranking.to_dict()["ranking"]]
         return rows[:top] if top else rows
 
-    def rank(self, regions, *, like=None, weights: Weights = Weights(), combine: str = "sum",
-             order: str = "similar", top: int = 0) -> dict:
+    def rank(
+        self,
+        regions,
+        *,
+        like=None,
+        weights: Weights = Weights(),
+        combine: str = "sum",
+        order: str = "similar",
+        top: int = 0,
+    ) -> dict:
         """The collection sorted along the regions by similarity to ``like`` (default the base).
 
         ``order="similar"``: most similar first (``explore --like``'s order);
@@ -280,16 +292,23 @@ class Explorer:
         rows = self._rows(ex.sort(like, combine=combine), 0)
         if order == "different":
             rows = rows[::-1]
-        return {"like": like, "order": order, "combine": combine, "t": ex.t, "ranking": rows[:top] if top else rows,
-                "values": self.basis.reconstruct(np.sum(ex.rhos, axis=0))}
+        return {
+            "like": like,
+            "order": order,
+            "combine": combine,
+            "t": ex.t,
+            "ranking": rows[:top] if top else rows,
+            "values": self.basis.reconstruct(np.sum(ex.rhos, axis=0)),
+        }
 
     def _deviation_values(self, ex, query, roi=0):
         """The first part of a query descriptor (area, when weighted) minus that of no change, on the base."""
         k = self.basis.size
         return self.basis.reconstruct((np.asarray(query) - ex.references[roi])[:k])
 
-    def magnify(self, regions, member, factor, *, weights: Weights = Weights(), literal: bool = False,
-                top: int = 0) -> dict:
+    def magnify(
+        self, regions, member, factor, *, weights: Weights = Weights(), literal: bool = False, top: int = 0
+    ) -> dict:
         """``explore --magnify MEMBER --factor FACTOR`` along the first region.
 
         Returns the ranking and ``values``: the magnified descriptor's
@@ -302,8 +321,13 @@ class Explorer:
         self.index(member)
         ex = self.roi_explorer(regions, weights)
         r = ex.magnify(member, s, mode="literal" if literal else "deviation")
-        return {"member": member, "factor": s, "mode": "literal" if literal else "deviation",
-                "ranking": self._rows(r, top), "values": self._deviation_values(ex, r.query)}
+        return {
+            "member": member,
+            "factor": s,
+            "mode": "literal" if literal else "deviation",
+            "ranking": self._rows(r, top),
+            "values": self._deviation_values(ex, r.query),
+        }
 
     def interpolate(self, regions, start, end, steps: int, *, weights: Weights = Weights()) -> dict:
         """``explore --interpolate START END --steps STEPS`` along the first region, with each
@@ -314,8 +338,9 @@ class Explorer:
         self.index(end)
         ex = self.roi_explorer(regions, weights)
         it = ex.interpolate(start, end, int(steps))
-        rows = [{"step": x["step"], "name": x["name"], "distance": x["distance"]}
-                for x in it.to_dict()["interpolation"]]
+        rows = [
+            {"step": x["step"], "name": x["name"], "distance": x["distance"]} for x in it.to_dict()["interpolation"]
+        ]
         values = [self._deviation_values(ex, q) for q in it.samples]
         return {"from": start, "to": end, "steps": int(steps), "shapes": rows, "values": values}
 
@@ -349,10 +374,13 @@ class Explorer:
         """Explained variance and coordinates by name (as ``shapediffs pca --json``, more components)."""
         fit = self.pca_fit(kind)
         c = min(n_coords, fit.coords_.shape[1])
-        return {"kind": kind, "names": self.names,
-                "explained_variance_ratio": fit.explained_variance_ratio_[:c].tolist(),
-                "coords": fit.coords_[:, :c].tolist(),
-                "nearest_mean": [self.names[i] for i in fit.nearest_origin(min(4, len(self.names)))]}
+        return {
+            "kind": kind,
+            "names": self.names,
+            "explained_variance_ratio": fit.explained_variance_ratio_[:c].tolist(),
+            "coords": fit.coords_[:, :c].tolist(),
+            "nearest_mean": [self.names[i] for i in fit.nearest_origin(min(4, len(self.names)))],
+        }
 
     def variability(self, kind="area") -> np.ndarray:
         """The variance function of Section 7.1 on the base's vertices (``shapediffs variability``)."""
@@ -419,10 +447,16 @@ class Explorer:
                 st2, d2, skipped = completed_differences(self.second)
                 self._cache["second_store"], self._cache["second_names"] = st2, list(d2.names)
                 d1 = self.diffs
-                m = invariant_multiple_analogies(d1.area, d2.area, R1=d1.conformal, R2=d2.conformal,
-                                                 names1=d1.names, names2=d2.names)
-                res = {"second": self.second, "second_base": d2.base, "second_names": d2.names,
-                       "skipped": sorted(skipped), **m.to_dict()}
+                m = invariant_multiple_analogies(
+                    d1.area, d2.area, R1=d1.conformal, R2=d2.conformal, names1=d1.names, names2=d2.names
+                )
+                res = {
+                    "second": self.second,
+                    "second_base": d2.base,
+                    "second_names": d2.names,
+                    "skipped": sorted(skipped),
+                    **m.to_dict(),
+                }
                 res["matches"].sort(key=lambda r: (r["distance"] is None, r["distance"]))
                 if len(d1.names) == len(d2.names) and not self.skipped and not skipped:
                     # as `shapediffs align`: each pair's own differences, independent of the bases

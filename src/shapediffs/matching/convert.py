@@ -46,8 +46,7 @@ def check_lb_basis(basis, k: int, what: str) -> LBBasis:
         raise TypeError(f"{what}: expected a Laplace-Beltrami basis (LBBasis), got {type(basis).__name__}")
     if basis.size < k:
         raise ValueError(
-            f"{what}: has {basis.size} eigenfunctions but {k} are needed; "
-            f"compute it with lb_basis(mesh, k={k}) or more"
+            f"{what}: has {basis.size} eigenfunctions but {k} are needed; compute it with lb_basis(mesh, k={k}) or more"
         )
     return basis
 

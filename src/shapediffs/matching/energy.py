@@ -69,7 +69,10 @@ def resolvent_mask(source_eigenvalues, target_eigenvalues, gamma: float = 0.5) -
 
 
 def laplacian_mask(source_eigenvalues, target_eigenvalues, kind: str = "resolvent", gamma: float = 0.5):
-    """The ``(k_N, k_M)`` Laplacian-commutativity mask: ``"plain"`` ``(lambda^M_j - lambda^N_i)^2`` or ``"resolvent"``."""
+    """The ``(k_N, k_M)`` Laplacian-commutativity mask.
+
+    ``"plain"``: ``(lambda^M_j - lambda^N_i)^2``; or ``"resolvent"``.
+    """
     if kind == "resolvent":
         return resolvent_mask(source_eigenvalues, target_eigenvalues, gamma)
     if kind == "plain":
@@ -107,7 +110,8 @@ def multiplication_operators(eigenvectors, mass_diagonal, descr) -> np.ndarray:
 
 
 def _face_coefficients(mesh) -> np.ndarray:
-    """``(m, 3, 3)``: ``S[f, c, v]``, the orientation operator's weight of edge slot ``c`` per unit value at corner ``v``.
+    """``(m, 3, 3)``: ``S[f, c, v]``, the orientation operator's weight of edge slot ``c``
+    per unit value at corner ``v``.
 
     pyfmaps' ``get_orientation_op`` puts, on face ``(i0, i1, i2)`` and for a function ``f``, the weights
     ``s_c = <J_c, n x grad f> / 3`` with ``J_c = n x e_c / 2`` (``e_0 = v2 - v1``, ``e_1 = v0 - v2``,
@@ -293,7 +297,10 @@ class _OperatorTerm:
         return self.mu * blocks
 
     def hessian(self) -> np.ndarray:
-        """``(k_N k_M, k_N k_M)`` over ``C.ravel()``: ``mu sum_s (I (x) X X^T + Y^T Y (x) I - Y (x) X - Y^T (x) X^T)``."""
+        """``(k_N k_M, k_N k_M)`` over ``C.ravel()``.
+
+        ``mu sum_s (I (x) X X^T + Y^T Y (x) I - Y (x) X - Y^T (x) X^T)``.
+        """
         d, k_m, _ = self.x.shape
         k_n = self.y.shape[1]
         xx = np.einsum("sab,scb->ac", self.x, self.x)
@@ -394,7 +401,10 @@ class FmapEnergy:
         return out
 
     def row_blocks(self) -> np.ndarray:
-        """``(k_N, k_M, k_M)``: the diagonal blocks of the Hessian, one per row of ``C`` (a block-Jacobi preconditioner)."""
+        """``(k_N, k_M, k_M)``: the diagonal blocks of the Hessian, one per row of ``C``.
+
+        A block-Jacobi preconditioner.
+        """
         k_n, k_m = self.shape
         idx = np.arange(k_m)
         blocks = np.broadcast_to(self.mu[0] * (self.a @ self.a.T), (k_n, k_m, k_m)).copy()

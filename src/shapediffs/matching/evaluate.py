@@ -106,7 +106,7 @@ def _by_source(a: np.ndarray, b: np.ndarray, solve) -> np.ndarray:
     out = np.empty(a.size)
     order = np.argsort(a, kind="stable")
     starts = np.flatnonzero(np.r_[True, a[order][1:] != a[order][:-1]])
-    for lo, hi in zip(starts, np.r_[starts[1:], a.size]):
+    for lo, hi in zip(starts, np.r_[starts[1:], a.size], strict=False):
         idx = order[lo:hi]
         out[idx] = solve(int(a[idx[0]]), b[idx])
     return out

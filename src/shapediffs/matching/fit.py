@@ -229,7 +229,7 @@ def _solve_rows(energy: FmapEnergy, x0):
         np.linalg.cholesky(sub)
         C[:, 1:] = np.linalg.solve(sub, rhs[:, :, None])[:, :, 0]
     except np.linalg.LinAlgError:
-        C[:, 1:] = np.stack([np.linalg.lstsq(s, v, rcond=None)[0] for s, v in zip(sub, rhs)])
+        C[:, 1:] = np.stack([np.linalg.lstsq(s, v, rcond=None)[0] for s, v in zip(sub, rhs, strict=False)])
     return C
 
 

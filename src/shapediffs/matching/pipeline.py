@@ -299,8 +299,14 @@ def match(
     if options.refine == "discrete":
         more = options.k_final > options.k_discrete
         C, T = discrete_zoomout(
-            C, BM, BN, options.k_discrete, step=options.discrete_step, weights=options.discrete,
-            samples=options.samples, final_map=not more,
+            C,
+            BM,
+            BN,
+            options.k_discrete,
+            step=options.discrete_step,
+            weights=options.discrete,
+            samples=options.samples,
+            final_map=not more,
         )
         if more:
             C, T = zoomout(C, BM, BN, options.k_final, step=options.step, conversion=options.conversion)

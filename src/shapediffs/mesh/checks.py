@@ -107,16 +107,12 @@ class MeshReport:
             f"{self.n_components} component{'s' if self.n_components != 1 else ''}",
             "closed"
             if self.is_closed
-            else f"{self.n_boundary_edges} boundary edge"
-            f"{'s' if self.n_boundary_edges != 1 else ''}",
+            else f"{self.n_boundary_edges} boundary edge{'s' if self.n_boundary_edges != 1 else ''}",
         ]
         if self.is_manifold:
             parts.append("manifold")
         else:
-            parts.append(
-                f"non-manifold ({self.n_nonmanifold_edges} edges, "
-                f"{self.n_nonmanifold_vertices} vertices)"
-            )
+            parts.append(f"non-manifold ({self.n_nonmanifold_edges} edges, {self.n_nonmanifold_vertices} vertices)")
         return ", ".join(parts)
 
 
@@ -126,13 +122,11 @@ def as_vertices(vertices, label: str) -> np.ndarray:
         v = np.asarray(vertices)
     except Exception as exc:  # ragged lists etc.
         raise MeshError(
-            f"{label}: vertices cannot be converted to an array ({exc}); "
-            "pass an (n, 3) array of coordinates"
+            f"{label}: vertices cannot be converted to an array ({exc}); pass an (n, 3) array of coordinates"
         ) from exc
     if v.ndim != 2 or v.shape[1] != 3:
         raise MeshError(
-            f"{label}: vertices must have shape (n, 3), got {v.shape}; "
-            "pass one row of x, y, z coordinates per vertex"
+            f"{label}: vertices must have shape (n, 3), got {v.shape}; pass one row of x, y, z coordinates per vertex"
         )
     if v.dtype.kind not in "biuf":
         raise MeshError(
@@ -154,8 +148,7 @@ def as_arrays(vertices, faces, label: str) -> tuple[np.ndarray, np.ndarray]:
         f = np.asarray(faces)
     except Exception as exc:
         raise MeshError(
-            f"{label}: faces cannot be converted to an array ({exc}); "
-            "pass an (m, 3) integer array of vertex indices"
+            f"{label}: faces cannot be converted to an array ({exc}); pass an (m, 3) integer array of vertex indices"
         ) from exc
     if f.ndim != 2 or f.shape[1] != 3:
         raise MeshError(
@@ -171,8 +164,7 @@ def as_arrays(vertices, faces, label: str) -> tuple[np.ndarray, np.ndarray]:
     n = v.shape[0]
     if f.shape[0] == 0:
         raise MeshError(
-            f"{label}: mesh has {plural(n, 'vertex')} but no faces "
-            "(a point cloud?); a triangle mesh is needed"
+            f"{label}: mesh has {plural(n, 'vertex')} but no faces (a point cloud?); a triangle mesh is needed"
         )
     if f.dtype == np.uint64:  # huge values must stay out of range, not wrap
         f = np.minimum(f, np.uint64(n))
@@ -385,9 +377,7 @@ def topology_of(f: np.ndarray, n: int) -> Topology:
     fans = np.bincount(comp_vertex, minlength=n)
     n_nonmanifold_v = int((fans > 1).sum())
 
-    gv = sp.coo_matrix(
-        (np.ones(edges.shape[0]), (edges[:, 0], edges[:, 1])), shape=(n, n)
-    )
+    gv = sp.coo_matrix((np.ones(edges.shape[0]), (edges[:, 0], edges[:, 1])), shape=(n, n))
     n_comp, _ = connected_components(gv, directed=True, connection="weak")
     n_unref = int((fans == 0).sum())
     report = MeshReport(
@@ -403,15 +393,9 @@ def topology_of(f: np.ndarray, n: int) -> Topology:
 def warn_report(report: MeshReport, label: str, stacklevel: int) -> None:
     msgs = []
     if report.n_nonmanifold_edges:
-        msgs.append(
-            f"{plural(report.n_nonmanifold_edges, 'non-manifold edge')} "
-            "(shared by more than 2 faces)"
-        )
+        msgs.append(f"{plural(report.n_nonmanifold_edges, 'non-manifold edge')} (shared by more than 2 faces)")
     if report.n_nonmanifold_vertices:
-        msgs.append(
-            f"{plural(report.n_nonmanifold_vertices, 'non-manifold vertex')} "
-            "(one-ring is not a single fan)"
-        )
+        msgs.append(f"{plural(report.n_nonmanifold_vertices, 'non-manifold vertex')} (one-ring is not a single fan)")
     if report.n_components > 1:
         msgs.append(f"{report.n_components} connected components")
     if msgs:

@@ -1,5 +1,4 @@
-"""The :class:`Mesh` type: immutable, validated, with cached geometry.
-"""
+"""The :class:`Mesh` type: immutable, validated, with cached geometry."""
 
 from __future__ import annotations
 
@@ -284,9 +283,7 @@ class Mesh:
         """
         s = float(s)
         if not np.isfinite(s) or s <= 0:
-            raise ValueError(
-                f"{self._label}: scale factor must be positive and finite, got {s}"
-            )
+            raise ValueError(f"{self._label}: scale factor must be positive and finite, got {s}")
         return self.copy(vertices=self._vertices * s)
 
     def to_trimesh(self):
@@ -299,15 +296,10 @@ class Mesh:
         """
         import trimesh
 
-        return trimesh.Trimesh(
-            vertices=self._vertices.copy(), faces=self._faces.copy(), process=False
-        )
+        return trimesh.Trimesh(vertices=self._vertices.copy(), faces=self._faces.copy(), process=False)
 
     def __repr__(self) -> str:
-        return (
-            f"Mesh(name={self._name!r}, n_vertices={self.n_vertices}, "
-            f"n_faces={self.n_faces})"
-        )
+        return f"Mesh(name={self._name!r}, n_vertices={self.n_vertices}, n_faces={self.n_faces})"
 
 
 def caller_stacklevel() -> int:

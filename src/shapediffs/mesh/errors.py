@@ -1,5 +1,4 @@
-"""The mesh layer's error and warning types.
-"""
+"""The mesh layer's error and warning types."""
 
 from __future__ import annotations
 

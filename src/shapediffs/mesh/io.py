@@ -1,5 +1,4 @@
-"""Reading and writing OFF, OBJ, PLY and STL files.
-"""
+"""Reading and writing OFF, OBJ, PLY and STL files."""
 
 from __future__ import annotations
 
@@ -108,6 +107,8 @@ def _check_range_fast(f, lineno, path, n, base):
 #: Bytes that make a file need the line-by-line canonical form: comments, and line
 #: ends other than ``\n`` (``str.splitlines`` also splits on these).
 _OFF_ODD_BYTES = (b"#", b"\r", b"\x0b", b"\x0c", b"\x1c", b"\x1d", b"\x1e")
+
+
 def _newlines(buf: bytes) -> np.ndarray:
     return np.flatnonzero(np.frombuffer(buf, dtype=np.uint8) == 10)
 
@@ -212,8 +213,7 @@ def _read_off(path: str, data: bytes) -> tuple[np.ndarray, np.ndarray]:
         )
     if n_data > nv + nf:
         warnings.warn(
-            f"{path}: ignored {n_data - nv - nf} line(s) after the {nf} faces "
-            "declared in the OFF header",
+            f"{path}: ignored {n_data - nv - nf} line(s) after the {nf} faces declared in the OFF header",
             MeshWarning,
             stacklevel=3,
         )
@@ -333,9 +333,7 @@ def _trimesh_load(path: str, data: bytes, file_type: str):
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            m = trimesh.load(
-                io.BytesIO(data), file_type=file_type, process=False, force="mesh"
-            )
+            m = trimesh.load(io.BytesIO(data), file_type=file_type, process=False, force="mesh")
     except Exception as exc:
         raise MeshError(
             f"{path}: could not parse {file_type.upper()} file ({type(exc).__name__}: "
@@ -359,8 +357,7 @@ def _read_ply(path: str, data: bytes) -> tuple[np.ndarray, np.ndarray]:
     nv, nf = counts.get("vertex"), counts.get("face", 0)
     if nv is not None and nv > 0 and nf == 0:
         raise MeshError(
-            f"{path}: PLY has {plural(nv, 'vertex')} but no faces (a point cloud?); "
-            "a triangle mesh is needed"
+            f"{path}: PLY has {plural(nv, 'vertex')} but no faces (a point cloud?); a triangle mesh is needed"
         )
     if nv is not None and v.shape[0] != nv:
         raise MeshError(
@@ -469,19 +466,14 @@ def load_mesh(path, name=None, *, validate=True, data: bytes | None = None) -> M
             raise TypeError(f"data must be the file's bytes, got {type(data).__name__}")
         data = bytes(data)
     elif not p.exists():
-        raise MeshError(
-            f"{spath}: file not found (current directory: {os.getcwd()}); "
-            "check the path"
-        )
+        raise MeshError(f"{spath}: file not found (current directory: {os.getcwd()}); check the path")
     elif p.is_dir():
         raise MeshError(f"{spath}: is a directory, not a mesh file")
     else:
         try:
             data = p.read_bytes()
         except OSError as exc:
-            raise MeshError(
-                f"{spath}: cannot read file ({exc.strerror or exc}); check permissions"
-            ) from exc
+            raise MeshError(f"{spath}: cannot read file ({exc.strerror or exc}); check permissions") from exc
     if not data.strip():
         raise MeshError(f"{spath}: file is empty (0 bytes of mesh data)")
     v, f = READERS[suf](spath, data)
@@ -491,9 +483,7 @@ def load_mesh(path, name=None, *, validate=True, data: bytes | None = None) -> M
 def _fmt_rows(a: np.ndarray, prefix: str, conv=repr) -> str:
     vals = list(map(conv, a.ravel().tolist()))
     k = a.shape[1]
-    return "".join(
-        prefix + " ".join(vals[i : i + k]) + "\n" for i in range(0, len(vals), k)
-    )
+    return "".join(prefix + " ".join(vals[i : i + k]) + "\n" for i in range(0, len(vals), k))
 
 
 def _write_off(mesh: Mesh, fh) -> None:

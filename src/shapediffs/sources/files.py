@@ -35,8 +35,16 @@ def file_sha256(path) -> str:
 # ---------------------------------------------------------------------------
 
 
-def read_index_file(path, *, n_lines: int | None, n_range: int, one_based: bool = False,
-                    what: str = "index file", fix_lines: str = "", digests: dict | None = None) -> np.ndarray:
+def read_index_file(
+    path,
+    *,
+    n_lines: int | None,
+    n_range: int,
+    one_based: bool = False,
+    what: str = "index file",
+    fix_lines: str = "",
+    digests: dict | None = None,
+) -> np.ndarray:
     """Read a text file of vertex indices, one per line, and validate it.
 
     Lines starting with ``#`` are comments and are skipped (so is a trailing

@@ -129,13 +129,16 @@ def manifest_source(path: Path, base, estimate: bool = False) -> Source:
             try:
                 lmfile = lm_pattern.format(name=name, stem=stem)
             except (KeyError, IndexError, ValueError) as exc:
-                raise SourceError(f"{path}: 'landmarks' pattern {lm_pattern!r} is invalid ({exc}); use {{name}} or "
-                                  "{stem}") from None
+                raise SourceError(
+                    f"{path}: 'landmarks' pattern {lm_pattern!r} is invalid ({exc}); use {{name}} or {{stem}}"
+                ) from None
         if lmfile is None:
             return
         if kind != "estimate":
-            raise SourceError(f"{path}: {where}: landmarks are used when maps are estimated; set correspondence = "
-                              "'estimate' (or pass --maps estimate), or remove them")
+            raise SourceError(
+                f"{path}: {where}: landmarks are used when maps are estimated; set correspondence = "
+                "'estimate' (or pass --maps estimate), or remove them"
+            )
         q = (root / lmfile) if not os.path.isabs(lmfile) else Path(lmfile)
         if not q.is_file():
             raise SourceError(f"{path}: {where}: landmark file {q} (of shape {name!r}) not found")
@@ -159,12 +162,14 @@ def manifest_source(path: Path, base, estimate: bool = False) -> Source:
             try:
                 mapfile = pattern.format(name=name, stem=p.stem)
             except (KeyError, IndexError, ValueError) as exc:
-                raise SourceError(f"{path}: 'map' pattern {pattern!r} is invalid ({exc}); use {{name}} or "
-                                  "{stem}") from None
+                raise SourceError(
+                    f"{path}: 'map' pattern {pattern!r} is invalid ({exc}); use {{name}} or {{stem}}"
+                ) from None
         if mapfile is not None:
             if kind == "identical":
-                raise SourceError(f"{path}: {where}: 'map' given but correspondence = 'identical'; set the "
-                                  "correspondence")
+                raise SourceError(
+                    f"{path}: {where}: 'map' given but correspondence = 'identical'; set the correspondence"
+                )
             q = (root / mapfile) if not os.path.isabs(mapfile) else Path(mapfile)
             if from_pattern and kind == "fuzzy" and not q.is_file():
                 unmatched[name] = q  # allowed for the base only (identity), checked below
@@ -189,8 +194,13 @@ def manifest_source(path: Path, base, estimate: bool = False) -> Source:
             _unknown(path, entry, _SHAPE_KEYS, where)
             if "file" not in entry:
                 raise SourceError(f"{path}: {where} has no 'file' (the mesh path)")
-            add(entry.get("name"), str(entry["file"]), entry.get("map"), where,
-                None if entry.get("landmarks") is None else str(entry["landmarks"]))
+            add(
+                entry.get("name"),
+                str(entry["file"]),
+                entry.get("map"),
+                where,
+                None if entry.get("landmarks") is None else str(entry["landmarks"]),
+            )
         else:
             raise SourceError(f"{path}: {where} must be a path or a table, got {entry!r}")
     names = list(mesh_files)
@@ -218,11 +228,15 @@ def manifest_source(path: Path, base, estimate: bool = False) -> Source:
             raise SourceError(f"{path}: {where}: map file {q} ({frm} -> {to}) not found")
         pair_maps.append((frm, to, q))
     if landmark_files and base not in landmark_files:
-        raise SourceError(f"{path}: {len(landmark_files)} shape(s) have landmark files but the base {base!r} has none; "
-                          "give the base one (its landmark j matches landmark j of every shape)")
+        raise SourceError(
+            f"{path}: {len(landmark_files)} shape(s) have landmark files but the base {base!r} has none; "
+            "give the base one (its landmark j matches landmark j of every shape)"
+        )
     if given == "estimate" and (pattern is not None or any(isinstance(e, dict) and "map" in e for e in shapes)):
-        raise SourceError(f"{path}: 'map' given but correspondence = 'estimate' (maps are estimated); remove it or "
-                          "set the correspondence it belongs to")
+        raise SourceError(
+            f"{path}: 'map' given but correspondence = 'estimate' (maps are estimated); remove it or "
+            "set the correspondence it belongs to"
+        )
     src = Source(path, names, base, kind, one_based, mesh_files, map_files, pair_maps, landmark_files)
     if kind == "template":
         missing = [n for n in names if n not in map_files]

@@ -99,14 +99,15 @@ class Source:
         return len(self.names)
 
     def __repr__(self):
-        return (f"Source({str(self.path)!r}, {len(self.names)} shapes, base={self.base!r}, "
-                f"correspondence={self.kind!r})")
+        return f"Source({str(self.path)!r}, {len(self.names)} shapes, base={self.base!r}, correspondence={self.kind!r})"
 
     # -- files ------------------------------------------------------------
     def _check_name(self, name):
         if name not in self.mesh_files:
-            raise KeyError(f"no shape named {name!r} in {self.path} (shapes: {', '.join(self.names[:8])}"
-                           f"{', ...' if len(self.names) > 8 else ''})")
+            raise KeyError(
+                f"no shape named {name!r} in {self.path} (shapes: {', '.join(self.names[:8])}"
+                f"{', ...' if len(self.names) > 8 else ''})"
+            )
 
     @property
     def files(self) -> list:
@@ -236,9 +237,13 @@ class Source:
             T = None
             for frm, to, p in self.map_chain(name):
                 t = read_index_file(
-                    p, n_lines=self._n(frm), n_range=self._n(to), one_based=self.one_based,
+                    p,
+                    n_lines=self._n(frm),
+                    n_range=self._n(to),
+                    one_based=self.one_based,
                     what=f"p2p map {frm} -> {to}",
-                    fix_lines=f"one line per vertex of {frm!r}, {self.mesh_files[frm].name}", digests=self._digests,
+                    fix_lines=f"one line per vertex of {frm!r}, {self.mesh_files[frm].name}",
+                    digests=self._digests,
                 )
                 T = t if T is None else t[T]
             return T
@@ -271,23 +276,32 @@ class Source:
         if p is None:
             return None
         if self.base not in self.landmark_files:
-            raise SourceError(f"{self.path}: shape {name!r} has landmarks but the base {self.base!r} has none; give "
-                              "the base a landmark file (its landmark j matches landmark j of every shape)")
+            raise SourceError(
+                f"{self.path}: shape {name!r} has landmarks but the base {self.base!r} has none; give "
+                "the base a landmark file (its landmark j matches landmark j of every shape)"
+            )
         base_lm = self._landmark_vertices(self.base, None)
         lm = self._landmark_vertices(name, base_lm.size)
         return np.column_stack([base_lm, lm])
 
     def _landmark_vertices(self, name, n_lines):
         p = self.landmark_files[name]
-        idx = read_index_file(p, n_lines=n_lines, n_range=self._n(name), one_based=self.one_based,
-                              what=f"landmark file of {name!r}",
-                              fix_lines="one line per landmark, as many as the base's landmark file")
+        idx = read_index_file(
+            p,
+            n_lines=n_lines,
+            n_range=self._n(name),
+            one_based=self.one_based,
+            what=f"landmark file of {name!r}",
+            fix_lines="one line per landmark, as many as the base's landmark file",
+        )
         _, first, counts = np.unique(idx, return_index=True, return_counts=True)
         if (counts > 1).any():
             j = int(np.flatnonzero(counts > 1)[0])
             dup = int(np.flatnonzero(idx == idx[first[j]])[1])
-            raise SourceError(f"{p}: landmark file of {name!r}: line {dup + 1} repeats vertex {int(idx[dup])} "
-                              f"(line {int(first[j]) + 1}); each landmark is a distinct vertex")
+            raise SourceError(
+                f"{p}: landmark file of {name!r}: line {dup + 1} repeats vertex {int(idx[dup])} "
+                f"(line {int(first[j]) + 1}); each landmark is a distinct vertex"
+            )
         return idx
 
     def _vts(self, name, n_lines):
@@ -298,9 +312,13 @@ class Source:
                 "included, needs a 'map' with correspondence = 'template'"
             )
         return read_index_file(
-            p, n_lines=n_lines, n_range=self._n(name), one_based=self.one_based,
+            p,
+            n_lines=n_lines,
+            n_range=self._n(name),
+            one_based=self.one_based,
             what=f"template file of {name!r}",
-            fix_lines="the same number of template points as the base's file", digests=self._digests,
+            fix_lines="the same number of template points as the base's file",
+            digests=self._digests,
         )
 
     def _fuzzy(self, name, p, nb):

@@ -89,7 +89,6 @@ URLs
 must all reach it).
 """
 
-
 from __future__ import annotations
 
 from .entries import (  # noqa: F401  (the names below __all__: used by the workers and the faces)
@@ -140,5 +139,3 @@ __all__ = [
     "write_entry",
     "read_entry",
 ]
-
-

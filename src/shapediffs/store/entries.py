@@ -51,7 +51,7 @@ def normalize_location(store) -> str:
     if is_url(s):
         return s
     if s.startswith("file://"):
-        s = s[len("file://"):]
+        s = s[len("file://") :]
     return str(Path(s).absolute())
 
 
@@ -91,9 +91,13 @@ def base_key(mesh_sha256: str, params: dict) -> str:
     size matching needs, ``params["match_k"]``, when maps are estimated)."""
     option = params["option"]
     fields = {
-        "role": "base", "format_version": FORMAT_VERSION, "mesh": mesh_sha256, "option": option,
+        "role": "base",
+        "format_version": FORMAT_VERSION,
+        "mesh": mesh_sha256,
+        "option": option,
         "k": None if option == "hat" else int(params["k"]),
-        "laplacian": params["laplacian"], "mass": params["mass"],
+        "laplacian": params["laplacian"],
+        "mass": params["mass"],
     }
     if params.get("match_k") is not None:
         fields["match_k"] = int(params["match_k"][0])
@@ -105,11 +109,17 @@ def member_key(bkey: str, input_sha256: list, params: dict, *, kind: str, one_ba
     (for ``estimate``: also the matching options, ``params["matching"]``)."""
     option = params["option"]
     fields = {
-        "role": "member", "format_version": FORMAT_VERSION, "base_key": bkey, "inputs": list(input_sha256),
-        "correspondence": kind, "one_based": bool(one_based) if kind in ("p2p", "template", "estimate") else None,
-        "is_base": bool(is_base), "option": option,
+        "role": "member",
+        "format_version": FORMAT_VERSION,
+        "base_key": bkey,
+        "inputs": list(input_sha256),
+        "correspondence": kind,
+        "one_based": bool(one_based) if kind in ("p2p", "template", "estimate") else None,
+        "is_base": bool(is_base),
+        "option": option,
         "k_target": params.get("k_target") if option == "lb" else None,
-        "laplacian": params["laplacian"], "mass": params["mass"],
+        "laplacian": params["laplacian"],
+        "mass": params["mass"],
     }
     if kind == "estimate":
         fields["matching"] = params["matching"]
@@ -189,8 +199,13 @@ def write_entry(location, path: str, arrays: dict, attrs: dict, record: dict) ->
     for name in sorted(arrays, key=lambda n: (np.size(arrays[n]), n)):
         a = np.ascontiguousarray(arrays[name])
         packed = _pack_dtype(a)
-        layout[name] = {"dtype": a.dtype.str, "shape": list(a.shape), "in": packed, "offset": fill[packed],
-                        "sha256": _array_sha256(name, a)}
+        layout[name] = {
+            "dtype": a.dtype.str,
+            "shape": list(a.shape),
+            "in": packed,
+            "offset": fill[packed],
+            "sha256": _array_sha256(name, a),
+        }
         parts[packed].append(a.ravel())
         fill[packed] += a.size
     # integers (faces, CSR indices, maps) as int32 when they all fit: half the bytes
@@ -272,8 +287,10 @@ def read_entry(location, path: str, key: str | None = None, names=None):
             L = layout[name]
             size = int(np.prod(L["shape"], dtype=np.int64))
             lo, hi = spans.get(L["in"], (None, None))
-            spans[L["in"]] = (L["offset"] if lo is None else min(lo, L["offset"]),
-                              L["offset"] + size if hi is None else max(hi, L["offset"] + size))
+            spans[L["in"]] = (
+                L["offset"] if lo is None else min(lo, L["offset"]),
+                L["offset"] + size if hi is None else max(hi, L["offset"] + size),
+            )
         blocks = {}
         for packed, (lo, hi) in spans.items():
             name = packed

@@ -99,8 +99,13 @@ def match_basis_from(arrays, attrs):
 
     if "match_size" not in attrs:
         return None
-    return LBBasis(mesh_from(arrays, attrs["name"]), operators_from(arrays, attrs), arrays["eigenvalues"],
-                   arrays["eigenvectors"], info={"store": True})
+    return LBBasis(
+        mesh_from(arrays, attrs["name"]),
+        operators_from(arrays, attrs),
+        arrays["eigenvalues"],
+        arrays["eigenvectors"],
+        info={"store": True},
+    )
 
 
 def member_entry(name, mesh, V, R, fmap, correspondence, *, option, estimated=None):
@@ -155,8 +160,17 @@ def _correspondence(arrays, attrs):
 
 
 #: Arrays :func:`differences_from` needs (the rest of an entry is not read).
-DIFFERENCE_ARRAYS = ("area", "conformal", "area_data", "area_indices", "area_indptr", "conformal_gram",
-                     "conformal_gram_data", "conformal_gram_indices", "conformal_gram_indptr")
+DIFFERENCE_ARRAYS = (
+    "area",
+    "conformal",
+    "area_data",
+    "area_indices",
+    "area_indptr",
+    "conformal_gram",
+    "conformal_gram_data",
+    "conformal_gram_indices",
+    "conformal_gram_indptr",
+)
 
 
 def differences_from(arrays, attrs, basis, name):
@@ -166,10 +180,14 @@ def differences_from(arrays, attrs, basis, name):
     if "conformal_gram" in attrs.get("sparse", {}) or "conformal_gram" in arrays:
         V = get_matrix(arrays, attrs, "area")
         K = get_matrix(arrays, attrs, "conformal_gram")
-        return (ShapeDifference(V, "area", basis, target=name),
-                difference_from_gram(basis, "conformal", K, target=name))
-    return (ShapeDifference(arrays["area"], "area", basis, target=name),
-            ShapeDifference(arrays["conformal"], "conformal", basis, target=name))
+        return (
+            ShapeDifference(V, "area", basis, target=name),
+            difference_from_gram(basis, "conformal", K, target=name),
+        )
+    return (
+        ShapeDifference(arrays["area"], "area", basis, target=name),
+        ShapeDifference(arrays["conformal"], "conformal", basis, target=name),
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -227,8 +245,10 @@ class CollectionStore:
     def _path(self, name):
         keys = self.metadata["keys"]
         if name not in keys:
-            raise KeyError(f"no shape named {name!r} in store {self.location} (shapes: {', '.join(self.names[:8])}"
-                           f"{', ...' if len(self.names) > 8 else ''})")
+            raise KeyError(
+                f"no shape named {name!r} in store {self.location} (shapes: {', '.join(self.names[:8])}"
+                f"{', ...' if len(self.names) > 8 else ''})"
+            )
         return f"shapes/{keys[name]}"
 
     def _base_entry(self):
@@ -313,8 +333,11 @@ class CollectionStore:
         arrays, attrs, _ = self.entry(name)
         mesh = mesh_from(arrays, name)
         ops = operators_from(arrays, attrs)
-        target = LBBasis(mesh, ops, arrays["eigenvalues"], arrays["eigenvectors"]) if "eigenvalues" in arrays \
+        target = (
+            LBBasis(mesh, ops, arrays["eigenvalues"], arrays["eigenvectors"])
+            if "eigenvalues" in arrays
             else HatBasis(mesh, ops)
+        )
         if attrs.get("fmap") == "factored":
             return FunctionalMap.from_correspondence(_correspondence(arrays, attrs), self.basis(), target)
         return FunctionalMap(get_matrix(arrays, attrs, "fmap"), self.basis(), target)
@@ -351,8 +374,14 @@ class CollectionStore:
                 f"`shapediffs compute SOURCE --store {self.location}` completes the store"
             )
         p = self.parameters
-        params = dict(option=p["option"], k=basis.size, k_target=p.get("k_target"), laplacian=p["laplacian"],
-                      mass=p["mass"], store=self.location)
+        params = dict(
+            option=p["option"],
+            k=basis.size,
+            k_target=p.get("k_target"),
+            laplacian=p["laplacian"],
+            mass=p["mass"],
+            store=self.location,
+        )
         return DifferenceSet(names, self.base, basis, area, conf, {}, params)
 
 
@@ -374,4 +403,3 @@ def open_store(location) -> CollectionStore:
             f"{FORMAT} v{FORMAT_VERSION}; recompute it with this version (`shapediffs compute ... --overwrite`)"
         )
     return CollectionStore(loc, meta)
-
