@@ -276,7 +276,7 @@ def _run_dask(tasks, source, address, done):
                 try:
                     res = f.result()
                 except Exception as exc:
-                    if client.status != "running":  # the scheduler went away: the futures were cancelled
+                    if _scheduler_gone(client, exc):
                         raise _scheduler_lost(address, n_done, len(tasks)) from None
                     raise _note(exc, names.get(f.key, "?"))  # noqa: B904 - the caught exception itself, with a note
                 n_done += 1
@@ -285,6 +285,27 @@ def _run_dask(tasks, source, address, done):
             with contextlib.suppress(Exception):
                 client.cancel(futs)
             raise
+
+
+def _scheduler_gone(client, exc) -> bool:
+    """Whether a future failed because the scheduler went away, not because of its task.
+
+    A lost scheduler cancels the futures (or closes the connection) a moment before the
+    client leaves the ``"running"`` state, so a cancelled future waits up to 5 s for it.
+    """
+    import asyncio
+    import concurrent.futures
+
+    from distributed.comm.core import CommClosedError
+
+    if client.status != "running":
+        return True
+    if not isinstance(exc, (concurrent.futures.CancelledError, asyncio.CancelledError, CommClosedError)):
+        return False
+    deadline = time.monotonic() + 5.0
+    while client.status == "running" and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return client.status != "running" or isinstance(exc, CommClosedError)
 
 
 def _scheduler_lost(address, n_done, n_tasks) -> RuntimeError:
