@@ -64,6 +64,13 @@ def echo_json(obj) -> None:
     click.echo(json.dumps(obj))
 
 
+def kind_option(help: str = "Which shape differences to analyse."):
+    """The ``--kind area|conformal`` choice (parameter ``kind``), default ``area``."""
+    return click.option(
+        "--kind", type=click.Choice(["area", "conformal"]), default="area", show_default=True, help=help
+    )
+
+
 def json_option(help: str = "Print the result as JSON (shapes by name)."):
     """The ``--json`` flag (parameter ``as_json``)."""
     return click.option("--json", "as_json", is_flag=True, help=help)

@@ -20,6 +20,7 @@ from ._common import (
     dominance,
     echo_json,
     json_option,
+    kind_option,
     maps_option,
     parse_views,
     source_options,
@@ -211,13 +212,7 @@ def pca_summary(store, kind="area", *, nearest=4, n_coords=5, source=None):
 
 @click.command()
 @click.argument("store", type=str)
-@click.option(
-    "--kind",
-    type=click.Choice(["area", "conformal"]),
-    default="area",
-    show_default=True,
-    help="Which shape differences to analyse.",
-)
+@kind_option()
 @click.option(
     "--out",
     type=click.Path(dir_okay=False, path_type=str),
@@ -346,13 +341,7 @@ def variability_summary(store, kind="area", *, t=None, n_components=None, source
 
 @click.command()
 @click.argument("store", type=str)
-@click.option(
-    "--kind",
-    type=click.Choice(["area", "conformal"]),
-    default="area",
-    show_default=True,
-    help="Which shape differences to analyse.",
-)
+@kind_option()
 @click.option(
     "--out",
     type=click.Path(dir_okay=False, path_type=str),
