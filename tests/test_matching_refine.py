@@ -147,9 +147,49 @@ def test_refinements_recover_an_isometry(horses):
 
     e0 = error(fmap_to_p2p(C0, BM, BN))
     e_zo = error(zoomout(C0, BM, BN, 50, step=5)[1])
+    e_zs = error(zoomout(C0, BM, BN, 50, step=5, samples=800)[1])
     e_do = error(discrete_zoomout(C0, BM, BN, 50, step=5, samples=800)[1])
-    assert e_zo < 0.5 * e0 and e_do < 0.5 * e0
-    assert e_zo < 0.03 and e_do < 0.03
+    assert max(e_zo, e_zs, e_do) < 0.5 * e0
+    assert max(e_zo, e_zs, e_do) < 0.03
+
+
+def test_sampled_zoomout_exact_on_a_permuted_copy(bunny):
+    """ZoomOut iterating on 300 samples per mesh (the last iteration on every vertex) recovers the permutation; the
+    same samples passed explicitly give the same map, and samples covering every vertex give plain ZoomOut's."""
+    BM, BN, perm = bunny
+    C0 = p2p_to_fmap(perm, BM, BN, 10, 10)
+    C, T = zoomout(C0, BM, BN, 40, step=10, samples=300)
+    assert np.array_equal(T, perm)
+    assert np.allclose(C, np.eye(40), atol=1e-6)
+    pair = (farthest_point_samples(BM.mesh.vertices, 300), farthest_point_samples(BN.mesh.vertices, 300))
+    C2, T2 = zoomout(C0, BM, BN, 40, step=10, samples=pair)
+    assert np.array_equal(T2, T) and np.allclose(C2, C)
+    noisy = p2p_to_fmap(perm, BM, BN, 10, 10) + 0.05 * np.random.default_rng(4).normal(size=(10, 10))
+    C_all, T_all = zoomout(noisy, BM, BN, 40, step=10, samples=BM.n_vertices + BN.n_vertices)
+    C_ref, T_ref = zoomout(noisy, BM, BN, 40, step=10)
+    assert np.array_equal(T_all, T_ref) and np.allclose(C_all, C_ref)
+    C_none, T_none = zoomout(noisy, BM, BN, 40, step=10, final_map=False)
+    assert T_none is None and np.allclose(C_none, C_ref)
+
+
+@pytest.mark.parametrize(
+    "samples, message",
+    [
+        (0, "positive integer"),
+        (2.5, "positive integer"),
+        (True, "positive integer"),
+        ((np.arange(5),), "pair"),
+        ((np.arange(5), np.array([0, 1, 10**6])), "below"),
+        ((np.arange(5), np.array([0, 0, 1])), "distinct"),
+        ((np.arange(5), np.array([0.0, 1.0])), "indices"),
+    ],
+)
+def test_sampled_refinements_reject_bad_samples(bunny, samples, message):
+    BM, BN, perm = bunny
+    C0 = p2p_to_fmap(perm, BM, BN, 10, 10)
+    for refine in (zoomout, discrete_zoomout):
+        with pytest.raises(ValueError, match=message):
+            refine(C0, BM, BN, 20, step=10, samples=samples)
 
 
 def test_discrete_zoomout_exact_on_a_permuted_copy(bunny):
@@ -183,3 +223,25 @@ def test_nearest_neighbors_exact_on_near_identical_embeddings():
     P = 10.0 + 0.01 * rng.normal(size=(3000, 40))  # a tight cluster far out: float32 scores lose the differences
     Q = P[rng.permutation(3000)] + 1e-4 * rng.normal(size=(3000, 40))  # (a plain float32 search misses 9 here)
     assert np.array_equal(nearest_neighbors(Q, P), cKDTree(P).query(Q)[1])
+
+
+@pytest.mark.parametrize("n_q, n_p, d", [(3000, 2500, 20), (10, 1, 3), (1, 10, 5), (5000, 4000, 8)])
+def test_nearest_neighbors_agree_with_a_kd_tree(n_q, n_p, d):
+    """Random embeddings, several blocks and the one-point edge case: the same indices as scipy's KD-tree."""
+    from scipy.spatial import cKDTree
+
+    from shapediffs.maps import nearest_neighbors
+
+    rng = np.random.default_rng(n_q + d)
+    P, Q = rng.normal(size=(n_p, d)), rng.normal(size=(n_q, d))
+    assert np.array_equal(nearest_neighbors(Q, P, block=1024), cKDTree(P).query(Q)[1])
+
+
+def test_nearest_neighbors_break_ties_by_lowest_index():
+    """Integer grids have exact ties: the lowest point index wins, as numpy's argmin of the exact distances."""
+    from shapediffs.maps import nearest_neighbors
+
+    rng = np.random.default_rng(1)
+    P, Q = rng.integers(0, 3, (500, 4)).astype(float), rng.integers(0, 3, (800, 4)).astype(float)
+    exact = ((Q[:, None] - P[None]) ** 2).sum(-1)
+    assert np.array_equal(nearest_neighbors(Q, P), np.argmin(exact, axis=1))

@@ -69,7 +69,7 @@ def p2p_matrix(T, n_source: int) -> sp.csr_matrix:
     return sp.csr_matrix((np.ones(T.size), (np.arange(T.size), T)), shape=(T.size, n_source))
 
 
-def nearest_neighbors(queries: np.ndarray, points: np.ndarray, *, block: int = 4096) -> np.ndarray:
+def nearest_neighbors(queries: np.ndarray, points: np.ndarray, *, block: int = 2048) -> np.ndarray:
     """Index of the nearest row of ``points`` for each row of ``queries``.
 
     Brute force on float32 blocks (``|q|^2 - 2 q.p + |p|^2``) with a float64
@@ -89,26 +89,38 @@ def nearest_neighbors(queries: np.ndarray, points: np.ndarray, *, block: int = 4
     P64 = ck.real_array(points, "points", ndim=2)
     if P64.shape[1] != Q64.shape[1] or P64.shape[0] == 0:
         raise ValueError(f"points must be a non-empty (p, {Q64.shape[1]}) array like queries, got shape {P64.shape}")
-    Q = np.ascontiguousarray(Q64, dtype=np.float32)
-    P = np.ascontiguousarray(P64, dtype=np.float32)
-    pn = (P * P).sum(1)
+    d = Q64.shape[1]
+    # augmented float32 embeddings: [q, 1] . [-2 p, |p|^2] = |p|^2 - 2 q.p, the score ranked per query
+    Q = np.ones((Q64.shape[0], d + 1), dtype=np.float32)
+    Q[:, :d] = Q64
+    P = np.empty((P64.shape[0], d + 1), dtype=np.float32)
+    P[:, :d] = P64
+    P[:, d] = (P[:, :d] * P[:, :d]).sum(1)
+    P[:, :d] *= -2.0
+    Pt = np.ascontiguousarray(P.T)
     # float32 rounding bound of the scores (with margin): candidates within it of the float32 minimum
     # are re-checked in float64 (near-identical embeddings, e.g. a shape against a copy of itself)
-    tol = 4.0 * np.finfo(np.float32).eps * np.sqrt(Q.shape[1]) * ((Q64 * Q64).sum(1) + (P64 * P64).sum(1).max())
+    tol = 4.0 * np.finfo(np.float32).eps * np.sqrt(d) * ((Q64 * Q64).sum(1) + (P64 * P64).sum(1).max())
     out = np.empty(Q.shape[0], dtype=np.int64)
     for s in range(0, Q.shape[0], block):
-        q = Q[s : s + block]
-        d = pn[None, :] - 2.0 * (q @ P.T)
-        best = np.argmin(d, axis=1)
-        near = d <= (d[np.arange(best.size), best] + tol[s : s + block])[:, None]
-        ambiguous = np.flatnonzero(np.count_nonzero(near, axis=1) > 1)
+        scores = Q[s : s + block] @ Pt
+        rows = np.arange(scores.shape[0])
+        best = np.argmin(scores, axis=1)
+        low = scores[rows, best]
+        if scores.shape[1] > 1:  # the runner-up decides which rows are ambiguous
+            scores[rows, best] = np.inf
+            ambiguous = np.flatnonzero(scores.min(axis=1) <= low + tol[s : s + block])
+            scores[rows, best] = low
+        else:
+            ambiguous = np.empty(0, dtype=np.int64)
         for c in range(0, ambiguous.size, 256):  # chunks bound the memory of the float64 re-check
             rows_c = ambiguous[c : c + 256]
-            rows, cols = np.nonzero(near[rows_c])
-            exact = ((Q64[s + rows_c[rows]] - P64[cols]) ** 2).sum(1)
-            order = np.lexsort((exact, rows))  # by row, then distance (stable: lowest index on ties)
-            first = order[np.r_[0, np.flatnonzero(np.diff(rows[order])) + 1]]
-            best[rows_c[rows[first]]] = cols[first]
+            near = scores[rows_c] <= (low[rows_c] + tol[s + rows_c])[:, None]
+            r, cols = np.nonzero(near)
+            exact = ((Q64[s + rows_c[r]] - P64[cols]) ** 2).sum(1)
+            order = np.lexsort((exact, r))  # by row, then distance (stable: lowest index on ties)
+            first = order[np.r_[0, np.flatnonzero(np.diff(r[order])) + 1]]
+            best[rows_c[r[first]]] = cols[first]
         out[s : s + block] = best
     return out
 

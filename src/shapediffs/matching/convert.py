@@ -35,7 +35,7 @@ import numpy as np
 from ..bases import LBBasis
 from ..maps import nearest_neighbors
 
-__all__ = ["CONVERSIONS", "fmap_to_p2p", "p2p_to_fmap"]
+__all__ = ["CONVERSIONS", "conversion_embeddings", "fmap_to_p2p", "p2p_to_fmap"]
 
 CONVERSIONS = ("nn", "adjoint", "bijective")
 
@@ -107,19 +107,41 @@ def fmap_to_p2p(C, source_basis: LBBasis, target_basis: LBBasis, *, method: str 
     -------
     (n_N,) int64 array: ``T[i]`` the vertex of ``M`` matched to vertex ``i`` of ``N``.
     """
-    if method not in CONVERSIONS:
-        raise ValueError(f"unknown conversion method {method!r}: use one of {', '.join(CONVERSIONS)}")
     C = check_fmap(C, source_basis, target_basis)
-    if inverse is not None and method != "bijective":
-        raise ValueError(f"conversion: 'inverse' is only used by method='bijective', not {method!r}")
     k_N, k_M = C.shape
     phi_M = source_basis.eigenvectors[:, :k_M]
     phi_N = target_basis.eigenvectors[:, :k_N]
+    return nearest_neighbors(*conversion_embeddings(C, phi_M, phi_N, method=method, inverse=inverse))
+
+
+def conversion_embeddings(C, phi_M, phi_N, *, method: str = "nn", inverse=None):
+    """The ``(queries, points)`` whose nearest-neighbour search converts ``C`` (module docstring).
+
+    Parameters
+    ----------
+    C : (k_N, k_M) array
+    phi_M : (m, k_M) array
+        Rows of the source basis (all vertices of ``M`` or a sample of them).
+    phi_N : (n, k_N) array
+        Rows of the target basis.
+    method, inverse
+        As in :func:`fmap_to_p2p`.
+
+    Returns
+    -------
+    queries : (n, d) array, one row per row of ``phi_N``.
+    points : (m, d) array, one row per row of ``phi_M``.
+    """
+    if method not in CONVERSIONS:
+        raise ValueError(f"unknown conversion method {method!r}: use one of {', '.join(CONVERSIONS)}")
+    if inverse is not None and method != "bijective":
+        raise ValueError(f"conversion: 'inverse' is only used by method='bijective', not {method!r}")
     if method == "nn":
-        return nearest_neighbors(phi_N, phi_M @ C.T)
+        return phi_N, phi_M @ C.T
     if method == "adjoint":
-        return nearest_neighbors(phi_N @ C, phi_M)
+        return phi_N @ C, phi_M
+    k_N, k_M = C.shape
     C_inv = np.linalg.pinv(C) if inverse is None else np.asarray(inverse, dtype=np.float64)
     if C_inv.shape != (k_M, k_N):
         raise ValueError(f"conversion: inverse map has shape {C_inv.shape}, expected (k_M, k_N) = {(k_M, k_N)}")
-    return nearest_neighbors(np.hstack([phi_N @ C, phi_N]), np.hstack([phi_M, phi_M @ C_inv]))
+    return np.hstack([phi_N @ C, phi_N]), np.hstack([phi_M, phi_M @ C_inv])

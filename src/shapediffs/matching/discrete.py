@@ -36,12 +36,12 @@ import contextlib
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 from threadpoolctl import threadpool_limits
 
 from ..maps import nearest_neighbors
 from .convert import check_fmap, check_lb_basis
 from .refine import zoomout_sizes
+from .sampling import farthest_point_samples, fit_on_samples, sample_vertices
 
 __all__ = ["DiscreteWeights", "discrete_zoomout", "farthest_point_samples"]
 
@@ -70,33 +70,6 @@ class DiscreteWeights:
             raise ValueError("discrete weights: orthogonality + bijectivity must be > 0 (they define the map)")
 
 
-def farthest_point_samples(vertices: np.ndarray, n: int) -> np.ndarray:
-    """``n`` vertex indices by Euclidean farthest-point sampling.
-
-    Starts from the vertex farthest from the centroid (so the result does not
-    depend on the vertex order up to ties).
-
-    Parameters
-    ----------
-    vertices : (n_vertices, 3) array
-    n : int
-
-    Returns
-    -------
-    (min(n, n_vertices),) int64 array of distinct vertex indices.
-    """
-    V = np.asarray(vertices, dtype=np.float64)
-    n = min(int(n), V.shape[0])
-    out = np.empty(n, dtype=np.int64)
-    d = np.full(V.shape[0], np.inf)
-    cur = int(np.argmax(((V - V.mean(0)) ** 2).sum(1)))
-    for s in range(n):
-        out[s] = cur
-        d = np.minimum(d, ((V - V[cur]) ** 2).sum(1))
-        cur = int(np.argmax(d))
-    return out
-
-
 def _pointwise(C_ab, C_ba, basis_a, basis_b, k, w: DiscreteWeights, queries, points, lam_a=None, lam_b=None):
     """``T_ba``: for each vertex ``queries[i]`` of shape ``b``, the vertex of ``a`` (among ``points``, all if None)
     minimising the weighted pointwise energies (module docstring) for ``C_ab: L2(a) -> L2(b)`` ``(k, k)`` and
@@ -123,17 +96,6 @@ def _pointwise(C_ab, C_ba, basis_a, basis_b, k, w: DiscreteWeights, queries, poi
     return found if points is None else points[found]
 
 
-def _fit(basis_to, rows, pulled):
-    """Mass-weighted least-squares map ``X`` (``k_to, k_from``) with ``Phi_to[rows] X ~ pulled``.
-
-    With ``rows`` all vertices this is the projection ``Phi_to^T A pulled`` (``Phi^T A Phi = I``).
-    """
-    k = pulled.shape[1]
-    A = basis_to.eigenvectors[rows, :k]
-    Aw = A * basis_to.operators.mass_diagonal[rows, None]
-    return scipy.linalg.solve(Aw.T @ A, Aw.T @ pulled, assume_a="pos")
-
-
 def discrete_zoomout(
     C,
     source_basis,
@@ -142,7 +104,7 @@ def discrete_zoomout(
     *,
     step: int = 1,
     weights: DiscreteWeights | None = None,
-    samples: int | None = 1000,
+    samples=1000,
     final_map: bool = True,
 ):
     """Refine ``C`` by the Discrete Optimization energies in a growing basis.
@@ -159,8 +121,9 @@ def discrete_zoomout(
         Functions added per iteration.
     weights : DiscreteWeights, optional
         Default: orthogonality, bijectivity and proper-map terms, weight 1 each.
-    samples : int or None
-        Farthest-point samples per mesh: the iterations match samples of one
+    samples : int, pair of int arrays, or None
+        Farthest-point samples per mesh, or the sampled vertices ``(of M, of N)``
+        (:func:`~shapediffs.matching.sampling.sample_vertices`): the iterations match samples of one
         mesh to samples of the other (the final map is searched over all
         vertices); ``None``: all vertices.
     final_map : bool
@@ -182,19 +145,17 @@ def discrete_zoomout(
     k_last = sizes[-1] if sizes else C.shape[0]
     check_lb_basis(source_basis, k_last, "discrete_zoomout: source basis (M)")
     check_lb_basis(target_basis, k_last, "discrete_zoomout: target basis (N)")
-    if samples is not None and (int(samples) != samples or samples < 1):
-        raise ValueError(f"discrete_zoomout: samples must be a positive integer or None, got {samples!r}")
-
     n_M, n_N = source_basis.n_vertices, target_basis.n_vertices
-    if samples is None:
-        sub_M, sub_N = np.arange(n_M), np.arange(n_N)
-    else:
-        sub_M = farthest_point_samples(source_basis.mesh.vertices, samples)
-        sub_N = farthest_point_samples(target_basis.mesh.vertices, samples)
+    sub_M = sample_vertices(source_basis, samples, 0, "discrete_zoomout")
+    sub_N = sample_vertices(target_basis, samples, 1, "discrete_zoomout")
+    if sub_M is None or sub_N is None:
+        sub_M, sub_N = None, None
     area_M = source_basis.operators.mass_diagonal.sum()
     area_N = target_basis.operators.mass_diagonal.sum()
 
-    pts_M, pts_N = (sub_M, sub_N) if samples is not None else (None, None)
+    pts_M, pts_N = sub_M, sub_N
+    q_M = np.arange(n_M) if sub_M is None else sub_M
+    q_N = np.arange(n_N) if sub_N is None else sub_N
 
     def scaled_eigenvalues(k):
         """Eigenvalues made scale-free: times the area, over the largest in use (Laplacian term only)."""
@@ -206,13 +167,13 @@ def discrete_zoomout(
     k = C.shape[0]
     C12, C21 = C, C.T.copy()  # an orthogonal C's inverse
     # the sampled iterations are many small dense products: one BLAS thread is faster (much, on a busy machine)
-    with threadpool_limits(1) if samples is not None else contextlib.nullcontext():
+    with threadpool_limits(1) if sub_M is not None else contextlib.nullcontext():
         for k_new in sizes:
             lam_M, lam_N = scaled_eigenvalues(k)
-            T21 = _pointwise(C12, C21, source_basis, target_basis, k, w, sub_N, pts_M, lam_M, lam_N)
-            T12 = _pointwise(C21, C12, target_basis, source_basis, k, w, sub_M, pts_N, lam_N, lam_M)
-            C12 = _fit(target_basis, sub_N, source_basis.eigenvectors[T21, :k_new])
-            C21 = _fit(source_basis, sub_M, target_basis.eigenvectors[T12, :k_new])
+            T21 = _pointwise(C12, C21, source_basis, target_basis, k, w, q_N, pts_M, lam_M, lam_N)
+            T12 = _pointwise(C21, C12, target_basis, source_basis, k, w, q_M, pts_N, lam_N, lam_M)
+            C12 = fit_on_samples(target_basis, k_new, sub_N, source_basis.eigenvectors[T21, :k_new])
+            C21 = fit_on_samples(source_basis, k_new, sub_M, target_basis.eigenvectors[T12, :k_new])
             k = k_new
     if not final_map:
         return C12, None

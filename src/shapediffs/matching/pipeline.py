@@ -14,10 +14,10 @@ Stages (each reported to ``progress`` when it starts and timed in
     Laplacian, descriptor-commutativity and orientation energy
     (:func:`~shapediffs.matching.fit.fit_fmap`).
 ``refine``
-    Discrete Optimization with spectral upsampling on farthest-point samples
+    Discrete Optimization with spectral upsampling
     (:func:`~shapediffs.matching.discrete.discrete_zoomout`) up to ``k_discrete``
-    functions, then ZoomOut over all vertices up to ``k_final`` (default); or
-    ZoomOut alone, ICP, or nothing.
+    functions, then ZoomOut up to ``k_final`` (default), both iterating on the same
+    farthest-point samples of each mesh; or ZoomOut alone, ICP, or nothing.
 ``convert``
     The point-to-point map ``T: N -> M`` of the final ``C``
     (:func:`~shapediffs.matching.convert.fmap_to_p2p`; the discrete refinement
@@ -42,6 +42,7 @@ from .discrete import DiscreteWeights, discrete_zoomout
 from .fit import FitOptions, fit_fmap
 from .landmarks import check_landmarks
 from .refine import icp, zoomout
+from .sampling import farthest_point_samples
 
 __all__ = ["DESCRIPTORS", "REFINEMENTS", "MatchOptions", "MatchResult", "match"]
 
@@ -61,7 +62,8 @@ class MatchOptions:
 
     Defaults: WKS (100 energies, every 2nd used, 128 eigenpairs) and pyfmaps' README fit (``k = 30``,
     ``w_descr=1, w_lap=0.1, w_dcomm=1, w_orient=1``); Discrete Optimization 30 -> 80 (2 functions per
-    iteration, 1000 farthest-point samples per mesh); ZoomOut 80 -> 110 over all vertices (10 per iteration).
+    iteration) and ZoomOut 80 -> 110 (10 per iteration), both iterating on 1000 farthest-point samples per mesh
+    (ZoomOut's last iteration and the final map search all vertices).
 
     Attributes
     ----------
@@ -87,7 +89,8 @@ class MatchOptions:
     discrete_step : int
         Functions added per Discrete Optimization iteration.
     samples : int or None
-        ``discrete`` only: farthest-point samples per mesh in the iterations (None: all vertices).
+        ``discrete`` and ``zoomout``: farthest-point samples per mesh the iterations run on (None: all
+        vertices); ZoomOut's last iteration and the final pointwise map always search all vertices.
     discrete : DiscreteWeights
         ``discrete`` only: weights of its energies.
     icp_iterations : int
@@ -296,6 +299,9 @@ def match(
 
     stage("refine")
     T = None
+    samples = None
+    if options.samples is not None and options.refine in ("discrete", "zoomout"):  # once, for every stage
+        samples = tuple(farthest_point_samples(b.mesh.vertices, options.samples) for b in (BM, BN))
     if options.refine == "discrete":
         more = options.k_final > options.k_discrete
         C, T = discrete_zoomout(
@@ -305,13 +311,15 @@ def match(
             options.k_discrete,
             step=options.discrete_step,
             weights=options.discrete,
-            samples=options.samples,
+            samples=samples,
             final_map=not more,
         )
         if more:
-            C, T = zoomout(C, BM, BN, options.k_final, step=options.step, conversion=options.conversion)
+            C, T = zoomout(
+                C, BM, BN, options.k_final, step=options.step, conversion=options.conversion, samples=samples
+            )
     elif options.refine == "zoomout":
-        C, T = zoomout(C, BM, BN, options.k_final, step=options.step, conversion=options.conversion)
+        C, T = zoomout(C, BM, BN, options.k_final, step=options.step, conversion=options.conversion, samples=samples)
     elif options.refine == "icp":
         C, T = icp(C, BM, BN, n_iter=options.icp_iterations, conversion=options.conversion)
     done("refine")

@@ -20,9 +20,14 @@ map ``T: N -> M`` (``(n_N,)`` int64, vertices of ``M``) it converts to.
 
 from __future__ import annotations
 
-import numpy as np
+import contextlib
 
-from .convert import check_fmap, check_lb_basis, fmap_to_p2p, p2p_to_fmap
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from ..maps import nearest_neighbors
+from .convert import check_fmap, check_lb_basis, conversion_embeddings, fmap_to_p2p, p2p_to_fmap
+from .sampling import fit_on_samples, sample_vertices
 
 __all__ = ["icp", "zoomout", "zoomout_sizes"]
 
@@ -59,13 +64,30 @@ def zoomout_sizes(k_start: tuple[int, int], k_final, step: int) -> list[tuple[in
     return sizes
 
 
-def zoomout(C, source_basis, target_basis, k_final, *, step: int = 1, conversion: str = "nn"):
+def zoomout(
+    C,
+    source_basis,
+    target_basis,
+    k_final,
+    *,
+    step: int = 1,
+    conversion: str = "nn",
+    samples=None,
+    final_map: bool = True,
+):
     """Refine ``C`` by spectral upsampling (ZoomOut).
 
     Each iteration converts the current ``C`` (``(k_N, k_M)``) to ``T: N -> M``
     and replaces it by the functional map of ``T`` with ``step`` more
     functions on each side, ``Phi_N^T A_N Phi_M[T]``, until ``k_final``; the
-    final ``C`` is converted once more.
+    final ``C`` is converted once more, over every vertex.
+
+    With ``samples``, all iterations but the last run on farthest-point
+    samples of each mesh (:mod:`~shapediffs.matching.sampling`): samples of
+    ``N`` are matched to samples of ``M`` and each ``C`` is fitted to its
+    sampled pointwise map by mass-weighted least squares (the sampled ZoomOut
+    of Melzi et al. 2019); their cost does not grow with the mesh size. The
+    last iteration and the final conversion search every vertex.
 
     Parameters
     ----------
@@ -81,20 +103,42 @@ def zoomout(C, source_basis, target_basis, k_final, *, step: int = 1, conversion
     conversion : {"nn", "adjoint", "bijective"}
         How each ``C`` is converted (:func:`~shapediffs.matching.convert.fmap_to_p2p`);
         ``"nn"`` is ZoomOut's and pyfmaps'.
+    samples : int, pair of int arrays, or None
+        Farthest-point samples per mesh for the iterations, or the sampled
+        vertices ``(of M, of N)`` (:func:`~shapediffs.matching.sampling.sample_vertices`);
+        None: every vertex.
+    final_map : bool
+        Compute the final pointwise map (else ``T`` is None: for a caller that
+        goes on refining ``C``).
 
     Returns
     -------
     C : (k_N', k_M') array, the refined map (``k_final``).
-    T : (n_N,) int64 array, ``T: N -> M``, its pointwise map.
+    T : (n_N,) int64 array, ``T: N -> M``, its pointwise map (None without ``final_map``).
     """
     C = check_fmap(C, source_basis, target_basis)
     sizes = zoomout_sizes(C.shape, k_final, step)
     k_N, k_M = sizes[-1] if sizes else C.shape
     check_lb_basis(source_basis, k_M, "zoomout: source basis (M)")
     check_lb_basis(target_basis, k_N, "zoomout: target basis (N)")
-    for k_N, k_M in sizes:
-        T = fmap_to_p2p(C, source_basis, target_basis, method=conversion)
-        C = p2p_to_fmap(T, source_basis, target_basis, k_M, k_N)
+    sub_M = sample_vertices(source_basis, samples, 0, "zoomout")
+    sub_N = sample_vertices(target_basis, samples, 1, "zoomout")
+    if sub_M is None or sub_N is None:
+        sub_M = sub_N = None
+    # the sampled iterations are many small dense products: one BLAS thread is faster
+    with threadpool_limits(1) if sub_M is not None else contextlib.nullcontext():
+        for i, (k_N, k_M) in enumerate(sizes):
+            if sub_M is None or i == len(sizes) - 1:  # the last iteration runs on every vertex
+                T = fmap_to_p2p(C, source_basis, target_basis, method=conversion)
+                C = p2p_to_fmap(T, source_basis, target_basis, k_M, k_N)
+                continue
+            k_n, k_m = C.shape
+            phi_M = source_basis.eigenvectors[sub_M, :k_m]
+            phi_N = target_basis.eigenvectors[sub_N, :k_n]
+            T_sub = sub_M[nearest_neighbors(*conversion_embeddings(C, phi_M, phi_N, method=conversion))]
+            C = fit_on_samples(target_basis, k_N, sub_N, source_basis.eigenvectors[T_sub, :k_M])
+    if not final_map:
+        return C, None
     return C, fmap_to_p2p(C, source_basis, target_basis, method=conversion)
 
 
