@@ -35,12 +35,20 @@ def farthest_point_samples(vertices: np.ndarray, n: int) -> np.ndarray:
     V = np.asarray(vertices, dtype=np.float64)
     n = min(int(n), V.shape[0])
     out = np.empty(n, dtype=np.int64)
+    X = np.ascontiguousarray(V.T)  # one contiguous row per coordinate: in-place passes, no (n, 3) temporaries
     d = np.full(V.shape[0], np.inf)
+    dist, tmp = np.empty(V.shape[0]), np.empty(V.shape[0])
     cur = int(np.argmax(((V - V.mean(0)) ** 2).sum(1)))
     for s in range(n):
         out[s] = cur
-        d = np.minimum(d, ((V - V[cur]) ** 2).sum(1))
-        cur = int(np.argmax(d))
+        np.subtract(X[0], X[0, cur], out=dist)
+        np.multiply(dist, dist, out=dist)
+        for c in (1, 2):
+            np.subtract(X[c], X[c, cur], out=tmp)
+            np.multiply(tmp, tmp, out=tmp)
+            dist += tmp
+        np.minimum(d, dist, out=d)
+        cur = int(d.argmax())
     return out
 
 
