@@ -148,7 +148,7 @@ def export(store, out, kind, no_variability, rois, members, t, source, as_json):
     from ..bases import LBBasis
     from ..export import save_colored_ply, save_differences
     from ..opening import open_collection
-    from .applications import parse_roi
+    from .roi import parse_roi
 
     kinds = ("area", "conformal") if kind == "both" else (kind,)
     folder = Path(out)

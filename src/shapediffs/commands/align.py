@@ -1,0 +1,144 @@
+"""``shapediffs align``: two collections aligned without a map between them (Section 7.3, Figures 12, 13).
+
+Every ordered pair of shapes inside a collection is described by its own
+differences (:mod:`shapediffs.pairwise`); the permutations of the second
+collection whose pairs agree best are found by
+:func:`~shapediffs.analysis.alignment.align_pairwise`.
+"""
+
+from __future__ import annotations
+
+import os
+
+import click
+
+from ..opening import open_collection
+from ..plots import render_grid
+from ._common import busy, cli_errors, echo_json, json_option, parse_view, source_options, view_options
+
+__all__ = ["align"]
+
+
+@click.command()
+@click.argument("first", type=str)
+@click.argument("second", type=str)
+@click.option("--top", type=click.IntRange(1, 1000), default=2, show_default=True, help="Permutations listed.")
+@click.option(
+    "--block",
+    type=click.IntRange(2, 2000),
+    default=20,
+    show_default=True,
+    help="Compare the leading BLOCK x BLOCK part of each difference (the lowest LB frequencies).",
+)
+@click.option("--descriptor", type=click.Choice(["singular", "spectrum"]), default="singular", show_default=True)
+@click.option(
+    "--method",
+    type=click.Choice(["auto", "exhaustive", "qap"]),
+    default="auto",
+    show_default=True,
+    help="auto: every permutation for up to 8 shapes, else the quadratic-assignment solver.",
+)
+@click.option("--restarts", type=click.IntRange(1, 10000), default=16, show_default=True, help="QAP starts.")
+@click.option("--seed", type=int, default=0, show_default=True, help="QAP random seed.")
+@click.option("--area-weight", type=click.FloatRange(0), default=1.0, show_default=True)
+@click.option("--conformal-weight", type=click.FloatRange(0), default=1.0, show_default=True)
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=str),
+    default=None,
+    help="PNG: the first collection, then the second one in the order of each listed permutation.",
+)
+@view_options
+@source_options(choices=("auto", "lb", "lb-hat"))
+@json_option("Print the result as JSON (pairs of shape names).")
+def align(
+    first,
+    second,
+    top,
+    block,
+    descriptor,
+    method,
+    restarts,
+    seed,
+    area_weight,
+    conformal_weight,
+    out,
+    view,
+    up,
+    source,
+    as_json,
+):
+    """Align two collections of n shapes without a map between them (Section 7.3, Figures 12 and 13).
+
+    FIRST and SECOND are stores or sources, each in correspondence internally. Every ordered pair
+    of shapes inside a collection is described by the singular values of the differences of the
+    map between the two shapes themselves (the first as base, in its own LB basis), so that
+    nothing depends on which shape is a collection's base or on the file order; the
+    permutations whose pairs agree best are listed.
+    """
+    from ..analysis.alignment import align_pairwise
+
+    if area_weight == 0 and conformal_weight == 0:
+        raise click.UsageError("--area-weight and --conformal-weight cannot both be 0")
+    with cli_errors():
+        ca = open_collection(first, **source)
+        cb = open_collection(second, **source)
+        n = len(ca.names)
+        if n != len(cb.names):
+            raise click.UsageError(f"the collections differ in size: {n} vs {len(cb.names)} shapes")
+        how = (
+            "every permutation"
+            if method == "exhaustive" or (method == "auto" and n <= 8)
+            else f"quadratic assignment, {restarts} starts"
+        )
+        with busy(f"pairwise differences of {n} x {n - 1} ordered pairs, twice"):
+            pa, pb = ca.pairwise(block), cb.pairwise(block)
+        with busy(f"aligning {n} x {n} shapes ({how})"):
+            al = align_pairwise(
+                pa,
+                pb,
+                top=top,
+                method=method,
+                invariant=descriptor,
+                k=block,
+                area_weight=area_weight,
+                conformal_weight=conformal_weight,
+                restarts=restarts,
+                seed=seed,
+            )
+        res = {
+            "first": ca.location,
+            "second": cb.location,
+            "n": n,
+            "options": [ca.option, cb.option],
+            "option_notes": [ca.option_note(), cb.option_note()],
+            "pairwise": [pa.params, pb.params],
+            **al.to_dict(),
+        }
+        for row in res["alignments"]:
+            row.pop("permutation")
+            row["distance"] = row.pop("score")
+        if out:
+            rows = [[ca.mesh(x) for x in pa.names]] + [[cb.mesh(pb.names[j]) for j in p] for p in al.permutations]
+            titles = [list(pa.names)] + [[pb.names[j] for j in p] for p in al.permutations]
+            labels = ["first"] + [f"#{r + 1} ({s:.3g})" for r, s in enumerate(al.scores)]
+            render_grid(
+                rows,
+                out,
+                titles=titles,
+                view=parse_view(view),
+                up=up,
+                row_labels=labels,
+                suptitle="alignment without a cross map: best permutations",
+            )
+            res["out"] = os.fspath(out)
+    if as_json:
+        echo_json(res)
+        return
+    for row in res["alignments"]:
+        click.echo(
+            f"#{row['rank']} distance {row['distance']:.4g}: " + ", ".join(f"{x} = {y}" for x, y in row["pairs"])
+        )
+    click.echo(f"first: {res['option_notes'][0]}; second: {res['option_notes'][1]}")
+    if out:
+        click.echo(f"wrote {out}")
