@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._deprecation import renamed_argument
-from .analogies import invariant_descriptor
+from .invariants import invariant_descriptor
 from .matrices import as_stack, constant_modes
 from .qap import check_descriptor_pair, exhaustive_alignment, qap_alignment
 
