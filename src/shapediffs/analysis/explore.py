@@ -38,26 +38,8 @@ and the collection is browsed by comparing descriptors (Euclidean distance):
     ``steps`` equally spaced descriptors from ``d_a`` to ``d_b`` (both
     included) and the member closest to each (Figure 8).
 
-ROIs
-----
-* a vertex list or boolean mask on the base, or on any member ``N`` with its
-  map ``T: N -> M``: the ROI on ``M`` is the set of base vertices hit by the
-  ROI's vertices, ``T[roi]`` (:func:`roi_on_base`);
-* a geodesic ball ``{x : d(centre, x) <= radius}`` on the base, distances by
-  the heat method (:func:`geodesic_ball`, ``potpourri3d``).
-
-The mask ``chi`` is smoothed by heat diffusion for a time ``t``
-(:func:`roi_function`): in a Laplace-Beltrami basis its coefficients are
-``rho = exp(-t lambda) * Phi^T A chi``; the default ``t = ln(10) / lambda_max``
-(:func:`default_roi_time`) damps the highest retained frequency ten-fold, which
-suppresses most of the truncation ringing while blurring the ROI by about one
-wavelength of the basis.  In a hat basis (option ``"hat"``) ``rho`` is one
-backward-Euler heat step ``(A + t W)^-1 A chi`` with default
-``t = 1e-3 * area(M)``.
-
-Descriptors are expressed in coordinates whose Euclidean norm is the
-``L^2(M)`` norm (LB coefficients as they are, hat values times the square
-root of the vertex areas), so distances do not depend on the tessellation.
+The ROIs, their smoothing and the descriptors are in :mod:`.roi` (importable
+from here too).
 """
 
 from __future__ import annotations
@@ -65,10 +47,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
-from ..bases import Basis, LBBasis
+from .roi import (
+    default_roi_time,
+    geodesic_ball,
+    geodesic_distance,
+    identity_descriptor,
+    roi_descriptors,
+    roi_function,
+    roi_on_base,
+)
 
 __all__ = [
     "geodesic_distance",
@@ -86,239 +74,6 @@ __all__ = [
     "interpolate",
     "ROIExplorer",
 ]
-
-
-# ---------------------------------------------------------------------------
-# Regions of interest
-# ---------------------------------------------------------------------------
-
-
-def geodesic_distance(mesh, sources) -> np.ndarray:
-    """Geodesic distance from one or several vertices (heat method).
-
-    Parameters
-    ----------
-    mesh : Mesh
-    sources : int or sequence of int
-        0-based source vertices.
-
-    Returns
-    -------
-    (n_vertices,) array of distances (in the mesh's units).
-    """
-    import potpourri3d as pp3d
-
-    solver = pp3d.MeshHeatMethodDistanceSolver(np.asarray(mesh.vertices), np.asarray(mesh.faces))
-    src = np.atleast_1d(np.asarray(sources, dtype=np.int64))
-    if src.size == 0:
-        raise ValueError("geodesic_distance needs at least one source vertex")
-    if src.min() < 0 or src.max() >= mesh.n_vertices:
-        raise ValueError(f"source vertex out of range 0..{mesh.n_vertices - 1}: {src.tolist()}")
-    if src.size == 1:
-        d = solver.compute_distance(int(src[0]))
-    else:
-        d = solver.compute_distance_multisource(src.tolist())
-    return np.asarray(d, dtype=np.float64)
-
-
-def geodesic_ball(mesh, center: int, radius: float) -> np.ndarray:
-    """Boolean mask of the vertices within geodesic distance ``radius`` of ``center``.
-
-    Parameters
-    ----------
-    mesh : Mesh
-    center : int, 0-based vertex
-    radius : float, > 0, in the mesh's units
-
-    Returns
-    -------
-    (n_vertices,) bool array (the centre always included).
-    """
-    if not radius > 0:
-        raise ValueError(f"geodesic ball radius must be positive, got {radius}")
-    d = geodesic_distance(mesh, int(center))
-    mask = d <= radius
-    mask[int(center)] = True
-    return mask
-
-
-def roi_on_base(roi, n_base: int, correspondence=None, n_member: int | None = None) -> np.ndarray:
-    """Carry an ROI given on a member (or on the base) to a mask on the base.
-
-    Parameters
-    ----------
-    roi : (n_N,) bool array or sequence of int
-        The ROI on the shape ``N`` it was drawn on: a mask over its vertices,
-        or 0-based vertex indices.
-    n_base : int
-        Number of vertices of the base ``M``.
-    correspondence : (n_N,) int array, optional
-        The member's map ``T: N -> M`` (``None``: the ROI is on the base, or
-        ``N`` has the base's tessellation).
-    n_member : int, optional
-        Number of vertices of ``N`` (for index ROIs, to check the range;
-        default ``len(correspondence)`` or ``n_base``).
-
-    Returns
-    -------
-    (n_base,) bool array: the base vertices hit by the ROI's vertices.
-    """
-    n_N = n_member if n_member is not None else (len(correspondence) if correspondence is not None else n_base)
-    roi = np.asarray(roi)
-    if roi.dtype == bool:
-        if roi.shape != (n_N,):
-            raise ValueError(f"ROI mask has shape {roi.shape}, expected ({n_N},) (one entry per vertex)")
-        idx = np.flatnonzero(roi)
-    else:
-        idx = np.unique(np.asarray(roi, dtype=np.int64).ravel())
-        if idx.size and (idx.min() < 0 or idx.max() >= n_N):
-            raise ValueError(f"ROI vertex out of range 0..{n_N - 1} (indices are 0-based)")
-    if idx.size == 0:
-        raise ValueError("the ROI is empty")
-    if correspondence is not None:
-        T = np.asarray(correspondence, dtype=np.int64)
-        if T.shape != (n_N,):
-            raise ValueError(f"correspondence has shape {T.shape}, expected ({n_N},)")
-        idx = np.unique(T[idx])
-    if idx.max() >= n_base:
-        raise ValueError(f"ROI vertex {idx.max()} beyond the base's {n_base} vertices")
-    mask = np.zeros(n_base, dtype=bool)
-    mask[idx] = True
-    return mask
-
-
-def default_roi_time(basis: Basis) -> float:
-    """Default diffusion time of the ROI indicator.
-
-    ``ln(10) / lambda_max`` for an :class:`LBBasis` (the highest retained
-    frequency damped ten-fold), ``1e-3 * area(M)`` for a hat basis.
-    """
-    if isinstance(basis, LBBasis):
-        return float(np.log(10.0) / basis.eigenvalues[-1])
-    return 1e-3 * float(basis.operators.mass_diagonal.sum())
-
-
-def roi_function(basis: Basis, mask, t: float | None = None) -> np.ndarray:
-    """Smoothed characteristic function ``rho`` of an ROI, in the base basis.
-
-    Parameters
-    ----------
-    basis : Basis
-        Basis of the base shape.
-    mask : (n_vertices,) bool array
-        The ROI on the base (:func:`roi_on_base`, :func:`geodesic_ball`).
-    t : float, optional
-        Heat diffusion time (default :func:`default_roi_time`; ``0``: the
-        plain projection of the indicator).
-
-    Returns
-    -------
-    (k,) array: ``exp(-t lambda) * Phi^T A chi`` for an LB basis, the vertex
-    values ``(A + t W)^-1 A chi`` for a hat basis.
-    """
-    chi = np.asarray(mask)
-    if chi.shape != (basis.n_vertices,):
-        raise ValueError(f"ROI mask has shape {chi.shape}, expected ({basis.n_vertices},)")
-    chi = chi.astype(np.float64)
-    if not chi.any():
-        raise ValueError("the ROI is empty")
-    t = default_roi_time(basis) if t is None else float(t)
-    if t < 0:
-        raise ValueError(f"diffusion time must be >= 0, got {t}")
-    if isinstance(basis, LBBasis):
-        return np.exp(-t * basis.eigenvalues) * basis.project(chi)
-    A = basis.operators.mass
-    if t == 0:
-        return chi
-    K = sp.csc_matrix(A + t * basis.operators.stiffness)
-    return spla.spsolve(K, A @ chi)
-
-
-def _metric_scale(basis: Basis):
-    """Per-coordinate factor making Euclidean norms L2(M) norms."""
-    if isinstance(basis, LBBasis):
-        return None
-    return np.sqrt(basis.operators.mass_diagonal)
-
-
-def _apply(D, rho):
-    if hasattr(D, "apply"):
-        return D.apply(rho)
-    return np.asarray(D) @ rho
-
-
-def roi_descriptors(
-    area, conformal, rho, *, area_weight: float = 1.0, conformal_weight: float = 1.0, basis: Basis | None = None
-) -> np.ndarray:
-    """ROI descriptors ``[w_a V_i rho, w_c R_i rho]`` of every member.
-
-    Parameters
-    ----------
-    area, conformal : sequence of ShapeDifference, or (n, k, k) arrays
-        ``V_{M,N_i}`` and ``R_{M,N_i}``; either may be ``None`` when its weight is 0.
-    rho : (k,) array
-        ROI function in the base basis (:func:`roi_function`).
-    area_weight, conformal_weight : float
-        ``w_a``, ``w_c`` (``0`` drops that part: area-only or conformal-only).
-    basis : Basis, optional
-        The base basis (default: taken from the differences); a hat basis
-        scales coordinates by ``sqrt(vertex area)``.
-
-    Returns
-    -------
-    (n, d) array, ``d = 2k`` (``k`` when one weight is 0).
-    """
-    if area_weight < 0 or conformal_weight < 0 or (area_weight == 0 and conformal_weight == 0):
-        raise ValueError("weights must be >= 0 and not both 0")
-    rho = np.asarray(rho, dtype=np.float64)
-    parts = []
-    if basis is None:
-        for seq in (area, conformal):
-            if seq is not None and len(seq) and hasattr(seq[0], "basis"):
-                basis = seq[0].basis
-                break
-    scale = _metric_scale(basis) if basis is not None else None
-    for seq, w in ((area, area_weight), (conformal, conformal_weight)):
-        if w == 0:
-            continue
-        if seq is None:
-            raise ValueError("differences missing for a part with non-zero weight")
-        if isinstance(seq, np.ndarray) and seq.ndim == 3:
-            block = np.einsum("nab,b->na", seq, rho)
-        else:
-            block = np.stack([_apply(D, rho) for D in seq])
-        if scale is not None:
-            block = block * scale
-        parts.append(w * block)
-    return np.concatenate(parts, axis=1)
-
-
-def identity_descriptor(basis: Basis, rho, *, area_weight: float = 1.0, conformal_weight: float = 1.0) -> np.ndarray:
-    """Descriptor of *no change* (the base compared with itself).
-
-    ``[w_a rho, w_c H_c^+ H_c rho]``: ``V = I`` and ``R`` the identity modulo
-    constants (``rho`` without its constant part).
-
-    Returns
-    -------
-    (d,) array, as one row of :func:`roi_descriptors`.
-    """
-    rho = np.asarray(rho, dtype=np.float64)
-    parts = []
-    scale = _metric_scale(basis)
-    if area_weight:
-        parts.append(area_weight * rho)
-    if conformal_weight:
-        H = basis.inner_product("conformal")
-        parts.append(conformal_weight * np.asarray(basis.solve_inner("conformal", H @ rho)).ravel())
-    if scale is not None:
-        parts = [p * scale for p in parts]
-    return np.concatenate(parts)
-
-
-# ---------------------------------------------------------------------------
-# Browsing
-# ---------------------------------------------------------------------------
 
 
 @dataclass
