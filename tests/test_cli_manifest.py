@@ -35,7 +35,7 @@ def test_per_shape_maps_and_order(tmp_path):
     assert res.exit_code == 0, res.output
     assert "3 shapes, correspondence p2p, base 'shape-03'" in res.output
     src = load_source(out)
-    assert src.names == ["shape-03", "shape-01", "shape-02"] and src.kind == "p2p" and not src.one_based
+    assert src.names == ["shape-03", "shape-01", "shape-02"] and src.correspondence_kind == "p2p" and not src.one_based
     np.testing.assert_array_equal(src.correspondence("shape-02"), perm)
     assert "../data/shape-01.off" in out.read_text()  # relative to the manifest
 
@@ -70,7 +70,7 @@ def test_real_template_and_pair_collections(tmp_path):
     tosca = shared_data("TOSCA_humans_r5k_BCICP")
     assert _run("manifest", camel, "--pairs", "maps/{from}_to_{to}", "--out", tmp_path / "camel.toml").exit_code == 0
     src = load_source(tmp_path / "camel.toml")
-    assert len(src.names) == 10 and src.kind == "p2p"
+    assert len(src.names) == 10 and src.correspondence_kind == "p2p"
     assert all(len(src.map_chain(n)) >= 1 for n in src.names if n != src.base)
     res = _run(
         "manifest", tosca, "--shapes", "david*.off", "--map", "corres/{name}.vts", "--out", tmp_path / "david.toml"

@@ -210,7 +210,7 @@ def test_manifest_estimate_with_landmarks(collection, tmp_path):
     """,
     )
     src = load_source(p)
-    assert src.kind == "estimate"
+    assert src.correspondence_kind == "estimate"
     e = src.correspondence("a1")
     assert isinstance(e, Estimate)
     np.testing.assert_array_equal(e.landmarks[:, 0], base_lm)

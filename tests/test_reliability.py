@@ -383,7 +383,7 @@ def test_worker_death_message_names_the_guard_only_when_it_is_the_cause(tmp_path
 
         if __name__ == "__main__":
             s = load_source({str(paths[0].parent)!r})
-            src = Doomed(s.path, s.names, s.base, s.kind, s.one_based, s.mesh_files)
+            src = Doomed(s.path, s.names, s.base, s.correspondence_kind, s.one_based, s.mesh_files)
             compute_store(src, {str(tmp_path / "g.zarr")!r}, k=8, workers=2, progress=False)
     """)
     )

@@ -63,7 +63,7 @@ def test_folder_identical_horse(tmp_path, eig_cache):
     data = shared_data("horse_poses")
     src = load_source(data)
     assert src.names == [str(i) for i in range(1, 11)]  # natural order: 2 before 10
-    assert src.base == "1" and src.kind == "identical"
+    assert src.base == "1" and src.correspondence_kind == "identical"
     assert len(src.files) == 10
     assert src.correspondence("7") is None  # checked: same vertex count and faces
     # a manifest naming a subset, another base, paths relative to the manifest
@@ -172,7 +172,7 @@ def test_fuzzy_npz_round_trip(tmp_path, eig_cache):
     coll = sphere_bumps(2, subdivisions=2)
     man = write_fuzzy_collection(tmp_path / "fz", coll.meshes, sigma=0.2, noise=0.3, seed=3)
     src = load_source(man)
-    assert src.kind == "fuzzy" and src.names == coll.names
+    assert src.correspondence_kind == "fuzzy" and src.names == coll.names
     P = src.correspondence("sphere_03")
     assert sp.issparse(P) and P.shape == (162, 162)
     np.testing.assert_allclose(np.asarray(P.sum(axis=1)).ravel(), 1.0)

@@ -1,11 +1,11 @@
-"""Renamed keyword arguments and functions: the old name keeps working for a while, with a warning."""
+"""Renamed keyword arguments, functions and attributes: the old name keeps working for a while, with a warning."""
 
 from __future__ import annotations
 
 import functools
 import warnings
 
-__all__ = ["renamed_argument", "renamed_function"]
+__all__ = ["renamed_argument", "renamed_attribute", "renamed_function"]
 
 
 def renamed_argument(new_value, old_value, *, old: str, new: str, default, where: str):
@@ -38,3 +38,22 @@ def renamed_function(func, old: str, why: str = ""):
     wrapper.__name__ = wrapper.__qualname__ = old
     wrapper.__doc__ = f"Deprecated name of :func:`{func.__name__}`{': ' + why if why else ''}."
     return wrapper
+
+
+def renamed_attribute(new: str, old: str, why: str = "") -> property:
+    """A read-only property ``old`` returning the attribute ``new``, warning a :class:`DeprecationWarning`.
+
+    Set as a class attribute: ``kind = renamed_attribute("family", "kind")`` makes ``obj.kind``
+    return ``obj.family``.
+    """
+
+    def get(self):
+        cls = type(self).__name__
+        warnings.warn(
+            f"{cls}.{old} is renamed {cls}.{new}{' (' + why + ')' if why else ''}; the old name will go",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return getattr(self, new)
+
+    return property(get, doc=f"Deprecated name of ``{new}``{': ' + why if why else ''} (read-only).")

@@ -36,7 +36,7 @@ import scipy.sparse.linalg as spla
 
 from . import _checks as ck
 from ._atomic import atomic_open
-from ._deprecation import renamed_argument
+from ._deprecation import renamed_argument, renamed_attribute
 from .mesh import Mesh
 from .operators import Operators, laplacian_operators
 
@@ -73,11 +73,14 @@ class Basis:
         Stiffness ``W`` and mass ``A`` of the mesh (hat-basis inner products).
     size : int
         Number of basis functions ``k``.
-    kind : str
-        ``"lb"`` or ``"hat"``.
+    family : str
+        The family of the basis functions: ``"lb"`` (Laplace-Beltrami eigenfunctions) or ``"hat"``
+        (piecewise-linear hat functions); stored as ``"basis"`` in a store's entries.  (``kind`` is
+        the area or conformal inner product, :meth:`inner_product`.)
     """
 
-    kind = "abstract"
+    family = "abstract"
+    kind = renamed_attribute("family", "kind", "kind names the area or conformal inner product")
 
     def __init__(self, mesh: Mesh, operators: Operators):
         self.mesh = mesh
@@ -177,7 +180,7 @@ class HatBasis(Basis):
     Inner products: ``H_a = A`` (mass), ``H_c = W`` (stiffness), both sparse.
     """
 
-    kind = "hat"
+    family = "hat"
 
     @property
     def size(self) -> int:
@@ -270,7 +273,7 @@ class LBBasis(Basis):
     eigenvectors : (n, k) array
     """
 
-    kind = "lb"
+    family = "lb"
 
     def __init__(self, mesh, operators, eigenvalues, eigenvectors, *, info=None):
         super().__init__(mesh, operators)

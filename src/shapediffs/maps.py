@@ -152,8 +152,8 @@ class FunctionalMap:
 
     def __repr__(self):
         return (
-            f"FunctionalMap({self.source.mesh.name!r} [{self.source.kind}, {self.source.size}] -> "
-            f"{self.target.mesh.name!r} [{self.target.kind}, {self.target.size}])"
+            f"FunctionalMap({self.source.mesh.name!r} [{self.source.family}, {self.source.size}] -> "
+            f"{self.target.mesh.name!r} [{self.target.family}, {self.target.size}])"
         )
 
     # -- constructors ----------------------------------------------------

@@ -15,6 +15,8 @@ import warnings
 
 import numpy as np
 
+from ._deprecation import renamed_attribute
+
 __all__ = ["OpenedCollection", "open_collection"]
 
 
@@ -28,15 +30,18 @@ class OpenedCollection:
     names : list of str
         Shape names in collection order.
     base : str
-    kind : {"store", "source"}
+    origin : {"store", "source"}
+        Where the differences come from: read from a store, or computed in memory from a source.
     option : str
         The basis option of the differences (``"auto"`` resolved).
     correspondence_kind : str
-        ``"identical"``, ``"p2p"``, ``"template"`` or ``"fuzzy"``.
+        ``"identical"``, ``"p2p"``, ``"template"``, ``"fuzzy"`` or ``"estimate"``.
     """
 
+    kind = renamed_attribute("origin", "kind", "kind names the area or conformal difference")
+
     def __init__(
-        self, location, names, base, diffs, correspondence, mesh, kind, option, correspondence_kind, pairwise=None
+        self, location, names, base, diffs, correspondence, mesh, origin, option, correspondence_kind, pairwise=None
     ):
         self.location = location
         self._pairwise = pairwise
@@ -47,7 +52,7 @@ class OpenedCollection:
         self._diffs = diffs
         self._corr = correspondence
         self._mesh = mesh
-        self.kind = kind
+        self.origin = origin
 
     def differences(self):
         """The :class:`~shapediffs.collection.DifferenceSet` (computed on first use for a source)."""
@@ -169,7 +174,7 @@ def open_collection(
                 f"{location}: no such store or source (current directory: {os.getcwd()}); {hint}"
             ) from None
         raise SourceError(f"{location}: not a store, and not a source ({exc}); {hint}") from None
-    option = resolve_option(option, src.kind)
+    option = resolve_option(option, src.correspondence_kind)
 
     def diffs():
         names = src.names
@@ -191,7 +196,7 @@ def open_collection(
             warnings.warn(
                 mesh_warning_summary(faults, len(names), where=os.fspath(src.path)), MeshWarning, stacklevel=2
             )
-        if src.kind == "identical":
+        if src.correspondence_kind == "identical":
             corr = None
         return compute_differences(meshes, base=src.base, correspondences=corr, option=option, k=k, progress=progress)
 
@@ -199,7 +204,7 @@ def open_collection(
         from .pairwise import source_pair_map, through_base_pair_map
 
         names = list(src.names)
-        if src.kind == "estimate":
+        if src.correspondence_kind == "estimate":
             pair_map = through_base_pair_map(src.mesh(src.base).vertices, lambda i: coll.correspondence(names[i]))
         else:
             pair_map = source_pair_map(src)
@@ -208,9 +213,18 @@ def open_collection(
     def estimated(name):  # known once the maps are estimated
         return coll.differences().maps[name]
 
-    corr = estimated if src.kind == "estimate" else src.correspondence
+    corr = estimated if src.correspondence_kind == "estimate" else src.correspondence
     coll = OpenedCollection(
-        os.fspath(src.path), src.names, src.base, diffs, corr, src.mesh, "source", option, src.kind, pairwise=pairwise
+        os.fspath(src.path),
+        src.names,
+        src.base,
+        diffs,
+        corr,
+        src.mesh,
+        "source",
+        option,
+        src.correspondence_kind,
+        pairwise=pairwise,
     )
     return coll
 

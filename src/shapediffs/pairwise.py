@@ -196,7 +196,7 @@ def source_pair_map(source) -> Callable[[int, int], np.ndarray]:
     from .sources import read_index_file
 
     names = list(source.names)
-    kind = source.kind
+    kind = source.correspondence_kind
     if kind == "identical":
         return lambda i, j: np.arange(source.mesh(names[j]).n_vertices, dtype=np.int64)
     if kind == "template":

@@ -156,7 +156,7 @@ def compute(
             )
     from ..collection import option_note
 
-    report["option_note"] = option_note(report["option"], src.kind)
+    report["option_note"] = option_note(report["option"], src.correspondence_kind)
     if as_json:
         echo_json(report)
     elif not quiet:
@@ -315,7 +315,7 @@ def variability_summary(store, kind="area", *, t=None, n_components=None, source
     if st.option == "hat":
         raise ValueError(
             f"{st.location}: variability needs a Laplace-Beltrami basis on the base; this "
-            f"{st.kind} uses --basis hat (use --basis auto, lb-hat or lb)"
+            f"{st.origin} uses --basis hat (use --basis auto, lb-hat or lb)"
         )
     ds = st.differences()
     fit = DifferencePCA().fit(ds.arrays(kind))

@@ -79,7 +79,7 @@ def manifest(folder, out, shapes, map_pattern, pairs, correspondence, one_based,
         echo_json(m)
         return
     click.echo(
-        f"wrote {os.fspath(out)}: {len(src.names)} shapes, correspondence {src.kind}"
+        f"wrote {os.fspath(out)}: {len(src.names)} shapes, correspondence {src.correspondence_kind}"
         f"{' (1-based)' if src.one_based else ''}, base {src.base!r}"
     )
 

@@ -186,12 +186,12 @@ def compute_store(
     t_start = time.perf_counter()
     src = source if isinstance(source, Source) else load_source(source)
     opts = DifferenceOptions.of(options, **fields)
-    opts = replace(opts, option=resolve_option(opts.option, src.kind))
+    opts = replace(opts, option=resolve_option(opts.option, src.correspondence_kind))
     option = opts.option
     if option == "lb" and opts.k_target is not None:
         check_k_target(opts.k, opts.k_target)  # before anything is written
     loc = st.normalize_location(store)
-    estimate = src.kind == "estimate"
+    estimate = src.correspondence_kind == "estimate"
     params = opts.parameters(estimate=estimate)
     src.reset()  # files may have changed since the Source was used
     run = uuid.uuid4().hex
@@ -207,7 +207,7 @@ def compute_store(
         base=src.base,
         names=list(src.names),
         keys=keys,
-        correspondence=src.kind,
+        correspondence=src.correspondence_kind,
         one_based=src.one_based,
         source=str(src.path),
         inputs={str(p): h for p, h in hashes.items()},
@@ -220,7 +220,7 @@ def compute_store(
             bkey,
             [hashes[f] for f in src.inputs(n)],
             params,
-            kind=src.kind,
+            correspondence=src.correspondence_kind,
             one_based=src.one_based,
             is_base=(n == src.base),
         )

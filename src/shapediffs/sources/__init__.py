@@ -143,7 +143,7 @@ def load_source(path, *, base: str | None = None, maps: str = "given") -> Source
     if p.is_dir():
         src = folder_source(p, base)
         if maps == "estimate":
-            src.kind = "estimate"
+            src.correspondence_kind = "estimate"
         return src
     if p.suffix.lower() in MANIFEST_SUFFIXES:
         return manifest_source(p, base, estimate=maps == "estimate")

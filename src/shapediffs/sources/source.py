@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
+from .._deprecation import renamed_attribute
 from ..correspondence import template_to_base
 from ..mesh import Mesh, load_mesh
 from .files import SourceError, read_index_file
@@ -32,9 +33,9 @@ class Source:
         Shape names, in collection order.
     base : str
         Name of the base shape.
-    kind : str
-        Correspondence kind: ``identical``, ``p2p``, ``template``, ``fuzzy``
-        or ``estimate``.
+    correspondence_kind : str
+        How the shapes correspond to the base (the manifest's ``correspondence``):
+        ``identical``, ``p2p``, ``template``, ``fuzzy`` or ``estimate``.
     one_based : bool
         Index files count from 1.
     mesh_files : dict
@@ -51,12 +52,14 @@ class Source:
     path: Path
     names: list
     base: str
-    kind: str = "identical"
+    correspondence_kind: str = "identical"
     one_based: bool = False
     mesh_files: dict = field(default_factory=dict)
     map_files: dict = field(default_factory=dict)
     pair_maps: list = field(default_factory=list)
     landmark_files: dict = field(default_factory=dict)
+
+    kind = renamed_attribute("correspondence_kind", "kind", "kind names the area or conformal difference")
 
     #: meshes kept in memory besides the base (those of the p2p chain being read)
     mesh_cache_size = 4
@@ -99,7 +102,10 @@ class Source:
         return len(self.names)
 
     def __repr__(self):
-        return f"Source({str(self.path)!r}, {len(self.names)} shapes, base={self.base!r}, correspondence={self.kind!r})"
+        return (
+            f"Source({str(self.path)!r}, {len(self.names)} shapes, base={self.base!r}, "
+            f"correspondence={self.correspondence_kind!r})"
+        )
 
     # -- files ------------------------------------------------------------
     def _check_name(self, name):
@@ -125,7 +131,7 @@ class Source:
         """The ``p2p`` chain of maps from ``name`` to the base: ``[(from, to, Path), ...]``
         (empty for the base itself and for other kinds)."""
         self._check_name(name)
-        if self.kind != "p2p" or name == self.base:
+        if self.correspondence_kind != "p2p" or name == self.base:
             return []
         return self.chains()[name]
 
@@ -170,16 +176,16 @@ class Source:
         then its correspondence files (in the order they are used)."""
         self._check_name(name)
         files = [self.mesh_files[name]]
-        if self.kind == "p2p":
+        if self.correspondence_kind == "p2p":
             for frm, _, p in self.map_chain(name):
                 if frm != name:
                     files.append(self.mesh_files[frm])  # line counts are checked against it
                 files.append(p)
-        elif self.kind == "template":
+        elif self.correspondence_kind == "template":
             files += [self.map_files[name], self.map_files[self.base]]
-        elif self.kind == "fuzzy" and name in self.map_files:
+        elif self.correspondence_kind == "fuzzy" and name in self.map_files:
             files.append(self.map_files[name])
-        elif self.kind == "estimate" and name in self.landmark_files:
+        elif self.correspondence_kind == "estimate" and name in self.landmark_files:
             files += [self.landmark_files[name], self.landmark_files[self.base]]
         return files
 
@@ -226,7 +232,7 @@ class Source:
             landmark pairs ``(base vertex, shape vertex)`` when given.
         """
         self._check_name(name)
-        kind = self.kind
+        kind = self.correspondence_kind
         if kind == "identical":
             self._check_identical(name)
             return None

@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
+from .._deprecation import renamed_argument
+
 FORMAT = "shapediffs-store"
 FORMAT_VERSION = 2
 #: Elements per chunk of an entry's packed arrays (2 MiB of float64).
@@ -104,24 +106,42 @@ def base_key(mesh_sha256: str, params: dict) -> str:
     return _hash_json(fields)
 
 
-def member_key(bkey: str, input_sha256: list, params: dict, *, kind: str, one_based: bool, is_base: bool) -> str:
+def member_key(
+    bkey: str,
+    input_sha256: list,
+    params: dict,
+    *,
+    correspondence: str | None = None,
+    one_based: bool,
+    is_base: bool,
+    kind: str | None = None,
+) -> str:
     """Key of a member entry: base key, member input files, correspondence kind, options
-    (for ``estimate``: also the matching options, ``params["matching"]``)."""
+    (for ``estimate``: also the matching options, ``params["matching"]``).
+
+    ``correspondence`` is the collection's correspondence kind (``identical``, ``p2p``,
+    ``template``, ``fuzzy``, ``estimate``); ``kind`` is its deprecated name.
+    """
+    correspondence = renamed_argument(
+        correspondence, kind, old="kind", new="correspondence", default=None, where="member_key"
+    )
+    if correspondence is None:
+        raise TypeError("member_key: give correspondence= (the collection's correspondence kind)")
     option = params["option"]
     fields = {
         "role": "member",
         "format_version": FORMAT_VERSION,
         "base_key": bkey,
         "inputs": list(input_sha256),
-        "correspondence": kind,
-        "one_based": bool(one_based) if kind in ("p2p", "template", "estimate") else None,
+        "correspondence": correspondence,
+        "one_based": bool(one_based) if correspondence in ("p2p", "template", "estimate") else None,
         "is_base": bool(is_base),
         "option": option,
         "k_target": params.get("k_target") if option == "lb" else None,
         "laplacian": params["laplacian"],
         "mass": params["mass"],
     }
-    if kind == "estimate":
+    if correspondence == "estimate":
         fields["matching"] = params["matching"]
         fields["match_k"] = params["match_k"]
     return _hash_json(fields)

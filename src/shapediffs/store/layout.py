@@ -67,10 +67,10 @@ def base_entry(basis, match_basis=None):
     place of the basis' own (which are its first ``size``), attribute
     ``match_size`` their count.
     """
-    arrays, attrs = {}, {"name": basis.mesh.name, "basis": basis.kind, "size": int(basis.size)}
+    arrays, attrs = {}, {"name": basis.mesh.name, "basis": basis.family, "size": int(basis.size)}
     _mesh_arrays(basis.mesh, arrays)
     _operator_arrays(basis.operators, arrays, attrs)
-    lb = match_basis if match_basis is not None else basis if basis.kind == "lb" else None
+    lb = match_basis if match_basis is not None else basis if basis.family == "lb" else None
     if lb is not None:
         arrays["eigenvalues"] = lb.eigenvalues
         arrays["eigenvectors"] = lb.eigenvectors
@@ -118,10 +118,10 @@ def member_entry(name, mesh, V, R, fmap, correspondence, *, option, estimated=No
     _mesh_arrays(mesh, arrays)
     target = fmap.target
     _operator_arrays(target.operators, arrays, attrs)
-    if target.kind == "lb":
+    if target.family == "lb":
         arrays["eigenvalues"] = target.eigenvalues
         arrays["eigenvectors"] = target.eigenvectors
-    if target.kind == "hat":
+    if target.family == "hat":
         # F = P Phi_base (or P for option hat) is the correspondence itself in the base's
         # basis: kept in factored form (the correspondence below and the base entry) and
         # rebuilt bit for bit by CollectionStore.functional_map; dense, it would be
