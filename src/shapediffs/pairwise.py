@@ -196,10 +196,10 @@ def source_pair_map(source) -> Callable[[int, int], np.ndarray]:
     from .sources import read_index_file
 
     names = list(source.names)
-    kind = source.correspondence_kind
-    if kind == "identical":
+    correspondence = source.correspondence_kind
+    if correspondence == "identical":
         return lambda i, j: np.arange(source.mesh(names[j]).n_vertices, dtype=np.int64)
-    if kind == "template":
+    if correspondence == "template":
         vts = {}
 
         def read(name):
@@ -223,9 +223,11 @@ def source_pair_map(source) -> Callable[[int, int], np.ndarray]:
             return template_to_base(source.mesh(names[j]).vertices, b, a)
 
         return template_pair
-    if kind == "p2p":
+    if correspondence == "p2p":
         return through_base_pair_map(source.mesh(source.base).vertices, lambda i: source.correspondence(names[i]))
-    raise ValueError(f"{source.path}: pairwise maps need an identical, template or p2p correspondence, not {kind!r}")
+    raise ValueError(
+        f"{source.path}: pairwise maps need an identical, template or p2p correspondence, not {correspondence!r}"
+    )
 
 
 def source_pairwise_differences(

@@ -100,12 +100,14 @@ def manifest_source(path: Path, base, estimate: bool = False) -> Source:
     data = _read_manifest(path)
     _unknown(path, data, _TOP_KEYS, "the manifest")
     root = path.parent
-    kind = data.get("correspondence", "identical")
-    if kind not in CORRESPONDENCES:
-        raise SourceError(f"{path}: correspondence = {kind!r} is unknown; use one of {', '.join(CORRESPONDENCES)}")
-    given = kind
+    correspondence = data.get("correspondence", "identical")
+    if correspondence not in CORRESPONDENCES:
+        raise SourceError(
+            f"{path}: correspondence = {correspondence!r} is unknown; use one of {', '.join(CORRESPONDENCES)}"
+        )
+    given = correspondence
     if estimate:
-        kind = "estimate"
+        correspondence = "estimate"
     one_based = data.get("one_based", False)
     if not isinstance(one_based, bool):
         raise SourceError(f"{path}: one_based must be true or false, got {one_based!r}")
@@ -134,7 +136,7 @@ def manifest_source(path: Path, base, estimate: bool = False) -> Source:
                 ) from None
         if lmfile is None:
             return
-        if kind != "estimate":
+        if correspondence != "estimate":
             raise SourceError(
                 f"{path}: {where}: landmarks are used when maps are estimated; set correspondence = "
                 "'estimate' (or pass --maps estimate), or remove them"
@@ -155,8 +157,8 @@ def manifest_source(path: Path, base, estimate: bool = False) -> Source:
             raise SourceError(f"{path}: {where}: shape name {name!r} appears twice; names must be unique")
         mesh_files[name] = p
         add_landmarks(name, p.stem, lmfile, where)
-        if kind == "estimate":
-            return  # maps are estimated: map files (of the manifest's own kind) are not read
+        if correspondence == "estimate":
+            return  # maps are estimated: map files (of the manifest's own correspondence) are not read
         from_pattern = mapfile is None and pattern is not None
         if from_pattern:
             try:
@@ -166,12 +168,12 @@ def manifest_source(path: Path, base, estimate: bool = False) -> Source:
                     f"{path}: 'map' pattern {pattern!r} is invalid ({exc}); use {{name}} or {{stem}}"
                 ) from None
         if mapfile is not None:
-            if kind == "identical":
+            if correspondence == "identical":
                 raise SourceError(
                     f"{path}: {where}: 'map' given but correspondence = 'identical'; set the correspondence"
                 )
             q = (root / mapfile) if not os.path.isabs(mapfile) else Path(mapfile)
-            if from_pattern and kind == "fuzzy" and not q.is_file():
+            if from_pattern and correspondence == "fuzzy" and not q.is_file():
                 unmatched[name] = q  # allowed for the base only (identity), checked below
                 return
             if not q.is_file():
@@ -207,8 +209,8 @@ def manifest_source(path: Path, base, estimate: bool = False) -> Source:
     base = _pick_base(path, names, data.get("base") if base is None else base)
     pair_maps = []
     maps = [] if estimate else data.get("maps", [])
-    if maps and kind != "p2p":
-        raise SourceError(f"{path}: 'maps' entries need correspondence = 'p2p' (it is {kind!r})")
+    if maps and correspondence != "p2p":
+        raise SourceError(f"{path}: 'maps' entries need correspondence = 'p2p' (it is {correspondence!r})")
     if not isinstance(maps, list):
         raise SourceError(f"{path}: 'maps' must be a list of {{from, to, file}} entries")
     for i, e in enumerate(maps):
@@ -237,15 +239,15 @@ def manifest_source(path: Path, base, estimate: bool = False) -> Source:
             f"{path}: 'map' given but correspondence = 'estimate' (maps are estimated); remove it or "
             "set the correspondence it belongs to"
         )
-    src = Source(path, names, base, kind, one_based, mesh_files, map_files, pair_maps, landmark_files)
-    if kind == "template":
+    src = Source(path, names, base, correspondence, one_based, mesh_files, map_files, pair_maps, landmark_files)
+    if correspondence == "template":
         missing = [n for n in names if n not in map_files]
         if missing:
             raise SourceError(
                 f"{path}: correspondence = 'template' but {len(missing)} shape(s) have no template file "
                 f"(first: {missing[0]!r}); give 'map' per shape or a pattern map = 'corres/{{name}}.vts'"
             )
-    elif kind == "fuzzy":
+    elif correspondence == "fuzzy":
         missing = [n for n in names if n not in map_files and n != base]
         if missing:
             raise SourceError(
@@ -253,6 +255,6 @@ def manifest_source(path: Path, base, estimate: bool = False) -> Source:
                 + (f"({unmatched[missing[0]]} not found) " if missing[0] in unmatched else "")
                 + f"({len(missing)} missing); give 'map' per shape or a pattern (only the base's may be omitted)"
             )
-    elif kind == "p2p":
+    elif correspondence == "p2p":
         src.chains()  # every shape must reach the base
     return src

@@ -232,12 +232,12 @@ class Source:
             landmark pairs ``(base vertex, shape vertex)`` when given.
         """
         self._check_name(name)
-        kind = self.correspondence_kind
-        if kind == "identical":
+        correspondence = self.correspondence_kind
+        if correspondence == "identical":
             self._check_identical(name)
             return None
         nb = self._n(self.base)
-        if kind == "p2p":
+        if correspondence == "p2p":
             if name == self.base:
                 return np.arange(nb, dtype=np.int64)
             T = None
@@ -253,26 +253,26 @@ class Source:
                 )
                 T = t if T is None else t[T]
             return T
-        if kind == "template":
+        if correspondence == "template":
             if name == self.base:
                 return np.arange(nb, dtype=np.int64)
             vb = self._vts(self.base, None)
             vn = self._vts(name, vb.size)
             return template_to_base(self.mesh(name).vertices, vn, vb)
-        if kind == "estimate":
+        if correspondence == "estimate":
             if name == self.base:
                 return np.arange(nb, dtype=np.int64)
             from ..collection import Estimate
 
             return Estimate(self.landmarks(name))
-        if kind == "fuzzy":
+        if correspondence == "fuzzy":
             p = self.map_files.get(name)
             if p is None:
                 if name == self.base:
                     return sp.identity(nb, format="csr")
                 raise SourceError(f"{self.path}: shape {name!r} has no fuzzy map file; add 'map' for it")
             return self._fuzzy(name, p, nb)
-        raise SourceError(f"{self.path}: unknown correspondence {kind!r}")  # pragma: no cover
+        raise SourceError(f"{self.path}: unknown correspondence {correspondence!r}")  # pragma: no cover
 
     def landmarks(self, name: str):
         """``(L, 2)`` landmark pairs (column 0: base vertex, column 1: vertex of ``name``),

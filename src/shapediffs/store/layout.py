@@ -151,10 +151,10 @@ def member_entry(name, mesh, V, R, fmap, correspondence, *, option, estimated=No
 
 
 def _correspondence(arrays, attrs):
-    kind = attrs.get("correspondence")
-    if kind == "fuzzy":
+    correspondence = attrs.get("correspondence")
+    if correspondence == "fuzzy":
         return get_matrix(arrays, attrs, "P")
-    if kind in ("p2p", "estimate"):
+    if correspondence in ("p2p", "estimate"):
         return arrays["T"]
     return None
 
