@@ -211,3 +211,28 @@ def test_the_explorer_holds_no_maths():
                 names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
             found += [f"{m}:{node.lineno}: {n}" for n in names if n in MATHS]
     assert not found, "the explorer imports maths (put it in a layer below, e.g. analysis/):\n" + "\n".join(found)
+
+
+def test_split_modules_keep_their_import_paths():
+    """A module split by concept re-exports what it held: the old import path gives the same object."""
+    from shapediffs import parallel
+    from shapediffs.analysis import analogies, explore, invariants, multiple, roi
+    from shapediffs.commands import align, analogy, applications
+    from shapediffs.commands import explore as explore_command
+    from shapediffs.commands import roi as roi_command
+    from shapediffs.parallel import compute, member
+
+    moved = {
+        applications: (explore_command, roi_command, analogy, align),
+        parallel: (compute, member),
+        analogies: (invariants, multiple),
+        explore: (roi,),
+    }
+    for old, new in moved.items():
+        here = {n for m in new for n in m.__all__ if n in old.__all__}
+        assert here, old.__name__
+        for name in here:
+            owner = next(m for m in new if name in m.__all__)
+            assert getattr(old, name) is getattr(owner, name), f"{old.__name__}.{name}"
+    assert set(applications.__all__) == {"align", "analogy", "explore", "parse_roi", "register"}
+    assert {"compute_store", "compute_member"} <= set(parallel.__all__)
