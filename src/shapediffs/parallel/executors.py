@@ -26,6 +26,7 @@ def _note(exc, name):
 
 
 def run_serial(tasks, source, done):
+    """Compute the tasks one after the other in this process."""
     # one BLAS thread for the members, as in the workers: their products are small
     # (k x n by n x k), and a second spinning thread made them several times slower
     # on a busy 2-core machine (the store's serial run took twice the in-memory one)
@@ -73,6 +74,7 @@ class LocalPool:
 
 
 def run_local(tasks, source, workers, done):
+    """Compute the tasks on ``workers`` local processes (a :class:`LocalPool` started for them)."""
     pool = LocalPool(source, workers, warm=False)
     try:
         pool.run(tasks, done)
@@ -81,6 +83,7 @@ def run_local(tasks, source, workers, done):
 
 
 def run_dask(tasks, source, address, done):
+    """Compute the tasks on the Dask cluster of the scheduler at ``address`` (the Source shipped once)."""
     from distributed import Client, as_completed
 
     try:
