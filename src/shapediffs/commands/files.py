@@ -79,7 +79,7 @@ def manifest(folder, out, shapes, map_pattern, pairs, correspondence, one_based,
         echo_json(m)
         return
     click.echo(
-        f"wrote {os.fspath(out)}: {len(src.names)} shapes, correspondence {src.kind}"
+        f"wrote {os.fspath(out)}: {len(src.names)} shapes, correspondence {src.correspondence_kind}"
         f"{' (1-based)' if src.one_based else ''}, base {src.base!r}"
     )
 
@@ -148,7 +148,7 @@ def export(store, out, kind, no_variability, rois, members, t, source, as_json):
     from ..bases import LBBasis
     from ..export import save_colored_ply, save_differences
     from ..opening import open_collection
-    from .applications import parse_roi
+    from .roi import parse_roi
 
     kinds = ("area", "conformal") if kind == "both" else (kind,)
     folder = Path(out)
