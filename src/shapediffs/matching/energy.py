@@ -68,18 +68,18 @@ def resolvent_mask(source_eigenvalues, target_eigenvalues, gamma: float = 0.5) -
     return np.square(re_m[None, :] - re_n[:, None]) + np.square(im_m[None, :] - im_n[:, None])
 
 
-def laplacian_mask(source_eigenvalues, target_eigenvalues, kind: str = "resolvent", gamma: float = 0.5):
-    """The ``(k_N, k_M)`` Laplacian-commutativity mask.
+def laplacian_mask(source_eigenvalues, target_eigenvalues, laplacian: str = "resolvent", gamma: float = 0.5):
+    """The ``(k_N, k_M)`` Laplacian-commutativity mask (``laplacian`` as :attr:`FitOptions.laplacian`).
 
     ``"plain"``: ``(lambda^M_j - lambda^N_i)^2``; or ``"resolvent"``.
     """
-    if kind == "resolvent":
+    if laplacian == "resolvent":
         return resolvent_mask(source_eigenvalues, target_eigenvalues, gamma)
-    if kind == "plain":
+    if laplacian == "plain":
         lam_m = np.asarray(source_eigenvalues, dtype=np.float64)
         lam_n = np.asarray(target_eigenvalues, dtype=np.float64)
         return np.square(lam_m[None, :] - lam_n[:, None])
-    raise ValueError(f"laplacian must be 'plain' or 'resolvent', got {kind!r}")
+    raise ValueError(f"laplacian must be 'plain' or 'resolvent', got {laplacian!r}")
 
 
 def _chunk(rows: int, width: int) -> int:
