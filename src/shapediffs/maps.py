@@ -69,7 +69,7 @@ def p2p_matrix(T, n_source: int) -> sp.csr_matrix:
     return sp.csr_matrix((np.ones(T.size), (np.arange(T.size), T)), shape=(T.size, n_source))
 
 
-def nearest_neighbors(queries: np.ndarray, points: np.ndarray, *, block: int = 2048) -> np.ndarray:
+def nearest_neighbors(queries: np.ndarray, points: np.ndarray, *, block: int | None = None) -> np.ndarray:
     """Index of the nearest row of ``points`` for each row of ``queries``.
 
     Brute force on float32 blocks (``|q|^2 - 2 q.p + |p|^2``) with a float64
@@ -80,6 +80,9 @@ def nearest_neighbors(queries: np.ndarray, points: np.ndarray, *, block: int = 2
     ----------
     queries : (q, d) array
     points : (p, d) array
+    block : int, optional
+        Queries scored at a time; default: about 4 MB of float32 scores (``2**20 / p`` rows, 32 to 2048),
+        which keeps each block's passes in cache.
 
     Returns
     -------
@@ -102,6 +105,8 @@ def nearest_neighbors(queries: np.ndarray, points: np.ndarray, *, block: int = 2
     # are re-checked in float64 (near-identical embeddings, e.g. a shape against a copy of itself)
     tol = 4.0 * np.finfo(np.float32).eps * np.sqrt(d) * ((Q64 * Q64).sum(1) + (P64 * P64).sum(1).max())
     out = np.empty(Q.shape[0], dtype=np.int64)
+    if block is None:
+        block = int(np.clip(2**20 // P.shape[0], 32, 2048))
     for s in range(0, Q.shape[0], block):
         scores = Q[s : s + block] @ Pt
         rows = np.arange(scores.shape[0])

@@ -14,10 +14,10 @@ Stages (each reported to ``progress`` when it starts and timed in
     Laplacian, descriptor-commutativity and orientation energy
     (:func:`~shapediffs.matching.fit.fit_fmap`).
 ``refine``
-    Discrete Optimization with spectral upsampling
+    Discrete Optimization with spectral upsampling on farthest-point samples
     (:func:`~shapediffs.matching.discrete.discrete_zoomout`) up to ``k_discrete``
-    functions, then ZoomOut up to ``k_final`` (default), both iterating on the same
-    farthest-point samples of each mesh; or ZoomOut alone, ICP, or nothing.
+    functions, then ZoomOut over all vertices up to ``k_final`` (default); or
+    ZoomOut alone, ICP, or nothing.
 ``convert``
     The point-to-point map ``T: N -> M`` of the final ``C``
     (:func:`~shapediffs.matching.convert.fmap_to_p2p`; the discrete refinement
@@ -61,9 +61,9 @@ class MatchOptions:
     """How :func:`match` estimates a map.
 
     Defaults: WKS (100 energies, every 2nd used, 128 eigenpairs) and pyfmaps' README fit (``k = 30``,
-    ``w_descr=1, w_lap=0.1, w_dcomm=1, w_orient=1``); Discrete Optimization 30 -> 80 (2 functions per
-    iteration) and ZoomOut 80 -> 110 (10 per iteration), both iterating on 1000 farthest-point samples per mesh
-    (ZoomOut's last iteration and the final map search all vertices).
+    ``w_descr=1, w_lap=0.1, w_dcomm=1, w_orient=1``); Discrete Optimization 30 -> 60 (2 functions per
+    iteration) on 1000 farthest-point samples per mesh, then ZoomOut 60 -> 110 (5 per iteration) over all
+    vertices.
 
     Attributes
     ----------
@@ -86,11 +86,15 @@ class MatchOptions:
         ZoomOut (at full resolution) continues to ``k_final``.
     step : int
         Functions added per ZoomOut iteration.
+    zoomout_samples : int or None
+        ``discrete`` and ``zoomout``: farthest-point samples per mesh the ZoomOut iterations run on, all but
+        the last (None: all vertices, the default; a few thousand make ZoomOut's cost independent of the mesh
+        size on large meshes, at some accuracy).
     discrete_step : int
         Functions added per Discrete Optimization iteration.
     samples : int or None
-        ``discrete`` and ``zoomout``: farthest-point samples per mesh the iterations run on (None: all
-        vertices); ZoomOut's last iteration and the final pointwise map always search all vertices.
+        ``discrete`` only: farthest-point samples per mesh the Discrete Optimization iterations run on
+        (None: all vertices). The final pointwise map always searches all vertices.
     discrete : DiscreteWeights
         ``discrete`` only: weights of its energies.
     icp_iterations : int
@@ -106,10 +110,11 @@ class MatchOptions:
     descriptor_k: int = 128
     refine: str = "discrete"
     k_final: int = 110
-    k_discrete: int = 80
-    step: int = 10
+    k_discrete: int = 60
+    step: int = 5
     discrete_step: int = 2
     samples: int | None = 1000
+    zoomout_samples: int | None = None
     discrete: DiscreteWeights = field(default_factory=DiscreteWeights)
     icp_iterations: int = 10
     conversion: str = "nn"
@@ -126,8 +131,9 @@ class MatchOptions:
             _positive_int(getattr(self, name), name)
         _positive_int(self.descriptor_k, "descriptor_k", 2)
         _positive_int(self.k_final, "k_final", 2)
-        if self.samples is not None:
-            _positive_int(self.samples, "samples")
+        for name in ("samples", "zoomout_samples"):
+            if getattr(self, name) is not None:
+                _positive_int(getattr(self, name), name)
         if self.refine in ("discrete", "zoomout"):
             k0 = max(self.fit.k_source, self.fit.k_target)
             if self.k_final < k0:
@@ -299,9 +305,15 @@ def match(
 
     stage("refine")
     T = None
-    samples = None
-    if options.samples is not None and options.refine in ("discrete", "zoomout"):  # once, for every stage
-        samples = tuple(farthest_point_samples(b.mesh.vertices, options.samples) for b in (BM, BN))
+    drawn = {}  # farthest-point samples per count, drawn once for both stages
+
+    def samples(count):
+        if count is None:
+            return None
+        if count not in drawn:
+            drawn[count] = tuple(farthest_point_samples(b.mesh.vertices, count) for b in (BM, BN))
+        return drawn[count]
+
     if options.refine == "discrete":
         more = options.k_final > options.k_discrete
         C, T = discrete_zoomout(
@@ -311,15 +323,29 @@ def match(
             options.k_discrete,
             step=options.discrete_step,
             weights=options.discrete,
-            samples=samples,
+            samples=samples(options.samples),
             final_map=not more,
         )
         if more:
             C, T = zoomout(
-                C, BM, BN, options.k_final, step=options.step, conversion=options.conversion, samples=samples
+                C,
+                BM,
+                BN,
+                options.k_final,
+                step=options.step,
+                conversion=options.conversion,
+                samples=samples(options.zoomout_samples),
             )
     elif options.refine == "zoomout":
-        C, T = zoomout(C, BM, BN, options.k_final, step=options.step, conversion=options.conversion, samples=samples)
+        C, T = zoomout(
+            C,
+            BM,
+            BN,
+            options.k_final,
+            step=options.step,
+            conversion=options.conversion,
+            samples=samples(options.zoomout_samples),
+        )
     elif options.refine == "icp":
         C, T = icp(C, BM, BN, n_iter=options.icp_iterations, conversion=options.conversion)
     done("refine")
