@@ -122,9 +122,13 @@ def route_maps(meshes, pairwise: dict, area, conformal, *, options=None, bases=N
                 final_map=not more,
             )
             if more:
-                C, T = zoomout(C, bases[0], bases[i], o.k_final, step=o.step, conversion=o.conversion)
+                C, T = zoomout(
+                    C, bases[0], bases[i], o.k_final, step=o.step, conversion=o.conversion, samples=o.zoomout_samples
+                )
         elif o.refine == "zoomout":
-            _, T = zoomout(C, bases[0], bases[i], o.k_final, step=o.step, conversion=o.conversion)
+            _, T = zoomout(
+                C, bases[0], bases[i], o.k_final, step=o.step, conversion=o.conversion, samples=o.zoomout_samples
+            )
         maps[names[i]] = np.asarray(T, dtype=np.int64)
     return maps, parent
 

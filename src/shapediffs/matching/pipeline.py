@@ -101,6 +101,9 @@ class MatchOptions:
         ``icp`` only.
     conversion : {"nn", "adjoint", "bijective"}
         How the final ``C`` becomes ``T`` (and each ZoomOut / ICP step; the discrete stage uses its own energy).
+        ZoomOut is the alternating minimisation of the orthogonality energy, whose pointwise step is ``"nn"``:
+        with the other two it barely refines or diverges (measured in docs/matching.md); they are meant for a
+        final conversion of a non-orthogonal map (``refine="none"``) or for ICP.
     """
 
     fit: FitOptions = field(default_factory=FitOptions)
