@@ -41,13 +41,17 @@ def test_permuted_copy_is_matched_exactly(bunny):
     assert np.allclose(res.fmap, np.eye(k), atol=1e-6)
 
 
-@pytest.mark.parametrize("refine", ["zoomout", "icp", "none"])
-def test_every_refinement_matches_a_permuted_copy(bunny, refine):
+@pytest.mark.parametrize(
+    "refine, zoomout_samples", [("zoomout", None), ("zoomout", 300), ("discrete", 300), ("icp", None), ("none", None)]
+)
+def test_every_refinement_matches_a_permuted_copy(bunny, refine, zoomout_samples):
+    """Every refinement, with ZoomOut iterating on all vertices or on 300 samples per mesh."""
     copy, perm = permuted_copy(bunny, seed=3)
     BM, BN = lb_basis(bunny, 60), lb_basis(copy, 60)
-    res = match(
-        bunny, copy, options=MatchOptions(refine=refine, descriptor_k=60, k_final=60), source_basis=BM, target_basis=BN
+    options = MatchOptions(
+        refine=refine, descriptor_k=60, k_discrete=40, k_final=60, samples=300, zoomout_samples=zoomout_samples
     )
+    res = match(bunny, copy, options=options, source_basis=BM, target_basis=BN)
     assert res.source_basis is BM and res.target_basis is BN
     assert np.array_equal(res.p2p, perm)
 
@@ -96,6 +100,9 @@ def test_bases_too_small_and_bad_input(bunny):
         match(load_mesh(shared_data("horse_poses") / "1.obj"), bunny, options=SMALL, source_basis=other)
     with pytest.raises(ValueError, match="k_final"):
         MatchOptions(k_final=10)
+    for name in ("samples", "zoomout_samples"):
+        with pytest.raises(ValueError, match=f"MatchOptions.{name} must be an integer >= 1"):
+            MatchOptions(**{name: 0})
     with pytest.raises(ValueError, match="refine must be one of"):
         MatchOptions(refine="smooth")
     with pytest.raises(ValueError, match="k_source == fit.k_target"):

@@ -63,7 +63,7 @@ class MatchOptions:
     Defaults: WKS (100 energies, every 2nd used, 128 eigenpairs) and pyfmaps' README fit (``k = 30``,
     ``w_descr=1, w_lap=0.1, w_dcomm=1, w_orient=1``); Discrete Optimization 30 -> 60 (2 functions per
     iteration) on 1000 farthest-point samples per mesh, then ZoomOut 60 -> 110 (5 per iteration) over all
-    vertices.
+    vertices (on 10000 farthest-point samples of larger meshes, but for its last iteration).
 
     Attributes
     ----------
@@ -88,8 +88,9 @@ class MatchOptions:
         Functions added per ZoomOut iteration.
     zoomout_samples : int or None
         ``discrete`` and ``zoomout``: farthest-point samples per mesh the ZoomOut iterations run on, all but
-        the last (None: all vertices, the default; a few thousand make ZoomOut's cost independent of the mesh
-        size on large meshes, at some accuracy).
+        the last, on meshes with more vertices than that (default 10000: meshes up to 10K vertices use every
+        vertex in every iteration, larger ones iterate at a cost that no longer grows with their size);
+        None: every vertex always.
     discrete_step : int
         Functions added per Discrete Optimization iteration.
     samples : int or None
@@ -117,7 +118,7 @@ class MatchOptions:
     step: int = 5
     discrete_step: int = 2
     samples: int | None = 1000
-    zoomout_samples: int | None = None
+    zoomout_samples: int | None = 10000
     discrete: DiscreteWeights = field(default_factory=DiscreteWeights)
     icp_iterations: int = 10
     conversion: str = "nn"
@@ -311,8 +312,8 @@ def match(
     drawn = {}  # farthest-point samples per count, drawn once for both stages
 
     def samples(count):
-        if count is None:
-            return None
+        if count is None or count >= min(BM.n_vertices, BN.n_vertices):
+            return count  # the refinements then use every vertex
         if count not in drawn:
             drawn[count] = tuple(farthest_point_samples(b.mesh.vertices, count) for b in (BM, BN))
         return drawn[count]
