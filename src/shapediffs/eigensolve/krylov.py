@@ -10,7 +10,7 @@ import scipy.linalg as la
 import scipy.sparse as sp
 
 from .factor import SPDSolver, inertia
-from .pencil import EPS, Pencil, orthonormalize, rayleigh_ritz
+from .pencil import EPS, Pencil, gemm_nn, gemm_tn, orthonormalize, rayleigh_ritz, sub_gemm, thin_qr
 
 CUT_MARGIN = (0.12, 0.25, 0.5)  # relative (low, target, high) extra count
 
@@ -72,10 +72,17 @@ def chebyshev_filter(Tapply, X, deg, c, scale):
         return scale * ((2.0 / c) * Tapply(X) - X)
     y0 = X
     y1 = (2.0 / c) * Tapply(X) - X
+    two = np.empty_like(y1)
     for _ in range(deg - 1):
-        y2 = 2.0 * ((2.0 / c) * Tapply(y1) - y1) - y0
+        # y2 = 2 ((2/c) T y1 - y1) - y0, in place (scaling by 2 is exact: the same bits)
+        y2 = Tapply(y1)
+        y2 *= 4.0 / c
+        np.multiply(y1, 2.0, out=two)
+        y2 -= two
+        y2 -= y0
         y0, y1 = y1, y2
-    return scale * y1
+    y1 *= scale
+    return y1
 
 
 def block_krylov(P, Tapply, X0, kwant, kret, deg, c, scale, tol, m_max, timer, rng, info):
@@ -113,18 +120,18 @@ def block_krylov(P, Tapply, X0, kwant, kret, deg, c, scale, tol, m_max, timer, r
         lo = max(0, m - wprev)
         Ql = Q[:, lo:nb]
         z0 = np.linalg.norm(Z, axis=0)
-        Cl = Ql.T @ Z
-        Z -= Ql @ Cl
-        C1 = Qc.T @ Z
-        Z -= Qc @ C1
+        Cl = gemm_tn(Ql, Z)
+        Z = sub_gemm(Z, Ql, Cl)
+        C1 = gemm_tn(Qc, Z)
+        Z = sub_gemm(Z, Qc, C1)
         C1[lo:nb] += Cl
         z1 = np.linalg.norm(Z, axis=0)
         if np.any(z1 < 1e-6 * np.maximum(z0, 1e-300)):
-            C2 = Qc.T @ Z
-            Z -= Qc @ C2
+            C2 = gemm_tn(Qc, Z)
+            Z = sub_gemm(Z, Qc, C2)
             C1 += C2
         H[:nb, m:nb] = C1
-        Qn, R = np.linalg.qr(Z)
+        Qn, R = thin_qr(Z)
         # breakdown: replace (numerically) dependent directions by random ones
         rd = np.abs(np.diag(R))
         bad = rd <= 1e-12 * max(np.abs(C1).max(), 1e-300)
@@ -164,7 +171,9 @@ def block_krylov(P, Tapply, X0, kwant, kret, deg, c, scale, tol, m_max, timer, r
                 lamk = max(abs(rq[idx == k_idx][0]), np.finfo(float).tiny)
                 true_rel = float(rr.max() / lamk)
                 calib = true_rel / max(float(err[idx].max()), 1e-300)
-                worst_true = worst * min(calib, 1.0)
+                # the sampled explicit residuals bound the worst one from below, also
+                # where the estimate is floored to 0 (then calib says nothing)
+                worst_true = max(worst * min(calib, 1.0), true_rel)
             else:
                 worst_true = worst
             history.append((nb, worst_true))
@@ -174,7 +183,7 @@ def block_krylov(P, Tapply, X0, kwant, kret, deg, c, scale, tol, m_max, timer, r
                 # p is monotone on the wanted part, so the p(T)-Ritz vectors
                 # are the pencil's Ritz vectors too: Rayleigh quotients and
                 # explicit (sparse) residuals, no second dense projection.
-                th, Y, res = P.ritz_pairs(Qc @ S[:, : min(kwant + 1, S.shape[1])])
+                th, Y, res = P.ritz_pairs(gemm_nn(Qc, S[:, : min(kwant + 1, S.shape[1])]))
                 lamk = max(abs(th[min(kwant, th.size) - 1]), np.finfo(float).tiny)
                 timer.add("rayleigh_ritz", time.perf_counter() - t0)
                 result = (th, Y, res)

@@ -8,9 +8,46 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg as la
+import scipy.linalg.blas as fblas
+import scipy.linalg.lapack as flapack
 import scipy.sparse as sp
 
 EPS = np.finfo(float).eps
+
+
+# Dense kernels of the block methods, called through scipy's BLAS/LAPACK wrappers on
+# Fortran-ordered blocks (no copies): for the tall-skinny shapes here (n x 12 against
+# n x 300) they run 1.5-3x faster than ``@`` / ``np.linalg.qr`` with numpy's bundled
+# OpenBLAS on one thread (measured in docs/eigensolver.md, "Measured choices").
+
+
+def gemm_tn(Q, Z):
+    """``Q.T @ Z`` for Fortran-ordered ``(n, a)`` and ``(n, b)`` blocks; ``(a, b)``."""
+    return fblas.dgemm(1.0, Q, Z, trans_a=1)
+
+
+def gemm_nn(Q, C):
+    """``Q @ C``; Fortran-ordered result."""
+    return fblas.dgemm(1.0, Q, C)
+
+
+def sub_gemm(Z, Q, C):
+    """``Z - Q @ C``, in place when ``Z`` is a Fortran-ordered float64 block; returns it."""
+    return fblas.dgemm(-1.0, Q, C, 1.0, Z, overwrite_c=1)
+
+
+def thin_qr(Z):
+    """Householder QR of a tall ``(n, b)`` block (LAPACK ``geqrf`` / ``orgqr``): ``(Q, R)``,
+    the same factors as ``np.linalg.qr(Z)``."""
+    b = Z.shape[1]
+    qr, tau, _work, info = flapack.dgeqrf(Z)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dgeqrf failed (info={info})")
+    R = np.triu(qr[:b])
+    Q, _work, info = flapack.dorgqr(qr, tau)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dorgqr failed (info={info})")
+    return Q, R
 
 
 def mass_diagonal(A, n):
@@ -87,13 +124,21 @@ class Pencil:
     def ritz_pairs(self, Y):
         """Rayleigh quotients of the (orthonormal) columns of ``Y``, ascending, with residuals.
 
-        Returns ``(theta, Y, res)``: ``Y`` reordered like ``theta`` (stable sort).
+        Returns ``(theta, Y, res)``: ``Y`` (C-ordered) reordered like ``theta`` (stable sort).
         """
+        # row-major blocks: the sparse product would copy a column-major one anyway, and the
+        # column reductions below run several times faster on it
+        Y = np.ascontiguousarray(Y)
         CY = self.C(Y)
         th = np.einsum("ij,ij->j", Y, CY)
         order = np.argsort(th, kind="stable")
-        th, Y, CY = th[order], Y[:, order], CY[:, order]
-        return th, Y, self.residual_norms(Y, th, CY)
+        if np.any(order != np.arange(order.size)):  # (Ritz values usually come sorted)
+            th, Y, CY = th[order], Y[:, order], CY[:, order]
+        # residual C y - theta y in place, in row blocks that stay in cache
+        step = max(1, (1 << 18) // max(Y.shape[1], 1))
+        for a in range(0, Y.shape[0], step):
+            CY[a : a + step] -= Y[a : a + step] * th
+        return th, Y, np.sqrt(np.einsum("ij,ij->j", CY, CY))
 
 
 def rayleigh_ritz(P, Y0, nwant=None):
