@@ -253,7 +253,89 @@ def _read_off(path: str, data: bytes) -> tuple[np.ndarray, np.ndarray]:
     return v, _triangulate(polys, flineno, path, nv, 0)
 
 
+#: Line ends other than ``\n`` (``str.splitlines`` splits on these too): the OBJ slow path.
+_OBJ_ODD_BYTES = (b"\r", b"\x0b", b"\x0c", b"\x1c", b"\x1d", b"\x1e")
+
+
+def _obj_block(data: bytes, starts: np.ndarray, ends: np.ndarray, idx: np.ndarray, key: bytes) -> bytes | None:
+    """The lines ``idx`` (ascending) of ``data``, each without its two-byte ``key`` (``b"v "``),
+    joined and ``\n``-ended; one slice and one ``replace`` per run of consecutive lines (a single
+    left-to-right pass, so a key is only removed where it opens a line of the file)."""
+    brk = np.flatnonzero(np.diff(idx) != 1)
+    firsts, lasts = np.r_[idx[0], idx[brk + 1]], np.r_[idx[brk], idx[-1]]
+    nl_key = b"\n" + key
+    runs = zip(starts[firsts].tolist(), (ends[lasts] + 1).tolist(), strict=True)
+    return b"".join(data[a:z].replace(nl_key, b"\n")[2:] for a, z in runs)
+
+
+def _cut_at_slashes(block: bytes) -> bytes:
+    """Every whitespace-separated token cut at its first ``/`` (``3/1/2`` -> ``3``), vectorised."""
+    a = np.frombuffer(block, dtype=np.uint8)
+    slash = a == 47
+    event = slash | (a == 32) | (a == 9) | (a == 10)
+    last = np.maximum.accumulate(np.where(event, np.arange(a.size), -1))  # last slash or blank so far
+    drop = (last >= 0) & slash[np.maximum(last, 0)]
+    return a[~drop].tobytes()
+
+
+def _read_obj_fast(path: str, data: bytes) -> tuple[np.ndarray, np.ndarray] | None:
+    """The common OBJ in a few vectorised passes, or None for :func:`_read_obj`'s line-by-line path.
+
+    Taken for ASCII files with ``\n`` line ends, comments only as whole lines, no line opened by a blank, one
+    separator after every ``v`` / ``f`` key, triangle faces with positive indices (``v/vt/vn``
+    references allowed) and no repeated index; the parse is the same as the slow path's
+    (one C parse of the vertex and of the face lines). Anything else, and any parse that does
+    not give the expected arrays, is left to the slow path, which words the errors.
+    """
+    if not data.isascii() or any(b in data for b in _OBJ_ODD_BYTES):
+        return None
+    if data[:1].isspace() or b"\n " in data or b"\n\t" in data:
+        return None
+    if not data.endswith(b"\n"):
+        data = data + b"\n"
+    a = np.frombuffer(data + b"\n", dtype=np.uint8)  # one spare byte: a[start + 1] always exists
+    ends = np.flatnonzero(a[:-1] == 10)
+    starts = np.r_[0, ends[:-1] + 1]
+    first, second = a[starts], a[starts + 1]
+    hashes = np.flatnonzero(a == 35)
+    if hashes.size and not (first[np.searchsorted(ends, hashes)] == 35).all():  # a comment after data
+        return None
+    blocks = []
+    for letter in (b"v", b"f"):
+        on = first == ord(letter)
+        sp_, tab = on & (second == 32), on & (second == 9)
+        if sp_.any() and tab.any():  # mixed separators: the slow path
+            return None
+        idx = np.flatnonzero(sp_ | tab)
+        key = letter + (b"\t" if tab.any() else b" ")
+        blocks.append((idx, _obj_block(data, starts, ends, idx, key) if idx.size else b""))
+    (vidx, vblock), (fidx, fblock) = blocks
+    if not vidx.size:
+        return None
+    v = _c_parse(vblock, np.float64)
+    if v is None or v.shape[0] != vidx.size or v.shape[1] < 3:
+        return None
+    v = np.ascontiguousarray(v[:, :3])
+    if not fidx.size:
+        return v, np.empty((0, 3), dtype=np.int64)
+    if b"-" in fblock:
+        return None
+    if b"/" in fblock:
+        fblock = _cut_at_slashes(fblock)
+    arr = _c_parse(fblock, np.int64)
+    if arr is None or arr.shape != (fidx.size, 3):
+        return None
+    f = arr - 1
+    if ((f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])).any():
+        return None
+    _check_range_fast(f, lambda k: int(fidx[k]) + 1, path, v.shape[0], 1)
+    return v, np.ascontiguousarray(f)
+
+
 def _read_obj(path: str, data: bytes) -> tuple[np.ndarray, np.ndarray]:
+    fast = _read_obj_fast(path, data)
+    if fast is not None:
+        return fast
     text = data.decode("utf-8", errors="replace")
     lines = text.splitlines()
     if "#" in text:
