@@ -32,6 +32,21 @@ def parse_floor_any(path):
     return np.fromstring(data.translate(None, b"vf").decode("ascii"), sep=" ")
 
 
+def speedup_bound(theirs_s: float, ours: dict, floors: dict) -> dict:
+    """How far the speed-up over pyfmaps could go: pyfmaps' end-to-end time over the sum of the
+    stage floors (every stage at its floor), and over the sum of the lower of each stage's floor
+    and our own time (a floor we already beat bounds nothing: e.g. the eigen floor is SuperLU's)."""
+    best = {s: min(ours[s], floors[s]) for s in STAGES}
+    below = [s for s in STAGES if ours[s] < floors[s]]
+    return {
+        "sum_of_floors_s": rnd(sum(floors[s] for s in STAGES)),
+        "pyfmaps_over_sum_of_floors": rnd(theirs_s / sum(floors[s] for s in STAGES)),
+        "sum_of_best_s": rnd(sum(best.values())),
+        "pyfmaps_over_sum_of_best": rnd(theirs_s / sum(best.values())),
+        "stages_below_floor": below,
+    }
+
+
 def median_stages(runs: list[dict]) -> dict:
     """Per-stage and end-to-end medians over repeated runs of one pipeline."""
     keys = runs[0]["stages_s"].keys()
@@ -142,6 +157,8 @@ def case_real(cfg, args) -> dict:
             s: rnd(r["ours"]["stages_s"][s] / floors["stages_s"][s]) if floors["stages_s"][s] else None for s in STAGES
         }
         r["ours_over_floor"]["end_to_end"] = rnd(r["ours"]["end_to_end_s"] / floors["end_to_end_s"])
+        if theirs:
+            r["bound"] = speedup_bound(r["pyfmaps"]["end_to_end_s"], r["ours"]["stages_s"], floors["stages_s"])
         if option == "lb" and cfg.get("warm_members"):
             log(f"real/{label}: warm start vs cold on {cfg['warm_members']} members")
             r["warm_start"] = warm_vs_cold(
@@ -194,6 +211,16 @@ def render_real(c: dict, fmt) -> list[str]:
             f"**{fmt(rt.get('end_to_end'))}** (per run: {rt.get('end_to_end_per_run', '–')}) |"
         )
         lines.append("")
+        b = r.get("bound")
+        if b:
+            below = ", ".join(b["stages_below_floor"]) or "none"
+            lines += [
+                f"Bound on the speed-up over pyfmaps: pyfmaps' end-to-end time over the sum of the stage floors: "
+                f"{fmt(b['pyfmaps_over_sum_of_floors'])}x (sum {fmt(b['sum_of_floors_s'])} s); with each stage at the "
+                f"lower of its floor and shapediffs' time (stages already below their floor: {below}): "
+                f"{fmt(b['pyfmaps_over_sum_of_best'])}x (sum {fmt(b['sum_of_best_s'])} s).",
+                "",
+            ]
         w = r.get("warm_start")
         if w and w.get("median_warm_over_cold") is not None:
             lines += [
