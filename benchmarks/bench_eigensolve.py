@@ -126,6 +126,31 @@ def compare(r, ref, A):
     return eig, float(np.sqrt(max(0.0, 1 - s.min() ** 2)))
 
 
+def kernels(n, nb=336, b=12, repeat=20):
+    """The block Gram-Schmidt kernels of the krylov path, numpy's ``@`` / ``np.linalg.qr`` beside
+    the scipy BLAS/LAPACK wrappers it calls (``eigensolve.pencil``): ``Q^T Z`` and ``Z - Q C`` for
+    an ``(n, nb)`` basis and an ``(n, b)`` block, the thin QR of the block; best of ``repeat``,
+    and the seconds per flop of one Gram-Schmidt pass (the cost model's ``T_FLOP``)."""
+    from shapediffs.eigensolve.pencil import gemm_tn, sub_gemm, thin_qr
+
+    rng = np.random.default_rng(0)
+    Q = np.asfortranarray(rng.standard_normal((n, nb)))
+    Z = np.asfortranarray(rng.standard_normal((n, b)))
+    C = Q.T @ Z
+    t = {
+        "numpy_QtZ_s": best_of(lambda: Q.T @ Z, repeat)[0],
+        "numpy_Z_minus_QC_s": best_of(lambda: Z - Q @ C, repeat)[0],
+        "numpy_qr_s": best_of(lambda: np.linalg.qr(Z), repeat)[0],
+        "scipy_QtZ_s": best_of(lambda: gemm_tn(Q, Z), repeat)[0],
+        "scipy_Z_minus_QC_s": best_of(lambda: sub_gemm(Z.copy(order="F"), Q, C), repeat)[0],
+        "scipy_qr_s": best_of(lambda: thin_qr(Z), repeat)[0],
+    }
+    flops = 4.0 * n * nb * b
+    t["numpy_s_per_flop"] = (t["numpy_QtZ_s"] + t["numpy_Z_minus_QC_s"]) / flops
+    t["scipy_s_per_flop"] = (t["scipy_QtZ_s"] + t["scipy_Z_minus_QC_s"]) / flops
+    return dict(n=n, nb=nb, b=b, **t)
+
+
 def atomic_write_json(path, obj):
     d = os.path.dirname(os.path.abspath(path))
     os.makedirs(d, exist_ok=True)
@@ -142,6 +167,7 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--blas-threads", type=int, default=1)
     ap.add_argument("--quick", action="store_true", help="one small mesh only")
+    ap.add_argument("--kernels-only", action="store_true", help="only the Gram-Schmidt kernel timings (seconds)")
     args = ap.parse_args(argv)
     from threadpoolctl import threadpool_info, threadpool_limits
 
@@ -151,7 +177,15 @@ def main(argv=None):
         blas = [
             {k: i.get(k) for k in ("internal_api", "num_threads", "version", "architecture")} for i in threadpool_info()
         ]
-        for name, W, A in meshes(args.quick):
+        kern = kernels(8431)  # the horse poses' size (benchmarks/bench_real.py)
+        print(
+            "Gram-Schmidt kernels, n={n}, basis {nb}, block {b}: Q^T Z numpy {numpy_QtZ_s:.2e} s / scipy "
+            "{scipy_QtZ_s:.2e} s; Z - Q C numpy {numpy_Z_minus_QC_s:.2e} s / scipy {scipy_Z_minus_QC_s:.2e} s; "
+            "QR numpy {numpy_qr_s:.2e} s / scipy {scipy_qr_s:.2e} s; s per flop numpy {numpy_s_per_flop:.2e} / "
+            "scipy {scipy_s_per_flop:.2e}".format(**kern),
+            flush=True,
+        )
+        for name, W, A in [] if args.kernels_only else meshes(args.quick):
             n = W.shape[0]
             for k in ks:
                 best = interleaved(W, A, k, args.repeat)
@@ -212,8 +246,12 @@ def main(argv=None):
         cpu_count=os.cpu_count(),
         load_avg=os.getloadavg() if hasattr(os, "getloadavg") else None,
         repeat=args.repeat,
+        kernels=kern,
         rows=rows,
     )
+    if args.kernels_only:
+        print(json.dumps(out, indent=2))
+        return
     atomic_write_json(args.out, out)
     print()
     print(

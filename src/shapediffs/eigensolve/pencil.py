@@ -16,9 +16,9 @@ EPS = np.finfo(float).eps
 
 
 # Dense kernels of the block methods, called through scipy's BLAS/LAPACK wrappers on
-# Fortran-ordered blocks (no copies): for the tall-skinny shapes here (n x 12 against
-# n x 300) they run 1.5-3x faster than ``@`` / ``np.linalg.qr`` with numpy's bundled
-# OpenBLAS on one thread (measured in docs/eigensolver.md, "Measured choices").
+# Fortran-ordered blocks (no copies, the update in place): for the tall-skinny shapes here
+# (an n x 12 block against an n x 300 basis) they beat ``@`` / ``np.linalg.qr`` on numpy's
+# bundled OpenBLAS (docs/eigensolver.md, "Measured choices").
 
 
 def gemm_tn(Q, Z):
