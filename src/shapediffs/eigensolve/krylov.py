@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import scipy.linalg as la
+import scipy.linalg.blas as fblas
 import scipy.sparse as sp
 
 from .factor import SPDSolver, inertia
@@ -70,17 +71,19 @@ def chebyshev_filter(Tapply, X, deg, c, scale):
     """scale * T_deg(2 T / c - I) X (three-term recurrence)."""
     if deg == 1:
         return scale * ((2.0 / c) * Tapply(X) - X)
+    X = np.ascontiguousarray(X, dtype=np.float64)  # the solves' layout: every step stays row-major
     y0 = X
-    y1 = (2.0 / c) * Tapply(X) - X
-    two = np.empty_like(y1)
+    y1 = Tapply(X)
+    y1 *= 2.0 / c
+    y1 -= X
     for _ in range(deg - 1):
-        # y2 = 2 ((2/c) T y1 - y1) - y0, in place (scaling by 2 is exact: the same bits)
-        y2 = Tapply(y1)
-        y2 *= 4.0 / c
-        np.multiply(y1, 2.0, out=two)
-        y2 -= two
-        y2 -= y0
-        y0, y1 = y1, y2
+        # y2 = 2 ((2/c) T y1 - y1) - y0 in place, one BLAS pass per term (the factors 2 and 4
+        # scale exactly: the same bits as the expression)
+        v = np.ascontiguousarray(Tapply(y1)).reshape(-1)
+        v = fblas.dscal(4.0 / c, v)
+        v = fblas.daxpy(y1.reshape(-1), v, a=-2.0)
+        v = fblas.daxpy(y0.reshape(-1), v, a=-1.0)
+        y0, y1 = y1, v.reshape(y1.shape)
     y1 *= scale
     return y1
 
