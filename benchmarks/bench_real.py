@@ -39,6 +39,7 @@ def speedup_bound(theirs_s: float, ours: dict, floors: dict) -> dict:
     best = {s: min(ours[s], floors[s]) for s in STAGES}
     below = [s for s in STAGES if ours[s] < floors[s]]
     return {
+        "eigenpairs_share_of_ours": rnd(ours["eigenpairs"] / sum(ours[s] for s in STAGES)),
         "sum_of_floors_s": rnd(sum(floors[s] for s in STAGES)),
         "pyfmaps_over_sum_of_floors": rnd(theirs_s / sum(floors[s] for s in STAGES)),
         "sum_of_best_s": rnd(sum(best.values())),
@@ -218,7 +219,12 @@ def render_real(c: dict, fmt) -> list[str]:
                 f"Bound on the speed-up over pyfmaps: pyfmaps' end-to-end time over the sum of the stage floors: "
                 f"{fmt(b['pyfmaps_over_sum_of_floors'])}x (sum {fmt(b['sum_of_floors_s'])} s); with each stage at the "
                 f"lower of its floor and shapediffs' time (stages already below their floor: {below}): "
-                f"{fmt(b['pyfmaps_over_sum_of_best'])}x (sum {fmt(b['sum_of_best_s'])} s).",
+                f"{fmt(b['pyfmaps_over_sum_of_best'])}x (sum {fmt(b['sum_of_best_s'])} s)."
+                + (
+                    f" The eigenpairs are {100 * b['eigenpairs_share_of_ours']:.0f}% of shapediffs' stage time."
+                    if "eigenpairs_share_of_ours" in b
+                    else ""
+                ),
                 "",
             ]
         w = r.get("warm_start")
