@@ -1,4 +1,4 @@
-"""The vectorised OBJ parse (``mesh.io._read_obj_fast``) against the line-by-line one.
+"""The vectorised OBJ parse (``mesh.obj.read_obj_fast``) against the line-by-line one.
 
 Every OBJ text below is read twice: by :func:`load_mesh` as it is, and with the fast path
 switched off; the arrays (or the error message) must be the same, and the fast path must
@@ -12,7 +12,7 @@ import pytest
 
 from shapediffs import load_mesh
 from shapediffs.mesh import MeshError
-from shapediffs.mesh import io as mio
+from shapediffs.mesh import obj as mobj
 
 TRI = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0.5\n"
 
@@ -51,7 +51,7 @@ BAD = {
 
 def _load_slow(path, monkeypatch):
     with monkeypatch.context() as m:
-        m.setattr(mio, "_read_obj_fast", lambda *a: None)
+        m.setattr(mobj, "read_obj_fast", lambda *a: None)
         return load_mesh(path, validate=False)
 
 
@@ -60,7 +60,7 @@ def test_fast_parse_equals_line_by_line(name, tmp_path, monkeypatch):
     text, fast_applies = CASES[name]
     p = tmp_path / "m.obj"
     p.write_bytes(text.encode())
-    assert (mio._read_obj_fast(str(p), p.read_bytes()) is not None) == fast_applies
+    assert (mobj.read_obj_fast(str(p), p.read_bytes()) is not None) == fast_applies
     got, ref = load_mesh(p, validate=False), _load_slow(p, monkeypatch)
     assert got.vertices.dtype == ref.vertices.dtype and got.faces.dtype == ref.faces.dtype
     assert np.array_equal(got.vertices, ref.vertices)
@@ -74,7 +74,7 @@ def test_malformed_files_keep_their_messages(name, tmp_path, monkeypatch):
     with pytest.raises(MeshError) as fast:
         load_mesh(p)
     with pytest.raises(MeshError) as slow, monkeypatch.context() as m:
-        m.setattr(mio, "_read_obj_fast", lambda *a: None)
+        m.setattr(mobj, "read_obj_fast", lambda *a: None)
         load_mesh(p)
     assert str(fast.value) == str(slow.value)
     assert str(p) in str(fast.value)
@@ -83,6 +83,6 @@ def test_malformed_files_keep_their_messages(name, tmp_path, monkeypatch):
 def test_real_obj_files_take_the_fast_path(shared_data, monkeypatch):
     """The horse poses and the Meshlab-written bunny (a comment header) parse fast, identically."""
     for path in [shared_data("horse_poses") / "1.obj", shared_data("stanford_bunny") / "stanford-bunny.obj"]:
-        assert mio._read_obj_fast(str(path), path.read_bytes()) is not None
+        assert mobj.read_obj_fast(str(path), path.read_bytes()) is not None
         got, ref = load_mesh(path, validate=False), _load_slow(path, monkeypatch)
         assert np.array_equal(got.vertices, ref.vertices) and np.array_equal(got.faces, ref.faces)

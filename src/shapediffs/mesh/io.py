@@ -13,95 +13,11 @@ import numpy as np
 from .._atomic import atomic_open
 from .core import Mesh
 from .errors import MeshError, MeshWarning, plural
+from .obj import read_obj
+from .textparse import c_parse, check_face_range, parse_float_rows, strip_comments, triangulate
 
 #: File suffixes understood by :func:`load_mesh` and :func:`save_mesh`.
 SUPPORTED_SUFFIXES = (".off", ".obj", ".ply", ".stl")
-
-
-def _strip_comments(lines: list[str]) -> list[str]:
-    return [ln.split("#", 1)[0] if "#" in ln else ln for ln in lines]
-
-
-def _loadtxt(lines: list[str], dtype) -> np.ndarray | None:
-    """Fast C parse of whitespace separated rows; None if rows are ragged or
-    a token does not parse (the caller then parses line by line for a precise
-    message)."""
-    if not lines:
-        return None
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return np.loadtxt(io.StringIO("\n".join(lines)), dtype=dtype, ndmin=2)
-    except ValueError:
-        return None
-
-
-def _parse_floats(lines, lineno, path, what) -> np.ndarray:
-    """Rows of >= 3 floats; first three columns kept."""
-    arr = _loadtxt(lines, np.float64)
-    if arr is not None and arr.shape[1] >= 3 and arr.shape[0] == len(lines):
-        return arr[:, :3]
-    out = np.empty((len(lines), 3))
-    for k, ln in enumerate(lines):
-        tok = ln.split()
-        if len(tok) < 3:
-            raise MeshError(
-                f"{path}: line {lineno(k)}: {what} {k} has {len(tok)} coordinates, "
-                "expected 3; the file is malformed or truncated"
-            )
-        try:
-            out[k] = [float(t) for t in tok[:3]]
-        except ValueError:
-            raise MeshError(
-                f"{path}: line {lineno(k)}: {what} {k} has a non-numeric coordinate "
-                f"({ln.strip()!r}); the file is malformed"
-            ) from None
-    return out
-
-
-def _triangulate(polys, lineno, path, n, base) -> np.ndarray:
-    """Fan-triangulate polygons (lists of 0-based ints) with checks.
-
-    ``base`` is 0 for OFF and 1 for OBJ (only used to print indices as they
-    appear in the file).
-    """
-    tris = []
-    for k, poly in enumerate(polys):
-        if len(poly) < 3:
-            raise MeshError(
-                f"{path}: line {lineno(k)}: face {k} has {len(poly)} vertices; a face "
-                "needs at least 3 (cannot be triangulated) -> remove it"
-            )
-        if len(set(poly)) != len(poly):
-            raise MeshError(
-                f"{path}: line {lineno(k)}: face {k} repeats a vertex index "
-                f"({[i + base for i in poly]}); cannot be triangulated -> remove or "
-                "repair this face"
-            )
-        for i in poly:
-            if i < 0 or i >= n:
-                raise MeshError(
-                    f"{path}: line {lineno(k)}: face {k} refers to vertex {i + base}, "
-                    f"but the file has {plural(n, 'vertex')} (indices are "
-                    f"{base}-based here) -> repair the face indices"
-                )
-        p0 = poly[0]
-        tris.extend((p0, poly[j], poly[j + 1]) for j in range(1, len(poly) - 1))
-    return np.asarray(tris, dtype=np.int64).reshape(-1, 3)
-
-
-def _check_range_fast(f, lineno, path, n, base):
-    if f.size == 0 or (f.min() >= 0 and f.max() < n):
-        return
-    bad = (f < 0) | (f >= n)
-    if bad.any():
-        k = int(np.flatnonzero(bad.any(axis=1))[0])
-        i = int(f[k][bad[k]][0])
-        raise MeshError(
-            f"{path}: line {lineno(k)}: face {k} refers to vertex {i + base}, but "
-            f"the file has {plural(n, 'vertex')} (indices are {base}-based here) "
-            "-> repair the face indices"
-        )
 
 
 #: Bytes that make a file need the line-by-line canonical form: comments, and line
@@ -143,7 +59,7 @@ def _off_canonical(data: bytes) -> tuple[bytes, np.ndarray, Callable[[int], int]
     text = data.decode("utf-8", errors="replace")
     lines = text.splitlines()
     if "#" in text:
-        lines = _strip_comments(lines)
+        lines = strip_comments(lines)
     keep = [i for i, ln in enumerate(lines) if ln and not ln.isspace()]
     canon = "".join(lines[i] + "\n" for i in keep).encode("utf-8")
     return canon, _newlines(canon), (lambda i: keep[i] + 1)
@@ -179,16 +95,6 @@ def _off_header(path: str, first: list[str], second: list[str] | None) -> tuple[
     return nv, nf, n_head
 
 
-def _c_parse(block: bytes, dtype) -> np.ndarray | None:
-    """One C parse of whitespace-separated rows; None if ragged or a token does not parse."""
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return np.loadtxt(io.StringIO(block.decode("utf-8")), dtype=dtype, ndmin=2)
-    except ValueError:
-        return None
-
-
 def _read_off(path: str, data: bytes) -> tuple[np.ndarray, np.ndarray]:
     """Vertices ``(n, 3)`` and triangles ``(m, 3)`` of an ASCII OFF file.
 
@@ -222,20 +128,20 @@ def _read_off(path: str, data: bytes) -> tuple[np.ndarray, np.ndarray]:
         return canon[int(ends[i - 1]) + 1 : int(ends[j - 1]) + 1] if j > i else b""
 
     vblock, fblock = block(pos, pos + nv), block(pos + nv, pos + nv + nf)
-    v = _c_parse(vblock, np.float64) if nv else np.empty((0, 3))
+    v = c_parse(vblock, np.float64) if nv else np.empty((0, 3))
     if v is None or v.shape[0] != nv or v.shape[1] < 3:
         vlines = vblock.decode("utf-8").splitlines()
-        v = _parse_floats(vlines, lambda k: lineno(pos + k), path, "vertex")
+        v = parse_float_rows(vlines, lambda k: lineno(pos + k), path, "vertex")
     v = v[:, :3]
     if nf == 0:
         return v, np.empty((0, 3), dtype=np.int64)
     flineno = lambda k: lineno(pos + nv + k)  # noqa: E731
-    arr = _c_parse(fblock, np.int64)
+    arr = c_parse(fblock, np.int64)
     if arr is not None and arr.shape == (nf, 4) and (arr[:, 0] == 3).all():
         f = arr[:, 1:]
         rep = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
         if not rep.any():  # repeated indices -> the precise per-line message
-            _check_range_fast(f, flineno, path, nv, 0)
+            check_face_range(f, flineno, path, nv, 0)
             return v, np.ascontiguousarray(f)
     polys = []
     for k, ln in enumerate(fblock.decode("utf-8").splitlines()):
@@ -250,148 +156,7 @@ def _read_off(path: str, data: bytes) -> tuple[np.ndarray, np.ndarray]:
                 f"{path}: line {flineno(k)}: face {k} is not '<count> <i1> <i2> ...' "
                 f"with integer indices ({ln.strip()[:60]!r}); the file is malformed"
             ) from None
-    return v, _triangulate(polys, flineno, path, nv, 0)
-
-
-#: Line ends other than ``\n`` (``str.splitlines`` splits on these too): the OBJ slow path.
-_OBJ_ODD_BYTES = (b"\r", b"\x0b", b"\x0c", b"\x1c", b"\x1d", b"\x1e")
-
-
-def _obj_block(data: bytes, starts: np.ndarray, ends: np.ndarray, idx: np.ndarray, key: bytes) -> bytes | None:
-    """The lines ``idx`` (ascending) of ``data``, each without its two-byte ``key`` (``b"v "``),
-    joined and ``\n``-ended; one slice and one ``replace`` per run of consecutive lines (a single
-    left-to-right pass, so a key is only removed where it opens a line of the file)."""
-    brk = np.flatnonzero(np.diff(idx) != 1)
-    firsts, lasts = np.r_[idx[0], idx[brk + 1]], np.r_[idx[brk], idx[-1]]
-    nl_key = b"\n" + key
-    runs = zip(starts[firsts].tolist(), (ends[lasts] + 1).tolist(), strict=True)
-    return b"".join(data[a:z].replace(nl_key, b"\n")[2:] for a, z in runs)
-
-
-def _cut_at_slashes(block: bytes) -> bytes:
-    """Every whitespace-separated token cut at its first ``/`` (``3/1/2`` -> ``3``), vectorised."""
-    a = np.frombuffer(block, dtype=np.uint8)
-    slash = a == 47
-    event = slash | (a == 32) | (a == 9) | (a == 10)
-    last = np.maximum.accumulate(np.where(event, np.arange(a.size), -1))  # last slash or blank so far
-    drop = (last >= 0) & slash[np.maximum(last, 0)]
-    return a[~drop].tobytes()
-
-
-def _read_obj_fast(path: str, data: bytes) -> tuple[np.ndarray, np.ndarray] | None:
-    """The common OBJ in a few vectorised passes, or None for :func:`_read_obj`'s line-by-line path.
-
-    Taken for ASCII files with ``\n`` line ends, comments only as whole lines, no line opened by a blank, one
-    separator after every ``v`` / ``f`` key, triangle faces with positive indices (``v/vt/vn``
-    references allowed) and no repeated index; the parse is the same as the slow path's
-    (one C parse of the vertex and of the face lines). Anything else, and any parse that does
-    not give the expected arrays, is left to the slow path, which words the errors.
-    """
-    if not data.isascii() or any(b in data for b in _OBJ_ODD_BYTES):
-        return None
-    if data[:1].isspace() or b"\n " in data or b"\n\t" in data:
-        return None
-    if not data.endswith(b"\n"):
-        data = data + b"\n"
-    a = np.frombuffer(data + b"\n", dtype=np.uint8)  # one spare byte: a[start + 1] always exists
-    ends = np.flatnonzero(a[:-1] == 10)
-    starts = np.r_[0, ends[:-1] + 1]
-    first, second = a[starts], a[starts + 1]
-    hashes = np.flatnonzero(a == 35)
-    if hashes.size and not (first[np.searchsorted(ends, hashes)] == 35).all():  # a comment after data
-        return None
-    blocks = []
-    for letter in (b"v", b"f"):
-        on = first == ord(letter)
-        sp_, tab = on & (second == 32), on & (second == 9)
-        if sp_.any() and tab.any():  # mixed separators: the slow path
-            return None
-        idx = np.flatnonzero(sp_ | tab)
-        key = letter + (b"\t" if tab.any() else b" ")
-        blocks.append((idx, _obj_block(data, starts, ends, idx, key) if idx.size else b""))
-    (vidx, vblock), (fidx, fblock) = blocks
-    if not vidx.size:
-        return None
-    v = _c_parse(vblock, np.float64)
-    if v is None or v.shape[0] != vidx.size or v.shape[1] < 3:
-        return None
-    v = np.ascontiguousarray(v[:, :3])
-    if not fidx.size:
-        return v, np.empty((0, 3), dtype=np.int64)
-    if b"-" in fblock:
-        return None
-    if b"/" in fblock:
-        fblock = _cut_at_slashes(fblock)
-    arr = _c_parse(fblock, np.int64)
-    if arr is None or arr.shape != (fidx.size, 3):
-        return None
-    f = arr - 1
-    if ((f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])).any():
-        return None
-    _check_range_fast(f, lambda k: int(fidx[k]) + 1, path, v.shape[0], 1)
-    return v, np.ascontiguousarray(f)
-
-
-def _read_obj(path: str, data: bytes) -> tuple[np.ndarray, np.ndarray]:
-    fast = _read_obj_fast(path, data)
-    if fast is not None:
-        return fast
-    text = data.decode("utf-8", errors="replace")
-    lines = text.splitlines()
-    if "#" in text:
-        lines = _strip_comments(lines)
-    if "\n " in text or "\n\t" in text or text[:1].isspace():
-        lines = [ln.lstrip() for ln in lines]
-    vidx, fidx = [], []
-    for i, ln in enumerate(lines):
-        key = ln[:2]
-        if key == "v " or key == "v\t":
-            vidx.append(i)
-        elif key == "f " or key == "f\t":
-            fidx.append(i)
-    vlines = [lines[i][2:] for i in vidx]
-    flines = [lines[i][2:] for i in fidx]
-    if not vlines:
-        raise MeshError(f"{path}: no vertices ('v' lines) found; not an OBJ mesh?")
-    v = _parse_floats(vlines, lambda k: vidx[k] + 1, path, "vertex")
-    nv = v.shape[0]
-    if not flines:
-        return v, np.empty((0, 3), dtype=np.int64)
-    flineno = lambda k: fidx[k] + 1  # noqa: E731
-    block_has = lambda s: any(s in ln for ln in flines)  # noqa: E731
-    if not block_has("-"):
-        fl = flines
-        if block_has("/"):
-            fl = [" ".join(t.split("/", 1)[0] for t in ln.split()) for ln in flines]
-        arr = _loadtxt(fl, np.int64)
-        if arr is not None and arr.shape == (len(fl), 3):
-            f = arr - 1
-            rep = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
-            if not rep.any():
-                _check_range_fast(f, flineno, path, nv, 1)
-                return v, np.ascontiguousarray(f)
-    # general path: polygons, negative (relative) indices, odd tokens
-    vpos = np.searchsorted(np.asarray(vidx), np.asarray(fidx))  # vertices so far
-    polys = []
-    for k, ln in enumerate(flines):
-        poly = []
-        for t in ln.split():
-            s = t.split("/", 1)[0]
-            try:
-                i = int(s)
-            except ValueError:
-                raise MeshError(
-                    f"{path}: line {flineno(k)}: face {k} has a non-integer vertex "
-                    f"reference {t!r}; the file is malformed"
-                ) from None
-            if i == 0:
-                raise MeshError(
-                    f"{path}: line {flineno(k)}: face {k} uses vertex index 0, but "
-                    "OBJ indices are 1-based -> repair the face indices"
-                )
-            poly.append(i - 1 if i > 0 else int(vpos[k]) + i)
-        polys.append(poly)
-    return v, _triangulate(polys, flineno, path, nv, 1)
+    return v, triangulate(polys, flineno, path, nv, 0)
 
 
 def _ply_header_counts(data: bytes) -> dict[str, int]:
@@ -474,7 +239,7 @@ def _read_stl(path: str, data: bytes) -> tuple[np.ndarray, np.ndarray]:
 
 READERS: dict[str, Callable[[str, bytes], tuple[np.ndarray, np.ndarray]]] = {
     ".off": _read_off,
-    ".obj": _read_obj,
+    ".obj": read_obj,
     ".ply": _read_ply,
     ".stl": _read_stl,
 }
