@@ -13,15 +13,15 @@ closer to the mirror than to the truth counts as a left/right flip).
 Cases (``--only`` takes any of them; default: all):
 
 ``faust``   the first ``--faust-pairs`` (20) pairs of FAUST_r ``test_pairs.txt``;
-``scape``   ``--scape-pairs`` (3) SCAPE_r pairs (pose i with pose i+10);
-``tosca``   ``--tosca-pairs`` (3) within-class TOSCA humans pairs (round-robin david / michael / victoria);
-``large``   larger near-isometric pairs: ``--large-faust-pairs`` (1) FAUST pairs refined to >= 20K vertices, a
+``scape``   ``--scape-pairs`` (10) SCAPE_r pairs (pose i with pose i+10);
+``tosca``   ``--tosca-pairs`` (12) within-class TOSCA humans pairs (round-robin david / michael / victoria);
+``large``   larger near-isometric pairs: ``--large-faust-pairs`` (2) FAUST pairs refined to >= 20K vertices, a
             horse-pose pair (8.4K, the target's vertices shuffled) and the 35K bunny scan against a perturbed,
             shuffled copy (pyfmaps only up to ``--large-pyfmaps-max`` = 30000 vertices);
 ``speed``   one FAUST pair end to end, per stage (best of ``--speed-repeat`` runs per tool), beside each stage's floor;
 ``scale``   a FAUST pair refined to >= 50K vertices, ours only, in a fresh process: time and peak memory;
 ``refinements`` ours with each refinement / conversion (``_matching_run.REFINEMENT_VARIANTS``) on the first
-            ``--refine-pairs`` (2) FAUST_r pairs, from shared bases;
+            ``--refine-pairs`` (5) FAUST_r pairs, from shared bases;
 ``geodesics`` the default (edge-flip) geodesics against MMP and heat on 150 points of the first FAUST_r pair.
 
 Results go to a JSON file (written after every case, atomically); a full run
@@ -435,10 +435,10 @@ def parse_args(argv=None):
     )
     p.add_argument("--table-from", type=Path, help="rewrite the docs table from a saved results file; run nothing")
     p.add_argument("--faust-pairs", type=int, default=20)
-    p.add_argument("--scape-pairs", type=int, default=3)
-    p.add_argument("--tosca-pairs", type=int, default=3)
-    p.add_argument("--refine-pairs", type=int, default=2)
-    p.add_argument("--large-faust-pairs", type=int, default=1, help="FAUST_r pairs refined to 20K vertices")
+    p.add_argument("--scape-pairs", type=int, default=10)
+    p.add_argument("--tosca-pairs", type=int, default=12)
+    p.add_argument("--refine-pairs", type=int, default=5)
+    p.add_argument("--large-faust-pairs", type=int, default=2, help="FAUST_r pairs refined to 20K vertices")
     p.add_argument(
         "--large-pyfmaps-max",
         type=int,
