@@ -109,8 +109,12 @@ class Basis:
         """
         raise NotImplementedError
 
-    def project(self, f):
-        """Coefficients of vertex functions ``f`` (``n,`` or ``n, p``) in this basis."""
+    def project(self, f, *, check_input: bool = True):
+        """Coefficients of vertex functions ``f`` (``n,`` or ``n, p``) in this basis.
+
+        ``check_input=False`` skips the validation of ``f`` (real, finite, one row per vertex), for callers
+        that pass values they made from a basis themselves.
+        """
         raise NotImplementedError
 
     def reconstruct(self, c):
@@ -199,8 +203,8 @@ class HatBasis(Basis):
             return inv @ X
         return self._stiffness_pinv(X)
 
-    def project(self, f):
-        return _rows(f, "f", self.n_vertices, f"one per vertex of {self.mesh.name!r}")
+    def project(self, f, *, check_input: bool = True):
+        return _rows(f, "f", self.n_vertices, f"one per vertex of {self.mesh.name!r}") if check_input else f
 
     def reconstruct(self, c):
         return _rows(c, "c", self.size, "one per basis function")
@@ -317,8 +321,9 @@ class LBBasis(Basis):
             return X
         return self._lam_pinv[:, None] * X if X.ndim == 2 else self._lam_pinv * X
 
-    def project(self, f):
-        f = _rows(f, "f", self.n_vertices, f"one per vertex of {self.mesh.name!r}")
+    def project(self, f, *, check_input: bool = True):
+        if check_input:
+            f = _rows(f, "f", self.n_vertices, f"one per vertex of {self.mesh.name!r}")
         return self.eigenvectors.T @ (self.operators.mass @ f)
 
     def reconstruct(self, c):

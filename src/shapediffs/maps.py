@@ -146,6 +146,9 @@ class FunctionalMap:
         Basis of ``M`` (``k_M`` functions).
     target : Basis
         Basis of ``N`` (``k_N`` functions).
+    check_input : bool
+        Validate ``matrix`` (real and finite); the constructors skip it for matrices made from the bases'
+        own values.
 
     Notes
     -----
@@ -153,9 +156,10 @@ class FunctionalMap:
     go back to a point-to-point map with :meth:`to_p2p`.
     """
 
-    def __init__(self, matrix, source: Basis, target: Basis):
+    def __init__(self, matrix, source: Basis, target: Basis, *, check_input: bool = True):
         _check_bases(source, target)
-        matrix = ck.real_array(matrix, "matrix", sparse=True)
+        if check_input:
+            matrix = ck.real_array(matrix, "matrix", sparse=True)
         shape = (target.size, source.size)
         if matrix.shape != shape:
             raise ValueError(f"functional map matrix has shape {matrix.shape}, expected (k_N, k_M) = {shape}")
@@ -215,9 +219,9 @@ class FunctionalMap:
         """
         _check_bases(source, target)
         T = check_p2p(T, target.n_vertices, source.n_vertices, "T")
-        if isinstance(source, LBBasis):  # fast path: row gather, no sparse product
+        if isinstance(source, LBBasis):  # fast path: row gather, no sparse product; the basis' own values
             pulled = source.eigenvectors[T]
-            return cls(np.asarray(target.project(pulled)), source, target)
+            return cls(np.asarray(target.project(pulled, check_input=False)), source, target, check_input=False)
         return cls.from_fuzzy(p2p_matrix(T, source.n_vertices), source, target)
 
     @classmethod
@@ -232,7 +236,8 @@ class FunctionalMap:
         if isinstance(source, LBBasis):  # T = id: the eigenvectors themselves, not a gathered copy
             pulled = source.eigenvectors.view()
             pulled.flags.writeable = False  # (for a hat target F is this view: read-only)
-            return cls(np.asarray(target.project(pulled)), source, target)
+            matrix = np.asarray(target.project(pulled, check_input=False))  # the basis' own (finite) values
+            return cls(matrix, source, target, check_input=False)
         return cls.from_p2p(np.arange(target.n_vertices), source, target)
 
     @classmethod
