@@ -47,7 +47,8 @@ def row_norms(x: np.ndarray, norms: np.ndarray | None = None) -> np.ndarray:
         if norms is None:
             norms = np.sqrt(np.einsum("ij,ij->i", x, x))
         sq = norms * norms
-        redo = np.flatnonzero(((sq < SAFE_SQ_MIN) & (sq >= 0) | (sq > SAFE_SQ_MAX)) & np.isfinite(x).all(axis=1))
+        redo = np.flatnonzero((sq < SAFE_SQ_MIN) & (sq >= 0) | (sq > SAFE_SQ_MAX))
+        redo = redo[np.isfinite(x[redo]).all(axis=1)]  # (few rows: the finiteness test only where needed)
         if redo.size:
             xr = x[redo]
             s = np.abs(xr).max(axis=1)
@@ -193,7 +194,10 @@ def cross_and_lengths(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndar
         e1 = p1 - p0
         e2 = p2 - p0
         e3 = p2 - p1
-        cr = np.cross(e1, e2)
+        cr = np.empty_like(e1)  # e1 x e2 by columns (np.cross is several times slower on (m, 3) rows)
+        cr[:, 0] = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
+        cr[:, 1] = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
+        cr[:, 2] = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
         lmax2 = np.maximum(
             np.maximum(np.einsum("ij,ij->i", e1, e1), np.einsum("ij,ij->i", e2, e2)),
             np.einsum("ij,ij->i", e3, e3),
