@@ -142,10 +142,12 @@ def test_sigkill_of_compute_takes_its_workers_down(horses, eig_cache, tmp_path):
 def test_sigterm_shuts_compute_down_like_ctrl_c(how, horses, eig_cache, tmp_path):
     store = tmp_path / "t.zarr"
     proc, workers = _start_with_workers(horses, store, eig_cache)
+    os.killpg(proc.pid, signal.SIGSTOP)  # the signal waits for the run, which cannot end first (cached bases)
     if how.startswith("SIGTERM"):
         os.kill(proc.pid, signal.SIGTERM)
     else:  # the terminal sends SIGINT to the whole foreground process group
         os.killpg(proc.pid, signal.SIGINT)
+    os.killpg(proc.pid, signal.SIGCONT)
     try:
         _, err = proc.communicate(timeout=60)
     except subprocess.TimeoutExpired:
@@ -201,13 +203,17 @@ def test_second_writer_is_refused_while_the_first_runs(horses, eig_cache, tmp_pa
     store = tmp_path / "l.zarr"
     first, workers = _start_with_workers(horses, store, eig_cache, "--json")
     try:
-        second = subprocess.run(
-            _cli("compute", horses, "--store", store, "-k", 12, "--overwrite", "--workers", 1, "--quiet"),
-            capture_output=True,
-            text=True,
-            timeout=WAIT,
-            check=False,
-        )
+        os.killpg(first.pid, signal.SIGSTOP)  # paused, it still holds the lock: the second surely meets it
+        try:
+            second = subprocess.run(
+                _cli("compute", horses, "--store", store, "-k", 12, "--overwrite", "--workers", 1, "--quiet"),
+                capture_output=True,
+                text=True,
+                timeout=WAIT,
+                check=False,
+            )
+        finally:
+            os.killpg(first.pid, signal.SIGCONT)
         out, err = first.communicate(timeout=WAIT)
     finally:
         if first.poll() is None:
