@@ -319,7 +319,6 @@ def match(
         return drawn[count]
 
     if options.refine == "discrete":
-        more = options.k_final > options.k_discrete
         C, T = discrete_zoomout(
             C,
             BM,
@@ -328,19 +327,9 @@ def match(
             step=options.discrete_step,
             weights=options.discrete,
             samples=samples(options.samples),
-            final_map=not more,
+            final_map=options.k_final == options.k_discrete,
         )
-        if more:
-            C, T = zoomout(
-                C,
-                BM,
-                BN,
-                options.k_final,
-                step=options.step,
-                conversion=options.conversion,
-                samples=samples(options.zoomout_samples),
-            )
-    elif options.refine == "zoomout":
+    if options.refine == "zoomout" or (options.refine == "discrete" and T is None):  # ZoomOut (on) to k_final
         C, T = zoomout(
             C,
             BM,
