@@ -139,10 +139,11 @@ def test_sigkill_of_compute_takes_its_workers_down(horses, eig_cache, tmp_path):
 
 
 @pytest.mark.parametrize("how", ["SIGTERM to compute", "Ctrl-C in the terminal"])
-def test_sigterm_shuts_compute_down_like_ctrl_c(how, horses, eig_cache, tmp_path):
+def test_sigterm_shuts_compute_down_like_ctrl_c(how, horses, tmp_path):
     store = tmp_path / "t.zarr"
-    proc, workers = _start_with_workers(horses, store, eig_cache)
-    os.killpg(proc.pid, signal.SIGSTOP)  # the signal waits for the run, which cannot end first (cached bases)
+    # a cache of its own: every member solves its basis, so the run is still computing when the signal comes
+    proc, workers = _start_with_workers(horses, store, tmp_path / "cache")
+    os.killpg(proc.pid, signal.SIGSTOP)  # paused while the signal is sent: it arrives while members remain
     if how.startswith("SIGTERM"):
         os.kill(proc.pid, signal.SIGTERM)
     else:  # the terminal sends SIGINT to the whole foreground process group
