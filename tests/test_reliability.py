@@ -58,8 +58,21 @@ def _cli(*args):
     return [sys.executable, "-m", "shapediffs.cli", *map(str, args)]
 
 
+def _as_in_a_terminal():
+    """SIGINT at its default, as for a terminal's foreground job (a shell running the tests in the background
+    passes it on ignored, and Python then never turns it into KeyboardInterrupt)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _popen(args, **kw):
-    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True, **kw)
+    return subprocess.Popen(
+        args,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+        preexec_fn=_as_in_a_terminal,
+        **kw,
+    )
 
 
 def _complete(store):
