@@ -41,7 +41,7 @@ from threadpoolctl import threadpool_limits
 from ..maps import nearest_neighbors
 from .convert import check_fmap, check_lb_basis
 from .refine import zoomout_sizes
-from .sampling import farthest_point_samples, fit_on_samples, sample_vertices
+from .sampling import farthest_point_samples, fit_on_samples, sample_pair
 
 __all__ = ["DiscreteWeights", "discrete_zoomout", "farthest_point_samples"]
 
@@ -123,7 +123,7 @@ def discrete_zoomout(
         Default: orthogonality, bijectivity and proper-map terms, weight 1 each.
     samples : int, pair of int arrays, or None
         Farthest-point samples per mesh, or the sampled vertices ``(of M, of N)``
-        (:func:`~shapediffs.matching.sampling.sample_vertices`): the iterations match samples of one
+        (:func:`~shapediffs.matching.sampling.sample_pair`): the iterations match samples of one
         mesh to samples of the other (the final map is searched over all
         vertices); ``None``: all vertices.
     final_map : bool
@@ -146,14 +146,10 @@ def discrete_zoomout(
     check_lb_basis(source_basis, k_last, "discrete_zoomout: source basis (M)")
     check_lb_basis(target_basis, k_last, "discrete_zoomout: target basis (N)")
     n_M, n_N = source_basis.n_vertices, target_basis.n_vertices
-    sub_M = sample_vertices(source_basis, samples, 0, "discrete_zoomout")
-    sub_N = sample_vertices(target_basis, samples, 1, "discrete_zoomout")
-    if sub_M is None or sub_N is None:
-        sub_M, sub_N = None, None
+    sub_M, sub_N = sample_pair(source_basis, target_basis, samples, "discrete_zoomout") or (None, None)
     area_M = source_basis.operators.mass_diagonal.sum()
     area_N = target_basis.operators.mass_diagonal.sum()
 
-    pts_M, pts_N = sub_M, sub_N
     q_M = np.arange(n_M) if sub_M is None else sub_M
     q_N = np.arange(n_N) if sub_N is None else sub_N
 
@@ -170,8 +166,8 @@ def discrete_zoomout(
     with threadpool_limits(1) if sub_M is not None else contextlib.nullcontext():
         for k_new in sizes:
             lam_M, lam_N = scaled_eigenvalues(k)
-            T21 = _pointwise(C12, C21, source_basis, target_basis, k, w, q_N, pts_M, lam_M, lam_N)
-            T12 = _pointwise(C21, C12, target_basis, source_basis, k, w, q_M, pts_N, lam_N, lam_M)
+            T21 = _pointwise(C12, C21, source_basis, target_basis, k, w, q_N, sub_M, lam_M, lam_N)
+            T12 = _pointwise(C21, C12, target_basis, source_basis, k, w, q_M, sub_N, lam_N, lam_M)
             C12 = fit_on_samples(target_basis, k_new, sub_N, source_basis.eigenvectors[T21, :k_new])
             C21 = fit_on_samples(source_basis, k_new, sub_M, target_basis.eigenvectors[T12, :k_new])
             k = k_new

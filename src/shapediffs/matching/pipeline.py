@@ -42,7 +42,7 @@ from .discrete import DiscreteWeights, discrete_zoomout
 from .fit import FitOptions, fit_fmap
 from .landmarks import check_landmarks
 from .refine import icp, zoomout
-from .sampling import farthest_point_samples
+from .sampling import sample_pair
 
 __all__ = ["DESCRIPTORS", "REFINEMENTS", "MatchOptions", "MatchResult", "match"]
 
@@ -312,10 +312,8 @@ def match(
     drawn = {}  # farthest-point samples per count, drawn once for both stages
 
     def samples(count):
-        if count is None or count >= min(BM.n_vertices, BN.n_vertices):
-            return count  # the refinements then use every vertex
         if count not in drawn:
-            drawn[count] = tuple(farthest_point_samples(b.mesh.vertices, count) for b in (BM, BN))
+            drawn[count] = sample_pair(BM, BN, count, "match")
         return drawn[count]
 
     if options.refine == "discrete":

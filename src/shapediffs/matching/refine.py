@@ -27,7 +27,7 @@ from threadpoolctl import threadpool_limits
 
 from ..maps import nearest_neighbors
 from .convert import check_fmap, check_lb_basis, conversion_embeddings, fmap_to_p2p, p2p_to_fmap
-from .sampling import fit_on_samples, sample_vertices
+from .sampling import fit_on_samples, sample_pair
 
 __all__ = ["icp", "zoomout", "zoomout_sizes"]
 
@@ -105,7 +105,7 @@ def zoomout(
         ``"nn"`` is ZoomOut's and pyfmaps'.
     samples : int, pair of int arrays, or None
         Farthest-point samples per mesh for the iterations, or the sampled
-        vertices ``(of M, of N)`` (:func:`~shapediffs.matching.sampling.sample_vertices`);
+        vertices ``(of M, of N)`` (:func:`~shapediffs.matching.sampling.sample_pair`);
         None: every vertex.
     final_map : bool
         Compute the final pointwise map (else ``T`` is None: for a caller that
@@ -121,10 +121,7 @@ def zoomout(
     k_N, k_M = sizes[-1] if sizes else C.shape
     check_lb_basis(source_basis, k_M, "zoomout: source basis (M)")
     check_lb_basis(target_basis, k_N, "zoomout: target basis (N)")
-    sub_M = sample_vertices(source_basis, samples, 0, "zoomout")
-    sub_N = sample_vertices(target_basis, samples, 1, "zoomout")
-    if sub_M is None or sub_N is None:
-        sub_M = sub_N = None
+    sub_M, sub_N = sample_pair(source_basis, target_basis, samples, "zoomout") or (None, None)
     # the sampled iterations are many small dense products: one BLAS thread is faster
     with threadpool_limits(1) if sub_M is not None else contextlib.nullcontext():
         for i, (k_N, k_M) in enumerate(sizes):

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
-__all__ = ["farthest_point_samples", "fit_on_samples", "sample_vertices"]
+__all__ = ["farthest_point_samples", "fit_on_samples", "sample_pair"]
 
 
 def farthest_point_samples(vertices: np.ndarray, n: int) -> np.ndarray:
@@ -52,39 +52,44 @@ def farthest_point_samples(vertices: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
-def sample_vertices(basis, samples, side: int, what: str) -> np.ndarray | None:
-    """The sampled vertices of ``basis.mesh`` a refinement iterates on (``None``: every vertex).
+def sample_pair(source_basis, target_basis, samples, what: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """The sampled vertices ``(of M, of N)`` a refinement iterates on, or ``None`` for every vertex of both.
 
     Parameters
     ----------
-    basis : LBBasis
+    source_basis, target_basis : LBBasis
+        Bases of ``M`` and ``N``.
     samples : int, pair of int arrays, or None
-        A count of farthest-point samples per mesh (a count of at least the
-        number of vertices means every vertex); or explicit 0-based vertex
-        indices ``(source_samples, target_samples)``, e.g. computed once and
+        A count of farthest-point samples per mesh (a count of at least either
+        mesh's number of vertices means every vertex); or explicit 0-based
+        vertex indices ``(source_samples, target_samples)``, e.g. drawn once and
         shared by two refinements; or None (every vertex).
-    side : {0, 1}
-        Which mesh ``basis`` belongs to: 0 the source ``M``, 1 the target ``N``.
     what : str
         The calling function, named in the error for a bad ``samples``.
     """
     if samples is None:
         return None
+    bases = (source_basis, target_basis)
     if isinstance(samples, tuple):
         if len(samples) != 2:
             raise ValueError(f"{what}: sample vertices must be a pair (source samples, target samples)")
-        idx = np.asarray(samples[side])
-        n = basis.n_vertices
-        if idx.ndim != 1 or idx.dtype.kind not in "iu" or idx.size == 0 or idx.min() < 0 or idx.max() >= n:
-            raise ValueError(f"{what}: sample vertices must be a non-empty array of 0-based indices below {n}")
-        if np.unique(idx).size != idx.size:
-            raise ValueError(f"{what}: sample vertices must be distinct")
-        return idx.astype(np.int64)
+        out = []
+        for basis, given in zip(bases, samples, strict=True):
+            idx = np.asarray(given)
+            n = basis.n_vertices
+            if idx.ndim != 1 or idx.dtype.kind not in "iu" or idx.size == 0 or idx.min() < 0 or idx.max() >= n:
+                raise ValueError(f"{what}: sample vertices must be a non-empty array of 0-based indices below {n}")
+            if np.unique(idx).size != idx.size:
+                raise ValueError(f"{what}: sample vertices must be distinct")
+            out.append(idx.astype(np.int64))
+        return out[0], out[1]
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
         raise ValueError(f"{what}: samples must be a positive integer, a pair of index arrays or None, got {samples!r}")
-    if samples >= basis.n_vertices:
+    if samples >= min(b.n_vertices for b in bases):
         return None
-    return farthest_point_samples(basis.mesh.vertices, samples)
+    return farthest_point_samples(source_basis.mesh.vertices, samples), farthest_point_samples(
+        target_basis.mesh.vertices, samples
+    )
 
 
 def fit_on_samples(basis_to, k_to: int, rows, pulled: np.ndarray) -> np.ndarray:
