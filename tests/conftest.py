@@ -59,3 +59,11 @@ def store_contents(store) -> dict:
 
     walk(root, "")
     return out
+
+
+@pytest.fixture(scope="session")
+def eig_cache(tmp_path_factory):
+    """One eigenpair cache directory for the whole session (compute runs reuse its bases)."""
+    path = tmp_path_factory.getbasetemp() / "eigcache"
+    path.mkdir(exist_ok=True)
+    return path

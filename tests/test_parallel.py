@@ -25,13 +25,6 @@ K = 20
 NAMES = [str(i) for i in range(1, 11)]
 
 
-@pytest.fixture(scope="session")
-def eig_cache(tmp_path_factory):
-    path = tmp_path_factory.getbasetemp() / "eigcache"
-    path.mkdir(exist_ok=True)
-    return path
-
-
 @pytest.fixture(scope="module")
 def horses():
     return shared_data("horse_poses")

@@ -30,13 +30,6 @@ K = 20
 WAIT = 180  # s: the machine may be busy; no test measures time, these only bound the waits
 
 
-@pytest.fixture(scope="session")
-def eig_cache(tmp_path_factory):
-    path = tmp_path_factory.getbasetemp() / "eigcache"
-    path.mkdir(exist_ok=True)
-    return path
-
-
 @pytest.fixture(scope="module")
 def horses():
     return shared_data("horse_poses")
