@@ -239,10 +239,10 @@ def store_runs(name, cfg, folder, tmp):
         out[label] = {
             "total_s": rnd(dt),
             "workers": w,
-            "computed": len(r["computed"]),
-            "member_s_sum": rnd(sum(r["seconds"]["per_shape"].values())),
+            "computed": len(r.computed),
+            "member_s_sum": rnd(sum(r.seconds_per_shape.values())),
         }
-        log(f"{name}: compute_store {label}: {dt:.2f} s ({len(r['computed'])} members)")
+        log(f"{name}: compute_store {label}: {dt:.2f} s ({len(r.computed)} members)")
     out[f"processes_{workers}"]["speedup_vs_serial"] = rnd(
         out["serial"]["total_s"] / out[f"processes_{workers}"]["total_s"]
     )
@@ -376,11 +376,11 @@ def parallel_library(folder, pa, workers, tmp):
         out = compute_store(folder, store, **common, **kw)
         dt = time.perf_counter() - t0
         shutil.rmtree(store, ignore_errors=True)
-        log(f"parallel {label}: {dt:.2f} s ({len(out['computed'])} members)")
+        log(f"parallel {label}: {dt:.2f} s ({len(out.computed)} members)")
         return {
             "total_s": rnd(dt),
-            "computed": len(out["computed"]),
-            "member_s_sum": rnd(sum(out["seconds"]["per_shape"].values())),
+            "computed": len(out.computed),
+            "member_s_sum": rnd(sum(out.seconds_per_shape.values())),
         }
 
     modes["serial"] = one("serial", workers=1)

@@ -139,9 +139,9 @@ def run_set(name, args, log):
             log=log,
         )
         seconds[kind] = round(time.perf_counter() - t0, 2)
-        log(f"{name} {kind}: {len(rep['computed'])} shapes computed in {seconds[kind]:.1f} s")
-        if rep["computed"] != list(rep["names"]) and not args.reuse:
-            log(f"{name} {kind}: reused {rep['reused']} (stale store?); rerun with a clean build/")
+        log(f"{name} {kind}: {len(rep.computed)} shapes computed in {seconds[kind]:.1f} s")
+        if rep.computed != rep.names and not args.reuse:
+            log(f"{name} {kind}: reused {rep.reused} (stale store?); rerun with a clean build/")
         stores[kind] = open_store(store)
     ds = {k: s.differences() for k, s in stores.items()}
     ds["estimate_store"] = stores["estimate"]

@@ -86,7 +86,7 @@ def _store(collection, tmp_path, name="st", **kw):
 def test_store_maps_are_exact_on_shuffled_copies_and_resume(collection, tmp_path):
     folder, truth = collection
     store, rep = _store(collection, tmp_path)
-    assert rep["computed"] == ["a0", "a1", "a2", "a3"]
+    assert rep.computed == ["a0", "a1", "a2", "a3"]
     st = open_store(store)
     assert st.metadata["correspondence"] == "estimate"
     for n in ("a0", "a1", "a2"):
@@ -131,7 +131,7 @@ def test_other_matching_options_invalidate_members(collection, tmp_path):
     rep = compute_store(
         load_source(collection[0], maps="estimate"), store, k=K, workers=1, progress=False, matching=changed
     )
-    assert set(rep["computed"]) >= {"a1", "a2", "a3"}
+    assert set(rep.computed) >= {"a1", "a2", "a3"}
     assert open_store(store).parameters["matching"] == dataclasses.asdict(changed)
 
 
@@ -147,7 +147,7 @@ def _changed_options(opts):
 def test_serial_equals_two_workers(collection, tmp_path):
     s1, _ = _store(collection, tmp_path, "serial", workers=1)
     s2, rep = _store(collection, tmp_path, "two", workers=2)
-    assert rep["computed"] == ["a0", "a1", "a2", "a3"]
+    assert rep.computed == ["a0", "a1", "a2", "a3"]
     a, b = open_store(s1), open_store(s2)
     for n in a.names:
         np.testing.assert_array_equal(a.correspondence(n), b.correspondence(n))
@@ -165,7 +165,7 @@ def test_dask_cluster_equals_serial(collection, tmp_path):
         s2, rep = _store(collection, tmp_path, "dask", scheduler=cluster.scheduler_address)
         with Client(cluster) as client:
             worker_pids = set(client.run(os.getpid).values())
-    assert set(rep["processes"]) <= worker_pids and os.getpid() not in worker_pids
+    assert set(rep.processes) <= worker_pids and os.getpid() not in worker_pids
     a, b = open_store(s1), open_store(s2)
     for n in a.names:
         np.testing.assert_array_equal(a.correspondence(n), b.correspondence(n))
@@ -216,7 +216,7 @@ def test_manifest_estimate_with_landmarks(collection, tmp_path):
     np.testing.assert_array_equal(e.landmarks[:, 0], base_lm)
     np.testing.assert_array_equal(truth["a1"][e.landmarks[:, 1]], e.landmarks[:, 0])  # true pairs
     rep = compute_store(src, tmp_path / "st", k=K, workers=1, progress=False, matching=SMALL)
-    assert rep["computed"] == ["a0", "a1", "a2"]
+    assert rep.computed == ["a0", "a1", "a2"]
     st = open_store(tmp_path / "st")
     for n in ("a1", "a2"):
         np.testing.assert_array_equal(st.correspondence(n), truth[n])
@@ -224,7 +224,7 @@ def test_manifest_estimate_with_landmarks(collection, tmp_path):
     with open(lm / "a2.txt", "a") as fh:
         fh.write("# checked by hand\n")
     rep = compute_store(load_source(p), tmp_path / "st", k=K, workers=1, progress=False, matching=SMALL)
-    assert rep["computed"] == ["a2"] and rep["reused"] == ["a0", "a1"]
+    assert rep.computed == ["a2"] and rep.reused == ["a0", "a1"]
     # a landmark file of another length is an error naming it
     (lm / "a1.txt").write_text("1\n2\n3\n4\n")
     with pytest.raises(SourceError, match="a1.txt.*4 lines, expected 5"):

@@ -35,7 +35,7 @@ def serial_store(horses, eig_cache, tmp_path_factory):
     """The reference: all ten horse poses, serial, in this process."""
     store = tmp_path_factory.mktemp("serial") / "s.zarr"
     rep = compute_store(horses, store, k=K, workers=1, progress=False, cache_dir=eig_cache)
-    assert rep["computed"] == NAMES and rep["processes"] == [os.getpid()]
+    assert rep.computed == NAMES and rep.processes == [os.getpid()]
     return store
 
 
@@ -74,8 +74,8 @@ def test_local_processes_equal_serial(horses, serial_store, eig_cache, tmp_path)
     assert default_workers() == (os.cpu_count() or 1)
     store = tmp_path / "p.zarr"
     rep = compute_store(horses, store, k=K, workers=2, progress=False, cache_dir=eig_cache)
-    assert rep["computed"] == NAMES
-    assert len(rep["processes"]) == 2 and os.getpid() not in rep["processes"]
+    assert rep.computed == NAMES
+    assert len(rep.processes) == 2 and os.getpid() not in rep.processes
     assert_same_store(store, serial_store)
 
 
@@ -147,9 +147,9 @@ def test_killed_run_resumes_and_recomputes_only_missing(horses, serial_store, ei
     done = _complete(store)
     assert 2 <= len(done) < len(NAMES), done
     rep = compute_store(horses, store, k=K, workers=1, progress=False, cache_dir=eig_cache)
-    assert not rep["base_computed"]
-    assert set(rep["reused"]) == done
-    assert rep["computed"] == [n for n in NAMES if n not in done]
+    assert not rep.base_computed
+    assert set(rep.reused) == done
+    assert rep.computed == [n for n in NAMES if n not in done]
     assert_same_store(store, serial_store)
 
 
@@ -186,7 +186,7 @@ def test_killed_worker_fails_cleanly_and_resumes(horses, serial_store, eig_cache
     assert "a worker process died" in err and "re-run the same command to resume" in err
     done = _complete(store)
     rep = compute_store(horses, store, k=K, workers=2, progress=False, cache_dir=eig_cache)
-    assert set(rep["reused"]) == done and set(rep["computed"]) == set(NAMES) - done
+    assert set(rep.reused) == done and set(rep.computed) == set(NAMES) - done
     assert_same_store(store, serial_store)
 
 

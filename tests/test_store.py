@@ -62,7 +62,7 @@ def _chunk_file(store, name, array, group="shapes"):
 def test_layout_metadata_and_api(horses, tmp_path, eig_cache):
     store = tmp_path / "s.zarr"
     rep = _run(horses, store, eig_cache)
-    assert rep["computed"] == NAMES and rep["reused"] == [] and rep["base_computed"]
+    assert rep.computed == NAMES and rep.reused == [] and rep.base_computed
     st = open_store(store)
     meta = st.metadata
     assert meta["format"] == "shapediffs-store" and meta["package_version"]
@@ -111,7 +111,7 @@ def test_layout_metadata_and_api(horses, tmp_path, eig_cache):
     assert all(st.status()[n] is None for n in NAMES)
     # re-running recomputes nothing
     rep = _run(horses, store, eig_cache)
-    assert rep["computed"] == [] and rep["reused"] == NAMES and not rep["base_computed"]
+    assert rep.computed == [] and rep.reused == NAMES and not rep.base_computed
 
 
 def test_truncated_and_corrupted_entries_are_detected_and_recomputed(horses, tmp_path, eig_cache):
@@ -136,8 +136,8 @@ def test_truncated_and_corrupted_entries_are_detected_and_recomputed(horses, tmp
     with pytest.raises(StoreError, match=r"shape '4' .* is corrupted \(checksum mismatch of array 'conformal'\)"):
         st.entry("4")
     rep = _run(horses, store, eig_cache)
-    assert rep["computed"] == ["2", "4"] and rep["reused"] == ["1", "3"]
-    assert set(rep["invalid"]) == {"2", "4"}
+    assert rep.computed == ["2", "4"] and rep.reused == ["1", "3"]
+    assert set(rep.invalid) == {"2", "4"}
     after = _contents(store)
     assert after.keys() == before.keys()
     for key in before:
@@ -146,14 +146,14 @@ def test_truncated_and_corrupted_entries_are_detected_and_recomputed(horses, tmp
     g = zarr.open_group(str(store), path="shapes/3", mode="a")
     del g.attrs["complete"]
     rep = _run(horses, store, eig_cache)
-    assert rep["computed"] == ["3"] and "incomplete" in rep["invalid"]["3"]
+    assert rep.computed == ["3"] and "incomplete" in rep.invalid["3"]
     # a corrupted base is recomputed; the same eigenpairs (cache) keep every member valid
     fb, _ = _chunk_file(store, "base", "eigenvectors", group="")
     fb.write_bytes(fb.read_bytes()[:100])
     with pytest.raises(StoreError, match="base entry"):
         open_store(store).differences()
     rep = _run(horses, store, eig_cache)
-    assert rep["base_computed"] and rep["computed"] == []
+    assert rep.base_computed and rep.computed == []
 
 
 def test_changing_one_input_invalidates_exactly_what_depends_on_it(horses, tmp_path, eig_cache):
@@ -164,27 +164,27 @@ def test_changing_one_input_invalidates_exactly_what_depends_on_it(horses, tmp_p
     m3 = load_mesh(horses / "3.obj")
     save_mesh(m3.copy(vertices=m3.vertices * 1.01), horses / "3.obj")
     rep = _run(horses, store, eig_cache)
-    assert rep["computed"] == ["3"] and rep["reused"] == ["1", "2", "4"] and not rep["base_computed"]
+    assert rep.computed == ["3"] and rep.reused == ["1", "2", "4"] and not rep.base_computed
     new = open_store(store).differences().arrays("area")
     np.testing.assert_allclose(new[2], 1.01**2 * old[2], rtol=1e-9)  # V scales with area
     np.testing.assert_array_equal(new[[0, 1, 3]], old[[0, 1, 3]])
     # k_target only matters for --basis lb: nothing to do
     rep = _run(horses, store, eig_cache, k_target=33)
-    assert rep["computed"] == []
+    assert rep.computed == []
     # k: the base basis and so every member
     rep = _run(horses, store, eig_cache, k=K - 2)
-    assert rep["base_computed"] and rep["computed"] == NAMES
+    assert rep.base_computed and rep.computed == NAMES
     assert open_store(store).differences().basis.size == K - 2
     # the base's file: everything
     m1 = load_mesh(horses / "1.obj")
     save_mesh(m1.copy(vertices=m1.vertices * 1.02), horses / "1.obj")
     rep = _run(horses, store, eig_cache, k=K - 2)
-    assert rep["base_computed"] and rep["computed"] == NAMES
+    assert rep.base_computed and rep.computed == NAMES
     # a new shape is added, a removed one is no longer listed
     shutil.copy(shared_data("horse_poses") / "7.obj", horses / "7.obj")
     (horses / "4.obj").unlink()
     rep = _run(horses, store, eig_cache, k=K - 2)
-    assert rep["computed"] == ["7"] and rep["reused"] == ["1", "2", "3"]
+    assert rep.computed == ["7"] and rep.reused == ["1", "2", "3"]
     assert open_store(store).names == ["1", "2", "3", "7"]
 
 
@@ -202,7 +202,7 @@ def test_other_version_option_or_base_is_refused(horses, tmp_path, eig_cache):
     with pytest.raises(StoreError, match=r"written by shapediffs 0\.0\.1, this is .*--overwrite"):
         _run(horses, store, eig_cache)
     rep = _run(horses, store, eig_cache, overwrite=True)
-    assert rep["computed"] == NAMES
+    assert rep.computed == NAMES
     # a folder that is not a store is never written into, even with --overwrite
     other = tmp_path / "mydata"
     other.mkdir()
@@ -225,7 +225,7 @@ def test_hat_option_and_fsspec_url(tmp_path, eig_cache):
         save_mesh(m, folder / f"{m.name}.off")
     url = "memory://shapediffs-test/hat.zarr"
     rep = compute_store(folder, url, option="hat", workers=1, progress=False)
-    assert rep["computed"] == coll.names
+    assert rep.computed == coll.names
     st = open_store(url)
     ds = st.differences()
     from shapediffs.collection import compute_differences
@@ -234,7 +234,7 @@ def test_hat_option_and_fsspec_url(tmp_path, eig_cache):
     for i in range(len(coll)):
         np.testing.assert_allclose(ds.area[i].dense, ref.area[i].dense, atol=1e-12)
         np.testing.assert_allclose(ds.conformal[i].dense, ref.conformal[i].dense, atol=1e-9)
-    assert compute_store(folder, url, option="hat", workers=1, progress=False)["computed"] == []
+    assert compute_store(folder, url, option="hat", workers=1, progress=False).computed == []
 
 
 def test_group_keys_are_safe_and_unique():

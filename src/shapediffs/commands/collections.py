@@ -156,13 +156,13 @@ def compute(
             )
     from ..collection import option_note
 
-    report["option_note"] = option_note(report["option"], src.correspondence_kind)
+    note = option_note(report.option, src.correspondence_kind)
     if as_json:
-        echo_json(report)
+        echo_json(dict(report.to_dict(), option_note=note))
     elif not quiet:
         click.echo(
-            f"{report['store']}: {len(report['names'])} shapes, base {report['base']!r}, {report['option_note']}; "
-            f"computed {len(report['computed'])}, reused {len(report['reused'])} in {report['seconds']['total']:.1f} s"
+            f"{report.store}: {len(report.names)} shapes, base {report.base!r}, {note}; "
+            f"computed {len(report.computed)}, reused {len(report.reused)} in {report.seconds:.1f} s"
         )
 
 

@@ -36,10 +36,11 @@ once.  Each worker checks that the files it read are the ones hashed in step 1.
 """
 
 from .._workers import BLAS_ENV, default_workers, limit_blas_threads, sigterm_as_interrupt
-from .compute import compute_store
+from .compute import ComputeReport, compute_store
 from .member import compute_member
 
 __all__ = [
+    "ComputeReport",
     "compute_store",
     "compute_member",
     "default_workers",

@@ -12,14 +12,14 @@ import sys
 import time
 import uuid
 import warnings
-from dataclasses import replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from .._workers import default_workers
 from .executors import LocalPool, run_dask, run_local, run_serial
 from .member import faults_by_name, forget_base, rewarn
 
-__all__ = ["compute_store"]
+__all__ = ["ComputeReport", "compute_store"]
 
 
 def _prepare_root(loc, meta_new, overwrite):
@@ -100,101 +100,87 @@ _IDENTITY = (
 )
 
 
-def _up_to_date(loc, meta, bkey, mkeys) -> dict | None:
-    """The run's report if the store already holds a valid entry for every shape (nothing
-    to compute, nothing written), else ``None``."""
-    from .. import store as st
+@dataclass(frozen=True)
+class ComputeReport:
+    """What one :func:`compute_store` run did.
 
-    old = st.read_metadata(loc)
-    if old is None or old.get("status") != "complete" or any(old.get(f) != meta[f] for f in _IDENTITY):
-        return None
-    try:
-        bsum = st.read_entry(loc, "base", bkey)[2]["checksum"]
-        for n, mkey in mkeys.items():
-            if st.read_entry(loc, f"shapes/{meta['keys'][n]}", mkey)[2].get("base_checksum") != bsum:
-                return None
-    except st.InvalidEntry:
-        return None
-    return dict(
-        store=loc,
-        base=meta["base"],
-        names=list(meta["names"]),
-        base_computed=False,
-        computed=[],
-        reused=list(meta["names"]),
-        invalid={},
-        processes=[],
-        seconds=dict(total=0.0, per_shape={}),
-    )
-
-
-def compute_store(
-    source,
-    store,
-    *,
-    options=None,
-    workers: int | None = None,
-    scheduler: str | None = None,
-    progress: bool = True,
-    overwrite: bool = False,
-    log=None,
-    **fields,
-) -> dict:
-    """Compute a collection's differences into a store, resuming a previous run.
-
-    Parameters
+    Attributes
     ----------
-    source : Source or path
-        A :class:`~shapediffs.sources.Source` or a folder / manifest for
-        :func:`~shapediffs.sources.load_source`.
-    store : path or URL
-        The Zarr store (created if missing).
-    options : DifferenceOptions, optional
-        Basis option, sizes, Laplacian, solver and eigenpair cache
-        (:class:`~shapediffs.collection.DifferenceOptions`; default its defaults;
-        option ``"auto"`` is resolved by the source's correspondence kind).
-    **fields
-        Fields of :class:`~shapediffs.collection.DifferenceOptions` replacing
-        those of ``options`` (``option="lb", k=30, cache_dir=...``).
-    workers : int, optional
-        Local processes (default ``os.cpu_count()``; 1: this process).
-    scheduler : str, optional
-        Address of a Dask scheduler (``tcp://host:port``): run there instead.
-    progress : bool
-        Progress bar on stderr.
-    overwrite : bool
-        Discard an existing store of other parameters or version.
-    log : callable, optional
-        Called with one-line messages (the CLI prints them unless ``--quiet``).
-
-    Returns
-    -------
-    dict
-        ``store``, ``base``, ``names``, ``option`` (the basis option used), ``mesh_faults`` (shape
-        name -> the fault its mesh warned about: one :class:`~shapediffs.mesh.MeshWarning`
-        summarises them at the end instead of one per mesh), ``base_computed`` (bool), ``computed``
-        and ``reused`` (names), ``invalid`` (name -> why it was recomputed),
-        ``processes`` (ids of the processes that computed shapes), ``seconds``.
+    store : str
+        The store's location (normalized).
+    base : str
+        The base shape's name.
+    names : list of str
+        Every shape of the collection, in the source's order.
+    option : str
+        The basis option used (``"auto"`` resolved).
+    mesh_faults : dict
+        Shape name -> the fault its mesh warned about (one
+        :class:`~shapediffs.mesh.MeshWarning` summarises them at the end instead of one per mesh).
+    base_computed : bool
+        Whether the base's basis was computed (else read from the store).
+    computed, reused : list of str
+        Members computed by this run, and those whose valid entries were kept (source order).
+    invalid : dict
+        Name -> why its entry was recomputed (missing entries are not listed).
+    processes : list of int
+        Ids of the processes that computed members.
+    seconds : float
+        Wall time of the whole run.
+    seconds_per_shape : dict
+        Name -> seconds its member took, for the members computed.
     """
+
+    store: str
+    base: str
+    names: list[str]
+    option: str
+    mesh_faults: dict[str, str] = field(default_factory=dict)
+    base_computed: bool = False
+    computed: list[str] = field(default_factory=list)
+    reused: list[str] = field(default_factory=list)
+    invalid: dict[str, str] = field(default_factory=dict)
+    processes: list[int] = field(default_factory=list)
+    seconds: float = 0.0
+    seconds_per_shape: dict[str, float] = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """The report as JSON-able data (what ``shapediffs compute --json`` prints)."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """A run's inputs resolved: the source, options, store location, file hashes and entry keys."""
+
+    src: object  # Source
+    opts: object  # DifferenceOptions, option resolved
+    loc: str
+    params: dict
+    estimate: bool
+    run: str
+    hashes: dict  # input file -> SHA-256
+    keys: dict  # shape name -> store group key
+    meta: dict  # the collection's metadata, status "running"
+    bkey: str  # the base entry's key
+    mkeys: dict  # shape name -> its member entry's key
+
+
+def _plan(source, store, options, fields) -> _Plan:
+    """Resolve the source and options, hash every input file and derive the entries' keys."""
     from .. import store as st
     from .._version import __version__
-    from ..collection import DifferenceOptions, base_bases, check_k_target, mesh_warning_summary, resolve_option
-    from ..mesh import MeshWarning
+    from ..collection import DifferenceOptions, check_k_target, resolve_option
     from ..sources import Source, file_sha256, load_source
 
-    log = log or (lambda msg: None)
-    t_start = time.perf_counter()
     src = source if isinstance(source, Source) else load_source(source)
     opts = DifferenceOptions.of(options, **fields)
     opts = replace(opts, option=resolve_option(opts.option, src.correspondence_kind))
-    option = opts.option
-    if option == "lb" and opts.k_target is not None:
+    if opts.option == "lb" and opts.k_target is not None:
         check_k_target(opts.k, opts.k_target)  # before anything is written
-    loc = st.normalize_location(store)
     estimate = src.correspondence_kind == "estimate"
     params = opts.parameters(estimate=estimate)
     src.reset()  # files may have changed since the Source was used
-    run = uuid.uuid4().hex
     hashes = {p: file_sha256(p) for p in src.files}
     keys = {n: st.group_key(n) for n in src.names}
     if len(set(keys.values())) != len(keys):  # pragma: no cover - hash collision
@@ -226,159 +212,263 @@ def compute_store(
         )
         for n in src.names
     }
-    if not overwrite:  # a complete store is only read (so a read-only one works too)
-        report = _up_to_date(loc, meta, bkey, mkeys)
-        if report is not None:
-            log(f"{len(src.names)} shapes: all valid in the store, nothing to do")
-            report.update(option=option, mesh_faults={})
-            report["seconds"]["total"] = round(time.perf_counter() - t_start, 3)
-            return report
-    lock = _writer_lock(loc, log)
+    return _Plan(
+        src=src,
+        opts=opts,
+        loc=st.normalize_location(store),
+        params=params,
+        estimate=estimate,
+        run=uuid.uuid4().hex,
+        hashes=hashes,
+        keys=keys,
+        meta=meta,
+        bkey=bkey,
+        mkeys=mkeys,
+    )
+
+
+def _up_to_date(plan: _Plan) -> bool:
+    """Whether the store already holds a valid entry for every shape (nothing to compute)."""
+    from .. import store as st
+
+    old = st.read_metadata(plan.loc)
+    if old is None or old.get("status") != "complete" or any(old.get(f) != plan.meta[f] for f in _IDENTITY):
+        return False
+    try:
+        bsum = st.read_entry(plan.loc, "base", plan.bkey)[2]["checksum"]
+        for n, mkey in plan.mkeys.items():
+            if st.read_entry(plan.loc, f"shapes/{plan.keys[n]}", mkey)[2].get("base_checksum") != bsum:
+                return False
+    except st.InvalidEntry:
+        return False
+    return True
+
+
+def _base_checksum(plan: _Plan) -> tuple[str | None, str | None]:
+    """The valid base entry's checksum and ``None``, or ``None`` and why the base must be computed."""
+    from .. import store as st
+
+    try:
+        return st.read_entry(plan.loc, "base", plan.bkey)[2]["checksum"], None
+    except st.InvalidEntry as exc:
+        return None, exc.reason
+
+
+def _compute_base(plan: _Plan, why: str, log, faults: dict) -> str:
+    """Compute the base's basis in this process, write its entry and return the entry's checksum.
+
+    The base mesh's :class:`~shapediffs.mesh.MeshWarning` faults are added to ``faults``.
+    """
+    from .. import store as st
+    from ..collection import base_bases
+    from ..mesh import MeshWarning
+
+    src, opts, params = plan.src, plan.opts, plan.params
+    what = "hat" if opts.option == "hat" else f"{opts.k} eigenpairs"
+    if plan.estimate:
+        what += (
+            f"; {params['match_k'][0]} LB eigenpairs for matching"
+            if opts.option == "hat"
+            else f", {max(opts.k, params['match_k'][0])} solved for matching"
+        )
+    log(f"base {src.base!r}: computing its basis ({what})" + ("" if why.startswith("missing") else f" [entry {why}]"))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", MeshWarning)
+        base_mesh = src.mesh(src.base)
+    rewarn([w for w in caught if not issubclass(w.category, MeshWarning)])
+    faults.update(faults_by_name(src, caught))
+    base_file = src.mesh_files[src.base]
+    src.check_unchanged({str(base_file): plan.hashes[base_file]})
+    B, ML = base_bases(base_mesh, opts, estimate=plan.estimate)
+    arrays, attrs = st.base_entry(B, ML)
+    return st.write_entry(plan.loc, "base", arrays, attrs, {"key": plan.bkey})["checksum"]
+
+
+def _pending_members(plan: _Plan, bsum: str) -> tuple[list[dict], list[str], dict]:
+    """The members' tasks still to compute, the names of the valid entries kept, and name -> why
+    an existing entry is recomputed."""
+    from .. import store as st
+
+    tasks, reused, invalid = [], [], {}
+    for n in plan.src.names:
+        path = f"shapes/{plan.keys[n]}"
+        try:
+            rec = st.read_entry(plan.loc, path, plan.mkeys[n])[2]  # verifies the checksum
+            # members are tied to the base entry's content: a recomputed base that is not
+            # bit-identical (e.g. another eigen-solver run) makes them stale
+            why = None if rec.get("base_checksum") == bsum else "computed against another base entry"
+        except st.InvalidEntry as exc:
+            why = exc.reason
+        if why is None:
+            reused.append(n)
+            continue
+        if not why.startswith("missing"):
+            invalid[n] = why
+        tasks.append(
+            dict(
+                store=plan.loc,
+                path=path,
+                name=n,
+                key=plan.mkeys[n],
+                base_key=plan.bkey,
+                base_checksum=bsum,
+                options=plan.opts,
+                run=plan.run,
+                inputs=_inputs_of(plan.src, n, plan.hashes),
+            )
+        )
+    return tasks, reused, invalid
+
+
+def _where(scheduler, n_workers, n_tasks) -> str:
+    if scheduler:
+        return f"Dask scheduler {scheduler}"
+    return "this process" if n_workers == 1 or n_tasks <= 1 else f"{min(n_workers, n_tasks)} local processes"
+
+
+def _run_tasks(plan: _Plan, tasks, *, n_workers, scheduler, pool, progress, faults) -> tuple[list, dict, set]:
+    """Compute the members' tasks on the executor the arguments choose (a progress bar on stderr).
+
+    Returns the names computed (in completion order), name -> seconds and the worker process ids;
+    the members' mesh faults are added to ``faults``.
+    """
+    from tqdm.auto import tqdm
+
+    computed, seconds, pids = [], {}, set()
+    if not tasks:
+        return computed, seconds, pids
+    bar = tqdm(
+        total=len(tasks),
+        unit="shape",
+        desc="maps, differences" if plan.estimate else "differences",
+        disable=not progress,
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
+
+    def done(res):
+        computed.append(res["name"])
+        seconds[res["name"]] = round(res["seconds"], 4)
+        pids.add(res["pid"])
+        faults.update(res.get("mesh_faults", {}))
+        bar.set_postfix_str(res["name"][-24:], refresh=False)
+        bar.update(1)
+
+    try:
+        if scheduler:
+            run_dask(tasks, plan.src, scheduler, done)
+        elif n_workers == 1 or len(tasks) <= 1:
+            run_serial(tasks, plan.src, done)
+        elif pool is not None:
+            pool.run(tasks, done)
+        else:
+            run_local(tasks, plan.src, min(n_workers, len(tasks)), done)
+    finally:
+        bar.close()
+    return computed, seconds, pids
+
+
+def compute_store(
+    source,
+    store,
+    *,
+    options=None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+    overwrite: bool = False,
+    log=None,
+    **fields,
+) -> ComputeReport:
+    """Compute a collection's differences into a store, resuming a previous run.
+
+    Parameters
+    ----------
+    source : Source or path
+        A :class:`~shapediffs.sources.Source` or a folder / manifest for
+        :func:`~shapediffs.sources.load_source`.
+    store : path or URL
+        The Zarr store (created if missing).
+    options : DifferenceOptions, optional
+        Basis option, sizes, Laplacian, solver and eigenpair cache
+        (:class:`~shapediffs.collection.DifferenceOptions`; default its defaults;
+        option ``"auto"`` is resolved by the source's correspondence kind).
+    **fields
+        Fields of :class:`~shapediffs.collection.DifferenceOptions` replacing
+        those of ``options`` (``option="lb", k=30, cache_dir=...``).
+    workers : int, optional
+        Local processes (default ``os.cpu_count()``; 1: this process).
+    scheduler : str, optional
+        Address of a Dask scheduler (``tcp://host:port``): run there instead.
+    progress : bool
+        Progress bar on stderr.
+    overwrite : bool
+        Discard an existing store of other parameters or version.
+    log : callable, optional
+        Called with one-line messages (the CLI prints them unless ``--quiet``).
+
+    Returns
+    -------
+    ComputeReport
+        What was computed, reused and recomputed, by which processes, in how long.
+    """
+    from .. import store as st
+    from ..collection import mesh_warning_summary
+    from ..mesh import MeshWarning
+
+    log = log or (lambda msg: None)
+    t_start = time.perf_counter()
+    plan = _plan(source, store, options, fields)
+    src = plan.src
+    report = ComputeReport(store=plan.loc, base=src.base, names=list(src.names), option=plan.opts.option)
+    if not overwrite and _up_to_date(plan):  # a complete store is only read (so a read-only one works too)
+        log(f"{len(src.names)} shapes: all valid in the store, nothing to do")
+        return replace(report, reused=list(src.names), seconds=round(time.perf_counter() - t_start, 3))
+    lock = _writer_lock(plan.loc, log)
     faults = {}  # shape name -> its mesh's fault (MeshWarning), summarised once at the end
     pool = None
     try:
-        root, _ = _prepare_root(loc, meta, overwrite)
-        root.attrs[st.META] = meta
+        root, _ = _prepare_root(plan.loc, plan.meta, overwrite)
+        root.attrs[st.META] = plan.meta
         n_workers = default_workers() if workers is None else max(1, int(workers))
-        # -- base -------------------------------------------------------------
-        try:
-            bsum = st.read_entry(loc, "base", bkey)[2]["checksum"]
-            why = None
-        except st.InvalidEntry as exc:
-            why = exc.reason
-        base_computed = why is not None
-        if base_computed and not scheduler and n_workers > 1 and len(src.names) > 2:
+        bsum, why = _base_checksum(plan)
+        if why is not None and not scheduler and n_workers > 1 and len(src.names) > 2:
             # a new or invalidated base: its members will almost surely be computed too, so
             # start the workers now, to import while this process solves the base
             pool = LocalPool(src, min(n_workers, len(src.names)))
-        if base_computed:
-            what = "hat" if option == "hat" else f"{opts.k} eigenpairs"
-            if estimate:
-                what += (
-                    f"; {params['match_k'][0]} LB eigenpairs for matching"
-                    if option == "hat"
-                    else f", {max(opts.k, params['match_k'][0])} solved for matching"
-                )
-            log(
-                f"base {src.base!r}: computing its basis ({what})"
-                + ("" if why.startswith("missing") else f" [entry {why}]")
-            )
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always", MeshWarning)
-                base_mesh = src.mesh(src.base)
-            rewarn([w for w in caught if not issubclass(w.category, MeshWarning)])
-            faults.update(faults_by_name(src, caught))
-            src.check_unchanged({str(src.mesh_files[src.base]): hashes[src.mesh_files[src.base]]})
-            B, ML = base_bases(base_mesh, opts, estimate=estimate)
-            arrays, attrs = st.base_entry(B, ML)
-            bsum = st.write_entry(loc, "base", arrays, attrs, {"key": bkey})["checksum"]
+        if why is not None:
+            bsum = _compute_base(plan, why, log, faults)
         forget_base()
-
-        # -- members ----------------------------------------------------------
-        tasks, reused, invalid = [], [], {}
-        for n in src.names:
-            mkey = mkeys[n]
-            path = f"shapes/{keys[n]}"
-            try:
-                rec = st.read_entry(loc, path, mkey)[2]  # verifies the checksum
-                # members are tied to the base entry's content: a recomputed base that is not
-                # bit-identical (e.g. another eigen-solver run) makes them stale
-                why = None if rec.get("base_checksum") == bsum else "computed against another base entry"
-            except st.InvalidEntry as exc:
-                why = exc.reason
-            if why is None:
-                reused.append(n)
-                continue
-            if not why.startswith("missing"):
-                invalid[n] = why
-            tasks.append(
-                dict(
-                    store=loc,
-                    path=path,
-                    name=n,
-                    key=mkey,
-                    base_key=bkey,
-                    base_checksum=bsum,
-                    options=opts,
-                    run=run,
-                    inputs=_inputs_of(src, n, hashes),
-                )
-            )
-        where = (
-            f"Dask scheduler {scheduler}"
-            if scheduler
-            else "this process"
-            if n_workers == 1 or len(tasks) <= 1
-            else f"{min(n_workers, len(tasks))} local processes"
-        )
+        tasks, reused, invalid = _pending_members(plan, bsum)
+        listed = f"{', '.join(list(invalid)[:3])}{'...' if len(invalid) > 3 else ''}"
         log(
-            f"{len(src.names)} shapes: {len(reused)} valid in the store, computing {len(tasks)} on {where}"
-            + (
-                f" ({len(invalid)} invalid: {', '.join(list(invalid)[:3])}{'...' if len(invalid) > 3 else ''})"
-                if invalid
-                else ""
-            )
+            f"{len(src.names)} shapes: {len(reused)} valid in the store, computing {len(tasks)} on "
+            f"{_where(scheduler, n_workers, len(tasks))}" + (f" ({len(invalid)} invalid: {listed})" if invalid else "")
         )
-        computed, seconds, pids = [], {}, set()
-        if tasks:
-            from tqdm.auto import tqdm
-
-            bar = tqdm(
-                total=len(tasks),
-                unit="shape",
-                desc="maps, differences" if estimate else "differences",
-                disable=not progress,
-                file=sys.stderr,
-                dynamic_ncols=True,
-            )
-
-            def done(res):
-                computed.append(res["name"])
-                seconds[res["name"]] = round(res["seconds"], 4)
-                pids.add(res["pid"])
-                faults.update(res.get("mesh_faults", {}))
-                bar.set_postfix_str(res["name"][-24:], refresh=False)
-                bar.update(1)
-
-            try:
-                if scheduler:
-                    run_dask(tasks, src, scheduler, done)
-                elif n_workers == 1 or len(tasks) <= 1:
-                    run_serial(tasks, src, done)
-                elif pool is not None:
-                    pool.run(tasks, done)
-                else:
-                    run_local(tasks, src, min(n_workers, len(tasks)), done)
-            finally:
-                bar.close()
+        computed, seconds, pids = _run_tasks(
+            plan, tasks, n_workers=n_workers, scheduler=scheduler, pool=pool, progress=progress, faults=faults
+        )
         order = {n: i for i, n in enumerate(src.names)}
         computed.sort(key=order.get)
         faults = {n: faults[n] for n in sorted(faults, key=order.get)}
         if faults:
             warnings.warn(
-                mesh_warning_summary(faults, len(src.names), opts.laplacian, where=str(src.path)),
+                mesh_warning_summary(faults, len(src.names), plan.opts.laplacian, where=str(src.path)),
                 MeshWarning,
                 stacklevel=2,
             )
-        meta = dict(
-            meta,
-            status="complete",
-            updated=st.now(),
-            last_run=dict(computed=len(computed), reused=len(reused), base_computed=base_computed),
-        )
-        root.attrs[st.META] = meta
-        return dict(
-            store=loc,
-            base=src.base,
-            names=list(src.names),
-            option=option,
+        last_run = dict(computed=len(computed), reused=len(reused), base_computed=why is not None)
+        root.attrs[st.META] = dict(plan.meta, status="complete", updated=st.now(), last_run=last_run)
+        return replace(
+            report,
             mesh_faults=faults,
-            base_computed=base_computed,
+            base_computed=why is not None,
             computed=computed,
             reused=reused,
             invalid=invalid,
             processes=sorted(pids),
-            seconds=dict(total=round(time.perf_counter() - t_start, 3), per_shape=seconds),
+            seconds=round(time.perf_counter() - t_start, 3),
+            seconds_per_shape=seconds,
         )
     finally:
         if pool is not None:
