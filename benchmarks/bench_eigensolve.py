@@ -1,10 +1,11 @@
-"""Micro-benchmark of shapediffs.eigensolve: eigsh (ARPACK) vs the filtered block
-Krylov method vs spectrum slicing (band-wise shift-invert ARPACK), plus the
-krylov floor (one factorisation + the triangular solves the krylov path
-performed) and the method ``auto`` picks.
+"""Micro-benchmark of shapediffs.eigensolve against what a user would write: scipy's eigsh
+(ARPACK) in shift-invert mode with a cholespy (CHOLMOD) factor of ``W - sigma A`` as its
+operator (the honest baseline), and plain eigsh on scipy's SuperLU (what pyfmaps runs); beside
+them the filtered block Krylov method, the method ``auto`` picks (timed as shipped) and the
+krylov floor (one factorisation + the triangular solves the krylov path performed).
 
     python benchmarks/bench_eigensolve.py [--out benchmarks/results/eigensolve.json]
-        [--ks 64,192,200] [--repeat 3] [--blas-threads 1] [--quick]
+        [--ks 32,48,64,128,192] [--repeat 3] [--blas-threads 1] [--quick]
 
 Meshes: a randomly perturbed torus at n ~ 6.5K and ~ 14K (trimesh), and FAUST
 tr_reg_000 (n = 5K) when /work/shared/data/FAUST_r5k_BCICP is present.
@@ -24,16 +25,18 @@ import sys
 import tempfile
 import time
 
+import cholespy
 import numpy as np
 import scipy
 import scipy.sparse as sp
+import scipy.sparse.linalg as sla
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "src"))
 
 from shapediffs import eigensolve as es  # noqa: E402
 from shapediffs.eigensolve.factor import SPDSolver  # noqa: E402
-from shapediffs.eigensolve.solve import auto_choice  # noqa: E402
+from shapediffs.eigensolve.pencil import norm_estimate  # noqa: E402
 
 FAUST = "/work/shared/data/FAUST_r5k_BCICP/tr_reg_000.off"
 
@@ -72,16 +75,55 @@ def meshes(quick=False):
     return out
 
 
-METHODS = ("eigsh", "krylov", "slice")
+def eigsh_superlu(W, A, k):
+    """scipy's eigsh, shift-invert at a tiny negative shift, on its own SuperLU factorisation."""
+    sigma = -1e-8 * norm_estimate(W, A.diagonal())
+    v0 = np.random.default_rng(0).standard_normal(W.shape[0])
+    return sla.eigsh(W.tocsc(), k, M=A.tocsc(), sigma=sigma, which="LM", v0=v0)
+
+
+def eigsh_cholespy(W, A, k):
+    """What a user would write: eigsh with a cholespy factor of ``W - sigma A`` as ``OPinv``."""
+    n = W.shape[0]
+    sigma = -1e-8 * norm_estimate(W, A.diagonal())
+    M = sp.csr_matrix(W - sigma * A)
+    ch = cholespy.CholeskySolverD(
+        n, M.indptr.astype(np.int32), M.indices.astype(np.int32), M.data.astype(np.float64), cholespy.MatrixType.CSR
+    )
+
+    def solve(b):
+        b = np.ascontiguousarray(b, dtype=np.float64)
+        x = np.empty_like(b)
+        ch.solve(b, x)
+        return x
+
+    op = sla.LinearOperator((n, n), matvec=solve, dtype=float)
+    v0 = np.random.default_rng(0).standard_normal(n)
+    return sla.eigsh(W, k, M=A, sigma=sigma, which="LM", OPinv=op, v0=v0)
+
+
+def as_result(lam_X):
+    lam, X = lam_X
+    order = np.argsort(lam)
+    return es.EigenResult(eigenvalues=lam[order], eigenvectors=X[:, order], method="scipy", residual=np.nan)
+
+
+#: name -> the call timed (results: an EigenResult)
+METHODS = {
+    "eigsh_superlu": lambda W, A, k: as_result(eigsh_superlu(W, A, k)),
+    "eigsh_cholespy": lambda W, A, k: as_result(eigsh_cholespy(W, A, k)),
+    "krylov": lambda W, A, k: es.eigs_laplacian(W, A, k, solver="krylov"),
+    "auto": lambda W, A, k: es.eigs_laplacian(W, A, k),
+}
 
 
 def interleaved(W, A, k, repeat):
     """Best time and result of each method, methods interleaved per round."""
     best = {m: (np.inf, None) for m in METHODS}
     for _ in range(repeat):
-        for m in METHODS:
+        for m, fn in METHODS.items():
             t0 = time.perf_counter()
-            r = es.eigs_laplacian(W, A, k, solver=m)
+            r = fn(W, A, k)
             dt = time.perf_counter() - t0
             if dt < best[m][0]:
                 best[m] = (dt, r)
@@ -163,7 +205,7 @@ def atomic_write_json(path, obj):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=os.path.join(HERE, "results", "eigensolve.json"))
-    ap.add_argument("--ks", default="64,192,200")
+    ap.add_argument("--ks", default="32,48,64,128,192")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--blas-threads", type=int, default=1)
     ap.add_argument("--quick", action="store_true", help="one small mesh only")
@@ -189,50 +231,39 @@ def main(argv=None):
             n = W.shape[0]
             for k in ks:
                 best = interleaved(W, A, k, args.repeat)
-                (t_ref, ref), (t_kr, kr), (t_sl, sl) = (best[m] for m in METHODS)
+                t = {m: best[m][0] for m in METHODS}
+                ref, kr, auto = best["eigsh_superlu"][1], best["krylov"][1], best["auto"][1]
                 t_fl, backend = floor_time(W, A, kr, args.repeat)
                 eig, sub = compare(kr, ref, A)
-                eig_sl, sub_sl = compare(sl, ref, A)
-                auto = auto_choice(n, k)
-                times = dict(eigsh=t_ref, krylov=t_kr, slice=t_sl)
+                eig_auto, sub_auto = compare(auto, ref, A)
                 row = dict(
                     mesh=name,
                     n=n,
                     k=k,
-                    eigsh_s=t_ref,
-                    krylov_s=t_kr,
-                    slice_s=t_sl,
+                    **{f"{m}_s": v for m, v in t.items()},
                     floor_s=t_fl,
-                    speedup=t_ref / t_kr,
-                    slice_speedup=t_ref / t_sl,
-                    fastest=min(times, key=times.get),
-                    auto=auto,
+                    auto_over_baseline=t["auto"] / t["eigsh_cholespy"],
+                    fastest=min(t, key=t.get),
+                    auto_method=auto.method,
                     krylov_method=kr.method,
-                    slice_method=sl.method,
                     certified=bool(kr.info.get("certified")),
-                    slice_certified=bool(sl.info.get("certified")),
                     eig_err_rel=eig,
                     subspace_sin=sub,
-                    slice_eig_err_rel=eig_sl,
-                    slice_subspace_sin=sub_sl,
-                    residual_eigsh=ref.residual,
+                    auto_eig_err_rel=eig_auto,
+                    auto_subspace_sin=sub_auto,
                     residual_krylov=kr.residual,
-                    residual_slice=sl.residual,
+                    residual_auto=auto.residual,
                     n_solves=kr.info.get("n_solves"),
                     degree=kr.info.get("degree"),
                     basis_dim=kr.info.get("basis_dim"),
-                    slice_n_solves=sl.info.get("n_solves"),
-                    slice_bands=sl.info.get("n_bands"),
-                    slice_n_factorizations=sl.info.get("n_factorizations"),
                     stages=kr.info.get("seconds"),
-                    slice_stages=sl.info.get("seconds"),
                     cholesky_backend=backend,
                 )
                 rows.append(row)
                 print(
-                    f"{name} k={k}: eigsh {t_ref:.2f}s krylov {t_kr:.2f}s "
-                    f"slice {t_sl:.2f}s (x{t_ref / t_kr:.1f} / x{t_ref / t_sl:.1f}) "
-                    f"floor {t_fl:.2f}s auto={auto}",
+                    f"{name} k={k}: eigsh+SuperLU {t['eigsh_superlu']:.2f}s eigsh+cholespy {t['eigsh_cholespy']:.2f}s "
+                    f"krylov {t['krylov']:.2f}s auto ({auto.method}) {t['auto']:.2f}s "
+                    f"(auto / eigsh+cholespy {row['auto_over_baseline']:.2f}) floor {t_fl:.2f}s",
                     flush=True,
                 )
     out = dict(
@@ -255,20 +286,16 @@ def main(argv=None):
     atomic_write_json(args.out, out)
     print()
     print(
-        "| mesh | n | k | eigsh s | krylov s | slice s | fastest | auto | krylov x | slice x "
-        "| floor s | solves kr/sl | bands | eig err kr/sl | sin kr/sl | cert kr/sl |"
+        "| mesh | n | k | eigsh+SuperLU s | eigsh+cholespy s | krylov s | auto s | auto runs "
+        "| auto / eigsh+cholespy | floor s | eig err kr/auto | sin kr/auto | krylov certified |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-    yn = lambda b: "yes" if b else "no"  # noqa: E731
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(
-            f"| {r['mesh']} | {r['n']} | {r['k']} | {r['eigsh_s']:.2f} | {r['krylov_s']:.2f} | "
-            f"{r['slice_s']:.2f} | {r['fastest']} | {r['auto']} | {r['speedup']:.1f}x | "
-            f"{r['slice_speedup']:.1f}x | {r['floor_s']:.2f} | "
-            f"{r['n_solves']}/{r['slice_n_solves']} | {r['slice_bands']} | "
-            f"{r['eig_err_rel']:.0e}/{r['slice_eig_err_rel']:.0e} | "
-            f"{r['subspace_sin']:.0e}/{r['slice_subspace_sin']:.0e} | "
-            f"{yn(r['certified'])}/{yn(r['slice_certified'])} |"
+            f"| {r['mesh']} | {r['n']} | {r['k']} | {r['eigsh_superlu_s']:.2f} | {r['eigsh_cholespy_s']:.2f} | "
+            f"{r['krylov_s']:.2f} | {r['auto_s']:.2f} | {r['auto_method']} | {r['auto_over_baseline']:.2f} | "
+            f"{r['floor_s']:.2f} | {r['eig_err_rel']:.0e}/{r['auto_eig_err_rel']:.0e} | "
+            f"{r['subspace_sin']:.0e}/{r['auto_subspace_sin']:.0e} | {'yes' if r['certified'] else 'no'} |"
         )
     print(f"\nwritten {args.out}")
 

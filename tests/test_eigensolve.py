@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import scipy.linalg as la
 import scipy.sparse as sp
+import scipy.sparse.linalg as sla
 
 trimesh = pytest.importorskip("trimesh")
 threadpoolctl = pytest.importorskip("threadpoolctl")
@@ -168,9 +169,14 @@ _REF = {}
 
 
 def _ref(W, A, k):
+    """The oracle: scipy's eigsh in shift-invert mode on its own SuperLU factorisation."""
     key = (id(A), k)
     if key not in _REF:
-        _REF[key] = eigs_laplacian(W, A, k, solver="eigsh")
+        sigma = -1e-8 * abs(W).sum(axis=1).max() / A.diagonal().min()
+        v0 = np.random.default_rng(0).standard_normal(W.shape[0])
+        lam, X = sla.eigsh(W.tocsc(), k, M=A.tocsc(), sigma=sigma, which="LM", v0=v0)
+        order = np.argsort(lam)
+        _REF[key] = EigenResult(eigenvalues=lam[order], eigenvectors=X[:, order], method="scipy", residual=np.nan)
     return _REF[key]
 
 
@@ -181,7 +187,7 @@ def _ref(W, A, k):
 
 def test_reference_path_is_sane(sphere):
     W, A = sphere
-    ref = _ref(W, A, 30)
+    ref = eigs_laplacian(W, A, 30, solver="eigsh")
     assert ref.method == "eigsh"
     assert ref.eigenvalues[0] == 0.0
     # exact sphere: l(l+1) multiplets 1, 3, 5, 7, ... (R = 1)
@@ -348,161 +354,58 @@ def test_superlu_fallback_when_cholesky_fails(monkeypatch):
     _assert_matches(res, eigs_laplacian(W, A, 20, solver="eigsh"), A, 20)
 
 
-# ---------------------------------------------------------------------------
-# spectrum slicing
-# ---------------------------------------------------------------------------
-
-
-def _assert_slice_consistent(res, k):
-    """Band bookkeeping: every accepted band's inertia count matches."""
-    info = res.info
-    assert res.method == "slice"
-    assert info["certified"] is True
-    cert = info["certificate"]
-    assert cert["passed"] and cert["count"] == cert["expected"] >= k
-    done = 0
-    for b in info["slice_bands"]:
-        if "accepted" in b and b["count"] == b["expected"]:
-            assert b["expected"] == done + b["accepted"]
-            done = b["count"]
-    assert done == cert["count"]
-    assert info["n_bands"] >= 1 and info["n_solves"] > 0
-
-
-@pytest.mark.parametrize("k", [30, 100])
-def test_slice_sphere_repeated(sphere, k):
-    W, A = sphere
-    res = eigs_laplacian(W, A, k, solver="slice")
-    _assert_slice_consistent(res, k)
-    assert res.residual <= 1e-10
-    assert res.eigenvalues[0] == 0.0
-    _assert_matches(res, _ref(W, A, k), A, k)
-
-
-def test_slice_sphere_small_bands_clusters(sphere, monkeypatch):
-    """Many narrow bands: every edge must land in a gap between multiplets."""
-    from shapediffs.eigensolve import slicing
-
-    W, A = sphere
-    monkeypatch.setattr(slicing, "SLICE_BAND", 12)
-    monkeypatch.setattr(slicing, "SLICE_LOOKAHEAD", 4)
-    res = eigs_laplacian(W, A, 100, solver="slice")
-    _assert_slice_consistent(res, 100)
-    assert res.info["n_bands"] >= 6
-    ref = _ref(W, A, 100)
-    lam = ref.eigenvalues
-    scale = lam[-1]
-    for b in res.info["slice_bands"][:-1]:
-        if "edge" in b and b["count"] == b["expected"] and b["count"] < 100:
-            j = b["count"]  # lam[j-1] < edge < lam[j], and not inside a cluster
-            assert lam[j - 1] < b["edge"] < lam[j]
-            assert lam[j] - lam[j - 1] > 1e-6 * scale
-    _assert_matches(res, ref, A, 100)
-
-
-def test_slice_bumpy_and_torus(bumpy, torus):
-    for (W, A), k in ((bumpy, 100), (torus, 64)):
-        res = eigs_laplacian(W, A, k, solver="slice")
-        _assert_slice_consistent(res, k)
-        _assert_matches(res, _ref(W, A, k), A, k)
-
-
-def test_slice_small_k(bumpy):
-    W, A = bumpy
-    for k in (2, 5):
-        res = eigs_laplacian(W, A, k, solver="slice")
-        _assert_slice_consistent(res, k)
-        _assert_matches(res, eigs_laplacian(W, A, k, solver="eigsh"), A, k)
-    res = eigs_laplacian(W, A, 1, solver="slice")  # the constant mode alone
-    _assert_slice_consistent(res, 1)
-    lam2 = _ref(W, A, 30).eigenvalues[1]
-    assert abs(res.eigenvalues[0]) < 1e-8 * lam2
-    _assert_orthonormal(res, A)
-    x = res.eigenvectors[:, 0]
-    assert np.ptp(x) < 1e-6 * np.abs(x).max()
-
-
-def test_slice_disconnected_two_zero_modes():
-    a = trimesh.creation.icosphere(subdivisions=3)
-    b = trimesh.creation.icosphere(subdivisions=3, radius=0.7)
-    V = np.vstack([a.vertices, b.vertices + [3.0, 0, 0]])
-    F = np.vstack([a.faces, b.faces + len(a.vertices)])
-    W, A = _problem(*_cot_mass(V, F))
-    res = eigs_laplacian(W, A, 40, solver="slice")
-    _assert_slice_consistent(res, 40)
-    assert np.count_nonzero(res.eigenvalues == 0.0) == 2
-    assert res.eigenvalues[2] > 0
-    _assert_matches(res, _ref(W, A, 40), A, 40)
-
-
-@pytest.mark.slow
-def test_slice_faust_k200(faust):
-    W, A = faust
-    res = eigs_laplacian(W, A, 200, solver="slice")
-    _assert_slice_consistent(res, 200)
-    assert res.info["n_bands"] >= 3
-    _assert_matches(res, _ref(W, A, 200), A, 200)
-
-
-def test_slice_pure_scipy_backends(monkeypatch):
-    """Without cholespy/qdldl: SuperLU for the SPD band, the shifted solves and
-    the inertia counts."""
-    _cholespy_fails(monkeypatch)
-    W, A = _problem(*_bumpy_sphere(3, seed=11))
-    res = eigs_laplacian(W, A, 60, solver="slice")
-    _assert_slice_consistent(res, 60)
-    assert res.info["cholesky_backend"] == "splu"
-    assert res.info["n_bands"] >= 2
-    _assert_matches(res, eigs_laplacian(W, A, 60, solver="eigsh"), A, 60)
-
-
-def test_slice_iterative_refinement(bumpy, monkeypatch):
-    """The refined shifted solves (used when an LDL^T has a large backward
-    error) give the same pairs, at about twice the solves."""
-    import functools
-
-    from shapediffs.eigensolve import slicing, solve
-
-    W, A = bumpy
-    plain = eigs_laplacian(W, A, 60, solver="slice")
-    monkeypatch.setattr(solve, "slice_solve", functools.partial(slicing.slice_solve, force_refine=True))
-    res = eigs_laplacian(W, A, 60, solver="slice")
-    _assert_slice_consistent(res, 60)
-    assert res.info["n_bands"] >= 2
-    assert res.info["n_solves"] > plain.info["n_solves"]
-    _assert_matches(res, _ref(W, A, 60), A, 60)
-
-
 def test_auto_picks_by_n_and_k(sphere):
     from shapediffs.eigensolve import solve as es
 
     assert es.auto_choice(1000, 30) == "dense"
     assert es.auto_choice(5000, 2000) == "dense"
-    assert es.auto_choice(6500, 32) == "slice"
+    assert es.auto_choice(6500, 32) == "eigsh"
     assert es.auto_choice(6500, 64) == "krylov"
     assert es.auto_choice(6500, 200) == "krylov"
     assert es.auto_choice(6500, 64, warm=True) == "krylov"
     W, A = sphere
     res = eigs_laplacian(W, A, 30)  # n = 2562
-    assert res.method == "slice" and res.info["requested"] == "auto"
+    assert res.method == "eigsh" and res.info["requested"] == "auto"
+    assert res.info["cholesky_backend"] == "cholespy"
+    assert res.residual <= 1e-10
+    _assert_matches(res, _ref(W, A, 30), A, 30)
 
 
-def test_slice_wrong_count_falls_back(bumpy, monkeypatch):
-    """A band whose inertia count disagrees is retried, then eigsh takes over."""
-    from shapediffs.eigensolve import factor
+def test_eigsh_matches_scipy_superlu(bumpy):
+    """The eigsh path (cholespy shift-invert) gives scipy's own eigsh pairs (SuperLU), to the
+    same tolerance, also when cholespy is unavailable for the matrix."""
+    W, A = bumpy
+    ref = _ref(W, A, 40)
+    res = eigs_laplacian(W, A, 40, solver="eigsh")
+    assert res.method == "eigsh" and res.info["cholesky_backend"] == "cholespy"
+    assert res.residual <= 1e-10
+    _assert_matches(res, ref, A, 40)
+
+
+def test_eigsh_without_cholespy(monkeypatch):
+    _cholespy_fails(monkeypatch)
+    W, A = _problem(*_bumpy_sphere(3, seed=11))
+    res = eigs_laplacian(W, A, 20, solver="eigsh")
+    assert res.info["cholesky_backend"] == "splu"
+    _assert_matches(res, _ref(W, A, 20), A, 20)
+
+
+def test_auto_eigsh_falls_back_to_krylov(bumpy, monkeypatch):
+    """An eigsh result above the tolerance is not returned by "auto": the krylov path runs."""
+    from shapediffs.eigensolve import solve as es
 
     W, A = bumpy
-    orig = factor.ShiftedLDL.factor
+    orig = es.solve_eigsh
 
-    def bad(self, tau, rng, slot):
-        cnt, eps, solve = orig(self, tau, rng, slot)
-        return (None if cnt is None else cnt + 1), eps, solve
+    def noisy(*args):
+        lam, X, backend = orig(*args)
+        return lam, X + 1e-4 * np.random.default_rng(0).standard_normal(X.shape), backend
 
-    monkeypatch.setattr(factor.ShiftedLDL, "factor", bad)
-    with pytest.warns(RuntimeWarning, match="slice path failed"):
-        res = eigs_laplacian(W, A, 30, solver="slice")
-    assert res.method == "eigsh(fallback)"
-    assert "slice failed" in res.info["fallback"]
+    monkeypatch.setattr(es, "solve_eigsh", noisy)
+    with pytest.warns(RuntimeWarning, match="eigsh failed"):
+        res = eigs_laplacian(W, A, 30)
+    assert res.method == "krylov" and res.info["certified"]
+    assert "residual" in res.info["eigsh_failure"]
     _assert_matches(res, _ref(W, A, 30), A, 30)
 
 

@@ -21,7 +21,7 @@ class EigenResult:
     eigenvalues : (k,) array, ascending (values below ``tol * max|lam|`` set to 0)
     eigenvectors : (n, k) array, ``A``-orthonormal columns
     method : str
-        The path that produced them (``"slice"``, ``"krylov"``, ``"eigsh(fallback)"``, ...).
+        The path that produced them (``"eigsh"``, ``"krylov"``, ``"eigsh(fallback)"``, ...).
     residual : float
         ``max_i ||W v_i - lam_i A v_i||_{A^-1} / max(|lam_k|, tiny)`` (docs/eigensolver.md).
     info : dict

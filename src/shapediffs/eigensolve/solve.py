@@ -1,18 +1,19 @@
-"""The entry point :func:`eigs_laplacian`: method choice, reference paths, acceptance."""
+"""The entry point :func:`eigs_laplacian`: method choice, the direct paths, the krylov path and acceptance."""
 
 from __future__ import annotations
 
 import math
 import time
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as la
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
-from .._deprecation import renamed_argument
 from .certificate import certify_inertia, cluster_end
+from .factor import SPDSolver
 from .krylov import krylov_solve, warm_krylov
 from .pencil import (
     EPS,
@@ -23,21 +24,29 @@ from .pencil import (
     orthonormalize,
     rayleigh_ritz,
 )
-from .result import finish
-from .slicing import slice_solve
+from .result import EigenResult, finish
 
-SLICE_AUTO_MAX_K = 48  # "auto" picks slice for k below this, krylov above
+#: ``"auto"`` runs eigsh (cholespy shift-invert) for k below this, krylov from it
+#: (the crossover measured by benchmarks/bench_eigensolve.py, docs/eigensolver.md)
+EIGSH_AUTO_MAX_K = 48
+
+METHODS = ("auto", "krylov", "eigsh", "dense")
 
 
 def solve_eigsh(W, d, k, seed, normC):
-    """The reference: ARPACK shift-invert at ``sigma = -1e-8 ||C||``; ``(lam, X)`` ascending."""
+    """ARPACK shift-invert at ``sigma = -1e-8 ||C||``, ``W - sigma A`` factored once by cholespy.
+
+    Returns ``(lam, X, backend)``: eigenvalues ascending, ``(n, k)`` eigenvectors, and the
+    factorisation used (``"cholespy"``, or ``"splu"`` where cholespy refuses the matrix).
+    """
     n = W.shape[0]
     sigma = -1e-8 * normC
-    rng = np.random.default_rng(seed)
-    v0 = rng.standard_normal(n)
-    ev, V = sla.eigsh(W.tocsc(), k, M=sp.diags(d).tocsc(), sigma=sigma, which="LM", v0=v0)
+    solver = SPDSolver((W - sigma * sp.diags(d)).tocsr())
+    op = sla.LinearOperator((n, n), matvec=solver.solve, dtype=float)
+    v0 = np.random.default_rng(seed).standard_normal(n)
+    ev, V = sla.eigsh(W, k, M=sp.diags(d).tocsr(), sigma=sigma, which="LM", OPinv=op, v0=v0)
     order = np.argsort(ev)
-    return ev[order], V[:, order]
+    return ev[order], V[:, order], solver.backend
 
 
 def solve_dense(W, d, k):
@@ -55,13 +64,35 @@ def auto_choice(n, k, warm=False):
         return "dense"
     if warm:  # only the krylov path uses a warm start
         return "krylov"
-    # crossover measured by benchmarks/bench_eigensolve.py (docs/eigensolver.md)
-    return "slice" if k < SLICE_AUTO_MAX_K else "krylov"
+    return "eigsh" if k < EIGSH_AUTO_MAX_K else "krylov"
 
 
-def eigs_laplacian(
-    W, A, k, *, solver="auto", tol=1e-10, warm_start=None, seed=0, certify=None, blas_threads=1, method=None
-):
+@dataclass
+class _Problem:
+    """One call's pencil, its settings and the diagnostics the paths record (``info``)."""
+
+    W: sp.csr_matrix
+    d: np.ndarray
+    k: int
+    P: Pencil
+    normC: float
+    tol: float
+    seed: int
+    certify: bool | None
+    timer: Timer
+    info: dict
+    t_start: float
+    rng: np.random.Generator
+
+    def tol_effective(self, lamk):
+        """``tol``, raised to the round-off floor ``1e3 eps ||C|| / lam_k`` where that is larger."""
+        return max(self.tol, 1e3 * EPS * self.normC / max(lamk, np.finfo(float).tiny))
+
+    def finish(self, th, Y, res, label):
+        return finish(th, Y, res, self.k, self.P, label, self.info, self.timer, self.t_start, self.tol)
+
+
+def eigs_laplacian(W, A, k, *, solver="auto", tol=1e-10, warm_start=None, seed=0, certify=None, blas_threads=1):
     """The ``k`` smallest eigenpairs of ``W phi = lam A phi`` (docs/eigensolver.md).
 
     Parameters
@@ -70,7 +101,7 @@ def eigs_laplacian(
     A : (n, n) sparse diagonal positive matrix (or its diagonal as an array).
     k : int
         Number of eigenpairs, ``1 <= k < n``.
-    solver : {"auto", "slice", "krylov", "eigsh", "dense"}
+    solver : {"auto", "krylov", "eigsh", "dense"}
         The method (docs/eigensolver.md); :attr:`EigenResult.method` says which ran.
     tol : float
         Relative residual target (definition in docs/eigensolver.md).
@@ -80,35 +111,33 @@ def eigs_laplacian(
         Seed of the random starting blocks (results are deterministic).
     certify : bool, optional
         Run the inertia completeness certificate.  Default: True for the
-        krylov and slice paths (where it is part of the method), False for
-        eigsh/dense.  ``certify=False`` lets slice accept an uncertified result.
+        krylov path (where it is part of the method), False for eigsh/dense.
     blas_threads : int or None
-        Cap on BLAS threads while the krylov and slice paths run (``None``:
-        leave BLAS alone); their dense work is in blocks of 16-64 columns,
-        where threads cost more than they give.
-    method : str, optional
-        Deprecated name of ``solver``.
+        Cap on BLAS threads while the krylov path runs (``None``: leave BLAS
+        alone); its dense work is in blocks of 8-64 columns, where threads
+        cost more than they give.
 
     Returns
     -------
     EigenResult
     """
-    method = renamed_argument(solver, method, old="method", new="solver", default="auto", where="eigs_laplacian")
-    n = W.shape[0]
-    resolved = auto_choice(n, int(k), warm_start is not None) if method == "auto" else method
-    kwargs = dict(method=method, tol=tol, warm_start=warm_start, seed=seed, certify=certify)
-    if blas_threads and resolved in ("krylov", "slice"):
+    pb = _problem(W, A, k, solver, tol, seed, certify)
+    method = auto_choice(pb.P.n, pb.k, warm_start is not None) if solver == "auto" else solver
+    if method == "dense":
+        return _direct(pb, "dense")
+    if method == "eigsh":
+        return _eigsh_auto(pb, warm_start) if solver == "auto" else _direct(pb, "eigsh")
+    if blas_threads:
         from threadpoolctl import threadpool_limits
 
         with threadpool_limits(blas_threads, user_api="blas"):
-            return _eigs_laplacian(W, A, k, **kwargs)
-    return _eigs_laplacian(W, A, k, **kwargs)
+            return _krylov(pb, warm_start)
+    return _krylov(pb, warm_start)
 
 
-def _eigs_laplacian(W, A, k, *, method="auto", tol=1e-10, warm_start=None, seed=0, certify=None):
-    """:func:`eigs_laplacian` with BLAS threads as they are."""
+def _problem(W, A, k, solver, tol, seed, certify) -> _Problem:
+    """Check the arguments and set up the pencil."""
     t_start = time.perf_counter()
-    timer = Timer()
     if not sp.issparse(W):
         W = sp.csr_matrix(np.asarray(W, dtype=float))
     W = sp.csr_matrix(W, dtype=float)
@@ -119,151 +148,153 @@ def _eigs_laplacian(W, A, k, *, method="auto", tol=1e-10, warm_start=None, seed=
     k = int(k)
     if not 1 <= k < n:
         raise ValueError(f"need 1 <= k < n (k={k}, n={n})")
-    if method not in ("auto", "krylov", "slice", "eigsh", "dense"):
-        raise ValueError(f"unknown method {method!r}")
-    P = Pencil(W, d)
-    normC = norm_estimate(W, d)
-    info = dict(n=n, k=k, requested=method, n_solves=0, n_factorizations=0)
-    rng = np.random.default_rng(seed + 7919)
+    if solver not in METHODS:
+        raise ValueError(f"unknown solver {solver!r}: use one of {', '.join(METHODS)}")
+    return _Problem(
+        W=W,
+        d=d,
+        k=k,
+        P=Pencil(W, d),
+        normC=norm_estimate(W, d),
+        tol=tol,
+        seed=seed,
+        certify=certify,
+        timer=Timer(),
+        info=dict(n=n, k=k, requested=solver, n_solves=0, n_factorizations=0),
+        t_start=t_start,
+        rng=np.random.default_rng(seed + 7919),
+    )
 
-    if method == "auto":
-        method = auto_choice(n, k, warm_start is not None)
 
-    def ref_path(name, reason=None):
-        t0 = time.perf_counter()
-        if name == "dense":
-            lam, X = solve_dense(W, d, k)
-        else:
-            lam, X = solve_eigsh(W, d, k, seed, normC)
-            info["n_factorizations"] += 1
-        timer.add(name, time.perf_counter() - t0)
-        Y = X * P.sd[:, None]
-        res = P.residual_norms(Y, lam)
-        if reason is not None:
-            info["fallback"] = reason
-        do_cert = certify if certify is not None else False
-        if do_cert:
-            kp = cluster_end(lam, k - 1, res) if k >= 2 else None
-            # for the reference paths we can only certify up to the last
-            # well separated gap below k
-            if kp is not None and kp < k:
-                ok, cert = certify_inertia(W, d, lam, res, kp, rng, timer)
-                info["certificate"] = cert
-                info["certified"] = ok
-        label = name if reason is None else f"{name}(fallback)"
-        return finish(lam, Y, res, k, P, label, info, timer, t_start, tol)
+def _direct(pb: _Problem, name, reason=None) -> EigenResult:
+    """The eigsh or dense path (``reason``: why a failed krylov path fell back to it)."""
+    t0 = time.perf_counter()
+    if name == "dense":
+        lam, X = solve_dense(pb.W, pb.d, pb.k)
+    else:
+        lam, X, backend = solve_eigsh(pb.W, pb.d, pb.k, pb.seed, pb.normC)
+        pb.info["n_factorizations"] += 1
+        pb.info["cholesky_backend"] = backend
+    pb.timer.add(name, time.perf_counter() - t0)
+    Y = X * pb.P.sd[:, None]
+    res = pb.P.residual_norms(Y, lam)
+    if reason is not None:
+        pb.info["fallback"] = reason
+    if pb.certify and pb.k >= 2:
+        kp = cluster_end(lam, pb.k - 1, res)
+        # only up to the last well separated gap below k: no pair above the k-th is known
+        if kp is not None and kp < pb.k:
+            ok, cert = certify_inertia(pb.W, pb.d, lam, res, kp, pb.rng, pb.timer)
+            pb.info.update(certificate=cert, certified=ok)
+    return pb.finish(lam, Y, res, name if reason is None else f"{name}(fallback)")
 
-    if method in ("eigsh", "dense"):
-        return ref_path(method)
 
-    floor = 1e3 * EPS * normC
-    info["normC_bound"] = normC
+def _eigsh_auto(pb: _Problem, warm_start) -> EigenResult:
+    """``"auto"``'s eigsh: accepted when its residual meets ``tol``, else the krylov path runs."""
+    try:
+        out = _direct(pb, "eigsh")
+    except sla.ArpackError as exc:
+        why = f"ARPACK: {exc}"
+    else:
+        te = pb.tol_effective(abs(out.eigenvalues[-1]))
+        pb.info["tol_effective"] = te
+        if out.residual <= te:
+            return out
+        why = f"residual {out.residual:.1e} above {te:.1e}"
+    pb.info["eigsh_failure"] = why
+    warnings.warn(f"eigs_laplacian: eigsh failed ({why}); running the krylov path", RuntimeWarning, stacklevel=3)
+    return _krylov(pb, warm_start)
 
-    def tol_eff_for(lamk):
-        return max(tol, floor / max(lamk, np.finfo(float).tiny))
 
-    # --- slice path -----------------------------------------------------------
-    if method == "slice":
-        do_cert = True if certify is None else bool(certify)
-        out = slice_solve(P, W, d, k, normC, tol, seed, timer, info)
-        why = info.get("slice_failure")
+def _accept(pb: _Problem, th, Y, res, label, certify) -> tuple[EigenResult | None, str | None]:
+    """A krylov result packed, or ``None`` and why it is rejected (residual, no gap, certificate)."""
+    k = pb.k
+    kwant = min(th.size - 1, k + max(4, int(math.ceil(0.03 * k))))
+    lamk = max(abs(th[k - 1]), np.finfo(float).tiny)
+    te = pb.tol_effective(lamk)
+    pb.info["tol_effective"] = te
+    if float(res[:k].max()) / lamk > te:
+        return None, "residual"
+    kp = cluster_end(th, k, res)
+    if kp is None or kp > kwant:
+        return None, "no gap after the k-th eigenvalue"
+    if float(res[:kp].max()) / lamk > te:
+        return None, "residual (cluster)"
+    pb.info["certified"] = False
+    if certify:
+        ok, cert = certify_inertia(pb.W, pb.d, th, res, kp, pb.rng, pb.timer)
+        pb.info.update(certificate=cert, certified=ok)
+        if not ok:
+            return None, "inertia certificate failed"
+    return pb.finish(th, Y, res, label), None
+
+
+def _warm(pb: _Problem, warm_start, certify) -> tuple[EigenResult | None, float | None, str]:
+    """The warm start: Rayleigh-Ritz on the given block, then one filtered step from it.
+
+    Returns ``(result, lam_hint, label)``: the accepted result or ``None``; an upper bound of
+    ``lam_k`` for the cold solve's cut (or ``None``); the method label of the cold solve.
+    """
+    t0 = time.perf_counter()
+    k, P, info = pb.k, pb.P, pb.info
+    Xw = np.asarray(warm_start, dtype=float)
+    if Xw.ndim != 2 or Xw.shape[0] != P.n:
+        raise ValueError(f"warm_start must have shape (n, k'), got {Xw.shape}")
+    Xw = Xw[:, np.all(np.isfinite(Xw), axis=0)]
+    info["warm"] = {"columns": int(Xw.shape[1])}
+    if Xw.shape[1] <= k:
+        info["warm"]["outcome"] = "ignored: needs more than k columns"
+        return None, None, "krylov(warm start too narrow: cold solve)"
+    th, Y, res = rayleigh_ritz(P, orthonormalize(Xw * P.sd[:, None]))
+    pb.timer.add("warm_rr", time.perf_counter() - t0)
+    lamk = abs(th[k - 1]) if th.size >= k else np.nan
+    wres = float(res[:k].max() / max(lamk, 1e-300)) if th.size > k else np.inf
+    info["warm"]["rr_residual"] = wres
+    if th.size <= k:
+        return None, None, "krylov"
+    out, why = _accept(pb, th, Y, res, "krylov(warm: Rayleigh-Ritz)", certify)
+    if out is not None:
+        info["warm"]["outcome"] = "accepted after Rayleigh-Ritz"
+        return out, None, ""
+    # the Ritz values are upper bounds: a safe hint for the cut
+    lam_hint = float(lamk) if np.isfinite(lamk) and lamk > 0 and wres < 0.1 else None
+    if wres > 1e-3:
+        info["warm"]["outcome"] = f"rejected (residual {wres:.2e}, {why}); cold solve"
+        return None, lam_hint, "krylov(warm start rejected: cold solve)"
+    info["tol_effective"] = pb.tol_effective(lamk)
+    step = warm_krylov(P, pb.W, pb.d, Y, k, wres, info["tol_effective"], pb.seed, pb.timer, info, lam_hint)
+    why = info.get("krylov_failure", "warm Krylov failed")
+    if step is not None:
+        out, why = _accept(pb, *step, "krylov(warm: filtered step)", certify)
         if out is not None:
-            th, Y, res, cert_ok = out
-            lamk = abs(th[k - 1])
-            te = tol_eff_for(lamk)
-            info["tol_effective"] = te
-            info["certified"] = cert_ok
-            if float(res[:k].max()) / max(lamk, np.finfo(float).tiny) > te:
-                why = "residual"
-            elif do_cert and not cert_ok:
-                why = "inertia certificate failed"
-            else:
-                return finish(th, Y, res, k, P, "slice", info, timer, t_start, tol)
-        warnings.warn(f"eigs_laplacian: slice path failed ({why}); falling back to eigsh", RuntimeWarning, stacklevel=2)
-        return ref_path("eigsh", reason=f"slice failed: {why}")
+            info["warm"]["outcome"] = "accepted after warm filtered step"
+            return out, None, ""
+    info["warm"]["outcome"] = f"warm step rejected ({why}); cold solve"
+    return None, lam_hint, "krylov(warm start failed: cold solve)"
 
-    # --- krylov path --------------------------------------------------------
-    do_cert = True if certify is None else bool(certify)
 
-    def accept(th, Y, res, label):
-        kwant_local = min(th.size - 1, k + max(4, int(math.ceil(0.03 * k))))
-        lamk = abs(th[k - 1])
-        te = tol_eff_for(lamk)
-        info["tol_effective"] = te
-        if float(res[:k].max()) / max(lamk, np.finfo(float).tiny) > te:
-            return None, "residual"
-        kp = cluster_end(th, k, res)
-        if kp is None or kp > kwant_local:
-            return None, "no gap after the k-th eigenvalue"
-        if float(res[:kp].max()) / max(lamk, np.finfo(float).tiny) > te:
-            return None, "residual (cluster)"
-        if do_cert:
-            ok, cert = certify_inertia(W, d, th, res, kp, rng, timer)
-            info["certificate"] = cert
-            info["certified"] = ok
-            if not ok:
-                return None, "inertia certificate failed"
-        else:
-            info["certified"] = False
-        return finish(th, Y, res, k, P, label, info, timer, t_start, tol), None
-
-    lam_hint = None
-    warm_label = None
+def _krylov(pb: _Problem, warm_start) -> EigenResult:
+    """The krylov path: the warm start if given, then up to two cold solves, else eigsh."""
+    certify = True if pb.certify is None else bool(pb.certify)
+    pb.info["normC_bound"] = pb.normC
+    lam_hint, label = None, "krylov"
     if warm_start is not None:
-        t0 = time.perf_counter()
-        Xw = np.asarray(warm_start, dtype=float)
-        if Xw.ndim != 2 or Xw.shape[0] != n:
-            raise ValueError(f"warm_start must have shape (n, k'), got {Xw.shape}")
-        Xw = Xw[:, np.all(np.isfinite(Xw), axis=0)]
-        info["warm"] = {"columns": int(Xw.shape[1])}
-        if Xw.shape[1] > k:
-            Y0 = orthonormalize(Xw * P.sd[:, None])
-            th, Y, res = rayleigh_ritz(P, Y0)
-            timer.add("warm_rr", time.perf_counter() - t0)
-            lamk = abs(th[k - 1]) if th.size >= k else np.nan
-            wres = float(res[:k].max() / max(lamk, 1e-300)) if th.size > k else np.inf
-            info["warm"]["rr_residual"] = wres
-            if th.size > k:
-                info["tol_effective"] = tol_eff_for(lamk)
-                out, why = accept(th, Y, res, "krylov(warm: Rayleigh-Ritz)")
-                if out is not None:
-                    info["warm"]["outcome"] = "accepted after Rayleigh-Ritz"
-                    return out
-                # the Ritz values are upper bounds: a safe hint for the cut
-                if np.isfinite(lamk) and lamk > 0 and wres < 0.1:
-                    lam_hint = float(lamk)
-                if wres <= 1e-3:
-                    info["tol_effective"] = tol_eff_for(lamk)
-                    out = warm_krylov(P, W, d, Y, k, wres, info["tol_effective"], seed, timer, info, lam_hint)
-                    why = info.get("krylov_failure", "warm Krylov failed")
-                    if out is not None:
-                        res_ok, why = accept(*out, "krylov(warm: filtered step)")
-                        if res_ok is not None:
-                            info["warm"]["outcome"] = "accepted after warm filtered step"
-                            return res_ok
-                    warm_label = "krylov(warm start failed: cold solve)"
-                    info["warm"]["outcome"] = f"warm step rejected ({why}); cold solve"
-                else:
-                    warm_label = "krylov(warm start rejected: cold solve)"
-                    info["warm"]["outcome"] = f"rejected (residual {wres:.2e}, {why}); cold solve"
-        else:
-            warm_label = "krylov(warm start too narrow: cold solve)"
-            info["warm"]["outcome"] = "ignored: needs more than k columns"
-
-    label = warm_label or "krylov"
-    attempts = [dict(block=None, seed=seed), dict(block=32, seed=seed + 1)]
+        out, lam_hint, label = _warm(pb, warm_start, certify)
+        if out is not None:
+            return out
     why = None
-    for i, att in enumerate(attempts):
-        info["tol_effective"] = tol_eff_for(lam_hint) if lam_hint else tol_eff_for(4 * math.pi * k / d.sum())
+    for i, (block, seed) in enumerate(((None, pb.seed), (32, pb.seed + 1))):
+        lam_scale = lam_hint if lam_hint else 4 * math.pi * pb.k / pb.d.sum()  # Weyl's law
+        pb.info["tol_effective"] = pb.tol_effective(lam_scale)
         out = krylov_solve(
-            W, d, k, info["tol_effective"], att["seed"], timer, info, block=att["block"], lam_hint=lam_hint
+            pb.W, pb.d, pb.k, pb.info["tol_effective"], seed, pb.timer, pb.info, block=block, lam_hint=lam_hint
         )
         if out is None:
-            why = info.get("krylov_failure", "krylov failed")
+            why = pb.info.get("krylov_failure", "krylov failed")
             continue
-        res_ok, why = accept(*out, label if i == 0 else label + "(retry)")
-        if res_ok is not None:
-            return res_ok
-        info.setdefault("krylov_rejections", []).append(why)
-    warnings.warn(f"eigs_laplacian: krylov path failed ({why}); falling back to eigsh", RuntimeWarning, stacklevel=2)
-    return ref_path("eigsh", reason=f"krylov failed: {why}")
+        res, why = _accept(pb, *out, label if i == 0 else label + "(retry)", certify)
+        if res is not None:
+            return res
+        pb.info.setdefault("krylov_rejections", []).append(why)
+    warnings.warn(f"eigs_laplacian: krylov path failed ({why}); falling back to eigsh", RuntimeWarning, stacklevel=3)
+    return _direct(pb, "eigsh", reason=f"krylov failed: {why}")
