@@ -33,12 +33,11 @@ from shapediffs.analysis.analogies import (
     multiple_analogies,
 )
 from shapediffs.bases import lb_basis
-from shapediffs.collection import DifferenceSet
 from shapediffs.correspondence import read_vts, template_correspondence
+from shapediffs.difference_sets import DifferenceSet, PairwiseDifferences
 from shapediffs.differences import shape_differences
 from shapediffs.maps import FunctionalMap
 from shapediffs.mesh import Mesh, load_mesh
-from shapediffs.pairwise import PairwiseDifferences
 
 __all__ = [
     "person_pose",

@@ -28,7 +28,7 @@ from shapediffs.analysis.qap import QAP, permutation_scores
 from shapediffs.bases import lb_basis
 from shapediffs.collection import compute_differences
 from shapediffs.datasets import sphere_bumps
-from shapediffs.pairwise import pairwise_differences
+from shapediffs.difference_sets import pairwise_differences
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 from faust_experiments import FaustBases, alignment_benchmark, load_faust  # noqa: E402

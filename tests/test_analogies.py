@@ -29,8 +29,8 @@ from shapediffs.bases import lb_basis
 from shapediffs.collection import compute_differences
 from shapediffs.correspondence import read_vts, template_correspondence
 from shapediffs.datasets import sphere_bumps
+from shapediffs.difference_sets import pairwise_differences
 from shapediffs.maps import FunctionalMap
-from shapediffs.pairwise import pairwise_differences
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 from faust_experiments import (  # noqa: E402
@@ -287,3 +287,21 @@ def test_faust_multiple_analogies(faust, capsys):
     assert res["pca"]["assignment_accuracy"] >= 0.9  # measured 0.96
     assert res["commutation"]["assignment_accuracy"] >= 0.9  # measured 0.98
     assert res["no map"]["assignment_accuracy"] >= 0.6  # measured 0.75
+
+
+def test_analyses_take_the_value_types_and_name_what_they_got():
+    """A DifferenceSet / PairwiseDifferences by type, not anything with names and arrays: a clear TypeError."""
+    from shapediffs.analysis.alignment import align_pairwise
+    from shapediffs.analysis.explore import ROIExplorer
+
+    d = compute_differences(sphere_bumps(2, subdivisions=2).meshes, k=8)
+    stacked = {"names": d.names, "area": d.arrays("area"), "conformal": d.arrays("conformal")}
+    with pytest.raises(TypeError, match="diffs must be a DifferenceSet"):
+        collection_analogy(stacked, 0, 1, 2)
+    with pytest.raises(TypeError, match="pairs must be a PairwiseDifferences"):
+        pairwise_analogy(d, 0, 1, 2)
+    with pytest.raises(TypeError, match="pairs_a must be a PairwiseDifferences"):
+        align_pairwise(d, d)
+    with pytest.raises(TypeError, match="diffs must be a DifferenceSet"):
+        ROIExplorer(stacked, [np.ones(d.basis.mesh.n_vertices, bool)])
+    assert collection_analogy(d, d.names[0], 1, 2).names[0] in d.names  # names and indices alike

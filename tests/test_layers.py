@@ -35,7 +35,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("maps", ("maps", "correspondence", "fuzzy")),
     # map estimation: descriptors, energies, solvers, refinement, evaluation.
     ("matching", ("matching",)),
-    ("differences", ("differences",)),
+    # difference_sets: the value types the analyses take (DifferenceSet, PairwiseDifferences).
+    ("differences", ("differences", "difference_sets")),
     # Patterns: collection, sources and store may each be a package or several modules (store_io, ...).
     # pairwise: every pair's differences from a source's correspondences (imports sources.read_index_file);
     # routes: maps routed through the collection's shape space; export: a DifferenceSet to files;
@@ -137,6 +138,37 @@ def _violations(module: str, text: str, is_package: bool, modules) -> list[str]:
     return out
 
 
+def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The import cycles of ``graph`` (module -> modules it imports): one path ``[a, b, ..., a]`` per cycle
+    found, each module in at most one (a depth-first search; a package counts as its ``__init__``)."""
+    state, path, found = {}, [], []
+
+    def visit(m):
+        state[m] = "open"
+        path.append(m)
+        for t in sorted(graph.get(m, ())):
+            if state.get(t) == "open":
+                found.append(path[path.index(t) :] + [t])
+            elif t not in state:
+                visit(t)
+        path.pop()
+        state[m] = "done"
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m)
+    return found
+
+
+def import_graph(modules) -> dict[str, set[str]]:
+    """Module -> the modules of ours it imports (at any depth), the package root left out."""
+    return {
+        m: {t for _, t, _ in imports(p.read_text(), m, p.name == "__init__.py", modules) if t in modules and t != m}
+        for m, p in modules.items()
+        if m != ROOT
+    }
+
+
 def test_every_module_has_a_layer():
     missing = [m for m in MODULES if layer_of(m) is None]
     assert not missing, "modules in no layer: add them to LAYERS in tests/test_layers.py: " + ", ".join(missing)
@@ -174,6 +206,32 @@ def test_the_scan_sees_upward_and_root_imports():
     assert "in memory" in found[1] and "package root" in found[2] and "higher layer faces" in found[3]
     assert layer_of("shapediffs.store_format") == layer_of("shapediffs.sources.manifest") == "collections"
     assert layer_of("shapediffs.new_module") is None
+
+
+def test_no_import_cycles():
+    """Within a layer too: a cycle (even through a function-local import) makes the layer one lump."""
+    cycles = import_cycles(import_graph(MODULES))
+    assert not cycles, "import cycles (break them: move the shared name down):\n" + "\n".join(
+        " -> ".join(c) for c in cycles
+    )
+
+
+def test_the_cycle_scan_sees_a_cycle_inside_a_layer():
+    """``sources.files -> parallel -> sources`` (the package, whose ``__init__`` imports ``files``) is a cycle
+    although every import stays in the collections layer."""
+    graph = {
+        "shapediffs.sources": {"shapediffs.sources.files"},
+        "shapediffs.sources.files": {"shapediffs.parallel"},
+        "shapediffs.parallel": {"shapediffs.sources", "shapediffs.store"},
+        "shapediffs.store": {"shapediffs.differences"},
+        "shapediffs.differences": set(),
+    }
+    assert {layer_of(m) for m in graph if "differences" not in m} == {"collections"}
+    assert import_cycles(graph) == [
+        ["shapediffs.parallel", "shapediffs.sources", "shapediffs.sources.files", "shapediffs.parallel"]
+    ]
+    graph["shapediffs.sources.files"] = set()
+    assert import_cycles(graph) == []
 
 
 def test_dynamic_imports_are_known_and_flow_down():

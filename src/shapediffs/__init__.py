@@ -8,8 +8,9 @@ SIGGRAPH 2013.  See ``docs/conventions.md`` for map directions and shapes.
 from ._version import __version__
 from .analysis.shape_space import DifferencePCA, variability
 from .bases import Basis, HatBasis, LBBasis, hat_basis, lb_basis
-from .collection import DifferenceSet, compute_differences
+from .collection import compute_differences
 from .datasets import sphere_bumps
+from .difference_sets import DifferenceSet, PairwiseDifferences, pairwise_differences
 from .differences import (
     ShapeDifference,
     area_difference,
@@ -60,6 +61,8 @@ __all__ = [
     "localize",
     "area_distortion",
     "DifferenceSet",
+    "PairwiseDifferences",
+    "pairwise_differences",
     "compute_differences",
     "DifferencePCA",
     "variability",

@@ -20,7 +20,7 @@ __all__ = ["colors_of", "load_differences", "save_colored_ply", "save_difference
 
 
 def save_differences(path, ds) -> Path:
-    """Write a :class:`~shapediffs.collection.DifferenceSet` to ``path`` (``.npz``).
+    """Write a :class:`~shapediffs.difference_sets.DifferenceSet` to ``path`` (``.npz``).
 
     Keys: ``area/<name>`` and ``conformal/<name>`` (``(k, k)`` each, in the
     base's basis), ``names`` (collection order), ``base``, ``eigenvalues``

@@ -55,7 +55,7 @@ class OpenedCollection:
         self.origin = origin
 
     def differences(self):
-        """The :class:`~shapediffs.collection.DifferenceSet` (computed on first use for a source)."""
+        """The :class:`~shapediffs.difference_sets.DifferenceSet` (computed on first use for a source)."""
         if callable(self._diffs):
             self._diffs = self._diffs()
         return self._diffs
@@ -71,7 +71,7 @@ class OpenedCollection:
         return self._mesh(self.base)
 
     def pairwise(self, k: int | None = None, *, pairs=None):
-        """:class:`~shapediffs.pairwise.PairwiseDifferences` of every ordered pair of shapes (Section 7.3).
+        """:class:`~shapediffs.difference_sets.PairwiseDifferences` of every ordered pair of shapes (Section 7.3).
 
         Each pair ``(N_i, N_j)`` gets the differences of the map between the
         two shapes themselves, ``N_i`` the base in the first ``k`` functions
@@ -234,7 +234,7 @@ def _pairwise(shapes, pair_map, option, k, k_target, block, pairs, solver="auto"
     option ``option`` with ``k`` base and ``k_target`` member functions (default ``3 k``, as
     :class:`~shapediffs.collection.DifferenceOptions`), the base side cut to ``block``."""
     from .bases import lb_basis
-    from .pairwise import pairwise_differences
+    from .difference_sets import pairwise_differences
 
     kb = int(k) if block is None else min(int(block), int(k))
     opt = "lb" if option == "lb" else "lb-hat"

@@ -1,150 +1,30 @@
-"""Differences between every ordered pair of a collection's shapes, each in the first shape's own basis.
+"""Pair maps of a collection's source and their :func:`~shapediffs.difference_sets.pairwise_differences`.
 
-Section 7.3 describes a collection that has no map to another one by "the
-singular values of all the possible pairwise maps": for shapes ``N_i`` and
-``N_j`` of one collection, the differences ``V_{N_i,N_j}``, ``R_{N_i,N_j}`` of
-the map between them, computed with ``N_i`` as the base, in ``N_i``'s own
-Laplace-Beltrami basis (``k`` functions; the member ``N_j`` with ``k_target``
-LB functions, option ``lb``, or its hat basis, option ``lb-hat``).
-
-Unlike the relative differences ``V_{M,N_i}^-1 V_{M,N_j}`` of a
-:class:`~shapediffs.collection.DifferenceSet` (all on one base ``M``, in ``M``'s
-truncated basis), these depend only on the two shapes and the map between
-them, not on which shape of the collection is the base nor on the file order
-(as long as the map between ``N_i`` and ``N_j`` does not go through the base:
-see :func:`source_pair_map`).  :func:`shapediffs.analysis.alignment.align_pairwise`
-and :func:`shapediffs.analysis.analogies.pairwise_analogy` use them.
-
-The map ``T: N_j -> N_i`` of a pair (an int array of length ``n_j``,
-``docs/conventions.md``) comes from a callable ``pair_map(i, j)``.
+Section 7.3 compares collections by the differences of every ordered pair of
+shapes, each in the first shape's own basis
+(:class:`~shapediffs.difference_sets.PairwiseDifferences`).  They depend only
+on the two shapes and the map between them, not on which shape of the
+collection is the base nor on the file order, as long as the map between
+``N_i`` and ``N_j`` does not go through the base: see :func:`source_pair_map`,
+which makes the pair map ``T: N_j -> N_i`` (an int array of length ``n_j``,
+``docs/conventions.md``) from a source's correspondence.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable
 
 import numpy as np
 
-from .bases import LBBasis, hat_basis, lb_basis
+from .bases import lb_basis
 from .correspondence import template_to_base
-from .differences import shape_differences
-from .maps import FunctionalMap
+from .difference_sets import PairwiseDifferences, pairwise_differences
 
 __all__ = [
-    "PairwiseDifferences",
-    "pairwise_differences",
     "through_base_pair_map",
     "source_pair_map",
     "source_pairwise_differences",
 ]
-
-OPTIONS = ("lb", "lb-hat")
-
-
-@dataclass(frozen=True)
-class PairwiseDifferences:
-    """The differences of every ordered pair of ``n`` shapes, each in its first shape's own basis.
-
-    Attributes
-    ----------
-    names : tuple of str
-        The ``n`` shapes, in collection order.
-    area, conformal : (n, n, k, k) arrays
-        ``[i, j]``: ``V_{N_i,N_j}`` / ``R_{N_i,N_j}`` in the first ``k`` LB
-        functions of ``N_i``; the diagonal holds the differences of the
-        identity (``I`` and the projector off the constants), never used.
-    n_zero : int
-        Constant modes of the conformal differences (zero eigenvalues of the bases).
-    params : dict
-        How they were computed (``option``, ``k``, ``k_target``).
-    """
-
-    names: tuple
-    area: np.ndarray
-    conformal: np.ndarray
-    n_zero: int = 1
-    params: dict = field(default_factory=dict)
-
-    def __post_init__(self):
-        n = len(self.names)
-        for what in ("area", "conformal"):
-            a = getattr(self, what)
-            if a.ndim != 4 or a.shape[:2] != (n, n) or a.shape[2] != a.shape[3]:
-                raise ValueError(f"{what} must be ({n}, {n}, k, k) for {n} names, got {a.shape}")
-
-    def __len__(self):
-        return len(self.names)
-
-    def index(self, name) -> int:
-        """Position of a shape given by name (or an int, returned as is)."""
-        if not isinstance(name, str):
-            return int(name)
-        try:
-            return self.names.index(name)
-        except ValueError:
-            raise KeyError(f"no shape named {name!r} (shapes: {', '.join(self.names[:8])})") from None
-
-
-def pairwise_differences(
-    bases: Sequence[LBBasis],
-    pair_map: Callable[[int, int], np.ndarray],
-    names=None,
-    *,
-    k: int,
-    option: str = "lb",
-    pairs=None,
-) -> PairwiseDifferences:
-    """Differences of every ordered pair ``(i, j)``, ``N_i`` the base in its own basis.
-
-    Parameters
-    ----------
-    bases : sequence of n LBBasis
-        Each shape's LB basis, at least ``k`` functions (option ``lb``: the
-        member side uses all of them, ``k_target``).
-    pair_map : callable
-        ``pair_map(i, j)`` -> ``T: N_j -> N_i``, an int array of length ``n_j``.
-    names : sequence of str, optional
-        Default: the meshes' names.
-    k : int
-        Functions of the base side (the first ``k`` of ``bases[i]``).
-    option : {"lb", "lb-hat"}
-        The member's basis: its LB basis (``lb``) or its hat basis (``lb-hat``).
-    pairs : iterable of (i, j), optional
-        Compute only these ordered pairs (e.g. those one analogy compares);
-        the other off-diagonal entries are NaN.  Default: every pair.
-
-    Returns
-    -------
-    PairwiseDifferences
-    """
-    if option not in OPTIONS:
-        raise ValueError(f"unknown option {option!r}: use 'lb' or 'lb-hat'")
-    n = len(bases)
-    if n < 2:
-        raise ValueError("pairwise differences need at least two shapes")
-    k = int(k)
-    if any(b.size < k for b in bases):
-        raise ValueError(f"every basis needs at least k={k} functions, sizes are {[b.size for b in bases]}")
-    names = tuple(b.mesh.name for b in bases) if names is None else tuple(str(x) for x in names)
-    heads = [b.truncate(k) if b.size > k else b for b in bases]
-    members = [hat_basis(b.mesh, operators=b.operators) for b in bases] if option == "lb-hat" else list(bases)
-    todo = {(i, j) for i in range(n) for j in range(n)} if pairs is None else {(int(i), int(j)) for i, j in pairs}
-    area = np.full((n, n, k, k), np.nan)
-    conformal = np.full((n, n, k, k), np.nan)
-    for i in range(n):
-        area[i, i] = np.eye(k)
-        conformal[i, i] = np.diag((heads[i].eigenvalues > 0).astype(float))
-        for j in range(n):
-            if i == j or (i, j) not in todo:
-                continue
-            V, R = shape_differences(FunctionalMap.from_p2p(pair_map(i, j), heads[i], members[j]))
-            area[i, j] = V.dense
-            conformal[i, j] = R.dense
-    n_zero = max(int(np.count_nonzero(h.eigenvalues == 0)) for h in heads)
-    k_target = min(b.size for b in bases)
-    params = dict(option=option, k=k, k_target=k_target if option == "lb" else None)
-    return PairwiseDifferences(names, area, conformal, max(n_zero, 1), params)
 
 
 def through_base_pair_map(

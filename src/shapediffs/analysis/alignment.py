@@ -17,9 +17,9 @@ Which differences describe a pair:
 * :func:`align_pairwise` (the paper's "singular values of all the possible
   pairwise maps", the recommended one): the differences computed between the
   two shapes themselves, ``N_i`` the base in its own LB basis
-  (:class:`~shapediffs.pairwise.PairwiseDifferences`).  Independent of which
+  (:class:`~shapediffs.difference_sets.PairwiseDifferences`).  Independent of which
   shape is a collection's base and of the file order.
-* :func:`align_difference_sets` (from a :class:`~shapediffs.collection.DifferenceSet`
+* :func:`align_difference_sets` (from a :class:`~shapediffs.difference_sets.DifferenceSet`
   alone): the relative differences ``V_{M,N_i}^-1 V_{M,N_j}`` on the
   collection's base ``M`` (:func:`pair_differences`).  Their singular values
   are not conjugation invariant once the basis of ``M`` is truncated and the
@@ -36,7 +36,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import _checks as ck
 from .._deprecation import renamed_argument
+from ..difference_sets import DifferenceSet, PairwiseDifferences
 from .invariants import invariant_descriptor
 from .matrices import as_stack, constant_modes
 from .qap import check_descriptor_pair, exhaustive_alignment, qap_alignment
@@ -259,8 +261,8 @@ def leading_block(diffs, k: int | None) -> np.ndarray:
 
 
 def align_difference_sets(
-    set_a,
-    set_b,
+    set_a: DifferenceSet,
+    set_b: DifferenceSet,
     *,
     top: int = 2,
     method: str = "auto",
@@ -273,7 +275,7 @@ def align_difference_sets(
     seed: int = 0,
     descriptor: str | None = None,
 ) -> Alignment:
-    """:func:`align_collections` on two :class:`~shapediffs.collection.DifferenceSet` objects.
+    """:func:`align_collections` on two :class:`~shapediffs.difference_sets.DifferenceSet` objects.
 
     No map between the collections is used: each is described by its own
     pairwise differences (:func:`pair_descriptors`).
@@ -303,6 +305,8 @@ def align_difference_sets(
     invariant = renamed_argument(
         invariant, descriptor, old="descriptor", new="invariant", default="singular", where="align_difference_sets"
     )
+    ck.instance(set_a, DifferenceSet, "set_a", "a DifferenceSet (compute_differences, CollectionStore.differences)")
+    ck.instance(set_b, DifferenceSet, "set_b", "a DifferenceSet (compute_differences, CollectionStore.differences)")
     if len(set_a.names) != len(set_b.names):
         raise ValueError(f"collections differ in size: {len(set_a.names)} vs {len(set_b.names)} shapes")
     kb = min(set_a.basis.size, set_b.basis.size, k if k is not None else 10**9)
@@ -321,7 +325,7 @@ def align_difference_sets(
 
 
 def pairwise_descriptors(
-    pairs,
+    pairs: PairwiseDifferences,
     *,
     invariant: str = "singular",
     k: int | None = None,
@@ -334,7 +338,7 @@ def pairwise_descriptors(
     ``d_{ij} = [sqrt(w_a) s(V_{N_i,N_j}), sqrt(w_c) s(R_{N_i,N_j})]`` with ``s`` the
     singular values (or spectrum) of the differences computed between ``N_i``
     and ``N_j`` themselves, ``N_i`` the base in its own basis
-    (:class:`~shapediffs.pairwise.PairwiseDifferences`), truncated to their
+    (:class:`~shapediffs.difference_sets.PairwiseDifferences`), truncated to their
     leading ``k x k`` block.  Nothing depends on which shape is a collection's
     base or on the order of the shapes beyond the matching permutation of
     ``d``.
@@ -353,6 +357,9 @@ def pairwise_descriptors(
     -------
     (n, n, c) array (the diagonal ``i == j`` is filled but never used).
     """
+    ck.instance(
+        pairs, PairwiseDifferences, "pairs", "a PairwiseDifferences (pairwise_differences, source_pairwise_differences)"
+    )
     n, kk = pairs.area.shape[0], pairs.area.shape[2]
     kb = kk if k is None else min(int(k), kk)
     if kb < 2:
@@ -377,8 +384,8 @@ def pairwise_descriptors(
 
 
 def align_pairwise(
-    pairs_a,
-    pairs_b,
+    pairs_a: PairwiseDifferences,
+    pairs_b: PairwiseDifferences,
     *,
     top: int = 2,
     method: str = "auto",
@@ -394,7 +401,7 @@ def align_pairwise(
     """Align two collections from the differences between their own shapes (Section 7.3).
 
     Each collection is described by :func:`pairwise_descriptors` of its
-    :class:`~shapediffs.pairwise.PairwiseDifferences`; no map between the
+    :class:`~shapediffs.difference_sets.PairwiseDifferences`; no map between the
     collections is used, and the result does not depend on which shape is
     either collection's base or on the order of the files (a reordering
     permutes the answer accordingly).
@@ -421,6 +428,18 @@ def align_pairwise(
     -------
     Alignment naming the shapes of both collections.
     """
+    ck.instance(
+        pairs_a,
+        PairwiseDifferences,
+        "pairs_a",
+        "a PairwiseDifferences (pairwise_differences, source_pairwise_differences)",
+    )
+    ck.instance(
+        pairs_b,
+        PairwiseDifferences,
+        "pairs_b",
+        "a PairwiseDifferences (pairwise_differences, source_pairwise_differences)",
+    )
     if len(pairs_a.names) != len(pairs_b.names):
         raise ValueError(f"collections differ in size: {len(pairs_a.names)} vs {len(pairs_b.names)} shapes")
     if pairs_a.n_zero != pairs_b.n_zero:

@@ -32,7 +32,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import _checks as ck
 from .._deprecation import renamed_argument
+from ..difference_sets import DifferenceSet, PairwiseDifferences
 from ..differences import as_matrix
 from .invariants import invariant_descriptor, invariant_descriptors
 from .matrices import as_map_matrix, as_stack, constant_modes
@@ -92,7 +94,7 @@ def analogy_scores(V_AB, R_AB, V_CX, R_CX, G, *, area_weight: float = 1.0, confo
 
 
 def collection_analogy(
-    diffs,
+    diffs: DifferenceSet,
     a,
     b,
     c,
@@ -125,9 +127,9 @@ def collection_analogy(
     -------
     Analogy
     """
-    idx = lambda x: diffs.index(x) if isinstance(x, str) else int(x)  # noqa: E731
-    ia, ib, ic = idx(a), idx(b), idx(c)
-    cand = list(range(len(diffs.names))) if candidates is None else [idx(x) for x in candidates]
+    ck.instance(diffs, DifferenceSet, "diffs", "a DifferenceSet (compute_differences, CollectionStore.differences)")
+    ia, ib, ic = diffs.index(a), diffs.index(b), diffs.index(c)
+    cand = list(range(len(diffs.names))) if candidates is None else [diffs.index(x) for x in candidates]
     V = diffs.arrays("area") if area_weight else None
     R = diffs.arrays("conformal") if conformal_weight else None
 
@@ -152,7 +154,7 @@ def collection_analogy(
 
 
 def cross_map_analogy(
-    diffs,
+    diffs: DifferenceSet,
     a,
     b,
     c,
@@ -194,6 +196,7 @@ def cross_map_analogy(
     """
     from ..maps import FunctionalMap
 
+    ck.instance(diffs, DifferenceSet, "diffs", "a DifferenceSet (compute_differences, CollectionStore.differences)")
     k = diffs.basis.size
     if basis_a.size != k or basis_c.size != k:
         raise ValueError(f"bases of A and C need {k} functions, like the base's, got {basis_a.size} and {basis_c.size}")
@@ -321,7 +324,7 @@ def rank_analogy(scores, names=None) -> Analogy:
 
 
 def pairwise_analogy(
-    pairs,
+    pairs: PairwiseDifferences,
     a,
     b,
     c,
@@ -336,7 +339,7 @@ def pairwise_analogy(
     """ "? is to C as B is to A" without a cross map, from the pairs' own differences.
 
     ``V_{A,B}`` (``A`` the base, in ``A``'s own basis) and ``V_{C,X}`` (``C``
-    the base) come from :class:`~shapediffs.pairwise.PairwiseDifferences`, so
+    the base) come from :class:`~shapediffs.difference_sets.PairwiseDifferences`, so
     that, unlike ``collection_analogy(..., invariant=...)`` (relative
     differences on the collection's base), nothing depends on which shape is
     the base; they are compared by :func:`invariant_analogy_scores`.
@@ -358,6 +361,9 @@ def pairwise_analogy(
     -------
     Analogy
     """
+    ck.instance(
+        pairs, PairwiseDifferences, "pairs", "a PairwiseDifferences (pairwise_differences, source_pairwise_differences)"
+    )
     ia, ib, ic = pairs.index(a), pairs.index(b), pairs.index(c)
     cand = list(range(len(pairs.names))) if candidates is None else [pairs.index(x) for x in candidates]
     kb = pairs.area.shape[2] if k is None else min(int(k), pairs.area.shape[2])

@@ -1,7 +1,7 @@
 """Exploring a collection along regions of interest (Section 7.2 of the paper).
 
 A collection is given by its differences ``V_i = V_{M,N_i}``, ``R_i = R_{M,N_i}``
-from one base shape ``M`` (a :class:`~shapediffs.collection.DifferenceSet`).
+from one base shape ``M`` (a :class:`~shapediffs.difference_sets.DifferenceSet`).
 A region of interest (ROI) becomes a smooth function ``rho`` on ``M``; by the
 localisation property (Section 6) the vectors ``V_i rho`` and ``R_i rho``
 depend only on how ``N_i`` differs from ``M`` around the ROI.  Their
@@ -48,6 +48,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import _checks as ck
+from ..difference_sets import DifferenceSet
 from .roi import (
     default_roi_time,
     geodesic_ball,
@@ -303,7 +305,7 @@ def interpolate(descriptors, a, b, steps: int, *, names=None) -> Interpolation:
 
 
 class ROIExplorer:
-    """ROI exploration of one :class:`~shapediffs.collection.DifferenceSet`.
+    """ROI exploration of one :class:`~shapediffs.difference_sets.DifferenceSet`.
 
     Parameters
     ----------
@@ -324,7 +326,16 @@ class ROIExplorer:
     names : list of str
     """
 
-    def __init__(self, diffs, rois, *, t: float | None = None, area_weight: float = 1.0, conformal_weight: float = 1.0):
+    def __init__(
+        self,
+        diffs: DifferenceSet,
+        rois,
+        *,
+        t: float | None = None,
+        area_weight: float = 1.0,
+        conformal_weight: float = 1.0,
+    ):
+        ck.instance(diffs, DifferenceSet, "diffs", "a DifferenceSet (compute_differences, CollectionStore.differences)")
         rois = [np.asarray(r) for r in rois]
         if not rois:
             raise ValueError("ROIExplorer needs at least one ROI")
@@ -346,14 +357,9 @@ class ROIExplorer:
         ]
         self.references = [identity_descriptor(basis, rho, **kw) for rho in self.rhos]
 
-    def _index(self, x) -> int:
-        if isinstance(x, str):
-            return self.diffs.index(x)
-        return int(x)
-
     def sort(self, like, *, combine: str = "sum") -> Ranking:
         """Members by similarity to ``like`` (name or index) along all ROIs."""
-        i = self._index(like)
+        i = self.diffs.index(like)
         if len(self.descriptors) == 1:
             return sort_by_similarity(self.descriptors[0], i, names=self.names)
         return faceted_sort(self.descriptors, i, combine=combine, names=self.names)
@@ -362,7 +368,7 @@ class ROIExplorer:
         """Members closest to ``factor`` times the deformation of ``like`` along ROI ``roi``."""
         return magnify(
             self.descriptors[roi],
-            self._index(like),
+            self.diffs.index(like),
             factor,
             reference=self.references[roi],
             mode=mode,
@@ -371,4 +377,4 @@ class ROIExplorer:
 
     def interpolate(self, a, b, steps: int, *, roi: int = 0) -> Interpolation:
         """Members interpolating from ``a`` to ``b`` along ROI ``roi``."""
-        return interpolate(self.descriptors[roi], self._index(a), self._index(b), steps, names=self.names)
+        return interpolate(self.descriptors[roi], self.diffs.index(a), self.diffs.index(b), steps, names=self.names)

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 from .executor import compute_differences
 from .members import (  # noqa: F401  (the names below __all__: used by the store, the sources and the workers)
-    DifferenceSet,
     Estimate,
     MemberResult,
     base_bases,
@@ -51,7 +50,6 @@ from .options import (  # noqa: F401
 __all__ = [
     "BASIS_OPTIONS",
     "DifferenceOptions",
-    "DifferenceSet",
     "base_basis",
     "check_k_target",
     "compute_differences",

@@ -9,9 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..difference_sets import DifferenceSet
 from ..differences import difference_from_gram, gram
 from ..mesh import Mesh
-from .members import DifferenceSet, Estimate, base_bases, member_map, member_result
+from .members import Estimate, base_bases, member_map, member_result
 from .options import DifferenceOptions, check_k_target, resolve_option
 
 # -- the in-memory parallel executor ------------------------------------------

@@ -1,8 +1,8 @@
-"""The base's bases and one member's differences: :class:`DifferenceSet`, :class:`Estimate`, :func:`member_result`."""
+"""The base's bases and one member's differences: :class:`Estimate`, :func:`member_result`."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -12,56 +12,6 @@ from ..maps import FunctionalMap
 from ..mesh import Mesh
 from ..operators import laplacian_operators
 from .options import DifferenceOptions, match_sizes, resolve_option
-
-
-@dataclass
-class DifferenceSet:
-    """Differences from one base to every member of a collection.
-
-    Attributes
-    ----------
-    names : list of str
-        Member names, in collection order (the base included, its differences
-        being the identity).
-    base : str
-        Name of the base shape.
-    basis : Basis
-        The base's basis; every difference is a ``(k, k)`` matrix in it.
-    area, conformal : list of ShapeDifference
-        ``V_{M, N_i}`` and ``R_{M, N_i}`` in the order of ``names``.
-    seconds : dict
-        Wall time per stage (``base_basis``, ``differences``) and, when
-        computed by workers, ``members_in_workers``: the members' summed time
-        in the workers.
-    params : dict
-    maps : dict
-        Name -> estimated map ``T: name -> base`` (``(n_name,)`` int array) of
-        the shapes whose correspondence was an :class:`Estimate` (and the base,
-        the identity); empty when every map was given.
-    """
-
-    names: list
-    base: str
-    basis: Basis
-    area: list
-    conformal: list
-    seconds: dict = field(default_factory=dict)
-    params: dict = field(default_factory=dict)
-    maps: dict = field(default_factory=dict)
-
-    def arrays(self, kind: str) -> np.ndarray:
-        """Dense ``(n, k, k)`` stack of the ``"area"`` or ``"conformal"`` differences."""
-        from ..differences import stack
-
-        return stack(self.area if kind == "area" else self.conformal)
-
-    def index(self, name: str) -> int:
-        try:
-            return self.names.index(name)
-        except ValueError:
-            raise KeyError(
-                f"no shape named {name!r} in this collection (shapes: {', '.join(self.names[:5])}...)"
-            ) from None
 
 
 @dataclass(frozen=True, eq=False)

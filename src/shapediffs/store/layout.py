@@ -343,7 +343,7 @@ class CollectionStore:
         return FunctionalMap(get_matrix(arrays, attrs, "fmap"), self.basis(), target)
 
     def differences(self, names=None):
-        """All differences as a :class:`~shapediffs.collection.DifferenceSet`.
+        """All differences as a :class:`~shapediffs.difference_sets.DifferenceSet`.
 
         Every entry is verified (checksum) first; an invalid or missing one
         raises :class:`StoreError` naming the shape.
@@ -353,7 +353,7 @@ class CollectionStore:
         names : list of str, optional
             A subset (in this order); default all shapes.
         """
-        from ..collection import DifferenceSet
+        from ..difference_sets import DifferenceSet
 
         names = self.names if names is None else list(names)
         basis = self.basis()

@@ -1,0 +1,195 @@
+"""The differences of a collection, as the analyses take them: :class:`DifferenceSet` (one base to every
+member) and :class:`PairwiseDifferences` (every ordered pair, each in its first shape's own basis).
+
+Section 7.3 describes a collection that has no map to another one by "the
+singular values of all the possible pairwise maps": for shapes ``N_i`` and
+``N_j`` of one collection, the differences ``V_{N_i,N_j}``, ``R_{N_i,N_j}`` of
+the map between them, computed with ``N_i`` as the base, in ``N_i``'s own
+Laplace-Beltrami basis (``k`` functions; the member ``N_j`` with ``k_target``
+LB functions, option ``lb``, or its hat basis, option ``lb-hat``):
+:func:`pairwise_differences`.  Unlike the relative differences
+``V_{M,N_i}^-1 V_{M,N_j}`` of a :class:`DifferenceSet` (all on one base ``M``,
+in ``M``'s truncated basis), these depend only on the two shapes and the map
+between them.  The map ``T: N_j -> N_i`` of a pair (an int array of length
+``n_j``, ``docs/conventions.md``) comes from a callable ``pair_map(i, j)``;
+:mod:`shapediffs.pairwise` makes one from a collection's source.
+
+The collections layer builds these (:func:`shapediffs.collection.compute_differences`,
+:meth:`shapediffs.store.CollectionStore.differences`,
+:func:`shapediffs.pairwise.source_pairwise_differences`); the analyses
+(:mod:`shapediffs.analysis`) take them in memory.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .bases import Basis, LBBasis, hat_basis
+from .differences import shape_differences, stack
+from .maps import FunctionalMap
+
+__all__ = ["DifferenceSet", "PairwiseDifferences", "pairwise_differences"]
+
+
+@dataclass
+class DifferenceSet:
+    """Differences from one base to every member of a collection.
+
+    Attributes
+    ----------
+    names : list of str
+        Member names, in collection order (the base included, its differences
+        being the identity).
+    base : str
+        Name of the base shape.
+    basis : Basis
+        The base's basis; every difference is a ``(k, k)`` matrix in it.
+    area, conformal : list of ShapeDifference
+        ``V_{M, N_i}`` and ``R_{M, N_i}`` in the order of ``names``.
+    seconds : dict
+        Wall time per stage (``base_basis``, ``differences``) and, when
+        computed by workers, ``members_in_workers``: the members' summed time
+        in the workers.
+    params : dict
+    maps : dict
+        Name -> estimated map ``T: name -> base`` (``(n_name,)`` int array) of
+        the shapes whose correspondence was a :class:`~shapediffs.collection.Estimate` (and the base,
+        the identity); empty when every map was given.
+    """
+
+    names: list
+    base: str
+    basis: Basis
+    area: list
+    conformal: list
+    seconds: dict = field(default_factory=dict)
+    params: dict = field(default_factory=dict)
+    maps: dict = field(default_factory=dict)
+
+    def arrays(self, kind: str) -> np.ndarray:
+        """Dense ``(n, k, k)`` stack of the ``"area"`` or ``"conformal"`` differences."""
+        if kind not in ("area", "conformal"):
+            raise ValueError(f"kind must be 'area' or 'conformal', got {kind!r}")
+        return stack(self.area if kind == "area" else self.conformal)
+
+    def index(self, name) -> int:
+        """Position of a shape given by name (or an int, returned as is)."""
+        if not isinstance(name, str):
+            return int(name)
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(
+                f"no shape named {name!r} in this collection (shapes: {', '.join(self.names[:5])}...)"
+            ) from None
+
+
+OPTIONS = ("lb", "lb-hat")
+
+
+@dataclass(frozen=True)
+class PairwiseDifferences:
+    """The differences of every ordered pair of ``n`` shapes, each in its first shape's own basis.
+
+    Attributes
+    ----------
+    names : tuple of str
+        The ``n`` shapes, in collection order.
+    area, conformal : (n, n, k, k) arrays
+        ``[i, j]``: ``V_{N_i,N_j}`` / ``R_{N_i,N_j}`` in the first ``k`` LB
+        functions of ``N_i``; the diagonal holds the differences of the
+        identity (``I`` and the projector off the constants), never used.
+    n_zero : int
+        Constant modes of the conformal differences (zero eigenvalues of the bases).
+    params : dict
+        How they were computed (``option``, ``k``, ``k_target``).
+    """
+
+    names: tuple
+    area: np.ndarray
+    conformal: np.ndarray
+    n_zero: int = 1
+    params: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        n = len(self.names)
+        for what in ("area", "conformal"):
+            a = getattr(self, what)
+            if a.ndim != 4 or a.shape[:2] != (n, n) or a.shape[2] != a.shape[3]:
+                raise ValueError(f"{what} must be ({n}, {n}, k, k) for {n} names, got {a.shape}")
+
+    def __len__(self):
+        return len(self.names)
+
+    def index(self, name) -> int:
+        """Position of a shape given by name (or an int, returned as is)."""
+        if not isinstance(name, str):
+            return int(name)
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(f"no shape named {name!r} (shapes: {', '.join(self.names[:8])})") from None
+
+
+def pairwise_differences(
+    bases: Sequence[LBBasis],
+    pair_map: Callable[[int, int], np.ndarray],
+    names=None,
+    *,
+    k: int,
+    option: str = "lb",
+    pairs=None,
+) -> PairwiseDifferences:
+    """Differences of every ordered pair ``(i, j)``, ``N_i`` the base in its own basis.
+
+    Parameters
+    ----------
+    bases : sequence of n LBBasis
+        Each shape's LB basis, at least ``k`` functions (option ``lb``: the
+        member side uses all of them, ``k_target``).
+    pair_map : callable
+        ``pair_map(i, j)`` -> ``T: N_j -> N_i``, an int array of length ``n_j``.
+    names : sequence of str, optional
+        Default: the meshes' names.
+    k : int
+        Functions of the base side (the first ``k`` of ``bases[i]``).
+    option : {"lb", "lb-hat"}
+        The member's basis: its LB basis (``lb``) or its hat basis (``lb-hat``).
+    pairs : iterable of (i, j), optional
+        Compute only these ordered pairs (e.g. those one analogy compares);
+        the other off-diagonal entries are NaN.  Default: every pair.
+
+    Returns
+    -------
+    PairwiseDifferences
+    """
+    if option not in OPTIONS:
+        raise ValueError(f"unknown option {option!r}: use 'lb' or 'lb-hat'")
+    n = len(bases)
+    if n < 2:
+        raise ValueError("pairwise differences need at least two shapes")
+    k = int(k)
+    if any(b.size < k for b in bases):
+        raise ValueError(f"every basis needs at least k={k} functions, sizes are {[b.size for b in bases]}")
+    names = tuple(b.mesh.name for b in bases) if names is None else tuple(str(x) for x in names)
+    heads = [b.truncate(k) if b.size > k else b for b in bases]
+    members = [hat_basis(b.mesh, operators=b.operators) for b in bases] if option == "lb-hat" else list(bases)
+    todo = {(i, j) for i in range(n) for j in range(n)} if pairs is None else {(int(i), int(j)) for i, j in pairs}
+    area = np.full((n, n, k, k), np.nan)
+    conformal = np.full((n, n, k, k), np.nan)
+    for i in range(n):
+        area[i, i] = np.eye(k)
+        conformal[i, i] = np.diag((heads[i].eigenvalues > 0).astype(float))
+        for j in range(n):
+            if i == j or (i, j) not in todo:
+                continue
+            V, R = shape_differences(FunctionalMap.from_p2p(pair_map(i, j), heads[i], members[j]))
+            area[i, j] = V.dense
+            conformal[i, j] = R.dense
+    n_zero = max(int(np.count_nonzero(h.eigenvalues == 0)) for h in heads)
+    k_target = min(b.size for b in bases)
+    params = dict(option=option, k=k, k_target=k_target if option == "lb" else None)
+    return PairwiseDifferences(names, area, conformal, max(n_zero, 1), params)
