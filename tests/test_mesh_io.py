@@ -299,3 +299,58 @@ def test_topology_is_shared_by_identical_tessellations_only():
     fresh = mesh_checks.topology_of(np.ascontiguousarray(f), s.n_vertices)
     assert c.report == fresh.report and c.report != a.report
     np.testing.assert_array_equal(c.edges, fresh.edges)
+
+
+def test_ascii_stl_with_a_latin1_solid_name_loads(tmp_path, monkeypatch):
+    """A non-UTF-8 byte in the solid's name (Latin-1 'é') is no reason to fail, nor to need
+    charset_normalizer (trimesh's optional encoding guesser, not a dependency)."""
+    import sys
+
+    import trimesh
+
+    monkeypatch.setitem(sys.modules, "charset_normalizer", None)  # as where it is not installed
+    v, f = tetra()
+    text = trimesh.Trimesh(v, f, process=False).export(file_type="stl_ascii")
+    data = text.replace("solid", "solid caf\xe9", 1).replace("endsolid", "endsolid caf\xe9", 1).encode("latin-1")
+    p = write(tmp_path, "t.stl", data)
+    m = load_mesh(p)
+    assert (m.n_vertices, m.n_faces) == (4, 4)
+    np.testing.assert_allclose(m.area, Mesh(v, f).area)
+
+
+def test_binary_stl_with_high_bytes_is_left_to_the_binary_reader(tmp_path):
+    """A binary STL whose header starts with 'solid' and holds other bytes is still read as binary."""
+    import trimesh
+
+    m0 = sphere(subdivisions=1)
+    data = bytearray(trimesh.Trimesh(m0.vertices, m0.faces, process=False).export(file_type="stl"))
+    data[:10] = b"solid \xe9\xe9\xe9\xe9"
+    m = load_mesh(write(tmp_path, "b.stl", bytes(data)))
+    assert (m.n_vertices, m.n_faces) == (m0.n_vertices, m0.n_faces)
+
+
+@pytest.mark.parametrize("scale", [1e154, 1e200])
+def test_coordinates_that_overflow_when_squared_say_so(tmp_path, scale):
+    """Not 'zero-area faces': the coordinates overflow when squared, and the fix is to rescale."""
+    m = sphere(subdivisions=1)
+    with pytest.raises(MeshError, match=r"overflow when squared.*rescale") as err:
+        Mesh(m.vertices * scale, m.faces)
+    assert "zero area" not in str(err.value)
+    V = m.vertices * scale
+    body = "".join(" ".join(repr(float(x)) for x in row) + "\n" for row in V)
+    body += "".join("3 " + " ".join(map(str, t)) + "\n" for t in m.faces)
+    p = write(tmp_path, "big.off", off(len(V), len(m.faces), body))
+    with pytest.raises(MeshError, match=r"big.off.*overflow when squared.*rescale"):
+        load_mesh(p)
+    assert Mesh(m.vertices * 1e100, m.faces).n_faces == m.n_faces  # large but safe: accepted
+
+
+def test_header_counts_of_off_and_ply(tmp_path):
+    m = sphere(subdivisions=1)
+    for suffix in (".off", ".ply"):
+        save_mesh(m, tmp_path / f"s{suffix}")
+        assert mesh_io.header_counts(tmp_path / f"s{suffix}") == (m.n_vertices, m.n_faces)
+    save_mesh(m, tmp_path / "s.obj")
+    assert mesh_io.header_counts(tmp_path / "s.obj") is None
+    (tmp_path / "bad.off").write_text("not an off file\n")
+    assert mesh_io.header_counts(tmp_path / "bad.off") is None

@@ -30,6 +30,10 @@ ZERO_AREA_RTOL = 1e-14
 NEEDLE_RTOL = 1e-10
 
 
+#: Largest |coordinate| accepted: the longest squared edge, up to 12 max|x|^2, must stay below the
+#: largest float (1.8e308).
+MAX_COORDINATE = 1e153
+
 #: Squared norms outside ``[SAFE_SQ_MIN, SAFE_SQ_MAX]`` may have under- or overflowed.
 SAFE_SQ_MIN, SAFE_SQ_MAX = 1e-290, 1e290
 
@@ -233,10 +237,21 @@ def vertex_faults(v: np.ndarray, f: np.ndarray) -> tuple[list[str], np.ndarray |
             f"(first: vertex {int(bad[0])} = {v[bad[0]].tolist()}) -> fix or "
             "remove them at the source; no operator can use such coordinates"
         )
-    # Zero-area test on faces with finite corners and distinct indices only
+    big = np.abs(v).max(axis=1) if v.size else np.zeros(0)
+    with np.errstate(invalid="ignore"):
+        huge = finite_v & (big > MAX_COORDINATE)
+    if huge.any():
+        i = int(np.argmax(np.where(huge, big, 0.0)))
+        faults.append(
+            f"{plural(int(huge.sum()), 'vertex')} with coordinates that overflow when squared "
+            f"(|coordinate| above {MAX_COORDINATE:g}; largest {big[i]:.3g} at vertex {i}): edge lengths and "
+            "areas cannot be computed -> rescale the mesh (divide the vertices by one factor, the same for "
+            "every mesh of a collection)"
+        )
+    # Zero-area test on faces with finite, not too large corners and distinct indices only
     # (repeated indices are reported separately).
     distinct = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
-    ok = distinct & finite_v[f].all(axis=1)
+    ok = distinct & (finite_v & ~huge)[f].all(axis=1)
     if ok.any():
         cr, lmax2 = cross_and_lengths(v, f)
         degenerate = ok & zero_area(0.5 * row_norms(cr), lmax2, ok)

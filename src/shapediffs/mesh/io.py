@@ -220,7 +220,16 @@ def _read_ply(path: str, data: bytes) -> tuple[np.ndarray, np.ndarray]:
     return v, f
 
 
+def _is_binary_stl(data: bytes) -> bool:
+    """Whether ``data`` is a binary STL: an 80-byte header, a triangle count ``n`` and ``50 n`` bytes."""
+    return len(data) >= 84 and len(data) == 84 + 50 * int.from_bytes(data[80:84], "little")
+
+
 def _read_stl(path: str, data: bytes) -> tuple[np.ndarray, np.ndarray]:
+    if not _is_binary_stl(data) and not data.isascii():
+        # ASCII STL: only the solid's name may hold other bytes (Latin-1, ...); trimesh would guess
+        # their encoding with an optional module, so they are replaced here (numbers are ASCII)
+        data = data.decode("utf-8", errors="replace").encode("ascii", errors="replace")
     v, f = _trimesh_load(path, data, "stl")
     if v.shape[0] == 0 or f.shape[0] == 0:
         raise MeshError(
@@ -243,6 +252,31 @@ READERS: dict[str, Callable[[str, bytes], tuple[np.ndarray, np.ndarray]]] = {
     ".ply": _read_ply,
     ".stl": _read_stl,
 }
+
+
+def header_counts(path) -> tuple[int, int] | None:
+    """``(n_vertices, n_faces)`` declared by the header of an OFF or PLY file, read from its
+    first bytes only; ``None`` for other formats, or when the header does not say (the file is
+    then checked when it is loaded)."""
+    p = os.fspath(path)
+    suffix = Path(p).suffix.lower()
+    if suffix not in (".off", ".ply"):
+        return None
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(1 << 16)
+    except OSError:
+        return None
+    if suffix == ".ply":
+        counts = _ply_header_counts(head)
+        return (counts["vertex"], counts.get("face", 0)) if "vertex" in counts else None
+    lines = [ln.split("#", 1)[0].split() for ln in head.decode("ascii", errors="replace").splitlines()[:64]]
+    lines = [t for t in lines if t]
+    try:
+        nv, nf, _ = _off_header(p, lines[0], lines[1] if len(lines) > 1 else None)
+    except (MeshError, IndexError):
+        return None
+    return nv, nf
 
 
 def checked_suffix(path: str, action: str) -> str:
