@@ -243,3 +243,83 @@ def test_group_keys_are_safe_and_unique():
         key = group_key(name)
         assert "/" not in key and not key.startswith(("_", ".")) and key != name
     assert group_key("a/b") != group_key("a_b")
+
+
+def _spheres(folder, n=2):
+    """``n * n`` two-bump spheres (one tessellation) as OFF files in ``folder``."""
+    from shapediffs.datasets import sphere_bumps
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for m in sphere_bumps(n, subdivisions=2).meshes:
+        save_mesh(m, folder / f"{m.name}.off")
+    return folder
+
+
+def test_entries_moved_between_shapes_are_refused_by_every_read(tmp_path):
+    """An entry is valid only under its own shape's name: swapped or copied folders are not
+    read as the other shape (pca would print swapped coordinates)."""
+    from click.testing import CliRunner
+
+    from shapediffs.cli import main
+
+    src = _spheres(tmp_path / "s")
+    store = tmp_path / "x.zarr"
+    rep = compute_store(src, store, k=8, workers=1, progress=False)
+    a, b, c, d = rep["names"]
+    st = open_store(store)
+    assert all(v is None for v in st.status().values())
+    keys = st.metadata["keys"]
+    shapes = store / "shapes"
+    shapes.joinpath(keys[b]).rename(shapes / "tmp")
+    shapes.joinpath(keys[c]).rename(shapes / keys[b])
+    shapes.joinpath("tmp").rename(shapes / keys[c])
+    shutil.rmtree(shapes / keys[d])
+    shutil.copytree(shapes / keys[a], shapes / keys[d])
+    st = open_store(store)
+    status = st.status()
+    assert status[a] is None
+    for n, other in ((b, c), (c, b), (d, a)):
+        assert status[n] is not None and repr(other) in status[n] and "another shape" in status[n]
+    for read in (st.mesh, st.operators, st.correspondence, st.functional_map):
+        with pytest.raises(StoreError, match=f"shape {c!r}.*holds the entry of another shape \\({b!r}"):
+            read(c)
+    with pytest.raises(StoreError, match="3 of 4 shapes are not usable"):
+        st.differences()
+    r = CliRunner().invoke(main, ["pca", str(store), "--json"])
+    assert r.exit_code == 1 and "another shape" in r.output and "Traceback" not in r.output
+    # compute notices too, and repairs the store
+    again = compute_store(src, store, k=8, workers=1, progress=False)
+    assert sorted(again["computed"]) == sorted([b, c, d])
+    assert all(v is None for v in open_store(store).status().values())
+
+
+def test_base_entry_of_another_store_is_refused(tmp_path):
+    src = _spheres(tmp_path / "s")
+    one, two = tmp_path / "one.zarr", tmp_path / "two.zarr"
+    names = compute_store(src, one, k=8, workers=1, progress=False)["names"]
+    compute_store(load_source(src, base=names[1]), two, k=8, workers=1, progress=False)
+    shutil.rmtree(one / "base")
+    shutil.copytree(two / "base", one / "base")
+    st = open_store(one)
+    with pytest.raises(StoreError, match=f"base entry is that of shape {names[1]!r}"):
+        st.basis()
+    assert set(st.status().values()) == {"base entry invalid"}
+
+
+def test_a_symlinked_store_path_is_the_same_store_for_the_lock_and_overwrite(tmp_path):
+    """Two paths to one store take one writer lock; --overwrite through a link empties its target."""
+    from click.testing import CliRunner
+
+    from shapediffs._lock import StoreLocked, store_lock
+    from shapediffs.cli import main
+
+    src = _spheres(tmp_path / "s")
+    real, link = tmp_path / "real.zarr", tmp_path / "link.zarr"
+    compute_store(src, real, k=8, workers=1, progress=False)
+    link.symlink_to(real)
+    with store_lock(str(real)):
+        with pytest.raises(StoreLocked, match="being written"):
+            compute_store(src, link, k=10, workers=1, progress=False)
+    r = CliRunner().invoke(main, ["compute", str(src), "--store", str(link), "-k", "6", "--overwrite", "-q"])
+    assert r.exit_code == 0, r.output
+    assert link.is_symlink() and open_store(link).basis().size == 6 and open_store(real).basis().size == 6

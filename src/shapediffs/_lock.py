@@ -31,8 +31,9 @@ class StoreLocked(StoreError):
 
 
 def lock_path(location: str) -> str:
-    """The lock file of a local store location: ``LOCATION.lock``."""
-    return os.fspath(location).rstrip("/\\") + ".lock"
+    """The lock file of a local store location: ``LOCATION.lock``, ``LOCATION`` with its symbolic
+    links resolved (every path to one store takes the same lock)."""
+    return os.path.realpath(os.fspath(location).rstrip("/\\")) + ".lock"
 
 
 def _pid_alive(pid: int) -> bool:

@@ -48,13 +48,15 @@ def is_url(store) -> bool:
 
 
 def normalize_location(store) -> str:
-    """A store location every process can open: URLs as given, local paths absolute."""
+    """A store location every process can open: URLs as given, local paths absolute with symbolic
+    links resolved (so that every path to one store folder is one location: one writer lock, and
+    ``--overwrite`` empties the folder a link points to)."""
     s = os.fspath(store)
     if is_url(s):
         return s
     if s.startswith("file://"):
         s = s[len("file://") :]
-    return str(Path(s).absolute())
+    return str(Path(s).resolve())
 
 
 def open_group(location, path=None, mode="r", attributes=None):

@@ -254,12 +254,19 @@ class CollectionStore:
     def _base_entry(self):
         if self._base is None:
             try:
-                self._base = read_entry(self.location, "base")
+                got = read_entry(self.location, "base")
             except InvalidEntry as exc:
                 raise StoreError(
                     f"{self.location}: the base entry is {exc.reason}; re-run `shapediffs compute` with this --store "
                     "to recompute it"
                 ) from None
+            if got[1].get("name") != self.base:
+                raise StoreError(
+                    f"{self.location}: the base entry is that of shape {got[1].get('name')!r}, the store's base is "
+                    f"{self.base!r} (entries were moved or copied between stores); re-run `shapediffs compute` with "
+                    "this --store to recompute it"
+                )
+            self._base = got
         return self._base
 
     def entry(self, name, names=None):
@@ -274,24 +281,34 @@ class CollectionStore:
                 f"{self.location}: shape {name!r} ({path}) is {exc.reason}; re-run `shapediffs compute` with this "
                 "--store to (re)compute it"
             ) from None
-        if got[2].get("base_checksum") != self._base_entry()[2]["checksum"]:
+        why = self._foreign(name, got[1], got[2])
+        if why is not None:
             raise StoreError(
-                f"{self.location}: shape {name!r} was computed against another base entry; re-run "
-                "`shapediffs compute` with this --store"
+                f"{self.location}: shape {name!r} ({path}) {why}; re-run `shapediffs compute` with this --store "
+                "to recompute it"
             )
         return got
+
+    def _foreign(self, name, attrs, record):
+        """Why a verified entry read for shape ``name`` is not that shape's (``None``: it is)."""
+        owner = attrs.get("name")
+        if owner != name:
+            return f"holds the entry of another shape ({owner!r}: entries were moved or copied between shapes)"
+        if record.get("base_checksum") != self._base_entry()[2]["checksum"]:
+            return "was computed against another base entry"
+        return None
 
     def status(self) -> dict:
         """Name -> ``None`` (valid) or the reason the entry is not usable."""
         try:
-            bsum = self._base_entry()[2]["checksum"]
+            self._base_entry()
         except StoreError:
             return {n: "base entry invalid" for n in self.names}
         out = {}
         for n in self.names:
             try:
-                rec = read_entry(self.location, self._path(n))[2]
-                out[n] = None if rec.get("base_checksum") == bsum else "computed against another base entry"
+                _, attrs, rec = read_entry(self.location, self._path(n))
+                out[n] = self._foreign(n, attrs, rec)
             except InvalidEntry as exc:
                 out[n] = exc.reason
         return out
