@@ -9,6 +9,7 @@ import scipy.sparse as sp
 
 from shapediffs.analysis.shape_space import DifferencePCA, default_heat_time, variability
 from shapediffs.bases import hat_basis, lb_basis, normalize_signs
+from shapediffs.collection import compute_differences
 from shapediffs.datasets import sphere_bumps
 from shapediffs.differences import (
     ShapeDifference,
@@ -26,6 +27,7 @@ from shapediffs.differences import (
     stack,
     transport,
 )
+from shapediffs.fuzzy import gaussian_fuzzy_map
 from shapediffs.maps import FunctionalMap, check_p2p, nearest_neighbors, p2p_matrix
 
 K = 8
@@ -80,6 +82,39 @@ CASES = {
     "p2p string": (lambda w: FunctionalMap.from_p2p("0 1 2", w["BM"], w["BP"]), TypeError, "T"),
     "p2p nan": (lambda w: FunctionalMap.from_p2p(np.full(w["n"], np.nan), w["BM"], w["BP"]), ValueError, "NaN"),
     "p2p source": (lambda w: FunctionalMap.from_p2p(np.arange(w["n"]), w["M"], w["BP"]), TypeError, "source"),
+    "p2p uint64 2**63": (
+        lambda w: FunctionalMap.from_p2p(np.full(w["n"], 2**63, dtype=np.uint64), w["BM"], w["BP"]),
+        ValueError,
+        "T: entry 0 is 9223372036854775808, outside",
+    ),
+    "p2p uint64 2**63 hat": (
+        lambda w: FunctionalMap.from_p2p(np.full(w["n"], 2**63, dtype=np.uint64), w["HM"], w["BP"]),
+        ValueError,
+        "T: entry 0 is 9223372036854775808, outside",
+    ),
+    # collection/executor.py: the base and the collection
+    "collection base bool": (lambda w: compute_differences([w["M"], w["N"]], base=True, k=K), TypeError, "base"),
+    "collection base range": (lambda w: compute_differences([w["M"], w["N"]], base=7, k=K), ValueError, "base=7"),
+    "collection base name": (
+        lambda w: compute_differences([w["M"], w["N"]], base="nope", k=K),
+        ValueError,
+        r"base='nope' is not a shape name.*names: '",
+    ),
+    "collection empty": (lambda w: compute_differences([], k=K), ValueError, "meshes is empty"),
+    # fuzzy.py: the generated fuzzy maps
+    "fuzzy map complex T": (
+        lambda w: gaussian_fuzzy_map(w["M"], np.arange(w["n"]) + 0.5j, 0.1),
+        TypeError,
+        "T.*complex",
+    ),
+    "fuzzy map T uint64 2**63": (
+        lambda w: gaussian_fuzzy_map(w["M"], np.full(w["n"], 2**63, dtype=np.uint64), 0.1),
+        ValueError,
+        "T: entry 0",
+    ),
+    "fuzzy map T range": (lambda w: gaussian_fuzzy_map(w["M"], np.full(3, w["n"]), 0.1), ValueError, "T: entry 0"),
+    "fuzzy map complex sigma": (lambda w: gaussian_fuzzy_map(w["M"], np.arange(3), 0.1 + 1j), TypeError, "sigma"),
+    "fuzzy map nan sigma": (lambda w: gaussian_fuzzy_map(w["M"], np.arange(3), np.nan), ValueError, "sigma"),
     "check_p2p bool": (lambda w: check_p2p(np.ones(5, bool), 5, 5), TypeError, "boolean"),
     "p2p_matrix string": (lambda w: p2p_matrix("abc", 5), TypeError, "T"),
     "p2p_matrix range": (lambda w: p2p_matrix(np.array([0, 7]), 5), ValueError, "T"),
@@ -181,3 +216,7 @@ def test_good_arguments_still_work(W):
     np.testing.assert_allclose(V.dense, np.eye(K), atol=1e-8)
     assert DifferencePCA(n_components=np.int32(2)).fit([W["VM"], W["RM"], W["VM"]]).coords_.shape == (3, 2)
     assert np.isfinite(variability(W["pca"], W["BM"])).all()
+    # the base by index (also from the end) or by name: the same shape
+    names = [W["M"].name, W["N"].name]
+    for base in (1, -1, np.int64(1), names[1]):
+        assert compute_differences([W["M"], W["N"]], base=base, k=K).base == names[1]

@@ -16,7 +16,21 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
+from . import _checks as ck
+
 __all__ = ["gaussian_fuzzy_map", "within_radius", "write_fuzzy_collection"]
+
+
+def _vertices_of(T, n: int, name: str) -> np.ndarray:
+    """``T`` as an int64 array of vertices ``0 .. n - 1``; TypeError / ValueError naming ``name`` otherwise."""
+    a = ck.index_array(T, name)
+    if a.dtype.kind == "f":
+        if not np.all(a == np.round(a)):
+            raise ValueError(f"{name}: vertex indices must be integers, got non-integral values")
+    if a.size and (a.min() < 0 or a.max() >= n):
+        bad = int(np.flatnonzero((a < 0) | (a >= n))[0])
+        raise ValueError(f"{name}: entry {bad} is {a[bad]}, outside 0..{n - 1} (vertices of the mesh); 0-based")
+    return a.astype(np.int64)
 
 
 def within_radius(mesh, centers, radius: float, metric: str = "euclidean", *, block: int = 512) -> sp.csr_matrix:
@@ -38,9 +52,12 @@ def within_radius(mesh, centers, radius: float, metric: str = "euclidean", *, bl
     stored explicitly (``D.data`` may hold zeros), so the sparsity pattern is
     exactly the set of vertices within ``radius``.
     """
-    centers = np.asarray(centers, dtype=np.int64)
     V = np.asarray(mesh.vertices)
     n = V.shape[0]
+    centers = _vertices_of(centers, n, "centers")
+    radius = ck.real_number(radius, "radius")
+    if radius < 0:
+        raise ValueError(f"radius must be non-negative, got {radius}")
     rows, cols, vals = [], [], []
     if metric == "euclidean":
         from scipy.spatial import cKDTree
@@ -112,8 +129,10 @@ def gaussian_fuzzy_map(
     -------
     (n_N, n_M) csr_matrix, row-stochastic, non-negative.
     """
-    if sigma <= 0:
-        raise ValueError(f"sigma must be positive, got {sigma}")
+    sigma = ck.real_number(sigma, "sigma", positive=True)
+    noise = ck.real_number(noise, "noise")
+    cutoff = ck.real_number(cutoff, "cutoff", positive=True)
+    T = _vertices_of(T, mesh_M.n_vertices, "T")
     rng = np.random.default_rng(seed)
     D = within_radius(mesh_M, T, cutoff * sigma, metric)
     P = D.copy()

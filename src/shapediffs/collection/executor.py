@@ -123,7 +123,7 @@ def compute_differences(
     names = [m.name if isinstance(m, Mesh) else Path(m).stem for m in items]
     if len(set(names)) != len(names):
         raise ValueError("shape names must be unique within a collection")
-    bi = names.index(base) if isinstance(base, str) else int(base)
+    bi = _base_index(base, names)
     if isinstance(correspondences, str):
         if correspondences != "estimate":
             raise ValueError(f"correspondences={correspondences!r}: give a sequence, None or 'estimate'")
@@ -162,6 +162,26 @@ def compute_differences(
     if estimate:
         maps[bi] = np.arange(B.n_vertices, dtype=np.int64)
     return DifferenceSet(names, names[bi], B, area, conf, seconds, params, {names[i]: maps[i] for i in sorted(maps)})
+
+
+def _base_index(base, names) -> int:
+    """The index of ``base`` (an index into ``names`` or a name); ValueError / TypeError naming it otherwise."""
+    import numbers
+
+    if not names:
+        raise ValueError("meshes is empty: a collection needs at least one mesh (its base)")
+    if isinstance(base, str):
+        if base not in names:
+            shown = ", ".join(repr(n) for n in names[:8]) + (", ..." if len(names) > 8 else "")
+            raise ValueError(f"base={base!r} is not a shape name of this collection (names: {shown})")
+        return names.index(base)
+    if isinstance(base, (bool, np.bool_)) or not isinstance(base, numbers.Integral):
+        raise TypeError(f"base must be a shape index (int) or name (str), got {type(base).__name__} {base!r}")
+    if not -len(names) <= int(base) < len(names):
+        raise ValueError(
+            f"base={int(base)} is out of range: the collection has {len(names)} meshes (0 to {len(names) - 1})"
+        )
+    return int(base) % len(names)
 
 
 def _members_serial(bases, items, corr, opts, progress, blas_threads):

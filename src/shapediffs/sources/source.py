@@ -339,6 +339,11 @@ class Source:
                 f"{p}: fuzzy map of {name!r}: not a scipy sparse .npz file ({type(exc).__name__}: {exc}); "
                 "write it with scipy.sparse.save_npz"
             ) from exc
+        if P.dtype.kind not in "biuf":
+            raise SourceError(
+                f"{p}: fuzzy map of {name!r} holds {P.dtype} values; a fuzzy map holds real probabilities "
+                "(save the real part if the imaginary part is round-off)"
+            )
         P = sp.csr_matrix(P, dtype=np.float64)
         want = (self._n(name), nb)
         if P.shape != want:
@@ -365,13 +370,13 @@ class Source:
         if m.n_vertices != b.n_vertices:
             raise SourceError(
                 f"{fm}: has {m.n_vertices} vertices but the base {fb} has {b.n_vertices}: correspondence "
-                "'identical' needs one tessellation; give a manifest with a p2p, template or fuzzy "
-                "correspondence instead"
+                "'identical' needs one tessellation; use --maps estimate (maps estimated by matching) or give "
+                "a manifest with a p2p, template or fuzzy correspondence instead"
             )
         if m.faces.shape != b.faces.shape or not np.array_equal(m.faces, b.faces):
             nf = "a different number of faces" if m.faces.shape != b.faces.shape else "different faces"
             raise SourceError(
                 f"{fm}: has {nf} than the base {fb} (same vertex count, other triangles): correspondence "
-                "'identical' needs identical face arrays; give a manifest with a p2p, template or fuzzy "
-                "correspondence instead"
+                "'identical' needs identical face arrays; use --maps estimate (maps estimated by matching) or "
+                "give a manifest with a p2p, template or fuzzy correspondence instead"
             )
