@@ -134,6 +134,8 @@ def test_truth_from_vts_files_with_sym(pair):
         ("1 2\n1 5\n", "line 2"),  # source vertex 1 used twice
         ("1 2\n5 99999\n", "line 2"),  # out of range
         ("a b\n", "line 1"),
+        ("1 2\n0 99999999999999999999999999\n", "line 2: target vertex 99999999999999999999999999 is out of range"),
+        ("-99999999999999999999999999 2\n", "line 1: source vertex -99999999999999999999999999 is out of range"),
     ],
 )
 def test_bad_landmark_files_give_one_line_naming_the_file(pair, tmp_path, text, message):

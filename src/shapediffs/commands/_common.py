@@ -36,7 +36,7 @@ __all__ = [
 BASIS_CHOICES = ("auto", "lb", "lb-hat", "hat")
 
 #: exceptions that the library raises for bad input; shown as one-line messages
-ERRORS = (ValueError, RuntimeError, OSError, KeyError, IndexError)
+ERRORS = (ValueError, RuntimeError, OSError, KeyError, IndexError, OverflowError)
 
 
 def fail(exc: BaseException):
@@ -59,9 +59,32 @@ def cli_errors():
         fail(exc)
 
 
+def _finite(obj, bad: list):
+    """``obj`` with every non-finite float replaced by ``None`` (their count appended to ``bad``)."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        bad.append(obj)
+        return None
+    if isinstance(obj, dict):
+        return {k: _finite(v, bad) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v, bad) for v in obj]
+    return obj
+
+
 def echo_json(obj) -> None:
-    """Print ``obj`` as one JSON document on stdout."""
-    click.echo(json.dumps(obj))
+    """Print ``obj`` as one standard JSON document on stdout.
+
+    Standard JSON has no NaN or infinity: such values are printed as ``null``,
+    with a warning on stderr saying how many."""
+    bad: list = []
+    text = json.dumps(_finite(obj, bad), allow_nan=False)
+    if bad:
+        click.echo(
+            f"Warning: {len(bad)} value(s) of this result are not finite numbers (NaN or infinite); "
+            "printed as null in the JSON",
+            err=True,
+        )
+    click.echo(text)
 
 
 def kind_option(help: str = "Which shape differences to analyse."):

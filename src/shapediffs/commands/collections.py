@@ -125,10 +125,11 @@ def compute(
 ):
     """Compute the shape differences of a collection into a store.
 
-    SOURCE is a folder of meshes (.off/.obj/.ply/.stl, identical tessellation; shape name = file
-    stem) or a manifest (.toml/.yaml) naming shapes, base and correspondence (identical, p2p,
-    template, fuzzy, estimate). --maps estimate estimates every member's map to the base (in the
-    workers, stored with the differences). Re-running the same command resumes: only shapes without
+    SOURCE is a folder of meshes (.off/.obj/.ply/.stl; shape name = file stem) or a manifest
+    (.toml/.yaml) naming shapes, base and correspondence (identical, p2p, template, fuzzy,
+    estimate). The meshes of a folder are taken as one tessellation (vertex i of every mesh
+    corresponds); for meshes that differ, --maps estimate estimates every member's map to the
+    base (in the workers, stored with the differences). Re-running the same command resumes: only shapes without
     a valid entry (missing, interrupted, corrupted, or whose inputs or options changed) are computed.
     """
     from ..parallel import compute_store, sigterm_as_interrupt
@@ -137,6 +138,7 @@ def compute(
     log = (lambda m: None) if quiet else (lambda m: click.echo(m, err=True))
     with cli_errors():
         src = load_source(source, base=base, maps=maps)
+        _check_one_tessellation(src)
         with sigterm_as_interrupt():  # `kill PID` stops the workers and releases the lock, as Ctrl-C does
             report = compute_store(
                 src,
@@ -166,9 +168,46 @@ def compute(
         )
 
 
+def _check_one_tessellation(src) -> None:
+    """Before anything is written: the meshes of an ``identical`` source must all have the base's
+    vertex count (from the OFF / PLY headers; other formats are read); ValueError naming the first
+    mesh that does not, and the two ways to use meshes that differ."""
+    if src.correspondence_kind != "identical":
+        return
+    from ..mesh.io import header_counts
+
+    def n_vertices(name):
+        counts = header_counts(src.mesh_files[name])
+        return src.mesh(name).n_vertices if counts is None else counts[0]
+
+    nb = n_vertices(src.base)
+    for name in src.names:
+        n = n_vertices(name)
+        if n != nb:
+            raise ValueError(
+                f"{src.mesh_files[name]}: has {n} vertices but the base {src.mesh_files[src.base]} has {nb}: "
+                f"these meshes are not one tessellation; run with --maps estimate to estimate every map to the base "
+                "(`shapediffs match`), or give a manifest with the maps (`shapediffs manifest`; p2p, template or "
+                "fuzzy correspondences). Nothing was written"
+            )
+
+
 # ---------------------------------------------------------------------------
 # pca
 # ---------------------------------------------------------------------------
+
+
+def _varying(ds, kind, location):
+    """The ``(n, k, k)`` differences of ``kind``; ValueError if they are all the same (the PCA is undefined)."""
+    import numpy as np
+
+    X = np.asarray(ds.arrays(kind))
+    if len(X) >= 2 and np.ptp(X, axis=0).max() <= 1e-12 * max(np.abs(X).max(), np.finfo(float).tiny):
+        raise ValueError(
+            f"{location}: the PCA is undefined: the {kind} differences of all {len(X)} shapes are identical "
+            "(no variance to analyse); the collection needs shapes that differ"
+        )
+    return X
 
 
 def _labels(names, how):
@@ -190,7 +229,7 @@ def pca_summary(store, kind="area", *, nearest=4, n_coords=5, source=None):
 
     st = open_collection(store, **(source or {}))
     ds = st.differences()
-    pca = DifferencePCA().fit(ds.arrays(kind))
+    pca = DifferencePCA().fit(_varying(ds, kind, st.location))
     c = min(n_coords, pca.coords_.shape[1])
     near = pca.nearest_origin(min(nearest, len(ds.names)))
     summary = {
@@ -318,7 +357,7 @@ def variability_summary(store, kind="area", *, t=None, n_components=None, source
             f"{st.origin} uses --basis hat (use --basis auto, lb-hat or lb)"
         )
     ds = st.differences()
-    fit = DifferencePCA().fit(ds.arrays(kind))
+    fit = DifferencePCA().fit(_varying(ds, kind, st.location))
     tt = default_heat_time(ds.basis) if t is None else float(t)
     values = variability(fit, ds.basis, t=tt, n_components=n_components)
     imax, imin = int(values.argmax()), int(values.argmin())

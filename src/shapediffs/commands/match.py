@@ -10,6 +10,7 @@ one line per vertex of TARGET, the 0-based vertex of SOURCE matched to it.
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -154,6 +155,11 @@ def match(source, target, out, fmap_out, landmarks, truth, sym, geodesics, quiet
 
     if sym and len(truth) != 2:
         raise click.UsageError("--sym needs .vts ground truth: --truth SOURCE.vts --truth TARGET.vts")
+    _refuse_overwriting_inputs(
+        {"--out": out, "--fmap": fmap_out},
+        [("SOURCE mesh", source), ("TARGET mesh", target), ("--landmarks", landmarks), ("--sym", sym)]
+        + [("--truth", t) for t in truth],
+    )
     stages = _Stages(not quiet and not as_json)
     t0 = time.perf_counter()
     with cli_errors():
@@ -181,6 +187,11 @@ def match(source, target, out, fmap_out, landmarks, truth, sym, geodesics, quiet
                 one_based=True,
                 what="symmetric ground truth (.sym.vts of SOURCE)",
                 fix_lines="as many template points as the SOURCE .vts",
+            )
+        if not (out or fmap_out or truth):
+            raise click.UsageError(
+                "nothing to write: give --out T.txt (the map TARGET -> SOURCE), --fmap F.npy (the functional map) "
+                "and/or --truth (to print the error against ground truth)"
             )
         if not quiet and not as_json:
             click.echo(
@@ -215,6 +226,27 @@ def match(source, target, out, fmap_out, landmarks, truth, sym, geodesics, quiet
         echo_json(report)
         return
     _print(report)
+
+
+def _refuse_overwriting_inputs(outputs: dict, inputs: list) -> None:
+    """A usage error if an output file (option -> path) is one of the input files ``(what, path)``,
+    or two outputs are one file: compared as resolved paths, and as files when both exist."""
+
+    def same(a, b) -> bool:
+        pa, pb = Path(a), Path(b)
+        if pa.exists() and pb.exists():
+            return os.path.samefile(pa, pb)
+        return pa.resolve() == pb.resolve()
+
+    outs = [(opt, p) for opt, p in outputs.items() if p]
+    for opt, p in outs:
+        for what, q in inputs:
+            if q and same(p, q):
+                raise click.UsageError(
+                    f"{opt} {p} is the {what} file: it would be overwritten; write the output to another path"
+                )
+    if len(outs) == 2 and same(outs[0][1], outs[1][1]):
+        raise click.UsageError(f"--out and --fmap name one file ({outs[0][1]}); give two different paths")
 
 
 def _errors(M, T, gt, sym_truth, geodesics) -> dict:

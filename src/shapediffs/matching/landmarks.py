@@ -131,9 +131,16 @@ def read_landmarks(path, n_source: int, n_target: int) -> np.ndarray:
         if len(body) != 2:
             raise ValueError(f"{path} line {lineno}: expected two vertex indices 'source target', got {line.strip()!r}")
         try:
-            rows.append((int(body[0]), int(body[1])))
+            pair = (int(body[0]), int(body[1]))
         except ValueError:
             raise ValueError(f"{path} line {lineno}: {line.strip()!r} is not two integer vertex indices") from None
+        for c, (v, size) in enumerate(zip(pair, (n_source, n_target), strict=True)):
+            if not -(2**63) <= v < 2**63:  # too large for int64 (the smaller ones: _validate)
+                raise ValueError(
+                    f"{path} line {lineno}: {_COLUMNS[c]} vertex {v} is out of range, the {_COLUMNS[c]} mesh has "
+                    f"{size} vertices (valid: 0 to {size - 1})"
+                )
+        rows.append(pair)
         lines.append(lineno)
     arr = np.array(rows, dtype=np.int64).reshape(-1, 2)
     return _validate(arr, n_source, n_target, lambda i: f"{path} line {lines[i]}", f"landmark file {path}")
