@@ -24,3 +24,29 @@ def test_doc_examples_run(name, tmp_path, monkeypatch):
             exec(compile(code, f"docs/{name} block {i + 1}", "exec"), namespace)
         except Exception as exc:  # pragma: no cover - message for the failing block
             raise AssertionError(f"docs/{name} example {i + 1} failed: {exc!r}\n{code}") from exc
+
+
+def test_readme_example_runs_on_meshes_that_differ_with_the_map_of_match(tmp_path, monkeypatch):
+    """The README's Python example, on two generated meshes of different tessellations, with the
+    map it says how to get: `shapediffs match base.off pose.off --out pose_to_base.txt`."""
+    import numpy as np
+    from click.testing import CliRunner
+
+    from shapediffs import save_mesh
+    from shapediffs.cli import main
+    from shapediffs.datasets import sphere_bumps
+
+    text = (DOCS.parent / "README.md").read_text()
+    code = text[text.index("## Use it on your own meshes") :]
+    (block,) = re.findall(r"```python\n(.*?)```", code[: code.index("\nMore:")], flags=re.S)
+    monkeypatch.chdir(tmp_path)
+    base, pose = sphere_bumps(2, subdivisions=2).meshes[0], sphere_bumps(2, subdivisions=3).meshes[3]
+    save_mesh(base, "base.off")
+    save_mesh(pose, "pose.off")
+    r = CliRunner().invoke(main, ["match", "base.off", "pose.off", "--out", "pose_to_base.txt", "-q"])
+    assert r.exit_code == 0, r.output
+    namespace = {}
+    exec(compile(block, "README.md example", "exec"), namespace)
+    V, R = namespace["V"], namespace["R"]
+    assert V.dense.shape == R.dense.shape == (64, 64)
+    assert namespace["F"].shape == (192, 64) and np.isfinite(V.dense).all()

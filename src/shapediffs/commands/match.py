@@ -148,7 +148,8 @@ def match(source, target, out, fmap_out, landmarks, truth, sym, geodesics, quiet
 
     SOURCE and TARGET are mesh files (.off/.obj/.ply/.stl) of any tessellations. The map
     written by --out has one line per vertex of TARGET: the 0-based vertex of SOURCE matched
-    to it (the convention of p2p maps in manifests).
+    to it (the convention of p2p maps in manifests). Give --out, --fmap and/or --truth (a run
+    with none is refused before it starts); an output never replaces an input file.
     """
     from ..matching.pipeline import match as match_meshes
     from ..mesh import load_mesh
