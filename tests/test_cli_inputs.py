@@ -83,16 +83,19 @@ def test_match_without_an_output_is_refused_before_computing(meshes):
     assert "matching" not in r.output  # refused before the matching started
 
 
-def test_compute_on_two_tessellations_suggests_estimate_and_writes_nothing(meshes, tmp_path):
+@pytest.mark.parametrize("suffix", [".off", ".obj"])
+def test_compute_on_two_tessellations_suggests_estimate_and_writes_nothing(meshes, tmp_path, suffix):
+    from shapediffs import load_mesh
+
     root, paths = meshes
     folder = tmp_path / "mixed"
     folder.mkdir()
-    shutil.copy(paths["a"], folder / "a.off")
-    shutil.copy(paths["fine"], folder / "fine.off")
+    save_mesh(load_mesh(paths["a"]), folder / f"a{suffix}")
+    save_mesh(load_mesh(paths["fine"]), folder / f"fine{suffix}")
     store = tmp_path / "mixed.zarr"
     r = run("compute", folder, "--store", store, "-k", 8, "--workers", 1, "-q")
     assert r.exit_code == 1
-    assert "fine.off" in r.output and "--maps estimate" in r.output and "Traceback" not in r.output
+    assert f"fine{suffix}" in r.output and "--maps estimate" in r.output and "Traceback" not in r.output
     assert not store.exists() and not (tmp_path / "mixed.zarr.lock").exists()
 
 

@@ -16,6 +16,7 @@ from ..opening import open_collection
 from ..plots import UP_AXES
 from ._common import (
     BASIS_CHOICES,
+    ERRORS,
     cli_errors,
     dominance,
     echo_json,
@@ -171,19 +172,29 @@ def compute(
 def _check_one_tessellation(src) -> None:
     """Before anything is written: the meshes of an ``identical`` source must all have the base's
     vertex count (from the OFF / PLY headers; other formats are read); ValueError naming the first
-    mesh that does not, and the two ways to use meshes that differ."""
+    mesh that does not, and the two ways to use meshes that differ. A mesh that cannot be read
+    is left to ``compute_store``, which says why."""
     if src.correspondence_kind != "identical":
         return
+    import warnings
+
     from ..mesh.io import header_counts
 
     def n_vertices(name):
         counts = header_counts(src.mesh_files[name])
-        return src.mesh(name).n_vertices if counts is None else counts[0]
+        if counts is not None:
+            return counts[0]
+        try:
+            with warnings.catch_warnings():  # (compute_store reports the meshes' warnings and errors)
+                warnings.simplefilter("ignore")
+                return src.mesh(name).n_vertices
+        except ERRORS:
+            return None
 
     nb = n_vertices(src.base)
     for name in src.names:
         n = n_vertices(name)
-        if n != nb:
+        if None not in (n, nb) and n != nb:
             raise ValueError(
                 f"{src.mesh_files[name]}: has {n} vertices but the base {src.mesh_files[src.base]} has {nb}: "
                 f"these meshes are not one tessellation; run with --maps estimate to estimate every map to the base "
