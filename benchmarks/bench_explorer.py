@@ -71,7 +71,7 @@ def main(argv=None):
     folder = ROOT / "build" / ("bench_explorer_quick" if args.quick else "bench_explorer")
     import http.client
 
-    from shapediffs.explorer.server import ExplorerApp, make_server
+    from shapediffs.explorer.server import TOKEN_HEADER, ExplorerApp, make_server
     from shapediffs.explorer.state import Explorer
 
     t0 = time.perf_counter()
@@ -109,7 +109,8 @@ def main(argv=None):
     conn = http.client.HTTPConnection("127.0.0.1", srv.server_address[1], timeout=60)
 
     def post(path, body):
-        conn.request("POST", path, body=json.dumps(body), headers={"Content-Type": "application/json"})
+        headers = {"Content-Type": "application/json", TOKEN_HEADER: srv.access.token}
+        conn.request("POST", path, body=json.dumps(body), headers=headers)
         r = conn.getresponse()
         out = json.loads(r.read())
         assert r.status == 200, out
@@ -140,7 +141,7 @@ def main(argv=None):
         post("/api/rank", {"regions": [got["region"]], "order": "different"})
         times["http"].append(time.perf_counter() - t)
         t = time.perf_counter()
-        conn.request("GET", "/api/none")
+        conn.request("GET", "/api/none", headers={TOKEN_HEADER: srv.access.token})
         conn.getresponse().read()
         times["http_floor"].append(time.perf_counter() - t)
     conn.close()

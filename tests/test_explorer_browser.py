@@ -61,10 +61,17 @@ def served(tmp_path_factory):
     srv = make_server(app, "127.0.0.1", 0)
     th = threading.Thread(target=srv.serve_forever, daemon=True)
     th.start()
-    yield {"sph": sph, "app": app, "url": f"http://127.0.0.1:{srv.server_address[1]}/"}
+    yield {"sph": sph, "app": app, "url": srv.url}
     srv.shutdown()
     srv.server_close()
     th.join(timeout=10)
+
+
+def _page(browser, **kw):
+    """A page at 1400 x 900 that lets Playwright's ``wait_for_function`` evaluate strings: the
+    page's Content-Security-Policy forbids eval (test_page_works_under_its_content_security_policy
+    checks the page under it)."""
+    return browser.new_page(viewport={"width": 1400, "height": 900}, bypass_csp=True, **kw)
 
 
 def _shots_dir(tmp_path):
@@ -84,7 +91,7 @@ def _red_pixels(png_path):
 def test_paint_a_stroke_sort_click_pca_magnify_export(browser, served, tmp_path):
     sph, app = served["sph"], served["app"]
     shots = _shots_dir(tmp_path)
-    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    page = _page(browser)
     errors = []
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(served["url"])
@@ -161,14 +168,15 @@ def test_paint_a_stroke_sort_click_pca_magnify_export(browser, served, tmp_path)
 
 
 def test_bad_requests_from_the_page_show_an_error(browser, served):
-    page = browser.new_page()
+    page = _page(browser)
     page.goto(served["url"])
     page.wait_for_function("window.explorer && window.explorer.ready", timeout=60000)
     # clearing an empty region and exporting it: a message, no crash
     page.click("#exp-roi")
     assert "empty" in page.locator("#status").inner_text()
     st = page.evaluate(
-        "fetch('/api/rank', {method: 'POST', body: '{\"regions\": [[-1]]}'})"
+        "fetch('/api/rank', {method: 'POST', body: '{\"regions\": [[-1]]}', headers: {'Content-Type': "
+        "'application/json', 'X-Shapediffs-Token': new URLSearchParams(location.search).get('token')}})"
         ".then(r => r.json().then(j => [r.status, j.error]))"
     )
     assert st[0] == 400 and "out of range" in st[1]
@@ -214,8 +222,8 @@ def test_real_collection(browser, tmp_path, name):
     th.start()
     shots = _shots_dir(tmp_path)
     try:
-        page = browser.new_page(viewport={"width": 1400, "height": 900})
-        page.goto(f"http://127.0.0.1:{srv.server_address[1]}/")
+        page = _page(browser)
+        page.goto(srv.url)
         page.wait_for_function("window.explorer && window.explorer.ready", timeout=120000)
         page.select_option("#up", cfg["up"])
         page.evaluate("(d) => window.explorer.viewFrom(d)", cfg["view"])
@@ -258,8 +266,8 @@ def test_analogies_panel_with_a_second_store(browser, tmp_path_factory, tmp_path
     th = threading.Thread(target=srv.serve_forever, daemon=True)
     th.start()
     try:
-        page = browser.new_page(viewport={"width": 1400, "height": 900})
-        page.goto(f"http://127.0.0.1:{srv.server_address[1]}/")
+        page = _page(browser)
+        page.goto(srv.url)
         page.wait_for_function("window.explorer && window.explorer.ready", timeout=60000)
         rows = page.eval_on_selector_all("#analogies tr[data-name]", "els => els.map(e => e.dataset.name)")
         assert sorted(rows) == sorted(app.ex.names)

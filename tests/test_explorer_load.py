@@ -11,14 +11,16 @@ import json
 import resource
 import threading
 import time
+from urllib.parse import parse_qs, urlparse
 
 import numpy as np
 import pytest
 from _explorer_store import sphere_store
 
-from shapediffs.explorer.server import MAX_BODY, ExplorerApp, make_server
+from shapediffs.explorer.server import MAX_BODY, TOKEN_HEADER, ExplorerApp, make_server
 from shapediffs.explorer.state import Explorer
 
+TOKEN = "load-test-token"
 CLIENTS = 20
 ROUNDS = 3
 STROKES = 4  # per client per round
@@ -28,7 +30,7 @@ STROKES = 4  # per client per round
 def server(tmp_path_factory):
     sph = sphere_store(tmp_path_factory)
     app = ExplorerApp(Explorer(sph["store"]))
-    srv = make_server(app, "127.0.0.1", 0)
+    srv = make_server(app, "127.0.0.1", 0, token=TOKEN)
     th = threading.Thread(target=srv.serve_forever, daemon=True)
     th.start()
     yield {"app": app, "port": srv.server_address[1], "sph": sph}
@@ -41,7 +43,7 @@ def _request(port, method, path, body=None, headers=None, raw=None):
     c = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
     try:
         data = raw if raw is not None else (None if body is None else json.dumps(body).encode())
-        h = {"Content-Type": "application/json", **(headers or {})}
+        h = {"Content-Type": "application/json", TOKEN_HEADER: TOKEN, **(headers or {})}
         c.request(method, path, body=data, headers=h)
         r = c.getresponse()
         payload = r.read()
@@ -142,6 +144,7 @@ def test_malformed_requests_get_an_error_and_the_server_goes_on(server):
     # a huge body is refused from its header, unread
     c = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
     c.putrequest("POST", "/api/rank")
+    c.putheader(TOKEN_HEADER, TOKEN)
     c.putheader("Content-Length", str(MAX_BODY + 1))
     c.endheaders()
     r = c.getresponse()
@@ -195,9 +198,9 @@ def test_serve_command_binds_loopback_and_warns_otherwise(server):
         try:
             assert url.startswith(f"http://{host}:")
             assert ("warning: listening on" in "".join(lines)) == warned
-            port = int(url.rsplit(":", 1)[1].strip("/"))
-            c = http.client.HTTPConnection(host, port, timeout=30)
-            c.request("GET", "/api/meta")
+            u = urlparse(url)
+            c = http.client.HTTPConnection(host, u.port, timeout=30)
+            c.request("GET", "/api/meta", headers={TOKEN_HEADER: parse_qs(u.query)["token"][0]})
             assert json.loads(c.getresponse().read())["names"][0] == "sphere_01"
             c.close()
         finally:

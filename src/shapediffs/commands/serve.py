@@ -2,8 +2,11 @@
 
 Reads a store written by ``shapediffs compute`` (read-only, completed
 entries only) and serves the single-page app of :mod:`shapediffs.explorer`
-on 127.0.0.1 (``--host`` to listen elsewhere: then anyone who reaches the
-port can browse the collection). ``--demo DIR`` first writes the embedded
+on 127.0.0.1 (``--host`` to listen elsewhere, IPv6 ``::1`` included). The
+printed URL carries a per-launch token (``?token=...``, as Jupyter's) that
+every API request must send; requests naming another ``Host`` than the bound
+address or localhost, and cross-origin POSTs, are refused (see
+:class:`shapediffs.explorer.server.Access`). ``--demo DIR`` first writes the embedded
 demo collection (the 64 two-bump spheres of ``shapediffs demo``) as meshes
 and computes its store under DIR (reused when already complete).
 """
@@ -88,9 +91,9 @@ def serve(store, host, port, open_browser, second, t, demo_dir, base_faces, memb
     """Explore STORE interactively in the browser: paint a region, sort, magnify, shape space.
 
     \b
-    shapediffs serve build/horse.zarr            then open http://127.0.0.1:8080
+    shapediffs serve build/horse.zarr            then open the printed http://127.0.0.1:8080/?token=...
     shapediffs serve --demo build/demo           the embedded 64 spheres, no input files
-    On a remote machine: ssh -L 8080:127.0.0.1:8080 HOST, then open the same URL locally.
+    On a remote machine: ssh -L 8080:127.0.0.1:8080 HOST, then open the printed URL locally.
     """
     from ..explorer.server import LOOPBACK, ExplorerApp, make_server
     from ..explorer.state import Explorer
@@ -108,11 +111,11 @@ def serve(store, host, port, open_browser, second, t, demo_dir, base_faces, memb
             msg = f"port {port} on {host} is in use: pick another with --port (or --port 0)"
         raise click.ClickException(msg) from None
     ex = app.ex
-    url = f"http://{host if ':' not in host else f'[{host}]'}:{srv.server_address[1]}/"
+    url = srv.url
     if host not in LOOPBACK:
         click.echo(
-            f"warning: listening on {host}: anyone who reaches this port can browse the collection "
-            "(use the default 127.0.0.1 and an SSH tunnel instead)",
+            f"warning: listening on {host}: anyone who reaches this port and has the URL's token can browse "
+            "the collection (use the default 127.0.0.1 and an SSH tunnel instead)",
             err=True,
         )
     click.echo(

@@ -17,19 +17,35 @@ Routes (JSON in and out; ``POST`` bodies at most :data:`MAX_BODY` bytes)::
     POST /api/ply               {what: region|variability|magnify|interpolate|distortion, ...}: a coloured PLY
     POST /api/reload            {}: read the store's completed entries again (shapes computed since)
 
+Who may ask (:class:`Access`, checked before any route): every request
+must carry a ``Host`` naming the bound address or a loopback name
+(``localhost``, ``127.0.0.1``, ``[::1]``, any port: a DNS-rebinding page's
+own host name is refused); every ``/api/`` request the per-launch token
+(header ``X-Shapediffs-Token``, which the page reads from the ``?token=`` of
+the printed URL); every ``POST`` ``Content-Type: application/json`` and, when
+the browser sends one, an ``Origin`` equal to the page's. Refusals are 403
+(415 for the content type) with a one-line ``{"error": "..."}``.
+
 Nothing writes to the store or reads outside it: the store is opened
 read-only and the static files are a fixed list. A malformed request (bad
-JSON, NaN, out-of-range vertex, unknown name, oversized body) gets a 4xx
-reply ``{"error": "..."}`` and the server goes on; an unexpected failure
-gets a 500 with the same shape.
+JSON, NaN, out-of-range vertex, unknown name, oversized body, nesting too
+deep) gets a 4xx reply ``{"error": "..."}`` and the server goes on; an
+unexpected failure gets a 500 with the same shape.
 """
 
 from __future__ import annotations
 
+import hashlib
+import hmac
+import ipaddress
 import json
+import re
+import secrets
 import socket
 import sys
 import threading
+from base64 import b64encode
+from dataclasses import dataclass
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
@@ -40,7 +56,7 @@ import numpy as np
 from .display import colored_ply, display_mesh
 from .state import Explorer, RequestError, Weights
 
-__all__ = ["LOOPBACK", "MAX_BODY", "ExplorerApp", "make_server"]
+__all__ = ["LOOPBACK", "MAX_BODY", "TOKEN_HEADER", "Access", "ExplorerApp", "make_server"]
 
 #: Largest accepted request body (bytes): a region of every vertex of a 100K-vertex mesh fits.
 MAX_BODY = 4 * 1024 * 1024
@@ -52,6 +68,54 @@ _TYPES = {
     ".txt": "text/plain; charset=utf-8",
 }
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
+#: The request header carrying the per-launch token.
+TOKEN_HEADER = "X-Shapediffs-Token"
+
+
+@dataclass(frozen=True)
+class Access:
+    """Who the server answers: the per-launch token and the ``Host`` names accepted.
+
+    Parameters
+    ----------
+    token : str
+        Compared (in constant time) with the ``X-Shapediffs-Token`` header of each API request.
+    hosts : frozenset of str or None
+        Host names accepted in the ``Host`` header (any port), lower case,
+        IPv6 without brackets; ``None``: any (the server listens on every
+        interface and the token is the only guard).
+    """
+
+    token: str
+    hosts: frozenset | None
+
+    @classmethod
+    def for_bind(cls, host: str, token: str | None = None) -> Access:
+        """The access of a server bound to ``host``: loopback names and that address (a new token by default)."""
+        token = secrets.token_urlsafe(24) if token is None else token
+        if host in ("", "0.0.0.0", "::"):
+            return cls(token, None)
+        return cls(token, frozenset({*LOOPBACK, host.lower().strip("[]")}))
+
+    def host_ok(self, value) -> bool:
+        """Whether a ``Host`` header (``name``, ``name:port``, ``[v6]:port``) names an accepted host."""
+        if self.hosts is None:
+            return True
+        m = re.fullmatch(r"\[([0-9A-Fa-f:.]+)\](?::\d+)?|([^:\[\]]+)(?::\d+)?", value or "")
+        if m is None:
+            return False
+        name = (m.group(1) or m.group(2)).lower().rstrip(".")
+        return name in self.hosts or _is_loopback_ip(name)
+
+    def token_ok(self, value) -> bool:
+        return isinstance(value, str) and hmac.compare_digest(value.encode(), self.token.encode())
+
+
+def _is_loopback_ip(name) -> bool:
+    try:
+        return ipaddress.ip_address(name).is_loopback
+    except ValueError:
+        return False
 
 
 def _reject_constant(c):
@@ -100,7 +164,7 @@ class _View:
     def meta(self) -> dict:
         ex = self.ex
         return {
-            "store": ex.store.location,
+            "store": ex.label,
             "names": ex.names,
             "base": ex.base,
             "skipped": ex.skipped,
@@ -115,7 +179,9 @@ class _View:
         }
 
     def base(self) -> dict:
-        return self.base_display.payload()
+        """The base as drawn; ``to_full`` (decimated only): each drawn vertex's full-mesh vertex."""
+        d = self.base_display
+        return {**d.payload(), **({"to_full": d.to_full.tolist()} if d.decimated else {})}
 
     def second_member(self, name) -> dict:
         """A shape of the second store as drawn (plain grey: its differences live on the other base)."""
@@ -181,6 +247,7 @@ class _View:
             top=self._top(req),
         )
         res["values"] = self._values(res["values"])
+        res["dominant"] = res["dominant"][self.base_display.to_full].tolist()
         return res
 
     def magnify(self, req) -> dict:
@@ -242,22 +309,23 @@ class _View:
     # -- dispatch -------------------------------------------------------
 
     def get(self, path, query):
+        """The reply to ``GET path?query`` (``None``: no such route); one handler per route, by path."""
         q = {k: v[-1] for k, v in query.items()}
-        if path == "/api/meta":
-            return self.meta()
-        if path == "/api/base":
-            return self.base()
-        if path == "/api/member":
-            return self.second_member(q.get("name")) if q.get("store") == "second" else self.member(q.get("name"))
-        if path == "/api/pca":
-            return self.pca(q.get("kind", "area"))
-        if path == "/api/variability":
-            return self.variability(q.get("kind", "area"))
-        if path == "/api/analogies":
-            return self.analogies()
-        return None
+        routes = {
+            "/api/meta": self.meta,
+            "/api/base": self.base,
+            "/api/member": lambda: (
+                self.second_member(q.get("name")) if q.get("store") == "second" else self.member(q.get("name"))
+            ),
+            "/api/pca": lambda: self.pca(q.get("kind", "area")),
+            "/api/variability": lambda: self.variability(q.get("kind", "area")),
+            "/api/analogies": self.analogies,
+        }
+        f = routes.get(path)
+        return None if f is None else f()
 
     def post(self, path, req):
+        """The reply to ``POST path`` with the JSON object ``req`` (``None``: no such route)."""
         if not isinstance(req, dict):
             raise RequestError("the request body must be a JSON object")
         routes = {
@@ -314,6 +382,16 @@ class ExplorerApp:
         return self._view.post(path, req)
 
 
+def _page_policy(index_html: bytes) -> str:
+    """The page's Content-Security-Policy: its own files only, the inline import map by its hash."""
+    m = re.search(rb'<script type="importmap">(.*?)</script>', index_html, re.S)
+    digest = "" if m is None else f" 'sha256-{b64encode(hashlib.sha256(m.group(1)).digest()).decode()}'"
+    return (
+        f"default-src 'self'; script-src 'self'{digest}; style-src 'self'; img-src 'self' blob: data:; "
+        "connect-src 'self'; object-src 'none'; base-uri 'none'; form-action 'none'; frame-ancestors 'none'"
+    )
+
+
 class _Handler(BaseHTTPRequestHandler):
     server_version = "shapediffs-explorer"
     protocol_version = "HTTP/1.1"
@@ -339,6 +417,9 @@ class _Handler(BaseHTTPRequestHandler):
         self.send_header("Content-Length", str(len(body)))
         self.send_header("Cache-Control", "no-store")
         self.send_header("X-Content-Type-Options", "nosniff")
+        self.send_header("Referrer-Policy", "no-referrer")
+        self.send_header("X-Frame-Options", "DENY")
+        self.send_header("Content-Security-Policy", self.server.policy)
         for k, v in (extra or {}).items():
             self.send_header(k, v)
         self.end_headers()
@@ -349,6 +430,31 @@ class _Handler(BaseHTTPRequestHandler):
 
     def _error(self, status, msg):
         self._json(status, {"error": msg})
+
+    def _refusal(self, path, post: bool):
+        """Why this request is refused (status, message), or ``None``: Host, token, Origin, content type."""
+        access: Access = self.server.access
+        host = self.headers.get("Host")
+        if not access.host_ok(host):
+            return HTTPStatus.FORBIDDEN, (
+                f"Host {host!r} refused: the explorer answers only at the address it listens on or at "
+                f"localhost / 127.0.0.1 / [::1] (open the URL that `shapediffs serve` printed)"
+            )
+        if path.startswith("/api/") and not access.token_ok(self.headers.get(TOKEN_HEADER)):
+            return HTTPStatus.FORBIDDEN, (
+                "missing or wrong token: open the URL that `shapediffs serve` printed (it ends in ?token=...)"
+            )
+        if not post:
+            return None
+        origin = self.headers.get("Origin")
+        if origin is not None and origin.lower() != f"http://{host}".lower():
+            return HTTPStatus.FORBIDDEN, f"cross-origin request from {origin!r} refused"
+        ctype = (self.headers.get("Content-Type") or "").split(";")[0].strip().lower()
+        if ctype != "application/json":
+            return HTTPStatus.UNSUPPORTED_MEDIA_TYPE, (
+                f"a POST must be Content-Type: application/json, got {ctype or 'none'!r}"
+            )
+        return None
 
     def _run(self, f):
         try:
@@ -371,11 +477,16 @@ class _Handler(BaseHTTPRequestHandler):
         try:
             body = json.dumps(out, allow_nan=False).encode()
         except ValueError:
-            return self._error(HTTPStatus.INTERNAL_SERVER_ERROR, "the result holds non-finite numbers")
+            return self._error(
+                HTTPStatus.UNPROCESSABLE_ENTITY,
+                "the result is not finite (the store's numbers overflow for this request): try smaller inputs",
+            )
         return self._send(HTTPStatus.OK, body, "application/json")
 
     def do_GET(self):
         u = urlparse(self.path)
+        if (refused := self._refusal(u.path, post=False)) is not None:
+            return self._error(*refused)
         if u.path.startswith("/api/"):
             return self._run(lambda: self.app.get(u.path, parse_qs(u.query)))
         name = "index.html" if u.path in ("/", "/index.html") else u.path.removeprefix("/static/")
@@ -399,12 +510,16 @@ class _Handler(BaseHTTPRequestHandler):
             self.close_connection = True  # the body is not read
             return self._error(HTTPStatus.REQUEST_ENTITY_TOO_LARGE, f"request body of {n} bytes exceeds {MAX_BODY}")
         raw = self.rfile.read(n)
+        if (refused := self._refusal(u.path, post=True)) is not None:
+            return self._error(*refused)
 
         def handle():
             try:
                 req = json.loads(raw.decode("utf-8"), parse_constant=_reject_constant)
             except (UnicodeDecodeError, json.JSONDecodeError) as exc:
                 raise RequestError(f"the request body is not valid JSON ({exc})") from None
+            except RecursionError:
+                raise RequestError("the request body is nested too deeply") from None
             return self.app.post(u.path, req)
 
         self._run(handle)
@@ -429,9 +544,25 @@ class _Server(ThreadingHTTPServer):
             self._blas = None
 
 
-def make_server(app: ExplorerApp, host: str = "127.0.0.1", port: int = 8080, *, verbose: bool = False):
-    """A threading HTTP server for ``app`` (call ``serve_forever``; ``port=0`` picks a free port)."""
-    srv = _Server((host, port), _Handler)
+class _Server6(_Server):
+    address_family = socket.AF_INET6
+
+
+def make_server(
+    app: ExplorerApp, host: str = "127.0.0.1", port: int = 8080, *, token: str | None = None, verbose: bool = False
+):
+    """A threading HTTP server for ``app`` (call ``serve_forever``; ``port=0`` picks a free port).
+
+    ``host`` may be IPv4 or IPv6 (``::1``). The server's ``access``
+    (:class:`Access`) holds the token (a new random one unless given) and
+    ``url`` the page's address with it.
+    """
+    cls = _Server6 if ":" in host else _Server
+    srv = cls((host, port), _Handler)
     srv.app = app
     srv.verbose = verbose
+    srv.access = Access.for_bind(host, token)
+    srv.policy = _page_policy((STATIC / "index.html").read_bytes())
+    shown = f"[{host}]" if ":" in host else host
+    srv.url = f"http://{shown}:{srv.server_address[1]}/?token={srv.access.token}"
     return srv

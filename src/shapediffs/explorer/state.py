@@ -30,6 +30,7 @@ decimated copy (:mod:`shapediffs.explorer.display`) is only drawn.
 
 from __future__ import annotations
 
+import os
 import threading
 from dataclasses import dataclass
 
@@ -41,8 +42,10 @@ from ..store import DIFFERENCE_ARRAYS, StoreError, open_store
 
 #: Leading LB functions compared by the alignment (``shapediffs align --block``'s default).
 ALIGN_BLOCK = 20
+#: Largest weight of a descriptor part: beyond it the squared distances overflow on large meshes.
+MAX_WEIGHT = 1e6
 
-__all__ = ["Explorer", "RequestError", "Weights", "completed_differences"]
+__all__ = ["MAX_WEIGHT", "Explorer", "RequestError", "Weights", "completed_differences", "store_label"]
 
 
 class RequestError(ValueError):
@@ -59,13 +62,26 @@ class Weights:
     def __post_init__(self):
         for name in ("area_weight", "conformal_weight"):
             w = getattr(self, name)
-            if not (isinstance(w, (int, float)) and not isinstance(w, bool) and np.isfinite(w) and w >= 0):
-                raise RequestError(f"{name} must be a finite number >= 0, got {w!r}")
+            if not (isinstance(w, (int, float)) and not isinstance(w, bool) and 0 <= w <= MAX_WEIGHT):
+                raise RequestError(f"{name} must be a number in [0, {MAX_WEIGHT:g}], got {w!r}")
         if self.area_weight == 0 and self.conformal_weight == 0:
             raise RequestError("area_weight and conformal_weight cannot both be 0")
 
     def as_kwargs(self) -> dict:
         return {"area_weight": float(self.area_weight), "conformal_weight": float(self.conformal_weight)}
+
+
+def store_label(location: str) -> str:
+    """How the explorer names a store to the page: its path relative to the working folder when
+    inside it, else its folder name (no absolute path of the machine); a URL as given."""
+    if "://" in location:
+        return location
+    path = os.path.abspath(location)
+    try:
+        rel = os.path.relpath(path)
+    except ValueError:  # another drive
+        rel = os.pardir
+    return os.path.basename(path.rstrip(os.sep)) if rel.startswith(os.pardir) else rel
 
 
 def completed_differences(store, retries: int = 3):
@@ -129,6 +145,8 @@ class Explorer:
     ----------
     names : list of str
         The completed shapes, in collection order.
+    label : str
+        The store's name for the page (:func:`store_label`).
     base : str
     skipped : dict
         Name -> why it was left out (not completed).
@@ -147,6 +165,7 @@ class Explorer:
                 "store uses --basis hat (recompute with --basis lb-hat or lb)"
             )
         self.names = list(self.diffs.names)
+        self.label = store_label(self.store.location)
         self.base = self.diffs.base
         self.basis = self.diffs.basis
         self.base_mesh = self.basis.mesh
@@ -165,7 +184,7 @@ class Explorer:
     def index(self, name) -> int:
         """Index of a shape by name (:class:`RequestError` naming the unknown one)."""
         if not isinstance(name, str) or name not in self.names:
-            raise RequestError(f"no completed shape named {name!r} in {self.store.location}")
+            raise RequestError(f"no completed shape named {name!r} in {self.label}")
         return self.names.index(name)
 
     def region(self, ids) -> np.ndarray:
@@ -243,7 +262,13 @@ class Explorer:
         r = _finite(radius, "geodesic radius")
         if r <= 0:
             raise RequestError(f"geodesic radius must be positive, got {radius!r}")
-        ball = np.flatnonzero(geodesic_ball(self.base_mesh, int(vertex), r))
+        try:
+            ball = np.flatnonzero(geodesic_ball(self.base_mesh, int(vertex), r))
+        except (RuntimeError, ValueError, FloatingPointError) as exc:  # the heat method's solve on this base
+            raise RequestError(
+                f"the geodesic ball around vertex {vertex} cannot be computed on this base ({exc}); "
+                "paint the region with the brush instead"
+            ) from None
         return self._combine(reg, ball, erase)
 
     @staticmethod
@@ -280,7 +305,9 @@ class Explorer:
         ``order="similar"``: most similar first (``explore --like``'s order);
         ``"different"``: least similar first (with ``like`` the base: the
         shapes that change most in the regions). ``values``: the smoothed
-        region functions summed, on the base's vertices (:meth:`region_values`).
+        region functions summed, on the base's vertices (:meth:`region_values`);
+        ``dominant``: at each base vertex, the index of the region whose
+        function is largest there (what the page colours it by).
         """
         if combine not in ("sum", "max"):
             raise RequestError(f"combine must be 'sum' or 'max', got {combine!r}")
@@ -299,6 +326,7 @@ class Explorer:
             "t": ex.t,
             "ranking": rows[:top] if top else rows,
             "values": self.basis.reconstruct(np.sum(ex.rhos, axis=0)),
+            "dominant": np.argmax([self.basis.reconstruct(rho) for rho in ex.rhos], axis=0),
         }
 
     def _deviation_values(self, ex, query, roi=0):
@@ -373,6 +401,10 @@ class Explorer:
     def pca(self, kind="area", n_coords: int = 10) -> dict:
         """Explained variance and coordinates by name (as ``shapediffs pca --json``, more components)."""
         fit = self.pca_fit(kind)
+        if not np.all(np.isfinite(fit.explained_variance_ratio_)) or not np.any(fit.explained_variance_ > 0):
+            raise RequestError(
+                f"the {len(self.names)} shapes' {kind} differences are all the same: no shape space to show"
+            )
         c = min(n_coords, fit.coords_.shape[1])
         return {
             "kind": kind,
@@ -451,7 +483,7 @@ class Explorer:
                     d1.area, d2.area, R1=d1.conformal, R2=d2.conformal, names1=d1.names, names2=d2.names
                 )
                 res = {
-                    "second": self.second,
+                    "second": store_label(st2.location),
                     "second_base": d2.base,
                     "second_names": d2.names,
                     "skipped": sorted(skipped),
@@ -473,5 +505,5 @@ class Explorer:
         """A shape of the second store, as stored (after :meth:`analogies` has read that store)."""
         self.analogies()
         if not isinstance(name, str) or name not in self._cache["second_names"]:
-            raise RequestError(f"no completed shape named {name!r} in the second store {self.second}")
+            raise RequestError(f"no completed shape named {name!r} in the second store {store_label(self.second)}")
         return self._cache["second_store"].mesh(name)

@@ -1,7 +1,8 @@
 // shapediffs explorer: the page. Every number comes from the server (/api/*); this file draws and paints.
+// Names and server strings reach the page as text only (textContent, attributes, DOM nodes), never as HTML.
 import * as THREE from 'three';
 import { OrbitControls } from '/static/vendor/OrbitControls.js';
-import { GREY, makeMesh, makeScene, paintValues, plainColours } from '/static/meshes.js';
+import { GREY, cssColour, makeMesh, makeScene, paintRegions, paintValues, plainColours, regionColour } from '/static/meshes.js';
 
 const $ = (id) => document.getElementById(id);
 const S = {
@@ -10,6 +11,22 @@ const S = {
 };
 
 // ---------------------------------------------------------------- requests
+// the per-launch token: from the URL `shapediffs serve` printed (?token=...), kept for this tab
+const TOKEN = (() => {
+  const t = new URLSearchParams(location.search).get('token');
+  if (t) { sessionStorage.setItem('shapediffs-token', t); return t; }
+  return sessionStorage.getItem('shapediffs-token') || '';
+})();
+
+// an element with attributes (set as strings, never parsed) and children (strings become text nodes)
+function h(tag, attrs = {}, children = [], ns = null) {
+  const e = ns ? document.createElementNS(ns, tag) : document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) e.setAttribute(k, String(v));
+  for (const c of children) e.append(c);
+  return e;
+}
+const SVG = 'http://www.w3.org/2000/svg';
+const svg = (tag, attrs, children) => h(tag, attrs, children, SVG);
 function status(msg, isError = false) {
   const el = $('status');
   el.textContent = msg;
@@ -19,14 +36,15 @@ function status(msg, isError = false) {
 async function api(path, body) {
   S.pending += 1;
   try {
-    const init = body === undefined ? {} : {
-      method: 'POST', headers: { 'Content-Type': 'application/json' }, body: JSON.stringify(body) };
+    const headers = { 'X-Shapediffs-Token': TOKEN };
+    const init = body === undefined ? { headers } : {
+      method: 'POST', headers: { ...headers, 'Content-Type': 'application/json' }, body: JSON.stringify(body) };
     const r = await fetch(path, init);
     if (r.headers.get('Content-Type') === 'application/octet-stream') {
       if (!r.ok) throw new Error(r.statusText);
       return await r.blob();
     }
-    const j = await r.json();
+    const j = await r.json().catch(() => ({ error: `${r.status} ${r.statusText}` }));
     if (!r.ok) throw new Error(j.error || r.statusText);
     return j;
   } finally {
@@ -49,6 +67,7 @@ function initBase(payload) {
   base.renderer.setPixelRatio(window.devicePixelRatio);
   el.appendChild(base.renderer.domElement);
   base.mesh = makeMesh(payload);
+  base.toFull = payload.to_full || null; // drawn vertex -> full-mesh vertex (decimated base only)
   base.scene = makeScene(base.mesh);
   base.scene.background = new THREE.Color(0xffffff);
   base.light = new THREE.DirectionalLight(0xffffff, 1.4);
@@ -111,7 +130,7 @@ function preview(point, erase) {
   const pos = base.mesh.geometry.getAttribute('position');
   const col = base.mesh.geometry.getAttribute('color');
   const r2 = brush() ** 2;
-  const c = erase ? GREY : [0.84, 0.15, 0.16];
+  const c = erase ? GREY : regionColour(S.cur);
   for (let i = 0; i < pos.count; i++) {
     const dx = pos.getX(i) - point.x, dy = pos.getY(i) - point.y, dz = pos.getZ(i) - point.z;
     if (dx * dx + dy * dy + dz * dz <= r2) col.setXYZ(i, c[0], c[1], c[2]);
@@ -127,17 +146,21 @@ function bindPainting() {
     const tool = $('tool').value;
     if (ev.button !== 0 || tool === 'rotate') return;
     const p = hit(ev);
-    if (!p) return;
-    if (tool === 'seed') { seed(p); return; }
-    stroke = { points: [p], erase: tool === 'erase' };
-    preview(p, stroke.erase);
+    if (tool === 'seed') {
+      if (p) seed(p);
+      else status('the click missed the shape: click on its surface to seed a region', true);
+      return;
+    }
+    // a stroke may start off the surface: its points are those over the shape
+    stroke = { points: p ? [p] : [], erase: tool === 'erase' };
+    if (p) preview(p, stroke.erase);
   });
   el.addEventListener('pointermove', (ev) => {
     if (!stroke) return;
     const p = hit(ev);
     if (!p) return;
     const last = stroke.points[stroke.points.length - 1];
-    if (p.distanceTo(last) < brush() / 4) return;
+    if (last && p.distanceTo(last) < brush() / 4) return;
     stroke.points.push(p);
     preview(p, stroke.erase);
   });
@@ -145,6 +168,10 @@ function bindPainting() {
     if (!stroke) return;
     const s = stroke;
     stroke = null;
+    if (!s.points.length) {
+      status('the stroke did not touch the shape: drag over its surface (right drag rotates)', true);
+      return;
+    }
     commitStroke(s);
   };
   el.addEventListener('pointerup', end);
@@ -183,6 +210,8 @@ function initStrip() {
   strip.camera.add(strip.light);
   window.addEventListener('resize', requestRender);
   $('right').addEventListener('scroll', requestRender);
+  $('ranking').addEventListener('scroll', requestRender);
+  new ResizeObserver(drawScatter).observe($('scatter'));
   for (const d of document.querySelectorAll('details')) d.addEventListener('toggle', requestRender);
 }
 
@@ -221,7 +250,8 @@ function renderAll() {
   for (const item of S.cells) {
     if (!item.view) continue;
     const r = item.el.getBoundingClientRect();
-    const top = Math.max(r.top, rightBox.top), bottom = Math.min(r.bottom, rightBox.bottom);
+    const clip = item.clip ? item.clip.getBoundingClientRect() : rightBox; // a scrolled grid hides its cells
+    const top = Math.max(r.top, rightBox.top, clip.top), bottom = Math.min(r.bottom, rightBox.bottom, clip.bottom);
     if (bottom <= top || r.right < 0 || r.left > w || r.width === 0) continue;
     const { scene, sphere } = item.view;
     strip.renderer.setViewport(r.left, h - r.bottom, r.width, r.height);
@@ -250,10 +280,12 @@ async function rerank() {
   const ok = latest('rank');
   if (!regions.length) {
     S.lastRank = null;
-    $('ranking').innerHTML = '';
+    $('ranking').replaceChildren();
     $('rankinfo').textContent = 'paint a region on the base';
     setCells();
-    if (S.show === 'region') { plainColours(base.mesh.geometry); legend(''); requestRender(); }
+    if (S.show === 'region') { plainColours(base.mesh.geometry); legend('paint a region'); requestRender(); }
+    refreshMagnify();
+    refreshInterp();
     return;
   }
   const t0 = performance.now();
@@ -261,8 +293,10 @@ async function rerank() {
   const res = await api('/api/rank', { regions, like: like || null, order: $('order').value,
     combine: $('combine').value, ...weights() });
   if (!ok()) return;
-  S.lastRank = { ...res, regions, facet: weights() };
+  S.lastRank = { ...res, regions, regionIndex: S.regions.map((r, i) => (r.length ? i : -1)).filter((i) => i >= 0),
+    facet: weights() };
   S.regionValues = res.values;
+  S.dominant = res.dominant;
   const ms = performance.now() - t0;
   status(`sorted ${res.ranking.length} shapes in ${ms.toFixed(0)} ms`);
   $('rankinfo').textContent = `${res.ranking.length} shapes, ${res.order === 'similar' ? 'most' : 'least'} ` +
@@ -278,17 +312,15 @@ async function rerank() {
 const GRID_CELLS = 24;
 function renderRanking(rows) {
   const grid = $('ranking');
-  grid.innerHTML = '';
+  grid.replaceChildren();
   const cells = [];
   rows.slice(0, GRID_CELLS).forEach((row, i) => {
-    const cell = document.createElement('div');
-    cell.className = 'cell';
-    cell.dataset.name = row.name;
-    cell.innerHTML = `<div class="thumb"></div><div class="lab" title="${row.name}">#${i + 1} ${row.name}<br>` +
-      `d = ${row.distance.toPrecision(3)}</div>`;
+    const thumb = h('div', { class: 'thumb' });
+    const cell = h('div', { class: 'cell', 'data-name': row.name }, [thumb,
+      h('div', { class: 'lab', title: row.name }, [`#${i + 1} ${row.name}`, h('br'), `d = ${row.distance.toPrecision(3)}`])]);
     cell.addEventListener('click', () => select(row.name));
     grid.appendChild(cell);
-    cells.push({ el: cell.querySelector('.thumb'), name: row.name });
+    cells.push({ el: thumb, name: row.name, clip: grid });
   });
   S.rankCells = cells;
   setCells();
@@ -308,20 +340,41 @@ function setCells() {
 function select(name) {
   S.selected = name;
   $('selname').textContent = name;
-  for (const c of document.querySelectorAll('#scatter circle')) c.classList.toggle('sel', c.dataset.name === name);
+  drawScatter();
   setCells();
 }
 
 // ---------------------------------------------------------------- what the base shows
-function legend(text) { $('legend').textContent = text; }
+function legend(...parts) { $('legend').replaceChildren(...parts); }
+
+function swatch(colour) {
+  const e = h('span', { class: 'swatch' });
+  e.style.background = cssColour(colour);
+  return e;
+}
+
+// the painted vertices of each region in its colour, the smoothed region functions as tints
+function showRegions(g) {
+  const n = g.getAttribute('position').count;
+  const owner = new Map(); // full-mesh vertex -> region index in S.regions
+  S.lastRank.regions.forEach((r, j) => { for (const v of r) owner.set(v, S.lastRank.regionIndex[j]); });
+  const painted = new Int16Array(n);
+  for (let i = 0; i < n; i++) { const o = owner.get(base.toFull ? base.toFull[i] : i); painted[i] = o === undefined ? -1 : o; }
+  const colourOf = (j) => regionColour(j);
+  const dominant = S.dominant.map((j) => S.lastRank.regionIndex[j]);
+  const hi = paintRegions(g, S.regionValues, dominant, painted, colourOf);
+  const parts = [];
+  S.lastRank.regionIndex.forEach((i, j) => parts.push(swatch(regionColour(i)), ` region ${i + 1} (${S.lastRank.regions[j].length})  `));
+  legend(...parts, `solid: the painted vertices; tint: the smoothed region function the sort uses ` +
+    `(heat diffusion, t = ${S.lastRank.t.toPrecision(3)}), grey 0 to ${hi.toPrecision(3)}`);
+}
 
 async function showValues() {
   const show = S.show;
   const g = base.mesh.geometry;
   try {
     if (show === 'region') {
-      if (!S.lastRank) { plainColours(g); legend('paint a region'); }
-      else { const [, hi] = paintValues(g, S.regionValues, 'region'); legend(`smoothed region function (sum over regions), grey 0 to red ${hi.toPrecision(3)}`); }
+      if (!S.lastRank) { plainColours(g); legend('paint a region'); } else showRegions(g);
     } else if (show.startsWith('variability:')) {
       const kind = show.split(':')[1];
       const res = await api('/api/variability?kind=' + kind);
@@ -331,13 +384,13 @@ async function showValues() {
         `colours blue ${lo.toPrecision(3)} to red ${hi.toPrecision(3)} (2nd to 98th percentile)`);
     } else if (show === 'magnify') {
       if (!S.mag) { plainColours(g); legend('choose a member and a factor'); }
-      else { const [lo, hi] = paintValues(g, S.mag.values, 'diverging'); legend(`${S.mag.factor} x the deformation of ${S.mag.member} along the first region (first descriptor part minus no change): ${lo.toPrecision(3)} to ${hi.toPrecision(3)}`); }
+      else { const [lo, hi] = paintValues(g, S.mag.values, 'diverging'); legend(`${S.mag.factor} x the deformation of ${S.mag.member} along the first region (first descriptor part minus no change): blue ${lo.toPrecision(3)} (shrinks) to red ${hi.toPrecision(3)} (grows), saturated beyond`); }
     } else if (show === 'interpolate') {
       if (!S.interp) { plainColours(g); legend('choose From and To'); }
       else {
         const s = Number($('istep').value);
         const [lo, hi] = paintValues(g, S.interp.values[Math.min(s, S.interp.values.length - 1)], 'diverging');
-        legend(`interpolation ${S.interp.from} to ${S.interp.to}, step ${s}: ${lo.toPrecision(3)} to ${hi.toPrecision(3)}`);
+        legend(`interpolation ${S.interp.from} to ${S.interp.to}, step ${s}: blue ${lo.toPrecision(3)} (shrinks) to red ${hi.toPrecision(3)} (grows), saturated beyond`);
       }
     }
   } catch (e) { status(e.message, true); }
@@ -348,7 +401,8 @@ async function showValues() {
 async function refreshMagnify() {
   const regions = nonEmpty();
   const member = $('magmember').value;
-  if (!regions.length || !member) return;
+  if (!member) { $('magresult').textContent = ''; return; }
+  if (!regions.length) { $('magresult').textContent = 'paint a region first: magnify works along the first region'; return; }
   const ok = latest('mag');
   try {
     const res = await api('/api/magnify', { regions, member, factor: Number($('factor').value), top: 5, ...weights() });
@@ -363,16 +417,24 @@ async function refreshMagnify() {
 async function refreshInterp() {
   const regions = nonEmpty();
   const a = $('ifrom').value, b = $('ito').value;
-  if (!regions.length || !a || !b) return;
-  const steps = Math.max(2, Math.min(50, Number($('isteps').value) || 5));
+  const raw = $('isteps').value, steps = Number(raw);
+  if (!Number.isInteger(steps) || steps < 2 || steps > 50) {
+    $('interpresult').textContent = `Steps must be a whole number from 2 to 50 (got ${raw || 'nothing'})`;
+    status(`Steps must be a whole number from 2 to 50 (got ${raw || 'nothing'})`, true);
+    return;
+  }
   $('istep').max = String(steps - 1);
+  if (Number($('istep').value) > steps - 1) { $('istep').value = String(steps - 1); $('istepval').textContent = $('istep').value; }
+  if (!a || !b) { $('interpresult').textContent = ''; return; }
+  if (!regions.length) { $('interpresult').textContent = 'paint a region first: interpolation works along the first region'; return; }
   const ok = latest('interp');
   try {
     const res = await api('/api/interpolate', { regions, from: a, to: b, steps, ...weights() });
     if (!ok()) return;
     S.interp = res;
     const s = Math.min(Number($('istep').value), steps - 1);
-    $('interpresult').innerHTML = res.shapes.map((r) => (r.step === s ? `<b>${r.step}: ${r.name}</b>` : `${r.step}: ${r.name}`)).join(' &middot; ');
+    $('interpresult').replaceChildren(...res.shapes.flatMap((r, i) => [i ? ' \u00b7 ' : '',
+      r.step === s ? h('b', {}, [`${r.step}: ${r.name}`]) : `${r.step}: ${r.name}`]));
     if (S.show === 'interpolate') showValues();
   } catch (e) { status(e.message, true); }
 }
@@ -380,12 +442,19 @@ async function refreshInterp() {
 // ---------------------------------------------------------------- shape space
 async function loadPca() {
   const kind = $('pcakind').value;
-  S.pca = await api('/api/pca?kind=' + kind);
+  try {
+    S.pca = await api('/api/pca?kind=' + kind);
+  } catch (e) { // e.g. all shapes alike: the rest of the page works without a shape space
+    S.pca = null;
+    $('scatter').replaceChildren();
+    $('pcalegend').textContent = e.message;
+    return;
+  }
   const n = S.pca.explained_variance_ratio.length;
   for (const [id, def] of [['pcx', 0], ['pcy', 1]]) {
     const sel = $(id);
     const keep = sel.value;
-    sel.innerHTML = '';
+    sel.replaceChildren();
     for (let i = 0; i < n; i++) {
       const o = document.createElement('option');
       o.value = String(i);
@@ -397,57 +466,89 @@ async function loadPca() {
   drawScatter();
 }
 
+// the scatter in screen pixels (its viewBox follows its size): labels at 12 px, none drawn over another
+// (a name left out is in the point's tooltip); the base a dark point, the selected shape an orange one
+const PCA_COLOURS = { base: '#222222', sel: '#ff7f0e', other: '#1f77b4' };
 function drawScatter() {
-  const svg = $('scatter');
+  const box = $('scatter');
   const p = S.pca;
+  if (!p) return;
+  const W = Math.max(240, Math.round(box.clientWidth)), H = Math.max(200, Math.round(box.clientHeight));
+  box.setAttribute('viewBox', `0 0 ${W} ${H}`);
   const ix = Number($('pcx').value), iy = Number($('pcy').value);
   const xs = p.coords.map((c) => c[ix]), ys = p.coords.map((c) => c[iy]);
-  const W = 400, H = 300, M = 24;
+  const M = 30, FS = 12;
   const [x0, x1] = [Math.min(...xs), Math.max(...xs)], [y0, y1] = [Math.min(...ys), Math.max(...ys)];
   const sx = (v) => M + ((v - x0) / ((x1 - x0) || 1)) * (W - 2 * M);
   const sy = (v) => H - M - ((v - y0) / ((y1 - y0) || 1)) * (H - 2 * M);
-  const label = p.names.length <= 80;
-  let html = `<text x="${W / 2}" y="${H - 4}" font-size="11" text-anchor="middle">PC${ix + 1}</text>` +
-    `<text x="10" y="${H / 2}" font-size="11" transform="rotate(-90 10 ${H / 2})" text-anchor="middle">PC${iy + 1}</text>`;
-  p.names.forEach((name, i) => {
-    const cls = name === S.selected ? ' class="sel"' : '';
-    html += `<circle${cls} data-name="${name}" cx="${sx(xs[i]).toFixed(1)}" cy="${sy(ys[i]).toFixed(1)}" r="4.5" ` +
-      `fill="${name === S.meta.base ? '#d62728' : '#1f77b4'}"><title>${name}</title></circle>`;
-    if (label) html += `<text x="${(sx(xs[i]) + 5).toFixed(1)}" y="${(sy(ys[i]) - 4).toFixed(1)}" font-size="7" pointer-events="none">${name}</text>`;
-  });
-  svg.innerHTML = html;
-  for (const c of svg.querySelectorAll('circle')) c.addEventListener('click', () => select(c.dataset.name));
+  const kids = [
+    svg('text', { x: W / 2, y: H - 6, 'font-size': FS, 'text-anchor': 'middle' }, [`PC${ix + 1}`]),
+    svg('text', { x: 12, y: H / 2, 'font-size': FS, transform: `rotate(-90 12 ${H / 2})`, 'text-anchor': 'middle' }, [`PC${iy + 1}`]),
+  ];
+  const role = (name) => (name === S.selected ? 'sel' : name === S.meta.base ? 'base' : 'other');
+  const rank = { sel: 0, base: 1, other: 2 };
+  const order = p.names.map((_, i) => i).sort((a, b) => rank[role(p.names[a])] - rank[role(p.names[b])]);
+  const placed = [];
+  const free = (b) => b.x0 >= 0 && b.x1 <= W && b.y0 >= 0 && b.y1 <= H &&
+    placed.every((q) => b.x1 < q.x0 || b.x0 > q.x1 || b.y1 < q.y0 || b.y0 > q.y1);
+  const labels = [];
+  for (const i of order) {
+    const name = p.names[i], x = sx(xs[i]), y = sy(ys[i]);
+    const w = 0.6 * FS * name.length;
+    // right, left, then below right / left of the point
+    for (const [dx, dy, anchor] of [[7, -2, 'start'], [-7, -2, 'end'], [6, FS + 4, 'start'], [-6, FS + 4, 'end']]) {
+      const b = { x0: anchor === 'start' ? x + dx : x + dx - w, y0: y + dy - FS + 2, y1: y + dy + 2 };
+      b.x1 = b.x0 + w;
+      if (free(b)) {
+        placed.push(b);
+        labels.push(svg('text', { x: (x + dx).toFixed(1), y: (y + dy).toFixed(1), 'font-size': FS, 'text-anchor': anchor,
+          'pointer-events': 'none', fill: role(name) === 'other' ? '#333' : PCA_COLOURS[role(name)] }, [name]));
+        break;
+      }
+    }
+  }
+  // points drawn last first: the selected one on top
+  for (const i of [...order].reverse()) {
+    const name = p.names[i], r = role(name);
+    const attrs = { 'data-name': name, cx: sx(xs[i]).toFixed(1), cy: sy(ys[i]).toFixed(1), r: r === 'other' ? 5 : 7, fill: PCA_COLOURS[r] };
+    if (r === 'sel') attrs.class = 'sel';
+    kids.push(svg('circle', attrs, [svg('title', {}, [r === 'base' ? `${name} (the base)` : name])]));
+  }
+  box.replaceChildren(...kids, ...labels);
+  for (const c of box.querySelectorAll('circle')) c.addEventListener('click', () => select(c.dataset.name));
+  $('pcalegend').replaceChildren(
+    h('span', { class: 'dot base' }), ` base (${S.meta.base})  `, h('span', { class: 'dot sel' }), ' selected  ',
+    h('span', { class: 'dot other' }), ' other shapes' + (labels.length < p.names.length
+      ? `; ${p.names.length - labels.length} names that would overlap left out (hover a point for its name)` : ''));
 }
 
 // ---------------------------------------------------------------- analogies
 async function loadAnalogies() {
   try {
     const res = await api('/api/analogies');
-    let html = `<p>Matches with <code>${res.second}</code> (base ${res.second_base}), by the singular values ` +
-      'of the differences (no cross map), best first:</p><table><tr><th>#</th><th>this store</th><th>matched</th>' +
-      '<th>distance</th><th>nearest</th></tr>';
+    const box = $('analogies');
+    const table = h('table', {}, [h('tr', {}, ['#', 'this store', 'matched', 'distance', 'nearest'].map((t) => h('th', {}, [t])))]);
     const SHOWN = 12;
     res.matches.forEach((m, i) => {
       const thumbs = i < SHOWN;
-      const t1 = thumbs ? `<div class="thumb athumb" data-name="${m.name}" data-store=""></div>` : '';
-      const t2 = thumbs && m.assigned_name ? `<div class="thumb athumb" data-name="${m.assigned_name}" data-store="second"></div>` : '';
-      html += `<tr data-name="${m.name}"><td>${i + 1}</td><td>${t1}<a href="#" data-name="${m.name}">${m.name}</a></td>` +
-        `<td>${t2}${m.assigned_name ?? '-'}</td><td>${m.distance === null ? '-' : m.distance.toPrecision(3)}</td>` +
-        `<td>${m.nearest_name}</td></tr>`;
+      const link = h('a', { href: '#', 'data-name': m.name }, [m.name]);
+      link.addEventListener('click', (ev) => { ev.preventDefault(); select(m.name); });
+      const t1 = thumbs ? [h('div', { class: 'thumb athumb', 'data-name': m.name, 'data-store': '' })] : [];
+      const t2 = thumbs && m.assigned_name ? [h('div', { class: 'thumb athumb', 'data-name': m.assigned_name, 'data-store': 'second' })] : [];
+      table.append(h('tr', { 'data-name': m.name }, [h('td', {}, [String(i + 1)]), h('td', {}, [...t1, link]),
+        h('td', {}, [...t2, m.assigned_name ?? '-']), h('td', {}, [m.distance === null ? '-' : m.distance.toPrecision(3)]),
+        h('td', {}, [m.nearest_name])]));
     });
-    html += '</table>';
+    const parts = [h('p', {}, ['Matches with ', h('code', {}, [res.second]), ` (base ${res.second_base}), by the singular ` +
+      'values of the differences (no cross map), best first:']), table];
     if (res.alignments) {
-      html += '<p>Best alignments of the two collections (Section 7.3):</p><ol>';
-      for (const a of res.alignments) html += `<li>score ${a.score.toPrecision(4)}: ${a.pairs.map((q) => q.join(' = ')).join(', ')}</li>`;
-      html += '</ol>';
+      parts.push(h('p', {}, ['Best alignments of the two collections (Section 7.3):']));
+      parts.push(h('ol', {}, res.alignments.map((a) => h('li', {}, [
+        `score ${a.score.toPrecision(4)}: ${a.pairs.map((q) => q.join(' = ')).join(', ')}`]))));
     }
-    $('analogies').innerHTML = html;
-    S.anaCells = [...$('analogies').querySelectorAll('.athumb')].map((el) => ({ el, name: el.dataset.name,
-      store: el.dataset.store }));
+    box.replaceChildren(...parts);
+    S.anaCells = [...box.querySelectorAll('.athumb')].map((el) => ({ el, name: el.dataset.name, store: el.dataset.store }));
     setCells();
-    for (const a of $('analogies').querySelectorAll('a[data-name]')) {
-      a.addEventListener('click', (ev) => { ev.preventDefault(); select(a.dataset.name); });
-    }
   } catch (e) { $('analogies').textContent = e.message; }
 }
 
@@ -477,6 +578,7 @@ function bindExports() {
   });
   $('exp-ply').addEventListener('click', async () => {
     const show = S.show;
+    if (!show.startsWith('variability:') && !nonEmpty().length) { status('paint a region first', true); return; }
     const body = { regions: nonEmpty(), ...weights() };
     if (show === 'region') body.what = 'region';
     else if (show.startsWith('variability:')) { body.what = 'variability'; body.kind = show.split(':')[1]; }
@@ -494,18 +596,19 @@ function bindExports() {
 // ---------------------------------------------------------------- controls
 function fillNames(id, names, first) {
   const sel = $(id);
-  sel.innerHTML = '';
+  sel.replaceChildren();
   if (first !== undefined) { const o = document.createElement('option'); o.value = ''; o.textContent = first; sel.appendChild(o); }
   for (const n of names) { const o = document.createElement('option'); o.value = n; o.textContent = n; sel.appendChild(o); }
 }
 
 function fillRegions() {
   const sel = $('region');
-  sel.innerHTML = '';
+  sel.replaceChildren();
   S.regions.forEach((r, i) => {
     const o = document.createElement('option');
     o.value = String(i);
-    o.textContent = `region ${i + 1} (${r.length})`;
+    o.textContent = `\u25a0 region ${i + 1} (${r.length})`;
+    o.style.color = cssColour(regionColour(i));
     sel.appendChild(o);
   });
   sel.value = String(S.cur);
