@@ -1,7 +1,8 @@
-"""A small sphere store shared by the explorer tests (built once per test session with `shapediffs compute`).
+"""Small stores shared by the explorer tests (built once per test session with `shapediffs compute`).
 
-4 x 4 grid of two-bump spheres (642 vertices), ``k = 30``, base ``sphere_01``;
-row ``(s - 1) // 4`` of ``sphere_s`` is the size of bump one.
+:func:`sphere_store`: a 4 x 4 grid of two-bump spheres (642 vertices), ``k = 30``,
+base ``sphere_01``; row ``(s - 1) // 4`` of ``sphere_s`` is the size of bump one.
+:func:`small_store`: any few meshes; :func:`hostile_store`: shapes named with HTML.
 """
 
 from __future__ import annotations
@@ -51,3 +52,30 @@ def sphere_store(tmp_path_factory):
 def row(name):
     """Grid row (size of bump one) of sphere_XX in the 4 x 4 grid."""
     return (int(name.split("_")[1]) - 1) // 4
+
+
+def small_store(tmp_path_factory, key, meshes, k=10):
+    """A store computed (``shapediffs compute``) from ``meshes``: a list of (name, Mesh); built once per session."""
+    if key not in _CACHE:
+        root = tmp_path_factory.mktemp(f"explorer_{key}")
+        (root / "meshes").mkdir()
+        for name, m in meshes:
+            save_mesh(m, root / "meshes" / f"{name}.off")
+        run_cli(["compute", root / "meshes", "--store", root / f"{key}.zarr", "-k", k, "--workers", 1, "-q"])
+        _CACHE[key] = str(root / f"{key}.zarr")
+    return _CACHE[key]
+
+
+#: Shape names (file stems) that are HTML: the page must show them as text and run none of them.
+HOSTILE_NAMES = (
+    '<img src=x onerror="window.__pwned=1">',
+    "<svg onload=window.__pwned=2>",
+    '"><b onmouseover=window.__pwned=3>x',
+    "&lt;b&gt; 'q' <i>",
+)
+
+
+def hostile_store(tmp_path_factory):
+    """Four two-bump spheres named :data:`HOSTILE_NAMES`."""
+    meshes = sphere_bumps(2, subdivisions=2).meshes
+    return small_store(tmp_path_factory, "hostile", list(zip(HOSTILE_NAMES, meshes, strict=True)))
