@@ -8,8 +8,13 @@ base ``sphere_01``; row ``(s - 1) // 4`` of ``sphere_s`` is the size of bump one
 from __future__ import annotations
 
 import json
+import os
+import shutil
+from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
+import pytest
 from click.testing import CliRunner
 
 from shapediffs.cli import main
@@ -79,3 +84,48 @@ def hostile_store(tmp_path_factory):
     """Four two-bump spheres named :data:`HOSTILE_NAMES`."""
     meshes = sphere_bumps(2, subdivisions=2).meshes
     return small_store(tmp_path_factory, "hostile", list(zip(HOSTILE_NAMES, meshes, strict=True)))
+
+
+# ---------------------------------------------------------------- the browser (Playwright on Debian's Chromium)
+SWIFTSHADER = ["--use-gl=angle", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"]
+
+
+def chromium_path():
+    """The Chromium binary to drive, or ``None``."""
+    for c in (os.environ.get("SHAPEDIFFS_CHROMIUM"), "chromium-headless-shell", "chromium"):
+        if c and (p := shutil.which(c) or (c if Path(c).is_file() else None)):
+            return p
+    for p in ("/usr/lib/chromium/chromium-headless-shell", "/usr/lib/chromium/chromium"):
+        if Path(p).is_file():
+            return p
+    return None
+
+
+@contextmanager
+def chromium():
+    """A headless Chromium (WebGL through SwiftShader) driven by Playwright, or a skip naming what is missing."""
+    sync_api = pytest.importorskip(
+        "playwright.sync_api", reason="needs the playwright package (pip install -e .[test])"
+    )
+    exe = chromium_path()
+    if exe is None:
+        pytest.skip("needs Chromium: apt-get install chromium-headless-shell (or set SHAPEDIFFS_CHROMIUM)")
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=exe, args=SWIFTSHADER)
+        yield b
+        b.close()
+
+
+def open_page(browser, **kw):
+    """A page at 1400 x 900 that lets Playwright's ``wait_for_function`` evaluate strings: the
+    page's Content-Security-Policy forbids eval (test_explorer_page.py
+    checks the page under it)."""
+    return browser.new_page(viewport={"width": 1400, "height": 900}, bypass_csp=True, **kw)
+
+
+def shots_dir(tmp_path):
+    """Where screenshots go: ``$SHAPEDIFFS_EXPLORER_SHOTS`` (kept) or the test's temporary folder."""
+    d = os.environ.get("SHAPEDIFFS_EXPLORER_SHOTS")
+    out = Path(d) if d else tmp_path
+    out.mkdir(parents=True, exist_ok=True)
+    return out

@@ -13,45 +13,22 @@ none is there.
 """
 
 import json
-import os
-import shutil
 import threading
 from pathlib import Path
 
 import numpy as np
 import pytest
-from _explorer_store import cli_json, row, run_cli, sphere_store
+from _explorer_store import chromium, cli_json, open_page, row, run_cli, shots_dir, sphere_store
 from conftest import shared_data
 
 from shapediffs.explorer.server import ExplorerApp, make_server
 from shapediffs.explorer.state import Explorer
 
-SWIFTSHADER = ["--use-gl=angle", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"]
-
-
-def chromium_path():
-    """The Chromium binary to drive, or ``None``."""
-    for c in (os.environ.get("SHAPEDIFFS_CHROMIUM"), "chromium-headless-shell", "chromium"):
-        if c and (p := shutil.which(c) or (c if Path(c).is_file() else None)):
-            return p
-    for p in ("/usr/lib/chromium/chromium-headless-shell", "/usr/lib/chromium/chromium"):
-        if Path(p).is_file():
-            return p
-    return None
-
 
 @pytest.fixture(scope="module")
 def browser():
-    sync_api = pytest.importorskip(
-        "playwright.sync_api", reason="needs the playwright package (pip install -e .[test])"
-    )
-    exe = chromium_path()
-    if exe is None:
-        pytest.skip("needs Chromium: apt-get install chromium-headless-shell (or set SHAPEDIFFS_CHROMIUM)")
-    with sync_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=exe, args=SWIFTSHADER)
+    with chromium() as b:
         yield b
-        b.close()
 
 
 @pytest.fixture(scope="module")
@@ -67,20 +44,6 @@ def served(tmp_path_factory):
     th.join(timeout=10)
 
 
-def _page(browser, **kw):
-    """A page at 1400 x 900 that lets Playwright's ``wait_for_function`` evaluate strings: the
-    page's Content-Security-Policy forbids eval (test_page_works_under_its_content_security_policy
-    checks the page under it)."""
-    return browser.new_page(viewport={"width": 1400, "height": 900}, bypass_csp=True, **kw)
-
-
-def _shots_dir(tmp_path):
-    d = os.environ.get("SHAPEDIFFS_EXPLORER_SHOTS")
-    out = Path(d) if d else tmp_path
-    out.mkdir(parents=True, exist_ok=True)
-    return out
-
-
 def _red_pixels(png_path):
     from PIL import Image
 
@@ -90,8 +53,8 @@ def _red_pixels(png_path):
 
 def test_paint_a_stroke_sort_click_pca_magnify_export(browser, served, tmp_path):
     sph, app = served["sph"], served["app"]
-    shots = _shots_dir(tmp_path)
-    page = _page(browser)
+    shots = shots_dir(tmp_path)
+    page = open_page(browser)
     errors = []
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(served["url"])
@@ -168,7 +131,7 @@ def test_paint_a_stroke_sort_click_pca_magnify_export(browser, served, tmp_path)
 
 
 def test_bad_requests_from_the_page_show_an_error(browser, served):
-    page = _page(browser)
+    page = open_page(browser)
     page.goto(served["url"])
     page.wait_for_function("window.explorer && window.explorer.ready", timeout=60000)
     # clearing an empty region and exporting it: a message, no crash
@@ -220,9 +183,9 @@ def test_real_collection(browser, tmp_path, name):
     srv = make_server(app, "127.0.0.1", 0)
     th = threading.Thread(target=srv.serve_forever, daemon=True)
     th.start()
-    shots = _shots_dir(tmp_path)
+    shots = shots_dir(tmp_path)
     try:
-        page = _page(browser)
+        page = open_page(browser)
         page.goto(srv.url)
         page.wait_for_function("window.explorer && window.explorer.ready", timeout=120000)
         page.select_option("#up", cfg["up"])
@@ -266,7 +229,7 @@ def test_analogies_panel_with_a_second_store(browser, tmp_path_factory, tmp_path
     th = threading.Thread(target=srv.serve_forever, daemon=True)
     th.start()
     try:
-        page = _page(browser)
+        page = open_page(browser)
         page.goto(srv.url)
         page.wait_for_function("window.explorer && window.explorer.ready", timeout=60000)
         rows = page.eval_on_selector_all("#analogies tr[data-name]", "els => els.map(e => e.dataset.name)")
@@ -280,7 +243,7 @@ def test_analogies_panel_with_a_second_store(browser, tmp_path_factory, tmp_path
         )
         page.locator("#p-analogy").scroll_into_view_if_needed()
         page.wait_for_timeout(300)
-        page.screenshot(path=str(_shots_dir(tmp_path) / "explorer_spheres_analogies.png"))
+        page.screenshot(path=str(shots_dir(tmp_path) / "explorer_spheres_analogies.png"))
         page.close()
     finally:
         srv.shutdown()

@@ -710,5 +710,8 @@ window.explorer = {
     return { x: r.left + ((v.x + 1) / 2) * r.width, y: r.top + ((1 - v.y) / 2) * r.height };
   },
   rerank,
+  // the base's colours as drawn (flat r, g, b per drawn vertex) and the colour of region i
+  baseColours: () => Array.from(base.mesh.geometry.getAttribute('color').array),
+  regionColour,
 };
 main();
