@@ -122,3 +122,26 @@ def test_own_descriptors_and_landmarks(bunny):
     lm = np.stack([perm[:5], np.arange(5)], axis=1)  # (vertex of M, vertex of N)
     res = match(bunny, copy, options=SMALL, landmarks=lm)
     assert np.array_equal(res.p2p, perm)
+
+
+@pytest.mark.slow
+def test_map_does_not_depend_on_scale_or_position():
+    """Scaled and moved copies of a horse-pose pair give the map (and fmap) of the originals."""
+    folder = shared_data("horse_poses")
+    M, N = load_mesh(folder / "1.obj"), load_mesh(folder / "7.obj")
+    ref = match(M, N, options=SMALL)
+    for s_M, s_N in ((0.01, 0.01), (1000.0, 1000.0), (0.01, 1000.0), (1e8, 1.0)):
+        M2 = M.copy(vertices=M.vertices * s_M + 3.0 * s_M)
+        N2 = N.copy(vertices=N.vertices * s_N - 7.0)
+        res = match(M2, N2, options=SMALL)
+        assert np.mean(res.p2p == ref.p2p) > 0.999, (s_M, s_N)
+        # the fmap in the original bases scales with sqrt(area_N / area_M): the same map of functions
+        assert np.allclose(np.abs(res.fmap) * s_M / s_N, np.abs(ref.fmap), atol=1e-2), (s_M, s_N)
+
+
+@pytest.mark.parametrize("scale", [0.01, 2.0, 10.0, 100.0, 1e8])
+def test_scaled_permuted_copy_is_matched_exactly(bunny, scale):
+    """A shuffled copy scaled by ``scale`` (once every vertex went to one vertex at x10) is matched exactly."""
+    copy, perm = permuted_copy(bunny, seed=2)
+    res = match(bunny, copy.copy(vertices=copy.vertices * scale), options=SMALL)
+    assert np.array_equal(res.p2p, perm)

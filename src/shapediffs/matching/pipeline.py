@@ -23,6 +23,11 @@ Stages (each reported to ``progress`` when it starts and timed in
     (:func:`~shapediffs.matching.convert.fmap_to_p2p`; the discrete refinement
     returns its own).
 
+Every stage after ``bases`` runs on the unit-area versions of the two bases
+(:func:`unit_area_basis`: each mesh centred and scaled to total area 1), so the
+result does not depend on the meshes' units or position; ``fmap`` is returned
+in the original bases.
+
 Directions: source ``M`` (the base), target ``N``; ``T`` is ``(n_N,)`` int64,
 vertices of ``M``; ``C`` is ``(k_N, k_M)``.
 """
@@ -30,13 +35,13 @@ vertices of ``M``; ``C`` is ``(k_N, k_M)``.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ..bases import LBBasis, lb_basis
 from ..mesh import Mesh
-from .convert import CONVERSIONS, check_lb_basis, fmap_to_p2p
+from .convert import CONVERSIONS, check_fmap, check_lb_basis, fmap_to_p2p
 from .descriptors import hks, wks
 from .discrete import DiscreteWeights, discrete_zoomout
 from .fit import FitOptions, fit_fmap
@@ -44,7 +49,7 @@ from .landmarks import check_landmarks
 from .refine import icp, zoomout
 from .sampling import sample_pair
 
-__all__ = ["DESCRIPTORS", "REFINEMENTS", "MatchOptions", "MatchResult", "match"]
+__all__ = ["DESCRIPTORS", "REFINEMENTS", "MatchOptions", "MatchResult", "match", "refine_fmap", "unit_area_basis"]
 
 REFINEMENTS = ("discrete", "zoomout", "icp", "none")
 DESCRIPTORS = ("wks", "hks")
@@ -184,6 +189,35 @@ class MatchResult:
     seconds: dict
 
 
+def unit_area_basis(basis: LBBasis) -> LBBasis:
+    """The same eigenpairs on the mesh moved to its area centroid and scaled to total area 1.
+
+    With ``s = 1 / sqrt(area)``: vertices ``(x - centroid) s``, mass ``A s^2``, eigenvalues ``lambda / s^2``,
+    eigenvectors ``Phi / s`` (still ``A``-orthonormal); the stiffness (cotangent or robust weights) does not
+    change with scale. Every stage of :func:`match` runs on these, so its maps do not depend on the meshes'
+    units or position.
+    """
+    a = basis.operators.mass_diagonal
+    area = float(a.sum())
+    s = 1.0 / np.sqrt(area)
+    mesh = basis.mesh
+    centre = (a @ mesh.vertices) / area
+    ops = replace(basis.operators, mass=(basis.operators.mass * s**2).tocsr())
+    return LBBasis(
+        mesh.copy(vertices=(mesh.vertices - centre) * s),
+        ops,
+        basis.eigenvalues * area,
+        basis.eigenvectors * np.sqrt(area),
+        info=basis.info,
+    )
+
+
+def _to_original(C, source_basis: LBBasis, target_basis: LBBasis) -> np.ndarray:
+    """A map between unit-area bases expressed in the original bases: ``C sqrt(area_N / area_M)``."""
+    ratio = target_basis.operators.mass_diagonal.sum() / source_basis.operators.mass_diagonal.sum()
+    return C * np.sqrt(ratio)
+
+
 def _descriptors(basis: LBBasis, options: MatchOptions, landmarks, *, spectral: bool = True) -> np.ndarray:
     """``(n, d)`` spectral descriptors (if ``spectral``) and landmark kernels (if ``landmarks``), strided."""
     sub = basis.truncate(min(options.descriptor_k, basis.size))
@@ -214,43 +248,22 @@ def _check_features(features, n_source: int, n_target: int):
     return F_M, F_N
 
 
-def match(
-    source: Mesh,
-    target: Mesh,
-    *,
-    options: MatchOptions | None = None,
-    landmarks=None,
-    descriptors=None,
-    source_basis: LBBasis | None = None,
-    target_basis: LBBasis | None = None,
-    progress=None,
-) -> MatchResult:
-    """Estimate the map between two meshes: ``T: target -> source`` and ``C: L2(source) -> L2(target)``.
+class _Clock:
+    """Reports each stage to ``progress`` when it starts and records its seconds."""
 
-    Parameters
-    ----------
-    source : Mesh
-        ``M``, the base: ``T`` takes values in its vertices.
-    target : Mesh
-        ``N``: ``T`` has one entry per vertex of it.
-    options : MatchOptions, optional
-    landmarks : (L, 2) int array_like, optional
-        Corresponding vertex pairs (column 0 on ``M``, column 1 on ``N``, 0-based); landmark
-        descriptors are added to the spectral ones.
-    descriptors : pair of (n_M, d) and (n_N, d) arrays, optional
-        One's own corresponding per-vertex features, used instead of the spectral
-        descriptors (landmark descriptors are still added when ``landmarks`` is given).
-    source_basis, target_basis : LBBasis, optional
-        Bases to reuse (e.g. the ones a collection computes anyway); they must
-        belong to ``source`` / ``target`` and have at least
-        :meth:`MatchOptions.basis_sizes` functions.
-    progress : callable, optional
-        Called as ``progress(stage)`` when each stage starts.
+    def __init__(self, progress):
+        self.seconds: dict[str, float] = {}
+        self._report = progress if progress is not None else (lambda stage: None)
 
-    Returns
-    -------
-    MatchResult
-    """
+    def start(self, name: str) -> None:
+        self._report(name)
+        self.seconds[name] = time.perf_counter()
+
+    def stop(self, name: str) -> None:
+        self.seconds[name] = time.perf_counter() - self.seconds[name]
+
+
+def _check_inputs(source, target, options, landmarks, descriptors):
     options = options if options is not None else MatchOptions()
     if not isinstance(options, MatchOptions):
         raise TypeError(f"match: options must be a MatchOptions, got {type(options).__name__}")
@@ -259,20 +272,13 @@ def match(
             raise TypeError(f"match: {what} must be a Mesh (load_mesh(path)), got {type(mesh).__name__}")
     lm = None if landmarks is None else check_landmarks(landmarks, source.n_vertices, target.n_vertices)
     features = None if descriptors is None else _check_features(descriptors, source.n_vertices, target.n_vertices)
-    k_M, k_N = options.basis_sizes(with_descriptors=features is None or lm is not None)
-    seconds = {}
-    report = progress if progress is not None else (lambda stage: None)
+    return options, lm, features
 
-    def stage(name):
-        report(name)
-        seconds[name] = time.perf_counter()
 
-    def done(name):
-        seconds[name] = time.perf_counter() - seconds[name]
-
-    stage("bases")
+def _bases(meshes, given, sizes) -> list[LBBasis]:
+    """The bases of ``(source, target)``: the given ones checked, the missing ones computed."""
     bases = []
-    for mesh, basis, k, what in ((source, source_basis, k_M, "source"), (target, target_basis, k_N, "target")):
+    for mesh, basis, k, what in zip(meshes, given, sizes, ("source", "target"), strict=True):
         if basis is None:
             n = mesh.n_vertices
             if k >= n:
@@ -289,26 +295,25 @@ def match(
                     f"has {mesh.n_vertices}; pass the basis of that mesh"
                 )
         bases.append(basis)
-    BM, BN = bases
-    done("bases")
+    return bases
 
-    stage("descriptors")
+
+def _descriptor_pair(BM, BN, options: MatchOptions, lm, features):
+    """``(D_M (n_M, d), D_N (n_N, d))``: spectral or given features, plus landmark kernels."""
     if features is None:
-        D_M = _descriptors(BM, options, None if lm is None else lm[:, 0])
-        D_N = _descriptors(BN, options, None if lm is None else lm[:, 1])
-    else:
-        D_M, D_N = features
-        if lm is not None:
-            D_M = np.hstack([D_M, _descriptors(BM, options, lm[:, 0], spectral=False)])
-            D_N = np.hstack([D_N, _descriptors(BN, options, lm[:, 1], spectral=False)])
-    done("descriptors")
+        return (
+            _descriptors(BM, options, None if lm is None else lm[:, 0]),
+            _descriptors(BN, options, None if lm is None else lm[:, 1]),
+        )
+    D_M, D_N = features
+    if lm is not None:
+        D_M = np.hstack([D_M, _descriptors(BM, options, lm[:, 0], spectral=False)])
+        D_N = np.hstack([D_N, _descriptors(BN, options, lm[:, 1], spectral=False)])
+    return D_M, D_N
 
-    stage("fit")
-    C = fit_fmap(BM, BN, D_M, D_N, options.fit)
-    done("fit")
 
-    stage("refine")
-    T = None
+def _refine(C, BM, BN, options: MatchOptions):
+    """The refine stage on unit-area bases: ``(C, T)``, ``T`` None when only the conversion is left."""
     drawn = {}  # farthest-point samples per count, drawn once for both stages
 
     def samples(count):
@@ -316,6 +321,7 @@ def match(
             drawn[count] = sample_pair(BM, BN, count, "match")
         return drawn[count]
 
+    T = None
     if options.refine == "discrete":
         C, T = discrete_zoomout(
             C,
@@ -339,10 +345,107 @@ def match(
         )
     elif options.refine == "icp":
         C, T = icp(C, BM, BN, n_iter=options.icp_iterations, conversion=options.conversion)
-    done("refine")
+    return C, T
 
-    stage("convert")
+
+def _honour(T, lm):
+    """``T`` with every landmark pair imposed: ``T[lm[:, 1]] = lm[:, 0]``."""
+    if lm is not None:
+        T = T.copy()
+        T[lm[:, 1]] = lm[:, 0]
+    return T
+
+
+def refine_fmap(C, source_basis: LBBasis, target_basis: LBBasis, options: MatchOptions | None = None):
+    """The refine and convert stages of :func:`match` on a given map (e.g. one composed along a route).
+
+    Parameters
+    ----------
+    C : (k_N, k_M) array
+        ``C: L2(M) -> L2(N)`` in the first functions of the two bases, of the size ``options.fit`` gives.
+    source_basis, target_basis : LBBasis
+        Bases of ``M`` and ``N`` with at least :meth:`MatchOptions.basis_sizes` ``(with_descriptors=False)``
+        functions; like :func:`match`, the refinement runs on their unit-area versions.
+    options : MatchOptions, optional
+
+    Returns
+    -------
+    C : (k_N', k_M') array, the refined map in the given bases.
+    T : (n_N,) int64 array, ``T: N -> M``.
+    """
+    options = options if options is not None else MatchOptions()
+    k_M, k_N = options.basis_sizes(with_descriptors=False)
+    check_lb_basis(source_basis, k_M, "refine_fmap: source_basis")
+    check_lb_basis(target_basis, k_N, "refine_fmap: target_basis")
+    BM, BN = unit_area_basis(source_basis), unit_area_basis(target_basis)
+    C, T = _refine(check_fmap(C, BM, BN) / _to_original(1.0, source_basis, target_basis), BM, BN, options)
     if T is None:
         T = fmap_to_p2p(C, BM, BN, method=options.conversion)
-    done("convert")
-    return MatchResult(p2p=T, fmap=C, source_basis=BM, target_basis=BN, seconds=seconds)
+    return _to_original(C, source_basis, target_basis), T
+
+
+def match(
+    source: Mesh,
+    target: Mesh,
+    *,
+    options: MatchOptions | None = None,
+    landmarks=None,
+    descriptors=None,
+    source_basis: LBBasis | None = None,
+    target_basis: LBBasis | None = None,
+    progress=None,
+) -> MatchResult:
+    """Estimate the map between two meshes: ``T: target -> source`` and ``C: L2(source) -> L2(target)``.
+
+    Parameters
+    ----------
+    source : Mesh
+        ``M``, the base: ``T`` takes values in its vertices.
+    target : Mesh
+        ``N``: ``T`` has one entry per vertex of it.
+    options : MatchOptions, optional
+    landmarks : (L, 2) int array_like, optional
+        Corresponding vertex pairs (column 0 on ``M``, column 1 on ``N``, 0-based); landmark
+        descriptors are added to the spectral ones, and the returned ``p2p`` maps each pair exactly
+        (``p2p[landmarks[:, 1]] == landmarks[:, 0]``).
+    descriptors : pair of (n_M, d) and (n_N, d) arrays, optional
+        One's own corresponding per-vertex features, used instead of the spectral
+        descriptors (landmark descriptors are still added when ``landmarks`` is given).
+    source_basis, target_basis : LBBasis, optional
+        Bases to reuse (e.g. the ones a collection computes anyway); they must
+        belong to ``source`` / ``target`` and have at least
+        :meth:`MatchOptions.basis_sizes` functions.
+    progress : callable, optional
+        Called as ``progress(stage)`` when each stage starts.
+
+    Returns
+    -------
+    MatchResult
+    """
+    options, lm, features = _check_inputs(source, target, options, landmarks, descriptors)
+    sizes = options.basis_sizes(with_descriptors=features is None or lm is not None)
+    clock = _Clock(progress)
+
+    clock.start("bases")
+    BM0, BN0 = _bases((source, target), (source_basis, target_basis), sizes)
+    BM, BN = unit_area_basis(BM0), unit_area_basis(BN0)
+    clock.stop("bases")
+
+    clock.start("descriptors")
+    D_M, D_N = _descriptor_pair(BM, BN, options, lm, features)
+    clock.stop("descriptors")
+
+    clock.start("fit")
+    C = fit_fmap(BM, BN, D_M, D_N, options.fit)
+    clock.stop("fit")
+
+    clock.start("refine")
+    C, T = _refine(C, BM, BN, options)
+    clock.stop("refine")
+
+    clock.start("convert")
+    if T is None:
+        T = fmap_to_p2p(C, BM, BN, method=options.conversion)
+    T = _honour(T, lm)
+    clock.stop("convert")
+    return MatchResult(p2p=T, fmap=_to_original(C, BM0, BN0), source_basis=BM0, target_basis=BN0, seconds=clock.seconds)
