@@ -35,7 +35,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("maps", ("maps", "correspondence", "fuzzy")),
     # map estimation: descriptors, energies, solvers, refinement, evaluation.
     ("matching", ("matching",)),
-    ("differences", ("differences",)),
+    # extrinsic: the extrinsic inner products the differences module uses for its extrinsic kinds.
+    ("differences", ("differences", "extrinsic")),
     # Patterns: collection, sources and store may each be a package or several modules (store_io, ...).
     # pairwise: every pair's differences from a source's correspondences (imports sources.read_index_file);
     # routes: maps routed through the collection's shape space; export: a DifferenceSet to files;

@@ -30,10 +30,13 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from . import _checks as ck
+from . import extrinsic as ext
 from .bases import Basis, HatBasis
 from .maps import FunctionalMap
 
 __all__ = [
+    "KINDS",
+    "MODULO_CONSTANTS",
     "ShapeDifference",
     "as_matrix",
     "gram",
@@ -52,6 +55,11 @@ __all__ = [
     "stack",
 ]
 
+#: Every kind of shape difference: the intrinsic two of the paper, then the extrinsic ones.
+KINDS = ("area", "conformal", *ext.EXTRINSIC_KINDS)
+#: The kinds defined modulo constants (their inner products vanish on constants: pseudo-inverses).
+MODULO_CONSTANTS = ("conformal", "distance")
+
 #: Hat bases larger than this are never turned into a dense conformal matrix.
 DENSE_LIMIT = 4000
 
@@ -64,7 +72,7 @@ class ShapeDifference:
     matrix : (k, k) ndarray, sparse matrix or scipy LinearOperator
         Its matrix in ``basis`` (``k = basis.size``): a function with
         coefficients ``c`` is mapped to ``matrix @ c``.
-    kind : {"area", "conformal"}
+    kind : {"area", "conformal", "extrinsic", "distance"}
     basis : Basis
         The basis of the base shape ``M`` it lives in.
     target : str, optional
@@ -139,7 +147,7 @@ class ShapeDifference:
 
 
 def gram(fmap: FunctionalMap, kind: str):
-    """``F^T H^N F``: the target's area or conformal inner product pulled back to ``M``.
+    """``F^T H^N F``: the target's inner product of ``kind`` pulled back to ``M``.
 
     Returns
     -------
@@ -147,6 +155,9 @@ def gram(fmap: FunctionalMap, kind: str):
     """
     _check_fmap(fmap)
     _check_kind(kind)
+    if kind in ext.EXTRINSIC_KINDS:
+        ext.inner_product(fmap.source, kind)  # the base must carry the kind (a clear error on a hat basis)
+        return ext.pulled_back_gram(fmap, kind)
     F = fmap.matrix
     H_N = fmap.target.inner_product(kind)
     G = F.T @ (H_N @ F)
@@ -164,6 +175,11 @@ def difference_from_gram(basis: Basis, kind: str, G, target: str | None = None) 
     G = ck.real_array(G, "G", ndim=2, sparse=True)
     if G.shape != (basis.size, basis.size):
         raise ValueError(f"G has shape {G.shape}, expected ({basis.size}, {basis.size}) for {basis!r}")
+    if kind in ext.EXTRINSIC_KINDS:
+        H = ext.inner_product(basis, kind)
+        G = G.toarray() if sp.issparse(G) else G
+        D = _pinv_conformal(H) @ G if kind in MODULO_CONSTANTS else np.linalg.solve(H, G)
+        return ShapeDifference(D, kind, basis, target=target)
     if isinstance(basis, HatBasis) and kind == "conformal":
         K = G
         solve = lambda X: basis.solve_inner(kind, K @ X)  # noqa: E731
@@ -176,13 +192,15 @@ def difference_from_gram(basis: Basis, kind: str, G, target: str | None = None) 
 
 
 def shape_difference(fmap: FunctionalMap, kind: str) -> ShapeDifference:
-    """Eq. 3: ``D = (H^M)^+ F^T H^N F`` for the area or conformal inner product.
+    """Eq. 3: ``D = (H^M)^+ F^T H^N F`` for the inner product of ``kind``.
 
     Parameters
     ----------
     fmap : FunctionalMap
         ``F: L^2(M) -> L^2(N)``, matrix ``(k_N, k_M)``.
-    kind : {"area", "conformal"}
+    kind : {"area", "conformal", "extrinsic", "distance"}
+        The extrinsic kinds need a Laplace-Beltrami basis on ``M``
+        (:mod:`shapediffs.extrinsic`).
 
     Returns
     -------
@@ -237,8 +255,8 @@ def _check_fmap(fmap):
 
 
 def _check_kind(kind):
-    if not isinstance(kind, str) or kind not in ("area", "conformal"):
-        raise ValueError(f"unknown shape difference kind {kind!r}: use 'area' or 'conformal'")
+    if not isinstance(kind, str) or kind not in KINDS:
+        raise ValueError(f"unknown shape difference kind {kind!r}: use one of {', '.join(KINDS)}")
 
 
 def _like(D, matrix, target=None):
@@ -254,7 +272,7 @@ def _pinv_conformal(A: np.ndarray) -> np.ndarray:
 def inverse(D):
     """``D^-1``: the difference of the inverse map, transported back to ``M``.
 
-    For conformal differences the pseudo-inverse (operators modulo constants).
+    For the kinds modulo constants (conformal, distance) the pseudo-inverse.
 
     Parameters
     ----------
@@ -262,7 +280,7 @@ def inverse(D):
     """
     A = as_matrix(D, "D")
     kind = getattr(D, "kind", "area")
-    Ainv = _pinv_conformal(A) if kind == "conformal" else np.linalg.inv(A)
+    Ainv = _pinv_conformal(A) if kind in MODULO_CONSTANTS else np.linalg.inv(A)
     return _like(D, Ainv)
 
 
