@@ -149,19 +149,30 @@ def open_collection(
             st.metadata["correspondence"],
             pairwise=lambda kk, pairs: _store_pairwise(st, kk, pairs),
         )
-    from tqdm.auto import tqdm
+    from .collection import resolve_option
 
-    from .collection import (
-        compute_differences,
-        mesh_fault,
-        mesh_warning_summary,
-        resolve_option,
+    src = _load_source(location, base, maps, store_error)
+    mem = _InMemory(src, resolve_option(option, src.correspondence_kind), k, progress)
+    return OpenedCollection(
+        os.fspath(src.path),
+        src.names,
+        src.base,
+        mem.differences,
+        mem.correspondence,
+        src.mesh,
+        "source",
+        mem.option,
+        src.correspondence_kind,
+        pairwise=mem.pairwise,
     )
-    from .mesh import MeshWarning
+
+
+def _load_source(location, base, maps, store_error):
+    """The source at ``location``, or a SourceError saying why it is neither a store nor a source."""
     from .sources import SourceError, load_source
 
     try:
-        src = load_source(location, base=base, maps=maps)
+        return load_source(location, base=base, maps=maps)
     except SourceError as exc:
         if store_error is not None:
             raise SourceError(f"{location}: neither a store ({store_error}) nor a source ({exc})") from None
@@ -174,59 +185,64 @@ def open_collection(
                 f"{location}: no such store or source (current directory: {os.getcwd()}); {hint}"
             ) from None
         raise SourceError(f"{location}: not a store, and not a source ({exc}); {hint}") from None
-    option = resolve_option(option, src.correspondence_kind)
 
-    def diffs():
-        names = src.names
+
+class _InMemory:
+    """A source's differences, maps and pairwise differences, computed in memory on first use."""
+
+    def __init__(self, src, option, k, progress):
+        self.src, self.option, self.k, self.progress = src, option, k, progress
+        self._diffs = None
+
+    def differences(self):
+        """The :class:`~shapediffs.collection.DifferenceSet`; the meshes' warnings come as one summary."""
+        if self._diffs is not None:
+            return self._diffs
+        from tqdm.auto import tqdm
+
+        from .collection import compute_differences, mesh_warning_summary
+        from .mesh import MeshWarning
+        from .parallel.member import faults_by_name, rewarn
+
+        src, names = self.src, self.src.names
         with warnings.catch_warnings(record=True) as caught:  # one summary instead of one warning per mesh
             warnings.simplefilter("always", MeshWarning)
             meshes, corr = [], []
-            for n in tqdm(names, desc="reading", unit="shape", disable=not progress, file=sys.stderr, leave=False):
+            for n in tqdm(names, desc="reading", unit="shape", disable=not self.progress, file=sys.stderr, leave=False):
                 meshes.append(src.mesh(n))
                 corr.append(src.correspondence(n))
-        by_file = {str(p): n for n, p in src.mesh_files.items()}
-        faults = {}
-        for w in caught:
-            if issubclass(w.category, MeshWarning):
-                label = str(w.message).partition(": ")[0]
-                faults[by_file.get(label, label)] = mesh_fault(str(w.message))
-            else:
-                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        rewarn([w for w in caught if not issubclass(w.category, MeshWarning)])
+        faults = faults_by_name(src, caught)
         if faults:
             warnings.warn(
                 mesh_warning_summary(faults, len(names), where=os.fspath(src.path)), MeshWarning, stacklevel=2
             )
-        if src.correspondence_kind == "identical":
-            corr = None
-        return compute_differences(meshes, base=src.base, correspondences=corr, option=option, k=k, progress=progress)
+        self._diffs = compute_differences(
+            meshes,
+            base=src.base,
+            correspondences=None if src.correspondence_kind == "identical" else corr,
+            option=self.option,
+            k=self.k,
+            progress=self.progress,
+        )
+        return self._diffs
 
-    def pairwise(kk, pairs):
+    def correspondence(self, name):
+        """A shape's map to the base: the source's, or (estimated maps) known once they are estimated."""
+        if self.src.correspondence_kind == "estimate":
+            return self.differences().maps[name]
+        return self.src.correspondence(name)
+
+    def pairwise(self, block, pairs):
+        """:meth:`OpenedCollection.pairwise` of a source."""
         from .pairwise import source_pair_map, through_base_pair_map
 
-        names = list(src.names)
+        src, names = self.src, list(self.src.names)
         if src.correspondence_kind == "estimate":
-            pair_map = through_base_pair_map(src.mesh(src.base).vertices, lambda i: coll.correspondence(names[i]))
+            pair_map = through_base_pair_map(src.mesh(src.base).vertices, lambda i: self.correspondence(names[i]))
         else:
             pair_map = source_pair_map(src)
-        return _pairwise([(src.mesh(n), None) for n in names], pair_map, option, k, None, kk, pairs)
-
-    def estimated(name):  # known once the maps are estimated
-        return coll.differences().maps[name]
-
-    corr = estimated if src.correspondence_kind == "estimate" else src.correspondence
-    coll = OpenedCollection(
-        os.fspath(src.path),
-        src.names,
-        src.base,
-        diffs,
-        corr,
-        src.mesh,
-        "source",
-        option,
-        src.correspondence_kind,
-        pairwise=pairwise,
-    )
-    return coll
+        return _pairwise([(src.mesh(n), None) for n in names], pair_map, self.option, self.k, None, block, pairs)
 
 
 def _pairwise(shapes, pair_map, option, k, k_target, block, pairs, solver="auto"):

@@ -24,7 +24,7 @@ from ..differences import transport
 from .invariants import invariant_descriptors
 from .matrices import as_map_matrix, as_stack
 
-__all__ = ["MultipleAnalogies", "multiple_analogies", "invariant_multiple_analogies"]
+__all__ = ["MultipleAnalogies", "base_cross_map", "multiple_analogies", "invariant_multiple_analogies"]
 
 
 @dataclass
@@ -225,3 +225,24 @@ def invariant_multiple_analogies(
     if Dist is None:
         raise ValueError("both weights are zero")
     return _match(Dist, names1, names2)
+
+
+def base_cross_map(T, basis1, basis2) -> np.ndarray:
+    """The cross map ``G: L^2(M_1) -> L^2(M_2)`` between two collections' bases, from a point map.
+
+    Parameters
+    ----------
+    T : (n_2,) int array
+        Point map ``M_2 -> M_1``: the vertex of base 1 for each vertex of base 2 (0-based).
+    basis1, basis2 : LBBasis or HatBasis
+        The bases of the first and the second collection (on ``M_1`` and ``M_2``).
+
+    Returns
+    -------
+    (k_2, k_1) array
+        The functional map of ``T`` in the two bases, as :func:`multiple_analogies` takes it.
+    """
+    from ..maps import FunctionalMap
+
+    G = FunctionalMap.from_p2p(T, basis1, basis2).matrix
+    return G.toarray() if hasattr(G, "toarray") else np.asarray(G)

@@ -9,6 +9,7 @@ map between the two bases or by conjugation-invariant descriptors
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 
 import click
 
@@ -124,142 +125,18 @@ def analogy(
         matches every member of STORE1 with one of STORE2 (Figure 10): their differences from
         their bases are compared through the map between the two bases, or by singular values.
     """
-    from ..analysis import analogies as an
-
     if area_weight == 0 and conformal_weight == 0:
         raise click.UsageError("--area-weight and --conformal-weight cannot both be 0")
-    kw = {"area_weight": area_weight, "conformal_weight": conformal_weight}
+    weights = {"area_weight": area_weight, "conformal_weight": conformal_weight}
+    cross = _CrossMap(cross_map, one_based, template, no_cross_map)
+    picture = _Picture(out, parse_view(view), up) if out else None
     with cli_errors():
         if len(stores) == 1:
-            if None in (a, b, c):
-                raise click.UsageError("one store: give --a, --b and --c")
-            if template:
-                raise click.UsageError("--template relates two stores; inside one store give --cross-map FILE")
-            if cross_map and no_cross_map:
-                raise click.UsageError("give --cross-map FILE or --no-cross-map, not both")
-            coll = open_collection(stores[0], **source)
-            diffs = None if no_cross_map else coll.differences()
-            if cross_map:
-                from ..bases import LBBasis, lb_basis
-
-                if not isinstance(diffs.basis, LBBasis):
-                    raise click.UsageError("--cross-map inside one store needs a Laplace-Beltrami basis on the base")
-                mesh_a, mesh_c = coll.mesh(a), coll.mesh(c)
-                T_ca = _cross_map_file(cross_map, mesh_c.n_vertices, mesh_a.n_vertices, one_based)
-                ka = diffs.basis.size
-                r = an.cross_map_analogy(
-                    diffs,
-                    a,
-                    b,
-                    c,
-                    lb_basis(mesh_a, ka),
-                    lb_basis(mesh_c, ka),
-                    coll.correspondence(a),
-                    coll.correspondence(c),
-                    T_ca,
-                    **kw,
-                )
-            elif no_cross_map:  # each pair's own difference: independent of the base
-                names = coll.names
-                ia, ib, ic = (_index(names, x, "--" + w) for x, w in ((a, "a"), (b, "b"), (c, "c")))
-                with busy(f"pairwise differences of {a}->{b} and {c}->every shape"):
-                    pairs = coll.pairwise(pairs=[(ia, ib)] + [(ic, j) for j in range(len(names))])
-                r = an.pairwise_analogy(pairs, a, b, c, invariant=invariant, **kw)
-            else:
-                r = an.collection_analogy(diffs, a, b, c, **kw)
-            rows = r.to_dict()["ranking"]
-            rows = [{"name": x["name"], "distance": x["score"]} for x in (rows[:top] if top else rows)]
-            res = {
-                "store": coll.location,
-                "option": coll.option,
-                "option_note": coll.option_note(),
-                "a": a,
-                "b": b,
-                "c": c,
-                "cross_map": os.fspath(cross_map) if cross_map else ("none" if no_cross_map else "store"),
-                "best": r.best,
-                "ranking": rows,
-            }
-            if out:
-                best3 = [x["name"] for x in r.to_dict()["ranking"][:3]]
-                meshes = [coll.mesh(x) for x in (a, b, c, *best3)]
-                titles = [f"A {a}", f"B {b}", f"C {c}"] + [f"#{i + 1} {x}" for i, x in enumerate(best3)]
-                render_row(
-                    meshes,
-                    out,
-                    titles=titles,
-                    view=parse_view(view),
-                    up=up,
-                    suptitle=f"B is to A as ? is to C (cross map: {res['cross_map']})",
-                )
+            res = _one_store(stores[0], source, (a, b, c), cross, invariant, weights, top, picture)
         elif len(stores) == 2:
             if any(x is not None for x in (a, b, c)):
                 raise click.UsageError("--a/--b/--c are for one store")
-            if sum(bool(x) for x in (cross_map, template, no_cross_map)) != 1:
-                raise click.UsageError("two stores: give exactly one of --cross-map, --template, --no-cross-map")
-            c1 = open_collection(stores[0], **source)
-            c2 = open_collection(stores[1], **source)
-            d1, d2 = c1.differences(), c2.differences()
-            if no_cross_map:
-                m = an.invariant_multiple_analogies(
-                    d1.area,
-                    d2.area,
-                    R1=d1.conformal,
-                    R2=d2.conformal,
-                    invariant=invariant,
-                    names1=d1.names,
-                    names2=d2.names,
-                    **kw,
-                )
-                how = "none"
-            else:
-                from ..correspondence import read_vts, template_correspondence
-                from ..maps import FunctionalMap
-
-                m1, m2 = c1.base_mesh(), c2.base_mesh()
-                if cross_map:
-                    T = _cross_map_file(cross_map, m2.n_vertices, m1.n_vertices, one_based)
-                    how = os.fspath(cross_map)
-                else:
-                    v1, v2 = read_vts(template[0], m1.n_vertices), read_vts(template[1], m2.n_vertices)
-                    T = template_correspondence(v1, v2, m2.vertices)
-                    how = "template"
-                G = FunctionalMap.from_p2p(T, d1.basis, d2.basis).matrix
-                if hasattr(G, "toarray"):
-                    G = G.toarray()
-                m = an.multiple_analogies(
-                    d1.area,
-                    d2.area,
-                    G,
-                    R1=d1.conformal,
-                    R2=d2.conformal,
-                    method=method,
-                    names1=d1.names,
-                    names2=d2.names,
-                    **kw,
-                )
-            res = {
-                "stores": [c1.location, c2.location],
-                "bases": [d1.base, d2.base],
-                "options": [c1.option, c2.option],
-                "option_notes": [c1.option_note(), c2.option_note()],
-                "cross_map": how,
-                "method": None if no_cross_map else method,
-                **m.to_dict(),
-            }
-            if out:
-                matched = [d2.names[j] if j >= 0 else None for j in m.assignment]
-                rows = [[c1.mesh(x) for x in d1.names], [c2.mesh(x) for x in matched if x is not None]]
-                titles = [list(d1.names), [x for x in matched if x is not None]]
-                render_grid(
-                    rows,
-                    out,
-                    titles=titles,
-                    view=parse_view(view),
-                    up=up,
-                    row_labels=["first", "matched"],
-                    suptitle=f"multiple analogies (cross map: {how}, {res['method'] or 'invariants'})",
-                )
+            res = _two_stores(stores, source, cross, invariant, method, weights, picture)
         else:
             raise click.UsageError("give one store (with --a --b --c) or two stores")
     if out:
@@ -277,3 +154,127 @@ def analogy(
     click.echo("; ".join([res["option_note"]] if "option_note" in res else res["option_notes"]))
     if out:
         click.echo(f"wrote {out}")
+
+
+@dataclass(frozen=True)
+class _CrossMap:
+    """How the command relates shapes: a point-map file, two template files, or no cross map."""
+
+    file: str | None
+    one_based: bool
+    template: tuple | None
+    none: bool
+
+
+@dataclass(frozen=True)
+class _Picture:
+    """The PNG the command draws (``--out``, ``--view``, ``--up``)."""
+
+    out: str
+    view: tuple
+    up: str
+
+
+def _one_store(store, source, abc, cross: _CrossMap, invariant, weights, top, picture) -> dict:
+    """``X is to C as B is to A`` over one collection: its report (and picture)."""
+    from ..analysis import analogies as an
+
+    a, b, c = abc
+    if None in abc:
+        raise click.UsageError("one store: give --a, --b and --c")
+    if cross.template:
+        raise click.UsageError("--template relates two stores; inside one store give --cross-map FILE")
+    if cross.file and cross.none:
+        raise click.UsageError("give --cross-map FILE or --no-cross-map, not both")
+    coll = open_collection(store, **source)
+    if cross.file:
+        from ..bases import LBBasis, lb_basis
+
+        diffs = coll.differences()
+        if not isinstance(diffs.basis, LBBasis):
+            raise click.UsageError("--cross-map inside one store needs a Laplace-Beltrami basis on the base")
+        mesh_a, mesh_c = coll.mesh(a), coll.mesh(c)
+        T_ca = _cross_map_file(cross.file, mesh_c.n_vertices, mesh_a.n_vertices, cross.one_based)
+        ka = diffs.basis.size
+        bases = (lb_basis(mesh_a, ka), lb_basis(mesh_c, ka))
+        maps = (coll.correspondence(a), coll.correspondence(c))
+        r = an.cross_map_analogy(diffs, a, b, c, *bases, *maps, T_ca, **weights)
+    elif cross.none:  # each pair's own difference: independent of the base
+        names = coll.names
+        ia, ib, ic = (_index(names, x, "--" + w) for x, w in ((a, "a"), (b, "b"), (c, "c")))
+        with busy(f"pairwise differences of {a}->{b} and {c}->every shape"):
+            pairs = coll.pairwise(pairs=[(ia, ib)] + [(ic, j) for j in range(len(names))])
+        r = an.pairwise_analogy(pairs, a, b, c, invariant=invariant, **weights)
+    else:
+        r = an.collection_analogy(coll.differences(), a, b, c, **weights)
+    ranking = r.to_dict()["ranking"]
+    how = os.fspath(cross.file) if cross.file else ("none" if cross.none else "store")
+    if picture:
+        best3 = [x["name"] for x in ranking[:3]]
+        render_row(
+            [coll.mesh(x) for x in (a, b, c, *best3)],
+            picture.out,
+            titles=[f"A {a}", f"B {b}", f"C {c}"] + [f"#{i + 1} {x}" for i, x in enumerate(best3)],
+            view=picture.view,
+            up=picture.up,
+            suptitle=f"B is to A as ? is to C (cross map: {how})",
+        )
+    return {
+        "store": coll.location,
+        "option": coll.option,
+        "option_note": coll.option_note(),
+        "a": a,
+        "b": b,
+        "c": c,
+        "cross_map": how,
+        "best": r.best,
+        "ranking": [{"name": x["name"], "distance": x["score"]} for x in (ranking[:top] if top else ranking)],
+    }
+
+
+def _two_stores(stores, source, cross: _CrossMap, invariant, method, weights, picture) -> dict:
+    """The members of two collections matched (Figure 10): the report (and picture)."""
+    from ..analysis.multiple import base_cross_map, invariant_multiple_analogies, multiple_analogies
+
+    if sum(bool(x) for x in (cross.file, cross.template, cross.none)) != 1:
+        raise click.UsageError("two stores: give exactly one of --cross-map, --template, --no-cross-map")
+    c1, c2 = (open_collection(s, **source) for s in stores)
+    d1, d2 = c1.differences(), c2.differences()
+    both = dict(R1=d1.conformal, R2=d2.conformal, names1=d1.names, names2=d2.names, **weights)
+    if cross.none:
+        m = invariant_multiple_analogies(d1.area, d2.area, invariant=invariant, **both)
+        how = "none"
+    else:
+        T, how = _base_map(c1.base_mesh(), c2.base_mesh(), cross)
+        m = multiple_analogies(d1.area, d2.area, base_cross_map(T, d1.basis, d2.basis), method=method, **both)
+    res = {
+        "stores": [c1.location, c2.location],
+        "bases": [d1.base, d2.base],
+        "options": [c1.option, c2.option],
+        "option_notes": [c1.option_note(), c2.option_note()],
+        "cross_map": how,
+        "method": None if cross.none else method,
+        **m.to_dict(),
+    }
+    if picture:
+        matched = [d2.names[j] for j in m.assignment if j >= 0]
+        render_grid(
+            [[c1.mesh(x) for x in d1.names], [c2.mesh(x) for x in matched]],
+            picture.out,
+            titles=[list(d1.names), matched],
+            view=picture.view,
+            up=picture.up,
+            row_labels=["first", "matched"],
+            suptitle=f"multiple analogies (cross map: {how}, {res['method'] or 'invariants'})",
+        )
+    return res
+
+
+def _base_map(m1, m2, cross: _CrossMap):
+    """The point map base 2 -> base 1 of ``--cross-map`` or ``--template``, and how it was given."""
+    if cross.file:
+        return _cross_map_file(cross.file, m2.n_vertices, m1.n_vertices, cross.one_based), os.fspath(cross.file)
+    from ..correspondence import read_vts, template_correspondence
+
+    v1, v2 = read_vts(cross.template[0], m1.n_vertices), read_vts(cross.template[1], m2.n_vertices)
+    return template_correspondence(v1, v2, m2.vertices), "template"

@@ -88,6 +88,46 @@ def chebyshev_filter(Tapply, X, deg, c, scale):
     return y1
 
 
+def _monitor(P, H, Qc, R, m, kret, kwant, psi_cut, tol, have_room):
+    """Ritz vectors of the projected ``p(T)`` and the estimated worst relative residual.
+
+    ``H``: the ``(nb, nb)`` projected block-tridiagonal matrix, ``Qc`` the ``(n, nb)`` basis,
+    ``R`` the last block's QR factor (the residual block of the projection starts at ``m``).
+    Returns ``S`` (``(nb, ke)``, the ``ke <= kret`` largest Ritz vectors of ``H``, descending)
+    and the worst residual of the first ``kwant``: the cheap estimate, calibrated by the explicit
+    pencil residuals of the five least converged ones once it is near ``tol`` (or the space is full).
+    """
+    nbr = H.shape[0]
+    Hs = 0.5 * (H + H.T)
+    ke = min(kret, nbr)
+    psi, S = la.eigh(Hs, driver="evd")  # all pairs: faster than a subset
+    psi, S = psi[nbr - ke :], S[:, nbr - ke :]
+    psi = psi[::-1].copy()
+    S = np.asfortranarray(S[:, ::-1])  # positive strides: BLAS path
+    rp = np.linalg.norm(R @ S[m:nbr, :], axis=0)
+    # attainable accuracy: rounding in p(T) is ~ eps * ||p(T)|| = eps
+    err = np.maximum(rp, 0.0) / np.maximum(psi - psi_cut, 1e-300)
+    floor = 50.0 * EPS / np.maximum(psi - psi_cut, 1e-300)
+    err = np.where(err <= floor, 0.0, err)
+    worst = float(err[:kwant].max()) if kwant <= ke else np.inf
+    if not (kwant <= ke and (worst <= 1e4 * tol or not have_room)):
+        return S, worst
+    # calibrate the (pessimistic) p(T) estimate with explicit pencil
+    # residuals of the few worst Ritz vectors (cheap: 5 columns)
+    k_idx = max(kwant - 1, 0)
+    idx = np.unique(np.r_[np.argsort(err[:kwant])[-4:], k_idx])
+    Ys = Qc @ S[:, idx]
+    CYs = P.C(Ys)
+    rq = np.einsum("ij,ij->j", Ys, CYs)
+    rr = np.linalg.norm(CYs - Ys * rq, axis=0)
+    lamk = max(abs(rq[idx == k_idx][0]), np.finfo(float).tiny)
+    true_rel = float(rr.max() / lamk)
+    calib = true_rel / max(float(err[idx].max()), 1e-300)
+    # the sampled explicit residuals bound the worst one from below, also
+    # where the estimate is floored to 0 (then calib says nothing)
+    return S, max(worst * min(calib, 1.0), true_rel)
+
+
 def block_krylov(P, Tapply, X0, kwant, kret, deg, c, scale, tol, m_max, timer, rng, info):
     """Block Lanczos on p(T), RR on the pencil. Returns (theta, Y, res) or None.
 
@@ -109,7 +149,6 @@ def block_krylov(P, Tapply, X0, kwant, kret, deg, c, scale, tol, m_max, timer, r
     history = []
     result = None
     psi_cut = scale  # |p| <= scale on the damped interval
-    k_idx = max(kwant - 1, 0)
     while True:
         t0 = time.perf_counter()
         Z = np.asfortranarray(chebyshev_filter(Tapply, Q[:, m : m + w], deg, c, scale))
@@ -150,35 +189,7 @@ def block_krylov(P, Tapply, X0, kwant, kret, deg, c, scale, tol, m_max, timer, r
         have_room = nb + w <= cap
         if nb >= next_check or not have_room:
             t0 = time.perf_counter()
-            Hs = H[:nbr, :nbr]
-            Hs = 0.5 * (Hs + Hs.T)
-            ke = min(kret, nbr)
-            psi, S = la.eigh(Hs, driver="evd")  # all pairs: faster than a subset
-            psi, S = psi[nbr - ke :], S[:, nbr - ke :]
-            psi = psi[::-1].copy()
-            S = np.asfortranarray(S[:, ::-1])  # positive strides: BLAS path
-            rp = np.linalg.norm(R @ S[m:nb, :], axis=0)
-            # attainable accuracy: rounding in p(T) is ~ eps * ||p(T)|| = eps
-            err = np.maximum(rp, 0.0) / np.maximum(psi - psi_cut, 1e-300)
-            floor = 50.0 * EPS / np.maximum(psi - psi_cut, 1e-300)
-            err = np.where(err <= floor, 0.0, err)
-            worst = float(err[:kwant].max()) if kwant <= ke else np.inf
-            # calibrate the (pessimistic) p(T) estimate with explicit pencil
-            # residuals of the few worst Ritz vectors (cheap: 5 columns)
-            if kwant <= ke and (worst <= 1e4 * tol or not have_room):
-                idx = np.unique(np.r_[np.argsort(err[:kwant])[-4:], k_idx])
-                Ys = Qc @ S[:, idx]
-                CYs = P.C(Ys)
-                rq = np.einsum("ij,ij->j", Ys, CYs)
-                rr = np.linalg.norm(CYs - Ys * rq, axis=0)
-                lamk = max(abs(rq[idx == k_idx][0]), np.finfo(float).tiny)
-                true_rel = float(rr.max() / lamk)
-                calib = true_rel / max(float(err[idx].max()), 1e-300)
-                # the sampled explicit residuals bound the worst one from below, also
-                # where the estimate is floored to 0 (then calib says nothing)
-                worst_true = max(worst * min(calib, 1.0), true_rel)
-            else:
-                worst_true = worst
+            S, worst_true = _monitor(P, H[:nbr, :nbr], Qc, R, m, kret, kwant, psi_cut, tol, have_room)
             history.append((nb, worst_true))
             timer.add("monitor", time.perf_counter() - t0)
             if worst_true <= tol or not have_room:

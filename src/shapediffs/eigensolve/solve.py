@@ -28,7 +28,7 @@ from .result import EigenResult, finish
 
 #: ``"auto"`` runs eigsh (cholespy shift-invert) for k below this, krylov from it
 #: (the crossover measured by benchmarks/bench_eigensolve.py, docs/eigensolver.md)
-EIGSH_AUTO_MAX_K = 48
+EIGSH_AUTO_MAX_K = 64
 
 METHODS = ("auto", "krylov", "eigsh", "dense")
 
