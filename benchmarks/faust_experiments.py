@@ -26,12 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from shapediffs.analysis.alignment import align_difference_sets, align_pairwise
-from shapediffs.analysis.analogies import (
-    analogy_scores,
-    invariant_analogy_scores,
-    invariant_multiple_analogies,
-    multiple_analogies,
-)
+from shapediffs.analysis.analogies import analogy_scores, invariant_analogy_scores
+from shapediffs.analysis.multiple import invariant_multiple_analogies, multiple_analogies
 from shapediffs.bases import lb_basis
 from shapediffs.correspondence import read_vts, template_correspondence
 from shapediffs.difference_sets import DifferenceSet, PairwiseDifferences
@@ -360,9 +356,9 @@ def multiple_analogy_benchmark(
 
     Collection 1: the poses of ``s`` (base: pose ``base_pose``), collection 2:
     those of ``t``; with ``cross_map`` the map between the two bases comes from
-    the ``.vts`` files (:func:`~shapediffs.analysis.analogies.multiple_analogies`
+    the ``.vts`` files (:func:`~shapediffs.analysis.multiple.multiple_analogies`
     with ``method`` "pca" or "commutation"), else singular values only
-    (:func:`~shapediffs.analysis.analogies.invariant_multiple_analogies`).
+    (:func:`~shapediffs.analysis.multiple.invariant_multiple_analogies`).
 
     Returns
     -------

@@ -19,12 +19,11 @@ from shapediffs.analysis.analogies import (
     analogy_scores,
     collection_analogy,
     invariant_analogy_scores,
-    invariant_descriptor,
-    invariant_multiple_analogies,
-    multiple_analogies,
     pairwise_analogy,
     rank_analogy,
 )
+from shapediffs.analysis.invariants import invariant_descriptor
+from shapediffs.analysis.multiple import invariant_multiple_analogies, multiple_analogies
 from shapediffs.bases import lb_basis
 from shapediffs.collection import compute_differences
 from shapediffs.correspondence import read_vts, template_correspondence

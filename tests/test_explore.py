@@ -9,19 +9,15 @@ import numpy as np
 import pytest
 from scipy.stats import spearmanr
 
-from shapediffs.analysis.explore import (
-    ROIExplorer,
+from shapediffs.analysis.explore import ROIExplorer, faceted_sort, interpolate, magnify, sort_by_similarity
+from shapediffs.analysis.roi import (
     default_roi_time,
-    faceted_sort,
     geodesic_ball,
     geodesic_distance,
     identity_descriptor,
-    interpolate,
-    magnify,
     roi_descriptors,
     roi_function,
     roi_on_base,
-    sort_by_similarity,
 )
 from shapediffs.bases import hat_basis, lb_basis
 from shapediffs.collection import compute_differences

@@ -14,7 +14,7 @@ import trimesh
 import zarr
 from _explorer_store import cli_json, row, sphere_store
 
-from shapediffs.analysis.explore import geodesic_ball
+from shapediffs.analysis.roi import geodesic_ball
 from shapediffs.explorer.display import colored_ply, display_mesh
 from shapediffs.explorer.server import ExplorerApp
 from shapediffs.explorer.state import Explorer, RequestError, Weights

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import ast
 import importlib
+import inspect
 from fnmatch import fnmatch
 from pathlib import Path
 
@@ -24,9 +25,9 @@ ROOT = "shapediffs"
 #: covers it and everything under it (``"mesh"``: ``mesh`` and ``mesh.core``); ``""`` is the
 #: package root, the users' curated surface.
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    # _atomic, _checks, _deprecation, _version: private helpers of every layer, importing nothing of ours.
+    # _atomic, _checks, _version: private helpers of every layer, importing nothing of ours.
     # datasets: generated collections are meshes only (sphere_bumps imports mesh alone).
-    ("meshes", ("mesh", "_atomic", "_checks", "_deprecation", "_version", "datasets")),
+    ("meshes", ("mesh", "_atomic", "_checks", "_version", "datasets")),
     ("operators", ("operators",)),
     ("eigensolve", ("eigensolve",)),
     ("bases", ("bases",)),
@@ -66,7 +67,6 @@ NAMES = [name for name, _ in LAYERS]
 #: Imports by name at run time, which the scan cannot resolve; each is checked below.
 DYNAMIC = {
     "shapediffs.cli": "the command modules of cli.COMMAND_MODULES (faces)",
-    "shapediffs.analysis.analogies": "names moved to other analysis modules (analogies._MOVED)",
 }
 #: Numerical libraries a face does not import: the maths is in the layers below.
 MATHS = ("scipy.linalg", "scipy.sparse.linalg", "scipy.optimize", "numpy.linalg")
@@ -247,12 +247,10 @@ def test_dynamic_imports_are_known_and_flow_down():
     }
     assert calls == set(DYNAMIC), f"imports by name at run time: {sorted(calls)}; check each in this test"
     from shapediffs import cli
-    from shapediffs.analysis import analogies
 
     assert all(layer_of(m) == "faces" for m in cli.COMMAND_MODULES)
-    assert {layer_of(f"shapediffs.analysis.{m}") for m in analogies._MOVED.values()} == {"analyses"}
-    for m in analogies._MOVED.values():
-        importlib.import_module(f"shapediffs.analysis.{m}")
+    for m in cli.COMMAND_MODULES:
+        assert callable(importlib.import_module(m).register), m
 
 
 def test_the_explorer_holds_no_maths():
@@ -271,26 +269,16 @@ def test_the_explorer_holds_no_maths():
     assert not found, "the explorer imports maths (put it in a layer below, e.g. analysis/):\n" + "\n".join(found)
 
 
-def test_split_modules_keep_their_import_paths():
-    """A module split by concept re-exports what it held: the old import path gives the same object."""
-    from shapediffs import parallel
-    from shapediffs.analysis import analogies, explore, invariants, multiple, roi
-    from shapediffs.commands import align, analogy, applications
-    from shapediffs.commands import explore as explore_command
-    from shapediffs.commands import roi as roi_command
-    from shapediffs.parallel import compute, member
-
-    moved = {
-        applications: (explore_command, roi_command, analogy, align),
-        parallel: (compute, member),
-        analogies: (invariants, multiple),
-        explore: (roi,),
-    }
-    for old, new in moved.items():
-        here = {n for m in new for n in m.__all__ if n in old.__all__}
-        assert here, old.__name__
-        for name in here:
-            owner = next(m for m in new if name in m.__all__)
-            assert getattr(old, name) is getattr(owner, name), f"{old.__name__}.{name}"
-    assert set(applications.__all__) == {"align", "analogy", "explore", "parse_roi", "register"}
-    assert {"compute_store", "compute_member"} <= set(parallel.__all__)
+def test_one_import_path_per_name():
+    """A module's ``__all__`` lists what it defines: a function or class re-exported by a module (not a
+    package's ``__init__``, the curated surface) would give the name a second import path."""
+    found = []
+    for m, p in MODULES.items():
+        if p.name == "__init__.py":
+            continue
+        module = importlib.import_module(m)
+        for name in getattr(module, "__all__", ()):
+            obj = getattr(module, name)
+            if (inspect.isfunction(obj) or inspect.isclass(obj)) and obj.__module__ != m:
+                found.append(f"{m}.{name} is {obj.__module__}.{name}")
+    assert not found, "re-exported names (import them from where they are defined):\n" + "\n".join(found)

@@ -8,12 +8,9 @@ from conftest import shared_data
 
 from shapediffs.bases import hat_basis, lb_basis
 from shapediffs.matching.convert import fmap_to_p2p, p2p_to_fmap
-from shapediffs.matching.discrete import (
-    DiscreteWeights,
-    discrete_zoomout,
-    farthest_point_samples,
-)
+from shapediffs.matching.discrete import DiscreteWeights, discrete_zoomout
 from shapediffs.matching.refine import icp, zoomout, zoomout_sizes
+from shapediffs.matching.sampling import farthest_point_samples
 from shapediffs.mesh import Mesh, load_mesh
 
 

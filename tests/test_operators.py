@@ -7,7 +7,7 @@ import scipy.sparse.linalg as spla
 from conftest import SHARED_DATA  # noqa: E402
 
 from shapediffs.mesh import Mesh, load_mesh
-from shapediffs.operators import cotmatrix, laplacian_operators, massmatrix, robust_operators, stiffness_matrix
+from shapediffs.operators import laplacian_operators, massmatrix, robust_operators, stiffness_matrix
 
 
 def _generated_meshes():
@@ -162,26 +162,3 @@ def test_operators_scale_like_the_mesh(scale):
     assert b.method == "cotan" and not b.reasons
     assert abs(b.stiffness - a.stiffness).max() <= 1e-12 * abs(a.stiffness).max()
     np.testing.assert_allclose(b.mass.diagonal(), a.mass.diagonal() * scale**2, rtol=1e-12)
-
-
-def test_old_names_warn_and_agree():
-    """cotmatrix (the negative of libigl's cotmatrix), massmatrix(kind=) and method= for the
-    Laplacian keep working, with a DeprecationWarning naming the new name."""
-    from shapediffs.bases import hat_basis, lb_basis
-    from shapediffs.datasets import sphere_bumps
-
-    m = sphere_bumps(2, subdivisions=2).meshes[0]
-    with pytest.warns(DeprecationWarning, match="stiffness_matrix"):
-        W = cotmatrix(m.vertices, m.faces)
-    assert abs(W - stiffness_matrix(m.vertices, m.faces)).max() == 0
-    with pytest.warns(DeprecationWarning, match="mass="):
-        A = massmatrix(m.vertices, m.faces, kind="barycentric")
-    assert abs(A - massmatrix(m.vertices, m.faces, "barycentric")).max() == 0
-    with pytest.warns(DeprecationWarning, match="laplacian="):
-        assert laplacian_operators(m, method="robust").method == "robust"
-    with pytest.warns(DeprecationWarning, match="laplacian="):
-        assert hat_basis(m, method="robust").operators.method == "robust"
-    with pytest.warns(DeprecationWarning, match="laplacian="):
-        assert lb_basis(m, 5, method="robust").operators.method == "robust"
-    with pytest.raises(TypeError, match="both"):
-        laplacian_operators(m, laplacian="cotan", method="robust")

@@ -1,17 +1,19 @@
 """One name per concept: ``kind`` is the area or conformal difference, nothing else (docs/conventions.md).
 
-The attributes that once shared the name (``Basis.kind`` lb/hat, ``Source.kind`` the correspondence,
-``OpenedCollection.kind`` store/source) are ``Basis.family``, ``Source.correspondence_kind`` and
-``OpenedCollection.origin``; the old names still read, with a DeprecationWarning, and return the same
-value.  Stores keep their keys: a store's base entry says ``"basis"`` as before.
+The attributes that once shared the name are ``Basis.family`` (lb/hat), ``Source.correspondence_kind`` and
+``OpenedCollection.origin`` (store/source); version 0.1.0 is unreleased, so the old names are gone, not
+aliased.  Stores keep their keys: a store's base entry says ``"basis"``.
 """
 
 from __future__ import annotations
 
+import inspect
+
 import numpy as np
 import pytest
 
-from shapediffs.bases import Basis, hat_basis, lb_basis
+import shapediffs
+from shapediffs.bases import hat_basis, lb_basis
 from shapediffs.datasets import sphere_bumps
 from shapediffs.maps import FunctionalMap
 from shapediffs.mesh import save_mesh
@@ -32,55 +34,82 @@ def folder(tmp_path_factory):
     return path
 
 
-def _renamed(obj, old, new):
-    """The value of ``obj.<old>`` read under a DeprecationWarning naming ``new``; it equals ``obj.<new>``."""
-    with pytest.warns(DeprecationWarning, match=rf"\.{old} is renamed .*\.{new}"):
-        value = getattr(obj, old)
-    assert value == getattr(obj, new)
-    return value
-
-
-def test_basis_family_is_lb_or_hat_and_kind_is_its_deprecated_name():
+def test_basis_family_is_lb_or_hat():
     mesh = sphere_bumps(2, subdivisions=1).meshes[0]
     lb, hat = lb_basis(mesh, K), hat_basis(mesh)
     assert (lb.family, hat.family) == ("lb", "hat")
-    assert _renamed(lb, "kind", "family") == "lb" and _renamed(hat, "kind", "family") == "hat"
+    assert not hasattr(lb, "kind") and not hasattr(hat, "kind")
     text = repr(FunctionalMap.identity(lb, hat))  # the map's repr names each side's family
     assert f"[lb, {K}]" in text and f"[hat, {mesh.n_vertices}]" in text
-    with pytest.raises(AttributeError):
-        lb.kind = "hat"  # read-only: the alias never replaces the family
-    assert isinstance(Basis.kind, property)
     np.testing.assert_array_equal(lb.inner_product("conformal"), np.diag(lb.eigenvalues))  # kind: area/conformal
 
 
-def test_source_correspondence_kind_and_its_deprecated_name(folder):
+def test_source_correspondence_kind(folder):
     src = load_source(folder)
     assert src.correspondence_kind == "identical" and "correspondence='identical'" in repr(src)
-    assert _renamed(src, "kind", "correspondence_kind") == "identical"
+    assert not hasattr(src, "kind")
     assert load_source(folder, maps="estimate").correspondence_kind == "estimate"
 
 
-def test_opened_collection_origin_and_its_deprecated_name(folder, tmp_path):
+def test_opened_collection_origin(folder, tmp_path):
     coll = open_collection(folder, k=K)
     assert (coll.origin, coll.correspondence_kind) == ("source", "identical")
-    assert _renamed(coll, "kind", "origin") == "source"
+    assert not hasattr(coll, "kind")
     store = tmp_path / "s.zarr"
     compute_store(folder, store, k=K, workers=1, progress=False)
     st = open_collection(store)
     assert (st.origin, st.correspondence_kind) == ("store", "identical")
-    assert _renamed(st, "kind", "origin") == "store"
-    # the store's keys are unchanged: the base entry names its basis family under "basis"
+    # the store's keys: the base entry names its basis family under "basis"
     stored = open_store(store)
     assert stored.parameters["option"] == "lb-hat"  # auto on one tessellation: LB on the base
     assert read_entry(stored.location, "base")[1]["basis"] == "lb" == stored.basis().family
 
 
-def test_member_key_takes_correspondence_and_kind_as_its_deprecated_name():
+def test_member_key_takes_the_correspondence_kind():
     params = {"option": "lb", "k_target": 24, "laplacian": "auto", "mass": "voronoi"}
     args = ("b" * 64, ["a" * 64], params)
     key = member_key(*args, correspondence="p2p", one_based=False, is_base=False)
-    with pytest.warns(DeprecationWarning, match="kind= is renamed correspondence="):
-        assert member_key(*args, kind="p2p", one_based=False, is_base=False) == key
     assert member_key(*args, correspondence="template", one_based=False, is_base=False) != key
-    with pytest.raises(TypeError, match="correspondence="):
+    with pytest.raises(TypeError, match="correspondence"):
         member_key(*args, one_based=False, is_base=False)
+    with pytest.raises(TypeError, match="kind"):
+        member_key(*args, kind="p2p", one_based=False, is_base=False)
+
+
+#: (function, its parameters that were once spelled otherwise, the old spellings)
+RENAMED = [
+    ("shapediffs.operators.laplacian_operators", {"laplacian", "mass"}, {"method", "kind"}),
+    ("shapediffs.operators.massmatrix", {"mass"}, {"kind"}),
+    ("shapediffs.bases.lb_basis", {"laplacian", "mass", "solver"}, {"method"}),
+    ("shapediffs.bases.hat_basis", {"laplacian", "mass"}, {"method"}),
+    ("shapediffs.eigensolve.eigs_laplacian", {"solver"}, {"method"}),
+    ("shapediffs.analysis.invariants.invariant_descriptor", {"invariant"}, {"method"}),
+    ("shapediffs.analysis.analogies.invariant_analogy_scores", {"invariant"}, {"method"}),
+    ("shapediffs.analysis.alignment.pair_descriptors", {"invariant"}, {"method"}),
+    ("shapediffs.analysis.alignment.align_difference_sets", {"invariant"}, {"descriptor"}),
+    ("shapediffs.analysis.multiple.invariant_multiple_analogies", {"invariant"}, {"method"}),
+]
+
+
+@pytest.mark.parametrize("path, new, old", RENAMED, ids=[r[0].rsplit(".", 1)[1] for r in RENAMED])
+def test_one_spelling_per_parameter(path, new, old):
+    """The current names only: no second spelling that a shim would translate."""
+    import importlib
+
+    module, name = path.rsplit(".", 1)
+    params = set(inspect.signature(getattr(importlib.import_module(module), name)).parameters)
+    assert new <= params and not old & params, (path, params)
+
+
+def test_no_rename_debris_in_the_package():
+    """No deprecation module, no module ``__getattr__`` redirect, no deprecated alias at the root."""
+    import importlib.util
+
+    assert importlib.util.find_spec("shapediffs._deprecation") is None
+    assert importlib.util.find_spec("shapediffs.commands.applications") is None
+    from shapediffs.analysis import analogies, explore
+
+    assert not hasattr(analogies, "__getattr__") and not hasattr(analogies, "_MOVED")
+    assert "cotmatrix" not in shapediffs.__all__ and not hasattr(shapediffs, "cotmatrix")
+    assert not {"geodesic_ball", "roi_function"} & set(explore.__all__)
+    assert not {"multiple_analogies", "invariant_descriptor"} & set(analogies.__all__)

@@ -27,7 +27,7 @@ from .differences import (
 )
 from .maps import FunctionalMap
 from .mesh import Mesh, MeshError, MeshWarning, load_mesh, save_mesh
-from .operators import Operators, cotmatrix, laplacian_operators, massmatrix, robust_operators, stiffness_matrix
+from .operators import Operators, laplacian_operators, massmatrix, robust_operators, stiffness_matrix
 
 __all__ = [
     "__version__",
@@ -38,7 +38,6 @@ __all__ = [
     "save_mesh",
     "Operators",
     "stiffness_matrix",
-    "cotmatrix",
     "massmatrix",
     "robust_operators",
     "laplacian_operators",

@@ -36,7 +36,6 @@ import scipy.sparse.linalg as spla
 
 from . import _checks as ck
 from ._atomic import atomic_open
-from ._deprecation import renamed_argument, renamed_attribute
 from .mesh import Mesh
 from .operators import Operators, laplacian_operators
 
@@ -80,7 +79,6 @@ class Basis:
     """
 
     family = "abstract"
-    kind = renamed_attribute("family", "kind", "kind names the area or conformal inner product")
 
     def __init__(self, mesh: Mesh, operators: Operators):
         self.mesh = mesh
@@ -214,12 +212,10 @@ class HatBasis(Basis):
 
 
 def hat_basis(
-    mesh: Mesh, *, operators: Operators | None = None, laplacian="auto", mass="voronoi", method=None
+    mesh: Mesh, *, operators: Operators | None = None, laplacian: str = "auto", mass: str = "voronoi"
 ) -> HatBasis:
-    """Hat basis of ``mesh`` (operators computed with ``laplacian`` and ``mass`` unless given; ``method``:
-    deprecated name of ``laplacian``)."""
+    """Hat basis of ``mesh`` (operators computed with ``laplacian`` and ``mass`` unless given)."""
     _check_mesh(mesh)
-    laplacian = renamed_argument(laplacian, method, old="method", new="laplacian", default="auto", where="hat_basis")
     ops = operators if operators is not None else laplacian_operators(mesh, laplacian=laplacian, mass=mass)
     return HatBasis(mesh, ops)
 
@@ -367,7 +363,6 @@ def lb_basis(
     solver: str = "auto",
     warm_start=None,
     cache_dir=None,
-    method: str | None = None,
 ) -> LBBasis:
     """Laplace-Beltrami basis of ``mesh`` with ``k`` eigenpairs.
 
@@ -386,8 +381,6 @@ def lb_basis(
     cache_dir : path, optional
         Eigenpairs are read from / written to ``cache_dir`` keyed by the mesh
         content hash, the operator, the mass kind and ``k``.
-    method : str, optional
-        Deprecated name of ``laplacian``.
 
     Returns
     -------
@@ -400,7 +393,6 @@ def lb_basis(
     n = mesh.n_vertices
     if not 0 < k < n:
         raise ValueError(f"mesh {mesh.name!r}: k={k} eigenpairs requested, need 0 < k < {n} (vertex count)")
-    laplacian = renamed_argument(laplacian, method, old="method", new="laplacian", default="auto", where="lb_basis")
     ops = operators if operators is not None else laplacian_operators(mesh, laplacian=laplacian, mass=mass)
     path = _cache_path(cache_dir, mesh, ops, k) if cache_dir is not None else None
     if path is not None and path.exists():

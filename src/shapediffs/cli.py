@@ -90,7 +90,9 @@ def demo(out_dir, k, subdivisions, no_plots, meshes_dir, as_json):
 #: modules that add commands to :func:`main` (each defines ``register(main)``)
 COMMAND_MODULES = (
     "shapediffs.commands.collections",
-    "shapediffs.commands.applications",
+    "shapediffs.commands.explore",
+    "shapediffs.commands.analogy",
+    "shapediffs.commands.align",
     "shapediffs.commands.files",
     "shapediffs.commands.match",
     "shapediffs.commands.serve",

@@ -15,8 +15,6 @@ import warnings
 
 import numpy as np
 
-from ._deprecation import renamed_attribute
-
 __all__ = ["OpenedCollection", "open_collection"]
 
 
@@ -37,8 +35,6 @@ class OpenedCollection:
     correspondence_kind : str
         ``"identical"``, ``"p2p"``, ``"template"``, ``"fuzzy"`` or ``"estimate"``.
     """
-
-    kind = renamed_attribute("origin", "kind", "kind names the area or conformal difference")
 
     def __init__(
         self, location, names, base, diffs, correspondence, mesh, origin, option, correspondence_kind, pairwise=None

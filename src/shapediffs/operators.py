@@ -2,7 +2,7 @@
 
 One plain function per geometric concept, libigl style:
 
-* :func:`cotmatrix` -- the cotangent stiffness matrix ``W`` (positive
+* :func:`stiffness_matrix` -- the cotangent stiffness matrix ``W`` (positive
   semidefinite: ``W = -igl.cotmatrix``), the conformal inner product of the
   hat basis, ``h_c(f, g) = f^T W g``;
 * :func:`massmatrix` -- the lumped mass matrix ``A`` (diagonal; mixed Voronoi
@@ -24,13 +24,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from ._deprecation import renamed_argument, renamed_function
 from .mesh import Mesh, row_norms
 
 __all__ = [
     "Operators",
     "stiffness_matrix",
-    "cotmatrix",
     "massmatrix",
     "robust_operators",
     "laplacian_operators",
@@ -86,7 +84,7 @@ def _stiffness_pattern(f: np.ndarray, n: int, key: tuple):
     """``(indptr, indices, slot, used)`` of the cotangent matrix of faces ``f``.
 
     ``slot[t]`` is the CSR position of triplet ``t`` of the assembly in
-    :func:`cotmatrix` (off-diagonal ``(i, j)``, ``(j, i)`` per corner, then the
+    :func:`stiffness_matrix` (off-diagonal ``(i, j)``, ``(j, i)`` per corner, then the
     diagonal of every used vertex).
     """
     pat = _PATTERNS.get(key)
@@ -117,8 +115,7 @@ def stiffness_matrix(vertices, faces, *, _geometry=None, _key=None) -> sp.csr_ma
     ``W[i, j] = -(cot a_ij + cot b_ij) / 2`` for an edge ``ij`` with opposite
     angles ``a_ij, b_ij``; ``W[i, i] = -sum_j W[i, j]``.  Equal to
     ``-igl.cotmatrix(V, F)``: libigl's ``cotmatrix`` is negative
-    semidefinite, this is its negative (the deprecated alias
-    :func:`cotmatrix` returns the same as this function).
+    semidefinite, this is its negative.
 
     Parameters
     ----------
@@ -157,7 +154,7 @@ def stiffness_matrix(vertices, faces, *, _geometry=None, _key=None) -> sp.csr_ma
     return W
 
 
-def massmatrix(vertices, faces, mass: str = "voronoi", *, kind: str | None = None, _geometry=None) -> sp.csr_matrix:
+def massmatrix(vertices, faces, mass: str = "voronoi", *, _geometry=None) -> sp.csr_matrix:
     """Lumped (diagonal) mass matrix ``A``.
 
     Parameters
@@ -169,25 +166,22 @@ def massmatrix(vertices, faces, mass: str = "voronoi", *, kind: str | None = Non
         an obtuse triangle gets half the area if obtuse itself, a quarter
         otherwise), equal to libigl's ``MASSMATRIX_TYPE_VORONOI``;
         ``"barycentric"``: one third of each adjacent face's area.
-    kind : str, optional
-        Deprecated name of ``mass``.
 
     Returns
     -------
     A : (n, n) scipy.sparse.csr_matrix, diagonal, entries summing to the
         total surface area.
     """
-    kind = renamed_argument(mass, kind, old="kind", new="mass", default="voronoi", where="massmatrix")
     v = np.asarray(vertices)
     f = np.asarray(faces, dtype=np.int64)
     n = v.shape[0]
-    if kind not in ("voronoi", "barycentric"):
-        raise ValueError(f"unknown mass matrix kind {kind!r}: use 'voronoi' or 'barycentric'")
+    if mass not in ("voronoi", "barycentric"):
+        raise ValueError(f"unknown mass {mass!r}: use 'voronoi' or 'barycentric'")
     cot, sq, dbl_area = _geometry if _geometry is not None else _corner_geometry(v, f)
     area = 0.5 * dbl_area
-    if kind == "barycentric":
+    if mass == "barycentric":
         corner = np.repeat(area[:, None] / 3.0, 3, axis=1)
-    elif kind == "voronoi":
+    elif mass == "voronoi":
         # Voronoi area of corner i: (|e_ij|^2 cot k + |e_ik|^2 cot j) / 8, where
         # the edge ij is opposite corner k.
         corner = np.empty_like(sq)
@@ -202,20 +196,16 @@ def massmatrix(vertices, faces, mass: str = "voronoi", *, kind: str | None = Non
             fix = np.where(obtuse, 2.0 * quarter, quarter)
             corner[any_obtuse] = fix[any_obtuse]
     else:
-        raise ValueError(f"unknown mass matrix kind {kind!r}: use 'voronoi' or 'barycentric'")
+        raise ValueError(f"unknown mass {mass!r}: use 'voronoi' or 'barycentric'")
     diag = np.bincount(f.ravel(), weights=corner.ravel(), minlength=n)
     return sp.diags(diag, format="csr")
-
-
-#: Deprecated name of :func:`stiffness_matrix` (the sign differs from libigl's ``cotmatrix``).
-cotmatrix = renamed_function(stiffness_matrix, "cotmatrix", "it returns -igl.cotmatrix, the positive semidefinite W")
 
 
 def robust_operators(vertices, faces, mollify_factor: float = 1e-5):
     """Robust Laplacian of Sharp and Crane 2020 (intrinsic Delaunay, tufted cover).
 
     Valid on non-manifold, degenerate and boundary meshes; on a good
-    (Delaunay) mesh it is close to :func:`cotmatrix` / :func:`massmatrix`.
+    (Delaunay) mesh it is close to :func:`stiffness_matrix` / :func:`massmatrix`.
 
     Parameters
     ----------
@@ -296,9 +286,7 @@ def robust_reasons(mesh: Mesh) -> tuple:
     return tuple(reasons)
 
 
-def laplacian_operators(
-    mesh: Mesh, *, laplacian: str = "auto", mass: str = "voronoi", method: str | None = None
-) -> Operators:
+def laplacian_operators(mesh: Mesh, *, laplacian: str = "auto", mass: str = "voronoi") -> Operators:
     """Stiffness and mass matrices of a mesh, choosing a valid operator.
 
     Parameters
@@ -310,22 +298,17 @@ def laplacian_operators(
         result is also rejected if any weight is not finite.
     mass : {"voronoi", "barycentric"}
         Lumped mass for the cotangent operator.
-    method : str, optional
-        Deprecated name of ``laplacian``.
 
     Returns
     -------
     Operators
     """
-    method = renamed_argument(
-        laplacian, method, old="method", new="laplacian", default="auto", where="laplacian_operators"
-    )
-    if method not in ("auto", "cotan", "robust"):
-        raise ValueError(f"unknown Laplacian method {method!r}: use 'auto', 'cotan' or 'robust'")
+    if laplacian not in ("auto", "cotan", "robust"):
+        raise ValueError(f"unknown laplacian {laplacian!r}: use 'auto', 'cotan' or 'robust'")
     reasons: tuple = ()
-    if method == "auto":
+    if laplacian == "auto":
         reasons = robust_reasons(mesh)
-    if method == "cotan" or (method == "auto" and not reasons):
+    if laplacian == "cotan" or (laplacian == "auto" and not reasons):
         geometry = _corner_geometry(mesh.vertices, mesh.faces)  # shared by both matrices
         W = stiffness_matrix(mesh.vertices, mesh.faces, _geometry=geometry, _key=mesh.triangulation_key)
         A = massmatrix(mesh.vertices, mesh.faces, mass, _geometry=geometry)
@@ -333,7 +316,7 @@ def laplacian_operators(
         positive = bool((A.diagonal() > 0).all())
         if finite and positive:
             return Operators(W, A, "cotan", mass)
-        if method == "cotan":
+        if laplacian == "cotan":
             raise ValueError(
                 f"mesh {mesh.name!r}: cotangent Laplacian has non-finite weights or "
                 "zero vertex areas; use laplacian='robust' (or 'auto')"

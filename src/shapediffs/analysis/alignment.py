@@ -37,7 +37,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import _checks as ck
-from .._deprecation import renamed_argument
 from ..difference_sets import DifferenceSet, PairwiseDifferences
 from .invariants import invariant_descriptor
 from .matrices import as_stack, constant_modes
@@ -92,7 +91,6 @@ def pair_descriptors(
     area_weight: float = 1.0,
     conformal_weight: float = 1.0,
     n_zero: int | None = None,
-    method: str | None = None,
 ) -> np.ndarray:
     """Conjugation-invariant descriptor of every ordered pair of members.
 
@@ -107,7 +105,6 @@ def pair_descriptors(
     area : (n, k, k) array or sequence of ShapeDifference
     conformal : (n, k, k) array or sequence, optional (needed when ``conformal_weight > 0``)
     invariant : {"singular", "spectrum"}
-        (``method``: its deprecated name)
     n_values : int, optional
         Values kept per part (default all; fewer, the low frequencies, are
         smoother and often more robust).
@@ -119,16 +116,13 @@ def pair_descriptors(
     -------
     (n, n, c) array (the diagonal ``i == j`` is filled but never used).
     """
-    method = renamed_argument(
-        invariant, method, old="method", new="invariant", default="singular", where="pair_descriptors"
-    )
     parts = []
     if area_weight:
         P = pair_differences(area, kind="area")
         n = P.shape[0]
         vals = np.stack(
             [
-                invariant_descriptor(P[i, j], kind="area", invariant=method, n_values=n_values)
+                invariant_descriptor(P[i, j], kind="area", invariant=invariant, n_values=n_values)
                 for i in range(n)
                 for j in range(n)
             ]
@@ -144,7 +138,7 @@ def pair_descriptors(
         n = P.shape[0]
         vals = np.stack(
             [
-                invariant_descriptor(P[i, j], kind="conformal", invariant=method, n_values=n_values, n_zero=z)
+                invariant_descriptor(P[i, j], kind="conformal", invariant=invariant, n_values=n_values, n_zero=z)
                 for i in range(n)
                 for j in range(n)
             ]
@@ -273,7 +267,6 @@ def align_difference_sets(
     conformal_weight: float = 1.0,
     restarts: int = 16,
     seed: int = 0,
-    descriptor: str | None = None,
 ) -> Alignment:
     """:func:`align_collections` on two :class:`~shapediffs.difference_sets.DifferenceSet` objects.
 
@@ -294,7 +287,7 @@ def align_difference_sets(
         Singular values kept per part (default all of the block; the
         conformal part drops its constant mode).
     invariant, area_weight, conformal_weight
-        See :func:`pair_descriptors` (``descriptor``: deprecated name of ``invariant``).
+        See :func:`pair_descriptors`.
     top, method, restarts, seed
         See :func:`align_collections`.
 
@@ -302,9 +295,6 @@ def align_difference_sets(
     -------
     Alignment naming the shapes of both collections.
     """
-    invariant = renamed_argument(
-        invariant, descriptor, old="descriptor", new="invariant", default="singular", where="align_difference_sets"
-    )
     ck.instance(set_a, DifferenceSet, "set_a", "a DifferenceSet (compute_differences, CollectionStore.differences)")
     ck.instance(set_b, DifferenceSet, "set_b", "a DifferenceSet (compute_differences, CollectionStore.differences)")
     if len(set_a.names) != len(set_b.names):

@@ -21,9 +21,8 @@ Without a cross map (:func:`invariant_analogy_scores`, :func:`pairwise_analogy`)
     (:func:`~shapediffs.analysis.invariants.invariant_descriptor`).
 
 Matching the members of two parallel collections (Figure 10) is in
-:mod:`.multiple` (:func:`multiple_analogies`, :func:`invariant_multiple_analogies`);
-its names and :func:`invariant_descriptor` are importable from here too.
-
+:mod:`.multiple` (:func:`~shapediffs.analysis.multiple.multiple_analogies`,
+:func:`~shapediffs.analysis.multiple.invariant_multiple_analogies`).
 """
 
 from __future__ import annotations
@@ -33,24 +32,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _checks as ck
-from .._deprecation import renamed_argument
 from ..difference_sets import DifferenceSet, PairwiseDifferences
 from ..differences import as_matrix
 from .invariants import invariant_descriptor, invariant_descriptors
 from .matrices import as_map_matrix, as_stack, constant_modes
-from .multiple import MultipleAnalogies, invariant_multiple_analogies, multiple_analogies
 
 __all__ = [
     "analogy_scores",
     "collection_analogy",
     "cross_map_analogy",
-    "invariant_descriptor",
     "invariant_analogy_scores",
     "Analogy",
     "rank_analogy",
-    "MultipleAnalogies",
-    "multiple_analogies",
-    "invariant_multiple_analogies",
     "pairwise_analogy",
 ]
 
@@ -244,12 +237,11 @@ def invariant_analogy_scores(
     area_weight: float = 1.0,
     conformal_weight: float = 1.0,
     n_zero: int = 1,
-    method: str | None = None,
 ) -> np.ndarray:
     """Scores of "X is to C as B is to A" without a cross map (lower is better).
 
     ``w_a |s(V_CX) - s(V_AB)|^2 + w_c |s(R_CX) - s(R_AB)|^2`` with ``s`` the
-    :func:`invariant_descriptor` (singular values or spectrum).
+    :func:`~shapediffs.analysis.invariants.invariant_descriptor` (singular values or spectrum).
 
     Parameters
     ----------
@@ -260,15 +252,12 @@ def invariant_analogy_scores(
     n_zero : int
         Constant modes dropped from conformal descriptors.
     invariant : {"singular", "spectrum"}
-        See :func:`invariant_descriptor` (``method``: its deprecated name).
+        See :func:`~shapediffs.analysis.invariants.invariant_descriptor`.
 
     Returns
     -------
     (n,) array.
     """
-    method = renamed_argument(
-        invariant, method, old="method", new="invariant", default="singular", where="invariant_analogy_scores"
-    )
     total = None
     for D_AB, D_CX, w, kind in ((V_AB, V_CX, area_weight, "area"), (R_AB, R_CX, conformal_weight, "conformal")):
         if not w:
@@ -277,8 +266,8 @@ def invariant_analogy_scores(
         A = as_matrix(D_AB)
         m = min(A.shape[0], X.shape[1]) - (n_zero if kind == "conformal" else 0)
         m = m if n_values is None else min(m, int(n_values))
-        a = invariant_descriptor(A, kind=kind, invariant=method, n_values=m, n_zero=n_zero)
-        x = invariant_descriptors(X, kind, method, m, n_zero)
+        a = invariant_descriptor(A, kind=kind, invariant=invariant, n_values=m, n_zero=n_zero)
+        x = invariant_descriptors(X, kind, invariant, m, n_zero)
         s = w * ((x - a) ** 2).sum(axis=1)
         total = s if total is None else total + s
     if total is None:
@@ -380,34 +369,3 @@ def pairwise_analogy(
         n_zero=pairs.n_zero,
     )
     return rank_analogy(scores, [pairs.names[i] for i in cand])
-
-
-#: Names that moved to :mod:`.alignment` and :mod:`.qap` when this module was split.
-_MOVED = {
-    name: "alignment"
-    for name in (
-        "pair_differences",
-        "pair_descriptors",
-        "Alignment",
-        "align_collections",
-        "align_difference_sets",
-        "leading_block",
-        "EXHAUSTIVE_MAX",
-    )
-}
-_MOVED["permutation_scores"] = "qap"
-
-
-def __getattr__(name):
-    """The alignment names under their old module, with a DeprecationWarning."""
-    if name in _MOVED:
-        import importlib
-        import warnings
-
-        warnings.warn(
-            f"shapediffs.analysis.analogies.{name} moved to shapediffs.analysis.{_MOVED[name]}",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return getattr(importlib.import_module(f".{_MOVED[name]}", __package__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

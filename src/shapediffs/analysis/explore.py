@@ -38,8 +38,7 @@ and the collection is browsed by comparing descriptors (Euclidean distance):
     ``steps`` equally spaced descriptors from ``d_a`` to ``d_b`` (both
     included) and the member closest to each (Figure 8).
 
-The ROIs, their smoothing and the descriptors are in :mod:`.roi` (importable
-from here too).
+The ROIs, their smoothing and the descriptors are in :mod:`.roi`.
 """
 
 from __future__ import annotations
@@ -50,24 +49,9 @@ import numpy as np
 
 from .. import _checks as ck
 from ..difference_sets import DifferenceSet
-from .roi import (
-    default_roi_time,
-    geodesic_ball,
-    geodesic_distance,
-    identity_descriptor,
-    roi_descriptors,
-    roi_function,
-    roi_on_base,
-)
+from .roi import default_roi_time, identity_descriptor, roi_descriptors, roi_function
 
 __all__ = [
-    "geodesic_distance",
-    "geodesic_ball",
-    "roi_on_base",
-    "default_roi_time",
-    "roi_function",
-    "roi_descriptors",
-    "identity_descriptor",
     "Ranking",
     "Interpolation",
     "sort_by_similarity",
@@ -146,7 +130,7 @@ def sort_by_similarity(descriptors, like, *, names=None) -> Ranking:
 
     Parameters
     ----------
-    descriptors : (n, d) array (:func:`roi_descriptors`)
+    descriptors : (n, d) array (:func:`~shapediffs.analysis.roi.roi_descriptors`)
     like : int or (d,) array
         Index of the member to compare with, or a descriptor.
     names : list of str, optional
@@ -208,7 +192,7 @@ def magnify(descriptors, like, factor: float, *, reference=None, mode: str = "de
     factor : float
         ``s``; ``1`` returns ``like`` itself first, ``0`` the members most like the base.
     reference : (d,) array
-        Descriptor of *no change* (:func:`identity_descriptor`; the base's own
+        Descriptor of *no change* (:func:`~shapediffs.analysis.roi.identity_descriptor`; the base's own
         row of ``descriptors`` is the same up to rounding).  Required for
         ``mode="deviation"``.
     mode : {"deviation", "literal"}
@@ -312,9 +296,10 @@ class ROIExplorer:
     diffs : DifferenceSet
         Differences from the base to every member (the base included).
     rois : sequence of (n_base,) bool arrays
-        ROI masks on the base (:func:`geodesic_ball`, :func:`roi_on_base`).
+        ROI masks on the base (:func:`~shapediffs.analysis.roi.geodesic_ball`,
+        :func:`~shapediffs.analysis.roi.roi_on_base`).
     t : float, optional
-        ROI diffusion time (default :func:`default_roi_time`).
+        ROI diffusion time (default :func:`~shapediffs.analysis.roi.default_roi_time`).
     area_weight, conformal_weight : float
         Weights of the ``V rho`` and ``R rho`` parts.
 

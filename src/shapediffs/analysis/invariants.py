@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._deprecation import renamed_argument
 from ..differences import as_matrix
 from .matrices import constant_modes
 
@@ -27,7 +26,6 @@ def invariant_descriptor(
     invariant: str = "singular",
     n_values: int | None = None,
     n_zero: int | None = None,
-    method: str | None = None,
 ) -> np.ndarray:
     """Conjugation-invariant descriptor of a difference (no cross map needed).
 
@@ -45,24 +43,19 @@ def invariant_descriptor(
         Keep the first (largest) ``n_values`` values.
     n_zero : int, optional
         Number of constant modes (default: zero eigenvalues of ``D.basis``, else 1).
-    method : str, optional
-        Deprecated name of ``invariant``.
 
     Returns
     -------
     (m,) array.
     """
-    method = renamed_argument(
-        invariant, method, old="method", new="invariant", default="singular", where="invariant_descriptor"
-    )
     A = as_matrix(D)
     kind = kind if kind is not None else getattr(D, "kind", "area")
-    if method == "singular":
+    if invariant == "singular":
         vals = np.linalg.svd(A, compute_uv=False)
-    elif method == "spectrum":
+    elif invariant == "spectrum":
         vals = np.sort(np.linalg.eigvals(A).real)[::-1]
     else:
-        raise ValueError(f"unknown invariant {method!r}: use 'singular' or 'spectrum'")
+        raise ValueError(f"unknown invariant {invariant!r}: use 'singular' or 'spectrum'")
     if kind == "conformal":
         z = constant_modes(D) if n_zero is None else int(n_zero)
         vals = vals[: len(vals) - z] if z else vals
@@ -71,8 +64,8 @@ def invariant_descriptor(
     return vals
 
 
-def invariant_descriptors(stack, kind, method, n_values, n_zero) -> np.ndarray:
-    """:func:`invariant_descriptor` of each difference of ``stack`` (``method``: the invariant), stacked ``(n, m)``."""
+def invariant_descriptors(stack, kind, invariant, n_values, n_zero) -> np.ndarray:
+    """:func:`invariant_descriptor` of each difference of ``stack``, stacked ``(n, m)``."""
     return np.stack(
-        [invariant_descriptor(D, kind=kind, invariant=method, n_values=n_values, n_zero=n_zero) for D in stack]
+        [invariant_descriptor(D, kind=kind, invariant=invariant, n_values=n_values, n_zero=n_zero) for D in stack]
     )

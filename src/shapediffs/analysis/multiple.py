@@ -19,7 +19,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from .._deprecation import renamed_argument
 from ..differences import transport
 from .invariants import invariant_descriptors
 from .matrices import as_map_matrix, as_stack
@@ -196,16 +195,12 @@ def invariant_multiple_analogies(
     n_zero: int = 1,
     names1=None,
     names2=None,
-    method: str | None = None,
 ) -> MultipleAnalogies:
     """Matches between two collections without a cross map: invariant descriptors of ``V^1_i``, ``V^2_j``.
 
     Distances are ``w_a |s(V^1_i) - s(V^2_j)|^2 + w_c |s(R^1_i) - s(R^2_j)|^2`` with
     ``s`` :func:`invariant_descriptor`; see :func:`multiple_analogies` for the rest.
     """
-    method = renamed_argument(
-        invariant, method, old="method", new="invariant", default="singular", where="invariant_multiple_analogies"
-    )
     pairs = [(V1, V2, area_weight, "area")]
     if conformal_weight:
         if R1 is None or R2 is None:
@@ -218,8 +213,8 @@ def invariant_multiple_analogies(
         X1, X2 = as_stack(X1), as_stack(X2)
         m = min(X1.shape[1], X2.shape[1]) - (n_zero if kind == "conformal" else 0)
         m = m if n_values is None else min(m, int(n_values))
-        d1 = invariant_descriptors(X1, kind, method, m, n_zero)
-        d2 = invariant_descriptors(X2, kind, method, m, n_zero)
+        d1 = invariant_descriptors(X1, kind, invariant, m, n_zero)
+        d2 = invariant_descriptors(X2, kind, invariant, m, n_zero)
         part = w * ((d1[:, None] - d2[None]) ** 2).sum(-1)
         Dist = part if Dist is None else Dist + part
     if Dist is None:

@@ -16,7 +16,7 @@ from ..opening import open_collection
 from ..plots import render_grid
 from ._common import busy, cli_errors, echo_json, json_option, parse_view, source_options, view_options
 
-__all__ = ["align"]
+__all__ = ["align", "register"]
 
 
 @click.command()
@@ -142,3 +142,8 @@ def align(
     click.echo(f"first: {res['option_notes'][0]}; second: {res['option_notes'][1]}")
     if out:
         click.echo(f"wrote {out}")
+
+
+def register(main):
+    """Add ``align`` to the ``shapediffs`` group."""
+    main.add_command(align, "align")

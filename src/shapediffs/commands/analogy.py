@@ -16,7 +16,7 @@ from ..opening import open_collection
 from ..plots import render_grid, render_row
 from ._common import busy, cli_errors, echo_json, json_option, parse_view, source_options, view_options
 
-__all__ = ["analogy"]
+__all__ = ["analogy", "register"]
 
 
 def _index(names, name, option):
@@ -125,6 +125,7 @@ def analogy(
         their bases are compared through the map between the two bases, or by singular values.
     """
     from ..analysis import analogies as an
+    from ..analysis import multiple
 
     if area_weight == 0 and conformal_weight == 0:
         raise click.UsageError("--area-weight and --conformal-weight cannot both be 0")
@@ -201,7 +202,7 @@ def analogy(
             c2 = open_collection(stores[1], **source)
             d1, d2 = c1.differences(), c2.differences()
             if no_cross_map:
-                m = an.invariant_multiple_analogies(
+                m = multiple.invariant_multiple_analogies(
                     d1.area,
                     d2.area,
                     R1=d1.conformal,
@@ -227,7 +228,7 @@ def analogy(
                 G = FunctionalMap.from_p2p(T, d1.basis, d2.basis).matrix
                 if hasattr(G, "toarray"):
                     G = G.toarray()
-                m = an.multiple_analogies(
+                m = multiple.multiple_analogies(
                     d1.area,
                     d2.area,
                     G,
@@ -277,3 +278,8 @@ def analogy(
     click.echo("; ".join([res["option_note"]] if "option_note" in res else res["option_notes"]))
     if out:
         click.echo(f"wrote {out}")
+
+
+def register(main):
+    """Add ``analogy`` to the ``shapediffs`` group."""
+    main.add_command(analogy, "analogy")

@@ -17,7 +17,7 @@ from ..plots import render_row
 from ._common import cli_errors, echo_json, json_option, parse_view, source_options, view_options
 from .roi import parse_roi
 
-__all__ = ["explore"]
+__all__ = ["explore", "register"]
 
 
 def _roi_on(coll, name, mask):
@@ -213,3 +213,8 @@ def explore(
             click.echo(f"  step {row['step']}: {row['name']}  {row['distance']:.4g}")
     if out:
         click.echo(f"wrote {out}")
+
+
+def register(main):
+    """Add ``explore`` to the ``shapediffs`` group."""
+    main.add_command(explore, "explore")

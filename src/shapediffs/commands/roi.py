@@ -67,7 +67,7 @@ def parse_roi(spec: str, coll) -> tuple[np.ndarray, dict]:
     -------
     (mask (n_base,) bool array, info dict for the JSON output)
     """
-    from ..analysis.explore import geodesic_ball, roi_on_base
+    from ..analysis.roi import geodesic_ball, roi_on_base
 
     kind, sep, rest = spec.partition(":")
     if not sep or kind not in ("ball", "vertices"):

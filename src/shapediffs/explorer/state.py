@@ -18,7 +18,7 @@ requests by calling the analyses:
 * :meth:`Explorer.pca`, :meth:`Explorer.variability`: ``shapediffs pca`` and
   ``variability`` (Section 7.1);
 * :meth:`Explorer.analogies`: matches with a second store
-  (:func:`~shapediffs.analysis.analogies.invariant_multiple_analogies`, no
+  (:func:`~shapediffs.analysis.multiple.invariant_multiple_analogies`, no
   cross map) and, for complete collections of equal size, the best alignments
   (:func:`~shapediffs.analysis.alignment.align_pairwise` of
   :meth:`shapediffs.opening.OpenedCollection.pairwise`, as ``shapediffs align``).
@@ -35,7 +35,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..analysis.explore import ROIExplorer, default_roi_time, geodesic_ball, roi_function
+from ..analysis.explore import ROIExplorer
+from ..analysis.roi import default_roi_time, geodesic_ball, roi_function
 from ..bases import LBBasis
 from ..store import DIFFERENCE_ARRAYS, StoreError, open_store
 
@@ -437,7 +438,7 @@ class Explorer:
     def analogies(self) -> dict:
         """Matches with the second store (no cross map) and, for equal sizes, the best alignments."""
         from ..analysis.alignment import align_pairwise
-        from ..analysis.analogies import invariant_multiple_analogies
+        from ..analysis.multiple import invariant_multiple_analogies
         from ..opening import open_collection
 
         if self.second is None:

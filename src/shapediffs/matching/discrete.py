@@ -41,9 +41,9 @@ from threadpoolctl import threadpool_limits
 from ..maps import nearest_neighbors
 from .convert import check_fmap, check_lb_basis
 from .refine import zoomout_sizes
-from .sampling import farthest_point_samples, fit_on_samples, sample_pair
+from .sampling import fit_on_samples, sample_pair
 
-__all__ = ["DiscreteWeights", "discrete_zoomout", "farthest_point_samples"]
+__all__ = ["DiscreteWeights", "discrete_zoomout"]
 
 
 @dataclass(frozen=True)

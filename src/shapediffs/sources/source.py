@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
-from .._deprecation import renamed_attribute
 from ..correspondence import template_to_base
 from ..mesh import Mesh, load_mesh
 from .files import SourceError, read_index_file
@@ -58,8 +57,6 @@ class Source:
     map_files: dict = field(default_factory=dict)
     pair_maps: list = field(default_factory=list)
     landmark_files: dict = field(default_factory=dict)
-
-    kind = renamed_attribute("correspondence_kind", "kind", "kind names the area or conformal difference")
 
     #: meshes kept in memory besides the base (those of the p2p chain being read)
     mesh_cache_size = 4

@@ -16,8 +16,6 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
-from .._deprecation import renamed_argument
-
 FORMAT = "shapediffs-store"
 FORMAT_VERSION = 2
 #: Elements per chunk of an entry's packed arrays (2 MiB of float64).
@@ -111,22 +109,16 @@ def member_key(
     input_sha256: list,
     params: dict,
     *,
-    correspondence: str | None = None,
+    correspondence: str,
     one_based: bool,
     is_base: bool,
-    kind: str | None = None,
 ) -> str:
     """Key of a member entry: base key, member input files, correspondence kind, options
     (for ``estimate``: also the matching options, ``params["matching"]``).
 
     ``correspondence`` is the collection's correspondence kind (``identical``, ``p2p``,
-    ``template``, ``fuzzy``, ``estimate``); ``kind`` is its deprecated name.
+    ``template``, ``fuzzy``, ``estimate``).
     """
-    correspondence = renamed_argument(
-        correspondence, kind, old="kind", new="correspondence", default=None, where="member_key"
-    )
-    if correspondence is None:
-        raise TypeError("member_key: give correspondence= (the collection's correspondence kind)")
     option = params["option"]
     fields = {
         "role": "member",
