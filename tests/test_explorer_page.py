@@ -17,6 +17,7 @@ import threading
 import time
 from contextlib import contextmanager
 
+import numpy as np
 import pytest
 from _explorer_store import HOSTILE_NAMES, chromium, hostile_store, open_page, shots_dir, sphere_store
 
@@ -124,4 +125,138 @@ def test_page_works_under_its_content_security_policy(browser, tmp_path_factory)
         page = open_page(browser)
         page.goto(srv.url.split("?")[0])
         page.wait_for_function("document.getElementById('status').textContent.includes('token')", timeout=30000)
+        page.close()
+
+
+def _pixels(png, kind):
+    """Pixels of a screenshot that are strongly red, strongly blue, or of any strong colour (``kind``)."""
+    from PIL import Image
+
+    a = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    r, g, b = a[..., 0], a[..., 1], a[..., 2]
+    if kind == "red":
+        return int(((r > 150) & (g < 110) & (b < 110)).sum())
+    if kind == "blue":
+        return int(((b > 120) & (b - r > 70) & (b - g > 20)).sum())
+    return int((a.max(-1) - a.min(-1) > 90).sum())
+
+
+def _drag(page, points, steps=12):
+    page.mouse.move(*points[0])
+    page.mouse.down()
+    for p in points[1:]:
+        page.mouse.move(*p, steps=steps)
+    page.mouse.up()
+
+
+def test_what_a_newcomer_meets(browser, tmp_path_factory, tmp_path):
+    sph = sphere_store(tmp_path_factory)
+    shots = shots_dir(tmp_path)
+    with serving(sph["store"]) as (app, srv):
+        page = open_page(browser)
+        bad, errors = [], []
+        page.on("response", lambda r: bad.append((r.status, r.url)) if r.status >= 400 else None)
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(srv.url)
+        _ready(page)
+        status = lambda: page.locator("#status").inner_text()  # noqa: E731
+
+        # a member, From and To chosen before painting: a hint where the result goes, no request sent
+        page.select_option("#magmember", "sphere_05")
+        page.select_option("#ifrom", "sphere_01")
+        page.select_option("#ito", "sphere_13")
+        page.wait_for_timeout(300)
+        assert "paint a region first" in page.locator("#magresult").inner_text()
+        assert "paint a region first" in page.locator("#interpresult").inner_text()
+        page.select_option("#show", "magnify")
+        page.click("#exp-ply")
+        assert "paint a region first" in status()
+        page.select_option("#show", "region")
+        # Steps outside 2..50 are refused with the range, not clamped
+        for v in ("0", "51", "2.5", ""):
+            page.fill("#isteps", v)
+            page.dispatch_event("#isteps", "change")
+            assert "from 2 to 50" in page.locator("#interpresult").inner_text(), v
+            assert "from 2 to 50" in status(), v
+        page.fill("#isteps", "5")
+        page.dispatch_event("#isteps", "change")
+        assert not bad, bad
+
+        # a stroke that misses the shape says so; one that starts off it paints where it crosses it
+        V = app.ex.base_mesh.vertices
+        b1, b2 = V[sph["bump1"]], V[sph["bump2"]]
+        page.evaluate("(d) => window.explorer.viewFrom(d)", ((b1 + b2) / 2 + [0, 0, 0.1]).tolist())
+        box = page.locator("#baseview").bounding_box()
+        corner = (box["x"] + 8, box["y"] + 8)
+        _drag(page, [corner, (box["x"] + 60, box["y"] + 12)])
+        assert "did not touch the shape" in status()
+        at = lambda p: (lambda q: (q["x"], q["y"]))(page.evaluate("(p) => window.explorer.project(p)", p.tolist()))  # noqa: E731
+        p1 = at(b1 * 1.1)
+        _drag(page, [(box["x"] + 8, p1[1]), (p1[0] + 25, p1[1])], steps=30)
+        _settled(page, "window.explorer.state.lastRank !== null")
+        region1 = page.evaluate("window.explorer.state.regions[0]")
+        assert sph["bump1"] in region1 and sph["bump2"] not in region1
+        # the shape space is still in view, beside nothing scrolled
+        assert page.evaluate("document.getElementById('right').scrollTop") == 0
+        assert page.evaluate("document.getElementById('scatter').getBoundingClientRect().bottom") <= 900
+
+        # a second region, in another colour; every painted vertex drawn in its region's colour
+        page.click("#addregion")
+        p2 = at(b2 * 1.1)
+        _drag(page, [(p2[0] - 25, p2[1]), (p2[0] + 25, p2[1])])
+        _settled(page, "window.explorer.state.lastRank && window.explorer.state.lastRank.regions.length === 2")
+        regions = page.evaluate("window.explorer.state.regions")
+        assert sph["bump2"] in regions[1] and sph["bump2"] not in regions[0]
+        colours = np.array(page.evaluate("window.explorer.baseColours()")).reshape(-1, 3)
+        for i, reg in enumerate(regions):
+            want = page.evaluate(f"window.explorer.regionColour({i})")
+            np.testing.assert_allclose(colours[reg], np.tile(want, (len(reg), 1)), atol=1e-6)
+        assert page.evaluate("window.explorer.regionColour(0)") != page.evaluate("window.explorer.regionColour(1)")
+        legend = page.locator("#legend").inner_text()
+        assert "region 1" in legend and "region 2" in legend and "painted" in legend
+        page.wait_for_function("window.explorer.state.cells.every(c => c.view)", timeout=60000)
+        page.wait_for_timeout(300)
+        page.screenshot(path=str(shots / "explorer_two_regions.png"))
+        page.locator("#baseview").screenshot(path=str(tmp_path / "regions.png"))
+        assert _pixels(tmp_path / "regions.png", "red") > 300 and _pixels(tmp_path / "regions.png", "blue") > 300
+
+        # the magnified difference in saturated colours
+        page.evaluate("(d) => window.explorer.viewFrom(d)", (b1 + [0, 0, 0.15]).tolist())
+        page.select_option("#magmember", "sphere_13")
+        page.select_option("#show", "magnify")
+        _settled(page, "window.explorer.state.mag && window.explorer.state.mag.member === 'sphere_13'")
+        page.wait_for_timeout(300)
+        page.locator("#baseview").screenshot(path=str(tmp_path / "magnify.png"))
+        assert _pixels(tmp_path / "magnify.png", "any") > 20000  # scaled by the largest |value|: ~10000
+        # the interpolated difference too
+        page.select_option("#show", "interpolate")
+        page.fill("#istep", "4")
+        page.dispatch_event("#istep", "input")
+        _settled(page, "window.explorer.state.interp !== null")
+        page.wait_for_timeout(300)
+        page.locator("#baseview").screenshot(path=str(tmp_path / "interpolate.png"))
+        assert _pixels(tmp_path / "interpolate.png", "any") > 20000
+
+        # shape space: 12 px labels that do not overlap; the base and the selected shape apart in colour
+        page.click("#scatter circle[data-name='sphere_16']")
+        page.wait_for_function("window.explorer.state.selected === 'sphere_16'", timeout=30000)
+        boxes = page.eval_on_selector_all(
+            "#scatter text[pointer-events]",
+            "els => els.map(e => { const r = e.getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; })",
+        )
+        assert len(boxes) >= 12
+        assert all(b[3] - b[1] >= 11 for b in boxes), boxes
+        for i, a in enumerate(boxes):
+            for b in boxes[i + 1 :]:
+                assert a[2] <= b[0] or b[2] <= a[0] or a[3] <= b[1] or b[3] <= a[1], (a, b)
+        fills = page.evaluate(
+            "[document.querySelector(\"#scatter circle[data-name='sphere_01']\").getAttribute('fill'), "
+            "document.querySelector('#scatter circle.sel').getAttribute('fill')]"
+        )
+        assert fills[0] != fills[1] and "#d62728" not in fills
+        page.locator("#p-pca").scroll_into_view_if_needed()
+        page.wait_for_timeout(300)
+        page.screenshot(path=str(shots / "explorer_interpolate_pca.png"))
+        assert not bad, bad
+        assert not errors, errors
         page.close()
