@@ -5,8 +5,10 @@
 
 Runs ``tests/test_explorer_browser.py`` (Playwright driving Debian's
 Chromium, WebGL through SwiftShader) with ``SHAPEDIFFS_EXPLORER_SHOTS=docs/img``:
-the sphere demo collection, the horse poses and SCAPE (``../shared/data``,
-stores computed by ``shapediffs compute`` in the tests' temporary folders)
+the sphere demo (``shapediffs serve --demo build/demo``, run in a temporary
+folder), the sphere test store against itself, the horse poses and SCAPE
+(``../shared/data``, stores computed by ``shapediffs compute`` in the tests'
+temporary folders)
 are each painted, sorted and clicked as a user would, and every screen is
 saved as ``docs/img/explorer_*.png``. Fails when a test fails or skips (no
 Chromium, no data), so that no figure is silently stale.
@@ -22,6 +24,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 FIGURES = (
     "spheres_ranking",
+    "spheres_regions",
     "spheres_magnify",
     "spheres_analogies",
     "horse_ranking",

@@ -13,7 +13,10 @@ none is there.
 """
 
 import json
+import subprocess
+import sys
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +24,7 @@ import pytest
 from _explorer_store import chromium, cli_json, open_page, row, run_cli, shots_dir, sphere_store
 from conftest import shared_data
 
+from shapediffs.datasets import BUMP_CENTERS
 from shapediffs.explorer.server import ExplorerApp, make_server
 from shapediffs.explorer.state import Explorer
 
@@ -53,7 +57,6 @@ def _red_pixels(png_path):
 
 def test_paint_a_stroke_sort_click_pca_magnify_export(browser, served, tmp_path):
     sph, app = served["sph"], served["app"]
-    shots = shots_dir(tmp_path)
     page = open_page(browser)
     errors = []
     page.on("pageerror", lambda e: errors.append(str(e)))
@@ -85,7 +88,7 @@ def test_paint_a_stroke_sort_click_pca_magnify_export(browser, served, tmp_path)
     assert cells == ranked[: len(cells)] and len(cells) == 16
     page.wait_for_function("window.explorer.state.cells.every(c => c.view)", timeout=60000)
     page.wait_for_timeout(300)
-    page.screenshot(path=str(shots / "explorer_spheres_ranking.png"))
+    page.screenshot(path=str(tmp_path / "ranking.png"))
     page.locator("#baseview").screenshot(path=str(tmp_path / "base.png"))
     assert _red_pixels(tmp_path / "base.png") > 500  # the region function is drawn on the base (WebGL works)
 
@@ -113,7 +116,7 @@ def test_paint_a_stroke_sort_click_pca_magnify_export(browser, served, tmp_path)
     )
     assert mag == [r["name"] for r in cli["magnify"]["ranking"]]
     page.wait_for_timeout(300)
-    page.screenshot(path=str(shots / "explorer_spheres_magnify.png"))
+    page.screenshot(path=str(tmp_path / "magnify.png"))
 
     # exports: the region file is what `explore --roi vertices:FILE` reads; the ranking JSON names the shapes
     with page.expect_download() as d:
@@ -249,3 +252,84 @@ def test_analogies_panel_with_a_second_store(browser, tmp_path_factory, tmp_path
         srv.shutdown()
         srv.server_close()
         th.join(timeout=10)
+
+
+def _serve_demo(cwd, timeout=600):
+    """``shapediffs serve --demo build/demo --port 0`` started in ``cwd``: (process, the URL it printed)."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "shapediffs.cli", "serve", "--demo", "build/demo", "--port", "0"],
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    lines, t0 = [], time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if "serving the explorer on " in line:
+            return proc, line.split("serving the explorer on ")[1].split()[0]
+    proc.kill()
+    proc.wait(timeout=10)
+    raise AssertionError("".join(lines))
+
+
+@pytest.mark.slow
+def test_the_sphere_demo_as_docs_start_it(browser, tmp_path):
+    """`shapediffs serve --demo build/demo` (docs/explorer.md's first command): a stroke over bump one puts
+    the row of largest bump one first among the 64 spheres; a second region on bump two; magnify."""
+    proc, url = _serve_demo(tmp_path)
+    shots = shots_dir(tmp_path)
+    try:
+        ex = Explorer(str(tmp_path / "build" / "demo" / "store"))
+        V = ex.base_mesh.vertices
+        bumps = [V[int(np.argmax(V @ c))] for c in BUMP_CENTERS]
+        page = open_page(browser)
+        page.goto(url)
+        page.wait_for_function("window.explorer && window.explorer.ready", timeout=120000)
+        assert page.locator("#storeinfo").inner_text().startswith("build/demo/store: 64 shapes")
+        view = lambda d: page.evaluate("(d) => window.explorer.viewFrom(d)", d)  # noqa: E731
+        view([1, 0.3, 0.25])
+        at = lambda p: (lambda q: (q["x"], q["y"]))(page.evaluate("(p) => window.explorer.project(p)", p.tolist()))  # noqa: E731
+        x, y = at(bumps[0] * 1.1)
+        _drag_line(page, (x, y - 30), (x, y + 30))
+        page.wait_for_function("window.explorer.state.lastRank !== null && window.explorer.idle()", timeout=60000)
+        ranked = page.evaluate("window.explorer.state.lastRank.ranking.map(r => r.name)")
+        assert {(int(n.split("_")[1]) - 1) // 8 for n in ranked[:8]} == {7}  # the largest bump one first
+        page.wait_for_function("window.explorer.state.cells.every(c => c.view)", timeout=60000)
+        page.wait_for_timeout(300)
+        page.screenshot(path=str(shots / "explorer_spheres_ranking.png"))
+        page.click("#addregion")
+        view([0.3, 1, 0.25])
+        x, y = at(bumps[1] * 1.1)
+        _drag_line(page, (x - 30, y), (x + 30, y))
+        page.wait_for_function(
+            "window.explorer.state.lastRank.regions.length === 2 && window.explorer.idle()", timeout=60000
+        )
+        view([1, 1, 0.4])
+        page.click("#scatter circle[data-name='sphere_64']")
+        page.wait_for_function("window.explorer.state.cells.every(c => c.view)", timeout=60000)
+        page.wait_for_timeout(300)
+        page.screenshot(path=str(shots / "explorer_spheres_regions.png"))
+        view([1, 0.3, 0.25])
+        page.select_option("#magmember", "sphere_29")
+        page.select_option("#show", "magnify")
+        page.wait_for_function(
+            "window.explorer.state.mag && window.explorer.state.mag.member === 'sphere_29' && window.explorer.idle()",
+            timeout=60000,
+        )
+        page.wait_for_timeout(300)
+        page.screenshot(path=str(shots / "explorer_spheres_magnify.png"))
+        page.close()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+
+
+def _drag_line(page, a, b):
+    page.mouse.move(*a)
+    page.mouse.down()
+    page.mouse.move(*b, steps=12)
+    page.mouse.up()

@@ -488,23 +488,28 @@ function drawScatter() {
   const role = (name) => (name === S.selected ? 'sel' : name === S.meta.base ? 'base' : 'other');
   const rank = { sel: 0, base: 1, other: 2 };
   const order = p.names.map((_, i) => i).sort((a, b) => rank[role(p.names[a])] - rank[role(p.names[b])]);
-  const placed = [];
+  // the points are obstacles too: a name is written over neither another name nor another point
+  const placed = p.names.map((_, i) => ({ x0: sx(xs[i]) - 5, x1: sx(xs[i]) + 5, y0: sy(ys[i]) - 5, y1: sy(ys[i]) + 5, i }));
   const free = (b) => b.x0 >= 0 && b.x1 <= W && b.y0 >= 0 && b.y1 <= H &&
-    placed.every((q) => b.x1 < q.x0 || b.x0 > q.x1 || b.y1 < q.y0 || b.y0 > q.y1);
+    placed.every((q) => q.i === b.i || b.x1 < q.x0 || b.x0 > q.x1 || b.y1 < q.y0 || b.y0 > q.y1);
   const labels = [];
   for (const i of order) {
     const name = p.names[i], x = sx(xs[i]), y = sy(ys[i]);
     const w = 0.6 * FS * name.length;
-    // right, left, then below right / left of the point
-    for (const [dx, dy, anchor] of [[7, -2, 'start'], [-7, -2, 'end'], [6, FS + 4, 'start'], [-6, FS + 4, 'end']]) {
-      const b = { x0: anchor === 'start' ? x + dx : x + dx - w, y0: y + dy - FS + 2, y1: y + dy + 2 };
-      b.x1 = b.x0 + w;
-      if (free(b)) {
-        placed.push(b);
-        labels.push(svg('text', { x: (x + dx).toFixed(1), y: (y + dy).toFixed(1), 'font-size': FS, 'text-anchor': anchor,
-          'pointer-events': 'none', fill: role(name) === 'other' ? '#333' : PCA_COLOURS[role(name)] }, [name]));
-        break;
-      }
+    // right, left, below right / left, above, below the point; the selected shape and the base are named even
+    // where every place covers something (at the first place inside the plot)
+    const spots = [[8, -2, 'start'], [-8, -2, 'end'], [6, FS + 6, 'start'], [-6, FS + 6, 'end'], [0, -9, 'middle'],
+      [0, FS + 9, 'middle']].map(([dx, dy, anchor]) => {
+      const x0 = anchor === 'start' ? x + dx : anchor === 'end' ? x + dx - w : x - w / 2;
+      return { dx, dy, anchor, b: { x0, x1: x0 + w, y0: y + dy - FS + 2, y1: y + dy + 2, i } };
+    });
+    const inside = (b) => b.x0 >= 0 && b.x1 <= W && b.y0 >= 0 && b.y1 <= H;
+    const spot = spots.find((c) => free(c.b)) || (role(name) !== 'other' ? spots.find((c) => inside(c.b)) : undefined);
+    if (spot) {
+      placed.push(spot.b);
+      labels.push(svg('text', { x: (x + spot.dx).toFixed(1), y: (y + spot.dy).toFixed(1), 'font-size': FS,
+        'text-anchor': spot.anchor, 'pointer-events': 'none', fill: role(name) === 'other' ? '#333' : PCA_COLOURS[role(name)] },
+      [name]));
     }
   }
   // points drawn last first: the selected one on top
@@ -519,7 +524,7 @@ function drawScatter() {
   $('pcalegend').replaceChildren(
     h('span', { class: 'dot base' }), ` base (${S.meta.base})  `, h('span', { class: 'dot sel' }), ' selected  ',
     h('span', { class: 'dot other' }), ' other shapes' + (labels.length < p.names.length
-      ? `; ${p.names.length - labels.length} names that would overlap left out (hover a point for its name)` : ''));
+      ? `; ${p.names.length - labels.length} names that would cover another left out (hover a point for its name)` : ''));
 }
 
 // ---------------------------------------------------------------- analogies
