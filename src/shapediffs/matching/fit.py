@@ -152,7 +152,13 @@ def _check_inputs(source_basis, target_basis, source_descr, target_descr, option
 
 
 def fmap_energy(
-    source_basis: LBBasis, target_basis: LBBasis, source_descr, target_descr, options: FitOptions | None = None
+    source_basis: LBBasis,
+    target_basis: LBBasis,
+    source_descr,
+    target_descr,
+    options: FitOptions | None = None,
+    *,
+    landmark_descr=None,
 ) -> FmapEnergy:
     """The energy :func:`fit_fmap` minimises, built as pyfmaps builds it.
 
@@ -165,6 +171,9 @@ def fmap_energy(
         Per-vertex descriptors (e.g. :func:`~shapediffs.matching.descriptors.wks`), column ``s`` of one
         corresponding to column ``s`` of the other; used as given (no normalisation here).
     options : FitOptions, optional
+    landmark_descr : pair of (n_M, d') and (n_N, d') arrays, optional
+        Further corresponding descriptors (landmark kernels) that enter the descriptor-preservation term
+        only, not the commutativity and orientation terms (whose operators cost ``O(d k^2 n)`` to build).
 
     Returns
     -------
@@ -172,16 +181,20 @@ def fmap_energy(
     """
     options = options or FitOptions()
     f_m, f_n = _check_inputs(source_basis, target_basis, source_descr, target_descr, options)
+    extra = None
+    if landmark_descr is not None:
+        extra = _check_inputs(source_basis, target_basis, *landmark_descr, options)
     with threadpool_limits(1, user_api="blas"):  # see fit_fmap
-        return _build_energy(source_basis, target_basis, f_m, f_n, options)
+        return _build_energy(source_basis, target_basis, f_m, f_n, options, extra)
 
 
-def _build_energy(source_basis, target_basis, f_m, f_n, options: FitOptions) -> FmapEnergy:
+def _build_energy(source_basis, target_basis, f_m, f_n, options: FitOptions, extra=None) -> FmapEnergy:
     k_m, k_n = options.k_source, options.k_target
     phi_m, phi_n = source_basis.eigenvectors[:, :k_m], target_basis.eigenvectors[:, :k_n]
     a_m, a_n = source_basis.operators.mass_diagonal, target_basis.operators.mass_diagonal
-    a = phi_m.T @ (a_m[:, None] * f_m)
-    b = phi_n.T @ (a_n[:, None] * f_n)
+    preserved_m, preserved_n = (f_m, f_n) if extra is None else (np.hstack([f_m, extra[0]]), np.hstack([f_n, extra[1]]))
+    a = phi_m.T @ (a_m[:, None] * preserved_m)
+    b = phi_n.T @ (a_n[:, None] * preserved_n)
     w = np.array(options.weights)
     w = w / w.sum()
     dcomm = orient = None
@@ -280,7 +293,13 @@ def _solve_lbfgs(energy: FmapEnergy, x0, options: FitOptions):
 
 
 def fit_fmap(
-    source_basis: LBBasis, target_basis: LBBasis, source_descr, target_descr, options: FitOptions | None = None
+    source_basis: LBBasis,
+    target_basis: LBBasis,
+    source_descr,
+    target_descr,
+    options: FitOptions | None = None,
+    *,
+    landmark_descr=None,
 ) -> np.ndarray:
     """Estimate the functional map ``F: L2(M) -> L2(N)`` from corresponding descriptors.
 
@@ -295,6 +314,8 @@ def fit_fmap(
         Per-vertex descriptors, columns in correspondence: HKS / WKS
         (:mod:`~shapediffs.matching.descriptors`), landmark kernels, or any features of one's own.
     options : FitOptions, optional
+    landmark_descr : pair of (n_M, d') and (n_N, d') arrays, optional
+        Descriptors for the descriptor-preservation term only (:func:`fmap_energy`).
 
     Returns
     -------
@@ -304,7 +325,9 @@ def fit_fmap(
     # The products here are small or mid-sized (k <= ~60): they run on one BLAS thread, since extra threads gain
     # little on them and, on a busy machine, mostly wait for each other. Run pairs in parallel for throughput.
     with threadpool_limits(1, user_api="blas"):
-        energy = fmap_energy(source_basis, target_basis, source_descr, target_descr, options)
+        energy = fmap_energy(
+            source_basis, target_basis, source_descr, target_descr, options, landmark_descr=landmark_descr
+        )
         x0 = initial_fmap(source_basis, target_basis, options)
         solver = options.solver
         if solver == "auto":

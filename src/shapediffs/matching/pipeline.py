@@ -299,17 +299,18 @@ def _bases(meshes, given, sizes) -> list[LBBasis]:
 
 
 def _descriptor_pair(BM, BN, options: MatchOptions, lm, features):
-    """``(D_M (n_M, d), D_N (n_N, d))``: spectral or given features, plus landmark kernels."""
+    """``((D_M, D_N), landmark kernels (K_M, K_N) or None)``: spectral or given features ``(n, d)``, and with
+    landmarks their kernels ``(n, L d')``, which enter the fit's descriptor-preservation term only."""
     if features is None:
-        return (
-            _descriptors(BM, options, None if lm is None else lm[:, 0]),
-            _descriptors(BN, options, None if lm is None else lm[:, 1]),
-        )
-    D_M, D_N = features
-    if lm is not None:
-        D_M = np.hstack([D_M, _descriptors(BM, options, lm[:, 0], spectral=False)])
-        D_N = np.hstack([D_N, _descriptors(BN, options, lm[:, 1], spectral=False)])
-    return D_M, D_N
+        D = (_descriptors(BM, options, None), _descriptors(BN, options, None))
+    else:
+        D = features
+    if lm is None:
+        return D, None
+    return D, (
+        _descriptors(BM, options, lm[:, 0], spectral=False),
+        _descriptors(BN, options, lm[:, 1], spectral=False),
+    )
 
 
 def _refine(C, BM, BN, options: MatchOptions):
@@ -432,11 +433,11 @@ def match(
     clock.stop("bases")
 
     clock.start("descriptors")
-    D_M, D_N = _descriptor_pair(BM, BN, options, lm, features)
+    (D_M, D_N), kernels = _descriptor_pair(BM, BN, options, lm, features)
     clock.stop("descriptors")
 
     clock.start("fit")
-    C = fit_fmap(BM, BN, D_M, D_N, options.fit)
+    C = fit_fmap(BM, BN, D_M, D_N, options.fit, landmark_descr=kernels)
     clock.stop("fit")
 
     clock.start("refine")
