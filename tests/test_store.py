@@ -72,19 +72,29 @@ def test_layout_metadata_and_api(horses, tmp_path, eig_cache):
     for n in NAMES:  # input hashes: sha256 of the file bytes
         f = horses / f"{n}.obj"
         assert meta["inputs"][str(f)] == hashlib.sha256(f.read_bytes()).hexdigest()
-    # per shape: operators, functional map, both differences, mesh, completion record
+    # per shape: operators, functional map, the three differences, mesh, completion record
     # on disk: the logical arrays packed into one float and one integer Zarr array
     g = zarr.open_group(str(store), path="shapes/3", mode="r")
     assert {name for name, _ in g.arrays()} == {"float64", "int32"}
     rec = g.attrs["complete"]
     assert set(rec) >= {"key", "checksum", "arrays", "layout", "base_key", "base_checksum"}
     arrays, attrs, _ = read_entry(str(store), "shapes/3")
-    assert set(arrays) == {"W_data", "W_indices", "W_indptr", "A", "area", "conformal", "vertices", "faces"}
+    assert set(arrays) == {
+        "W_data",
+        "W_indices",
+        "W_indptr",
+        "A",
+        "area",
+        "conformal",
+        "extrinsic",
+        "vertices",
+        "faces",
+    }
     assert set(arrays) == set(rec["arrays"]) == set(rec["layout"])
     assert arrays["faces"].dtype == np.int64
     np.testing.assert_array_equal(arrays["faces"], load_mesh(horses / "3.obj").faces)
     # the smallest arrays come first: the differences lie in the first chunk
-    assert max(rec["layout"][a]["offset"] for a in ("area", "conformal")) < rec["layout"]["A"]["offset"]
+    assert max(rec["layout"][a]["offset"] for a in ("area", "conformal", "extrinsic")) < rec["layout"]["A"]["offset"]
     # only what is asked for is read, and it is verified
     part, _, _ = read_entry(str(store), "shapes/3", names=["area", "nothing"])
     assert list(part) == ["area"]

@@ -6,7 +6,9 @@ SIGGRAPH 2013.  See ``docs/conventions.md`` for map directions and shapes.
 """
 
 from ._version import __version__
+from .analysis.reconstruction import Reconstruction, reconstruct
 from .analysis.shape_space import DifferencePCA, variability
+from .analysis.synthesis import Synthesis, Synthesizer
 from .bases import Basis, HatBasis, LBBasis, hat_basis, lb_basis
 from .collection import compute_differences
 from .datasets import sphere_bumps
@@ -66,5 +68,9 @@ __all__ = [
     "compute_differences",
     "DifferencePCA",
     "variability",
+    "reconstruct",
+    "Reconstruction",
+    "Synthesizer",
+    "Synthesis",
     "sphere_bumps",
 ]

@@ -94,6 +94,7 @@ COMMAND_MODULES = (
     "shapediffs.commands.files",
     "shapediffs.commands.match",
     "shapediffs.commands.serve",
+    "shapediffs.commands.synthesize",
 )
 
 for _mod in COMMAND_MODULES:

@@ -58,6 +58,9 @@ class DifferenceSet:
         Name -> estimated map ``T: name -> base`` (``(n_name,)`` int array) of
         the shapes whose correspondence was a :class:`~shapediffs.collection.Estimate` (and the base,
         the identity); empty when every map was given.
+    extrinsic : list of ShapeDifference or None
+        ``E_{M, N_i}`` (:mod:`shapediffs.extrinsic`, kind ``"extrinsic"``) in the order of ``names``;
+        ``None`` when they were not computed (a hat basis on the base, a store written before them).
     """
 
     names: list
@@ -68,12 +71,19 @@ class DifferenceSet:
     seconds: dict = field(default_factory=dict)
     params: dict = field(default_factory=dict)
     maps: dict = field(default_factory=dict)
+    extrinsic: list | None = None
 
     def arrays(self, kind: str) -> np.ndarray:
-        """Dense ``(n, k, k)`` stack of the ``"area"`` or ``"conformal"`` differences."""
-        if kind not in ("area", "conformal"):
-            raise ValueError(f"kind must be 'area' or 'conformal', got {kind!r}")
-        return stack(self.area if kind == "area" else self.conformal)
+        """Dense ``(n, k, k)`` stack of the ``"area"``, ``"conformal"`` or ``"extrinsic"`` differences."""
+        if kind not in ("area", "conformal", "extrinsic"):
+            raise ValueError(f"kind must be 'area', 'conformal' or 'extrinsic', got {kind!r}")
+        if kind == "extrinsic" and self.extrinsic is None:
+            raise ValueError(
+                "this collection has no extrinsic differences: they need a Laplace-Beltrami basis on the base "
+                "(option lb or lb-hat), and a store written before them is recomputed with "
+                "`shapediffs compute SOURCE --store STORE --overwrite`"
+            )
+        return stack({"area": self.area, "conformal": self.conformal, "extrinsic": self.extrinsic}[kind])
 
     def index(self, name) -> int:
         """Position of a shape given by name (or an int, returned as is)."""

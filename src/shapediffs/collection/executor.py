@@ -56,6 +56,7 @@ def _pool_member(task: dict) -> dict:
         "index": task["index"],
         "area": gram(fmap, "area"),
         "conformal": gram(fmap, "conformal"),
+        "extrinsic": gram(fmap, "extrinsic") if fmap.source.family == "lb" else None,
         "estimated": corr if isinstance(task["correspondence"], Estimate) else None,
         "seconds": time.perf_counter() - t0,
     }
@@ -150,9 +151,9 @@ def compute_differences(
         seconds["base_basis"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         if pool is None:
-            area, conf, maps = _members_serial((B, ML), items, corr, opts, progress, blas_threads)
+            area, conf, ext, maps = _members_serial((B, ML), items, corr, opts, progress, blas_threads)
         else:
-            area, conf, maps, seconds["members_in_workers"] = _members_pool(
+            area, conf, ext, maps, seconds["members_in_workers"] = _members_pool(
                 pool, (B, ML), items, names, corr, opts, progress
             )
         seconds["differences"] = time.perf_counter() - t0
@@ -162,7 +163,9 @@ def compute_differences(
     params = dict(option=opts.option, k=B.size, k_target=opts.k_target, laplacian=opts.laplacian, mass=opts.mass)
     if estimate:
         maps[bi] = np.arange(B.n_vertices, dtype=np.int64)
-    return DifferenceSet(names, names[bi], B, area, conf, seconds, params, {names[i]: maps[i] for i in sorted(maps)})
+    maps = {names[i]: maps[i] for i in sorted(maps)}
+    extrinsic = ext if all(e is not None for e in ext) else None
+    return DifferenceSet(names, names[bi], B, area, conf, seconds, params, maps, extrinsic)
 
 
 def _members_serial(bases, items, corr, opts, progress, blas_threads):
@@ -171,7 +174,7 @@ def _members_serial(bases, items, corr, opts, progress, blas_threads):
     from ..mesh import load_mesh
 
     B, ML = bases
-    area, conf, maps = [], [], {}
+    area, conf, ext, maps = [], [], [], {}
     it = range(len(items))
     if progress:
         from tqdm.auto import tqdm
@@ -183,9 +186,10 @@ def _members_serial(bases, items, corr, opts, progress, blas_threads):
             r = member_result(B, mesh, corr[i], opts, match_basis=ML)
             area.append(r.area)
             conf.append(r.conformal)
+            ext.append(r.extrinsic)
             if isinstance(corr[i], Estimate):
                 maps[i] = r.correspondence
-    return area, conf, maps
+    return area, conf, ext, maps
 
 
 def _members_pool(pool, bases, items, names, corr, opts, progress):
@@ -195,7 +199,7 @@ def _members_pool(pool, bases, items, names, corr, opts, progress):
     from .._workers import drain, submit
 
     B = bases[0]
-    area, conf, maps = [None] * len(items), [None] * len(items), {}
+    area, conf, ext, maps = [None] * len(items), [None] * len(items), [None] * len(items), {}
     cpu = [0.0]
     with tempfile.TemporaryDirectory(prefix="shapediffs-") as tmp:
         base_file = str(Path(tmp) / "base.pickle")
@@ -220,6 +224,8 @@ def _members_pool(pool, bases, items, names, corr, opts, progress):
             i = r["index"]
             area[i] = difference_from_gram(B, "area", r["area"], target=names[i])
             conf[i] = difference_from_gram(B, "conformal", r["conformal"], target=names[i])
+            if r["extrinsic"] is not None:
+                ext[i] = difference_from_gram(B, "extrinsic", r["extrinsic"], target=names[i])
             if r["estimated"] is not None:
                 maps[i] = r["estimated"]
             if bar is not None:
@@ -230,4 +236,4 @@ def _members_pool(pool, bases, items, names, corr, opts, progress):
         finally:
             if bar is not None:
                 bar.close()
-    return area, conf, maps, cpu[0]
+    return area, conf, ext, maps, cpu[0]

@@ -6,8 +6,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..bases import Basis, hat_basis, lb_basis
-from ..differences import shape_differences
+from ..bases import Basis, LBBasis, hat_basis, lb_basis
+from ..differences import shape_difference, shape_differences
 from ..maps import FunctionalMap
 from ..mesh import Mesh
 from ..operators import laplacian_operators
@@ -87,6 +87,8 @@ class MemberResult:
         As given, or for an :class:`Estimate` the estimated ``T: N -> M``.
     match_seconds : dict
         Per-stage time of the estimation (empty when the map was given).
+    extrinsic : ShapeDifference or None
+        ``E_{M,N}`` (:mod:`shapediffs.extrinsic`); ``None`` on a hat base.
     """
 
     area: object
@@ -94,6 +96,7 @@ class MemberResult:
     fmap: FunctionalMap
     correspondence: object
     match_seconds: dict
+    extrinsic: object = None
 
 
 def member_result(
@@ -125,7 +128,8 @@ def member_result(
     """
     fmap, corr, seconds = member_map(base, mesh, correspondence, DifferenceOptions.of(options, **fields), match_basis)
     V, R = shape_differences(fmap)
-    return MemberResult(V, R, fmap, corr, seconds)
+    E = shape_difference(fmap, "extrinsic") if isinstance(base, LBBasis) else None
+    return MemberResult(V, R, fmap, corr, seconds, E)
 
 
 def member_map(base, mesh, correspondence, o, match_basis):

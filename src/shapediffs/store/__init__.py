@@ -20,6 +20,8 @@ Layout
         eigenvalues, eigenvectors                         [option lb: k_target eigenpairs]
         fmap (k_N, k_M)                                   [lb] functional map L2(base) -> L2(shape)
         area (k, k), conformal (k, k)                     [lb, lb-hat] V and R
+        extrinsic (k, k)                                  [lb, lb-hat] E (shapediffs.extrinsic); entries
+                                                          written before it lack it and read as before
         area_data/..., conformal_gram_data/...            [hat] V (CSR) and K = F^T W_N F
                                                           (R = W_base^+ K, kept as an operator)
         T (n_shape,)                                      [p2p, template, estimate] T: shape -> base

@@ -108,11 +108,12 @@ def match_basis_from(arrays, attrs):
     )
 
 
-def member_entry(name, mesh, V, R, fmap, correspondence, *, option, estimated=None):
+def member_entry(name, mesh, V, R, fmap, correspondence, *, option, estimated=None, extrinsic=None):
     """Arrays and attributes of one member entry.
 
     ``estimated``: for a map estimated by matching, its per-stage seconds
     (the entry's correspondence is then ``"estimate"``: ``T`` as for p2p).
+    ``extrinsic``: the extrinsic difference ``E`` (a Laplace-Beltrami base), stored as ``extrinsic (k, k)``.
     """
     arrays, attrs = {}, {"name": name, "option": option, "n_vertices": int(mesh.n_vertices)}
     _mesh_arrays(mesh, arrays)
@@ -137,6 +138,8 @@ def member_entry(name, mesh, V, R, fmap, correspondence, *, option, estimated=No
     else:
         arrays["area"] = np.asarray(V.dense, dtype=np.float64)
         arrays["conformal"] = np.asarray(R.dense, dtype=np.float64)
+    if extrinsic is not None:
+        arrays["extrinsic"] = np.asarray(extrinsic.dense, dtype=np.float64)
     if correspondence is None:
         attrs["correspondence"] = "identical"
     elif sp.issparse(correspondence):
@@ -163,6 +166,7 @@ def _correspondence(arrays, attrs):
 DIFFERENCE_ARRAYS = (
     "area",
     "conformal",
+    "extrinsic",
     "area_data",
     "area_indices",
     "area_indptr",
@@ -171,6 +175,14 @@ DIFFERENCE_ARRAYS = (
     "conformal_gram_indices",
     "conformal_gram_indptr",
 )
+
+
+def extrinsic_from(arrays, basis, name):
+    """The extrinsic :class:`~shapediffs.differences.ShapeDifference` of a member entry (``None`` when it has
+    none: a hat base, or an entry written before extrinsic differences were stored)."""
+    from ..differences import ShapeDifference
+
+    return ShapeDifference(arrays["extrinsic"], "extrinsic", basis, target=name) if "extrinsic" in arrays else None
 
 
 def differences_from(arrays, attrs, basis, name):
@@ -357,7 +369,7 @@ class CollectionStore:
 
         names = self.names if names is None else list(names)
         basis = self.basis()
-        area, conf, bad = [], [], {}
+        area, conf, ext, bad = [], [], [], {}
         for n in names:  # one verified read per shape, of the differences only
             try:
                 arrays, attrs, _ = self.entry(n, names=DIFFERENCE_ARRAYS)
@@ -367,6 +379,7 @@ class CollectionStore:
             V, R = differences_from(arrays, attrs, basis, n)
             area.append(V)
             conf.append(R)
+            ext.append(extrinsic_from(arrays, basis, n))
         if bad:
             first = next(iter(bad))
             raise StoreError(
@@ -382,7 +395,8 @@ class CollectionStore:
             mass=p["mass"],
             store=self.location,
         )
-        return DifferenceSet(names, self.base, basis, area, conf, {}, params)
+        extrinsic = ext if all(e is not None for e in ext) else None
+        return DifferenceSet(names, self.base, basis, area, conf, {}, params, extrinsic=extrinsic)
 
 
 def open_store(location) -> CollectionStore:
