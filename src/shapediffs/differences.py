@@ -37,6 +37,7 @@ from .maps import FunctionalMap
 __all__ = [
     "KINDS",
     "MODULO_CONSTANTS",
+    "base_inner_product",
     "ShapeDifference",
     "as_matrix",
     "gram",
@@ -144,6 +145,12 @@ class ShapeDifference:
 
     def __repr__(self):
         return f"ShapeDifference({self.kind}, {self.base!r} -> {self.target!r}, size={self.size})"
+
+
+def base_inner_product(basis: Basis, kind: str):
+    """``H^M``: the matrix of the inner product of ``kind`` in ``basis`` (the extrinsic kinds: LB bases only)."""
+    _check_kind(kind)
+    return ext.inner_product(basis, kind) if kind in ext.EXTRINSIC_KINDS else basis.inner_product(kind)
 
 
 def gram(fmap: FunctionalMap, kind: str):

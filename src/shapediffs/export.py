@@ -22,9 +22,10 @@ __all__ = ["colors_of", "load_differences", "save_colored_ply", "save_difference
 def save_differences(path, ds) -> Path:
     """Write a :class:`~shapediffs.difference_sets.DifferenceSet` to ``path`` (``.npz``).
 
-    Keys: ``area/<name>`` and ``conformal/<name>`` (``(k, k)`` each, in the
-    base's basis), ``names`` (collection order), ``base``, ``eigenvalues``
-    (the base's LB eigenvalues; empty for a hat basis).
+    Keys: ``area/<name>``, ``conformal/<name>`` and, when the set has them,
+    ``extrinsic/<name>`` (``(k, k)`` each, in the base's basis), ``names``
+    (collection order), ``base``, ``eigenvalues`` (the base's LB eigenvalues;
+    empty for a hat basis).
     """
     from .differences import stack
 
@@ -33,8 +34,9 @@ def save_differences(path, ds) -> Path:
         "base": np.array(ds.base),
         "eigenvalues": np.asarray(getattr(ds.basis, "eigenvalues", np.empty(0)), dtype=np.float64),
     }
-    for kind in ("area", "conformal"):
-        for name, D in zip(ds.names, stack(ds.area if kind == "area" else ds.conformal), strict=False):
+    sets = {"area": ds.area, "conformal": ds.conformal, "extrinsic": ds.extrinsic}
+    for kind, diffs in sets.items():
+        for name, D in zip(ds.names, stack(diffs) if diffs is not None else (), strict=False):
             arrays[f"{kind}/{name}"] = D
     path = Path(os.fspath(path))
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
@@ -45,13 +47,15 @@ def save_differences(path, ds) -> Path:
 def load_differences(path) -> dict:
     """Read a file of :func:`save_differences`.
 
-    Returns ``{"names", "base", "eigenvalues", "area": {name: D}, "conformal": ...}``.
+    Returns ``{"names", "base", "eigenvalues", "area": {name: D}, "conformal": ...}`` and ``"extrinsic"``
+    when the file has them.
     """
     with np.load(os.fspath(path), allow_pickle=False) as z:
         names = [str(n) for n in z["names"]]
         out = {"names": names, "base": str(z["base"]), "eigenvalues": z["eigenvalues"]}
-        for kind in ("area", "conformal"):
-            out[kind] = {n: z[f"{kind}/{n}"] for n in names}
+        for kind in ("area", "conformal", "extrinsic"):
+            if names and f"{kind}/{names[0]}" in z.files:
+                out[kind] = {n: z[f"{kind}/{n}"] for n in names}
     return out
 
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from .. import _checks as ck
 from ..bases import LBBasis
-from ..differences import stack
+from ..differences import base_inner_product, stack
 
 __all__ = [
     "DOMINANCE_MEAN_FACTOR",
@@ -239,7 +239,9 @@ def local_distortion(difference, *, t: float | None = None, block: int = 8192) -
     of the difference's kind: for the area difference ``V`` the factor by
     which area near ``p`` grows in the member (``1``: preserved; a uniformly
     scaled copy gives ``s^2`` everywhere), for the conformal ``R`` the factor
-    of the Dirichlet energy of functions near ``p`` (``1``: angles kept).
+    of the Dirichlet energy of functions near ``p`` (``1``: angles kept), for
+    the extrinsic ``E`` that of the coordinate inner product (area and
+    placement of the region together, :mod:`shapediffs.extrinsic`).
 
     Parameters
     ----------
@@ -256,7 +258,7 @@ def local_distortion(difference, *, t: float | None = None, block: int = 8192) -
     if not isinstance(basis, LBBasis):
         raise TypeError("local_distortion needs a Laplace-Beltrami basis on the base shape (lb or lb-hat options)")
     D = np.asarray(difference.dense, dtype=np.float64)
-    H = np.asarray(basis.inner_product(difference.kind), dtype=np.float64)
+    H = np.asarray(base_inner_product(basis, difference.kind), dtype=np.float64)
     t = default_heat_time(basis) if t is None else float(t)
     decay = np.exp(-t * basis.eigenvalues)
     out = np.empty(basis.n_vertices)

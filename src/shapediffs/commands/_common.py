@@ -65,9 +65,9 @@ def echo_json(obj) -> None:
 
 
 def kind_option(help: str = "Which shape differences to analyse."):
-    """The ``--kind area|conformal`` choice (parameter ``kind``), default ``area``."""
+    """The ``--kind area|conformal|extrinsic`` choice (parameter ``kind``), default ``area``."""
     return click.option(
-        "--kind", type=click.Choice(["area", "conformal"]), default="area", show_default=True, help=help
+        "--kind", type=click.Choice(["area", "conformal", "extrinsic"]), default="area", show_default=True, help=help
     )
 
 

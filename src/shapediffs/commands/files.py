@@ -98,10 +98,10 @@ def _safe(name: str) -> str:
 )
 @click.option(
     "--kind",
-    type=click.Choice(["area", "conformal", "both"]),
+    type=click.Choice(["area", "conformal", "extrinsic", "both"]),
     default="both",
     show_default=True,
-    help="Which differences the per-vertex functions use.",
+    help="Which differences the per-vertex functions use (both: area and conformal).",
 )
 @click.option("--no-variability", is_flag=True, help="Skip the variability PLY files.")
 @click.option(
@@ -129,7 +129,8 @@ def export(store, out, kind, no_variability, rois, members, t, source, as_json):
     """Write STORE's differences and per-vertex functions for other tools.
 
     \b
-    OUT/differences.npz          area/NAME and conformal/NAME (k x k, base basis), names, base, eigenvalues
+    OUT/differences.npz          area/NAME, conformal/NAME, extrinsic/NAME (k x k, base basis), names, base,
+                                 eigenvalues
     OUT/variability_KIND.ply     the base coloured by the variance function (Section 7.1)
     OUT/region_N.ply             the base with the N-th --roi (red) on grey
     OUT/distortion_KIND_NAME.ply the base coloured by how member NAME distorts it locally
@@ -184,7 +185,10 @@ def export(store, out, kind, no_variability, rois, members, t, source, as_json):
             ply(f"region_{i}.ply", mask.astype(np.float64), f"region {spec}", cmap="Reds", vmin=-0.25, vmax=1.0)
         for n in members:
             for kd in kinds:
-                D = (ds.area if kd == "area" else ds.conformal)[ds.index(n)]
+                D = {"area": ds.area, "conformal": ds.conformal, "extrinsic": ds.extrinsic}[kd]
+                if D is None:
+                    ds.arrays(kd)  # the one-line error: no extrinsic differences in this collection
+                D = D[ds.index(n)]
                 d = local_distortion(D, t=t)
                 m = float(np.max(np.abs(np.log(d)))) or 1.0
                 name = f"distortion_{kd}_{_safe(n)}.ply"

@@ -1,0 +1,358 @@
+#!/usr/bin/env python
+"""How well a shape is rebuilt from its differences, and how fast (docs/synthesis.md).
+
+    python benchmarks/bench_synthesis.py [--out benchmarks/results/synthesis.json] [--quick] [--figures DIR]
+    python benchmarks/bench_synthesis.py --table benchmarks/results/synthesis.json   # the tables of docs/synthesis.md
+
+Cases (each on ``../shared/data``; a missing folder is skipped and named):
+
+* ``full_basis``: small bent and waved strips (``k = n``, every eigenpair of a dense
+  solve): the largest vertex error after rigid alignment, relative to the bounding-box diagonal;
+* ``reduced``: horse poses (8431 vertices, one tessellation), FAUST (one person's
+  ten poses, ~5K vertices each, own tessellations, maps from ``.vts``), SCAPE (ten poses, own
+  tessellations, ``.vts``) at ``k = 64, 100, 200`` (option ``lb-hat``): the mean vertex error
+  after rigid alignment (percent of the diagonal) of
+
+  - ``ours``: :func:`shapediffs.reconstruct` from ``V`` and ``E`` (intrinsic + extrinsic),
+  - ``floor``: the true coordinates (carried to the base's vertices by the map) projected onto
+    the base's basis, the best any shape in that basis does (``ratio = ours / floor``),
+  - ``intrinsic``: what ``V`` and ``R`` alone give: the base (on near-isometric poses they are
+    about the identity, so they cannot place the member);
+
+* ``transfer``: deformation transfer by analogy on FAUST: person ``s``'s pose ``q`` carried
+  onto person ``t`` from pose ``p`` (``X = t_p : s_p = ... : s_q``, ``D_X = D_{t_p} D_{s_p}^-1 D_{s_q}``),
+  against ``t``'s own scan in pose ``q`` (through ``.vts``), beside ``t_p`` itself (no transfer)
+  and the direct reconstruction of ``t_q``;
+* ``timing``: one synthesis of each form on the horse at ``k = 64`` after the differences are in
+  memory (a :class:`~shapediffs.Synthesizer` built once), medians of 5.
+
+Every error is after the best rigid alignment (rotation and translation, no scaling) of the
+result onto the truth.  The machine is shared (2 cores, other jobs): run with
+``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+DATA = ROOT.parent / "shared" / "data"
+CACHE = ROOT / "build" / "bench_synthesis" / "eigcache"
+
+
+def rigid(X, Y):
+    """``X`` moved by the rotation and translation that bring it closest to ``Y`` (Kabsch)."""
+    mx, my = X.mean(0), Y.mean(0)
+    U, _, Wt = np.linalg.svd((X - mx).T @ (Y - my))
+    D = np.eye(3)
+    D[2, 2] = np.sign(np.linalg.det(U @ Wt))
+    return (X - mx) @ (U @ D @ Wt) + my
+
+
+def errors(X, Y):
+    """(mean, max) vertex distance after rigid alignment, relative to Y's bounding-box diagonal."""
+    diag = np.linalg.norm(Y.max(0) - Y.min(0))
+    d = np.linalg.norm(rigid(X, Y) - Y, axis=1) / diag
+    return float(d.mean()), float(d.max())
+
+
+# -- collections -----------------------------------------------------------------------------
+
+
+def horse(quick):
+    from shapediffs import load_mesh
+
+    folder = DATA / "horse_poses"
+    names = [str(i) for i in range(1, 4 if quick else 11)]
+    meshes = [load_mesh(folder / f"{n}.obj") for n in names]
+    return "horse poses", meshes, [None] * len(meshes)
+
+
+def vts_collection(title, folder, names, quick):
+    from shapediffs import load_mesh
+    from shapediffs.correspondence import read_vts
+
+    names = names[:3] if quick else names
+    meshes = [load_mesh(folder / f"{n}.off") for n in names]
+    vts = [read_vts(folder / "corres" / f"{n}.vts", m.n_vertices) for n, m in zip(names, meshes, strict=True)]
+    return title, meshes, vts
+
+
+def faust(quick):
+    return vts_collection("FAUST", DATA / "FAUST_r5k_BCICP", [f"tr_reg_{i:03d}" for i in range(10)], quick)
+
+
+def scape(quick):
+    return vts_collection("SCAPE", DATA / "SCAPE_a_test_DUOFM", [f"mesh{i:03d}" for i in range(52, 62)], quick)
+
+
+def member_maps(meshes, vts):
+    """Per member: ``T: N -> base`` (None: identical) and the truth on the base's vertices (``(n_M, 3)``)."""
+    from shapediffs.correspondence import template_correspondence, template_to_base
+
+    base = meshes[0]
+    out = []
+    for m, v in zip(meshes, vts, strict=True):
+        if v is None:
+            out.append((None, m.vertices))
+            continue
+        T = template_to_base(m.vertices, v, vts[0])
+        T_MN = template_correspondence(v, vts[0], base.vertices)  # base -> member
+        out.append((T, m.vertices[T_MN]))
+    return out
+
+
+def differences(B, mesh, T):
+    from shapediffs import FunctionalMap, hat_basis, shape_difference
+
+    F = FunctionalMap.from_correspondence(T, B, hat_basis(mesh))
+    return shape_difference(F, "area"), shape_difference(F, "extrinsic")
+
+
+# -- cases -------------------------------------------------------------------------------------
+
+
+def full_basis():
+    import scipy.linalg as sla
+
+    from shapediffs import FunctionalMap, LBBasis, hat_basis, reconstruct, shape_difference
+    from shapediffs.operators import laplacian_operators
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_extrinsic import strip, wavy  # the meshes of the full-basis test
+
+    rows = []
+    for nx, ny in ((12, 5), (20, 8)):
+        M = strip(nx, ny, bend=0.3)
+        ops = laplacian_operators(M, laplacian="cotan")
+        lam, phi = sla.eigh(ops.stiffness.toarray(), ops.mass.toarray())
+        phi[:, 0] = 1.0 / np.sqrt(ops.mass_diagonal.sum())
+        B = LBBasis(M, ops, lam, phi)
+        for what, N in (("bent", strip(nx, ny, bend=0.6)), ("wavy", wavy(strip(nx, ny, bend=0.9)))):
+            F = FunctionalMap.from_p2p(np.arange(M.n_vertices), B, hat_basis(N, laplacian="cotan"))
+            rec = reconstruct(B, shape_difference(F, "area"), shape_difference(F, "extrinsic"))
+            worst = errors(rec.mesh.vertices, N.vertices)[1]
+            rows.append({"mesh": f"strip {nx}x{ny}", "n": M.n_vertices, "member": what, "max_error": worst})
+            print(f"full basis {nx}x{ny} {what}: max error {worst:.2e} of the diagonal", flush=True)
+    return rows
+
+
+def reduced(collection, ks, quick):
+    from shapediffs import lb_basis, reconstruct
+    from shapediffs.analysis.reconstruction import BaseGeometry
+
+    title, meshes, vts = collection
+    maps = member_maps(meshes, vts)
+    rows = []
+    for k in ks:
+        B = lb_basis(meshes[0], k, cache_dir=CACHE)
+        g = BaseGeometry(B)
+        ours, floor, intrinsic, t_diff, t_rec = [], [], [], [], []
+        for m, (T, truth) in list(zip(meshes, maps, strict=True))[1:]:
+            t0 = time.perf_counter()
+            V, E = differences(B, m, T)
+            t1 = time.perf_counter()
+            rec = reconstruct(B, V, E, geometry=g)
+            t_rec.append(time.perf_counter() - t1)
+            t_diff.append(t1 - t0)
+            ours.append(errors(rec.mesh.vertices, truth)[0])
+            floor.append(errors(B.reconstruct(B.project(truth)), truth)[0])
+            intrinsic.append(errors(meshes[0].vertices, truth)[0])
+        row = {
+            "collection": title,
+            "k": k,
+            "members": len(ours),
+            "n_base": meshes[0].n_vertices,
+            "ours_percent": 100 * statistics.mean(ours),
+            "floor_percent": 100 * statistics.mean(floor),
+            "ratio": statistics.mean(ours) / statistics.mean(floor),
+            "worst_ratio": max(o / f for o, f in zip(ours, floor, strict=True)),
+            "intrinsic_percent": 100 * statistics.mean(intrinsic),
+            "seconds_differences": statistics.median(t_diff),
+            "seconds_reconstruct": statistics.median(t_rec),
+        }
+        rows.append(row)
+        print(
+            f"{title} k={k}: ours {row['ours_percent']:.3f}% floor {row['floor_percent']:.3f}% "
+            f"ratio {row['ratio']:.2f} (worst {row['worst_ratio']:.2f}) intrinsic-only {row['intrinsic_percent']:.2f}%",
+            flush=True,
+        )
+    return rows
+
+
+def transfer(ks, quick):
+    """FAUST: person s pose q onto person t (from pose p), against t's scan in pose q."""
+    from shapediffs import lb_basis, reconstruct
+    from shapediffs.analysis.reconstruction import BaseGeometry
+
+    persons = (0, 1) if quick else (0, 1, 2, 3)
+    poses = (0, 1) if quick else (0, 1, 2, 3, 4, 5, 6, 7, 8, 9)
+    names = [f"tr_reg_{10 * s + q:03d}" for s in persons for q in poses]
+    title, meshes, vts = vts_collection("FAUST", DATA / "FAUST_r5k_BCICP", names, False)
+    maps = member_maps(meshes, vts)
+    index = {n: i for i, n in enumerate(names)}
+    rows = []
+    for k in ks:
+        B = lb_basis(meshes[0], k, cache_dir=CACHE)
+        g = BaseGeometry(B)
+        VE = [differences(B, m, T) for m, (T, _) in zip(meshes, maps, strict=True)]
+        V = [v.dense for v, _ in VE]
+        E = [e.dense for _, e in VE]
+        got, none, direct = [], [], []
+        p = poses[0]
+        for s in persons:
+            for t in persons:
+                if s == t:
+                    continue
+                for q in poses[1:]:
+                    sp, sq = index[f"tr_reg_{10 * s + p:03d}"], index[f"tr_reg_{10 * s + q:03d}"]
+                    tp, tq = index[f"tr_reg_{10 * t + p:03d}"], index[f"tr_reg_{10 * t + q:03d}"]
+                    VX = V[tp] @ np.linalg.solve(V[sp], V[sq])
+                    EX = E[tp] @ np.linalg.solve(E[sp], E[sq])
+                    truth = maps[tq][1]
+                    got.append(errors(reconstruct(B, VX, EX, geometry=g).mesh.vertices, truth)[0])
+                    none.append(errors(maps[tp][1], truth)[0])
+                    direct.append(errors(reconstruct(B, V[tq], E[tq], geometry=g).mesh.vertices, truth)[0])
+        row = {
+            "k": k,
+            "analogies": len(got),
+            "transfer_percent": 100 * statistics.mean(got),
+            "no_transfer_percent": 100 * statistics.mean(none),
+            "direct_percent": 100 * statistics.mean(direct),
+        }
+        rows.append(row)
+        print(
+            f"FAUST transfer k={k}: {row['transfer_percent']:.2f}% (t_p itself {row['no_transfer_percent']:.2f}%, "
+            f"t_q rebuilt {row['direct_percent']:.2f}%) over {len(got)} analogies",
+            flush=True,
+        )
+    return rows
+
+
+def timing(quick, figures=None):
+    from shapediffs import Synthesizer, compute_differences
+
+    _, meshes, _ = horse(quick)
+    k = 16 if quick else 64
+    ds = compute_differences(meshes, option="lb-hat", k=k, cache_dir=CACHE)
+    t0 = time.perf_counter()
+    syn = Synthesizer(ds)
+    setup = time.perf_counter() - t0
+    a, b = ds.names[1], ds.names[2]
+    forms = {
+        "pca": lambda: syn.pca([0.05, -0.02]),
+        "magnify": lambda: syn.magnify(a, 2.0),
+        "interpolate": lambda: syn.interpolate(a, b, 0.5),
+        "interpolate_linear": lambda: syn.interpolate(a, b, 0.5, mode="linear"),
+        "analogy": lambda: syn.analogy(ds.names[0], a, b),
+        "mean": syn.mean,
+    }
+    out = {"n_vertices": meshes[0].n_vertices, "k": k, "setup_seconds": setup}
+    for name, fn in forms.items():
+        fn()
+        times = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - t0)
+        out[f"{name}_seconds"] = statistics.median(times)
+    print("timing: " + ", ".join(f"{k_}={v:.3g}" for k_, v in out.items()), flush=True)
+    if figures:
+        pictures(syn, ds, meshes, Path(figures))
+    return out
+
+
+def pictures(syn, ds, meshes, folder):
+    from shapediffs.plots import render_row
+
+    folder.mkdir(parents=True, exist_ok=True)
+    ia, ib = min(3, len(meshes) - 1), min(6, len(meshes) - 1)
+    a, b = ds.names[ia], ds.names[ib]
+    rec = syn.magnify(a, 1.0).mesh
+    row = [meshes[0], meshes[ia], rec, syn.magnify(a, 2.0).mesh]
+    titles = ["base 1", f"member {a}", f"{a} rebuilt (k={syn.basis.size})", f"{a} magnified x2"]
+    kw = dict(view=(15.0, -60.0), up="y")
+    render_row(row, folder / "synthesis_horse_magnify.png", titles=titles, **kw)
+    row = [syn.interpolate(a, b, t).mesh for t in (0.0, 0.25, 0.5, 0.75, 1.0)]
+    render_row(
+        row, folder / "synthesis_horse_interpolate.png", titles=[f"t = {t}" for t in (0, 0.25, 0.5, 0.75, 1)], **kw
+    )
+    row = [
+        syn.pca([c, 0.0]).mesh for c in np.linspace(-2, 2, 5) * np.sqrt(syn._pcas["extrinsic"].explained_variance_[0])
+    ]
+    render_row(row, folder / "synthesis_horse_pca.png", titles=[f"PC1 = {c:+g} sd" for c in (-2, -1, 0, 1, 2)], **kw)
+    print(f"pictures in {folder}", flush=True)
+
+
+def tables(res) -> str:
+    """The Markdown tables of docs/synthesis.md from a results file."""
+    lines = [
+        "| collection | base vertices | members | k | ours (V + E) | floor (projection) | ratio (worst) "
+        "| intrinsic only (the base) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in res["reduced"]:
+        lines.append(
+            f"| {r['collection']} | {r['n_base']} | {r['members']} | {r['k']} | {r['ours_percent']:.2f} % "
+            f"| {r['floor_percent']:.2f} % | {r['ratio']:.2f} ({r['worst_ratio']:.2f}) "
+            f"| {r['intrinsic_percent']:.1f} % |"
+        )
+    lines += ["", "| k | analogies | transferred X vs t_q | t_p itself vs t_q | t_q rebuilt |", "|---|---|---|---|---|"]
+    for r in res["transfer"]:
+        lines.append(
+            f"| {r['k']} | {r['analogies']} | {r['transfer_percent']:.2f} % | {r['no_transfer_percent']:.2f} % "
+            f"| {r['direct_percent']:.2f} % |"
+        )
+    t = res["timing"]
+    forms = [k[: -len("_seconds")] for k in t if k.endswith("_seconds") and k != "setup_seconds"]
+    lines += ["", "| " + " | ".join(["setup"] + forms) + " |", "|" + "---|" * (len(forms) + 1)]
+    lines.append("| " + " | ".join(f"{1000 * t[f + '_seconds']:.1f} ms" for f in ["setup"] + forms) + " |")
+    worst = max(r["max_error"] for r in res["full_basis"])
+    lines += [
+        "",
+        f"Full basis (k = n, {len(res['full_basis'])} cases): largest vertex error {worst:.1e} of the diagonal.",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    import warnings
+
+    from shapediffs import MeshWarning
+
+    warnings.simplefilter("ignore", MeshWarning)  # SCAPE's few non-manifold edges, said once in docs/synthesis.md
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "synthesis.json"))
+    ap.add_argument("--quick", action="store_true", help="tiny sizes (smoke test)")
+    ap.add_argument("--figures", default=None, help="folder for the pictures of docs/synthesis.md")
+    ap.add_argument("--table", default=None, help="print the tables of a results file and stop")
+    args = ap.parse_args(argv)
+    if args.table:
+        print(tables(json.loads(Path(args.table).read_text())))
+        return
+    CACHE.mkdir(parents=True, exist_ok=True)
+    ks = (16,) if args.quick else (64, 100, 200)
+    res = {"quick": args.quick, "machine": "shared 2-core machine (other jobs running)", "full_basis": full_basis()}
+    res["reduced"] = []
+    for make in (horse, faust, scape):
+        try:
+            res["reduced"] += reduced(make(args.quick), ks, args.quick)
+        except FileNotFoundError as exc:
+            print(f"skipped: {exc}", flush=True)
+    res["transfer"] = transfer((16,) if args.quick else (64, 200), args.quick)
+    res["timing"] = timing(args.quick, args.figures)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(res, indent=1) + "\n")
+    print(tables(res))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
