@@ -17,7 +17,7 @@ from ..opening import open_collection
 from ..plots import render_grid, render_row
 from ._common import busy, cli_errors, echo_json, json_option, parse_view, source_options, view_options
 
-__all__ = ["analogy"]
+__all__ = ["analogy", "register"]
 
 
 def _index(names, name, option):
@@ -278,3 +278,8 @@ def _base_map(m1, m2, cross: _CrossMap):
 
     v1, v2 = read_vts(cross.template[0], m1.n_vertices), read_vts(cross.template[1], m2.n_vertices)
     return template_correspondence(v1, v2, m2.vertices), "template"
+
+
+def register(main):
+    """Add ``analogy`` to the ``shapediffs`` group."""
+    main.add_command(analogy, "analogy")
