@@ -62,6 +62,66 @@ def test_geodesic_ball_is_a_spherical_cap(spheres):
     assert not (masks[0] & masks[1]).any()  # the two bump ROIs are disjoint
 
 
+def test_heat_solver_is_built_once_per_mesh(spheres, monkeypatch):
+    """The heat-method solver is made once per mesh content and reused (a geodesic ball per click
+    in the explorer), also from threads; the distances equal a fresh solver's."""
+    import threading
+
+    import potpourri3d as pp3d
+
+    from shapediffs.analysis import roi
+
+    c, _, _, centers = spheres
+    base = c.meshes[0]
+    fresh = pp3d.MeshHeatMethodDistanceSolver(base.vertices, base.faces).compute_distance(centers[1])
+    made = []
+    real = pp3d.MeshHeatMethodDistanceSolver
+    monkeypatch.setattr(pp3d, "MeshHeatMethodDistanceSolver", lambda V, F: made.append(1) or real(V, F))
+    roi._HEAT_SOLVERS.clear()
+    out = {}
+
+    def ball(i):
+        out[i] = geodesic_distance(base.copy(name=f"copy{i}"), centers[1])  # same content, other name
+
+    threads = [threading.Thread(target=ball, args=(i,)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    ball(4)
+    assert 1 <= len(made) <= 4 and len(roi._HEAT_SOLVERS) == 1  # concurrent first misses may each build one
+    made.clear()
+    geodesic_ball(base, centers[0], RADIUS)
+    assert made == []  # reused
+    for d in out.values():
+        np.testing.assert_array_equal(d, fresh)
+
+
+def test_locked_lru_keeps_the_recent_values():
+    import threading
+
+    from shapediffs._cache import LockedLRU
+
+    cache = LockedLRU(2)
+    assert cache.get("a", lambda: 1) == 1 and cache.get("b", lambda: 2) == 2
+    assert cache.get("a", lambda: 99) == 1  # a is now the most recent
+    cache.get("c", lambda: 3)  # evicts b, the least recently used
+    assert cache.get("a", lambda: 10) == 1 and cache.get("b", lambda: 20) == 20  # b made again
+    assert len(cache) == 2
+    big = LockedLRU(50)
+
+    def hammer(i):
+        for j in range(i, i + 500):
+            assert big.get(j % 60, lambda j=j: j % 60) == j % 60
+
+    threads = [threading.Thread(target=hammer, args=(i,)) for i in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(big) == 50
+
+
 def test_roi_function_is_smoothed_indicator(spheres):
     _, d, masks, centers = spheres
     B = d.basis

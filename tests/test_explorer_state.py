@@ -255,7 +255,7 @@ def test_member_colours_and_ply_export(ex, sph, tmp_path):
     colors = m.visual.vertex_colors
     assert colors[sph["bump1"], 1] < colors[sph["bump2"], 1] - 100  # dark red on the region, white off it
     raw = colored_ply(ex.base_mesh, ex.variability("area"))
-    assert raw.startswith(b"ply\n") and b"property float quality" in raw
+    assert raw.startswith(b"ply\n") and b"property double quality" in raw
     with pytest.raises(RequestError):
         app.ply({"what": "nothing"})
 

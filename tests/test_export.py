@@ -96,3 +96,30 @@ def test_pca_components_choose_the_axes(store, tmp_path):
         np.testing.assert_allclose([float(a), float(b)], np.array(js["coords"][name])[[0, 2]], rtol=1e-3, atol=1e-6)
     res = CliRunner().invoke(main, ["pca", str(store), "--components", "1,1"])
     assert res.exit_code == 2 and "--components" in res.output
+
+
+@pytest.mark.parametrize("field", ["varying", "constant"])
+def test_one_colour_map_for_export_and_explorer(tmp_path, field):
+    """The explorer's PLY and `shapediffs export`'s PLY of one field are the same file contents:
+    the same colours (a constant field: the map's middle colour in both) and the values as quality."""
+    import matplotlib
+
+    from shapediffs.explorer.display import colored_ply
+    from shapediffs.export import save_colored_ply
+
+    M = sphere_bumps(2, subdivisions=2).meshes[0]
+    v = M.vertices[:, 2].copy() if field == "varying" else np.full(M.n_vertices, 0.3)
+    save_colored_ply(tmp_path / "export.ply", M, v, cmap="RdBu_r")
+    (tmp_path / "explorer.ply").write_bytes(colored_ply(M, v, name="RdBu_r"))
+    plies = [trimesh.load(tmp_path / f"{w}.ply", process=False) for w in ("export", "explorer")]
+    for ply in plies:
+        np.testing.assert_array_equal(ply.vertices, M.vertices)  # doubles, the mesh's order
+        np.testing.assert_array_equal(ply.faces, M.faces)
+        np.testing.assert_array_equal(ply.metadata["_ply_raw"]["vertex"]["data"]["quality"], v)
+    colours = [ply.visual.vertex_colors for ply in plies]
+    np.testing.assert_array_equal(colours[0], colours[1])
+    if field == "constant":
+        middle = np.round(255 * np.asarray(matplotlib.colormaps["RdBu_r"](0.5))).astype(np.uint8)
+        assert (colours[0] == middle).all()
+    else:
+        assert len(np.unique(colours[0], axis=0)) > 10

@@ -16,7 +16,7 @@ import numpy as np
 
 from ._atomic import atomic_path
 
-__all__ = ["colors_of", "load_differences", "save_colored_ply", "save_differences"]
+__all__ = ["colored_ply_bytes", "colors_of", "load_differences", "save_colored_ply", "save_differences"]
 
 
 def save_differences(path, ds) -> Path:
@@ -56,7 +56,11 @@ def load_differences(path) -> dict:
 
 
 def colors_of(values, *, cmap: str = "coolwarm", vmin=None, vmax=None) -> np.ndarray:
-    """``(n, 4)`` uint8 RGBA colours of ``values`` through a matplotlib colour map over ``[vmin, vmax]``."""
+    """``(n, 4)`` uint8 RGBA colours of ``values`` through a matplotlib colour map over ``[vmin, vmax]``.
+
+    The range defaults to the values' min..max; a constant field (an empty range) takes the
+    map's middle colour.  The one colour map of every coloured PLY (``shapediffs export``, the explorer).
+    """
     import matplotlib
 
     v = np.asarray(values, dtype=np.float64)
@@ -67,27 +71,26 @@ def colors_of(values, *, cmap: str = "coolwarm", vmin=None, vmax=None) -> np.nda
     return np.round(255 * rgba).astype(np.uint8)
 
 
-def save_colored_ply(path, mesh, values, *, cmap: str = "coolwarm", vmin=None, vmax=None, color_values=None) -> Path:
-    """Write ``mesh`` as a binary PLY with ``values`` (one per vertex) as colours and as ``quality``.
+def colored_ply_bytes(mesh, values, *, cmap: str = "coolwarm", vmin=None, vmax=None, color_values=None) -> bytes:
+    """``mesh`` as a binary PLY with ``values`` (one per vertex) as colours and as ``quality``.
 
     ``color_values`` (default ``values``) are what the colours show over
-    ``[vmin, vmax]`` (e.g. a logarithm of ratios). Vertex order is the mesh's
-    (the base's), so the file lines up with everything else computed on the base.
+    ``[vmin, vmax]`` (:func:`colors_of`; e.g. a logarithm of ratios). Vertex order is the
+    mesh's (the base's), so the file lines up with everything else computed on the base.
     """
-    import trimesh
+    from .mesh.io import ply_bytes
 
     v = np.asarray(values, dtype=np.float64)
     if v.shape != (mesh.n_vertices,):
         raise ValueError(f"values: need one per vertex of {mesh.name!r} ({mesh.n_vertices}), got shape {v.shape}")
-    tm = trimesh.Trimesh(
-        np.asarray(mesh.vertices),
-        np.asarray(mesh.faces),
-        process=False,
-        vertex_colors=colors_of(v if color_values is None else color_values, cmap=cmap, vmin=vmin, vmax=vmax),
-    )
-    tm.vertex_attributes["quality"] = v
+    colors = colors_of(v if color_values is None else color_values, cmap=cmap, vmin=vmin, vmax=vmax)
+    return ply_bytes(mesh, colors=colors, quality=v)
+
+
+def save_colored_ply(path, mesh, values, *, cmap: str = "coolwarm", vmin=None, vmax=None, color_values=None) -> Path:
+    """Write :func:`colored_ply_bytes` of the arguments to ``path`` (atomically)."""
+    data = colored_ply_bytes(mesh, values, cmap=cmap, vmin=vmin, vmax=vmax, color_values=color_values)
     path = Path(os.fspath(path))
-    data = tm.export(file_type="ply", include_attributes=True)
     with atomic_path(path) as tmp:
         Path(tmp).write_bytes(data)
     return path

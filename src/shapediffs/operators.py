@@ -18,12 +18,12 @@ which one it used and why, as an :class:`Operators` record.
 
 from __future__ import annotations
 
-from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
 
+from ._cache import LockedLRU
 from ._deprecation import renamed_argument, renamed_function
 from .mesh import Mesh, row_norms
 
@@ -78,8 +78,7 @@ def _corner_geometry(vertices, faces):
 #: :func:`shapediffs.mesh.faces_key`: the meshes of a collection usually share one,
 #: and scattering the weights into a known pattern (a bincount) is ~3x cheaper
 #: than assembling COO -> CSR with sorting and duplicate summation.
-_PATTERNS: OrderedDict[tuple, tuple] = OrderedDict()
-_PATTERNS_SIZE = 4
+_PATTERNS = LockedLRU(4)
 
 
 def _stiffness_pattern(f: np.ndarray, n: int, key: tuple):
@@ -89,10 +88,10 @@ def _stiffness_pattern(f: np.ndarray, n: int, key: tuple):
     :func:`cotmatrix` (off-diagonal ``(i, j)``, ``(j, i)`` per corner, then the
     diagonal of every used vertex).
     """
-    pat = _PATTERNS.get(key)
-    if pat is not None:
-        _PATTERNS.move_to_end(key)
-        return pat
+    return _PATTERNS.get(key, lambda: _pattern_of(f, n))
+
+
+def _pattern_of(f: np.ndarray, n: int):
     ii = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
     jj = np.concatenate([f[:, 2], f[:, 0], f[:, 1]])
     used = np.flatnonzero(np.bincount(f.ravel(), minlength=n))
@@ -105,9 +104,6 @@ def _stiffness_pattern(f: np.ndarray, n: int, key: tuple):
     pat = (indptr, (uniq % n).astype(idx), slot.ravel(), used)
     for a in pat:
         a.flags.writeable = False
-    _PATTERNS[key] = pat
-    while len(_PATTERNS) > _PATTERNS_SIZE:
-        _PATTERNS.popitem(last=False)
     return pat
 
 

@@ -28,14 +28,18 @@ root of the vertex areas), so distances do not depend on the tessellation.
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .._cache import LockedLRU
 from ..bases import Basis, LBBasis
 
 __all__ = [
     "geodesic_distance",
+    "heat_solver",
     "geodesic_ball",
     "roi_on_base",
     "default_roi_time",
@@ -58,19 +62,34 @@ def geodesic_distance(mesh, sources) -> np.ndarray:
     -------
     (n_vertices,) array of distances (in the mesh's units).
     """
-    import potpourri3d as pp3d
-
-    solver = pp3d.MeshHeatMethodDistanceSolver(np.asarray(mesh.vertices), np.asarray(mesh.faces))
+    solver, lock = heat_solver(mesh)
     src = np.atleast_1d(np.asarray(sources, dtype=np.int64))
     if src.size == 0:
         raise ValueError("geodesic_distance needs at least one source vertex")
     if src.min() < 0 or src.max() >= mesh.n_vertices:
         raise ValueError(f"source vertex out of range 0..{mesh.n_vertices - 1}: {src.tolist()}")
-    if src.size == 1:
-        d = solver.compute_distance(int(src[0]))
-    else:
-        d = solver.compute_distance_multisource(src.tolist())
+    with lock:  # one solve at a time per solver (the explorer's server threads share it)
+        if src.size == 1:
+            d = solver.compute_distance(int(src[0]))
+        else:
+            d = solver.compute_distance_multisource(src.tolist())
     return np.asarray(d, dtype=np.float64)
+
+
+#: Heat-method solvers of the last few meshes, by content: building one factors the mesh's
+#: operators (the cost of a geodesic ball), each distance after that is two solves.
+_HEAT_SOLVERS = LockedLRU(4)
+
+
+def heat_solver(mesh):
+    """The heat-method distance solver of ``mesh`` (potpourri3d) and its lock, built once per mesh content."""
+
+    def make():
+        import potpourri3d as pp3d
+
+        return pp3d.MeshHeatMethodDistanceSolver(np.asarray(mesh.vertices), np.asarray(mesh.faces)), threading.Lock()
+
+    return _HEAT_SOLVERS.get(mesh.content_hash, make)
 
 
 def geodesic_ball(mesh, center: int, radius: float) -> np.ndarray:

@@ -9,12 +9,11 @@ stroke points drawn on the display copy are sent back as 3D points.
 
 from __future__ import annotations
 
-import io
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["DisplayMesh", "colored_ply", "colormap", "display_mesh"]
+__all__ = ["DisplayMesh", "colored_ply", "display_mesh"]
 
 
 @dataclass(frozen=True)
@@ -67,40 +66,9 @@ def display_mesh(mesh, max_faces: int) -> DisplayMesh:
     return DisplayMesh(Vd, np.asarray(Fd, dtype=np.int64), to_full, V.shape[0])
 
 
-def colormap(values, name="coolwarm", vmin=None, vmax=None) -> np.ndarray:
-    """``(n, 4)`` uint8 RGBA colours of values (matplotlib colour map, range default min..max)."""
-    import matplotlib
-
-    v = np.asarray(values, dtype=np.float64)
-    lo = np.nanmin(v) if vmin is None else vmin
-    hi = np.nanmax(v) if vmax is None else vmax
-    x = (v - lo) / (hi - lo) if hi > lo else np.zeros_like(v)
-    return (matplotlib.colormaps[name](np.clip(x, 0, 1)) * 255).round().astype(np.uint8)
-
-
 def colored_ply(mesh, values, *, name="coolwarm", vmin=None, vmax=None) -> bytes:
-    """A binary PLY of the full mesh with per-vertex colours and the values as a ``quality`` property."""
-    v = np.asarray(values, dtype=np.float64)
-    V = np.asarray(mesh.vertices, dtype=np.float64)
-    F = np.asarray(mesh.faces, dtype=np.int64)
-    if v.shape != (V.shape[0],):
-        raise ValueError(f"expected {V.shape[0]} vertex values, got shape {v.shape}")
-    rgba = colormap(v, name, vmin, vmax)
-    head = (
-        f"ply\nformat binary_little_endian 1.0\ncomment shapediffs explorer export\n"
-        f"element vertex {V.shape[0]}\nproperty float x\nproperty float y\nproperty float z\n"
-        "property uchar red\nproperty uchar green\nproperty uchar blue\nproperty uchar alpha\n"
-        f"property float quality\nelement face {F.shape[0]}\nproperty list uchar int vertex_indices\n"
-        "end_header\n"
-    ).encode()
-    vt = np.dtype([("p", "<f4", 3), ("c", "u1", 4), ("q", "<f4")])
-    va = np.empty(V.shape[0], dtype=vt)
-    va["p"], va["c"], va["q"] = V, rgba, v
-    ft = np.dtype([("n", "u1"), ("i", "<i4", 3)])
-    fa = np.empty(F.shape[0], dtype=ft)
-    fa["n"], fa["i"] = 3, F
-    buf = io.BytesIO()
-    buf.write(head)
-    buf.write(va.tobytes())
-    buf.write(fa.tobytes())
-    return buf.getvalue()
+    """A binary PLY of the full mesh with per-vertex colours (``name``, the colour map of
+    :func:`shapediffs.export.colors_of`) and the values as a ``quality`` property."""
+    from ..export import colored_ply_bytes
+
+    return colored_ply_bytes(mesh, values, cmap=name, vmin=vmin, vmax=vmax)

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import hashlib
 import warnings
-from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from .._cache import LockedLRU
 from .errors import MeshError, MeshWarning, plural
 
 #: A face is degenerate if its area is at most ``ZERO_AREA_RTOL`` times the
@@ -295,10 +295,7 @@ class Topology:
 #: Topologies of the last few face arrays seen, by content: the meshes of a
 #: collection usually share one tessellation, and the topology (a large part of
 #: the cost of loading a mesh) depends on the faces alone.
-_TOPOLOGY_CACHE: OrderedDict[tuple, Topology] = OrderedDict()
-
-
-TOPOLOGY_CACHE_SIZE = 8
+TOPOLOGY_CACHE = LockedLRU(8)
 
 
 def faces_key(f: np.ndarray, n: int) -> tuple:
@@ -316,15 +313,7 @@ def topology(f: np.ndarray, n: int, key: tuple | None = None) -> Topology:
     """:func:`topology_of`, cached by the faces' content (:func:`faces_key`)."""
     f = np.ascontiguousarray(f, dtype=np.int64)
     key = faces_key(f, n) if key is None else key
-    topo = _TOPOLOGY_CACHE.get(key)
-    if topo is None:
-        topo = topology_of(f, n)
-        _TOPOLOGY_CACHE[key] = topo
-        while len(_TOPOLOGY_CACHE) > TOPOLOGY_CACHE_SIZE:
-            _TOPOLOGY_CACHE.popitem(last=False)
-    else:
-        _TOPOLOGY_CACHE.move_to_end(key)
-    return topo
+    return TOPOLOGY_CACHE.get(key, lambda: topology_of(f, n))
 
 
 def topology_of(f: np.ndarray, n: int) -> Topology:

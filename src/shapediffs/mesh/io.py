@@ -345,22 +345,51 @@ def _write_obj(mesh: Mesh, fh) -> None:
     fh.write(_fmt_rows(mesh.faces + 1, "f ", str).encode())
 
 
-def _write_ply(mesh: Mesh, fh) -> None:
+def ply_bytes(mesh: Mesh, *, colors=None, quality=None, comment: str = "written by shapediffs") -> bytes:
+    """The mesh as a binary little-endian PLY, optionally with per-vertex colours and values.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    colors : (n_vertices, 4) uint8 array, optional
+        RGBA per vertex (``red green blue alpha`` properties, as MeshLab and Blender read them).
+    quality : (n_vertices,) float array, optional
+        One value per vertex, written as the double property ``quality``.
+    comment : str
+        The header's comment line.
+
+    Returns
+    -------
+    bytes
+        Vertices as doubles in the mesh's order, faces as ``uchar int`` lists.
+    """
     if mesh.n_vertices >= 2**31:
         raise MeshError(f"{mesh.name}: too many vertices for PLY int32 indices")
+    fields = [("p", "<f8", (3,))]
+    props = "property double x\nproperty double y\nproperty double z\n"
+    if colors is not None:
+        fields.append(("c", "u1", (4,)))
+        props += "property uchar red\nproperty uchar green\nproperty uchar blue\nproperty uchar alpha\n"
+    if quality is not None:
+        fields.append(("q", "<f8"))
+        props += "property double quality\n"
+    va = np.empty(mesh.n_vertices, dtype=fields)
+    va["p"] = mesh.vertices
+    if colors is not None:
+        va["c"] = colors
+    if quality is not None:
+        va["q"] = quality
+    fa = np.empty(mesh.n_faces, dtype=[("n", "u1"), ("i", "<i4", (3,))])
+    fa["n"], fa["i"] = 3, mesh.faces
     header = (
-        "ply\nformat binary_little_endian 1.0\ncomment written by shapediffs\n"
-        f"element vertex {mesh.n_vertices}\n"
-        "property double x\nproperty double y\nproperty double z\n"
-        f"element face {mesh.n_faces}\n"
-        "property list uchar int vertex_indices\nend_header\n"
+        f"ply\nformat binary_little_endian 1.0\ncomment {comment}\nelement vertex {mesh.n_vertices}\n{props}"
+        f"element face {mesh.n_faces}\nproperty list uchar int vertex_indices\nend_header\n"
     )
-    fh.write(header.encode("ascii"))
-    fh.write(np.ascontiguousarray(mesh.vertices, dtype="<f8").tobytes())
-    rec = np.empty(mesh.n_faces, dtype=[("n", "u1"), ("i", "<i4", (3,))])
-    rec["n"] = 3
-    rec["i"] = mesh.faces
-    fh.write(rec.tobytes())
+    return header.encode("ascii") + va.tobytes() + fa.tobytes()
+
+
+def _write_ply(mesh: Mesh, fh) -> None:
+    fh.write(ply_bytes(mesh))
 
 
 def _write_stl(mesh: Mesh, fh) -> None:
