@@ -21,7 +21,6 @@ Correspondence files, given as patterns relative to the folder:
 from __future__ import annotations
 
 import glob
-import json
 import os
 import re
 from pathlib import Path
@@ -167,25 +166,14 @@ def make_manifest(
     return manifest
 
 
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return json.dumps(v)  # a TOML basic string: the same escapes as JSON
-    if isinstance(v, list):
-        return "[\n" + "".join(f"    {_toml_value(x)},\n" for x in v) + "]"
-    raise TypeError(f"cannot write {v!r} to TOML")
-
-
 def write_manifest(path, manifest: dict) -> Path:
     """Write ``manifest`` as TOML (``.toml``) or YAML (``.yaml``, ``.yml``), atomically."""
     path = Path(os.fspath(path))
     suffix = path.suffix.lower()
     if suffix == ".toml":
-        lines = [f"{k} = {_toml_value(v)}" for k, v in manifest.items() if k != "maps"]
-        for e in manifest.get("maps", []):
-            lines += ["", "[[maps]]"] + [f"{k} = {_toml_value(v)}" for k, v in e.items()]
-        text = "\n".join(lines) + "\n"
+        import tomli_w
+
+        text = tomli_w.dumps(manifest, multiline_strings=False)
     elif suffix in (".yaml", ".yml"):
         import yaml
 
