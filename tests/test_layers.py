@@ -24,9 +24,10 @@ ROOT = "shapediffs"
 #: covers it and everything under it (``"mesh"``: ``mesh`` and ``mesh.core``); ``""`` is the
 #: package root, the users' curated surface.
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    # _atomic, _cache, _checks, _deprecation, _version: private helpers of every layer, importing nothing of ours.
+    # _atomic, _cache, _checks, _deprecation, _progress, _version: private helpers of every layer, importing
+    # nothing of ours.
     # datasets: generated collections are meshes only (sphere_bumps imports mesh alone).
-    ("meshes", ("mesh", "_atomic", "_cache", "_checks", "_deprecation", "_version", "datasets")),
+    ("meshes", ("mesh", "_atomic", "_cache", "_checks", "_deprecation", "_progress", "_version", "datasets")),
     ("operators", ("operators",)),
     ("eigensolve", ("eigensolve",)),
     ("bases", ("bases",)),

@@ -9,8 +9,8 @@ memory (:func:`shapediffs.collection.compute_differences`).
 
 from __future__ import annotations
 
+import contextlib
 import os
-import sys
 import warnings
 
 import numpy as np
@@ -198,8 +198,7 @@ class _InMemory:
         """The :class:`~shapediffs.collection.DifferenceSet`; the meshes' warnings come as one summary."""
         if self._diffs is not None:
             return self._diffs
-        from tqdm.auto import tqdm
-
+        from ._progress import bar
         from .collection import compute_differences, mesh_warning_summary
         from .mesh import MeshWarning
         from .parallel.member import faults_by_name, rewarn
@@ -208,9 +207,11 @@ class _InMemory:
         with warnings.catch_warnings(record=True) as caught:  # one summary instead of one warning per mesh
             warnings.simplefilter("always", MeshWarning)
             meshes, corr = [], []
-            for n in tqdm(names, desc="reading", unit="shape", disable=not self.progress, file=sys.stderr, leave=False):
-                meshes.append(src.mesh(n))
-                corr.append(src.correspondence(n))
+            with contextlib.closing(bar(len(names), "reading", enabled=self.progress, leave=False)) as reading:
+                for n in names:
+                    meshes.append(src.mesh(n))
+                    corr.append(src.correspondence(n))
+                    reading.update(1)
         rewarn([w for w in caught if not issubclass(w.category, MeshWarning)])
         faults = faults_by_name(src, caught)
         if faults:

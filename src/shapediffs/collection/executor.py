@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._progress import bar as progress_bar
 from ..differences import difference_from_gram, gram
 from ..mesh import Mesh
 from .members import DifferenceSet, Estimate, base_bases, member_map, member_result
@@ -171,19 +172,16 @@ def _members_serial(bases, items, corr, opts, progress, blas_threads):
 
     B, ML = bases
     area, conf, maps = [], [], {}
-    it = range(len(items))
-    if progress:
-        from tqdm.auto import tqdm
-
-        it = tqdm(it, desc="differences", unit="shape")
-    with threadpool_limits(blas_threads) if blas_threads else contextlib.nullcontext():
-        for i in it:
+    bar = progress_bar(len(items), "differences", enabled=progress)
+    with threadpool_limits(blas_threads) if blas_threads else contextlib.nullcontext(), contextlib.closing(bar):
+        for i in range(len(items)):
             mesh = items[i] if isinstance(items[i], Mesh) else load_mesh(items[i])
             r = member_result(B, mesh, corr[i], opts, match_basis=ML)
             area.append(r.area)
             conf.append(r.conformal)
             if isinstance(corr[i], Estimate):
                 maps[i] = r.correspondence
+            bar.update(1)
     return area, conf, maps
 
 
@@ -208,11 +206,7 @@ def _members_pool(pool, bases, items, names, corr, opts, progress):
             ): names[i]
             for i in range(len(items))
         }
-        bar = None
-        if progress:
-            from tqdm.auto import tqdm
-
-            bar = tqdm(total=len(items), desc="differences", unit="shape")
+        bar = progress_bar(len(items), "differences", enabled=progress)
 
         def done(r):
             cpu[0] += r["seconds"]
@@ -221,12 +215,10 @@ def _members_pool(pool, bases, items, names, corr, opts, progress):
             conf[i] = difference_from_gram(B, "conformal", r["conformal"], target=names[i])
             if r["estimated"] is not None:
                 maps[i] = r["estimated"]
-            if bar is not None:
-                bar.update(1)
+            bar.update(1)
 
         try:
             drain(futs, done, "use fewer workers if memory is short")
         finally:
-            if bar is not None:
-                bar.close()
+            bar.close()
     return area, conf, maps, cpu[0]

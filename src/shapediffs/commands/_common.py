@@ -22,10 +22,12 @@ from ..plots import UP_AXES
 __all__ = [
     "ERRORS",
     "cli_errors",
+    "difference_options",
     "echo_json",
     "fail",
     "json_option",
     "maps_option",
+    "out_option",
     "parse_view",
     "parse_views",
     "source_options",
@@ -124,6 +126,94 @@ def source_options(func=None, *, k: int = 64, choices=BASIS_CHOICES):
     return decorate if func is None else decorate(func)
 
 
+def out_option(help: str, *, folder: bool = False, required: bool = False):
+    """The ``--out`` path (parameter ``out``): a file (``folder``: a folder) the command writes."""
+    return click.option(
+        "--out",
+        "out",
+        required=required,
+        default=None,
+        type=click.Path(file_okay=not folder, dir_okay=folder, path_type=str),
+        help=help,
+    )
+
+
+def difference_options(func):
+    """The fields of :class:`~shapediffs.collection.DifferenceOptions` as options, declared once.
+
+    ``--basis``, ``-k``, ``--k-target``, ``--laplacian``, ``--mass``, ``--solver`` and
+    ``--cache-dir``, with the dataclass's defaults; the decorated command receives them as one
+    keyword ``options``, a ``DifferenceOptions``.
+    """
+    from ..collection import DifferenceOptions
+    from ..eigensolve.solve import METHODS
+
+    d = DifferenceOptions()
+
+    @functools.wraps(func)
+    def wrapper(*args, option, k, k_target, laplacian, mass, solver, cache_dir, **kw):
+        opts = DifferenceOptions(
+            option=option, k=k, k_target=k_target, laplacian=laplacian, mass=mass, solver=solver, cache_dir=cache_dir
+        )
+        return func(*args, options=opts, **kw)
+
+    declared = [
+        click.option(
+            "--basis",
+            "option",
+            type=click.Choice(BASIS_CHOICES),
+            default=d.option,
+            show_default=True,
+            help="Basis option of Section 5: lb-hat = LB on the base, hat on members; lb = LB on all; hat = hat "
+            "on all; auto = lb-hat for one tessellation, lb for maps between meshes (p2p, template, fuzzy).",
+        ),
+        click.option(
+            "-k",
+            "k",
+            type=click.IntRange(2, 2000),
+            default=d.k,
+            show_default=True,
+            help="Laplace-Beltrami eigenfunctions on the base.",
+        ),
+        click.option(
+            "--k-target",
+            type=click.IntRange(2, 6000),
+            default=d.k_target,
+            help="Eigenfunctions on members with --basis lb (default 3k).",
+        ),
+        click.option(
+            "--laplacian",
+            type=click.Choice(["auto", "cotan", "robust"]),
+            default=d.laplacian,
+            show_default=True,
+            help="Laplacian: cotangent, robust (Sharp-Crane), or auto (robust where cotangent is unsafe).",
+        ),
+        click.option(
+            "--mass",
+            type=click.Choice(["voronoi", "barycentric"]),
+            default=d.mass,
+            show_default=True,
+            help="Lumped mass of the cotangent Laplacian.",
+        ),
+        click.option(
+            "--solver",
+            type=click.Choice(METHODS),
+            default=d.solver,
+            show_default=True,
+            help="Eigen-solver method (shapediffs.eigensolve, docs/eigensolver.md).",
+        ),
+        click.option(
+            "--cache-dir",
+            type=click.Path(file_okay=False, path_type=str),
+            default=d.cache_dir,
+            help="Cache of eigenpairs keyed by mesh content (reused across stores).",
+        ),
+    ]
+    for decorate in reversed(declared):
+        wrapper = decorate(wrapper)
+    return wrapper
+
+
 def dominance(pca, names) -> list:
     """The members that dominate a fitted PCA (:meth:`DifferencePCA.dominant_members`), by name, JSON-able."""
     return [
@@ -162,35 +252,6 @@ def show_warnings() -> None:
 
     if getattr(warnings.showwarning, "__module__", None) != __name__:
         warnings.showwarning = show
-
-
-@contextlib.contextmanager
-def busy(what: str):
-    """Say on stderr that a long in-memory step runs, with its elapsed time (ticking on a terminal)."""
-    import sys
-    import threading
-    import time
-
-    t0 = time.perf_counter()
-    tty = sys.stderr.isatty()
-    stop = threading.Event()
-
-    def tick():
-        while not stop.wait(0.5):
-            click.echo(f"\r{what}: {time.perf_counter() - t0:.0f} s", err=True, nl=False)
-
-    thread = threading.Thread(target=tick, daemon=True) if tty else None
-    if thread is None:
-        click.echo(f"{what} ...", err=True)
-    else:
-        thread.start()
-    try:
-        yield
-    finally:
-        stop.set()
-        if thread is not None:
-            thread.join()
-        click.echo(f"{chr(13) if tty else ''}{what}: done in {time.perf_counter() - t0:.1f} s", err=True)
 
 
 def view_options(func):

@@ -12,9 +12,10 @@ import os
 
 import click
 
+from .._progress import busy
 from ..opening import open_collection
 from ..plots import render_grid
-from ._common import busy, cli_errors, echo_json, json_option, parse_view, source_options, view_options
+from ._common import cli_errors, echo_json, json_option, out_option, parse_view, source_options, view_options
 
 __all__ = ["align"]
 
@@ -42,12 +43,7 @@ __all__ = ["align"]
 @click.option("--seed", type=int, default=0, show_default=True, help="QAP random seed.")
 @click.option("--area-weight", type=click.FloatRange(0), default=1.0, show_default=True)
 @click.option("--conformal-weight", type=click.FloatRange(0), default=1.0, show_default=True)
-@click.option(
-    "--out",
-    type=click.Path(dir_okay=False, path_type=str),
-    default=None,
-    help="PNG: the first collection, then the second one in the order of each listed permutation.",
-)
+@out_option("PNG: the first collection, then the second one in the order of each listed permutation.")
 @view_options
 @source_options(choices=("auto", "lb", "lb-hat"))
 @json_option("Print the result as JSON (pairs of shape names).")

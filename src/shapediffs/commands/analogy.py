@@ -13,9 +13,10 @@ from dataclasses import dataclass
 
 import click
 
+from .._progress import busy
 from ..opening import open_collection
 from ..plots import render_grid, render_row
-from ._common import busy, cli_errors, echo_json, json_option, parse_view, source_options, view_options
+from ._common import cli_errors, echo_json, json_option, out_option, parse_view, source_options, view_options
 
 __all__ = ["analogy"]
 
@@ -86,12 +87,7 @@ def _cross_map_file(path, n_lines, n_range, one_based):
 @click.option("--area-weight", type=click.FloatRange(0), default=1.0, show_default=True)
 @click.option("--conformal-weight", type=click.FloatRange(0), default=1.0, show_default=True)
 @click.option("--top", type=click.IntRange(0), default=5, show_default=True, help="Candidates listed (0: all).")
-@click.option(
-    "--out",
-    type=click.Path(dir_okay=False, path_type=str),
-    default=None,
-    help="PNG: A, B, C and the best three candidates (one store); both collections, matched (two).",
-)
+@out_option("PNG: A, B, C and the best three candidates (one store); both collections, matched (two).")
 @view_options
 @source_options
 @json_option()

@@ -15,13 +15,14 @@ import click
 from ..opening import open_collection
 from ..plots import UP_AXES
 from ._common import (
-    BASIS_CHOICES,
     cli_errors,
+    difference_options,
     dominance,
     echo_json,
     json_option,
     kind_option,
     maps_option,
+    out_option,
     parse_views,
     source_options,
     warn,
@@ -46,29 +47,6 @@ __all__ = ["compute", "pca", "pca_summary", "register", "variability", "variabil
     "--base", default=None, help="Name of the base shape (default: the manifest's base, else the first shape)."
 )
 @click.option(
-    "--basis",
-    "option",
-    type=click.Choice(BASIS_CHOICES),
-    default="auto",
-    show_default=True,
-    help="Basis option of Section 5: lb-hat = LB on the base, hat on members; lb = LB on all; hat = hat on "
-    "all; auto = lb-hat for one tessellation, lb for maps between meshes (p2p, template, fuzzy).",
-)
-@click.option(
-    "-k",
-    "k",
-    type=click.IntRange(2, 2000),
-    default=64,
-    show_default=True,
-    help="Laplace-Beltrami eigenfunctions on the base.",
-)
-@click.option(
-    "--k-target",
-    type=click.IntRange(2, 6000),
-    default=None,
-    help="Eigenfunctions on members with --basis lb (default 3k).",
-)
-@click.option(
     "--workers",
     type=click.IntRange(1, 1024),
     default=None,
@@ -80,49 +58,12 @@ __all__ = ["compute", "pca", "pca_summary", "register", "variability", "variabil
     envvar="DASK_SCHEDULER_ADDRESS",
     help="Dask scheduler address tcp://HOST:PORT (or $DASK_SCHEDULER_ADDRESS); workers must reach the store.",
 )
-@click.option(
-    "--laplacian",
-    type=click.Choice(["auto", "cotan", "robust"]),
-    default="auto",
-    show_default=True,
-    help="Laplacian: cotangent, robust (Sharp-Crane), or auto (robust where cotangent is unsafe).",
-)
-@click.option(
-    "--mass",
-    type=click.Choice(["voronoi", "barycentric"]),
-    default="voronoi",
-    show_default=True,
-    help="Lumped mass of the cotangent Laplacian.",
-)
-@click.option("--solver", default="auto", show_default=True, help="Eigen-solver method (shapediffs.eigensolve).")
-@click.option(
-    "--cache-dir",
-    type=click.Path(file_okay=False, path_type=str),
-    default=None,
-    help="Cache of eigenpairs keyed by mesh content (reused across stores).",
-)
+@difference_options
 @maps_option()
 @click.option("--overwrite", is_flag=True, help="Discard an existing store made with other parameters or version.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no messages.")
 @json_option("Print the run report (computed / reused shapes by name) as JSON.")
-def compute(
-    source,
-    store,
-    base,
-    option,
-    k,
-    k_target,
-    workers,
-    scheduler,
-    laplacian,
-    mass,
-    solver,
-    cache_dir,
-    maps,
-    overwrite,
-    quiet,
-    as_json,
-):
+def compute(source, store, base, workers, scheduler, options, maps, overwrite, quiet, as_json):
     """Compute the shape differences of a collection into a store.
 
     SOURCE is a folder of meshes (.off/.obj/.ply/.stl, identical tessellation; shape name = file
@@ -141,17 +82,11 @@ def compute(
             report = compute_store(
                 src,
                 store,
-                option=option,
-                k=k,
-                k_target=k_target,
-                laplacian=laplacian,
-                mass=mass,
-                solver=solver,
+                options=options,
                 workers=workers,
                 scheduler=scheduler,
                 progress=not quiet,
                 overwrite=overwrite,
-                cache_dir=cache_dir,
                 log=log,
             )
     from ..collection import option_note
@@ -213,12 +148,7 @@ def pca_summary(store, kind="area", *, nearest=4, n_coords=5, source=None):
 @click.command()
 @click.argument("store", type=str)
 @kind_option()
-@click.option(
-    "--out",
-    type=click.Path(dir_okay=False, path_type=str),
-    default=None,
-    help="Write the scatter plot of the first two components to this PNG.",
-)
+@out_option("Write the scatter plot of the first two components to this PNG.")
 @click.option(
     "--labels",
     type=click.Choice(["auto", "name", "index"]),
@@ -342,12 +272,7 @@ def variability_summary(store, kind="area", *, t=None, n_components=None, source
 @click.command()
 @click.argument("store", type=str)
 @kind_option()
-@click.option(
-    "--out",
-    type=click.Path(dir_okay=False, path_type=str),
-    default=None,
-    help="PNG of the base mesh coloured blue (low) to red (high variability), from several viewpoints.",
-)
+@out_option("PNG of the base mesh coloured blue (low) to red (high variability), from several viewpoints.")
 @click.option(
     "--t", "t", type=float, default=None, help="Heat-kernel time (default ln(10)/lambda_max of the base basis)."
 )

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..opening import open_collection
 from ..plots import render_row
-from ._common import cli_errors, echo_json, json_option, parse_view, source_options, view_options
+from ._common import cli_errors, echo_json, json_option, out_option, parse_view, source_options, view_options
 from .roi import parse_roi
 
 __all__ = ["explore"]
@@ -90,12 +90,7 @@ def _rows(ranking, top):
 @click.option(
     "--top", type=click.IntRange(0), default=10, show_default=True, help="Shapes listed per ranking (0: all)."
 )
-@click.option(
-    "--out",
-    type=click.Path(dir_okay=False, path_type=str),
-    default=None,
-    help="PNG: the ROI on the base, then the first ranking's shapes (ROI carried to each).",
-)
+@out_option("PNG: the ROI on the base, then the first ranking's shapes (ROI carried to each).")
 @view_options
 @source_options
 @json_option()

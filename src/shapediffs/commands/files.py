@@ -11,19 +11,14 @@ import os
 
 import click
 
-from ._common import cli_errors, echo_json, json_option, source_options
+from ._common import cli_errors, echo_json, json_option, out_option, source_options
 
 __all__ = ["export", "manifest", "register"]
 
 
 @click.command()
 @click.argument("folder", type=click.Path(file_okay=False, path_type=str))
-@click.option(
-    "--out",
-    required=True,
-    type=click.Path(dir_okay=False, path_type=str),
-    help="Manifest to write (.toml, .yaml or .yml); its paths are relative to it.",
-)
+@out_option("Manifest to write (.toml, .yaml or .yml); its paths are relative to it.", required=True)
 @click.option(
     "--shapes",
     multiple=True,
@@ -90,12 +85,7 @@ def _safe(name: str) -> str:
 
 @click.command()
 @click.argument("store", type=str)
-@click.option(
-    "--out",
-    required=True,
-    type=click.Path(file_okay=False, path_type=str),
-    help="Folder for the files (created if missing).",
-)
+@out_option("Folder for the files (created if missing).", folder=True, required=True)
 @click.option(
     "--kind",
     type=click.Choice(["area", "conformal", "both"]),

@@ -16,7 +16,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from ._common import cli_errors, echo_json, json_option
+from ._common import cli_errors, echo_json, json_option, out_option
 
 __all__ = ["match", "read_truth", "register", "write_p2p"]
 
@@ -100,12 +100,7 @@ class _Stages:
 @click.command()
 @click.argument("source", type=click.Path(dir_okay=False, path_type=str))
 @click.argument("target", type=click.Path(dir_okay=False, path_type=str))
-@click.option(
-    "--out",
-    type=click.Path(dir_okay=False, path_type=str),
-    default=None,
-    help="Write T: TARGET -> SOURCE here: one line per vertex of TARGET, its 0-based vertex of SOURCE.",
-)
+@out_option("Write T: TARGET -> SOURCE here: one line per vertex of TARGET, its 0-based vertex of SOURCE.")
 @click.option(
     "--fmap",
     "fmap_out",

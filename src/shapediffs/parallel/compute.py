@@ -8,7 +8,6 @@ are described in :mod:`shapediffs.parallel`; the members are computed by
 from __future__ import annotations
 
 import contextlib
-import sys
 import time
 import uuid
 import warnings
@@ -332,19 +331,12 @@ def _run_tasks(plan: _Plan, tasks, *, n_workers, scheduler, pool, progress, faul
     Returns the names computed (in completion order), name -> seconds and the worker process ids;
     the members' mesh faults are added to ``faults``.
     """
-    from tqdm.auto import tqdm
+    from .._progress import bar as progress_bar
 
     computed, seconds, pids = [], {}, set()
     if not tasks:
         return computed, seconds, pids
-    bar = tqdm(
-        total=len(tasks),
-        unit="shape",
-        desc="maps, differences" if plan.estimate else "differences",
-        disable=not progress,
-        file=sys.stderr,
-        dynamic_ncols=True,
-    )
+    bar = progress_bar(len(tasks), "maps, differences" if plan.estimate else "differences", enabled=progress)
 
     def done(res):
         computed.append(res["name"])
