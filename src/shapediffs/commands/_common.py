@@ -4,7 +4,9 @@ Errors become one-line messages (:func:`cli_errors`), ``--json`` prints one
 JSON document on stdout (:func:`json_option`, :func:`echo_json`), and the
 options that travel together are declared once: :func:`source_options`
 (``--basis``, ``-k``: how a source given where a store is expected is computed
-in memory) and :func:`view_options` (``--view``, ``--up``).
+in memory), :func:`difference_options` (the fields of ``DifferenceOptions``, as
+one object), :func:`out_option` (``--out``) and :func:`view_options`
+(``--view``, ``--up``).
 """
 
 from __future__ import annotations
