@@ -183,3 +183,19 @@ def test_dominance_rule_rates_stated_in_the_docs():
     assert _rate(rng, 10, 1, 300) <= 0.08
     assert _rate(rng, 10, 1, 300, shift=8.0) >= 0.95 and _rate(rng, 10, 3, 300, shift=8.0) >= 0.95
     assert DifferencePCA().fit(rng.normal(size=(7, 2, 2)) * [[100, 0], [0, 0]]).dominant_members() == []  # < 8
+
+
+def test_compute_declares_the_difference_options_once():
+    """`compute`'s options for the DifferenceOptions fields are the dataclass's (names and defaults),
+    and `--out` is declared once for every command (commands._common.out_option)."""
+    from pathlib import Path
+
+    from shapediffs.collection import DifferenceOptions
+    from shapediffs.commands import collections as cmd
+
+    params = {p.name: p for p in cmd.compute.params}
+    d = DifferenceOptions()
+    for name in ("option", "k", "k_target", "laplacian", "mass", "solver", "cache_dir"):
+        assert params[name].default == getattr(d, name), name
+    sources = "".join(p.read_text() for p in Path(cmd.__file__).parent.glob("*.py"))
+    assert sources.count('"--out"') == 1
