@@ -73,7 +73,7 @@ def ours_pipeline(paths, option, k, k_target):
         "end_to_end_s": rnd(wall),
         "pca_first_ratio": ratio,
         "n_vertices": base.n_vertices,
-        "operators": ops.method,
+        "operators": ops.laplacian,
     }
     del area, conf, B
     gc.collect()

@@ -94,7 +94,7 @@ def _fin_mesh():
 def test_robust_operator_chosen_and_valid_on_bad_mesh():
     mesh = _fin_mesh()
     ops = laplacian_operators(mesh, laplacian="auto")
-    assert ops.method == "robust"
+    assert ops.laplacian == "robust"
     assert any("non-manifold" in r for r in ops.reasons)
     assert any("zero-area" in r for r in ops.reasons)
     lam = spla.eigsh(ops.stiffness, k=4, M=ops.mass, sigma=-1e-6, which="LM")[0]
@@ -112,7 +112,7 @@ def test_plain_cotangent_rejected_on_degenerate_mesh():
 
 def test_auto_uses_cotan_on_good_mesh(real_meshes):
     ops = laplacian_operators(real_meshes[0])
-    assert ops.method == "cotan" and ops.reasons == ()
+    assert ops.laplacian == "cotan" and ops.reasons == ()
 
 
 def test_robust_close_to_cotan_on_good_mesh(real_meshes):
@@ -159,6 +159,6 @@ def test_operators_scale_like_the_mesh(scale):
     m = sphere_bumps(2, subdivisions=2).meshes[0]
     a = laplacian_operators(m)
     b = laplacian_operators(Mesh(m.vertices * scale, m.faces))
-    assert b.method == "cotan" and not b.reasons
+    assert b.laplacian == "cotan" and not b.reasons
     assert abs(b.stiffness - a.stiffness).max() <= 1e-12 * abs(a.stiffness).max()
     np.testing.assert_allclose(b.mass.diagonal(), a.mass.diagonal() * scale**2, rtol=1e-12)

@@ -164,7 +164,7 @@ def test_p2p_map_chain_camel(tmp_path, eig_cache):
     st = open_store(store)
     for n, T in refs.items():
         np.testing.assert_array_equal(st.correspondence(n), T)
-    assert st.basis().operators.method == "robust"
+    assert st.basis().operators.laplacian == "robust"
     _direct(src, store, eig_cache, names, refs.get)
 
 

@@ -99,7 +99,7 @@ def test_layout_metadata_and_api(horses, tmp_path, eig_cache):
     np.testing.assert_array_equal(st.base_mesh().faces, mesh.faces)
     assert st.correspondence("2") is None
     ops = st.operators("3")
-    assert ops.stiffness.shape == (8431, 8431) and ops.method == "cotan"
+    assert ops.stiffness.shape == (8431, 8431) and ops.laplacian == "cotan"
     F = st.functional_map("3")
     assert F.matrix.shape == (8431, K)
     _, _, F_mem = member_differences(st.basis(), mesh_3 := load_mesh(horses / "3.obj"), None, option="lb-hat")

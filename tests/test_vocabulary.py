@@ -113,3 +113,37 @@ def test_no_rename_debris_in_the_package():
     assert "cotmatrix" not in shapediffs.__all__ and not hasattr(shapediffs, "cotmatrix")
     assert not {"geodesic_ball", "roi_function"} & set(explore.__all__)
     assert not {"multiple_analogies", "invariant_descriptor"} & set(analogies.__all__)
+
+
+def test_operators_say_their_laplacian_and_lumping_as_the_parameters_do(folder, tmp_path):
+    """``laplacian_operators(laplacian=, mass=)`` gives ``Operators.laplacian`` / ``.lumping``; a store keeps
+    them under the same names, and a store of the format before the rename is refused, saying what to do."""
+    from shapediffs.operators import Operators, laplacian_operators
+    from shapediffs.store import FORMAT_VERSION, META, StoreError
+
+    mesh = sphere_bumps(2, subdivisions=1).meshes[0]
+    ops = laplacian_operators(mesh, laplacian="cotan", mass="barycentric")
+    assert (ops.laplacian, ops.lumping) == ("cotan", "barycentric")
+    assert not {"method", "mass_kind"} & set(Operators.__dataclass_fields__)
+    store = tmp_path / "s.zarr"
+    compute_store(folder, store, k=K, workers=1, progress=False)
+    attrs = read_entry(open_store(store).location, "base")[1]
+    assert set(attrs["operators"]) == {"laplacian", "lumping", "reasons"}
+    assert open_store(store).basis().operators.lumping == "voronoi"
+    import zarr
+
+    root = zarr.open_group(str(store), mode="r+")
+    root.attrs[META] = {**root.attrs[META], "format_version": FORMAT_VERSION - 1}
+    with pytest.raises(StoreError, match=r"v\d+ is not .*recompute it .*--overwrite"):
+        open_store(store)
+
+
+def test_the_root_and_analysis_surfaces():
+    """The root exports what a notebook needs end to end; ``analysis`` lists its analyses in ``__all__``."""
+    from shapediffs import analysis
+
+    for name in ("match", "MatchOptions", "open_collection", "compute_store", "DifferenceOptions"):
+        assert name in shapediffs.__all__ and hasattr(shapediffs, name), name
+    assert all(hasattr(shapediffs, n) for n in shapediffs.__all__)
+    assert {"DifferencePCA", "ROIExplorer", "collection_analogy", "align_pairwise"} <= set(analysis.__all__)
+    assert all(hasattr(analysis, n) for n in analysis.__all__)

@@ -8,7 +8,7 @@ SIGGRAPH 2013.  See ``docs/conventions.md`` for map directions and shapes.
 from ._version import __version__
 from .analysis.shape_space import DifferencePCA, variability
 from .bases import Basis, HatBasis, LBBasis, hat_basis, lb_basis
-from .collection import compute_differences
+from .collection import DifferenceOptions, compute_differences
 from .datasets import sphere_bumps
 from .difference_sets import DifferenceSet, PairwiseDifferences, pairwise_differences
 from .differences import (
@@ -26,8 +26,11 @@ from .differences import (
     transport,
 )
 from .maps import FunctionalMap
+from .matching import MatchOptions, MatchResult, match
 from .mesh import Mesh, MeshError, MeshWarning, load_mesh, save_mesh
+from .opening import OpenedCollection, open_collection
 from .operators import Operators, laplacian_operators, massmatrix, robust_operators, stiffness_matrix
+from .parallel import ComputeReport, compute_store
 
 __all__ = [
     "__version__",
@@ -47,6 +50,9 @@ __all__ = [
     "hat_basis",
     "lb_basis",
     "FunctionalMap",
+    "MatchOptions",
+    "MatchResult",
+    "match",
     "ShapeDifference",
     "shape_difference",
     "shape_differences",
@@ -62,7 +68,12 @@ __all__ = [
     "DifferenceSet",
     "PairwiseDifferences",
     "pairwise_differences",
+    "DifferenceOptions",
     "compute_differences",
+    "compute_store",
+    "ComputeReport",
+    "open_collection",
+    "OpenedCollection",
     "DifferencePCA",
     "variability",
     "sphere_bumps",

@@ -349,7 +349,7 @@ def _cache_path(cache_dir, mesh: Mesh, ops: Operators, k: int) -> Path:
     from ._version import __version__
 
     major = __version__.split(".")[0]
-    key = f"{mesh.content_hash[:32]}-{ops.method}-{ops.mass_kind}-k{k}-v{major}.npz"
+    key = f"{mesh.content_hash[:32]}-{ops.laplacian}-{ops.lumping}-k{k}-v{major}.npz"
     return Path(cache_dir) / key
 
 

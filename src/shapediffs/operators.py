@@ -238,18 +238,19 @@ class Operators:
         ``W``, positive semidefinite; the conformal inner product of hat functions.
     mass : (n, n) csr_matrix
         ``A``, diagonal; the area inner product of hat functions.
-    method : str
-        ``"cotan"`` or ``"robust"``.
-    mass_kind : str
-        ``"voronoi"`` or ``"barycentric"`` (``"robust"`` for the robust Laplacian).
+    laplacian : str
+        The Laplacian that made ``W``: ``"cotan"`` or ``"robust"`` (``laplacian="auto"`` resolved).
+    lumping : str
+        How ``A`` lumps the vertex areas: ``"voronoi"`` or ``"barycentric"`` (the ``mass=`` choice of
+        the cotangent Laplacian), ``"robust"`` for the robust Laplacian's own mass.
     reasons : tuple of str
         Why the robust operator was chosen by ``laplacian="auto"`` (empty otherwise).
     """
 
     stiffness: sp.csr_matrix
     mass: sp.csr_matrix
-    method: str
-    mass_kind: str
+    laplacian: str
+    lumping: str
     reasons: tuple = field(default=())
 
     @property

@@ -17,7 +17,7 @@ import numpy as np
 import scipy.sparse as sp
 
 FORMAT = "shapediffs-store"
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 #: Elements per chunk of an entry's packed arrays (2 MiB of float64).
 CHUNK = 1 << 18
 META = "shapediffs"

@@ -39,7 +39,7 @@ def _operator_arrays(ops, arrays, attrs):
     arrays["W_indices"] = W.indices.astype(np.int64)
     arrays["W_indptr"] = W.indptr.astype(np.int64)
     arrays["A"] = np.asarray(ops.mass_diagonal, dtype=np.float64)
-    attrs["operators"] = {"method": ops.method, "mass_kind": ops.mass_kind, "reasons": list(ops.reasons)}
+    attrs["operators"] = {"laplacian": ops.laplacian, "lumping": ops.lumping, "reasons": list(ops.reasons)}
 
 
 def operators_from(arrays, attrs):
@@ -50,7 +50,7 @@ def operators_from(arrays, attrs):
     W = sp.csr_matrix((arrays["W_data"], arrays["W_indices"], arrays["W_indptr"]), shape=(n, n))
     A = sp.diags(arrays["A"], format="csr")
     o = attrs["operators"]
-    return Operators(W, A, o["method"], o["mass_kind"], tuple(o.get("reasons", ())))
+    return Operators(W, A, o["laplacian"], o["lumping"], tuple(o.get("reasons", ())))
 
 
 def mesh_from(arrays, name):
