@@ -194,7 +194,7 @@ def _routes(src, ds, folder, sym, args, name, log):
         est.arrays("area"),
         est.arrays("conformal"),
         bases=bases,
-        progress=lambda n: log(f"{name} routes: matching {n} to its neighbour"),
+        log=lambda message: log(f"{name} {message}"),
     )
     seconds = {"bases": round(t1 - t0, 2), "routing": round(time.perf_counter() - t1, 2)}
     routed = compute_differences(meshes, correspondences=[maps[n] for n in src.names], option=args.basis, k=args.k)

@@ -349,7 +349,7 @@ def multiple_analogy_benchmark(
     *,
     base_pose: int = 0,
     cross_map: bool = True,
-    method: str = "pca",
+    metric: str = "pca",
     n_components: int | None = None,
 ) -> dict:
     """Match the poses of person ``s`` with those of person ``t`` (Figure 10), every ``s != t``.
@@ -357,7 +357,7 @@ def multiple_analogy_benchmark(
     Collection 1: the poses of ``s`` (base: pose ``base_pose``), collection 2:
     those of ``t``; with ``cross_map`` the map between the two bases comes from
     the ``.vts`` files (:func:`~shapediffs.analysis.multiple.multiple_analogies`
-    with ``method`` "pca" or "commutation"), else singular values only
+    with ``metric`` "pca" or "commutation"), else singular values only
     (:func:`~shapediffs.analysis.multiple.invariant_multiple_analogies`).
 
     Returns
@@ -377,7 +377,7 @@ def multiple_analogy_benchmark(
             if cross_map:
                 G = fb.cross_map(_person(s, base_pose), _person(t, base_pose))
                 m = multiple_analogies(
-                    d1.area, d2.area, G, R1=d1.conformal, R2=d2.conformal, method=method, n_components=n_components
+                    d1.area, d2.area, G, R1=d1.conformal, R2=d2.conformal, metric=metric, n_components=n_components
                 )
             else:
                 m = invariant_multiple_analogies(d1.area, d2.area, R1=d1.conformal, R2=d2.conformal)

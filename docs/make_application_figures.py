@@ -79,8 +79,8 @@ def measure():
         res[key] = {"rate": r["rate"], "second_rate": r["second_rate"], "n": r["n"]}
         print(key, res[key], flush=True)
     for key, kw in (
-        ("multiple_pca", {"method": "pca"}),
-        ("multiple_commutation", {"method": "commutation"}),
+        ("multiple_pca", {"metric": "pca"}),
+        ("multiple_commutation", {"metric": "commutation"}),
         ("multiple_singular", {"cross_map": False}),
     ):
         res[key] = multiple_analogy_benchmark(fb, people, **kw)

@@ -58,7 +58,7 @@ def test_exhaustive_top_k_is_exact():
     rng = np.random.default_rng(1)
     dA, dB, perm = _planted(rng, 6, 4, 0.3)
     al = align_collections(dA, dB, top=5)
-    assert al.method == "exhaustive" and (al.best == perm).all()
+    assert al.solver == "exhaustive" and (al.best == perm).all()
     allp = np.array(list(itertools.permutations(range(6))))
     s = permutation_scores(dA, dB, allp)
     assert np.allclose(al.scores, np.sort(s)[:5])
@@ -82,8 +82,8 @@ def test_swap_gains_match_brute_force():
 def test_qap_agrees_with_exhaustive(seed):
     rng = np.random.default_rng(seed)
     dA, dB, perm = _planted(rng, EXHAUSTIVE_MAX, 5, 0.8)
-    ex = align_collections(dA, dB, top=2, method="exhaustive")
-    qa = align_collections(dA, dB, top=2, method="qap", seed=seed)
+    ex = align_collections(dA, dB, top=2, solver="exhaustive")
+    qa = align_collections(dA, dB, top=2, solver="qap", seed=seed)
     assert (ex.permutations[0] == qa.permutations[0]).all()
     assert ex.scores[0] == pytest.approx(qa.scores[0])
     assert qa.scores[1] >= ex.scores[1] - 1e-9  # the runner-up is heuristic but never better than exact
@@ -95,7 +95,7 @@ def test_qap_n50_runs_in_seconds():
     t0 = time.perf_counter()
     al = align_collections(dA, dB, top=2)
     dt = time.perf_counter() - t0
-    assert al.method == "qap" and (al.best == perm).all()
+    assert al.solver == "qap" and (al.best == perm).all()
     assert al.scores[0] == pytest.approx(permutation_scores(dA, dB, perm))
     assert dt < 30, dt
 
@@ -139,11 +139,11 @@ def test_spheres_exhaustive_recovers_grid_order(grids):
     subset = [lower[i] for i in (0, 3, 7, 11, 15, 19, 23, 27)]
     da, db, truth = _sphere_sets(grids, subset, 0)
     al = align_difference_sets(da, db, top=2)
-    assert al.method == "exhaustive"
+    assert al.solver == "exhaustive"
     assert (al.best == truth).all()
     d = al.to_dict()
     assert d["alignments"][0]["pairs"] == [[da.names[i], db.names[truth[i]]] for i in range(8)]
-    qa = align_difference_sets(da, db, top=2, method="qap")
+    qa = align_difference_sets(da, db, top=2, solver="qap")
     assert (qa.best == truth).all() and qa.scores[0] == pytest.approx(al.scores[0])
 
 
@@ -151,7 +151,7 @@ def test_spheres_qap_recovers_grid_order(grids):
     _, _, lower = grids
     da, db, truth = _sphere_sets(grids, lower, 1)  # 28 shapes
     al = align_difference_sets(da, db, top=2)
-    assert al.method == "qap" and (al.best == truth).all()
+    assert al.solver == "qap" and (al.best == truth).all()
 
 
 def _ellipsoid_pairs(grids, subset):

@@ -193,12 +193,12 @@ def sphere_and_ellipsoid():
 
 def test_multiple_analogies_sphere_to_ellipsoid(sphere_and_ellipsoid):
     da, db, G, truth, _ = sphere_and_ellipsoid
-    for method in ("pca", "commutation"):
+    for metric in ("pca", "commutation"):
         m = multiple_analogies(
-            da.area, db.area, G, R1=da.conformal, R2=db.conformal, method=method, names1=da.names, names2=db.names
+            da.area, db.area, G, R1=da.conformal, R2=db.conformal, metric=metric, names1=da.names, names2=db.names
         )
-        assert (m.assignment == truth).all(), method
-        assert np.mean(m.nearest == truth) >= 0.75, method
+        assert (m.assignment == truth).all(), metric
+        assert np.mean(m.nearest == truth) >= 0.75, metric
         rows = m.to_dict()["matches"]
         assert rows[0]["name"] == da.names[0] and rows[0]["assigned_name"] == db.names[truth[0]]
     m = multiple_analogies(da.area, db.area, G, R1=da.conformal, R2=db.conformal, transport_by="pinv")
@@ -212,8 +212,8 @@ def test_multiple_analogies_errors(sphere_and_ellipsoid):
     da, db, G, _, _ = sphere_and_ellipsoid
     with pytest.raises(ValueError, match="R1 and R2"):
         multiple_analogies(da.area, db.area, G)
-    with pytest.raises(ValueError, match="method"):
-        multiple_analogies(da.area, db.area, G, conformal_weight=0, method="nope")
+    with pytest.raises(ValueError, match="metric"):
+        multiple_analogies(da.area, db.area, G, conformal_weight=0, metric="nope")
 
 
 # ---------------------------------------------------------------------------
@@ -272,8 +272,8 @@ def test_faust_multiple_analogies(faust, capsys):
     """Figure 10 on FAUST: the 10 poses of person s matched with those of person t."""
     res = {}
     for name, kw in (
-        ("pca", dict(method="pca")),
-        ("commutation", dict(method="commutation")),
+        ("pca", dict(metric="pca")),
+        ("commutation", dict(metric="commutation")),
         ("no map", dict(cross_map=False)),
     ):
         res[name] = r = multiple_analogy_benchmark(faust, FAUST_PEOPLE, **kw)

@@ -83,7 +83,7 @@ def test_align_is_independent_of_base_and_file_order(collections, basis):
     args = ["--top", 3, "--block", BLOCK, "--json"]
     for (man_a, _), (man_b, _) in itertools.product(collections["a"][:3], collections["b"][:3]):
         res = json.loads(_ok(["align", man_a, man_b, "--basis", basis, "-k", K, *args]))
-        assert res["n"] == 4 and res["method"] == "exhaustive"
+        assert res["n"] == 4 and res["solver"] == "exhaustive"
         assert [p["option"] for p in res["pairwise"]] == [basis, basis]
         ref = ref or _alignment(res)
         _same(_alignment(res), ref)

@@ -248,7 +248,7 @@ def test_analogy_between_two_stores(collections, tmp_path):
     sph, ell = c["root"] / "sph.zarr", c["root"] / "ell.zarr"
     for extra in (
         ["--cross-map", c["root"] / "cross.txt"],
-        ["--cross-map", c["root"] / "cross.txt", "--method", "commutation"],
+        ["--cross-map", c["root"] / "cross.txt", "--metric", "commutation"],
     ):
         res = json.loads(_ok(["analogy", sph, ell, "--json", *extra]))
         got = {r["name"]: r["assigned_name"] for r in res["matches"]}
@@ -267,7 +267,7 @@ def test_align_stores_and_sources(collections, tmp_path):
     png = tmp_path / "align.png"
     res = json.loads(_ok(["align", c["root"] / "sph.zarr", c["root"] / "ell.zarr", "--top", 2, "--json", "--out", png]))
     assert png.stat().st_size > 1000
-    assert res["n"] == 16 and res["method"] == "qap"
+    assert res["n"] == 16 and res["solver"] == "qap"
     best = dict(map(tuple, res["alignments"][0]["pairs"]))
     assert best == c["truth"]
     # the runner-up swaps the two bumps (an isometry of the spheres, broken by the ellipsoid)

@@ -79,3 +79,11 @@ def test_rankings_say_distance_and_name_shapes(spheres):
     assert all(isinstance(r["name"], str) for r in ex["similar"]["ranking"] + an["ranking"])
     pc = json.loads(_ok("pca", store, "--json").stdout)
     assert all(n in pc["names"] for n in pc["nearest_mean"])
+
+
+def test_align_and_analogy_name_their_choices_as_the_library_does():
+    """``--invariant`` (both commands), ``--solver`` (align), ``--metric`` (analogy): the keyword names of
+    :func:`align_pairwise` and :func:`multiple_analogies`; no ``--method`` or ``--descriptor``."""
+    align, analogy = _params("align"), _params("analogy")
+    assert {"invariant", "solver"} <= set(align) and {"invariant", "metric"} <= set(analogy)
+    assert not {"method", "descriptor"} & (set(align) | set(analogy))

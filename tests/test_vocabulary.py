@@ -88,6 +88,11 @@ RENAMED = [
     ("shapediffs.analysis.alignment.pair_descriptors", {"invariant"}, {"method"}),
     ("shapediffs.analysis.alignment.align_difference_sets", {"invariant"}, {"descriptor"}),
     ("shapediffs.analysis.multiple.invariant_multiple_analogies", {"invariant"}, {"method"}),
+    ("shapediffs.analysis.multiple.multiple_analogies", {"metric"}, {"method"}),
+    ("shapediffs.analysis.alignment.align_collections", {"solver"}, {"method"}),
+    ("shapediffs.analysis.alignment.align_difference_sets", {"solver"}, {"method"}),
+    ("shapediffs.analysis.alignment.align_pairwise", {"solver", "invariant"}, {"method", "descriptor"}),
+    ("shapediffs.routes.route_maps", {"log"}, {"progress"}),
 ]
 
 

@@ -60,7 +60,7 @@ def route_tree(area, conformal) -> np.ndarray:
     return parent
 
 
-def route_maps(meshes, pairwise: dict, area, conformal, *, options=None, bases=None, progress=None):
+def route_maps(meshes, pairwise: dict, area, conformal, *, options=None, bases=None, log=None):
     """Maps to the base (``meshes[0]``) through each shape's parent in the shape-space tree.
 
     Parameters
@@ -75,8 +75,9 @@ def route_maps(meshes, pairwise: dict, area, conformal, *, options=None, bases=N
     bases : list of LBBasis, optional
         Each mesh's LB basis with at least ``options.basis_sizes()`` functions
         (default: solved here).
-    progress : callable, optional
-        Called with each member's name as it is routed.
+    log : callable, optional
+        Called with a one-line message for each member routed through a neighbour (as
+        :func:`~shapediffs.parallel.compute_store`'s ``log``).
 
     Returns
     -------
@@ -102,8 +103,8 @@ def route_maps(meshes, pairwise: dict, area, conformal, *, options=None, bases=N
         if p == 0:
             maps[names[i]] = np.asarray(pairwise[names[i]], dtype=np.int64)
             continue
-        if progress is not None:
-            progress(names[i])
+        if log is not None:
+            log(f"routing {names[i]}: matching it to its neighbour {names[p]}")
         S = match(meshes[p], meshes[i], options=o, source_basis=bases[p], target_basis=bases[i]).p2p
         T = maps[names[p]][S]
         C0 = p2p_to_fmap(T, bases[0], bases[i], k0, k0)

@@ -158,8 +158,8 @@ class Alignment:
     permutations : (top, n) int array
         Row ``r``: member ``i`` of collection A matches member ``permutations[r, i]`` of B; best first.
     scores : (top,) array, ascending (lower is better)
-    method : str
-        ``"exhaustive"`` or ``"qap"``.
+    solver : str
+        The solver that ran: ``"exhaustive"`` or ``"qap"``.
     names_a, names_b : list of str or None
     info : dict
         Solver details (restarts, permutations scored, seconds).
@@ -167,7 +167,7 @@ class Alignment:
 
     permutations: np.ndarray
     scores: np.ndarray
-    method: str
+    solver: str
     names_a: list | None = None
     names_b: list | None = None
     info: dict = field(default_factory=dict)
@@ -183,11 +183,11 @@ class Alignment:
             if self.names_a is not None and self.names_b is not None:
                 row["pairs"] = [[self.names_a[i], self.names_b[j]] for i, j in enumerate(p)]
             out.append(row)
-        return {"method": self.method, "alignments": out, "info": self.info}
+        return {"solver": self.solver, "alignments": out, "info": self.info}
 
 
 def align_collections(
-    dA, dB, *, top: int = 2, method: str = "auto", restarts: int = 16, seed: int = 0, names_a=None, names_b=None
+    dA, dB, *, top: int = 2, solver: str = "auto", restarts: int = 16, seed: int = 0, names_a=None, names_b=None
 ) -> Alignment:
     """Best permutations aligning two collections from their pair descriptors.
 
@@ -197,7 +197,7 @@ def align_collections(
         :func:`pair_descriptors` of the two collections (same ``c``).
     top : int
         Number of permutations returned.
-    method : {"auto", "exhaustive", "qap"}
+    solver : {"auto", "exhaustive", "qap"}
         ``"auto"``: exhaustive for ``n <= EXHAUSTIVE_MAX`` (8), else QAP.
     restarts : int
         QAP starts (the barycentre, ``restarts - 1`` random doubly stochastic
@@ -216,22 +216,22 @@ def align_collections(
         raise ValueError("aligning needs at least two shapes per collection")
     if top < 1:
         raise ValueError("top must be >= 1")
-    if method == "auto":
-        method = "exhaustive" if n <= EXHAUSTIVE_MAX else "qap"
-    if method == "exhaustive":
+    if solver == "auto":
+        solver = "exhaustive" if n <= EXHAUSTIVE_MAX else "qap"
+    if solver == "exhaustive":
         if n > 10:
             raise ValueError(
                 f"exhaustive alignment of {n} shapes ({math.factorial(n)} permutations) is too slow; use 'qap'"
             )
         perms, scores, info = exhaustive_alignment(dA, dB, top)
-    elif method == "qap":
+    elif solver == "qap":
         perms, scores, info = qap_alignment(dA, dB, top, restarts, seed)
     else:
-        raise ValueError(f"unknown method {method!r}: use 'auto', 'exhaustive' or 'qap'")
+        raise ValueError(f"unknown solver {solver!r}: use 'auto', 'exhaustive' or 'qap'")
     return Alignment(
         perms,
         scores,
-        method,
+        solver,
         None if names_a is None else list(names_a),
         None if names_b is None else list(names_b),
         info,
@@ -259,7 +259,7 @@ def align_difference_sets(
     set_b: DifferenceSet,
     *,
     top: int = 2,
-    method: str = "auto",
+    solver: str = "auto",
     invariant: str = "singular",
     k: int | None = 20,
     n_values: int | None = None,
@@ -288,7 +288,7 @@ def align_difference_sets(
         conformal part drops its constant mode).
     invariant, area_weight, conformal_weight
         See :func:`pair_descriptors`.
-    top, method, restarts, seed
+    top, solver, restarts, seed
         See :func:`align_collections`.
 
     Returns
@@ -310,7 +310,7 @@ def align_difference_sets(
     dA = pair_descriptors(Va, Ra, **kw)
     dB = pair_descriptors(Vb, Rb, **kw)
     return align_collections(
-        dA, dB, top=top, method=method, restarts=restarts, seed=seed, names_a=set_a.names, names_b=set_b.names
+        dA, dB, top=top, solver=solver, restarts=restarts, seed=seed, names_a=set_a.names, names_b=set_b.names
     )
 
 
@@ -378,7 +378,7 @@ def align_pairwise(
     pairs_b: PairwiseDifferences,
     *,
     top: int = 2,
-    method: str = "auto",
+    solver: str = "auto",
     invariant: str = "singular",
     k: int | None = 20,
     n_values: int | None = None,
@@ -411,7 +411,7 @@ def align_pairwise(
         ``area_weight`` and ``conformal_weight`` apply): the two parts have
         different natural scales, and without this the larger one decides
         alone.
-    top, method, restarts, seed
+    top, solver, restarts, seed
         See :func:`align_collections`.
 
     Returns
@@ -460,7 +460,7 @@ def align_pairwise(
         dA,
         dB,
         top=top,
-        method=method,
+        solver=solver,
         restarts=restarts,
         seed=seed,
         names_a=list(pairs_a.names),

@@ -40,7 +40,7 @@ class MultipleAnalogies:
         Nearest member of collection 2 for each member of collection 1.
     distances : (n1, n2) array
     coords1, coords2 : (n1, c), (n2, c) arrays or None
-        PCA coordinates (``method="pca"``).
+        PCA coordinates (``metric="pca"``).
     names1, names2 : list of str or None
     """
 
@@ -94,7 +94,7 @@ def multiple_analogies(
     *,
     R1=None,
     R2=None,
-    method: str = "pca",
+    metric: str = "pca",
     n_components: int | None = None,
     transport_by: str = "orthogonal",
     area_weight: float = 1.0,
@@ -113,7 +113,7 @@ def multiple_analogies(
     G : (k2, k1) array or FunctionalMap
         Cross map ``G: L^2(M_1) -> L^2(M_2)``.
     R1, R2 : optional conformal differences, used when ``conformal_weight > 0``
-    method : {"pca", "commutation"}
+    metric : {"pca", "commutation"}
         ``"pca"`` (the paper): transport ``V^2_j`` to ``M_1``, embed all
         differences jointly by PCA with ``n_components`` components
         (default: the number explaining 95% of the variance) and use
@@ -145,15 +145,15 @@ def multiple_analogies(
     if not pairs:
         raise ValueError("both weights are zero")
     n1, n2 = pairs[0][0].shape[0], pairs[0][1].shape[0]
-    if method == "commutation":
+    if metric == "commutation":
         Dist = np.zeros((n1, n2))
         for X1, X2, w in pairs:
             GX1 = np.einsum("ab,nbc->nac", Gm, X1)
             X2G = X2 @ Gm
             Dist += w * ((GX1[:, None] - X2G[None]) ** 2).sum(axis=(2, 3))
         return _match(Dist, names1, names2)
-    if method != "pca":
-        raise ValueError(f"unknown method {method!r}: use 'pca' or 'commutation'")
+    if metric != "pca":
+        raise ValueError(f"unknown metric {metric!r}: use 'pca' or 'commutation'")
     from sklearn.decomposition import PCA
 
     if transport_by == "orthogonal":

@@ -123,10 +123,10 @@ class QAP:
     def _objective(self, P):
         return float((self.A * (P @ self.B @ P.T)).sum())
 
-    def frank_wolfe(self, P, iters=60, tol=1e-6):
+    def frank_wolfe(self, P, max_iter=60, tol=1e-6):
         """FAQ: Frank-Wolfe ascent on doubly stochastic matrices, from ``P``."""
         f = self._objective(P)
-        for _ in range(iters):
+        for _ in range(max_iter):
             g = self._grad(P)
             r, c = linear_sum_assignment(-g)
             Q = np.zeros_like(P)

@@ -30,9 +30,15 @@ __all__ = ["align", "register"]
     show_default=True,
     help="Compare the leading BLOCK x BLOCK part of each difference (the lowest LB frequencies).",
 )
-@click.option("--descriptor", type=click.Choice(["singular", "spectrum"]), default="singular", show_default=True)
 @click.option(
-    "--method",
+    "--invariant",
+    type=click.Choice(["singular", "spectrum"]),
+    default="singular",
+    show_default=True,
+    help="Conjugation-invariant descriptor of each pair's differences.",
+)
+@click.option(
+    "--solver",
     type=click.Choice(["auto", "exhaustive", "qap"]),
     default="auto",
     show_default=True,
@@ -56,8 +62,8 @@ def align(
     second,
     top,
     block,
-    descriptor,
-    method,
+    invariant,
+    solver,
     restarts,
     seed,
     area_weight,
@@ -88,7 +94,7 @@ def align(
             raise click.UsageError(f"the collections differ in size: {n} vs {len(cb.names)} shapes")
         how = (
             "every permutation"
-            if method == "exhaustive" or (method == "auto" and n <= 8)
+            if solver == "exhaustive" or (solver == "auto" and n <= 8)
             else f"quadratic assignment, {restarts} starts"
         )
         with busy(f"pairwise differences of {n} x {n - 1} ordered pairs, twice"):
@@ -98,8 +104,8 @@ def align(
                 pa,
                 pb,
                 top=top,
-                method=method,
-                invariant=descriptor,
+                solver=solver,
+                invariant=invariant,
                 k=block,
                 area_weight=area_weight,
                 conformal_weight=conformal_weight,

@@ -76,7 +76,7 @@ def _cross_map_file(path, n_lines, n_range, one_based):
     help="Descriptor used with --no-cross-map.",
 )
 @click.option(
-    "--method",
+    "--metric",
     type=click.Choice(["pca", "commutation"]),
     default="pca",
     show_default=True,
@@ -104,7 +104,7 @@ def analogy(
     template,
     no_cross_map,
     invariant,
-    method,
+    metric,
     area_weight,
     conformal_weight,
     top,
@@ -234,7 +234,7 @@ def analogy(
                     G,
                     R1=d1.conformal,
                     R2=d2.conformal,
-                    method=method,
+                    metric=metric,
                     names1=d1.names,
                     names2=d2.names,
                     **kw,
@@ -245,7 +245,7 @@ def analogy(
                 "options": [c1.option, c2.option],
                 "option_notes": [c1.option_note(), c2.option_note()],
                 "cross_map": how,
-                "method": None if no_cross_map else method,
+                "metric": None if no_cross_map else metric,
                 **m.to_dict(),
             }
             if out:
@@ -259,7 +259,7 @@ def analogy(
                     view=parse_view(view),
                     up=up,
                     row_labels=["first", "matched"],
-                    suptitle=f"multiple analogies (cross map: {how}, {res['method'] or 'invariants'})",
+                    suptitle=f"multiple analogies (cross map: {how}, {res['metric'] or 'invariants'})",
                 )
         else:
             raise click.UsageError("give one store (with --a --b --c) or two stores")
