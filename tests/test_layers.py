@@ -25,9 +25,9 @@ ROOT = "shapediffs"
 #: covers it and everything under it (``"mesh"``: ``mesh`` and ``mesh.core``); ``""`` is the
 #: package root, the users' curated surface.
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    # _atomic, _checks, _version: private helpers of every layer, importing nothing of ours.
+    # _atomic, _checks, _optional, _version: private helpers of every layer, importing nothing of ours.
     # datasets: generated collections are meshes only (sphere_bumps imports mesh alone).
-    ("meshes", ("mesh", "_atomic", "_checks", "_version", "datasets")),
+    ("meshes", ("mesh", "_atomic", "_checks", "_optional", "_version", "datasets")),
     ("operators", ("operators",)),
     ("eigensolve", ("eigensolve",)),
     ("bases", ("bases",)),
@@ -67,6 +67,7 @@ NAMES = [name for name, _ in LAYERS]
 #: Imports by name at run time, which the scan cannot resolve; each is checked below.
 DYNAMIC = {
     "shapediffs.cli": "the command modules of cli.COMMAND_MODULES (faces)",
+    "shapediffs._optional": "optional third-party packages (_optional.EXTRAS), none of ours",
 }
 #: Numerical libraries a face does not import: the maths is in the layers below.
 MATHS = ("scipy.linalg", "scipy.sparse.linalg", "scipy.optimize", "numpy.linalg")
@@ -246,8 +247,9 @@ def test_dynamic_imports_are_known_and_flow_down():
         )
     }
     assert calls == set(DYNAMIC), f"imports by name at run time: {sorted(calls)}; check each in this test"
-    from shapediffs import cli
+    from shapediffs import _optional, cli
 
+    assert not any(m.split(".")[0] == ROOT for m in _optional.EXTRAS)
     assert all(layer_of(m) == "faces" for m in cli.COMMAND_MODULES)
     for m in cli.COMMAND_MODULES:
         assert callable(importlib.import_module(m).register), m

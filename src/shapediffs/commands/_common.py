@@ -17,6 +17,7 @@ import warnings
 
 import click
 
+from .._optional import MissingDependency
 from ..plots import UP_AXES
 
 __all__ = [
@@ -35,8 +36,8 @@ __all__ = [
 #: the ``--basis`` choices (:data:`shapediffs.collection.BASIS_OPTIONS`), ``auto`` first
 BASIS_CHOICES = ("auto", "lb", "lb-hat", "hat")
 
-#: exceptions that the library raises for bad input; shown as one-line messages
-ERRORS = (ValueError, RuntimeError, OSError, KeyError, IndexError)
+#: exceptions that the library raises for bad input (and a missing optional package); shown as one-line messages
+ERRORS = (ValueError, RuntimeError, OSError, KeyError, IndexError, MissingDependency)
 
 
 def fail(exc: BaseException):

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._optional import require
+
 __all__ = ["DisplayMesh", "colored_ply", "colormap", "display_mesh"]
 
 
@@ -56,8 +58,9 @@ def display_mesh(mesh, max_faces: int) -> DisplayMesh:
     F = np.asarray(mesh.faces, dtype=np.int64)
     if F.shape[0] <= max_faces:
         return DisplayMesh(V, F, np.arange(V.shape[0]), V.shape[0])
-    import fast_simplification
     from scipy.spatial import cKDTree
+
+    fast_simplification = require("fast_simplification", f"displaying {mesh.name!r} ({F.shape[0]} faces > {max_faces})")
 
     Vd, Fd = fast_simplification.simplify(
         V.astype(np.float32), F.astype(np.int32), target_reduction=1.0 - max_faces / F.shape[0]

@@ -23,7 +23,8 @@ Geodesic distances (``geodesics=``):
 * ``"exact"``: the MMP algorithm (Surazhsky et al. 2005) through
   :func:`igl.exact_geodesic`, one propagation per distinct source vertex: the
   exact polyhedral distance, but about 0.1-0.3 s per source vertex on a 5K
-  mesh (libigl rebuilds its mesh structure on every call). The reference.
+  mesh (libigl rebuilds its mesh structure on every call). The reference; libigl is the optional
+  extra ``exact`` (``pip install "shapediffs[exact]"``).
 * ``"heat"``: the heat method (Crane, Weischedel, Wardetzky 2013) on the
   intrinsic-Delaunay Laplacian (:class:`potpourri3d.MeshHeatMethodDistanceSolver`),
   one prefactored solve per distinct source vertex (about 1 ms on 5K). It
@@ -55,6 +56,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from .._optional import require
 from ..correspondence import read_vts
 from ..maps import check_p2p
 from ..mesh import Mesh
@@ -166,10 +168,7 @@ def pairwise_geodesics(mesh: Mesh, a, b, *, geodesics: str = "flip") -> np.ndarr
         solver = pp3d.MeshHeatMethodDistanceSolver(v, f)
         d = _by_source(pairs[:, 0], pairs[:, 1], lambda s, t: solver.compute_distance(s)[t])
     else:
-        try:
-            import igl
-        except ImportError as exc:  # libigl is a test dependency, not a runtime one
-            raise ImportError("geodesics='exact' needs libigl: pip install libigl") from exc
+        igl = require("igl", "geodesics='exact'")
 
         none = np.zeros(0, dtype=np.int64)
         d = _by_source(

@@ -12,6 +12,7 @@ import logging
 import os
 import time
 
+from .._optional import require
 from .._workers import drain, note_shape, process_pool, submit
 from .member import compute_member, compute_member_one_thread, init_local_worker
 
@@ -84,7 +85,8 @@ def run_local(tasks, source, workers, done):
 
 def run_dask(tasks, source, address, done):
     """Compute the tasks on the Dask cluster of the scheduler at ``address`` (the Source shipped once)."""
-    from distributed import Client, as_completed
+    distributed = require("distributed", "a Dask scheduler (--scheduler, DASK_SCHEDULER_ADDRESS)")
+    Client, as_completed = distributed.Client, distributed.as_completed
 
     try:
         client = Client(address, set_as_default=False)
