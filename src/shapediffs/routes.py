@@ -84,9 +84,7 @@ def route_maps(meshes, pairwise: dict, area, conformal, *, options=None, bases=N
     """
     from .bases import lb_basis
     from .matching.convert import p2p_to_fmap
-    from .matching.discrete import discrete_zoomout
-    from .matching.pipeline import MatchOptions, match
-    from .matching.refine import zoomout
+    from .matching.pipeline import MatchOptions, match, refine_fmap
 
     o = MatchOptions() if options is None else options
     ks = o.basis_sizes()[0]
@@ -107,28 +105,8 @@ def route_maps(meshes, pairwise: dict, area, conformal, *, options=None, bases=N
         S = match(meshes[p], meshes[i], options=o, source_basis=bases[p], target_basis=bases[i]).p2p
         T = maps[names[p]][S]
         C0 = p2p_to_fmap(T, bases[0], bases[i], k0, k0)
-        # the refinement of match() (its "refine" stage), from the composed map
-        C = C0
-        if o.refine == "discrete":
-            more = o.k_final > o.k_discrete
-            C, T = discrete_zoomout(
-                C,
-                bases[0],
-                bases[i],
-                o.k_discrete,
-                step=o.discrete_step,
-                weights=o.discrete,
-                samples=o.samples,
-                final_map=not more,
-            )
-            if more:
-                C, T = zoomout(
-                    C, bases[0], bases[i], o.k_final, step=o.step, conversion=o.conversion, samples=o.zoomout_samples
-                )
-        elif o.refine == "zoomout":
-            _, T = zoomout(
-                C, bases[0], bases[i], o.k_final, step=o.step, conversion=o.conversion, samples=o.zoomout_samples
-            )
+        if o.refine in ("discrete", "zoomout"):  # the refinement of match() (its "refine" stage), from the composed map
+            _, T = refine_fmap(C0, bases[0], bases[i], o)
         maps[names[i]] = np.asarray(T, dtype=np.int64)
     return maps, parent
 

@@ -41,7 +41,7 @@ from .energy import (
     orientation_operators,
 )
 
-__all__ = ["FitOptions", "fit_fmap", "fmap_energy", "initial_fmap"]
+__all__ = ["FitOptions", "fit_fmap", "fit_fmaps", "fmap_energy", "initial_fmap"]
 
 SOLVERS = ("auto", "rows", "direct", "cg", "lbfgs")
 _DIRECT_MAX = 1600
@@ -189,22 +189,39 @@ def fmap_energy(
 
 
 def _build_energy(source_basis, target_basis, f_m, f_n, options: FitOptions, extra=None) -> FmapEnergy:
+    return _weighted_energy(
+        source_basis, target_basis, _energy_parts(source_basis, target_basis, f_m, f_n, [options], extra), options
+    )
+
+
+def _energy_parts(source_basis, target_basis, f_m, f_n, options_list, extra=None):
+    """``(a, b, dcomm, orient)`` for the sizes and orientation the options share; operators only where used."""
+    options = options_list[0]
     k_m, k_n = options.k_source, options.k_target
     phi_m, phi_n = source_basis.eigenvectors[:, :k_m], target_basis.eigenvectors[:, :k_n]
     a_m, a_n = source_basis.operators.mass_diagonal, target_basis.operators.mass_diagonal
     preserved_m, preserved_n = (f_m, f_n) if extra is None else (np.hstack([f_m, extra[0]]), np.hstack([f_n, extra[1]]))
     a = phi_m.T @ (a_m[:, None] * preserved_m)
     b = phi_n.T @ (a_n[:, None] * preserved_n)
-    w = np.array(options.weights)
-    w = w / w.sum()
     dcomm = orient = None
-    if w[2] > 0:
+    if any(o.w_dcomm > 0 for o in options_list):
         dcomm = (multiplication_operators(phi_m, a_m, f_m), multiplication_operators(phi_n, a_n, f_n))
-    if w[3] > 0:
+    if any(o.w_orient > 0 for o in options_list):
         orient = (
             orientation_operators(phi_m, source_basis.mesh, f_m),
             orientation_operators(phi_n, target_basis.mesh, f_n, reversing=options.orientation == "reversing"),
         )
+    return a, b, dcomm, orient
+
+
+def _weighted_energy(source_basis, target_basis, parts, options: FitOptions) -> FmapEnergy:
+    """The energy of ``options``' weights and Laplacian mask on shared ``parts`` (:func:`_energy_parts`)."""
+    a, b, dcomm, orient = parts
+    k_m, k_n = options.k_source, options.k_target
+    w = np.array(options.weights)
+    w = w / w.sum()
+    dcomm = dcomm if w[2] > 0 else None
+    orient = orient if w[3] > 0 else None
     mask = laplacian_mask(
         source_basis.eigenvalues[:k_m], target_basis.eigenvalues[:k_n], options.laplacian, options.resolvent_gamma
     )
@@ -321,21 +338,45 @@ def fit_fmap(
     -------
     (k_N, k_M) array ``C``, ``c_N = C @ c_M`` (pyfmaps' ``FM_12`` with mesh1 = ``M``, mesh2 = ``N``).
     """
-    options = options or FitOptions()
+    return fit_fmaps(
+        source_basis, target_basis, source_descr, target_descr, [options or FitOptions()], landmark_descr=landmark_descr
+    )[0]
+
+
+def fit_fmaps(
+    source_basis: LBBasis, target_basis: LBBasis, source_descr, target_descr, options_list, *, landmark_descr=None
+) -> list[np.ndarray]:
+    """:func:`fit_fmap` for several weightings of one energy, its descriptor operators built once.
+
+    ``options_list`` (a non-empty sequence of FitOptions) must agree on ``k_source``, ``k_target`` and
+    ``orientation``; they may differ in weights, Laplacian mask and solver. Returns one ``(k_N, k_M)`` map each.
+    """
+    options_list = list(options_list)
+    first = options_list[0]
+    for o in options_list[1:]:
+        if (o.k_source, o.k_target, o.orientation) != (first.k_source, first.k_target, first.orientation):
+            raise ValueError("fit_fmaps: the options must share k_source, k_target and orientation")
+    f_m, f_n = _check_inputs(source_basis, target_basis, source_descr, target_descr, first)
+    extra = None if landmark_descr is None else _check_inputs(source_basis, target_basis, *landmark_descr, first)
     # The products here are small or mid-sized (k <= ~60): they run on one BLAS thread, since extra threads gain
     # little on them and, on a busy machine, mostly wait for each other. Run pairs in parallel for throughput.
     with threadpool_limits(1, user_api="blas"):
-        energy = fmap_energy(
-            source_basis, target_basis, source_descr, target_descr, options, landmark_descr=landmark_descr
-        )
-        x0 = initial_fmap(source_basis, target_basis, options)
-        solver = options.solver
-        if solver == "auto":
-            solver = "rows" if energy.separable else ("direct" if x0.size <= _DIRECT_MAX else "cg")
-        if solver == "rows":
-            return _solve_rows(energy, x0)
-        if solver == "direct":
-            return _solve_direct(energy, x0)
-        if solver == "cg":
-            return _solve_cg(energy, x0)
-        return _solve_lbfgs(energy, x0, options)
+        parts = _energy_parts(source_basis, target_basis, f_m, f_n, options_list, extra)
+        return [
+            _solve(_weighted_energy(source_basis, target_basis, parts, o), source_basis, target_basis, o)
+            for o in options_list
+        ]
+
+
+def _solve(energy: FmapEnergy, source_basis, target_basis, options: FitOptions) -> np.ndarray:
+    x0 = initial_fmap(source_basis, target_basis, options)
+    solver = options.solver
+    if solver == "auto":
+        solver = "rows" if energy.separable else ("direct" if x0.size <= _DIRECT_MAX else "cg")
+    if solver == "rows":
+        return _solve_rows(energy, x0)
+    if solver == "direct":
+        return _solve_direct(energy, x0)
+    if solver == "cg":
+        return _solve_cg(energy, x0)
+    return _solve_lbfgs(energy, x0, options)

@@ -41,10 +41,11 @@ import numpy as np
 
 from ..bases import LBBasis, lb_basis
 from ..mesh import Mesh
+from .candidates import reversed_area, self_symmetry, spectral_residual
 from .convert import CONVERSIONS, check_fmap, check_lb_basis, fmap_to_p2p
 from .descriptors import hks, wks
 from .discrete import DiscreteWeights, discrete_zoomout
-from .fit import FitOptions, fit_fmap
+from .fit import FitOptions, fit_fmap, fit_fmaps
 from .landmarks import check_landmarks
 from .refine import icp, zoomout
 from .sampling import sample_pair
@@ -105,6 +106,18 @@ class MatchOptions:
         ``discrete`` only: weights of its energies.
     icp_iterations : int
         ``icp`` only.
+    candidate_fits : tuple of FitOptions
+        Further fits of the same descriptors (sizes at most ``fit``'s, zero-padded to it) whose maps compete
+        with the fitted one (default: the same fit with the orientation term 5 times heavier, which lands in
+        another basin when the first confuses limbs; fits of the fit's sizes share its descriptor operators);
+        empty: the fitted map alone.
+    mirror : bool
+        Also let the fitted map's mirror image ``C S`` compete (``S`` the source's orientation-reversing
+        self-map, :func:`~shapediffs.matching.candidates.self_symmetry`), for pairs whose fit is flipped.
+        Every candidate is refined by the Discrete Optimization stage (``discrete``; with the other
+        refinements, as fitted) and the one with the lowest
+        :func:`~shapediffs.matching.candidates.spectral_residual` among those whose
+        :func:`~shapediffs.matching.candidates.reversed_area` is below 1/2 goes on (docs/matching.md).
     conversion : {"nn", "adjoint", "bijective"}
         How the final ``C`` becomes ``T`` (and each ZoomOut / ICP step; the discrete stage uses its own energy).
         ZoomOut is the alternating minimisation of the orthogonality energy, whose pointwise step is ``"nn"``:
@@ -127,6 +140,8 @@ class MatchOptions:
     discrete: DiscreteWeights = field(default_factory=DiscreteWeights)
     icp_iterations: int = 10
     conversion: str = "nn"
+    candidate_fits: tuple = (FitOptions(w_orient=5.0),)
+    mirror: bool = False
 
     def __post_init__(self):
         if not isinstance(self.fit, FitOptions):
@@ -147,6 +162,16 @@ class MatchOptions:
             k0 = max(self.fit.k_source, self.fit.k_target)
             if self.k_final < k0:
                 raise ValueError(f"MatchOptions.k_final ({self.k_final}) is smaller than the fitted map ({k0})")
+        if not isinstance(self.candidate_fits, tuple) or not all(
+            isinstance(f, FitOptions) for f in self.candidate_fits
+        ):
+            raise TypeError("MatchOptions.candidate_fits must be a tuple of FitOptions")
+        for f in self.candidate_fits:
+            if f.k_source > self.fit.k_source or f.k_target > self.fit.k_target:
+                raise ValueError(
+                    f"MatchOptions.candidate_fits: a {f.k_target} x {f.k_source} fit is larger than the "
+                    f"fitted map ({self.fit.k_target} x {self.fit.k_source}); candidates are padded to it"
+                )
         if self.refine == "discrete":
             if self.fit.k_source != self.fit.k_target:
                 raise ValueError("MatchOptions: refine='discrete' needs fit.k_source == fit.k_target")
@@ -180,6 +205,12 @@ class MatchResult:
         The bases of ``M`` and ``N`` used (computed or passed in).
     seconds : dict
         Seconds per stage (``bases``, ``descriptors``, ``fit``, ``refine``, ``convert``).
+    candidates : dict
+        Per candidate initial map (``"fit"``, ``"fit1"``, ... for ``candidate_fits``, ``"mirror"``) after its
+        first refinement stage: ``{"residual": spectral_residual, "reversed": reversed_area}``
+        (:mod:`~shapediffs.matching.candidates`); empty when there was one candidate.
+    chosen : str
+        The candidate refined to the end: the lowest residual among those whose reversed area is below 1/2.
     """
 
     p2p: np.ndarray
@@ -187,6 +218,8 @@ class MatchResult:
     source_basis: LBBasis
     target_basis: LBBasis
     seconds: dict
+    candidates: dict
+    chosen: str
 
 
 def unit_area_basis(basis: LBBasis) -> LBBasis:
@@ -313,8 +346,44 @@ def _descriptor_pair(BM, BN, options: MatchOptions, lm, features):
     )
 
 
-def _refine(C, BM, BN, options: MatchOptions):
-    """The refine stage on unit-area bases: ``(C, T)``, ``T`` None when only the conversion is left."""
+def _candidates(BM, BN, D, kernels, options: MatchOptions) -> dict:
+    """Name -> ``(k_N, k_M)`` candidate initial map: the fitted one, the further fits, the mirror image.
+
+    Further fits of the fit's sizes and orientation share its descriptor operators (one build).
+    """
+    fit = options.fit
+
+    def shares(f):
+        return (f.k_source, f.k_target, f.orientation) == (fit.k_source, fit.k_target, fit.orientation)
+
+    shared = [f for f in options.candidate_fits if shares(f)]
+    maps = iter(fit_fmaps(BM, BN, *D, [fit, *shared], landmark_descr=kernels))
+    C = next(maps)
+    out = {"fit": C}
+    for i, f in enumerate(options.candidate_fits, start=1):
+        Ci = next(maps) if shares(f) else fit_fmap(BM, BN, *D, f, landmark_descr=kernels)
+        out[f"fit{i}"] = np.pad(Ci, ((0, C.shape[0] - Ci.shape[0]), (0, C.shape[1] - Ci.shape[1])))
+    if options.mirror:
+        out["mirror"] = C @ self_symmetry(BM, D[0], fit)
+    return out
+
+
+def _choose(scores: dict) -> str:
+    """The candidate with the lowest residual among those preserving orientation on most of the area.
+
+    The residual alone cannot tell a map from its mirror image on a symmetric shape (it prefers a flip
+    as often as not, docs/matching.md); a reversed area above one half is a flip.
+    """
+    kept = [name for name, s in scores.items() if s["reversed"] < 0.5] or list(scores)
+    return min(kept, key=lambda name: scores[name]["residual"])
+
+
+def _refine(candidates: dict, BM, BN, options: MatchOptions):
+    """The refine stage on unit-area bases: ``(C, T or None, residual per candidate, chosen name)``.
+
+    Each candidate goes through the first stage (Discrete Optimization to ``k_discrete`` for ``discrete``,
+    nothing for the others); the one with the lowest spectral residual goes through the rest.
+    """
     drawn = {}  # farthest-point samples per count, drawn once for both stages
 
     def samples(count):
@@ -322,18 +391,29 @@ def _refine(C, BM, BN, options: MatchOptions):
             drawn[count] = sample_pair(BM, BN, count, "match")
         return drawn[count]
 
-    T = None
-    if options.refine == "discrete":
-        C, T = discrete_zoomout(
-            C,
-            BM,
-            BN,
-            options.k_discrete,
-            step=options.discrete_step,
-            weights=options.discrete,
-            samples=samples(options.samples),
-            final_map=options.k_final == options.k_discrete,
-        )
+    first, scores = {}, {}
+    for name, C in candidates.items():
+        T = None
+        if options.refine == "discrete":
+            C, T = discrete_zoomout(
+                C,
+                BM,
+                BN,
+                options.k_discrete,
+                step=options.discrete_step,
+                weights=options.discrete,
+                samples=samples(options.samples),
+                final_map=options.k_final == options.k_discrete,
+            )
+        first[name] = (C, T)
+        if len(candidates) > 1:
+            T = T if T is not None else fmap_to_p2p(C, BM, BN, method=options.conversion)
+            scores[name] = {
+                "residual": spectral_residual(C, T, BM, BN),
+                "reversed": reversed_area(BM.mesh, BN.mesh, T),
+            }
+    chosen = _choose(scores) if scores else next(iter(candidates))
+    C, T = first[chosen]
     if options.refine == "zoomout" or (options.refine == "discrete" and T is None):  # ZoomOut (on) to k_final
         C, T = zoomout(
             C,
@@ -346,7 +426,7 @@ def _refine(C, BM, BN, options: MatchOptions):
         )
     elif options.refine == "icp":
         C, T = icp(C, BM, BN, n_iter=options.icp_iterations, conversion=options.conversion)
-    return C, T
+    return C, T, scores, chosen
 
 
 def _honour(T, lm):
@@ -379,7 +459,8 @@ def refine_fmap(C, source_basis: LBBasis, target_basis: LBBasis, options: MatchO
     check_lb_basis(source_basis, k_M, "refine_fmap: source_basis")
     check_lb_basis(target_basis, k_N, "refine_fmap: target_basis")
     BM, BN = unit_area_basis(source_basis), unit_area_basis(target_basis)
-    C, T = _refine(check_fmap(C, BM, BN) / _to_original(1.0, source_basis, target_basis), BM, BN, options)
+    C = check_fmap(C, BM, BN) / _to_original(1.0, source_basis, target_basis)
+    C, T, _, _ = _refine({"fit": C}, BM, BN, options)
     if T is None:
         T = fmap_to_p2p(C, BM, BN, method=options.conversion)
     return _to_original(C, source_basis, target_basis), T
@@ -437,11 +518,11 @@ def match(
     clock.stop("descriptors")
 
     clock.start("fit")
-    C = fit_fmap(BM, BN, D_M, D_N, options.fit, landmark_descr=kernels)
+    candidates = _candidates(BM, BN, (D_M, D_N), kernels, options)
     clock.stop("fit")
 
     clock.start("refine")
-    C, T = _refine(C, BM, BN, options)
+    C, T, scores, chosen = _refine(candidates, BM, BN, options)
     clock.stop("refine")
 
     clock.start("convert")
@@ -449,4 +530,12 @@ def match(
         T = fmap_to_p2p(C, BM, BN, method=options.conversion)
     T = _honour(T, lm)
     clock.stop("convert")
-    return MatchResult(p2p=T, fmap=_to_original(C, BM0, BN0), source_basis=BM0, target_basis=BN0, seconds=clock.seconds)
+    return MatchResult(
+        p2p=T,
+        fmap=_to_original(C, BM0, BN0),
+        source_basis=BM0,
+        target_basis=BN0,
+        seconds=clock.seconds,
+        candidates=scores,
+        chosen=chosen,
+    )

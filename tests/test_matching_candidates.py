@@ -1,0 +1,68 @@
+"""Candidate initial maps and the energies that choose between them (``shapediffs.matching.candidates``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import shared_data
+
+from shapediffs.bases import lb_basis
+from shapediffs.correspondence import read_vts
+from shapediffs.matching.candidates import reversed_area, self_symmetry, spectral_residual
+from shapediffs.matching.convert import fmap_to_p2p, p2p_to_fmap
+from shapediffs.matching.descriptors import wks
+from shapediffs.matching.evaluate import geodesic_errors
+from shapediffs.matching.pipeline import MatchOptions, match, unit_area_basis
+from shapediffs.mesh import Mesh, load_mesh
+
+
+@pytest.fixture(scope="module")
+def faust():
+    folder = shared_data("FAUST_r5k_BCICP")
+    return folder, load_mesh(folder / "tr_reg_000.off")
+
+
+def test_reversed_area_tells_a_map_from_its_mirror_image(faust):
+    _, M = faust
+    identity = np.arange(M.n_vertices)
+    assert reversed_area(M, M, identity) == 0.0
+    # the mirror image x -> -x, faces flipped to keep the outward normals: the identity reverses orientation
+    mirror = Mesh(M.vertices * np.array([-1.0, 1.0, 1.0]), M.faces[:, ::-1], name="mirror")
+    assert reversed_area(M, mirror, identity) == 1.0
+    assert reversed_area(mirror, M, identity) == 1.0
+
+
+def test_self_symmetry_is_the_left_right_mirror(faust):
+    """On a human, the orientation-reversing self-map lands near the ``.sym.vts`` symmetry."""
+    folder, M = faust
+    B = unit_area_basis(lb_basis(M, 128))
+    options = MatchOptions()
+    S = self_symmetry(B, wks(B, 100)[:, ::2], options.fit)
+    T = fmap_to_p2p(S, B, B)
+    vts, sym = read_vts(folder / "corres" / "tr_reg_000.vts"), read_vts(folder / "corres" / "tr_reg_000.sym.vts")
+    sub = np.random.default_rng(0).choice(vts.size, 300, replace=False)
+    to_sym = geodesic_errors(M, T, sym[sub], target_vertices=vts[sub]).mean()
+    to_self = geodesic_errors(M, T, vts[sub], target_vertices=vts[sub]).mean()
+    assert to_sym < 0.1 < to_self  # x100: below 10 from the mirror, far from the identity
+    assert reversed_area(M, M, T) > 0.5
+
+
+def test_spectral_residual_vanishes_for_a_map_and_its_functional_map(faust):
+    _, M = faust
+    B = unit_area_basis(lb_basis(M, 40))
+    identity = np.arange(M.n_vertices)
+    C = p2p_to_fmap(identity, B, B, 40, 40)
+    assert spectral_residual(C, identity, B, B) < 1e-12
+    shifted = np.roll(identity, 1)
+    assert spectral_residual(C, shifted, B, B) > 1e-3
+
+
+def test_match_reports_its_candidates_and_keeps_an_unflipped_one(faust):
+    """With the mirror candidate on, a FAUST pair still gets its orientation-preserving map."""
+    folder, M = faust
+    N = load_mesh(folder / "tr_reg_001.off")
+    res = match(M, N, options=MatchOptions(mirror=True))
+    assert set(res.candidates) == {"fit", "fit1", "mirror"}
+    assert res.chosen != "mirror"
+    assert res.candidates["mirror"]["reversed"] > 0.5 > res.candidates[res.chosen]["reversed"]
+    assert reversed_area(M, N, res.p2p) < 0.2
