@@ -190,7 +190,25 @@ def case_pairs(name, args, work):
         "scape": lambda: data.scape_pairs(args.scape_pairs),
         "tosca": lambda: data.tosca_pairs(args.tosca_pairs),
     }[name]()
-    return run_pairs(pairs, args)
+    out = run_pairs(pairs, args)
+    return out if args.pyfmaps_from is None else with_pyfmaps_from(out, name, args.pyfmaps_from)
+
+
+def with_pyfmaps_from(case: dict, name: str, path: Path) -> dict:
+    """``case`` with pyfmaps' per-pair records and summary taken from the same case of a saved run.
+
+    For a shared machine: pyfmaps' pipeline does not change between runs, so its accuracy on the same pairs
+    is reused (``pyfmaps_from`` records where from); the speed-up over it is only computed within one run.
+    """
+    old = json.loads(Path(path).read_text())["cases"].get(name, {})
+    by_pair = {r["pair"]: r["pyfmaps"] for r in old.get("pairs", []) if "pyfmaps" in r}
+    for rec in case["pairs"]:
+        if rec["pair"] in by_pair:
+            rec["pyfmaps"] = by_pair[rec["pair"]]
+    if "pyfmaps" in old.get("summary", {}) and all(r["pair"] in by_pair for r in case["pairs"]):
+        case["summary"]["pyfmaps"] = old["summary"]["pyfmaps"]
+    case["pyfmaps_from"] = {"file": str(path), "started": json.loads(Path(path).read_text()).get("started")}
+    return case
 
 
 def case_large(args, work):
@@ -447,6 +465,11 @@ def parse_args(argv=None):
     )
     p.add_argument("--no-pyfmaps", action="store_true", help="skip the pyfmaps side")
     p.add_argument(
+        "--pyfmaps-from",
+        type=Path,
+        help="with --no-pyfmaps: take pyfmaps' faust / scape / tosca records from this saved run (same pairs)",
+    )
+    p.add_argument(
         "--update",
         action="store_true",
         help="keep the other cases of an existing --out file (replace only the cases run)",
@@ -483,7 +506,9 @@ def run_jobs(args, cases, work):
             "large_faust_pairs",
             "large_pyfmaps_max",
             "work",
+            "pyfmaps_from",
         )
+        if getattr(args, name) is not None
     ]
     keep += [flag for flag, on in (("--quick", args.quick), ("--no-pyfmaps", args.no_pyfmaps)) if on]
     procs = []
