@@ -162,6 +162,8 @@ class MatchOptions:
             k0 = max(self.fit.k_source, self.fit.k_target)
             if self.k_final < k0:
                 raise ValueError(f"MatchOptions.k_final ({self.k_final}) is smaller than the fitted map ({k0})")
+        if not isinstance(self.mirror, bool):
+            raise TypeError(f"MatchOptions.mirror must be True or False, got {self.mirror!r}")
         if not isinstance(self.candidate_fits, tuple) or not all(
             isinstance(f, FitOptions) for f in self.candidate_fits
         ):
