@@ -122,3 +122,58 @@ def test_own_descriptors_and_landmarks(bunny):
     lm = np.stack([perm[:5], np.arange(5)], axis=1)  # (vertex of M, vertex of N)
     res = match(bunny, copy, options=SMALL, landmarks=lm)
     assert np.array_equal(res.p2p, perm)
+
+
+@pytest.mark.slow
+def test_map_does_not_depend_on_scale_or_position():
+    """Scaled and moved copies of a horse-pose pair give the map (and fmap) of the originals."""
+    folder = shared_data("horse_poses")
+    M, N = load_mesh(folder / "1.obj"), load_mesh(folder / "7.obj")
+    ref = match(M, N, options=SMALL)
+    for s_M, s_N in ((0.01, 0.01), (1000.0, 1000.0), (0.01, 1000.0), (1e8, 1.0)):
+        M2 = M.copy(vertices=M.vertices * s_M + 3.0 * s_M)
+        N2 = N.copy(vertices=N.vertices * s_N - 7.0)
+        res = match(M2, N2, options=SMALL)
+        assert np.mean(res.p2p == ref.p2p) > 0.999, (s_M, s_N)
+        # the fmap in the original bases scales with sqrt(area_N / area_M): the same map of functions
+        assert np.allclose(np.abs(res.fmap) * s_M / s_N, np.abs(ref.fmap), atol=1e-2), (s_M, s_N)
+
+
+@pytest.mark.parametrize("scale", [0.01, 2.0, 10.0, 100.0, 1e8])
+def test_scaled_permuted_copy_is_matched_exactly(bunny, scale):
+    """A shuffled copy scaled by ``scale`` (once every vertex went to one vertex at x10) is matched exactly."""
+    copy, perm = permuted_copy(bunny, seed=2)
+    res = match(bunny, copy.copy(vertices=copy.vertices * scale), options=SMALL)
+    assert np.array_equal(res.p2p, perm)
+
+
+@pytest.mark.slow
+def test_landmarks_are_honoured_and_lower_the_error():
+    """FAUST_r tr_reg_007 -> 008 (its legs swapped without help): 10 of 20 known pairs as landmarks.
+
+    Each landmark is mapped exactly, and the error at the 10 held-out pairs and at every ground-truth
+    point drops below the run without landmarks.
+    """
+    from shapediffs.correspondence import read_vts
+    from shapediffs.matching.evaluate import vts_pairs
+    from shapediffs.matching.sampling import farthest_point_samples
+
+    folder = shared_data("FAUST_r5k_BCICP")
+    M, N = load_mesh(folder / "tr_reg_007.off"), load_mesh(folder / "tr_reg_008.off")
+    at, truth = vts_pairs(
+        read_vts(folder / "corres" / "tr_reg_007.vts"), read_vts(folder / "corres" / "tr_reg_008.vts")
+    )
+    keep = np.intersect1d(np.unique(truth, return_index=True)[1], np.unique(at, return_index=True)[1])
+    picked = keep[farthest_point_samples(M.vertices[truth[keep]], 20)]
+    lm = np.stack([truth[picked[::2]], at[picked[::2]]], axis=1)
+    held_t, held_s = at[picked[1::2]], truth[picked[1::2]]
+    errors = {}
+    for name, given in (("without", None), ("with", lm)):
+        res = match(M, N, landmarks=given)
+        errors[name] = (
+            geodesic_errors(M, res.p2p, held_s, target_vertices=held_t).mean(),
+            geodesic_errors(M, res.p2p, truth, target_vertices=at).mean(),
+        )
+    assert np.array_equal(res.p2p[lm[:, 1]], lm[:, 0])
+    assert errors["with"][1] < 0.03 < errors["without"][1]  # x100: the leg swap (about 17) is repaired
+    assert errors["with"][0] <= errors["without"][0] + 0.005

@@ -23,6 +23,11 @@ Stages (each reported to ``progress`` when it starts and timed in
     (:func:`~shapediffs.matching.convert.fmap_to_p2p`; the discrete refinement
     returns its own).
 
+Every stage after ``bases`` runs on the unit-area versions of the two bases
+(:func:`unit_area_basis`: each mesh centred and scaled to total area 1), so the
+result does not depend on the meshes' units or position; ``fmap`` is returned
+in the original bases.
+
 Directions: source ``M`` (the base), target ``N``; ``T`` is ``(n_N,)`` int64,
 vertices of ``M``; ``C`` is ``(k_N, k_M)``.
 """
@@ -30,21 +35,22 @@ vertices of ``M``; ``C`` is ``(k_N, k_M)``.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ..bases import LBBasis, lb_basis
 from ..mesh import Mesh
-from .convert import CONVERSIONS, check_lb_basis, fmap_to_p2p
+from .candidates import reversed_area, self_symmetry, spectral_residual
+from .convert import CONVERSIONS, check_fmap, check_lb_basis, fmap_to_p2p
 from .descriptors import hks, wks
 from .discrete import DiscreteWeights, discrete_zoomout
-from .fit import FitOptions, fit_fmap
+from .fit import FitOptions, fit_fmap, fit_fmaps
 from .landmarks import check_landmarks
 from .refine import icp, zoomout
 from .sampling import sample_pair
 
-__all__ = ["DESCRIPTORS", "REFINEMENTS", "MatchOptions", "MatchResult", "match"]
+__all__ = ["DESCRIPTORS", "REFINEMENTS", "MatchOptions", "MatchResult", "match", "refine_fmap", "unit_area_basis"]
 
 REFINEMENTS = ("discrete", "zoomout", "icp", "none")
 DESCRIPTORS = ("wks", "hks")
@@ -100,6 +106,18 @@ class MatchOptions:
         ``discrete`` only: weights of its energies.
     icp_iterations : int
         ``icp`` only.
+    candidate_fits : tuple of FitOptions
+        Further fits of the same descriptors (sizes at most ``fit``'s, zero-padded to it) whose maps compete
+        with the fitted one (default: the same fit with the orientation term 5 times heavier, which lands in
+        another basin when the first confuses limbs; fits of the fit's sizes share its descriptor operators);
+        empty: the fitted map alone.
+    mirror : bool
+        Also let the fitted map's mirror image ``C S`` compete (``S`` the source's orientation-reversing
+        self-map, :func:`~shapediffs.matching.candidates.self_symmetry`), for pairs whose fit is flipped.
+        Every candidate is refined by the Discrete Optimization stage (``discrete``; with the other
+        refinements, as fitted) and the one with the lowest
+        :func:`~shapediffs.matching.candidates.spectral_residual` among those whose
+        :func:`~shapediffs.matching.candidates.reversed_area` is below 1/2 goes on (docs/matching.md).
     conversion : {"nn", "adjoint", "bijective"}
         How the final ``C`` becomes ``T`` (and each ZoomOut / ICP step; the discrete stage uses its own energy).
         ZoomOut is the alternating minimisation of the orthogonality energy, whose pointwise step is ``"nn"``:
@@ -122,6 +140,8 @@ class MatchOptions:
     discrete: DiscreteWeights = field(default_factory=DiscreteWeights)
     icp_iterations: int = 10
     conversion: str = "nn"
+    candidate_fits: tuple = (FitOptions(w_orient=5.0),)
+    mirror: bool = False
 
     def __post_init__(self):
         if not isinstance(self.fit, FitOptions):
@@ -142,6 +162,18 @@ class MatchOptions:
             k0 = max(self.fit.k_source, self.fit.k_target)
             if self.k_final < k0:
                 raise ValueError(f"MatchOptions.k_final ({self.k_final}) is smaller than the fitted map ({k0})")
+        if not isinstance(self.mirror, bool):
+            raise TypeError(f"MatchOptions.mirror must be True or False, got {self.mirror!r}")
+        if not isinstance(self.candidate_fits, tuple) or not all(
+            isinstance(f, FitOptions) for f in self.candidate_fits
+        ):
+            raise TypeError("MatchOptions.candidate_fits must be a tuple of FitOptions")
+        for f in self.candidate_fits:
+            if f.k_source > self.fit.k_source or f.k_target > self.fit.k_target:
+                raise ValueError(
+                    f"MatchOptions.candidate_fits: a {f.k_target} x {f.k_source} fit is larger than the "
+                    f"fitted map ({self.fit.k_target} x {self.fit.k_source}); candidates are padded to it"
+                )
         if self.refine == "discrete":
             if self.fit.k_source != self.fit.k_target:
                 raise ValueError("MatchOptions: refine='discrete' needs fit.k_source == fit.k_target")
@@ -175,6 +207,12 @@ class MatchResult:
         The bases of ``M`` and ``N`` used (computed or passed in).
     seconds : dict
         Seconds per stage (``bases``, ``descriptors``, ``fit``, ``refine``, ``convert``).
+    candidates : dict
+        Per candidate initial map (``"fit"``, ``"fit1"``, ... for ``candidate_fits``, ``"mirror"``) after its
+        first refinement stage: ``{"residual": spectral_residual, "reversed": reversed_area}``
+        (:mod:`~shapediffs.matching.candidates`); empty when there was one candidate.
+    chosen : str
+        The candidate refined to the end: the lowest residual among those whose reversed area is below 1/2.
     """
 
     p2p: np.ndarray
@@ -182,6 +220,37 @@ class MatchResult:
     source_basis: LBBasis
     target_basis: LBBasis
     seconds: dict
+    candidates: dict
+    chosen: str
+
+
+def unit_area_basis(basis: LBBasis) -> LBBasis:
+    """The same eigenpairs on the mesh moved to its area centroid and scaled to total area 1.
+
+    With ``s = 1 / sqrt(area)``: vertices ``(x - centroid) s``, mass ``A s^2``, eigenvalues ``lambda / s^2``,
+    eigenvectors ``Phi / s`` (still ``A``-orthonormal); the stiffness (cotangent or robust weights) does not
+    change with scale. Every stage of :func:`match` runs on these, so its maps do not depend on the meshes'
+    units or position.
+    """
+    a = basis.operators.mass_diagonal
+    area = float(a.sum())
+    s = 1.0 / np.sqrt(area)
+    mesh = basis.mesh
+    centre = (a @ mesh.vertices) / area
+    ops = replace(basis.operators, mass=(basis.operators.mass * s**2).tocsr())
+    return LBBasis(
+        mesh.copy(vertices=(mesh.vertices - centre) * s),
+        ops,
+        basis.eigenvalues * area,
+        basis.eigenvectors * np.sqrt(area),
+        info=basis.info,
+    )
+
+
+def _to_original(C, source_basis: LBBasis, target_basis: LBBasis) -> np.ndarray:
+    """A map between unit-area bases expressed in the original bases: ``C sqrt(area_N / area_M)``."""
+    ratio = target_basis.operators.mass_diagonal.sum() / source_basis.operators.mass_diagonal.sum()
+    return C * np.sqrt(ratio)
 
 
 def _descriptors(basis: LBBasis, options: MatchOptions, landmarks, *, spectral: bool = True) -> np.ndarray:
@@ -214,6 +283,191 @@ def _check_features(features, n_source: int, n_target: int):
     return F_M, F_N
 
 
+class _Clock:
+    """Reports each stage to ``progress`` when it starts and records its seconds."""
+
+    def __init__(self, progress):
+        self.seconds: dict[str, float] = {}
+        self._report = progress if progress is not None else (lambda stage: None)
+
+    def start(self, name: str) -> None:
+        self._report(name)
+        self.seconds[name] = time.perf_counter()
+
+    def stop(self, name: str) -> None:
+        self.seconds[name] = time.perf_counter() - self.seconds[name]
+
+
+def _check_inputs(source, target, options, landmarks, descriptors):
+    options = options if options is not None else MatchOptions()
+    if not isinstance(options, MatchOptions):
+        raise TypeError(f"match: options must be a MatchOptions, got {type(options).__name__}")
+    for mesh, what in ((source, "source"), (target, "target")):
+        if not isinstance(mesh, Mesh):
+            raise TypeError(f"match: {what} must be a Mesh (load_mesh(path)), got {type(mesh).__name__}")
+    lm = None if landmarks is None else check_landmarks(landmarks, source.n_vertices, target.n_vertices)
+    features = None if descriptors is None else _check_features(descriptors, source.n_vertices, target.n_vertices)
+    return options, lm, features
+
+
+def _bases(meshes, given, sizes) -> list[LBBasis]:
+    """The bases of ``(source, target)``: the given ones checked, the missing ones computed."""
+    bases = []
+    for mesh, basis, k, what in zip(meshes, given, sizes, ("source", "target"), strict=True):
+        if basis is None:
+            n = mesh.n_vertices
+            if k >= n:
+                raise ValueError(
+                    f"match: {what} mesh {mesh.name!r} has {n} vertices, too few for {k} eigenfunctions; "
+                    "lower MatchOptions.k_final / descriptor_k"
+                )
+            basis = lb_basis(mesh, k, solver="auto")
+        else:
+            check_lb_basis(basis, k, f"match: {what}_basis")
+            if basis.n_vertices != mesh.n_vertices:
+                raise ValueError(
+                    f"match: {what}_basis has {basis.n_vertices} vertices but the {what} mesh {mesh.name!r} "
+                    f"has {mesh.n_vertices}; pass the basis of that mesh"
+                )
+        bases.append(basis)
+    return bases
+
+
+def _descriptor_pair(BM, BN, options: MatchOptions, lm, features):
+    """``((D_M, D_N), landmark kernels (K_M, K_N) or None)``: spectral or given features ``(n, d)``, and with
+    landmarks their kernels ``(n, L d')``, which enter the fit's descriptor-preservation term only."""
+    if features is None:
+        D = (_descriptors(BM, options, None), _descriptors(BN, options, None))
+    else:
+        D = features
+    if lm is None:
+        return D, None
+    return D, (
+        _descriptors(BM, options, lm[:, 0], spectral=False),
+        _descriptors(BN, options, lm[:, 1], spectral=False),
+    )
+
+
+def _candidates(BM, BN, D, kernels, options: MatchOptions) -> dict:
+    """Name -> ``(k_N, k_M)`` candidate initial map: the fitted one, the further fits, the mirror image.
+
+    Further fits of the fit's sizes and orientation share its descriptor operators (one build).
+    """
+    fit = options.fit
+
+    def shares(f):
+        return (f.k_source, f.k_target, f.orientation) == (fit.k_source, fit.k_target, fit.orientation)
+
+    shared = [f for f in options.candidate_fits if shares(f)]
+    maps = iter(fit_fmaps(BM, BN, *D, [fit, *shared], landmark_descr=kernels))
+    C = next(maps)
+    out = {"fit": C}
+    for i, f in enumerate(options.candidate_fits, start=1):
+        Ci = next(maps) if shares(f) else fit_fmap(BM, BN, *D, f, landmark_descr=kernels)
+        out[f"fit{i}"] = np.pad(Ci, ((0, C.shape[0] - Ci.shape[0]), (0, C.shape[1] - Ci.shape[1])))
+    if options.mirror:
+        out["mirror"] = C @ self_symmetry(BM, D[0], fit)
+    return out
+
+
+def _choose(scores: dict) -> str:
+    """The candidate with the lowest residual among those preserving orientation on most of the area.
+
+    The residual alone cannot tell a map from its mirror image on a symmetric shape (it prefers a flip
+    as often as not, docs/matching.md); a reversed area above one half is a flip.
+    """
+    kept = [name for name, s in scores.items() if s["reversed"] < 0.5] or list(scores)
+    return min(kept, key=lambda name: scores[name]["residual"])
+
+
+def _refine(candidates: dict, BM, BN, options: MatchOptions):
+    """The refine stage on unit-area bases: ``(C, T or None, residual per candidate, chosen name)``.
+
+    Each candidate goes through the first stage (Discrete Optimization to ``k_discrete`` for ``discrete``,
+    nothing for the others); the one with the lowest spectral residual goes through the rest.
+    """
+    drawn = {}  # farthest-point samples per count, drawn once for both stages
+
+    def samples(count):
+        if count not in drawn:
+            drawn[count] = sample_pair(BM, BN, count, "match")
+        return drawn[count]
+
+    first, scores = {}, {}
+    for name, C in candidates.items():
+        T = None
+        if options.refine == "discrete":
+            C, T = discrete_zoomout(
+                C,
+                BM,
+                BN,
+                options.k_discrete,
+                step=options.discrete_step,
+                weights=options.discrete,
+                samples=samples(options.samples),
+                final_map=options.k_final == options.k_discrete,
+            )
+        first[name] = (C, T)
+        if len(candidates) > 1:
+            T = T if T is not None else fmap_to_p2p(C, BM, BN, method=options.conversion)
+            scores[name] = {
+                "residual": spectral_residual(C, T, BM, BN),
+                "reversed": reversed_area(BM.mesh, BN.mesh, T),
+            }
+    chosen = _choose(scores) if scores else next(iter(candidates))
+    C, T = first[chosen]
+    if options.refine == "zoomout" or (options.refine == "discrete" and T is None):  # ZoomOut (on) to k_final
+        C, T = zoomout(
+            C,
+            BM,
+            BN,
+            options.k_final,
+            step=options.step,
+            conversion=options.conversion,
+            samples=samples(options.zoomout_samples),
+        )
+    elif options.refine == "icp":
+        C, T = icp(C, BM, BN, n_iter=options.icp_iterations, conversion=options.conversion)
+    return C, T, scores, chosen
+
+
+def _honour(T, lm):
+    """``T`` with every landmark pair imposed: ``T[lm[:, 1]] = lm[:, 0]``."""
+    if lm is not None:
+        T = T.copy()
+        T[lm[:, 1]] = lm[:, 0]
+    return T
+
+
+def refine_fmap(C, source_basis: LBBasis, target_basis: LBBasis, options: MatchOptions | None = None):
+    """The refine and convert stages of :func:`match` on a given map (e.g. one composed along a route).
+
+    Parameters
+    ----------
+    C : (k_N, k_M) array
+        ``C: L2(M) -> L2(N)`` in the first functions of the two bases, of the size ``options.fit`` gives.
+    source_basis, target_basis : LBBasis
+        Bases of ``M`` and ``N`` with at least :meth:`MatchOptions.basis_sizes` ``(with_descriptors=False)``
+        functions; like :func:`match`, the refinement runs on their unit-area versions.
+    options : MatchOptions, optional
+
+    Returns
+    -------
+    C : (k_N', k_M') array, the refined map in the given bases.
+    T : (n_N,) int64 array, ``T: N -> M``.
+    """
+    options = options if options is not None else MatchOptions()
+    k_M, k_N = options.basis_sizes(with_descriptors=False)
+    check_lb_basis(source_basis, k_M, "refine_fmap: source_basis")
+    check_lb_basis(target_basis, k_N, "refine_fmap: target_basis")
+    BM, BN = unit_area_basis(source_basis), unit_area_basis(target_basis)
+    C = check_fmap(C, BM, BN) / _to_original(1.0, source_basis, target_basis)
+    C, T, _, _ = _refine({"fit": C}, BM, BN, options)
+    if T is None:
+        T = fmap_to_p2p(C, BM, BN, method=options.conversion)
+    return _to_original(C, source_basis, target_basis), T
+
+
 def match(
     source: Mesh,
     target: Mesh,
@@ -236,7 +490,8 @@ def match(
     options : MatchOptions, optional
     landmarks : (L, 2) int array_like, optional
         Corresponding vertex pairs (column 0 on ``M``, column 1 on ``N``, 0-based); landmark
-        descriptors are added to the spectral ones.
+        descriptors are added to the spectral ones, and the returned ``p2p`` maps each pair exactly
+        (``p2p[landmarks[:, 1]] == landmarks[:, 0]``).
     descriptors : pair of (n_M, d) and (n_N, d) arrays, optional
         One's own corresponding per-vertex features, used instead of the spectral
         descriptors (landmark descriptors are still added when ``landmarks`` is given).
@@ -251,98 +506,38 @@ def match(
     -------
     MatchResult
     """
-    options = options if options is not None else MatchOptions()
-    if not isinstance(options, MatchOptions):
-        raise TypeError(f"match: options must be a MatchOptions, got {type(options).__name__}")
-    for mesh, what in ((source, "source"), (target, "target")):
-        if not isinstance(mesh, Mesh):
-            raise TypeError(f"match: {what} must be a Mesh (load_mesh(path)), got {type(mesh).__name__}")
-    lm = None if landmarks is None else check_landmarks(landmarks, source.n_vertices, target.n_vertices)
-    features = None if descriptors is None else _check_features(descriptors, source.n_vertices, target.n_vertices)
-    k_M, k_N = options.basis_sizes(with_descriptors=features is None or lm is not None)
-    seconds = {}
-    report = progress if progress is not None else (lambda stage: None)
+    options, lm, features = _check_inputs(source, target, options, landmarks, descriptors)
+    sizes = options.basis_sizes(with_descriptors=features is None or lm is not None)
+    clock = _Clock(progress)
 
-    def stage(name):
-        report(name)
-        seconds[name] = time.perf_counter()
+    clock.start("bases")
+    BM0, BN0 = _bases((source, target), (source_basis, target_basis), sizes)
+    BM, BN = unit_area_basis(BM0), unit_area_basis(BN0)
+    clock.stop("bases")
 
-    def done(name):
-        seconds[name] = time.perf_counter() - seconds[name]
+    clock.start("descriptors")
+    (D_M, D_N), kernels = _descriptor_pair(BM, BN, options, lm, features)
+    clock.stop("descriptors")
 
-    stage("bases")
-    bases = []
-    for mesh, basis, k, what in ((source, source_basis, k_M, "source"), (target, target_basis, k_N, "target")):
-        if basis is None:
-            n = mesh.n_vertices
-            if k >= n:
-                raise ValueError(
-                    f"match: {what} mesh {mesh.name!r} has {n} vertices, too few for {k} eigenfunctions; "
-                    "lower MatchOptions.k_final / descriptor_k"
-                )
-            basis = lb_basis(mesh, k, solver="auto")
-        else:
-            check_lb_basis(basis, k, f"match: {what}_basis")
-            if basis.n_vertices != mesh.n_vertices:
-                raise ValueError(
-                    f"match: {what}_basis has {basis.n_vertices} vertices but the {what} mesh {mesh.name!r} "
-                    f"has {mesh.n_vertices}; pass the basis of that mesh"
-                )
-        bases.append(basis)
-    BM, BN = bases
-    done("bases")
+    clock.start("fit")
+    candidates = _candidates(BM, BN, (D_M, D_N), kernels, options)
+    clock.stop("fit")
 
-    stage("descriptors")
-    if features is None:
-        D_M = _descriptors(BM, options, None if lm is None else lm[:, 0])
-        D_N = _descriptors(BN, options, None if lm is None else lm[:, 1])
-    else:
-        D_M, D_N = features
-        if lm is not None:
-            D_M = np.hstack([D_M, _descriptors(BM, options, lm[:, 0], spectral=False)])
-            D_N = np.hstack([D_N, _descriptors(BN, options, lm[:, 1], spectral=False)])
-    done("descriptors")
+    clock.start("refine")
+    C, T, scores, chosen = _refine(candidates, BM, BN, options)
+    clock.stop("refine")
 
-    stage("fit")
-    C = fit_fmap(BM, BN, D_M, D_N, options.fit)
-    done("fit")
-
-    stage("refine")
-    T = None
-    drawn = {}  # farthest-point samples per count, drawn once for both stages
-
-    def samples(count):
-        if count not in drawn:
-            drawn[count] = sample_pair(BM, BN, count, "match")
-        return drawn[count]
-
-    if options.refine == "discrete":
-        C, T = discrete_zoomout(
-            C,
-            BM,
-            BN,
-            options.k_discrete,
-            step=options.discrete_step,
-            weights=options.discrete,
-            samples=samples(options.samples),
-            final_map=options.k_final == options.k_discrete,
-        )
-    if options.refine == "zoomout" or (options.refine == "discrete" and T is None):  # ZoomOut (on) to k_final
-        C, T = zoomout(
-            C,
-            BM,
-            BN,
-            options.k_final,
-            step=options.step,
-            conversion=options.conversion,
-            samples=samples(options.zoomout_samples),
-        )
-    elif options.refine == "icp":
-        C, T = icp(C, BM, BN, n_iter=options.icp_iterations, conversion=options.conversion)
-    done("refine")
-
-    stage("convert")
+    clock.start("convert")
     if T is None:
         T = fmap_to_p2p(C, BM, BN, method=options.conversion)
-    done("convert")
-    return MatchResult(p2p=T, fmap=C, source_basis=BM, target_basis=BN, seconds=seconds)
+    T = _honour(T, lm)
+    clock.stop("convert")
+    return MatchResult(
+        p2p=T,
+        fmap=_to_original(C, BM0, BN0),
+        source_basis=BM0,
+        target_basis=BN0,
+        seconds=clock.seconds,
+        candidates=scores,
+        chosen=chosen,
+    )
