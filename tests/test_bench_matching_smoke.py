@@ -1,8 +1,9 @@
 """``benchmarks/bench_matching.py --quick`` runs end to end and writes a complete results file.
 
 No timing assertions (the machine may be busy): every case ran, both tools
-produced maps that were scored, stages and floors are positive, and the docs
-table is left alone by ``--quick``.
+produced maps that were scored on the same pairs against the same ground truth,
+the flip geodesics are never shorter than the exact ones, and the docs table is
+left alone by ``--quick``.
 """
 
 from __future__ import annotations
@@ -60,6 +61,8 @@ def test_pair_cases_score_both_tools(quick, name):
             assert "error" not in r, r.get("error")
             assert 0 <= r["median_x100"] <= r["max_x100"]
             assert r["total_s"] > 0
+        # both scored on the same ground truth with the same geodesics
+        assert rec["ours"]["geodesics"] == rec["pyfmaps"]["geodesics"]
     for tool in ("ours", "pyfmaps"):
         s = c["summary"][tool]
         assert s["n_pairs"] == len(c["pairs"])
@@ -69,6 +72,7 @@ def test_pair_cases_score_both_tools(quick, name):
 
 def test_speed_case_has_every_stage_and_floor(quick):
     c = quick["cases"]["speed"]
+    assert c["n_source"] == c["n_target"]  # quick: one generated tessellation, the target's vertices shuffled
     for s in STAGES:
         # ours' p2p (convert) stage is ~0 s when the refinement returns its point map, as the default one does
         assert c["ours"]["stages_s"][s] >= 0 if s == "p2p" else c["ours"]["stages_s"][s] > 0, s

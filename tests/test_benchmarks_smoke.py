@@ -1,11 +1,13 @@
 """``benchmarks/run.py --quick`` runs end to end and writes a complete results file.
 
-No timing assertions: the machine may be busy.  Only that every case ran,
-produced positive times and the JSON has the documented structure.
+No timing assertions (the machine may be busy): every case ran, has the documented structure, and
+what it reports besides times holds: both packages compute the same eigenvalues, every way of
+computing the store computes every shape, the scaling points have the sizes asked for.
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 import subprocess
 import sys
@@ -67,21 +69,34 @@ def test_paper_cases(quick_results, name):
     for stage in ("load", "operators", "eigenpairs", "maps+differences", "pca"):
         assert _positive(p["stages_s"][stage]), (name, stage)
     assert _positive(c["ratio_pyfmaps_over_ours"]["end_to_end"])
-    # both packages compute the same eigenvalues (same mass matrix)
+    # both packages compute the same eigenvalues and the same first difference's spectrum (same mass matrix)
     assert c["agreement"]["base_eigenvalues_max_rel_diff"] < 1e-6
+    assert c["agreement"]["first_area_spectrum_max_abs_diff"] < 1e-6
+    assert c["ours"]["n_vertices"] == c["config"]["n_vertices_actual"]
+    for mode in ("serial", "processes_2"):  # the store holds every shape, however it was computed
+        assert c["store"][mode]["computed"] == c["config"]["n_shapes"], (name, mode)
 
 
 def test_parallel_case(quick_results):
     modes = quick_results["cases"]["parallel"]["modes"]
     assert {"serial", "processes_2", "dask_2"} <= set(modes)
-    for m in modes.values():
+    n = quick_results["cases"]["parallel"]["config"]["n_shapes"]
+    for mode, m in modes.items():
         assert _positive(m["total_s"])
+        assert m["computed"] == n, mode  # serial, processes and Dask each compute the whole collection
 
 
 @pytest.mark.parametrize("name", ["scale_vertices", "scale_collection"])
 def test_scaling_cases(quick_results, name):
-    pts = quick_results["cases"][name]["points"]
-    assert len(pts) >= 2
+    case = quick_results["cases"][name]
+    pts = case["points"]
+    assert len(pts) == len(case["config"]["sizes"]) >= 2
+    if name == "scale_collection":  # one point per collection size asked for, all of one mesh size
+        assert [p["n_shapes"] for p in pts] == list(case["config"]["sizes"])
+        assert {p["n_vertices"] for p in pts} == {case["config"]["n_vertices_actual"]}
+    else:  # meshes of increasing size, each near its target
+        assert [p["target_vertices"] for p in pts] == list(case["config"]["sizes"])
+        assert all(a["n_vertices"] < b["n_vertices"] for a, b in itertools.pairwise(pts))
     for p in pts:
         assert _positive(p["end_to_end_s"])
         assert _positive(p["peak_rss_mb"])

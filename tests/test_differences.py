@@ -268,7 +268,10 @@ def test_lb_hat_equals_lb_lb_with_full_target(small):
 # ---------------------------------------------------------------- oracle: pyFM
 
 
-pyFM = pytest.importorskip("pyFM")
+@pytest.fixture(scope="module")
+def pyfm():
+    """The oracle package: only the tests that ask for it skip without pyfmaps; those above always run."""
+    return pytest.importorskip("pyFM", reason="the pyFM oracle needs pyfmaps (the test extra)")
 
 
 def _pyfm_mesh(mesh, k):
@@ -307,7 +310,7 @@ def _ours_from_pyfm(mesh, tm, k):
 
 
 @pytest.mark.parametrize("sd_type", ["spectral", "semican"])
-def test_agrees_with_pyfm_compute_sd(faust_pair, sd_type):
+def test_agrees_with_pyfm_compute_sd(pyfm, faust_pair, sd_type):
     from pyFM.spectral.shape_difference import compute_SD
 
     M, N, T = faust_pair

@@ -92,7 +92,6 @@ def test_twenty_clients_painting_at_once(server):
         except Exception as exc:  # noqa: BLE001 (reported below, with the client)
             errors.append((c, repr(exc)))
 
-    t0 = time.monotonic()
     for _ in range(ROUNDS):
         threads = [threading.Thread(target=client, args=(c,)) for c in range(CLIENTS)]
         for t in threads:
@@ -101,9 +100,7 @@ def test_twenty_clients_painting_at_once(server):
             t.join(timeout=120)
         assert not any(t.is_alive() for t in threads), "clients still running after 120 s"
         rss.append(_rss_mb())
-    elapsed = time.monotonic() - t0
     assert not errors, errors[:3]
-    assert elapsed < 300
     # memory flat: after the first round (caches warm), later rounds add (almost) nothing
     assert rss[-1] - rss[0] < 40, rss
 

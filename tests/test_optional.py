@@ -7,6 +7,7 @@ the tests run with everything installed, as the ``test`` extra has it.
 from __future__ import annotations
 
 import re
+import subprocess
 import sys
 import tomllib
 from pathlib import Path
@@ -79,3 +80,17 @@ def test_compute_on_a_scheduler_without_dask_is_one_line(hidden, tmp_path):
                      'not installed: pip install "shapediffs[dask]"']  # fmt: skip
     assert "Traceback" not in res.output
 
+
+@pytest.mark.slow
+def test_without_pyfmaps_only_the_oracle_tests_skip():
+    """tests/test_differences.py without pyFM: its identity tests still run, the pyFM oracle alone skips."""
+    code = (
+        "import sys; sys.modules['pyFM'] = None; import pytest; "
+        "sys.exit(pytest.main(['-q', '-rs', '-p', 'no:cacheprovider', 'tests/test_differences.py', "
+        "'-k', 'identical_meshes_give_identity or pyfm']))"
+    )
+    root = Path(__file__).resolve().parent.parent
+    proc = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=600)
+    out = proc.stdout
+    assert proc.returncode == 0, out[-3000:]
+    assert " passed" in out and "pyfmaps" in out, out[-3000:]  # identity tests passed; the oracle skipped, named
