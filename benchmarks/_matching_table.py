@@ -21,7 +21,9 @@ def _acc(s):
 
 
 def speedup(c):
-    """pyfmaps' total time over ours on the pairs both ran."""
+    """pyfmaps' total time over ours on the pairs both ran (in one run: None when pyfmaps' records are reused)."""
+    if c.get("pyfmaps_from"):
+        return None
     both = [r for r in c.get("pairs", []) if all("total_s" in r.get(t, {}) for t in ("ours", "pyfmaps"))]
     return sum(r["pyfmaps"]["total_s"] for r in both) / sum(r["ours"]["total_s"] for r in both) if both else None
 
@@ -176,6 +178,20 @@ def runs_text(res) -> str:
     return " then ".join(f"`{r['command']}` (started {r['started']}, {r.get('wall_s')} s)" for r in runs)
 
 
+def reused_text(cases) -> list[str]:
+    """A note naming the saved run whose pyfmaps records a case reuses (``--pyfmaps-from``)."""
+    used = {NAMES[k]: c["pyfmaps_from"] for k, c in cases.items() if isinstance(c, dict) and c.get("pyfmaps_from")}
+    if not used:
+        return []
+    runs = sorted({f"`{v['file']}` started {v['started']}" for v in used.values()})
+    return [
+        "",
+        f"pyfmaps' columns for {', '.join(used)} are its records on the same pairs from the saved run "
+        f"{'; '.join(runs)} (`--pyfmaps-from`: its pipeline is unchanged; the time ratio is then measured by "
+        "the per-stage case only).",
+    ]
+
+
 def render(res, source) -> str:
     cases = res["cases"]
     m = res["machine"]
@@ -194,6 +210,7 @@ def render(res, source) -> str:
         "### Accuracy",
         "",
         *accuracy_table(cases),
+        *reused_text(cases),
         "",
         "### Larger meshes",
         "",

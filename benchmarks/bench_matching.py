@@ -200,14 +200,16 @@ def with_pyfmaps_from(case: dict, name: str, path: Path) -> dict:
     For a shared machine: pyfmaps' pipeline does not change between runs, so its accuracy on the same pairs
     is reused (``pyfmaps_from`` records where from); the speed-up over it is only computed within one run.
     """
-    old = json.loads(Path(path).read_text())["cases"].get(name, {})
+    saved = json.loads(Path(path).read_text())
+    old = saved["cases"].get(name, {})
+    ran = [r for r in saved.get("runs", []) if name in (r.get("cases") or CASES)]
     by_pair = {r["pair"]: r["pyfmaps"] for r in old.get("pairs", []) if "pyfmaps" in r}
     for rec in case["pairs"]:
         if rec["pair"] in by_pair:
             rec["pyfmaps"] = by_pair[rec["pair"]]
     if "pyfmaps" in old.get("summary", {}) and all(r["pair"] in by_pair for r in case["pairs"]):
         case["summary"]["pyfmaps"] = old["summary"]["pyfmaps"]
-    case["pyfmaps_from"] = {"file": str(path), "started": json.loads(Path(path).read_text()).get("started")}
+    case["pyfmaps_from"] = {"file": str(path), "started": ran[-1]["started"] if ran else saved.get("started")}
     return case
 
 
