@@ -62,7 +62,7 @@ def test_match_reports_its_candidates_and_keeps_an_unflipped_one(faust):
     folder, M = faust
     N = load_mesh(folder / "tr_reg_001.off")
     res = match(M, N, options=MatchOptions(mirror=True))
-    assert set(res.candidates) == {"fit", "fit1", "mirror"}
+    assert set(res.candidates) == {"fit", "orient5", "mirror"}
     assert res.chosen != "mirror"
     assert res.candidates["mirror"]["reversed"] > 0.5 > res.candidates[res.chosen]["reversed"]
     assert reversed_area(M, N, res.p2p) < 0.2

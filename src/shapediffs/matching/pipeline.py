@@ -45,7 +45,7 @@ from .candidates import reversed_area, self_symmetry, spectral_residual
 from .convert import CONVERSIONS, check_fmap, check_lb_basis, fmap_to_p2p
 from .descriptors import hks, wks
 from .discrete import DiscreteWeights, discrete_zoomout
-from .fit import FitOptions, fit_fmap, fit_fmaps
+from .fit import FitOptions, fit_fmaps
 from .landmarks import check_landmarks
 from .refine import icp, zoomout
 from .sampling import sample_pair
@@ -106,11 +106,10 @@ class MatchOptions:
         ``discrete`` only: weights of its energies.
     icp_iterations : int
         ``icp`` only.
-    candidate_fits : tuple of FitOptions
-        Further fits of the same descriptors (sizes at most ``fit``'s, zero-padded to it) whose maps compete
-        with the fitted one (default: the same fit with the orientation term 5 times heavier, which lands in
-        another basin when the first confuses limbs; fits of the fit's sizes share its descriptor operators);
-        empty: the fitted map alone.
+    candidate_orient : tuple of float
+        Further candidate initial maps: the fit with its orientation weight ``w_orient`` multiplied by each
+        factor (default ``(5.0,)``: a heavier orientation term lands in another basin when the first fit
+        confuses limbs; they share the fit's descriptor operators); empty: the fitted map alone.
     mirror : bool
         Also let the fitted map's mirror image ``C S`` compete (``S`` the source's orientation-reversing
         self-map, :func:`~shapediffs.matching.candidates.self_symmetry`), for pairs whose fit is flipped.
@@ -140,7 +139,7 @@ class MatchOptions:
     discrete: DiscreteWeights = field(default_factory=DiscreteWeights)
     icp_iterations: int = 10
     conversion: str = "nn"
-    candidate_fits: tuple = (FitOptions(w_orient=5.0),)
+    candidate_orient: tuple = (5.0,)
     mirror: bool = False
 
     def __post_init__(self):
@@ -164,16 +163,13 @@ class MatchOptions:
                 raise ValueError(f"MatchOptions.k_final ({self.k_final}) is smaller than the fitted map ({k0})")
         if not isinstance(self.mirror, bool):
             raise TypeError(f"MatchOptions.mirror must be True or False, got {self.mirror!r}")
-        if not isinstance(self.candidate_fits, tuple) or not all(
-            isinstance(f, FitOptions) for f in self.candidate_fits
+        if not isinstance(self.candidate_orient, tuple) or not all(
+            isinstance(f, (int, float)) and not isinstance(f, bool) and np.isfinite(f) and f >= 0
+            for f in self.candidate_orient
         ):
-            raise TypeError("MatchOptions.candidate_fits must be a tuple of FitOptions")
-        for f in self.candidate_fits:
-            if f.k_source > self.fit.k_source or f.k_target > self.fit.k_target:
-                raise ValueError(
-                    f"MatchOptions.candidate_fits: a {f.k_target} x {f.k_source} fit is larger than the "
-                    f"fitted map ({self.fit.k_target} x {self.fit.k_source}); candidates are padded to it"
-                )
+            raise ValueError(
+                f"MatchOptions.candidate_orient must be a tuple of factors >= 0, got {self.candidate_orient!r}"
+            )
         if self.refine == "discrete":
             if self.fit.k_source != self.fit.k_target:
                 raise ValueError("MatchOptions: refine='discrete' needs fit.k_source == fit.k_target")
@@ -208,7 +204,7 @@ class MatchResult:
     seconds : dict
         Seconds per stage (``bases``, ``descriptors``, ``fit``, ``refine``, ``convert``).
     candidates : dict
-        Per candidate initial map (``"fit"``, ``"fit1"``, ... for ``candidate_fits``, ``"mirror"``) after its
+        Per candidate initial map (``"fit"``, ``"orient5"``, ... for ``candidate_orient``, ``"mirror"``) after its
         first refinement stage: ``{"residual": spectral_residual, "reversed": reversed_area}``
         (:mod:`~shapediffs.matching.candidates`); empty when there was one candidate.
     chosen : str
@@ -349,24 +345,15 @@ def _descriptor_pair(BM, BN, options: MatchOptions, lm, features):
 
 
 def _candidates(BM, BN, D, kernels, options: MatchOptions) -> dict:
-    """Name -> ``(k_N, k_M)`` candidate initial map: the fitted one, the further fits, the mirror image.
-
-    Further fits of the fit's sizes and orientation share its descriptor operators (one build).
-    """
+    """Name -> ``(k_N, k_M)`` candidate initial map: the fit (``"fit"``), the fits with a heavier orientation
+    term (``"orient5"`` for a factor 5, ...; one build of the descriptor operators), the mirror image."""
     fit = options.fit
-
-    def shares(f):
-        return (f.k_source, f.k_target, f.orientation) == (fit.k_source, fit.k_target, fit.orientation)
-
-    shared = [f for f in options.candidate_fits if shares(f)]
-    maps = iter(fit_fmaps(BM, BN, *D, [fit, *shared], landmark_descr=kernels))
-    C = next(maps)
-    out = {"fit": C}
-    for i, f in enumerate(options.candidate_fits, start=1):
-        Ci = next(maps) if shares(f) else fit_fmap(BM, BN, *D, f, landmark_descr=kernels)
-        out[f"fit{i}"] = np.pad(Ci, ((0, C.shape[0] - Ci.shape[0]), (0, C.shape[1] - Ci.shape[1])))
+    reweighted = [replace(fit, w_orient=f * fit.w_orient) for f in options.candidate_orient]
+    maps = fit_fmaps(BM, BN, *D, [fit, *reweighted], landmark_descr=kernels)
+    out = {"fit": maps[0]}
+    out.update({f"orient{f:g}": C for f, C in zip(options.candidate_orient, maps[1:], strict=True)})
     if options.mirror:
-        out["mirror"] = C @ self_symmetry(BM, D[0], fit)
+        out["mirror"] = maps[0] @ self_symmetry(BM, D[0], fit)
     return out
 
 
