@@ -88,6 +88,7 @@ def test_qap_agrees_with_exhaustive(seed):
     assert qa.scores[1] >= ex.scores[1] - 1e-9  # the runner-up is heuristic but never better than exact
 
 
+@pytest.mark.slow
 def test_qap_n50_recovers_the_planted_permutation():
     rng = np.random.default_rng(6)
     dA, dB, perm = _planted(rng, 50, 40, 1.0)
@@ -157,6 +158,7 @@ def _ellipsoid_pairs(grids, subset):
     return pairwise_differences(bases, lambda i, j: np.arange(meshes[j].n_vertices), k=30, option="lb-hat")
 
 
+@pytest.mark.slow
 def test_pairwise_alignment_recovers_grid_order_for_any_base(grids):
     """Spheres against ellipsoids, each collection described by its own pairwise
     differences: the truth ranks first, and the ranking is the same whichever
@@ -193,6 +195,7 @@ def faust(tmp_path_factory):
     return FaustBases(shapes, k=30, k_target=60, cache_dir=cache)
 
 
+@pytest.mark.slow
 def test_faust_alignment_of_people_across_poses(faust, capsys):
     r = alignment_benchmark(faust, FAUST_PEOPLE)
     with capsys.disabled():
@@ -213,6 +216,7 @@ def _named(al, pa, pb, top=2):
     ]
 
 
+@pytest.mark.slow
 def test_faust_alignment_does_not_depend_on_base_or_file_order(faust):
     """Every rotation of either collection's file order (hence every choice of the first
     shape, which a DifferenceSet would take as its base) gives the same ranking."""

@@ -140,6 +140,7 @@ def test_collection_analogy_on_the_grid(spheres, invariant):
         assert r.best == d.names[s(want)]
 
 
+@pytest.mark.slow
 def test_pairwise_analogy_on_the_grid_for_any_order(spheres):
     """Without a cross map, from the differences between the shapes themselves (A the base
     of V_AB, C of V_CX, each in its own basis): the grid answer, whatever the order of the
@@ -238,12 +239,14 @@ def _report(capsys, text):
         print(f"\n[measured] {text}")
 
 
+@pytest.mark.slow
 def test_faust_cross_map_is_nearly_orthogonal(faust):
     G = faust.cross_map(0, 10)  # person 0 -> person 1, pose 0
     sv = np.linalg.svd(G[:10, :10], compute_uv=False)
     assert sv.max() < 1.2 and sv.min() > 0.5  # a near-isometric map on the low frequencies
 
 
+@pytest.mark.slow
 def test_faust_analogies_with_cross_map(faust, capsys):
     """ "pose q of s is to pose p of s as ? is to pose p of t": pose q of t, among t's 10 poses."""
     r = analogy_benchmark(faust, FAUST_PEOPLE)
@@ -257,6 +260,7 @@ def test_faust_analogies_with_cross_map(faust, capsys):
     assert r["top1"] >= 0.65  # measured 0.728
 
 
+@pytest.mark.slow
 def test_faust_analogies_without_cross_map(faust, capsys):
     r = analogy_benchmark(faust, FAUST_PEOPLE, cross_map=False)
     _report(
@@ -268,6 +272,7 @@ def test_faust_analogies_without_cross_map(faust, capsys):
     assert r["top1"] >= 0.4  # measured 0.498
 
 
+@pytest.mark.slow
 def test_faust_multiple_analogies(faust, capsys):
     """Figure 10 on FAUST: the 10 poses of person s matched with those of person t."""
     res = {}

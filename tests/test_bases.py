@@ -33,6 +33,7 @@ def test_lb_basis_properties(pair):
         B.inner_product("volume")
 
 
+@pytest.mark.slow
 def test_sign_normalisation_is_deterministic(pair):
     M = pair[0]
     B = lb_basis(M, 20)
@@ -41,6 +42,7 @@ def test_sign_normalisation_is_deterministic(pair):
     assert np.array_equal(again, normalize_signs(B.eigenvectors, B.operators.mass_diagonal))
 
 
+@pytest.mark.slow
 def test_eigenpair_cache(pair, tmp_path):
     M = pair[0]
     b1 = lb_basis(M, 25, cache_dir=tmp_path)

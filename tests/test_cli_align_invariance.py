@@ -77,6 +77,7 @@ def _same(got, ref):
     np.testing.assert_allclose([g[1] for g in got], [r[1] for r in ref], rtol=1e-8, atol=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("basis", ["lb", "lb-hat"])
 def test_align_is_independent_of_base_and_file_order(collections, basis):
     ref = None

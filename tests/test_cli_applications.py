@@ -207,6 +207,7 @@ def test_explore_errors(collections):
     assert res.exit_code != 0 and "missing.zarr: no such store or source" in res.output
 
 
+@pytest.mark.slow
 def test_analogy_in_one_store(collections, tmp_path):
     store = collections["root"] / "sph.zarr"
     # sphere_05 = sphere_01 with bump one grown a step; sphere_07 (1, 2) grown a step is sphere_11 (2, 2)
@@ -243,6 +244,7 @@ def test_analogy_in_one_store_with_cross_map_file(collections, tmp_path):
     assert res.exit_code != 0 and "short.txt" in res.output
 
 
+@pytest.mark.slow
 def test_analogy_between_two_stores(collections, tmp_path):
     c = collections
     sph, ell = c["root"] / "sph.zarr", c["root"] / "ell.zarr"
@@ -262,6 +264,7 @@ def test_analogy_between_two_stores(collections, tmp_path):
     assert res.exit_code != 0 and "exactly one" in res.output
 
 
+@pytest.mark.slow
 def test_align_stores_and_sources(collections, tmp_path):
     c = collections
     png = tmp_path / "align.png"

@@ -45,6 +45,7 @@ def horse_store(tmp_path_factory, eig_cache):
     return folder, store, res
 
 
+@pytest.mark.slow
 def test_compute_reports_by_name_with_progress(horse_store, eig_cache):
     folder, store, res = horse_store
     assert f"computed {len(NAMES)}, reused 0" in res.stdout and "base '1'" in res.stdout
@@ -57,6 +58,7 @@ def test_compute_reports_by_name_with_progress(horse_store, eig_cache):
     assert rep["names"] == NAMES and rep["reused"] == NAMES and rep["computed"] == []
 
 
+@pytest.mark.slow
 def test_pca_json_matches_in_memory_analysis(horse_store, eig_cache):
     folder, store, _ = horse_store
     for kind in ("area", "conformal"):
@@ -81,6 +83,7 @@ def test_pca_json_matches_in_memory_analysis(horse_store, eig_cache):
         assert out["nearest_mean"] == [NAMES[i] for i in near]
 
 
+@pytest.mark.slow
 def test_pca_plot_and_text(horse_store, tmp_path):
     _, store, _ = horse_store
     png = tmp_path / "pca.png"
@@ -98,6 +101,7 @@ def test_pca_plot_and_text(horse_store, tmp_path):
     assert out["labels"] == [str(i) for i in range(1, 7)] and out["out"] == str(tmp_path / "idx.png")
 
 
+@pytest.mark.slow
 def test_variability_json_and_picture(horse_store, tmp_path):
     _, store, _ = horse_store
     png = tmp_path / "var.png"
@@ -117,6 +121,7 @@ def test_variability_json_and_picture(horse_store, tmp_path):
     assert np.all(one <= full + 1e-12) and one.max() < full.max()
 
 
+@pytest.mark.slow
 def test_command_errors_name_the_problem(horse_store, tmp_path):
     folder, store, _ = horse_store
     res = run("compute", tmp_path / "nowhere", "--store", tmp_path / "x.zarr")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from click.testing import CliRunner
 from conftest import shared_data
 
@@ -65,6 +66,7 @@ def test_errors_name_the_problem(tmp_path):
     assert not (tmp_path / "x.toml").exists()
 
 
+@pytest.mark.slow
 def test_real_template_and_pair_collections(tmp_path):
     camel = shared_data("camel_gallop_pyfm")
     tosca = shared_data("TOSCA_humans_r5k_BCICP")

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("option", ["lb", "lb-hat", "hat"])
 def test_in_memory_workers_equal_serial(option, tmp_path):
     """compute_differences(workers=2) (workers load the files, return Gram matrices) gives the

@@ -309,6 +309,7 @@ def _ours_from_pyfm(mesh, tm, k):
     return LBBasis(mesh, ops, lam, tm.eigenvectors[:, :k]), ops
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sd_type", ["spectral", "semican"])
 def test_agrees_with_pyfm_compute_sd(pyfm, faust_pair, sd_type):
     from pyFM.spectral.shape_difference import compute_SD

@@ -260,6 +260,7 @@ def test_member_colours_and_ply_export(ex, sph, tmp_path):
         app.ply({"what": "nothing"})
 
 
+@pytest.mark.slow
 def test_analogies_with_itself_match_every_shape_to_itself(sph):
     ex = Explorer(sph["store"], second=sph["store"])
     res = ex.analogies()
@@ -277,6 +278,7 @@ def test_analogies_with_itself_match_every_shape_to_itself(sph):
         Explorer(sph["store"]).analogies()
 
 
+@pytest.mark.slow
 def test_a_store_being_computed_is_read_consistently(sph, tmp_path):
     """Open and reload a store while `shapediffs compute` writes it: only completed shapes, the right numbers."""
     import subprocess

@@ -59,6 +59,7 @@ def test_gaussian_fuzzy_map_rows(spheres):
         gaussian_fuzzy_map(M, np.arange(3), 0.1, metric="manhattan")
 
 
+@pytest.mark.slow
 def test_figure5_fuzzy_maps_find_both_variabilities_and_their_locations(spheres, tmp_path):
     man = write_fuzzy_collection(tmp_path / "fz", spheres.meshes, sigma=0.1, noise=0.5, seed=1)
     store = tmp_path / "fz.zarr"

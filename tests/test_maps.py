@@ -85,6 +85,7 @@ def test_nearest_neighbors_matches_bruteforce():
     assert np.array_equal(nearest_neighbors(Q, P, block=64), ref)
 
 
+@pytest.mark.slow
 def test_faust_ground_truth_map_round_trip():
     """A real map (FAUST, from the .vts template files) survives p2p -> F -> p2p
     for most vertices."""

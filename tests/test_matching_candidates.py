@@ -22,6 +22,7 @@ def faust():
     return folder, load_mesh(folder / "tr_reg_000.off")
 
 
+@pytest.mark.slow
 def test_reversed_area_tells_a_map_from_its_mirror_image(faust):
     _, M = faust
     identity = np.arange(M.n_vertices)
@@ -32,6 +33,7 @@ def test_reversed_area_tells_a_map_from_its_mirror_image(faust):
     assert reversed_area(mirror, M, identity) > 0.999
 
 
+@pytest.mark.slow
 def test_self_symmetry_is_the_left_right_mirror(faust):
     """On a human, the orientation-reversing self-map is nearer the ``.sym.vts`` symmetry than the identity."""
     folder, M = faust
@@ -47,6 +49,7 @@ def test_self_symmetry_is_the_left_right_mirror(faust):
     assert reversed_area(M, M, T) > 0.5
 
 
+@pytest.mark.slow
 def test_spectral_residual_vanishes_for_a_map_and_its_functional_map(faust):
     _, M = faust
     B = unit_area_basis(lb_basis(M, 40))
@@ -57,6 +60,7 @@ def test_spectral_residual_vanishes_for_a_map_and_its_functional_map(faust):
     assert spectral_residual(C, shifted, B, B) > 1e-3
 
 
+@pytest.mark.slow
 def test_match_reports_its_candidates_and_keeps_an_unflipped_one(faust):
     """With the mirror candidate on, a FAUST pair still gets its orientation-preserving map."""
     folder, M = faust

@@ -24,6 +24,7 @@ def faust_basis():
     return lb_basis(mesh, 128)
 
 
+@pytest.mark.slow
 def test_descriptors_match_pyfmaps(faust_basis):
     """Same eigenpairs in, pyfmaps' mesh_HKS / mesh_WKS (k_descr=128) and its L2 normalisation out."""
     pytest.importorskip("pyFM")
@@ -51,6 +52,7 @@ def test_descriptors_match_pyfmaps(faust_basis):
         assert np.abs(ours - theirs).max() < 1e-12 * np.abs(theirs).max()
 
 
+@pytest.mark.slow
 def test_descriptors_invariant_under_vertex_permutation(faust_basis):
     """Reindexing vertices (faces reindexed) permutes the descriptors and nothing else (independent eigen-solves)."""
     M = faust_basis.mesh
@@ -66,6 +68,7 @@ def test_descriptors_invariant_under_vertex_permutation(faust_basis):
         assert np.abs(a[perm] - b).max() < 1e-9 * np.abs(a).max()
 
 
+@pytest.mark.slow
 def test_descriptors_nearly_invariant_under_isometry():
     """Two horse poses (one tessellation): descriptors agree at corresponding vertices, not at random ones."""
     folder = shared_data("horse_poses")

@@ -71,6 +71,7 @@ CASES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("k_m,k_n,w,laplacian,orientation", CASES)
 def test_energy_and_gradient_match_pyfmaps(faust, k_m, k_n, w, laplacian, orientation):
     model = _pyfm_model(faust)  # skips without pyfmaps
@@ -100,6 +101,7 @@ def test_energy_and_gradient_match_pyfmaps(faust, k_m, k_n, w, laplacian, orient
         assert np.allclose(g[:, 1:], g_ref.reshape(k_n, k_m)[:, 1:], rtol=1e-10, atol=1e-12 * np.abs(g).max())
 
 
+@pytest.mark.slow
 def test_lbfgs_reproduces_pyfmaps_fit(faust):
     """Same energy, start and tolerances: the same L-BFGS iterates, hence the same map to round-off."""
     model = _pyfm_model(faust)
@@ -110,6 +112,7 @@ def test_lbfgs_reproduces_pyfmaps_fit(faust):
     assert np.abs(C - model.FM_12).max() < 1e-8 * np.abs(C).max()
 
 
+@pytest.mark.slow
 def test_direct_solve_is_pyfmaps_optimum(faust):
     """The exact minimiser: pyfmaps' L-BFGS run to a tight tolerance converges to it, from above."""
     model = _pyfm_model(faust)
@@ -125,6 +128,7 @@ def test_direct_solve_is_pyfmaps_optimum(faust):
     assert np.abs(g[:, 1:]).max() < 1e-10 * np.abs(energy.gradient(initial_fmap(faust[0], faust[1], opts))).max()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("w", [(1, 0.1, 0, 0), (1, 1e-3, 0, 0), (1, 0.1, 1, 1), (0.5, 0.1, 1, 0)])
 def test_solvers_agree(faust, w):
     """rows, direct and L-BFGS minimise one energy: the direct minimiser is never beaten and L-BFGS approaches it."""
@@ -149,6 +153,7 @@ def test_solvers_agree(faust, w):
             fit_fmap(*faust, FitOptions(solver="rows", **base))
 
 
+@pytest.mark.slow
 def test_cg_is_the_default_beyond_the_direct_size(faust):
     """k_N k_M > 1600: auto runs matrix-free CG to the minimiser (the gradient on the free entries vanishes)."""
     opts = FitOptions(k_source=45, k_target=40)
@@ -161,6 +166,7 @@ def test_cg_is_the_default_beyond_the_direct_size(faust):
     assert np.linalg.norm(energy.gradient(C)[:, 1:]) < 1e-9 * g0
 
 
+@pytest.mark.slow
 def test_hessian_is_the_energy(faust):
     opts = FitOptions(k_source=12, k_target=15)
     energy = fmap_energy(*faust, opts)
@@ -189,6 +195,7 @@ def _permuted_copy(mesh, seed=0):
     return Mesh(mesh.vertices[perm], inv[mesh.faces], name="permuted"), perm
 
 
+@pytest.mark.slow
 def test_fit_recovers_a_permutation():
     """A mesh against its vertex-permuted copy: the fitted map is the true one, C_true = Phi_N^+ Pi Phi_M."""
     M = load_mesh(shared_data("FAUST_r5k_BCICP") / "tr_reg_000.off")
@@ -209,6 +216,7 @@ def test_fit_recovers_a_permutation():
         assert np.abs(C - C_true).max() < 1e-5
 
 
+@pytest.mark.slow
 def test_orientation_term_separates_a_mirror_image(faust):
     """The mirror image of M (x -> -x, faces flipped to keep outward normals) is matched by reversing maps only."""
     bM = faust[0]
@@ -244,6 +252,7 @@ def test_operator_blocks_do_not_change_the_operators(monkeypatch):
     assert np.allclose(whole[1][4], phi.T @ (a[:, None] * d[:, 4:5] * phi), rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_fit_does_not_depend_on_arbitrary_choices(faust):
     """Descriptor column order and a common factor on the weights change nothing."""
     bM, bN, dM, dN = faust
@@ -255,6 +264,7 @@ def test_fit_does_not_depend_on_arbitrary_choices(faust):
     assert np.allclose(fit_fmap(bM, bN, dM, dN, scaled), C, rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_initial_map_constant_column(faust):
     bM, bN = faust[0], faust[1]
     x0 = initial_fmap(bM, bN, FitOptions(k_source=10, k_target=12, optinit="identity"))
@@ -288,6 +298,7 @@ def test_fit_options_errors(kwargs, match):
         FitOptions(**kwargs)
 
 
+@pytest.mark.slow
 def test_fit_input_errors(faust):
     bM, bN, dM, dN = faust
     with pytest.raises(ValueError, match="k_source=200 exceeds the source basis size 128"):

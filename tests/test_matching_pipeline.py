@@ -29,6 +29,7 @@ def bunny():
     return load_mesh(shared_data("stanford_bunny") / "bunny_small_libigl-tests-data.off")
 
 
+@pytest.mark.slow
 def test_permuted_copy_is_matched_exactly(bunny):
     copy, perm = permuted_copy(bunny)
     stages = []
@@ -44,6 +45,7 @@ def test_permuted_copy_is_matched_exactly(bunny):
 @pytest.mark.parametrize(
     "refine, zoomout_samples", [("zoomout", None), ("zoomout", 300), ("discrete", 300), ("icp", None), ("none", None)]
 )
+@pytest.mark.slow
 def test_every_refinement_matches_a_permuted_copy(bunny, refine, zoomout_samples):
     """Every refinement, with ZoomOut iterating on all vertices or on 300 samples per mesh."""
     copy, perm = permuted_copy(bunny, seed=3)
@@ -56,6 +58,7 @@ def test_every_refinement_matches_a_permuted_copy(bunny, refine, zoomout_samples
     assert np.array_equal(res.p2p, perm)
 
 
+@pytest.mark.slow
 def test_isometric_poses_with_shuffled_vertices():
     """Two horse poses (one tessellation), the target's vertices shuffled: small error, no flip."""
     folder = shared_data("horse_poses")
@@ -69,6 +72,7 @@ def test_isometric_poses_with_shuffled_vertices():
     assert np.mean(res.p2p == perm) > 0.2  # many vertices exactly right
 
 
+@pytest.mark.slow
 def test_faust_pair_different_sizes_no_flip():
     """A FAUST_r test pair (two people, independent 5K remeshings): accurate and not left/right flipped."""
     folder = shared_data("FAUST_r5k_BCICP")
@@ -89,6 +93,7 @@ def test_faust_pair_different_sizes_no_flip():
     assert ev.errors.mean() < 0.2 * ev.sym_errors.mean()
 
 
+@pytest.mark.slow
 def test_bases_too_small_and_bad_input(bunny):
     small = lb_basis(bunny, 20)
     with pytest.raises(ValueError, match=r"source_basis: has 20 eigenfunctions but 128 are needed"):
@@ -113,6 +118,7 @@ def test_bases_too_small_and_bad_input(bunny):
         match(bunny, bunny, options=SMALL, landmarks=[[0, bunny.n_vertices]])
 
 
+@pytest.mark.slow
 def test_own_descriptors_and_landmarks(bunny):
     """Own features (vertex coordinates of a rigid copy) and landmark pairs both reach the exact map."""
     copy, perm = permuted_copy(bunny, seed=7)
@@ -139,6 +145,7 @@ def test_map_does_not_depend_on_scale_or_position():
         assert np.allclose(np.abs(res.fmap) * s_M / s_N, np.abs(ref.fmap), atol=1e-2), (s_M, s_N)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scale", [0.01, 2.0, 10.0, 100.0, 1e8])
 def test_scaled_permuted_copy_is_matched_exactly(bunny, scale):
     """A shuffled copy scaled by ``scale`` (once every vertex went to one vertex at x10) is matched exactly."""

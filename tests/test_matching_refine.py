@@ -52,6 +52,7 @@ def edge_neighbour(mesh: Mesh) -> np.ndarray:
     return nb
 
 
+@pytest.mark.slow
 def test_conversions_agree_on_the_identity(bunny):
     BM, BN, perm = bunny
     C = p2p_to_fmap(perm, BM, BN, 30, 30)  # the map of the true permutation
@@ -60,6 +61,7 @@ def test_conversions_agree_on_the_identity(bunny):
         assert np.array_equal(fmap_to_p2p(C, BM, BN, method=method), perm), method
 
 
+@pytest.mark.slow
 def test_p2p_to_fmap_is_functional_map_from_p2p(horses):
     from shapediffs.maps import FunctionalMap
 
@@ -71,6 +73,7 @@ def test_p2p_to_fmap_is_functional_map_from_p2p(horses):
     assert np.allclose(C, full[:25, :20])
 
 
+@pytest.mark.slow
 def test_conversion_bad_input(horses):
     BM, BN = horses
     with pytest.raises(ValueError, match="unknown conversion"):
@@ -83,6 +86,7 @@ def test_conversion_bad_input(horses):
         fmap_to_p2p(np.eye(10), BM, BN, method="bijective", inverse=np.eye(9))
 
 
+@pytest.mark.slow
 def test_zoomout_reproduces_pyfmaps(horses):
     spectral = pytest.importorskip("pyFM.refine.zoomout")
     BM, BN = horses
@@ -107,6 +111,7 @@ def test_zoomout_sizes():
         zoomout_sizes((30, 30), 40, 0)
 
 
+@pytest.mark.slow
 def test_zoomout_needs_enough_functions(horses):
     BM, BN = horses
     with pytest.raises(ValueError, match="80 are needed"):
@@ -115,6 +120,7 @@ def test_zoomout_needs_enough_functions(horses):
         discrete_zoomout(np.eye(20), BM, BN, 80, step=5)
 
 
+@pytest.mark.slow
 def test_icp_reproduces_pyfmaps(horses):
     pyfm_icp = pytest.importorskip("pyFM.refine.icp")
     BM, BN = horses
@@ -129,6 +135,7 @@ def test_icp_reproduces_pyfmaps(horses):
     assert np.abs(C - C_ref).max() < 1e-2
 
 
+@pytest.mark.slow
 def test_refinements_recover_an_isometry(horses):
     """Horse poses share one tessellation (truth: the identity): from a perturbed 10x10 map of the truth both
     upsamplings end with a small geodesic error, well below the initial one."""
@@ -150,6 +157,7 @@ def test_refinements_recover_an_isometry(horses):
     assert max(e_zo, e_zs, e_do) < 0.03
 
 
+@pytest.mark.slow
 def test_sampled_zoomout_exact_on_a_permuted_copy(bunny):
     """ZoomOut iterating on 300 samples per mesh (the last iteration on every vertex) recovers the permutation; the
     same samples passed explicitly give the same map, and samples covering every vertex give plain ZoomOut's."""
@@ -181,6 +189,7 @@ def test_sampled_zoomout_exact_on_a_permuted_copy(bunny):
         ((np.arange(5), np.array([0.0, 1.0])), "indices"),
     ],
 )
+@pytest.mark.slow
 def test_sampled_refinements_reject_bad_samples(bunny, samples, message):
     BM, BN, perm = bunny
     C0 = p2p_to_fmap(perm, BM, BN, 10, 10)
@@ -189,6 +198,7 @@ def test_sampled_refinements_reject_bad_samples(bunny, samples, message):
             refine(C0, BM, BN, 20, step=10, samples=samples)
 
 
+@pytest.mark.slow
 def test_discrete_zoomout_exact_on_a_permuted_copy(bunny):
     BM, BN, perm = bunny
     C0 = p2p_to_fmap(perm, BM, BN, 10, 10)
@@ -209,6 +219,7 @@ def test_discrete_weights_and_samples():
     assert np.array_equal(np.sort(perm[farthest_point_samples(V[perm], 50)]), np.sort(s))
 
 
+@pytest.mark.slow
 def test_nearest_neighbors_exact_on_near_identical_embeddings():
     """Large, nearly coincident embeddings (a shape against a copy of itself): the float32 search's near-ties are
     re-checked in float64, so the result is the exact nearest neighbour (scipy's float64 KD-tree)."""

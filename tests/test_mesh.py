@@ -159,6 +159,7 @@ def header_counts(path) -> tuple[int, int]:
     return nv, nf
 
 
+@pytest.mark.slow
 def test_faust_mesh(shared_data):
     p = shared_data("FAUST_r5k_BCICP") / "tr_reg_000.off"
     m = load_mesh(p)
@@ -172,12 +173,14 @@ def test_faust_mesh(shared_data):
     assert len(m.edges) == 3 * m.n_faces // 2  # closed manifold
 
 
+@pytest.mark.slow
 def test_small_bunny(shared_data):
     p = shared_data("stanford_bunny") / "bunny_small_libigl-tests-data.off"
     m = load_mesh(p)
     assert (m.n_vertices, m.n_faces) == header_counts(p) == (3485, 6966)
 
 
+@pytest.mark.slow
 def test_big_bunny_has_holes_and_unreferenced_vertices(shared_data):
     p = shared_data("stanford_bunny") / "stanford-bunny.obj"
     # the scan has 1113 vertices that no face uses: fatal unless validate=False

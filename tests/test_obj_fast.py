@@ -80,6 +80,7 @@ def test_malformed_files_keep_their_messages(name, tmp_path, monkeypatch):
     assert str(p) in str(fast.value)
 
 
+@pytest.mark.slow
 def test_real_obj_files_take_the_fast_path(shared_data, monkeypatch):
     """The horse poses and the Meshlab-written bunny (a comment header) parse fast, identically."""
     for path in [shared_data("horse_poses") / "1.obj", shared_data("stanford_bunny") / "stanford-bunny.obj"]:

@@ -70,6 +70,7 @@ def _cli(*args):
     return [sys.executable, "-m", "shapediffs.cli", *map(str, args)]
 
 
+@pytest.mark.slow
 def test_local_processes_equal_serial(horses, serial_store, eig_cache, tmp_path):
     assert default_workers() == (os.cpu_count() or 1)
     store = tmp_path / "p.zarr"
@@ -93,6 +94,7 @@ def test_workers_pin_blas_to_one_thread():
     assert all(lib["num_threads"] == 1 for lib in info), info
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_equals_serial(horses, serial_store, eig_cache, tmp_path):
     from distributed import Client, LocalCluster
 
@@ -124,6 +126,7 @@ def test_dask_local_cluster_equals_serial(horses, serial_store, eig_cache, tmp_p
     assert_same_store(store, serial_store)
 
 
+@pytest.mark.slow
 def test_killed_run_resumes_and_recomputes_only_missing(horses, serial_store, eig_cache, tmp_path):
     store = tmp_path / "k.zarr"
     proc = subprocess.Popen(
@@ -153,6 +156,7 @@ def test_killed_run_resumes_and_recomputes_only_missing(horses, serial_store, ei
     assert_same_store(store, serial_store)
 
 
+@pytest.mark.slow
 def test_killed_worker_fails_cleanly_and_resumes(horses, serial_store, eig_cache, tmp_path):
     psutil = pytest.importorskip("psutil")
     store = tmp_path / "w.zarr"

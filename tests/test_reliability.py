@@ -131,6 +131,7 @@ def _start_with_workers(horses, store, eig_cache, *extra):
     return proc, _workers_of(proc.pid)
 
 
+@pytest.mark.slow
 def test_sigkill_of_compute_takes_its_workers_down(horses, eig_cache, tmp_path):
     store = tmp_path / "k.zarr"
     proc, workers = _start_with_workers(horses, store, eig_cache)
@@ -144,6 +145,7 @@ def test_sigkill_of_compute_takes_its_workers_down(horses, eig_cache, tmp_path):
     assert set(rep["reused"]) == done and not rep["base_computed"]  # and it resumes
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("how", ["SIGTERM to compute", "Ctrl-C in the terminal"])
 def test_sigterm_shuts_compute_down_like_ctrl_c(how, horses, tmp_path):
     store = tmp_path / "t.zarr"
@@ -206,6 +208,7 @@ def test_sigkill_of_a_script_takes_in_memory_workers_down(tmp_path):
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_second_writer_is_refused_while_the_first_runs(horses, eig_cache, tmp_path):
     store = tmp_path / "l.zarr"
     first, workers = _start_with_workers(horses, store, eig_cache, "--json")
@@ -238,6 +241,7 @@ def test_second_writer_is_refused_while_the_first_runs(horses, eig_cache, tmp_pa
     assert all(v is None for v in st.status().values())
 
 
+@pytest.mark.slow
 def test_simultaneous_starts_one_runs_one_is_refused(horses, eig_cache, tmp_path):
     store = tmp_path / "s.zarr"
     go = tmp_path / "go"
@@ -409,6 +413,7 @@ def test_worker_death_message_names_the_guard_only_when_it_is_the_cause(tmp_path
     assert "__main__" not in errs["guarded"] and "SIGKILL" in errs["guarded"], errs
 
 
+@pytest.mark.slow
 def test_dask_scheduler_dying_mid_run_is_one_line_and_says_resume(horses, eig_cache, tmp_path):
     import socket
 

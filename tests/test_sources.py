@@ -59,6 +59,7 @@ def _direct(source, store, cache, names, corr_of, option=None):
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_folder_identical_horse(tmp_path, eig_cache):
     data = shared_data("horse_poses")
     src = load_source(data)
@@ -91,6 +92,7 @@ def test_folder_identical_horse(tmp_path, eig_cache):
     np.testing.assert_allclose(ds.area[2].dense, np.eye(K), atol=1e-10)
 
 
+@pytest.mark.slow
 def test_template_vts_one_based_scape(tmp_path, eig_cache):
     data = shared_data("SCAPE_a_test_DUOFM")
     man = tmp_path / "scape.yaml"
@@ -135,6 +137,7 @@ def test_template_vts_one_based_scape(tmp_path, eig_cache):
         load_source(man).correspondence("mesh053")
 
 
+@pytest.mark.slow
 def test_p2p_map_chain_camel(tmp_path, eig_cache):
     data = shared_data("camel_gallop_pyfm")
     names = [f"camel-gallop-{i:02d}" for i in (1, 2, 3, 4)]

@@ -59,6 +59,7 @@ def _chunk_file(store, name, array, group="shapes"):
     return path, (mid % CHUNK) * item
 
 
+@pytest.mark.slow
 def test_layout_metadata_and_api(horses, tmp_path, eig_cache):
     store = tmp_path / "s.zarr"
     rep = _run(horses, store, eig_cache)
@@ -114,6 +115,7 @@ def test_layout_metadata_and_api(horses, tmp_path, eig_cache):
     assert rep.computed == [] and rep.reused == NAMES and not rep.base_computed
 
 
+@pytest.mark.slow
 def test_truncated_and_corrupted_entries_are_detected_and_recomputed(horses, tmp_path, eig_cache):
     store = tmp_path / "s.zarr"
     _run(horses, store, eig_cache)
@@ -156,6 +158,7 @@ def test_truncated_and_corrupted_entries_are_detected_and_recomputed(horses, tmp
     assert rep.base_computed and rep.computed == []
 
 
+@pytest.mark.slow
 def test_changing_one_input_invalidates_exactly_what_depends_on_it(horses, tmp_path, eig_cache):
     store = tmp_path / "s.zarr"
     _run(horses, store, eig_cache)
@@ -188,6 +191,7 @@ def test_changing_one_input_invalidates_exactly_what_depends_on_it(horses, tmp_p
     assert open_store(store).names == ["1", "2", "3", "7"]
 
 
+@pytest.mark.slow
 def test_other_version_option_or_base_is_refused(horses, tmp_path, eig_cache):
     store = tmp_path / "s.zarr"
     _run(horses, store, eig_cache)

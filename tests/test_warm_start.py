@@ -44,6 +44,7 @@ def _assert_same_eigenpairs(res, ref, d):
         start = end
 
 
+@pytest.mark.slow
 def test_warm_start_from_another_pose_is_rejected_and_solved_cold(horses):
     # a different pose of the same tessellation: the base's eigenvectors are far from the member's
     # (Rayleigh-Ritz residual of order 1), so the certificate fails and the cold solver runs
@@ -59,6 +60,7 @@ def test_warm_start_from_another_pose_is_rejected_and_solved_cold(horses):
     _assert_same_eigenpairs(res, ref, ops[1].mass_diagonal)
 
 
+@pytest.mark.slow
 def test_warm_start_spanning_the_answer_is_accepted_without_solves(horses):
     # the base scaled by 1.7: cotangent weights are scale invariant and the mass scales by 1.7^2, so
     # the base's eigenvectors span the scaled shape's: accepted after Rayleigh-Ritz, certified
@@ -74,6 +76,7 @@ def test_warm_start_spanning_the_answer_is_accepted_without_solves(horses):
     np.testing.assert_allclose(res.eigenvalues[1:], wide.eigenvalues[1:K] / 1.7**2, rtol=1e-8)
 
 
+@pytest.mark.slow
 def test_warm_start_from_a_different_mesh_size_is_refused(horses):
     meshes, ops, wide = horses
     with pytest.raises(ValueError, match="warm_start must have shape"):
