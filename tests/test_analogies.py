@@ -192,6 +192,7 @@ def sphere_and_ellipsoid():
     return da, db, G, np.argsort(shuffle), (a, b, subset, shuffle)
 
 
+@pytest.mark.slow
 def test_multiple_analogies_sphere_to_ellipsoid(sphere_and_ellipsoid):
     da, db, G, truth, _ = sphere_and_ellipsoid
     for metric in ("pca", "commutation"):

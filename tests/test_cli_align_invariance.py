@@ -99,6 +99,7 @@ def test_align_is_independent_of_base_and_file_order(collections, basis):
         _same(_alignment(res), _alignment(res_src))
 
 
+@pytest.mark.slow
 def test_align_store_equals_source_and_ranks_the_true_permutation(collections):
     """The shapes carry the same grid position in both collections: the identity of names
     (a_XX = b_XX) ranks first."""
@@ -111,6 +112,7 @@ def test_align_store_equals_source_and_ranks_the_true_permutation(collections):
     _same(_alignment(src), _alignment(res))
 
 
+@pytest.mark.slow
 def test_align_with_estimated_maps(collections):
     """Folders read with --maps estimate: each shape's estimated map to its base, composed through the base."""
     folders = [collections[x][0][0].parent for x in ("a", "b")]

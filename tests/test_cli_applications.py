@@ -63,6 +63,7 @@ def _row(name):
     return (int(name.split("_")[1]) - 1) // 4
 
 
+@pytest.mark.slow
 def test_explore_sort_by_roi(collections):
     c = collections
     out = _ok(

@@ -175,6 +175,7 @@ def _rate(rng, n, dims, trials, shift=0.0):
     return hits / trials
 
 
+@pytest.mark.slow
 def test_dominance_rule_rates_stated_in_the_docs():
     """docs/collections.md: few false alarms on Gaussian clouds; a member 8 times their spread away is found."""
     rng = np.random.default_rng(0)

@@ -41,6 +41,7 @@ def run(*args):
     return r
 
 
+@pytest.mark.slow
 def test_permuted_copy_is_matched_exactly(pair):
     """T: TARGET -> SOURCE, one line per target vertex, 0-based: here the permutation itself."""
     root, M, N, perm = pair
@@ -58,6 +59,7 @@ def test_permuted_copy_is_matched_exactly(pair):
     np.testing.assert_array_equal(np.loadtxt(out2, dtype=np.int64)[perm], np.arange(M.n_vertices))
 
 
+@pytest.mark.slow
 def test_one_line_per_target_vertex_on_different_meshes(pair, tmp_path):
     root, M, _, _ = pair
     small = blob(2)
@@ -71,6 +73,7 @@ def test_one_line_per_target_vertex_on_different_meshes(pair, tmp_path):
     assert rep["n_source"] == M.n_vertices and rep["n_target"] == small.n_vertices
 
 
+@pytest.mark.slow
 def test_fmap_file_is_the_target_by_source_matrix(pair):
     """--fmap saves F: L2(SOURCE) -> L2(TARGET), (k_TARGET, k_SOURCE), the one match() returns."""
     root, M, N, _ = pair
@@ -91,6 +94,7 @@ def test_fmap_file_is_the_target_by_source_matrix(pair):
     np.testing.assert_allclose(F, pullback, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_truth_prints_zero_error_for_the_exact_map(pair):
     root, _, _, perm = pair
     truth = root / "truth.txt"
@@ -103,6 +107,7 @@ def test_truth_prints_zero_error_for_the_exact_map(pair):
     assert "mean geodesic error 0.00" in r.output
 
 
+@pytest.mark.slow
 def test_truth_from_vts_files_with_sym(pair):
     """Two .vts files (1-based, one template point per line) and the source's mirror file."""
     root, M, _, perm = pair
@@ -146,6 +151,7 @@ def test_bad_landmark_files_give_one_line_naming_the_file(pair, tmp_path, text, 
     assert len(r.output.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_landmarks_are_used(pair, tmp_path):
     root, _, _, perm = pair
     inv = np.argsort(perm)

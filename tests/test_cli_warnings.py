@@ -36,6 +36,7 @@ def _run(*args, cwd):
     )
 
 
+@pytest.mark.slow
 @pytest.mark.filterwarnings("ignore::shapediffs.MeshWarning")  # the fins made here
 def test_one_summary_per_collection_from_workers_and_in_memory(tmp_path):
     coll = sphere_bumps(3, subdivisions=2)

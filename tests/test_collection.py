@@ -33,6 +33,7 @@ def test_in_memory_workers_equal_serial(option, tmp_path):
         np.testing.assert_allclose(mem.arrays("area"), ref.arrays("area"), rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_in_memory_worker_error_names_the_shape(tmp_path):
     from shapediffs import save_mesh
     from shapediffs.collection import compute_differences

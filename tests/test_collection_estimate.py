@@ -105,6 +105,7 @@ def test_store_maps_are_exact_on_shuffled_copies_and_resume(collection, tmp_path
     assert again["computed"] == [] and again["base_computed"] is False
 
 
+@pytest.mark.slow
 def test_store_maps_equal_match_run_directly(collection, tmp_path):
     """What the store keeps is ``match(base, member)`` with the bases the pipeline solved."""
     folder, _ = collection
@@ -125,6 +126,7 @@ def test_store_maps_equal_match_run_directly(collection, tmp_path):
     np.testing.assert_allclose(mem.arrays("area"), st.differences().arrays("area"), atol=1e-12)
 
 
+@pytest.mark.slow
 def test_other_matching_options_invalidate_members(collection, tmp_path):
     store, _ = _store(collection, tmp_path)
     changed = _changed_options(SMALL)
@@ -144,6 +146,7 @@ def _changed_options(opts):
     pytest.skip("MatchOptions has no integer size to change")
 
 
+@pytest.mark.slow
 def test_serial_equals_two_workers(collection, tmp_path):
     s1, _ = _store(collection, tmp_path, "serial", workers=1)
     s2, rep = _store(collection, tmp_path, "two", workers=2)
@@ -154,6 +157,7 @@ def test_serial_equals_two_workers(collection, tmp_path):
     np.testing.assert_array_equal(a.differences().arrays("conformal"), b.differences().arrays("conformal"))
 
 
+@pytest.mark.slow
 def test_dask_cluster_equals_serial(collection, tmp_path):
     """The maps are estimated in the Dask workers too (options and Source shipped to them)."""
     import os
@@ -172,6 +176,7 @@ def test_dask_cluster_equals_serial(collection, tmp_path):
     np.testing.assert_array_equal(a.differences().arrays("area"), b.differences().arrays("area"))
 
 
+@pytest.mark.slow
 def test_option_lb_and_hat_with_estimated_maps(collection, tmp_path):
     folder, truth = collection
     for option in ("lb", "hat"):
@@ -286,6 +291,7 @@ def test_manifest_errors(collection, tmp_path):
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_cli_compute_maps_estimate_resumes(collection, tmp_path):
     folder, truth = collection
     store = tmp_path / "cli-store"
@@ -317,6 +323,7 @@ def test_cli_compute_maps_estimate_resumes(collection, tmp_path):
     assert r.exit_code != 0 and "applies to a source" in r.output and "Traceback" not in r.output
 
 
+@pytest.mark.slow
 def test_cli_explore_source_with_estimated_maps(collection):
     """A source given to explore with --maps estimate: an ROI on a member travels by the estimated map."""
     import json
@@ -351,6 +358,7 @@ def test_route_tree_follows_the_shape_space():
     np.testing.assert_array_equal(route_tree(area, conf), [-1, 0, 3, 1])
 
 
+@pytest.mark.slow
 def test_route_maps_through_a_neighbour():
     """base -> a1 (small bulge) -> a2 (large bulge): a2 is routed through a1 and matched as well."""
     from shapediffs.routes import route_maps

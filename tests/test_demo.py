@@ -44,6 +44,7 @@ def demo_run(tmp_path_factory):
     return out, json.loads((out / "summary.json").read_text()), res.output
 
 
+@pytest.mark.slow
 def test_demo_outcome_matches_paper(demo_run):
     out, summary, output = demo_run
     grid_index = sphere_bumps().grid_index
@@ -65,6 +66,7 @@ def test_demo_outcome_matches_paper(demo_run):
     assert "[28, 29, 36, 37]" in output or "nearest the mean" in output
 
 
+@pytest.mark.slow
 def test_demo_console_script(tmp_path):
     """The installed command runs as a user would type it."""
     res = subprocess.run(

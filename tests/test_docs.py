@@ -13,6 +13,7 @@ def _blocks(name):
     return re.findall(r"```python\n(.*?)```", text, flags=re.S)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["usage.md", "applications.md"])
 def test_doc_examples_run(name, tmp_path, monkeypatch):
     blocks = _blocks(name)

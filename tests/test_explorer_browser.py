@@ -81,6 +81,7 @@ def _red_pixels(png_path):
     return int(((a[..., 0] > 170) & (a[..., 1] < 120) & (a[..., 2] < 120)).sum())
 
 
+@pytest.mark.slow
 def test_paint_a_stroke_sort_click_pca_magnify_export(browser, served, tmp_path):
     sph, app = served["sph"], served["app"]
     shots = _shots_dir(tmp_path)
@@ -250,6 +251,7 @@ def test_real_collection(browser, tmp_path, name):
         th.join(timeout=10)
 
 
+@pytest.mark.slow
 def test_analogies_panel_with_a_second_store(browser, tmp_path_factory, tmp_path):
     """`--second`: the ranked matches are listed with both shapes drawn; the sphere store against itself."""
     sph = sphere_store(tmp_path_factory)

@@ -185,6 +185,7 @@ def _serve(args, timeout=60):
     raise AssertionError("".join(lines))
 
 
+@pytest.mark.slow
 def test_serve_command_binds_loopback_and_warns_otherwise(server):
     store = server["sph"]["store"]
     for host, warned in (("127.0.0.1", False), ("127.0.0.2", True)):  # both on loopback; the second is not 'the' one
@@ -218,6 +219,7 @@ def test_serve_command_errors_are_one_line(server, tmp_path):
         assert res.exit_code != 0 and msg in res.output and "Traceback" not in res.output, (args, res.output)
 
 
+@pytest.mark.slow
 def test_demo_store_is_the_demo_collection(tmp_path):
     from shapediffs.commands.serve import demo_store
 

@@ -53,6 +53,7 @@ def _assert_rows(ours, theirs):
 @pytest.mark.parametrize(
     "weights,flags", [((1, 1), []), ((1, 0), ["--conformal-weight", 0]), ((0, 1), ["--area-weight", 0])]
 )
+@pytest.mark.slow
 def test_rank_is_explore_like(ex, sph, tmp_path, weights, flags):
     reg = _ball(ex, sph["bump1"], 0.5)
     roi = _roi_file(tmp_path, reg)

@@ -59,6 +59,7 @@ def test_plane_geodesics_are_euclidean(geodesics):
     np.testing.assert_allclose(d, np.linalg.norm(m.vertices[a] - m.vertices[b], axis=1), rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_sphere_geodesics_match_great_circles():
     m = sphere()
     a, b = random_pairs(m.n_vertices, 40)
@@ -76,6 +77,7 @@ def test_sphere_geodesics_match_great_circles():
     np.testing.assert_allclose(heat, exact, rtol=5e-2)
 
 
+@pytest.mark.slow
 def test_flip_is_exact_for_nearby_points():
     m = sphere()
     rng = np.random.default_rng(3)
@@ -222,6 +224,7 @@ def test_disconnected_components_are_infinitely_far():
     assert np.isfinite(d[0]) and np.isinf(d[1])
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not FAUST.is_dir(), reason=f"needs {FAUST} (../shared/data/FAUST_r5k_BCICP)")
 def test_faust_flip_and_heat_agree_with_exact():
     """On a real FAUST pair, default (flip) and heat errors against MMP on a sample of template points."""

@@ -171,6 +171,7 @@ def test_sigterm_shuts_compute_down_like_ctrl_c(how, horses, tmp_path):
     assert not Path(f"{store}.lock").exists(), "the writer lock was not released"
 
 
+@pytest.mark.slow
 def test_sigkill_of_a_script_takes_in_memory_workers_down(tmp_path):
     """compute_differences(workers=2) from a script: SIGKILL of the script ends its workers."""
     paths = _spheres(tmp_path / "s", n=3, subdivisions=4)
@@ -374,6 +375,7 @@ def test_input_edited_during_compute_is_never_stored_under_the_old_hash(which, t
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_worker_death_message_names_the_guard_only_when_it_is_the_cause(tmp_path):
     paths = _spheres(tmp_path / "s", n=2, subdivisions=3)
     unguarded = tmp_path / "unguarded.py"

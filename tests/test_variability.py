@@ -28,6 +28,7 @@ def spheres():
     return sphere_bumps(5, subdivisions=3)  # 25 shapes, 642 vertices, bump sizes on a 5 x 5 grid
 
 
+@pytest.mark.slow
 def test_store_variability_equals_in_memory(spheres, tmp_path):
     folder = tmp_path / "sph"
     folder.mkdir()
