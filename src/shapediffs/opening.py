@@ -191,7 +191,7 @@ class _InMemory:
         self._diffs = None
 
     def differences(self):
-        """The :class:`~shapediffs.collection.DifferenceSet`; the meshes' warnings come as one summary."""
+        """The :class:`~shapediffs.difference_sets.DifferenceSet`; the meshes' warnings come as one summary."""
         if self._diffs is not None:
             return self._diffs
         from tqdm.auto import tqdm

@@ -6,7 +6,7 @@ is skipped and named in :attr:`Explorer.skipped`) and answers the explorer's
 requests by calling the analyses:
 
 * painting: a stroke (surface points and a brush radius, in mesh units) or a
-  clicked seed with a geodesic radius (:func:`~shapediffs.analysis.explore.geodesic_ball`)
+  clicked seed with a geodesic radius (:func:`~shapediffs.analysis.roi.geodesic_ball`)
   adds vertices to, or erases them from, a region of interest on the base;
 * ranking: :class:`~shapediffs.analysis.explore.ROIExplorer` sorts the
   collection along the regions (faceted sort, ``sum`` or ``max``) by
