@@ -140,6 +140,7 @@ def test_collection_analogy_on_the_grid(spheres, invariant):
         assert r.best == d.names[s(want)]
 
 
+@pytest.mark.slow
 def test_pairwise_analogy_on_the_grid_for_any_order(spheres):
     """Without a cross map, from the differences between the shapes themselves (A the base
     of V_AB, C of V_CX, each in its own basis): the grid answer, whatever the order of the
@@ -191,14 +192,15 @@ def sphere_and_ellipsoid():
     return da, db, G, np.argsort(shuffle), (a, b, subset, shuffle)
 
 
+@pytest.mark.slow
 def test_multiple_analogies_sphere_to_ellipsoid(sphere_and_ellipsoid):
     da, db, G, truth, _ = sphere_and_ellipsoid
-    for method in ("pca", "commutation"):
+    for metric in ("pca", "commutation"):
         m = multiple_analogies(
-            da.area, db.area, G, R1=da.conformal, R2=db.conformal, method=method, names1=da.names, names2=db.names
+            da.area, db.area, G, R1=da.conformal, R2=db.conformal, metric=metric, names1=da.names, names2=db.names
         )
-        assert (m.assignment == truth).all(), method
-        assert np.mean(m.nearest == truth) >= 0.75, method
+        assert (m.assignment == truth).all(), metric
+        assert np.mean(m.nearest == truth) >= 0.75, metric
         rows = m.to_dict()["matches"]
         assert rows[0]["name"] == da.names[0] and rows[0]["assigned_name"] == db.names[truth[0]]
     m = multiple_analogies(da.area, db.area, G, R1=da.conformal, R2=db.conformal, transport_by="pinv")
@@ -212,8 +214,8 @@ def test_multiple_analogies_errors(sphere_and_ellipsoid):
     da, db, G, _, _ = sphere_and_ellipsoid
     with pytest.raises(ValueError, match="R1 and R2"):
         multiple_analogies(da.area, db.area, G)
-    with pytest.raises(ValueError, match="method"):
-        multiple_analogies(da.area, db.area, G, conformal_weight=0, method="nope")
+    with pytest.raises(ValueError, match="metric"):
+        multiple_analogies(da.area, db.area, G, conformal_weight=0, metric="nope")
 
 
 # ---------------------------------------------------------------------------
@@ -238,12 +240,14 @@ def _report(capsys, text):
         print(f"\n[measured] {text}")
 
 
+@pytest.mark.slow
 def test_faust_cross_map_is_nearly_orthogonal(faust):
     G = faust.cross_map(0, 10)  # person 0 -> person 1, pose 0
     sv = np.linalg.svd(G[:10, :10], compute_uv=False)
     assert sv.max() < 1.2 and sv.min() > 0.5  # a near-isometric map on the low frequencies
 
 
+@pytest.mark.slow
 def test_faust_analogies_with_cross_map(faust, capsys):
     """ "pose q of s is to pose p of s as ? is to pose p of t": pose q of t, among t's 10 poses."""
     r = analogy_benchmark(faust, FAUST_PEOPLE)
@@ -257,6 +261,7 @@ def test_faust_analogies_with_cross_map(faust, capsys):
     assert r["top1"] >= 0.65  # measured 0.728
 
 
+@pytest.mark.slow
 def test_faust_analogies_without_cross_map(faust, capsys):
     r = analogy_benchmark(faust, FAUST_PEOPLE, cross_map=False)
     _report(
@@ -268,12 +273,13 @@ def test_faust_analogies_without_cross_map(faust, capsys):
     assert r["top1"] >= 0.4  # measured 0.498
 
 
+@pytest.mark.slow
 def test_faust_multiple_analogies(faust, capsys):
     """Figure 10 on FAUST: the 10 poses of person s matched with those of person t."""
     res = {}
     for name, kw in (
-        ("pca", dict(method="pca")),
-        ("commutation", dict(method="commutation")),
+        ("pca", dict(metric="pca")),
+        ("commutation", dict(metric="commutation")),
         ("no map", dict(cross_map=False)),
     ):
         res[name] = r = multiple_analogy_benchmark(faust, FAUST_PEOPLE, **kw)

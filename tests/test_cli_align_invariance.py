@@ -77,13 +77,14 @@ def _same(got, ref):
     np.testing.assert_allclose([g[1] for g in got], [r[1] for r in ref], rtol=1e-8, atol=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("basis", ["lb", "lb-hat"])
 def test_align_is_independent_of_base_and_file_order(collections, basis):
     ref = None
     args = ["--top", 3, "--block", BLOCK, "--json"]
     for (man_a, _), (man_b, _) in itertools.product(collections["a"][:3], collections["b"][:3]):
         res = json.loads(_ok(["align", man_a, man_b, "--basis", basis, "-k", K, *args]))
-        assert res["n"] == 4 and res["method"] == "exhaustive"
+        assert res["n"] == 4 and res["solver"] == "exhaustive"
         assert [p["option"] for p in res["pairwise"]] == [basis, basis]
         ref = ref or _alignment(res)
         _same(_alignment(res), ref)
@@ -98,6 +99,7 @@ def test_align_is_independent_of_base_and_file_order(collections, basis):
         _same(_alignment(res), _alignment(res_src))
 
 
+@pytest.mark.slow
 def test_align_store_equals_source_and_ranks_the_true_permutation(collections):
     """The shapes carry the same grid position in both collections: the identity of names
     (a_XX = b_XX) ranks first."""
@@ -110,6 +112,7 @@ def test_align_store_equals_source_and_ranks_the_true_permutation(collections):
     _same(_alignment(src), _alignment(res))
 
 
+@pytest.mark.slow
 def test_align_with_estimated_maps(collections):
     """Folders read with --maps estimate: each shape's estimated map to its base, composed through the base."""
     folders = [collections[x][0][0].parent for x in ("a", "b")]

@@ -53,6 +53,7 @@ def _assert_rows(ours, theirs):
 @pytest.mark.parametrize(
     "weights,flags", [((1, 1), []), ((1, 0), ["--conformal-weight", 0]), ((0, 1), ["--area-weight", 0])]
 )
+@pytest.mark.slow
 def test_rank_is_explore_like(ex, sph, tmp_path, weights, flags):
     reg = _ball(ex, sph["bump1"], 0.5)
     roi = _roi_file(tmp_path, reg)
@@ -260,6 +261,7 @@ def test_member_colours_and_ply_export(ex, sph, tmp_path):
         app.ply({"what": "nothing"})
 
 
+@pytest.mark.slow
 def test_analogies_with_itself_match_every_shape_to_itself(sph):
     ex = Explorer(sph["store"], second=sph["store"])
     res = ex.analogies()
@@ -277,6 +279,7 @@ def test_analogies_with_itself_match_every_shape_to_itself(sph):
         Explorer(sph["store"]).analogies()
 
 
+@pytest.mark.slow
 def test_a_store_being_computed_is_read_consistently(sph, tmp_path):
     """Open and reload a store while `shapediffs compute` writes it: only completed shapes, the right numbers."""
     import subprocess

@@ -78,7 +78,7 @@ def _cross_map_file(path, n_lines, n_range, one_based):
     help="Descriptor used with --no-cross-map.",
 )
 @click.option(
-    "--method",
+    "--metric",
     type=click.Choice(["pca", "commutation"]),
     default="pca",
     show_default=True,
@@ -101,7 +101,7 @@ def analogy(
     template,
     no_cross_map,
     invariant,
-    method,
+    metric,
     area_weight,
     conformal_weight,
     top,
@@ -132,7 +132,7 @@ def analogy(
         elif len(stores) == 2:
             if any(x is not None for x in (a, b, c)):
                 raise click.UsageError("--a/--b/--c are for one store")
-            res = _two_stores(stores, source, cross, invariant, method, weights, picture)
+            res = _two_stores(stores, source, cross, invariant, metric, weights, picture)
         else:
             raise click.UsageError("give one store (with --a --b --c) or two stores")
     if out:
@@ -228,7 +228,7 @@ def _one_store(store, source, abc, cross: _CrossMap, invariant, weights, top, pi
     }
 
 
-def _two_stores(stores, source, cross: _CrossMap, invariant, method, weights, picture) -> dict:
+def _two_stores(stores, source, cross: _CrossMap, invariant, metric, weights, picture) -> dict:
     """The members of two collections matched (Figure 10): the report (and picture)."""
     from ..analysis.multiple import base_cross_map, invariant_multiple_analogies, multiple_analogies
 
@@ -242,14 +242,14 @@ def _two_stores(stores, source, cross: _CrossMap, invariant, method, weights, pi
         how = "none"
     else:
         T, how = _base_map(c1.base_mesh(), c2.base_mesh(), cross)
-        m = multiple_analogies(d1.area, d2.area, base_cross_map(T, d1.basis, d2.basis), method=method, **both)
+        m = multiple_analogies(d1.area, d2.area, base_cross_map(T, d1.basis, d2.basis), metric=metric, **both)
     res = {
         "stores": [c1.location, c2.location],
         "bases": [d1.base, d2.base],
         "options": [c1.option, c2.option],
         "option_notes": [c1.option_note(), c2.option_note()],
         "cross_map": how,
-        "method": None if cross.none else method,
+        "metric": None if cross.none else metric,
         **m.to_dict(),
     }
     if picture:
@@ -261,7 +261,7 @@ def _two_stores(stores, source, cross: _CrossMap, invariant, method, weights, pi
             view=picture.view,
             up=picture.up,
             row_labels=["first", "matched"],
-            suptitle=f"multiple analogies (cross map: {how}, {res['method'] or 'invariants'})",
+            suptitle=f"multiple analogies (cross map: {how}, {res['metric'] or 'invariants'})",
         )
     return res
 

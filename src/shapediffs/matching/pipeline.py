@@ -41,10 +41,11 @@ import numpy as np
 
 from ..bases import LBBasis, lb_basis
 from ..mesh import Mesh
+from .candidates import reversed_area, self_symmetry, spectral_residual
 from .convert import CONVERSIONS, check_fmap, check_lb_basis, fmap_to_p2p
 from .descriptors import hks, wks
 from .discrete import DiscreteWeights, discrete_zoomout
-from .fit import FitOptions, fit_fmap
+from .fit import FitOptions, fit_fmaps
 from .landmarks import check_landmarks
 from .refine import icp, zoomout
 from .sampling import sample_pair
@@ -105,6 +106,17 @@ class MatchOptions:
         ``discrete`` only: weights of its energies.
     icp_iterations : int
         ``icp`` only.
+    candidate_orient : tuple of float
+        Further candidate initial maps: the fit with its orientation weight ``w_orient`` multiplied by each
+        factor (default ``(5.0,)``: a heavier orientation term lands in another basin when the first fit
+        confuses limbs; they share the fit's descriptor operators); empty: the fitted map alone.
+    mirror : bool
+        Also let the fitted map's mirror image ``C S`` compete (``S`` the source's orientation-reversing
+        self-map, :func:`~shapediffs.matching.candidates.self_symmetry`), for pairs whose fit is flipped.
+        Every candidate is refined by the Discrete Optimization stage (``discrete``; with the other
+        refinements, as fitted) and the one with the lowest
+        :func:`~shapediffs.matching.candidates.spectral_residual` among those whose
+        :func:`~shapediffs.matching.candidates.reversed_area` is below 1/2 goes on (docs/matching.md).
     conversion : {"nn", "adjoint", "bijective"}
         How the final ``C`` becomes ``T`` (and each ZoomOut / ICP step; the discrete stage uses its own energy).
         ZoomOut is the alternating minimisation of the orthogonality energy, whose pointwise step is ``"nn"``:
@@ -127,6 +139,8 @@ class MatchOptions:
     discrete: DiscreteWeights = field(default_factory=DiscreteWeights)
     icp_iterations: int = 10
     conversion: str = "nn"
+    candidate_orient: tuple = (5.0,)
+    mirror: bool = False
 
     def __post_init__(self):
         if not isinstance(self.fit, FitOptions):
@@ -147,6 +161,15 @@ class MatchOptions:
             k0 = max(self.fit.k_source, self.fit.k_target)
             if self.k_final < k0:
                 raise ValueError(f"MatchOptions.k_final ({self.k_final}) is smaller than the fitted map ({k0})")
+        if not isinstance(self.mirror, bool):
+            raise TypeError(f"MatchOptions.mirror must be True or False, got {self.mirror!r}")
+        if not isinstance(self.candidate_orient, tuple) or not all(
+            isinstance(f, (int, float)) and not isinstance(f, bool) and np.isfinite(f) and f >= 0
+            for f in self.candidate_orient
+        ):
+            raise ValueError(
+                f"MatchOptions.candidate_orient must be a tuple of factors >= 0, got {self.candidate_orient!r}"
+            )
         if self.refine == "discrete":
             if self.fit.k_source != self.fit.k_target:
                 raise ValueError("MatchOptions: refine='discrete' needs fit.k_source == fit.k_target")
@@ -180,6 +203,12 @@ class MatchResult:
         The bases of ``M`` and ``N`` used (computed or passed in).
     seconds : dict
         Seconds per stage (``bases``, ``descriptors``, ``fit``, ``refine``, ``convert``).
+    candidates : dict
+        Per candidate initial map (``"fit"``, ``"orient5"``, ... for ``candidate_orient``, ``"mirror"``) after its
+        first refinement stage: ``{"residual": spectral_residual, "reversed": reversed_area}``
+        (:mod:`~shapediffs.matching.candidates`); empty when there was one candidate.
+    chosen : str
+        The candidate refined to the end: the lowest residual among those whose reversed area is below 1/2.
     """
 
     p2p: np.ndarray
@@ -187,6 +216,8 @@ class MatchResult:
     source_basis: LBBasis
     target_basis: LBBasis
     seconds: dict
+    candidates: dict
+    chosen: str
 
 
 def unit_area_basis(basis: LBBasis) -> LBBasis:
@@ -313,8 +344,35 @@ def _descriptor_pair(BM, BN, options: MatchOptions, lm, features):
     )
 
 
-def _refine(C, BM, BN, options: MatchOptions):
-    """The refine stage on unit-area bases: ``(C, T)``, ``T`` None when only the conversion is left."""
+def _candidates(BM, BN, D, kernels, options: MatchOptions) -> dict:
+    """Name -> ``(k_N, k_M)`` candidate initial map: the fit (``"fit"``), the fits with a heavier orientation
+    term (``"orient5"`` for a factor 5, ...; one build of the descriptor operators), the mirror image."""
+    fit = options.fit
+    reweighted = [replace(fit, w_orient=f * fit.w_orient) for f in options.candidate_orient]
+    maps = fit_fmaps(BM, BN, *D, [fit, *reweighted], landmark_descr=kernels)
+    out = {"fit": maps[0]}
+    out.update({f"orient{f:g}": C for f, C in zip(options.candidate_orient, maps[1:], strict=True)})
+    if options.mirror:
+        out["mirror"] = maps[0] @ self_symmetry(BM, D[0], fit)
+    return out
+
+
+def _choose(scores: dict) -> str:
+    """The candidate with the lowest residual among those preserving orientation on most of the area.
+
+    The residual alone cannot tell a map from its mirror image on a symmetric shape (it prefers a flip
+    as often as not, docs/matching.md); a reversed area above one half is a flip.
+    """
+    kept = [name for name, s in scores.items() if s["reversed"] < 0.5] or list(scores)
+    return min(kept, key=lambda name: scores[name]["residual"])
+
+
+def _refine(candidates: dict, BM, BN, options: MatchOptions):
+    """The refine stage on unit-area bases: ``(C, T or None, residual per candidate, chosen name)``.
+
+    Each candidate goes through the first stage (Discrete Optimization to ``k_discrete`` for ``discrete``,
+    nothing for the others); the one with the lowest spectral residual goes through the rest.
+    """
     drawn = {}  # farthest-point samples per count, drawn once for both stages
 
     def samples(count):
@@ -322,18 +380,29 @@ def _refine(C, BM, BN, options: MatchOptions):
             drawn[count] = sample_pair(BM, BN, count, "match")
         return drawn[count]
 
-    T = None
-    if options.refine == "discrete":
-        C, T = discrete_zoomout(
-            C,
-            BM,
-            BN,
-            options.k_discrete,
-            step=options.discrete_step,
-            weights=options.discrete,
-            samples=samples(options.samples),
-            final_map=options.k_final == options.k_discrete,
-        )
+    first, scores = {}, {}
+    for name, C in candidates.items():
+        T = None
+        if options.refine == "discrete":
+            C, T = discrete_zoomout(
+                C,
+                BM,
+                BN,
+                options.k_discrete,
+                step=options.discrete_step,
+                weights=options.discrete,
+                samples=samples(options.samples),
+                final_map=options.k_final == options.k_discrete,
+            )
+        first[name] = (C, T)
+        if len(candidates) > 1:
+            T = T if T is not None else fmap_to_p2p(C, BM, BN, method=options.conversion)
+            scores[name] = {
+                "residual": spectral_residual(C, T, BM, BN),
+                "reversed": reversed_area(BM.mesh, BN.mesh, T),
+            }
+    chosen = _choose(scores) if scores else next(iter(candidates))
+    C, T = first[chosen]
     if options.refine == "zoomout" or (options.refine == "discrete" and T is None):  # ZoomOut (on) to k_final
         C, T = zoomout(
             C,
@@ -346,7 +415,7 @@ def _refine(C, BM, BN, options: MatchOptions):
         )
     elif options.refine == "icp":
         C, T = icp(C, BM, BN, n_iter=options.icp_iterations, conversion=options.conversion)
-    return C, T
+    return C, T, scores, chosen
 
 
 def _honour(T, lm):
@@ -379,7 +448,8 @@ def refine_fmap(C, source_basis: LBBasis, target_basis: LBBasis, options: MatchO
     check_lb_basis(source_basis, k_M, "refine_fmap: source_basis")
     check_lb_basis(target_basis, k_N, "refine_fmap: target_basis")
     BM, BN = unit_area_basis(source_basis), unit_area_basis(target_basis)
-    C, T = _refine(check_fmap(C, BM, BN) / _to_original(1.0, source_basis, target_basis), BM, BN, options)
+    C = check_fmap(C, BM, BN) / _to_original(1.0, source_basis, target_basis)
+    C, T, _, _ = _refine({"fit": C}, BM, BN, options)
     if T is None:
         T = fmap_to_p2p(C, BM, BN, method=options.conversion)
     return _to_original(C, source_basis, target_basis), T
@@ -437,11 +507,11 @@ def match(
     clock.stop("descriptors")
 
     clock.start("fit")
-    C = fit_fmap(BM, BN, D_M, D_N, options.fit, landmark_descr=kernels)
+    candidates = _candidates(BM, BN, (D_M, D_N), kernels, options)
     clock.stop("fit")
 
     clock.start("refine")
-    C, T = _refine(C, BM, BN, options)
+    C, T, scores, chosen = _refine(candidates, BM, BN, options)
     clock.stop("refine")
 
     clock.start("convert")
@@ -449,4 +519,12 @@ def match(
         T = fmap_to_p2p(C, BM, BN, method=options.conversion)
     T = _honour(T, lm)
     clock.stop("convert")
-    return MatchResult(p2p=T, fmap=_to_original(C, BM0, BN0), source_basis=BM0, target_basis=BN0, seconds=clock.seconds)
+    return MatchResult(
+        p2p=T,
+        fmap=_to_original(C, BM0, BN0),
+        source_basis=BM0,
+        target_basis=BN0,
+        seconds=clock.seconds,
+        candidates=scores,
+        chosen=chosen,
+    )
