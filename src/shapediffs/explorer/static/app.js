@@ -360,9 +360,8 @@ function showRegions(g) {
   S.lastRank.regions.forEach((r, j) => { for (const v of r) owner.set(v, S.lastRank.regionIndex[j]); });
   const painted = new Int16Array(n);
   for (let i = 0; i < n; i++) { const o = owner.get(base.toFull ? base.toFull[i] : i); painted[i] = o === undefined ? -1 : o; }
-  const colourOf = (j) => regionColour(j);
   const dominant = S.dominant.map((j) => S.lastRank.regionIndex[j]);
-  const hi = paintRegions(g, S.regionValues, dominant, painted, colourOf);
+  const hi = paintRegions(g, S.regionValues, dominant, painted, regionColour);
   const parts = [];
   S.lastRank.regionIndex.forEach((i, j) => parts.push(swatch(regionColour(i)), ` region ${i + 1} (${S.lastRank.regions[j].length})  `));
   legend(...parts, `solid: the painted vertices; tint: the smoothed region function the sort uses ` +
