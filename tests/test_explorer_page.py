@@ -4,6 +4,9 @@
   shown literally in the ranking grid, the shape space, magnify, interpolate
   and the analogies panel, and none of them runs.
 * The page works under its own Content-Security-Policy (no eval, no inline script).
+* A host name that resolves to loopback but is not the explorer's gets 403;
+  a page on another origin can neither make the server reload or compute
+  nor read its replies.
 * Each region has its own colour and its painted vertices are drawn in it; the
   magnified difference is drawn in saturated colours; the shape space keeps
   in view after a stroke, with labels of 12 px that do not overlap and the base
@@ -16,6 +19,7 @@
 import threading
 import time
 from contextlib import contextmanager
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import numpy as np
 import pytest
@@ -259,4 +263,58 @@ def test_what_a_newcomer_meets(browser, tmp_path_factory, tmp_path):
         page.screenshot(path=str(shots / "explorer_interpolate_pca.png"))
         assert not bad, bad
         assert not errors, errors
+        page.close()
+
+
+class _Attacker(BaseHTTPRequestHandler):
+    """A page on another origin that asks the explorer (``?port=``) to reload, rank and export, as it can
+    without a preflight: ``no-cors`` POSTs with a ``text/plain`` body, then a readable GET."""
+
+    PAGE = b"""<!doctype html><script>
+    const port = new URLSearchParams(location.search).get('port');
+    const body = '{"regions": [[1, 2, 3]], "what": "region"}';
+    window.done = Promise.all(['reload', 'rank', 'ply'].map((p) => fetch(`http://127.0.0.1:${port}/api/${p}`,
+      { method: 'POST', mode: 'no-cors', headers: { 'Content-Type': 'text/plain' }, body }).catch(() => null)))
+      .then(() => fetch(`http://127.0.0.1:${port}/api/meta`).then((r) => r.text()).catch((e) => 'blocked: ' + e));
+    </script>"""
+
+    def do_GET(self):
+        self.send_response(200)
+        self.send_header("Content-Type", "text/html")
+        self.send_header("Content-Length", str(len(self.PAGE)))
+        self.end_headers()
+        self.wfile.write(self.PAGE)
+
+    def log_message(self, *args):
+        pass
+
+
+def test_a_page_elsewhere_cannot_use_the_explorer(browser, tmp_path_factory):
+    """In Chromium: a host name other than the explorer's that resolves to loopback (``*.localhost``,
+    as a DNS-rebinding name would) gets 403 even with the token; a page on another origin cannot make the
+    server reload or compute, nor read what it serves."""
+    sph = sphere_store(tmp_path_factory)
+    with serving(sph["store"]) as (app, srv):
+        port, token = srv.server_address[1], srv.access.token
+        before = app.ex
+        page = browser.new_page()
+        replies = []
+        page.on("response", lambda r: replies.append((r.url, r.status)))
+        r = page.goto(f"http://rebind.localhost:{port}/?token={token}")
+        assert r.status == 403 and "Host" in r.text() and "sphere_01" not in r.text()
+        r = page.goto(f"http://rebind.localhost:{port}/api/meta")
+        assert r.status == 403 and "sphere_01" not in r.text()
+
+        attacker = ThreadingHTTPServer(("127.0.0.1", 0), _Attacker)
+        th = threading.Thread(target=attacker.serve_forever, daemon=True)
+        th.start()
+        try:
+            page.goto(f"http://attacker.localhost:{attacker.server_address[1]}/?port={port}")
+            read = page.evaluate("window.done")
+        finally:
+            attacker.shutdown()
+            attacker.server_close()
+            th.join(timeout=10)
+        assert read.startswith("blocked") and "sphere_01" not in read
+        assert app.ex is before  # no reload
         page.close()

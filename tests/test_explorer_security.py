@@ -168,6 +168,7 @@ def test_deep_nesting_and_huge_weights_are_400(served):
     assert st == 200
 
 
+@pytest.mark.filterwarnings("ignore:invalid value encountered in divide:RuntimeWarning")  # sklearn's 0 / 0
 def test_the_shape_space_of_identical_shapes_is_400(tmp_path_factory):
     m = sphere_bumps(2, subdivisions=2).meshes[0]
     store = small_store(tmp_path_factory, "twins", [("a", m), ("b", m)])
