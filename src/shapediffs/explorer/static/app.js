@@ -2,7 +2,9 @@
 // Names and server strings reach the page as text only (textContent, attributes, DOM nodes), never as HTML.
 import * as THREE from 'three';
 import { OrbitControls } from '/static/vendor/OrbitControls.js';
-import { GREY, cssColour, makeMesh, makeScene, paintRegions, paintValues, plainColours, regionColour } from '/static/meshes.js';
+import { GREY, SmallViews, cssColour, makeMesh, makeScene, paintRegions, paintValues, plainColours, regionColour }
+  from '/static/meshes.js';
+import { analogiesPanel, h, scatterPlot } from '/static/panels.js';
 
 const $ = (id) => document.getElementById(id);
 const S = {
@@ -18,15 +20,6 @@ const TOKEN = (() => {
   return sessionStorage.getItem('shapediffs-token') || '';
 })();
 
-// an element with attributes (set as strings, never parsed) and children (strings become text nodes)
-function h(tag, attrs = {}, children = [], ns = null) {
-  const e = ns ? document.createElementNS(ns, tag) : document.createElement(tag);
-  for (const [k, v] of Object.entries(attrs)) e.setAttribute(k, String(v));
-  for (const c of children) e.append(c);
-  return e;
-}
-const SVG = 'http://www.w3.org/2000/svg';
-const svg = (tag, attrs, children) => h(tag, attrs, children, SVG);
 function status(msg, isError = false) {
   const el = $('status');
   el.textContent = msg;
@@ -200,14 +193,9 @@ async function seed(p) {
 }
 
 // ---------------------------------------------------------------- small views (one shared canvas)
-const strip = {};
+let strip = null;
 function initStrip() {
-  strip.renderer = new THREE.WebGLRenderer({ canvas: $('strip'), antialias: true, alpha: true });
-  strip.renderer.setPixelRatio(window.devicePixelRatio);
-  strip.renderer.setScissorTest(true);
-  strip.camera = new THREE.PerspectiveCamera(35, 1, 0.01, 1000);
-  strip.light = new THREE.DirectionalLight(0xffffff, 1.4);
-  strip.camera.add(strip.light);
+  strip = new SmallViews($('strip'));
   window.addEventListener('resize', requestRender);
   $('right').addEventListener('scroll', requestRender);
   $('ranking').addEventListener('scroll', requestRender);
@@ -239,32 +227,9 @@ function requestRender() {
 
 function renderAll() {
   if (base.renderer) base.renderer.render(base.scene, base.camera);
-  if (!strip.renderer) return;
-  const w = window.innerWidth, h = window.innerHeight;
-  strip.renderer.setSize(w, h, false);
-  strip.renderer.setScissor(0, 0, w, h);
-  strip.renderer.setClearColor(0x000000, 0);
-  strip.renderer.clear();
+  if (!strip) return;
   const dir = new THREE.Vector3().subVectors(base.camera.position, base.controls.target).normalize();
-  const rightBox = $('right').getBoundingClientRect();
-  for (const item of S.cells) {
-    if (!item.view) continue;
-    const r = item.el.getBoundingClientRect();
-    const clip = item.clip ? item.clip.getBoundingClientRect() : rightBox; // a scrolled grid hides its cells
-    const top = Math.max(r.top, rightBox.top, clip.top), bottom = Math.min(r.bottom, rightBox.bottom, clip.bottom);
-    if (bottom <= top || r.right < 0 || r.left > w || r.width === 0) continue;
-    const { scene, sphere } = item.view;
-    strip.renderer.setViewport(r.left, h - r.bottom, r.width, r.height);
-    strip.renderer.setScissor(r.left, h - bottom, r.width, bottom - top);
-    strip.camera.aspect = r.width / r.height;
-    strip.camera.up.copy(base.camera.up);
-    const dist = sphere.radius / Math.sin((strip.camera.fov * Math.PI) / 360) * 1.05;
-    strip.camera.position.copy(sphere.center).addScaledVector(dir, dist);
-    strip.camera.lookAt(sphere.center);
-    strip.camera.updateProjectionMatrix();
-    scene.add(strip.camera);
-    strip.renderer.render(scene, strip.camera);
-  }
+  strip.render(S.cells, $('right').getBoundingClientRect(), dir, base.camera.up);
 }
 
 // ---------------------------------------------------------------- ranking
@@ -465,92 +430,22 @@ async function loadPca() {
   drawScatter();
 }
 
-// the scatter in screen pixels (its viewBox follows its size): labels at 12 px, none drawn over another
-// (a name left out is in the point's tooltip); the base a dark point, the selected shape an orange one
-const PCA_COLOURS = { base: '#222222', sel: '#ff7f0e', other: '#1f77b4' };
 function drawScatter() {
-  const box = $('scatter');
-  const p = S.pca;
-  if (!p) return;
-  const W = Math.max(240, Math.round(box.clientWidth)), H = Math.max(200, Math.round(box.clientHeight));
-  box.setAttribute('viewBox', `0 0 ${W} ${H}`);
-  const ix = Number($('pcx').value), iy = Number($('pcy').value);
-  const xs = p.coords.map((c) => c[ix]), ys = p.coords.map((c) => c[iy]);
-  const M = 30, FS = 12;
-  const [x0, x1] = [Math.min(...xs), Math.max(...xs)], [y0, y1] = [Math.min(...ys), Math.max(...ys)];
-  const sx = (v) => M + ((v - x0) / ((x1 - x0) || 1)) * (W - 2 * M);
-  const sy = (v) => H - M - ((v - y0) / ((y1 - y0) || 1)) * (H - 2 * M);
-  const kids = [
-    svg('text', { x: W / 2, y: H - 6, 'font-size': FS, 'text-anchor': 'middle' }, [`PC${ix + 1}`]),
-    svg('text', { x: 12, y: H / 2, 'font-size': FS, transform: `rotate(-90 12 ${H / 2})`, 'text-anchor': 'middle' }, [`PC${iy + 1}`]),
-  ];
-  const role = (name) => (name === S.selected ? 'sel' : name === S.meta.base ? 'base' : 'other');
-  const rank = { sel: 0, base: 1, other: 2 };
-  const order = p.names.map((_, i) => i).sort((a, b) => rank[role(p.names[a])] - rank[role(p.names[b])]);
-  // the points are obstacles too: a name is written over neither another name nor another point
-  const placed = p.names.map((_, i) => ({ x0: sx(xs[i]) - 5, x1: sx(xs[i]) + 5, y0: sy(ys[i]) - 5, y1: sy(ys[i]) + 5, i }));
-  const free = (b) => b.x0 >= 0 && b.x1 <= W && b.y0 >= 0 && b.y1 <= H &&
-    placed.every((q) => q.i === b.i || b.x1 < q.x0 || b.x0 > q.x1 || b.y1 < q.y0 || b.y0 > q.y1);
-  const labels = [];
-  for (const i of order) {
-    const name = p.names[i], x = sx(xs[i]), y = sy(ys[i]);
-    const w = 0.6 * FS * name.length;
-    // right, left, below right / left, above, below the point; the selected shape and the base are named even
-    // where every place covers something (at the first place inside the plot)
-    const spots = [[8, -2, 'start'], [-8, -2, 'end'], [6, FS + 6, 'start'], [-6, FS + 6, 'end'], [0, -9, 'middle'],
-      [0, FS + 9, 'middle']].map(([dx, dy, anchor]) => {
-      const x0 = anchor === 'start' ? x + dx : anchor === 'end' ? x + dx - w : x - w / 2;
-      return { dx, dy, anchor, b: { x0, x1: x0 + w, y0: y + dy - FS + 2, y1: y + dy + 2, i } };
-    });
-    const inside = (b) => b.x0 >= 0 && b.x1 <= W && b.y0 >= 0 && b.y1 <= H;
-    const spot = spots.find((c) => free(c.b)) || (role(name) !== 'other' ? spots.find((c) => inside(c.b)) : undefined);
-    if (spot) {
-      placed.push(spot.b);
-      labels.push(svg('text', { x: (x + spot.dx).toFixed(1), y: (y + spot.dy).toFixed(1), 'font-size': FS,
-        'text-anchor': spot.anchor, 'pointer-events': 'none', fill: role(name) === 'other' ? '#333' : PCA_COLOURS[role(name)] },
-      [name]));
-    }
-  }
-  // points drawn last first: the selected one on top
-  for (const i of [...order].reverse()) {
-    const name = p.names[i], r = role(name);
-    const attrs = { 'data-name': name, cx: sx(xs[i]).toFixed(1), cy: sy(ys[i]).toFixed(1), r: r === 'other' ? 5 : 7, fill: PCA_COLOURS[r] };
-    if (r === 'sel') attrs.class = 'sel';
-    kids.push(svg('circle', attrs, [svg('title', {}, [r === 'base' ? `${name} (the base)` : name])]));
-  }
-  box.replaceChildren(...kids, ...labels);
-  for (const c of box.querySelectorAll('circle')) c.addEventListener('click', () => select(c.dataset.name));
+  if (!S.pca) return;
+  const shown = scatterPlot($('scatter'), S.pca, Number($('pcx').value), Number($('pcy').value),
+    { base: S.meta.base, selected: S.selected, onSelect: select });
+  const left = S.pca.names.length - shown;
   $('pcalegend').replaceChildren(
     h('span', { class: 'dot base' }), ` base (${S.meta.base})  `, h('span', { class: 'dot sel' }), ' selected  ',
-    h('span', { class: 'dot other' }), ' other shapes' + (labels.length < p.names.length
-      ? `; ${p.names.length - labels.length} names that would cover another left out (hover a point for its name)` : ''));
+    h('span', { class: 'dot other' }), ' other shapes' +
+    (left ? `; ${left} names that would cover another left out (hover a point for its name)` : ''));
 }
 
 // ---------------------------------------------------------------- analogies
 async function loadAnalogies() {
   try {
-    const res = await api('/api/analogies');
     const box = $('analogies');
-    const table = h('table', {}, [h('tr', {}, ['#', 'this store', 'matched', 'distance', 'nearest'].map((t) => h('th', {}, [t])))]);
-    const SHOWN = 12;
-    res.matches.forEach((m, i) => {
-      const thumbs = i < SHOWN;
-      const link = h('a', { href: '#', 'data-name': m.name }, [m.name]);
-      link.addEventListener('click', (ev) => { ev.preventDefault(); select(m.name); });
-      const t1 = thumbs ? [h('div', { class: 'thumb athumb', 'data-name': m.name, 'data-store': '' })] : [];
-      const t2 = thumbs && m.assigned_name ? [h('div', { class: 'thumb athumb', 'data-name': m.assigned_name, 'data-store': 'second' })] : [];
-      table.append(h('tr', { 'data-name': m.name }, [h('td', {}, [String(i + 1)]), h('td', {}, [...t1, link]),
-        h('td', {}, [...t2, m.assigned_name ?? '-']), h('td', {}, [m.distance === null ? '-' : m.distance.toPrecision(3)]),
-        h('td', {}, [m.nearest_name])]));
-    });
-    const parts = [h('p', {}, ['Matches with ', h('code', {}, [res.second]), ` (base ${res.second_base}), by the singular ` +
-      'values of the differences (no cross map), best first:']), table];
-    if (res.alignments) {
-      parts.push(h('p', {}, ['Best alignments of the two collections (Section 7.3):']));
-      parts.push(h('ol', {}, res.alignments.map((a) => h('li', {}, [
-        `score ${a.score.toPrecision(4)}: ${a.pairs.map((q) => q.join(' = ')).join(', ')}`]))));
-    }
-    box.replaceChildren(...parts);
+    box.replaceChildren(...analogiesPanel(await api('/api/analogies'), select));
     S.anaCells = [...box.querySelectorAll('.athumb')].map((el) => ({ el, name: el.dataset.name, store: el.dataset.store }));
     setCells();
   } catch (e) { $('analogies').textContent = e.message; }

@@ -1,4 +1,4 @@
-// shapediffs explorer: colour maps and meshes for three.js (no state, no requests).
+// shapediffs explorer: colour maps, meshes and the small views for three.js (no state, no requests).
 import * as THREE from 'three';
 
 export const GREY = [0.79, 0.79, 0.81];
@@ -90,3 +90,43 @@ export function makeScene(mesh) {
   return scene;
 }
 
+
+// many small views on one WebGL canvas (browsers cap the live WebGL contexts): each cell's mesh is drawn in its
+// element's rectangle, clipped to `area` and to the cell's `clip` element (a scrolled grid), seen from `dir`
+export class SmallViews {
+  constructor(canvas) {
+    this.renderer = new THREE.WebGLRenderer({ canvas, antialias: true, alpha: true });
+    this.renderer.setPixelRatio(window.devicePixelRatio);
+    this.renderer.setScissorTest(true);
+    this.camera = new THREE.PerspectiveCamera(35, 1, 0.01, 1000);
+    this.camera.add(new THREE.DirectionalLight(0xffffff, 1.4));
+  }
+
+  // cells: [{ el, view: { scene, sphere } (or none yet), clip? }]; area: a DOMRect; dir, up: THREE.Vector3
+  render(cells, area, dir, up) {
+    const R = this.renderer, cam = this.camera;
+    const w = window.innerWidth, h = window.innerHeight;
+    R.setSize(w, h, false);
+    R.setScissor(0, 0, w, h);
+    R.setClearColor(0x000000, 0);
+    R.clear();
+    for (const item of cells) {
+      if (!item.view) continue;
+      const r = item.el.getBoundingClientRect();
+      const clip = item.clip ? item.clip.getBoundingClientRect() : area;
+      const top = Math.max(r.top, area.top, clip.top), bottom = Math.min(r.bottom, area.bottom, clip.bottom);
+      if (bottom <= top || r.right < 0 || r.left > w || r.width === 0) continue;
+      const { scene, sphere } = item.view;
+      R.setViewport(r.left, h - r.bottom, r.width, r.height);
+      R.setScissor(r.left, h - bottom, r.width, bottom - top);
+      cam.aspect = r.width / r.height;
+      cam.up.copy(up);
+      const dist = sphere.radius / Math.sin((cam.fov * Math.PI) / 360) * 1.05;
+      cam.position.copy(sphere.center).addScaledVector(dir, dist);
+      cam.lookAt(sphere.center);
+      cam.updateProjectionMatrix();
+      scene.add(cam);
+      R.render(scene, cam);
+    }
+  }
+}
