@@ -11,6 +11,7 @@ problem. The server also listens on IPv6 loopback (``--host ::1``).
 
 import http.client
 import json
+import shutil
 import socket
 import subprocess
 import sys
@@ -20,6 +21,7 @@ from contextlib import contextmanager
 from urllib.parse import parse_qs, urlparse
 
 import pytest
+import zarr
 from _explorer_store import small_store, sphere_store
 
 from shapediffs.datasets import sphere_bumps
@@ -153,6 +155,16 @@ def test_meta_holds_no_absolute_path(served, sph):
         assert res["store"] == "sph.zarr"
     st, res = request(srv, "POST", "/api/rank", '{"regions": [[1]], "like": "nobody"}')
     assert st == 400 and sph["store"] not in res["error"]
+
+
+def test_meta_of_a_partial_store_holds_no_absolute_path(sph, tmp_path):
+    store = tmp_path / "partial.zarr"
+    shutil.copytree(sph["store"], store)
+    del zarr.open_group(str(store), path="shapes/sphere_07", mode="r+").attrs["complete"]
+    with serving(str(store)) as (app, srv):
+        st, res = request(srv, "GET", "/api/meta")
+    assert st == 200 and "incomplete" in res["skipped"]["sphere_07"]
+    assert str(tmp_path) not in json.dumps(res) and res["skipped"]["sphere_07"].startswith("partial.zarr")
 
 
 def test_deep_nesting_and_huge_weights_are_400(served):

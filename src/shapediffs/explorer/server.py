@@ -167,7 +167,7 @@ class _View:
             "store": ex.label,
             "names": ex.names,
             "base": ex.base,
-            "skipped": ex.skipped,
+            "skipped": {n: why.replace(ex.store.location, ex.label) for n, why in ex.skipped.items()},
             "n_vertices": ex.n_vertices,
             "k": ex.basis.size,
             "option": ex.store.parameters["option"],
