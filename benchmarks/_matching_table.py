@@ -47,11 +47,13 @@ def accuracy_table(cases) -> list[str]:
             continue
         if c.get("partial"):
             label += f" (stopped after {c['partial']})"
-        pp = p or {}
+        pp = dict(p or {})
+        if c.get("pyfmaps_from"):  # a saved run's times, under another load: not comparable with ours
+            pp["mean_total_s"] = None
         lines.append(
             f"| {label} | {o['n_pairs']} | {_acc(o)} | {_acc(p) if p else '-'} | {o['pairs_above_8']}, "
             f"{pp.get('pairs_above_8', '-')} | {_f(o['flips'])}, {_f(pp.get('flips'))} | {_f(o['mean_total_s'], 1)}, "
-            f"{_f(pp.get('mean_total_s'), 1)} | {_f(speedup(c), 1)}x |"
+            f"{_f(pp.get('mean_total_s'), 1)} | {_f(speedup(c), 1) + 'x' if speedup(c) else '-'} |"
         )
     return lines
 
