@@ -67,7 +67,9 @@ def main(argv=None):
         ratio = np.sqrt(uN.operators.mass_diagonal.sum() / uM.operators.mass_diagonal.sum())
         maps, residual = {}, {}
         for refine in ("zoomout", "discrete"):
-            r = match(M, N, options=MatchOptions(refine=refine, candidate_orient=()), source_basis=BM, target_basis=BN)
+            r = match(
+                M, N, options=MatchOptions(refine=refine, candidate_orient=None), source_basis=BM, target_basis=BN
+            )
             maps[refine] = r.p2p
             area = np.sqrt(BN.operators.mass_diagonal.sum() / BM.operators.mass_diagonal.sum())
             residual[refine] = round(spectral_residual(r.fmap / area * ratio, r.p2p, uM, uN), 3)
@@ -78,7 +80,7 @@ def main(argv=None):
     BM, BN = lb_basis(M, 128), lb_basis(N, 128)
     maps, chosen = {}, {}
     for name, o in (
-        ("fit_only", MatchOptions(candidate_orient=())),
+        ("fit_only", MatchOptions(candidate_orient=None)),
         ("default", MatchOptions()),
         ("mirror", MatchOptions(mirror=True)),
     ):

@@ -106,10 +106,10 @@ class MatchOptions:
         ``discrete`` only: weights of its energies.
     icp_iterations : int
         ``icp`` only.
-    candidate_orient : tuple of float
-        Further candidate initial maps: the fit with its orientation weight ``w_orient`` multiplied by each
-        factor (default ``(5.0,)``: a heavier orientation term lands in another basin when the first fit
-        confuses limbs; they share the fit's descriptor operators); empty: the fitted map alone.
+    candidate_orient : float or None
+        A second candidate initial map: the fit with its orientation weight ``w_orient`` multiplied by this
+        factor (default 5: a heavier orientation term lands in another basin when the first fit confuses
+        limbs; it shares the fit's descriptor operators); None: the fitted map alone.
     mirror : bool
         Also let the fitted map's mirror image ``C S`` compete (``S`` the source's orientation-reversing
         self-map, :func:`~shapediffs.matching.candidates.self_symmetry`), for pairs whose fit is flipped.
@@ -139,7 +139,7 @@ class MatchOptions:
     discrete: DiscreteWeights = field(default_factory=DiscreteWeights)
     icp_iterations: int = 10
     conversion: str = "nn"
-    candidate_orient: tuple = (5.0,)
+    candidate_orient: float | None = 5.0
     mirror: bool = False
 
     def __post_init__(self):
@@ -163,13 +163,9 @@ class MatchOptions:
                 raise ValueError(f"MatchOptions.k_final ({self.k_final}) is smaller than the fitted map ({k0})")
         if not isinstance(self.mirror, bool):
             raise TypeError(f"MatchOptions.mirror must be True or False, got {self.mirror!r}")
-        if not isinstance(self.candidate_orient, tuple) or not all(
-            isinstance(f, (int, float)) and not isinstance(f, bool) and np.isfinite(f) and f >= 0
-            for f in self.candidate_orient
-        ):
-            raise ValueError(
-                f"MatchOptions.candidate_orient must be a tuple of factors >= 0, got {self.candidate_orient!r}"
-            )
+        f = self.candidate_orient
+        if f is not None and (isinstance(f, bool) or not isinstance(f, (int, float)) or not np.isfinite(f) or f < 0):
+            raise ValueError(f"MatchOptions.candidate_orient must be a factor >= 0 or None, got {f!r}")
         if self.refine == "discrete":
             if self.fit.k_source != self.fit.k_target:
                 raise ValueError("MatchOptions: refine='discrete' needs fit.k_source == fit.k_target")
@@ -204,7 +200,7 @@ class MatchResult:
     seconds : dict
         Seconds per stage (``bases``, ``descriptors``, ``fit``, ``refine``, ``convert``).
     candidates : dict
-        Per candidate initial map (``"fit"``, ``"orient5"``, ... for ``candidate_orient``, ``"mirror"``) after its
+        Per candidate initial map (``"fit"``, ``"orient5"`` for ``candidate_orient=5``, ``"mirror"``) after its
         first refinement stage: ``{"residual": spectral_residual, "reversed": reversed_area}``
         (:mod:`~shapediffs.matching.candidates`); empty when there was one candidate.
     chosen : str
@@ -345,13 +341,14 @@ def _descriptor_pair(BM, BN, options: MatchOptions, lm, features):
 
 
 def _candidates(BM, BN, D, kernels, options: MatchOptions) -> dict:
-    """Name -> ``(k_N, k_M)`` candidate initial map: the fit (``"fit"``), the fits with a heavier orientation
-    term (``"orient5"`` for a factor 5, ...; one build of the descriptor operators), the mirror image."""
-    fit = options.fit
-    reweighted = [replace(fit, w_orient=f * fit.w_orient) for f in options.candidate_orient]
+    """Name -> ``(k_N, k_M)`` candidate initial map: the fit (``"fit"``), the fit with a heavier orientation
+    term (``"orient5"`` for a factor 5; one build of the descriptor operators), the mirror image."""
+    fit, f = options.fit, options.candidate_orient
+    reweighted = [] if f is None else [replace(fit, w_orient=f * fit.w_orient)]
     maps = fit_fmaps(BM, BN, *D, [fit, *reweighted], landmark_descr=kernels)
     out = {"fit": maps[0]}
-    out.update({f"orient{f:g}": C for f, C in zip(options.candidate_orient, maps[1:], strict=True)})
+    if f is not None:
+        out[f"orient{f:g}"] = maps[1]
     if options.mirror:
         out["mirror"] = maps[0] @ self_symmetry(BM, D[0], fit)
     return out
