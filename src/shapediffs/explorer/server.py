@@ -14,6 +14,8 @@ Routes (JSON in and out; ``POST`` bodies at most :data:`MAX_BODY` bytes)::
     GET  /api/pca?kind=K        PCA coordinates and explained variance
     GET  /api/variability?kind=K
     GET  /api/analogies         matches with the second store
+    POST /api/synthesize        {form: magnify|interpolate|pca|analogy|mean, ...}: the shape made from the
+                                differences (vertices in the base's display order: the base's faces draw it)
     POST /api/ply               {what: region|variability|magnify|interpolate|distortion, ...}: a coloured PLY
     POST /api/reload            {}: read the store's completed entries again (shapes computed since)
 
@@ -202,6 +204,12 @@ class _View:
         res["values"] = [self._values(v) for v in res["values"]]
         return res
 
+    def synthesize(self, req) -> dict:
+        """A synthesised shape: its vertices at the base's display vertices, and what it is near."""
+        s = self.ex.synthesize(req)
+        X = np.asarray(s.mesh.vertices)[self.base_display.to_full]
+        return {**s.to_dict(), "vertices": np.round(X, 5).ravel().tolist()}
+
     def ply(self, req) -> bytes:
         """The function on screen, on the full mesh, as a coloured PLY."""
         what = req.get("what")
@@ -265,6 +273,7 @@ class _View:
             "/api/rank": self.rank,
             "/api/magnify": self.magnify,
             "/api/interpolate": self.interpolate,
+            "/api/synthesize": self.synthesize,
             "/api/ply": self.ply,
         }
         f = routes.get(path)

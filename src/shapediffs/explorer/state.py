@@ -355,9 +355,56 @@ class Explorer:
     # ------------------------------------------------------------------
 
     def _kind(self, kind):
-        if kind not in ("area", "conformal"):
-            raise RequestError(f"kind must be 'area' or 'conformal', got {kind!r}")
+        if kind not in ("area", "conformal", "extrinsic"):
+            raise RequestError(f"kind must be 'area', 'conformal' or 'extrinsic', got {kind!r}")
+        if kind == "extrinsic" and self.diffs.extrinsic is None:
+            raise RequestError(f"{self.store.location} has no extrinsic differences (recompute it with --overwrite)")
         return kind
+
+    # ------------------------------------------------------------------
+    # synthesised shapes (docs/synthesis.md)
+    # ------------------------------------------------------------------
+
+    def synthesizer(self):
+        """The collection's :class:`~shapediffs.analysis.synthesis.Synthesizer` (built on first use)."""
+        from ..analysis.synthesis import Synthesizer
+
+        self._kind("extrinsic")
+        with self._lock:
+            if "synthesizer" not in self._cache:
+                self._cache["synthesizer"] = Synthesizer(self.diffs)
+            return self._cache["synthesizer"]
+
+    def synthesize(self, req: dict):
+        """A shape made from the differences: ``req["form"]`` is ``magnify`` (``member``, ``factor``),
+        ``interpolate`` (``from``, ``to``, ``t``, ``mode``), ``pca`` (``kind``, ``coords``), ``analogy``
+        (``a``, ``b``, ``c``) or ``mean``.
+
+        Returns
+        -------
+        Synthesis
+        """
+        syn = self.synthesizer()
+        form = req.get("form")
+        if form == "magnify":
+            return syn.magnify(self.index(req.get("member")), _finite(req.get("factor", 2.0), "factor"))
+        if form == "interpolate":
+            mode = req.get("mode", "log")
+            if mode not in ("log", "linear"):
+                raise RequestError(f"mode must be 'log' or 'linear', got {mode!r}")
+            a, b = self.index(req.get("from")), self.index(req.get("to"))
+            return syn.interpolate(a, b, _finite(req.get("t", 0.5), "t"), mode=mode)
+        if form == "pca":
+            coords = req.get("coords")
+            if not isinstance(coords, list) or not 1 <= len(coords) <= len(self.names):
+                raise RequestError("coords must be a list of 1 to n_shapes numbers")
+            kind = self._kind(req.get("kind", "extrinsic"))
+            return syn.pca([_finite(c, "coords") for c in coords], kind)
+        if form == "analogy":
+            return syn.analogy(*(self.index(req.get(x)) for x in ("a", "b", "c")))
+        if form == "mean":
+            return syn.mean()
+        raise RequestError("form must be one of magnify, interpolate, pca, analogy, mean")
 
     def pca_fit(self, kind):
         """The :class:`DifferencePCA` of one kind (what ``shapediffs pca`` fits)."""
