@@ -10,7 +10,7 @@ from .analysis.reconstruction import Reconstruction, reconstruct
 from .analysis.shape_space import DifferencePCA, variability
 from .analysis.synthesis import Synthesis, Synthesizer
 from .bases import Basis, HatBasis, LBBasis, hat_basis, lb_basis
-from .collection import compute_differences
+from .collection import DifferenceOptions, compute_differences
 from .datasets import sphere_bumps
 from .difference_sets import DifferenceSet, PairwiseDifferences, pairwise_differences
 from .differences import (
@@ -28,8 +28,11 @@ from .differences import (
     transport,
 )
 from .maps import FunctionalMap
+from .matching import MatchOptions, MatchResult, match
 from .mesh import Mesh, MeshError, MeshWarning, load_mesh, save_mesh
-from .operators import Operators, cotmatrix, laplacian_operators, massmatrix, robust_operators, stiffness_matrix
+from .opening import OpenedCollection, open_collection
+from .operators import Operators, laplacian_operators, massmatrix, robust_operators, stiffness_matrix
+from .parallel import ComputeReport, compute_store
 
 __all__ = [
     "__version__",
@@ -40,7 +43,6 @@ __all__ = [
     "save_mesh",
     "Operators",
     "stiffness_matrix",
-    "cotmatrix",
     "massmatrix",
     "robust_operators",
     "laplacian_operators",
@@ -50,6 +52,9 @@ __all__ = [
     "hat_basis",
     "lb_basis",
     "FunctionalMap",
+    "MatchOptions",
+    "MatchResult",
+    "match",
     "ShapeDifference",
     "shape_difference",
     "shape_differences",
@@ -65,7 +70,12 @@ __all__ = [
     "DifferenceSet",
     "PairwiseDifferences",
     "pairwise_differences",
+    "DifferenceOptions",
     "compute_differences",
+    "compute_store",
+    "ComputeReport",
+    "open_collection",
+    "OpenedCollection",
     "DifferencePCA",
     "variability",
     "reconstruct",
