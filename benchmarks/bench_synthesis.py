@@ -23,8 +23,10 @@ Cases (each on ``../shared/data``; a missing folder is skipped and named):
   onto person ``t`` from pose ``p`` (``X = t_p : s_p = ... : s_q``, ``D_X = D_{t_p} D_{s_p}^-1 D_{s_q}``),
   against ``t``'s own scan in pose ``q`` (through ``.vts``), beside ``t_p`` itself (no transfer)
   and the direct reconstruction of ``t_q``;
-* ``timing``: one synthesis of each form on the horse at ``k = 64`` after the differences are in
-  memory (a :class:`~shapediffs.Synthesizer` built once), medians of 5.
+* ``timing``: one synthesis of each form at ``k = 64`` after the differences are in memory (a
+  :class:`~shapediffs.Synthesizer` built once, ``setup``), medians of 5, on the horse (8431 vertices)
+  and on the scanned Stanford bunny (34834 vertices in faces) with three smooth bends of it; and the
+  explorer's reply to ``POST /api/synthesize`` (synthesis and JSON) on a horse store.
 
 Every error is after the best rigid alignment (rotation and translation, no scaling) of the
 result onto the truth.  The machine is shared (2 cores, other jobs): run with
@@ -236,25 +238,18 @@ def transfer(ks, quick):
     return rows
 
 
-def timing(quick, figures=None):
-    from shapediffs import Synthesizer, compute_differences
-
-    _, meshes, _ = horse(quick)
-    k = 16 if quick else 64
-    ds = compute_differences(meshes, option="lb-hat", k=k, cache_dir=CACHE)
-    t0 = time.perf_counter()
-    syn = Synthesizer(ds)
-    setup = time.perf_counter() - t0
-    a, b = ds.names[1], ds.names[2]
+def form_times(syn, names) -> dict:
+    """Median seconds of one synthesis of each form (5 runs after a warm-up)."""
+    a, b = names[1], names[2]
     forms = {
         "pca": lambda: syn.pca([0.05, -0.02]),
         "magnify": lambda: syn.magnify(a, 2.0),
         "interpolate": lambda: syn.interpolate(a, b, 0.5),
         "interpolate_linear": lambda: syn.interpolate(a, b, 0.5, mode="linear"),
-        "analogy": lambda: syn.analogy(ds.names[0], a, b),
+        "analogy": lambda: syn.analogy(names[0], a, b),
         "mean": syn.mean,
     }
-    out = {"n_vertices": meshes[0].n_vertices, "k": k, "setup_seconds": setup}
+    out = {}
     for name, fn in forms.items():
         fn()
         times = []
@@ -263,10 +258,73 @@ def timing(quick, figures=None):
             fn()
             times.append(time.perf_counter() - t0)
         out[f"{name}_seconds"] = statistics.median(times)
-    print("timing: " + ", ".join(f"{k_}={v:.3g}" for k_, v in out.items()), flush=True)
-    if figures:
-        pictures(syn, ds, meshes, Path(figures))
     return out
+
+
+def bent_bunnies(quick):
+    """The scanned bunny (34834 vertices in faces; the 3485-vertex one with --quick) and three smooth bends."""
+    import trimesh
+
+    from shapediffs import Mesh
+
+    folder = DATA / "stanford_bunny"
+    scan = trimesh.load(
+        folder / ("bunny_small_libigl-tests-data.off" if quick else "stanford-bunny.obj"), process=False
+    )
+    scan.remove_unreferenced_vertices()  # the scan has 1113 vertices in no face
+    X = np.asarray(scan.vertices) - np.asarray(scan.vertices).mean(0)
+    faces = np.asarray(scan.faces)
+    size = np.ptp(X, axis=0).max()
+    out = [Mesh(X, faces, name="bunny")]
+    for i, amount in enumerate((0.3, -0.3, 0.6), 1):
+        Y = X.copy()
+        Y[:, 0] += amount * Y[:, 1] ** 2 / size
+        out.append(Mesh(Y, faces, name=f"bunny{i}"))
+    return out
+
+
+def timing(quick, figures=None):
+    """Each form on the horse and on the large bunny, and the explorer's reply (``POST /api/synthesize``)."""
+    from shapediffs import Synthesizer, compute_differences
+
+    k = 16 if quick else 64
+    out = {"k": k}
+    for what, meshes in (("horse", horse(quick)[1]), ("bunny", bent_bunnies(quick))):
+        ds = compute_differences(meshes, option="lb-hat", k=k, cache_dir=CACHE)
+        t0 = time.perf_counter()
+        syn = Synthesizer(ds)
+        row = {"n_vertices": meshes[0].n_vertices, "setup_seconds": time.perf_counter() - t0}
+        row.update(form_times(syn, ds.names))
+        out[what] = row
+        print(f"timing {what}: " + ", ".join(f"{k_}={v:.3g}" for k_, v in row.items()), flush=True)
+        if figures and what == "horse":
+            pictures(syn, ds, meshes, Path(figures))
+    out["explorer_reply_seconds"] = explorer_reply(quick, k)
+    print(f"explorer reply (magnify, horse): {out['explorer_reply_seconds']:.3g} s", flush=True)
+    return out
+
+
+def explorer_reply(quick, k):
+    """Median seconds of the explorer's ``/api/synthesize`` (magnify) on a horse store: synthesis and JSON."""
+    from shapediffs.explorer.server import ExplorerApp
+    from shapediffs.explorer.state import Explorer
+    from shapediffs.parallel import compute_store
+
+    store = ROOT / "build" / "bench_synthesis" / f"horses_k{k}{'_quick' if quick else ''}.zarr"
+    names = [f"{i}.obj" for i in range(1, 4 if quick else 11)]
+    folder = ROOT / "build" / "bench_synthesis" / ("horses_quick" if quick else "horses")
+    folder.mkdir(parents=True, exist_ok=True)
+    for n in names:
+        if not (folder / n).exists():
+            (folder / n).write_bytes((DATA / "horse_poses" / n).read_bytes())
+    compute_store(folder, store, k=k, option="lb-hat", workers=1, progress=False, cache_dir=CACHE)
+    app = ExplorerApp(Explorer(str(store)))
+    times = []
+    for factor in np.linspace(0.0, 2.0, 8):
+        t0 = time.perf_counter()
+        json.dumps(app.post("/api/synthesize", {"form": "magnify", "member": "2", "factor": float(factor)}))
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times[1:])
 
 
 def pictures(syn, ds, meshes, folder):
@@ -311,9 +369,16 @@ def tables(res) -> str:
             f"| {r['direct_percent']:.2f} % |"
         )
     t = res["timing"]
-    forms = [k[: -len("_seconds")] for k in t if k.endswith("_seconds") and k != "setup_seconds"]
-    lines += ["", "| " + " | ".join(["setup"] + forms) + " |", "|" + "---|" * (len(forms) + 1)]
-    lines.append("| " + " | ".join(f"{1000 * t[f + '_seconds']:.1f} ms" for f in ["setup"] + forms) + " |")
+    forms = [k[: -len("_seconds")] for k in t["horse"] if k.endswith("_seconds")]
+    lines += ["", "| shape | vertices | " + " | ".join(forms) + " |", "|---|---|" + "---|" * len(forms)]
+    for what in ("horse", "bunny"):
+        row = t[what]
+        cells = " | ".join(f"{1000 * row[f + '_seconds']:.1f} ms" for f in forms)
+        lines.append(f"| {what} | {row['n_vertices']} | {cells} |")
+    lines += [
+        "",
+        f"Explorer reply (POST /api/synthesize, magnify, horse): {1000 * t['explorer_reply_seconds']:.0f} ms.",
+    ]
     worst = max(r["max_error"] for r in res["full_basis"])
     lines += [
         "",

@@ -77,6 +77,7 @@ def _cross_map(path, one_based, first, this):
 @click.option(
     "--second",
     default=None,
+    metavar="STORE2",
     help="--analogy across two collections: A and B in STORE, C in this store (or source); X on its base.",
 )
 @click.option(
