@@ -118,3 +118,17 @@ def test_slider_and_plane_draw_the_synthesised_shape(browser, served, tmp_path):
         assert page.locator("#y-info").inner_text().startswith(text)
     assert not errors, errors
     page.close()
+
+
+def test_a_store_without_extrinsic_differences_says_so(served, monkeypatch):
+    """Stores written before the extrinsic kind: the panel's requests get a message, the rest works."""
+    from shapediffs.explorer.state import RequestError
+
+    ex = served["app"].ex
+    monkeypatch.setattr(ex.diffs, "extrinsic", None)
+    monkeypatch.setattr(ex, "_cache", {})
+    with pytest.raises(RequestError, match="no extrinsic differences"):
+        served["app"].post("/api/synthesize", {"form": "mean"})
+    with pytest.raises(RequestError, match="no extrinsic differences"):
+        served["app"].get("/api/pca", {"kind": ["extrinsic"]})
+    assert served["app"].get("/api/pca", {"kind": ["area"]})["kind"] == "area"
