@@ -1,14 +1,20 @@
-"""A small sphere store shared by the explorer tests (built once per test session with `shapediffs compute`).
+"""Small stores shared by the explorer tests (built once per test session with `shapediffs compute`).
 
-4 x 4 grid of two-bump spheres (642 vertices), ``k = 30``, base ``sphere_01``;
-row ``(s - 1) // 4`` of ``sphere_s`` is the size of bump one.
+:func:`sphere_store`: a 4 x 4 grid of two-bump spheres (642 vertices), ``k = 30``,
+base ``sphere_01``; row ``(s - 1) // 4`` of ``sphere_s`` is the size of bump one.
+:func:`small_store`: any few meshes; :func:`hostile_store`: shapes named with HTML.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import shutil
+from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
+import pytest
 from click.testing import CliRunner
 
 from shapediffs.cli import main
@@ -51,3 +57,75 @@ def sphere_store(tmp_path_factory):
 def row(name):
     """Grid row (size of bump one) of sphere_XX in the 4 x 4 grid."""
     return (int(name.split("_")[1]) - 1) // 4
+
+
+def small_store(tmp_path_factory, key, meshes, k=10):
+    """A store computed (``shapediffs compute``) from ``meshes``: a list of (name, Mesh); built once per session."""
+    if key not in _CACHE:
+        root = tmp_path_factory.mktemp(f"explorer_{key}")
+        (root / "meshes").mkdir()
+        for name, m in meshes:
+            save_mesh(m, root / "meshes" / f"{name}.off")
+        run_cli(["compute", root / "meshes", "--store", root / f"{key}.zarr", "-k", k, "--workers", 1, "-q"])
+        _CACHE[key] = str(root / f"{key}.zarr")
+    return _CACHE[key]
+
+
+#: Shape names (file stems) that are HTML: the page must show them as text and run none of them.
+HOSTILE_NAMES = (
+    '<img src=x onerror="window.__pwned=1">',
+    "<svg onload=window.__pwned=2>",
+    '"><b onmouseover=window.__pwned=3>x',
+    "&lt;b&gt; 'q' <i>",
+)
+
+
+def hostile_store(tmp_path_factory):
+    """Four two-bump spheres named :data:`HOSTILE_NAMES`."""
+    meshes = sphere_bumps(2, subdivisions=2).meshes
+    return small_store(tmp_path_factory, "hostile", list(zip(HOSTILE_NAMES, meshes, strict=True)))
+
+
+# ---------------------------------------------------------------- the browser (Playwright on Debian's Chromium)
+SWIFTSHADER = ["--use-gl=angle", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"]
+
+
+def chromium_path():
+    """The Chromium binary to drive, or ``None``."""
+    for c in (os.environ.get("SHAPEDIFFS_CHROMIUM"), "chromium-headless-shell", "chromium"):
+        if c and (p := shutil.which(c) or (c if Path(c).is_file() else None)):
+            return p
+    for p in ("/usr/lib/chromium/chromium-headless-shell", "/usr/lib/chromium/chromium"):
+        if Path(p).is_file():
+            return p
+    return None
+
+
+@contextmanager
+def chromium():
+    """A headless Chromium (WebGL through SwiftShader) driven by Playwright, or a skip naming what is missing."""
+    sync_api = pytest.importorskip(
+        "playwright.sync_api", reason="needs the playwright package (pip install -e .[test])"
+    )
+    exe = chromium_path()
+    if exe is None:
+        pytest.skip("needs Chromium: apt-get install chromium-headless-shell (or set SHAPEDIFFS_CHROMIUM)")
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=exe, args=SWIFTSHADER)
+        yield b
+        b.close()
+
+
+def open_page(browser, **kw):
+    """A page at 1400 x 900 that lets Playwright's ``wait_for_function`` evaluate strings: the
+    page's Content-Security-Policy forbids eval (test_explorer_page.py
+    checks the page under it)."""
+    return browser.new_page(viewport={"width": 1400, "height": 900}, bypass_csp=True, **kw)
+
+
+def shots_dir(tmp_path):
+    """Where screenshots go: ``$SHAPEDIFFS_EXPLORER_SHOTS`` (kept) or the test's temporary folder."""
+    d = os.environ.get("SHAPEDIFFS_EXPLORER_SHOTS")
+    out = Path(d) if d else tmp_path
+    out.mkdir(parents=True, exist_ok=True)
+    return out
