@@ -4,6 +4,7 @@ magnify slider, a drag in the extrinsic PCA plane and the other forms draw the s
 import numpy as np
 import pytest
 import test_explorer_browser as tb
+from _explorer_store import open_page, shots_dir
 
 from shapediffs.analysis.synthesis import Synthesizer
 
@@ -66,8 +67,8 @@ def _drawn_pixels(path):
 
 def test_slider_and_plane_draw_the_synthesised_shape(browser, served, tmp_path):
     app = served["app"]
-    shots = tb._shots_dir(tmp_path)
-    page = browser.new_page(viewport={"width": 1400, "height": 1000})
+    shots = shots_dir(tmp_path)
+    page = open_page(browser)
     errors = []
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(served["url"])
@@ -132,3 +133,15 @@ def test_a_store_without_extrinsic_differences_says_so(served, monkeypatch):
     with pytest.raises(RequestError, match="no extrinsic differences"):
         served["app"].get("/api/pca", {"kind": ["extrinsic"]})
     assert served["app"].get("/api/pca", {"kind": ["area"]})["kind"] == "area"
+
+
+def test_the_panel_works_under_the_page_policy(browser, served):
+    """No eval, no inline style: the panel draws with the page's Content-Security-Policy in force."""
+    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    refused = []
+    page.on("console", lambda m: refused.append(m.text) if "Content Security Policy" in m.text else None)
+    page.goto(served["url"])
+    page.wait_for_selector('#y-view[data-shown="1"]', timeout=60000)
+    assert page.locator("#y-info").inner_text().startswith("magnify")
+    assert not refused, refused
+    page.close()

@@ -180,3 +180,15 @@ def test_cli_analogy_across_two_stores(folder, tmp_path):
 def test_cli_bad_input_is_one_line(folder, tmp_path, args, message):
     r = CliRunner().invoke(main, ["synthesize", str(folder), *args, "--out", str(tmp_path / "x.off"), "-k", str(K)])
     assert r.exit_code != 0 and message in r.output and "Traceback" not in r.output
+
+
+def test_extreme_scales_give_the_same_shape_scaled(meshes):
+    """Coordinates near 1e150 (areas near 1e300): no overflow, the shape of the unit-scale collection times 1e150."""
+    small = [Mesh(m.vertices, m.faces, name=m.name) for m in meshes]
+    huge = [Mesh(m.vertices * 1e150, m.faces, name=m.name) for m in meshes]
+    made = [
+        Synthesizer(compute_differences(c, option="lb-hat", k=K)).magnify("s2", 1.5).mesh.vertices
+        for c in (small, huge)
+    ]
+    assert np.isfinite(made[1]).all()
+    assert np.abs(made[1] / 1e150 - made[0]).max() < 1e-9 * np.abs(made[0]).max()

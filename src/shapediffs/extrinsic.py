@@ -84,7 +84,7 @@ def _inputs(values, vertices, mass):
 
 def centred_vertices(vertices, mass) -> np.ndarray:
     """``x - sum_i a_i x_i / S``: the vertices ``(n, 3)`` about their area-weighted centroid."""
-    return vertices - (mass @ vertices) / mass.sum()
+    return vertices - (mass / mass.sum()) @ vertices
 
 
 def coordinate_moments(values, vertices, mass) -> np.ndarray:
@@ -106,9 +106,10 @@ def extrinsic_form(values, vertices, mass) -> np.ndarray:
         Lumped vertex areas ``a``.
     """
     values, vertices, mass = _inputs(values, vertices, mass)
-    m = coordinate_moments(values, vertices, mass)
+    x = centred_vertices(vertices, mass)
+    m_over_S = np.asarray(values.T @ ((mass / mass.sum())[:, None] * x))  # m / S, formed so: no overflow at any scale
     area = values.T @ (sp.diags(mass) @ values) if sp.issparse(values) else values.T @ (mass[:, None] * values)
-    return _dense(area) + (m @ m.T) / mass.sum() ** 2
+    return _dense(area) + m_over_S @ m_over_S.T
 
 
 def distance_form(values, vertices, mass) -> np.ndarray:

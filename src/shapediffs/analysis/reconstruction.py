@@ -10,7 +10,8 @@ base's Laplace-Beltrami basis ``Phi`` (``n x k``, ``Phi^T A_M Phi = I``):
 
        ``K = S_N^2 (H_E^M E - V) = m m^T``,  ``m = F^T A_N x_N``  (``k x 3``),
 
-   ``x_N`` the member's centred coordinates.  ``K`` is positive
+   ``x_N`` the member's centred coordinates (computed as ``K / S_N^2``, which
+   does not overflow at any scale).  ``K`` is positive
    semidefinite of rank 3; its three leading eigenpairs give ``m`` up to an
    orthogonal ``3 x 3`` matrix (a rotation, or a reflection: distances and
    areas cannot tell a shape from its mirror image);
@@ -95,7 +96,8 @@ class BaseGeometry:
         self.extrinsic_inner = inner_product(basis, "extrinsic")
         mass = basis.operators.mass_diagonal
         self.base_area = float(mass.sum())
-        self.coefficients = basis.project(mesh.vertices, check_input=False)
+        scale = float(np.abs(mesh.vertices).max()) or 1.0  # A x overflows for coordinates near 1e150
+        self.coefficients = basis.project(mesh.vertices / scale, check_input=False) * scale
         self.detail = mesh.vertices - basis.reconstruct(self.coefficients)
 
 
@@ -136,15 +138,16 @@ def reconstruct(
         raise ValueError(f"the area difference gives a total area of {S:.3g}: not a shape's (V[0, 0] must be > 0)")
     Vs = 0.5 * (V + V.T)
     G = g.extrinsic_inner @ E
-    K = S * S * (0.5 * (G + G.T) - Vs)
+    K = 0.5 * (G + G.T) - Vs  # = (m / S)(m / S)^T: K / S^2, which neither overflows nor underflows
     lam, U = np.linalg.eigh(K)
     top = np.maximum(lam[-3:], 0.0)
     moments = U[:, -3:] * np.sqrt(top)
     rest = np.sqrt(np.sum(lam[:-3] ** 2) + np.sum((lam[-3:] - top) ** 2))
     defect = float(rest / max(np.linalg.norm(K), 1e-300))
-    C = np.linalg.solve(Vs, moments)
+    C = np.linalg.solve(Vs, moments) * S
     target = g.coefficients[1:]
-    P, _, Wt = np.linalg.svd(C[1:].T @ target)
+    unit = lambda A: A / (np.abs(A).max() or 1.0)  # noqa: E731 (the rotation only: no overflow at any scale)
+    P, _, Wt = np.linalg.svd(unit(C[1:]).T @ unit(target))
     C = C @ (P @ Wt)
     C[0] = g.coefficients[0]
     X = basis.reconstruct(C)

@@ -5,40 +5,43 @@
 import * as THREE from 'three';
 import { OrbitControls } from '/static/vendor/OrbitControls.js';
 import { makeMesh, makeScene } from '/static/meshes.js';
+import { h, svg } from '/static/panels.js';
 
 const $ = (id) => document.getElementById(id);
-const Y = { meta: null, faces: null, view: null, pca: null, busy: false, queued: null, shown: 0 };
+const Y = { meta: null, base: null, view: null, pca: null, plane: null, busy: false, queued: null, shown: 0 };
 
-async function post(path, body) {
-  const r = await fetch(path, { method: 'POST', headers: { 'Content-Type': 'application/json' }, body: JSON.stringify(body) });
-  const j = await r.json();
+// the per-launch token, as app.js reads it: from the URL `shapediffs serve` printed, kept for this tab
+const TOKEN = new URLSearchParams(location.search).get('token') || sessionStorage.getItem('shapediffs-token') || '';
+
+async function api(path, body) {
+  const headers = { 'X-Shapediffs-Token': TOKEN };
+  const init = body === undefined ? { headers } : {
+    method: 'POST', headers: { ...headers, 'Content-Type': 'application/json' }, body: JSON.stringify(body) };
+  const r = await fetch(path, init);
+  const j = await r.json().catch(() => ({ error: `${r.status} ${r.statusText}` }));
   if (!r.ok) throw new Error(j.error || r.statusText);
   return j;
 }
 
+const option = (value, text) => h('option', { value }, [text]);
+
+// the panel, built as DOM (names go in as text, never as HTML; styles in style.css: the page's CSP)
 function panel() {
-  const d = document.createElement('details');
-  d.id = 'p-synth';
-  d.open = true;
-  d.innerHTML = `<summary>Shapes made from the differences (docs/synthesis.md)</summary>
-    <div class="toolbar">
-      <label>Make <select id="y-form">
-        <option value="magnify">magnify a member</option><option value="interpolate">interpolate two members</option>
-        <option value="pca">a point of the PCA plane</option><option value="analogy">analogy A : B = C : X</option>
-        <option value="mean">the mean</option></select></label>
-      <label>A <select id="y-a"></select></label> <label>B <select id="y-b"></select></label>
-      <label>C <select id="y-c"></select></label>
-      <label>Interp. <select id="y-mode"><option value="log">log-Euclidean</option><option value="linear">linear</option></select></label>
-    </div>
-    <div class="toolbar">
-      <label><span id="y-tlabel">factor</span> <input id="y-t" type="range" min="-1" max="3" step="0.02" value="2">
-        <span id="y-tval">2</span></label>
-    </div>
-    <div class="sel">
-      <div id="y-view" class="view" style="width: 260px; height: 220px"></div>
-      <svg id="y-plane" viewBox="0 0 300 220" style="width: 300px; height: 220px; background: #fff; border: 1px solid #eee; cursor: crosshair; user-select: none"></svg>
-    </div>
-    <div id="y-info" class="small">pick a form; drag the slider, or click and drag in the plane</div>`;
+  const select = (id, options = []) => h('select', { id }, options);
+  const d = h('details', { id: 'p-synth', open: '' }, [
+    h('summary', {}, ['Shapes made from the differences (docs/synthesis.md)']),
+    h('div', { class: 'toolbar' }, [
+      h('label', {}, ['Make ', select('y-form', [option('magnify', 'magnify a member'),
+        option('interpolate', 'interpolate two members'), option('pca', 'a point of the PCA plane'),
+        option('analogy', 'analogy A : B = C : X'), option('mean', 'the mean')])]),
+      h('label', {}, ['A ', select('y-a')]), h('label', {}, ['B ', select('y-b')]), h('label', {}, ['C ', select('y-c')]),
+      h('label', {}, ['Interp. ', select('y-mode', [option('log', 'log-Euclidean'), option('linear', 'linear')])]),
+    ]),
+    h('div', { class: 'toolbar' }, [h('label', {}, [h('span', { id: 'y-tlabel' }, ['factor']), ' ',
+      h('input', { id: 'y-t', type: 'range', min: -1, max: 3, step: 0.02, value: 2 }), ' ', h('span', { id: 'y-tval' }, ['2'])])]),
+    h('div', { class: 'sel' }, [h('div', { id: 'y-view', class: 'view' }), svg('svg', { id: 'y-plane', viewBox: '0 0 300 220' })]),
+    h('div', { id: 'y-info', class: 'small' }, ['pick a form; drag the slider, or click and drag in the plane']),
+  ]);
   $('right').appendChild(d);
 }
 
@@ -95,7 +98,7 @@ async function request(body) {
   if (Y.busy) { Y.queued = body; return; }
   Y.busy = true;
   try {
-    draw(await post('/api/synthesize', body));
+    draw(await api('/api/synthesize', body));
   } catch (e) {
     $('y-info').textContent = e.message;
   } finally {
@@ -125,39 +128,40 @@ function formChanged() {
 }
 
 function drawPlane() {
-  const p = Y.pca, svg = $('y-plane');
+  const p = Y.pca, box = $('y-plane');
   const xs = p.coords.map((c) => c[0]), ys = p.coords.map((c) => c[1] ?? 0);
   const W = 300, H = 220, M = 18;
   const pad = (lo, hi) => { const d = (hi - lo) || 1; return [lo - 0.35 * d, hi + 0.35 * d]; };
   const [x0, x1] = pad(Math.min(...xs), Math.max(...xs)), [y0, y1] = pad(Math.min(...ys), Math.max(...ys));
   Y.plane = { sx: (v) => M + ((v - x0) / (x1 - x0)) * (W - 2 * M), sy: (v) => H - M - ((v - y0) / (y1 - y0)) * (H - 2 * M),
     ix: (px) => x0 + ((px - M) / (W - 2 * M)) * (x1 - x0), iy: (py) => y0 + ((H - M - py) / (H - 2 * M)) * (y1 - y0) };
-  let html = `<text x="${W / 2}" y="${H - 3}" font-size="10" text-anchor="middle">extrinsic PC1 (click or drag anywhere)</text>`;
+  const kids = [svg('text', { x: W / 2, y: H - 3, 'font-size': 10, 'text-anchor': 'middle' }, ['extrinsic PC1 (click or drag anywhere)'])];
   p.names.forEach((name, i) => {
-    html += `<circle cx="${Y.plane.sx(xs[i]).toFixed(1)}" cy="${Y.plane.sy(ys[i]).toFixed(1)}" r="3.5" fill="#1f77b4"><title>${name}</title></circle>`;
+    kids.push(svg('circle', { cx: Y.plane.sx(xs[i]).toFixed(1), cy: Y.plane.sy(ys[i]).toFixed(1), r: 3.5, fill: '#1f77b4' },
+      [svg('title', {}, [name])]));
   });
-  html += '<circle id="y-cursor" r="5" fill="none" stroke="#d62728" stroke-width="2" cx="-10" cy="-10"></circle>';
-  svg.innerHTML = html;
+  kids.push(svg('circle', { id: 'y-cursor', r: 5, fill: 'none', stroke: '#d62728', 'stroke-width': 2, cx: -10, cy: -10 }));
+  box.replaceChildren(...kids);
 }
 
 function bindPlane() {
-  const svg = $('y-plane');
+  const box = $('y-plane');
   let down = false;
   const at = (ev) => {
-    const r = svg.getBoundingClientRect();
+    const r = box.getBoundingClientRect();
     const px = ((ev.clientX - r.left) / r.width) * 300, py = ((ev.clientY - r.top) / r.height) * 220;
     $('y-cursor').setAttribute('cx', px.toFixed(1));
     $('y-cursor').setAttribute('cy', py.toFixed(1));
     $('y-form').value = 'pca';
     request({ form: 'pca', kind: 'extrinsic', coords: [Y.plane.ix(px), Y.plane.iy(py)] });
   };
-  svg.addEventListener('pointerdown', (ev) => { down = true; svg.setPointerCapture(ev.pointerId); at(ev); });
-  svg.addEventListener('pointermove', (ev) => { if (down) at(ev); });
-  svg.addEventListener('pointerup', () => { down = false; });
+  box.addEventListener('pointerdown', (ev) => { down = true; box.setPointerCapture(ev.pointerId); at(ev); });
+  box.addEventListener('pointermove', (ev) => { if (down) at(ev); });
+  box.addEventListener('pointerup', () => { down = false; });
 }
 
 async function main() {
-  Y.meta = await (await fetch('/api/meta')).json();
+  Y.meta = await api('/api/meta');
   panel();
   for (const [id, i] of [['y-a', 1], ['y-b', 2], ['y-c', 3]]) {
     const sel = $(id);
@@ -168,17 +172,16 @@ async function main() {
   $('y-form').addEventListener('change', formChanged);
   $('y-mode').addEventListener('change', formChanged);
   $('y-t').addEventListener('input', () => { $('y-tval').textContent = $('y-t').value; const b = current(); if (b) request(b); });
-  Y.base = await (await fetch('/api/base')).json();
+  Y.base = await api('/api/base');
   initView();
-  const r = await fetch('/api/pca?kind=extrinsic');
-  if (r.ok) {
-    Y.pca = await r.json();
+  try {
+    Y.pca = await api('/api/pca?kind=extrinsic');
     drawPlane();
     bindPlane();
-  } else {
-    $('y-info').textContent = (await r.json()).error;
+    formChanged();
+  } catch (e) {
+    $('y-info').textContent = e.message; // e.g. a store written before the extrinsic differences
   }
-  formChanged();
 }
 
 window.synthesis = { state: Y }; // for the browser test
