@@ -192,3 +192,23 @@ def test_extreme_scales_give_the_same_shape_scaled(meshes):
     ]
     assert np.isfinite(made[1]).all()
     assert np.abs(made[1] / 1e150 - made[0]).max() < 1e-9 * np.abs(made[0]).max()
+
+
+def test_analogy_ranking_with_the_extrinsic_kind(diffs):
+    """A : A = C : X is C and base : B = base : X is B with the extrinsic differences alone."""
+    from shapediffs.analysis.analogies import collection_analogy
+
+    only_e = dict(area_weight=0, conformal_weight=0, extrinsic_weight=1.0)
+    assert collection_analogy(diffs, "s1", "s1", "s3", **only_e).best == "s3"
+    assert collection_analogy(diffs, "s0", "s2", "s0", **only_e).best == "s2"
+    with pytest.raises(ValueError, match="collection's maps only"):
+        collection_analogy(diffs, "s0", "s2", "s0", invariant="spectrum", extrinsic_weight=1.0)
+
+
+def test_cli_analogy_extrinsic_weight(folder):
+    args = ["analogy", str(folder), "--a", "s0", "--b", "s2", "--c", "s0", "-k", str(K), "--json"]
+    r = CliRunner().invoke(main, [*args, "--area-weight", "0", "--conformal-weight", "0", "--extrinsic-weight", "1"])
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.stdout)["best"] == "s2"
+    r = CliRunner().invoke(main, [*args, "--extrinsic-weight", "1", "--no-cross-map"])
+    assert r.exit_code != 0 and "--extrinsic-weight ranks inside one store" in r.output

@@ -96,6 +96,7 @@ def collection_analogy(
     conformal_weight: float = 1.0,
     candidates=None,
     invariant: str | None = None,
+    extrinsic_weight: float = 0.0,
 ) -> Analogy:
     """One analogy inside a collection: "? is to C as B is to A".
 
@@ -115,12 +116,19 @@ def collection_analogy(
         ``None``: use the collection's maps (``G = I`` on the base); otherwise
         ignore them and compare conjugation-invariant descriptors
         (:func:`invariant_analogy_scores`).
+    extrinsic_weight : float
+        Weight of the extrinsic differences (``diffs.extrinsic``, :mod:`shapediffs.extrinsic`):
+        ``w_e |E_{C,X} - E_{A,B}|_F^2`` is added to the score (with the collection's maps only:
+        ``invariant=None``).  ``area_weight`` and ``conformal_weight`` may then both be 0.
 
     Returns
     -------
     Analogy
     """
     ck.instance(diffs, DifferenceSet, "diffs", "a DifferenceSet (compute_differences, CollectionStore.differences)")
+    we = ck.real_number(extrinsic_weight, "extrinsic_weight")
+    if we < 0 or (we and invariant is not None):
+        raise ValueError("extrinsic_weight must be >= 0, and is used with the collection's maps only (invariant=None)")
     ia, ib, ic = diffs.index(a), diffs.index(b), diffs.index(c)
     cand = list(range(len(diffs.names))) if candidates is None else [diffs.index(x) for x in candidates]
     V = diffs.arrays("area") if area_weight else None
@@ -137,7 +145,11 @@ def collection_analogy(
     k = diffs.basis.size
     kw = dict(area_weight=area_weight, conformal_weight=conformal_weight)
     if invariant is None:
-        scores = analogy_scores(V_AB, R_AB, V_CX, R_CX, np.eye(k), **kw)
+        scores = analogy_scores(V_AB, R_AB, V_CX, R_CX, np.eye(k), **kw) if area_weight or conformal_weight else 0.0
+        if we:
+            E = diffs.arrays("extrinsic")
+            res = rel(E, ic, np.asarray(cand), False) - rel(E, ia, ib, False)[None]
+            scores = scores + we * np.einsum("nab,nab->n", res, res)
     else:
         scores = invariant_analogy_scores(
             V_AB, R_AB, V_CX, R_CX, invariant=invariant, n_zero=constant_modes(diffs.conformal[0]), **kw

@@ -85,6 +85,13 @@ def _cross_map_file(path, n_lines, n_range, one_based):
 )
 @click.option("--area-weight", type=click.FloatRange(0), default=1.0, show_default=True)
 @click.option("--conformal-weight", type=click.FloatRange(0), default=1.0, show_default=True)
+@click.option(
+    "--extrinsic-weight",
+    type=click.FloatRange(0),
+    default=0.0,
+    show_default=True,
+    help="One store, its own maps: weight of the extrinsic differences E (docs/synthesis.md).",
+)
 @click.option("--top", type=click.IntRange(0), default=5, show_default=True, help="Candidates listed (0: all).")
 @click.option(
     "--out",
@@ -108,6 +115,7 @@ def analogy(
     metric,
     area_weight,
     conformal_weight,
+    extrinsic_weight,
     top,
     out,
     view,
@@ -125,14 +133,18 @@ def analogy(
         matches every member of STORE1 with one of STORE2 (Figure 10): their differences from
         their bases are compared through the map between the two bases, or by singular values.
     """
-    if area_weight == 0 and conformal_weight == 0:
-        raise click.UsageError("--area-weight and --conformal-weight cannot both be 0")
+    if area_weight == 0 and conformal_weight == 0 and extrinsic_weight == 0:
+        raise click.UsageError("--area-weight, --conformal-weight and --extrinsic-weight cannot all be 0")
     weights = {"area_weight": area_weight, "conformal_weight": conformal_weight}
     cross = _CrossMap(cross_map, one_based, template, no_cross_map)
+    if extrinsic_weight and (len(stores) != 1 or cross.file or cross.template or cross.none):
+        raise click.UsageError(
+            "--extrinsic-weight ranks inside one store with its own maps (no --cross-map, --template, --no-cross-map)"
+        )
     picture = _Picture(out, parse_view(view), up) if out else None
     with cli_errors():
         if len(stores) == 1:
-            res = _one_store(stores[0], source, (a, b, c), cross, invariant, weights, top, picture)
+            res = _one_store(stores[0], source, (a, b, c), cross, invariant, weights, top, picture, extrinsic_weight)
         elif len(stores) == 2:
             if any(x is not None for x in (a, b, c)):
                 raise click.UsageError("--a/--b/--c are for one store")
@@ -175,8 +187,9 @@ class _Picture:
     up: str
 
 
-def _one_store(store, source, abc, cross: _CrossMap, invariant, weights, top, picture) -> dict:
-    """``X is to C as B is to A`` over one collection: its report (and picture)."""
+def _one_store(store, source, abc, cross: _CrossMap, invariant, weights, top, picture, extrinsic_weight=0.0) -> dict:
+    """``X is to C as B is to A`` over one collection: its report (and picture); ``extrinsic_weight`` with
+    the store's own maps only."""
     from ..analysis import analogies as an
 
     a, b, c = abc
@@ -206,7 +219,7 @@ def _one_store(store, source, abc, cross: _CrossMap, invariant, weights, top, pi
             pairs = coll.pairwise(pairs=[(ia, ib)] + [(ic, j) for j in range(len(names))])
         r = an.pairwise_analogy(pairs, a, b, c, invariant=invariant, **weights)
     else:
-        r = an.collection_analogy(coll.differences(), a, b, c, **weights)
+        r = an.collection_analogy(coll.differences(), a, b, c, **weights, extrinsic_weight=extrinsic_weight)
     ranking = r.to_dict()["ranking"]
     how = os.fspath(cross.file) if cross.file else ("none" if cross.none else "store")
     if picture:
