@@ -102,7 +102,7 @@ def test_store_maps_are_exact_on_shuffled_copies_and_resume(collection, tmp_path
         np.testing.assert_allclose(ds.conformal[i].dense, ref.conformal[i].dense, atol=1e-8)
     # resumable: a second run computes nothing
     again = compute_store(load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL)
-    assert again["computed"] == [] and again["base_computed"] is False
+    assert again.computed == [] and again.base_computed is False
 
 
 @pytest.mark.slow

@@ -142,7 +142,7 @@ def test_sigkill_of_compute_takes_its_workers_down(horses, eig_cache, tmp_path):
     time.sleep(1.0)
     assert _complete(store) == done, "entries were written after the run was killed"
     rep = compute_store(horses, store, k=K, workers=1, progress=False, cache_dir=eig_cache)
-    assert set(rep["reused"]) == done and not rep["base_computed"]  # and it resumes
+    assert set(rep.reused) == done and not rep.base_computed  # and it resumes
 
 
 @pytest.mark.slow
@@ -307,15 +307,15 @@ def test_stale_lock_is_taken_over_and_readers_need_no_lock(tmp_path):
     Path(lock_path(str(store))).write_text(json.dumps({"pid": pid, "host": socket.gethostname()}))
     msgs = []
     rep = compute_store(paths[0].parent, store, k=8, workers=1, progress=False, log=msgs.append)
-    assert len(rep["computed"]) == 4
+    assert len(rep.computed) == 4
     assert any("stale" in m and str(pid) in m for m in msgs), msgs
     assert not Path(lock_path(str(store))).exists()
     with store_lock(str(store)):  # a writer holds it: readers go on, a second writer is refused
-        assert open_store(store).differences().names == rep["names"]
+        assert open_store(store).differences().names == rep.names
         with pytest.raises(StoreError, match=f"being written by pid {os.getpid()}"):
             compute_store(paths[0].parent, store, k=10, workers=1, progress=False)
         # a complete store needs no writer: the same run again only reads it
-        assert compute_store(paths[0].parent, store, k=8, workers=1, progress=False)["computed"] == []
+        assert compute_store(paths[0].parent, store, k=8, workers=1, progress=False).computed == []
 
 
 # ---------------------------------------------------------------------------
@@ -457,7 +457,7 @@ def test_shape_named_like_a_store_file(tmp_path):
     )
     store = tmp_path / "z.zarr"
     rep = compute_store(manifest, store, k=8, workers=1, progress=False)
-    assert rep["computed"] == names
+    assert rep.computed == names
     assert open_store(store).differences().names == names
 
 
@@ -547,7 +547,7 @@ def test_complete_store_is_only_read(tmp_path):
             p.chmod(p.stat().st_mode & ~0o222)
         tmp_path.chmod(0o555)
         try:
-            assert compute_store(paths[0].parent, store, k=8, workers=1, progress=False)["computed"] == []
+            assert compute_store(paths[0].parent, store, k=8, workers=1, progress=False).computed == []
         finally:
             tmp_path.chmod(0o755)
             for p in [store, *store.rglob("*")]:

@@ -279,7 +279,7 @@ def test_entries_moved_between_shapes_are_refused_by_every_read(tmp_path):
     src = _spheres(tmp_path / "s")
     store = tmp_path / "x.zarr"
     rep = compute_store(src, store, k=8, workers=1, progress=False)
-    a, b, c, d = rep["names"]
+    a, b, c, d = rep.names
     st = open_store(store)
     assert all(v is None for v in st.status().values())
     keys = st.metadata["keys"]
@@ -303,14 +303,14 @@ def test_entries_moved_between_shapes_are_refused_by_every_read(tmp_path):
     assert r.exit_code == 1 and "another shape" in r.output and "Traceback" not in r.output
     # compute notices too, and repairs the store
     again = compute_store(src, store, k=8, workers=1, progress=False)
-    assert sorted(again["computed"]) == sorted([b, c, d])
+    assert sorted(again.computed) == sorted([b, c, d])
     assert all(v is None for v in open_store(store).status().values())
 
 
 def test_base_entry_of_another_store_is_refused(tmp_path):
     src = _spheres(tmp_path / "s")
     one, two = tmp_path / "one.zarr", tmp_path / "two.zarr"
-    names = compute_store(src, one, k=8, workers=1, progress=False)["names"]
+    names = compute_store(src, one, k=8, workers=1, progress=False).names
     compute_store(load_source(src, base=names[1]), two, k=8, workers=1, progress=False)
     shutil.rmtree(one / "base")
     shutil.copytree(two / "base", one / "base")
