@@ -35,7 +35,8 @@ class DifferenceSet:
         in the workers.
     params : dict
     maps : dict
-        Name -> estimated map ``T: name -> base`` (``(n_name,)`` int array) of
+        Name -> estimated map ``T: name -> base`` (``(n_name,)`` int array, or the
+        ``(n_name, n_base)`` sparse vertex-to-point map with ``MatchOptions.faithful``) of
         the shapes whose correspondence was an :class:`Estimate` (and the base,
         the identity); empty when every map was given.
     """
@@ -134,7 +135,8 @@ class MemberResult:
     fmap : FunctionalMap
         ``F: L2(M) -> L2(N)``.
     correspondence : None, (n_N,) int array or sparse matrix
-        As given, or for an :class:`Estimate` the estimated ``T: N -> M``.
+        As given, or for an :class:`Estimate` the estimated ``T: N -> M`` (its vertex-to-point map,
+        ``(n_N, n_M)`` sparse, with ``MatchOptions.faithful``).
     match_seconds : dict
         Per-stage time of the estimation (empty when the map was given).
     """
@@ -165,9 +167,10 @@ def member_result(
         The member ``N``.
     correspondence : None, (n_N,) int array, (n_N, n_M) sparse matrix or Estimate
         As in :func:`member_differences`; an :class:`Estimate` is replaced by
-        ``T = match(M, N).p2p``, computed with the member's LB basis (solved
-        once: for option ``"lb"`` it also gives the member's basis of the
-        differences, ``max(k_target, k_target of matching)`` eigenpairs).
+        ``T = match(M, N).p2p`` (``.soft``, a vertex-to-point map, when not None),
+        computed with the member's LB basis (solved once: for option ``"lb"`` it
+        also gives the member's basis of the differences, ``max(k_target,
+        k_target of matching)`` eigenpairs).
     options : DifferenceOptions, optional
     match_basis : LBBasis, optional
         The base's LB basis for matching (:func:`base_bases`); needed for an
@@ -206,7 +209,9 @@ def member_map(base, mesh, correspondence, o, match_basis):
             source_basis=match_basis,
             target_basis=L,
         )
-        correspondence, seconds = np.asarray(res.p2p, dtype=np.int64), dict(res.seconds)
+        # a vertex-to-point map when the matching options ask for one (MatchOptions.faithful), else T
+        correspondence = res.soft if res.soft is not None else np.asarray(res.p2p, dtype=np.int64)
+        seconds = dict(res.seconds)
         if kt is not None:
             target = L if L.size == kt else L.truncate(kt)
     if target is None:

@@ -39,6 +39,7 @@ from ..mesh import Mesh
 from .convert import CONVERSIONS, check_lb_basis, fmap_to_p2p
 from .descriptors import hks, wks
 from .discrete import DiscreteWeights, discrete_zoomout
+from .faithful import FaithfulOptions, faithful_refine
 from .fit import FitOptions, fit_fmap
 from .landmarks import check_landmarks
 from .refine import icp, zoomout
@@ -100,6 +101,10 @@ class MatchOptions:
         ``discrete`` only: weights of its energies.
     icp_iterations : int
         ``icp`` only.
+    faithful : FaithfulOptions or None
+        A last refinement that assumes no isometry (:func:`~shapediffs.matching.faithful.faithful_refine`:
+        proper-map and bijectivity iterations to ``faithful.k``, then a vertex-to-point map,
+        :attr:`MatchResult.soft`), for maps whose shape differences matter; None: none.
     conversion : {"nn", "adjoint", "bijective"}
         How the final ``C`` becomes ``T`` (and each ZoomOut / ICP step; the discrete stage uses its own energy).
         ZoomOut is the alternating minimisation of the orthogonality energy, whose pointwise step is ``"nn"``:
@@ -121,6 +126,7 @@ class MatchOptions:
     zoomout_samples: int | None = 10000
     discrete: DiscreteWeights = field(default_factory=DiscreteWeights)
     icp_iterations: int = 10
+    faithful: FaithfulOptions | None = None
     conversion: str = "nn"
 
     def __post_init__(self):
@@ -128,6 +134,8 @@ class MatchOptions:
             raise TypeError(f"MatchOptions.fit must be a FitOptions, got {type(self.fit).__name__}")
         if not isinstance(self.discrete, DiscreteWeights):
             raise TypeError(f"MatchOptions.discrete must be a DiscreteWeights, got {type(self.discrete).__name__}")
+        if self.faithful is not None and not isinstance(self.faithful, FaithfulOptions):
+            raise TypeError(f"MatchOptions.faithful must be a FaithfulOptions or None, got {self.faithful!r}")
         for name, allowed in (("descriptor", DESCRIPTORS), ("refine", REFINEMENTS), ("conversion", CONVERSIONS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"MatchOptions.{name} must be one of {allowed}, got {getattr(self, name)!r}")
@@ -156,6 +164,8 @@ class MatchOptions:
         k_M, k_N = self.fit.k_source, self.fit.k_target
         if self.refine in ("discrete", "zoomout"):
             k_M = k_N = max(k_M, k_N, self.k_final)
+        if self.faithful is not None:
+            k_M = k_N = max(k_M, k_N, self.faithful.k)
         if with_descriptors:
             k_M, k_N = max(k_M, self.descriptor_k), max(k_N, self.descriptor_k)
         return k_M, k_N
@@ -175,6 +185,10 @@ class MatchResult:
         The bases of ``M`` and ``N`` used (computed or passed in).
     seconds : dict
         Seconds per stage (``bases``, ``descriptors``, ``fit``, ``refine``, ``convert``).
+    soft : (n_N, n_M) sparse matrix or None
+        With :attr:`MatchOptions.faithful`: the vertex-to-point map (row ``i``: barycentric weights of
+        the image of vertex ``i`` of ``N`` at a triangle of ``M``), of which ``p2p`` is the corner of
+        largest weight and ``fmap`` the functional map; None otherwise.
     """
 
     p2p: np.ndarray
@@ -182,6 +196,7 @@ class MatchResult:
     source_basis: LBBasis
     target_basis: LBBasis
     seconds: dict
+    soft: object = None
 
 
 def _descriptors(basis: LBBasis, options: MatchOptions, landmarks, *, spectral: bool = True) -> np.ndarray:
@@ -339,10 +354,13 @@ def match(
         )
     elif options.refine == "icp":
         C, T = icp(C, BM, BN, n_iter=options.icp_iterations, conversion=options.conversion)
+    soft = None
+    if options.faithful is not None:  # a last refinement assuming no isometry (matching/faithful.py)
+        C, T, soft = faithful_refine(C, BM, BN, options.faithful, samples=samples(options.zoomout_samples))
     done("refine")
 
     stage("convert")
     if T is None:
         T = fmap_to_p2p(C, BM, BN, method=options.conversion)
     done("convert")
-    return MatchResult(p2p=T, fmap=C, source_basis=BM, target_basis=BN, seconds=seconds)
+    return MatchResult(p2p=T, fmap=C, source_basis=BM, target_basis=BN, seconds=seconds, soft=soft)

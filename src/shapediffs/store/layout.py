@@ -112,7 +112,8 @@ def member_entry(name, mesh, V, R, fmap, correspondence, *, option, estimated=No
     """Arrays and attributes of one member entry.
 
     ``estimated``: for a map estimated by matching, its per-stage seconds
-    (the entry's correspondence is then ``"estimate"``: ``T`` as for p2p).
+    (the entry's correspondence is then ``"estimate"``: ``T`` as for p2p, or ``P`` as for fuzzy
+    when the estimate is a vertex-to-point map).
     """
     arrays, attrs = {}, {"name": name, "option": option, "n_vertices": int(mesh.n_vertices)}
     _mesh_arrays(mesh, arrays)
@@ -140,20 +141,20 @@ def member_entry(name, mesh, V, R, fmap, correspondence, *, option, estimated=No
     if correspondence is None:
         attrs["correspondence"] = "identical"
     elif sp.issparse(correspondence):
-        attrs["correspondence"] = "fuzzy"
+        attrs["correspondence"] = "fuzzy" if estimated is None else "estimate"
         put_matrix(arrays, attrs, "P", correspondence)
     else:
         attrs["correspondence"] = "p2p" if estimated is None else "estimate"
         arrays["T"] = np.asarray(correspondence, dtype=np.int64)
-        if estimated is not None:
-            attrs["match_seconds"] = {str(k): round(float(v), 4) for k, v in estimated.items()}
+    if estimated is not None:
+        attrs["match_seconds"] = {str(k): round(float(v), 4) for k, v in estimated.items()}
     return arrays, attrs
 
 
 def _correspondence(arrays, attrs):
     correspondence = attrs.get("correspondence")
-    if correspondence == "fuzzy":
-        return get_matrix(arrays, attrs, "P")
+    if correspondence == "fuzzy" or (correspondence == "estimate" and "T" not in arrays):
+        return get_matrix(arrays, attrs, "P")  # an estimated vertex-to-point map is stored as P
     if correspondence in ("p2p", "estimate"):
         return arrays["T"]
     return None

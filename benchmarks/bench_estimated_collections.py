@@ -1,0 +1,300 @@
+"""Estimated against true maps on shuffled collections: are the differences faithful to the true ones?
+
+    python benchmarks/bench_estimated_collections.py [--sets faust,scape,tosca,horse] [--members 5]
+        [--methods default,proper,faithful] [-k 64] [--basis lb] [--out benchmarks/results/estimated_collections.json]
+        [--quick]
+
+For each collection with known truth in ``../shared/data`` (FAUST person 0, SCAPE, TOSCA michael:
+``.vts`` templates; the horse poses: one tessellation, truth the vertex order), the first
+``--members`` shapes, the first one the base, every other member's vertices shuffled by a seeded
+random permutation (so that no estimator can use the vertex order), it computes the differences
+(:func:`shapediffs.collection.compute_differences`, one basis option for all: ``--basis``) from
+
+* the true maps (``true``), and
+* the maps of each estimation method of :data:`METHODS` (``--methods``),
+
+and scores each method against the truth, per kind (area, conformal), with the issue's measures:
+
+* per member ``||sv(D_est) - sv(D_true)|| / ||sv(D_true) - 1||`` (``sv``: singular values of the
+  ``(k, k)`` difference), its median and worst over the members;
+* the correlation of the pairwise distances (``|D_i - D_j|_F`` over all pairs of shapes, the base
+  included) between true and estimated differences;
+* the top-2 explained variance of the PCA of the differences, true and estimated;
+
+and the mean Euclidean distance between each estimated and true image (percent of the base's
+``sqrt(area)``; soft maps: the image is the barycentre of the row).
+
+**Methods** (:data:`METHODS`): a name -> function ``(meshes, base) -> maps`` taking the list of
+meshes and the base's index and returning one correspondence per mesh to the base (``N_i -> base``:
+an ``(n_i,)`` int array or an ``(n_i, n_base)`` row-stochastic sparse matrix; the base's own entry is
+ignored). Another estimator plugs in by adding an entry.
+
+Results go to ``--out`` (JSON, with the machine and the command); the markdown table of
+docs/collections.md is printed on stdout. ``--quick``: FAUST only, 3 members (a smoke test).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(ROOT / "src"))
+
+DATA = ROOT.parent / "shared" / "data"
+
+#: name -> (folder, shape names in order (the first is the base), truth: "vts" or "identical")
+SETS = {
+    "faust": ("FAUST_r5k_BCICP", [f"tr_reg_{i:03d}" for i in range(10)], "vts"),
+    "scape": ("SCAPE_a_test_DUOFM", [f"mesh{i:03d}" for i in range(52, 72)], "vts"),
+    "tosca": ("TOSCA_humans_r5k_BCICP", [f"michael{i}" for i in range(20)], "vts"),
+    "horse": ("horse_poses", [str(i) for i in range(1, 11)], "identical"),
+}
+
+#: the targets of the issue (per kind)
+TARGETS = {"sv_median": 0.15, "sv_worst": 0.5, "distance_correlation": 0.95, "top2_explained_variance": 0.05}
+
+
+def _match_method(faithful=None):
+    """A method estimating each member's map by :func:`shapediffs.matching.match` (base = source),
+    with the default options and ``faithful`` (a dict of :class:`FaithfulOptions` fields, or None)."""
+
+    def estimate(meshes, base):
+        from shapediffs.matching.faithful import FaithfulOptions
+        from shapediffs.matching.pipeline import MatchOptions, match
+
+        options = MatchOptions(faithful=None if faithful is None else FaithfulOptions(**faithful))
+        out = []
+        for i, mesh in enumerate(meshes):
+            if i == base:
+                out.append(None)
+                continue
+            res = match(meshes[base], mesh, options=options)
+            out.append(res.p2p if res.soft is None else res.soft)
+        return out
+
+    return estimate
+
+
+#: estimation methods: name -> function(meshes, base index) -> one correspondence per mesh (to the base)
+METHODS = {
+    "default": _match_method(),
+    "proper": _match_method(faithful={"smoothing": 0.0}),
+    "faithful": _match_method(faithful={}),
+}
+
+
+def load_collection(name, members: int, seed: int = 0):
+    """``(meshes, true maps, folder)``: the first ``members`` shapes, members (not the base) shuffled.
+
+    The true map of member ``i`` is ``T_i: N_i -> base`` (``(n_i,)`` int array, vertices of the base);
+    the base's entry is None.
+    """
+    from shapediffs.mesh import Mesh, load_mesh
+    from shapediffs.sources import load_source
+
+    folder_name, names, truth = SETS[name]
+    folder = DATA / folder_name
+    names = names[:members]
+    if truth == "vts":
+        manifest = ROOT / "build" / "bench_estimated_collections" / f"{name}.toml"
+        manifest.parent.mkdir(parents=True, exist_ok=True)
+        shapes = ", ".join(f'"{folder}/{n}.off"' for n in names)
+        vts = f"{folder}/corres/{{name}}.vts"
+        manifest.write_text(f'correspondence = "template"\none_based = true\nmap = "{vts}"\nshapes = [{shapes}]\n')
+        src = load_source(manifest)
+        meshes = [src.mesh(n) for n in names]
+        maps = [None] + [np.asarray(src.correspondence(n), dtype=np.int64) for n in names[1:]]
+    else:
+        meshes = [load_mesh(folder / f"{n}.obj") for n in names]
+        maps = [None] + [np.arange(m.n_vertices) for m in meshes[1:]]
+    rng = np.random.default_rng(seed)
+    out_meshes, out_maps = [meshes[0]], [None]
+    for mesh, T in zip(meshes[1:], maps[1:], strict=True):
+        perm = rng.permutation(mesh.n_vertices)  # new vertex i is old vertex perm[i]
+        inv = np.empty_like(perm)
+        inv[perm] = np.arange(perm.size)
+        out_meshes.append(Mesh(mesh.vertices[perm], inv[mesh.faces], name=mesh.name))
+        out_maps.append(T[perm])
+    return out_meshes, out_maps
+
+
+def _differences(meshes, maps, args):
+    from shapediffs.collection import compute_differences
+
+    cache = ROOT / "build" / "bench_estimated_collections" / "eigen_cache"
+    return compute_differences(
+        meshes, 0, correspondences=maps, option=args.basis, k=args.k, workers=1, cache_dir=str(cache)
+    )
+
+
+def _image(corr, base_vertices):
+    return corr @ base_vertices if sp.issparse(corr) else base_vertices[corr]
+
+
+def score(true, est, true_maps, est_maps, base_mesh):
+    """The issue's measures of ``est`` against ``true`` (two DifferenceSets of the same shapes)."""
+    from scipy.spatial.distance import pdist
+
+    from shapediffs.analysis.shape_space import DifferencePCA
+
+    out = {}
+    for kind in ("area", "conformal"):
+        A, B = true.arrays(kind), est.arrays(kind)
+        per = []
+        for a, b in zip(A[1:], B[1:], strict=True):
+            sa, sb = np.linalg.svd(a, compute_uv=False), np.linalg.svd(b, compute_uv=False)
+            per.append(float(np.linalg.norm(sb - sa) / max(np.linalg.norm(sa - 1.0), 1e-300)))
+        da, db = pdist(A.reshape(len(A), -1)), pdist(B.reshape(len(B), -1))
+        ev_a = float(DifferencePCA().fit(A).explained_variance_ratio_[:2].sum())
+        ev_b = float(DifferencePCA().fit(B).explained_variance_ratio_[:2].sum())
+        out[kind] = {
+            "sv_error": [round(x, 4) for x in per],
+            "sv_median": round(float(np.median(per)), 4),
+            "sv_worst": round(float(np.max(per)), 4),
+            "distance_correlation": round(float(np.corrcoef(da, db)[0, 1]), 4) if da.size > 1 else None,
+            "top2_explained_variance_true": round(ev_a, 4),
+            "top2_explained_variance_estimate": round(ev_b, 4),
+        }
+    X = base_mesh.vertices
+    scale = np.sqrt(base_mesh_area(base_mesh))
+    out["map_error_pct"] = [
+        round(float(100 * np.linalg.norm(_image(e, X) - X[t], axis=1).mean() / scale), 3)
+        for e, t in zip(est_maps[1:], true_maps[1:], strict=True)
+    ]
+    return out
+
+
+def base_mesh_area(mesh) -> float:
+    v, f = mesh.vertices, mesh.faces
+    return float(0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum())
+
+
+def meets(s) -> dict:
+    """Which of the issue's targets a method's scores meet, per kind."""
+    out = {}
+    for kind in ("area", "conformal"):
+        r = s[kind]
+        dc = r["distance_correlation"]
+        ev = abs(r["top2_explained_variance_true"] - r["top2_explained_variance_estimate"])
+        out[kind] = {
+            "sv_median": r["sv_median"] <= TARGETS["sv_median"],
+            "sv_worst": r["sv_worst"] <= TARGETS["sv_worst"],
+            "distance_correlation": dc is not None and dc >= TARGETS["distance_correlation"],
+            "top2_explained_variance": ev <= TARGETS["top2_explained_variance"],
+        }
+    return out
+
+
+def run_set(name, args, log):
+    folder_name = SETS[name][0]
+    if not (DATA / folder_name).is_dir():
+        return {"skipped": f"needs ../shared/data/{folder_name}"}
+    meshes, true_maps = load_collection(name, args.members, args.seed)
+    t0 = time.perf_counter()
+    true = _differences(meshes, true_maps, args)
+    out = {
+        "shapes": [m.name for m in meshes],
+        "n_vertices": [int(m.n_vertices) for m in meshes],
+        "seconds": {"true": round(time.perf_counter() - t0, 1)},
+        "methods": {},
+    }
+    log(f"{name}: true differences in {out['seconds']['true']} s")
+    for method in args.methods:
+        t0 = time.perf_counter()
+        maps = METHODS[method](meshes, 0)
+        t1 = time.perf_counter()
+        est = _differences(meshes, maps, args)
+        s = score(true, est, true_maps, maps, meshes[0])
+        s["seconds"] = {"estimate": round(t1 - t0, 1), "differences": round(time.perf_counter() - t1, 1)}
+        s["meets"] = meets(s)
+        out["methods"][method] = s
+        log(
+            f"{name} {method}: area sv median/worst {s['area']['sv_median']}/{s['area']['sv_worst']}, "
+            f"conformal {s['conformal']['sv_median']}/{s['conformal']['sv_worst']}, "
+            f"map error % {s['map_error_pct']} ({s['seconds']['estimate']} s)"
+        )
+    return out
+
+
+def table(res) -> str:
+    """The markdown table of docs/collections.md."""
+    rows = [
+        "| collection (members) | method | map error % mean | area sv median / worst | area distance corr. "
+        "| area top-2 EV true / est. | conformal sv median / worst | conformal distance corr. "
+        "| conformal top-2 EV true / est. |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name in SETS:
+        r = res.get(name)
+        if not r or "skipped" in r:
+            continue
+        for method, s in r["methods"].items():
+            cells = [f"{name} ({len(r['shapes'])})", method, f"{np.mean(s['map_error_pct']):.2f}"]
+            for kind in ("area", "conformal"):
+                k = s[kind]
+                cells += [
+                    f"{k['sv_median']:.2f} / {k['sv_worst']:.2f}",
+                    f"{k['distance_correlation']:.3f}" if k["distance_correlation"] is not None else "-",
+                    f"{k['top2_explained_variance_true']:.3f} / {k['top2_explained_variance_estimate']:.3f}",
+                ]
+            rows.append("| " + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--sets", default="faust,scape,tosca,horse")
+    p.add_argument("--members", type=int, default=5, help="shapes per collection, the base included")
+    p.add_argument("--methods", default="default,proper,faithful", help=f"comma-separated, of {', '.join(METHODS)}")
+    p.add_argument("-k", "--k", type=int, default=64)
+    p.add_argument("--basis", choices=("lb", "lb-hat"), default="lb", help="basis option of the differences")
+    p.add_argument("--seed", type=int, default=0, help="seed of the vertex shuffles")
+    p.add_argument("--out", default=None)
+    p.add_argument("--quick", action="store_true")
+    args = p.parse_args(argv)
+    args.methods = [m.strip() for m in args.methods.split(",")]
+    for m in args.methods:
+        if m not in METHODS:
+            p.error(f"unknown method {m!r}; known: {', '.join(METHODS)}")
+    sets = ["faust"] if args.quick else [s.strip() for s in args.sets.split(",")]
+    if args.quick:
+        args.members = min(args.members, 3)
+    out_path = Path(
+        args.out
+        or (HERE / "results" / ("estimated_collections_quick.json" if args.quick else "estimated_collections.json"))
+    )
+
+    def log(msg):
+        print(msg, file=sys.stderr, flush=True)
+
+    from shapediffs._atomic import write_json
+
+    res = {
+        "command": "python benchmarks/bench_estimated_collections.py " + " ".join(argv or sys.argv[1:]),
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "load": os.getloadavg()[0]},
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "basis": args.basis,
+        "k": args.k,
+        "targets": TARGETS,
+    }
+    for name in sets:
+        if name not in SETS:
+            p.error(f"unknown set {name!r}; known: {', '.join(SETS)}")
+        res[name] = run_set(name, args, log)
+        write_json(out_path, res)
+    log(f"wrote {out_path}")
+    print(table(res))
+    return res
+
+
+if __name__ == "__main__":
+    main()
