@@ -228,7 +228,7 @@ def run_set(name, args, log):
 def table(res) -> str:
     """The markdown table of docs/collections.md."""
     rows = [
-        "| collection (members) | method | map error % mean | area sv median / worst | area distance corr. "
+        "| collection (shapes) | method | map error % mean | area sv median / worst | area distance corr. "
         "| area top-2 EV true / est. | conformal sv median / worst | conformal distance corr. "
         "| conformal top-2 EV true / est. |",
         "|---|---|---|---|---|---|---|---|---|",

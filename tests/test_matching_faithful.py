@@ -53,13 +53,25 @@ def test_project_onto_surface_recovers_points_of_the_surface():
 def test_smooth_map_keeps_a_true_map_and_removes_tears():
     V, F = icosphere(3)
     M = Mesh(V * [1.0, 1.3, 0.8], F, name="M")
-    ops = laplacian_operators(M)
-    identity = smooth_map(np.arange(M.n_vertices), M, ops, 1e-4)
-    scale = np.sqrt(ops.mass_diagonal.sum())
-    assert np.abs(identity @ M.vertices - M.vertices).max() < 0.02 * scale
-    torn = np.arange(M.n_vertices)
+    W = M.vertices.copy()
+    W[:, 0] *= 1 + 0.4 * np.clip(W[:, 1], 0, None)  # N: M stretched (area x up to 1.5), true map the identity
+    N = Mesh(W, F, name="N")
+    ops = laplacian_operators(N)
+    identity = np.arange(N.n_vertices)
+    smoothed = smooth_map(identity, M, ops, 1e-4)
+    scale = np.sqrt(laplacian_operators(M).mass_diagonal.sum())
+    assert np.abs(smoothed @ M.vertices - M.vertices).max() < 0.02 * scale
+    BM, BN = lb_basis(M, 30), lb_basis(N, 90)
+
+    def svs(corr):
+        V, R = shape_differences(FunctionalMap.from_correspondence(corr, BM, BN))
+        return [np.linalg.svd(D.dense, compute_uv=False) for D in (V, R)]
+
+    for true, est in zip(svs(identity), svs(smoothed), strict=True):  # the true map's differences are kept
+        assert np.linalg.norm(est - true) < 0.03 * np.linalg.norm(true - 1)
+    torn = identity.copy()
     rng = np.random.default_rng(1)
-    bad = rng.choice(M.n_vertices, 20, replace=False)
+    bad = rng.choice(N.n_vertices, 20, replace=False)
     torn[bad] = rng.integers(0, M.n_vertices, 20)  # 20 vertices sent anywhere
     err = lambda P: np.linalg.norm(P @ M.vertices - M.vertices, axis=1)  # noqa: E731
     onehot = sp.csr_matrix((np.ones(torn.size), (np.arange(torn.size), torn)), shape=(torn.size, torn.size))
