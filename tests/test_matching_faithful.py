@@ -175,3 +175,17 @@ def test_store_keeps_the_estimated_vertex_to_point_map(tmp_path):
     mem = compute_differences([src.mesh(n) for n in src.names], correspondences="estimate", k=12, matching=small)
     assert abs(mem.maps["a1"] - P).max() < 1e-12
     np.testing.assert_allclose(mem.arrays("area"), st.differences().arrays("area"), atol=1e-12)
+
+
+def test_pair_maps_through_the_base_take_soft_maps():
+    """A one-hot sparse map composes through the base exactly as its index array does."""
+    from shapediffs.pairwise import through_base_pair_map
+
+    V, F = icosphere(2)
+    rng = np.random.default_rng(4)
+    maps = [rng.permutation(V.shape[0]) for _ in range(2)]
+    onehot = [sp.csr_matrix((np.ones(T.size), (np.arange(T.size), T)), shape=(T.size, T.size)) for T in maps]
+    dense = through_base_pair_map(V, lambda i: maps[i])
+    soft = through_base_pair_map(V, lambda i: onehot[i])
+    np.testing.assert_array_equal(dense(0, 1), soft(0, 1))
+    np.testing.assert_array_equal(soft(0, 1), np.argsort(maps[0])[maps[1]])

@@ -152,7 +152,9 @@ def through_base_pair_map(
 ) -> Callable[[int, int], np.ndarray]:
     """``pair_map(i, j)`` (``T: N_j -> N_i``) from each shape's point map to the base ``M``.
 
-    ``correspondence(i)`` is ``T_i: N_i -> M`` (an int array of length ``n_i``).
+    ``correspondence(i)`` is ``T_i: N_i -> M`` (an int array of length ``n_i``, or an
+    ``(n_i, n_M)`` row-stochastic sparse map such as an estimated vertex-to-point map, whose
+    images are the weighted means of its rows' vertices).
     Vertex ``v`` of ``N_j`` goes to the vertex of ``N_i`` whose image in ``M``
     is nearest (Euclidean, in ``M``'s coordinates, ``base_vertices``
     ``(n_M, 3)``) to the image of ``v``: the composition ``T_i^-1 o T_j``
@@ -167,7 +169,8 @@ def through_base_pair_map(
 
     def image(i):
         if i not in images:
-            images[i] = base_v[np.asarray(correspondence(i))]
+            c = correspondence(i)
+            images[i] = np.asarray(c @ base_v) if hasattr(c, "nnz") else base_v[np.asarray(c)]
         return images[i]
 
     def through_base(i, j):
