@@ -13,45 +13,26 @@ none is there.
 """
 
 import json
-import os
-import shutil
+import subprocess
+import sys
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from _explorer_store import cli_json, row, run_cli, sphere_store
+from _explorer_store import chromium, cli_json, open_page, row, run_cli, shots_dir, sphere_store
 from conftest import shared_data
 
+from shapediffs.datasets import BUMP_CENTERS
 from shapediffs.explorer.server import ExplorerApp, make_server
 from shapediffs.explorer.state import Explorer
-
-SWIFTSHADER = ["--use-gl=angle", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"]
-
-
-def chromium_path():
-    """The Chromium binary to drive, or ``None``."""
-    for c in (os.environ.get("SHAPEDIFFS_CHROMIUM"), "chromium-headless-shell", "chromium"):
-        if c and (p := shutil.which(c) or (c if Path(c).is_file() else None)):
-            return p
-    for p in ("/usr/lib/chromium/chromium-headless-shell", "/usr/lib/chromium/chromium"):
-        if Path(p).is_file():
-            return p
-    return None
 
 
 @pytest.fixture(scope="module")
 def browser():
-    sync_api = pytest.importorskip(
-        "playwright.sync_api", reason="needs the playwright package (pip install -e .[test])"
-    )
-    exe = chromium_path()
-    if exe is None:
-        pytest.skip("needs Chromium: apt-get install chromium-headless-shell (or set SHAPEDIFFS_CHROMIUM)")
-    with sync_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=exe, args=SWIFTSHADER)
+    with chromium() as b:
         yield b
-        b.close()
 
 
 @pytest.fixture(scope="module")
@@ -61,17 +42,10 @@ def served(tmp_path_factory):
     srv = make_server(app, "127.0.0.1", 0)
     th = threading.Thread(target=srv.serve_forever, daemon=True)
     th.start()
-    yield {"sph": sph, "app": app, "url": f"http://127.0.0.1:{srv.server_address[1]}/"}
+    yield {"sph": sph, "app": app, "url": srv.url}
     srv.shutdown()
     srv.server_close()
     th.join(timeout=10)
-
-
-def _shots_dir(tmp_path):
-    d = os.environ.get("SHAPEDIFFS_EXPLORER_SHOTS")
-    out = Path(d) if d else tmp_path
-    out.mkdir(parents=True, exist_ok=True)
-    return out
 
 
 def _red_pixels(png_path):
@@ -83,8 +57,7 @@ def _red_pixels(png_path):
 
 def test_paint_a_stroke_sort_click_pca_magnify_export(browser, served, tmp_path):
     sph, app = served["sph"], served["app"]
-    shots = _shots_dir(tmp_path)
-    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    page = open_page(browser)
     errors = []
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(served["url"])
@@ -115,7 +88,7 @@ def test_paint_a_stroke_sort_click_pca_magnify_export(browser, served, tmp_path)
     assert cells == ranked[: len(cells)] and len(cells) == 16
     page.wait_for_function("window.explorer.state.cells.every(c => c.view)", timeout=60000)
     page.wait_for_timeout(300)
-    page.screenshot(path=str(shots / "explorer_spheres_ranking.png"))
+    page.screenshot(path=str(tmp_path / "ranking.png"))
     page.locator("#baseview").screenshot(path=str(tmp_path / "base.png"))
     assert _red_pixels(tmp_path / "base.png") > 500  # the region function is drawn on the base (WebGL works)
 
@@ -143,7 +116,7 @@ def test_paint_a_stroke_sort_click_pca_magnify_export(browser, served, tmp_path)
     )
     assert mag == [r["name"] for r in cli["magnify"]["ranking"]]
     page.wait_for_timeout(300)
-    page.screenshot(path=str(shots / "explorer_spheres_magnify.png"))
+    page.screenshot(path=str(tmp_path / "magnify.png"))
 
     # exports: the region file is what `explore --roi vertices:FILE` reads; the ranking JSON names the shapes
     with page.expect_download() as d:
@@ -161,14 +134,15 @@ def test_paint_a_stroke_sort_click_pca_magnify_export(browser, served, tmp_path)
 
 
 def test_bad_requests_from_the_page_show_an_error(browser, served):
-    page = browser.new_page()
+    page = open_page(browser)
     page.goto(served["url"])
     page.wait_for_function("window.explorer && window.explorer.ready", timeout=60000)
     # clearing an empty region and exporting it: a message, no crash
     page.click("#exp-roi")
     assert "empty" in page.locator("#status").inner_text()
     st = page.evaluate(
-        "fetch('/api/rank', {method: 'POST', body: '{\"regions\": [[-1]]}'})"
+        "fetch('/api/rank', {method: 'POST', body: '{\"regions\": [[-1]]}', headers: {'Content-Type': "
+        "'application/json', 'X-Shapediffs-Token': new URLSearchParams(location.search).get('token')}})"
         ".then(r => r.json().then(j => [r.status, j.error]))"
     )
     assert st[0] == 400 and "out of range" in st[1]
@@ -212,10 +186,10 @@ def test_real_collection(browser, tmp_path, name):
     srv = make_server(app, "127.0.0.1", 0)
     th = threading.Thread(target=srv.serve_forever, daemon=True)
     th.start()
-    shots = _shots_dir(tmp_path)
+    shots = shots_dir(tmp_path)
     try:
-        page = browser.new_page(viewport={"width": 1400, "height": 900})
-        page.goto(f"http://127.0.0.1:{srv.server_address[1]}/")
+        page = open_page(browser)
+        page.goto(srv.url)
         page.wait_for_function("window.explorer && window.explorer.ready", timeout=120000)
         page.select_option("#up", cfg["up"])
         page.evaluate("(d) => window.explorer.viewFrom(d)", cfg["view"])
@@ -258,8 +232,8 @@ def test_analogies_panel_with_a_second_store(browser, tmp_path_factory, tmp_path
     th = threading.Thread(target=srv.serve_forever, daemon=True)
     th.start()
     try:
-        page = browser.new_page(viewport={"width": 1400, "height": 900})
-        page.goto(f"http://127.0.0.1:{srv.server_address[1]}/")
+        page = open_page(browser)
+        page.goto(srv.url)
         page.wait_for_function("window.explorer && window.explorer.ready", timeout=60000)
         rows = page.eval_on_selector_all("#analogies tr[data-name]", "els => els.map(e => e.dataset.name)")
         assert sorted(rows) == sorted(app.ex.names)
@@ -272,9 +246,90 @@ def test_analogies_panel_with_a_second_store(browser, tmp_path_factory, tmp_path
         )
         page.locator("#p-analogy").scroll_into_view_if_needed()
         page.wait_for_timeout(300)
-        page.screenshot(path=str(_shots_dir(tmp_path) / "explorer_spheres_analogies.png"))
+        page.screenshot(path=str(shots_dir(tmp_path) / "explorer_spheres_analogies.png"))
         page.close()
     finally:
         srv.shutdown()
         srv.server_close()
         th.join(timeout=10)
+
+
+def _serve_demo(cwd, timeout=600):
+    """``shapediffs serve --demo build/demo --port 0`` started in ``cwd``: (process, the URL it printed)."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "shapediffs.cli", "serve", "--demo", "build/demo", "--port", "0"],
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    lines, t0 = [], time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if "serving the explorer on " in line:
+            return proc, line.split("serving the explorer on ")[1].split()[0]
+    proc.kill()
+    proc.wait(timeout=10)
+    raise AssertionError("".join(lines))
+
+
+@pytest.mark.slow
+def test_the_sphere_demo_as_docs_start_it(browser, tmp_path):
+    """`shapediffs serve --demo build/demo` (docs/explorer.md's first command): a stroke over bump one puts
+    the row of largest bump one first among the 64 spheres; a second region on bump two; magnify."""
+    proc, url = _serve_demo(tmp_path)
+    shots = shots_dir(tmp_path)
+    try:
+        ex = Explorer(str(tmp_path / "build" / "demo" / "store"))
+        V = ex.base_mesh.vertices
+        bumps = [V[int(np.argmax(V @ c))] for c in BUMP_CENTERS]
+        page = open_page(browser)
+        page.goto(url)
+        page.wait_for_function("window.explorer && window.explorer.ready", timeout=120000)
+        assert page.locator("#storeinfo").inner_text().startswith("build/demo/store: 64 shapes")
+        view = lambda d: page.evaluate("(d) => window.explorer.viewFrom(d)", d)  # noqa: E731
+        view([1, 0.3, 0.25])
+        at = lambda p: (lambda q: (q["x"], q["y"]))(page.evaluate("(p) => window.explorer.project(p)", p.tolist()))  # noqa: E731
+        x, y = at(bumps[0] * 1.1)
+        _drag_line(page, (x, y - 30), (x, y + 30))
+        page.wait_for_function("window.explorer.state.lastRank !== null && window.explorer.idle()", timeout=60000)
+        ranked = page.evaluate("window.explorer.state.lastRank.ranking.map(r => r.name)")
+        assert {(int(n.split("_")[1]) - 1) // 8 for n in ranked[:8]} == {7}  # the largest bump one first
+        page.wait_for_function("window.explorer.state.cells.every(c => c.view)", timeout=60000)
+        page.wait_for_timeout(300)
+        page.screenshot(path=str(shots / "explorer_spheres_ranking.png"))
+        page.click("#addregion")
+        view([0.3, 1, 0.25])
+        x, y = at(bumps[1] * 1.1)
+        _drag_line(page, (x - 30, y), (x + 30, y))
+        page.wait_for_function(
+            "window.explorer.state.lastRank.regions.length === 2 && window.explorer.idle()", timeout=60000
+        )
+        view([1, 1, 0.4])
+        page.click("#scatter circle[data-name='sphere_64']")
+        page.wait_for_function("window.explorer.state.cells.every(c => c.view)", timeout=60000)
+        page.wait_for_timeout(300)
+        page.screenshot(path=str(shots / "explorer_spheres_regions.png"))
+        view([1, 0.3, 0.25])
+        page.select_option("#magmember", "sphere_29")
+        page.select_option("#show", "magnify")
+        page.wait_for_function(
+            "window.explorer.state.mag && window.explorer.state.mag.member === 'sphere_29' && window.explorer.idle()",
+            timeout=60000,
+        )
+        page.wait_for_timeout(300)
+        page.screenshot(path=str(shots / "explorer_spheres_magnify.png"))
+        page.close()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+
+
+def _drag_line(page, a, b):
+    page.mouse.move(*a)
+    page.mouse.down()
+    page.mouse.move(*b, steps=12)
+    page.mouse.up()

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import ast
 import importlib
+import inspect
 from fnmatch import fnmatch
 from pathlib import Path
 
@@ -24,9 +25,9 @@ ROOT = "shapediffs"
 #: covers it and everything under it (``"mesh"``: ``mesh`` and ``mesh.core``); ``""`` is the
 #: package root, the users' curated surface.
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    # _atomic, _checks, _deprecation, _version: private helpers of every layer, importing nothing of ours.
+    # _atomic, _checks, _version: private helpers of every layer, importing nothing of ours.
     # datasets: generated collections are meshes only (sphere_bumps imports mesh alone).
-    ("meshes", ("mesh", "_atomic", "_checks", "_deprecation", "_version", "datasets")),
+    ("meshes", ("mesh", "_atomic", "_checks", "_version", "datasets")),
     ("operators", ("operators",)),
     ("eigensolve", ("eigensolve",)),
     ("bases", ("bases",)),
@@ -35,7 +36,9 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("maps", ("maps", "correspondence", "fuzzy")),
     # map estimation: descriptors, energies, solvers, refinement, evaluation.
     ("matching", ("matching",)),
-    ("differences", ("differences",)),
+    # extrinsic: the extrinsic inner products the differences module uses for its extrinsic kinds;
+    # difference_sets: the value types the analyses take (DifferenceSet, PairwiseDifferences).
+    ("differences", ("differences", "extrinsic", "difference_sets")),
     # Patterns: collection, sources and store may each be a package or several modules (store_io, ...).
     # pairwise: every pair's differences from a source's correspondences (imports sources.read_index_file);
     # routes: maps routed through the collection's shape space; export: a DifferenceSet to files;
@@ -65,7 +68,6 @@ NAMES = [name for name, _ in LAYERS]
 #: Imports by name at run time, which the scan cannot resolve; each is checked below.
 DYNAMIC = {
     "shapediffs.cli": "the command modules of cli.COMMAND_MODULES (faces)",
-    "shapediffs.analysis.analogies": "names moved to other analysis modules (analogies._MOVED)",
 }
 #: Numerical libraries a face does not import: the maths is in the layers below.
 MATHS = ("scipy.linalg", "scipy.sparse.linalg", "scipy.optimize", "numpy.linalg")
@@ -137,6 +139,37 @@ def _violations(module: str, text: str, is_package: bool, modules) -> list[str]:
     return out
 
 
+def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The import cycles of ``graph`` (module -> modules it imports): one path ``[a, b, ..., a]`` per cycle
+    found, each module in at most one (a depth-first search; a package counts as its ``__init__``)."""
+    state, path, found = {}, [], []
+
+    def visit(m):
+        state[m] = "open"
+        path.append(m)
+        for t in sorted(graph.get(m, ())):
+            if state.get(t) == "open":
+                found.append(path[path.index(t) :] + [t])
+            elif t not in state:
+                visit(t)
+        path.pop()
+        state[m] = "done"
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m)
+    return found
+
+
+def import_graph(modules) -> dict[str, set[str]]:
+    """Module -> the modules of ours it imports (at any depth), the package root left out."""
+    return {
+        m: {t for _, t, _ in imports(p.read_text(), m, p.name == "__init__.py", modules) if t in modules and t != m}
+        for m, p in modules.items()
+        if m != ROOT
+    }
+
+
 def test_every_module_has_a_layer():
     missing = [m for m in MODULES if layer_of(m) is None]
     assert not missing, "modules in no layer: add them to LAYERS in tests/test_layers.py: " + ", ".join(missing)
@@ -176,6 +209,32 @@ def test_the_scan_sees_upward_and_root_imports():
     assert layer_of("shapediffs.new_module") is None
 
 
+def test_no_import_cycles():
+    """Within a layer too: a cycle (even through a function-local import) makes the layer one lump."""
+    cycles = import_cycles(import_graph(MODULES))
+    assert not cycles, "import cycles (break them: move the shared name down):\n" + "\n".join(
+        " -> ".join(c) for c in cycles
+    )
+
+
+def test_the_cycle_scan_sees_a_cycle_inside_a_layer():
+    """``sources.files -> parallel -> sources`` (the package, whose ``__init__`` imports ``files``) is a cycle
+    although every import stays in the collections layer."""
+    graph = {
+        "shapediffs.sources": {"shapediffs.sources.files"},
+        "shapediffs.sources.files": {"shapediffs.parallel"},
+        "shapediffs.parallel": {"shapediffs.sources", "shapediffs.store"},
+        "shapediffs.store": {"shapediffs.differences"},
+        "shapediffs.differences": set(),
+    }
+    assert {layer_of(m) for m in graph if "differences" not in m} == {"collections"}
+    assert import_cycles(graph) == [
+        ["shapediffs.parallel", "shapediffs.sources", "shapediffs.sources.files", "shapediffs.parallel"]
+    ]
+    graph["shapediffs.sources.files"] = set()
+    assert import_cycles(graph) == []
+
+
 def test_dynamic_imports_are_known_and_flow_down():
     calls = {
         m
@@ -189,12 +248,10 @@ def test_dynamic_imports_are_known_and_flow_down():
     }
     assert calls == set(DYNAMIC), f"imports by name at run time: {sorted(calls)}; check each in this test"
     from shapediffs import cli
-    from shapediffs.analysis import analogies
 
     assert all(layer_of(m) == "faces" for m in cli.COMMAND_MODULES)
-    assert {layer_of(f"shapediffs.analysis.{m}") for m in analogies._MOVED.values()} == {"analyses"}
-    for m in analogies._MOVED.values():
-        importlib.import_module(f"shapediffs.analysis.{m}")
+    for m in cli.COMMAND_MODULES:
+        assert callable(importlib.import_module(m).register), m
 
 
 def test_the_explorer_holds_no_maths():
@@ -213,26 +270,16 @@ def test_the_explorer_holds_no_maths():
     assert not found, "the explorer imports maths (put it in a layer below, e.g. analysis/):\n" + "\n".join(found)
 
 
-def test_split_modules_keep_their_import_paths():
-    """A module split by concept re-exports what it held: the old import path gives the same object."""
-    from shapediffs import parallel
-    from shapediffs.analysis import analogies, explore, invariants, multiple, roi
-    from shapediffs.commands import align, analogy, applications
-    from shapediffs.commands import explore as explore_command
-    from shapediffs.commands import roi as roi_command
-    from shapediffs.parallel import compute, member
-
-    moved = {
-        applications: (explore_command, roi_command, analogy, align),
-        parallel: (compute, member),
-        analogies: (invariants, multiple),
-        explore: (roi,),
-    }
-    for old, new in moved.items():
-        here = {n for m in new for n in m.__all__ if n in old.__all__}
-        assert here, old.__name__
-        for name in here:
-            owner = next(m for m in new if name in m.__all__)
-            assert getattr(old, name) is getattr(owner, name), f"{old.__name__}.{name}"
-    assert set(applications.__all__) == {"align", "analogy", "explore", "parse_roi", "register"}
-    assert {"compute_store", "compute_member"} <= set(parallel.__all__)
+def test_one_import_path_per_name():
+    """A module's ``__all__`` lists what it defines: a function or class re-exported by a module (not a
+    package's ``__init__``, the curated surface) would give the name a second import path."""
+    found = []
+    for m, p in MODULES.items():
+        if p.name == "__init__.py":
+            continue
+        module = importlib.import_module(m)
+        for name in getattr(module, "__all__", ()):
+            obj = getattr(module, name)
+            if (inspect.isfunction(obj) or inspect.isclass(obj)) and obj.__module__ != m:
+                found.append(f"{m}.{name} is {obj.__module__}.{name}")
+    assert not found, "re-exported names (import them from where they are defined):\n" + "\n".join(found)

@@ -11,7 +11,7 @@ from shapediffs.datasets import icosphere
 from shapediffs.differences import shape_differences
 from shapediffs.maps import FunctionalMap
 from shapediffs.matching.faithful import FaithfulOptions, smooth_map
-from shapediffs.matching.pipeline import MatchOptions, match
+from shapediffs.matching.pipeline import MatchOptions, match, unit_area_basis
 from shapediffs.matching.surface import closest_on_triangles, project_onto_surface
 from shapediffs.mesh import Mesh, load_mesh
 from shapediffs.operators import laplacian_operators
@@ -109,6 +109,32 @@ def test_match_with_faithful_returns_a_vertex_to_point_map():
     assert np.array_equal(res.p2p, np.asarray(P.argmax(axis=1)).ravel())
     assert res.fmap.shape == (64, 64)
     assert match(M, N, options=MatchOptions(k_final=60, k_discrete=40, descriptor_k=60)).soft is None
+
+
+def test_faithful_match_is_scale_free_and_honours_landmarks():
+    """The vertex-to-point map does not change when the base is centred and scaled to unit area (the
+    pipeline's own unit-area basis passed as the base's), the functional map changes by the bases' scale,
+    and landmark pairs are imposed on both ``soft`` and ``p2p``."""
+    V, F = icosphere(3)
+    x, y, z = V.T
+    r = 1 + 0.25 * np.sin(2 * x + 0.5) * np.cos(1.5 * y - 0.3) + 0.15 * np.sin(3 * z + 1.1 * x)
+    blob = V * r[:, None] * [1.3, 1.0, 0.8]  # no symmetry, so that the estimate is unique
+    M = Mesh(3.0 * blob + [5.0, -2.0, 1.0], F, name="M")
+    bulge = 1 + 0.3 * np.exp(-8 * ((x - 0.6) ** 2 + (y - 0.5) ** 2 + (z - 0.6) ** 2))
+    N, perm = _shuffled(Mesh(blob * bulge[:, None], F, name="N"), 2)
+    o = MatchOptions(k_final=60, k_discrete=40, descriptor_k=60, faithful=FaithfulOptions(k=64))
+    BM = lb_basis(M, 64)
+    BU = unit_area_basis(BM)
+    lm = np.stack([perm[:3], np.arange(3)], axis=1)  # true pairs: vertex i of N is vertex perm[i] of M
+    one = match(M, N, options=o, source_basis=BM, landmarks=lm)
+    unit = match(BU.mesh, N, options=o, source_basis=BU, landmarks=lm)
+    assert abs(one.soft - unit.soft).max() < 1e-9
+    area = BM.operators.mass_diagonal.sum()
+    np.testing.assert_allclose(unit.fmap, one.fmap * np.sqrt(area), atol=1e-6 * np.abs(unit.fmap).max())
+    for res in (one, unit):
+        np.testing.assert_array_equal(res.p2p[lm[:, 1]], lm[:, 0])
+        np.testing.assert_array_equal(res.soft[lm[:, 1]].toarray(), np.eye(M.n_vertices)[lm[:, 0]])
+        assert np.array_equal(res.p2p, np.asarray(res.soft.argmax(axis=1)).ravel())
 
 
 @pytest.mark.slow

@@ -62,7 +62,7 @@ def _chunk_file(store, name, array, group="shapes"):
 def test_layout_metadata_and_api(horses, tmp_path, eig_cache):
     store = tmp_path / "s.zarr"
     rep = _run(horses, store, eig_cache)
-    assert rep["computed"] == NAMES and rep["reused"] == [] and rep["base_computed"]
+    assert rep.computed == NAMES and rep.reused == [] and rep.base_computed
     st = open_store(store)
     meta = st.metadata
     assert meta["format"] == "shapediffs-store" and meta["package_version"]
@@ -72,19 +72,29 @@ def test_layout_metadata_and_api(horses, tmp_path, eig_cache):
     for n in NAMES:  # input hashes: sha256 of the file bytes
         f = horses / f"{n}.obj"
         assert meta["inputs"][str(f)] == hashlib.sha256(f.read_bytes()).hexdigest()
-    # per shape: operators, functional map, both differences, mesh, completion record
+    # per shape: operators, functional map, the three differences, mesh, completion record
     # on disk: the logical arrays packed into one float and one integer Zarr array
     g = zarr.open_group(str(store), path="shapes/3", mode="r")
     assert {name for name, _ in g.arrays()} == {"float64", "int32"}
     rec = g.attrs["complete"]
     assert set(rec) >= {"key", "checksum", "arrays", "layout", "base_key", "base_checksum"}
     arrays, attrs, _ = read_entry(str(store), "shapes/3")
-    assert set(arrays) == {"W_data", "W_indices", "W_indptr", "A", "area", "conformal", "vertices", "faces"}
+    assert set(arrays) == {
+        "W_data",
+        "W_indices",
+        "W_indptr",
+        "A",
+        "area",
+        "conformal",
+        "extrinsic",
+        "vertices",
+        "faces",
+    }
     assert set(arrays) == set(rec["arrays"]) == set(rec["layout"])
     assert arrays["faces"].dtype == np.int64
     np.testing.assert_array_equal(arrays["faces"], load_mesh(horses / "3.obj").faces)
     # the smallest arrays come first: the differences lie in the first chunk
-    assert max(rec["layout"][a]["offset"] for a in ("area", "conformal")) < rec["layout"]["A"]["offset"]
+    assert max(rec["layout"][a]["offset"] for a in ("area", "conformal", "extrinsic")) < rec["layout"]["A"]["offset"]
     # only what is asked for is read, and it is verified
     part, _, _ = read_entry(str(store), "shapes/3", names=["area", "nothing"])
     assert list(part) == ["area"]
@@ -111,7 +121,7 @@ def test_layout_metadata_and_api(horses, tmp_path, eig_cache):
     assert all(st.status()[n] is None for n in NAMES)
     # re-running recomputes nothing
     rep = _run(horses, store, eig_cache)
-    assert rep["computed"] == [] and rep["reused"] == NAMES and not rep["base_computed"]
+    assert rep.computed == [] and rep.reused == NAMES and not rep.base_computed
 
 
 def test_truncated_and_corrupted_entries_are_detected_and_recomputed(horses, tmp_path, eig_cache):
@@ -136,8 +146,8 @@ def test_truncated_and_corrupted_entries_are_detected_and_recomputed(horses, tmp
     with pytest.raises(StoreError, match=r"shape '4' .* is corrupted \(checksum mismatch of array 'conformal'\)"):
         st.entry("4")
     rep = _run(horses, store, eig_cache)
-    assert rep["computed"] == ["2", "4"] and rep["reused"] == ["1", "3"]
-    assert set(rep["invalid"]) == {"2", "4"}
+    assert rep.computed == ["2", "4"] and rep.reused == ["1", "3"]
+    assert set(rep.invalid) == {"2", "4"}
     after = _contents(store)
     assert after.keys() == before.keys()
     for key in before:
@@ -146,14 +156,14 @@ def test_truncated_and_corrupted_entries_are_detected_and_recomputed(horses, tmp
     g = zarr.open_group(str(store), path="shapes/3", mode="a")
     del g.attrs["complete"]
     rep = _run(horses, store, eig_cache)
-    assert rep["computed"] == ["3"] and "incomplete" in rep["invalid"]["3"]
+    assert rep.computed == ["3"] and "incomplete" in rep.invalid["3"]
     # a corrupted base is recomputed; the same eigenpairs (cache) keep every member valid
     fb, _ = _chunk_file(store, "base", "eigenvectors", group="")
     fb.write_bytes(fb.read_bytes()[:100])
     with pytest.raises(StoreError, match="base entry"):
         open_store(store).differences()
     rep = _run(horses, store, eig_cache)
-    assert rep["base_computed"] and rep["computed"] == []
+    assert rep.base_computed and rep.computed == []
 
 
 def test_changing_one_input_invalidates_exactly_what_depends_on_it(horses, tmp_path, eig_cache):
@@ -164,27 +174,27 @@ def test_changing_one_input_invalidates_exactly_what_depends_on_it(horses, tmp_p
     m3 = load_mesh(horses / "3.obj")
     save_mesh(m3.copy(vertices=m3.vertices * 1.01), horses / "3.obj")
     rep = _run(horses, store, eig_cache)
-    assert rep["computed"] == ["3"] and rep["reused"] == ["1", "2", "4"] and not rep["base_computed"]
+    assert rep.computed == ["3"] and rep.reused == ["1", "2", "4"] and not rep.base_computed
     new = open_store(store).differences().arrays("area")
     np.testing.assert_allclose(new[2], 1.01**2 * old[2], rtol=1e-9)  # V scales with area
     np.testing.assert_array_equal(new[[0, 1, 3]], old[[0, 1, 3]])
     # k_target only matters for --basis lb: nothing to do
     rep = _run(horses, store, eig_cache, k_target=33)
-    assert rep["computed"] == []
+    assert rep.computed == []
     # k: the base basis and so every member
     rep = _run(horses, store, eig_cache, k=K - 2)
-    assert rep["base_computed"] and rep["computed"] == NAMES
+    assert rep.base_computed and rep.computed == NAMES
     assert open_store(store).differences().basis.size == K - 2
     # the base's file: everything
     m1 = load_mesh(horses / "1.obj")
     save_mesh(m1.copy(vertices=m1.vertices * 1.02), horses / "1.obj")
     rep = _run(horses, store, eig_cache, k=K - 2)
-    assert rep["base_computed"] and rep["computed"] == NAMES
+    assert rep.base_computed and rep.computed == NAMES
     # a new shape is added, a removed one is no longer listed
     shutil.copy(shared_data("horse_poses") / "7.obj", horses / "7.obj")
     (horses / "4.obj").unlink()
     rep = _run(horses, store, eig_cache, k=K - 2)
-    assert rep["computed"] == ["7"] and rep["reused"] == ["1", "2", "3"]
+    assert rep.computed == ["7"] and rep.reused == ["1", "2", "3"]
     assert open_store(store).names == ["1", "2", "3", "7"]
 
 
@@ -202,7 +212,7 @@ def test_other_version_option_or_base_is_refused(horses, tmp_path, eig_cache):
     with pytest.raises(StoreError, match=r"written by shapediffs 0\.0\.1, this is .*--overwrite"):
         _run(horses, store, eig_cache)
     rep = _run(horses, store, eig_cache, overwrite=True)
-    assert rep["computed"] == NAMES
+    assert rep.computed == NAMES
     # a folder that is not a store is never written into, even with --overwrite
     other = tmp_path / "mydata"
     other.mkdir()
@@ -225,7 +235,7 @@ def test_hat_option_and_fsspec_url(tmp_path, eig_cache):
         save_mesh(m, folder / f"{m.name}.off")
     url = "memory://shapediffs-test/hat.zarr"
     rep = compute_store(folder, url, option="hat", workers=1, progress=False)
-    assert rep["computed"] == coll.names
+    assert rep.computed == coll.names
     st = open_store(url)
     ds = st.differences()
     from shapediffs.collection import compute_differences
@@ -234,7 +244,7 @@ def test_hat_option_and_fsspec_url(tmp_path, eig_cache):
     for i in range(len(coll)):
         np.testing.assert_allclose(ds.area[i].dense, ref.area[i].dense, atol=1e-12)
         np.testing.assert_allclose(ds.conformal[i].dense, ref.conformal[i].dense, atol=1e-9)
-    assert compute_store(folder, url, option="hat", workers=1, progress=False)["computed"] == []
+    assert compute_store(folder, url, option="hat", workers=1, progress=False).computed == []
 
 
 def test_group_keys_are_safe_and_unique():
@@ -243,3 +253,83 @@ def test_group_keys_are_safe_and_unique():
         key = group_key(name)
         assert "/" not in key and not key.startswith(("_", ".")) and key != name
     assert group_key("a/b") != group_key("a_b")
+
+
+def _spheres(folder, n=2):
+    """``n * n`` two-bump spheres (one tessellation) as OFF files in ``folder``."""
+    from shapediffs.datasets import sphere_bumps
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for m in sphere_bumps(n, subdivisions=2).meshes:
+        save_mesh(m, folder / f"{m.name}.off")
+    return folder
+
+
+def test_entries_moved_between_shapes_are_refused_by_every_read(tmp_path):
+    """An entry is valid only under its own shape's name: swapped or copied folders are not
+    read as the other shape (pca would print swapped coordinates)."""
+    from click.testing import CliRunner
+
+    from shapediffs.cli import main
+
+    src = _spheres(tmp_path / "s")
+    store = tmp_path / "x.zarr"
+    rep = compute_store(src, store, k=8, workers=1, progress=False)
+    a, b, c, d = rep.names
+    st = open_store(store)
+    assert all(v is None for v in st.status().values())
+    keys = st.metadata["keys"]
+    shapes = store / "shapes"
+    shapes.joinpath(keys[b]).rename(shapes / "tmp")
+    shapes.joinpath(keys[c]).rename(shapes / keys[b])
+    shapes.joinpath("tmp").rename(shapes / keys[c])
+    shutil.rmtree(shapes / keys[d])
+    shutil.copytree(shapes / keys[a], shapes / keys[d])
+    st = open_store(store)
+    status = st.status()
+    assert status[a] is None
+    for n, other in ((b, c), (c, b), (d, a)):
+        assert status[n] is not None and repr(other) in status[n] and "another shape" in status[n]
+    for read in (st.mesh, st.operators, st.correspondence, st.functional_map):
+        with pytest.raises(StoreError, match=f"shape {c!r}.*holds the entry of another shape \\({b!r}"):
+            read(c)
+    with pytest.raises(StoreError, match="3 of 4 shapes are not usable"):
+        st.differences()
+    r = CliRunner().invoke(main, ["pca", str(store), "--json"])
+    assert r.exit_code == 1 and "another shape" in r.output and "Traceback" not in r.output
+    # compute notices too, and repairs the store
+    again = compute_store(src, store, k=8, workers=1, progress=False)
+    assert sorted(again.computed) == sorted([b, c, d])
+    assert all(v is None for v in open_store(store).status().values())
+
+
+def test_base_entry_of_another_store_is_refused(tmp_path):
+    src = _spheres(tmp_path / "s")
+    one, two = tmp_path / "one.zarr", tmp_path / "two.zarr"
+    names = compute_store(src, one, k=8, workers=1, progress=False).names
+    compute_store(load_source(src, base=names[1]), two, k=8, workers=1, progress=False)
+    shutil.rmtree(one / "base")
+    shutil.copytree(two / "base", one / "base")
+    st = open_store(one)
+    with pytest.raises(StoreError, match=f"base entry is that of shape {names[1]!r}"):
+        st.basis()
+    assert set(st.status().values()) == {"base entry invalid"}
+
+
+def test_a_symlinked_store_path_is_the_same_store_for_the_lock_and_overwrite(tmp_path):
+    """Two paths to one store take one writer lock; --overwrite through a link empties its target."""
+    from click.testing import CliRunner
+
+    from shapediffs._lock import StoreLocked, store_lock
+    from shapediffs.cli import main
+
+    src = _spheres(tmp_path / "s")
+    real, link = tmp_path / "real.zarr", tmp_path / "link.zarr"
+    compute_store(src, real, k=8, workers=1, progress=False)
+    link.symlink_to(real)
+    with store_lock(str(real)):
+        with pytest.raises(StoreLocked, match="being written"):
+            compute_store(src, link, k=10, workers=1, progress=False)
+    r = CliRunner().invoke(main, ["compute", str(src), "--store", str(link), "-k", "6", "--overwrite", "-q"])
+    assert r.exit_code == 0, r.output
+    assert link.is_symlink() and open_store(link).basis().size == 6 and open_store(real).basis().size == 6

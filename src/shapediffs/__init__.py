@@ -6,10 +6,13 @@ SIGGRAPH 2013.  See ``docs/conventions.md`` for map directions and shapes.
 """
 
 from ._version import __version__
+from .analysis.reconstruction import Reconstruction, reconstruct
 from .analysis.shape_space import DifferencePCA, variability
+from .analysis.synthesis import Synthesis, Synthesizer
 from .bases import Basis, HatBasis, LBBasis, hat_basis, lb_basis
-from .collection import DifferenceSet, compute_differences
+from .collection import compute_differences
 from .datasets import sphere_bumps
+from .difference_sets import DifferenceSet, PairwiseDifferences, pairwise_differences
 from .differences import (
     ShapeDifference,
     area_difference,
@@ -26,7 +29,7 @@ from .differences import (
 )
 from .maps import FunctionalMap
 from .mesh import Mesh, MeshError, MeshWarning, load_mesh, save_mesh
-from .operators import Operators, cotmatrix, laplacian_operators, massmatrix, robust_operators, stiffness_matrix
+from .operators import Operators, laplacian_operators, massmatrix, robust_operators, stiffness_matrix
 
 __all__ = [
     "__version__",
@@ -37,7 +40,6 @@ __all__ = [
     "save_mesh",
     "Operators",
     "stiffness_matrix",
-    "cotmatrix",
     "massmatrix",
     "robust_operators",
     "laplacian_operators",
@@ -60,8 +62,14 @@ __all__ = [
     "localize",
     "area_distortion",
     "DifferenceSet",
+    "PairwiseDifferences",
+    "pairwise_differences",
     "compute_differences",
     "DifferencePCA",
     "variability",
+    "reconstruct",
+    "Reconstruction",
+    "Synthesizer",
+    "Synthesis",
     "sphere_bumps",
 ]

@@ -9,9 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..difference_sets import DifferenceSet
 from ..differences import difference_from_gram, gram
 from ..mesh import Mesh
-from .members import DifferenceSet, Estimate, base_bases, member_map, member_result
+from .members import Estimate, base_bases, member_map, member_result
 from .options import DifferenceOptions, check_k_target, resolve_option
 
 # -- the in-memory parallel executor ------------------------------------------
@@ -55,6 +56,7 @@ def _pool_member(task: dict) -> dict:
         "index": task["index"],
         "area": gram(fmap, "area"),
         "conformal": gram(fmap, "conformal"),
+        "extrinsic": gram(fmap, "extrinsic") if fmap.source.family == "lb" else None,
         "estimated": corr if isinstance(task["correspondence"], Estimate) else None,
         "seconds": time.perf_counter() - t0,
     }
@@ -123,7 +125,7 @@ def compute_differences(
     names = [m.name if isinstance(m, Mesh) else Path(m).stem for m in items]
     if len(set(names)) != len(names):
         raise ValueError("shape names must be unique within a collection")
-    bi = names.index(base) if isinstance(base, str) else int(base)
+    bi = _base_index(base, names)
     if isinstance(correspondences, str):
         if correspondences != "estimate":
             raise ValueError(f"correspondences={correspondences!r}: give a sequence, None or 'estimate'")
@@ -149,9 +151,9 @@ def compute_differences(
         seconds["base_basis"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         if pool is None:
-            area, conf, maps = _members_serial((B, ML), items, corr, opts, progress, blas_threads)
+            area, conf, ext, maps = _members_serial((B, ML), items, corr, opts, progress, blas_threads)
         else:
-            area, conf, maps, seconds["members_in_workers"] = _members_pool(
+            area, conf, ext, maps, seconds["members_in_workers"] = _members_pool(
                 pool, (B, ML), items, names, corr, opts, progress
             )
         seconds["differences"] = time.perf_counter() - t0
@@ -161,7 +163,29 @@ def compute_differences(
     params = dict(option=opts.option, k=B.size, k_target=opts.k_target, laplacian=opts.laplacian, mass=opts.mass)
     if estimate:
         maps[bi] = np.arange(B.n_vertices, dtype=np.int64)
-    return DifferenceSet(names, names[bi], B, area, conf, seconds, params, {names[i]: maps[i] for i in sorted(maps)})
+    maps = {names[i]: maps[i] for i in sorted(maps)}
+    extrinsic = ext if all(e is not None for e in ext) else None
+    return DifferenceSet(names, names[bi], B, area, conf, seconds, params, maps, extrinsic)
+
+
+def _base_index(base, names) -> int:
+    """The index of ``base`` (an index into ``names`` or a name); ValueError / TypeError naming it otherwise."""
+    import numbers
+
+    if not names:
+        raise ValueError("meshes is empty: a collection needs at least one mesh (its base)")
+    if isinstance(base, str):
+        if base not in names:
+            shown = ", ".join(repr(n) for n in names[:8]) + (", ..." if len(names) > 8 else "")
+            raise ValueError(f"base={base!r} is not a shape name of this collection (names: {shown})")
+        return names.index(base)
+    if isinstance(base, (bool, np.bool_)) or not isinstance(base, numbers.Integral):
+        raise TypeError(f"base must be a shape index (int) or name (str), got {type(base).__name__} {base!r}")
+    if not -len(names) <= int(base) < len(names):
+        raise ValueError(
+            f"base={int(base)} is out of range: the collection has {len(names)} meshes (0 to {len(names) - 1})"
+        )
+    return int(base) % len(names)
 
 
 def _members_serial(bases, items, corr, opts, progress, blas_threads):
@@ -170,7 +194,7 @@ def _members_serial(bases, items, corr, opts, progress, blas_threads):
     from ..mesh import load_mesh
 
     B, ML = bases
-    area, conf, maps = [], [], {}
+    area, conf, ext, maps = [], [], [], {}
     it = range(len(items))
     if progress:
         from tqdm.auto import tqdm
@@ -182,9 +206,10 @@ def _members_serial(bases, items, corr, opts, progress, blas_threads):
             r = member_result(B, mesh, corr[i], opts, match_basis=ML)
             area.append(r.area)
             conf.append(r.conformal)
+            ext.append(r.extrinsic)
             if isinstance(corr[i], Estimate):
                 maps[i] = r.correspondence
-    return area, conf, maps
+    return area, conf, ext, maps
 
 
 def _members_pool(pool, bases, items, names, corr, opts, progress):
@@ -194,7 +219,7 @@ def _members_pool(pool, bases, items, names, corr, opts, progress):
     from .._workers import drain, submit
 
     B = bases[0]
-    area, conf, maps = [None] * len(items), [None] * len(items), {}
+    area, conf, ext, maps = [None] * len(items), [None] * len(items), [None] * len(items), {}
     cpu = [0.0]
     with tempfile.TemporaryDirectory(prefix="shapediffs-") as tmp:
         base_file = str(Path(tmp) / "base.pickle")
@@ -219,6 +244,8 @@ def _members_pool(pool, bases, items, names, corr, opts, progress):
             i = r["index"]
             area[i] = difference_from_gram(B, "area", r["area"], target=names[i])
             conf[i] = difference_from_gram(B, "conformal", r["conformal"], target=names[i])
+            if r["extrinsic"] is not None:
+                ext[i] = difference_from_gram(B, "extrinsic", r["extrinsic"], target=names[i])
             if r["estimated"] is not None:
                 maps[i] = r["estimated"]
             if bar is not None:
@@ -229,4 +256,4 @@ def _members_pool(pool, bases, items, names, corr, opts, progress):
         finally:
             if bar is not None:
                 bar.close()
-    return area, conf, maps, cpu[0]
+    return area, conf, ext, maps, cpu[0]

@@ -1,68 +1,17 @@
-"""The base's bases and one member's differences: :class:`DifferenceSet`, :class:`Estimate`, :func:`member_result`."""
+"""The base's bases and one member's differences: :class:`Estimate`, :func:`member_result`."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..bases import Basis, hat_basis, lb_basis
-from ..differences import shape_differences
+from ..bases import Basis, LBBasis, hat_basis, lb_basis
+from ..differences import shape_difference, shape_differences
 from ..maps import FunctionalMap
 from ..mesh import Mesh
 from ..operators import laplacian_operators
 from .options import DifferenceOptions, match_sizes, resolve_option
-
-
-@dataclass
-class DifferenceSet:
-    """Differences from one base to every member of a collection.
-
-    Attributes
-    ----------
-    names : list of str
-        Member names, in collection order (the base included, its differences
-        being the identity).
-    base : str
-        Name of the base shape.
-    basis : Basis
-        The base's basis; every difference is a ``(k, k)`` matrix in it.
-    area, conformal : list of ShapeDifference
-        ``V_{M, N_i}`` and ``R_{M, N_i}`` in the order of ``names``.
-    seconds : dict
-        Wall time per stage (``base_basis``, ``differences``) and, when
-        computed by workers, ``members_in_workers``: the members' summed time
-        in the workers.
-    params : dict
-    maps : dict
-        Name -> estimated map ``T: name -> base`` (``(n_name,)`` int array, or the
-        ``(n_name, n_base)`` sparse vertex-to-point map with ``MatchOptions.faithful``) of
-        the shapes whose correspondence was an :class:`Estimate` (and the base,
-        the identity); empty when every map was given.
-    """
-
-    names: list
-    base: str
-    basis: Basis
-    area: list
-    conformal: list
-    seconds: dict = field(default_factory=dict)
-    params: dict = field(default_factory=dict)
-    maps: dict = field(default_factory=dict)
-
-    def arrays(self, kind: str) -> np.ndarray:
-        """Dense ``(n, k, k)`` stack of the ``"area"`` or ``"conformal"`` differences."""
-        from ..differences import stack
-
-        return stack(self.area if kind == "area" else self.conformal)
-
-    def index(self, name: str) -> int:
-        try:
-            return self.names.index(name)
-        except ValueError:
-            raise KeyError(
-                f"no shape named {name!r} in this collection (shapes: {', '.join(self.names[:5])}...)"
-            ) from None
 
 
 @dataclass(frozen=True, eq=False)
@@ -139,6 +88,8 @@ class MemberResult:
         ``(n_N, n_M)`` sparse, with ``MatchOptions.faithful``).
     match_seconds : dict
         Per-stage time of the estimation (empty when the map was given).
+    extrinsic : ShapeDifference or None
+        ``E_{M,N}`` (:mod:`shapediffs.extrinsic`); ``None`` on a hat base.
     """
 
     area: object
@@ -146,6 +97,7 @@ class MemberResult:
     fmap: FunctionalMap
     correspondence: object
     match_seconds: dict
+    extrinsic: object = None
 
 
 def member_result(
@@ -178,7 +130,8 @@ def member_result(
     """
     fmap, corr, seconds = member_map(base, mesh, correspondence, DifferenceOptions.of(options, **fields), match_basis)
     V, R = shape_differences(fmap)
-    return MemberResult(V, R, fmap, corr, seconds)
+    E = shape_difference(fmap, "extrinsic") if isinstance(base, LBBasis) else None
+    return MemberResult(V, R, fmap, corr, seconds, E)
 
 
 def member_map(base, mesh, correspondence, o, match_basis):

@@ -108,12 +108,13 @@ def match_basis_from(arrays, attrs):
     )
 
 
-def member_entry(name, mesh, V, R, fmap, correspondence, *, option, estimated=None):
+def member_entry(name, mesh, V, R, fmap, correspondence, *, option, estimated=None, extrinsic=None):
     """Arrays and attributes of one member entry.
 
     ``estimated``: for a map estimated by matching, its per-stage seconds
     (the entry's correspondence is then ``"estimate"``: ``T`` as for p2p, or ``P`` as for fuzzy
     when the estimate is a vertex-to-point map).
+    ``extrinsic``: the extrinsic difference ``E`` (a Laplace-Beltrami base), stored as ``extrinsic (k, k)``.
     """
     arrays, attrs = {}, {"name": name, "option": option, "n_vertices": int(mesh.n_vertices)}
     _mesh_arrays(mesh, arrays)
@@ -138,6 +139,8 @@ def member_entry(name, mesh, V, R, fmap, correspondence, *, option, estimated=No
     else:
         arrays["area"] = np.asarray(V.dense, dtype=np.float64)
         arrays["conformal"] = np.asarray(R.dense, dtype=np.float64)
+    if extrinsic is not None:
+        arrays["extrinsic"] = np.asarray(extrinsic.dense, dtype=np.float64)
     if correspondence is None:
         attrs["correspondence"] = "identical"
     elif sp.issparse(correspondence):
@@ -164,6 +167,7 @@ def _correspondence(arrays, attrs):
 DIFFERENCE_ARRAYS = (
     "area",
     "conformal",
+    "extrinsic",
     "area_data",
     "area_indices",
     "area_indptr",
@@ -172,6 +176,14 @@ DIFFERENCE_ARRAYS = (
     "conformal_gram_indices",
     "conformal_gram_indptr",
 )
+
+
+def extrinsic_from(arrays, basis, name):
+    """The extrinsic :class:`~shapediffs.differences.ShapeDifference` of a member entry (``None`` when it has
+    none: a hat base, or an entry written before extrinsic differences were stored)."""
+    from ..differences import ShapeDifference
+
+    return ShapeDifference(arrays["extrinsic"], "extrinsic", basis, target=name) if "extrinsic" in arrays else None
 
 
 def differences_from(arrays, attrs, basis, name):
@@ -255,12 +267,19 @@ class CollectionStore:
     def _base_entry(self):
         if self._base is None:
             try:
-                self._base = read_entry(self.location, "base")
+                got = read_entry(self.location, "base")
             except InvalidEntry as exc:
                 raise StoreError(
                     f"{self.location}: the base entry is {exc.reason}; re-run `shapediffs compute` with this --store "
                     "to recompute it"
                 ) from None
+            if got[1].get("name") != self.base:
+                raise StoreError(
+                    f"{self.location}: the base entry is that of shape {got[1].get('name')!r}, the store's base is "
+                    f"{self.base!r} (entries were moved or copied between stores); re-run `shapediffs compute` with "
+                    "this --store to recompute it"
+                )
+            self._base = got
         return self._base
 
     def entry(self, name, names=None):
@@ -275,24 +294,34 @@ class CollectionStore:
                 f"{self.location}: shape {name!r} ({path}) is {exc.reason}; re-run `shapediffs compute` with this "
                 "--store to (re)compute it"
             ) from None
-        if got[2].get("base_checksum") != self._base_entry()[2]["checksum"]:
+        why = self._foreign(name, got[1], got[2])
+        if why is not None:
             raise StoreError(
-                f"{self.location}: shape {name!r} was computed against another base entry; re-run "
-                "`shapediffs compute` with this --store"
+                f"{self.location}: shape {name!r} ({path}) {why}; re-run `shapediffs compute` with this --store "
+                "to recompute it"
             )
         return got
+
+    def _foreign(self, name, attrs, record):
+        """Why a verified entry read for shape ``name`` is not that shape's (``None``: it is)."""
+        owner = attrs.get("name")
+        if owner != name:
+            return f"holds the entry of another shape ({owner!r}: entries were moved or copied between shapes)"
+        if record.get("base_checksum") != self._base_entry()[2]["checksum"]:
+            return "was computed against another base entry"
+        return None
 
     def status(self) -> dict:
         """Name -> ``None`` (valid) or the reason the entry is not usable."""
         try:
-            bsum = self._base_entry()[2]["checksum"]
+            self._base_entry()
         except StoreError:
             return {n: "base entry invalid" for n in self.names}
         out = {}
         for n in self.names:
             try:
-                rec = read_entry(self.location, self._path(n))[2]
-                out[n] = None if rec.get("base_checksum") == bsum else "computed against another base entry"
+                _, attrs, rec = read_entry(self.location, self._path(n))
+                out[n] = self._foreign(n, attrs, rec)
             except InvalidEntry as exc:
                 out[n] = exc.reason
         return out
@@ -344,7 +373,7 @@ class CollectionStore:
         return FunctionalMap(get_matrix(arrays, attrs, "fmap"), self.basis(), target)
 
     def differences(self, names=None):
-        """All differences as a :class:`~shapediffs.collection.DifferenceSet`.
+        """All differences as a :class:`~shapediffs.difference_sets.DifferenceSet`.
 
         Every entry is verified (checksum) first; an invalid or missing one
         raises :class:`StoreError` naming the shape.
@@ -354,11 +383,11 @@ class CollectionStore:
         names : list of str, optional
             A subset (in this order); default all shapes.
         """
-        from ..collection import DifferenceSet
+        from ..difference_sets import DifferenceSet
 
         names = self.names if names is None else list(names)
         basis = self.basis()
-        area, conf, bad = [], [], {}
+        area, conf, ext, bad = [], [], [], {}
         for n in names:  # one verified read per shape, of the differences only
             try:
                 arrays, attrs, _ = self.entry(n, names=DIFFERENCE_ARRAYS)
@@ -368,6 +397,7 @@ class CollectionStore:
             V, R = differences_from(arrays, attrs, basis, n)
             area.append(V)
             conf.append(R)
+            ext.append(extrinsic_from(arrays, basis, n))
         if bad:
             first = next(iter(bad))
             raise StoreError(
@@ -383,7 +413,8 @@ class CollectionStore:
             mass=p["mass"],
             store=self.location,
         )
-        return DifferenceSet(names, self.base, basis, area, conf, {}, params)
+        extrinsic = ext if all(e is not None for e in ext) else None
+        return DifferenceSet(names, self.base, basis, area, conf, {}, params, extrinsic=extrinsic)
 
 
 def open_store(location) -> CollectionStore:
