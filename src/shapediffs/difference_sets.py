@@ -55,7 +55,8 @@ class DifferenceSet:
         in the workers.
     params : dict
     maps : dict
-        Name -> estimated map ``T: name -> base`` (``(n_name,)`` int array) of
+        Name -> estimated map ``T: name -> base`` (``(n_name,)`` int array, or the
+        ``(n_name, n_base)`` sparse vertex-to-point map with ``MatchOptions.faithful``) of
         the shapes whose correspondence was a :class:`~shapediffs.collection.Estimate` (and the base,
         the identity); empty when every map was given.
     extrinsic : list of ShapeDifference or None

@@ -17,7 +17,9 @@ Stages (each reported to ``progress`` when it starts and timed in
     Discrete Optimization with spectral upsampling on farthest-point samples
     (:func:`~shapediffs.matching.discrete.discrete_zoomout`) up to ``k_discrete``
     functions, then ZoomOut over all vertices up to ``k_final`` (default); or
-    ZoomOut alone, ICP, or nothing.
+    ZoomOut alone, ICP, or nothing; then, with ``MatchOptions.faithful``, the
+    refinement that assumes no isometry and its vertex-to-point map
+    (:func:`~shapediffs.matching.faithful.faithful_refine`, :attr:`MatchResult.soft`).
 ``convert``
     The point-to-point map ``T: N -> M`` of the final ``C``
     (:func:`~shapediffs.matching.convert.fmap_to_p2p`; the discrete refinement
@@ -26,7 +28,7 @@ Stages (each reported to ``progress`` when it starts and timed in
 Every stage after ``bases`` runs on the unit-area versions of the two bases
 (:func:`unit_area_basis`: each mesh centred and scaled to total area 1), so the
 result does not depend on the meshes' units or position; ``fmap`` is returned
-in the original bases.
+in the original bases (``soft``, a vertex map, does not depend on them).
 
 Directions: source ``M`` (the base), target ``N``; ``T`` is ``(n_N,)`` int64,
 vertices of ``M``; ``C`` is ``(k_N, k_M)``.
@@ -38,6 +40,7 @@ import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import scipy.sparse as sp
 
 from ..bases import LBBasis, lb_basis
 from ..mesh import Mesh
@@ -45,6 +48,7 @@ from .candidates import reversed_area, self_symmetry, spectral_residual
 from .convert import CONVERSIONS, check_fmap, check_lb_basis, fmap_to_p2p
 from .descriptors import hks, wks
 from .discrete import DiscreteWeights, discrete_zoomout
+from .faithful import FaithfulOptions, faithful_refine
 from .fit import FitOptions, fit_fmaps
 from .landmarks import check_landmarks
 from .refine import icp, zoomout
@@ -117,6 +121,10 @@ class MatchOptions:
         refinements, as fitted) and the one with the lowest
         :func:`~shapediffs.matching.candidates.spectral_residual` among those whose
         :func:`~shapediffs.matching.candidates.reversed_area` is below 1/2 goes on (docs/matching.md).
+    faithful : FaithfulOptions or None
+        A last refinement that assumes no isometry (:func:`~shapediffs.matching.faithful.faithful_refine`:
+        proper-map and bijectivity iterations to ``faithful.k``, then a vertex-to-point map,
+        :attr:`MatchResult.soft`), for maps whose shape differences matter; None: none.
     conversion : {"nn", "adjoint", "bijective"}
         How the final ``C`` becomes ``T`` (and each ZoomOut / ICP step; the discrete stage uses its own energy).
         ZoomOut is the alternating minimisation of the orthogonality energy, whose pointwise step is ``"nn"``:
@@ -138,6 +146,7 @@ class MatchOptions:
     zoomout_samples: int | None = 10000
     discrete: DiscreteWeights = field(default_factory=DiscreteWeights)
     icp_iterations: int = 10
+    faithful: FaithfulOptions | None = None
     conversion: str = "nn"
     candidate_orient: float | None = 5.0
     mirror: bool = False
@@ -147,6 +156,8 @@ class MatchOptions:
             raise TypeError(f"MatchOptions.fit must be a FitOptions, got {type(self.fit).__name__}")
         if not isinstance(self.discrete, DiscreteWeights):
             raise TypeError(f"MatchOptions.discrete must be a DiscreteWeights, got {type(self.discrete).__name__}")
+        if self.faithful is not None and not isinstance(self.faithful, FaithfulOptions):
+            raise TypeError(f"MatchOptions.faithful must be a FaithfulOptions or None, got {self.faithful!r}")
         for name, allowed in (("descriptor", DESCRIPTORS), ("refine", REFINEMENTS), ("conversion", CONVERSIONS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"MatchOptions.{name} must be one of {allowed}, got {getattr(self, name)!r}")
@@ -180,6 +191,8 @@ class MatchOptions:
         k_M, k_N = self.fit.k_source, self.fit.k_target
         if self.refine in ("discrete", "zoomout"):
             k_M = k_N = max(k_M, k_N, self.k_final)
+        if self.faithful is not None:
+            k_M = k_N = max(k_M, k_N, self.faithful.k)
         if with_descriptors:
             k_M, k_N = max(k_M, self.descriptor_k), max(k_N, self.descriptor_k)
         return k_M, k_N
@@ -205,6 +218,10 @@ class MatchResult:
         (:mod:`~shapediffs.matching.candidates`); empty when there was one candidate.
     chosen : str
         The candidate refined to the end: the lowest residual among those whose reversed area is below 1/2.
+    soft : (n_N, n_M) sparse matrix or None
+        With :attr:`MatchOptions.faithful`: the vertex-to-point map (row ``i``: barycentric weights of
+        the image of vertex ``i`` of ``N`` at a triangle of ``M``), of which ``p2p`` is the corner of
+        largest weight and ``fmap`` the functional map; None otherwise.
     """
 
     p2p: np.ndarray
@@ -214,6 +231,7 @@ class MatchResult:
     seconds: dict
     candidates: dict
     chosen: str
+    soft: object = None
 
 
 def unit_area_basis(basis: LBBasis) -> LBBasis:
@@ -365,10 +383,13 @@ def _choose(scores: dict) -> str:
 
 
 def _refine(candidates: dict, BM, BN, options: MatchOptions):
-    """The refine stage on unit-area bases: ``(C, T or None, residual per candidate, chosen name)``.
+    """The refine stage on unit-area bases: ``(C, T or None, soft, residual per candidate, chosen name)``.
 
     Each candidate goes through the first stage (Discrete Optimization to ``k_discrete`` for ``discrete``,
     nothing for the others); the one with the lowest spectral residual goes through the rest.
+    With ``options.faithful`` the refined map goes on through
+    :func:`~shapediffs.matching.faithful.faithful_refine`; ``soft`` is its vertex-to-point map
+    ``(n_N, n_M)`` (scale-free), ``C`` its functional map in the unit-area bases; else ``soft`` is None.
     """
     drawn = {}  # farthest-point samples per count, drawn once for both stages
 
@@ -412,15 +433,26 @@ def _refine(candidates: dict, BM, BN, options: MatchOptions):
         )
     elif options.refine == "icp":
         C, T = icp(C, BM, BN, n_iter=options.icp_iterations, conversion=options.conversion)
-    return C, T, scores, chosen
+    soft = None
+    if options.faithful is not None:  # a last refinement assuming no isometry (matching/faithful.py)
+        C, T, soft = faithful_refine(C, BM, BN, options.faithful, samples=samples(options.zoomout_samples))
+    return C, T, soft, scores, chosen
 
 
-def _honour(T, lm):
-    """``T`` with every landmark pair imposed: ``T[lm[:, 1]] = lm[:, 0]``."""
-    if lm is not None:
-        T = T.copy()
-        T[lm[:, 1]] = lm[:, 0]
-    return T
+def _honour(T, soft, lm):
+    """``T`` and the vertex-to-point map ``soft`` (or None) with every landmark pair imposed:
+    ``T[lm[:, 1]] = lm[:, 0]``, and the rows ``lm[:, 1]`` of ``soft`` one-hot at ``lm[:, 0]``."""
+    if lm is None:
+        return T, soft
+    T = T.copy()
+    T[lm[:, 1]] = lm[:, 0]
+    if soft is not None:
+        keep = np.ones(soft.shape[0])
+        keep[lm[:, 1]] = 0.0
+        rows = sp.csr_matrix((np.ones(len(lm)), (lm[:, 1], lm[:, 0])), shape=soft.shape)
+        soft = (sp.diags(keep) @ soft + rows).tocsr()
+        soft.eliminate_zeros()
+    return T, soft
 
 
 def refine_fmap(C, source_basis: LBBasis, target_basis: LBBasis, options: MatchOptions | None = None):
@@ -438,7 +470,8 @@ def refine_fmap(C, source_basis: LBBasis, target_basis: LBBasis, options: MatchO
     Returns
     -------
     C : (k_N', k_M') array, the refined map in the given bases.
-    T : (n_N,) int64 array, ``T: N -> M``.
+    T : (n_N,) int64 array, ``T: N -> M`` (with ``options.faithful``: the corner of largest weight of
+        the vertex-to-point map, whose functional map ``C`` is; :func:`match` returns the map itself).
     """
     options = options if options is not None else MatchOptions()
     k_M, k_N = options.basis_sizes(with_descriptors=False)
@@ -446,7 +479,7 @@ def refine_fmap(C, source_basis: LBBasis, target_basis: LBBasis, options: MatchO
     check_lb_basis(target_basis, k_N, "refine_fmap: target_basis")
     BM, BN = unit_area_basis(source_basis), unit_area_basis(target_basis)
     C = check_fmap(C, BM, BN) / _to_original(1.0, source_basis, target_basis)
-    C, T, _, _ = _refine({"fit": C}, BM, BN, options)
+    C, T, _, _, _ = _refine({"fit": C}, BM, BN, options)
     if T is None:
         T = fmap_to_p2p(C, BM, BN, method=options.conversion)
     return _to_original(C, source_basis, target_basis), T
@@ -508,13 +541,13 @@ def match(
     clock.stop("fit")
 
     clock.start("refine")
-    C, T, scores, chosen = _refine(candidates, BM, BN, options)
+    C, T, soft, scores, chosen = _refine(candidates, BM, BN, options)
     clock.stop("refine")
 
     clock.start("convert")
     if T is None:
         T = fmap_to_p2p(C, BM, BN, method=options.conversion)
-    T = _honour(T, lm)
+    T, soft = _honour(T, soft, lm)
     clock.stop("convert")
     return MatchResult(
         p2p=T,
@@ -524,4 +557,5 @@ def match(
         seconds=clock.seconds,
         candidates=scores,
         chosen=chosen,
+        soft=soft,
     )
