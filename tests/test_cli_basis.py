@@ -9,6 +9,7 @@ file order; a clean collection raises no warning.
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -199,4 +200,4 @@ def test_compute_declares_the_difference_options_once():
     for name in ("option", "k", "k_target", "laplacian", "mass", "solver", "cache_dir"):
         assert params[name].default == getattr(d, name), name
     sources = "".join(p.read_text() for p in Path(cmd.__file__).parent.glob("*.py"))
-    assert sources.count('"--out"') == 1
+    assert len(re.findall(r'click\.option\(\s*"--out"', sources)) == 1

@@ -14,7 +14,7 @@ import os
 import click
 
 from ..opening import open_collection
-from ._common import cli_errors, echo_json, json_option, source_options
+from ._common import cli_errors, echo_json, json_option, out_option, source_options
 
 __all__ = ["synthesize", "register"]
 
@@ -89,12 +89,7 @@ def _cross_map(path, one_based, first, this):
 @click.option("--one-based", is_flag=True, help="The --cross-map file counts vertices from 1.")
 @click.option("--mean", "mean", is_flag=True, help="The collection mean.")
 @click.option("--no-detail", is_flag=True, help="Leave out the base's detail beyond the basis (a smooth shape).")
-@click.option(
-    "--out",
-    required=True,
-    type=click.Path(dir_okay=False, path_type=str),
-    help="The mesh to write: .off, .ply, .obj or .stl.",
-)
+@out_option("The mesh to write: .off, .ply, .obj or .stl.", required=True)
 @source_options
 @json_option("Print what was made as JSON.")
 def synthesize(
