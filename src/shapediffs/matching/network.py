@@ -1,0 +1,479 @@
+"""A map network over a collection: pairwise maps on a sparse graph, made consistent (Consistent ZoomOut).
+
+Directions are the project's: the edge ``(i, j)`` carries the functional map
+``C_ij: L2(S_i) -> L2(S_j)``, a ``(k, k)`` matrix in the first ``k`` functions
+of the two Laplace-Beltrami bases, and the point-to-point map
+``T_ij: S_j -> S_i`` (``(n_j,)`` int64, vertices of ``S_i``).
+
+The steps (:func:`build_network`):
+
+1. **graph** (:func:`network_graph`): every shape is linked to its
+   ``neighbors`` nearest shapes in a cheap descriptor space (the first
+   Laplace-Beltrami eigenvalues times the area, "shape DNA", compared on a log
+   scale), plus the edges of the minimum spanning tree of that space (so the
+   graph is connected) and, when a base is given, the star of edges from the
+   base to every member. Its size grows linearly with the collection.
+2. **pairwise maps**: :func:`~shapediffs.matching.pipeline.match` once per
+   undirected edge ``i < j``; the reverse edge starts from the transposed
+   functional map (the maps of near-isometric shapes are near-orthogonal).
+3. **Consistent ZoomOut** (Huang, Ren, Ovsjanikov, Guibas, SGP 2020): from
+   ``k_start`` to ``k_final`` functions, ``step`` per iteration, each iteration
+   (a) weighs every edge by the cycle consistency of its 3-cycles
+   (:func:`cycle_weights`), (b) computes the consistent latent basis of the
+   weighted network (:func:`latent_basis`), (c) converts every edge's map
+   through the latent basis, ``T_ij`` the nearest neighbour of
+   ``Phi_j Y_j`` among ``Phi_i Y_i`` on farthest-point samples, and (d) fits
+   the functional maps of those pointwise maps with ``step`` more functions.
+4. **latent basis** at ``k_final`` (the canonical consistent latent basis of
+   Huang, Ovsjanikov, Guibas, SGP 2019, "Limit shapes"): ``Y_i`` ``(k, m)``
+   with ``C_ij Y_i ~ Y_j`` on every edge, ``sum_i Y_i^T Y_i = n I``, its
+   columns ordered by the frequency ``Y^T diag(lambda) Y`` summed over the
+   network. ``Y_i`` is the functional map from the latent space (the limit
+   shape) to ``S_i``; the consistent map between any two shapes, edge or not,
+   is :meth:`MapNetwork.point_map`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from ..bases import LBBasis, lb_basis
+from ..maps import nearest_neighbors
+from ..mesh import Mesh
+from .convert import check_lb_basis, fmap_to_p2p, p2p_to_fmap
+from .pipeline import MatchOptions, match
+from .refine import zoomout
+from .sampling import farthest_point_samples, fit_on_samples
+
+__all__ = [
+    "WEIGHTS",
+    "MapNetwork",
+    "NetworkOptions",
+    "build_network",
+    "consistent_zoomout",
+    "cycle_inconsistency",
+    "cycle_weights",
+    "latent_basis",
+    "network_graph",
+    "shape_dna",
+]
+
+WEIGHTS = ("cycle", "uniform")
+
+
+@dataclass(frozen=True)
+class NetworkOptions:
+    """How :func:`build_network` builds and refines a map network.
+
+    Attributes
+    ----------
+    neighbors : int
+        Nearest shapes each shape is matched to in the descriptor space.
+    descriptor_size : int
+        Eigenvalues of the shape-DNA descriptor the graph is built in.
+    matching : MatchOptions
+        The pairwise maps on the edges.
+    k_start, k_final, step : int
+        Consistent ZoomOut grows the maps from ``k_start`` to ``k_final``
+        functions, ``step`` per iteration.
+    latent_ratio : float
+        The latent basis keeps ``latent_ratio * k`` (rounded down) of the ``k`` consistent functions at
+        map size ``k`` (the others are the least consistent ones).
+    samples : int or None
+        Farthest-point samples per shape the iterations run on (None: every vertex).
+    weights : {"cycle", "uniform"}
+        Edge weights: from the consistency of the 3-cycles, or all 1.
+    """
+
+    neighbors: int = 3
+    descriptor_size: int = 20
+    matching: MatchOptions = field(default_factory=MatchOptions)
+    k_start: int = 30
+    k_final: int = 60
+    step: int = 5
+    latent_ratio: float = 0.9
+    samples: int | None = 1000
+    weights: str = "cycle"
+
+    def __post_init__(self):
+        if not isinstance(self.matching, MatchOptions):
+            raise TypeError(f"NetworkOptions.matching must be a MatchOptions, got {type(self.matching).__name__}")
+        for name in ("neighbors", "descriptor_size", "k_start", "k_final", "step"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"NetworkOptions.{name} must be a positive integer, got {v!r}")
+        if self.k_final < self.k_start:
+            raise ValueError(f"NetworkOptions.k_final ({self.k_final}) is smaller than k_start ({self.k_start})")
+        if self.k_start > self.pairwise_size():
+            raise ValueError(
+                f"NetworkOptions.k_start ({self.k_start}) is larger than the pairwise maps "
+                f"({self.pairwise_size()} functions)"
+            )
+        if not 0 < self.latent_ratio <= 1:
+            raise ValueError(f"NetworkOptions.latent_ratio must lie in (0, 1], got {self.latent_ratio!r}")
+        if self.samples is not None and (not isinstance(self.samples, (int, np.integer)) or self.samples < 1):
+            raise ValueError(f"NetworkOptions.samples must be a positive integer or None, got {self.samples!r}")
+        if self.weights not in WEIGHTS:
+            raise ValueError(f"NetworkOptions.weights must be one of {WEIGHTS}, got {self.weights!r}")
+
+    def pairwise_size(self) -> int:
+        """Functions of the pairwise maps :attr:`matching` estimates."""
+        m = self.matching
+        return m.k_final if m.refine in ("discrete", "zoomout") else min(m.fit.k_source, m.fit.k_target)
+
+    def basis_size(self) -> int:
+        """Eigenpairs every shape's basis needs."""
+        return max(self.k_final, *self.matching.basis_sizes(), self.descriptor_size + 1)
+
+    def latent_size(self, k: int) -> int:
+        """Latent functions kept at map size ``k``."""
+        return max(1, int(self.latent_ratio * k))
+
+
+def shape_dna(basis: LBBasis, size: int = 20) -> np.ndarray:
+    """``(size,)`` scale-free spectral descriptor: ``log(lambda_1..size * area)``."""
+    check_lb_basis(basis, size + 1, "shape_dna: basis")
+    area = float(basis.operators.mass_diagonal.sum())
+    return np.log(np.maximum(basis.eigenvalues[1 : size + 1] * area, 1e-12))
+
+
+def network_graph(descriptors, *, neighbors: int = 3, star: int | None = None) -> list:
+    """Undirected edges ``(i, j)``, ``i < j``: nearest neighbours, the minimum spanning tree, the base star.
+
+    Parameters
+    ----------
+    descriptors : (n, d) array
+        One descriptor per shape (:func:`shape_dna`).
+    neighbors : int
+        Each shape's nearest shapes in Euclidean distance.
+    star : int, optional
+        A shape linked to every other (the base).
+
+    Returns
+    -------
+    sorted list of ``(i, j)`` int pairs.
+    """
+    from scipy.sparse.csgraph import minimum_spanning_tree
+
+    X = np.asarray(descriptors, dtype=np.float64)
+    n = X.shape[0]
+    if n < 2:
+        raise ValueError("a map network needs at least two shapes")
+    D = np.sqrt(np.maximum(((X[:, None, :] - X[None, :, :]) ** 2).sum(-1), 0.0))
+    edges = set()
+    for i in range(n):
+        order = [j for j in np.argsort(D[i], kind="stable") if j != i]
+        edges.update((min(i, j), max(i, j)) for j in order[:neighbors])
+    tree = minimum_spanning_tree(np.maximum(D, 1e-300) * (1 - np.eye(n))).tocoo()
+    edges.update((min(a, b), max(a, b)) for a, b in zip(tree.row.tolist(), tree.col.tolist(), strict=True))
+    if star is not None:
+        edges.update((min(star, j), max(star, j)) for j in range(n) if j != star)
+    return sorted((int(a), int(b)) for a, b in edges)
+
+
+def _triangles(edges) -> list:
+    """The 3-cycles of an undirected edge list, as sorted triples."""
+    adj: dict = {}
+    for a, b in edges:
+        adj.setdefault(a, set()).add(b)
+        adj.setdefault(b, set()).add(a)
+    out = []
+    for a, b in edges:
+        for c in sorted(adj[a] & adj[b]):
+            if c > b:
+                out.append((a, b, c))
+    return out
+
+
+def cycle_weights(fmaps: dict, k: int, edges) -> dict:
+    """Edge weights from the consistency of the network's 3-cycles.
+
+    The cost of the directed cycle ``i -> j -> l -> i`` is the largest over its
+    three starting shapes of ``||C_li C_jl C_ij - I||_F / sqrt(k)`` (maps at
+    size ``k``). An edge's inconsistency ``d_e`` is the smallest cost of the
+    cycles through it: a good map closes at least one cycle of good maps, a bad
+    one spoils every cycle it is on. Its weight is ``exp(-(d_e / d_med)^2 / 2)``,
+    ``d_med`` the median of ``d`` over the edges on cycles; an edge on no cycle
+    has weight 1.
+
+    Parameters
+    ----------
+    fmaps : dict
+        ``(i, j)`` -> ``C_ij`` for both directions of every edge.
+    k : int
+    edges : list of undirected ``(i, j)``
+
+    Returns
+    -------
+    dict ``(i, j)`` -> weight in (0, 1], both directions.
+    """
+    d = cycle_inconsistency(fmaps, k, edges)
+    on = [v for v in d.values() if np.isfinite(v)]
+    scale = max(float(np.median(on)), 1e-12) if on else 1.0
+    return {e: 1.0 if not np.isfinite(v) else float(np.exp(-((v / scale) ** 2) / 2)) for e, v in d.items()}
+
+
+def cycle_inconsistency(fmaps: dict, k: int, edges) -> dict:
+    """``(i, j)`` -> the smallest cost of the 3-cycles through the edge (``inf`` when on none); see
+    :func:`cycle_weights`."""
+    eye = np.eye(k)
+    best = dict.fromkeys(fmaps, np.inf)
+    for a, b, c in _triangles(edges):
+        for i, j, l in ((a, b, c), (a, c, b)):
+            Cij, Cjl, Cli = (fmaps[e][:k, :k] for e in ((i, j), (j, l), (l, i)))
+            cost = max(
+                np.linalg.norm(Cli @ Cjl @ Cij - eye),
+                np.linalg.norm(Cij @ Cli @ Cjl - eye),
+                np.linalg.norm(Cjl @ Cij @ Cli - eye),
+            ) / np.sqrt(k)
+            for e in ((i, j), (j, l), (l, i)):
+                best[e] = min(best[e], cost)
+    return best
+
+
+def latent_basis(fmaps: dict, weights: dict, eigenvalues, k: int, m: int):
+    """The canonical consistent latent basis of a weighted network of ``(k, k)`` maps.
+
+    Minimises ``sum_(i,j) w_ij ||C_ij Y_i - Y_j||_F^2`` over ``Y = (Y_1..Y_n)``,
+    ``Y_i`` ``(k, k)``, subject to ``sum_i Y_i^T Y_i = n I`` (the smallest
+    eigenvectors of the network's quadratic form), keeps the first ``m``
+    columns and rotates them to diagonalise ``sum_i Y_i^T diag(lambda_i) Y_i``
+    (the canonical basis: columns ordered by ascending frequency, each fixed up
+    to sign; the sign is fixed by the largest entry of the stacked column).
+
+    Parameters
+    ----------
+    fmaps : dict ``(i, j)`` -> ``C_ij`` (at least ``(k, k)``)
+    weights : dict ``(i, j)`` -> float
+    eigenvalues : list of (>= k,) arrays
+        Each shape's Laplace-Beltrami eigenvalues.
+    k, m : int
+
+    Returns
+    -------
+    Y : (n, k, m) array
+        ``Y[i]``: the functional map from the latent space to ``S_i``.
+    latent_eigenvalues : (m,) array
+        ``sum_i Y_i^T diag(lambda_i) Y_i / n`` on the diagonal (ascending).
+    residual : (m,) array
+        The quadratic form's eigenvalues of the kept columns (0: consistent).
+    """
+    n = len(eigenvalues)
+    Q = np.zeros((n * k, n * k))
+    eye = np.eye(k)
+    for (i, j), C in fmaps.items():
+        w = weights[(i, j)]
+        C = C[:k, :k]
+        si, sj = slice(i * k, (i + 1) * k), slice(j * k, (j + 1) * k)
+        Q[si, si] += w * (C.T @ C)
+        Q[sj, sj] += w * eye
+        Q[si, sj] -= w * C.T
+        Q[sj, si] -= w * C
+    vals, vecs = scipy.linalg.eigh(Q, subset_by_index=[0, m - 1])
+    Y = np.sqrt(n) * vecs.reshape(n, k, m)
+    E = sum(Y[i].T @ (np.asarray(eigenvalues[i])[:k, None] * Y[i]) for i in range(n)) / n
+    lam, R = np.linalg.eigh((E + E.T) / 2)
+    Y = np.einsum("ikm,mp->ikp", Y, R)
+    flat = Y.reshape(n * k, m)
+    sign = np.sign(flat[np.abs(flat).argmax(0), np.arange(m)])
+    Y = Y * np.where(sign == 0, 1.0, sign)
+    residual = np.einsum("am,ab,bm->m", flat @ R, Q, flat @ R) / n
+    return Y, lam, residual
+
+
+def consistent_zoomout(bases, fmaps: dict, edges, options: NetworkOptions, samples=None):
+    """Consistent ZoomOut of a network's maps from ``options.k_start`` to ``options.k_final`` functions.
+
+    Parameters
+    ----------
+    bases : list of LBBasis
+        One per shape, at least ``options.k_final`` functions.
+    fmaps : dict
+        ``(i, j)`` -> initial ``C_ij`` (at least ``(k_start, k_start)``), both directions of every edge.
+    edges : list of undirected ``(i, j)``
+    options : NetworkOptions
+    samples : list of int arrays, optional
+        Each shape's sampled vertices (default: ``options.samples`` farthest-point samples).
+
+    Returns
+    -------
+    fmaps : dict ``(i, j)`` -> ``(k_final, k_final)`` maps of the last iteration
+    weights : dict ``(i, j)`` -> weight used by the last latent basis
+    latent : tuple ``(Y, latent_eigenvalues, residual)`` of :func:`latent_basis` at ``k_final``
+    """
+    if samples is None:
+        samples = [_samples(B, options.samples) for B in bases]
+    lams = [B.eigenvalues for B in bases]
+    k = options.k_start
+    maps = {e: np.asarray(C, dtype=np.float64)[:k, :k] for e, C in fmaps.items()}
+    while True:
+        weights = cycle_weights(maps, k, edges) if options.weights == "cycle" else dict.fromkeys(maps, 1.0)
+        latent = latent_basis(maps, weights, lams, k, options.latent_size(k))
+        if k >= options.k_final:
+            return maps, weights, latent
+        k_next = min(k + options.step, options.k_final)
+        Y = latent[0]
+        emb = [B.eigenvectors[s, :k] @ Y[i] for i, (B, s) in enumerate(zip(bases, samples, strict=True))]
+        new = {}
+        for i, j in maps:
+            T_sub = samples[i][nearest_neighbors(emb[j], emb[i])]  # samples of S_j -> vertices of S_i
+            new[(i, j)] = fit_on_samples(bases[j], k_next, samples[j], bases[i].eigenvectors[T_sub, :k_next])
+        maps, k = new, k_next
+
+
+def _samples(basis: LBBasis, count) -> np.ndarray:
+    n = basis.n_vertices
+    if count is None or count >= n:
+        return np.arange(n, dtype=np.int64)
+    return farthest_point_samples(basis.mesh.vertices, count)
+
+
+@dataclass(frozen=True, eq=False)
+class MapNetwork:
+    """A collection's map network (:func:`build_network`).
+
+    Attributes
+    ----------
+    names : list of str
+        Shape names (the meshes' names), in the order of the input.
+    bases : list of LBBasis
+    edges : list of undirected ``(i, j)``, ``i < j``
+    pairwise : dict
+        ``(i, j)`` -> ``T_ij: S_j -> S_i`` of the pairwise estimation (both directions of every edge;
+        ``(i, j)`` with ``i < j`` from :func:`~shapediffs.matching.pipeline.match`, the reverse converted
+        from the transposed functional map).
+    fmaps : dict
+        ``(i, j)`` -> ``C_ij`` ``(k, k)`` after Consistent ZoomOut.
+    weights : dict
+        ``(i, j)`` -> the edge's cycle-consistency weight in the last iteration (1: consistent).
+    latent : (n, k, m) array
+        The canonical consistent latent basis: ``latent[i]`` maps the latent space to ``S_i``.
+    latent_eigenvalues : (m,) array
+        The latent functions' mean frequencies (the limit shape's spectrum).
+    seconds : dict
+        ``bases``, ``pairwise``, ``consistent``.
+    """
+
+    names: list
+    bases: list
+    edges: list
+    pairwise: dict
+    fmaps: dict
+    weights: dict
+    latent: np.ndarray
+    latent_eigenvalues: np.ndarray
+    seconds: dict
+
+    @property
+    def size(self) -> int:
+        """Functions ``k`` of the consistent maps."""
+        return self.latent.shape[1]
+
+    def index(self, name: str) -> int:
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(
+                f"no shape named {name!r} in this network (shapes: {', '.join(self.names[:5])}...)"
+            ) from None
+
+    def embedding(self, i: int) -> np.ndarray:
+        """``(n_i, m)``: the latent functions on shape ``i`` (``Phi_i Y_i``)."""
+        return self.bases[i].eigenvectors[:, : self.size] @ self.latent[i]
+
+    def point_map(self, i: int, j: int) -> np.ndarray:
+        """The consistent ``T: S_j -> S_i`` (``(n_j,)``, vertices of ``S_i``): nearest latent embeddings."""
+        return nearest_neighbors(self.embedding(j), self.embedding(i))
+
+    def functional_map(self, i: int, j: int) -> np.ndarray:
+        """The consistent ``C_ij = Y_j Y_i^+`` ``(k, k)``."""
+        return self.latent[j] @ np.linalg.pinv(self.latent[i])
+
+    def refined_map(self, i: int, j: int, options: MatchOptions | None = None) -> np.ndarray:
+        """The consistent ``T: S_j -> S_i`` refined on its own by ZoomOut over every vertex, from the
+        network's size ``k`` to ``options.k_final`` functions (``options.step`` per iteration; default
+        ``MatchOptions()``): the network fixes which part goes where, the pairwise refinement the detail."""
+        o = MatchOptions() if options is None else options
+        k = self.size
+        C = p2p_to_fmap(self.point_map(i, j), self.bases[i], self.bases[j], k, k)
+        if o.k_final <= k:
+            return fmap_to_p2p(C, self.bases[i], self.bases[j])
+        return zoomout(C, self.bases[i], self.bases[j], o.k_final, step=o.step, samples=o.zoomout_samples)[1]
+
+    def neighbours(self, i: int) -> list:
+        """Shapes sharing an edge with ``i``."""
+        return sorted({b if a == i else a for a, b in self.edges if i in (a, b)})
+
+
+def build_network(
+    meshes,
+    *,
+    base: int | None = None,
+    options: NetworkOptions | None = None,
+    bases=None,
+    progress=None,
+) -> MapNetwork:
+    """Build a collection's map network: graph, pairwise maps, Consistent ZoomOut, latent basis.
+
+    Parameters
+    ----------
+    meshes : list of Mesh
+    base : int, optional
+        A shape linked to every other (the base of the differences); None: no star (the limit shape).
+    options : NetworkOptions, optional
+    bases : list of LBBasis, optional
+        Each mesh's basis with at least :meth:`NetworkOptions.basis_size` functions (default: solved here).
+    progress : callable, optional
+        Called as ``progress(stage, done, total)`` (stages ``bases``, ``pairwise``, ``consistent``).
+
+    Returns
+    -------
+    MapNetwork
+    """
+    o = NetworkOptions() if options is None else options
+    if not isinstance(o, NetworkOptions):
+        raise TypeError(f"build_network: options must be a NetworkOptions, got {type(o).__name__}")
+    meshes = list(meshes)
+    for m in meshes:
+        if not isinstance(m, Mesh):
+            raise TypeError(f"build_network: meshes must be Mesh objects, got {type(m).__name__}")
+    n = len(meshes)
+    report = progress if progress is not None else (lambda stage, done, total: None)
+    seconds = {}
+    t0 = time.perf_counter()
+    ks = o.basis_size()
+    if bases is None:
+        bases = []
+        for t, m in enumerate(meshes):
+            report("bases", t, n)
+            if ks >= m.n_vertices:
+                raise ValueError(f"build_network: mesh {m.name!r} has {m.n_vertices} vertices, too few for {ks}")
+            bases.append(lb_basis(m, ks, solver="auto"))
+    else:
+        bases = [
+            check_lb_basis(B, ks, f"build_network: basis of {m.name!r}") for B, m in zip(bases, meshes, strict=True)
+        ]
+    seconds["bases"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    edges = network_graph(
+        np.array([shape_dna(B, o.descriptor_size) for B in bases]), neighbors=min(o.neighbors, n - 1), star=base
+    )
+    pairwise, fmaps = {}, {}
+    for t, (i, j) in enumerate(edges):
+        report("pairwise", t, len(edges))
+        r = match(meshes[i], meshes[j], options=o.matching, source_basis=bases[i], target_basis=bases[j])
+        C = r.fmap[: o.k_start, : o.k_start]
+        fmaps[(i, j)], fmaps[(j, i)] = C, C.T.copy()
+        pairwise[(i, j)] = np.asarray(r.p2p, dtype=np.int64)
+        k = min(r.fmap.shape)
+        pairwise[(j, i)] = fmap_to_p2p(r.fmap[:k, :k].T, bases[j], bases[i])
+    seconds["pairwise"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    report("consistent", 0, 1)
+    fmaps, weights, (Y, lam, _) = consistent_zoomout(bases, fmaps, edges, o)
+    seconds["consistent"] = time.perf_counter() - t0
+    return MapNetwork([m.name for m in meshes], bases, edges, pairwise, fmaps, weights, Y, lam, seconds)
