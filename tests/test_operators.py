@@ -7,7 +7,7 @@ import scipy.sparse.linalg as spla
 from conftest import SHARED_DATA  # noqa: E402
 
 from shapediffs.mesh import Mesh, load_mesh
-from shapediffs.operators import cotmatrix, laplacian_operators, massmatrix, robust_operators, stiffness_matrix
+from shapediffs.operators import laplacian_operators, massmatrix, robust_operators, stiffness_matrix
 
 
 def _generated_meshes():
@@ -94,7 +94,7 @@ def _fin_mesh():
 def test_robust_operator_chosen_and_valid_on_bad_mesh():
     mesh = _fin_mesh()
     ops = laplacian_operators(mesh, laplacian="auto")
-    assert ops.method == "robust"
+    assert ops.laplacian == "robust"
     assert any("non-manifold" in r for r in ops.reasons)
     assert any("zero-area" in r for r in ops.reasons)
     lam = spla.eigsh(ops.stiffness, k=4, M=ops.mass, sigma=-1e-6, which="LM")[0]
@@ -112,7 +112,7 @@ def test_plain_cotangent_rejected_on_degenerate_mesh():
 
 def test_auto_uses_cotan_on_good_mesh(real_meshes):
     ops = laplacian_operators(real_meshes[0])
-    assert ops.method == "cotan" and ops.reasons == ()
+    assert ops.laplacian == "cotan" and ops.reasons == ()
 
 
 def test_robust_close_to_cotan_on_good_mesh(real_meshes):
@@ -159,29 +159,6 @@ def test_operators_scale_like_the_mesh(scale):
     m = sphere_bumps(2, subdivisions=2).meshes[0]
     a = laplacian_operators(m)
     b = laplacian_operators(Mesh(m.vertices * scale, m.faces))
-    assert b.method == "cotan" and not b.reasons
+    assert b.laplacian == "cotan" and not b.reasons
     assert abs(b.stiffness - a.stiffness).max() <= 1e-12 * abs(a.stiffness).max()
     np.testing.assert_allclose(b.mass.diagonal(), a.mass.diagonal() * scale**2, rtol=1e-12)
-
-
-def test_old_names_warn_and_agree():
-    """cotmatrix (the negative of libigl's cotmatrix), massmatrix(kind=) and method= for the
-    Laplacian keep working, with a DeprecationWarning naming the new name."""
-    from shapediffs.bases import hat_basis, lb_basis
-    from shapediffs.datasets import sphere_bumps
-
-    m = sphere_bumps(2, subdivisions=2).meshes[0]
-    with pytest.warns(DeprecationWarning, match="stiffness_matrix"):
-        W = cotmatrix(m.vertices, m.faces)
-    assert abs(W - stiffness_matrix(m.vertices, m.faces)).max() == 0
-    with pytest.warns(DeprecationWarning, match="mass="):
-        A = massmatrix(m.vertices, m.faces, kind="barycentric")
-    assert abs(A - massmatrix(m.vertices, m.faces, "barycentric")).max() == 0
-    with pytest.warns(DeprecationWarning, match="laplacian="):
-        assert laplacian_operators(m, method="robust").method == "robust"
-    with pytest.warns(DeprecationWarning, match="laplacian="):
-        assert hat_basis(m, method="robust").operators.method == "robust"
-    with pytest.warns(DeprecationWarning, match="laplacian="):
-        assert lb_basis(m, 5, method="robust").operators.method == "robust"
-    with pytest.raises(TypeError, match="both"):
-        laplacian_operators(m, laplacian="cotan", method="robust")

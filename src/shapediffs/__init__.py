@@ -8,8 +8,9 @@ SIGGRAPH 2013.  See ``docs/conventions.md`` for map directions and shapes.
 from ._version import __version__
 from .analysis.shape_space import DifferencePCA, variability
 from .bases import Basis, HatBasis, LBBasis, hat_basis, lb_basis
-from .collection import DifferenceSet, compute_differences
+from .collection import DifferenceOptions, compute_differences
 from .datasets import sphere_bumps
+from .difference_sets import DifferenceSet, PairwiseDifferences, pairwise_differences
 from .differences import (
     ShapeDifference,
     area_difference,
@@ -25,8 +26,11 @@ from .differences import (
     transport,
 )
 from .maps import FunctionalMap
+from .matching import MatchOptions, MatchResult, match
 from .mesh import Mesh, MeshError, MeshWarning, load_mesh, save_mesh
-from .operators import Operators, cotmatrix, laplacian_operators, massmatrix, robust_operators, stiffness_matrix
+from .opening import OpenedCollection, open_collection
+from .operators import Operators, laplacian_operators, massmatrix, robust_operators, stiffness_matrix
+from .parallel import ComputeReport, compute_store
 
 __all__ = [
     "__version__",
@@ -37,7 +41,6 @@ __all__ = [
     "save_mesh",
     "Operators",
     "stiffness_matrix",
-    "cotmatrix",
     "massmatrix",
     "robust_operators",
     "laplacian_operators",
@@ -47,6 +50,9 @@ __all__ = [
     "hat_basis",
     "lb_basis",
     "FunctionalMap",
+    "MatchOptions",
+    "MatchResult",
+    "match",
     "ShapeDifference",
     "shape_difference",
     "shape_differences",
@@ -60,7 +66,14 @@ __all__ = [
     "localize",
     "area_distortion",
     "DifferenceSet",
+    "PairwiseDifferences",
+    "pairwise_differences",
+    "DifferenceOptions",
     "compute_differences",
+    "compute_store",
+    "ComputeReport",
+    "open_collection",
+    "OpenedCollection",
     "DifferencePCA",
     "variability",
     "sphere_bumps",

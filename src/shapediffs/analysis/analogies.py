@@ -21,9 +21,8 @@ Without a cross map (:func:`invariant_analogy_scores`, :func:`pairwise_analogy`)
     (:func:`~shapediffs.analysis.invariants.invariant_descriptor`).
 
 Matching the members of two parallel collections (Figure 10) is in
-:mod:`.multiple` (:func:`multiple_analogies`, :func:`invariant_multiple_analogies`);
-its names and :func:`invariant_descriptor` are importable from here too.
-
+:mod:`.multiple` (:func:`~shapediffs.analysis.multiple.multiple_analogies`,
+:func:`~shapediffs.analysis.multiple.invariant_multiple_analogies`).
 """
 
 from __future__ import annotations
@@ -32,23 +31,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._deprecation import renamed_argument
+from .. import _checks as ck
+from ..difference_sets import DifferenceSet, PairwiseDifferences
 from ..differences import as_matrix
 from .invariants import invariant_descriptor, invariant_descriptors
 from .matrices import as_map_matrix, as_stack, constant_modes
-from .multiple import MultipleAnalogies, invariant_multiple_analogies, multiple_analogies
 
 __all__ = [
     "analogy_scores",
     "collection_analogy",
     "cross_map_analogy",
-    "invariant_descriptor",
     "invariant_analogy_scores",
     "Analogy",
     "rank_analogy",
-    "MultipleAnalogies",
-    "multiple_analogies",
-    "invariant_multiple_analogies",
     "pairwise_analogy",
 ]
 
@@ -92,7 +87,7 @@ def analogy_scores(V_AB, R_AB, V_CX, R_CX, G, *, area_weight: float = 1.0, confo
 
 
 def collection_analogy(
-    diffs,
+    diffs: DifferenceSet,
     a,
     b,
     c,
@@ -125,9 +120,9 @@ def collection_analogy(
     -------
     Analogy
     """
-    idx = lambda x: diffs.index(x) if isinstance(x, str) else int(x)  # noqa: E731
-    ia, ib, ic = idx(a), idx(b), idx(c)
-    cand = list(range(len(diffs.names))) if candidates is None else [idx(x) for x in candidates]
+    ck.instance(diffs, DifferenceSet, "diffs", "a DifferenceSet (compute_differences, CollectionStore.differences)")
+    ia, ib, ic = diffs.index(a), diffs.index(b), diffs.index(c)
+    cand = list(range(len(diffs.names))) if candidates is None else [diffs.index(x) for x in candidates]
     V = diffs.arrays("area") if area_weight else None
     R = diffs.arrays("conformal") if conformal_weight else None
 
@@ -152,7 +147,7 @@ def collection_analogy(
 
 
 def cross_map_analogy(
-    diffs,
+    diffs: DifferenceSet,
     a,
     b,
     c,
@@ -194,6 +189,7 @@ def cross_map_analogy(
     """
     from ..maps import FunctionalMap
 
+    ck.instance(diffs, DifferenceSet, "diffs", "a DifferenceSet (compute_differences, CollectionStore.differences)")
     k = diffs.basis.size
     if basis_a.size != k or basis_c.size != k:
         raise ValueError(f"bases of A and C need {k} functions, like the base's, got {basis_a.size} and {basis_c.size}")
@@ -241,12 +237,11 @@ def invariant_analogy_scores(
     area_weight: float = 1.0,
     conformal_weight: float = 1.0,
     n_zero: int = 1,
-    method: str | None = None,
 ) -> np.ndarray:
     """Scores of "X is to C as B is to A" without a cross map (lower is better).
 
     ``w_a |s(V_CX) - s(V_AB)|^2 + w_c |s(R_CX) - s(R_AB)|^2`` with ``s`` the
-    :func:`invariant_descriptor` (singular values or spectrum).
+    :func:`~shapediffs.analysis.invariants.invariant_descriptor` (singular values or spectrum).
 
     Parameters
     ----------
@@ -257,15 +252,12 @@ def invariant_analogy_scores(
     n_zero : int
         Constant modes dropped from conformal descriptors.
     invariant : {"singular", "spectrum"}
-        See :func:`invariant_descriptor` (``method``: its deprecated name).
+        See :func:`~shapediffs.analysis.invariants.invariant_descriptor`.
 
     Returns
     -------
     (n,) array.
     """
-    method = renamed_argument(
-        invariant, method, old="method", new="invariant", default="singular", where="invariant_analogy_scores"
-    )
     total = None
     for D_AB, D_CX, w, kind in ((V_AB, V_CX, area_weight, "area"), (R_AB, R_CX, conformal_weight, "conformal")):
         if not w:
@@ -274,8 +266,8 @@ def invariant_analogy_scores(
         A = as_matrix(D_AB)
         m = min(A.shape[0], X.shape[1]) - (n_zero if kind == "conformal" else 0)
         m = m if n_values is None else min(m, int(n_values))
-        a = invariant_descriptor(A, kind=kind, invariant=method, n_values=m, n_zero=n_zero)
-        x = invariant_descriptors(X, kind, method, m, n_zero)
+        a = invariant_descriptor(A, kind=kind, invariant=invariant, n_values=m, n_zero=n_zero)
+        x = invariant_descriptors(X, kind, invariant, m, n_zero)
         s = w * ((x - a) ** 2).sum(axis=1)
         total = s if total is None else total + s
     if total is None:
@@ -321,7 +313,7 @@ def rank_analogy(scores, names=None) -> Analogy:
 
 
 def pairwise_analogy(
-    pairs,
+    pairs: PairwiseDifferences,
     a,
     b,
     c,
@@ -336,7 +328,7 @@ def pairwise_analogy(
     """ "? is to C as B is to A" without a cross map, from the pairs' own differences.
 
     ``V_{A,B}`` (``A`` the base, in ``A``'s own basis) and ``V_{C,X}`` (``C``
-    the base) come from :class:`~shapediffs.pairwise.PairwiseDifferences`, so
+    the base) come from :class:`~shapediffs.difference_sets.PairwiseDifferences`, so
     that, unlike ``collection_analogy(..., invariant=...)`` (relative
     differences on the collection's base), nothing depends on which shape is
     the base; they are compared by :func:`invariant_analogy_scores`.
@@ -358,6 +350,9 @@ def pairwise_analogy(
     -------
     Analogy
     """
+    ck.instance(
+        pairs, PairwiseDifferences, "pairs", "a PairwiseDifferences (pairwise_differences, source_pairwise_differences)"
+    )
     ia, ib, ic = pairs.index(a), pairs.index(b), pairs.index(c)
     cand = list(range(len(pairs.names))) if candidates is None else [pairs.index(x) for x in candidates]
     kb = pairs.area.shape[2] if k is None else min(int(k), pairs.area.shape[2])
@@ -374,34 +369,3 @@ def pairwise_analogy(
         n_zero=pairs.n_zero,
     )
     return rank_analogy(scores, [pairs.names[i] for i in cand])
-
-
-#: Names that moved to :mod:`.alignment` and :mod:`.qap` when this module was split.
-_MOVED = {
-    name: "alignment"
-    for name in (
-        "pair_differences",
-        "pair_descriptors",
-        "Alignment",
-        "align_collections",
-        "align_difference_sets",
-        "leading_block",
-        "EXHAUSTIVE_MAX",
-    )
-}
-_MOVED["permutation_scores"] = "qap"
-
-
-def __getattr__(name):
-    """The alignment names under their old module, with a DeprecationWarning."""
-    if name in _MOVED:
-        import importlib
-        import warnings
-
-        warnings.warn(
-            f"shapediffs.analysis.analogies.{name} moved to shapediffs.analysis.{_MOVED[name]}",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return getattr(importlib.import_module(f".{_MOVED[name]}", __package__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

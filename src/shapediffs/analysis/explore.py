@@ -1,7 +1,7 @@
 """Exploring a collection along regions of interest (Section 7.2 of the paper).
 
 A collection is given by its differences ``V_i = V_{M,N_i}``, ``R_i = R_{M,N_i}``
-from one base shape ``M`` (a :class:`~shapediffs.collection.DifferenceSet`).
+from one base shape ``M`` (a :class:`~shapediffs.difference_sets.DifferenceSet`).
 A region of interest (ROI) becomes a smooth function ``rho`` on ``M``; by the
 localisation property (Section 6) the vectors ``V_i rho`` and ``R_i rho``
 depend only on how ``N_i`` differs from ``M`` around the ROI.  Their
@@ -38,8 +38,7 @@ and the collection is browsed by comparing descriptors (Euclidean distance):
     ``steps`` equally spaced descriptors from ``d_a`` to ``d_b`` (both
     included) and the member closest to each (Figure 8).
 
-The ROIs, their smoothing and the descriptors are in :mod:`.roi` (importable
-from here too).
+The ROIs, their smoothing and the descriptors are in :mod:`.roi`.
 """
 
 from __future__ import annotations
@@ -48,24 +47,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .roi import (
-    default_roi_time,
-    geodesic_ball,
-    geodesic_distance,
-    identity_descriptor,
-    roi_descriptors,
-    roi_function,
-    roi_on_base,
-)
+from .. import _checks as ck
+from ..difference_sets import DifferenceSet
+from .roi import default_roi_time, identity_descriptor, roi_descriptors, roi_function
 
 __all__ = [
-    "geodesic_distance",
-    "geodesic_ball",
-    "roi_on_base",
-    "default_roi_time",
-    "roi_function",
-    "roi_descriptors",
-    "identity_descriptor",
     "Ranking",
     "Interpolation",
     "sort_by_similarity",
@@ -144,7 +130,7 @@ def sort_by_similarity(descriptors, like, *, names=None) -> Ranking:
 
     Parameters
     ----------
-    descriptors : (n, d) array (:func:`roi_descriptors`)
+    descriptors : (n, d) array (:func:`~shapediffs.analysis.roi.roi_descriptors`)
     like : int or (d,) array
         Index of the member to compare with, or a descriptor.
     names : list of str, optional
@@ -206,7 +192,7 @@ def magnify(descriptors, like, factor: float, *, reference=None, mode: str = "de
     factor : float
         ``s``; ``1`` returns ``like`` itself first, ``0`` the members most like the base.
     reference : (d,) array
-        Descriptor of *no change* (:func:`identity_descriptor`; the base's own
+        Descriptor of *no change* (:func:`~shapediffs.analysis.roi.identity_descriptor`; the base's own
         row of ``descriptors`` is the same up to rounding).  Required for
         ``mode="deviation"``.
     mode : {"deviation", "literal"}
@@ -303,16 +289,17 @@ def interpolate(descriptors, a, b, steps: int, *, names=None) -> Interpolation:
 
 
 class ROIExplorer:
-    """ROI exploration of one :class:`~shapediffs.collection.DifferenceSet`.
+    """ROI exploration of one :class:`~shapediffs.difference_sets.DifferenceSet`.
 
     Parameters
     ----------
     diffs : DifferenceSet
         Differences from the base to every member (the base included).
     rois : sequence of (n_base,) bool arrays
-        ROI masks on the base (:func:`geodesic_ball`, :func:`roi_on_base`).
+        ROI masks on the base (:func:`~shapediffs.analysis.roi.geodesic_ball`,
+        :func:`~shapediffs.analysis.roi.roi_on_base`).
     t : float, optional
-        ROI diffusion time (default :func:`default_roi_time`).
+        ROI diffusion time (default :func:`~shapediffs.analysis.roi.default_roi_time`).
     area_weight, conformal_weight : float
         Weights of the ``V rho`` and ``R rho`` parts.
 
@@ -324,7 +311,16 @@ class ROIExplorer:
     names : list of str
     """
 
-    def __init__(self, diffs, rois, *, t: float | None = None, area_weight: float = 1.0, conformal_weight: float = 1.0):
+    def __init__(
+        self,
+        diffs: DifferenceSet,
+        rois,
+        *,
+        t: float | None = None,
+        area_weight: float = 1.0,
+        conformal_weight: float = 1.0,
+    ):
+        ck.instance(diffs, DifferenceSet, "diffs", "a DifferenceSet (compute_differences, CollectionStore.differences)")
         rois = [np.asarray(r) for r in rois]
         if not rois:
             raise ValueError("ROIExplorer needs at least one ROI")
@@ -346,14 +342,9 @@ class ROIExplorer:
         ]
         self.references = [identity_descriptor(basis, rho, **kw) for rho in self.rhos]
 
-    def _index(self, x) -> int:
-        if isinstance(x, str):
-            return self.diffs.index(x)
-        return int(x)
-
     def sort(self, like, *, combine: str = "sum") -> Ranking:
         """Members by similarity to ``like`` (name or index) along all ROIs."""
-        i = self._index(like)
+        i = self.diffs.index(like)
         if len(self.descriptors) == 1:
             return sort_by_similarity(self.descriptors[0], i, names=self.names)
         return faceted_sort(self.descriptors, i, combine=combine, names=self.names)
@@ -362,7 +353,7 @@ class ROIExplorer:
         """Members closest to ``factor`` times the deformation of ``like`` along ROI ``roi``."""
         return magnify(
             self.descriptors[roi],
-            self._index(like),
+            self.diffs.index(like),
             factor,
             reference=self.references[roi],
             mode=mode,
@@ -371,4 +362,4 @@ class ROIExplorer:
 
     def interpolate(self, a, b, steps: int, *, roi: int = 0) -> Interpolation:
         """Members interpolating from ``a`` to ``b`` along ROI ``roi``."""
-        return interpolate(self.descriptors[roi], self._index(a), self._index(b), steps, names=self.names)
+        return interpolate(self.descriptors[roi], self.diffs.index(a), self.diffs.index(b), steps, names=self.names)
