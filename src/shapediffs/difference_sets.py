@@ -58,6 +58,10 @@ class DifferenceSet:
         Name -> estimated map ``T: name -> base`` (``(n_name,)`` int array) of
         the shapes whose correspondence was a :class:`~shapediffs.collection.Estimate` (and the base,
         the identity); empty when every map was given.
+    quality : dict
+        Name -> the ground-truth-free quality of its estimated map
+        (:meth:`shapediffs.matching.quality.MapQuality.to_dict`: ``cycle``, ``distortion``,
+        ``coverage``, ``routes``, ``score``, ``bad``); empty when no map was scored.
     """
 
     names: list
@@ -68,6 +72,7 @@ class DifferenceSet:
     seconds: dict = field(default_factory=dict)
     params: dict = field(default_factory=dict)
     maps: dict = field(default_factory=dict)
+    quality: dict = field(default_factory=dict)
 
     def arrays(self, kind: str) -> np.ndarray:
         """Dense ``(n, k, k)`` stack of the ``"area"`` or ``"conformal"`` differences."""

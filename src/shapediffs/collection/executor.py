@@ -136,8 +136,13 @@ def compute_differences(
         corr[bi] = None  # the base's map to itself is the identity
     estimate = any(isinstance(c, Estimate) for c in corr)
     opts = replace(opts, option=resolve_option(opts.option, "identical" if all(c is None for c in corr) else "map"))
+    seconds, quality, routed = {}, {}, {}
+    if estimate and opts.network is not None:  # every estimated map through the network, scored
+        t0 = time.perf_counter()
+        corr, routed, quality = _through_network(items, names, bi, corr, opts)
+        seconds["network"] = time.perf_counter() - t0
+        estimate = False
     n_workers = default_workers() if workers is None else max(1, int(workers))
-    seconds = {}
     pool = None
     if n_workers > 1 and len(items) > 2:  # start the workers now: they import while the base is solved
         from .._workers import process_pool
@@ -160,9 +165,35 @@ def compute_differences(
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
     params = dict(option=opts.option, k=B.size, k_target=opts.k_target, laplacian=opts.laplacian, mass=opts.mass)
-    if estimate:
+    maps.update(routed)
+    if estimate or routed:
         maps[bi] = np.arange(B.n_vertices, dtype=np.int64)
-    return DifferenceSet(names, names[bi], B, area, conf, seconds, params, {names[i]: maps[i] for i in sorted(maps)})
+    return DifferenceSet(
+        names,
+        names[bi],
+        B,
+        area,
+        conf,
+        seconds,
+        params,
+        {names[i]: maps[i] for i in sorted(maps)},
+        quality=quality,
+    )
+
+
+def _through_network(items, names, bi, corr, opts):
+    """The correspondences with every :class:`Estimate` replaced by its map through the network,
+    index -> those maps, and name -> their quality (bad maps are refused, naming the members)."""
+    from ..mesh import load_mesh
+    from .network import network_maps, refuse_bad_maps
+
+    meshes = [m if isinstance(m, Mesh) else load_mesh(m) for m in items]
+    net = network_maps(meshes, bi, opts)
+    estimated = [i for i, c in enumerate(corr) if isinstance(c, Estimate)]
+    quality = {names[i]: net.quality[names[i]] for i in estimated}
+    refuse_bad_maps(quality)
+    routed = {i: net.maps[names[i]] for i in estimated}
+    return [routed.get(i, c) for i, c in enumerate(corr)], routed, quality
 
 
 def _members_serial(bases, items, corr, opts, progress, blas_threads):

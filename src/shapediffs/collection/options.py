@@ -80,6 +80,12 @@ class DifferenceOptions:
     matching : MatchOptions, optional
         Options of :func:`shapediffs.matching.match` for the members whose map
         is estimated (:class:`Estimate`); default ``MatchOptions()``.
+    network : NetworkOptions, optional
+        Estimate the members' maps through a map network over the whole
+        collection (:func:`shapediffs.matching.network.build_network`; its
+        ``matching`` replaced by :attr:`matching`) instead of one match per
+        member, and score every map (:mod:`shapediffs.matching.quality`);
+        None: one pairwise match per member.
     """
 
     option: str = "auto"
@@ -90,6 +96,7 @@ class DifferenceOptions:
     solver: str = "auto"
     cache_dir: str | None = None
     matching: object = None
+    network: object = None
 
     def __post_init__(self):
         _check_option(self.option)
@@ -110,6 +117,17 @@ class DifferenceOptions:
         if not isinstance(base, cls):
             raise TypeError(f"options must be a {cls.__name__}, got {type(base).__name__}")
         return replace(base, **fields) if fields else base
+
+    def network_options(self):
+        """:attr:`network` with its pairwise matching options set to :attr:`matching` (None: no network)."""
+        if self.network is None:
+            return None
+        from ..matching.network import NetworkOptions
+        from ..matching.pipeline import MatchOptions
+
+        if not isinstance(self.network, NetworkOptions):
+            raise TypeError(f"DifferenceOptions.network must be a NetworkOptions, got {type(self.network).__name__}")
+        return replace(self.network, matching=MatchOptions() if self.matching is None else self.matching)
 
     def member_k(self, base_size: int, n_vertices: int) -> int:
         """Eigenfunctions on a member of ``n_vertices`` vertices for option ``"lb"``:
@@ -145,6 +163,8 @@ class DifferenceOptions:
             m = MatchOptions() if self.matching is None else self.matching
             p["matching"] = json.loads(json.dumps(asdict(m), sort_keys=True, default=str))
             p["match_k"] = [int(x) for x in match_sizes(m)]
+            if self.network is not None:
+                p["network"] = json.loads(json.dumps(asdict(self.network_options()), sort_keys=True, default=str))
         return p
 
 

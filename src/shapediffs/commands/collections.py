@@ -9,6 +9,7 @@ Every output names shapes by name.
 from __future__ import annotations
 
 import os
+import statistics
 
 import click
 
@@ -102,6 +103,12 @@ __all__ = ["compute", "pca", "pca_summary", "register", "variability", "variabil
     help="Cache of eigenpairs keyed by mesh content (reused across stores).",
 )
 @maps_option()
+@click.option(
+    "--network",
+    is_flag=True,
+    help="With --maps estimate: estimate the maps through a map network over the whole collection "
+    "(Consistent ZoomOut) and store each map's ground-truth-free quality score; bad maps are refused.",
+)
 @click.option("--overwrite", is_flag=True, help="Discard an existing store made with other parameters or version.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no messages.")
 @json_option("Print the run report (computed / reused shapes by name) as JSON.")
@@ -119,6 +126,7 @@ def compute(
     solver,
     cache_dir,
     maps,
+    network,
     overwrite,
     quiet,
     as_json,
@@ -137,6 +145,15 @@ def compute(
     log = (lambda m: None) if quiet else (lambda m: click.echo(m, err=True))
     with cli_errors():
         src = load_source(source, base=base, maps=maps)
+        if network and src.correspondence_kind != "estimate":
+            raise click.UsageError(
+                f"--network estimates maps, but {source} gives them ({src.correspondence_kind}); add --maps estimate"
+            )
+        net_options = None
+        if network:
+            from ..matching.network import NetworkOptions
+
+            net_options = NetworkOptions()
         with sigterm_as_interrupt():  # `kill PID` stops the workers and releases the lock, as Ctrl-C does
             report = compute_store(
                 src,
@@ -152,6 +169,7 @@ def compute(
                 progress=not quiet,
                 overwrite=overwrite,
                 cache_dir=cache_dir,
+                network=net_options,
                 log=log,
             )
     from ..collection import option_note
@@ -164,11 +182,25 @@ def compute(
             f"{report.store}: {len(report.names)} shapes, base {report.base!r}, {note}; "
             f"computed {len(report.computed)}, reused {len(report.reused)} in {report.seconds:.1f} s"
         )
+        if report.quality:
+            click.echo(quality_line(report.quality))
 
 
 # ---------------------------------------------------------------------------
 # pca
 # ---------------------------------------------------------------------------
+
+
+def quality_line(quality: dict) -> str:
+    """One line on the estimated maps' quality scores (name -> MapQuality.to_dict), worst first."""
+    worst = sorted(quality, key=lambda n: quality[n]["score"])
+    scores = [quality[n]["score"] for n in worst]
+    bad = [n for n in worst if quality[n]["bad"]]
+    return (
+        f"map quality (no ground truth, 1 = consistent): median score {statistics.median(scores):.2f}, lowest "
+        + ", ".join(f"{n} {quality[n]['score']:.2f}" for n in worst[:3])
+        + (f"; judged bad: {', '.join(bad)}" if bad else "")
+    )
 
 
 def _labels(names, how):
@@ -207,6 +239,8 @@ def pca_summary(store, kind="area", *, nearest=4, n_coords=5, source=None):
         "coords": {n: pca.coords_[i, :c].tolist() for i, n in enumerate(ds.names)},
         "nearest_mean": [ds.names[i] for i in near],
     }
+    if ds.quality:
+        summary["quality"] = ds.quality
     return summary, pca
 
 
@@ -289,6 +323,8 @@ def pca(store, kind, out, labels, nearest, components, source, as_json):
     )
     click.echo("explained variance: " + "  ".join(f"PC{i + 1} {100 * v:.1f}%" for i, v in enumerate(r[:5])))
     click.echo("nearest the mean: " + ", ".join(summary["nearest_mean"]))
+    if summary.get("quality"):
+        click.echo(quality_line(summary["quality"]))
     width = max(len(n) for n in summary["names"])
     click.echo(f"{'shape':<{width}}  {f'PC{ci}':>10}  {f'PC{cj}':>10}")
     for n, c in summary["coords"].items():
@@ -336,6 +372,8 @@ def variability_summary(store, kind="area", *, t=None, n_components=None, source
         "min": {"vertex": imin, "value": float(values[imin])},
         "values": values.tolist(),
     }
+    if ds.quality:
+        summary["quality"] = ds.quality
     return summary, values, st.base_mesh()
 
 
@@ -405,6 +443,8 @@ def variability(store, kind, out, t, components, views, up, source, as_json):
         f"max {summary['max']['value']:.4g} at vertex {summary['max']['vertex']}, "
         f"min {summary['min']['value']:.4g} at vertex {summary['min']['vertex']}; {summary['option_note']}"
     )
+    if summary.get("quality"):
+        click.echo(quality_line(summary["quality"]))
     if out:
         click.echo(f"wrote {out}")
 

@@ -3,7 +3,7 @@
 Routes (JSON in and out; ``POST`` bodies at most :data:`MAX_BODY` bytes)::
 
     GET  /                      the single-page app (static files of this package only)
-    GET  /api/meta              names, base, skipped shapes, defaults
+    GET  /api/meta              names, base, skipped shapes, defaults, map quality scores
     GET  /api/base              the base as drawn (decimated when large)
     GET  /api/member?name=N     a member as drawn, with its local area change per vertex
                                 (``&store=second``: a shape of the second store, plain)
@@ -112,6 +112,8 @@ class _View:
             "diagonal": self.diagonal,
             "has_second": ex.second is not None,
             "base_decimated": self.base_display.decimated,
+            # name -> the ground-truth-free score of its estimated map (stores with scored maps)
+            "quality": {n: q["score"] for n, q in ex.diffs.quality.items()},
         }
 
     def base(self) -> dict:

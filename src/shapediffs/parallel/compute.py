@@ -129,6 +129,10 @@ class ComputeReport:
         Wall time of the whole run.
     seconds_per_shape : dict
         Name -> seconds its member took, for the members computed.
+    quality : dict
+        Name -> the ground-truth-free quality of its estimated map
+        (:meth:`~shapediffs.matching.quality.MapQuality.to_dict`), for the members whose maps this run
+        estimated through a map network (``DifferenceOptions.network``).
     """
 
     store: str
@@ -143,6 +147,7 @@ class ComputeReport:
     processes: list[int] = field(default_factory=list)
     seconds: float = 0.0
     seconds_per_shape: dict[str, float] = field(default_factory=dict)
+    quality: dict[str, dict] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         """The report as JSON-able data (what ``shapediffs compute --json`` prints)."""
@@ -320,6 +325,29 @@ def _pending_members(plan: _Plan, bsum: str) -> tuple[list[dict], list[str], dic
     return tasks, reused, invalid
 
 
+def _attach_network_maps(plan: _Plan, tasks: list, log) -> dict:
+    """Estimate the pending members' maps through the collection's map network (every shape takes
+    part), put each into its task (``map``, ``quality``) and return name -> quality; bad maps are
+    refused, naming the members."""
+    from ..collection.network import network_maps, refuse_bad_maps
+
+    src = plan.src
+    names = list(src.names)
+    log(f"map network over {len(names)} shapes: bases, pairwise maps, Consistent ZoomOut")
+    meshes = [src.mesh(n) for n in names]
+    net = network_maps(meshes, names.index(src.base), plan.opts)
+    log(
+        f"map network: {len(net.network.edges)} edges ({net.network.seconds['pairwise']:.1f} s pairwise, "
+        f"{net.network.seconds['consistent']:.1f} s consistent)"
+    )
+    quality = {t["name"]: net.quality[t["name"]] for t in tasks if t["name"] in net.quality}
+    refuse_bad_maps(quality, where=plan.loc)
+    for t in tasks:
+        if t["name"] in net.maps:
+            t["map"], t["quality"] = net.maps[t["name"]], net.quality[t["name"]]
+    return quality
+
+
 def _where(scheduler, n_workers, n_tasks) -> str:
     if scheduler:
         return f"Dask scheduler {scheduler}"
@@ -440,6 +468,9 @@ def compute_store(
             bsum = _compute_base(plan, why, log, faults)
         forget_base()
         tasks, reused, invalid = _pending_members(plan, bsum)
+        quality = {}
+        if tasks and plan.estimate and plan.opts.network is not None:
+            quality = _attach_network_maps(plan, tasks, log)
         listed = f"{', '.join(list(invalid)[:3])}{'...' if len(invalid) > 3 else ''}"
         log(
             f"{len(src.names)} shapes: {len(reused)} valid in the store, computing {len(tasks)} on "
@@ -469,6 +500,7 @@ def compute_store(
             processes=sorted(pids),
             seconds=round(time.perf_counter() - t_start, 3),
             seconds_per_shape=seconds,
+            quality=quality,
         )
     finally:
         if pool is not None:

@@ -63,7 +63,9 @@ def compute_member(task: dict, source=None) -> dict:
     ``task``: ``store`` (location), ``path`` (group), ``name``, ``key``,
     ``base_key``, ``base_checksum``, ``options`` (the
     :class:`~shapediffs.collection.DifferenceOptions`), ``run`` (a token of the run:
-    meshes are cached per process within one run only).  ``source`` is the
+    meshes are cached per process within one run only) and, for a map estimated through the
+    collection's map network, ``map`` (``T: name -> base``) and ``quality`` (its score, stored
+    in the entry).  ``source`` is the
     :class:`~shapediffs.sources.Source` (default: the one the worker process
     was started with).
     """
@@ -83,7 +85,7 @@ def compute_member(task: dict, source=None) -> dict:
     rewarn([w for w in caught if not issubclass(w.category, MeshWarning)])
     faults = faults_by_name(src, caught)
     src.check_unchanged(task["inputs"])  # the entry's key hashes exactly the bytes just parsed
-    r = member_result(basis, mesh, corr, opts, match_basis=match_basis)
+    r = member_result(basis, mesh, task.get("map", corr), opts, match_basis=match_basis)
     arrays, attrs = member_entry(
         name,
         mesh,
@@ -93,6 +95,7 @@ def compute_member(task: dict, source=None) -> dict:
         r.correspondence,
         option=opts.option,
         estimated=r.match_seconds if isinstance(corr, Estimate) else None,
+        quality=task.get("quality"),
     )
     write_entry(
         task["store"],

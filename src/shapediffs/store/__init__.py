@@ -24,6 +24,8 @@ Layout
                                                           (R = W_base^+ K, kept as an operator)
         T (n_shape,)                                      [p2p, template, estimate] T: shape -> base
         P_data/_indices/_indptr                           [fuzzy] the row-stochastic map
+        attribute quality                                 [estimate] the map's ground-truth-free
+                                                          score (matching.quality.MapQuality.to_dict)
 
 These are the *logical* arrays of an entry (what :func:`read_entry`
 returns).  On disk an entry group holds them packed into at most two 1-D

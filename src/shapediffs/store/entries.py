@@ -136,6 +136,8 @@ def member_key(
     if correspondence == "estimate":
         fields["matching"] = params["matching"]
         fields["match_k"] = params["match_k"]
+        if params.get("network") is not None:
+            fields["network"] = params["network"]
     return _hash_json(fields)
 
 

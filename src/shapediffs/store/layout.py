@@ -108,11 +108,13 @@ def match_basis_from(arrays, attrs):
     )
 
 
-def member_entry(name, mesh, V, R, fmap, correspondence, *, option, estimated=None):
+def member_entry(name, mesh, V, R, fmap, correspondence, *, option, estimated=None, quality=None):
     """Arrays and attributes of one member entry.
 
     ``estimated``: for a map estimated by matching, its per-stage seconds
     (the entry's correspondence is then ``"estimate"``: ``T`` as for p2p).
+    ``quality``: the estimated map's ground-truth-free quality
+    (:meth:`~shapediffs.matching.quality.MapQuality.to_dict`), kept as the attribute ``quality``.
     """
     arrays, attrs = {}, {"name": name, "option": option, "n_vertices": int(mesh.n_vertices)}
     _mesh_arrays(mesh, arrays)
@@ -147,6 +149,8 @@ def member_entry(name, mesh, V, R, fmap, correspondence, *, option, estimated=No
         arrays["T"] = np.asarray(correspondence, dtype=np.int64)
         if estimated is not None:
             attrs["match_seconds"] = {str(k): round(float(v), 4) for k, v in estimated.items()}
+    if quality is not None:
+        attrs["quality"] = dict(quality)
     return arrays, attrs
 
 
@@ -357,7 +361,7 @@ class CollectionStore:
 
         names = self.names if names is None else list(names)
         basis = self.basis()
-        area, conf, bad = [], [], {}
+        area, conf, bad, quality = [], [], {}, {}
         for n in names:  # one verified read per shape, of the differences only
             try:
                 arrays, attrs, _ = self.entry(n, names=DIFFERENCE_ARRAYS)
@@ -365,6 +369,8 @@ class CollectionStore:
                 bad[n] = str(exc)
                 continue
             V, R = differences_from(arrays, attrs, basis, n)
+            if "quality" in attrs:  # stores written before the scores have none
+                quality[n] = attrs["quality"]
             area.append(V)
             conf.append(R)
         if bad:
@@ -382,7 +388,7 @@ class CollectionStore:
             mass=p["mass"],
             store=self.location,
         )
-        return DifferenceSet(names, self.base, basis, area, conf, {}, params)
+        return DifferenceSet(names, self.base, basis, area, conf, {}, params, quality=quality)
 
 
 def open_store(location) -> CollectionStore:

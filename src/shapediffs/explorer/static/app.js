@@ -496,7 +496,12 @@ function fillNames(id, names, first) {
   const sel = $(id);
   sel.innerHTML = '';
   if (first !== undefined) { const o = document.createElement('option'); o.value = ''; o.textContent = first; sel.appendChild(o); }
-  for (const n of names) { const o = document.createElement('option'); o.value = n; o.textContent = n; sel.appendChild(o); }
+  const q = (S.meta && S.meta.quality) || {};
+  for (const n of names) {
+    const o = document.createElement('option'); o.value = n;
+    o.textContent = n in q ? `${n} (map score ${q[n].toFixed(2)})` : n;
+    sel.appendChild(o);
+  }
 }
 
 function fillRegions() {

@@ -1,0 +1,100 @@
+"""Collections whose maps are estimated through a map network: scores in the store, the commands, refusals."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from test_collection_estimate import SMALL, blob, shuffled
+
+from shapediffs import save_mesh
+from shapediffs.cli import main
+from shapediffs.collection import DifferenceOptions, compute_differences
+from shapediffs.collection.network import refuse_bad_maps
+from shapediffs.matching.network import NetworkOptions
+from shapediffs.parallel import compute_store
+from shapediffs.sources import load_source
+from shapediffs.store import open_store
+
+NET = NetworkOptions(neighbors=1, descriptor_size=10, k_start=20, k_final=30, samples=300)
+K = 12
+
+
+@pytest.fixture(scope="module")
+def collection(tmp_path_factory):
+    """A base ``a0``, two shuffled copies ``a1``, ``a2`` (true maps known) and a bulged shuffled copy ``a3``."""
+    folder = tmp_path_factory.mktemp("network") / "coll"
+    folder.mkdir()
+    base = blob(name="a0")
+    save_mesh(base, folder / "a0.off")
+    truth = {}
+    for i in (1, 2):
+        m, T = shuffled(base, i, f"a{i}")
+        save_mesh(m, folder / f"a{i}.off")
+        truth[f"a{i}"] = T
+    save_mesh(shuffled(blob(bump=0.3), 3, "a3")[0], folder / "a3.off")
+    return folder, truth
+
+
+def test_store_keeps_each_maps_score(collection, tmp_path):
+    folder, truth = collection
+    store = tmp_path / "st"
+    rep = compute_store(
+        load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL, network=NET
+    )
+    assert set(rep.quality) == {"a1", "a2", "a3"}
+    st = open_store(store)
+    for name, T in truth.items():
+        assert np.mean(st.correspondence(name) == T) > 0.99
+        assert rep.quality[name]["score"] > 0.9 and not rep.quality[name]["bad"]
+    ds = st.differences()
+    assert ds.quality == rep.quality
+    assert st.metadata["parameters"]["network"]["k_final"] == 30
+    # the same run again: nothing to do; without the network the entries are stale (other key)
+    again = compute_store(
+        load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL, network=NET
+    )
+    assert again.computed == [] and again.quality == {}
+    plain = compute_store(load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL)
+    assert set(plain.computed) >= {"a1", "a2", "a3"}
+    assert open_store(store).differences().quality == {}  # entries without scores read as before
+
+
+def test_in_memory_differences_carry_the_scores(collection):
+    folder, truth = collection
+    meshes = sorted(folder.glob("*.off"))
+    ds = compute_differences(
+        meshes, 0, correspondences="estimate", options=DifferenceOptions(k=K, matching=SMALL, network=NET)
+    )
+    assert set(ds.quality) == {"a1", "a2", "a3"}
+    assert np.mean(ds.maps["a1"] == truth["a1"]) > 0.99
+    assert all(0 < q["score"] <= 1 for q in ds.quality.values())
+
+
+def test_bad_maps_are_refused_by_name():
+    good = dict(cycle=0.01, distortion=0.1, coverage=0.9, routes=2, score=0.7, bad=False)
+    refuse_bad_maps({"a": good})
+    bad = dict(cycle=0.2, distortion=0.5, coverage=0.6, routes=2, score=0.05, bad=True)
+    with pytest.raises(ValueError, match=r"1 estimated map\(s\) judged bad.*tr_reg_012 \(score 0.05"):
+        refuse_bad_maps({"a": good, "tr_reg_012": bad}, where="coll")
+
+
+@pytest.mark.slow
+def test_commands_show_the_scores(collection, tmp_path):
+    folder, _ = collection
+    store = str(tmp_path / "cli")
+    run = CliRunner()
+    r = run.invoke(main, ["compute", str(folder), "--store", store, "-k", str(K), "--maps", "estimate", "--network",
+                          "--workers", "1", "--quiet", "--json"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert set(json.loads(r.output)["quality"]) == {"a1", "a2", "a3"}
+    r = run.invoke(main, ["pca", store])
+    assert r.exit_code == 0 and "map quality (no ground truth" in r.output, r.output
+    r = run.invoke(main, ["pca", store, "--json"])
+    assert set(json.loads(r.output)["quality"]) == {"a1", "a2", "a3"}
+    r = run.invoke(main, ["variability", store, "--json"])
+    assert r.exit_code == 0 and "quality" in json.loads(r.output), r.output
+    r = run.invoke(main, ["compute", str(folder), "--store", str(tmp_path / "x"), "--network"])
+    assert r.exit_code != 0 and "--maps estimate" in r.output
