@@ -14,8 +14,9 @@ The steps (:func:`build_network`):
    graph is connected) and, when a base is given, the star of edges from the
    base to every member. Its size grows linearly with the collection.
 2. **pairwise maps**: :func:`~shapediffs.matching.pipeline.match` once per
-   undirected edge ``i < j``; the reverse edge starts from the transposed
-   functional map (the maps of near-isometric shapes are near-orthogonal).
+   undirected edge, from the shape whose name comes first (so the network does
+   not depend on the order of the shapes); the reverse edge starts from the
+   transposed functional map (the maps of near-isometric shapes are near-orthogonal).
 3. **Consistent ZoomOut** (Huang, Ren, Ovsjanikov, Guibas, SGP 2020): from
    ``k_start`` to ``k_final`` functions, ``step`` per iteration, each iteration
    (a) weighs every edge by the cycle consistency of its 3-cycles
@@ -343,9 +344,9 @@ class MapNetwork:
     bases : list of LBBasis
     edges : list of undirected ``(i, j)``, ``i < j``
     pairwise : dict
-        ``(i, j)`` -> ``T_ij: S_j -> S_i`` of the pairwise estimation (both directions of every edge;
-        ``(i, j)`` with ``i < j`` from :func:`~shapediffs.matching.pipeline.match`, the reverse converted
-        from the transposed functional map).
+        ``(i, j)`` -> ``T_ij: S_j -> S_i`` of the pairwise estimation (both directions of every edge:
+        one from :func:`~shapediffs.matching.pipeline.match`, the reverse converted from the transposed
+        functional map).
     fmaps : dict
         ``(i, j)`` -> ``C_ij`` ``(k, k)`` after Consistent ZoomOut.
     weights : dict
@@ -463,8 +464,10 @@ def build_network(
         np.array([shape_dna(B, o.descriptor_size) for B in bases]), neighbors=min(o.neighbors, n - 1), star=base
     )
     pairwise, fmaps = {}, {}
-    for t, (i, j) in enumerate(edges):
+    names = [m.name for m in meshes]
+    for t, edge in enumerate(edges):
         report("pairwise", t, len(edges))
+        i, j = sorted(edge, key=lambda s: (names[s], s))  # matched from the first name: the same in any order
         r = match(meshes[i], meshes[j], options=o.matching, source_basis=bases[i], target_basis=bases[j])
         C = r.fmap[: o.k_start, : o.k_start]
         fmaps[(i, j)], fmaps[(j, i)] = C, C.T.copy()
@@ -476,4 +479,4 @@ def build_network(
     report("consistent", 0, 1)
     fmaps, weights, (Y, lam, _) = consistent_zoomout(bases, fmaps, edges, o)
     seconds["consistent"] = time.perf_counter() - t0
-    return MapNetwork([m.name for m in meshes], bases, edges, pairwise, fmaps, weights, Y, lam, seconds)
+    return MapNetwork(names, bases, edges, pairwise, fmaps, weights, Y, lam, seconds)

@@ -1,0 +1,63 @@
+"""Differences to the limit shape of a map network (``shapediffs.limit_shape``) and the functions
+most preserved, variable and contrasting over a collection (``analysis.network_functions``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_collection_estimate import SMALL, blob, shuffled
+
+from shapediffs.analysis.network_functions import contrast_functions, variation_functions
+from shapediffs.analysis.shape_space import DifferencePCA
+from shapediffs.limit_shape import limit_differences
+from shapediffs.matching.network import NetworkOptions, build_network
+
+NET = NetworkOptions(neighbors=2, descriptor_size=10, matching=SMALL, k_start=20, k_final=30, samples=300)
+BUMPS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5)
+
+
+@pytest.fixture(scope="module")
+def networks():
+    """One collection of bulged blobs (vertices shuffled) as a network in two orders of the shapes."""
+    meshes = [shuffled(blob(bump=b, name=f"b{t}"), t, f"b{t}")[0] for t, b in enumerate(BUMPS)]
+    order = [3, 0, 5, 1, 4, 2]
+    return build_network(meshes, options=NET), build_network([meshes[i] for i in order], options=NET)
+
+
+def test_limit_differences_average_to_the_identity(networks):
+    net, _ = networks
+    L = limit_differences(net)
+    m = L.area.shape[1]
+    assert L.area.shape == L.conformal.shape == (len(BUMPS), m, m)
+    assert np.allclose(L.area.mean(0), np.eye(m), atol=1e-8)
+    on = L.eigenvalues > 1e-8 * L.eigenvalues.max()
+    assert np.allclose(L.conformal.mean(0)[np.ix_(on, on)], np.eye(on.sum()), atol=1e-6)
+
+
+@pytest.mark.parametrize("kind", ["area", "conformal"])
+def test_limit_pca_does_not_depend_on_the_order_of_the_shapes(networks, kind):
+    a, b = (limit_differences(n) for n in networks)
+    ca = DifferencePCA(n_components=3).fit(a.arrays(kind)).coords_
+    cb = DifferencePCA(n_components=3).fit(b.arrays(kind)).coords_
+    cb = cb[[b.names.index(n) for n in a.names]]
+    sign = np.sign((ca * cb).sum(0))
+    assert np.allclose(ca, cb * sign, atol=1e-6 * np.abs(ca).max())
+    # the bump size is the collection's one variation: the first component orders the shapes by it
+    assert abs(np.corrcoef(ca[:, 0], BUMPS)[0, 1]) > 0.9
+
+
+def test_functions_preserved_variable_and_contrasting(networks):
+    net, _ = networks
+    L = limit_differences(net)
+    vals, F = variation_functions(L.area)
+    assert np.all(np.diff(vals) >= -1e-12) and np.allclose(F.T @ F, np.eye(F.shape[0]), atol=1e-8)
+    # the contrast of the most bulged shapes against the flat ones sits on the bump of every shape
+    cvals, G = contrast_functions(L.area, [4, 5], [0, 1])
+    assert cvals[0] > 0 and cvals[0] >= np.abs(cvals[-1]) * 0.5
+    for i in range(len(BUMPS)):
+        f = np.abs(net.embedding(i) @ G[:, 0])
+        x = net.bases[i].mesh.vertices
+        near = np.linalg.norm(x / np.linalg.norm(x, axis=1, keepdims=True) - np.array([0.6, 0.5, 0.6]) / 0.98, axis=1)
+        assert f[near < 0.4].mean() > 2 * f[near > 1.0].mean()
+    with pytest.raises(ValueError, match="disjoint"):
+        contrast_functions(L.area, [0, 1], [1, 2])
