@@ -6,7 +6,7 @@
 ``DATASET`` is ``faust`` (FAUST_r: ``--shapes`` shapes, persons and poses interleaved), ``scape``
 (SCAPE_r) or ``tosca`` (TOSCA humans, one class at a time: michael). The first shape is the base.
 For every member the mean geodesic error x100 (``shapediffs.matching.evaluate``, against the
-``.vts`` ground truth) of
+``.vts`` ground truth; heat-method geodesics on SCAPE_a, whose meshes have non-manifold edges) of
 
 * ``pairwise``: ``match(base, member)`` with its defaults (the network's base-star edge);
 * ``network``: the consistent map of the network (``MapNetwork.point_map``);
@@ -73,8 +73,10 @@ def main(argv=None) -> int:
     meshes = [load_mesh(folder / f"{s}.off") for s in stems]
     vts = [read_vts(folder / "corres" / f"{s}.vts") for s in stems]
 
+    geodesics = "heat" if a.dataset == "scape" else "flip"  # SCAPE_a's meshes have non-manifold edges
+
     def err(i, j, T):
-        return float(100 * evaluate_vts(meshes[i], T, vts[i], vts[j]).errors.mean())
+        return float(100 * evaluate_vts(meshes[i], T, vts[i], vts[j], geodesics=geodesics).errors.mean())
 
     t0 = time.perf_counter()
     net = build_network(meshes, base=0, options=NetworkOptions(neighbors=a.neighbors))

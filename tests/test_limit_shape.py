@@ -61,3 +61,27 @@ def test_functions_preserved_variable_and_contrasting(networks):
         assert f[near < 0.4].mean() > 2 * f[near > 1.0].mean()
     with pytest.raises(ValueError, match="disjoint"):
         contrast_functions(L.area, [0, 1], [1, 2])
+
+
+@pytest.mark.slow
+def test_limit_command(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from shapediffs import save_mesh
+    from shapediffs.cli import main
+
+    folder = tmp_path / "coll"
+    folder.mkdir()
+    for t, b in enumerate(BUMPS[:4]):
+        save_mesh(shuffled(blob(bump=b, name=f"b{t}"), t, f"b{t}")[0], folder / f"b{t}.off")
+    r = CliRunner().invoke(
+        main, ["limit", str(folder), "--json", "--contrast", "b3:b0", "--out", str(tmp_path / "out")]
+    )
+    assert r.exit_code == 0, r.output
+    s = json.loads(r.stdout)
+    assert s["base"] == "limit" and set(s["coords"]) == {"b0", "b1", "b2", "b3"}
+    assert (tmp_path / "out" / "contrast_b2.ply").is_file() and (tmp_path / "out" / "variable_b0.ply").is_file()
+    r = CliRunner().invoke(main, ["limit", str(folder), "--contrast", "b3:nope"])
+    assert r.exit_code != 0 and "no shape named nope" in r.output

@@ -173,11 +173,12 @@ def test_quality_score_separates_bad_from_good_maps_on_faust_and_scape(faust_net
     folder = shared_data("SCAPE_a_test_DUOFM")
     stems = [f"mesh{52 + i:03d}" for i in range(6)]
     scape = [load_mesh(folder / f"{s}.off") for s in stems]
-    cases = [faust_network, (scape, [read_vts(folder / "corres" / f"{s}.vts") for s in stems], None)]
-    for meshes, vts, net in cases:
+    cases = [(*faust_network, "flip"), (scape, [read_vts(folder / "corres" / f"{s}.vts") for s in stems], None, "heat")]
+    for meshes, vts, net, geodesics in cases:  # SCAPE_a has non-manifold edges: heat-method geodesics
         net = net if net is not None else build_network(meshes, base=0)
         for (i, j), q in network_quality(net).items():
-            e = 100 * evaluate_vts(meshes[i], net.pairwise[(i, j)], vts[i], vts[j]).errors.mean()
+            T = net.pairwise[(i, j)]
+            e = 100 * evaluate_vts(meshes[i], T, vts[i], vts[j], geodesics=geodesics).errors.mean()
             if e > 5 or e < 2:
                 scores.append(q.score)
                 labels.append(e < 2)

@@ -96,6 +96,7 @@ COMMAND_MODULES = (
     "shapediffs.commands.files",
     "shapediffs.commands.match",
     "shapediffs.commands.serve",
+    "shapediffs.commands.limit",
 )
 
 for _mod in COMMAND_MODULES:
