@@ -282,7 +282,8 @@ def latent_basis(fmaps: dict, weights: dict, eigenvalues, k: int, m: int):
     flat = Y.reshape(n * k, m)
     sign = np.sign(flat[np.abs(flat).argmax(0), np.arange(m)])
     Y = Y * np.where(sign == 0, 1.0, sign)
-    residual = np.einsum("am,ab,bm->m", flat @ R, Q, flat @ R) / n
+    flat = Y.reshape(n * k, m)
+    residual = np.einsum("am,ab,bm->m", flat, Q, flat) / n
     return Y, lam, residual
 
 
