@@ -165,6 +165,7 @@ def test_network_lowers_the_mean_and_worst_error_on_faust(faust_network):
 
 
 @pytest.mark.slow
+@pytest.mark.filterwarnings("ignore::shapediffs.mesh.MeshWarning")  # SCAPE_a's non-manifold edges
 def test_quality_score_separates_bad_from_good_maps_on_faust_and_scape(faust_network):
     """ROC AUC >= 0.9 of the score for error > 5 (bad) against error < 2 (good), pooled over FAUST and SCAPE."""
     from sklearn.metrics import roc_auc_score
