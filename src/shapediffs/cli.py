@@ -97,6 +97,7 @@ COMMAND_MODULES = (
     "shapediffs.commands.match",
     "shapediffs.commands.serve",
     "shapediffs.commands.synthesize",
+    "shapediffs.commands.limit",
 )
 
 for _mod in COMMAND_MODULES:

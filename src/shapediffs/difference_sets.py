@@ -62,6 +62,10 @@ class DifferenceSet:
     extrinsic : list of ShapeDifference or None
         ``E_{M, N_i}`` (:mod:`shapediffs.extrinsic`, kind ``"extrinsic"``) in the order of ``names``;
         ``None`` when they were not computed (a hat basis on the base, a store written before them).
+    quality : dict
+        Name -> the ground-truth-free quality of its estimated map
+        (:meth:`shapediffs.matching.quality.MapQuality.to_dict`: ``cycle``, ``distortion``,
+        ``coverage``, ``routes``, ``score``, ``bad``); empty when no map was scored.
     """
 
     names: list
@@ -73,6 +77,7 @@ class DifferenceSet:
     params: dict = field(default_factory=dict)
     maps: dict = field(default_factory=dict)
     extrinsic: list | None = None
+    quality: dict = field(default_factory=dict)
 
     def arrays(self, kind: str) -> np.ndarray:
         """Dense ``(n, k, k)`` stack of the ``"area"``, ``"conformal"`` or ``"extrinsic"`` differences."""
