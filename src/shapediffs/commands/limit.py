@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from ._common import cli_errors, echo_json, json_option, kind_option
+from ._common import cli_errors, echo_json, json_option, kind_option, out_option
 
 
 def _groups(text, names):
@@ -89,12 +89,7 @@ def limit_summary(source, kind="area", *, neighbors=3, contrast=None, log=None):
 @click.option(
     "--contrast", default=None, help="Two groups of shape names 'A,B:C,D': the function that tells them apart."
 )
-@click.option(
-    "--out",
-    type=click.Path(file_okay=False, path_type=str),
-    default=None,
-    help="Write the PCA plot and, per shape, the highlight functions as coloured PLY.",
-)
+@out_option("Write the PCA plot and, per shape, the highlight functions as coloured PLY.", folder=True)
 @json_option("Print the result as JSON.")
 def limit(source, kind, neighbors, contrast, out, as_json):
     """Differences of every shape of SOURCE to the limit shape of its map network.
