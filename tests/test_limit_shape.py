@@ -12,7 +12,9 @@ from shapediffs.analysis.shape_space import DifferencePCA
 from shapediffs.limit_shape import limit_differences
 from shapediffs.matching.network import NetworkOptions, build_network
 
-NET = NetworkOptions(neighbors=2, descriptor_size=10, matching=SMALL, k_start=20, k_final=30, samples=300)
+# k_start / k_final at the ends of the blob's (near-sphere) eigenvalue clusters (1, 3, 5, 7, 9 functions: 16, 25):
+# a truncation inside a cluster keeps an arbitrary part of it, which the eigen-solver, not the shapes, decides.
+NET = NetworkOptions(neighbors=2, descriptor_size=10, matching=SMALL, k_start=16, k_final=25, samples=300)
 BUMPS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5)
 
 
