@@ -57,8 +57,8 @@ def test_conversions_agree_on_the_identity(bunny):
     BM, BN, perm = bunny
     C = p2p_to_fmap(perm, BM, BN, 30, 30)  # the map of the true permutation
     assert np.allclose(C, np.eye(30), atol=1e-6)  # identical bases up to the permutation
-    for method in ("nn", "adjoint", "bijective"):
-        assert np.array_equal(fmap_to_p2p(C, BM, BN, method=method), perm), method
+    for conversion in ("nn", "adjoint", "bijective"):
+        assert np.array_equal(fmap_to_p2p(C, BM, BN, conversion=conversion), perm), conversion
 
 
 @pytest.mark.slow
@@ -77,13 +77,13 @@ def test_p2p_to_fmap_is_functional_map_from_p2p(horses):
 def test_conversion_bad_input(horses):
     BM, BN = horses
     with pytest.raises(ValueError, match="unknown conversion"):
-        fmap_to_p2p(np.eye(10), BM, BN, method="closest")
+        fmap_to_p2p(np.eye(10), BM, BN, conversion="closest")
     with pytest.raises(ValueError, match="100 are needed"):
         fmap_to_p2p(np.eye(100), BM, BN)
     with pytest.raises(TypeError, match="LBBasis"):
         fmap_to_p2p(np.eye(10), hat_basis(BM.mesh), BN)
     with pytest.raises(ValueError, match="inverse map has shape"):
-        fmap_to_p2p(np.eye(10), BM, BN, method="bijective", inverse=np.eye(9))
+        fmap_to_p2p(np.eye(10), BM, BN, conversion="bijective", inverse=np.eye(9))
 
 
 @pytest.mark.slow

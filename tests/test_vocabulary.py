@@ -93,6 +93,8 @@ RENAMED = [
     ("shapediffs.analysis.alignment.align_difference_sets", {"solver"}, {"method"}),
     ("shapediffs.analysis.alignment.align_pairwise", {"solver", "invariant"}, {"method", "descriptor"}),
     ("shapediffs.routes.route_maps", {"log"}, {"progress"}),
+    ("shapediffs.matching.fmap_to_p2p", {"conversion"}, {"method"}),
+    ("shapediffs.matching.convert.conversion_embeddings", {"conversion"}, {"method"}),
 ]
 
 

@@ -85,7 +85,7 @@ def p2p_to_fmap(T, source_basis: LBBasis, target_basis: LBBasis, k_source: int, 
     return weighted.T @ source_basis.eigenvectors[T, :k_source]
 
 
-def fmap_to_p2p(C, source_basis: LBBasis, target_basis: LBBasis, *, method: str = "nn", inverse=None) -> np.ndarray:
+def fmap_to_p2p(C, source_basis: LBBasis, target_basis: LBBasis, *, conversion: str = "nn", inverse=None) -> np.ndarray:
     """Point-to-point map ``T: N -> M`` recovered from a functional map ``C: L2(M) -> L2(N)``.
 
     Parameters
@@ -97,10 +97,10 @@ def fmap_to_p2p(C, source_basis: LBBasis, target_basis: LBBasis, *, method: str 
         Basis of ``M`` (the source; ``T`` takes values in its vertices).
     target_basis : LBBasis
         Basis of ``N`` (the target; ``T`` has one entry per vertex).
-    method : {"nn", "adjoint", "bijective"}
+    conversion : {"nn", "adjoint", "bijective"}
         The embedding searched (module docstring).
     inverse : (k_M, k_N) array, optional
-        ``method="bijective"`` only: the map the other way, ``L2(N) -> L2(M)``;
+        ``conversion="bijective"`` only: the map the other way, ``L2(N) -> L2(M)``;
         default the pseudo-inverse of ``C``.
 
     Returns
@@ -111,10 +111,10 @@ def fmap_to_p2p(C, source_basis: LBBasis, target_basis: LBBasis, *, method: str 
     k_N, k_M = C.shape
     phi_M = source_basis.eigenvectors[:, :k_M]
     phi_N = target_basis.eigenvectors[:, :k_N]
-    return nearest_neighbors(*conversion_embeddings(C, phi_M, phi_N, method=method, inverse=inverse))
+    return nearest_neighbors(*conversion_embeddings(C, phi_M, phi_N, conversion=conversion, inverse=inverse))
 
 
-def conversion_embeddings(C, phi_M, phi_N, *, method: str = "nn", inverse=None):
+def conversion_embeddings(C, phi_M, phi_N, *, conversion: str = "nn", inverse=None):
     """The ``(queries, points)`` whose nearest-neighbour search converts ``C`` (module docstring).
 
     Parameters
@@ -124,7 +124,7 @@ def conversion_embeddings(C, phi_M, phi_N, *, method: str = "nn", inverse=None):
         Rows of the source basis (all vertices of ``M`` or a sample of them).
     phi_N : (n, k_N) array
         Rows of the target basis.
-    method, inverse
+    conversion, inverse
         As in :func:`fmap_to_p2p`.
 
     Returns
@@ -132,13 +132,13 @@ def conversion_embeddings(C, phi_M, phi_N, *, method: str = "nn", inverse=None):
     queries : (n, d) array, one row per row of ``phi_N``.
     points : (m, d) array, one row per row of ``phi_M``.
     """
-    if method not in CONVERSIONS:
-        raise ValueError(f"unknown conversion method {method!r}: use one of {', '.join(CONVERSIONS)}")
-    if inverse is not None and method != "bijective":
-        raise ValueError(f"conversion: 'inverse' is only used by method='bijective', not {method!r}")
-    if method == "nn":
+    if conversion not in CONVERSIONS:
+        raise ValueError(f"unknown conversion {conversion!r}: use one of {', '.join(CONVERSIONS)}")
+    if inverse is not None and conversion != "bijective":
+        raise ValueError(f"conversion: 'inverse' is only used by conversion='bijective', not {conversion!r}")
+    if conversion == "nn":
         return phi_N, phi_M @ C.T
-    if method == "adjoint":
+    if conversion == "adjoint":
         return phi_N @ C, phi_M
     k_N, k_M = C.shape
     C_inv = np.linalg.pinv(C) if inverse is None else np.asarray(inverse, dtype=np.float64)

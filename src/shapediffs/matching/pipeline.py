@@ -414,7 +414,7 @@ def _refine(candidates: dict, BM, BN, options: MatchOptions):
             )
         first[name] = (C, T)
         if len(candidates) > 1:
-            T = T if T is not None else fmap_to_p2p(C, BM, BN, method=options.conversion)
+            T = T if T is not None else fmap_to_p2p(C, BM, BN, conversion=options.conversion)
             scores[name] = {
                 "residual": spectral_residual(C, T, BM, BN),
                 "reversed": reversed_area(BM.mesh, BN.mesh, T),
@@ -481,7 +481,7 @@ def refine_fmap(C, source_basis: LBBasis, target_basis: LBBasis, options: MatchO
     C = check_fmap(C, BM, BN) / _to_original(1.0, source_basis, target_basis)
     C, T, _, _, _ = _refine({"fit": C}, BM, BN, options)
     if T is None:
-        T = fmap_to_p2p(C, BM, BN, method=options.conversion)
+        T = fmap_to_p2p(C, BM, BN, conversion=options.conversion)
     return _to_original(C, source_basis, target_basis), T
 
 
@@ -546,7 +546,7 @@ def match(
 
     clock.start("convert")
     if T is None:
-        T = fmap_to_p2p(C, BM, BN, method=options.conversion)
+        T = fmap_to_p2p(C, BM, BN, conversion=options.conversion)
     T, soft = _honour(T, soft, lm)
     clock.stop("convert")
     return MatchResult(

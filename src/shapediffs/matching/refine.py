@@ -126,17 +126,17 @@ def zoomout(
     with threadpool_limits(1) if sub_M is not None else contextlib.nullcontext():
         for i, (k_N, k_M) in enumerate(sizes):
             if sub_M is None or i == len(sizes) - 1:  # the last iteration runs on every vertex
-                T = fmap_to_p2p(C, source_basis, target_basis, method=conversion)
+                T = fmap_to_p2p(C, source_basis, target_basis, conversion=conversion)
                 C = p2p_to_fmap(T, source_basis, target_basis, k_M, k_N)
                 continue
             k_n, k_m = C.shape
             phi_M = source_basis.eigenvectors[sub_M, :k_m]
             phi_N = target_basis.eigenvectors[sub_N, :k_n]
-            T_sub = sub_M[nearest_neighbors(*conversion_embeddings(C, phi_M, phi_N, method=conversion))]
+            T_sub = sub_M[nearest_neighbors(*conversion_embeddings(C, phi_M, phi_N, conversion=conversion))]
             C = fit_on_samples(target_basis, k_N, sub_N, source_basis.eigenvectors[T_sub, :k_M])
     if not final_map:
         return C, None
-    return C, fmap_to_p2p(C, source_basis, target_basis, method=conversion)
+    return C, fmap_to_p2p(C, source_basis, target_basis, conversion=conversion)
 
 
 def icp(C, source_basis, target_basis, *, n_iter: int = 10, tol: float = 1e-10, conversion: str = "nn"):
@@ -171,11 +171,11 @@ def icp(C, source_basis, target_basis, *, n_iter: int = 10, tol: float = 1e-10, 
         raise ValueError(f"icp: n_iter must be a positive integer, got {n_iter!r}")
     k_N, k_M = C.shape
     for _ in range(n_iter):
-        T = fmap_to_p2p(C, source_basis, target_basis, method=conversion)
+        T = fmap_to_p2p(C, source_basis, target_basis, conversion=conversion)
         U, _, Vt = np.linalg.svd(p2p_to_fmap(T, source_basis, target_basis, k_M, k_N))
         C_new = U @ np.eye(k_N, k_M) @ Vt
         done = np.max(np.abs(C_new - C)) <= tol
         C = C_new
         if done:
             break
-    return C, fmap_to_p2p(C, source_basis, target_basis, method=conversion)
+    return C, fmap_to_p2p(C, source_basis, target_basis, conversion=conversion)
