@@ -126,7 +126,7 @@ def test_icp_reproduces_pyfmaps(horses):
     BM, BN = horses
     T0 = noisy_truth(BM.n_vertices, edge_neighbour(BM.mesh), 0.5)
     C0 = p2p_to_fmap(T0, BM, BN, 20, 20)
-    C, T = icp(C0, BM, BN, n_iter=5)
+    C, T = icp(C0, BM, BN, max_iter=5)
     C_ref, T_ref = pyfm_icp.icp_refine(
         C0, BM.eigenvectors[:, :20], BN.eigenvectors[:, :20], A2=BN.operators.mass, nit=5, return_p2p=True
     )

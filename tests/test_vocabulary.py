@@ -95,6 +95,7 @@ RENAMED = [
     ("shapediffs.routes.route_maps", {"log"}, {"progress"}),
     ("shapediffs.matching.fmap_to_p2p", {"conversion"}, {"method"}),
     ("shapediffs.matching.convert.conversion_embeddings", {"conversion"}, {"method"}),
+    ("shapediffs.matching.refine.icp", {"max_iter"}, {"n_iter"}),
 ]
 
 

@@ -432,7 +432,7 @@ def _refine(candidates: dict, BM, BN, options: MatchOptions):
             samples=samples(options.zoomout_samples),
         )
     elif options.refine == "icp":
-        C, T = icp(C, BM, BN, n_iter=options.icp_iterations, conversion=options.conversion)
+        C, T = icp(C, BM, BN, max_iter=options.icp_iterations, conversion=options.conversion)
     soft = None
     if options.faithful is not None:  # a last refinement assuming no isometry (matching/faithful.py)
         C, T, soft = faithful_refine(C, BM, BN, options.faithful, samples=samples(options.zoomout_samples))

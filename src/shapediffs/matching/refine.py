@@ -139,12 +139,12 @@ def zoomout(
     return C, fmap_to_p2p(C, source_basis, target_basis, conversion=conversion)
 
 
-def icp(C, source_basis, target_basis, *, n_iter: int = 10, tol: float = 1e-10, conversion: str = "nn"):
+def icp(C, source_basis, target_basis, *, max_iter: int = 10, tol: float = 1e-10, conversion: str = "nn"):
     """Refine ``C`` by the spectral ICP of the original functional maps paper.
 
     Each iteration converts ``C`` to ``T: N -> M``, takes the functional map of
     ``T`` at the same size and replaces ``C`` by its nearest orthogonal matrix
-    ``U I V^T`` (``U S V^T`` its SVD); it stops after ``n_iter`` iterations or
+    ``U I V^T`` (``U S V^T`` its SVD); it stops after ``max_iter`` iterations or
     when no entry changes by more than ``tol``. The same iteration as pyfmaps'
     ``icp_refine``.
 
@@ -154,7 +154,7 @@ def icp(C, source_basis, target_basis, *, n_iter: int = 10, tol: float = 1e-10, 
         Initial functional map ``L2(M) -> L2(N)``.
     source_basis, target_basis : LBBasis
         Bases of ``M`` and ``N``.
-    n_iter : int
+    max_iter : int
         Maximum number of iterations.
     tol : float
         Stop when ``max |C_new - C| <= tol``.
@@ -167,10 +167,10 @@ def icp(C, source_basis, target_basis, *, n_iter: int = 10, tol: float = 1e-10, 
     T : (n_N,) int64 array, ``T: N -> M``.
     """
     C = check_fmap(C, source_basis, target_basis)
-    if int(n_iter) != n_iter or n_iter < 1:
-        raise ValueError(f"icp: n_iter must be a positive integer, got {n_iter!r}")
+    if int(max_iter) != max_iter or max_iter < 1:
+        raise ValueError(f"icp: max_iter must be a positive integer, got {max_iter!r}")
     k_N, k_M = C.shape
-    for _ in range(n_iter):
+    for _ in range(max_iter):
         T = fmap_to_p2p(C, source_basis, target_basis, conversion=conversion)
         U, _, Vt = np.linalg.svd(p2p_to_fmap(T, source_basis, target_basis, k_M, k_N))
         C_new = U @ np.eye(k_N, k_M) @ Vt
