@@ -33,7 +33,7 @@ def bunny():
 def test_permuted_copy_is_matched_exactly(bunny):
     copy, perm = permuted_copy(bunny)
     stages = []
-    res = match(bunny, copy, progress=stages.append)  # default options
+    res = match(bunny, copy, log=stages.append)  # default options
     assert np.array_equal(res.p2p, perm)
     assert stages == ["bases", "descriptors", "fit", "refine", "convert"]
     assert set(res.seconds) == set(stages) and all(s >= 0 for s in res.seconds.values())

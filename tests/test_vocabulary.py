@@ -96,6 +96,7 @@ RENAMED = [
     ("shapediffs.matching.fmap_to_p2p", {"conversion"}, {"method"}),
     ("shapediffs.matching.convert.conversion_embeddings", {"conversion"}, {"method"}),
     ("shapediffs.matching.refine.icp", {"max_iter"}, {"n_iter"}),
+    ("shapediffs.matching.match", {"log"}, {"progress"}),
 ]
 
 

@@ -195,7 +195,7 @@ def match(source, target, out, fmap_out, landmarks, truth, sym, geodesics, quiet
                 f"({M.n_vertices} vertices)",
                 err=True,
             )
-        res = match_meshes(M, N, landmarks=pairs, progress=stages)
+        res = match_meshes(M, N, landmarks=pairs, log=stages)
         stages.finish()
         T = np.asarray(res.p2p, dtype=np.int64)
         report = {

@@ -1,6 +1,6 @@
 """The whole map estimation between two meshes: :class:`MatchOptions`, :func:`match`, :class:`MatchResult`.
 
-Stages (each reported to ``progress`` when it starts and timed in
+Stages (each reported to ``log`` when it starts and timed in
 :attr:`MatchResult.seconds`):
 
 ``bases``
@@ -294,11 +294,11 @@ def _check_features(features, n_source: int, n_target: int):
 
 
 class _Clock:
-    """Reports each stage to ``progress`` when it starts and records its seconds."""
+    """Reports each stage to ``log`` when it starts and records its seconds."""
 
-    def __init__(self, progress):
+    def __init__(self, log):
         self.seconds: dict[str, float] = {}
-        self._report = progress if progress is not None else (lambda stage: None)
+        self._report = log if log is not None else (lambda stage: None)
 
     def start(self, name: str) -> None:
         self._report(name)
@@ -494,7 +494,7 @@ def match(
     descriptors=None,
     source_basis: LBBasis | None = None,
     target_basis: LBBasis | None = None,
-    progress=None,
+    log=None,
 ) -> MatchResult:
     """Estimate the map between two meshes: ``T: target -> source`` and ``C: L2(source) -> L2(target)``.
 
@@ -516,8 +516,8 @@ def match(
         Bases to reuse (e.g. the ones a collection computes anyway); they must
         belong to ``source`` / ``target`` and have at least
         :meth:`MatchOptions.basis_sizes` functions.
-    progress : callable, optional
-        Called as ``progress(stage)`` when each stage starts.
+    log : callable, optional
+        Called as ``log(stage)`` with the stage's name when each stage starts.
 
     Returns
     -------
@@ -525,7 +525,7 @@ def match(
     """
     options, lm, features = _check_inputs(source, target, options, landmarks, descriptors)
     sizes = options.basis_sizes(with_descriptors=features is None or lm is not None)
-    clock = _Clock(progress)
+    clock = _Clock(log)
 
     clock.start("bases")
     BM0, BN0 = _bases((source, target), (source_basis, target_basis), sizes)
