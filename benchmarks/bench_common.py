@@ -220,19 +220,19 @@ def limit_blas(n):
 
 
 def lb(mesh, k, ops):
-    """``lb_basis`` with the requested solver, falling back to ``"eigsh"`` on an unknown method name."""
+    """``lb_basis`` with the requested solver, falling back to ``"eigsh"`` on an unknown solver name."""
     from shapediffs import lb_basis
 
     solver = SOLVER["used"] or SOLVER["requested"]
     try:
         B = lb_basis(mesh, k, operators=ops, solver=solver)
     except ValueError as exc:
-        if "method" not in str(exc) or solver == "eigsh":
+        if "unknown solver" not in str(exc) or solver == "eigsh":
             raise
         log(f"solver {solver!r} refused ({exc}); using 'eigsh'")
         SOLVER["used"] = solver = "eigsh"
         B = lb_basis(mesh, k, operators=ops, solver=solver)
     SOLVER.setdefault("methods", {})
-    m = B.info.get("method", "?")
+    m = B.info.get("solver", "?")
     SOLVER["methods"][m] = SOLVER["methods"].get(m, 0) + 1
     return B

@@ -105,7 +105,7 @@ def eigsh_cholespy(W, A, k):
 def as_result(lam_X):
     lam, X = lam_X
     order = np.argsort(lam)
-    return es.EigenResult(eigenvalues=lam[order], eigenvectors=X[:, order], method="scipy", residual=np.nan)
+    return es.EigenResult(eigenvalues=lam[order], eigenvectors=X[:, order], solver="scipy", residual=np.nan)
 
 
 #: name -> the call timed (results: an EigenResult)
@@ -244,8 +244,8 @@ def main(argv=None):
                     floor_s=t_fl,
                     auto_over_baseline=t["auto"] / t["eigsh_cholespy"],
                     fastest=min(t, key=t.get),
-                    auto_method=auto.method,
-                    krylov_method=kr.method,
+                    auto_method=auto.solver,
+                    krylov_method=kr.solver,
                     certified=bool(kr.info.get("certified")),
                     eig_err_rel=eig,
                     subspace_sin=sub,
@@ -262,7 +262,7 @@ def main(argv=None):
                 rows.append(row)
                 print(
                     f"{name} k={k}: eigsh+SuperLU {t['eigsh_superlu']:.2f}s eigsh+cholespy {t['eigsh_cholespy']:.2f}s "
-                    f"krylov {t['krylov']:.2f}s auto ({auto.method}) {t['auto']:.2f}s "
+                    f"krylov {t['krylov']:.2f}s auto ({auto.solver}) {t['auto']:.2f}s "
                     f"(auto / eigsh+cholespy {row['auto_over_baseline']:.2f}) floor {t_fl:.2f}s",
                     flush=True,
                 )

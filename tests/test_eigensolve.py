@@ -176,7 +176,7 @@ def _ref(W, A, k):
         v0 = np.random.default_rng(0).standard_normal(W.shape[0])
         lam, X = sla.eigsh(W.tocsc(), k, M=A.tocsc(), sigma=sigma, which="LM", v0=v0)
         order = np.argsort(lam)
-        _REF[key] = EigenResult(eigenvalues=lam[order], eigenvectors=X[:, order], method="scipy", residual=np.nan)
+        _REF[key] = EigenResult(eigenvalues=lam[order], eigenvectors=X[:, order], solver="scipy", residual=np.nan)
     return _REF[key]
 
 
@@ -188,7 +188,7 @@ def _ref(W, A, k):
 def test_reference_path_is_sane(sphere):
     W, A = sphere
     ref = eigs_laplacian(W, A, 30, solver="eigsh")
-    assert ref.method == "eigsh"
+    assert ref.solver == "eigsh"
     assert ref.eigenvalues[0] == 0.0
     # exact sphere: l(l+1) multiplets 1, 3, 5, 7, ... (R = 1)
     lam = ref.eigenvalues
@@ -201,7 +201,7 @@ def test_reference_path_is_sane(sphere):
 def test_krylov_sphere_repeated(sphere, k):
     W, A = sphere
     res = eigs_laplacian(W, A, k, solver="krylov")
-    assert res.method == "krylov"
+    assert res.solver == "krylov"
     assert res.info["certified"] is True
     assert res.residual <= 1e-10
     assert res.eigenvalues[0] == 0.0
@@ -211,7 +211,7 @@ def test_krylov_sphere_repeated(sphere, k):
 def test_krylov_bumpy_sphere(bumpy):
     W, A = bumpy
     res = eigs_laplacian(W, A, 100, solver="krylov")
-    assert res.method == "krylov" and res.info["certified"]
+    assert res.solver == "krylov" and res.info["certified"]
     _assert_matches(res, _ref(W, A, 100), A, 100)
 
 
@@ -263,7 +263,7 @@ def test_warm_start_exact_and_perturbed(bumpy):
     wide = eigs_laplacian(W, A, k + 10, solver="eigsh")
     # 1. the converged basis of the same shape: Rayleigh-Ritz only, no solve
     res = eigs_laplacian(W, A, k, solver="krylov", warm_start=wide.eigenvectors)
-    assert res.method.startswith("krylov(warm")
+    assert res.solver.startswith("krylov(warm")
     assert res.info["n_solves"] == 0 and res.info["certified"]
     _assert_matches(res, ref, A, k)
     # 2. eigenvectors of a slightly deformed shape (same tessellation)
@@ -274,7 +274,7 @@ def test_warm_start_exact_and_perturbed(bumpy):
     W2, A2 = _problem(*_cot_mass(V2, m.faces))
     ref2 = eigs_laplacian(W2, A2, k, solver="eigsh")
     res2 = eigs_laplacian(W2, A2, k, solver="krylov", warm_start=wide.eigenvectors)
-    assert res2.method.startswith("krylov")
+    assert res2.solver.startswith("krylov")
     assert "warm" in res2.info
     assert res2.info["certified"]
     _assert_matches(res2, ref2, A2, k)
@@ -286,7 +286,7 @@ def test_warm_start_garbage_falls_back(bumpy):
     rng = np.random.default_rng(0)
     garbage = rng.standard_normal((W.shape[0], k + 8))
     res = eigs_laplacian(W, A, k, solver="krylov", warm_start=garbage)
-    assert "cold solve" in res.method
+    assert "cold solve" in res.solver
     assert "rejected" in res.info["warm"]["outcome"]
     assert res.info["certified"]
     _assert_matches(res, _ref(W, A, k), A, k)
@@ -348,7 +348,7 @@ def test_superlu_fallback_when_cholesky_fails(monkeypatch):
     _cholespy_fails(monkeypatch)
     W, A = _problem(*_bumpy_sphere(3, seed=11))
     res = eigs_laplacian(W, A, 20, solver="krylov")
-    assert res.method == "krylov"
+    assert res.solver == "krylov"
     assert res.info["cholesky_backend"] == "splu"
     assert res.info["certified"]
     _assert_matches(res, eigs_laplacian(W, A, 20, solver="eigsh"), A, 20)
@@ -365,7 +365,7 @@ def test_auto_picks_by_n_and_k(sphere):
     assert es.auto_choice(6500, 64, warm=True) == "krylov"
     W, A = sphere
     res = eigs_laplacian(W, A, 30)  # n = 2562
-    assert res.method == "eigsh" and res.info["requested"] == "auto"
+    assert res.solver == "eigsh" and res.info["requested"] == "auto"
     assert res.info["cholesky_backend"] == "cholespy"
     assert res.residual <= 1e-10
     _assert_matches(res, _ref(W, A, 30), A, 30)
@@ -377,7 +377,7 @@ def test_eigsh_matches_scipy_superlu(bumpy):
     W, A = bumpy
     ref = _ref(W, A, 40)
     res = eigs_laplacian(W, A, 40, solver="eigsh")
-    assert res.method == "eigsh" and res.info["cholesky_backend"] == "cholespy"
+    assert res.solver == "eigsh" and res.info["cholesky_backend"] == "cholespy"
     assert res.residual <= 1e-10
     _assert_matches(res, ref, A, 40)
 
@@ -404,7 +404,7 @@ def test_auto_eigsh_falls_back_to_krylov(bumpy, monkeypatch):
     monkeypatch.setattr(es, "solve_eigsh", noisy)
     with pytest.warns(RuntimeWarning, match="eigsh failed"):
         res = eigs_laplacian(W, A, 30)
-    assert res.method == "krylov" and res.info["certified"]
+    assert res.solver == "krylov" and res.info["certified"]
     assert "residual" in res.info["eigsh_failure"]
     _assert_matches(res, _ref(W, A, 30), A, 30)
 
@@ -424,7 +424,7 @@ def test_krylov_does_not_stall_on_a_perturbed_torus():
     ref = eigs_laplacian(W, A, 64, solver="eigsh")
     for seed in (0, 1):
         res = eigs_laplacian(W, A, 64, solver="krylov", seed=seed)
-        assert res.method == "krylov" and res.info["certified"]
+        assert res.solver == "krylov" and res.info["certified"]
         # (e^13 gave 1.1e-11 and 2.2e-11 here, e^11 gives 4.7e-12 for both seeds)
         assert res.residual < 1e-11 and res.info["n_solves"] < 1200, (res.residual, res.info["n_solves"])
         np.testing.assert_allclose(res.eigenvalues, ref.eigenvalues, rtol=1e-8, atol=1e-12 * ref.eigenvalues[-1])

@@ -110,6 +110,15 @@ def test_one_spelling_per_parameter(path, new, old):
     assert new <= params and not old & params, (path, params)
 
 
+def test_eigen_result_names_its_solver():
+    """``EigenResult.solver`` (and an LB basis's ``info["solver"]``) say which path ran, as ``solver=`` chose it."""
+    from shapediffs.eigensolve import EigenResult
+
+    assert "solver" in EigenResult.__dataclass_fields__ and "method" not in EigenResult.__dataclass_fields__
+    info = lb_basis(sphere_bumps(2, subdivisions=1).meshes[0], 6, solver="eigsh").info
+    assert info["solver"] == "eigsh" and "method" not in info
+
+
 def test_no_rename_debris_in_the_package():
     """No deprecation module, no module ``__getattr__`` redirect, no deprecated alias at the root."""
     import importlib.util

@@ -53,7 +53,7 @@ def test_warm_start_from_another_pose_is_rejected_and_solved_cold(horses):
     with threadpoolctl.threadpool_limits(1):
         ref = eigs_laplacian(W, A, K, solver="eigsh")
         res = eigs_laplacian(W, A, K, solver="krylov", warm_start=wide.eigenvectors)
-    assert "cold solve" in res.method
+    assert "cold solve" in res.solver
     assert "rejected" in res.info["warm"]["outcome"]
     assert res.info["warm"]["rr_residual"] > 1e-3
     assert res.info["certified"]
@@ -70,7 +70,7 @@ def test_warm_start_spanning_the_answer_is_accepted_without_solves(horses):
     with threadpoolctl.threadpool_limits(1):
         ref = eigs_laplacian(o.stiffness, o.mass, K, solver="eigsh")
         res = eigs_laplacian(o.stiffness, o.mass, K, solver="krylov", warm_start=wide.eigenvectors)
-    assert res.method == "krylov(warm: Rayleigh-Ritz)"
+    assert res.solver == "krylov(warm: Rayleigh-Ritz)"
     assert res.info["n_solves"] == 0 and res.info["certified"]
     _assert_same_eigenpairs(res, ref, o.mass_diagonal)
     np.testing.assert_allclose(res.eigenvalues[1:], wide.eigenvalues[1:K] / 1.7**2, rtol=1e-8)

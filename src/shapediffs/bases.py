@@ -406,7 +406,7 @@ def lb_basis(
         warnings.warn(f"eigenpair cache entry {path} is unreadable or stale; recomputing", RuntimeWarning)
     res = eigs_laplacian(ops.stiffness, ops.mass, k, solver=solver, warm_start=warm_start)
     phi = normalize_signs(res.eigenvectors, ops.mass_diagonal)
-    basis = LBBasis(mesh, ops, res.eigenvalues, phi, info={"method": res.method, "residual": res.residual})
+    basis = LBBasis(mesh, ops, res.eigenvalues, phi, info={"solver": res.solver, "residual": res.residual})
     if path is not None:
         with atomic_open(path, "wb") as fh:
             np.savez(fh, eigenvalues=basis.eigenvalues, eigenvectors=basis.eigenvectors)

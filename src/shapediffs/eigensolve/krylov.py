@@ -1,4 +1,4 @@
-"""The Chebyshev-filtered block Krylov path (``method="krylov"``, docs/eigensolver.md)."""
+"""The Chebyshev-filtered block Krylov path (``solver="krylov"``, docs/eigensolver.md)."""
 
 from __future__ import annotations
 

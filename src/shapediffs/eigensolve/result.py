@@ -20,7 +20,7 @@ class EigenResult:
     ----------
     eigenvalues : (k,) array, ascending (values below ``tol * max|lam|`` set to 0)
     eigenvectors : (n, k) array, ``A``-orthonormal columns
-    method : str
+    solver : str
         The path that produced them (``"eigsh"``, ``"krylov"``, ``"eigsh(fallback)"``, ...).
     residual : float
         ``max_i ||W v_i - lam_i A v_i||_{A^-1} / max(|lam_k|, tiny)`` (docs/eigensolver.md).
@@ -30,12 +30,12 @@ class EigenResult:
 
     eigenvalues: np.ndarray  # (k,) ascending
     eigenvectors: np.ndarray  # (n, k), A-orthonormal
-    method: str
+    solver: str
     residual: float
     info: dict = field(default_factory=dict)
 
 
-def finish(theta, Y, res, k, P, method, info, timer, t_start, tol):
+def finish(theta, Y, res, k, P, solver, info, timer, t_start, tol):
     """Pack the first ``k`` pairs of ``(theta, Y)`` (symmetric form, :class:`~.pencil.Pencil` ``P``)."""
     lam = np.array(theta[:k], dtype=float)
     X = Y[:, :k] * P.s[:, None]
@@ -45,4 +45,4 @@ def finish(theta, Y, res, k, P, method, info, timer, t_start, tol):
     residual = float(np.max(res[:k]) / lamk) if k else 0.0
     info["seconds"] = dict(timer.t)
     info["seconds"]["total"] = time.perf_counter() - t_start
-    return EigenResult(eigenvalues=lam, eigenvectors=X, method=method, residual=residual, info=info)
+    return EigenResult(eigenvalues=lam, eigenvectors=X, solver=solver, residual=residual, info=info)

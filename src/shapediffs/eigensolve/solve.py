@@ -102,7 +102,7 @@ def eigs_laplacian(W, A, k, *, solver="auto", tol=1e-10, warm_start=None, seed=0
     k : int
         Number of eigenpairs, ``1 <= k < n``.
     solver : {"auto", "krylov", "eigsh", "dense"}
-        The method (docs/eigensolver.md); :attr:`EigenResult.method` says which ran.
+        The method (docs/eigensolver.md); :attr:`EigenResult.solver` says which ran.
     tol : float
         Relative residual target (definition in docs/eigensolver.md).
     warm_start : (n, k') array, optional
