@@ -57,8 +57,8 @@ def test_conversions_agree_on_the_identity(bunny):
     BM, BN, perm = bunny
     C = p2p_to_fmap(perm, BM, BN, 30, 30)  # the map of the true permutation
     assert np.allclose(C, np.eye(30), atol=1e-6)  # identical bases up to the permutation
-    for method in ("nn", "adjoint", "bijective"):
-        assert np.array_equal(fmap_to_p2p(C, BM, BN, method=method), perm), method
+    for conversion in ("nn", "adjoint", "bijective"):
+        assert np.array_equal(fmap_to_p2p(C, BM, BN, conversion=conversion), perm), conversion
 
 
 @pytest.mark.slow
@@ -77,13 +77,13 @@ def test_p2p_to_fmap_is_functional_map_from_p2p(horses):
 def test_conversion_bad_input(horses):
     BM, BN = horses
     with pytest.raises(ValueError, match="unknown conversion"):
-        fmap_to_p2p(np.eye(10), BM, BN, method="closest")
+        fmap_to_p2p(np.eye(10), BM, BN, conversion="closest")
     with pytest.raises(ValueError, match="100 are needed"):
         fmap_to_p2p(np.eye(100), BM, BN)
     with pytest.raises(TypeError, match="LBBasis"):
         fmap_to_p2p(np.eye(10), hat_basis(BM.mesh), BN)
     with pytest.raises(ValueError, match="inverse map has shape"):
-        fmap_to_p2p(np.eye(10), BM, BN, method="bijective", inverse=np.eye(9))
+        fmap_to_p2p(np.eye(10), BM, BN, conversion="bijective", inverse=np.eye(9))
 
 
 @pytest.mark.slow
@@ -126,7 +126,7 @@ def test_icp_reproduces_pyfmaps(horses):
     BM, BN = horses
     T0 = noisy_truth(BM.n_vertices, edge_neighbour(BM.mesh), 0.5)
     C0 = p2p_to_fmap(T0, BM, BN, 20, 20)
-    C, T = icp(C0, BM, BN, n_iter=5)
+    C, T = icp(C0, BM, BN, max_iter=5)
     C_ref, T_ref = pyfm_icp.icp_refine(
         C0, BM.eigenvectors[:, :20], BN.eigenvectors[:, :20], A2=BN.operators.mass, nit=5, return_p2p=True
     )

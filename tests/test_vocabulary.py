@@ -93,6 +93,10 @@ RENAMED = [
     ("shapediffs.analysis.alignment.align_difference_sets", {"solver"}, {"method"}),
     ("shapediffs.analysis.alignment.align_pairwise", {"solver", "invariant"}, {"method", "descriptor"}),
     ("shapediffs.routes.route_maps", {"log"}, {"progress"}),
+    ("shapediffs.matching.fmap_to_p2p", {"conversion"}, {"method"}),
+    ("shapediffs.matching.convert.conversion_embeddings", {"conversion"}, {"method"}),
+    ("shapediffs.matching.refine.icp", {"max_iter"}, {"n_iter"}),
+    ("shapediffs.matching.match", {"log"}, {"progress"}),
 ]
 
 
@@ -104,6 +108,15 @@ def test_one_spelling_per_parameter(path, new, old):
     module, name = path.rsplit(".", 1)
     params = set(inspect.signature(getattr(importlib.import_module(module), name)).parameters)
     assert new <= params and not old & params, (path, params)
+
+
+def test_eigen_result_names_its_solver():
+    """``EigenResult.solver`` (and an LB basis's ``info["solver"]``) say which path ran, as ``solver=`` chose it."""
+    from shapediffs.eigensolve import EigenResult
+
+    assert "solver" in EigenResult.__dataclass_fields__ and "method" not in EigenResult.__dataclass_fields__
+    info = lb_basis(sphere_bumps(2, subdivisions=1).meshes[0], 6, solver="eigsh").info
+    assert info["solver"] == "eigsh" and "method" not in info
 
 
 def test_no_rename_debris_in_the_package():
