@@ -34,6 +34,17 @@ from .maps import FunctionalMap
 __all__ = ["DifferenceSet", "PairwiseDifferences", "pairwise_differences"]
 
 
+def _position(names: list, name) -> int:
+    """Position of a shape in ``names`` given by name (or an int, returned as is); KeyError naming the shapes."""
+    if not isinstance(name, str):
+        return int(name)
+    try:
+        return names.index(name)
+    except ValueError:
+        shown = ", ".join(names[:8]) + (", ..." if len(names) > 8 else "")
+        raise KeyError(f"no shape named {name!r} in this collection (shapes: {shown})") from None
+
+
 @dataclass
 class DifferenceSet:
     """Differences from one base to every member of a collection.
@@ -93,14 +104,7 @@ class DifferenceSet:
 
     def index(self, name) -> int:
         """Position of a shape given by name (or an int, returned as is)."""
-        if not isinstance(name, str):
-            return int(name)
-        try:
-            return self.names.index(name)
-        except ValueError:
-            raise KeyError(
-                f"no shape named {name!r} in this collection (shapes: {', '.join(self.names[:5])}...)"
-            ) from None
+        return _position(self.names, name)
 
 
 OPTIONS = ("lb", "lb-hat")
@@ -142,12 +146,7 @@ class PairwiseDifferences:
 
     def index(self, name) -> int:
         """Position of a shape given by name (or an int, returned as is)."""
-        if not isinstance(name, str):
-            return int(name)
-        try:
-            return self.names.index(name)
-        except ValueError:
-            raise KeyError(f"no shape named {name!r} (shapes: {', '.join(self.names[:8])})") from None
+        return _position(self.names, name)
 
 
 def pairwise_differences(
