@@ -83,6 +83,14 @@ class Basis:
     def __init__(self, mesh: Mesh, operators: Operators):
         self.mesh = mesh
         self.operators = operators
+        self._derived = {}
+
+    def derived(self, key, compute):
+        """``compute()``, evaluated once per basis and ``key`` and kept with it: matrices derived from the basis
+        that a higher layer needs for every member of a collection (e.g. an extrinsic inner product)."""
+        if key not in self._derived:
+            self._derived[key] = compute()
+        return self._derived[key]
 
     # -- interface -------------------------------------------------------
     @property

@@ -165,7 +165,9 @@ def inner_product(basis: Basis, kind: str) -> np.ndarray:
             f"{kind} differences need a Laplace-Beltrami basis on the base {basis.mesh.name!r} (option lb or "
             "lb-hat), not a hat basis: its extrinsic matrix is dense n x n"
         )
-    return form(basis.eigenvectors, basis.mesh.vertices, basis.operators.mass_diagonal)
+    return basis.derived(
+        ("inner_product", kind), lambda: form(basis.eigenvectors, basis.mesh.vertices, basis.operators.mass_diagonal)
+    )
 
 
 def pulled_back_gram(fmap: FunctionalMap, kind: str) -> np.ndarray:
