@@ -129,3 +129,24 @@ def shots_dir(tmp_path):
     out = Path(d) if d else tmp_path
     out.mkdir(parents=True, exist_ok=True)
     return out
+
+
+@contextmanager
+def serving(store, host="127.0.0.1", token=None, **kw):
+    """An explorer on ``store`` (``Explorer(store, **kw)``) served from a thread on ``host``, a free port:
+    ``(app, server)``; ``token``: the launch token (default a random one)."""
+    import threading
+
+    from shapediffs.explorer.server import ExplorerApp, make_server
+    from shapediffs.explorer.state import Explorer
+
+    app = ExplorerApp(Explorer(store, **kw))
+    srv = make_server(app, host, 0, **({} if token is None else {"token": token}))
+    th = threading.Thread(target=srv.serve_forever, daemon=True)
+    th.start()
+    try:
+        yield app, srv
+    finally:
+        srv.shutdown()
+        srv.server_close()
+        th.join(timeout=10)

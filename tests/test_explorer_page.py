@@ -18,35 +18,17 @@
 
 import threading
 import time
-from contextlib import contextmanager
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import numpy as np
 import pytest
-from _explorer_store import HOSTILE_NAMES, chromium, hostile_store, open_page, shots_dir, sphere_store
-
-from shapediffs.explorer.server import ExplorerApp, make_server
-from shapediffs.explorer.state import Explorer
+from _explorer_store import HOSTILE_NAMES, chromium, hostile_store, open_page, serving, shots_dir, sphere_store
 
 
 @pytest.fixture(scope="module")
 def browser():
     with chromium() as b:
         yield b
-
-
-@contextmanager
-def serving(store, **kw):
-    app = ExplorerApp(Explorer(store, **kw))
-    srv = make_server(app, "127.0.0.1", 0)
-    th = threading.Thread(target=srv.serve_forever, daemon=True)
-    th.start()
-    try:
-        yield app, srv
-    finally:
-        srv.shutdown()
-        srv.server_close()
-        th.join(timeout=10)
 
 
 def _ready(page):

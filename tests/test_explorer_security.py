@@ -15,13 +15,12 @@ import shutil
 import socket
 import subprocess
 import sys
-import threading
 import time
-from contextlib import contextmanager
 from urllib.parse import parse_qs, urlparse
 
 import pytest
 import zarr
+from _explorer_store import serving as serving_explorer
 from _explorer_store import small_store, sphere_store
 
 from shapediffs.datasets import sphere_bumps
@@ -32,18 +31,8 @@ from shapediffs.mesh import Mesh
 TOKEN = "security-test-token"
 
 
-@contextmanager
 def serving(store, host="127.0.0.1"):
-    app = ExplorerApp(Explorer(store))
-    srv = make_server(app, host, 0, token=TOKEN)
-    th = threading.Thread(target=srv.serve_forever, daemon=True)
-    th.start()
-    try:
-        yield app, srv
-    finally:
-        srv.shutdown()
-        srv.server_close()
-        th.join(timeout=10)
+    return serving_explorer(store, host, token=TOKEN)
 
 
 @pytest.fixture(scope="module")
