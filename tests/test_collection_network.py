@@ -125,14 +125,17 @@ def test_a_bad_pairwise_map_is_refused_and_the_others_written(collection, tmp_pa
     folder, _ = collection
     _judge_bad(monkeypatch, "a2")
     store = tmp_path / "st"
-    with pytest.raises(ValueError, match=r"1 estimated map\(s\) judged bad .* pair by pair: a2 \(score .*--network"):
+    with pytest.raises(
+        ValueError,
+        match=r"1 estimated map\(s\) judged bad .* re-estimated \(competing, reverse\): a2 \(score .*--network",
+    ):
         compute_store(load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL)
     st = open_store(store)
     for name in ("a1", "a3"):
         assert not st.entry(name)[1]["quality"]["bad"]
     with pytest.raises(StoreError):  # never written
         st.entry("a2")
-    with pytest.raises(ValueError, match=r"pair by pair: a2 "):
+    with pytest.raises(ValueError, match=r"re-estimated \(competing, reverse\): a2 "):
         compute_differences(sorted(folder.glob("*.off")), 0, correspondences="estimate", k=K, matching=SMALL)
     r = CliRunner().invoke(main, ["compute", str(folder), "--store", str(tmp_path / "cli"), "-k", str(K), "--maps",
                                   "estimate", "--workers", "1", "--quiet"])  # fmt: skip

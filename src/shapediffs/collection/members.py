@@ -93,7 +93,9 @@ class MemberResult:
         For an estimated map, its ground-truth-free score
         (:meth:`~shapediffs.matching.quality.MapQuality.to_dict` of
         :func:`~shapediffs.matching.quality.map_quality` between the two LB bases matching used; no
-        network, so no ``cycle``); None when the map was given.
+        network, so no ``cycle``), with the estimate kept and every estimate's score when a first map
+        judged bad was estimated again (:func:`~shapediffs.collection.reestimate.estimate_map`); None
+        when the map was given.
     extra : dict
         Kind -> :class:`~shapediffs.differences.ShapeDifference` for the kinds of
         ``DifferenceOptions.kinds`` beyond area and conformal (``extrinsic``: :mod:`shapediffs.extrinsic`;
@@ -128,7 +130,8 @@ def member_result(
         The member ``N``.
     correspondence : None, (n_N,) int array, (n_N, n_M) sparse matrix or Estimate
         As in :func:`member_differences`; an :class:`Estimate` is replaced by
-        ``T = match(M, N).p2p`` (``.soft``, a vertex-to-point map, when not None),
+        ``T = match(M, N).p2p`` (``.soft``, a vertex-to-point map, when not None; estimated again
+        when judged bad, :func:`~shapediffs.collection.reestimate.estimate_map`),
         computed with the member's LB basis (solved once: for basis ``"lb"`` it
         also gives the member's basis of the differences, ``max(k_target,
         k_target of matching)`` eigenpairs).
@@ -164,8 +167,7 @@ def member_map(base, mesh, correspondence, o, match_basis):
     target = None
     seconds, quality = {}, None
     if isinstance(correspondence, Estimate):
-        from ..matching.pipeline import match
-        from ..matching.quality import map_quality
+        from .reestimate import estimate_map
 
         if match_basis is None:
             raise ValueError("estimating a member's map needs the base's LB basis for matching (match_basis=)")
@@ -173,18 +175,9 @@ def member_map(base, mesh, correspondence, o, match_basis):
         L = lb_basis(
             mesh, min(max(km, kt or 0), mesh.n_vertices - 1), operators=ops, solver=o.solver, cache_dir=o.cache_dir
         )
-        res = match(
-            match_basis.mesh,
-            mesh,
-            options=o.matching,
-            landmarks=correspondence.landmarks,
-            source_basis=match_basis,
-            target_basis=L,
-        )
+        est = estimate_map(match_basis, L, o.matching, correspondence.landmarks)
         # a vertex-to-point map when the matching options ask for one (MatchOptions.faithful), else T
-        correspondence = res.soft if res.soft is not None else np.asarray(res.p2p, dtype=np.int64)
-        seconds = dict(res.seconds)
-        quality = map_quality(match_basis, L, res.p2p).to_dict()
+        correspondence, seconds, quality = est.correspondence, est.seconds, est.quality
         if kt is not None:
             target = L if L.size == kt else L.truncate(kt)
     if target is None:

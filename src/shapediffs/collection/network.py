@@ -24,6 +24,7 @@ from ..bases import LBBasis, lb_basis
 from ..mesh import Mesh
 from ..operators import laplacian_operators
 from .options import DifferenceOptions
+from .reestimate import REESTIMATES
 
 __all__ = ["NetworkMaps", "network_maps", "refuse_bad_maps"]
 
@@ -183,14 +184,19 @@ def refuse_bad_maps(quality: dict, where: str = "", *, network: bool = True, rem
     """Raise ``ValueError`` naming the members whose map is judged bad (``quality[name]["bad"]``).
 
     ``network``: the maps came through the collection's map network (else each was matched to the base
-    on its own, and the message suggests the network). ``remedy``: what the message tells the user to do
+    on its own and, judged bad, estimated again by :data:`~shapediffs.collection.reestimate.REESTIMATES`;
+    the message suggests the network). ``remedy``: what the message tells the user to do
     (default: give landmarks for these members, or leave them out).
     """
     bad = {n: q for n, q in quality.items() if q.get("bad")}
     if not bad:
         return
     listed = "; ".join(f"{n} ({_terms(q)})" for n, q in list(bad.items())[:5])
-    how = "even through the map network" if network else "matched to the base pair by pair"
+    how = (
+        "even through the map network"
+        if network
+        else f"matched to the base pair by pair and re-estimated ({', '.join(REESTIMATES)})"
+    )
     if remedy is None:
         remedy = "" if network else "estimate them through the map network (--network, DifferenceOptions.network), "
         remedy += "give landmarks for these members, or leave them out of the collection"

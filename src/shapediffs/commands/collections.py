@@ -198,7 +198,10 @@ def _varying(ds, kind, location):
 
 def quality_line(quality: dict) -> str:
     """One line on the estimated maps' quality scores (name -> MapQuality.to_dict), worst first:
-    the median, the three lowest, the maps judged bad and the doubtful ones (below ``DOUBTFUL_SCORE``)."""
+    the median, the three lowest, the maps judged bad, the doubtful ones (below ``DOUBTFUL_SCORE``) and
+    the re-estimated ones (the attempt kept and the first estimate's score,
+    :mod:`shapediffs.collection.reestimate`)."""
+    from ..collection.reestimate import reestimated
     from ..matching.quality import DOUBTFUL_SCORE
 
     worst = sorted(quality, key=lambda n: quality[n]["score"])
@@ -210,6 +213,7 @@ def quality_line(quality: dict) -> str:
         + ", ".join(f"{n} {quality[n]['score']:.2f}" for n in worst[:3])
         + (f"; judged bad: {', '.join(bad)}" if bad else "")
         + (f"; doubtful (below {DOUBTFUL_SCORE}, check them): {', '.join(doubtful)}" if doubtful else "")
+        + (f"; re-estimated: {again}" if (again := reestimated(quality)) else "")
     )
 
 

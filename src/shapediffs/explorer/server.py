@@ -58,6 +58,7 @@ from urllib.parse import parse_qs, urlparse
 
 import numpy as np
 
+from ..collection.reestimate import QUALITY_ATTEMPT
 from .display import colored_ply, display_mesh
 from .requests import RequestError, request_weights
 from .state import Explorer
@@ -189,6 +190,10 @@ class _View:
             "base_decimated": self.base_display.decimated,
             # name -> the ground-truth-free score of its estimated map (stores with scored maps)
             "quality": {n: q["score"] for n, q in ex.diffs.quality.items()},
+            # name -> the re-estimate kept for a map whose first estimate was judged bad (collection.reestimate)
+            "reestimated": {
+                n: q[QUALITY_ATTEMPT] for n, q in ex.diffs.quality.items() if q.get(QUALITY_ATTEMPT, "first") != "first"
+            },
         }
 
     def base(self) -> dict:

@@ -35,7 +35,7 @@ import numpy as np
 from ..bases import LBBasis
 from ..maps import nearest_neighbors
 
-__all__ = ["CONVERSIONS", "conversion_embeddings", "fmap_to_p2p", "p2p_to_fmap"]
+__all__ = ["CONVERSIONS", "conversion_embeddings", "fmap_to_p2p", "invert_p2p", "p2p_to_fmap"]
 
 CONVERSIONS = ("nn", "adjoint", "bijective")
 
@@ -83,6 +83,32 @@ def p2p_to_fmap(T, source_basis: LBBasis, target_basis: LBBasis, k_source: int, 
     T = np.asarray(T, dtype=np.int64)
     weighted = target_basis.eigenvectors[:, :k_target] * target_basis.operators.mass_diagonal[:, None]
     return weighted.T @ source_basis.eigenvectors[T, :k_source]
+
+
+def invert_p2p(T, mesh) -> np.ndarray:
+    """The map the other way of a point-to-point map ``T: N -> M``: ``S: M -> N``.
+
+    ``S[u]`` is the vertex ``v`` of ``N`` whose image ``T[v]`` lies nearest to the vertex ``u`` of ``M``
+    (Euclidean, on ``M``): a preimage of every vertex that ``T`` hits, the nearest hit's preimage for the
+    others.
+
+    Parameters
+    ----------
+    T : (n_N,) int array, 0-based vertices of ``M``
+    mesh : Mesh
+        ``M``.
+
+    Returns
+    -------
+    (n_M,) int64 array of vertices of ``N``.
+    """
+    from scipy.spatial import cKDTree
+
+    X = np.asarray(mesh.vertices)
+    T = np.asarray(T, dtype=np.int64)
+    if T.ndim != 1 or (T.size and (T.min() < 0 or T.max() >= len(X))):
+        raise ValueError(f"invert_p2p: T must be a 1-D array of vertices of {mesh.name!r} (0 to {len(X) - 1})")
+    return cKDTree(X[T]).query(X)[1].astype(np.int64)
 
 
 def fmap_to_p2p(C, source_basis: LBBasis, target_basis: LBBasis, *, conversion: str = "nn", inverse=None) -> np.ndarray:

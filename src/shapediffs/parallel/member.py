@@ -66,7 +66,8 @@ def compute_member(task: dict, source=None) -> dict:
     meshes are cached per process within one run only) and, for a map estimated through the
     collection's map network, ``map`` (``T: name -> base``) and ``quality`` (its score, stored
     in the entry).  A map estimated here, pair by pair, is scored
-    (:attr:`~shapediffs.collection.MemberResult.quality`, stored likewise); one judged bad is
+    (:attr:`~shapediffs.collection.MemberResult.quality`, stored likewise) and estimated again when
+    judged bad (:func:`~shapediffs.collection.reestimate.estimate_map`); one still judged bad is
     not written (``refused`` in the result).  ``source`` is the
     :class:`~shapediffs.sources.Source` (default: the one the worker process
     was started with).

@@ -498,9 +498,11 @@ function fillNames(id, names, first) {
   sel.replaceChildren();
   if (first !== undefined) { const o = document.createElement('option'); o.value = ''; o.textContent = first; sel.appendChild(o); }
   const q = (S.meta && S.meta.quality) || {};
+  const again = (S.meta && S.meta.reestimated) || {};
   for (const n of names) {
     const o = document.createElement('option'); o.value = n;
-    o.textContent = n in q ? `${n} (map score ${q[n].toFixed(2)})` : n;
+    const how = n in again ? `, re-estimated: ${again[n]}` : '';
+    o.textContent = n in q ? `${n} (map score ${q[n].toFixed(2)}${how})` : n;
     sel.appendChild(o);
   }
 }
