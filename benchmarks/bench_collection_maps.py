@@ -15,6 +15,8 @@ For each collection (FAUST person 0, poses ``tr_reg_000 .. 009``; SCAPE, the 20 
 and reports, side by side:
 
 * the time of the ``estimate`` run end to end (files to store, ``workers`` processes);
+* the members refused (judged bad even after re-estimation) and those whose kept map is a
+  re-estimate (``reestimated``: name -> attempt; every attempt's score in ``quality``);
 * the accuracy of each estimated map: mean geodesic error on the base at the template points
   (x100, normalised by sqrt(area)), and against the left/right mirrored truth where ``.sym.vts``
   exist (FAUST), which says whether a map is flipped;
@@ -173,6 +175,10 @@ def run_set(name, args, log):
         "refused": refused,  # judged bad by the pairwise score: `compute` writes the others, names these
         "refusal": refusal,
         "quality": {n: stores["estimate"].entry(n)[1].get("quality") for n in kept if n != ds["true"].base},
+    }
+    # the kept members whose first map was judged bad and a re-estimate kept (collection.reestimate)
+    out["reestimated"] = {
+        n: q["attempt"] for n, q in out["quality"].items() if q and q.get("attempt", "first") != "first"
     }
     src = load_source(plain_manifest)
     out["map_errors"] = _error_table(_map_errors(src, stores["estimate"].correspondence, folder, sym, kept))

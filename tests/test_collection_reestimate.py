@@ -74,6 +74,11 @@ def test_a_bad_first_map_is_replaced_by_its_good_re_estimate(collection, tmp_pat
     from shapediffs.commands.collections import quality_line
 
     assert f"re-estimated: a2 ({q[QUALITY_ATTEMPT]}, score " in quality_line(rep.quality)
+    from shapediffs.explorer import Explorer
+    from shapediffs.explorer.server import ExplorerApp
+
+    meta = ExplorerApp(Explorer(str(store))).meta()  # the explorer's shape lists say it too
+    assert meta["reestimated"] == {"a2": q[QUALITY_ATTEMPT]} and meta["quality"]["a2"] == q["score"]
     # resuming: the same run computes nothing and the entries stay as written
     again = compute_store(load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL)
     assert again.computed == [] and set(again.reused) == {"a0", "a1", "a2"}
