@@ -127,7 +127,7 @@ def test_a_bad_pairwise_map_is_refused_and_the_others_written(collection, tmp_pa
     store = tmp_path / "st"
     with pytest.raises(
         ValueError,
-        match=r"1 estimated map\(s\) judged bad .* re-estimated \(competing, reverse\): a2 \(score .*--network",
+        match=r"1 estimated map\(s\) judged bad .* re-estimated: a2 \(score .*; re-estimates: .*--network",
     ):
         compute_store(load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL)
     st = open_store(store)
@@ -135,7 +135,7 @@ def test_a_bad_pairwise_map_is_refused_and_the_others_written(collection, tmp_pa
         assert not st.entry(name)[1]["quality"]["bad"]
     with pytest.raises(StoreError):  # never written
         st.entry("a2")
-    with pytest.raises(ValueError, match=r"re-estimated \(competing, reverse\): a2 "):
+    with pytest.raises(ValueError, match=r"re-estimated: a2 \(score "):
         compute_differences(sorted(folder.glob("*.off")), 0, correspondences="estimate", k=K, matching=SMALL)
     r = CliRunner().invoke(main, ["compute", str(folder), "--store", str(tmp_path / "cli"), "-k", str(K), "--maps",
                                   "estimate", "--workers", "1", "--quiet"])  # fmt: skip

@@ -10,7 +10,7 @@ from test_collection_estimate import SMALL, blob, shuffled
 
 from shapediffs import save_mesh
 from shapediffs.collection import compute_differences
-from shapediffs.collection.reestimate import QUALITY_ATTEMPT, QUALITY_ATTEMPTS, REESTIMATES, estimate_map
+from shapediffs.collection.reestimate import QUALITY_ATTEMPT, QUALITY_ATTEMPTS, REESTIMATES, applies, estimate_map
 from shapediffs.matching.convert import invert_p2p
 from shapediffs.matching.quality import BAD_SCORE
 from shapediffs.parallel import compute_store
@@ -45,7 +45,7 @@ def _first_estimate_fails(monkeypatch, name):
 
     def match(source, target, *, options=None, **kw):
         r = real(source, target, options=options, **kw)
-        first = target.name == name and options is not None and not options.competing
+        first = target.name == name and not any(c[1] == name for c in calls)
         calls.append((source.name, target.name, first))
         return replace(r, p2p=np.roll(r.p2p, r.p2p.size // 2)) if first else r
 
@@ -61,7 +61,7 @@ def test_a_bad_first_map_is_replaced_by_its_good_re_estimate(collection, tmp_pat
     assert set(rep.computed) == {"a0", "a1", "a2"}
     q = rep.quality["a2"]
     assert q[QUALITY_ATTEMPTS]["first"] < BAD_SCORE  # the scrambled first map was judged bad ...
-    assert set(q[QUALITY_ATTEMPTS]) == {"first", *REESTIMATES}
+    assert set(q[QUALITY_ATTEMPTS]) == {"first", *(n for n in REESTIMATES if applies(n, SMALL))}
     assert q[QUALITY_ATTEMPT] in REESTIMATES and not q["bad"]  # ... and a re-estimate kept
     assert q["score"] == max(q[QUALITY_ATTEMPTS].values()) > 0.9
     st = open_store(store)
@@ -121,7 +121,9 @@ def test_a_map_still_bad_after_every_attempt_is_refused(collection, monkeypatch)
         return replace(r, p2p=np.roll(r.p2p, r.p2p.size // 3))
 
     monkeypatch.setattr(pipeline, "match", scrambled)
-    with pytest.raises(ValueError, match=r"judged bad .* re-estimated \(competing, reverse\): a1 \(score 0\.[0-2]"):
+    with pytest.raises(
+        ValueError, match=r"judged bad .* re-estimated: a1 \(score 0\.[0-2].*; re-estimates: .*reverse 0\.[0-2]"
+    ):
         compute_differences(sorted(folder.glob("*.off")), 0, correspondences="estimate", k=K, matching=SMALL)
 
 
@@ -141,6 +143,15 @@ def test_reverse_attempt_inverts_the_base_to_member_map(collection):
     assert np.mean(T_rev == T) > 0.99 and q.score > 0.9
     est = estimate_map(BM, BN, SMALL)  # a good first map: kept, nothing else tried
     assert est.quality[QUALITY_ATTEMPT] == "first" and np.mean(est.correspondence == T) > 0.99
+
+
+def test_competing_is_tried_only_where_the_first_estimate_lacks_it():
+    from shapediffs.matching.pipeline import MatchOptions
+
+    assert applies("competing", replace(SMALL, competing=()))
+    assert not applies("competing", replace(SMALL, competing=("zoomout",)))
+    assert not applies("competing", MatchOptions(refine="icp"))
+    assert applies("reverse", replace(SMALL, competing=("zoomout",)))
 
 
 def test_invert_p2p_rejects_a_map_into_another_mesh(collection):

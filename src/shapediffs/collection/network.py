@@ -24,7 +24,7 @@ from ..bases import LBBasis, lb_basis
 from ..mesh import Mesh
 from ..operators import laplacian_operators
 from .options import DifferenceOptions
-from .reestimate import REESTIMATES
+from .reestimate import QUALITY_ATTEMPTS
 
 __all__ = ["NetworkMaps", "network_maps", "refuse_bad_maps"]
 
@@ -184,19 +184,15 @@ def refuse_bad_maps(quality: dict, where: str = "", *, network: bool = True, rem
     """Raise ``ValueError`` naming the members whose map is judged bad (``quality[name]["bad"]``).
 
     ``network``: the maps came through the collection's map network (else each was matched to the base
-    on its own and, judged bad, estimated again by :data:`~shapediffs.collection.reestimate.REESTIMATES`;
-    the message suggests the network). ``remedy``: what the message tells the user to do
+    on its own and, judged bad, estimated again, :mod:`~shapediffs.collection.reestimate`: the message
+    gives the attempts' scores and suggests the network). ``remedy``: what the message tells the user to do
     (default: give landmarks for these members, or leave them out).
     """
     bad = {n: q for n, q in quality.items() if q.get("bad")}
     if not bad:
         return
-    listed = "; ".join(f"{n} ({_terms(q)})" for n, q in list(bad.items())[:5])
-    how = (
-        "even through the map network"
-        if network
-        else f"matched to the base pair by pair and re-estimated ({', '.join(REESTIMATES)})"
-    )
+    listed = "; ".join(f"{n} ({_terms(q)}{_tried(q)})" for n, q in list(bad.items())[:5])
+    how = "even through the map network" if network else "matched to the base pair by pair and re-estimated"
     if remedy is None:
         remedy = "" if network else "estimate them through the map network (--network, DifferenceOptions.network), "
         remedy += "give landmarks for these members, or leave them out of the collection"
@@ -204,6 +200,12 @@ def refuse_bad_maps(quality: dict, where: str = "", *, network: bool = True, rem
         f"{where + ': ' if where else ''}{len(bad)} estimated map(s) judged bad without ground truth, {how}: "
         f"{listed}{' ...' if len(bad) > 5 else ''}; {remedy}"
     )
+
+
+def _tried(q: dict) -> str:
+    """``; re-estimates: competing 0.25, reverse 0.15`` (the scores of the attempts beyond the first)."""
+    tried = {n: s for n, s in q.get(QUALITY_ATTEMPTS, {}).items() if n != "first"}
+    return "; re-estimates: " + ", ".join(f"{n} {s:.2f}" for n, s in tried.items()) if tried else ""
 
 
 def _terms(q: dict) -> str:

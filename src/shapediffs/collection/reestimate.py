@@ -8,7 +8,8 @@
 
 ``competing``
     The matching options with ``competing=("zoomout",)``: every candidate also refined by ZoomOut,
-    the refined map covering most of the base kept.
+    the refined map covering most of the base kept (tried only where the options refine by Discrete
+    Optimization and do not already let ZoomOut compete, :func:`applies`).
 ``reverse``
     The base matched to the member (the other direction, so other descriptors' argmins and another
     Discrete Optimization), its map ``M -> N`` inverted
@@ -90,7 +91,7 @@ def estimate_map(source_basis, target_basis, matching, landmarks=None) -> Estima
     seconds = dict(kept[1])
     if kept[2].score < BAD_SCORE:
         t0 = time.perf_counter()
-        for name in REESTIMATES:
+        for name in (n for n in REESTIMATES if applies(n, o)):
             tried = _ATTEMPTS[name](source_basis, target_basis, o, landmarks)
             scores[name] = tried[2].score
             if tried[2].score > kept[2].score:
@@ -104,6 +105,15 @@ def estimate_map(source_basis, target_basis, matching, landmarks=None) -> Estima
         **{QUALITY_ATTEMPT: attempt, QUALITY_ATTEMPTS: {n: round(s, 5) for n, s in scores.items()}},
     )
     return EstimatedMap(kept[0], seconds, quality)
+
+
+def applies(attempt: str, matching) -> bool:
+    """Whether ``attempt`` (one of :data:`REESTIMATES`) differs from the first estimate with the
+    ``matching`` options: ``competing`` only where Discrete Optimization refines without ZoomOut
+    competing already."""
+    if attempt == "competing":
+        return matching.refine == "discrete" and "zoomout" not in matching.competing
+    return True
 
 
 def reestimated(quality: dict) -> str:
