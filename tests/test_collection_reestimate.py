@@ -161,3 +161,35 @@ def test_invert_p2p_rejects_a_map_into_another_mesh(collection):
     M = load_mesh(folder / "a0.off")
     with pytest.raises(ValueError, match=r"invert_p2p: T must be .* vertices of 'a0'"):
         invert_p2p(np.array([0, M.n_vertices]), M)
+
+
+@pytest.mark.slow
+def test_a_scape_member_judged_bad_is_recovered_right():
+    """SCAPE ``mesh068`` to ``mesh052``: the default estimate scores 0.30, judged bad (error 8 x100 or more in the
+    benchmark's previous runs); the estimate kept passes the bar and is right against the ``.vts`` templates."""
+    from pathlib import Path
+
+    from shapediffs.bases import lb_basis
+    from shapediffs.matching.evaluate import geodesic_errors
+    from shapediffs.matching.pipeline import MatchOptions
+    from shapediffs.mesh import load_mesh
+    from shapediffs.sources import read_index_file
+
+    folder = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "SCAPE_a_test_DUOFM"
+    if not folder.is_dir():
+        pytest.skip("needs ../shared/data/SCAPE_a_test_DUOFM")
+
+    def vts(mesh):
+        path = folder / "corres" / f"{mesh.name}.vts"
+        return read_index_file(path, n_lines=None, n_range=mesh.n_vertices, one_based=True, what="template")
+
+    M, N = load_mesh(folder / "mesh052.off"), load_mesh(folder / "mesh068.off")
+    o = MatchOptions()
+    BM, BN = lb_basis(M, max(o.basis_sizes())), lb_basis(N, max(o.basis_sizes()))
+    est = estimate_map(BM, BN, o)
+    q = est.quality
+    assert not q["bad"] and q["score"] == max(q[QUALITY_ATTEMPTS].values())
+    if q[QUALITY_ATTEMPTS]["first"] < BAD_SCORE:
+        assert q[QUALITY_ATTEMPT] in REESTIMATES
+    error = geodesic_errors(M, est.correspondence, vts(M), target_vertices=vts(N), geodesics="heat").mean()
+    assert 100 * error < 3.0, 100 * error

@@ -88,7 +88,8 @@ class MemberResult:
         As given, or for an :class:`Estimate` the estimated ``T: N -> M`` (its vertex-to-point map,
         ``(n_N, n_M)`` sparse, with ``MatchOptions.faithful``).
     match_seconds : dict
-        Per-stage time of the estimation (empty when the map was given).
+        Per-stage time of the estimation (the kept estimate's, plus ``reestimate``: all the
+        re-estimation attempts, when there were some; empty when the map was given).
     quality : dict or None
         For an estimated map, its ground-truth-free score
         (:meth:`~shapediffs.matching.quality.MapQuality.to_dict` of
