@@ -177,6 +177,24 @@ def test_sampled_zoomout_exact_on_a_permuted_copy(bunny):
     assert T_none is None and np.allclose(C_none, C_ref)
 
 
+@pytest.mark.slow
+def test_zoomout_started_from_the_callers_conversion(bunny):
+    """``p2p`` = the conversion of the initial map gives the same refinement as converting it again; with samples
+    its first iteration is the projection of ``p2p`` over every vertex; a bad ``p2p`` is refused."""
+    BM, BN, perm = bunny
+    noisy = p2p_to_fmap(perm, BM, BN, 10, 10) + 0.05 * np.random.default_rng(4).normal(size=(10, 10))
+    T0 = fmap_to_p2p(noisy, BM, BN)
+    C_ref, T_ref = zoomout(noisy, BM, BN, 40, step=10)
+    C, T = zoomout(noisy, BM, BN, 40, step=10, p2p=T0)
+    assert np.array_equal(T, T_ref) and np.allclose(C, C_ref)
+    C_s, T_s = zoomout(noisy, BM, BN, 40, step=10, samples=300, p2p=T0)
+    C_p, T_p = zoomout(p2p_to_fmap(T0, BM, BN, 20, 20), BM, BN, 40, step=10, samples=300)
+    assert np.array_equal(T_s, T_p) and np.allclose(C_s, C_p)
+    for bad in (T0[:-1], T0 + BM.n_vertices, T0.astype(float)):
+        with pytest.raises(ValueError, match="zoomout: p2p must be"):
+            zoomout(noisy, BM, BN, 40, step=10, p2p=bad)
+
+
 @pytest.mark.parametrize(
     "samples, message",
     [

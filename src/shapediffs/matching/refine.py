@@ -64,6 +64,17 @@ def zoomout_sizes(k_start: tuple[int, int], k_final, step: int) -> list[tuple[in
     return sizes
 
 
+def _check_p2p(p2p, source_basis, target_basis) -> np.ndarray:
+    """``p2p`` as an ``(n_N,)`` int64 map ``N -> M``, or a one-line error."""
+    T = np.asarray(p2p)
+    n_M, n_N = source_basis.n_vertices, target_basis.n_vertices
+    if T.shape != (n_N,) or T.dtype.kind not in "iu" or (T.size and (T.min() < 0 or T.max() >= n_M)):
+        raise ValueError(
+            f"zoomout: p2p must be ({n_N},) integer vertices of the source below {n_M}, got {T.dtype} {T.shape}"
+        )
+    return T.astype(np.int64, copy=False)
+
+
 def zoomout(
     C,
     source_basis,
@@ -74,6 +85,7 @@ def zoomout(
     conversion: str = "nn",
     samples=None,
     final_map: bool = True,
+    p2p=None,
 ):
     """Refine ``C`` by spectral upsampling (ZoomOut).
 
@@ -110,6 +122,10 @@ def zoomout(
     final_map : bool
         Compute the final pointwise map (else ``T`` is None: for a caller that
         goes on refining ``C``).
+    p2p : (n_N,) int array, optional
+        ``fmap_to_p2p(C, ..., conversion=conversion)`` over every vertex, when
+        the caller has it: the first iteration projects it
+        (``Phi_N^T A_N Phi_M[p2p]``) instead of searching again.
 
     Returns
     -------
@@ -122,9 +138,13 @@ def zoomout(
     check_lb_basis(source_basis, k_M, "zoomout: source basis (M)")
     check_lb_basis(target_basis, k_N, "zoomout: target basis (N)")
     sub_M, sub_N = sample_pair(source_basis, target_basis, samples, "zoomout") or (None, None)
+    T0 = None if p2p is None else _check_p2p(p2p, source_basis, target_basis)
     # the sampled iterations are many small dense products: one BLAS thread is faster
     with threadpool_limits(1) if sub_M is not None else contextlib.nullcontext():
         for i, (k_N, k_M) in enumerate(sizes):
+            if i == 0 and p2p is not None:  # the caller's conversion of the initial C, over every vertex
+                C = p2p_to_fmap(T0, source_basis, target_basis, k_M, k_N)
+                continue
             if sub_M is None or i == len(sizes) - 1:  # the last iteration runs on every vertex
                 T = fmap_to_p2p(C, source_basis, target_basis, conversion=conversion)
                 C = p2p_to_fmap(T, source_basis, target_basis, k_M, k_N)

@@ -48,12 +48,15 @@ def _choose(scores: dict) -> str:
     return min(kept, key=lambda name: scores[name]["residual"])
 
 
-def _to_k_final(C, T, BM, BN, options, how: str, samples, count):
+def _to_k_final(C, T, BM, BN, options, how: str, samples, count, p2p=None):
     """Refinement ``how`` after its first stage's ``(C, T or None)``: ZoomOut (its iterations on ``count``
-    samples per mesh but the last) to ``k_final``, ICP, or nothing."""
+    samples per mesh but the last; ``p2p`` the conversion of ``C`` if already made) to ``k_final``, ICP, or
+    nothing."""
     if how == "zoomout" or (how == "discrete" and T is None):
         zo = samples(count)
-        return zoomout(C, BM, BN, options.k_final, step=options.step, conversion=options.conversion, samples=zo)
+        return zoomout(
+            C, BM, BN, options.k_final, step=options.step, conversion=options.conversion, samples=zo, p2p=p2p
+        )
     if how == "icp":
         return icp(C, BM, BN, max_iter=options.icp_max_iter, conversion=options.conversion)
     return C, T
@@ -71,15 +74,17 @@ def _first_stage(C, BM, BN, options, how: str, samples):
 
 def _early_choice(candidates: dict, BM, BN, options, samples):
     """Candidates through ``refine``'s first stage; the one :func:`_choose` keeps goes on: ``(C, T, scores, chosen)``"""
-    first, scores = {}, {}
+    first, scores, converted = {}, {}, {}
     for name, C in candidates.items():
         C, T = _first_stage(C, BM, BN, options, options.refine, samples)
         first[name] = (C, T)
         if len(candidates) > 1:
-            T = T if T is not None else fmap_to_p2p(C, BM, BN, conversion=options.conversion)
+            if T is None:  # the conversion ZoomOut would start from: kept for it
+                T = converted[name] = fmap_to_p2p(C, BM, BN, conversion=options.conversion)
             scores[name] = {"residual": spectral_residual(C, T, BM, BN), "reversed": reversed_area(BM.mesh, BN.mesh, T)}
     chosen = _choose(scores) if scores else next(iter(candidates))
-    C, T = _to_k_final(*first[chosen], BM, BN, options, options.refine, samples, options.zoomout_samples)
+    count = options.zoomout_samples
+    C, T = _to_k_final(*first[chosen], BM, BN, options, options.refine, samples, count, converted.get(chosen))
     return C, T, scores, chosen
 
 
