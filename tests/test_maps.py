@@ -83,6 +83,13 @@ def test_nearest_neighbors_matches_bruteforce():
     Q = P[rng.integers(0, 500, 200)] + 1e-3 * rng.normal(size=(200, 30))
     ref = np.argmin(((Q[:, None, :] - P[None]) ** 2).sum(-1), axis=1)
     assert np.array_equal(nearest_neighbors(Q, P, block=64), ref)
+    # default blocks (2048 queries at a time against 300 points: a last partial block), and exact ties
+    # (every point twice) resolved to the lower index
+    P2 = np.vstack([P[:300], P[:300]])
+    Q2 = P[rng.integers(0, 300, 2100)] + 1e-3 * rng.normal(size=(2100, 30))
+    ref2 = np.argmin(((Q2[:, None, :] - P2[None]) ** 2).sum(-1), axis=1)
+    assert ref2.max() < 300
+    assert np.array_equal(nearest_neighbors(Q2, P2), ref2)
 
 
 @pytest.mark.slow

@@ -105,7 +105,7 @@ def test_bases_too_small_and_bad_input(bunny):
         match(load_mesh(shared_data("horse_poses") / "1.obj"), bunny, options=SMALL, source_basis=other)
     with pytest.raises(ValueError, match="k_final"):
         MatchOptions(k_final=10)
-    for name in ("samples", "zoomout_samples"):
+    for name in ("samples", "zoomout_samples", "step"):
         with pytest.raises(ValueError, match=f"MatchOptions.{name} must be an integer >= 1"):
             MatchOptions(**{name: 0})
     with pytest.raises(ValueError, match="refine must be one of"):

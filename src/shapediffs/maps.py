@@ -98,17 +98,19 @@ def nearest_neighbors(queries: np.ndarray, points: np.ndarray, *, block: int | N
     Q[:, :d] = Q64
     P = np.empty((P64.shape[0], d + 1), dtype=np.float32)
     P[:, :d] = P64
-    P[:, d] = (P[:, :d] * P[:, :d]).sum(1)
+    P[:, d] = np.einsum("ij,ij->i", P[:, :d], P[:, :d])
     P[:, :d] *= -2.0
-    Pt = np.ascontiguousarray(P.T)
     # float32 rounding bound of the scores (with margin): candidates within it of the float32 minimum
     # are re-checked in float64 (near-identical embeddings, e.g. a shape against a copy of itself)
-    tol = 4.0 * np.finfo(np.float32).eps * np.sqrt(d) * ((Q64 * Q64).sum(1) + (P64 * P64).sum(1).max())
+    norms_Q, norms_P = np.einsum("ij,ij->i", Q64, Q64), np.einsum("ij,ij->i", P64, P64)
+    tol = 4.0 * np.finfo(np.float32).eps * np.sqrt(d) * (norms_Q + norms_P.max())
     out = np.empty(Q.shape[0], dtype=np.int64)
     if block is None:
         block = int(np.clip(2**20 // P.shape[0], 32, 2048))
+    buffer = np.empty((min(block, Q.shape[0]), P.shape[0]), dtype=np.float32)  # one allocation for every block
     for s in range(0, Q.shape[0], block):
-        scores = Q[s : s + block] @ Pt
+        scores = buffer[: min(block, Q.shape[0] - s)]
+        np.matmul(Q[s : s + block], P.T, out=scores)  # P.T a view: BLAS reads the transpose in place
         rows = np.arange(scores.shape[0])
         best = np.argmin(scores, axis=1)
         low = scores[rows, best]
