@@ -2,7 +2,7 @@
 
     python benchmarks/bench_estimated_collections.py [--sets faust,scape,tosca,horse] [--members 5]
         [--estimators default,proper,faithful] [-k 64] [--basis lb]
-        [--out benchmarks/results/estimated_collections.json] [--save-maps DIR] [--quick]
+        [--out benchmarks/results/estimated_collections.json] [--save-maps DIR] [--truth-floor] [--quick]
 
 For each collection with known truth in ``../shared/data`` (FAUST person 0, SCAPE, TOSCA michael:
 ``.vts`` templates; the horse poses: one tessellation, truth the vertex order), the first
@@ -20,6 +20,9 @@ and scores each estimator against the truth, per kind (area, conformal), with th
 * the correlation of the pairwise distances (``|D_i - D_j|_F`` over all pairs of shapes, the base
   included) between true and estimated differences;
 * the top-2 explained variance of the PCA of the differences, true and estimated;
+
+with ``--truth-floor`` (``.vts`` sets) also two truths against each other (:func:`truth_floor`, a row
+``two truths (floor)`` of the table): the best value of each measure that the reference resolves;
 
 and the mean Euclidean distance between each estimated and true image (percent of the base's
 ``sqrt(area)``; soft maps: the image is the barycentre of the row).
@@ -54,6 +57,8 @@ import scipy.sparse as sp
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT / "src"))
+
+from shapediffs.matching.quality import BAD_SCORE, DOUBTFUL_SCORE  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data"
 
@@ -122,15 +127,10 @@ def _network_estimator(faithful=None):
         from shapediffs.bases import lb_basis
         from shapediffs.matching.convert import p2p_to_fmap
         from shapediffs.matching.faithful import FaithfulOptions, faithful_refine
-        from shapediffs.matching.network import build_network
         from shapediffs.matching.pipeline import MatchOptions, unit_area_basis
         from shapediffs.matching.sampling import sample_pair
 
-        key = tuple((m.name, m.n_vertices) for m in meshes) + (base,)
-        if key not in _NETWORKS:
-            _NETWORKS[key] = build_network(list(meshes), base=base)
-        net = _NETWORKS[key]
-        maps = [None if i == base else net.refined_map(base, i) for i in range(len(meshes))]
+        maps = list(_network(meshes, base)[1])
         if faithful is None:
             return maps
         o, mo = FaithfulOptions(**faithful), MatchOptions()
@@ -148,6 +148,91 @@ def _network_estimator(faithful=None):
     return estimate
 
 
+def _network(meshes, base):
+    """The map network of ``meshes`` (:func:`~shapediffs.matching.network.build_network`, defaults), built once
+    per run, and its members' refined maps to the base (``None`` for the base)."""
+    from shapediffs.matching.network import build_network
+
+    key = tuple((m.name, m.n_vertices) for m in meshes) + (base,)
+    if key not in _NETWORKS:
+        net = build_network(list(meshes), base=base)
+        _NETWORKS[key] = (net, [None if i == base else net.refined_map(base, i) for i in range(len(meshes))])
+    return _NETWORKS[key]
+
+
+#: quality scores of the network's refined maps (:func:`~shapediffs.matching.quality.member_quality`, as
+#: ``collection.network_maps`` stores them): network key -> {member index: score}
+_SCORES = {}
+
+
+def _network_scores(meshes, base) -> dict:
+    """Member index -> the ground-truth-free score of its network map to the base."""
+    from shapediffs.matching.quality import member_quality
+
+    key = tuple((m.name, m.n_vertices) for m in meshes) + (base,)
+    if key not in _SCORES:
+        net, maps = _network(meshes, base)
+        q = member_quality(net, base, {i: T for i, T in enumerate(maps) if T is not None})
+        _SCORES[key] = {i: q[i].score for i in q}
+    return _SCORES[key]
+
+
+#: ARAP alignments of this run: (base name, member name, member size, start) -> vertex-to-point map
+_ALIGNED = {}
+
+
+def _aligned(meshes, base, i, start, T):
+    from shapediffs.matching.deform import arap_align
+
+    key = (meshes[base].name, meshes[i].name, meshes[i].n_vertices, start)
+    if key not in _ALIGNED:
+        _ALIGNED[key] = arap_align(T, meshes[base], meshes[i])
+    return _ALIGNED[key]
+
+
+def _network_align_estimator(gate=None, otherwise="network-faithful"):
+    """An estimator: the network's refined maps (:func:`_network`) through
+    :func:`~shapediffs.matching.deform.arap_align` (default :class:`ArapOptions`); with ``gate`` (a score),
+    only the maps whose quality score (:func:`_network_scores`) is at least ``gate``, the others taken from
+    the estimator ``otherwise``."""
+
+    def estimate(meshes, base):
+        _, maps = _network(meshes, base)
+        scores = _network_scores(meshes, base)
+        fallback = estimated(otherwise, meshes, base) if gate is not None else None
+        out = []
+        for i, T in enumerate(maps):
+            if T is None:
+                out.append(None)
+            elif gate is None or scores[i] >= gate:
+                out.append(_aligned(meshes, base, i, "network", T))
+            else:
+                out.append(fallback[i])
+        return out
+
+    return estimate
+
+
+def _fuzzy_estimator(start, sigma):
+    """An estimator: the paper's Figure 5 soft maps around the maps of the estimator ``start``: each map
+    composed with :func:`~shapediffs.fuzzy.gaussian_fuzzy_map` of the base to itself (a Gaussian of the
+    Euclidean distance on the base, width ``sigma`` times its ``sqrt(area)``, no noise, support
+    ``3 sigma``): row ``i`` of a point map ``T`` becomes the Gaussian around ``T[i]``, a soft map ``P``
+    becomes ``P B``."""
+
+    def estimate(meshes, base):
+        from shapediffs.fuzzy import gaussian_fuzzy_map
+
+        M = meshes[base]
+        B = gaussian_fuzzy_map(M, np.arange(M.n_vertices), sigma * np.sqrt(base_mesh_area(M)))
+        out = []
+        for T in estimated(start, meshes, base):
+            out.append(None if T is None else sp.csr_matrix(T @ B) if sp.issparse(T) else B[np.asarray(T)])
+        return out
+
+    return estimate
+
+
 #: estimators: name -> function(meshes, base index) -> one correspondence per mesh (to the base)
 ESTIMATORS = {
     "default": _match_estimator(),
@@ -156,7 +241,27 @@ ESTIMATORS = {
     "arap": _match_estimator(align={}),
     "network": _network_estimator(),
     "network-faithful": _network_estimator(faithful={}),
+    "network-arap": _network_align_estimator(),
+    "network-gated": _network_align_estimator(gate=BAD_SCORE),
+    "network-gated-doubtful": _network_align_estimator(gate=DOUBTFUL_SCORE),
+    "network-fuzzy-0.5": _fuzzy_estimator("network", 0.005),
+    "network-fuzzy-1": _fuzzy_estimator("network", 0.01),
+    "network-faithful-fuzzy-0.5": _fuzzy_estimator("network-faithful", 0.005),
+    "network-faithful-fuzzy-1": _fuzzy_estimator("network-faithful", 0.01),
 }
+
+
+#: the maps of each estimator of this run: (estimator, shapes, base) -> maps
+_ESTIMATED = {}
+
+
+def estimated(name, meshes, base) -> list:
+    """The maps of the estimator ``name`` (:data:`ESTIMATORS`) on ``meshes``, computed once per run (an
+    estimator built on another's maps reuses them)."""
+    key = (name, tuple((m.name, m.n_vertices) for m in meshes), base)
+    if key not in _ESTIMATED:
+        _ESTIMATED[key] = ESTIMATORS[name](meshes, base)
+    return _ESTIMATED[key]
 
 
 def load_collection(name, members: int, seed: int = 0, *, shuffle: bool = True):
@@ -206,6 +311,31 @@ def collection_differences(meshes, maps, args):
     return compute_differences(
         meshes, 0, correspondences=maps, basis=args.basis, k=args.k, workers=1, cache_dir=str(cache)
     )
+
+
+def truth_floor(name, args) -> dict | None:
+    """Two ground truths against each other (``.vts`` sets), scored as :func:`score` does, with ``routes``:
+    each member's true map ``T_i`` against the true map routed through the next member ``j``
+    (``T_j o T_ij``, ``T_ij`` from the two ``.vts`` files); ``None`` for the horse poses, whose truth
+    (the vertex order) routes to itself. Both are point-to-point maps snapped to vertices: how far apart
+    two equally valid truths are, the best any estimator can be measured to be."""
+    from shapediffs.correspondence import read_vts, template_correspondence
+
+    folder_name, _, truth = SETS[name]
+    if truth != "vts":
+        return None
+    meshes, maps = load_collection(name, args.members, shuffle=False)  # the .vts index the files' vertex order
+    order = [m.name for m in meshes]
+    vts = [read_vts(DATA / folder_name / "corres" / f"{m.name}.vts") for m in meshes]
+    routed = [None]
+    n = len(meshes)
+    for i in range(1, n):
+        j = 1 + i % (n - 1)
+        routed.append(maps[j][template_correspondence(vts[j], vts[i], meshes[i].vertices)])
+    true = collection_differences(meshes, maps, args)
+    s = score(true, collection_differences(meshes, routed, args), maps, routed, meshes[0])
+    s["routes"] = [f"{order[i]} -> {order[1 + i % (n - 1)]} -> {order[0]}" for i in range(1, n)]
+    return s
 
 
 def _image(corr, base_vertices):
@@ -311,9 +441,11 @@ def run_set(name, args, log):
         "estimators": {},
     }
     log(f"{name}: true differences in {out['seconds']['true']} s")
+    if args.truth_floor:
+        out["truth_floor"] = truth_floor(name, args)
     for estimator in args.estimators:
         t0 = time.perf_counter()
-        maps = ESTIMATORS[estimator](meshes, 0)
+        maps = estimated(estimator, meshes, 0)
         t1 = time.perf_counter()
         if args.save_maps:
             save_maps(Path(args.save_maps) / f"{name}.{estimator}.npz", maps)
@@ -321,6 +453,9 @@ def run_set(name, args, log):
         s = score(true, est, true_maps, maps, meshes[0])
         s["seconds"] = {"estimate": round(t1 - t0, 1), "differences": round(time.perf_counter() - t1, 1)}
         s["meets"] = meets(s)
+        if estimator.startswith("network"):  # the score each member's network map carries
+            scores = _network_scores(meshes, 0)
+            s["quality_score"] = [round(scores[i], 3) for i in range(1, len(meshes))]
         out["estimators"][estimator] = s
         log(
             f"{name} {estimator}: area sv median/worst {s['area']['sv_median']}/{s['area']['sv_worst']}, "
@@ -330,27 +465,43 @@ def run_set(name, args, log):
     return out
 
 
+#: the collections' names in the docs' tables
+TITLES = {"faust": "FAUST person 0", "scape": "SCAPE", "tosca": "TOSCA michael", "horse": "horse poses"}
+
+
 def table(res) -> str:
-    """The markdown table of docs/collections.md."""
+    """The markdown table of docs/collections.md: per collection and estimator (and the truth floor, where
+    measured) the mean map error, the sv errors' median / worst, the distance correlations, the top-2
+    explained variances and the estimator's seconds."""
     rows = [
-        "| collection (shapes) | estimator | map error % mean | area sv median / worst | area distance corr. "
-        "| area top-2 EV true / est. | conformal sv median / worst | conformal distance corr. "
-        "| conformal top-2 EV true / est. |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| collection (shapes) | estimator | map error % | area sv | conformal sv | distance corr. area / conformal "
+        "| top-2 EV area, conformal: true -> est. | matching s |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name in SETS:
         r = res.get(name)
         if not r or "skipped" in r:
             continue
-        for estimator, s in r["estimators"].items():
-            cells = [f"{name} ({len(r['shapes'])})", estimator, f"{np.mean(s['map_error_pct']):.2f}"]
-            for kind in ("area", "conformal"):
-                k = s[kind]
-                cells += [
-                    f"{k['sv_median']:.2f} / {k['sv_worst']:.2f}",
-                    f"{k['distance_correlation']:.3f}" if k["distance_correlation"] is not None else "-",
-                    f"{k['top2_explained_variance_true']:.3f} / {k['top2_explained_variance_estimate']:.3f}",
-                ]
+        rows_of = dict(r["estimators"])
+        if r.get("truth_floor"):
+            rows_of["two truths (floor)"] = r["truth_floor"]
+        for estimator, s in rows_of.items():
+            a, c = s["area"], s["conformal"]
+            ev = [
+                f"{k['top2_explained_variance_true']:.2f} -> {k['top2_explained_variance_estimate']:.2f}"
+                for k in (a, c)
+            ]
+            dc = [f"{k['distance_correlation']:.2f}" if k["distance_correlation"] is not None else "-" for k in (a, c)]
+            cells = [
+                f"{TITLES[name]} ({len(r['shapes'])})",
+                estimator,
+                f"{np.mean(s['map_error_pct']):.2f}",
+                f"{a['sv_median']:.2f} / {a['sv_worst']:.2f}",
+                f"{c['sv_median']:.2f} / {c['sv_worst']:.2f}",
+                " / ".join(dc),
+                ", ".join(ev),
+                f"{s['seconds']['estimate']:.0f}" if "seconds" in s else "-",
+            ]
             rows.append("| " + " | ".join(cells) + " |")
     return "\n".join(rows)
 
@@ -382,9 +533,12 @@ def main(argv=None):
     p.add_argument("--seed", type=int, default=0, help="seed of the vertex shuffles")
     p.add_argument("--out", default=None)
     p.add_argument("--save-maps", default=None, help="folder: each estimator's maps as SET.ESTIMATOR.npz")
+    p.add_argument(
+        "--truth-floor", action="store_true", help="also score two .vts truths against each other (truth_floor)"
+    )
     p.add_argument("--quick", action="store_true")
     args = p.parse_args(argv)
-    args.estimators = [m.strip() for m in args.estimators.split(",")]
+    args.estimators = [m.strip() for m in args.estimators.split(",") if m.strip()]
     for m in args.estimators:
         if m not in ESTIMATORS:
             p.error(f"unknown estimator {m!r}; known: {', '.join(ESTIMATORS)}")

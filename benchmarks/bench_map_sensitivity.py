@@ -61,6 +61,7 @@ from bench_estimated_collections import (
     log,
     results_head,
     score,
+    truth_floor,
 )
 
 HERE = Path(__file__).resolve().parent
@@ -246,30 +247,6 @@ def _correlations(lows_a, lows_b) -> list:
     return out
 
 
-def truth_floor(name, args) -> dict | None:
-    """Two ground truths against each other (``.vts`` sets): each member's true map ``T_i`` against the true
-    map routed through the next member ``j`` (``T_j o T_ij``, ``T_ij`` from the two ``.vts`` files), as
-    differences; ``None`` for the horse poses, whose truth (the vertex order) routes to itself.
-    Both are point-to-point maps snapped to vertices: how far apart two equally valid truths are."""
-    from shapediffs.correspondence import read_vts, template_correspondence
-
-    folder_name, _, truth = SETS[name]
-    if truth != "vts":
-        return None
-    meshes, maps = load_collection(name, args.members, shuffle=False)  # the .vts index the files' vertex order
-    order = [m.name for m in meshes]
-    vts = [read_vts(DATA / folder_name / "corres" / f"{m.name}.vts") for m in meshes]
-    routed = [None]
-    n = len(meshes)
-    for i in range(1, n):
-        j = 1 + i % (n - 1)
-        routed.append(maps[j][template_correspondence(vts[j], vts[i], meshes[i].vertices)])
-    true = collection_differences(meshes, maps, args)
-    s = _measures(score(true, collection_differences(meshes, routed, args), maps, routed, meshes[0]))
-    s["routes"] = [f"{order[i]} -> {order[1 + i % (n - 1)]} -> {order[0]}" for i in range(1, n)]
-    return s
-
-
 def _band(text):
     lo, hi = (int(x) for x in text.split("-"))
     if not 1 <= lo <= hi:
@@ -308,7 +285,8 @@ def run_set(name, args, log):
         out["conditions"][label] = runs
     out["thresholds"] = {label: thresholds(runs, args.errors) for label, runs in out["conditions"].items()}
     if args.truth_floor:
-        out["truth_floor"] = truth_floor(name, args)
+        floor = truth_floor(name, args)
+        out["truth_floor"] = None if floor is None else dict(_measures(floor), routes=floor["routes"])
         if out["truth_floor"] is not None:
             f = out["truth_floor"]
             log(
