@@ -33,8 +33,13 @@ an ``(n_i,)`` int array or an ``(n_i, n_base)`` row-stochastic sparse matrix; th
 ignored). Another estimator plugs in by adding an entry. Those here: ``default`` (``match``),
 ``proper`` and ``faithful`` (``MatchOptions.faithful``, without and with its smoothing), ``arap`` (the
 default matching, then ``arap_align`` from its map: ``MatchOptions.align``), ``network`` (the refined maps
-of the collection's map network) and ``network-faithful`` (those maps through ``faithful_refine``);
-estimators starting from the same matching or network share it within a run.
+of the collection's map network), ``network-faithful`` (those maps through ``faithful_refine``),
+``network-arap`` (the network's maps through ``arap_align``), ``network-gated`` and
+``network-gated-doubtful`` (``arap_align`` only for the maps whose quality score is at least
+``BAD_SCORE`` / ``DOUBTFUL_SCORE``, the others ``network-faithful``'s) and ``network-fuzzy-S`` /
+``network-faithful-fuzzy-S`` (the paper's Figure 5 soft maps: those maps blurred by a Gaussian of width
+``S`` % of the base's ``sqrt(area)``); estimators starting from the same matching, network or maps
+share them within a run (their seconds are their own step's).
 
 Results go to ``--out`` (JSON, with the machine and the command); the markdown table of
 docs/collections.md is printed on stdout. ``--save-maps DIR`` writes each estimator's maps to
@@ -317,12 +322,13 @@ def truth_floor(name, args) -> dict | None:
     """Two ground truths against each other (``.vts`` sets), scored as :func:`score` does, with ``routes``:
     each member's true map ``T_i`` against the true map routed through the next member ``j``
     (``T_j o T_ij``, ``T_ij`` from the two ``.vts`` files); ``None`` for the horse poses, whose truth
-    (the vertex order) routes to itself. Both are point-to-point maps snapped to vertices: how far apart
-    two equally valid truths are, the best any estimator can be measured to be."""
+    (the vertex order) routes to itself, and with fewer than 3 shapes (no other member to route through).
+    Both are point-to-point maps snapped to vertices: how far apart two equally valid truths are, the best
+    any estimator can be measured to be."""
     from shapediffs.correspondence import read_vts, template_correspondence
 
     folder_name, _, truth = SETS[name]
-    if truth != "vts":
+    if truth != "vts" or args.members < 3:
         return None
     meshes, maps = load_collection(name, args.members, shuffle=False)  # the .vts index the files' vertex order
     order = [m.name for m in meshes]
