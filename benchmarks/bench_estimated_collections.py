@@ -238,6 +238,25 @@ def _fuzzy_estimator(start, sigma):
     return estimate
 
 
+def _blend_estimator(first, second):
+    """An estimator: the mean of the maps of the estimators ``first`` and ``second`` as soft maps,
+    ``(P_1 + P_2) / 2`` (a point map ``T`` as the indicator rows ``P[i, T[i]] = 1``): each vertex's image
+    the midpoint of the two."""
+
+    def soft(T, n_base):
+        if sp.issparse(T):
+            return sp.csr_matrix(T)
+        T = np.asarray(T)
+        return sp.csr_matrix((np.ones(T.size), (np.arange(T.size), T)), shape=(T.size, n_base))
+
+    def estimate(meshes, base):
+        n = meshes[base].n_vertices
+        pairs = zip(estimated(first, meshes, base), estimated(second, meshes, base), strict=True)
+        return [None if a is None else 0.5 * (soft(a, n) + soft(b, n)) for a, b in pairs]
+
+    return estimate
+
+
 #: estimators: name -> function(meshes, base index) -> one correspondence per mesh (to the base)
 ESTIMATORS = {
     "default": _match_estimator(),
@@ -249,6 +268,7 @@ ESTIMATORS = {
     "network-arap": _network_align_estimator(),
     "network-gated": _network_align_estimator(gate=BAD_SCORE),
     "network-gated-doubtful": _network_align_estimator(gate=DOUBTFUL_SCORE),
+    "network-blend": _blend_estimator("network-arap", "network-faithful"),
     "network-fuzzy-0.5": _fuzzy_estimator("network", 0.005),
     "network-fuzzy-1": _fuzzy_estimator("network", 0.01),
     "network-faithful-fuzzy-0.5": _fuzzy_estimator("network-faithful", 0.005),

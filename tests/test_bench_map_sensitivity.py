@@ -95,3 +95,23 @@ def test_saved_maps_read_back(tmp_path):
     back = bec.load_maps(tmp_path / "x.npz")
     assert back[0] is None and np.array_equal(back[1], maps[1])
     assert sp.issparse(back[2]) and abs(back[2] - soft).max() == 0
+
+
+def test_figure5_blur_of_the_true_map_is_a_bias_that_grows_with_its_width(monkeypatch):
+    """The ``*-fuzzy-S`` estimators blur a map by a Gaussian on the base (the paper's Figure 5 soft maps):
+    applied to the true map of the stretched copy, its area differences move away from the true ones, the
+    more the wider the Gaussian; a blur is not a neutral denoiser of the differences."""
+    M, N = _pair()
+    monkeypatch.setitem(bec.ESTIMATORS, "identity (test)", lambda meshes, base: [None, np.arange(N.n_vertices)])
+
+    def area_sv(maps):
+        ds = compute_differences([M, N], 0, correspondences=maps, basis="lb", k=20, workers=1)
+        return np.linalg.svd(ds.arrays("area")[1], compute_uv=False)
+
+    true = area_sv([None, np.arange(N.n_vertices)])
+    errors = []
+    for sigma in (0.03, 0.06):  # 0.7 and 1.4 mean edges of the base (sqrt(area) units)
+        maps = bec._fuzzy_estimator("identity (test)", sigma)([M, N], 0)
+        assert np.allclose(np.asarray(maps[1].sum(axis=1)).ravel(), 1.0)
+        errors.append(np.linalg.norm(area_sv(maps) - true) / np.linalg.norm(true - 1))
+    assert 0.001 < errors[0] < errors[1], errors
