@@ -2,7 +2,8 @@
 
     python benchmarks/bench_estimated_collections.py [--sets faust,scape,tosca,horse] [--members 5]
         [--estimators default,proper,faithful] [-k 64] [--basis lb]
-        [--out benchmarks/results/estimated_collections.json] [--save-maps DIR] [--truth-floor] [--quick]
+        [--out benchmarks/results/estimated_collections.json] [--save-maps DIR] [--maps-from DIR]
+        [--truth-floor] [--quick]
 
 For each collection with known truth in ``../shared/data`` (FAUST person 0, SCAPE, TOSCA michael:
 ``.vts`` templates; the horse poses: one tessellation, truth the vertex order), the first
@@ -20,6 +21,8 @@ and scores each estimator against the truth, per kind (area, conformal), with th
 * the correlation of the pairwise distances (``|D_i - D_j|_F`` over all pairs of shapes, the base
   included) between true and estimated differences;
 * the top-2 explained variance of the PCA of the differences, true and estimated;
+* per member the share of the true change kept, ``(sv(D_est) - 1) . (sv(D_true) - 1) / |sv(D_true) - 1|^2``
+  (``sv_kept``: 1 for the true change, below 1 where the estimate shrinks it toward the identity);
 
 with ``--truth-floor`` (``.vts`` sets) also two truths against each other (:func:`truth_floor`, a row
 ``two truths (floor)`` of the table): the best value of each measure that the reference resolves;
@@ -27,24 +30,25 @@ with ``--truth-floor`` (``.vts`` sets) also two truths against each other (:func
 and the mean Euclidean distance between each estimated and true image (percent of the base's
 ``sqrt(area)``; soft maps: the image is the barycentre of the row).
 
-**Estimators** (:data:`ESTIMATORS`): a name -> function ``(meshes, base) -> maps`` taking the list of
-meshes and the base's index and returning one correspondence per mesh to the base (``N_i -> base``:
-an ``(n_i,)`` int array or an ``(n_i, n_base)`` row-stochastic sparse matrix; the base's own entry is
-ignored). Another estimator plugs in by adding an entry. Those here: ``default`` (``match``),
-``proper`` and ``faithful`` (``MatchOptions.faithful``, without and with its smoothing), ``arap`` (the
-default matching, then ``arap_align`` from its map: ``MatchOptions.align``), ``network`` (the refined maps
-of the collection's map network), ``network-faithful`` (those maps through ``faithful_refine``),
-``network-arap`` (the network's maps through ``arap_align``), ``network-gated`` and
-``network-gated-doubtful`` (``arap_align`` only for the maps whose quality score is at least
-``BAD_SCORE`` / ``DOUBTFUL_SCORE``, the others ``network-faithful``'s) and ``network-fuzzy-S`` /
-``network-faithful-fuzzy-S`` (the paper's Figure 5 soft maps: those maps blurred by a Gaussian of width
-``S`` % of the base's ``sqrt(area)``); estimators starting from the same matching, network or maps
-share them within a run (their seconds are their own step's).
+**Estimators** (:data:`ESTIMATORS`, in ``_collection_estimators.py``): a name -> function ``(meshes, base) ->
+maps`` taking the list of meshes and the base's index and returning one correspondence per mesh to the base
+(``N_i -> base``: an ``(n_i,)`` int array or an ``(n_i, n_base)`` row-stochastic sparse matrix; the base's own
+entry is ignored). Another estimator plugs in by adding an entry. Those here: ``default`` (``match``),
+``proper`` and ``faithful`` (``MatchOptions.faithful``, without and with its smoothing), ``arap`` (the default
+matching, then ``arap_align`` from its map: ``MatchOptions.align``), ``network`` (the refined maps of the
+collection's map network), ``network-faithful`` (those maps through ``faithful_refine``), ``network-arap``
+(the network's maps through ``arap_align``), ``network-gated`` and ``network-gated-doubtful`` (``arap_align``
+only for the maps whose quality score is at least ``BAD_SCORE`` / ``DOUBTFUL_SCORE``, the others
+``network-faithful``'s) and ``network-fuzzy-S`` / ``network-faithful-fuzzy-S`` (the paper's Figure 5 soft
+maps: those maps blurred by a Gaussian of width ``S`` % of the base's ``sqrt(area)``), ``network-blend`` (the
+mean of ``network-arap``'s and ``network-faithful``'s soft maps); estimators starting from the same matching,
+network or maps share them within a run (their seconds are their own step's).
 
 Results go to ``--out`` (JSON, with the machine and the command); the markdown table of
 docs/collections.md is printed on stdout. ``--save-maps DIR`` writes each estimator's maps to
 ``DIR/SET.ESTIMATOR.npz`` (:func:`save_maps`, read back by :func:`load_maps`; used by
-``bench_map_sensitivity.py --estimated``). ``--quick``: FAUST only, 3 members (a smoke test).
+``bench_map_sensitivity.py --estimated``); ``--maps-from DIR`` scores such maps instead of estimating.
+``--quick``: FAUST only, 3 members (a smoke test).
 """
 
 from __future__ import annotations
@@ -63,7 +67,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT / "src"))
 
-from shapediffs.matching.quality import BAD_SCORE, DOUBTFUL_SCORE  # noqa: E402
+from _collection_estimators import ESTIMATORS, base_mesh_area, estimated, network_scores  # noqa: E402
 
 DATA = ROOT.parent / "shared" / "data"
 
@@ -77,216 +81,6 @@ SETS = {
 
 #: the targets of the issue (per kind)
 TARGETS = {"sv_median": 0.15, "sv_worst": 0.5, "distance_correlation": 0.95, "top2_explained_variance": 0.05}
-
-
-#: match results of this run, shared by the estimators that start from the same matching:
-#: (base name, member name, member size, faithful options) -> MatchResult
-_MATCHES = {}
-
-
-def _matched(base, mesh, faithful):
-    from shapediffs.matching.faithful import FaithfulOptions
-    from shapediffs.matching.pipeline import MatchOptions, match
-
-    key = (base.name, mesh.name, mesh.n_vertices, repr(faithful))
-    if key not in _MATCHES:
-        options = MatchOptions(faithful=None if faithful is None else FaithfulOptions(**faithful))
-        _MATCHES[key] = match(base, mesh, options=options)
-    return _MATCHES[key]
-
-
-def _match_estimator(faithful=None, align=None):
-    """An estimator: estimating each member's map by :func:`shapediffs.matching.match` (base = source),
-    with the default options and ``faithful`` (a dict of :class:`FaithfulOptions` fields, or None), then,
-    with ``align`` (a dict of :class:`ArapOptions` fields), :func:`arap_align` started from its map."""
-
-    def estimate(meshes, base):
-        from shapediffs.matching.deform import ArapOptions, arap_align
-
-        out = []
-        for i, mesh in enumerate(meshes):
-            if i == base:
-                out.append(None)
-                continue
-            res = _matched(meshes[base], mesh, faithful)
-            corr = res.p2p if res.soft is None else res.soft
-            out.append(corr if align is None else arap_align(corr, meshes[base], mesh, ArapOptions(**align)))
-        return out
-
-    return estimate
-
-
-#: map networks of this run, shared by the estimators that start from them: shapes -> MapNetwork
-_NETWORKS = {}
-
-
-def _network_estimator(faithful=None):
-    """An estimator: each member's map to the base through the collection's map network
-    (:func:`shapediffs.matching.network.build_network` with its defaults, the base linked to every member):
-    the consistent map refined on its own (:meth:`~shapediffs.matching.network.MapNetwork.refined_map`);
-    with ``faithful`` (a dict of :class:`FaithfulOptions` fields) that map then goes through
-    :func:`~shapediffs.matching.faithful.faithful_refine` on unit-area bases, as ``match`` does with
-    ``MatchOptions.faithful``."""
-
-    def estimate(meshes, base):
-        from shapediffs.bases import lb_basis
-        from shapediffs.matching.convert import p2p_to_fmap
-        from shapediffs.matching.faithful import FaithfulOptions, faithful_refine
-        from shapediffs.matching.pipeline import MatchOptions, unit_area_basis
-        from shapediffs.matching.sampling import sample_pair
-
-        maps = list(_network(meshes, base)[1])
-        if faithful is None:
-            return maps
-        o, mo = FaithfulOptions(**faithful), MatchOptions()
-        cache = ROOT / "build" / "bench_estimated_collections" / "eigen_cache"
-        BM = unit_area_basis(lb_basis(meshes[base], o.k, cache_dir=cache))
-        for i, T in enumerate(maps):
-            if T is None:
-                continue
-            BN = unit_area_basis(lb_basis(meshes[i], o.k, cache_dir=cache))
-            C = p2p_to_fmap(T, BM, BN, mo.k_final, mo.k_final)
-            _, T_f, P = faithful_refine(C, BM, BN, o, samples=sample_pair(BM, BN, mo.zoomout_samples, "match"))
-            maps[i] = T_f if P is None else P
-        return maps
-
-    return estimate
-
-
-def _network(meshes, base):
-    """The map network of ``meshes`` (:func:`~shapediffs.matching.network.build_network`, defaults), built once
-    per run, and its members' refined maps to the base (``None`` for the base)."""
-    from shapediffs.matching.network import build_network
-
-    key = tuple((m.name, m.n_vertices) for m in meshes) + (base,)
-    if key not in _NETWORKS:
-        net = build_network(list(meshes), base=base)
-        _NETWORKS[key] = (net, [None if i == base else net.refined_map(base, i) for i in range(len(meshes))])
-    return _NETWORKS[key]
-
-
-#: quality scores of the network's refined maps (:func:`~shapediffs.matching.quality.member_quality`, as
-#: ``collection.network_maps`` stores them): network key -> {member index: score}
-_SCORES = {}
-
-
-def _network_scores(meshes, base) -> dict:
-    """Member index -> the ground-truth-free score of its network map to the base."""
-    from shapediffs.matching.quality import member_quality
-
-    key = tuple((m.name, m.n_vertices) for m in meshes) + (base,)
-    if key not in _SCORES:
-        net, maps = _network(meshes, base)
-        q = member_quality(net, base, {i: T for i, T in enumerate(maps) if T is not None})
-        _SCORES[key] = {i: q[i].score for i in q}
-    return _SCORES[key]
-
-
-#: ARAP alignments of this run: (base name, member name, member size, start) -> vertex-to-point map
-_ALIGNED = {}
-
-
-def _aligned(meshes, base, i, start, T):
-    from shapediffs.matching.deform import arap_align
-
-    key = (meshes[base].name, meshes[i].name, meshes[i].n_vertices, start)
-    if key not in _ALIGNED:
-        _ALIGNED[key] = arap_align(T, meshes[base], meshes[i])
-    return _ALIGNED[key]
-
-
-def _network_align_estimator(gate=None, otherwise="network-faithful"):
-    """An estimator: the network's refined maps (:func:`_network`) through
-    :func:`~shapediffs.matching.deform.arap_align` (default :class:`ArapOptions`); with ``gate`` (a score),
-    only the maps whose quality score (:func:`_network_scores`) is at least ``gate``, the others taken from
-    the estimator ``otherwise``."""
-
-    def estimate(meshes, base):
-        _, maps = _network(meshes, base)
-        scores = _network_scores(meshes, base)
-        fallback = estimated(otherwise, meshes, base) if gate is not None else None
-        out = []
-        for i, T in enumerate(maps):
-            if T is None:
-                out.append(None)
-            elif gate is None or scores[i] >= gate:
-                out.append(_aligned(meshes, base, i, "network", T))
-            else:
-                out.append(fallback[i])
-        return out
-
-    return estimate
-
-
-def _fuzzy_estimator(start, sigma):
-    """An estimator: the paper's Figure 5 soft maps around the maps of the estimator ``start``: each map
-    composed with :func:`~shapediffs.fuzzy.gaussian_fuzzy_map` of the base to itself (a Gaussian of the
-    Euclidean distance on the base, width ``sigma`` times its ``sqrt(area)``, no noise, support
-    ``3 sigma``): row ``i`` of a point map ``T`` becomes the Gaussian around ``T[i]``, a soft map ``P``
-    becomes ``P B``."""
-
-    def estimate(meshes, base):
-        from shapediffs.fuzzy import gaussian_fuzzy_map
-
-        M = meshes[base]
-        B = gaussian_fuzzy_map(M, np.arange(M.n_vertices), sigma * np.sqrt(base_mesh_area(M)))
-        out = []
-        for T in estimated(start, meshes, base):
-            out.append(None if T is None else sp.csr_matrix(T @ B) if sp.issparse(T) else B[np.asarray(T)])
-        return out
-
-    return estimate
-
-
-def _blend_estimator(first, second):
-    """An estimator: the mean of the maps of the estimators ``first`` and ``second`` as soft maps,
-    ``(P_1 + P_2) / 2`` (a point map ``T`` as the indicator rows ``P[i, T[i]] = 1``): each vertex's image
-    the midpoint of the two."""
-
-    def soft(T, n_base):
-        if sp.issparse(T):
-            return sp.csr_matrix(T)
-        T = np.asarray(T)
-        return sp.csr_matrix((np.ones(T.size), (np.arange(T.size), T)), shape=(T.size, n_base))
-
-    def estimate(meshes, base):
-        n = meshes[base].n_vertices
-        pairs = zip(estimated(first, meshes, base), estimated(second, meshes, base), strict=True)
-        return [None if a is None else 0.5 * (soft(a, n) + soft(b, n)) for a, b in pairs]
-
-    return estimate
-
-
-#: estimators: name -> function(meshes, base index) -> one correspondence per mesh (to the base)
-ESTIMATORS = {
-    "default": _match_estimator(),
-    "proper": _match_estimator(faithful={"smoothing": 0.0}),
-    "faithful": _match_estimator(faithful={}),
-    "arap": _match_estimator(align={}),
-    "network": _network_estimator(),
-    "network-faithful": _network_estimator(faithful={}),
-    "network-arap": _network_align_estimator(),
-    "network-gated": _network_align_estimator(gate=BAD_SCORE),
-    "network-gated-doubtful": _network_align_estimator(gate=DOUBTFUL_SCORE),
-    "network-blend": _blend_estimator("network-arap", "network-faithful"),
-    "network-fuzzy-0.5": _fuzzy_estimator("network", 0.005),
-    "network-fuzzy-1": _fuzzy_estimator("network", 0.01),
-    "network-faithful-fuzzy-0.5": _fuzzy_estimator("network-faithful", 0.005),
-    "network-faithful-fuzzy-1": _fuzzy_estimator("network-faithful", 0.01),
-}
-
-
-#: the maps of each estimator of this run: (estimator, shapes, base) -> maps
-_ESTIMATED = {}
-
-
-def estimated(name, meshes, base) -> list:
-    """The maps of the estimator ``name`` (:data:`ESTIMATORS`) on ``meshes``, computed once per run (an
-    estimator built on another's maps reuses them)."""
-    key = (name, tuple((m.name, m.n_vertices) for m in meshes), base)
-    if key not in _ESTIMATED:
-        _ESTIMATED[key] = ESTIMATORS[name](meshes, base)
-    return _ESTIMATED[key]
 
 
 def load_collection(name, members: int, seed: int = 0, *, shuffle: bool = True):
@@ -377,15 +171,17 @@ def score(true, est, true_maps, est_maps, base_mesh):
     out = {}
     for kind in ("area", "conformal"):
         A, B = true.arrays(kind), est.arrays(kind)
-        per = []
+        per, kept = [], []
         for a, b in zip(A[1:], B[1:], strict=True):
             sa, sb = np.linalg.svd(a, compute_uv=False), np.linalg.svd(b, compute_uv=False)
             per.append(float(np.linalg.norm(sb - sa) / max(np.linalg.norm(sa - 1.0), 1e-300)))
+            kept.append(float((sb - 1.0) @ (sa - 1.0) / max((sa - 1.0) @ (sa - 1.0), 1e-300)))
         da, db = pdist(A.reshape(len(A), -1)), pdist(B.reshape(len(B), -1))
         ev_a = float(DifferencePCA().fit(A).explained_variance_ratio_[:2].sum())
         ev_b = float(DifferencePCA().fit(B).explained_variance_ratio_[:2].sum())
         out[kind] = {
             "sv_error": [round(x, 4) for x in per],
+            "sv_kept": [round(x, 4) for x in kept],
             "sv_median": round(float(np.median(per)), 4),
             "sv_worst": round(float(np.max(per)), 4),
             "distance_correlation": round(float(np.corrcoef(da, db)[0, 1]), 4) if da.size > 1 else None,
@@ -399,11 +195,6 @@ def score(true, est, true_maps, est_maps, base_mesh):
         for e, t in zip(est_maps[1:], true_maps[1:], strict=True)
     ]
     return out
-
-
-def base_mesh_area(mesh) -> float:
-    v, f = mesh.vertices, mesh.faces
-    return float(0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum())
 
 
 def meets(s) -> dict:
@@ -471,7 +262,10 @@ def run_set(name, args, log):
         out["truth_floor"] = truth_floor(name, args)
     for estimator in args.estimators:
         t0 = time.perf_counter()
-        maps = estimated(estimator, meshes, 0)
+        if args.maps_from:
+            maps = load_maps(Path(args.maps_from) / f"{name}.{estimator}.npz")
+        else:
+            maps = estimated(estimator, meshes, 0)
         t1 = time.perf_counter()
         if args.save_maps:
             save_maps(Path(args.save_maps) / f"{name}.{estimator}.npz", maps)
@@ -479,8 +273,8 @@ def run_set(name, args, log):
         s = score(true, est, true_maps, maps, meshes[0])
         s["seconds"] = {"estimate": round(t1 - t0, 1), "differences": round(time.perf_counter() - t1, 1)}
         s["meets"] = meets(s)
-        if estimator.startswith("network"):  # the score each member's network map carries
-            scores = _network_scores(meshes, 0)
+        if estimator.startswith("network") and not args.maps_from:  # the score each network map carries
+            scores = network_scores(meshes, 0)
             s["quality_score"] = [round(scores[i], 3) for i in range(1, len(meshes))]
         out["estimators"][estimator] = s
         log(
@@ -559,6 +353,7 @@ def main(argv=None):
     p.add_argument("--seed", type=int, default=0, help="seed of the vertex shuffles")
     p.add_argument("--out", default=None)
     p.add_argument("--save-maps", default=None, help="folder: each estimator's maps as SET.ESTIMATOR.npz")
+    p.add_argument("--maps-from", default=None, help="folder of --save-maps: score those maps, estimate none")
     p.add_argument(
         "--truth-floor", action="store_true", help="also score two .vts truths against each other (truth_floor)"
     )

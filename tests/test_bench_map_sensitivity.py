@@ -17,6 +17,7 @@ import scipy.sparse as sp
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 
+import _collection_estimators as cest  # noqa: E402
 import bench_estimated_collections as bec  # noqa: E402
 import bench_map_sensitivity as bms  # noqa: E402
 
@@ -102,7 +103,7 @@ def test_figure5_blur_of_the_true_map_is_a_bias_that_grows_with_its_width(monkey
     applied to the true map of the stretched copy, its area differences move away from the true ones, the
     more the wider the Gaussian; a blur is not a neutral denoiser of the differences."""
     M, N = _pair()
-    monkeypatch.setitem(bec.ESTIMATORS, "identity (test)", lambda meshes, base: [None, np.arange(N.n_vertices)])
+    monkeypatch.setitem(cest.ESTIMATORS, "identity (test)", lambda meshes, base: [None, np.arange(N.n_vertices)])
 
     def area_sv(maps):
         ds = compute_differences([M, N], 0, correspondences=maps, basis="lb", k=20, workers=1)
@@ -111,7 +112,7 @@ def test_figure5_blur_of_the_true_map_is_a_bias_that_grows_with_its_width(monkey
     true = area_sv([None, np.arange(N.n_vertices)])
     errors = []
     for sigma in (0.03, 0.06):  # 0.7 and 1.4 mean edges of the base (sqrt(area) units)
-        maps = bec._fuzzy_estimator("identity (test)", sigma)([M, N], 0)
+        maps = cest.fuzzy_estimator("identity (test)", sigma)([M, N], 0)
         assert np.allclose(np.asarray(maps[1].sum(axis=1)).ravel(), 1.0)
         errors.append(np.linalg.norm(area_sv(maps) - true) / np.linalg.norm(true - 1))
     assert 0.001 < errors[0] < errors[1], errors
