@@ -94,6 +94,14 @@ def test_faust_pair_different_sizes_no_flip():
 
 
 @pytest.mark.slow
+def test_continuation_searching_rings_matches_a_permuted_copy(bunny):
+    """The continuation 40 -> 60 with its middle iterations searching 2 edges around the previous matches."""
+    copy, perm = permuted_copy(bunny, seed=5)
+    options = MatchOptions(descriptor_k=60, k_discrete=40, k_final=60, samples=300, continuation_ring=2)
+    assert np.array_equal(match(bunny, copy, options=options).p2p, perm)
+
+
+@pytest.mark.slow
 def test_bases_too_small_and_bad_input(bunny):
     small = lb_basis(bunny, 20)
     with pytest.raises(ValueError, match=r"source_basis: has 20 eigenfunctions but 128 are needed"):
@@ -105,7 +113,7 @@ def test_bases_too_small_and_bad_input(bunny):
         match(load_mesh(shared_data("horse_poses") / "1.obj"), bunny, options=SMALL, source_basis=other)
     with pytest.raises(ValueError, match="k_final"):
         MatchOptions(k_final=10)
-    for name in ("samples", "zoomout_samples", "step"):
+    for name in ("samples", "zoomout_samples", "step", "continuation_ring"):
         with pytest.raises(ValueError, match=f"MatchOptions.{name} must be an integer >= 1"):
             MatchOptions(**{name: 0})
     with pytest.raises(ValueError, match="refine must be one of"):

@@ -9,7 +9,7 @@ from conftest import shared_data
 from shapediffs.bases import hat_basis, lb_basis
 from shapediffs.matching.convert import fmap_to_p2p, p2p_to_fmap
 from shapediffs.matching.discrete import DiscreteWeights, discrete_zoomout
-from shapediffs.matching.refine import icp, zoomout, zoomout_sizes
+from shapediffs.matching.refine import icp, nearest_in_rings, vertex_rings, zoomout, zoomout_sizes
 from shapediffs.matching.sampling import farthest_point_samples
 from shapediffs.mesh import Mesh, load_mesh
 
@@ -193,6 +193,45 @@ def test_zoomout_started_from_the_callers_conversion(bunny):
     for bad in (T0[:-1], T0 + BM.n_vertices, T0.astype(float)):
         with pytest.raises(ValueError, match="zoomout: p2p must be"):
             zoomout(noisy, BM, BN, 40, step=10, p2p=bad)
+
+
+def test_vertex_rings_and_the_search_in_them():
+    """Ring 1 is each vertex with its edge neighbours, ring 2 the neighbours of those; a search in rings that
+    hold every vertex is the full nearest-neighbour search, in smaller rings the nearest of the ring."""
+    from shapediffs.maps import nearest_neighbors
+
+    faces = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 4], [4, 3, 5]])
+    mesh = Mesh(np.random.default_rng(0).normal(size=(6, 3)), faces)
+    indptr, indices = vertex_rings(mesh, 1)
+    assert indices[indptr[1] : indptr[2]].tolist() == [0, 1, 2]
+    assert indices[indptr[5] : indptr[6]].tolist() == [3, 4, 5]
+    indptr2, indices2 = vertex_rings(mesh, 2)
+    assert indices2[indptr2[5] : indptr2[6]].tolist() == [0, 2, 3, 4, 5]
+    with pytest.raises(ValueError, match="ring must be a positive integer"):
+        vertex_rings(mesh, 0)
+    rng = np.random.default_rng(1)
+    Q, P = rng.normal(size=(300, 12)), rng.normal(size=(40, 12))
+    T = rng.integers(0, 40, 300)
+    every = (np.arange(0, 40 * 40 + 1, 40), np.tile(np.arange(40), 40))
+    assert np.array_equal(nearest_in_rings(Q, P, T, every), nearest_neighbors(Q, P))
+    rings = (np.array([0, 2, 5] + [5] * 38), np.array([7, 3, 1, 30, 9]))  # vertex 0: {7, 3}, 1: {1, 30, 9}
+    T = np.array([0, 1, 1])
+    found = nearest_in_rings(Q[:3], P, T, rings)
+    for i, ring in enumerate(([7, 3], [1, 30, 9], [1, 30, 9])):
+        assert found[i] == ring[int(np.argmin(((P[ring] - Q[i]) ** 2).sum(1)))]
+
+
+@pytest.mark.slow
+def test_zoomout_searching_rings_recovers_a_permuted_copy(bunny):
+    """The intermediate iterations searching 2 edges around the previous matches still recover the permutation
+    from a perturbed map; a bad ring is refused."""
+    BM, BN, perm = bunny
+    noisy = p2p_to_fmap(perm, BM, BN, 10, 10) + 0.05 * np.random.default_rng(4).normal(size=(10, 10))
+    C, T = zoomout(noisy, BM, BN, 40, step=5, ring=2)
+    assert np.array_equal(T, perm)
+    assert np.allclose(C, np.eye(40), atol=1e-3)  # the map of the last search, a few vertices short of perm
+    with pytest.raises(ValueError, match="ring must be a positive integer"):
+        zoomout(noisy, BM, BN, 40, step=5, ring=0)
 
 
 @pytest.mark.parametrize(

@@ -97,6 +97,12 @@ class MatchOptions:
         ZoomOut (at full resolution) continues to ``k_final``.
     step : int
         Functions added per ZoomOut iteration.
+    continuation_ring : int or None
+        ``discrete`` only, opt-in: the iterations of the ZoomOut that continues the Discrete Optimization map
+        from ``k_discrete`` to ``k_final`` over every vertex, but the last, search for each target vertex only
+        the source vertices within this many edges of its match in the iteration before; the last iteration
+        and the final conversion search every vertex. Faster, and not as good on some pairs (2 or 3:
+        docs/matching.md). Default None: every vertex in every iteration.
     zoomout_samples : int or None
         ``discrete`` and ``zoomout``: farthest-point samples per mesh the final ZoomOut iterations run on, all
         but the last, on meshes with more vertices than that (default 10000: meshes up to 10K vertices use
@@ -160,6 +166,7 @@ class MatchOptions:
     k_final: int = 110
     k_discrete: int = 60
     step: int = 5
+    continuation_ring: int | None = None
     discrete_step: int = 2
     samples: int | None = 1000
     zoomout_samples: int | None = 10000
@@ -189,7 +196,7 @@ class MatchOptions:
             field_integer(self, name)
         field_integer(self, "descriptor_k", 2)
         field_integer(self, "k_final", 2)
-        for name in ("samples", "zoomout_samples", "competing_samples"):
+        for name in ("samples", "zoomout_samples", "competing_samples", "continuation_ring"):
             if getattr(self, name) is not None:
                 field_integer(self, name)
         if self.refine in ("discrete", "zoomout"):

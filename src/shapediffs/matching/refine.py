@@ -23,13 +23,14 @@ from __future__ import annotations
 import contextlib
 
 import numpy as np
+import scipy.sparse as sp
 from threadpoolctl import threadpool_limits
 
 from ..maps import nearest_neighbors
 from .convert import check_fmap, check_lb_basis, conversion_embeddings, fmap_to_p2p, p2p_to_fmap
 from .sampling import fit_on_samples, sample_pair
 
-__all__ = ["icp", "zoomout", "zoomout_sizes"]
+__all__ = ["icp", "nearest_in_rings", "vertex_rings", "zoomout", "zoomout_sizes"]
 
 
 def zoomout_sizes(k_start: tuple[int, int], k_final, step: int) -> list[tuple[int, int]]:
@@ -75,6 +76,66 @@ def _check_p2p(p2p, source_basis, target_basis) -> np.ndarray:
     return T.astype(np.int64, copy=False)
 
 
+def _check_ring(ring) -> None:
+    if isinstance(ring, bool) or not isinstance(ring, (int, np.integer)) or ring < 1:
+        raise ValueError(f"zoomout: ring must be a positive integer (edges) or None, got {ring!r}")
+
+
+def vertex_rings(mesh, ring: int) -> tuple[np.ndarray, np.ndarray]:
+    """The vertices within ``ring`` edges of each vertex of ``mesh`` (itself included), as CSR arrays.
+
+    Returns ``(indptr, indices)``: the neighbourhood of vertex ``v`` is ``indices[indptr[v]:indptr[v + 1]]``
+    (sorted).
+    """
+    _check_ring(ring)
+    f, n = np.asarray(mesh.faces), mesh.n_vertices
+    a, b = f.T.ravel(), f[:, [1, 2, 0]].T.ravel()
+    one = sp.csr_matrix((np.ones(2 * a.size), (np.r_[a, b], np.r_[b, a])), shape=(n, n)) + sp.eye(n, format="csr")
+    one.data[:] = 1.0
+    reach = one
+    for _ in range(int(ring) - 1):
+        reach = reach @ one
+        reach.data[:] = 1.0  # keep the pattern only
+    reach = reach.tocsr()
+    reach.sort_indices()
+    return reach.indptr, reach.indices.astype(np.int64)
+
+
+def nearest_in_rings(queries, points, T, rings) -> np.ndarray:
+    """For each row ``i`` of ``queries`` the nearest row of ``points`` among the ring of vertex ``T[i]``.
+
+    Parameters
+    ----------
+    queries : (n_N, d) array, points : (n_M, d) array
+        Embeddings of the vertices of ``N`` and ``M`` (:func:`~shapediffs.matching.convert.conversion_embeddings`).
+    T : (n_N,) int array
+        The current match of each vertex of ``N`` (vertices of ``M``).
+    rings : (indptr, indices)
+        :func:`vertex_rings` of ``M``.
+
+    Returns
+    -------
+    (n_N,) int64 array of vertices of ``M`` (the lowest index on ties).
+    """
+    indptr, indices = rings
+    Q = np.asarray(queries, dtype=np.float32)
+    P = np.asarray(points, dtype=np.float32)
+    norms = np.einsum("ij,ij->i", P, P)
+    out = np.empty(T.size, dtype=np.int64)
+    for s in range(0, T.size, 1024):  # chunks bound the (pairs, d) gathers
+        t = T[s : s + 1024]
+        counts = indptr[t + 1] - indptr[t]
+        first = np.cumsum(counts) - counts
+        owner = np.repeat(np.arange(t.size), counts)
+        cand = indices[np.repeat(indptr[t] - first, counts) + np.arange(counts.sum())]
+        score = norms[cand] - 2.0 * np.einsum("ij,ij->i", Q[s + owner], P[cand])
+        low = np.minimum.reduceat(score, first)
+        hit = np.flatnonzero(score <= low[owner])  # in order: the first hit of each query is its lowest index
+        keep = np.r_[True, owner[hit[1:]] != owner[hit[:-1]]]
+        out[s + owner[hit[keep]]] = cand[hit[keep]]
+    return out
+
+
 def zoomout(
     C,
     source_basis,
@@ -86,6 +147,7 @@ def zoomout(
     samples=None,
     final_map: bool = True,
     p2p=None,
+    ring: int | None = None,
 ):
     """Refine ``C`` by spectral upsampling (ZoomOut).
 
@@ -100,6 +162,13 @@ def zoomout(
     sampled pointwise map by mass-weighted least squares (the sampled ZoomOut
     of Melzi et al. 2019); their cost does not grow with the mesh size. The
     last iteration and the final conversion search every vertex.
+
+    With ``ring`` (and no ``samples``), the iterations between the first and
+    the last search, for each vertex of ``N``, only the vertices of ``M``
+    within ``ring`` edges of its match in the iteration before
+    (:func:`nearest_in_rings`): from one size to the next most matches move by
+    an edge or two, and the last iteration and the final conversion, over
+    every vertex, undo what the local searches missed.
 
     Parameters
     ----------
@@ -126,6 +195,9 @@ def zoomout(
         ``fmap_to_p2p(C, ..., conversion=conversion)`` over every vertex, when
         the caller has it: the first iteration projects it
         (``Phi_N^T A_N Phi_M[p2p]``) instead of searching again.
+    ring : int, optional
+        Edges around the previous match searched by the intermediate iterations
+        over every vertex (above); None: every vertex of ``M``.
 
     Returns
     -------
@@ -138,12 +210,21 @@ def zoomout(
     check_lb_basis(source_basis, k_M, "zoomout: source basis (M)")
     check_lb_basis(target_basis, k_N, "zoomout: target basis (N)")
     sub_M, sub_N = sample_pair(source_basis, target_basis, samples, "zoomout") or (None, None)
-    T0 = None if p2p is None else _check_p2p(p2p, source_basis, target_basis)
+    T = None if p2p is None else _check_p2p(p2p, source_basis, target_basis)
+    if ring is not None:
+        _check_ring(ring)
+    rings = None if ring is None or sub_M is not None else vertex_rings(source_basis.mesh, ring)
     # the sampled iterations are many small dense products: one BLAS thread is faster
     with threadpool_limits(1) if sub_M is not None else contextlib.nullcontext():
         for i, (k_N, k_M) in enumerate(sizes):
-            if i == 0 and p2p is not None:  # the caller's conversion of the initial C, over every vertex
-                C = p2p_to_fmap(T0, source_basis, target_basis, k_M, k_N)
+            if i == 0 and T is not None:  # the caller's conversion of the initial C, over every vertex
+                C = p2p_to_fmap(T, source_basis, target_basis, k_M, k_N)
+                continue
+            if rings is not None and T is not None and i < len(sizes) - 1:  # around the previous matches
+                k_n, k_m = C.shape
+                phi_M, phi_N = source_basis.eigenvectors[:, :k_m], target_basis.eigenvectors[:, :k_n]
+                T = nearest_in_rings(*conversion_embeddings(C, phi_M, phi_N, conversion=conversion), T, rings)
+                C = p2p_to_fmap(T, source_basis, target_basis, k_M, k_N)
                 continue
             if sub_M is None or i == len(sizes) - 1:  # the last iteration runs on every vertex
                 T = fmap_to_p2p(C, source_basis, target_basis, conversion=conversion)

@@ -50,12 +50,12 @@ def _choose(scores: dict) -> str:
 
 def _to_k_final(C, T, BM, BN, options, how: str, samples, count, p2p=None):
     """Refinement ``how`` after its first stage's ``(C, T or None)``: ZoomOut (its iterations on ``count``
-    samples per mesh but the last; ``p2p`` the conversion of ``C`` if already made) to ``k_final``, ICP, or
-    nothing."""
+    samples per mesh but the last; ``p2p`` the conversion of ``C`` if already made; after Discrete Optimization
+    its searches local, ``continuation_ring``) to ``k_final``, ICP, or nothing."""
     if how == "zoomout" or (how == "discrete" and T is None):
-        zo = samples(count)
+        zo, ring = samples(count), options.continuation_ring if how == "discrete" else None
         return zoomout(
-            C, BM, BN, options.k_final, step=options.step, conversion=options.conversion, samples=zo, p2p=p2p
+            C, BM, BN, options.k_final, step=options.step, conversion=options.conversion, samples=zo, p2p=p2p, ring=ring
         )
     if how == "icp":
         return icp(C, BM, BN, max_iter=options.icp_max_iter, conversion=options.conversion)
@@ -109,7 +109,10 @@ def _compete(candidates: dict, BM, BN, options, samples):
     if options.competing_samples is not None:
         k = options.k_discrete
         zo = samples(options.zoomout_samples)
-        C, T = zoomout(C[:k, :k], BM, BN, options.k_final, step=options.step, conversion=options.conversion, samples=zo)
+        o = options
+        C, T = zoomout(
+            C[:k, :k], BM, BN, o.k_final, step=o.step, conversion=o.conversion, samples=zo, ring=o.continuation_ring
+        )
     return C, T, scores, chosen
 
 
