@@ -36,6 +36,7 @@ __all__ = [
     "QUALITY_ATTEMPTS",
     "REESTIMATES",
     "EstimatedMap",
+    "applies",
     "estimate_map",
     "reestimated",
     "reverse_estimate",
@@ -86,25 +87,20 @@ def estimate_map(source_basis, target_basis, matching, landmarks=None) -> Estima
     from ..matching.quality import BAD_SCORE
 
     o = MatchOptions() if matching is None else matching
-    kept = _first(source_basis, target_basis, o, landmarks)
-    scores = {"first": kept[2].score}
-    seconds = dict(kept[1])
-    if kept[2].score < BAD_SCORE:
+    attempt, (corr, seconds, q) = "first", _first(source_basis, target_basis, o, landmarks)
+    scores = {"first": q.score}
+    if q.score < BAD_SCORE:
         t0 = time.perf_counter()
         for name in (n for n in REESTIMATES if applies(n, o)):
             tried = _ATTEMPTS[name](source_basis, target_basis, o, landmarks)
             scores[name] = tried[2].score
-            if tried[2].score > kept[2].score:
-                kept = (*tried, name)
-        if len(kept) == 4:
-            seconds = dict(kept[1])
-        seconds["reestimate"] = time.perf_counter() - t0
-    attempt = kept[3] if len(kept) == 4 else "first"
+            if tried[2].score > q.score:
+                attempt, (corr, seconds, q) = name, tried
+        seconds = dict(seconds, reestimate=time.perf_counter() - t0)
     quality = dict(
-        kept[2].to_dict(),
-        **{QUALITY_ATTEMPT: attempt, QUALITY_ATTEMPTS: {n: round(s, 5) for n, s in scores.items()}},
+        q.to_dict(), **{QUALITY_ATTEMPT: attempt, QUALITY_ATTEMPTS: {n: round(s, 5) for n, s in scores.items()}}
     )
-    return EstimatedMap(kept[0], seconds, quality)
+    return EstimatedMap(corr, seconds, quality)
 
 
 def applies(attempt: str, matching) -> bool:
@@ -160,14 +156,14 @@ def reverse_estimate(source_basis, target_basis, matching, landmarks=None):
     ``faithful`` and ``align`` steps), its ``M -> N`` map inverted
     (:func:`~shapediffs.matching.convert.invert_p2p`), then ``matching``'s refinement
     (:func:`~shapediffs.matching.refine_fmap`) from that map's functional map of the fit's size, the
-    landmarks set again.
+    landmarks set again. With ``faithful`` or ``align`` options the result is the point map of that
+    refinement (its vertex-to-point map is not kept).
 
     Returns
     -------
     ``(T, seconds, MapQuality)``: ``T: N -> M`` ``(n_N,)`` int64, the reverse match's seconds plus
     ``reverse`` (all of it), the score of ``T``.
     """
-    o = matching
     from ..matching.convert import invert_p2p, p2p_to_fmap
     from ..matching.pipeline import match, refine_fmap
     from ..matching.quality import map_quality
@@ -176,14 +172,14 @@ def reverse_estimate(source_basis, target_basis, matching, landmarks=None):
     back = match(
         target_basis.mesh,
         source_basis.mesh,
-        options=replace(o, faithful=None, align=None),
+        options=replace(matching, faithful=None, align=None),
         landmarks=None if landmarks is None else np.asarray(landmarks)[:, ::-1],
         source_basis=target_basis,
         target_basis=source_basis,
     )
     T0 = invert_p2p(back.p2p, target_basis.mesh)  # back.p2p: M -> N; T0: N -> M
-    C0 = p2p_to_fmap(T0, source_basis, target_basis, o.fit.k_source, o.fit.k_target)
-    _, T = refine_fmap(C0, source_basis, target_basis, o)
+    C0 = p2p_to_fmap(T0, source_basis, target_basis, matching.fit.k_source, matching.fit.k_target)
+    _, T = refine_fmap(C0, source_basis, target_basis, matching)
     T = np.asarray(T, dtype=np.int64)
     if landmarks is not None:
         lm = np.asarray(landmarks, dtype=np.int64)
