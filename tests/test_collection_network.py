@@ -132,11 +132,19 @@ def test_a_bad_pairwise_map_is_refused_and_the_others_written(collection, tmp_pa
         assert not st.entry(name)[1]["quality"]["bad"]
     with pytest.raises(StoreError):  # never written
         st.entry("a2")
+    # the readers name the refused member and the remedy, not "re-run compute" (which refuses it again)
+    with pytest.raises(
+        StoreError, match=r"refused by `shapediffs compute`.*pair by pair\): a2 \(score 0\.\d\d\).*--network"
+    ):
+        st.differences()
     with pytest.raises(ValueError, match=r"pair by pair: a2 "):
         compute_differences(sorted(folder.glob("*.off")), 0, correspondences="estimate", k=K, matching=SMALL)
     r = CliRunner().invoke(main, ["compute", str(folder), "--store", str(tmp_path / "cli"), "-k", str(K), "--maps",
                                   "estimate", "--workers", "1", "--quiet"])  # fmt: skip
     assert r.exit_code != 0 and "a2 (score" in r.output and "Traceback" not in r.output, r.output
+    r = CliRunner().invoke(main, ["pca", str(tmp_path / "cli")])
+    assert r.exit_code != 0 and "refused by `shapediffs compute`" in r.output and "a2 (score" in r.output, r.output
+    assert "Traceback" not in r.output and "completes the store" not in r.output, r.output
 
 
 def test_bad_maps_are_refused_by_name():

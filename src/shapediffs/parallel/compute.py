@@ -317,11 +317,11 @@ def _pending_members(plan: _Plan, bsum: str) -> tuple[list[dict], list[str], dic
     return tasks, reused, invalid
 
 
-def _attach_network_maps(plan: _Plan, tasks: list, log, n_workers: int) -> dict:
+def _attach_network_maps(plan: _Plan, root, tasks: list, log, n_workers: int) -> dict:
     """Estimate the pending members' maps through the collection's map network (every shape takes
     part; built on ``n_workers`` local processes), put each into its task (``map``, ``quality``) and
-    return name -> quality; bad maps are refused, naming the members."""
-    from ..collection.network import network_maps, refuse_bad_maps
+    return name -> quality; bad maps are refused (:func:`_refuse`), naming the members."""
+    from ..collection.network import network_maps
 
     src = plan.src
     names = list(src.names)
@@ -333,11 +333,25 @@ def _attach_network_maps(plan: _Plan, tasks: list, log, n_workers: int) -> dict:
         f"{net.network.seconds['consistent']:.1f} s consistent)"
     )
     quality = {t["name"]: net.quality[t["name"]] for t in tasks if t["name"] in net.quality}
-    refuse_bad_maps(quality, where=plan.loc)
+    _refuse(root, plan, quality, network=True)
     for t in tasks:
         if t["name"] in net.maps:
             t["map"], t["quality"] = net.maps[t["name"]], net.quality[t["name"]]
     return quality
+
+
+def _refuse(root, plan: _Plan, quality: dict, *, network: bool) -> None:
+    """Stop the run when a map of ``quality`` (name -> score dict) is judged bad, naming the members
+    (:func:`~shapediffs.collection.network.refuse_bad_maps`), after recording them in the store's
+    metadata (``status`` ``"refused"``, ``refused``: name -> ``score`` and ``network``, whether the map
+    came through the map network), so that the commands reading the store name them and the remedy."""
+    from .. import store as st
+    from ..collection.network import refuse_bad_maps
+
+    bad = {n: dict(score=float(q["score"]), network=network) for n, q in quality.items() if q.get("bad")}
+    if bad:
+        root.attrs[st.META] = dict(plan.meta, status="refused", updated=st.now(), refused=bad)
+    refuse_bad_maps(quality, plan.loc, network=network)
 
 
 def _pending_line(n_shapes, reused, invalid, n_tasks, where) -> str:
@@ -475,7 +489,6 @@ def compute_store(
     """
     from .. import store as st
     from ..collection import mesh_warning_summary
-    from ..collection.network import refuse_bad_maps
     from ..mesh import MeshWarning
 
     log = log or (lambda msg: None)
@@ -508,7 +521,7 @@ def compute_store(
         tasks, reused, invalid = _pending_members(plan, bsum)
         quality = {}
         if tasks and plan.estimate and plan.opts.network is not None:
-            quality = _attach_network_maps(plan, tasks, log, 1 if scheduler else n_workers)
+            quality = _attach_network_maps(plan, root, tasks, log, 1 if scheduler else n_workers)
         log(_pending_line(len(src.names), reused, invalid, len(tasks), _where(scheduler, n_workers, len(tasks))))
         ran = _run_tasks(
             plan, tasks, n_workers=n_workers, scheduler=scheduler, pool=pool, progress=progress, faults=faults
@@ -524,7 +537,7 @@ def compute_store(
                 stacklevel=2,
             )
         if ran.refused:  # the others are written; a rerun resumes with these
-            refuse_bad_maps({n: quality[n] for n in sorted(ran.refused, key=order.get)}, plan.loc, network=False)
+            _refuse(root, plan, {n: quality[n] for n in sorted(ran.refused, key=order.get)}, network=False)
         last_run = dict(computed=len(computed), reused=len(reused), base_computed=why is not None)
         root.attrs[st.META] = dict(plan.meta, status="complete", updated=st.now(), last_run=last_run)
         return replace(

@@ -335,6 +335,22 @@ class CollectionStore:
                 out[n] = exc.reason
         return out
 
+    def _refused_message(self, refused: dict, n_bad: int, n_shapes: int) -> str:
+        """Why the store is incomplete when ``compute`` refused members (name -> ``score``, ``network``, as
+        its metadata's ``refused``): their names and scores, and what to do."""
+        listed = ", ".join(f"{n} (score {r['score']:.2f})" for n, r in list(refused.items())[:5])
+        others = n_bad - len(refused)
+        via_network = any(r.get("network") for r in refused.values())
+        remedy = "" if via_network else "run compute again with --maps estimate --network, "
+        return (
+            f"{self.location}: {len(refused)} of {n_shapes} shapes were refused by `shapediffs compute`, their "
+            f"estimated maps judged bad without ground truth"
+            f"{' (through the map network)' if via_network else ' (matched to the base pair by pair)'}: "
+            f"{listed}{' ...' if len(refused) > 5 else ''}"
+            f"{f' ({others} other shapes not written)' if others else ''}; "
+            f"{remedy}give landmarks for these members, or leave them out of the collection and run compute again"
+        )
+
     def basis(self):
         """The base shape's basis (LB from the stored eigenpairs, or hat)."""
         if "basis" not in self._cache:
@@ -410,6 +426,9 @@ class CollectionStore:
             conf.append(R)
             extra.append(extra_from(arrays, basis, n))
         if bad:
+            refused = {n: r for n, r in self.metadata.get("refused", {}).items() if n in bad}
+            if refused:
+                raise StoreError(self._refused_message(refused, len(bad), len(names)))
             first = next(iter(bad))
             raise StoreError(
                 f"{len(bad)} of {len(names)} shapes are not usable; first: {bad[first]}. Running "
