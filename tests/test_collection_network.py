@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -14,6 +15,7 @@ from shapediffs import save_mesh
 from shapediffs.cli import main
 from shapediffs.collection import DifferenceOptions, compute_differences
 from shapediffs.collection.network import network_maps, refuse_bad_maps
+from shapediffs.explorer.stores import completed_differences
 from shapediffs.matching.network import NetworkOptions
 from shapediffs.mesh import load_mesh
 from shapediffs.parallel import compute_store
@@ -137,6 +139,8 @@ def test_a_bad_pairwise_map_is_refused_and_the_others_written(collection, tmp_pa
         StoreError, match=r"refused by `shapediffs compute`.*pair by pair\): a2 \(score 0\.\d\d\).*--network"
     ):
         st.differences()
+    _, ds, skipped = completed_differences(store)  # the explorer shows the others and says why a2 is left out
+    assert ds.names == ["a0", "a1", "a3"] and re.match(r"refused by .*judged bad.*\(score 0\.\d\d\)", skipped["a2"])
     with pytest.raises(ValueError, match=r"pair by pair: a2 "):
         compute_differences(sorted(folder.glob("*.off")), 0, correspondences="estimate", k=K, matching=SMALL)
     r = CliRunner().invoke(main, ["compute", str(folder), "--store", str(tmp_path / "cli"), "-k", str(K), "--maps",

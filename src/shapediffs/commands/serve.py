@@ -125,7 +125,7 @@ def serve(store, host, port, open_browser, second, t, demo_dir, base_faces, memb
         )
     click.echo(
         f"{ex.store.location}: {len(ex.names)} shapes, base {ex.base!r}"
-        + (f"; {len(ex.skipped)} not completed, left out" if ex.skipped else "")
+        + (f"; {len(ex.skipped)} left out: {_left_out(ex.skipped, ex.store.refused)}" if ex.skipped else "")
     )
     click.echo(f"serving the explorer on {url}  (Ctrl-C stops)", err=False)
     if open_browser:
@@ -138,6 +138,17 @@ def serve(store, host, port, open_browser, second, t, demo_dir, base_faces, memb
         pass
     finally:
         srv.server_close()
+
+
+def _left_out(skipped: dict, refused: dict) -> str:
+    """``a (not completed), b (refused by compute: its estimated map judged bad, score 0.05)``, five at most."""
+    parts = [
+        f"{n} (refused by compute: its estimated map judged bad, score {refused[n]['score']:.2f})"
+        if n in refused
+        else f"{n} (not completed)"
+        for n in list(skipped)[:5]
+    ]
+    return ", ".join(parts) + (" ..." if len(skipped) > 5 else "")
 
 
 def register(main):

@@ -49,6 +49,7 @@ def completed_differences(store, retries: int = 3):
     (CollectionStore, DifferenceSet, skipped: dict name -> reason)
     """
     st = open_store(store)
+    refused = st.refused
     last = None
     for _ in range(max(1, retries)):
         skipped, ok = {}, []
@@ -56,7 +57,12 @@ def completed_differences(store, retries: int = 3):
             try:
                 st.entry(name, names=DIFFERENCE_ARRAYS)
             except StoreError as exc:
-                skipped[name] = str(exc)
+                skipped[name] = (
+                    f"refused by `shapediffs compute`: its estimated map was judged bad without ground truth "
+                    f"(score {refused[name]['score']:.2f})"
+                    if name in refused
+                    else str(exc)
+                )
                 continue
             ok.append(name)
         if len(ok) < 2:

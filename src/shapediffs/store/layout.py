@@ -264,6 +264,12 @@ class CollectionStore:
     def parameters(self) -> dict:
         return dict(self.metadata["parameters"])
 
+    @property
+    def refused(self) -> dict:
+        """Name -> ``{"score", "network"}`` of the members the last ``compute`` refused (their estimated maps
+        judged bad without ground truth, not written; ``network``: the map came through the map network)."""
+        return dict(self.metadata.get("refused", {}))
+
     def _path(self, name):
         keys = self.metadata["keys"]
         if name not in keys:
@@ -426,7 +432,7 @@ class CollectionStore:
             conf.append(R)
             extra.append(extra_from(arrays, basis, n))
         if bad:
-            refused = {n: r for n, r in self.metadata.get("refused", {}).items() if n in bad}
+            refused = {n: r for n, r in self.refused.items() if n in bad}
             if refused:
                 raise StoreError(self._refused_message(refused, len(bad), len(names)))
             first = next(iter(bad))
