@@ -178,3 +178,29 @@ def test_bad_inputs_give_one_line_errors(pair, tmp_path):
     assert r.exit_code == 1 and "truth.txt" in r.output and "lines" in r.output
     r = run(root / "source.off", root / "target.off", "--sym", bad)
     assert r.exit_code == 2 and "--sym needs .vts ground truth" in r.output
+
+
+@pytest.mark.slow
+def test_the_map_shows_its_score_and_a_bad_one_is_named(pair, monkeypatch):
+    """Every map ``match`` writes carries its ground-truth-free score (text and --json); the exact map of a
+    permuted copy scores near 1 with no warning, and a map judged bad is still written but named on stderr
+    with the remedy."""
+    from dataclasses import replace
+
+    import shapediffs.matching.quality as quality
+
+    root, _, N, perm = pair
+    out = root / "T_scored.txt"
+    r = run(root / "source.off", root / "target.off", "--out", out, "--json")
+    assert r.exit_code == 0, r.output
+    q = json.loads(r.stdout)["quality"]
+    assert q["score"] > 0.9 and not q["bad"] and q["coverage"] > 0.99 and q["reversed"] < 0.01
+    assert "Warning" not in r.stderr
+    r = run(root / "source.off", root / "target.off", "--out", out, "--quiet")
+    assert f"map quality (no ground truth, 1 = best): score {q['score']:.2f} (distortion" in r.stdout
+    real = quality.map_quality
+    monkeypatch.setattr(quality, "map_quality", lambda *a, **kw: replace(real(*a, **kw), coverage=0.0, reversed=1.0))
+    r = run(root / "source.off", root / "target.off", "--out", out, "--quiet")
+    assert r.exit_code == 0 and np.array_equal(np.loadtxt(out, dtype=np.int64), perm), r.output
+    assert "Warning: the map is judged bad without ground truth (score 0." in r.stderr and "--landmarks" in r.stderr
+    assert "Traceback" not in r.output

@@ -147,6 +147,7 @@ def match(source, target, out, fmap_out, landmarks, truth, sym, geodesics, quiet
     with none is refused before it starts); an output never replaces an input file.
     """
     from ..matching.pipeline import match as match_meshes
+    from ..matching.quality import map_quality
     from ..mesh import load_mesh
 
     if sym and len(truth) != 2:
@@ -205,6 +206,7 @@ def match(source, target, out, fmap_out, landmarks, truth, sym, geodesics, quiet
             "n_target": N.n_vertices,
             "fmap_shape": list(np.shape(res.fmap)),
             "landmarks": 0 if pairs is None else int(len(pairs)),
+            "quality": map_quality(res.source_basis, res.target_basis, T).to_dict(),
             "seconds": {str(k): round(float(v), 4) for k, v in res.seconds.items()},
         }
         if out:
@@ -220,8 +222,26 @@ def match(source, target, out, fmap_out, landmarks, truth, sym, geodesics, quiet
         report["seconds"]["total"] = round(time.perf_counter() - t0, 4)
     if as_json:
         echo_json(report)
-        return
-    _print(report)
+    else:
+        _print(report)
+    warning = _quality_warning(report["quality"])
+    if warning:
+        click.echo(f"Warning: {warning}", err=True)
+
+
+def _quality_warning(q: dict) -> str | None:
+    """What a map judged bad or doubtful by its ground-truth-free score tells the user (None: neither)."""
+    from ..matching.quality import BAD_SCORE, DOUBTFUL_SCORE
+
+    if q["bad"]:
+        return (
+            f"the map is judged bad without ground truth (score {q['score']:.2f}, below {BAD_SCORE}: a flip, a "
+            "swapped limb or a collapse); give --landmarks (a few known vertex pairs), or check that the meshes "
+            "show one kind of object"
+        )
+    if q["score"] < DOUBTFUL_SCORE:
+        return f"the map is doubtful (score {q['score']:.2f}, below {DOUBTFUL_SCORE}): check it"
+    return None
 
 
 def _refuse_overwriting_inputs(outputs: dict, inputs: list) -> None:
@@ -264,6 +284,11 @@ def _print(report) -> None:
         f"T: {Path(report['target']).name} -> {Path(report['source']).name} ({report['n_target']} lines), "
         f"functional map {k[0]} x {k[1]}, {report['seconds']['total']:.1f} s"
     )
+    q = report["quality"]
+    terms = ", ".join(
+        f"{t} {q[t]:.2f}" for t in ("distortion", "coverage", "stretch", "reversed") if q.get(t) is not None
+    )
+    click.echo(f"map quality (no ground truth, 1 = best): score {q['score']:.2f} ({terms})")
     err = report.get("error")
     if err:
         d = err["direct"]
