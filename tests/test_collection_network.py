@@ -210,3 +210,38 @@ def test_network_maps_take_the_faithful_refinement(collection):
         for n, m in (("plain", plain), ("faithful", net))
     }
     assert err["faithful"] < 0.95 * err["plain"], err
+
+
+def test_the_network_does_not_depend_on_the_meshes_scales():
+    """Members scaled by 10 and 0.01 get the maps they get at scale 1 through the network (the reverse of
+    every edge and Consistent ZoomOut work on unit-area bases), and the differences to the limit shape are
+    those of scale 1 up to a change of latent basis, the area ones times each shape's area."""
+    from shapediffs.limit_shape import limit_differences
+    from shapediffs.matching.network import build_network
+    from shapediffs.mesh import Mesh
+
+    meshes, truth = [blob(name="a0")], {}
+    for i, bump in ((1, 0.15), (2, 0.3), (3, 0.45)):
+        m, truth[f"a{i}"] = shuffled(blob(bump=bump), i, f"a{i}")
+        meshes.append(m)
+    scales = {"a1": 10.0, "a2": 0.01}
+    scaled = [Mesh(m.vertices * scales.get(m.name, 1.0), m.faces, name=m.name) for m in meshes]
+    opts = DifferenceOptions(k=K, matching=SMALL, network=NET)
+    one, other = (network_maps(ms, 0, opts).maps for ms in (meshes, scaled))
+    assert np.mean(one["a1"] == truth["a1"]) > 0.99  # the smallest bulge: the true map
+    for name in truth:
+        assert np.mean(other[name] == one[name]) > 0.99, name
+    one, other = (limit_differences(build_network(ms, options=replace(NET, matching=SMALL))) for ms in (meshes, scaled))
+
+    def invariants(d, ms):
+        """What a common change of latent basis leaves: the spectra of the conformal differences, and those
+        of ``V_i V_0^-1`` over the area ratio of the two shapes (the same at every scale)."""
+        a = np.array([m.face_areas.sum() for m in ms])
+        ratios = [
+            np.sort(np.linalg.eigvals(V @ np.linalg.inv(d.area[0])).real) * a[0] / ai
+            for V, ai in zip(d.area, a, strict=True)
+        ]
+        return [np.sort(np.linalg.eigvals(d.conformal).real), np.array(ratios)]
+
+    for a, b in zip(invariants(other, scaled), invariants(one, meshes), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-3, atol=1e-3)

@@ -142,8 +142,8 @@ def network_maps(meshes, base: int, options: DifferenceOptions, *, log=None, wor
         seconds["network"] = time.perf_counter() - t0 - seconds["bases"]
         t0 = time.perf_counter()
         members = [j for j in range(len(meshes)) if j != base]
-        B, Y, refine = net.bases, net.latent, o.matching
-        tasks = [(B[base], B[j], Y[base], Y[j], refine) for j in members]
+        B, Y, refine = net.bases, net.map_basis, o.matching
+        tasks = [(B[base], B[j], Y(base), Y(j), refine) for j in members]
         maps = dict(zip(members, run(_refined, tasks), strict=True))
         seconds["refined"] = time.perf_counter() - t0
     finally:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
-__all__ = ["WEAK_EDGE", "latent_basis"]
+__all__ = ["WEAK_EDGE", "latent_basis", "normalised_latent"]
 
 #: An edge weighing less than this fraction of the heaviest edge counts as weak in :func:`latent_basis`.
 WEAK_EDGE = 0.1
@@ -116,12 +116,34 @@ def latent_basis(fmaps: dict, weights: dict, eigenvalues, k: int, m: int):
         Y = np.sqrt(n) * vecs.reshape(n, k, m)
     else:
         Y = _propagated(fmaps, weights, core, _quadratic_form(fmaps, weights, core, k), n, k, m)
-    E = sum(Y[i].T @ (np.asarray(eigenvalues[i])[:k, None] * Y[i]) for i in core) / len(core)
+    Y, lam = _canonical(Y, eigenvalues, core)
+    flat = Y.reshape(n * k, m)
+    residual = (flat * (Q @ flat)).sum(0) / n
+    return Y, lam, residual
+
+
+def _canonical(Y: np.ndarray, eigenvalues, shapes) -> tuple[np.ndarray, np.ndarray]:
+    """``Y`` ``(n, k, m)`` rotated to diagonalise ``sum_i Y_i^T diag(lambda_i) Y_i`` over ``shapes``
+    (ascending), each column's sign fixed by the largest entry of the stacked column; and that diagonal
+    over the number of ``shapes``."""
+    n, k, m = Y.shape
+    E = sum(Y[i].T @ (np.asarray(eigenvalues[i])[:k, None] * Y[i]) for i in shapes) / len(shapes)
     lam, R = np.linalg.eigh((E + E.T) / 2)
     Y = np.einsum("ikm,mp->ikp", Y, R)
     flat = Y.reshape(n * k, m)
     sign = np.sign(flat[np.abs(flat).argmax(0), np.arange(m)])
-    Y = Y * np.where(sign == 0, 1.0, sign)
-    flat = Y.reshape(n * k, m)
-    residual = (flat * (Q @ flat)).sum(0) / n
-    return Y, lam, residual
+    return Y * np.where(sign == 0, 1.0, sign), lam
+
+
+def normalised_latent(Y, eigenvalues) -> tuple[np.ndarray, np.ndarray]:
+    """A consistent latent basis ``Y`` ``(n, k, m)`` made canonical again after each ``Y_i`` was rescaled.
+
+    ``Y`` is changed by one ``(m, m)`` matrix common to every shape so that ``sum_i Y_i^T Y_i = n I``,
+    then rotated to the canonical basis as in :func:`latent_basis` (``eigenvalues``: each shape's, at
+    least ``k``). Returns ``Y`` and the latent eigenvalues ``sum_i Y_i^T diag(lambda_i) Y_i / n``.
+    """
+    Y = np.asarray(Y, dtype=np.float64)
+    n = Y.shape[0]
+    vals, vecs = np.linalg.eigh(np.einsum("ikm,ikp->mp", Y, Y) / n)
+    Y = np.einsum("ikm,mp->ikp", Y, (vecs / np.sqrt(np.maximum(vals, 1e-300))) @ vecs.T)
+    return _canonical(Y, eigenvalues, range(n))

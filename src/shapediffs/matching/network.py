@@ -26,7 +26,9 @@ The steps (:func:`build_network`):
    map (a swapped limb, a flip) cannot transport the low frequencies and has a
    large residual, but it may close 3-cycles with other wrong maps; the prior
    keeps such a cluster from outvoting the good maps.
-4. **Consistent ZoomOut** (Huang, Ren, Ovsjanikov, Guibas, SGP 2020): from
+4. **Consistent ZoomOut** (Huang, Ren, Ovsjanikov, Guibas, SGP 2020), on the
+   bases scaled to unit area (so that the network does not depend on the
+   meshes' scales, as :func:`~shapediffs.matching.pipeline.match` does not): from
    ``k_start`` to ``k_final`` functions, ``step`` per iteration, each iteration
    (a) weighs every edge by the cycle consistency of its 3-cycles
    (:func:`cycle_weights`) times its prior weight, (b) computes the consistent latent basis of the
@@ -55,7 +57,7 @@ from ..maps import nearest_neighbors
 from ..mesh import Mesh
 from .candidates import spectral_residual
 from .convert import check_lb_basis, fmap_to_p2p, p2p_to_fmap
-from .latent import latent_basis
+from .latent import latent_basis, normalised_latent
 from .pipeline import MatchOptions, match, unit_area_basis
 from .refine import zoomout
 from .sampling import farthest_point_samples, fit_on_samples
@@ -373,17 +375,21 @@ def refined_latent_map(basis_i: LBBasis, basis_j: LBBasis, latent_i, latent_j, o
     """The consistent ``T: S_j -> S_i`` of a network refined on its own by ZoomOut.
 
     ``T`` starts as the nearest latent embeddings (``Phi_j Y_j`` among ``Phi_i Y_i``, ``Y`` ``(k, m)``
-    the shapes' latent bases, :meth:`MapNetwork.point_map`); its ``(k, k)`` functional map is refined
+    the shapes' latent bases the maps are found in, :meth:`MapNetwork.map_basis`, as in
+    :meth:`MapNetwork.point_map`); its ``(k, k)`` functional map is refined
     from ``k`` to ``options.k_final`` functions (``options.step`` per iteration, over every vertex of
-    meshes up to ``options.zoomout_samples`` vertices): the network fixes which part goes where, the
-    pairwise refinement the detail. Returns ``(n_j,)`` int64, vertices of ``S_i``.
+    meshes up to ``options.zoomout_samples`` vertices), on the two bases scaled to unit area (as
+    :func:`~shapediffs.matching.pipeline.match` refines), so the map does not depend on the meshes'
+    scales: the network fixes which part goes where, the pairwise refinement the detail. Returns
+    ``(n_j,)`` int64, vertices of ``S_i``.
     """
     k = latent_i.shape[0]
     T = nearest_neighbors(basis_j.eigenvectors[:, :k] @ latent_j, basis_i.eigenvectors[:, :k] @ latent_i)
-    C = p2p_to_fmap(T, basis_i, basis_j, k, k)
+    Ui, Uj = unit_area_basis(basis_i), unit_area_basis(basis_j)
+    C = p2p_to_fmap(T, Ui, Uj, k, k)
     if options.k_final <= k:
-        return fmap_to_p2p(C, basis_i, basis_j)
-    return zoomout(C, basis_i, basis_j, options.k_final, step=options.step, samples=options.zoomout_samples)[1]
+        return fmap_to_p2p(C, Ui, Uj)
+    return zoomout(C, Ui, Uj, options.k_final, step=options.step, samples=options.zoomout_samples)[1]
 
 
 @dataclass(frozen=True, eq=False)
@@ -407,7 +413,10 @@ class MapNetwork:
     residuals : dict
         ``(i, j)`` -> the edge's spectral residual (:func:`edge_residuals`).
     latent : (n, k, m) array
-        The canonical consistent latent basis: ``latent[i]`` maps the latent space to ``S_i``.
+        The canonical consistent latent basis: ``latent[i]`` maps the latent space to ``S_i``, with
+        ``sum_i latent[i]^T latent[i] = n I``. It is solved on the bases scaled to unit area (so the
+        network does not depend on the meshes' scales), carried back to the given bases
+        (``sqrt(area_i)`` times) and made canonical there (:func:`~shapediffs.matching.latent.normalised_latent`).
     latent_eigenvalues : (m,) array
         The latent functions' mean frequencies (the limit shape's spectrum).
     seconds : dict
@@ -415,6 +424,11 @@ class MapNetwork:
     options : NetworkOptions
         The options the network was built with (:meth:`refined_map` refines with their
         :attr:`~NetworkOptions.matching`).
+    map_latent : (n, k, m) array or None
+        The latent basis the maps between shapes are found in (:meth:`point_map`, :meth:`refined_map`):
+        ``sqrt(area_i)`` times the one solved on the unit-area bases, ``latent`` up to one ``(m, m)``
+        matrix common to every shape, whose latent embeddings ``Phi_i`` times it do not depend on the
+        meshes' scales (``latent`` has the limit shape's inner products instead); None: ``latent``.
     """
 
     names: list
@@ -428,6 +442,7 @@ class MapNetwork:
     latent_eigenvalues: np.ndarray
     seconds: dict
     options: NetworkOptions = field(default_factory=NetworkOptions)
+    map_latent: np.ndarray | None = None
 
     @property
     def size(self) -> int:
@@ -446,9 +461,17 @@ class MapNetwork:
         """``(n_i, m)``: the latent functions on shape ``i`` (``Phi_i Y_i``)."""
         return self.bases[i].eigenvectors[:, : self.size] @ self.latent[i]
 
+    def map_basis(self, i: int) -> np.ndarray:
+        """``(k, m)``: shape ``i``'s latent basis the maps between shapes are found in (:attr:`map_latent`)."""
+        return (self.latent if self.map_latent is None else self.map_latent)[i]
+
     def point_map(self, i: int, j: int) -> np.ndarray:
-        """The consistent ``T: S_j -> S_i`` (``(n_j,)``, vertices of ``S_i``): nearest latent embeddings."""
-        return nearest_neighbors(self.embedding(j), self.embedding(i))
+        """The consistent ``T: S_j -> S_i`` (``(n_j,)``, vertices of ``S_i``): nearest latent embeddings
+        (``Phi_j`` times :meth:`map_basis` ``j`` among those of ``i``)."""
+        k = self.size
+        return nearest_neighbors(
+            self.bases[j].eigenvectors[:, :k] @ self.map_basis(j), self.bases[i].eigenvectors[:, :k] @ self.map_basis(i)
+        )
 
     def functional_map(self, i: int, j: int) -> np.ndarray:
         """The consistent ``C_ij = Y_j Y_i^+`` ``(k, k)``."""
@@ -458,7 +481,7 @@ class MapNetwork:
         """The consistent ``T: S_j -> S_i`` refined on its own by ZoomOut (:func:`refined_latent_map`;
         default ``options``: the network's :attr:`NetworkOptions.matching`)."""
         o = self.options.matching if options is None else options
-        return refined_latent_map(self.bases[i], self.bases[j], self.latent[i], self.latent[j], o)
+        return refined_latent_map(self.bases[i], self.bases[j], self.map_basis(i), self.map_basis(j), o)
 
     def neighbours(self, i: int) -> list:
         """Shapes sharing an edge with ``i``."""
@@ -471,8 +494,15 @@ def _match_edge(task) -> tuple:
     mesh_i, mesh_j, basis_i, basis_j, o = task
     r = match(mesh_i, mesh_j, options=o.matching, source_basis=basis_i, target_basis=basis_j)
     k = min(r.fmap.shape)
-    T_ji = fmap_to_p2p(r.fmap[:k, :k].T, basis_j, basis_i)
+    # the transpose inverts the map on unit-area bases, where near-isometric maps are near-orthogonal
+    C = r.fmap[:k, :k] * np.sqrt(_area(basis_i) / _area(basis_j))
+    T_ji = fmap_to_p2p(C.T, unit_area_basis(basis_j), unit_area_basis(basis_i))
     return np.array(r.fmap[: o.k_start, : o.k_start]), np.asarray(r.p2p, dtype=np.int64), T_ji
+
+
+def _area(basis: LBBasis) -> float:
+    """The total area of a basis's mesh (its lumped mass)."""
+    return float(basis.operators.mass_diagonal.sum())
 
 
 def _solve_basis(task):
@@ -560,15 +590,23 @@ def build_network(
         report(f"pairwise: {directed.index((i, j)) + 1} of {len(edges)} ({names[i]} -> {names[j]})")
         if pair_cache is not None:
             pair_cache.put(i, j, *got)
+    # Consistent ZoomOut runs on the bases scaled to unit area, so that it does not depend on the meshes'
+    # scales (C_ij * sqrt(a_i / a_j) there); its maps and latent basis are carried back to the bases given
+    areas = np.array([_area(B) for B in bases])
     pairwise, fmaps = {}, {}
     for i, j in directed:
         C, pairwise[(i, j)], pairwise[(j, i)] = known[(i, j)]
+        C = C * np.sqrt(areas[i] / areas[j])
         fmaps[(i, j)], fmaps[(j, i)] = C, C.T.copy()
     seconds["pairwise"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     report(f"consistent: Consistent ZoomOut over {len(edges)} edges")
     residuals = edge_residuals(bases, pairwise, o.residual_size)
     prior = residual_weights(residuals, o.residual_quantile) if o.weights == "residual" else None
-    fmaps, weights, (Y, lam, _) = consistent_zoomout(bases, fmaps, edges, o, prior=prior)
+    unit = [unit_area_basis(B) for B in bases]
+    fmaps, weights, (Y, lam, _) = consistent_zoomout(unit, fmaps, edges, o, prior=prior)
+    fmaps = {(i, j): C * np.sqrt(areas[j] / areas[i]) for (i, j), C in fmaps.items()}
+    carried = Y * np.sqrt(areas)[:, None, None]
+    Y, lam = normalised_latent(carried, [B.eigenvalues for B in bases])
     seconds["consistent"] = time.perf_counter() - t0
-    return MapNetwork(names, bases, edges, pairwise, fmaps, weights, residuals, Y, lam, seconds, o)
+    return MapNetwork(names, bases, edges, pairwise, fmaps, weights, residuals, Y, lam, seconds, o, carried)
