@@ -126,3 +126,42 @@ def test_competing_refinements_keep_zoomout_where_discrete_optimization_fails():
     assert res.chosen == "fit/zoomout"
     assert res.candidates["fit/zoomout"]["coverage"] > res.candidates["fit/discrete"]["coverage"]
     assert chosen < 0.05
+
+
+def test_a_mesh_with_its_faces_turned_inward_keeps_its_orientation():
+    """A closed mesh whose faces all point inward (normals flipped on export) has orientation -1, and the
+    identity onto it reverses no area: the orientation term (and the choice among candidate maps) sees the
+    geometry, not the face order. A flat patch's orientation cannot be told and counts as outward."""
+    from shapediffs.datasets import icosphere
+    from shapediffs.matching.candidates import orientation
+
+    v, f = icosphere(3)
+    M = Mesh(v * np.array([1.3, 1.0, 0.8]), f, name="ellipsoid")
+    inward = Mesh(M.vertices, M.faces[:, ::-1], name="inward")
+    assert orientation(M) == 1 and orientation(inward) == -1
+    identity = np.arange(M.n_vertices)
+    assert reversed_area(M, inward, identity) < 1e-3 and reversed_area(inward, M, identity) < 1e-3
+    mirror = Mesh(M.vertices * np.array([-1.0, 1.0, 1.0]), M.faces[:, ::-1], name="mirror")  # outward, mirrored
+    assert reversed_area(M, mirror, identity) > 0.999 and reversed_area(inward, mirror, identity) > 0.999
+    cap = M.vertices[:, 2] > 0.3  # an open cap: faces with all corners on it
+    keep = cap[M.faces].all(axis=1)
+    used = np.unique(M.faces[keep])
+    index = np.full(M.n_vertices, -1)
+    index[used] = np.arange(used.size)
+    flat = M.vertices[used] * np.array([1.0, 1.0, 0.0])  # the cap pressed flat: no volume
+    patch = Mesh(flat, index[M.faces[keep]], name="patch")
+    assert orientation(patch) == orientation(Mesh(flat, patch.faces[:, ::-1], name="reversed")) == 1
+
+
+@pytest.mark.slow
+def test_a_pose_with_its_faces_turned_inward_gets_the_map_it_gets_outward(faust):
+    """FAUST tr_reg_001 with every face reversed: the orientation-preserving candidate is still the one kept
+    (it was the mirror image, error 33), and the map's reversed area stays near 0."""
+    folder, M = faust
+    N = load_mesh(folder / "tr_reg_001.off")
+    inward = Mesh(N.vertices, N.faces[:, ::-1], name="inward")
+    BM = lb_basis(M, 128)
+    res = match(M, inward, source_basis=BM, target_basis=lb_basis(inward, 128))
+    vts, vts_n = read_vts(folder / "corres" / "tr_reg_000.vts"), read_vts(folder / "corres" / "tr_reg_001.vts")
+    assert geodesic_errors(M, res.p2p, vts, target_vertices=vts_n).mean() < 0.03
+    assert reversed_area(M, inward, res.p2p) < 0.2

@@ -20,7 +20,10 @@ among those below one half is kept instead.
   mirror image about 1, and a map that swaps two symmetric limbs scores the
   area of those limbs: a swapped limb is matched to its mirror image. Intrinsic
   energies (Laplacian commutativity, bijectivity, metric distortion) cannot
-  tell a map from its mirror image on a symmetric shape; this can.
+  tell a map from its mirror image on a symmetric shape; this can. Each
+  mesh's faces are taken in its :func:`orientation`, so a mesh whose faces
+  all point inward (a scan exported with flipped normals) is matched as if
+  they pointed outward.
 """
 
 from __future__ import annotations
@@ -33,15 +36,30 @@ from ..bases import LBBasis
 from ..mesh import Mesh
 from .fit import FitOptions, fit_fmap
 
-__all__ = ["reversed_area", "self_symmetry", "spectral_residual"]
+__all__ = ["ORIENTED_VOLUME", "orientation", "reversed_area", "self_symmetry", "spectral_residual"]
+
+#: ``|signed volume| / area^(3/2)`` from which a mesh's orientation is known (:func:`orientation`): a sphere
+#: has 0.094, the closed meshes of the shared data sets 0.024-0.054, an open patch about 0.
+ORIENTED_VOLUME = 0.01
+
+
+def orientation(mesh: Mesh) -> int:
+    """``+1`` when ``mesh``'s faces point outward (positive signed volume about the centroid), ``-1`` when
+    they all point inward; ``+1`` when the volume is too small to tell (below :data:`ORIENTED_VOLUME` times
+    ``area^(3/2)``: an open patch)."""
+    x = mesh.vertices - mesh.vertices.mean(axis=0)
+    p, q, r = (x[mesh.faces[:, c]] for c in range(3))
+    volume = float(np.einsum("ij,ij->i", p, np.cross(q, r)).sum()) / 6
+    return -1 if volume < -ORIENTED_VOLUME * float(mesh.face_areas.sum()) ** 1.5 else 1
 
 
 def reversed_area(source: Mesh, target: Mesh, T) -> float:
     """Fraction of ``target``'s area whose triangles ``T: target -> source`` maps with reversed orientation.
 
     For each face ``(a, b, c)`` of the target, the image triangle ``(x_T[a], x_T[b], x_T[c])`` on the
-    source is reversed when its normal points against the source's vertex normal at ``T[a]``. Faces whose
-    image is degenerate (two corners on one vertex) are left out of both sums.
+    source is reversed when its normal points against the source's vertex normal at ``T[a]``, each mesh's
+    faces taken in its :func:`orientation` (outward). Faces whose image is degenerate (two corners on one
+    vertex) are left out of both sums.
 
     Parameters
     ----------
@@ -61,6 +79,7 @@ def reversed_area(source: Mesh, target: Mesh, T) -> float:
     images = T[target.faces]  # (f, 3) vertices of M
     p, q, r = x[images[:, 0]], x[images[:, 1]], x[images[:, 2]]
     sign = np.einsum("ij,ij->i", np.cross(q - p, r - p), source.vertex_normals[images[:, 0]])
+    sign *= orientation(source) * orientation(target)
     area = target.face_areas
     counted = area[sign != 0].sum()
     return float(area[sign < 0].sum() / counted) if counted > 0 else 0.0

@@ -47,6 +47,7 @@ import scipy.sparse as sp
 from .._checks import field_integer
 from ..bases import LBBasis, lb_basis
 from ..mesh import Mesh
+from .candidates import orientation
 from .convert import CONVERSIONS, check_fmap, check_lb_basis, fmap_to_p2p
 from .deform import ArapOptions
 from .descriptors import hks, wks
@@ -270,8 +271,9 @@ def unit_area_basis(basis: LBBasis) -> LBBasis:
 
     With ``s = 1 / sqrt(area)``: vertices ``(x - centroid) s``, mass ``A s^2``, eigenvalues ``lambda / s^2``,
     eigenvectors ``Phi / s`` (still ``A``-orthonormal); the stiffness (cotangent or robust weights) does not
-    change with scale. Every stage of :func:`match` runs on these, so its maps do not depend on the meshes'
-    units or position.
+    change with scale. The faces are turned outward when they all point inward
+    (:func:`~shapediffs.matching.candidates.orientation`; the eigenpairs do not depend on it). Every stage of
+    :func:`match` runs on these, so its maps do not depend on the meshes' units, position or face orientation.
     """
     a = basis.operators.mass_diagonal
     area = float(a.sum())
@@ -279,8 +281,11 @@ def unit_area_basis(basis: LBBasis) -> LBBasis:
     mesh = basis.mesh
     centre = (a @ mesh.vertices) / area
     ops = replace(basis.operators, mass=(basis.operators.mass * s**2).tocsr())
+    moved = mesh.copy(vertices=(mesh.vertices - centre) * s)
+    if orientation(moved) < 0:
+        moved = Mesh(moved.vertices, moved.faces[:, ::-1], name=mesh.name, validate=False)
     return LBBasis(
-        mesh.copy(vertices=(mesh.vertices - centre) * s),
+        moved,
         ops,
         basis.eigenvalues * area,
         basis.eigenvectors * np.sqrt(area),
