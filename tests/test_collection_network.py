@@ -245,3 +245,21 @@ def test_the_network_does_not_depend_on_the_meshes_scales():
 
     for a, b in zip(invariants(other, scaled), invariants(one, meshes), strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-3, atol=1e-3)
+
+
+def test_a_folder_of_one_mesh_gets_one_line_errors(tmp_path):
+    """A map network of one shape is refused before anything is written, and the PCA of a one-shape store
+    says why it cannot be done, naming the store (not a bare 'needs two differences')."""
+    folder = tmp_path / "one"
+    folder.mkdir()
+    save_mesh(blob(name="a0"), folder / "a0.off")
+    run = CliRunner()
+    args = ["compute", str(folder), "-k", str(K), "--maps", "estimate", "--workers", "1", "--quiet"]
+    r = run.invoke(main, [*args, "--store", str(tmp_path / "net"), "--network"])
+    assert r.exit_code != 0 and "needs at least 2 shapes, this source has 1" in r.output, r.output
+    assert "Traceback" not in r.output and not (tmp_path / "net").exists()
+    r = run.invoke(main, [*args, "--store", str(tmp_path / "st")])
+    assert r.exit_code == 0, r.output
+    for command in (["pca"], ["variability", "--out", str(tmp_path / "v.png")]):
+        r = run.invoke(main, [command[0], str(tmp_path / "st"), *command[1:]])
+        assert r.exit_code != 0 and "st: the PCA needs at least two shapes, this collection has 1" in r.output, r.output

@@ -184,11 +184,16 @@ def _with_kind(source, kind) -> dict:
 
 
 def _varying(ds, kind, location):
-    """The ``(n, k, k)`` differences of ``kind``; ValueError if they are all the same (the PCA is undefined)."""
+    """The ``(n, k, k)`` differences of ``kind``; ValueError if there are fewer than two or they are all the
+    same (the PCA is undefined)."""
     import numpy as np
 
     X = np.asarray(ds.arrays(kind))
-    if len(X) >= 2 and np.ptp(X, axis=0).max() <= 1e-12 * max(np.abs(X).max(), np.finfo(float).tiny):
+    if len(X) < 2:
+        raise ValueError(
+            f"{location}: the PCA needs at least two shapes, this collection has {len(X)}; add shapes to it"
+        )
+    if np.ptp(X, axis=0).max() <= 1e-12 * max(np.abs(X).max(), np.finfo(float).tiny):
         raise ValueError(
             f"{location}: the PCA is undefined: the {kind} differences of all {len(X)} shapes are identical "
             "(no variance to analyse); the collection needs shapes that differ"

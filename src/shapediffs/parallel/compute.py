@@ -497,6 +497,11 @@ def compute_store(
     t_start = time.perf_counter()
     plan = _plan(source, store, options, fields)
     src = plan.src
+    if plan.estimate and plan.opts.network is not None and len(src.names) < 2:
+        raise ValueError(
+            f"{src.path}: a map network (--network) needs at least 2 shapes, this source has {len(src.names)}; "
+            "add shapes, or leave out --network"
+        )
     report = ComputeReport(store=plan.loc, base=src.base, names=list(src.names), basis=plan.opts.basis)
     if not overwrite and _up_to_date(plan):  # a complete store is only read (so a read-only one works too)
         log(f"{len(src.names)} shapes: all valid in the store, nothing to do")
