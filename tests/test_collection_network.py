@@ -56,11 +56,12 @@ def test_store_keeps_each_maps_score(collection, tmp_path):
     ds = st.differences()
     assert ds.quality == rep.quality
     assert st.metadata["parameters"]["network"]["k_final"] == 30
-    # the same run again: nothing to do; without the network the entries are stale (other key)
+    # the same run again: nothing to do, the scores read back from the store; without the network the
+    # entries are stale (other key)
     again = compute_store(
         load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL, network=NET
     )
-    assert again.computed == [] and again.quality == {}
+    assert again.computed == [] and again.quality == rep.quality
     plain = compute_store(load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL)
     assert set(plain.computed) >= {"a1", "a2", "a3"}
     # pair by pair, every estimated map is scored too: the per-map terms, no routes

@@ -118,9 +118,9 @@ class ComputeReport:
         Name -> seconds its member took, for the members computed.
     quality : dict
         Name -> the ground-truth-free quality of its estimated map
-        (:meth:`~shapediffs.matching.quality.MapQuality.to_dict`), for the members whose maps this run
-        estimated through a map network (``DifferenceOptions.network``; ``base="limit"``: every member's
-        consistent map to the display member, whether computed or reused).
+        (:meth:`~shapediffs.matching.quality.MapQuality.to_dict`), for every member whose map was
+        estimated, computed in this run or reused from the store (``base="limit"``: every member's
+        consistent map to the display member).
     display : str or None
         ``base="limit"``: the member the limit shape's latent functions are drawn on (the store's base
         entry, :mod:`shapediffs.parallel.limit`); else None.
@@ -340,6 +340,18 @@ def _attach_network_maps(plan: _Plan, root, tasks: list, log, n_workers: int) ->
     return quality
 
 
+def _stored_quality(plan: _Plan, names) -> dict:
+    """Name -> the quality score stored in the valid entries of ``names`` (members with estimated maps)."""
+    from .. import store as st
+
+    out = {}
+    for n in names:
+        attrs = st.read_entry(plan.loc, f"shapes/{plan.keys[n]}", plan.mkeys[n], names=())[1]
+        if attrs.get("quality") is not None:
+            out[n] = attrs["quality"]
+    return out
+
+
 def _refuse(root, plan: _Plan, quality: dict, *, network: bool) -> None:
     """Stop the run when a map of ``quality`` (name -> score dict) is judged bad, naming the members
     (:func:`~shapediffs.collection.network.refuse_bad_maps`), after recording them in the store's
@@ -505,7 +517,12 @@ def compute_store(
     report = ComputeReport(store=plan.loc, base=src.base, names=list(src.names), basis=plan.opts.basis)
     if not overwrite and _up_to_date(plan):  # a complete store is only read (so a read-only one works too)
         log(f"{len(src.names)} shapes: all valid in the store, nothing to do")
-        return replace(report, reused=list(src.names), seconds=round(time.perf_counter() - t_start, 3))
+        return replace(
+            report,
+            reused=list(src.names),
+            quality=_stored_quality(plan, src.names),
+            seconds=round(time.perf_counter() - t_start, 3),
+        )
     from .._lock import writer_lock
 
     lock = writer_lock(plan.loc, log)
@@ -534,6 +551,8 @@ def compute_store(
         order = {n: i for i, n in enumerate(src.names)}
         computed = sorted(ran.computed, key=order.get)
         quality = dict(quality, **{n: ran.quality[n] for n in sorted(ran.quality, key=order.get)})
+        quality = {**_stored_quality(plan, reused), **quality}
+        quality = {n: quality[n] for n in sorted(quality, key=order.get)}
         faults = {n: faults[n] for n in sorted(faults, key=order.get)}
         if faults:
             warnings.warn(
