@@ -55,6 +55,10 @@ def test_store_keeps_each_maps_score(collection, tmp_path):
         assert rep.quality[name]["score"] > 0.9 and not rep.quality[name]["bad"]
     ds = st.differences()
     assert ds.quality == rep.quality
+    r = CliRunner().invoke(main, ["explore", str(store), "--roi", "ball:0:0.3", "--like", "a1", "--json"])
+    assert r.exit_code == 0 and json.loads(r.stdout)["quality"] == rep.quality, r.output
+    r = CliRunner().invoke(main, ["explore", str(store), "--roi", "ball:0:0.3", "--like", "a1"])
+    assert "map quality (no ground truth, 1 = best): median score" in r.stdout, r.output
     assert st.metadata["parameters"]["network"]["k_final"] == 30
     # the same run again: nothing to do, the scores read back from the store; without the network the
     # entries are stale (other key)

@@ -28,6 +28,7 @@ from ._common import (
     weight_options,
     weighted_differences,
 )
+from .collections import quality_line
 from .roi import parse_roi
 
 __all__ = ["explore", "register"]
@@ -147,6 +148,8 @@ def explore(
             "weights": weights.to_dict(),
             "rois": [info for _, info in parsed],
         }
+        if diffs.quality:
+            res["quality"] = diffs.quality
         first = None
         if like is not None:
             r = ex.sort(like, combine=combine)
@@ -199,6 +202,8 @@ def explore(
         f"{res['n_shapes']} shapes, base {res['base']!r}, {res['basis_note']}; "
         + "; ".join(f"ROI {i['spec']}: {i['n_base_vertices']} base vertices" for i in res["rois"])
     )
+    if res.get("quality"):
+        click.echo(quality_line(res["quality"]))
     for key, title in (("similar", "similar to {like}"), ("magnify", "{factor:g} x the deformation of {like}")):
         if key in res:
             click.echo(title.format(**res[key]) + ":")
