@@ -26,9 +26,8 @@ The steps (:func:`build_network`):
    map (a swapped limb, a flip) cannot transport the low frequencies and has a
    large residual, but it may close 3-cycles with other wrong maps; the prior
    keeps such a cluster from outvoting the good maps.
-4. **Consistent ZoomOut** (Huang, Ren, Ovsjanikov, Guibas, SGP 2020), on the
-   bases scaled to unit area (so that the network does not depend on the
-   meshes' scales, as :func:`~shapediffs.matching.pipeline.match` does not): from
+4. **Consistent ZoomOut** (Huang, Ren, Ovsjanikov, Guibas, SGP 2020), on unit-area bases
+   (scale-free, as :func:`~shapediffs.matching.pipeline.match`): from
    ``k_start`` to ``k_final`` functions, ``step`` per iteration, each iteration
    (a) weighs every edge by the cycle consistency of its 3-cycles
    (:func:`cycle_weights`) times its prior weight, (b) computes the consistent latent basis of the
@@ -375,13 +374,11 @@ def refined_latent_map(basis_i: LBBasis, basis_j: LBBasis, latent_i, latent_j, o
     """The consistent ``T: S_j -> S_i`` of a network refined on its own by ZoomOut.
 
     ``T`` starts as the nearest latent embeddings (``Phi_j Y_j`` among ``Phi_i Y_i``, ``Y`` ``(k, m)``
-    the shapes' latent bases the maps are found in, :meth:`MapNetwork.map_basis`, as in
-    :meth:`MapNetwork.point_map`); its ``(k, k)`` functional map is refined
+    the shapes' :meth:`MapNetwork.map_basis`, as :meth:`MapNetwork.point_map`); its ``(k, k)`` functional map is refined
     from ``k`` to ``options.k_final`` functions (``options.step`` per iteration, over every vertex of
-    meshes up to ``options.zoomout_samples`` vertices), on the two bases scaled to unit area (as
-    :func:`~shapediffs.matching.pipeline.match` refines), so the map does not depend on the meshes'
-    scales: the network fixes which part goes where, the pairwise refinement the detail. Returns
-    ``(n_j,)`` int64, vertices of ``S_i``.
+    meshes up to ``options.zoomout_samples`` vertices) on unit-area bases (scale-free, as in ``match``):
+    the network fixes which part goes where, the pairwise refinement the detail. Returns ``(n_j,)``
+    int64, vertices of ``S_i``.
     """
     k = latent_i.shape[0]
     T = nearest_neighbors(basis_j.eigenvectors[:, :k] @ latent_j, basis_i.eigenvectors[:, :k] @ latent_i)
@@ -413,10 +410,9 @@ class MapNetwork:
     residuals : dict
         ``(i, j)`` -> the edge's spectral residual (:func:`edge_residuals`).
     latent : (n, k, m) array
-        The canonical consistent latent basis: ``latent[i]`` maps the latent space to ``S_i``, with
-        ``sum_i latent[i]^T latent[i] = n I``. It is solved on the bases scaled to unit area (so the
-        network does not depend on the meshes' scales), carried back to the given bases
-        (``sqrt(area_i)`` times) and made canonical there (:func:`~shapediffs.matching.latent.normalised_latent`).
+        The canonical consistent latent basis: ``latent[i]`` maps the latent space to ``S_i``,
+        ``sum_i latent[i]^T latent[i] = n I`` (:attr:`map_latent` made canonical,
+        :func:`~shapediffs.matching.latent.normalised_latent`).
     latent_eigenvalues : (m,) array
         The latent functions' mean frequencies (the limit shape's spectrum).
     seconds : dict
@@ -425,10 +421,9 @@ class MapNetwork:
         The options the network was built with (:meth:`refined_map` refines with their
         :attr:`~NetworkOptions.matching`).
     map_latent : (n, k, m) array or None
-        The latent basis the maps between shapes are found in (:meth:`point_map`, :meth:`refined_map`):
-        ``sqrt(area_i)`` times the one solved on the unit-area bases, ``latent`` up to one ``(m, m)``
-        matrix common to every shape, whose latent embeddings ``Phi_i`` times it do not depend on the
-        meshes' scales (``latent`` has the limit shape's inner products instead); None: ``latent``.
+        The latent basis solved on the unit-area bases times ``sqrt(area_i)`` (``latent`` up to a common
+        ``(m, m)`` matrix), whose embeddings ``Phi_i map_latent[i]`` do not depend on the meshes' scales:
+        the maps between shapes are found in it (:meth:`point_map`, :meth:`refined_map`); None: ``latent``.
     """
 
     names: list
@@ -466,12 +461,8 @@ class MapNetwork:
         return (self.latent if self.map_latent is None else self.map_latent)[i]
 
     def point_map(self, i: int, j: int) -> np.ndarray:
-        """The consistent ``T: S_j -> S_i`` (``(n_j,)``, vertices of ``S_i``): nearest latent embeddings
-        (``Phi_j`` times :meth:`map_basis` ``j`` among those of ``i``)."""
-        k = self.size
-        return nearest_neighbors(
-            self.bases[j].eigenvectors[:, :k] @ self.map_basis(j), self.bases[i].eigenvectors[:, :k] @ self.map_basis(i)
-        )
+        """The consistent ``T: S_j -> S_i`` (``(n_j,)``, vertices of ``S_i``): nearest ``Phi`` :meth:`map_basis`."""
+        return nearest_neighbors(*(self.bases[s].eigenvectors[:, : self.size] @ self.map_basis(s) for s in (j, i)))
 
     def functional_map(self, i: int, j: int) -> np.ndarray:
         """The consistent ``C_ij = Y_j Y_i^+`` ``(k, k)``."""
@@ -495,14 +486,9 @@ def _match_edge(task) -> tuple:
     r = match(mesh_i, mesh_j, options=o.matching, source_basis=basis_i, target_basis=basis_j)
     k = min(r.fmap.shape)
     # the transpose inverts the map on unit-area bases, where near-isometric maps are near-orthogonal
-    C = r.fmap[:k, :k] * np.sqrt(_area(basis_i) / _area(basis_j))
+    C = r.fmap[:k, :k] * np.sqrt(basis_i.operators.mass_diagonal.sum() / basis_j.operators.mass_diagonal.sum())
     T_ji = fmap_to_p2p(C.T, unit_area_basis(basis_j), unit_area_basis(basis_i))
     return np.array(r.fmap[: o.k_start, : o.k_start]), np.asarray(r.p2p, dtype=np.int64), T_ji
-
-
-def _area(basis: LBBasis) -> float:
-    """The total area of a basis's mesh (its lumped mass)."""
-    return float(basis.operators.mass_diagonal.sum())
 
 
 def _solve_basis(task):
@@ -590,9 +576,8 @@ def build_network(
         report(f"pairwise: {directed.index((i, j)) + 1} of {len(edges)} ({names[i]} -> {names[j]})")
         if pair_cache is not None:
             pair_cache.put(i, j, *got)
-    # Consistent ZoomOut runs on the bases scaled to unit area, so that it does not depend on the meshes'
-    # scales (C_ij * sqrt(a_i / a_j) there); its maps and latent basis are carried back to the bases given
-    areas = np.array([_area(B) for B in bases])
+    # Consistent ZoomOut on unit-area bases (C_ij sqrt(a_i / a_j) there), its results carried back
+    areas = np.array([float(B.operators.mass_diagonal.sum()) for B in bases])
     pairwise, fmaps = {}, {}
     for i, j in directed:
         C, pairwise[(i, j)], pairwise[(j, i)] = known[(i, j)]

@@ -176,6 +176,11 @@ def _plan(source, store, options, fields) -> _Plan:
     if opts.basis == "lb" and opts.k_target is not None:
         check_k_target(opts.k, opts.k_target)  # before anything is written
     estimate = src.correspondence_kind == "estimate"
+    if estimate and opts.network is not None and len(src.names) < 2:
+        raise ValueError(
+            f"{src.path}: a map network (--network) needs at least 2 shapes, this source has {len(src.names)}; "
+            "add shapes, or leave out --network"
+        )
     params = opts.parameters(estimate=estimate)
     src.reset()  # files may have changed since the Source was used
     hashes = {p: file_sha256(p) for p in src.files}
@@ -338,6 +343,11 @@ def _attach_network_maps(plan: _Plan, root, tasks: list, log, n_workers: int) ->
         if t["name"] in net.maps:
             t["map"], t["quality"] = net.maps[t["name"]], net.quality[t["name"]]
     return quality
+
+
+def _in_order(d: dict, order: dict) -> dict:
+    """``d`` with its keys sorted by ``order`` (name -> position)."""
+    return {n: d[n] for n in sorted(d, key=order.get)}
 
 
 def _stored_quality(plan: _Plan, names) -> dict:
@@ -509,20 +519,11 @@ def compute_store(
     t_start = time.perf_counter()
     plan = _plan(source, store, options, fields)
     src = plan.src
-    if plan.estimate and plan.opts.network is not None and len(src.names) < 2:
-        raise ValueError(
-            f"{src.path}: a map network (--network) needs at least 2 shapes, this source has {len(src.names)}; "
-            "add shapes, or leave out --network"
-        )
     report = ComputeReport(store=plan.loc, base=src.base, names=list(src.names), basis=plan.opts.basis)
     if not overwrite and _up_to_date(plan):  # a complete store is only read (so a read-only one works too)
         log(f"{len(src.names)} shapes: all valid in the store, nothing to do")
-        return replace(
-            report,
-            reused=list(src.names),
-            quality=_stored_quality(plan, src.names),
-            seconds=round(time.perf_counter() - t_start, 3),
-        )
+        seconds = round(time.perf_counter() - t_start, 3)
+        return replace(report, reused=list(src.names), quality=_stored_quality(plan, src.names), seconds=seconds)
     from .._lock import writer_lock
 
     lock = writer_lock(plan.loc, log)
@@ -550,9 +551,7 @@ def compute_store(
         )
         order = {n: i for i, n in enumerate(src.names)}
         computed = sorted(ran.computed, key=order.get)
-        quality = dict(quality, **{n: ran.quality[n] for n in sorted(ran.quality, key=order.get)})
-        quality = {**_stored_quality(plan, reused), **quality}
-        quality = {n: quality[n] for n in sorted(quality, key=order.get)}
+        quality = _in_order({**_stored_quality(plan, reused), **quality, **ran.quality}, order)
         faults = {n: faults[n] for n in sorted(faults, key=order.get)}
         if faults:
             warnings.warn(
