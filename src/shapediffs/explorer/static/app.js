@@ -560,9 +560,11 @@ function bindControls() {
 
 function showMeta(m) {
   const base = m.limit ? `base: the limit shape, drawn on ${m.base} (latent basis` : `base ${m.base} (${m.basis}`;
+  const left = Object.keys(m.skipped);  // not completed, or refused by compute: the reasons on hover
   $('storeinfo').textContent = `${m.store}: ${m.names.length} shapes, ${base}, k = ${m.k})` +
-    (Object.keys(m.skipped).length ? `; ${Object.keys(m.skipped).length} not completed (left out)` : '') +
+    (left.length ? `; ${left.length} left out: ${left.slice(0, 5).join(', ')}${left.length > 5 ? ' ...' : ''}` : '') +
     (m.base_decimated ? '; drawn decimated' : '');
+  $('storeinfo').title = left.map((n) => `${n}: ${m.skipped[n]}`).join('\n');
   for (const [id, first] of [['like', `the base (${m.base})`], ['magmember', '(choose)'], ['ifrom', '(choose)'],
     ['ito', '(choose)']]) {
     const keep = $(id).value;
