@@ -118,9 +118,9 @@ class ComputeReport:
         Name -> seconds its member took, for the members computed.
     quality : dict
         Name -> the ground-truth-free quality of its estimated map
-        (:meth:`~shapediffs.matching.quality.MapQuality.to_dict`), for the members whose maps this run
-        estimated through a map network (``DifferenceOptions.network``; ``base="limit"``: every member's
-        consistent map to the display member, whether computed or reused).
+        (:meth:`~shapediffs.matching.quality.MapQuality.to_dict`), for every member whose map was
+        estimated, computed in this run or reused from the store (``base="limit"``: every member's
+        consistent map to the display member).
     display : str or None
         ``base="limit"``: the member the limit shape's latent functions are drawn on (the store's base
         entry, :mod:`shapediffs.parallel.limit`); else None.
@@ -176,6 +176,11 @@ def _plan(source, store, options, fields) -> _Plan:
     if opts.basis == "lb" and opts.k_target is not None:
         check_k_target(opts.k, opts.k_target)  # before anything is written
     estimate = src.correspondence_kind == "estimate"
+    if estimate and opts.network is not None and len(src.names) < 2:
+        raise ValueError(
+            f"{src.path}: a map network (--network) needs at least 2 shapes, this source has {len(src.names)}; "
+            "add shapes, or leave out --network"
+        )
     params = opts.parameters(estimate=estimate)
     src.reset()  # files may have changed since the Source was used
     hashes = {p: file_sha256(p) for p in src.files}
@@ -317,11 +322,11 @@ def _pending_members(plan: _Plan, bsum: str) -> tuple[list[dict], list[str], dic
     return tasks, reused, invalid
 
 
-def _attach_network_maps(plan: _Plan, tasks: list, log, n_workers: int) -> dict:
+def _attach_network_maps(plan: _Plan, root, tasks: list, log, n_workers: int) -> dict:
     """Estimate the pending members' maps through the collection's map network (every shape takes
     part; built on ``n_workers`` local processes), put each into its task (``map``, ``quality``) and
-    return name -> quality; bad maps are refused, naming the members."""
-    from ..collection.network import network_maps, refuse_bad_maps
+    return name -> quality; bad maps are refused (:func:`_refuse`), naming the members."""
+    from ..collection.network import network_maps
 
     src = plan.src
     names = list(src.names)
@@ -333,11 +338,42 @@ def _attach_network_maps(plan: _Plan, tasks: list, log, n_workers: int) -> dict:
         f"{net.network.seconds['consistent']:.1f} s consistent)"
     )
     quality = {t["name"]: net.quality[t["name"]] for t in tasks if t["name"] in net.quality}
-    refuse_bad_maps(quality, where=plan.loc)
+    _refuse(root, plan, quality, network=True)
     for t in tasks:
         if t["name"] in net.maps:
             t["map"], t["quality"] = net.maps[t["name"]], net.quality[t["name"]]
     return quality
+
+
+def _in_order(d: dict, order: dict) -> dict:
+    """``d`` with its keys sorted by ``order`` (name -> position)."""
+    return {n: d[n] for n in sorted(d, key=order.get)}
+
+
+def _stored_quality(plan: _Plan, names) -> dict:
+    """Name -> the quality score stored in the valid entries of ``names`` (members with estimated maps)."""
+    from .. import store as st
+
+    out = {}
+    for n in names:
+        attrs = st.read_entry(plan.loc, f"shapes/{plan.keys[n]}", plan.mkeys[n], names=())[1]
+        if attrs.get("quality") is not None:
+            out[n] = attrs["quality"]
+    return out
+
+
+def _refuse(root, plan: _Plan, quality: dict, *, network: bool) -> None:
+    """Stop the run when a map of ``quality`` (name -> score dict) is judged bad, naming the members
+    (:func:`~shapediffs.collection.network.refuse_bad_maps`), after recording them in the store's
+    metadata (``status`` ``"refused"``, ``refused``: name -> ``score`` and ``network``, whether the map
+    came through the map network), so that the commands reading the store name them and the remedy."""
+    from .. import store as st
+    from ..collection.network import refuse_bad_maps
+
+    bad = {n: dict(score=float(q["score"]), network=network) for n, q in quality.items() if q.get("bad")}
+    if bad:
+        root.attrs[st.META] = dict(plan.meta, status="refused", updated=st.now(), refused=bad)
+    refuse_bad_maps(quality, plan.loc, network=network)
 
 
 def _pending_line(n_shapes, reused, invalid, n_tasks, where) -> str:
@@ -475,7 +511,6 @@ def compute_store(
     """
     from .. import store as st
     from ..collection import mesh_warning_summary
-    from ..collection.network import refuse_bad_maps
     from ..mesh import MeshWarning
 
     log = log or (lambda msg: None)
@@ -487,7 +522,8 @@ def compute_store(
     report = ComputeReport(store=plan.loc, base=src.base, names=list(src.names), basis=plan.opts.basis)
     if not overwrite and _up_to_date(plan):  # a complete store is only read (so a read-only one works too)
         log(f"{len(src.names)} shapes: all valid in the store, nothing to do")
-        return replace(report, reused=list(src.names), seconds=round(time.perf_counter() - t_start, 3))
+        seconds = round(time.perf_counter() - t_start, 3)
+        return replace(report, reused=list(src.names), quality=_stored_quality(plan, src.names), seconds=seconds)
     from .._lock import writer_lock
 
     lock = writer_lock(plan.loc, log)
@@ -508,14 +544,14 @@ def compute_store(
         tasks, reused, invalid = _pending_members(plan, bsum)
         quality = {}
         if tasks and plan.estimate and plan.opts.network is not None:
-            quality = _attach_network_maps(plan, tasks, log, 1 if scheduler else n_workers)
+            quality = _attach_network_maps(plan, root, tasks, log, 1 if scheduler else n_workers)
         log(_pending_line(len(src.names), reused, invalid, len(tasks), _where(scheduler, n_workers, len(tasks))))
         ran = _run_tasks(
             plan, tasks, n_workers=n_workers, scheduler=scheduler, pool=pool, progress=progress, faults=faults
         )
         order = {n: i for i, n in enumerate(src.names)}
         computed = sorted(ran.computed, key=order.get)
-        quality = dict(quality, **{n: ran.quality[n] for n in sorted(ran.quality, key=order.get)})
+        quality = _in_order({**_stored_quality(plan, reused), **quality, **ran.quality}, order)
         faults = {n: faults[n] for n in sorted(faults, key=order.get)}
         if faults:
             warnings.warn(
@@ -524,7 +560,7 @@ def compute_store(
                 stacklevel=2,
             )
         if ran.refused:  # the others are written; a rerun resumes with these
-            refuse_bad_maps({n: quality[n] for n in sorted(ran.refused, key=order.get)}, plan.loc, network=False)
+            _refuse(root, plan, {n: quality[n] for n in sorted(ran.refused, key=order.get)}, network=False)
         last_run = dict(computed=len(computed), reused=len(reused), base_computed=why is not None)
         root.attrs[st.META] = dict(plan.meta, status="complete", updated=st.now(), last_run=last_run)
         return replace(
