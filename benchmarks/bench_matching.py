@@ -3,8 +3,8 @@
 
     python benchmarks/bench_matching.py [--quick] [--out benchmarks/results/matching.json] [--only CASE ...]
 
-Ours is ``shapediffs.matching.match`` with its defaults (``--competing zoomout``: with
-``MatchOptions(competing=("zoomout",))``); pyfmaps runs its
+Ours is ``shapediffs.matching.match`` with its defaults (``--competing`` with no value: with
+``MatchOptions(competing=())``, the first stage of Discrete Optimization alone); pyfmaps runs its
 README pipeline (``_matching_run.py`` says call for call). Both maps are
 scored by ``shapediffs.matching.evaluate`` with the same geodesics (default:
 edge-flip geodesics, exact for nearby points) against the ``.vts`` ground
@@ -414,9 +414,9 @@ def parse_args(argv=None):
     )
     p.add_argument(
         "--competing",
-        nargs="+",
+        nargs="*",
         choices=("discrete", "zoomout"),
-        help="ours with MatchOptions(competing=...) (default: the library default, no competing refinements)",
+        help="ours with MatchOptions(competing=...); with no value: none (default: the library default)",
     )
     p.add_argument("--child", help=argparse.SUPPRESS)
     return p.parse_args(argv)
@@ -447,7 +447,7 @@ def run_jobs(args, cases, work):
         if getattr(args, name) is not None
     ]
     keep += [flag for flag, on in (("--quick", args.quick), ("--no-pyfmaps", args.no_pyfmaps)) if on]
-    keep += ["--competing", *args.competing] if args.competing else []
+    keep += ["--competing", *args.competing] if args.competing is not None else []
     procs = []
     for i, group in enumerate(groups):
         part = work / f"part{i}.json"
@@ -479,7 +479,7 @@ def run_jobs(args, cases, work):
 
 def main(argv=None):
     args = parse_args(argv)
-    if args.competing:
+    if args.competing is not None:
         mr.OURS_OPTIONS["competing"] = tuple(args.competing)
     if args.child:
         child_main(args.child)

@@ -14,16 +14,15 @@ One JSON line per pair is appended to ``--out`` as it finishes (a rerun skips th
 ``--summary`` reads those lines and writes, per data set and candidate set, the mean error of the map each
 energy picks (among the maps whose reversed area is below 1/2, as ``match`` does), of each candidate always,
 and of the best one per pair (an oracle), to ``--out`` with the suffix ``.summary.json``.
-``--timing R`` times ``match`` on FAUST_r tr_reg_002 <- tr_reg_007 (the benchmark's speed pair) without
-competing refinements (``competing=()``, the default) and with them at every vertex and on 2000 / 1000
-ZoomOut samples, alternately, ``R`` times each, with the load average before each run, to ``--out`` with the
-suffix ``.timing.json``.
+``--timing R`` times ``match`` on FAUST_r tr_reg_002 <- tr_reg_007 (the benchmark's speed pair) with its
+defaults and with ``competing=()``, alternately, ``R`` times each, with the load average before each run, to
+``--out`` with the suffix ``.timing.json``.
 
 ``--zoomout-samples N [N ...]`` (one line per pair to ``--out``, default ``results/matching_select_samples.jsonl``):
 the same four maps (``fit`` / ``orient5`` x ``discrete`` / ``zoomout``) with every ZoomOut iteration but the
-last on ``N`` farthest-point samples per mesh (``MatchOptions.competing_samples``; before the kept map's
-continuation over every vertex), named ``fit/discrete@N``, ...; their errors, seconds and the energies
-``match`` chooses by (coverage, reversed area, spectral residual). ``--summary`` of that file (``--out`` it)
+last on ``N`` farthest-point samples per mesh (the late competition of an earlier ``match``, before the
+kept map's continuation over every vertex), named ``fit/discrete@N``, ...; their errors, seconds and the
+energies (coverage, reversed area, spectral residual). ``--summary`` of that file (``--out`` it)
 adds the maps over every vertex from ``results/matching_select.jsonl`` and writes, per data set and ZoomOut
 sample count, the mean error of the map each rule picks from the four.
 """
@@ -249,14 +248,11 @@ def summarize(records: list) -> dict:
     return out
 
 
-#: The variants ``--timing`` runs: without competing refinements (the default), and ``competing=("zoomout",)``
-#: with the competing ZoomOut at every vertex, on 2000 samples (its default) and on 1000. The names are those
-#: of the recorded run, made where ``competing=("zoomout",)`` was the default.
+#: The variants ``--timing`` runs: the default (both fits through the first stages of both refinements) and
+#: without the competing ZoomOut stage (``competing=()``: both fits through Discrete Optimization alone).
 TIMED = {
+    "default": {},
     "competing=()": {"competing": ()},
-    "competing_samples=None": {"competing": ("zoomout",), "competing_samples": None},
-    "default (competing_samples=2000)": {"competing": ("zoomout",)},
-    "competing_samples=1000": {"competing": ("zoomout",), "competing_samples": 1000},
 }
 
 

@@ -13,10 +13,7 @@ from shapediffs.matching.convert import fmap_to_p2p, p2p_to_fmap
 from shapediffs.matching.descriptors import wks
 from shapediffs.matching.evaluate import geodesic_errors
 from shapediffs.matching.pipeline import MatchOptions, match, unit_area_basis
-from shapediffs.matching.quality import coverage
 from shapediffs.mesh import Mesh, load_mesh
-
-COMPETING = ("zoomout",)
 
 
 @pytest.fixture(scope="module")
@@ -65,18 +62,18 @@ def test_spectral_residual_vanishes_for_a_map_and_its_functional_map(faust):
 
 @pytest.mark.slow
 def test_match_reports_its_candidates_and_keeps_an_unflipped_one(faust):
-    """With the mirror candidate on, a FAUST pair still gets its orientation-preserving map: by default (the
-    candidate of lowest residual after Discrete Optimization goes on) and with competing refinements (every
-    candidate through both refinements, the largest coverage kept)."""
+    """With the mirror candidate on, a FAUST pair still gets its orientation-preserving map: with the first
+    stage of ``refine`` alone (``competing=()``) and by default (every candidate through the first stages of
+    both refinements), the largest coverage among the maps whose reversed area is below 1/2 kept."""
     folder, M = faust
     N = load_mesh(folder / "tr_reg_001.off")
     BM, BN = lb_basis(M, 128), lb_basis(N, 128)
-    res = match(M, N, options=MatchOptions(mirror=True), source_basis=BM, target_basis=BN)
+    res = match(M, N, options=MatchOptions(mirror=True, competing=()), source_basis=BM, target_basis=BN)
     assert set(res.candidates) == {"fit", "orient5", "mirror"}
     assert res.chosen != "mirror"
     assert res.candidates["mirror"]["reversed"] > 0.5 > res.candidates[res.chosen]["reversed"]
     assert reversed_area(M, N, res.p2p) < 0.2
-    res = match(M, N, options=MatchOptions(mirror=True, competing=COMPETING), source_basis=BM, target_basis=BN)
+    res = match(M, N, options=MatchOptions(mirror=True), source_basis=BM, target_basis=BN)
     assert set(res.candidates) == {f"{c}/{r}" for c in ("fit", "orient5", "mirror") for r in ("discrete", "zoomout")}
     assert not res.chosen.startswith("mirror")
     assert min(res.candidates[f"mirror/{r}"]["reversed"] for r in ("discrete", "zoomout")) > 0.5
@@ -84,31 +81,35 @@ def test_match_reports_its_candidates_and_keeps_an_unflipped_one(faust):
 
 
 @pytest.mark.slow
-def test_competing_refinements_keep_the_refined_map_of_largest_coverage(faust):
-    """With ``competing=("zoomout",)`` ``match`` refines both fits both ways and keeps, of the four maps, the
-    one covering the most of the source among those whose reversed area is below 1/2. Without
-    ``competing_samples`` the kept map is returned as refined (the scores reported are its own); with them
-    (the default) it goes on over every vertex from its first ``k_discrete`` functions and stays
-    orientation-preserving."""
+def test_competing_first_stages_keep_the_map_of_largest_coverage(faust):
+    """By default ``match`` takes both fits through the first stages of both refinements (to ``k_discrete``
+    functions on samples) and refines to the end the one of the four covering the most of the source among
+    those whose reversed area is below 1/2; the result does not depend on the order the refinements are named
+    in, and ``competing=()`` scores the first stage of ``refine`` alone."""
     folder, M = faust
     N = load_mesh(folder / "tr_reg_002.off")
     BM, BN = lb_basis(M, 128), lb_basis(N, 128)
     four = {f"{c}/{r}" for c in ("fit", "orient5") for r in ("discrete", "zoomout")}
-    for options in (MatchOptions(competing=COMPETING), MatchOptions(competing=COMPETING, competing_samples=None)):
-        res = match(M, N, options=options, source_basis=BM, target_basis=BN)
-        assert set(res.candidates) == four
-        kept = {name: s for name, s in res.candidates.items() if s["reversed"] < 0.5}
-        assert res.chosen == max(kept, key=lambda name: kept[name]["coverage"])
-        assert reversed_area(M, N, res.p2p) < 0.5
-    assert coverage(res.source_basis, res.p2p) == pytest.approx(res.candidates[res.chosen]["coverage"], abs=1e-12)
-    assert reversed_area(M, N, res.p2p) == pytest.approx(res.candidates[res.chosen]["reversed"], abs=1e-12)
+    res = match(M, N, source_basis=BM, target_basis=BN)
+    assert set(res.candidates) == four
+    kept = {name: s for name, s in res.candidates.items() if s["reversed"] < 0.5}
+    assert res.chosen == max(kept, key=lambda name: kept[name]["coverage"])
+    assert reversed_area(M, N, res.p2p) < 0.5
+    swapped = match(
+        M, N, options=MatchOptions(refine="zoomout", competing=("discrete",)), source_basis=BM, target_basis=BN
+    )
+    assert swapped.chosen == res.chosen and np.array_equal(swapped.p2p, res.p2p)
+    alone = match(M, N, options=MatchOptions(competing=()), source_basis=BM, target_basis=BN)
+    assert set(alone.candidates) == {"fit", "orient5"}
+    for name in alone.candidates:
+        assert alone.candidates[name] == pytest.approx(res.candidates[f"{name}/discrete"], abs=1e-12)
 
 
 @pytest.mark.slow
-def test_competing_refinements_keep_zoomout_where_discrete_optimization_fails():
-    """SCAPE_r mesh059 <- mesh069: Discrete Optimization ends far off (> 10), plain ZoomOut from the same fit
-    near the truth (< 5), both iterating on every vertex; with ``competing=("zoomout",)`` the ZoomOut map is
-    kept: it covers more of the source, which needs no ground truth."""
+def test_competing_zoomout_is_kept_where_discrete_optimization_fails():
+    """SCAPE_r mesh059 <- mesh069: from the same fit, Discrete Optimization ends far off (> 10), ZoomOut near
+    the truth (< 5); competing (the default), the ZoomOut stage's map covers more of the source, which needs
+    no ground truth, and is the one refined to the end."""
     folder = shared_data("SCAPE_a_test_DUOFM")
     M, N = load_mesh(folder / "mesh059.off"), load_mesh(folder / "mesh069.off")
     at, truth = read_vts(folder / "corres" / "mesh069.vts"), read_vts(folder / "corres" / "mesh059.vts")
@@ -119,8 +120,8 @@ def test_competing_refinements_keep_zoomout_where_discrete_optimization_fails():
         res = match(M, N, options=options, source_basis=BM, target_basis=BN)
         return res, geodesic_errors(M, res.p2p, truth[sub], target_vertices=at[sub], geodesics="heat").mean()
 
-    _, alone = error(MatchOptions(candidate_orient=None))
-    res, chosen = error(MatchOptions(candidate_orient=None, competing=COMPETING, competing_samples=None))
+    _, alone = error(MatchOptions(candidate_orient=None, competing=()))
+    res, chosen = error(MatchOptions(candidate_orient=None))
     assert alone > 0.10
     assert set(res.candidates) == {"fit/discrete", "fit/zoomout"}
     assert res.chosen == "fit/zoomout"

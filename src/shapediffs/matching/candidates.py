@@ -3,13 +3,12 @@
 The fitted functional map can land in the wrong basin: a left/right flip, or a
 partial symmetry such as two legs matched to each other. :func:`match
 <shapediffs.matching.pipeline.match>` therefore refines a few candidate
-initial maps ``C: L2(M) -> L2(N)`` (``(k_N, k_M)``) part of the way and keeps
-the one with the lowest :func:`spectral_residual` (the energy ZoomOut
-decreases) among those whose :func:`reversed_area` is below one half. With
-``MatchOptions.competing`` every candidate is refined to the end by each
-refinement (Discrete Optimization, plain ZoomOut), and the refined map that
-covers the most of the source (:func:`~shapediffs.matching.quality.coverage`)
-among those below one half is kept instead.
+initial maps ``C: L2(M) -> L2(N)`` (``(k_N, k_M)``) part of the way, each by
+the first stage of every refinement of ``MatchOptions`` (Discrete
+Optimization, ZoomOut), and refines to the end the map that covers the most of
+the source (:func:`~shapediffs.matching.quality.coverage`) among those whose
+:func:`reversed_area` is below one half. :func:`spectral_residual` (the energy
+ZoomOut decreases) is reported with them.
 
 * :func:`self_symmetry`: the orientation-reversing self-map ``S: L2(M) -> L2(M)``
   of the source (its intrinsic left/right symmetry), fitted from the source's

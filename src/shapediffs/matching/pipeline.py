@@ -17,8 +17,8 @@ Stages (each reported to ``log`` when it starts and timed in
     Discrete Optimization with spectral upsampling on farthest-point samples
     (:func:`~shapediffs.matching.discrete.discrete_zoomout`) up to ``k_discrete``
     functions, then ZoomOut over all vertices up to ``k_final`` (default); or
-    ZoomOut alone, ICP, or nothing (with ``MatchOptions.competing``, several
-    refinements of every candidate compete, :mod:`~shapediffs.matching.schedule`);
+    ZoomOut alone, ICP, or nothing (with ``MatchOptions.competing``, the first
+    stages of several refinements of every candidate compete, :mod:`~shapediffs.matching.schedule`);
     then, with ``MatchOptions.faithful``, the
     refinement that assumes no isometry and its vertex-to-point map
     (:func:`~shapediffs.matching.faithful.faithful_refine`, :attr:`MatchResult.soft`).
@@ -69,12 +69,11 @@ class MatchOptions:
 
     Defaults: WKS (100 energies, every 2nd used, 128 eigenpairs) and pyfmaps' README fit (``k = 30``,
     ``w_descr=1, w_lap=0.1, w_dcomm=1, w_orient=1``) and a second fit with 5 times the orientation weight;
-    each through Discrete Optimization 30 -> 60 (2 functions per iteration) on 1000 farthest-point samples
-    per mesh; the one of lowest residual goes on by ZoomOut 60 -> 110 (5 per iteration) over all vertices
-    (on 10000 farthest-point samples of larger meshes, but for its last iteration). With
-    ``competing=("zoomout",)`` each fit also goes through ZoomOut 30 -> 110 and both refinements to the end
-    (their ZoomOut iterations on 2000 samples), the refined map covering the most of the source is kept and
-    its first 60 functions go on by ZoomOut over all vertices.
+    each through Discrete Optimization 30 -> 60 (2 functions per iteration) and through ZoomOut 30 -> 60
+    (5 per iteration), both on 1000 farthest-point samples per mesh; of those four maps the one covering
+    the most of the source (orientation preserved on most of the area) goes on by ZoomOut 60 -> 110 (5 per
+    iteration) over all vertices (on 10000 farthest-point samples of larger meshes, but for its last
+    iteration).
 
     Attributes
     ----------
@@ -102,17 +101,11 @@ class MatchOptions:
         but the last, on meshes with more vertices than that (default 10000: meshes up to 10K vertices use
         every vertex in every iteration, larger ones iterate at a cost that no longer grows with their size);
         None: every vertex always.
-    competing_samples : int or None
-        With ``competing``: farthest-point samples per mesh the ZoomOut iterations of every competing
-        refinement run on, all but the last (default 2000: ``competing`` then costs about 1.6 times the default
-        instead of 2.5, docs/matching.md); the kept map's first ``k_discrete`` functions then go on by ZoomOut to
-        ``k_final`` on ``zoomout_samples``. None: the competing refinements on ``zoomout_samples``, the kept
-        map as refined.
     discrete_step : int
         Functions added per Discrete Optimization iteration.
     samples : int or None
-        ``discrete`` only: farthest-point samples per mesh the Discrete Optimization iterations run on
-        (None: all vertices). The final pointwise map always searches all vertices.
+        ``discrete``, and ``zoomout`` among ``competing``: farthest-point samples per mesh the first stage's
+        iterations run on (None: all vertices). The final pointwise map always searches all vertices.
     discrete : DiscreteWeights
         ``discrete`` only: weights of its energies.
     icp_max_iter : int
@@ -124,18 +117,16 @@ class MatchOptions:
     mirror : bool
         Also let the fitted map's mirror image ``C S`` compete (``S`` the source's orientation-reversing
         self-map, :func:`~shapediffs.matching.candidates.self_symmetry`), for pairs whose fit is flipped.
-        Every candidate is refined by the Discrete Optimization stage (``discrete``; with the other
-        refinements, as fitted) and the one with the lowest
-        :func:`~shapediffs.matching.candidates.spectral_residual` among those whose
-        :func:`~shapediffs.matching.candidates.reversed_area` is below 1/2 goes on (docs/matching.md); with
-        ``competing``, every candidate goes through every refinement.
+        Every candidate goes through the first stage of ``refine`` and of each ``competing`` refinement, and
+        the map of largest :func:`~shapediffs.matching.quality.coverage` among those whose
+        :func:`~shapediffs.matching.candidates.reversed_area` is below 1/2 goes on (docs/matching.md).
     competing : tuple of {"discrete", "zoomout"}
-        Opt-in (default ``()``: the candidate of lowest residual after ``refine``'s first stage alone goes on,
-        see ``mirror``): more refinements every candidate goes through to ``k_final`` besides ``refine``; of
-        all refined maps the largest :func:`~shapediffs.matching.quality.coverage` with reversed area below 1/2
-        is kept (``("zoomout",)``: lower errors on FAUST_r, SCAPE_r and TOSCA at 1.6 times the time;
-        docs/matching.md). With ``refine="icp"`` or ``"none"`` there is nothing to compete with and the one
-        map of ``refine`` is kept.
+        More first stages every candidate goes through besides ``refine``'s, each to ``k_discrete`` functions
+        on ``samples`` farthest-point samples per mesh (``"zoomout"``: ZoomOut, ``step`` functions per
+        iteration; ``"discrete"``: Discrete Optimization); the map of largest coverage (reversed area below
+        1/2) of all goes on by ZoomOut to ``k_final`` (default ``("zoomout",)``: each refinement ends in the
+        better basin on other pairs, docs/matching.md). ``()``: the first stage of ``refine`` alone. With
+        ``refine="icp"`` or ``"none"`` there is nothing to compete with and ``competing`` is not used.
     faithful : FaithfulOptions or None
         A last refinement that assumes no isometry (:func:`~shapediffs.matching.faithful.faithful_refine`:
         proper-map and bijectivity iterations to ``faithful.k``, then a vertex-to-point map,
@@ -170,8 +161,7 @@ class MatchOptions:
     conversion: str = "nn"
     candidate_orient: float | None = 5.0
     mirror: bool = False
-    competing: tuple[str, ...] = ()
-    competing_samples: int | None = 2000
+    competing: tuple[str, ...] = ("zoomout",)
 
     def __post_init__(self):
         if not isinstance(self.fit, FitOptions):
@@ -189,7 +179,7 @@ class MatchOptions:
             field_integer(self, name)
         field_integer(self, "descriptor_k", 2)
         field_integer(self, "k_final", 2)
-        for name in ("samples", "zoomout_samples", "competing_samples"):
+        for name in ("samples", "zoomout_samples"):
             if getattr(self, name) is not None:
                 field_integer(self, name)
         if self.refine in ("discrete", "zoomout"):
@@ -241,14 +231,13 @@ class MatchResult:
     seconds : dict
         Seconds per stage (``bases``, ``descriptors``, ``fit``, ``refine``, ``convert``).
     candidates : dict
-        Per candidate initial map (``"fit"``, ``"orient5"`` for ``candidate_orient=5``, ``"mirror"``) after its
-        first refinement stage: ``{"residual": spectral_residual, "reversed": reversed_area}``
-        (:mod:`~shapediffs.matching.candidates`); empty when there was one candidate. With
-        ``MatchOptions.competing``: per refined map (``"fit/discrete"``, ``"orient5/zoomout"``, ...), with
-        ``"coverage"`` (:func:`~shapediffs.matching.quality.coverage`) too.
+        Per candidate initial map (``"fit"``, ``"orient5"`` for ``candidate_orient=5``, ``"mirror"``) and first
+        stage (``"fit/discrete"``, ``"orient5/zoomout"``, ...; the candidate's name alone without
+        ``MatchOptions.competing``), after that stage: ``{"coverage": coverage, "reversed": reversed_area,
+        "residual": spectral_residual}`` (:func:`~shapediffs.matching.quality.coverage`,
+        :mod:`~shapediffs.matching.candidates`); empty when there was one map.
     chosen : str
-        The candidate refined to the end: the lowest residual among those whose reversed area is below 1/2.
-        With ``MatchOptions.competing``: the refined map of largest coverage among them.
+        The map refined to the end: the largest coverage among those whose reversed area is below 1/2.
     soft : (n_N, n_M) sparse matrix or None
         With :attr:`MatchOptions.faithful` or ``align``: the vertex-to-point map (row ``i``: barycentric weights of
         the image of vertex ``i`` of ``N`` at a triangle of ``M``), of which ``p2p`` is the corner of

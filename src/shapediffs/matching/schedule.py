@@ -1,10 +1,12 @@
 """The refine stage of :func:`~shapediffs.matching.pipeline.match`: candidate initial maps and their refinements.
 
 :func:`candidate_maps` fits the candidate initial maps ``C: L2(M) -> L2(N)`` (``(k_N, k_M)``) of one pair;
-:func:`refine_candidates` takes them through the refinements of :class:`~shapediffs.matching.pipeline.MatchOptions`
-and keeps one, chosen without ground truth (:mod:`~shapediffs.matching.candidates`,
-:func:`~shapediffs.matching.quality.coverage`). Both run on the unit-area bases of ``M`` (``BM``) and ``N``
-(``BN``); ``T: N -> M`` is ``(n_N,)`` int64; ``options`` is always a ``MatchOptions``.
+:func:`refine_candidates` takes each through the first stage of every refinement of
+:class:`~shapediffs.matching.pipeline.MatchOptions` (``refine`` and ``competing``: Discrete Optimization or
+ZoomOut to ``k_discrete`` functions on farthest-point samples) and refines one of those maps to the end, chosen
+without ground truth: the largest :func:`~shapediffs.matching.quality.coverage` of the source among the maps
+whose :func:`~shapediffs.matching.candidates.reversed_area` is below 1/2. Both run on the unit-area bases of
+``M`` (``BM``) and ``N`` (``BN``); ``T: N -> M`` is ``(n_N,)`` int64; ``options`` is always a ``MatchOptions``.
 """
 
 from __future__ import annotations
@@ -39,21 +41,21 @@ def candidate_maps(BM, BN, D, kernels, options) -> dict:
 
 
 def _choose(scores: dict) -> str:
-    """The candidate with the lowest residual among those preserving orientation on most of the area.
+    """The candidate covering the most of the source among those preserving orientation on most of the area.
 
-    The residual alone cannot tell a map from its mirror image on a symmetric shape (it prefers a flip
-    as often as not, docs/matching.md); a reversed area above one half is a flip.
+    The intrinsic energies cannot tell a map from its mirror image on a symmetric shape (docs/matching.md); a
+    reversed area above one half is a flip.
     """
     kept = [name for name, s in scores.items() if s["reversed"] < 0.5] or list(scores)
-    return min(kept, key=lambda name: scores[name]["residual"])
+    return max(kept, key=lambda name: scores[name]["coverage"])
 
 
-def _to_k_final(C, T, BM, BN, options, how: str, samples, count, p2p=None):
-    """Refinement ``how`` after its first stage's ``(C, T or None)``: ZoomOut (its iterations on ``count``
-    samples per mesh but the last; ``p2p`` the conversion of ``C`` if already made) to ``k_final``, ICP, or
-    nothing."""
+def _to_k_final(C, T, BM, BN, options, how: str, samples, p2p=None):
+    """Refinement ``how`` after its first stage's ``(C, T or None)``: ZoomOut (its iterations on
+    ``zoomout_samples`` per mesh but the last; ``p2p`` the conversion of ``C`` if already made) to ``k_final``,
+    ICP, or nothing."""
     if how == "zoomout" or (how == "discrete" and T is None):
-        zo = samples(count)
+        zo = samples(options.zoomout_samples)
         return zoomout(
             C, BM, BN, options.k_final, step=options.step, conversion=options.conversion, samples=zo, p2p=p2p
         )
@@ -62,63 +64,52 @@ def _to_k_final(C, T, BM, BN, options, how: str, samples, count, p2p=None):
     return C, T
 
 
-def _first_stage(C, BM, BN, options, how: str, samples):
-    """``(C, T or None)`` after the first stage of ``how``: Discrete Optimization to ``k_discrete``, or nothing."""
-    if how != "discrete":
-        return C, None
+def _first_stage(C, BM, BN, options, how: str, samples, several: bool):
+    """``(C, T or None)`` after the first stage of ``how``: Discrete Optimization to ``k_discrete``; among
+    ``several`` refinements, ZoomOut to ``k_discrete`` too (both on ``options.samples`` samples per mesh); or
+    nothing."""
     k, smp, last = options.k_discrete, samples(options.samples), options.k_final == options.k_discrete
-    return discrete_zoomout(
-        C, BM, BN, k, step=options.discrete_step, weights=options.discrete, samples=smp, final_map=last
-    )
+    if how == "discrete":
+        return discrete_zoomout(
+            C, BM, BN, k, step=options.discrete_step, weights=options.discrete, samples=smp, final_map=last
+        )
+    if how == "zoomout" and several:
+        return zoomout(C, BM, BN, k, step=options.step, conversion=options.conversion, samples=smp, final_map=last)
+    return C, None
 
 
 def _early_choice(candidates: dict, BM, BN, options, samples):
-    """Candidates through ``refine``'s first stage; the one :func:`_choose` keeps goes on: ``(C, T, scores, chosen)``"""
+    """Candidates through the first stage of ``refine`` and of each competing refinement; the one :func:`_choose`
+    keeps goes on to ``k_final``: ``(C, T, scores, chosen)``."""
+    ways = tuple(dict.fromkeys((options.refine, *options.competing)))
+    if options.refine not in ("discrete", "zoomout"):
+        ways = ways[:1]
+    several = len(ways) > 1
     first, scores, converted = {}, {}, {}
-    for name, C in candidates.items():
-        C, T = _first_stage(C, BM, BN, options, options.refine, samples)
-        first[name] = (C, T)
-        if len(candidates) > 1:
-            if T is None:  # the conversion ZoomOut would start from: kept for it
-                T = converted[name] = fmap_to_p2p(C, BM, BN, conversion=options.conversion)
-            scores[name] = {"residual": spectral_residual(C, T, BM, BN), "reversed": reversed_area(BM.mesh, BN.mesh, T)}
-    chosen = _choose(scores) if scores else next(iter(candidates))
-    count = options.zoomout_samples
-    C, T = _to_k_final(*first[chosen], BM, BN, options, options.refine, samples, count, converted.get(chosen))
-    return C, T, scores, chosen
-
-
-def _compete(candidates: dict, BM, BN, options, samples):
-    """Each candidate through ``options.refine`` and every competing refinement, to the end, their ZoomOut
-    iterations on ``options.competing_samples``; the refined map of largest coverage among those whose
-    reversed area is below 1/2 is kept. With ``competing_samples``, its first ``k_discrete`` functions then go
-    on by ZoomOut on ``zoomout_samples`` (every vertex up to that size) to ``k_final``: the sampled fits are
-    reliable for the low frequencies, not for the highest. Returns ``(C, T, scores, chosen)``."""
-    refined, scores = {}, {}
     for name, C0 in candidates.items():
-        for how in dict.fromkeys((options.refine, *options.competing)):
-            first = _first_stage(C0, BM, BN, options, how, samples)
-            count = options.zoomout_samples if options.competing_samples is None else options.competing_samples
-            C, T = _to_k_final(*first, BM, BN, options, how, samples, count)
-            refined[key := f"{name}/{how}"] = (C, T)
-            cov, rev = coverage(BM, T), reversed_area(BM.mesh, BN.mesh, T)
-            scores[key] = {"coverage": cov, "reversed": rev, "residual": spectral_residual(C, T, BM, BN)}
-    kept = [name for name, sc in scores.items() if sc["reversed"] < 0.5] or list(scores)
-    chosen = max(kept, key=lambda name: scores[name]["coverage"])
-    C, T = refined[chosen]
-    if options.competing_samples is not None:
-        k = options.k_discrete
-        zo = samples(options.zoomout_samples)
-        C, T = zoomout(C[:k, :k], BM, BN, options.k_final, step=options.step, conversion=options.conversion, samples=zo)
+        for how in ways:
+            C, T = _first_stage(C0, BM, BN, options, how, samples, several)
+            key = f"{name}/{how}" if several else name
+            first[key] = (C, T, how)
+            if len(candidates) > 1 or several:
+                if T is None:  # the conversion ZoomOut would start from: kept for it
+                    T = converted[key] = fmap_to_p2p(C, BM, BN, conversion=options.conversion)
+                scores[key] = {
+                    "coverage": coverage(BM, T),
+                    "reversed": reversed_area(BM.mesh, BN.mesh, T),
+                    "residual": spectral_residual(C, T, BM, BN),
+                }
+    chosen = _choose(scores) if scores else next(iter(first))
+    C, T, how = first[chosen]
+    C, T = _to_k_final(C, T, BM, BN, options, how, samples, converted.get(chosen))
     return C, T, scores, chosen
 
 
 def refine_candidates(candidates: dict, BM, BN, options):
     """The refine stage on unit-area bases: ``(C, T or None, soft, scores per candidate, chosen name)``.
 
-    By default the candidate of lowest residual after the first stage goes on (:func:`_early_choice`); with
-    ``options.competing`` (and ``refine`` "discrete" or "zoomout") every candidate through every refinement,
-    the largest coverage kept (:func:`_compete`).
+    Every candidate goes through the first stage of ``refine`` and of each competing refinement, and the map
+    :func:`_choose` keeps goes on (:func:`_early_choice`).
     With ``options.faithful`` the refined map goes on through :func:`~shapediffs.matching.faithful.faithful_refine`
     (``soft`` its vertex-to-point map ``(n_N, n_M)``, ``C`` its functional map in the unit-area bases; else None),
     with ``options.align`` through :func:`~shapediffs.matching.deform.align_refine` (``soft`` its map).
@@ -130,8 +121,7 @@ def refine_candidates(candidates: dict, BM, BN, options):
             drawn[count] = sample_pair(BM, BN, count, "match")
         return drawn[count]
 
-    compete = options.competing and options.refine in ("discrete", "zoomout")
-    C, T, scores, chosen = (_compete if compete else _early_choice)(candidates, BM, BN, options, samples)
+    C, T, scores, chosen = _early_choice(candidates, BM, BN, options, samples)
     soft = None
     if options.faithful is not None:  # a last refinement assuming no isometry (matching/faithful.py)
         C, T, soft = faithful_refine(C, BM, BN, options.faithful, samples=samples(options.zoomout_samples))
