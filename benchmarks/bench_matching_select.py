@@ -15,8 +15,9 @@ One JSON line per pair is appended to ``--out`` as it finishes (a rerun skips th
 energy picks (among the maps whose reversed area is below 1/2, as ``match`` does), of each candidate always,
 and of the best one per pair (an oracle), to ``--out`` with the suffix ``.summary.json``.
 ``--timing R`` times ``match`` on FAUST_r tr_reg_002 <- tr_reg_007 (the benchmark's speed pair) with its
-defaults and with ``competing=()``, alternately, ``R`` times each, with the load average before each run, to
-``--out`` with the suffix ``.timing.json``.
+defaults and with ``competing=()``, alternately, ``R`` times each (wall and CPU seconds of the process: on a
+loaded machine the CPU seconds compare better), with the load average before each run, to ``--out`` with the
+suffix ``.timing.json``.
 
 ``--zoomout-samples N [N ...]`` (one line per pair to ``--out``, default ``results/matching_select_samples.jsonl``):
 the same four maps (``fit`` / ``orient5`` x ``discrete`` / ``zoomout``) with every ZoomOut iteration but the
@@ -265,14 +266,15 @@ def timing(repeat: int) -> list:
     for _ in range(repeat):
         for name, changes in TIMED.items():
             load = os.getloadavg()[0]
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = match(M, N, options=MatchOptions(**changes))
-            total = time.perf_counter() - t0
+            total, cpu = time.perf_counter() - t0, time.process_time() - c0
             runs.append(
                 {
                     "variant": name,
                     "load": round(load, 2),
                     "total_s": round(total, 2),
+                    "cpu_s": round(cpu, 2),
                     "stages_s": {k: round(v, 2) for k, v in res.seconds.items()},
                     "chosen": res.chosen,
                 }
