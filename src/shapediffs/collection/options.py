@@ -163,15 +163,15 @@ class DifferenceOptions:
         return replace(base, **fields) if fields else base
 
     def network_options(self):
-        """:attr:`network` with its pairwise matching options set to :attr:`matching` (None: no network)."""
+        """:attr:`network` with its pairwise matching options set to :attr:`matching` when given (else the
+        network's own, :attr:`NetworkOptions.matching`); None: no network."""
         if self.network is None:
             return None
         from ..matching.network import NetworkOptions
-        from ..matching.pipeline import MatchOptions
 
         if not isinstance(self.network, NetworkOptions):
             raise TypeError(f"DifferenceOptions.network must be a NetworkOptions, got {type(self.network).__name__}")
-        return replace(self.network, matching=MatchOptions() if self.matching is None else self.matching)
+        return self.network if self.matching is None else replace(self.network, matching=self.matching)
 
     def member_k(self, base_size: int, n_vertices: int) -> int:
         """Eigenfunctions on a member of ``n_vertices`` vertices for basis ``"lb"``:

@@ -90,7 +90,9 @@ class NetworkOptions:
     descriptor_size : int
         Eigenvalues of the shape-DNA descriptor the graph is built in.
     matching : MatchOptions
-        The pairwise maps on the edges.
+        The pairwise maps on the edges (default ``MatchOptions(competing=())``: the two fits through the
+        Discrete Optimization stage alone; with the pairwise default, the network makes two wrongly matched
+        FAUST people worse, docs/matching.md).
     k_start, k_final, step : int
         Consistent ZoomOut grows the maps from ``k_start`` to ``k_final``
         functions, ``step`` per iteration.
@@ -110,7 +112,7 @@ class NetworkOptions:
 
     neighbors: int = 3
     descriptor_size: int = 20
-    matching: MatchOptions = field(default_factory=MatchOptions)
+    matching: MatchOptions = field(default_factory=lambda: MatchOptions(competing=()))
     k_start: int = 30
     k_final: int = 60
     step: int = 5

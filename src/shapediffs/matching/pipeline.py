@@ -118,14 +118,16 @@ class MatchOptions:
         Also let the fitted map's mirror image ``C S`` compete (``S`` the source's orientation-reversing
         self-map, :func:`~shapediffs.matching.candidates.self_symmetry`), for pairs whose fit is flipped.
         Every candidate goes through the first stage of ``refine`` and of each ``competing`` refinement, and
-        the map of largest :func:`~shapediffs.matching.quality.coverage` among those whose
-        :func:`~shapediffs.matching.candidates.reversed_area` is below 1/2 goes on (docs/matching.md).
+        among the maps whose :func:`~shapediffs.matching.candidates.reversed_area` is below 1/2 the one of
+        largest :func:`~shapediffs.matching.quality.coverage` goes on (with one refinement: the lowest
+        :func:`~shapediffs.matching.candidates.spectral_residual`; docs/matching.md).
     competing : tuple of {"discrete", "zoomout"}
         More first stages every candidate goes through besides ``refine``'s, each to ``k_discrete`` functions
         on ``samples`` farthest-point samples per mesh (``"zoomout"``: ZoomOut, ``step`` functions per
         iteration; ``"discrete"``: Discrete Optimization); the map of largest coverage (reversed area below
         1/2) of all goes on by ZoomOut to ``k_final`` (default ``("zoomout",)``: each refinement ends in the
-        better basin on other pairs, docs/matching.md). ``()``: the first stage of ``refine`` alone. With
+        better basin on other pairs, docs/matching.md). ``()``: the first stage of ``refine`` alone, the
+        lowest residual going on (the pairwise maps of :class:`~shapediffs.matching.network.NetworkOptions`). With
         ``refine="icp"`` or ``"none"`` there is nothing to compete with and ``competing`` is not used.
     faithful : FaithfulOptions or None
         A last refinement that assumes no isometry (:func:`~shapediffs.matching.faithful.faithful_refine`:
@@ -237,7 +239,8 @@ class MatchResult:
         "residual": spectral_residual}`` (:func:`~shapediffs.matching.quality.coverage`,
         :mod:`~shapediffs.matching.candidates`); empty when there was one map.
     chosen : str
-        The map refined to the end: the largest coverage among those whose reversed area is below 1/2.
+        The map refined to the end: among those whose reversed area is below 1/2, the largest coverage (one
+        refinement: the lowest residual).
     soft : (n_N, n_M) sparse matrix or None
         With :attr:`MatchOptions.faithful` or ``align``: the vertex-to-point map (row ``i``: barycentric weights of
         the image of vertex ``i`` of ``N`` at a triangle of ``M``), of which ``p2p`` is the corner of

@@ -4,8 +4,9 @@
 :func:`refine_candidates` takes each through the first stage of every refinement of
 :class:`~shapediffs.matching.pipeline.MatchOptions` (``refine`` and ``competing``: Discrete Optimization or
 ZoomOut to ``k_discrete`` functions on farthest-point samples) and refines one of those maps to the end, chosen
-without ground truth: the largest :func:`~shapediffs.matching.quality.coverage` of the source among the maps
-whose :func:`~shapediffs.matching.candidates.reversed_area` is below 1/2. Both run on the unit-area bases of
+without ground truth among the maps whose :func:`~shapediffs.matching.candidates.reversed_area` is below 1/2:
+the largest :func:`~shapediffs.matching.quality.coverage` of the source across refinements, the lowest
+:func:`~shapediffs.matching.candidates.spectral_residual` within one. Both run on the unit-area bases of
 ``M`` (``BM``) and ``N`` (``BN``); ``T: N -> M`` is ``(n_N,)`` int64; ``options`` is always a ``MatchOptions``.
 """
 
@@ -40,14 +41,19 @@ def candidate_maps(BM, BN, D, kernels, options) -> dict:
     return out
 
 
-def _choose(scores: dict) -> str:
-    """The candidate covering the most of the source among those preserving orientation on most of the area.
+def _choose(scores: dict, several: bool) -> str:
+    """Among the maps preserving orientation on most of the area: across ``several`` refinements the one
+    covering the most of the source, within one refinement the one of lowest residual.
 
-    The intrinsic energies cannot tell a map from its mirror image on a symmetric shape (docs/matching.md); a
+    The residual compares a map with its own functional map, which ranks the maps of one refinement but not
+    maps of two refinements that differ in how bijective they are by construction; coverage compares those
+    (docs/matching.md). The intrinsic energies cannot tell a map from its mirror image on a symmetric shape; a
     reversed area above one half is a flip.
     """
     kept = [name for name, s in scores.items() if s["reversed"] < 0.5] or list(scores)
-    return max(kept, key=lambda name: scores[name]["coverage"])
+    if several:
+        return max(kept, key=lambda name: scores[name]["coverage"])
+    return min(kept, key=lambda name: scores[name]["residual"])
 
 
 def _to_k_final(C, T, BM, BN, options, how: str, samples, p2p=None):
@@ -99,7 +105,7 @@ def _early_choice(candidates: dict, BM, BN, options, samples):
                     "reversed": reversed_area(BM.mesh, BN.mesh, T),
                     "residual": spectral_residual(C, T, BM, BN),
                 }
-    chosen = _choose(scores) if scores else next(iter(first))
+    chosen = _choose(scores, several) if scores else next(iter(first))
     C, T, how = first[chosen]
     C, T = _to_k_final(C, T, BM, BN, options, how, samples, converted.get(chosen))
     return C, T, scores, chosen
