@@ -2,7 +2,8 @@
 
     python benchmarks/bench_estimated_collections.py [--sets faust,scape,tosca,horse] [--members 5]
         [--estimators default,proper,faithful] [-k 64] [--basis lb]
-        [--out benchmarks/results/estimated_collections.json] [--save-maps DIR] [--quick]
+        [--out benchmarks/results/estimated_collections.json] [--save-maps DIR] [--maps-from DIR]
+        [--truth-floor] [--quick]
 
 For each collection with known truth in ``../shared/data`` (FAUST person 0, SCAPE, TOSCA michael:
 ``.vts`` templates; the horse poses: one tessellation, truth the vertex order), the first
@@ -20,23 +21,34 @@ and scores each estimator against the truth, per kind (area, conformal), with th
 * the correlation of the pairwise distances (``|D_i - D_j|_F`` over all pairs of shapes, the base
   included) between true and estimated differences;
 * the top-2 explained variance of the PCA of the differences, true and estimated;
+* per member the share of the true change kept, ``(sv(D_est) - 1) . (sv(D_true) - 1) / |sv(D_true) - 1|^2``
+  (``sv_kept``: 1 for the true change, below 1 where the estimate shrinks it toward the identity);
+
+with ``--truth-floor`` (``.vts`` sets) also two truths against each other (:func:`truth_floor`, a row
+``two truths (floor)`` of the table): the best value of each measure that the reference resolves;
 
 and the mean Euclidean distance between each estimated and true image (percent of the base's
 ``sqrt(area)``; soft maps: the image is the barycentre of the row).
 
-**Estimators** (:data:`ESTIMATORS`): a name -> function ``(meshes, base) -> maps`` taking the list of
-meshes and the base's index and returning one correspondence per mesh to the base (``N_i -> base``:
-an ``(n_i,)`` int array or an ``(n_i, n_base)`` row-stochastic sparse matrix; the base's own entry is
-ignored). Another estimator plugs in by adding an entry. Those here: ``default`` (``match``),
-``proper`` and ``faithful`` (``MatchOptions.faithful``, without and with its smoothing), ``arap`` (the
-default matching, then ``arap_align`` from its map: ``MatchOptions.align``), ``network`` (the refined maps
-of the collection's map network) and ``network-faithful`` (those maps through ``faithful_refine``);
-estimators starting from the same matching or network share it within a run.
+**Estimators** (:data:`ESTIMATORS`, in ``_collection_estimators.py``): a name -> function ``(meshes, base) ->
+maps`` taking the list of meshes and the base's index and returning one correspondence per mesh to the base
+(``N_i -> base``: an ``(n_i,)`` int array or an ``(n_i, n_base)`` row-stochastic sparse matrix; the base's own
+entry is ignored). Another estimator plugs in by adding an entry. Those here: ``default`` (``match``),
+``proper`` and ``faithful`` (``MatchOptions.faithful``, without and with its smoothing), ``arap`` (the default
+matching, then ``arap_align`` from its map: ``MatchOptions.align``), ``network`` (the refined maps of the
+collection's map network), ``network-faithful`` (those maps through ``faithful_refine``), ``network-arap``
+(the network's maps through ``arap_align``), ``network-gated`` and ``network-gated-doubtful`` (``arap_align``
+only for the maps whose quality score is at least ``BAD_SCORE`` / ``DOUBTFUL_SCORE``, the others
+``network-faithful``'s) and ``network-fuzzy-S`` / ``network-faithful-fuzzy-S`` (the paper's Figure 5 soft
+maps: those maps blurred by a Gaussian of width ``S`` % of the base's ``sqrt(area)``), ``network-blend`` (the
+mean of ``network-arap``'s and ``network-faithful``'s soft maps); estimators starting from the same matching,
+network or maps share them within a run (their seconds are their own step's).
 
 Results go to ``--out`` (JSON, with the machine and the command); the markdown table of
 docs/collections.md is printed on stdout. ``--save-maps DIR`` writes each estimator's maps to
 ``DIR/SET.ESTIMATOR.npz`` (:func:`save_maps`, read back by :func:`load_maps`; used by
-``bench_map_sensitivity.py --estimated``). ``--quick``: FAUST only, 3 members (a smoke test).
+``bench_map_sensitivity.py --estimated``); ``--maps-from DIR`` scores such maps instead of estimating.
+``--quick``: FAUST only, 3 members (a smoke test).
 """
 
 from __future__ import annotations
@@ -55,6 +67,8 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT / "src"))
 
+from _collection_estimators import ESTIMATORS, base_mesh_area, estimated, network_scores  # noqa: E402
+
 DATA = ROOT.parent / "shared" / "data"
 
 #: name -> (folder, shape names in order (the first is the base), truth: "vts" or "identical")
@@ -67,96 +81,6 @@ SETS = {
 
 #: the targets of the issue (per kind)
 TARGETS = {"sv_median": 0.15, "sv_worst": 0.5, "distance_correlation": 0.95, "top2_explained_variance": 0.05}
-
-
-#: match results of this run, shared by the estimators that start from the same matching:
-#: (base name, member name, member size, faithful options) -> MatchResult
-_MATCHES = {}
-
-
-def _matched(base, mesh, faithful):
-    from shapediffs.matching.faithful import FaithfulOptions
-    from shapediffs.matching.pipeline import MatchOptions, match
-
-    key = (base.name, mesh.name, mesh.n_vertices, repr(faithful))
-    if key not in _MATCHES:
-        options = MatchOptions(faithful=None if faithful is None else FaithfulOptions(**faithful))
-        _MATCHES[key] = match(base, mesh, options=options)
-    return _MATCHES[key]
-
-
-def _match_estimator(faithful=None, align=None):
-    """An estimator: estimating each member's map by :func:`shapediffs.matching.match` (base = source),
-    with the default options and ``faithful`` (a dict of :class:`FaithfulOptions` fields, or None), then,
-    with ``align`` (a dict of :class:`ArapOptions` fields), :func:`arap_align` started from its map."""
-
-    def estimate(meshes, base):
-        from shapediffs.matching.deform import ArapOptions, arap_align
-
-        out = []
-        for i, mesh in enumerate(meshes):
-            if i == base:
-                out.append(None)
-                continue
-            res = _matched(meshes[base], mesh, faithful)
-            corr = res.p2p if res.soft is None else res.soft
-            out.append(corr if align is None else arap_align(corr, meshes[base], mesh, ArapOptions(**align)))
-        return out
-
-    return estimate
-
-
-#: map networks of this run, shared by the estimators that start from them: shapes -> MapNetwork
-_NETWORKS = {}
-
-
-def _network_estimator(faithful=None):
-    """An estimator: each member's map to the base through the collection's map network
-    (:func:`shapediffs.matching.network.build_network` with its defaults, the base linked to every member):
-    the consistent map refined on its own (:meth:`~shapediffs.matching.network.MapNetwork.refined_map`);
-    with ``faithful`` (a dict of :class:`FaithfulOptions` fields) that map then goes through
-    :func:`~shapediffs.matching.faithful.faithful_refine` on unit-area bases, as ``match`` does with
-    ``MatchOptions.faithful``."""
-
-    def estimate(meshes, base):
-        from shapediffs.bases import lb_basis
-        from shapediffs.matching.convert import p2p_to_fmap
-        from shapediffs.matching.faithful import FaithfulOptions, faithful_refine
-        from shapediffs.matching.network import build_network
-        from shapediffs.matching.pipeline import MatchOptions, unit_area_basis
-        from shapediffs.matching.sampling import sample_pair
-
-        key = tuple((m.name, m.n_vertices) for m in meshes) + (base,)
-        if key not in _NETWORKS:
-            _NETWORKS[key] = build_network(list(meshes), base=base)
-        net = _NETWORKS[key]
-        maps = [None if i == base else net.refined_map(base, i) for i in range(len(meshes))]
-        if faithful is None:
-            return maps
-        o, mo = FaithfulOptions(**faithful), MatchOptions()
-        cache = ROOT / "build" / "bench_estimated_collections" / "eigen_cache"
-        BM = unit_area_basis(lb_basis(meshes[base], o.k, cache_dir=cache))
-        for i, T in enumerate(maps):
-            if T is None:
-                continue
-            BN = unit_area_basis(lb_basis(meshes[i], o.k, cache_dir=cache))
-            C = p2p_to_fmap(T, BM, BN, mo.k_final, mo.k_final)
-            _, T_f, P = faithful_refine(C, BM, BN, o, samples=sample_pair(BM, BN, mo.zoomout_samples, "match"))
-            maps[i] = T_f if P is None else P
-        return maps
-
-    return estimate
-
-
-#: estimators: name -> function(meshes, base index) -> one correspondence per mesh (to the base)
-ESTIMATORS = {
-    "default": _match_estimator(),
-    "proper": _match_estimator(faithful={"smoothing": 0.0}),
-    "faithful": _match_estimator(faithful={}),
-    "arap": _match_estimator(align={}),
-    "network": _network_estimator(),
-    "network-faithful": _network_estimator(faithful={}),
-}
 
 
 def load_collection(name, members: int, seed: int = 0, *, shuffle: bool = True):
@@ -208,6 +132,32 @@ def collection_differences(meshes, maps, args):
     )
 
 
+def truth_floor(name, args) -> dict | None:
+    """Two ground truths against each other (``.vts`` sets), scored as :func:`score` does, with ``routes``:
+    each member's true map ``T_i`` against the true map routed through the next member ``j``
+    (``T_j o T_ij``, ``T_ij`` from the two ``.vts`` files); ``None`` for the horse poses, whose truth
+    (the vertex order) routes to itself, and with fewer than 3 shapes (no other member to route through).
+    Both are point-to-point maps snapped to vertices: how far apart two equally valid truths are, the best
+    any estimator can be measured to be."""
+    from shapediffs.correspondence import read_vts, template_correspondence
+
+    folder_name, _, truth = SETS[name]
+    if truth != "vts" or args.members < 3:
+        return None
+    meshes, maps = load_collection(name, args.members, shuffle=False)  # the .vts index the files' vertex order
+    order = [m.name for m in meshes]
+    vts = [read_vts(DATA / folder_name / "corres" / f"{m.name}.vts") for m in meshes]
+    routed = [None]
+    n = len(meshes)
+    for i in range(1, n):
+        j = 1 + i % (n - 1)
+        routed.append(maps[j][template_correspondence(vts[j], vts[i], meshes[i].vertices)])
+    true = collection_differences(meshes, maps, args)
+    s = score(true, collection_differences(meshes, routed, args), maps, routed, meshes[0])
+    s["routes"] = [f"{order[i]} -> {order[1 + i % (n - 1)]} -> {order[0]}" for i in range(1, n)]
+    return s
+
+
 def _image(corr, base_vertices):
     return corr @ base_vertices if sp.issparse(corr) else base_vertices[corr]
 
@@ -221,15 +171,17 @@ def score(true, est, true_maps, est_maps, base_mesh):
     out = {}
     for kind in ("area", "conformal"):
         A, B = true.arrays(kind), est.arrays(kind)
-        per = []
+        per, kept = [], []
         for a, b in zip(A[1:], B[1:], strict=True):
             sa, sb = np.linalg.svd(a, compute_uv=False), np.linalg.svd(b, compute_uv=False)
             per.append(float(np.linalg.norm(sb - sa) / max(np.linalg.norm(sa - 1.0), 1e-300)))
+            kept.append(float((sb - 1.0) @ (sa - 1.0) / max((sa - 1.0) @ (sa - 1.0), 1e-300)))
         da, db = pdist(A.reshape(len(A), -1)), pdist(B.reshape(len(B), -1))
         ev_a = float(DifferencePCA().fit(A).explained_variance_ratio_[:2].sum())
         ev_b = float(DifferencePCA().fit(B).explained_variance_ratio_[:2].sum())
         out[kind] = {
             "sv_error": [round(x, 4) for x in per],
+            "sv_kept": [round(x, 4) for x in kept],
             "sv_median": round(float(np.median(per)), 4),
             "sv_worst": round(float(np.max(per)), 4),
             "distance_correlation": round(float(np.corrcoef(da, db)[0, 1]), 4) if da.size > 1 else None,
@@ -243,11 +195,6 @@ def score(true, est, true_maps, est_maps, base_mesh):
         for e, t in zip(est_maps[1:], true_maps[1:], strict=True)
     ]
     return out
-
-
-def base_mesh_area(mesh) -> float:
-    v, f = mesh.vertices, mesh.faces
-    return float(0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum())
 
 
 def meets(s) -> dict:
@@ -311,9 +258,14 @@ def run_set(name, args, log):
         "estimators": {},
     }
     log(f"{name}: true differences in {out['seconds']['true']} s")
+    if args.truth_floor:
+        out["truth_floor"] = truth_floor(name, args)
     for estimator in args.estimators:
         t0 = time.perf_counter()
-        maps = ESTIMATORS[estimator](meshes, 0)
+        if args.maps_from:
+            maps = load_maps(Path(args.maps_from) / f"{name}.{estimator}.npz")
+        else:
+            maps = estimated(estimator, meshes, 0)
         t1 = time.perf_counter()
         if args.save_maps:
             save_maps(Path(args.save_maps) / f"{name}.{estimator}.npz", maps)
@@ -321,6 +273,9 @@ def run_set(name, args, log):
         s = score(true, est, true_maps, maps, meshes[0])
         s["seconds"] = {"estimate": round(t1 - t0, 1), "differences": round(time.perf_counter() - t1, 1)}
         s["meets"] = meets(s)
+        if estimator.startswith("network") and not args.maps_from:  # the score each network map carries
+            scores = network_scores(meshes, 0)
+            s["quality_score"] = [round(scores[i], 3) for i in range(1, len(meshes))]
         out["estimators"][estimator] = s
         log(
             f"{name} {estimator}: area sv median/worst {s['area']['sv_median']}/{s['area']['sv_worst']}, "
@@ -330,27 +285,43 @@ def run_set(name, args, log):
     return out
 
 
+#: the collections' names in the docs' tables
+TITLES = {"faust": "FAUST person 0", "scape": "SCAPE", "tosca": "TOSCA michael", "horse": "horse poses"}
+
+
 def table(res) -> str:
-    """The markdown table of docs/collections.md."""
+    """The markdown table of docs/collections.md: per collection and estimator (and the truth floor, where
+    measured) the mean map error, the sv errors' median / worst, the distance correlations, the top-2
+    explained variances and the estimator's seconds."""
     rows = [
-        "| collection (shapes) | estimator | map error % mean | area sv median / worst | area distance corr. "
-        "| area top-2 EV true / est. | conformal sv median / worst | conformal distance corr. "
-        "| conformal top-2 EV true / est. |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| collection (shapes) | estimator | map error % | area sv | conformal sv | distance corr. area / conformal "
+        "| top-2 EV area, conformal: true -> est. | matching s |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name in SETS:
         r = res.get(name)
         if not r or "skipped" in r:
             continue
-        for estimator, s in r["estimators"].items():
-            cells = [f"{name} ({len(r['shapes'])})", estimator, f"{np.mean(s['map_error_pct']):.2f}"]
-            for kind in ("area", "conformal"):
-                k = s[kind]
-                cells += [
-                    f"{k['sv_median']:.2f} / {k['sv_worst']:.2f}",
-                    f"{k['distance_correlation']:.3f}" if k["distance_correlation"] is not None else "-",
-                    f"{k['top2_explained_variance_true']:.3f} / {k['top2_explained_variance_estimate']:.3f}",
-                ]
+        rows_of = dict(r["estimators"])
+        if r.get("truth_floor"):
+            rows_of["two truths (floor)"] = r["truth_floor"]
+        for estimator, s in rows_of.items():
+            a, c = s["area"], s["conformal"]
+            ev = [
+                f"{k['top2_explained_variance_true']:.2f} -> {k['top2_explained_variance_estimate']:.2f}"
+                for k in (a, c)
+            ]
+            dc = [f"{k['distance_correlation']:.2f}" if k["distance_correlation"] is not None else "-" for k in (a, c)]
+            cells = [
+                f"{TITLES[name]} ({len(r['shapes'])})",
+                estimator,
+                f"{np.mean(s['map_error_pct']):.2f}",
+                f"{a['sv_median']:.2f} / {a['sv_worst']:.2f}",
+                f"{c['sv_median']:.2f} / {c['sv_worst']:.2f}",
+                " / ".join(dc),
+                ", ".join(ev),
+                f"{s['seconds']['estimate']:.0f}" if "seconds" in s else "-",
+            ]
             rows.append("| " + " | ".join(cells) + " |")
     return "\n".join(rows)
 
@@ -382,9 +353,13 @@ def main(argv=None):
     p.add_argument("--seed", type=int, default=0, help="seed of the vertex shuffles")
     p.add_argument("--out", default=None)
     p.add_argument("--save-maps", default=None, help="folder: each estimator's maps as SET.ESTIMATOR.npz")
+    p.add_argument("--maps-from", default=None, help="folder of --save-maps: score those maps, estimate none")
+    p.add_argument(
+        "--truth-floor", action="store_true", help="also score two .vts truths against each other (truth_floor)"
+    )
     p.add_argument("--quick", action="store_true")
     args = p.parse_args(argv)
-    args.estimators = [m.strip() for m in args.estimators.split(",")]
+    args.estimators = [m.strip() for m in args.estimators.split(",") if m.strip()]
     for m in args.estimators:
         if m not in ESTIMATORS:
             p.error(f"unknown estimator {m!r}; known: {', '.join(ESTIMATORS)}")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -14,6 +15,7 @@ from shapediffs import save_mesh
 from shapediffs.cli import main
 from shapediffs.collection import DifferenceOptions, compute_differences
 from shapediffs.collection.network import network_maps, refuse_bad_maps
+from shapediffs.explorer.stores import completed_differences
 from shapediffs.matching.network import NetworkOptions
 from shapediffs.mesh import load_mesh
 from shapediffs.parallel import compute_store
@@ -53,12 +55,17 @@ def test_store_keeps_each_maps_score(collection, tmp_path):
         assert rep.quality[name]["score"] > 0.9 and not rep.quality[name]["bad"]
     ds = st.differences()
     assert ds.quality == rep.quality
+    r = CliRunner().invoke(main, ["explore", str(store), "--roi", "ball:0:0.3", "--like", "a1", "--json"])
+    assert r.exit_code == 0 and json.loads(r.stdout)["quality"] == rep.quality, r.output
+    r = CliRunner().invoke(main, ["explore", str(store), "--roi", "ball:0:0.3", "--like", "a1"])
+    assert "map quality (no ground truth, 1 = best): median score" in r.stdout, r.output
     assert st.metadata["parameters"]["network"]["k_final"] == 30
-    # the same run again: nothing to do; without the network the entries are stale (other key)
+    # the same run again: nothing to do, the scores read back from the store; without the network the
+    # entries are stale (other key)
     again = compute_store(
         load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL, network=NET
     )
-    assert again.computed == [] and again.quality == {}
+    assert again.computed == [] and again.quality == rep.quality
     plain = compute_store(load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL)
     assert set(plain.computed) >= {"a1", "a2", "a3"}
     # pair by pair, every estimated map is scored too: the per-map terms, no routes
@@ -132,11 +139,21 @@ def test_a_bad_pairwise_map_is_refused_and_the_others_written(collection, tmp_pa
         assert not st.entry(name)[1]["quality"]["bad"]
     with pytest.raises(StoreError):  # never written
         st.entry("a2")
+    # the readers name the refused member and the remedy, not "re-run compute" (which refuses it again)
+    with pytest.raises(
+        StoreError, match=r"refused by `shapediffs compute`.*pair by pair\): a2 \(score 0\.\d\d\).*--network"
+    ):
+        st.differences()
+    _, ds, skipped = completed_differences(store)  # the explorer shows the others and says why a2 is left out
+    assert ds.names == ["a0", "a1", "a3"] and re.match(r"refused by .*judged bad.*\(score 0\.\d\d\)", skipped["a2"])
     with pytest.raises(ValueError, match=r"pair by pair: a2 "):
         compute_differences(sorted(folder.glob("*.off")), 0, correspondences="estimate", k=K, matching=SMALL)
     r = CliRunner().invoke(main, ["compute", str(folder), "--store", str(tmp_path / "cli"), "-k", str(K), "--maps",
                                   "estimate", "--workers", "1", "--quiet"])  # fmt: skip
     assert r.exit_code != 0 and "a2 (score" in r.output and "Traceback" not in r.output, r.output
+    r = CliRunner().invoke(main, ["pca", str(tmp_path / "cli")])
+    assert r.exit_code != 0 and "refused by `shapediffs compute`" in r.output and "a2 (score" in r.output, r.output
+    assert "Traceback" not in r.output and "completes the store" not in r.output, r.output
 
 
 def test_bad_maps_are_refused_by_name():
@@ -198,3 +215,56 @@ def test_network_maps_take_the_faithful_refinement(collection):
         for n, m in (("plain", plain), ("faithful", net))
     }
     assert err["faithful"] < 0.95 * err["plain"], err
+
+
+def test_the_network_does_not_depend_on_the_meshes_scales():
+    """Members scaled by 10 and 0.01 get the maps they get at scale 1 through the network (the reverse of
+    every edge and Consistent ZoomOut work on unit-area bases), and the differences to the limit shape are
+    those of scale 1 up to a change of latent basis, the area ones times each shape's area."""
+    from shapediffs.limit_shape import limit_differences
+    from shapediffs.matching.network import build_network
+    from shapediffs.mesh import Mesh
+
+    meshes, truth = [blob(name="a0")], {}
+    for i, bump in ((1, 0.15), (2, 0.3), (3, 0.45)):
+        m, truth[f"a{i}"] = shuffled(blob(bump=bump), i, f"a{i}")
+        meshes.append(m)
+    scales = {"a1": 10.0, "a2": 0.01}
+    scaled = [Mesh(m.vertices * scales.get(m.name, 1.0), m.faces, name=m.name) for m in meshes]
+    opts = DifferenceOptions(k=K, matching=SMALL, network=NET)
+    one, other = (network_maps(ms, 0, opts).maps for ms in (meshes, scaled))
+    assert np.mean(one["a1"] == truth["a1"]) > 0.99  # the smallest bulge: the true map
+    for name in truth:
+        assert np.mean(other[name] == one[name]) > 0.99, name
+    one, other = (limit_differences(build_network(ms, options=replace(NET, matching=SMALL))) for ms in (meshes, scaled))
+
+    def invariants(d, ms):
+        """What a common change of latent basis leaves: the spectra of the conformal differences, and those
+        of ``V_i V_0^-1`` over the area ratio of the two shapes (the same at every scale)."""
+        a = np.array([m.face_areas.sum() for m in ms])
+        ratios = [
+            np.sort(np.linalg.eigvals(V @ np.linalg.inv(d.area[0])).real) * a[0] / ai
+            for V, ai in zip(d.area, a, strict=True)
+        ]
+        return [np.sort(np.linalg.eigvals(d.conformal).real), np.array(ratios)]
+
+    for a, b in zip(invariants(other, scaled), invariants(one, meshes), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-3, atol=1e-3)
+
+
+def test_a_folder_of_one_mesh_gets_one_line_errors(tmp_path):
+    """A map network of one shape is refused before anything is written, and the PCA of a one-shape store
+    says why it cannot be done, naming the store (not a bare 'needs two differences')."""
+    folder = tmp_path / "one"
+    folder.mkdir()
+    save_mesh(blob(name="a0"), folder / "a0.off")
+    run = CliRunner()
+    args = ["compute", str(folder), "-k", str(K), "--maps", "estimate", "--workers", "1", "--quiet"]
+    r = run.invoke(main, [*args, "--store", str(tmp_path / "net"), "--network"])
+    assert r.exit_code != 0 and "needs at least 2 shapes, this source has 1" in r.output, r.output
+    assert "Traceback" not in r.output and not (tmp_path / "net").exists()
+    r = run.invoke(main, [*args, "--store", str(tmp_path / "st")])
+    assert r.exit_code == 0, r.output
+    for command in (["pca"], ["variability", "--out", str(tmp_path / "v.png")]):
+        r = run.invoke(main, [command[0], str(tmp_path / "st"), *command[1:]])
+        assert r.exit_code != 0 and "st: the PCA needs at least two shapes, this collection has 1" in r.output, r.output

@@ -47,6 +47,7 @@ import scipy.sparse as sp
 from .._checks import field_integer
 from ..bases import LBBasis, lb_basis
 from ..mesh import Mesh
+from .candidates import orientation
 from .convert import CONVERSIONS, check_fmap, check_lb_basis, fmap_to_p2p
 from .deform import ArapOptions
 from .descriptors import hks, wks
@@ -96,6 +97,12 @@ class MatchOptions:
         ZoomOut (at full resolution) continues to ``k_final``.
     step : int
         Functions added per ZoomOut iteration.
+    continuation_ring : int or None
+        ``discrete`` only, opt-in: the iterations of the ZoomOut that continues the Discrete Optimization map
+        from ``k_discrete`` to ``k_final`` over every vertex, but the last, search for each target vertex only
+        the source vertices within this many edges of its match in the iteration before; the last iteration
+        and the final conversion search every vertex. Faster, and not as good on some pairs (2 or 3:
+        docs/matching.md). Default None: every vertex in every iteration.
     zoomout_samples : int or None
         ``discrete`` and ``zoomout``: farthest-point samples per mesh the final ZoomOut iterations run on, all
         but the last, on meshes with more vertices than that (default 10000: meshes up to 10K vertices use
@@ -153,6 +160,7 @@ class MatchOptions:
     k_final: int = 110
     k_discrete: int = 60
     step: int = 5
+    continuation_ring: int | None = None
     discrete_step: int = 2
     samples: int | None = 1000
     zoomout_samples: int | None = 10000
@@ -181,7 +189,7 @@ class MatchOptions:
             field_integer(self, name)
         field_integer(self, "descriptor_k", 2)
         field_integer(self, "k_final", 2)
-        for name in ("samples", "zoomout_samples"):
+        for name in ("samples", "zoomout_samples", "continuation_ring"):
             if getattr(self, name) is not None:
                 field_integer(self, name)
         if self.refine in ("discrete", "zoomout"):
@@ -262,8 +270,9 @@ def unit_area_basis(basis: LBBasis) -> LBBasis:
 
     With ``s = 1 / sqrt(area)``: vertices ``(x - centroid) s``, mass ``A s^2``, eigenvalues ``lambda / s^2``,
     eigenvectors ``Phi / s`` (still ``A``-orthonormal); the stiffness (cotangent or robust weights) does not
-    change with scale. Every stage of :func:`match` runs on these, so its maps do not depend on the meshes'
-    units or position.
+    change with scale. The faces are turned outward when they all point inward
+    (:func:`~shapediffs.matching.candidates.orientation`; the eigenpairs do not depend on it). Every stage of
+    :func:`match` runs on these, so its maps do not depend on the meshes' units, position or face orientation.
     """
     a = basis.operators.mass_diagonal
     area = float(a.sum())
@@ -271,8 +280,11 @@ def unit_area_basis(basis: LBBasis) -> LBBasis:
     mesh = basis.mesh
     centre = (a @ mesh.vertices) / area
     ops = replace(basis.operators, mass=(basis.operators.mass * s**2).tocsr())
+    moved = mesh.copy(vertices=(mesh.vertices - centre) * s)
+    if orientation(moved) < 0:
+        moved = Mesh(moved.vertices, moved.faces[:, ::-1], name=mesh.name, validate=False)
     return LBBasis(
-        mesh.copy(vertices=(mesh.vertices - centre) * s),
+        moved,
         ops,
         basis.eigenvalues * area,
         basis.eigenvectors * np.sqrt(area),

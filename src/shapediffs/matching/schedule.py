@@ -58,12 +58,12 @@ def _choose(scores: dict, several: bool) -> str:
 
 def _to_k_final(C, T, BM, BN, options, how: str, samples, p2p=None):
     """Refinement ``how`` after its first stage's ``(C, T or None)``: ZoomOut (its iterations on
-    ``zoomout_samples`` per mesh but the last; ``p2p`` the conversion of ``C`` if already made) to ``k_final``,
-    ICP, or nothing."""
+    ``zoomout_samples`` per mesh but the last; ``p2p`` the conversion of ``C`` if already made; after Discrete
+    Optimization its searches local, ``continuation_ring``) to ``k_final``, ICP, or nothing."""
     if how == "zoomout" or (how == "discrete" and T is None):
-        zo = samples(options.zoomout_samples)
+        zo, ring = samples(options.zoomout_samples), options.continuation_ring if how == "discrete" else None
         return zoomout(
-            C, BM, BN, options.k_final, step=options.step, conversion=options.conversion, samples=zo, p2p=p2p
+            C, BM, BN, options.k_final, step=options.step, conversion=options.conversion, samples=zo, p2p=p2p, ring=ring
         )
     if how == "icp":
         return icp(C, BM, BN, max_iter=options.icp_max_iter, conversion=options.conversion)
