@@ -163,32 +163,32 @@ def test_scaled_permuted_copy_is_matched_exactly(bunny, scale):
 
 
 @pytest.mark.slow
-def test_landmarks_are_honoured_and_lower_the_error():
-    """FAUST_r tr_reg_007 -> 008 (its legs swapped without help): 10 of 20 known pairs as landmarks.
+@pytest.mark.parametrize(
+    "pair, wrong_at",
+    [(("tr_reg_002", "tr_reg_007"), "held"), (("tr_reg_007", "tr_reg_008"), "every")],
+)
+def test_landmarks_are_honoured_and_lower_the_error(pair, wrong_at):
+    """FAUST_r pairs matched wrongly without help, 10 of 20 known pairs (farthest-point samples) as landmarks.
 
-    Each landmark is mapped exactly, and the error at the 10 held-out pairs and at every ground-truth
-    point drops below the run without landmarks.
+    Each landmark is mapped exactly, and the error drops below 3 (x100) where the map without landmarks is
+    wrong: at the 10 held-out pairs on tr_reg_002 -> 007 (the arms confused, the held-out points on them),
+    over every ground-truth point on tr_reg_007 -> 008 (the legs swapped; its held-out points are not on them).
     """
     from shapediffs.correspondence import read_vts
     from shapediffs.matching.evaluate import vts_pairs
     from shapediffs.matching.sampling import farthest_point_samples
 
     folder = shared_data("FAUST_r5k_BCICP")
-    M, N = load_mesh(folder / "tr_reg_007.off"), load_mesh(folder / "tr_reg_008.off")
-    at, truth = vts_pairs(
-        read_vts(folder / "corres" / "tr_reg_007.vts"), read_vts(folder / "corres" / "tr_reg_008.vts")
-    )
+    M, N = (load_mesh(folder / f"{name}.off") for name in pair)
+    at, truth = vts_pairs(*(read_vts(folder / "corres" / f"{name}.vts") for name in pair))
     keep = np.intersect1d(np.unique(truth, return_index=True)[1], np.unique(at, return_index=True)[1])
     picked = keep[farthest_point_samples(M.vertices[truth[keep]], 20)]
     lm = np.stack([truth[picked[::2]], at[picked[::2]]], axis=1)
-    held_t, held_s = at[picked[1::2]], truth[picked[1::2]]
+    if wrong_at == "held":
+        at, truth = at[picked[1::2]], truth[picked[1::2]]
     errors = {}
     for name, given in (("without", None), ("with", lm)):
         res = match(M, N, landmarks=given)
-        errors[name] = (
-            geodesic_errors(M, res.p2p, held_s, target_vertices=held_t).mean(),
-            geodesic_errors(M, res.p2p, truth, target_vertices=at).mean(),
-        )
+        errors[name] = geodesic_errors(M, res.p2p, truth, target_vertices=at).mean()
     assert np.array_equal(res.p2p[lm[:, 1]], lm[:, 0])
-    assert errors["with"][1] < 0.03 < errors["without"][1]  # x100: the leg swap (about 17) is repaired
-    assert errors["with"][0] <= errors["without"][0] + 0.005
+    assert errors["with"] < 0.03 < errors["without"], errors  # x100: the wrong parts (10-17) are repaired
