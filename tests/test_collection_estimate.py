@@ -55,22 +55,28 @@ def shuffled(mesh, seed, name):
     return Mesh(mesh.vertices[perm], inv[mesh.faces], name=name), perm
 
 
-@pytest.fixture(scope="module")
-def collection(tmp_path_factory):
-    """A folder ``coll`` (base ``a0``, two shuffled copies ``a1``, ``a2``, a shuffled bulged copy ``a3``)
-    and the true maps of the copies."""
-    root = tmp_path_factory.mktemp("estimate")
-    folder = root / "coll"
+def shuffled_collection(folder, bulged: bool = True) -> dict:
+    """Write into the new ``folder`` a base ``a0``, two shuffled copies ``a1``, ``a2`` and, with ``bulged``,
+    a shuffled bulged copy ``a3``; returns the true maps of ``a1``, ``a2`` (``T: copy -> a0``)."""
     folder.mkdir()
     base = blob(name="a0")
     save_mesh(base, folder / "a0.off")
-    truth = {"a0": np.arange(base.n_vertices)}
-    for i, seed in ((1, 1), (2, 2)):
-        m, T = shuffled(base, seed, f"a{i}")
+    truth = {}
+    for i in (1, 2):
+        m, T = shuffled(base, i, f"a{i}")
         save_mesh(m, folder / f"a{i}.off")
         truth[f"a{i}"] = T
-    bulged, _ = shuffled(blob(bump=0.3), 3, "a3")
-    save_mesh(bulged, folder / "a3.off")
+    if bulged:
+        save_mesh(shuffled(blob(bump=0.3), 3, "a3")[0], folder / "a3.off")
+    return truth
+
+
+@pytest.fixture(scope="module")
+def collection(tmp_path_factory):
+    """A folder ``coll`` (:func:`shuffled_collection`) and the true maps of the copies (``a0``: the identity)."""
+    folder = tmp_path_factory.mktemp("estimate") / "coll"
+    truth = shuffled_collection(folder)
+    truth["a0"] = np.arange(blob().n_vertices)
     return folder, truth
 
 

@@ -9,7 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from test_collection_estimate import SMALL, blob, shuffled
+from test_collection_estimate import SMALL, blob, shuffled, shuffled_collection
 
 from shapediffs import save_mesh
 from shapediffs.cli import main
@@ -30,16 +30,7 @@ K = 12
 def collection(tmp_path_factory):
     """A base ``a0``, two shuffled copies ``a1``, ``a2`` (true maps known) and a bulged shuffled copy ``a3``."""
     folder = tmp_path_factory.mktemp("network") / "coll"
-    folder.mkdir()
-    base = blob(name="a0")
-    save_mesh(base, folder / "a0.off")
-    truth = {}
-    for i in (1, 2):
-        m, T = shuffled(base, i, f"a{i}")
-        save_mesh(m, folder / f"a{i}.off")
-        truth[f"a{i}"] = T
-    save_mesh(shuffled(blob(bump=0.3), 3, "a3")[0], folder / "a3.off")
-    return folder, truth
+    return folder, shuffled_collection(folder)
 
 
 def test_store_keeps_each_maps_score(collection, tmp_path):

@@ -6,9 +6,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from test_collection_estimate import SMALL, blob, shuffled
+from test_collection_estimate import SMALL, shuffled_collection
 
-from shapediffs import save_mesh
 from shapediffs.collection import compute_differences
 from shapediffs.collection.reestimate import QUALITY_ATTEMPT, QUALITY_ATTEMPTS, REESTIMATES, applies, estimate_map
 from shapediffs.matching.convert import invert_p2p
@@ -24,15 +23,7 @@ K = 12
 def collection(tmp_path_factory):
     """A base ``a0`` and two shuffled copies ``a1``, ``a2``, with their true maps to the base."""
     folder = tmp_path_factory.mktemp("reestimate") / "coll"
-    folder.mkdir()
-    base = blob(name="a0")
-    save_mesh(base, folder / "a0.off")
-    truth = {}
-    for i in (1, 2):
-        m, T = shuffled(base, i, f"a{i}")
-        save_mesh(m, folder / f"a{i}.off")
-        truth[f"a{i}"] = T
-    return folder, truth
+    return folder, shuffled_collection(folder, bulged=False)
 
 
 def _first_estimate_fails(monkeypatch, name):
