@@ -12,6 +12,7 @@ from shapediffs import Mesh, save_mesh
 from shapediffs.cli import main
 from shapediffs.datasets import icosphere
 from shapediffs.matching.pipeline import match
+from shapediffs.matching.quality import score_text
 
 
 def blob(subdivisions=3):
@@ -197,10 +198,23 @@ def test_the_map_shows_its_score_and_a_bad_one_is_named(pair, monkeypatch):
     assert q["score"] > 0.9 and not q["bad"] and q["coverage"] > 0.99 and q["reversed"] < 0.01
     assert "Warning" not in r.stderr
     r = run(root / "source.off", root / "target.off", "--out", out, "--quiet")
-    assert f"map quality (no ground truth, 1 = best): score {q['score']:.2f} (distortion" in r.stdout
+    assert f"map quality (no ground truth, 1 = best): score {score_text(q['score'])} (distortion" in r.stdout
     real = quality.map_quality
     monkeypatch.setattr(quality, "map_quality", lambda *a, **kw: replace(real(*a, **kw), coverage=0.0, reversed=1.0))
     r = run(root / "source.off", root / "target.off", "--out", out, "--quiet")
     assert r.exit_code == 0 and np.array_equal(np.loadtxt(out, dtype=np.int64), perm), r.output
     assert "Warning: the map is judged bad without ground truth (score 0." in r.stderr and "--landmarks" in r.stderr
     assert "Traceback" not in r.output
+
+
+@pytest.mark.parametrize(
+    "score, text", [(0.4176, "0.418"), (0.2996, "0.2996"), (0.55, "0.55"), (0.3, "0.30"), (0.05, "0.05")]
+)
+def test_scores_are_shown_on_their_side_of_the_thresholds(score, text):
+    """A score printed as "0.42" must not be doubtful, one printed as "0.30" not bad: the fewest decimals
+    (at least 2) that keep the shown value on the side of both thresholds the score is on."""
+    from shapediffs.matching.quality import BAD_SCORE, DOUBTFUL_SCORE
+
+    assert score_text(score) == text
+    shown = float(text)
+    assert all((shown < t) == (score < t) for t in (BAD_SCORE, DOUBTFUL_SCORE))

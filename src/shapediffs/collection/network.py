@@ -210,6 +210,8 @@ def _tried(q: dict) -> str:
 
 def _terms(q: dict) -> str:
     """``score 0.12: cycle 0.2, distortion 0.5, coverage 0.6, stretch 1.4, reversed 0.3`` (the terms measured)."""
+    from ..matching.quality import score_text
+
     terms = ("cycle", "distortion", "coverage", "stretch", "reversed")
     shown = ", ".join(f"{t} {q[t]:.2f}" for t in terms if q.get(t) is not None)
-    return f"score {q['score']:.2f}: {shown}"
+    return f"score {score_text(q['score'])}: {shown}"

@@ -115,10 +115,12 @@ def applies(attempt: str, matching) -> bool:
 def reestimated(quality: dict) -> str:
     """``"mesh055 (reverse, score 0.18 -> 0.41), ..."``: the members of ``quality`` (name -> quality dict)
     whose kept map is a re-estimate, with the first estimate's score and the kept one (empty: none)."""
+    from ..matching.quality import score_text
+
     again = [n for n, q in quality.items() if q.get(QUALITY_ATTEMPT, "first") != "first"]
     return ", ".join(
-        f"{n} ({quality[n][QUALITY_ATTEMPT]}, score {quality[n][QUALITY_ATTEMPTS]['first']:.2f} -> "
-        f"{quality[n]['score']:.2f})"
+        f"{n} ({quality[n][QUALITY_ATTEMPT]}, score {score_text(quality[n][QUALITY_ATTEMPTS]['first'])} -> "
+        f"{score_text(quality[n]['score'])})"
         for n in again
     )
 

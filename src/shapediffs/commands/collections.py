@@ -207,7 +207,7 @@ def quality_line(quality: dict) -> str:
     the re-estimated ones (the attempt kept and the first estimate's score,
     :mod:`shapediffs.collection.reestimate`)."""
     from ..collection.reestimate import reestimated
-    from ..matching.quality import DOUBTFUL_SCORE
+    from ..matching.quality import DOUBTFUL_SCORE, score_text
 
     worst = sorted(quality, key=lambda n: quality[n]["score"])
     scores = [quality[n]["score"] for n in worst]
@@ -215,7 +215,7 @@ def quality_line(quality: dict) -> str:
     doubtful = [n for n in worst if not quality[n]["bad"] and quality[n]["score"] < DOUBTFUL_SCORE]
     return (
         f"map quality (no ground truth, 1 = best): median score {statistics.median(scores):.2f}, lowest "
-        + ", ".join(f"{n} {quality[n]['score']:.2f}" for n in worst[:3])
+        + ", ".join(f"{n} {score_text(quality[n]['score'])}" for n in worst[:3])
         + (f"; judged bad: {', '.join(bad)}" if bad else "")
         + (f"; doubtful (below {DOUBTFUL_SCORE}, check them): {', '.join(doubtful)}" if doubtful else "")
         + (f"; re-estimated: {again}" if (again := reestimated(quality)) else "")

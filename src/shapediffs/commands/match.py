@@ -231,16 +231,16 @@ def match(source, target, out, fmap_out, landmarks, truth, sym, geodesics, quiet
 
 def _quality_warning(q: dict) -> str | None:
     """What a map judged bad or doubtful by its ground-truth-free score tells the user (None: neither)."""
-    from ..matching.quality import BAD_SCORE, DOUBTFUL_SCORE
+    from ..matching.quality import BAD_SCORE, DOUBTFUL_SCORE, score_text
 
     if q["bad"]:
         return (
-            f"the map is judged bad without ground truth (score {q['score']:.2f}, below {BAD_SCORE}: a flip, a "
+            f"the map is judged bad without ground truth (score {score_text(q['score'])}, below {BAD_SCORE}: a flip, a "
             "swapped limb or a collapse); give --landmarks (a few known vertex pairs), or check that the meshes "
             "show one kind of object"
         )
     if q["score"] < DOUBTFUL_SCORE:
-        return f"the map is doubtful (score {q['score']:.2f}, below {DOUBTFUL_SCORE}): check it"
+        return f"the map is doubtful (score {score_text(q['score'])}, below {DOUBTFUL_SCORE}): check it"
     return None
 
 
@@ -279,6 +279,8 @@ def _errors(M, T, gt, sym_truth, geodesics) -> dict:
 
 
 def _print(report) -> None:
+    from ..matching.quality import score_text
+
     k = report["fmap_shape"]
     click.echo(
         f"T: {Path(report['target']).name} -> {Path(report['source']).name} ({report['n_target']} lines), "
@@ -288,7 +290,7 @@ def _print(report) -> None:
     terms = ", ".join(
         f"{t} {q[t]:.2f}" for t in ("distortion", "coverage", "stretch", "reversed") if q.get(t) is not None
     )
-    click.echo(f"map quality (no ground truth, 1 = best): score {q['score']:.2f} ({terms})")
+    click.echo(f"map quality (no ground truth, 1 = best): score {score_text(q['score'])} ({terms})")
     err = report.get("error")
     if err:
         d = err["direct"]

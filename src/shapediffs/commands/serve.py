@@ -142,8 +142,10 @@ def serve(store, host, port, open_browser, second, t, demo_dir, base_faces, memb
 
 def _left_out(skipped: dict, refused: dict) -> str:
     """``a (not completed), b (refused by compute: its estimated map judged bad, score 0.05)``, five at most."""
+    from ..matching.quality import score_text
+
     parts = [
-        f"{n} (refused by compute: its estimated map judged bad, score {refused[n]['score']:.2f})"
+        f"{n} (refused by compute: its estimated map judged bad, score {score_text(refused[n]['score'])})"
         if n in refused
         else f"{n} (not completed)"
         for n in list(skipped)[:5]

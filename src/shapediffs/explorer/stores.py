@@ -48,6 +48,8 @@ def completed_differences(store, retries: int = 3):
     -------
     (CollectionStore, DifferenceSet, skipped: dict name -> reason)
     """
+    from ..matching.quality import score_text
+
     st = open_store(store)
     refused = st.refused
     last = None
@@ -59,7 +61,7 @@ def completed_differences(store, retries: int = 3):
             except StoreError as exc:
                 skipped[name] = (
                     f"refused by `shapediffs compute`: its estimated map was judged bad without ground truth "
-                    f"(score {refused[name]['score']:.2f})"
+                    f"(score {score_text(refused[name]['score'])})"
                     if name in refused
                     else str(exc)
                 )

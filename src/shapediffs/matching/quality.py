@@ -69,6 +69,7 @@ __all__ = [
     "member_quality",
     "network_quality",
     "route_disagreement",
+    "score_text",
 ]
 
 #: Scales of the distortion, the uncovered area, the stretch beyond 1 and the reversed area in
@@ -78,6 +79,17 @@ SCALES = {"distortion": 0.22, "coverage": 0.19, "stretch": 0.21, "reversed": 0.0
 BAD_SCORE = 0.3
 #: Score below which a map is doubtful: named with the scores, not refused (module docstring).
 DOUBTFUL_SCORE = 0.42
+
+
+def score_text(score: float) -> str:
+    """``score`` with the fewest decimals (at least 2) that keep it on its side of :data:`BAD_SCORE` and
+    :data:`DOUBTFUL_SCORE`: ``0.4176`` is ``"0.418"`` (not ``"0.42"``, which would read as not doubtful),
+    ``0.2996`` is ``"0.2996"``."""
+    for digits in range(2, 7):
+        shown = round(score, digits)
+        if all((shown < t) == (score < t) for t in (BAD_SCORE, DOUBTFUL_SCORE)):
+            return f"{score:.{digits}f}"
+    return repr(score)
 
 
 @dataclass(frozen=True)

@@ -344,7 +344,9 @@ class CollectionStore:
     def _refused_message(self, refused: dict, n_bad: int, n_shapes: int) -> str:
         """Why the store is incomplete when ``compute`` refused members (name -> ``score``, ``network``, as
         its metadata's ``refused``): their names and scores, and what to do."""
-        listed = ", ".join(f"{n} (score {r['score']:.2f})" for n, r in list(refused.items())[:5])
+        from ..matching.quality import score_text
+
+        listed = ", ".join(f"{n} (score {score_text(r['score'])})" for n, r in list(refused.items())[:5])
         others = n_bad - len(refused)
         via_network = any(r.get("network") for r in refused.values())
         remedy = "" if via_network else "run compute again with --maps estimate --network, "
