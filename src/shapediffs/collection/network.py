@@ -5,7 +5,11 @@
 member), takes each member's consistent map to the base refined on its own
 (:meth:`~shapediffs.matching.network.MapNetwork.refined_map`) and scores it
 against the routes through its neighbours
-(:func:`~shapediffs.matching.quality.member_quality`). With
+(:func:`~shapediffs.matching.quality.member_quality`); a member whose own
+pairwise map to the base was judged bad keeps its network map only when that
+is clearly good, at least :data:`~shapediffs.matching.quality.DOUBTFUL_SCORE`
+(:func:`~shapediffs.matching.quality.network_map_bad`), else it is judged bad
+too. With
 ``MatchOptions.faithful`` the refined map then goes through the faithful
 refinement (:func:`~shapediffs.matching.faithful.faithful_refine`, as
 ``match`` does on its own maps): the network repairs the wrong maps, the
@@ -26,7 +30,7 @@ from ..operators import laplacian_operators
 from .options import DifferenceOptions
 from .reestimate import QUALITY_ATTEMPTS
 
-__all__ = ["NetworkMaps", "network_maps", "refuse_bad_maps"]
+__all__ = ["NetworkMaps", "edge_options", "network_maps", "refuse_bad_maps"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,7 +44,9 @@ class NetworkMaps:
         vertex-to-point map ``(n_member, n_base)`` (sparse, row-stochastic; the score is its refined
         point map's); the base is not included.
     quality : dict
-        Member name -> :meth:`~shapediffs.matching.quality.MapQuality.to_dict`.
+        Member name -> :meth:`~shapediffs.matching.quality.MapQuality.to_dict` of its map, with ``pairwise``
+        (the score of the member's own pairwise map to the base) and ``bad`` judged by
+        :func:`~shapediffs.matching.quality.network_map_bad`.
     network : MapNetwork
     seconds : dict
         Wall seconds of ``bases``, ``network`` (pairwise maps and Consistent ZoomOut), ``refined`` (the
@@ -98,7 +104,19 @@ def _refined(task):
     return refined_latent_map(*task)
 
 
-def network_maps(meshes, base: int, options: DifferenceOptions, *, log=None, workers: int = 1) -> NetworkMaps:
+def edge_options(options: DifferenceOptions):
+    """The :class:`~shapediffs.matching.network.NetworkOptions` :func:`network_maps` matches the edges with:
+    :meth:`DifferenceOptions.network_options` without the faithful refinement (the network keeps only the
+    edges' first functions; the members' refined maps take it)."""
+    o = options.network_options()
+    if o is None:
+        raise ValueError("network_maps: DifferenceOptions.network is not set")
+    return replace(o, matching=replace(o.matching, faithful=None))
+
+
+def network_maps(
+    meshes, base: int, options: DifferenceOptions, *, log=None, workers: int = 1, pair_cache=None
+) -> NetworkMaps:
     """Every member's map to ``meshes[base]`` through the collection's map network, scored.
 
     Parameters
@@ -113,16 +131,16 @@ def network_maps(meshes, base: int, options: DifferenceOptions, *, log=None, wor
     workers : int
         Local worker processes (one BLAS thread each) the bases, the edges' pairwise maps and the
         members' refined maps are spread over; 1: all in this process. The maps are the same either way.
+    pair_cache : object, optional
+        The edges' pairwise maps kept between runs, as for :func:`~shapediffs.matching.network.build_network`
+        (a store's :class:`~shapediffs.parallel.edges.NetworkEdges`): edges it holds are read, not matched.
     """
     from ..matching.network import build_network
     from ..matching.quality import member_quality
 
-    o = options.network_options()
-    if o is None:
-        raise ValueError("network_maps: DifferenceOptions.network is not set")
-    k = o.basis_size()  # with MatchOptions.faithful: at least its size
-    faithful = o.matching.faithful
-    o = replace(o, matching=replace(o.matching, faithful=None))
+    o = edge_options(options)
+    k = options.network_options().basis_size()  # with MatchOptions.faithful: at least its size
+    faithful = options.network_options().matching.faithful
     for m in meshes:
         if k >= m.n_vertices:
             raise ValueError(
@@ -139,7 +157,7 @@ def network_maps(meshes, base: int, options: DifferenceOptions, *, log=None, wor
         t0 = time.perf_counter()
         bases = list(run(_member_basis, [(m, k, options) for m in meshes]))
         seconds["bases"] = time.perf_counter() - t0
-        net = build_network(meshes, base=base, options=o, bases=bases, log=log, executor=pool)
+        net = build_network(meshes, base=base, options=o, bases=bases, log=log, pair_cache=pair_cache, executor=pool)
         seconds["network"] = time.perf_counter() - t0 - seconds["bases"]
         t0 = time.perf_counter()
         members = [j for j in range(len(meshes)) if j != base]
@@ -151,17 +169,31 @@ def network_maps(meshes, base: int, options: DifferenceOptions, *, log=None, wor
         if pool is not None:
             pool.pool.shutdown(wait=True, cancel_futures=True)
     t0 = time.perf_counter()
-    quality = member_quality(net, base, maps)
+    quality = _judged(net, base, member_quality(net, base, maps))
     if faithful is not None:
         maps = {j: _faithful(net.bases[base], net.bases[j], T, faithful, o.matching) for j, T in maps.items()}
     seconds["quality"] = time.perf_counter() - t0
     names = net.names
     return NetworkMaps(
         {names[j]: T for j, T in maps.items()},
-        {names[j]: q.to_dict() for j, q in quality.items()},
+        {names[j]: quality[j] for j in quality},
         net,
         seconds,
     )
+
+
+def _judged(net, base: int, quality: dict) -> dict:
+    """Member index -> quality dict of its network map (:meth:`~shapediffs.matching.quality.MapQuality.to_dict`)
+    with ``pairwise``: the score of its own pairwise map to the base (the star edge), and ``bad`` judged by
+    :func:`~shapediffs.matching.quality.network_map_bad`: a member whose pairwise map was bad keeps its network
+    map only when that scores at least :data:`~shapediffs.matching.quality.DOUBTFUL_SCORE`."""
+    from ..matching.quality import map_quality, network_map_bad
+
+    out = {}
+    for j, q in quality.items():
+        pairwise = map_quality(net.bases[base], net.bases[j], net.pairwise[(base, j)]).score
+        out[j] = dict(q.to_dict(), pairwise=round(pairwise, 5), bad=network_map_bad(q.score, pairwise))
+    return out
 
 
 def _faithful(source_basis, target_basis, T, faithful, matching):
@@ -214,4 +246,18 @@ def _terms(q: dict) -> str:
 
     terms = ("cycle", "distortion", "coverage", "stretch", "reversed")
     shown = ", ".join(f"{t} {q[t]:.2f}" for t in terms if q.get(t) is not None)
-    return f"score {score_text(q['score'])}: {shown}"
+    return f"score {score_text(q['score'])}: {shown}{_rerouted(q)}"
+
+
+def _rerouted(q: dict) -> str:
+    """``; its pairwise map to the base scored 0.05 (bad) and the network map only 0.418, below the doubtful
+    0.42`` for a network map judged bad by :func:`~shapediffs.matching.quality.network_map_bad` above the bad
+    score (empty otherwise)."""
+    from ..matching.quality import BAD_SCORE, DOUBTFUL_SCORE, score_text
+
+    if not q.get("bad") or q.get("pairwise") is None or q["score"] < BAD_SCORE:
+        return ""
+    return (
+        f"; its pairwise map to the base scored {score_text(q['pairwise'])} (bad) and the network map only "
+        f"{score_text(q['score'])}, below the doubtful {DOUBTFUL_SCORE}"
+    )

@@ -41,6 +41,10 @@ is: below every correct map (error < 2) and every map of error 2-5 measured (pai
 0.47, members' refined maps down to 0.36), where 64 of 83 wrong pairwise maps and 4 of 10 wrong
 members' maps fall; a score below :data:`DOUBTFUL_SCORE` ``= 0.42`` is doubtful (named, not refused:
 the other 6 wrong members score 0.33-0.41, and correct members of error 2-3 as low as 0.36).
+A member's map through a map network is judged bad also when its own pairwise map to the base was
+judged bad and the network map is not clearly good (:func:`network_map_bad`: score below
+:data:`DOUBTFUL_SCORE`): routed around a wrong pairwise map, a doubtful score is no evidence that the
+rerouting worked: doubtful scores hold wrong members' maps as well as right ones.
 The cycle disagreement is reported but does not enter the score: it
 rests on the network's majority being right, and on networks of mostly wrong maps (SCAPE_a) it
 ranks the maps the wrong way round (``benchmarks/bench_map_quality.py``, the table in
@@ -67,6 +71,7 @@ __all__ = [
     "fmap_distortion",
     "map_quality",
     "member_quality",
+    "network_map_bad",
     "network_quality",
     "route_disagreement",
     "score_text",
@@ -79,6 +84,13 @@ SCALES = {"distortion": 0.22, "coverage": 0.19, "stretch": 0.21, "reversed": 0.0
 BAD_SCORE = 0.3
 #: Score below which a map is doubtful: named with the scores, not refused (module docstring).
 DOUBTFUL_SCORE = 0.42
+
+
+def network_map_bad(score: float, pairwise_score: float) -> bool:
+    """Whether a member's map through a map network is judged bad: its ``score`` is below :data:`BAD_SCORE`, or
+    the score of the member's own pairwise map to the base (``pairwise_score``) is below :data:`BAD_SCORE` and
+    ``score`` below :data:`DOUBTFUL_SCORE` (module docstring)."""
+    return score < BAD_SCORE or (pairwise_score < BAD_SCORE and score < DOUBTFUL_SCORE)
 
 
 def score_text(score: float) -> str:

@@ -325,17 +325,23 @@ def _pending_members(plan: _Plan, bsum: str) -> tuple[list[dict], list[str], dic
 def _attach_network_maps(plan: _Plan, root, tasks: list, log, n_workers: int) -> dict:
     """Estimate the pending members' maps through the collection's map network (every shape takes
     part; built on ``n_workers`` local processes), put each into its task (``map``, ``quality``) and
-    return name -> quality; bad maps are refused (:func:`_refuse`), naming the members."""
-    from ..collection.network import network_maps
+    return name -> quality; bad maps are refused (:func:`_refuse`), naming the members. Each edge's
+    pairwise maps are written to ``network/edges`` as soon as matched, and the valid ones read
+    instead of matched (:class:`~.edges.NetworkEdges`): a killed run resumes its network."""
+    from ..collection.network import edge_options, network_maps
+    from .edges import NetworkEdges, network_basis_keys
 
     src = plan.src
     names = list(src.names)
     log(f"map network over {len(names)} shapes: bases, pairwise maps, Consistent ZoomOut")
     meshes = [src.mesh(n) for n in names]
-    net = network_maps(meshes, names.index(src.base), plan.opts, log=log, workers=n_workers)
+    shas = {n: plan.hashes[src.mesh_files[n]] for n in names}
+    bkeys = network_basis_keys(shas, plan.opts.network_options().basis_size(), plan.opts)
+    edges = NetworkEdges(plan.loc, names, bkeys, edge_options(plan.opts))
+    net = network_maps(meshes, names.index(src.base), plan.opts, log=log, workers=n_workers, pair_cache=edges)
     log(
-        f"map network: {len(net.network.edges)} edges ({net.network.seconds['pairwise']:.1f} s pairwise, "
-        f"{net.network.seconds['consistent']:.1f} s consistent)"
+        f"map network: {len(net.network.edges)} edges ({edges.read} read from the store, {edges.matched} matched "
+        f"in {net.network.seconds['pairwise']:.1f} s; {net.network.seconds['consistent']:.1f} s consistent)"
     )
     quality = {t["name"]: net.quality[t["name"]] for t in tasks if t["name"] in net.quality}
     _refuse(root, plan, quality, network=True)

@@ -76,6 +76,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .edges import NetworkEdges, network_basis_keys, network_hash
+
 __all__ = ["LIMIT", "limit_store"]
 
 #: The ``base`` that asks for the limit shape.
@@ -101,13 +103,6 @@ class _LimitPlan:
     bkeys: dict  # name -> basis entry key
     latent_key: str
     meta: dict
-
-
-def _hash(obj) -> str:
-    import hashlib
-    import json
-
-    return hashlib.sha256(json.dumps(obj, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 
 def _plan(source, store, options, fields) -> _LimitPlan:
@@ -142,13 +137,9 @@ def _plan(source, store, options, fields) -> _LimitPlan:
     hashes = {p: file_sha256(p) for p in src.files}
     names = list(src.names)
     shas = {n: hashes[src.mesh_files[n]] for n in names}  # the network matches meshes only (no landmarks)
-    basis_params = {"k": net.basis_size(), "laplacian": opts.laplacian, "mass": opts.mass}
-    bkeys = {
-        n: _hash({"role": "limit-basis", "format_version": st.FORMAT_VERSION, "mesh": shas[n], **basis_params})
-        for n in names
-    }
+    bkeys = network_basis_keys(shas, net.basis_size(), opts)
     # the members' maps in it are the refined ones (a latent entry holding the unrefined maps is stale)
-    latent_key = _hash(
+    latent_key = network_hash(
         {"role": "limit-latent", "maps": "refined", "shapes": sorted(bkeys.items()), "network": params["network"]}
     )
     keys = {n: st.group_key(n) for n in names}
@@ -247,44 +238,6 @@ def _bases(plan: _LimitPlan, log) -> tuple[list, list]:
     return meshes, bases
 
 
-class _EdgeEntries:
-    """The ``pair_cache`` of :func:`~shapediffs.matching.network.build_network`: edges in ``network/edges``."""
-
-    def __init__(self, plan: _LimitPlan):
-        self.plan = plan
-        self.read = self.matched = 0
-
-    def _where(self, i, j):
-        from .. import store as st
-
-        a, b = self.plan.names[i], self.plan.names[j]
-        key = _hash(
-            {
-                "role": "limit-edge",
-                "from": self.plan.bkeys[a],
-                "to": self.plan.bkeys[b],
-                "network": self.plan.params["network"],
-            }
-        )
-        return f"network/edges/{st.group_key(f'{a}~{b}')}", key
-
-    def get(self, i, j):
-        got = _read(self.plan.loc, *self._where(i, j))
-        if got is None:
-            return None
-        self.read += 1
-        return got[0]["C"], got[0]["T_ij"], got[0]["T_ji"]
-
-    def put(self, i, j, C, T_ij, T_ji):
-        from .. import store as st
-
-        path, key = self._where(i, j)
-        names = self.plan.names
-        attrs = {"from": names[i], "to": names[j]}
-        st.write_entry(self.plan.loc, path, {"C": C, "T_ij": T_ij, "T_ji": T_ji}, attrs, {"key": key})
-        self.matched += 1
-
-
 def _network_latent(plan: _LimitPlan, meshes, bases, log) -> dict:
     """Build the network (edges read or matched), its latent basis, display member and scores; write ``latent``."""
     from .. import store as st
@@ -294,7 +247,7 @@ def _network_latent(plan: _LimitPlan, meshes, bases, log) -> dict:
 
     names = plan.names
     log(f"map network over {len(names)} shapes (no base): pairwise maps, Consistent ZoomOut")
-    edges = _EdgeEntries(plan)
+    edges = NetworkEdges(plan.loc, names, plan.bkeys, plan.network)
     net = build_network(meshes, options=plan.network, bases=bases, log=log, pair_cache=edges)
     log(
         f"map network: {len(net.edges)} edges ({edges.read} read from the store, {edges.matched} matched in "
@@ -347,7 +300,7 @@ def _write_members(plan: _LimitPlan, bases, latent, log) -> tuple[list, list, di
     d = names.index(latent["display"])
     k = Y.shape[1]
     D = _display_basis(bases, Y, lam, d)
-    bkey = _hash({"role": "limit-display", "latent": plan.latent_key})
+    bkey = network_hash({"role": "limit-display", "latent": plan.latent_key})
     got = _read(plan.loc, "base", bkey)
     if got is None:
         arrays, attrs = st.base_entry(D)
@@ -357,7 +310,10 @@ def _write_members(plan: _LimitPlan, bases, latent, log) -> tuple[list, list, di
     inv = np.where(lam > 1e-8 * max(float(np.abs(lam).max()), 1e-300), 1.0 / np.where(lam == 0, 1, lam), 0.0)
     computed, reused = [], []
     for j, n in enumerate(names):
-        path, mkey = f"shapes/{plan.keys[n]}", _hash({"role": "limit-member", "latent": plan.latent_key, "name": n})
+        path, mkey = (
+            f"shapes/{plan.keys[n]}",
+            network_hash({"role": "limit-member", "latent": plan.latent_key, "name": n}),
+        )
         try:
             rec = st.read_entry(plan.loc, path, mkey)[2]
             if rec.get("base_checksum") == bsum:
