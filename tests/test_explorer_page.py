@@ -300,3 +300,30 @@ def test_a_page_elsewhere_cannot_use_the_explorer(browser, tmp_path_factory):
         assert read.startswith("blocked") and "sphere_01" not in read
         assert app.ex is before  # no reload
         page.close()
+
+
+def test_the_shape_lists_show_the_scores_as_every_message_does(browser, tmp_path):
+    """The shape lists show each map's score as the server formats it (``matching.quality.score_text``, sent in
+    ``/api/meta`` as ``score_text``): a score of 0.4176 reads 0.418, below the doubtful 0.42, not 0.42."""
+    from test_collection_estimate import SMALL, shuffled_collection
+
+    from shapediffs.matching.quality import score_text
+    from shapediffs.parallel import compute_store
+    from shapediffs.sources import load_source
+
+    folder = tmp_path / "coll"
+    shuffled_collection(folder)
+    store = tmp_path / "st.zarr"
+    compute_store(load_source(folder, maps="estimate"), store, k=10, workers=1, progress=False, matching=SMALL)
+    with serving(str(store)) as (app, srv):
+        app.ex.diffs.quality["a1"]["score"] = 0.4176  # a score whose two decimals would cross the threshold
+        meta = app.meta()
+        assert meta["score_text"]["a1"] == "0.418" and meta["quality"]["a1"] == 0.4176
+        page = open_page(browser)
+        page.goto(srv.url)
+        _ready(page)
+        shown = page.eval_on_selector_all("#magmember option", "os => os.map(o => o.textContent)")
+        assert "a1 (map score 0.418)" in shown, shown
+        for n in ("a2", "a3"):
+            assert f"{n} (map score {score_text(meta['quality'][n])})" in shown, shown
+        page.close()

@@ -7,17 +7,19 @@ import math
 import shutil
 from dataclasses import replace
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 from conftest import shared_data
 from test_collection_estimate import SMALL, shuffled_collection
 from test_collection_network import NET
 
+from shapediffs import save_mesh
 from shapediffs.cli import main
 from shapediffs.collection import DifferenceOptions
 from shapediffs.collection.network import network_maps
 from shapediffs.matching.quality import BAD_SCORE, DOUBTFUL_SCORE, SCALES, network_map_bad
-from shapediffs.mesh import load_mesh
+from shapediffs.mesh import Mesh, load_mesh
 from shapediffs.parallel import compute_store
 from shapediffs.sources import load_source
 from shapediffs.store import StoreError, open_store
@@ -95,22 +97,38 @@ def test_a_clearly_good_network_map_after_a_bad_pairwise_map_is_used(folder, tmp
     assert "a3" in rep.computed
 
 
+def _arm_cut(mesh, name):
+    """``mesh`` without the vertices at ``x >= 0.47`` (a FAUST person's arm on that side) and their faces."""
+    keep = mesh.vertices[:, 0] < 0.47
+    faces = mesh.faces[keep[mesh.faces].all(axis=1)]
+    used = np.unique(faces)
+    index = np.full(mesh.n_vertices, -1)
+    index[used] = np.arange(used.size)
+    return Mesh(mesh.vertices[used], index[faces], name=name)
+
+
 @pytest.mark.slow
-def test_a_member_that_cannot_be_matched_is_named_through_the_network(tmp_path):
-    """Four FAUST people and the Stanford bunny (a different object): ``compute --network`` refuses the bunny
-    by name, writes none of the refused, and the store's readers name it."""
-    faust, bunny = shared_data("FAUST_r5k_BCICP"), shared_data("stanford_bunny")
+@pytest.mark.parametrize("odd", ["bunny", "cut"])
+def test_a_member_that_cannot_be_matched_is_named_through_the_network(odd, tmp_path):
+    """Four FAUST people and one member that cannot be matched to them: the Stanford bunny (a different object,
+    its network map bad) or a fifth person with an arm cut off (its pairwise map to the base bad, its network
+    map only doubtful). ``compute --network`` refuses it by name, writes none of the
+    refused, and the store's readers name it."""
+    faust = shared_data("FAUST_r5k_BCICP")
     folder = tmp_path / "coll"
     folder.mkdir()
     for i in ("000", "010", "020", "030"):
         shutil.copy(faust / f"tr_reg_{i}.off", folder)
-    shutil.copy(bunny / "bunny_small_libigl-tests-data.off", folder / "bunny.off")
+    if odd == "bunny":
+        shutil.copy(shared_data("stanford_bunny") / "bunny_small_libigl-tests-data.off", folder / "bunny.off")
+    else:
+        save_mesh(_arm_cut(load_mesh(faust / "tr_reg_040.off"), "cut"), folder / "cut.off")
     store = tmp_path / "st"
     args = ["compute", str(folder), "--base", "tr_reg_000", "--maps", "estimate", "--network", "-k", "20"]
     r = CliRunner().invoke(main, [*args, "--store", str(store), "--workers", "1", "--quiet"])
     assert r.exit_code != 0 and "Traceback" not in r.output, r.output
-    assert "judged bad without ground truth, even through the map network: bunny (score" in r.output, r.output
+    assert f"judged bad without ground truth, even through the map network: {odd} (score" in r.output, r.output
     st = open_store(store)
-    assert set(st.refused) == {"bunny"} and st.refused["bunny"]["network"]
+    assert set(st.refused) == {odd} and st.refused[odd]["network"]
     with pytest.raises(StoreError):
-        st.entry("bunny")
+        st.entry(odd)

@@ -5,9 +5,16 @@ leaves no process behind."""
 
 from __future__ import annotations
 
+import json
+import os
 import re
 import shutil
+import signal
+import subprocess
+import sys
+import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -118,3 +125,60 @@ def test_changed_options_or_meshes_invalidate_the_stored_edges(whole, tmp_path):
     rematched = [re.search(r"\((\S+) -> (\S+)\)", s).groups() for s in said if s.startswith("pairwise:")]
     assert len(rematched) == again >= 1 and all("a3" in e for e in rematched), said
     assert read >= 1  # the edges between unchanged shapes are read
+
+
+def _complete_edges(store) -> int:
+    """Edge entries whose completion record is on disk, read without zarr (while a run writes)."""
+    done = 0
+    for meta in (Path(store) / "network" / "edges").glob("*/zarr.json"):
+        try:
+            done += "complete" in json.loads(meta.read_text()).get("attributes", {})
+        except (OSError, ValueError):
+            pass
+    return done
+
+
+def _children(pid):
+    import psutil
+
+    try:
+        return psutil.Process(pid).children(recursive=True)
+    except psutil.NoSuchProcess:
+        return []
+
+
+@pytest.mark.slow
+def test_a_killed_network_run_leaves_no_process_and_resumes_its_edges(tmp_path):
+    """``compute --network --workers 2`` SIGKILLed once an edge is stored: its workers end with it, and the
+    same command again reads the stored edges instead of matching them."""
+    psutil = pytest.importorskip("psutil")
+    folder = tmp_path / "coll"
+    folder.mkdir()
+    for i, bump in enumerate((0.0, 0.1, 0.2, 0.3, 0.4)):
+        save_mesh(shuffled(blob(subdivisions=4, bump=bump), i, f"b{i}")[0], folder / f"b{i}.off")
+    store = tmp_path / "st.zarr"
+    args = [sys.executable, "-m", "shapediffs.cli", "compute", str(folder), "--store", str(store), "-k", str(K),
+            "--maps", "estimate", "--network"]  # fmt: skip
+    proc = subprocess.Popen([*args, "--workers", "2", "--quiet"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
+    workers = []
+    try:
+        deadline = time.time() + WAIT
+        while not (_complete_edges(store) >= 1 and len(_children(proc.pid)) >= 2):
+            assert proc.poll() is None, f"compute ended (rc {proc.returncode}) before an edge was stored"
+            assert time.time() < deadline, f"no edge stored within {WAIT} s"
+            time.sleep(0.01)
+        workers = _children(proc.pid)
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)  # the parent only, as the OOM killer or `kill -9 PID` would
+        proc.wait()
+    _, alive = psutil.wait_procs(workers, timeout=60)
+    for p in alive:
+        p.kill()
+    assert not alive, f"{len(alive)} worker(s) of the killed run still running"
+    kept = _complete_edges(store)
+    assert kept >= 1 and not (store / "shapes").exists()
+    r = subprocess.run([*args, "--workers", "1"], capture_output=True, text=True, timeout=WAIT, check=False)
+    assert r.returncode == 0, r.stderr
+    read, _ = _edge_counts([line for line in r.stderr.splitlines() if line.startswith("map network:")])
+    assert read >= kept, r.stderr

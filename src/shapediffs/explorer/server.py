@@ -59,6 +59,7 @@ from urllib.parse import parse_qs, urlparse
 import numpy as np
 
 from ..collection.reestimate import QUALITY_ATTEMPT
+from ..matching.quality import score_text
 from .display import colored_ply, display_mesh
 from .requests import RequestError, request_weights
 from .state import Explorer
@@ -190,6 +191,8 @@ class _View:
             "base_decimated": self.base_display.decimated,
             # name -> the ground-truth-free score of its estimated map (stores with scored maps)
             "quality": {n: q["score"] for n, q in ex.diffs.quality.items()},
+            # name -> that score as every message shows it (matching.quality.score_text), what the page shows
+            "score_text": {n: score_text(q["score"]) for n, q in ex.diffs.quality.items()},
             # name -> the re-estimate kept for a map whose first estimate was judged bad (collection.reestimate)
             "reestimated": {
                 n: q[QUALITY_ATTEMPT] for n, q in ex.diffs.quality.items() if q.get(QUALITY_ATTEMPT, "first") != "first"

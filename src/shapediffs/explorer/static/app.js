@@ -497,12 +497,12 @@ function fillNames(id, names, first) {
   const sel = $(id);
   sel.replaceChildren();
   if (first !== undefined) { const o = document.createElement('option'); o.value = ''; o.textContent = first; sel.appendChild(o); }
-  const q = (S.meta && S.meta.quality) || {};
+  const q = (S.meta && S.meta.score_text) || {};
   const again = (S.meta && S.meta.reestimated) || {};
   for (const n of names) {
     const o = document.createElement('option'); o.value = n;
     const how = n in again ? `, re-estimated: ${again[n]}` : '';
-    o.textContent = n in q ? `${n} (map score ${q[n].toFixed(2)}${how})` : n;
+    o.textContent = n in q ? `${n} (map score ${q[n]}${how})` : n;
     sel.appendChild(o);
   }
 }
