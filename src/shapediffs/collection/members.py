@@ -12,7 +12,7 @@ from ..maps import FunctionalMap
 from ..mesh import Mesh
 from ..offset import INTRINSIC, OFFSET_KINDS
 from ..operators import laplacian_operators
-from .options import DifferenceOptions, match_sizes, resolve_basis
+from .options import DifferenceOptions, match_sizes, resolve_basis, too_few_vertices
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,7 +52,7 @@ def base_bases(mesh: Mesh, options: DifferenceOptions | None = None, *, estimate
             else lb_basis(mesh, o.k, operators=ops, solver=o.solver, cache_dir=o.cache_dir)
         )
         return B, None
-    ks = _check_match_size(mesh, match_sizes(o.matching)[0])
+    ks = _check_match_size(mesh, match_sizes(o.matching)[0], o.matching)
     kk = ks if o.basis == "hat" else max(o.k, ks)
     L = lb_basis(mesh, min(kk, mesh.n_vertices - 1), operators=ops, solver=o.solver, cache_dir=o.cache_dir)
     if o.basis == "hat":
@@ -65,11 +65,10 @@ def base_basis(mesh: Mesh, options: DifferenceOptions | None = None, **fields) -
     return base_bases(mesh, options, **fields)[0]
 
 
-def _check_match_size(mesh: Mesh, k: int) -> int:
+def _check_match_size(mesh: Mesh, k: int, matching) -> int:
     if k >= mesh.n_vertices:
         raise ValueError(
-            f"mesh {mesh.name!r} has {mesh.n_vertices} vertices, too few for the {k} eigenfunctions "
-            "map estimation needs; lower MatchOptions.k_final / descriptor_k"
+            too_few_vertices(mesh, k, "map estimation", "lower MatchOptions.k_final / descriptor_k", matching)
         )
     return k
 
@@ -161,6 +160,8 @@ def member_map(base, mesh, correspondence, o, match_basis):
     ``quality``: the estimated map's score, None for a given map)."""
     o = basis_for(base, o, correspondence)
     ops = laplacian_operators(mesh, laplacian=o.laplacian, mass=o.mass)
+    if isinstance(correspondence, Estimate):  # before the basis sizes: a mesh too small to match says so
+        km = _check_match_size(mesh, match_sizes(o.matching)[1], o.matching)
     try:
         kt = o.member_k(base.size, mesh.n_vertices) if o.basis == "lb" else None
     except ValueError as exc:
@@ -172,7 +173,6 @@ def member_map(base, mesh, correspondence, o, match_basis):
 
         if match_basis is None:
             raise ValueError("estimating a member's map needs the base's LB basis for matching (match_basis=)")
-        km = _check_match_size(mesh, match_sizes(o.matching)[1])
         L = lb_basis(
             mesh, min(max(km, kt or 0), mesh.n_vertices - 1), operators=ops, solver=o.solver, cache_dir=o.cache_dir
         )

@@ -27,10 +27,13 @@ from dataclasses import dataclass, replace
 from ..bases import LBBasis, lb_basis
 from ..mesh import Mesh
 from ..operators import laplacian_operators
-from .options import DifferenceOptions
+from .options import DifferenceOptions, too_few_vertices
 from .reestimate import QUALITY_ATTEMPTS
 
-__all__ = ["NetworkMaps", "edge_options", "network_maps", "refuse_bad_maps"]
+__all__ = ["NETWORK_FEWER", "NetworkMaps", "edge_options", "network_maps", "refuse_bad_maps"]
+
+#: What lets a coarse mesh (more vertices than the fitted map's size) into a map network.
+NETWORK_FEWER = "lower NetworkOptions.k_final and the matching's k_final / descriptor_k, or leave out --network"
 
 
 @dataclass(frozen=True, eq=False)
@@ -143,9 +146,7 @@ def network_maps(
     faithful = options.network_options().matching.faithful
     for m in meshes:
         if k >= m.n_vertices:
-            raise ValueError(
-                f"mesh {m.name!r} has {m.n_vertices} vertices, too few for the map network's {k} eigenpairs"
-            )
+            raise ValueError(too_few_vertices(m, k, "the map network", NETWORK_FEWER, o.matching))
     pool = None
     if workers > 1 and len(meshes) > 2:
         from .._workers import process_pool

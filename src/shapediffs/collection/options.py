@@ -213,6 +213,32 @@ class DifferenceOptions:
         return p
 
 
+#: What helps a mesh too small to be matched when its map to the base may be given instead.
+GIVE_OR_REMOVE = (
+    "give its map to the base (a manifest with a p2p correspondence, `shapediffs manifest`) with --basis lb-hat "
+    "(it has too few eigenfunctions for lb), or remove it from the collection"
+)
+
+
+def too_few_vertices(mesh, k: int, what: str, fewer: str, matching=None, remedy: str = GIVE_OR_REMOVE) -> str:
+    """The one-line error for ``mesh`` with fewer vertices than the ``k`` eigenfunctions ``what`` needs, ending
+    with what helps: a mesh with no more vertices than the functional map the matching fits
+    (``matching.fit``, :class:`~shapediffs.matching.MatchOptions`; default its defaults) cannot be matched by
+    spectral methods with any options (``remedy`` says what to do instead); a larger one can be matched with
+    fewer eigenfunctions (``fewer`` says which options)."""
+    from ..matching.pipeline import MatchOptions
+
+    o = MatchOptions() if matching is None else matching
+    fit = max(o.fit.k_source, o.fit.k_target)
+    head = f"mesh {mesh.name!r} has {mesh.n_vertices} vertices, too few for the {k} eigenfunctions {what} needs"
+    if mesh.n_vertices > fit:
+        return f"{head}; {fewer}"
+    return (
+        f"{head}: a mesh this small cannot be matched by spectral methods (the fitted functional map alone has "
+        f"{fit} functions); {remedy}"
+    )
+
+
 def match_sizes(matching) -> tuple:
     """``(k_source, k_target)``: the LB basis sizes that :func:`shapediffs.matching.match`
     needs with these :class:`~shapediffs.matching.MatchOptions` (``None``: the defaults)."""

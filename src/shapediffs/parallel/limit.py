@@ -89,6 +89,13 @@ LIMIT_REMEDY = (
 )
 
 
+#: What helps a limit run with a mesh too small to be matched (the limit shape's network matches every mesh).
+SMALL_REMEDY = (
+    "remove it from the collection, or give the maps in a manifest and compute the differences to a base shape "
+    "with --basis lb-hat (no --base limit)"
+)
+
+
 @dataclass(frozen=True)
 class _LimitPlan:
     """A limit run's inputs resolved: source, options, store location, entry keys and metadata."""
@@ -211,6 +218,8 @@ def _bases(plan: _LimitPlan, log) -> tuple[list, list]:
     """Every shape's mesh and LB basis (the network's size), read from ``network/bases`` or solved and written."""
     from .. import store as st
     from ..bases import lb_basis
+    from ..collection.network import NETWORK_FEWER
+    from ..collection.options import too_few_vertices
     from ..operators import laplacian_operators
 
     k = plan.network.basis_size()
@@ -223,10 +232,8 @@ def _bases(plan: _LimitPlan, log) -> tuple[list, list]:
         else:
             m = plan.src.mesh(n)
             if k >= m.n_vertices:
-                raise ValueError(
-                    f"{plan.src.mesh_files[n]}: has {m.n_vertices} vertices, too few for the map network's {k} "
-                    "eigenpairs; use larger meshes"
-                )
+                why = too_few_vertices(m, k, "the map network", NETWORK_FEWER, plan.network.matching, SMALL_REMEDY)
+                raise ValueError(f"{plan.src.mesh_files[n]}: {why}")
             ops = laplacian_operators(m, laplacian=plan.opts.laplacian, mass=plan.opts.mass)
             B = lb_basis(m, k, operators=ops, solver=plan.opts.solver, cache_dir=plan.opts.cache_dir)
             arrays, attrs = st.base_entry(B, B)
