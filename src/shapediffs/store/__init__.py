@@ -29,10 +29,11 @@ Layout
         P_data/_indices/_indptr                           [fuzzy] the row-stochastic map
         attribute quality                                 [estimate] the map's ground-truth-free
                                                           score (matching.quality.MapQuality.to_dict)
-      network/                   [base "limit"] the map network (shapediffs.parallel.limit)
-        bases/<key>/             each shape's LB basis at the network's size (as a base entry)
-        edges/<key>/             one edge's pairwise maps: C (k_start, k_start), T_ij, T_ji
-        latent/                  Y (n, k, m) (shapes in name order), eigenvalues (m,) = lambda_L,
+      network/                   [base "limit", or estimate with a network] the map network
+        bases/<key>/             [limit] each shape's LB basis at the network's size (as a base entry)
+        edges/<key>/             one edge's pairwise maps: C (k_start, k_start), T_ij, T_ji, written as
+                                 each edge is matched (shapediffs.parallel.edges: a killed run resumes)
+        latent/                  [limit] Y (n, k, m) (shapes in name order), eigenvalues (m,) = lambda_L,
                                  map:NAME (n_NAME,) each member's refined map to the display member;
                                  attributes names, display, edges, member_quality, pair_quality
 
