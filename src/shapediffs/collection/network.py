@@ -48,7 +48,7 @@ class NetworkMaps:
         point map's); the base is not included.
     quality : dict
         Member name -> :meth:`~shapediffs.matching.quality.MapQuality.to_dict` of its map, with ``pairwise``
-        (the score of the member's own pairwise map to the base) and ``bad`` judged by
+        (the score of the network's pairwise map of the member's edge to the base) and ``bad`` judged by
         :func:`~shapediffs.matching.quality.network_map_bad`.
     network : MapNetwork
     seconds : dict
@@ -185,7 +185,8 @@ def network_maps(
 
 def _judged(net, base: int, quality: dict) -> dict:
     """Member index -> quality dict of its network map (:meth:`~shapediffs.matching.quality.MapQuality.to_dict`)
-    with ``pairwise``: the score of its own pairwise map to the base (the star edge), and ``bad`` judged by
+    with ``pairwise``: the score of the network's pairwise map of the edge from the member to the base (the
+    star edge, matched pair by pair before Consistent ZoomOut), and ``bad`` judged by
     :func:`~shapediffs.matching.quality.network_map_bad`: a member whose pairwise map was bad keeps its network
     map only when that scores at least :data:`~shapediffs.matching.quality.DOUBTFUL_SCORE`."""
     from ..matching.quality import map_quality, network_map_bad
