@@ -70,11 +70,11 @@ class MatchOptions:
 
     Defaults: WKS (100 energies, every 2nd used, 128 eigenpairs) and pyfmaps' README fit (``k = 30``,
     ``w_descr=1, w_lap=0.1, w_dcomm=1, w_orient=1``) and a second fit with 5 times the orientation weight;
-    each through Discrete Optimization 30 -> 60 (2 functions per iteration) and through ZoomOut 30 -> 60
-    (5 per iteration), both on 1000 farthest-point samples per mesh; of those four maps the one covering
-    the most of the source (orientation preserved on most of the area) goes on by ZoomOut 60 -> 110 (5 per
-    iteration) over all vertices (on 10000 farthest-point samples of larger meshes, but for its last
-    iteration).
+    the first fit through Discrete Optimization 30 -> 60 (2 functions per iteration) and through ZoomOut
+    30 -> 60 (5 per iteration), the second through that ZoomOut only, all on 1000 farthest-point samples
+    per mesh; of those three maps the one covering the most of the source (orientation preserved on most of
+    the area) goes on by ZoomOut 60 -> 110 (5 per iteration) over all vertices (on 10000 farthest-point
+    samples of larger meshes, but for its last iteration).
 
     Attributes
     ----------
@@ -124,18 +124,26 @@ class MatchOptions:
     mirror : bool
         Also let the fitted map's mirror image ``C S`` compete (``S`` the source's orientation-reversing
         self-map, :func:`~shapediffs.matching.candidates.self_symmetry`), for pairs whose fit is flipped.
-        Every candidate goes through the first stage of ``refine`` and of each ``competing`` refinement, and
-        among the maps whose :func:`~shapediffs.matching.candidates.reversed_area` is below 1/2 the one of
-        largest :func:`~shapediffs.matching.quality.coverage` goes on (with one refinement: the lowest
+        Each candidate goes through the first stages ``refine_for`` gives it, and among the maps whose
+        :func:`~shapediffs.matching.candidates.reversed_area` is below 1/2 the one of largest
+        :func:`~shapediffs.matching.quality.coverage` goes on (with one refinement: the lowest
         :func:`~shapediffs.matching.candidates.spectral_residual`; docs/matching.md).
     competing : tuple of {"discrete", "zoomout"}
-        More first stages every candidate goes through besides ``refine``'s, each to ``k_discrete`` functions
-        on ``samples`` farthest-point samples per mesh (``"zoomout"``: ZoomOut, ``step`` functions per
-        iteration; ``"discrete"``: Discrete Optimization); the map of largest coverage (reversed area below
-        1/2) of all goes on by ZoomOut to ``k_final`` (default ``("zoomout",)``: each refinement ends in the
-        better basin on other pairs, docs/matching.md). ``()``: the first stage of ``refine`` alone, the
-        lowest residual going on (the pairwise maps of :class:`~shapediffs.matching.network.NetworkOptions`). With
-        ``refine="icp"`` or ``"none"`` there is nothing to compete with and ``competing`` is not used.
+        More first stages besides ``refine``'s, each to ``k_discrete`` functions on ``samples``
+        farthest-point samples per mesh (``"zoomout"``: ZoomOut, ``step`` functions per iteration;
+        ``"discrete"``: Discrete Optimization); every candidate goes through them, and the map of largest
+        coverage (reversed area below 1/2) of all goes on by ZoomOut to ``k_final`` (default
+        ``("zoomout",)``: each refinement ends in the better basin on other pairs, docs/matching.md). ``()``:
+        the first stage of ``refine`` alone for every candidate, the lowest residual going on (the pairwise
+        maps of :class:`~shapediffs.matching.network.NetworkOptions`). With ``refine="icp"`` or ``"none"``
+        there is nothing to compete with and ``competing`` is not used.
+    refine_for : tuple of str
+        The candidates (names of :meth:`candidate_names`) that go through the first stage of ``refine``
+        besides the ``competing`` ones; the others go through the ``competing`` first stages only (default
+        ``("fit",)``: ``fit/discrete``, ``fit/zoomout``, ``orient5/zoomout``; the Discrete Optimization map
+        of ``orient5`` wins where it is worse, docs/matching.md). Every candidate goes through ``refine``'s
+        first stage when ``competing`` is ``()`` or ``refine`` is ``"icp"`` / ``"none"``. None: every
+        candidate through every first stage (four maps with the default candidates).
     faithful : FaithfulOptions or None
         A last refinement that assumes no isometry (:func:`~shapediffs.matching.faithful.faithful_refine`:
         proper-map and bijectivity iterations to ``faithful.k``, then a vertex-to-point map,
@@ -172,6 +180,7 @@ class MatchOptions:
     candidate_orient: float | None = 5.0
     mirror: bool = False
     competing: tuple[str, ...] = ("zoomout",)
+    refine_for: tuple[str, ...] | None = ("fit",)
 
     def __post_init__(self):
         if not isinstance(self.fit, FitOptions):
@@ -205,6 +214,12 @@ class MatchOptions:
             raise ValueError(
                 f"MatchOptions.competing must be a tuple of 'discrete' / 'zoomout', got {self.competing!r}"
             )
+        names = self.candidate_names()
+        given = self.refine_for
+        if given is not None and (not isinstance(given, tuple) or not set(given) <= set(names)):
+            raise ValueError(
+                f"MatchOptions.refine_for must be None or a tuple of candidate names among {names}, got {given!r}"
+            )
         if self.refine == "discrete" or "discrete" in self.competing:
             if self.fit.k_source != self.fit.k_target:
                 raise ValueError("MatchOptions: Discrete Optimization needs fit.k_source == fit.k_target")
@@ -213,6 +228,12 @@ class MatchOptions:
                     f"MatchOptions.k_discrete ({self.k_discrete}) must lie between the fitted map's size "
                     f"({self.fit.k_source}) and k_final ({self.k_final})"
                 )
+
+    def candidate_names(self) -> tuple[str, ...]:
+        """The candidate initial maps these options make: ``"fit"``, ``"orient5"`` for ``candidate_orient=5``
+        (``f"orient{factor:g}"``), ``"mirror"`` with ``mirror``."""
+        f = self.candidate_orient
+        return ("fit",) + (() if f is None else (f"orient{f:g}",)) + (("mirror",) if self.mirror else ())
 
     def basis_sizes(self, with_descriptors: bool = True) -> tuple[int, int]:
         """Eigenpairs ``(k_M, k_N)`` the two bases need for these options."""
@@ -242,10 +263,11 @@ class MatchResult:
         Seconds per stage (``bases``, ``descriptors``, ``fit``, ``refine``, ``convert``).
     candidates : dict
         Per candidate initial map (``"fit"``, ``"orient5"`` for ``candidate_orient=5``, ``"mirror"``) and first
-        stage (``"fit/discrete"``, ``"orient5/zoomout"``, ...; the candidate's name alone without
-        ``MatchOptions.competing``), after that stage: ``{"coverage": coverage, "reversed": reversed_area,
-        "residual": spectral_residual}`` (:func:`~shapediffs.matching.quality.coverage`,
-        :mod:`~shapediffs.matching.candidates`); empty when there was one map.
+        stage it went through (``"fit/discrete"``, ``"orient5/zoomout"``, ...: :attr:`MatchOptions.refine_for`;
+        the candidate's name alone without ``MatchOptions.competing``), after that stage: ``{"coverage":
+        coverage, "reversed": reversed_area, "residual": spectral_residual}``
+        (:func:`~shapediffs.matching.quality.coverage`, :mod:`~shapediffs.matching.candidates`); empty when
+        there was one map.
     chosen : str
         The map refined to the end: among those whose reversed area is below 1/2, the largest coverage (one
         refinement: the lowest residual).

@@ -1,9 +1,10 @@
 """The refine stage of :func:`~shapediffs.matching.pipeline.match`: candidate initial maps and their refinements.
 
 :func:`candidate_maps` fits the candidate initial maps ``C: L2(M) -> L2(N)`` (``(k_N, k_M)``) of one pair;
-:func:`refine_candidates` takes each through the first stage of every refinement of
-:class:`~shapediffs.matching.pipeline.MatchOptions` (``refine`` and ``competing``: Discrete Optimization or
-ZoomOut to ``k_discrete`` functions on farthest-point samples) and refines one of those maps to the end, chosen
+:func:`refine_candidates` takes each through the first stages of the refinements of
+:class:`~shapediffs.matching.pipeline.MatchOptions` (``competing``, and ``refine`` for the candidates of
+``refine_for``: Discrete Optimization or ZoomOut to ``k_discrete`` functions on farthest-point samples) and
+refines one of those maps to the end, chosen
 without ground truth among the maps whose :func:`~shapediffs.matching.candidates.reversed_area` is below 1/2:
 the largest :func:`~shapediffs.matching.quality.coverage` of the source across refinements, the lowest
 :func:`~shapediffs.matching.candidates.spectral_residual` within one. Both run on the unit-area bases of
@@ -33,12 +34,9 @@ def candidate_maps(BM, BN, D, kernels, options) -> dict:
     fit, f = options.fit, options.candidate_orient
     reweighted = [] if f is None else [replace(fit, w_orient=f * fit.w_orient)]
     maps = fit_fmaps(BM, BN, *D, [fit, *reweighted], landmark_descr=kernels)
-    out = {"fit": maps[0]}
-    if f is not None:
-        out[f"orient{f:g}"] = maps[1]
     if options.mirror:
-        out["mirror"] = maps[0] @ self_symmetry(BM, D[0], fit)
-    return out
+        maps.append(maps[0] @ self_symmetry(BM, D[0], fit))
+    return dict(zip(options.candidate_names(), maps, strict=True))
 
 
 def _choose(scores: dict, several: bool) -> str:
@@ -84,16 +82,26 @@ def _first_stage(C, BM, BN, options, how: str, samples, several: bool):
     return C, None
 
 
-def _early_choice(candidates: dict, BM, BN, options, samples):
-    """Candidates through the first stage of ``refine`` and of each competing refinement; the one :func:`_choose`
-    keeps goes on to ``k_final``: ``(C, T, scores, chosen)``."""
+def _stages(names, options) -> dict:
+    """Candidate name -> the refinements whose first stage it goes through: ``refine``'s and the competing ones
+    for the candidates of ``options.refine_for`` (None: all), the competing ones only for the others; ``refine``'s
+    alone without competing refinements (``competing=()``, or ``refine`` ICP / none)."""
     ways = tuple(dict.fromkeys((options.refine, *options.competing)))
     if options.refine not in ("discrete", "zoomout"):
         ways = ways[:1]
-    several = len(ways) > 1
+    competing = tuple(how for how in ways if how in options.competing) or ways
+    every = names if options.refine_for is None else options.refine_for
+    return {name: ways if name in every else competing for name in names}
+
+
+def _early_choice(candidates: dict, BM, BN, options, samples):
+    """Candidates through the first stages :func:`_stages` gives them; the one :func:`_choose` keeps goes on to
+    ``k_final``: ``(C, T, scores, chosen)``."""
+    stages = _stages(list(candidates), options)
+    several = len({how for ways in stages.values() for how in ways}) > 1
     first, scores, converted = {}, {}, {}
     for name, C0 in candidates.items():
-        for how in ways:
+        for how in stages[name]:
             C, T = _first_stage(C0, BM, BN, options, how, samples, several)
             key = f"{name}/{how}" if several else name
             first[key] = (C, T, how)
@@ -114,8 +122,9 @@ def _early_choice(candidates: dict, BM, BN, options, samples):
 def refine_candidates(candidates: dict, BM, BN, options):
     """The refine stage on unit-area bases: ``(C, T or None, soft, scores per candidate, chosen name)``.
 
-    Every candidate goes through the first stage of ``refine`` and of each competing refinement, and the map
-    :func:`_choose` keeps goes on (:func:`_early_choice`).
+    Every candidate goes through the first stages :func:`_stages` gives it (``refine``'s for those of
+    ``options.refine_for``, each competing refinement's), and the map :func:`_choose` keeps goes on
+    (:func:`_early_choice`).
     With ``options.faithful`` the refined map goes on through :func:`~shapediffs.matching.faithful.faithful_refine`
     (``soft`` its vertex-to-point map ``(n_N, n_M)``, ``C`` its functional map in the unit-area bases; else None),
     with ``options.align`` through :func:`~shapediffs.matching.deform.align_refine` (``soft`` its map).
