@@ -8,6 +8,7 @@ from conftest import shared_data
 
 from shapediffs.bases import lb_basis
 from shapediffs.correspondence import read_vts
+from shapediffs.datasets import sphere_bumps
 from shapediffs.matching.candidates import reversed_area, self_symmetry, spectral_residual
 from shapediffs.matching.convert import fmap_to_p2p, p2p_to_fmap
 from shapediffs.matching.descriptors import wks
@@ -64,8 +65,8 @@ def test_spectral_residual_vanishes_for_a_map_and_its_functional_map(faust):
 def test_match_reports_its_candidates_and_keeps_an_unflipped_one(faust):
     """With the mirror candidate on, a FAUST pair still gets its orientation-preserving map, among the maps
     whose reversed area is below 1/2: with the first stage of ``refine`` alone (``competing=()``, the lowest
-    residual kept) and by default (every candidate through the first stages of both refinements, the largest
-    coverage kept)."""
+    residual kept) and by default (the fit through the first stages of both refinements, the other candidates
+    through ZoomOut's, the largest coverage kept)."""
     folder, M = faust
     N = load_mesh(folder / "tr_reg_001.off")
     BM, BN = lb_basis(M, 128), lb_basis(N, 128)
@@ -75,35 +76,79 @@ def test_match_reports_its_candidates_and_keeps_an_unflipped_one(faust):
     assert res.candidates["mirror"]["reversed"] > 0.5 > res.candidates[res.chosen]["reversed"]
     assert reversed_area(M, N, res.p2p) < 0.2
     res = match(M, N, options=MatchOptions(mirror=True), source_basis=BM, target_basis=BN)
-    assert set(res.candidates) == {f"{c}/{r}" for c in ("fit", "orient5", "mirror") for r in ("discrete", "zoomout")}
+    assert set(res.candidates) == {"fit/discrete", "fit/zoomout", "orient5/zoomout", "mirror/zoomout"}
     assert not res.chosen.startswith("mirror")
-    assert min(res.candidates[f"mirror/{r}"]["reversed"] for r in ("discrete", "zoomout")) > 0.5
+    assert res.candidates["mirror/zoomout"]["reversed"] > 0.5
     assert reversed_area(M, N, res.p2p) < 0.2
 
 
 @pytest.mark.slow
 def test_competing_first_stages_keep_the_map_of_largest_coverage(faust):
-    """By default ``match`` takes both fits through the first stages of both refinements (to ``k_discrete``
-    functions on samples) and refines to the end the one of the four covering the most of the source among
-    those whose reversed area is below 1/2; the result does not depend on the order the refinements are named
-    in, and ``competing=()`` scores the first stage of ``refine`` alone."""
+    """With ``refine_for=None`` ``match`` takes both fits through the first stages of both refinements (to
+    ``k_discrete`` functions on samples) and refines to the end the one of the four covering the most of the
+    source among those whose reversed area is below 1/2; the result does not depend on the order the
+    refinements are named in; the default leaves out ``orient5``'s Discrete Optimization stage, the others
+    scored as among the four; ``competing=()`` scores the first stage of ``refine`` alone."""
     folder, M = faust
     N = load_mesh(folder / "tr_reg_002.off")
     BM, BN = lb_basis(M, 128), lb_basis(N, 128)
     four = {f"{c}/{r}" for c in ("fit", "orient5") for r in ("discrete", "zoomout")}
-    res = match(M, N, source_basis=BM, target_basis=BN)
+    res = match(M, N, options=MatchOptions(refine_for=None), source_basis=BM, target_basis=BN)
     assert set(res.candidates) == four
     kept = {name: s for name, s in res.candidates.items() if s["reversed"] < 0.5}
     assert res.chosen == max(kept, key=lambda name: kept[name]["coverage"])
     assert reversed_area(M, N, res.p2p) < 0.5
-    swapped = match(
-        M, N, options=MatchOptions(refine="zoomout", competing=("discrete",)), source_basis=BM, target_basis=BN
-    )
+    options = MatchOptions(refine="zoomout", competing=("discrete",), refine_for=None)
+    swapped = match(M, N, options=options, source_basis=BM, target_basis=BN)
     assert swapped.chosen == res.chosen and np.array_equal(swapped.p2p, res.p2p)
+    default = match(M, N, source_basis=BM, target_basis=BN)
+    assert set(default.candidates) == four - {"orient5/discrete"}
+    assert all(default.candidates[name] == res.candidates[name] for name in default.candidates)
     alone = match(M, N, options=MatchOptions(competing=()), source_basis=BM, target_basis=BN)
     assert set(alone.candidates) == {"fit", "orient5"}
     for name in alone.candidates:
         assert alone.candidates[name] == pytest.approx(res.candidates[f"{name}/discrete"], abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("refine_for", "left_out"),
+    [
+        (None, set()),
+        (("fit",), {"orient5/discrete"}),
+        (("orient5",), {"fit/discrete"}),
+        ((), {"fit/discrete", "orient5/discrete"}),
+    ],
+)
+def test_refine_for_restricts_the_first_stages_of_refine(refine_for, left_out):
+    """``refine_for`` names the candidates that go through ``refine``'s first stage (Discrete Optimization)
+    besides the competing ZoomOut: the scores are those of the maps it makes, each equal bit for bit to the
+    same map's among all four (one fit, one draw of samples), the largest coverage of them is refined to the
+    end, and where two settings keep the same map they return the same ``p2p``."""
+    M, N = sphere_bumps(2, subdivisions=3).meshes[:2]
+    BM, BN = lb_basis(M, 50), lb_basis(N, 50)
+    small = {"descriptor_k": 40, "k_discrete": 40, "k_final": 50, "samples": 300}
+    four = match(M, N, options=MatchOptions(refine_for=None, **small), source_basis=BM, target_basis=BN)
+    res = match(M, N, options=MatchOptions(refine_for=refine_for, **small), source_basis=BM, target_basis=BN)
+    assert set(four.candidates) == {f"{c}/{r}" for c in ("fit", "orient5") for r in ("discrete", "zoomout")}
+    assert set(res.candidates) == set(four.candidates) - left_out
+    assert all(res.candidates[name] == four.candidates[name] for name in res.candidates)
+    kept = {name: s for name, s in res.candidates.items() if s["reversed"] < 0.5} or res.candidates
+    assert res.chosen == max(kept, key=lambda name: kept[name]["coverage"])
+    if res.chosen == four.chosen:
+        assert np.array_equal(res.p2p, four.p2p) and np.array_equal(res.fmap, four.fmap)
+
+
+def test_refine_for_names_candidates_the_options_make():
+    """A name that is not a candidate (``orient5`` without ``candidate_orient``, a typo) or a list is refused
+    with the field's name; ``competing=()`` sends every candidate through ``refine``'s stage whatever it says."""
+    for bad, other in ((("orient5",), {"candidate_orient": None}), (("fits",), {}), (["fit"], {}), (("mirror",), {})):
+        with pytest.raises(ValueError, match="MatchOptions.refine_for"):
+            MatchOptions(refine_for=bad, **other)
+    assert MatchOptions(mirror=True, refine_for=("mirror",)).candidate_names() == ("fit", "orient5", "mirror")
+    assert MatchOptions(candidate_orient=2.5).candidate_names() == ("fit", "orient2.5")
+    M, N = sphere_bumps(2, subdivisions=2).meshes[:2]
+    options = MatchOptions(competing=(), refine_for=(), descriptor_k=30, k_discrete=30, k_final=40, samples=None)
+    assert set(match(M, N, options=options).candidates) == {"fit", "orient5"}
 
 
 @pytest.mark.slow

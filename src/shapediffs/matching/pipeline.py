@@ -137,9 +137,10 @@ class MatchOptions:
         the first stage of ``refine`` alone for every candidate, the lowest residual going on (the pairwise
         maps of :class:`~shapediffs.matching.network.NetworkOptions`). With ``refine="icp"`` or ``"none"``
         there is nothing to compete with and ``competing`` is not used.
-    refine_for : tuple of str
+    refine_for : tuple of str or None
         The candidates (names of :meth:`candidate_names`) that go through the first stage of ``refine``
-        besides the ``competing`` ones; the others go through the ``competing`` first stages only (default
+        besides the ``competing`` ones; the others go through the ``competing`` first stages only (``()``:
+        every candidate through those only, coverage choosing among them; default
         ``("fit",)``: ``fit/discrete``, ``fit/zoomout``, ``orient5/zoomout``; the Discrete Optimization map
         of ``orient5`` wins where it is worse, docs/matching.md). Every candidate goes through ``refine``'s
         first stage when ``competing`` is ``()`` or ``refine`` is ``"icp"`` / ``"none"``. None: every

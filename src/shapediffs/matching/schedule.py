@@ -40,8 +40,9 @@ def candidate_maps(BM, BN, D, kernels, options) -> dict:
 
 
 def _choose(scores: dict, several: bool) -> str:
-    """Among the maps preserving orientation on most of the area: across ``several`` refinements the one
-    covering the most of the source, within one refinement the one of lowest residual.
+    """Among the maps preserving orientation on most of the area: with ``several`` (competing first stages
+    run) the one covering the most of the source, within ``refine``'s first stage alone the one of lowest
+    residual.
 
     The residual compares a map with its own functional map, which ranks the maps of one refinement but not
     maps of two refinements that differ in how bijective they are by construction; coverage compares those
@@ -69,9 +70,9 @@ def _to_k_final(C, T, BM, BN, options, how: str, samples, p2p=None):
 
 
 def _first_stage(C, BM, BN, options, how: str, samples, several: bool):
-    """``(C, T or None)`` after the first stage of ``how``: Discrete Optimization to ``k_discrete``; among
-    ``several`` refinements, ZoomOut to ``k_discrete`` too (both on ``options.samples`` samples per mesh); or
-    nothing."""
+    """``(C, T or None)`` after the first stage of ``how``: Discrete Optimization to ``k_discrete``; with
+    ``several`` (competing stages run), ZoomOut to ``k_discrete`` too (both on ``options.samples`` samples per
+    mesh); or nothing."""
     k, smp, last = options.k_discrete, samples(options.samples), options.k_final == options.k_discrete
     if how == "discrete":
         return discrete_zoomout(
@@ -98,7 +99,7 @@ def _early_choice(candidates: dict, BM, BN, options, samples):
     """Candidates through the first stages :func:`_stages` gives them; the one :func:`_choose` keeps goes on to
     ``k_final``: ``(C, T, scores, chosen)``."""
     stages = _stages(list(candidates), options)
-    several = len({how for ways in stages.values() for how in ways}) > 1
+    several = any(how != options.refine for ways in stages.values() for how in ways)  # competing stages run
     first, scores, converted = {}, {}, {}
     for name, C0 in candidates.items():
         for how in stages[name]:
