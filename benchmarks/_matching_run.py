@@ -67,7 +67,8 @@ def _stage_of(name: str) -> str:
     return name
 
 
-#: ``MatchOptions`` fields ``run_ours`` changes from the defaults (``bench_matching.py --competing``).
+#: ``MatchOptions`` fields ``run_ours`` changes from the defaults (``bench_matching.py --competing``,
+#: ``--refine-for``).
 OURS_OPTIONS: dict = {}
 
 

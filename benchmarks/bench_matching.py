@@ -4,7 +4,8 @@
     python benchmarks/bench_matching.py [--quick] [--out benchmarks/results/matching.json] [--only CASE ...]
 
 Ours is ``shapediffs.matching.match`` with its defaults (``--competing`` with no value: with
-``MatchOptions(competing=())``, the first stage of Discrete Optimization alone); pyfmaps runs its
+``MatchOptions(competing=())``, the first stage of Discrete Optimization alone; ``--refine-for fit``: with
+``MatchOptions(refine_for=("fit",))``, ``orient5`` through the competing ZoomOut stage only); pyfmaps runs its
 README pipeline (``_matching_run.py`` says call for call). Both maps are
 scored by ``shapediffs.matching.evaluate`` with the same geodesics (default:
 edge-flip geodesics, exact for nearby points) against the ``.vts`` ground
@@ -418,6 +419,13 @@ def parse_args(argv=None):
         choices=("discrete", "zoomout"),
         help="ours with MatchOptions(competing=...); with no value: none (default: the library default)",
     )
+    p.add_argument(
+        "--refine-for",
+        nargs="*",
+        metavar="CANDIDATE",
+        help="ours with MatchOptions(refine_for=...): the candidates (fit, orient5) that also go through refine's "
+        "first stage; with no value: none (default: the library default)",
+    )
     p.add_argument("--child", help=argparse.SUPPRESS)
     return p.parse_args(argv)
 
@@ -448,6 +456,7 @@ def run_jobs(args, cases, work):
     ]
     keep += [flag for flag, on in (("--quick", args.quick), ("--no-pyfmaps", args.no_pyfmaps)) if on]
     keep += ["--competing", *args.competing] if args.competing is not None else []
+    keep += ["--refine-for", *args.refine_for] if args.refine_for is not None else []
     procs = []
     for i, group in enumerate(groups):
         part = work / f"part{i}.json"
@@ -481,6 +490,8 @@ def main(argv=None):
     args = parse_args(argv)
     if args.competing is not None:
         mr.OURS_OPTIONS["competing"] = tuple(args.competing)
+    if args.refine_for is not None:
+        mr.OURS_OPTIONS["refine_for"] = tuple(args.refine_for)
     if args.child:
         child_main(args.child)
         return 0

@@ -70,11 +70,11 @@ class MatchOptions:
 
     Defaults: WKS (100 energies, every 2nd used, 128 eigenpairs) and pyfmaps' README fit (``k = 30``,
     ``w_descr=1, w_lap=0.1, w_dcomm=1, w_orient=1``) and a second fit with 5 times the orientation weight;
-    the first fit through Discrete Optimization 30 -> 60 (2 functions per iteration) and through ZoomOut
-    30 -> 60 (5 per iteration), the second through that ZoomOut only, all on 1000 farthest-point samples
-    per mesh; of those three maps the one covering the most of the source (orientation preserved on most of
-    the area) goes on by ZoomOut 60 -> 110 (5 per iteration) over all vertices (on 10000 farthest-point
-    samples of larger meshes, but for its last iteration).
+    each through Discrete Optimization 30 -> 60 (2 functions per iteration) and through ZoomOut 30 -> 60
+    (5 per iteration), both on 1000 farthest-point samples per mesh; of those four maps the one covering
+    the most of the source (orientation preserved on most of the area) goes on by ZoomOut 60 -> 110 (5 per
+    iteration) over all vertices (on 10000 farthest-point samples of larger meshes, but for its last
+    iteration).
 
     Attributes
     ----------
@@ -139,12 +139,12 @@ class MatchOptions:
         there is nothing to compete with and ``competing`` is not used.
     refine_for : tuple of str or None
         The candidates (names of :meth:`candidate_names`) that go through the first stage of ``refine``
-        besides the ``competing`` ones; the others go through the ``competing`` first stages only (``()``:
-        every candidate through those only, coverage choosing among them; default
-        ``("fit",)``: ``fit/discrete``, ``fit/zoomout``, ``orient5/zoomout``; the Discrete Optimization map
-        of ``orient5`` wins where it is worse, docs/matching.md). Every candidate goes through ``refine``'s
-        first stage when ``competing`` is ``()`` or ``refine`` is ``"icp"`` / ``"none"``. None: every
-        candidate through every first stage (four maps with the default candidates).
+        besides the ``competing`` ones; the others go through the ``competing`` first stages only
+        (``("fit",)``: the three maps ``fit/discrete``, ``fit/zoomout``, ``orient5/zoomout``, one Discrete
+        Optimization stage fewer, measured in docs/matching.md; ``()``: every candidate through the
+        competing stages only, coverage choosing among them). Default None: every candidate through every
+        first stage (the four maps of the default candidates). Every candidate goes through ``refine``'s
+        first stage when ``competing`` is ``()`` or ``refine`` is ``"icp"`` / ``"none"``.
     faithful : FaithfulOptions or None
         A last refinement that assumes no isometry (:func:`~shapediffs.matching.faithful.faithful_refine`:
         proper-map and bijectivity iterations to ``faithful.k``, then a vertex-to-point map,
@@ -181,7 +181,7 @@ class MatchOptions:
     candidate_orient: float | None = 5.0
     mirror: bool = False
     competing: tuple[str, ...] = ("zoomout",)
-    refine_for: tuple[str, ...] | None = ("fit",)
+    refine_for: tuple[str, ...] | None = None
 
     def __post_init__(self):
         if not isinstance(self.fit, FitOptions):
