@@ -3,7 +3,7 @@
 
     python benchmarks/bench_matching_select.py [--sets faust scape tosca] [--n 20 10 12] [--out FILE]
     python benchmarks/bench_matching_select.py --summary [--out FILE]   # the table of docs/matching.md
-    python benchmarks/bench_matching_select.py --timing 2 [--out FILE]  # match() with and without competing
+    python benchmarks/bench_matching_select.py --timing 2 [--out FILE]  # match() in the variants of TIMED
     python benchmarks/bench_matching_select.py --zoomout-samples 2000 1000 [--summary]  # sampled ZoomOut
 
 Per pair of the matching benchmark: the candidate initial maps of ``match`` (``fit``, ``orient5``, and the
@@ -15,9 +15,9 @@ One JSON line per pair is appended to ``--out`` as it finishes (a rerun skips th
 energy picks (among the maps whose reversed area is below 1/2, as ``match`` does), of each candidate always,
 and of the best one per pair (an oracle), to ``--out`` with the suffix ``.summary.json``.
 ``--timing R`` times ``match`` on FAUST_r tr_reg_002 <- tr_reg_007 (the benchmark's speed pair) with its
-defaults and with ``competing=()``, alternately, ``R`` times each (wall and CPU seconds of the process: on a
-loaded machine the CPU seconds compare better), with the load average before each run, to ``--out`` with the
-suffix ``.timing.json``.
+defaults, with ``competing=()`` and with ``refine_for=("fit",)`` (:data:`TIMED`), in turn, ``R`` times each
+(wall and CPU seconds of the process: on a loaded machine the CPU seconds compare better), with the load
+average before each run, to ``--out`` with the suffix ``.timing.json``.
 
 ``--zoomout-samples N [N ...]`` (one line per pair to ``--out``, default ``results/matching_select_samples.jsonl``):
 the same four maps (``fit`` / ``orient5`` x ``discrete`` / ``zoomout``) with every ZoomOut iteration but the
@@ -249,11 +249,13 @@ def summarize(records: list) -> dict:
     return out
 
 
-#: The variants ``--timing`` runs: the default (both fits through the first stages of both refinements) and
-#: without the competing ZoomOut stage (``competing=()``: both fits through Discrete Optimization alone).
+#: The variants ``--timing`` runs: the default (both fits through the first stages of both refinements),
+#: without the competing ZoomOut stage (``competing=()``: both fits through Discrete Optimization alone) and
+#: with ``orient5`` through the ZoomOut stage only (``refine_for=("fit",)``).
 TIMED = {
     "default": {},
     "competing=()": {"competing": ()},
+    'refine_for=("fit",)': {"refine_for": ("fit",)},
 }
 
 
@@ -290,7 +292,7 @@ def main(argv=None):
     p.add_argument("--only", nargs="*", default=None, help="pair names to run (default: all)")
     p.add_argument("--out", type=Path, default=HERE / "results" / "matching_select.jsonl")
     p.add_argument("--summary", action="store_true", help="summarise the records of --out; run nothing")
-    p.add_argument("--timing", type=int, metavar="R", help="time match() with and without competing, R times each")
+    p.add_argument("--timing", type=int, metavar="R", help="time match() in each variant of TIMED, R times each")
     p.add_argument("--zoomout-samples", type=int, nargs="+", metavar="N", help="the four maps with sampled ZoomOut")
     args = p.parse_args(argv)
     if args.zoomout_samples and args.out == p.get_default("out"):

@@ -21,9 +21,9 @@ One JSON line per pair is appended to ``--out`` as it finishes (a rerun skips th
 round-robin within-class pairs, SCAPE_r poses i and i+10); ``scape-holdout`` is SCAPE_r poses i and i+5, pairs
 the benchmark does not run. ``--summary`` reads the ``--out`` files and prints, per data set, the mean final
 error of the map each rule picks (the largest coverage, or the lowest of another energy, among the maps whose
-reversed area is below 1/2) from each candidate set (every two, three or four of the maps: the default's three
-is ``fit/discrete + fit/zoomout + orient5/zoomout``, ``MatchOptions.refine_for``), and how many pairs decide
-between the rules.
+reversed area is below 1/2) from each candidate set (every two, three or four of the maps;
+``MatchOptions(refine_for=("fit",))`` makes ``fit/discrete + fit/zoomout + orient5/zoomout``), and how many
+pairs decide between the rules.
 """
 
 from __future__ import annotations
@@ -155,8 +155,8 @@ def summarize(records: list) -> dict:
     return out
 
 
-#: The three maps of the default ``MatchOptions(refine_for=("fit",))``: ``orient5`` through ZoomOut's first stage only.
-DEFAULT_MAPS = "fit/discrete + fit/zoomout + orient5/zoomout"
+#: The three maps of ``MatchOptions(refine_for=("fit",))``: ``orient5`` through ZoomOut's first stage only.
+THREE_MAPS = "fit/discrete + fit/zoomout + orient5/zoomout"
 
 #: The rows of the docs' table: (candidate set, rule) read from :func:`summarize`.
 TABLE = [
@@ -166,9 +166,9 @@ TABLE = [
         "the two Discrete Optimization maps, residual (`competing=()`)",
     ),
     ("fit/discrete + orient5/discrete", "early coverage", "the two Discrete Optimization maps, coverage"),
-    (DEFAULT_MAPS, "early coverage", "the fit's two and `orient5/zoomout`, coverage (the default)"),
-    (DEFAULT_MAPS, "oracle", "the fit's two and `orient5/zoomout`, the best per pair (ground truth)"),
-    (" + ".join(MAPS), "early coverage", "all four, coverage (`refine_for=None`, the earlier default)"),
+    (THREE_MAPS, "early coverage", 'the fit\'s two and `orient5/zoomout`, coverage (`refine_for=("fit",)`)'),
+    (THREE_MAPS, "oracle", "the fit's two and `orient5/zoomout`, the best per pair (ground truth)"),
+    (" + ".join(MAPS), "early coverage", "all four, coverage (the default, `refine_for=None`)"),
     (" + ".join(MAPS), "early spectral", "all four, residual"),
     (" + ".join(MAPS), "early geodesic", "all four, geodesic distortion"),
     (" + ".join(MAPS), "early stretch", "all four, edge stretch"),
