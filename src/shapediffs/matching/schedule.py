@@ -4,9 +4,9 @@
 :func:`refine_candidates` takes each through the first stages of the refinements of
 :class:`~shapediffs.matching.pipeline.MatchOptions` (``competing``, and ``refine`` for the candidates of
 ``refine_for``: Discrete Optimization or ZoomOut to ``k_discrete`` functions on farthest-point samples) and
-refines one of those maps to the end, chosen
-without ground truth among the maps whose :func:`~shapediffs.matching.candidates.reversed_area` is below 1/2:
-the largest :func:`~shapediffs.matching.quality.coverage` of the source across refinements, the lowest
+refines one of those maps to the end, chosen without ground truth among the maps whose
+:func:`~shapediffs.matching.candidates.reversed_area` is below 1/2: the largest
+:func:`~shapediffs.matching.quality.coverage` of the source across refinements, the lowest
 :func:`~shapediffs.matching.candidates.spectral_residual` within one. Both run on the unit-area bases of
 ``M`` (``BM``) and ``N`` (``BN``); ``T: N -> M`` is ``(n_N,)`` int64; ``options`` is always a ``MatchOptions``.
 """
