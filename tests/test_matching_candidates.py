@@ -142,7 +142,13 @@ def test_refine_for_restricts_the_first_stages_of_refine(refine_for, left_out):
 def test_refine_for_names_candidates_the_options_make():
     """A name that is not a candidate (``orient5`` without ``candidate_orient``, a typo) or a list is refused
     with the field's name; ``competing=()`` sends every candidate through ``refine``'s stage whatever it says."""
-    for bad, other in ((("orient5",), {"candidate_orient": None}), (("fits",), {}), (["fit"], {}), (("mirror",), {})):
+    for bad, other in (
+        (("orient5",), {"candidate_orient": None}),
+        (("fits",), {}),
+        (["fit"], {}),
+        ((["fit"],), {}),
+        (("mirror",), {}),
+    ):
         with pytest.raises(ValueError, match="MatchOptions.refine_for"):
             MatchOptions(refine_for=bad, **other)
     assert MatchOptions(mirror=True, refine_for=("mirror",)).candidate_names() == ("fit", "orient5", "mirror")

@@ -18,7 +18,8 @@ Stages (each reported to ``log`` when it starts and timed in
     (:func:`~shapediffs.matching.discrete.discrete_zoomout`) up to ``k_discrete``
     functions, then ZoomOut over all vertices up to ``k_final`` (default); or
     ZoomOut alone, ICP, or nothing (with ``MatchOptions.competing``, the first
-    stages of several refinements of every candidate compete, :mod:`~shapediffs.matching.schedule`);
+    stages of several refinements of the candidates compete, ``refine_for`` saying which candidate goes
+    through which, :mod:`~shapediffs.matching.schedule`);
     then, with ``MatchOptions.faithful``, the
     refinement that assumes no isometry and its vertex-to-point map
     (:func:`~shapediffs.matching.faithful.faithful_refine`, :attr:`MatchResult.soft`).
@@ -217,7 +218,7 @@ class MatchOptions:
             )
         names = self.candidate_names()
         given = self.refine_for
-        if given is not None and (not isinstance(given, tuple) or not set(given) <= set(names)):
+        if given is not None and (not isinstance(given, tuple) or not all(name in names for name in given)):
             raise ValueError(
                 f"MatchOptions.refine_for must be None or a tuple of candidate names among {names}, got {given!r}"
             )
