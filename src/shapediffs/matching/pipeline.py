@@ -18,7 +18,8 @@ Stages (each reported to ``log`` when it starts and timed in
     (:func:`~shapediffs.matching.discrete.discrete_zoomout`) up to ``k_discrete``
     functions, then ZoomOut over all vertices up to ``k_final`` (default); or
     ZoomOut alone, ICP, or nothing (with ``MatchOptions.competing``, the first
-    stages of several refinements of every candidate compete, :mod:`~shapediffs.matching.schedule`);
+    stages of several refinements of the candidates compete, ``refine_for`` saying which candidate goes
+    through which, :mod:`~shapediffs.matching.schedule`);
     then, with ``MatchOptions.faithful``, the
     refinement that assumes no isometry and its vertex-to-point map
     (:func:`~shapediffs.matching.faithful.faithful_refine`, :attr:`MatchResult.soft`).
@@ -124,18 +125,27 @@ class MatchOptions:
     mirror : bool
         Also let the fitted map's mirror image ``C S`` compete (``S`` the source's orientation-reversing
         self-map, :func:`~shapediffs.matching.candidates.self_symmetry`), for pairs whose fit is flipped.
-        Every candidate goes through the first stage of ``refine`` and of each ``competing`` refinement, and
-        among the maps whose :func:`~shapediffs.matching.candidates.reversed_area` is below 1/2 the one of
-        largest :func:`~shapediffs.matching.quality.coverage` goes on (with one refinement: the lowest
+        Each candidate goes through the first stages ``refine_for`` gives it, and among the maps whose
+        :func:`~shapediffs.matching.candidates.reversed_area` is below 1/2 the one of largest
+        :func:`~shapediffs.matching.quality.coverage` goes on (with one refinement: the lowest
         :func:`~shapediffs.matching.candidates.spectral_residual`; docs/matching.md).
     competing : tuple of {"discrete", "zoomout"}
-        More first stages every candidate goes through besides ``refine``'s, each to ``k_discrete`` functions
-        on ``samples`` farthest-point samples per mesh (``"zoomout"``: ZoomOut, ``step`` functions per
-        iteration; ``"discrete"``: Discrete Optimization); the map of largest coverage (reversed area below
-        1/2) of all goes on by ZoomOut to ``k_final`` (default ``("zoomout",)``: each refinement ends in the
-        better basin on other pairs, docs/matching.md). ``()``: the first stage of ``refine`` alone, the
-        lowest residual going on (the pairwise maps of :class:`~shapediffs.matching.network.NetworkOptions`). With
-        ``refine="icp"`` or ``"none"`` there is nothing to compete with and ``competing`` is not used.
+        More first stages besides ``refine``'s, each to ``k_discrete`` functions on ``samples``
+        farthest-point samples per mesh (``"zoomout"``: ZoomOut, ``step`` functions per iteration;
+        ``"discrete"``: Discrete Optimization); every candidate goes through them, and the map of largest
+        coverage (reversed area below 1/2) of all goes on by ZoomOut to ``k_final`` (default
+        ``("zoomout",)``: each refinement ends in the better basin on other pairs, docs/matching.md). ``()``:
+        the first stage of ``refine`` alone for every candidate, the lowest residual going on (the pairwise
+        maps of :class:`~shapediffs.matching.network.NetworkOptions`). With ``refine="icp"`` or ``"none"``
+        there is nothing to compete with and ``competing`` is not used.
+    refine_for : tuple of str or None
+        The candidates (names of :meth:`candidate_names`) that go through the first stage of ``refine``
+        besides the ``competing`` ones; the others go through the ``competing`` first stages only
+        (``("fit",)``: the three maps ``fit/discrete``, ``fit/zoomout``, ``orient5/zoomout``, one Discrete
+        Optimization stage fewer, measured in docs/matching.md; ``()``: every candidate through the
+        competing stages only, coverage choosing among them). Default None: every candidate through every
+        first stage (the four maps of the default candidates). Every candidate goes through ``refine``'s
+        first stage when ``competing`` is ``()`` or ``refine`` is ``"icp"`` / ``"none"``.
     faithful : FaithfulOptions or None
         A last refinement that assumes no isometry (:func:`~shapediffs.matching.faithful.faithful_refine`:
         proper-map and bijectivity iterations to ``faithful.k``, then a vertex-to-point map,
@@ -172,6 +182,7 @@ class MatchOptions:
     candidate_orient: float | None = 5.0
     mirror: bool = False
     competing: tuple[str, ...] = ("zoomout",)
+    refine_for: tuple[str, ...] | None = None
 
     def __post_init__(self):
         if not isinstance(self.fit, FitOptions):
@@ -205,6 +216,12 @@ class MatchOptions:
             raise ValueError(
                 f"MatchOptions.competing must be a tuple of 'discrete' / 'zoomout', got {self.competing!r}"
             )
+        names = self.candidate_names()
+        given = self.refine_for
+        if given is not None and (not isinstance(given, tuple) or not all(name in names for name in given)):
+            raise ValueError(
+                f"MatchOptions.refine_for must be None or a tuple of candidate names among {names}, got {given!r}"
+            )
         if self.refine == "discrete" or "discrete" in self.competing:
             if self.fit.k_source != self.fit.k_target:
                 raise ValueError("MatchOptions: Discrete Optimization needs fit.k_source == fit.k_target")
@@ -213,6 +230,12 @@ class MatchOptions:
                     f"MatchOptions.k_discrete ({self.k_discrete}) must lie between the fitted map's size "
                     f"({self.fit.k_source}) and k_final ({self.k_final})"
                 )
+
+    def candidate_names(self) -> tuple[str, ...]:
+        """The candidate initial maps these options make: ``"fit"``, ``"orient5"`` for ``candidate_orient=5``
+        (``f"orient{factor:g}"``), ``"mirror"`` with ``mirror``."""
+        f = self.candidate_orient
+        return ("fit",) + (() if f is None else (f"orient{f:g}",)) + (("mirror",) if self.mirror else ())
 
     def basis_sizes(self, with_descriptors: bool = True) -> tuple[int, int]:
         """Eigenpairs ``(k_M, k_N)`` the two bases need for these options."""
@@ -242,10 +265,11 @@ class MatchResult:
         Seconds per stage (``bases``, ``descriptors``, ``fit``, ``refine``, ``convert``).
     candidates : dict
         Per candidate initial map (``"fit"``, ``"orient5"`` for ``candidate_orient=5``, ``"mirror"``) and first
-        stage (``"fit/discrete"``, ``"orient5/zoomout"``, ...; the candidate's name alone without
-        ``MatchOptions.competing``), after that stage: ``{"coverage": coverage, "reversed": reversed_area,
-        "residual": spectral_residual}`` (:func:`~shapediffs.matching.quality.coverage`,
-        :mod:`~shapediffs.matching.candidates`); empty when there was one map.
+        stage it went through (``"fit/discrete"``, ``"orient5/zoomout"``, ...: :attr:`MatchOptions.refine_for`;
+        the candidate's name alone without ``MatchOptions.competing``), after that stage: ``{"coverage":
+        coverage, "reversed": reversed_area, "residual": spectral_residual}``
+        (:func:`~shapediffs.matching.quality.coverage`, :mod:`~shapediffs.matching.candidates`); empty when
+        there was one map.
     chosen : str
         The map refined to the end: among those whose reversed area is below 1/2, the largest coverage (one
         refinement: the lowest residual).
