@@ -4,8 +4,8 @@
     python benchmarks/bench_matching.py [--quick] [--out benchmarks/results/matching.json] [--only CASE ...]
 
 Ours is ``shapediffs.matching.match`` with its defaults (``--competing`` with no value: with
-``MatchOptions(competing=())``, the first stage of Discrete Optimization alone; ``--refine-for fit``: with
-``MatchOptions(refine_for=("fit",))``, ``orient5`` through the competing ZoomOut stage only); pyfmaps runs its
+``MatchOptions(competing=())``, the first stage of Discrete Optimization alone; ``--refine-for all``: with
+``MatchOptions(refine_for=None)``, ``orient5`` through Discrete Optimization's first stage too); pyfmaps runs its
 README pipeline (``_matching_run.py`` says call for call). Both maps are
 scored by ``shapediffs.matching.evaluate`` with the same geodesics (default:
 edge-flip geodesics, exact for nearby points) against the ``.vts`` ground
@@ -424,7 +424,7 @@ def parse_args(argv=None):
         nargs="*",
         metavar="CANDIDATE",
         help="ours with MatchOptions(refine_for=...): the candidates (fit, orient5) that also go through refine's "
-        "first stage; with no value: none (default: the library default)",
+        "first stage; 'all': every candidate (refine_for=None); with no value: none (default: the library default)",
     )
     p.add_argument("--child", help=argparse.SUPPRESS)
     return p.parse_args(argv)
@@ -491,7 +491,7 @@ def main(argv=None):
     if args.competing is not None:
         mr.OURS_OPTIONS["competing"] = tuple(args.competing)
     if args.refine_for is not None:
-        mr.OURS_OPTIONS["refine_for"] = tuple(args.refine_for)
+        mr.OURS_OPTIONS["refine_for"] = None if args.refine_for == ["all"] else tuple(args.refine_for)
     if args.child:
         child_main(args.child)
         return 0

@@ -249,13 +249,14 @@ def summarize(records: list) -> dict:
     return out
 
 
-#: The variants ``--timing`` runs: the default (both fits through the first stages of both refinements),
-#: without the competing ZoomOut stage (``competing=()``: both fits through Discrete Optimization alone) and
-#: with ``orient5`` through the ZoomOut stage only (``refine_for=("fit",)``).
+#: The variants ``--timing`` runs: the default (``refine_for=("fit",)``: both fits through the competing
+#: ZoomOut stage, the first fit also through Discrete Optimization), without the competing ZoomOut stage
+#: (``competing=()``: both fits through Discrete Optimization alone) and with both fits through both first
+#: stages (``refine_for=None``).
 TIMED = {
     "default": {},
     "competing=()": {"competing": ()},
-    'refine_for=("fit",)': {"refine_for": ("fit",)},
+    "refine_for=None": {"refine_for": None},
 }
 
 

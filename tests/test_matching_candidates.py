@@ -65,8 +65,8 @@ def test_spectral_residual_vanishes_for_a_map_and_its_functional_map(faust):
 def test_match_reports_its_candidates_and_keeps_an_unflipped_one(faust):
     """With the mirror candidate on, a FAUST pair still gets its orientation-preserving map, among the maps
     whose reversed area is below 1/2: with the first stage of ``refine`` alone (``competing=()``, the lowest
-    residual kept) and by default (every candidate through the first stages of both refinements, the largest
-    coverage kept)."""
+    residual kept) and by default (every candidate through the competing ZoomOut stage, the fit also through
+    Discrete Optimization's, the largest coverage kept)."""
     folder, M = faust
     N = load_mesh(folder / "tr_reg_001.off")
     BM, BN = lb_basis(M, 128), lb_basis(N, 128)
@@ -76,33 +76,39 @@ def test_match_reports_its_candidates_and_keeps_an_unflipped_one(faust):
     assert res.candidates["mirror"]["reversed"] > 0.5 > res.candidates[res.chosen]["reversed"]
     assert reversed_area(M, N, res.p2p) < 0.2
     res = match(M, N, options=MatchOptions(mirror=True), source_basis=BM, target_basis=BN)
-    assert set(res.candidates) == {f"{c}/{r}" for c in ("fit", "orient5", "mirror") for r in ("discrete", "zoomout")}
+    assert set(res.candidates) == {"fit/discrete", "fit/zoomout", "orient5/zoomout", "mirror/zoomout"}
     assert not res.chosen.startswith("mirror")
-    assert min(res.candidates[f"mirror/{r}"]["reversed"] for r in ("discrete", "zoomout")) > 0.5
+    assert res.candidates["mirror/zoomout"]["reversed"] > 0.5
     assert reversed_area(M, N, res.p2p) < 0.2
 
 
 @pytest.mark.slow
 def test_competing_first_stages_keep_the_map_of_largest_coverage(faust):
-    """By default (``refine_for=None``) ``match`` takes both fits through the first stages of both refinements
-    (to ``k_discrete`` functions on samples) and refines to the end the one of the four covering the most of
-    the source among those whose reversed area is below 1/2; the result does not depend on the order the
-    refinements are named in; ``refine_for=("fit",)`` leaves out ``orient5``'s Discrete Optimization stage,
-    the others scored as among the four; ``competing=()`` scores the first stage of ``refine`` alone."""
+    """With ``refine_for=None`` ``match`` takes both fits through the first stages of both refinements (to
+    ``k_discrete`` functions on samples) and refines to the end the one of the four covering the most of the
+    source among those whose reversed area is below 1/2; the result does not depend on the order the
+    refinements are named in; the default ``refine_for=("fit",)`` leaves out ``orient5``'s Discrete
+    Optimization stage, the others scored as among the four; ``competing=()`` scores the first stage of
+    ``refine`` alone."""
     folder, M = faust
     N = load_mesh(folder / "tr_reg_002.off")
     BM, BN = lb_basis(M, 128), lb_basis(N, 128)
     four = {f"{c}/{r}" for c in ("fit", "orient5") for r in ("discrete", "zoomout")}
-    res = match(M, N, source_basis=BM, target_basis=BN)
+    every = MatchOptions(refine_for=None)
+    res = match(M, N, options=every, source_basis=BM, target_basis=BN)
     assert set(res.candidates) == four
     kept = {name: s for name, s in res.candidates.items() if s["reversed"] < 0.5}
     assert res.chosen == max(kept, key=lambda name: kept[name]["coverage"])
     assert reversed_area(M, N, res.p2p) < 0.5
     swapped = match(
-        M, N, options=MatchOptions(refine="zoomout", competing=("discrete",)), source_basis=BM, target_basis=BN
+        M,
+        N,
+        options=MatchOptions(refine="zoomout", competing=("discrete",), refine_for=None),
+        source_basis=BM,
+        target_basis=BN,
     )
     assert swapped.chosen == res.chosen and np.array_equal(swapped.p2p, res.p2p)
-    three = match(M, N, options=MatchOptions(refine_for=("fit",)), source_basis=BM, target_basis=BN)
+    three = match(M, N, source_basis=BM, target_basis=BN)
     assert set(three.candidates) == four - {"orient5/discrete"}
     assert all(three.candidates[name] == res.candidates[name] for name in three.candidates)
     alone = match(M, N, options=MatchOptions(competing=()), source_basis=BM, target_basis=BN)
@@ -128,7 +134,7 @@ def test_refine_for_restricts_the_first_stages_of_refine(refine_for, left_out):
     M, N = sphere_bumps(2, subdivisions=3).meshes[:2]
     BM, BN = lb_basis(M, 50), lb_basis(N, 50)
     small = {"descriptor_k": 40, "k_discrete": 40, "k_final": 50, "samples": 300}
-    four = match(M, N, options=MatchOptions(**small), source_basis=BM, target_basis=BN)
+    four = match(M, N, options=MatchOptions(refine_for=None, **small), source_basis=BM, target_basis=BN)
     res = match(M, N, options=MatchOptions(refine_for=refine_for, **small), source_basis=BM, target_basis=BN)
     assert set(four.candidates) == {f"{c}/{r}" for c in ("fit", "orient5") for r in ("discrete", "zoomout")}
     assert set(res.candidates) == set(four.candidates) - left_out

@@ -71,11 +71,11 @@ class MatchOptions:
 
     Defaults: WKS (100 energies, every 2nd used, 128 eigenpairs) and pyfmaps' README fit (``k = 30``,
     ``w_descr=1, w_lap=0.1, w_dcomm=1, w_orient=1``) and a second fit with 5 times the orientation weight;
-    each through Discrete Optimization 30 -> 60 (2 functions per iteration) and through ZoomOut 30 -> 60
-    (5 per iteration), both on 1000 farthest-point samples per mesh; of those four maps the one covering
-    the most of the source (orientation preserved on most of the area) goes on by ZoomOut 60 -> 110 (5 per
-    iteration) over all vertices (on 10000 farthest-point samples of larger meshes, but for its last
-    iteration).
+    both through ZoomOut 30 -> 60 (5 functions per iteration), the first fit also through Discrete
+    Optimization 30 -> 60 (2 per iteration), all on 1000 farthest-point samples per mesh; of those three
+    maps the one covering the most of the source (orientation preserved on most of the area) goes on by
+    ZoomOut 60 -> 110 (5 per iteration) over all vertices (on 10000 farthest-point samples of larger
+    meshes, but for its last iteration).
 
     Attributes
     ----------
@@ -141,11 +141,12 @@ class MatchOptions:
     refine_for : tuple of str or None
         The candidates (names of :meth:`candidate_names`) that go through the first stage of ``refine``
         besides the ``competing`` ones; the others go through the ``competing`` first stages only
-        (``("fit",)``: the three maps ``fit/discrete``, ``fit/zoomout``, ``orient5/zoomout``, one Discrete
-        Optimization stage fewer, measured in docs/matching.md; ``()``: every candidate through the
-        competing stages only, coverage choosing among them). Default None: every candidate through every
-        first stage (the four maps of the default candidates). Every candidate goes through ``refine``'s
-        first stage when ``competing`` is ``()`` or ``refine`` is ``"icp"`` / ``"none"``.
+        (default ``("fit",)``: the three maps ``fit/discrete``, ``fit/zoomout``, ``orient5/zoomout``, as
+        accurate as the four or more on every set measured in docs/matching.md, for one Discrete
+        Optimization stage fewer; ``()``: every candidate through the competing stages only, coverage
+        choosing among them; None: every candidate through every first stage, the four maps). Every
+        candidate goes through ``refine``'s first stage when ``competing`` is ``()`` or ``refine`` is
+        ``"icp"`` / ``"none"``.
     faithful : FaithfulOptions or None
         A last refinement that assumes no isometry (:func:`~shapediffs.matching.faithful.faithful_refine`:
         proper-map and bijectivity iterations to ``faithful.k``, then a vertex-to-point map,
@@ -182,7 +183,7 @@ class MatchOptions:
     candidate_orient: float | None = 5.0
     mirror: bool = False
     competing: tuple[str, ...] = ("zoomout",)
-    refine_for: tuple[str, ...] | None = None
+    refine_for: tuple[str, ...] | None = ("fit",)
 
     def __post_init__(self):
         if not isinstance(self.fit, FitOptions):
