@@ -310,3 +310,77 @@ def test_nearest_neighbors_break_ties_by_lowest_index():
     P, Q = rng.integers(0, 3, (500, 4)).astype(float), rng.integers(0, 3, (800, 4)).astype(float)
     exact = ((Q[:, None] - P[None]) ** 2).sum(-1)
     assert np.array_equal(nearest_neighbors(Q, P), np.argmin(exact, axis=1))
+
+
+def test_least_scores_break_ties_by_lowest_index():
+    """Integer data have exact ties: the lowest point index wins, as numpy's argmin of the exact scores."""
+    from shapediffs.maps import least_scores
+
+    rng = np.random.default_rng(2)
+    x, W = rng.integers(-2, 3, (700, 5)).astype(float), rng.integers(-2, 3, (400, 5)).astype(float)
+    offsets = rng.integers(0, 4, 400).astype(float)
+    assert np.array_equal(least_scores(x, W, offsets), np.argmin(offsets[None] - 2.0 * x @ W.T, axis=1))
+
+
+def stacked_discrete_search(C_ab, C_ba, phi_a, x, w, lam_a=None, lam_b=None):
+    """The Discrete Optimization pointwise search as its energies define it (module docstring of
+    matching.discrete): the nearest stacked row ``Y_j`` of each stacked query row ``X_i`` (scipy's KD-tree)."""
+    from scipy.spatial import cKDTree
+
+    p, q = phi_a @ C_ab.T, phi_a @ C_ba
+    X = [np.sqrt(w.orthogonality) * x, np.sqrt(w.bijectivity) * x, np.sqrt(w.proper) * (x @ C_ab)]
+    Y = [np.sqrt(w.orthogonality) * p, np.sqrt(w.bijectivity) * q, np.sqrt(w.proper) * phi_a]
+    if w.laplacian > 0:
+        X.append(np.sqrt(w.laplacian) * ((x * lam_b) @ C_ab))
+        Y.append(np.sqrt(w.laplacian) * (phi_a * lam_a))
+    return cKDTree(np.hstack(Y)).query(np.hstack(X))[1]
+
+
+def discrete_search_case(BM, BN, T, k, seed):
+    """``(C12, C21)`` of a slightly wrong map ``T: N -> M`` and of a perturbed inverse, at size ``k``."""
+    rng = np.random.default_rng(seed)
+    C12 = p2p_to_fmap(T, BM, BN, k, k)
+    return C12, C12.T + 0.05 * rng.normal(size=(k, k))
+
+
+@pytest.mark.parametrize(
+    "w", [DiscreteWeights(), DiscreteWeights(2.0, 0.5, 0.3, 0.0), DiscreteWeights(1.0, 1.0, 1.0, 0.4)]
+)
+def test_discrete_search_in_k_dimensions_is_the_stacked_search(horses, w):
+    """Discrete Optimization ranks ``|Y_j|^2 - 2 x . v_j`` in ``k`` dimensions: the same vertices, every vertex of
+    both horse poses (8.4K) and on samples, as the nearest-neighbour search of the stacked energies' rows."""
+    from shapediffs.matching.discrete import _pointwise
+
+    BM, BN = horses
+    T = noisy_truth(BN.n_vertices, edge_neighbour(BN.mesh), 0.3)
+    k = 30
+    C12, C21 = discrete_search_case(BM, BN, T, k, seed=0)
+    lam_M, lam_N = BM.eigenvalues[:k] / BM.eigenvalues[k - 1], BN.eigenvalues[:k] / BM.eigenvalues[k - 1]
+    every = np.arange(BN.n_vertices)
+    found = _pointwise(C12, C21, BM, BN, k, w, every, None, lam_M, lam_N)
+    phi_M, phi_N = BM.eigenvectors[:, :k], BN.eigenvectors[:, :k]
+    assert np.array_equal(found, stacked_discrete_search(C12, C21, phi_M, phi_N, w, lam_M, lam_N))
+    sub_M, sub_N = farthest_point_samples(BM.mesh.vertices, 700), farthest_point_samples(BN.mesh.vertices, 600)
+    found = _pointwise(C21, C12, BN, BM, k, w, sub_M, sub_N, lam_N, lam_M)
+    expected = sub_N[stacked_discrete_search(C21, C12, BN.eigenvectors[sub_N, :k], phi_M[sub_M], w, lam_N, lam_M)]
+    assert np.array_equal(found, expected)
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore::shapediffs.mesh.MeshWarning")
+def test_discrete_search_in_k_dimensions_on_real_pairs(shared_data):
+    """FAUST_r and SCAPE_r pairs (5K, 12.5K vertices) at the default match's 60 functions: the k-dimensional
+    search returns the stacked search's vertex for every vertex."""
+    from shapediffs.matching.discrete import _pointwise
+
+    w = DiscreteWeights()
+    for folder, a, b in (("FAUST_r5k_BCICP", "tr_reg_002", "tr_reg_007"), ("SCAPE_a_test_DUOFM", "mesh052", "mesh053")):
+        M, N = (load_mesh(shared_data(folder) / f"{name}.off") for name in (a, b))
+        BM, BN = lb_basis(M, 60), lb_basis(N, 60)
+        T = fmap_to_p2p(np.eye(60), BM, BN)  # the identity functional map's pointwise map: a rough map N -> M
+        C12, C21 = discrete_search_case(BM, BN, T, 60, seed=1)
+        found = _pointwise(C12, C21, BM, BN, 60, w, np.arange(N.n_vertices), None)
+        assert np.unique(found).size > M.n_vertices // 10
+        assert np.array_equal(
+            found, stacked_discrete_search(C12, C21, BM.eigenvectors[:, :60], BN.eigenvectors[:, :60], w)
+        )

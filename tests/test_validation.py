@@ -28,7 +28,7 @@ from shapediffs.differences import (
     transport,
 )
 from shapediffs.fuzzy import gaussian_fuzzy_map
-from shapediffs.maps import FunctionalMap, check_p2p, nearest_neighbors, p2p_matrix
+from shapediffs.maps import FunctionalMap, check_p2p, least_scores, nearest_neighbors, p2p_matrix
 
 K = 8
 
@@ -136,6 +136,7 @@ CASES = {
     "transfer length": (lambda w: w["F"].transfer(np.ones(5)), ValueError, "f"),
     "nn string": (lambda w: nearest_neighbors("q", np.ones((3, 2))), TypeError, "queries"),
     "nn dims": (lambda w: nearest_neighbors(np.ones((3, 2)), np.ones((3, 4))), ValueError, "points"),
+    "scores offsets": (lambda w: least_scores(np.ones((3, 2)), np.ones((4, 2)), np.ones(3)), ValueError, "offsets"),
     # bases.py
     "lb mesh": (lambda w: lb_basis("mesh.off", K), TypeError, "mesh"),
     "lb k string": (lambda w: lb_basis(w["M"], "8"), TypeError, "k"),

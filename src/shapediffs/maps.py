@@ -23,7 +23,7 @@ import scipy.sparse as sp
 from . import _checks as ck
 from .bases import Basis, HatBasis, LBBasis
 
-__all__ = ["FunctionalMap", "p2p_matrix", "nearest_neighbors", "check_p2p"]
+__all__ = ["FunctionalMap", "p2p_matrix", "nearest_neighbors", "least_scores", "check_p2p"]
 
 
 def check_p2p(T, n_target: int, n_source: int, what: str = "point-to-point map") -> np.ndarray:
@@ -92,18 +92,61 @@ def nearest_neighbors(queries: np.ndarray, points: np.ndarray, *, block: int | N
     P64 = ck.real_array(points, "points", ndim=2)
     if P64.shape[1] != Q64.shape[1] or P64.shape[0] == 0:
         raise ValueError(f"points must be a non-empty (p, {Q64.shape[1]}) array like queries, got shape {P64.shape}")
+    norms_P = np.einsum("ij,ij->i", P64, P64)
+    return _least_scores(Q64, P64, None, norms_P.max(), lambda r, c: ((Q64[r] - P64[c]) ** 2).sum(1), block)
+
+
+def least_scores(queries: np.ndarray, points: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """For each row ``x`` of ``queries``, the index ``j`` minimising ``offsets[j] - 2 x . points[j]``.
+
+    The nearest neighbour in an embedding known only through its inner products: when the squared distance
+    of a query embedding ``X`` to a point embedding ``Y_j`` expands as ``|X|^2 + offsets[j] - 2 x . points[j]``
+    (``offsets[j] = |Y_j|^2``, ``x . points[j] = X . Y_j``) with ``x`` shorter than ``X`` (stacked energies
+    whose query blocks are all linear in one ``x``), this searches ``x``'s dimensions instead of ``X``'s.
+    The same float32 blocks and float64 re-check as :func:`nearest_neighbors`, whose float64 score here is
+    ``offsets[j] - 2 x . points[j]``; exact up to ties, which go to the lowest index.
+
+    Parameters
+    ----------
+    queries : (q, d) array
+    points : (p, d) array
+    offsets : (p,) array
+
+    Returns
+    -------
+    (q,) int64 array of row indices into ``points``.
+    """
+    X = ck.real_array(queries, "queries", ndim=2)
+    W = ck.real_array(points, "points", ndim=2)
+    c = ck.real_array(offsets, "offsets", ndim=1)
+    if W.shape[1] != X.shape[1] or W.shape[0] == 0 or c.shape != (W.shape[0],):
+        raise ValueError(
+            f"points and offsets must be a non-empty (p, {X.shape[1]}) array like queries and a (p,) array, "
+            f"got shapes {W.shape} and {c.shape}"
+        )
+    bound = float((np.einsum("ij,ij->i", W, W) + np.abs(c)).max())
+    return _least_scores(X, W, c, bound, lambda r, j: c[j] - 2.0 * np.einsum("ij,ij->i", X[r], W[j]), None)
+
+
+def _least_scores(Q64, P64, offsets, max_norm: float, exact, block: int | None) -> np.ndarray:
+    """The blocked float32 search of :func:`nearest_neighbors` and :func:`least_scores`.
+
+    Ranks ``offsets[j] - 2 q . p_j`` (``offsets`` None: ``|p_j|^2``) for each query ``q``; rows whose runner-up
+    lies within the float32 rounding bound (``max_norm`` bounding ``|p_j|^2`` and ``|offsets[j]|``) of their least
+    are re-checked by ``exact(rows, cols)``, float64 values of the same ranking (lowest index on ties).
+    """
     d = Q64.shape[1]
-    # augmented float32 embeddings: [q, 1] . [-2 p, |p|^2] = |p|^2 - 2 q.p, the score ranked per query
+    # augmented float32 embeddings: [q, 1] . [-2 p, offset] = offset - 2 q.p, the score ranked per query
     Q = np.ones((Q64.shape[0], d + 1), dtype=np.float32)
     Q[:, :d] = Q64
     P = np.empty((P64.shape[0], d + 1), dtype=np.float32)
     P[:, :d] = P64
-    P[:, d] = np.einsum("ij,ij->i", P[:, :d], P[:, :d])
+    P[:, d] = np.einsum("ij,ij->i", P[:, :d], P[:, :d]) if offsets is None else offsets
     P[:, :d] *= -2.0
     # float32 rounding bound of the scores (with margin): candidates within it of the float32 minimum
     # are re-checked in float64 (near-identical embeddings, e.g. a shape against a copy of itself)
-    norms_Q, norms_P = np.einsum("ij,ij->i", Q64, Q64), np.einsum("ij,ij->i", P64, P64)
-    tol = 4.0 * np.finfo(np.float32).eps * np.sqrt(d) * (norms_Q + norms_P.max())
+    norms_Q = np.einsum("ij,ij->i", Q64, Q64)
+    tol = 4.0 * np.finfo(np.float32).eps * np.sqrt(d) * (norms_Q + max_norm)
     out = np.empty(Q.shape[0], dtype=np.int64)
     if block is None:
         block = int(np.clip(2**20 // P.shape[0], 32, 2048))
@@ -124,8 +167,8 @@ def nearest_neighbors(queries: np.ndarray, points: np.ndarray, *, block: int | N
             rows_c = ambiguous[c : c + 256]
             near = scores[rows_c] <= (low[rows_c] + tol[s + rows_c])[:, None]
             r, cols = np.nonzero(near)
-            exact = ((Q64[s + rows_c[r]] - P64[cols]) ** 2).sum(1)
-            order = np.lexsort((exact, r))  # by row, then distance (stable: lowest index on ties)
+            values = exact(s + rows_c[r], cols)
+            order = np.lexsort((values, r))  # by row, then value (stable: lowest index on ties)
             first = order[np.r_[0, np.flatnonzero(np.diff(r[order])) + 1]]
             best[rows_c[r[first]]] = cols[first]
         out[s : s + block] = best

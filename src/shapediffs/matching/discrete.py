@@ -21,8 +21,10 @@ and symmetrically for ``T12``. Orthogonality alone is ZoomOut's conversion.
 the functional maps of the new pointwise maps in a basis grown by ``step``
 functions per iteration, as ZoomOut does. The two orthogonality/bijectivity
 terms share their query rows and are merged exactly into one block plus one
-coordinate, so a search has ``2k + 1`` columns (``3k + 1`` with the Laplacian
-term) instead of ``3k`` (``4k``).
+coordinate; as every query block is linear in the query vertex's ``Phi``
+row, a search ranks the stacked rows' inner products in ``k`` dimensions
+(:func:`~shapediffs.maps.least_scores`) instead of their ``2k + 1``
+(``3k + 1`` with the Laplacian term).
 
 For speed the iterations match farthest-point samples of each mesh
 (``samples``) to samples of the other and fit each functional map to its
@@ -38,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from ..maps import nearest_neighbors
+from ..maps import least_scores
 from .convert import check_fmap, check_lb_basis
 from .refine import zoomout_sizes
 from .sampling import fit_on_samples, sample_pair
@@ -75,24 +77,28 @@ def _pointwise(C_ab, C_ba, basis_a, basis_b, k, w: DiscreteWeights, queries, poi
     minimising the weighted pointwise energies (module docstring) for ``C_ab: L2(a) -> L2(b)`` ``(k, k)`` and
     ``C_ba: L2(b) -> L2(a)``.
 
-    The orthogonality and bijectivity terms share the query ``x = Phi_b`` and are merged exactly,
-    ``w_o||x - p||^2 + w_b||x - q||^2 = s||x - (w_o p + w_b q)/s||^2 + (w_o w_b / s)||p - q||^2`` (``s = w_o + w_b``),
-    into one block plus one coordinate.
+    The energy is the squared distance between the stacked rows ``X = [sqrt(s) x, 0, sqrt(w_p) x C_ab,
+    sqrt(w_l) (x lam_b) C_ab]`` (``x = Phi_b``) and ``Y_j = [(w_o p + w_b q) / sqrt(s), sqrt(w_o w_b / s) |p - q|,
+    sqrt(w_p) phi, sqrt(w_l) phi lam_a]`` (``p = phi C_ab^T``, ``q = phi C_ba``, ``phi = Phi_a[j]``, ``s = w_o + w_b``;
+    the orthogonality and bijectivity terms merged exactly, ``w_o|x - p|^2 + w_b|x - q|^2 = s|x - (w_o p + w_b q)/s|^2
+    + (w_o w_b / s)|p - q|^2``). Every block of ``X`` is linear in ``x``, so ``X . Y_j = x . v_j`` with
+    ``v_j = (w_o + w_p) p + w_b q + w_l lam_b (phi lam_a) C_ab^T``, and the search ranks ``|Y_j|^2 - 2 x . v_j``
+    in ``k`` dimensions (:func:`~shapediffs.maps.least_scores`) instead of ``2k + 1`` (``3k + 1``).
     """
     phi_a = basis_a.eigenvectors[:, :k] if points is None else basis_a.eigenvectors[points, :k]
     x = basis_b.eigenvectors[queries, :k]
     p, q = phi_a @ C_ab.T, phi_a @ C_ba
-    w_o, w_b = w.orthogonality, w.bijectivity
+    w_o, w_b, w_p, w_l = w.orthogonality, w.bijectivity, w.proper, w.laplacian
     s = w_o + w_b
-    Q = [np.sqrt(s) * x, np.zeros((x.shape[0], 1))]
-    P = [(w_o * p + w_b * q) / np.sqrt(s), np.sqrt(w_o * w_b / s * ((p - q) ** 2).sum(1))[:, None]]
-    if w.proper > 0:
-        Q.append(np.sqrt(w.proper) * (x @ C_ab))
-        P.append(np.sqrt(w.proper) * phi_a)
-    if w.laplacian > 0:
-        Q.append(np.sqrt(w.laplacian) * ((x * lam_b) @ C_ab))
-        P.append(np.sqrt(w.laplacian) * (phi_a * lam_a))
-    found = nearest_neighbors(np.hstack(Q), np.hstack(P))
+    merged = w_o * p + w_b * q
+    v = merged + w_p * p
+    offsets = (np.einsum("ij,ij->i", merged, merged) + w_o * w_b * np.einsum("ij,ij->i", p - q, p - q)) / s
+    offsets += w_p * np.einsum("ij,ij->i", phi_a, phi_a)
+    if w_l > 0:
+        phi_lam = phi_a * lam_a
+        v += w_l * lam_b * (phi_lam @ C_ab.T)
+        offsets += w_l * np.einsum("ij,ij->i", phi_lam, phi_lam)
+    found = least_scores(x, v, offsets)
     return found if points is None else points[found]
 
 
