@@ -4,13 +4,24 @@ Real data sets live in ``../shared/data/<folder>`` relative to the repository
 root (see ``../shared/data/README.md``). Tests that need one call
 :func:`shared_data` (or use the fixture of the same name), which skips the
 test with a message naming the folder when it is missing.
+
+Run by pytest-xdist (``-n N``, the README's command), each worker process pins its
+BLAS / OpenMP thread pools, and through the environment the commands and worker pools
+its tests start, to ``cpu_count // N`` threads (one each for ``-n 2`` on two cores):
+N workers with a thread per core each would run N times more threads than cores.
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+
+if os.environ.get("PYTEST_XDIST_WORKER_COUNT"):
+    from shapediffs.parallel import limit_blas_threads
+
+    limit_blas_threads(max(1, (os.cpu_count() or 1) // int(os.environ["PYTEST_XDIST_WORKER_COUNT"])))
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 SHARED_DATA = REPO_ROOT.parent / "shared" / "data"
@@ -77,8 +88,12 @@ def completed_shapes(store) -> set:
 
 @pytest.fixture(scope="session")
 def eig_cache(tmp_path_factory):
-    """One eigenpair cache directory for the whole session (compute runs reuse its bases)."""
-    path = tmp_path_factory.getbasetemp() / "eigcache"
+    """One eigenpair cache directory for the whole run (compute runs reuse its bases), shared by the
+    xdist workers: the directory above each worker's own temporary root is the run's. Entries are
+    keyed by the mesh's content, the operators and k, and written atomically, so two workers that
+    solve the same mesh at once write the same file and a reader never sees half of one."""
+    root = tmp_path_factory.getbasetemp()
+    path = (root.parent if os.environ.get("PYTEST_XDIST_WORKER") else root) / "eigcache"
     path.mkdir(exist_ok=True)
     return path
 

@@ -189,11 +189,10 @@ def test_pairwise_alignment_recovers_grid_order_for_any_base(grids):
 
 
 @pytest.fixture(scope="module")
-def faust(tmp_path_factory):
+def faust(eig_cache):
     folder = shared_data("FAUST_r5k_BCICP")
     shapes = load_faust(folder, [10 * p + q for p in FAUST_PEOPLE for q in range(10)])
-    cache = tmp_path_factory.getbasetemp() / "faust_lb_cache"  # shared with test_analogies
-    return FaustBases(shapes, k=30, k_target=60, cache_dir=cache)
+    return FaustBases(shapes, k=30, k_target=60, cache_dir=eig_cache)  # bases shared with test_analogies
 
 
 @pytest.mark.slow

@@ -225,12 +225,11 @@ def test_multiple_analogies_errors(sphere_and_ellipsoid):
 
 
 @pytest.fixture(scope="module")
-def faust(tmp_path_factory):
+def faust(eig_cache):
     folder = shared_data("FAUST_r5k_BCICP")
     shapes = load_faust(folder, [10 * p + q for p in FAUST_PEOPLE for q in range(10)])
-    # one eigen-solve per mesh, shared by every FAUST test module of the session
-    cache = tmp_path_factory.getbasetemp() / "faust_lb_cache"
-    fb = FaustBases(shapes, k=30, k_target=60, cache_dir=cache)
+    # one eigen-solve per mesh, shared by every FAUST test module of the run (conftest.eig_cache)
+    fb = FaustBases(shapes, k=30, k_target=60, cache_dir=eig_cache)
     for s in shapes:
         fb.basis(s.index)
     return fb

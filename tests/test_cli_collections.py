@@ -19,13 +19,6 @@ K = 20
 NAMES = ["1", "2", "3", "4", "5", "6"]
 
 
-@pytest.fixture(scope="session")
-def eig_cache(tmp_path_factory):
-    path = tmp_path_factory.getbasetemp() / "eigcache"
-    path.mkdir(exist_ok=True)
-    return path
-
-
 def run(*args):
     res = CliRunner().invoke(main, [str(a) for a in args])
     return res

@@ -51,3 +51,19 @@ def test_readme_example_runs_on_meshes_that_differ_with_the_map_of_match(tmp_pat
     V, R = namespace["V"], namespace["R"]
     assert V.dense.shape == R.dense.shape == (64, 64)
     assert namespace["F"].shape == (192, 64) and np.isfinite(V.dense).all()
+
+
+def test_readme_test_command_is_what_ci_runs():
+    """`.ci/run` ends with the README's install-and-test command, word for word, and that command
+    runs the tests on worker processes (pytest-xdist, which the `test` extra installs)."""
+    root = DOCS.parent
+    readme = root / "README.md"
+    (command,) = [
+        line
+        for block in re.findall(r"```bash\n(.*?)```", readme.read_text(), flags=re.S)
+        for line in block.splitlines()
+        if "pip install" in line and "pytest" in line
+    ]
+    ci = [line for line in (root / ".ci" / "run").read_text().splitlines() if line.strip()]
+    assert ci[-1] == command, f".ci/run's last line differs from the README's test command:\n{ci[-1]}\n{command}"
+    assert " -n 2 " in command and "pytest-xdist" in (root / "pyproject.toml").read_text()

@@ -67,14 +67,16 @@ def test_local_processes_equal_serial(horses, serial_store, eig_cache, tmp_path)
     assert_same_store(store, serial_store)
 
 
-def test_workers_pin_blas_to_one_thread():
+def test_workers_pin_blas_to_one_thread(monkeypatch):
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
     from threadpoolctl import threadpool_info
 
-    from shapediffs.parallel import limit_blas_threads
+    from shapediffs.parallel import BLAS_ENV, limit_blas_threads
 
+    for var in BLAS_ENV:  # the worker starts with two threads, whatever the tests run with (conftest.py)
+        monkeypatch.setenv(var, "2")
     with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"), initializer=limit_blas_threads) as ex:
         info = ex.submit(threadpool_info).result()
     assert info, "no BLAS library seen in the worker"

@@ -29,14 +29,6 @@ K = 20
 pytestmark = pytest.mark.filterwarnings("ignore::shapediffs.MeshWarning")
 
 
-@pytest.fixture(scope="session")
-def eig_cache(tmp_path_factory):
-    """Eigenpair cache shared by the collection tests (one eigen-solve per base mesh and k)."""
-    path = tmp_path_factory.getbasetemp() / "eigcache"
-    path.mkdir(exist_ok=True)
-    return path
-
-
 def _direct(source, store, cache, names, corr_of, basis=None):
     """Compare every stored difference with base_basis + member_differences (the store's basis by default)."""
     basis = basis or open_store(store).parameters["basis"]

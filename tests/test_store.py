@@ -20,13 +20,6 @@ K = 20
 NAMES = ["1", "2", "3", "4"]
 
 
-@pytest.fixture(scope="session")
-def eig_cache(tmp_path_factory):
-    path = tmp_path_factory.getbasetemp() / "eigcache"
-    path.mkdir(exist_ok=True)
-    return path
-
-
 @pytest.fixture()
 def horses(tmp_path):
     """Four horse poses copied into a folder (identical tessellation)."""
