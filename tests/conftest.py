@@ -5,10 +5,16 @@ root (see ``../shared/data/README.md``). Tests that need one call
 :func:`shared_data` (or use the fixture of the same name), which skips the
 test with a message naming the folder when it is missing.
 
-Run by pytest-xdist (``-n N``, the README's command), each worker process pins its
-BLAS / OpenMP thread pools, and through the environment the commands and worker pools
-its tests start, to ``cpu_count // N`` threads (one each for ``-n 2`` on two cores):
-N workers with a thread per core each would run N times more threads than cores.
+Run by pytest-xdist (``-n 2 --dist loadgroup``, the README's command):
+
+* every test file is one xdist group, run whole on one worker, so that a module fixture
+  (a collection computed once for the file's tests) is computed once; tests marked
+  ``spread`` (long, sharing nothing: one per document in test_docs_shell.py) are each
+  their own unit and go to whichever worker is free, which evens out the two workers' ends;
+* each worker process pins its BLAS / OpenMP thread pools, and through the environment the
+  commands and worker pools its tests start, to ``cpu_count // N`` threads (one each for
+  ``-n 2`` on two cores): N workers with a thread per core each would run N times more
+  threads than cores.
 """
 
 from __future__ import annotations
@@ -22,6 +28,17 @@ if os.environ.get("PYTEST_XDIST_WORKER_COUNT"):
     from shapediffs.parallel import limit_blas_threads
 
     limit_blas_threads(max(1, (os.cpu_count() or 1) // int(os.environ["PYTEST_XDIST_WORKER_COUNT"])))
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Each test's xdist group is its file (see the module docstring), unless it is marked ``spread``."""
+    if not config.pluginmanager.hasplugin("xdist"):
+        return
+    for item in items:
+        if item.get_closest_marker("spread") is None and item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.path.name))
+
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 SHARED_DATA = REPO_ROOT.parent / "shared" / "data"

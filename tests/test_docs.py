@@ -66,4 +66,4 @@ def test_readme_test_command_is_what_ci_runs():
     ]
     ci = [line for line in (root / ".ci" / "run").read_text().splitlines() if line.strip()]
     assert ci[-1] == command, f".ci/run's last line differs from the README's test command:\n{ci[-1]}\n{command}"
-    assert " -n 2 " in command and "pytest-xdist" in (root / "pyproject.toml").read_text()
+    assert " -n 2 --dist loadgroup" in command and "pytest-xdist" in (root / "pyproject.toml").read_text()

@@ -92,6 +92,7 @@ def test_the_rules_are_found():
 
 
 @pytest.mark.slow
+@pytest.mark.spread
 @pytest.mark.parametrize("doc", DOCS, ids=[d.relative_to(ROOT).as_posix() for d in DOCS])
 def test_doc_shell_blocks_run_from_a_fresh_clone(doc, tmp_path):
     for folder in sorted(set(re.findall(r"\.\./shared/data/([A-Za-z0-9_.-]+)", "".join(bash_blocks(doc))))):
