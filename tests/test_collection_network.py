@@ -85,19 +85,24 @@ def test_in_memory_differences_carry_the_scores(collection):
     assert all(0 < q["score"] <= 1 for q in ds.quality.values())
 
 
-def test_the_network_on_worker_processes_is_the_serial_one(collection):
-    """Bases, edges and refined maps spread over two processes give the serial network bit for bit
-    (one BLAS thread in both, as the workers have)."""
+@pytest.mark.parametrize("faithful", [False, True])
+def test_the_network_on_worker_processes_is_the_serial_one(collection, faithful):
+    """Bases, edges, refined maps and (with ``MatchOptions.faithful``) the faithful refinement spread over
+    two processes give the serial network bit for bit (one BLAS thread in both, as the workers have)."""
     from threadpoolctl import threadpool_limits
+
+    from shapediffs.matching.faithful import FaithfulOptions
 
     folder, _ = collection
     meshes = [load_mesh(p) for p in sorted(folder.glob("*.off"))]
-    opts = DifferenceOptions(k=K, matching=SMALL, network=NET)
+    matching = replace(SMALL, faithful=FaithfulOptions(k=64, step=4)) if faithful else SMALL
+    opts = DifferenceOptions(k=K, matching=matching, network=NET)
     with threadpool_limits(1):
         serial = network_maps(meshes, 0, opts, workers=1)
     pooled = network_maps(meshes, 0, opts, workers=2)
     assert serial.maps.keys() == pooled.maps.keys()
-    assert all(np.array_equal(serial.maps[n], pooled.maps[n]) for n in serial.maps)
+    dense = (lambda P: P.toarray()) if faithful else np.asarray
+    assert all(np.array_equal(dense(serial.maps[n]), dense(pooled.maps[n])) for n in serial.maps)
     a, b = serial.network, pooled.network
     assert a.edges == b.edges and list(a.pairwise) == list(b.pairwise)
     assert all(np.array_equal(a.pairwise[e], b.pairwise[e]) for e in a.pairwise)

@@ -53,7 +53,8 @@ class NetworkMaps:
     network : MapNetwork
     seconds : dict
         Wall seconds of ``bases``, ``network`` (pairwise maps and Consistent ZoomOut), ``refined`` (the
-        members' maps) and ``quality``.
+        members' maps), ``quality`` and, with ``MatchOptions.faithful``, ``faithful`` (the members' faithful
+        refinement, spread over the workers like the refined maps).
     """
 
     maps: dict
@@ -166,14 +167,17 @@ def network_maps(
         tasks = [(B[base], B[j], Y(base), Y(j), refine) for j in members]
         maps = dict(zip(members, run(_refined, tasks), strict=True))
         seconds["refined"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        quality = _judged(net, base, member_quality(net, base, maps))
+        seconds["quality"] = time.perf_counter() - t0
+        if faithful is not None:
+            t0 = time.perf_counter()
+            tasks = [(B[base], B[j], maps[j], faithful, o.matching) for j in members]
+            maps = dict(zip(members, run(_faithful_task, tasks), strict=True))
+            seconds["faithful"] = time.perf_counter() - t0
     finally:
         if pool is not None:
             pool.pool.shutdown(wait=True, cancel_futures=True)
-    t0 = time.perf_counter()
-    quality = _judged(net, base, member_quality(net, base, maps))
-    if faithful is not None:
-        maps = {j: _faithful(net.bases[base], net.bases[j], T, faithful, o.matching) for j, T in maps.items()}
-    seconds["quality"] = time.perf_counter() - t0
     names = net.names
     return NetworkMaps(
         {names[j]: T for j, T in maps.items()},
@@ -196,6 +200,11 @@ def _judged(net, base: int, quality: dict) -> dict:
         pairwise = map_quality(net.bases[base], net.bases[j], net.pairwise[(base, j)]).score
         out[j] = dict(q.to_dict(), pairwise=round(pairwise, 5), bad=network_map_bad(q.score, pairwise))
     return out
+
+
+def _faithful_task(task):
+    """One worker task: :func:`_faithful` of ``(source_basis, target_basis, T, faithful, matching)``."""
+    return _faithful(*task)
 
 
 def _faithful(source_basis, target_basis, T, faithful, matching):
