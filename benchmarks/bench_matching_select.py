@@ -15,7 +15,8 @@ One JSON line per pair is appended to ``--out`` as it finishes (a rerun skips th
 energy picks (among the maps whose reversed area is below 1/2, as ``match`` does), of each candidate always,
 and of the best one per pair (an oracle), to ``--out`` with the suffix ``.summary.json``.
 ``--timing R`` times ``match`` on FAUST_r tr_reg_002 <- tr_reg_007 (the benchmark's speed pair) with its
-defaults, with ``competing=()`` and with ``refine_for=("fit",)`` (:data:`TIMED`), in turn, ``R`` times each
+defaults, with ``competing=()``, with ``refine_for=None`` and with ``faithful=FaithfulOptions()`` (:data:`TIMED`),
+in turn, ``R`` times each
 (wall and CPU seconds of the process: on a loaded machine the CPU seconds compare better), with the load
 average before each run, to ``--out`` with the suffix ``.timing.json``.
 
@@ -252,25 +253,30 @@ def summarize(records: list) -> dict:
 #: The variants ``--timing`` runs: the default (``refine_for=("fit",)``: both fits through the competing
 #: ZoomOut stage, the first fit also through Discrete Optimization), without the competing ZoomOut stage
 #: (``competing=()``: both fits through Discrete Optimization alone) and with both fits through both first
-#: stages (``refine_for=None``).
+#: stages (``refine_for=None``), and the default followed by the faithful refinement (``faithful``:
+#: ``FaithfulOptions()``, made in :func:`timing`).
 TIMED = {
     "default": {},
     "competing=()": {"competing": ()},
     "refine_for=None": {"refine_for": None},
+    "faithful=FaithfulOptions()": {"faithful": "FaithfulOptions()"},
 }
 
 
 def timing(repeat: int) -> list:
+    from shapediffs.matching.faithful import FaithfulOptions
     from shapediffs.matching.pipeline import MatchOptions, match
     from shapediffs.mesh import load_mesh
 
     M, N = load_mesh(data.FAUST / "tr_reg_002.off"), load_mesh(data.FAUST / "tr_reg_007.off")
+    made = {"FaithfulOptions()": FaithfulOptions()}
     runs = []
     for _ in range(repeat):
         for name, changes in TIMED.items():
+            options = MatchOptions(**{k: made.get(v, v) if isinstance(v, str) else v for k, v in changes.items()})
             load = os.getloadavg()[0]
             t0, c0 = time.perf_counter(), time.process_time()
-            res = match(M, N, options=MatchOptions(**changes))
+            res = match(M, N, options=options)
             total, cpu = time.perf_counter() - t0, time.process_time() - c0
             runs.append(
                 {
