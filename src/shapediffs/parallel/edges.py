@@ -16,17 +16,10 @@ so the entries do not depend on the order of the files.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import asdict
 
-__all__ = ["NetworkEdges", "network_basis_keys", "network_hash"]
-
-
-def network_hash(obj) -> str:
-    """SHA-256 of ``obj`` as canonical JSON (sorted keys; objects JSON cannot hold written with ``str``)."""
-    text = json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
-    return hashlib.sha256(text.encode()).hexdigest()
+__all__ = ["NetworkEdges", "network_basis_keys"]
 
 
 def network_basis_keys(shas: dict, k: int, options) -> dict:
@@ -41,11 +34,11 @@ def network_basis_keys(shas: dict, k: int, options) -> dict:
     options : DifferenceOptions
         Its ``laplacian``, ``mass`` and ``solver`` (what the basis is solved with).
     """
-    from ..store import FORMAT_VERSION
+    from ..store import FORMAT_VERSION, entry_key
 
     params = {"k": int(k), "laplacian": options.laplacian, "mass": options.mass, "solver": options.solver}
     return {
-        n: network_hash({"role": "network-basis", "format_version": FORMAT_VERSION, "mesh": sha, **params})
+        n: entry_key({"role": "network-basis", "format_version": FORMAT_VERSION, "mesh": sha, **params})
         for n, sha in shas.items()
     }
 
@@ -79,7 +72,7 @@ class NetworkEdges:
         from .. import store as st
 
         a, b = self.names[i], self.names[j]
-        key = network_hash(
+        key = st.entry_key(
             {"role": "network-edge", "from": self.basis_keys[a], "to": self.basis_keys[b], "network": self.options}
         )
         return f"network/edges/{st.group_key(f'{a}~{b}')}", key

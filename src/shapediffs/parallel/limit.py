@@ -76,7 +76,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .edges import NetworkEdges, network_basis_keys, network_hash
+from .edges import NetworkEdges, network_basis_keys
 
 __all__ = ["LIMIT", "limit_store"]
 
@@ -146,7 +146,7 @@ def _plan(source, store, options, fields) -> _LimitPlan:
     shas = {n: hashes[src.mesh_files[n]] for n in names}  # the network matches meshes only (no landmarks)
     bkeys = network_basis_keys(shas, net.basis_size(), opts)
     # the members' maps in it are the refined ones (a latent entry holding the unrefined maps is stale)
-    latent_key = network_hash(
+    latent_key = st.entry_key(
         {"role": "limit-latent", "maps": "refined", "shapes": sorted(bkeys.items()), "network": params["network"]}
     )
     keys = {n: st.group_key(n) for n in names}
@@ -307,7 +307,7 @@ def _write_members(plan: _LimitPlan, bases, latent, log) -> tuple[list, list, di
     d = names.index(latent["display"])
     k = Y.shape[1]
     D = _display_basis(bases, Y, lam, d)
-    bkey = network_hash({"role": "limit-display", "latent": plan.latent_key})
+    bkey = st.entry_key({"role": "limit-display", "latent": plan.latent_key})
     got = _read(plan.loc, "base", bkey)
     if got is None:
         arrays, attrs = st.base_entry(D)
@@ -319,7 +319,7 @@ def _write_members(plan: _LimitPlan, bases, latent, log) -> tuple[list, list, di
     for j, n in enumerate(names):
         path, mkey = (
             f"shapes/{plan.keys[n]}",
-            network_hash({"role": "limit-member", "latent": plan.latent_key, "name": n}),
+            st.entry_key({"role": "limit-member", "latent": plan.latent_key, "name": n}),
         )
         try:
             rec = st.read_entry(plan.loc, path, mkey)[2]

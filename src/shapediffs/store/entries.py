@@ -84,8 +84,12 @@ def group_key(name: str) -> str:
 # ---------------------------------------------------------------------------
 
 
-def _hash_json(obj) -> str:
-    return hashlib.sha256(json.dumps(obj, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+def entry_key(fields) -> str:
+    """SHA-256 of ``fields`` (a JSON-serialisable dict) as canonical JSON (sorted keys, no spaces; objects
+    JSON cannot hold written with ``str``): the key of an entry, valid while every field it depends on is
+    the same."""
+    text = json.dumps(fields, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def base_key(mesh_sha256: str, params: dict) -> str:
@@ -103,7 +107,7 @@ def base_key(mesh_sha256: str, params: dict) -> str:
     }
     if params.get("match_k") is not None:
         fields["match_k"] = int(params["match_k"][0])
-    return _hash_json(fields)
+    return entry_key(fields)
 
 
 def member_key(
@@ -140,7 +144,7 @@ def member_key(
         fields["match_k"] = params["match_k"]
         if params.get("network") is not None:
             fields["network"] = params["network"]
-    return _hash_json(fields)
+    return entry_key(fields)
 
 
 def _array_sha256(name: str, a: np.ndarray) -> str:
