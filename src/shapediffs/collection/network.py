@@ -143,8 +143,8 @@ def network_maps(
     from ..matching.quality import member_quality
 
     o = edge_options(options)
-    k = options.network_options().basis_size()  # with MatchOptions.faithful: at least its size
-    faithful = options.network_options().matching.faithful
+    full = options.network_options()
+    k, faithful = full.basis_size(), full.matching.faithful  # with MatchOptions.faithful: at least its size
     for m in meshes:
         if k >= m.n_vertices:
             raise ValueError(too_few_vertices(m, k, "the map network", NETWORK_FEWER, o.matching))
