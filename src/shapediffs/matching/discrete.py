@@ -42,8 +42,9 @@ from threadpoolctl import threadpool_limits
 
 from ..maps import least_scores
 from .convert import check_fmap, check_lb_basis
+from .landmarks import check_landmarks, fit_with_landmarks
 from .refine import zoomout_sizes
-from .sampling import fit_on_samples, sample_pair
+from .sampling import sample_pair
 
 __all__ = ["DiscreteWeights", "discrete_zoomout"]
 
@@ -112,6 +113,7 @@ def discrete_zoomout(
     weights: DiscreteWeights | None = None,
     samples=1000,
     final_map: bool = True,
+    landmarks=None,
 ):
     """Refine ``C`` by the Discrete Optimization energies in a growing basis.
 
@@ -135,6 +137,9 @@ def discrete_zoomout(
     final_map : bool
         Compute the final pointwise map (else ``T`` is None: for a caller that
         goes on refining ``C``).
+    landmarks : (L, 2) int array, optional
+        Known pairs (vertex of ``M``, vertex of ``N``): the functional maps of both directions fitted from
+        the pointwise maps keep them, weighted (:func:`~shapediffs.matching.landmarks.fit_with_landmarks`).
 
     Returns
     -------
@@ -156,6 +161,8 @@ def discrete_zoomout(
     area_M = source_basis.operators.mass_diagonal.sum()
     area_N = target_basis.operators.mass_diagonal.sum()
 
+    if landmarks is not None:
+        landmarks = check_landmarks(landmarks, n_M, n_N, "discrete_zoomout: landmarks")
     q_M = np.arange(n_M) if sub_M is None else sub_M
     q_N = np.arange(n_N) if sub_N is None else sub_N
 
@@ -174,8 +181,10 @@ def discrete_zoomout(
             lam_M, lam_N = scaled_eigenvalues(k)
             T21 = _pointwise(C12, C21, source_basis, target_basis, k, w, q_N, sub_M, lam_M, lam_N)
             T12 = _pointwise(C21, C12, target_basis, source_basis, k, w, q_M, sub_N, lam_N, lam_M)
-            C12 = fit_on_samples(target_basis, k_new, sub_N, source_basis.eigenvectors[T21, :k_new])
-            C21 = fit_on_samples(source_basis, k_new, sub_M, target_basis.eigenvectors[T12, :k_new])
+            C12 = fit_with_landmarks(target_basis, k_new, sub_N, T21, source_basis, k_new, landmarks)
+            C21 = fit_with_landmarks(
+                source_basis, k_new, sub_M, T12, target_basis, k_new, None if landmarks is None else landmarks[:, ::-1]
+            )
             k = k_new
     if not final_map:
         return C12, None

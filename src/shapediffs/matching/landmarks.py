@@ -19,8 +19,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import scipy.linalg
 
-__all__ = ["check_landmarks", "read_landmarks"]
+from .sampling import fit_on_samples
+
+__all__ = ["LANDMARK_WEIGHT", "check_landmarks", "fit_with_landmarks", "read_landmarks"]
 
 _COLUMNS = ("source", "target")
 
@@ -144,3 +147,51 @@ def read_landmarks(path, n_source: int, n_target: int) -> np.ndarray:
         lines.append(lineno)
     arr = np.array(rows, dtype=np.int64).reshape(-1, 2)
     return _validate(arr, n_source, n_target, lambda i: f"{path} line {lines[i]}", f"landmark file {path}")
+
+
+#: The landmark pairs' weight in every functional map fitted from a pointwise map (:func:`fit_with_landmarks`):
+#: together a fifth of the area of the rows fitted. Their own vertex areas (about ``L / n``) would leave them
+#: lost among the other rows; much more makes a few vertex-quantised pairs bend the rest of the map
+#: (docs/landmarks.md: 0, 0.2 and 1 measured).
+LANDMARK_WEIGHT = 0.2
+
+
+def fit_with_landmarks(basis_to, k_to: int, rows, T, basis_from, k_from: int, landmarks=None) -> np.ndarray:
+    """The functional map ``X`` ``(k_to, k_from)`` of a pointwise map, fitted so that it keeps the landmarks.
+
+    Without landmarks: :func:`~shapediffs.matching.sampling.fit_on_samples` of ``Phi_from[T, :k_from]``
+    (``Phi_to[rows, :k_to] X ~ Phi_from[T]``, mass-weighted). With landmarks, the rows of their vertices on the
+    fitted side give way to one row per pair, ``Phi_to[l_to] X ~ Phi_from[l_from]``, each weighing
+    :data:`LANDMARK_WEIGHT` ``/ L`` of the area of ``rows``.
+
+    Parameters
+    ----------
+    basis_to, basis_from : LBBasis
+        The fitted side (rows of ``X``: ``N`` for ``C: L2(M) -> L2(N)``) and the other side.
+    k_to, k_from : int
+    rows : (s,) int array or None
+        Vertices of ``basis_to.mesh`` the pointwise map is given at (None: every vertex).
+    T : (s,) int array
+        Their matches, vertices of ``basis_from.mesh`` (``(n_to,)`` with ``rows=None``).
+    landmarks : (L, 2) int array, optional
+        Column 0: vertices of ``basis_from.mesh``, column 1: their partners on ``basis_to.mesh`` (the
+        project's ``(source, target)`` order for ``C: L2(M) -> L2(N)``; reversed columns for the map back).
+
+    Returns
+    -------
+    (k_to, k_from) array.
+    """
+    pulled = basis_from.eigenvectors[T, :k_from]
+    if landmarks is None:
+        return fit_on_samples(basis_to, k_to, rows, pulled)
+    frm, to = np.asarray(landmarks)[:, 0], np.asarray(landmarks)[:, 1]
+    mass = basis_to.operators.mass_diagonal
+    rows = np.arange(mass.size) if rows is None else np.asarray(rows)
+    free = ~np.isin(rows, to)
+    A = basis_to.eigenvectors[rows[free], :k_to]
+    Aw = A * mass[rows[free], None]
+    P = basis_to.eigenvectors[to, :k_to]
+    w = LANDMARK_WEIGHT * mass[rows].sum() / to.size
+    gram = Aw.T @ A + w * (P.T @ P)
+    rhs = Aw.T @ pulled[free] + w * (P.T @ basis_from.eigenvectors[frm, :k_from])
+    return scipy.linalg.solve(gram, rhs, assume_a="pos")

@@ -486,8 +486,9 @@ def match(
     options : MatchOptions, optional
     landmarks : (L, 2) int array_like, optional
         Corresponding vertex pairs (column 0 on ``M``, column 1 on ``N``, 0-based); landmark
-        descriptors are added to the spectral ones, and the returned ``p2p`` maps each pair exactly
-        (``p2p[landmarks[:, 1]] == landmarks[:, 0]``).
+        descriptors are added to the spectral ones, every functional map the refinement fits keeps the
+        pairs (:func:`~shapediffs.matching.landmarks.fit_with_landmarks`), and the returned ``p2p`` maps
+        each pair exactly (``p2p[landmarks[:, 1]] == landmarks[:, 0]``).
     descriptors : pair of (n_M, d) and (n_N, d) arrays, optional
         One's own corresponding per-vertex features, used instead of the spectral
         descriptors (landmark descriptors are still added when ``landmarks`` is given).
@@ -520,7 +521,7 @@ def match(
     clock.stop("fit")
 
     clock.start("refine")
-    C, T, soft, scores, chosen = refine_candidates(candidates, BM, BN, options)
+    C, T, soft, scores, chosen = refine_candidates(candidates, BM, BN, options, lm)
     clock.stop("refine")
 
     clock.start("convert")

@@ -28,7 +28,8 @@ from threadpoolctl import threadpool_limits
 
 from ..maps import nearest_neighbors
 from .convert import check_fmap, check_lb_basis, conversion_embeddings, fmap_to_p2p, p2p_to_fmap
-from .sampling import fit_on_samples, sample_pair
+from .landmarks import check_landmarks, fit_with_landmarks
+from .sampling import sample_pair
 
 __all__ = ["icp", "nearest_in_rings", "vertex_rings", "zoomout", "zoomout_sizes"]
 
@@ -148,6 +149,7 @@ def zoomout(
     final_map: bool = True,
     p2p=None,
     ring: int | None = None,
+    landmarks=None,
 ):
     """Refine ``C`` by spectral upsampling (ZoomOut).
 
@@ -198,6 +200,9 @@ def zoomout(
     ring : int, optional
         Edges around the previous match searched by the intermediate iterations
         over every vertex (above); None: every vertex of ``M``.
+    landmarks : (L, 2) int array, optional
+        Known pairs (vertex of ``M``, vertex of ``N``): every functional map fitted from a pointwise map
+        keeps them, weighted (:func:`~shapediffs.matching.landmarks.fit_with_landmarks`).
 
     Returns
     -------
@@ -214,27 +219,29 @@ def zoomout(
     if ring is not None:
         _check_ring(ring)
     rings = None if ring is None or sub_M is not None else vertex_rings(source_basis.mesh, ring)
+    if landmarks is not None:
+        landmarks = check_landmarks(landmarks, source_basis.n_vertices, target_basis.n_vertices, "zoomout: landmarks")
     # the sampled iterations are many small dense products: one BLAS thread is faster
     with threadpool_limits(1) if sub_M is not None else contextlib.nullcontext():
         for i, (k_N, k_M) in enumerate(sizes):
             if i == 0 and T is not None:  # the caller's conversion of the initial C, over every vertex
-                C = p2p_to_fmap(T, source_basis, target_basis, k_M, k_N)
+                C = fit_with_landmarks(target_basis, k_N, None, T, source_basis, k_M, landmarks)
                 continue
             if rings is not None and T is not None and i < len(sizes) - 1:  # around the previous matches
                 k_n, k_m = C.shape
                 phi_M, phi_N = source_basis.eigenvectors[:, :k_m], target_basis.eigenvectors[:, :k_n]
                 T = nearest_in_rings(*conversion_embeddings(C, phi_M, phi_N, conversion=conversion), T, rings)
-                C = p2p_to_fmap(T, source_basis, target_basis, k_M, k_N)
+                C = fit_with_landmarks(target_basis, k_N, None, T, source_basis, k_M, landmarks)
                 continue
             if sub_M is None or i == len(sizes) - 1:  # the last iteration runs on every vertex
                 T = fmap_to_p2p(C, source_basis, target_basis, conversion=conversion)
-                C = p2p_to_fmap(T, source_basis, target_basis, k_M, k_N)
+                C = fit_with_landmarks(target_basis, k_N, None, T, source_basis, k_M, landmarks)
                 continue
             k_n, k_m = C.shape
             phi_M = source_basis.eigenvectors[sub_M, :k_m]
             phi_N = target_basis.eigenvectors[sub_N, :k_n]
             T_sub = sub_M[nearest_neighbors(*conversion_embeddings(C, phi_M, phi_N, conversion=conversion))]
-            C = fit_on_samples(target_basis, k_N, sub_N, source_basis.eigenvectors[T_sub, :k_M])
+            C = fit_with_landmarks(target_basis, k_N, sub_N, T_sub, source_basis, k_M, landmarks)
     if not final_map:
         return C, None
     return C, fmap_to_p2p(C, source_basis, target_basis, conversion=conversion)

@@ -55,31 +55,58 @@ def _choose(scores: dict, several: bool) -> str:
     return min(kept, key=lambda name: scores[name]["residual"])
 
 
-def _to_k_final(C, T, BM, BN, options, how: str, samples, p2p=None):
+def _to_k_final(C, T, BM, BN, options, how: str, samples, p2p=None, landmarks=None):
     """Refinement ``how`` after its first stage's ``(C, T or None)``: ZoomOut (its iterations on
     ``zoomout_samples`` per mesh but the last; ``p2p`` the conversion of ``C`` if already made; after Discrete
     Optimization its searches local, ``continuation_ring``) to ``k_final``, ICP, or nothing."""
     if how == "zoomout" or (how == "discrete" and T is None):
         zo, ring = samples(options.zoomout_samples), options.continuation_ring if how == "discrete" else None
         return zoomout(
-            C, BM, BN, options.k_final, step=options.step, conversion=options.conversion, samples=zo, p2p=p2p, ring=ring
+            C,
+            BM,
+            BN,
+            options.k_final,
+            step=options.step,
+            conversion=options.conversion,
+            samples=zo,
+            p2p=p2p,
+            ring=ring,
+            landmarks=landmarks,
         )
     if how == "icp":
         return icp(C, BM, BN, max_iter=options.icp_max_iter, conversion=options.conversion)
     return C, T
 
 
-def _first_stage(C, BM, BN, options, how: str, samples, several: bool):
+def _first_stage(C, BM, BN, options, how: str, samples, several: bool, landmarks=None):
     """``(C, T or None)`` after the first stage of ``how``: Discrete Optimization to ``k_discrete``; with
     ``several`` (competing stages run), ZoomOut to ``k_discrete`` too (both on ``options.samples`` samples per
     mesh); or nothing."""
     k, smp, last = options.k_discrete, samples(options.samples), options.k_final == options.k_discrete
     if how == "discrete":
         return discrete_zoomout(
-            C, BM, BN, k, step=options.discrete_step, weights=options.discrete, samples=smp, final_map=last
+            C,
+            BM,
+            BN,
+            k,
+            step=options.discrete_step,
+            weights=options.discrete,
+            samples=smp,
+            final_map=last,
+            landmarks=landmarks,
         )
     if how == "zoomout" and several:
-        return zoomout(C, BM, BN, k, step=options.step, conversion=options.conversion, samples=smp, final_map=last)
+        return zoomout(
+            C,
+            BM,
+            BN,
+            k,
+            step=options.step,
+            conversion=options.conversion,
+            samples=smp,
+            final_map=last,
+            landmarks=landmarks,
+        )
     return C, None
 
 
@@ -95,7 +122,7 @@ def _stages(names, options) -> dict:
     return {name: ways if name in every else competing for name in names}
 
 
-def _early_choice(candidates: dict, BM, BN, options, samples):
+def _early_choice(candidates: dict, BM, BN, options, samples, landmarks=None):
     """Candidates through the first stages :func:`_stages` gives them; the one :func:`_choose` keeps goes on to
     ``k_final``: ``(C, T, scores, chosen)``."""
     stages = _stages(list(candidates), options)
@@ -103,7 +130,7 @@ def _early_choice(candidates: dict, BM, BN, options, samples):
     first, scores, converted = {}, {}, {}
     for name, C0 in candidates.items():
         for how in stages[name]:
-            C, T = _first_stage(C0, BM, BN, options, how, samples, several)
+            C, T = _first_stage(C0, BM, BN, options, how, samples, several, landmarks)
             key = f"{name}/{how}" if several else name
             first[key] = (C, T, how)
             if len(candidates) > 1 or several:
@@ -116,11 +143,11 @@ def _early_choice(candidates: dict, BM, BN, options, samples):
                 }
     chosen = _choose(scores, several) if scores else next(iter(first))
     C, T, how = first[chosen]
-    C, T = _to_k_final(C, T, BM, BN, options, how, samples, converted.get(chosen))
+    C, T = _to_k_final(C, T, BM, BN, options, how, samples, converted.get(chosen), landmarks)
     return C, T, scores, chosen
 
 
-def refine_candidates(candidates: dict, BM, BN, options):
+def refine_candidates(candidates: dict, BM, BN, options, landmarks=None):
     """The refine stage on unit-area bases: ``(C, T or None, soft, scores per candidate, chosen name)``.
 
     Every candidate goes through the first stages :func:`_stages` gives it (``refine``'s for those of
@@ -129,6 +156,9 @@ def refine_candidates(candidates: dict, BM, BN, options):
     With ``options.faithful`` the refined map goes on through :func:`~shapediffs.matching.faithful.faithful_refine`
     (``soft`` its vertex-to-point map ``(n_N, n_M)``, ``C`` its functional map in the unit-area bases; else None),
     with ``options.align`` through :func:`~shapediffs.matching.deform.align_refine` (``soft`` its map).
+    ``landmarks`` (``(L, 2)``, vertex of ``M``, vertex of ``N``; or None): every functional map the first stages
+    and the ZoomOut to ``k_final`` fit from a pointwise map keeps them
+    (:func:`~shapediffs.matching.landmarks.fit_with_landmarks`).
     """
     drawn = {}  # farthest-point samples per count, drawn once for all stages
 
@@ -137,7 +167,7 @@ def refine_candidates(candidates: dict, BM, BN, options):
             drawn[count] = sample_pair(BM, BN, count, "match")
         return drawn[count]
 
-    C, T, scores, chosen = _early_choice(candidates, BM, BN, options, samples)
+    C, T, scores, chosen = _early_choice(candidates, BM, BN, options, samples, landmarks)
     soft = None
     if options.faithful is not None:  # a last refinement assuming no isometry (matching/faithful.py)
         C, T, soft = faithful_refine(C, BM, BN, options.faithful, samples=samples(options.zoomout_samples))
