@@ -163,29 +163,24 @@ def test_scaled_permuted_copy_is_matched_exactly(bunny, scale):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "pair, wrong_at",
-    [(("tr_reg_002", "tr_reg_007"), "held"), (("tr_reg_007", "tr_reg_008"), "every")],
-)
-def test_landmarks_are_honoured_and_lower_the_error(pair, wrong_at):
-    """FAUST_r pairs matched wrongly without help, 10 of 20 known pairs (farthest-point samples) as landmarks.
-
-    Each landmark is mapped exactly, and the error drops below 3 (x100) where the map without landmarks is
-    wrong: at the 10 held-out pairs on tr_reg_002 -> 007 (the arms confused, the held-out points on them),
-    over every ground-truth point on tr_reg_007 -> 008 (the legs swapped; its held-out points are not on them).
+def test_landmarks_are_honoured_and_lower_the_error():
+    """FAUST_r tr_reg_002 -> 007, matched wrongly without help (the arms confused, the held-out points on them),
+    10 of 20 known pairs (farthest-point samples) as landmarks: each landmark is mapped exactly, and the error at
+    the 10 held-out pairs drops below 3 (x100). (tr_reg_007 -> 008, the legs swapped:
+    tests/test_matching_landmarks.py.)
     """
     from shapediffs.correspondence import read_vts
     from shapediffs.matching.evaluate import vts_pairs
     from shapediffs.matching.sampling import farthest_point_samples
 
     folder = shared_data("FAUST_r5k_BCICP")
+    pair = ("tr_reg_002", "tr_reg_007")
     M, N = (load_mesh(folder / f"{name}.off") for name in pair)
     at, truth = vts_pairs(*(read_vts(folder / "corres" / f"{name}.vts") for name in pair))
     keep = np.intersect1d(np.unique(truth, return_index=True)[1], np.unique(at, return_index=True)[1])
     picked = keep[farthest_point_samples(M.vertices[truth[keep]], 20)]
     lm = np.stack([truth[picked[::2]], at[picked[::2]]], axis=1)
-    if wrong_at == "held":
-        at, truth = at[picked[1::2]], truth[picked[1::2]]
+    at, truth = at[picked[1::2]], truth[picked[1::2]]
     errors = {}
     for name, given in (("without", None), ("with", lm)):
         res = match(M, N, landmarks=given)
