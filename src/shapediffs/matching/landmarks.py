@@ -12,6 +12,9 @@ starts a comment, blank lines are skipped::
     # source target
     412 3977
     1203 88
+
+The refinements (ZoomOut, Discrete Optimization) keep the pairs in every
+functional map they fit from a pointwise map: :func:`fit_with_landmarks`.
 """
 
 from __future__ import annotations
