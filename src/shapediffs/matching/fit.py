@@ -200,9 +200,11 @@ def _energy_parts(source_basis, target_basis, f_m, f_n, options_list, extra=None
     k_m, k_n = options.k_source, options.k_target
     phi_m, phi_n = source_basis.eigenvectors[:, :k_m], target_basis.eigenvectors[:, :k_n]
     a_m, a_n = source_basis.operators.mass_diagonal, target_basis.operators.mass_diagonal
-    preserved_m, preserved_n = (f_m, f_n) if extra is None else (np.hstack([f_m, extra[0]]), np.hstack([f_n, extra[1]]))
-    a = phi_m.T @ (a_m[:, None] * preserved_m)
-    b = phi_n.T @ (a_n[:, None] * preserved_n)
+    a = phi_m.T @ (a_m[:, None] * f_m)
+    b = phi_n.T @ (a_n[:, None] * f_n)
+    if extra is not None:  # the further descriptors projected through the weighted bases: no (n, d + d') copies
+        a = np.hstack([a, (a_m[:, None] * phi_m).T @ extra[0]])
+        b = np.hstack([b, (a_n[:, None] * phi_n).T @ extra[1]])
     dcomm = orient = None
     if any(o.w_dcomm > 0 for o in options_list):
         dcomm = (multiplication_operators(phi_m, a_m, f_m), multiplication_operators(phi_n, a_n, f_n))

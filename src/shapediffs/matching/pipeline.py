@@ -327,10 +327,16 @@ def _descriptors(basis: LBBasis, options: MatchOptions, landmarks, *, spectral: 
     """``(n, d)`` spectral descriptors (if ``spectral``) and landmark kernels (if ``landmarks``), strided."""
     sub = basis.truncate(min(options.descriptor_k, basis.size))
     func = wks if options.descriptor == "wks" else hks
-    parts = [func(sub, options.n_descriptors)] if spectral else []
-    if landmarks is not None:
-        parts.append(func(sub, options.n_descriptors, landmarks=landmarks))
-    return np.hstack([p[:, :: options.descriptor_stride] for p in parts])
+    step = options.descriptor_stride
+    parts = [func(sub, options.n_descriptors)[:, ::step]] if spectral else []
+    if landmarks is None:
+        return np.hstack(parts)
+    # one landmark at a time, strided into its columns at once: the L kernels at every energy are never held
+    d = len(range(0, options.n_descriptors, step))
+    out = np.empty((basis.n_vertices, len(landmarks) * d))
+    for i, v in enumerate(landmarks):
+        out[:, i * d : (i + 1) * d] = func(sub, options.n_descriptors, landmarks=[v])[:, ::step]
+    return np.hstack([*parts, out]) if parts else out
 
 
 def _check_features(features, n_source: int, n_target: int):
