@@ -327,10 +327,16 @@ def _descriptors(basis: LBBasis, options: MatchOptions, landmarks, *, spectral: 
     """``(n, d)`` spectral descriptors (if ``spectral``) and landmark kernels (if ``landmarks``), strided."""
     sub = basis.truncate(min(options.descriptor_k, basis.size))
     func = wks if options.descriptor == "wks" else hks
-    parts = [func(sub, options.n_descriptors)] if spectral else []
-    if landmarks is not None:
-        parts.append(func(sub, options.n_descriptors, landmarks=landmarks))
-    return np.hstack([p[:, :: options.descriptor_stride] for p in parts])
+    step = options.descriptor_stride
+    parts = [func(sub, options.n_descriptors)[:, ::step]] if spectral else []
+    if landmarks is None:
+        return np.hstack(parts)
+    # one landmark at a time, strided into its columns at once: the L kernels at every energy are never held
+    d = len(range(0, options.n_descriptors, step))
+    out = np.empty((basis.n_vertices, len(landmarks) * d))
+    for i, v in enumerate(landmarks):
+        out[:, i * d : (i + 1) * d] = func(sub, options.n_descriptors, landmarks=[v])[:, ::step]
+    return np.hstack([*parts, out]) if parts else out
 
 
 def _check_features(features, n_source: int, n_target: int):
@@ -486,8 +492,9 @@ def match(
     options : MatchOptions, optional
     landmarks : (L, 2) int array_like, optional
         Corresponding vertex pairs (column 0 on ``M``, column 1 on ``N``, 0-based); landmark
-        descriptors are added to the spectral ones, and the returned ``p2p`` maps each pair exactly
-        (``p2p[landmarks[:, 1]] == landmarks[:, 0]``).
+        descriptors are added to the spectral ones, every functional map the refinement fits keeps the
+        pairs (:func:`~shapediffs.matching.landmarks.fit_with_landmarks`), and the returned ``p2p`` maps
+        each pair exactly (``p2p[landmarks[:, 1]] == landmarks[:, 0]``).
     descriptors : pair of (n_M, d) and (n_N, d) arrays, optional
         One's own corresponding per-vertex features, used instead of the spectral
         descriptors (landmark descriptors are still added when ``landmarks`` is given).
@@ -520,7 +527,7 @@ def match(
     clock.stop("fit")
 
     clock.start("refine")
-    C, T, soft, scores, chosen = refine_candidates(candidates, BM, BN, options)
+    C, T, soft, scores, chosen = refine_candidates(candidates, BM, BN, options, lm)
     clock.stop("refine")
 
     clock.start("convert")
