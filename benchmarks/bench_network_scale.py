@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """What a map network over a larger collection costs, stage by stage, run end to end.
 
-    python benchmarks/bench_network_scale.py [--shapes 30] [--workers 2]
+    python benchmarks/bench_network_scale.py [--shapes 30] [--workers 2] [--no-faithful]
         [--out benchmarks/results/network_scale.json]
 
 On the first ``--shapes`` FAUST_r meshes (about 5K vertices each; people and poses interleaved as in
@@ -14,7 +14,9 @@ wall seconds of each stage:
 * ``pairwise``: ``match`` on every edge of the network;
 * ``consistent``: the edges' residuals and Consistent ZoomOut;
 * ``refined``: every member's consistent map refined on its own (``refined_latent_map``);
-* ``quality``: every member's quality score.
+* ``quality``: every member's quality score;
+* ``faithful``: every member's map through the faithful refinement (``DifferenceOptions.faithful``, the
+  default of ``compute``; ``--no-faithful``: not run, 0).
 
 The total is the wall time of the whole call (worker start included); ``cpu_seconds`` the CPU time
 of this process and of the workers together, which depends much less on what else runs on the
@@ -38,6 +40,7 @@ from threadpoolctl import threadpool_limits
 
 from shapediffs.collection import DifferenceOptions
 from shapediffs.collection.network import network_maps
+from shapediffs.matching.faithful import FaithfulOptions
 from shapediffs.matching.network import NetworkOptions
 from shapediffs.mesh import load_mesh
 
@@ -57,12 +60,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--shapes", type=int, default=30)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--no-faithful", action="store_true", help="the network's spectral maps (compute --no-faithful)")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "network_scale.json"))
     a = ap.parse_args(argv)
     load = [round(os.getloadavg()[0], 1)]
     folder, stems = shape_files("faust", a.shapes)
     meshes = [load_mesh(folder / f"{s}.off") for s in stems]
-    options = DifferenceOptions(network=NetworkOptions())
+    options = DifferenceOptions(network=NetworkOptions(), faithful=None if a.no_faithful else FaithfulOptions())
     t0, c0 = time.perf_counter(), cpu_seconds()
     with threadpool_limits(1):
         got = network_maps(meshes, 0, options, workers=a.workers)
@@ -75,6 +79,7 @@ def main(argv=None) -> int:
         "consistent": net.seconds["consistent"],
         "refined": got.seconds["refined"],
         "quality": got.seconds["quality"],
+        "faithful": got.seconds.get("faithful", 0.0),
     }
     out = dict(
         command="python benchmarks/bench_network_scale.py " + " ".join(argv if argv is not None else sys.argv[1:]),
@@ -82,6 +87,7 @@ def main(argv=None) -> int:
         vertices=int(np.mean([m.n_vertices for m in meshes])),
         edges=len(net.edges),
         workers=a.workers,
+        faithful=not a.no_faithful,
         seconds={key: round(v, 1) for key, v in seconds.items()},
         total=round(total, 1),
         cpu_seconds=round(cpu, 1),

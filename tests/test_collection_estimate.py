@@ -84,6 +84,7 @@ def _store(collection, tmp_path, name="st", **kw):
     folder, _ = collection
     store = tmp_path / name
     kw.setdefault("matching", SMALL)
+    kw.setdefault("faithful", None)  # the spectral maps, exact on shuffled copies (the default: tests below)
     rep = compute_store(
         load_source(folder, maps="estimate"), store, k=K, workers=kw.pop("workers", 1), progress=False, **kw
     )
@@ -108,7 +109,9 @@ def test_store_maps_are_exact_on_shuffled_copies_and_resume(collection, tmp_path
         np.testing.assert_allclose(ds.area[i].dense, ref.area[i].dense, atol=1e-8)
         np.testing.assert_allclose(ds.conformal[i].dense, ref.conformal[i].dense, atol=1e-8)
     # resumable: a second run computes nothing
-    again = compute_store(load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL)
+    again = compute_store(
+        load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL, faithful=None
+    )
     assert again.computed == [] and again.base_computed is False
 
 
@@ -127,7 +130,9 @@ def test_store_maps_equal_match_run_directly(collection, tmp_path):
     direct = match(base, member, options=SMALL, source_basis=B, target_basis=L)
     np.testing.assert_array_equal(st.correspondence("a3"), direct.p2p)
     # and the in-memory pipeline gives the same maps
-    mem = compute_differences([src.mesh(n) for n in src.names], correspondences="estimate", k=K, matching=SMALL)
+    mem = compute_differences(
+        [src.mesh(n) for n in src.names], correspondences="estimate", k=K, matching=SMALL, faithful=None
+    )
     for n in src.names:
         np.testing.assert_array_equal(mem.maps[n], st.correspondence(n))
     np.testing.assert_allclose(mem.arrays("area"), st.differences().arrays("area"), atol=1e-12)
@@ -138,7 +143,13 @@ def test_other_matching_options_invalidate_members(collection, tmp_path):
     store, _ = _store(collection, tmp_path)
     changed = _changed_options(SMALL)
     rep = compute_store(
-        load_source(collection[0], maps="estimate"), store, k=K, workers=1, progress=False, matching=changed
+        load_source(collection[0], maps="estimate"),
+        store,
+        k=K,
+        workers=1,
+        progress=False,
+        matching=changed,
+        faithful=None,
     )
     assert set(rep.computed) >= {"a1", "a2", "a3"}
     assert open_store(store).parameters["matching"] == json.loads(json.dumps(dataclasses.asdict(changed)))
@@ -227,7 +238,7 @@ def test_manifest_estimate_with_landmarks(collection, tmp_path):
     assert isinstance(e, Estimate)
     np.testing.assert_array_equal(e.landmarks[:, 0], base_lm)
     np.testing.assert_array_equal(truth["a1"][e.landmarks[:, 1]], e.landmarks[:, 0])  # true pairs
-    rep = compute_store(src, tmp_path / "st", k=K, workers=1, progress=False, matching=SMALL)
+    rep = compute_store(src, tmp_path / "st", k=K, workers=1, progress=False, matching=SMALL, faithful=None)
     assert rep.computed == ["a0", "a1", "a2"]
     st = open_store(tmp_path / "st")
     for n in ("a1", "a2"):
@@ -235,12 +246,12 @@ def test_manifest_estimate_with_landmarks(collection, tmp_path):
     # an edited landmark file recomputes that member only
     with open(lm / "a2.txt", "a") as fh:
         fh.write("# checked by hand\n")
-    rep = compute_store(load_source(p), tmp_path / "st", k=K, workers=1, progress=False, matching=SMALL)
+    rep = compute_store(load_source(p), tmp_path / "st", k=K, workers=1, progress=False, matching=SMALL, faithful=None)
     assert rep.computed == ["a2"] and rep.reused == ["a0", "a1"]
     # a landmark file of another length is an error naming it
     (lm / "a1.txt").write_text("1\n2\n3\n4\n")
     with pytest.raises(SourceError, match="a1.txt.*4 lines, expected 5"):
-        compute_store(load_source(p), tmp_path / "st", k=K, workers=1, progress=False, matching=SMALL)
+        compute_store(load_source(p), tmp_path / "st", k=K, workers=1, progress=False, matching=SMALL, faithful=None)
 
 
 @pytest.mark.parametrize(
@@ -374,7 +385,7 @@ def test_route_maps_through_a_neighbour():
     a1, t1 = shuffled(blob(bump=0.15), 4, "b1")
     a2, t2 = shuffled(blob(bump=0.4), 5, "b2")
     meshes = [base, a1, a2]
-    ds = compute_differences(meshes, correspondences="estimate", basis="lb-hat", k=K, matching=SMALL)
+    ds = compute_differences(meshes, correspondences="estimate", basis="lb-hat", k=K, matching=SMALL, faithful=None)
     maps, parent = route_maps(meshes, ds.maps, ds.arrays("area"), ds.arrays("conformal"), options=SMALL)
     np.testing.assert_array_equal(parent, [-1, 0, 1])
     np.testing.assert_array_equal(maps["b1"], ds.maps["b1"])  # a child of the base keeps its pairwise map

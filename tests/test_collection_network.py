@@ -22,7 +22,8 @@ from shapediffs.parallel import compute_store
 from shapediffs.sources import load_source
 from shapediffs.store import StoreError, open_store
 
-NET = NetworkOptions(neighbors=1, descriptor_size=10, k_start=20, k_final=30, samples=300)
+#: the network's edges matched with the small sizes (the faithful refinement: faithful=, not on the edges)
+NET = NetworkOptions(neighbors=1, descriptor_size=10, k_start=20, k_final=30, samples=300, matching=SMALL)
 K = 12
 
 
@@ -37,7 +38,7 @@ def test_store_keeps_each_maps_score(collection, tmp_path):
     folder, truth = collection
     store = tmp_path / "st"
     rep = compute_store(
-        load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL, network=NET
+        load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, network=NET, faithful=None
     )
     assert set(rep.quality) == {"a1", "a2", "a3"}
     st = open_store(store)
@@ -54,10 +55,12 @@ def test_store_keeps_each_maps_score(collection, tmp_path):
     # the same run again: nothing to do, the scores read back from the store; without the network the
     # entries are stale (other key)
     again = compute_store(
-        load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL, network=NET
+        load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, network=NET, faithful=None
     )
     assert again.computed == [] and again.quality == rep.quality
-    plain = compute_store(load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL)
+    plain = compute_store(
+        load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL, faithful=None
+    )
     assert set(plain.computed) >= {"a1", "a2", "a3"}
     # pair by pair, every estimated map is scored too: the per-map terms, no routes
     assert set(plain.quality) == {"a1", "a2", "a3"}
@@ -78,7 +81,7 @@ def test_in_memory_differences_carry_the_scores(collection):
     folder, truth = collection
     meshes = sorted(folder.glob("*.off"))
     ds = compute_differences(
-        meshes, 0, correspondences="estimate", options=DifferenceOptions(k=K, matching=SMALL, network=NET)
+        meshes, 0, correspondences="estimate", options=DifferenceOptions(k=K, network=NET, faithful=None)
     )
     assert set(ds.quality) == {"a1", "a2", "a3"}
     assert np.mean(ds.maps["a1"] == truth["a1"]) > 0.99
@@ -87,7 +90,7 @@ def test_in_memory_differences_carry_the_scores(collection):
 
 @pytest.mark.parametrize("faithful", [False, True])
 def test_the_network_on_worker_processes_is_the_serial_one(collection, faithful):
-    """Bases, edges, refined maps and (with ``MatchOptions.faithful``) the faithful refinement spread over
+    """Bases, edges, refined maps and (with ``DifferenceOptions.faithful``) the faithful refinement spread over
     two processes give the serial network bit for bit (one BLAS thread in both, as the workers have)."""
     from threadpoolctl import threadpool_limits
 
@@ -95,8 +98,7 @@ def test_the_network_on_worker_processes_is_the_serial_one(collection, faithful)
 
     folder, _ = collection
     meshes = [load_mesh(p) for p in sorted(folder.glob("*.off"))]
-    matching = replace(SMALL, faithful=FaithfulOptions(k=64, step=4)) if faithful else SMALL
-    opts = DifferenceOptions(k=K, matching=matching, network=NET)
+    opts = DifferenceOptions(k=K, network=NET, faithful=FaithfulOptions(k=64, step=4) if faithful else None)
     with threadpool_limits(1):
         serial = network_maps(meshes, 0, opts, workers=1)
     pooled = network_maps(meshes, 0, opts, workers=2)
@@ -132,7 +134,9 @@ def test_a_bad_pairwise_map_is_refused_and_the_others_written(collection, tmp_pa
         ValueError,
         match=r"1 estimated map\(s\) judged bad .* re-estimated: a2 \(score .*; re-estimates: .*--network",
     ):
-        compute_store(load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL)
+        compute_store(
+            load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL, faithful=None
+        )
     st = open_store(store)
     for name in ("a1", "a3"):
         assert not st.entry(name)[1]["quality"]["bad"]
@@ -146,7 +150,9 @@ def test_a_bad_pairwise_map_is_refused_and_the_others_written(collection, tmp_pa
     _, ds, skipped = completed_differences(store)  # the explorer shows the others and says why a2 is left out
     assert ds.names == ["a0", "a1", "a3"] and re.match(r"refused by .*judged bad.*\(score 0\.\d\d\)", skipped["a2"])
     with pytest.raises(ValueError, match=r"re-estimated: a2 \(score "):
-        compute_differences(sorted(folder.glob("*.off")), 0, correspondences="estimate", k=K, matching=SMALL)
+        compute_differences(
+            sorted(folder.glob("*.off")), 0, correspondences="estimate", k=K, matching=SMALL, faithful=None
+        )
     r = CliRunner().invoke(main, ["compute", str(folder), "--store", str(tmp_path / "cli"), "-k", str(K), "--maps",
                                   "estimate", "--workers", "1", "--quiet"])  # fmt: skip
     assert r.exit_code != 0 and "a2 (score" in r.output and "Traceback" not in r.output, r.output
@@ -182,22 +188,30 @@ def test_commands_show_the_scores(collection, tmp_path):
     assert r.exit_code != 0 and "--maps estimate" in r.output
 
 
-def test_network_maps_take_the_faithful_refinement(collection):
-    """With ``MatchOptions.faithful`` the network's refined maps go through the faithful step: vertex-to-point
-    maps that keep the right maps right, and whose area difference of the bulged member is closer to the true
-    one than the plain network map's (the isometric refinement shrinks the bulge's area change)."""
+def test_network_maps_take_the_faithful_refinement_by_default(collection):
+    """By default (``DifferenceOptions.faithful``) the network's refined maps go through the faithful step:
+    vertex-to-point maps that keep the right maps right, and whose area difference of the bulged member is
+    closer to the true one than the plain network map's (the isometric refinement shrinks the bulge's area
+    change). The edges do not: their maps are those the network's own options give on the same bases."""
     import scipy.sparse as sp
 
     from shapediffs.collection.network import network_maps
     from shapediffs.matching.faithful import FaithfulOptions
+    from shapediffs.matching.network import build_network
     from shapediffs.mesh import load_mesh
 
     folder, truth = collection
     truth = dict(truth, a3=shuffled(blob(bump=0.3), 3, "a3")[1])  # one tessellation: the bulge's truth is known
     meshes = [load_mesh(p) for p in sorted(folder.glob("*.off"))]
-    plain = network_maps(meshes, 0, DifferenceOptions(k=K, matching=SMALL, network=NET))
-    faithful = replace(SMALL, faithful=FaithfulOptions(k=64, step=4))
-    net = network_maps(meshes, 0, DifferenceOptions(k=K, matching=faithful, network=NET))
+    plain = network_maps(meshes, 0, DifferenceOptions(k=K, network=NET, faithful=None))
+    assert all(isinstance(T, np.ndarray) for T in plain.maps.values()) and "faithful" not in plain.seconds
+    opts = DifferenceOptions(k=K, network=NET)
+    assert opts.faithful == FaithfulOptions()
+    net = network_maps(meshes, 0, opts)
+    assert net.seconds["faithful"] > 0
+    edges = build_network(meshes, base=0, options=NET, bases=net.network.bases)
+    assert edges.edges == net.network.edges
+    assert all(np.array_equal(edges.pairwise[e], net.network.pairwise[e]) for e in edges.pairwise)
     for name in ("a1", "a2"):
         P = net.maps[name]
         assert sp.issparse(P) and np.allclose(np.asarray(P.sum(axis=1)).ravel(), 1.0)
@@ -230,12 +244,12 @@ def test_the_network_does_not_depend_on_the_meshes_scales():
         meshes.append(m)
     scales = {"a1": 10.0, "a2": 0.01}
     scaled = [Mesh(m.vertices * scales.get(m.name, 1.0), m.faces, name=m.name) for m in meshes]
-    opts = DifferenceOptions(k=K, matching=SMALL, network=NET)
+    opts = DifferenceOptions(k=K, network=NET, faithful=None)
     one, other = (network_maps(ms, 0, opts).maps for ms in (meshes, scaled))
     assert np.mean(one["a1"] == truth["a1"]) > 0.99  # the smallest bulge: the true map
     for name in truth:
         assert np.mean(other[name] == one[name]) > 0.99, name
-    one, other = (limit_differences(build_network(ms, options=replace(NET, matching=SMALL))) for ms in (meshes, scaled))
+    one, other = (limit_differences(build_network(ms, options=NET)) for ms in (meshes, scaled))
 
     def invariants(d, ms):
         """What a common change of latent basis leaves: the spectra of the conformal differences, and those

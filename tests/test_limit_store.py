@@ -9,7 +9,7 @@ import shutil
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from test_collection_estimate import SMALL, blob, shuffled
+from test_collection_estimate import blob, shuffled
 from test_limit_shape import BUMPS, NET
 
 from shapediffs import save_mesh
@@ -32,7 +32,7 @@ def _manifest(folder, order, name):
 
 
 def _compute(source, store, log=None):
-    return compute_store(str(source), str(store), base="limit", network=NET, matching=SMALL, progress=False, log=log)
+    return compute_store(str(source), str(store), base="limit", network=NET, progress=False, log=log)
 
 
 @pytest.fixture(scope="module")
@@ -141,7 +141,7 @@ def test_a_store_with_a_base_is_refused_by_a_limit_run(tmp_path):
     store = str(tmp_path / "s.zarr")
     compute_store(str(folder), store, basis="lb-hat", k=8, workers=1, progress=False)
     with pytest.raises(StoreError, match="base 'c0', asked the limit shape"):
-        compute_store(load_source(folder, maps="estimate"), store, base="limit", network=NET, matching=SMALL)
+        compute_store(load_source(folder, maps="estimate"), store, base="limit", network=NET)
 
 
 def test_bad_input_for_base_limit(tmp_path, limit_stores):

@@ -184,21 +184,24 @@ def test_store_keeps_the_estimated_vertex_to_point_map(tmp_path):
     folder.mkdir()
     save_mesh(base, folder / "a0.off")
     save_mesh(member, folder / "a1.off")
-    small = MatchOptions(
-        fit=FitOptions(k_source=20, k_target=20),
-        descriptor_k=40,
-        k_discrete=30,
-        k_final=40,
-        faithful=FaithfulOptions(k=44, step=2),
-    )
+    small = MatchOptions(fit=FitOptions(k_source=20, k_target=20), descriptor_k=40, k_discrete=30, k_final=40)
+    faithful = FaithfulOptions(k=44, step=2)
     compute_store(
-        load_source(folder, maps="estimate"), tmp_path / "st", k=12, workers=1, progress=False, matching=small
+        load_source(folder, maps="estimate"),
+        tmp_path / "st",
+        k=12,
+        workers=1,
+        progress=False,
+        matching=small,
+        faithful=faithful,
     )
     st = open_store(tmp_path / "st")
     P = st.correspondence("a1")
     assert sp.issparse(P) and P.shape == (member.n_vertices, base.n_vertices)
     src = load_source(folder)
-    mem = compute_differences([src.mesh(n) for n in src.names], correspondences="estimate", k=12, matching=small)
+    mem = compute_differences(
+        [src.mesh(n) for n in src.names], correspondences="estimate", k=12, matching=small, faithful=faithful
+    )
     assert abs(mem.maps["a1"] - P).max() < 1e-12
     np.testing.assert_allclose(mem.arrays("area"), st.differences().arrays("area"), atol=1e-12)
 

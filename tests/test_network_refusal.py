@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from conftest import shared_data
-from test_collection_estimate import SMALL, shuffled_collection
+from test_collection_estimate import shuffled_collection
 from test_collection_network import NET
 
 from shapediffs import save_mesh
@@ -68,7 +68,7 @@ def _judge(monkeypatch, name, *, pairwise: float, network: float | None):
 def test_a_doubtful_network_map_after_a_bad_pairwise_map_is_refused_by_name(folder, tmp_path, monkeypatch):
     _judge(monkeypatch, "a3", pairwise=0.05, network=0.40)
     meshes = [load_mesh(p) for p in sorted(folder.glob("*.off"))]
-    q = network_maps(meshes, 0, DifferenceOptions(k=K, matching=SMALL, network=NET)).quality
+    q = network_maps(meshes, 0, DifferenceOptions(k=K, network=NET, faithful=None)).quality
     assert q["a3"]["score"] == pytest.approx(0.40, abs=1e-4) and q["a3"]["pairwise"] == pytest.approx(0.05, abs=1e-4)
     assert q["a3"]["bad"] and not q["a1"]["bad"] and not q["a2"]["bad"]
     store = tmp_path / "st"
@@ -76,7 +76,7 @@ def test_a_doubtful_network_map_after_a_bad_pairwise_map_is_refused_by_name(fold
         ValueError, match=r"even through the map network: a3 \(score 0\.40: .*its pairwise map to the base scored 0\.05"
     ):
         compute_store(
-            load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, matching=SMALL, network=NET
+            load_source(folder, maps="estimate"), store, k=K, workers=1, progress=False, network=NET, faithful=None
         )
     st = open_store(store)
     assert st.refused == {"a3": {"score": pytest.approx(0.4, abs=1e-4), "network": True}}
@@ -89,8 +89,8 @@ def test_a_doubtful_network_map_after_a_bad_pairwise_map_is_refused_by_name(fold
 def test_a_clearly_good_network_map_after_a_bad_pairwise_map_is_used(folder, tmp_path, monkeypatch):
     _judge(monkeypatch, "a3", pairwise=0.05, network=None)
     rep = compute_store(
-        load_source(folder, maps="estimate"), tmp_path / "st", k=K, workers=1, progress=False, matching=SMALL,
-        network=NET,
+        load_source(folder, maps="estimate"), tmp_path / "st", k=K, workers=1, progress=False, network=NET,
+        faithful=None,
     )  # fmt: skip
     q = rep.quality["a3"]
     assert q["pairwise"] == pytest.approx(0.05, abs=1e-4) and q["score"] >= DOUBTFUL_SCORE and not q["bad"]

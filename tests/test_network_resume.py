@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import store_contents
-from test_collection_estimate import SMALL, blob, shuffled, shuffled_collection
+from test_collection_estimate import blob, shuffled, shuffled_collection
 from test_collection_network import NET
 
 from shapediffs import save_mesh
@@ -38,7 +38,7 @@ def _compute(folder, store, log=None, network=NET):
         k=K,
         workers=1,
         progress=False,
-        matching=SMALL,
+        faithful=None,
         network=network,
         log=log,
     )

@@ -128,6 +128,7 @@ def open_collection(
     maps: str = "given",
     progress: bool = False,
     kinds: tuple = SOURCE_KINDS,
+    faithful: bool = True,
 ) -> OpenedCollection:
     """A store, or a source whose differences are computed in memory.
 
@@ -147,6 +148,10 @@ def open_collection(
         For a source: its own correspondences, or maps estimated by matching
         (:func:`shapediffs.sources.load_source`); a store's maps are those it
         was computed with, so ``"estimate"`` with a store is an error.
+    faithful : bool
+        For a source whose maps are estimated: end each with the faithful refinement
+        (``DifferenceOptions.faithful = FaithfulOptions()``, the default; docs/faithful.md), or (False)
+        keep the spectral maps (``DifferenceOptions.faithful = None``); False with a store is an error.
 
     Raises
     ------
@@ -161,6 +166,12 @@ def open_collection(
         # no store there at all: do not suggest writing a store into what may be a data folder
         store_error = exc if read_metadata(normalize_location(location)) is not None else None
     else:
+        if not faithful:
+            raise StoreError(
+                f"{st.location}: is a store, whose maps were fixed when it was computed; --no-faithful applies "
+                "to a source with --maps estimate (recompute with `shapediffs compute SOURCE --maps estimate "
+                "--no-faithful`)"
+            )
         if maps != "given":
             raise StoreError(
                 f"{st.location}: is a store, whose maps were fixed when it was computed; --maps "
@@ -182,7 +193,7 @@ def open_collection(
     from .collection import resolve_basis
 
     src = _load_source(location, base, maps, store_error)
-    mem = _InMemory(src, resolve_basis(basis, src.correspondence_kind), k, progress, kinds)
+    mem = _InMemory(src, resolve_basis(basis, src.correspondence_kind), k, progress, kinds, faithful)
     return OpenedCollection(
         os.fspath(src.path),
         src.names,
@@ -220,8 +231,8 @@ def _load_source(location, base, maps, store_error):
 class _InMemory:
     """A source's differences, maps and pairwise differences, computed in memory on first use."""
 
-    def __init__(self, src, basis, k, progress, kinds):
-        self.src, self.basis, self.k, self.progress = src, basis, k, progress
+    def __init__(self, src, basis, k, progress, kinds, faithful):
+        self.src, self.basis, self.k, self.progress, self.faithful = src, basis, k, progress, faithful
         self.kinds = ("area", "conformal") if basis == "hat" else tuple(kinds)
         self._diffs = None
 
@@ -231,6 +242,7 @@ class _InMemory:
             return self._diffs
         from ._progress import bar
         from .collection import compute_differences, mesh_warning_summary
+        from .matching.faithful import FaithfulOptions
         from .mesh import MeshWarning
         from .parallel.member import faults_by_name, rewarn
 
@@ -256,6 +268,7 @@ class _InMemory:
             basis=self.basis,
             k=self.k,
             kinds=self.kinds,
+            faithful=FaithfulOptions() if self.faithful else None,
             progress=self.progress,
         )
         return self._diffs

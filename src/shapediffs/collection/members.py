@@ -35,8 +35,8 @@ def base_bases(mesh: Mesh, options: DifferenceOptions | None = None, *, estimate
     """The base's basis for the differences and, when maps are estimated, its LB basis for matching.
 
     With ``estimate`` the base's eigenproblem is solved once with
-    ``max(k, k_source)`` eigenpairs (``k_source``: what the matching options
-    need, :func:`match_sizes`): the differences use its first ``k`` (basis
+    ``max(k, k_source)`` eigenpairs (``k_source``: what the members' matching
+    needs, :func:`match_sizes` of :meth:`DifferenceOptions.member_matching`): the differences use its first ``k`` (basis
     ``"hat"``: the hat basis), matching all of them.
 
     Returns
@@ -52,7 +52,7 @@ def base_bases(mesh: Mesh, options: DifferenceOptions | None = None, *, estimate
             else lb_basis(mesh, o.k, operators=ops, solver=o.solver, cache_dir=o.cache_dir)
         )
         return B, None
-    ks = _check_match_size(mesh, match_sizes(o.matching)[0], o.matching)
+    ks = _check_match_size(mesh, match_sizes(o.member_matching())[0], o.member_matching())
     kk = ks if o.basis == "hat" else max(o.k, ks)
     L = lb_basis(mesh, min(kk, mesh.n_vertices - 1), operators=ops, solver=o.solver, cache_dir=o.cache_dir)
     if o.basis == "hat":
@@ -85,7 +85,7 @@ class MemberResult:
         ``F: L2(M) -> L2(N)``.
     correspondence : None, (n_N,) int array or sparse matrix
         As given, or for an :class:`Estimate` the estimated ``T: N -> M`` (its vertex-to-point map,
-        ``(n_N, n_M)`` sparse, with ``MatchOptions.faithful``).
+        ``(n_N, n_M)`` sparse, with ``DifferenceOptions.faithful``, the default).
     match_seconds : dict
         Per-stage time of the estimation (the kept estimate's, plus ``reestimate``: all the
         re-estimation attempts, when there were some; empty when the map was given).
@@ -161,7 +161,7 @@ def member_map(base, mesh, correspondence, o, match_basis):
     o = basis_for(base, o, correspondence)
     ops = laplacian_operators(mesh, laplacian=o.laplacian, mass=o.mass)
     if isinstance(correspondence, Estimate):  # before the basis sizes: a mesh too small to match says so
-        km = _check_match_size(mesh, match_sizes(o.matching)[1], o.matching)
+        km = _check_match_size(mesh, match_sizes(o.member_matching())[1], o.member_matching())
     try:
         kt = o.member_k(base.size, mesh.n_vertices) if o.basis == "lb" else None
     except ValueError as exc:
@@ -176,8 +176,8 @@ def member_map(base, mesh, correspondence, o, match_basis):
         L = lb_basis(
             mesh, min(max(km, kt or 0), mesh.n_vertices - 1), operators=ops, solver=o.solver, cache_dir=o.cache_dir
         )
-        est = estimate_map(match_basis, L, o.matching, correspondence.landmarks)
-        # a vertex-to-point map when the matching options ask for one (MatchOptions.faithful), else T
+        est = estimate_map(match_basis, L, o.member_matching(), correspondence.landmarks)
+        # a vertex-to-point map with the faithful refinement (DifferenceOptions.faithful), else T
         correspondence, seconds, quality = est.correspondence, est.seconds, est.quality
         if kt is not None:
             target = L if L.size == kt else L.truncate(kt)

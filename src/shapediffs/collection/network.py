@@ -10,19 +10,19 @@ pairwise map to the base was judged bad keeps its network map only when that
 is clearly good, at least :data:`~shapediffs.matching.quality.DOUBTFUL_SCORE`
 (:func:`~shapediffs.matching.quality.network_map_bad`), else it is judged bad
 too. With
-``MatchOptions.faithful`` the refined map then goes through the faithful
+``DifferenceOptions.faithful`` (the default) the refined map then goes through the faithful
 refinement (:func:`~shapediffs.matching.faithful.faithful_refine`, as
 ``match`` does on its own maps): the network repairs the wrong maps, the
 faithful step the right maps' bias toward area preservation; the edges are
-matched without it (the network keeps only their first functions). :func:`refuse_bad_maps`
-stops a computation whose maps are judged bad, naming the members, so that no
-bad map is used silently.
+matched without it, with ``NetworkOptions.matching`` (the network keeps only
+their first functions). :func:`refuse_bad_maps` stops a computation whose maps
+are judged bad, naming the members, so that no bad map is used silently.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from ..bases import LBBasis, lb_basis
 from ..mesh import Mesh
@@ -30,7 +30,7 @@ from ..operators import laplacian_operators
 from .options import DifferenceOptions, too_few_vertices
 from .reestimate import QUALITY_ATTEMPTS
 
-__all__ = ["NETWORK_FEWER", "NetworkMaps", "edge_options", "network_maps", "refuse_bad_maps"]
+__all__ = ["NETWORK_FEWER", "NetworkMaps", "network_maps", "refuse_bad_maps"]
 
 #: What lets a coarse mesh (more vertices than the fitted map's size) into a map network.
 NETWORK_FEWER = "lower NetworkOptions.k_final and the matching's k_final / descriptor_k, or leave out --network"
@@ -43,7 +43,7 @@ class NetworkMaps:
     Attributes
     ----------
     maps : dict
-        Member name -> ``T: member -> base`` (``(n_member,)`` int64), or with ``MatchOptions.faithful`` the
+        Member name -> ``T: member -> base`` (``(n_member,)`` int64), or with ``DifferenceOptions.faithful`` the
         vertex-to-point map ``(n_member, n_base)`` (sparse, row-stochastic; the score is its refined
         point map's); the base is not included.
     quality : dict
@@ -53,7 +53,7 @@ class NetworkMaps:
     network : MapNetwork
     seconds : dict
         Wall seconds of ``bases``, ``network`` (pairwise maps and Consistent ZoomOut), ``refined`` (the
-        members' maps), ``quality`` and, with ``MatchOptions.faithful``, ``faithful`` (the members' faithful
+        members' maps), ``quality`` and, with ``DifferenceOptions.faithful``, ``faithful`` (the members' faithful
         refinement, spread over the workers like the refined maps).
     """
 
@@ -108,16 +108,6 @@ def _refined(task):
     return refined_latent_map(*task)
 
 
-def edge_options(options: DifferenceOptions):
-    """The :class:`~shapediffs.matching.network.NetworkOptions` :func:`network_maps` matches the edges with:
-    :meth:`DifferenceOptions.network_options` without the faithful refinement (the network keeps only the
-    edges' first functions; the members' refined maps take it)."""
-    o = options.network_options()
-    if o is None:
-        raise ValueError("network_maps: DifferenceOptions.network is not set")
-    return replace(o, matching=replace(o.matching, faithful=None))
-
-
 def network_maps(
     meshes, base: int, options: DifferenceOptions, *, log=None, workers: int = 1, pair_cache=None
 ) -> NetworkMaps:
@@ -142,9 +132,10 @@ def network_maps(
     from ..matching.network import build_network
     from ..matching.quality import member_quality
 
-    o = edge_options(options)
-    full = options.network_options()
-    k, faithful = full.basis_size(), full.matching.faithful  # with MatchOptions.faithful: at least its size
+    o = options.network
+    if o is None:
+        raise ValueError("network_maps: DifferenceOptions.network is not set")
+    k, faithful = options.network_basis_size(), options.faithful
     for m in meshes:
         if k >= m.n_vertices:
             raise ValueError(too_few_vertices(m, k, "the map network", NETWORK_FEWER, o.matching))

@@ -6,10 +6,12 @@ The bases (``basis=``) are described in :mod:`shapediffs.collection`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from ..difference_sets import STORED_KINDS
+from ..matching.faithful import FaithfulOptions
+from ..matching.pipeline import MatchOptions
 
 BASIS_CHOICES = ("auto", "lb", "lb-hat", "hat")
 #: The kinds computed unless asked otherwise: the paper's two.
@@ -103,15 +105,25 @@ class DifferenceOptions:
     cache_dir : str, optional
         Eigenpair cache of :func:`~shapediffs.bases.lb_basis` (kept absolute,
         so that workers in other directories find it).
-    matching : MatchOptions, optional
+    matching : MatchOptions
         Options of :func:`shapediffs.matching.match` for the members whose map
-        is estimated (:class:`Estimate`); default ``MatchOptions()``.
+        is estimated pair by pair (:class:`Estimate`, no :attr:`network`), without
+        their last refinement: ``matching.faithful`` must be None (:attr:`faithful` sets it,
+        :meth:`member_matching`). With :attr:`network` the edges are matched with
+        ``NetworkOptions.matching`` and this must be left at its default.
+    faithful : FaithfulOptions or None
+        The last refinement of every estimated map the differences are computed from
+        (default ``FaithfulOptions()``, :func:`~shapediffs.matching.faithful.faithful_refine`:
+        proper-map and bijectivity iterations, then a vertex-to-point map ``(n_member, n_base)``,
+        docs/faithful.md): the pairwise members' ``match`` runs with ``MatchOptions.faithful`` set to
+        it, and the network's refined maps go through it (the network's edges never do). None: the
+        spectral maps (ZoomOut / Discrete Optimization, biased toward area preservation).
     network : NetworkOptions, optional
         Estimate the members' maps through a map network over the whole
-        collection (:func:`shapediffs.matching.network.build_network`; its
-        ``matching`` replaced by :attr:`matching`) instead of one match per
+        collection (:func:`shapediffs.matching.network.build_network`, its edges
+        matched with ``NetworkOptions.matching``) instead of one match per
         member, and score every map (:mod:`shapediffs.matching.quality`);
-        None: one pairwise match per member.
+        None: one pairwise match per member. ``NetworkOptions.matching.faithful`` must be None.
     kinds : tuple of str
         The kinds of shape difference computed (and stored), from :data:`STORED_KINDS`; always
         ``"area"`` and ``"conformal"``, the others (``"extrinsic"``, ``"offset-area"``,
@@ -127,7 +139,8 @@ class DifferenceOptions:
     mass: str = "voronoi"
     solver: str = "auto"
     cache_dir: str | None = None
-    matching: object = None
+    matching: MatchOptions = field(default_factory=MatchOptions)
+    faithful: FaithfulOptions | None = field(default_factory=FaithfulOptions)
     network: object = None
     kinds: tuple = DEFAULT_KINDS
 
@@ -148,6 +161,7 @@ class DifferenceOptions:
             object.__setattr__(self, "k_target", int(self.k_target))
         if self.cache_dir is not None:
             object.__setattr__(self, "cache_dir", str(Path(self.cache_dir).absolute()))
+        _check_matching(self.matching, self.faithful, self.network)
 
     @property
     def extra_kinds(self) -> tuple:
@@ -162,16 +176,16 @@ class DifferenceOptions:
             raise TypeError(f"options must be a {cls.__name__}, got {type(base).__name__}")
         return replace(base, **fields) if fields else base
 
-    def network_options(self):
-        """:attr:`network` with its pairwise matching options set to :attr:`matching` when given (else the
-        network's own, :attr:`NetworkOptions.matching`); None: no network."""
-        if self.network is None:
-            return None
-        from ..matching.network import NetworkOptions
+    def member_matching(self) -> MatchOptions:
+        """The options of :func:`shapediffs.matching.match` for a member matched pair by pair:
+        :attr:`matching` with its last refinement ``faithful`` set to :attr:`faithful`."""
+        return replace(self.matching, faithful=self.faithful)
 
-        if not isinstance(self.network, NetworkOptions):
-            raise TypeError(f"DifferenceOptions.network must be a NetworkOptions, got {type(self.network).__name__}")
-        return self.network if self.matching is None else replace(self.network, matching=self.matching)
+    def network_basis_size(self) -> int:
+        """Eigenpairs of every shape's basis in the map network (:attr:`network`, which must be set): the
+        network's own (:meth:`~shapediffs.matching.network.NetworkOptions.basis_size`) and the size
+        :attr:`faithful` grows the members' maps to."""
+        return max(self.network.basis_size(), 0 if self.faithful is None else self.faithful.k)
 
     def member_k(self, base_size: int, n_vertices: int) -> int:
         """Eigenfunctions on a member of ``n_vertices`` vertices for basis ``"lb"``:
@@ -203,14 +217,46 @@ class DifferenceOptions:
             import json
             from dataclasses import asdict
 
-            from ..matching.pipeline import MatchOptions
+            def as_json(obj):
+                return None if obj is None else json.loads(json.dumps(asdict(obj), sort_keys=True, default=str))
 
-            m = MatchOptions() if self.matching is None else self.matching
-            p["matching"] = json.loads(json.dumps(asdict(m), sort_keys=True, default=str))
-            p["match_k"] = [int(x) for x in match_sizes(m)]
+            p["matching"] = as_json(self.matching)
+            p["faithful"] = as_json(self.faithful)
+            p["match_k"] = [int(x) for x in match_sizes(self.member_matching())]
             if self.network is not None:
-                p["network"] = json.loads(json.dumps(asdict(self.network_options()), sort_keys=True, default=str))
+                p["network"] = as_json(self.network)
         return p
+
+
+def _check_matching(matching, faithful, network) -> None:
+    """TypeError / ValueError naming the field when the matching fields of :class:`DifferenceOptions` clash."""
+    from ..matching.network import NetworkOptions
+
+    if not isinstance(matching, MatchOptions):
+        raise TypeError(f"DifferenceOptions.matching must be a MatchOptions, got {type(matching).__name__}")
+    if faithful is not None and not isinstance(faithful, FaithfulOptions):
+        raise TypeError(f"DifferenceOptions.faithful must be a FaithfulOptions or None, got {faithful!r}")
+    if matching.faithful is not None:
+        raise ValueError(
+            "DifferenceOptions.matching.faithful is set: the last refinement of the members' maps is "
+            "DifferenceOptions.faithful (default FaithfulOptions(); None for the spectral maps); give it there "
+            "and leave MatchOptions.faithful None"
+        )
+    if network is None:
+        return
+    if not isinstance(network, NetworkOptions):
+        raise TypeError(f"DifferenceOptions.network must be a NetworkOptions, got {type(network).__name__}")
+    if network.matching.faithful is not None:
+        raise ValueError(
+            "DifferenceOptions.network.matching.faithful is set: the network's edges are matched without the "
+            "faithful refinement (their maps only start Consistent ZoomOut); the members' maps take "
+            "DifferenceOptions.faithful"
+        )
+    if matching != MatchOptions():
+        raise ValueError(
+            "DifferenceOptions.matching is not the default but a map network is asked (network=): the network's "
+            "edges are matched with NetworkOptions.matching; give the matching options there"
+        )
 
 
 #: What helps a mesh too small to be matched when its map to the base may be given instead.
@@ -226,8 +272,6 @@ def too_few_vertices(mesh, k: int, what: str, fewer: str, matching=None, remedy:
     (``matching.fit``, :class:`~shapediffs.matching.MatchOptions`; default its defaults) cannot be matched by
     spectral methods with any options (``remedy`` says what to do instead); a larger one can be matched with
     fewer eigenfunctions (``fewer`` says which options)."""
-    from ..matching.pipeline import MatchOptions
-
     o = MatchOptions() if matching is None else matching
     fit = max(o.fit.k_source, o.fit.k_target)
     head = f"mesh {mesh.name!r} has {mesh.n_vertices} vertices, too few for the {k} eigenfunctions {what} needs"
@@ -241,11 +285,9 @@ def too_few_vertices(mesh, k: int, what: str, fewer: str, matching=None, remedy:
 
 def match_sizes(matching) -> tuple:
     """``(k_source, k_target)``: the LB basis sizes that :func:`shapediffs.matching.match`
-    needs with these :class:`~shapediffs.matching.MatchOptions` (``None``: the defaults)."""
-    from ..matching.pipeline import MatchOptions
-
-    o = MatchOptions() if matching is None else matching
-    return o.basis_sizes()
+    needs with these :class:`~shapediffs.matching.MatchOptions` (for a collection's members:
+    :meth:`DifferenceOptions.member_matching`)."""
+    return matching.basis_sizes()
 
 
 def mesh_fault(message: str) -> str:

@@ -33,6 +33,7 @@ __all__ = [
     "cross_map_options",
     "difference_options",
     "echo_json",
+    "faithful_option",
     "fail",
     "invariant_option",
     "json_option",
@@ -283,8 +284,21 @@ def json_option(help: str = "Print the result as JSON (shapes by name)."):
 
 MAPS_HELP = (
     "'given': the correspondences the folder (identical) or manifest names; 'estimate': each member's "
-    "map to the base estimated by matching (as `shapediffs match`), with the manifest's landmarks if any."
+    "map to the base estimated by matching (as `shapediffs match`, then the faithful refinement: "
+    "--faithful), with the manifest's landmarks if any."
 )
+
+FAITHFUL_HELP = (
+    "With --maps estimate: end every estimated map with the faithful refinement (the default; docs/faithful.md: "
+    "proper-map iterations without the orthogonality that biases the maps toward area preservation, then a "
+    "vertex-to-point map; about twice the matching time). --no-faithful: the spectral maps of `shapediffs "
+    "match` (ZoomOut / Discrete Optimization)."
+)
+
+
+def faithful_option(help: str = FAITHFUL_HELP):
+    """The ``--faithful/--no-faithful`` flag (parameter ``faithful``, default on: ``DifferenceOptions.faithful``)."""
+    return click.option("--faithful/--no-faithful", "faithful", default=True, show_default=True, help=help)
 
 
 def maps_option(help: str = MAPS_HELP):
@@ -295,7 +309,7 @@ def maps_option(help: str = MAPS_HELP):
 
 
 def source_options(func=None, *, k: int = 64, choices=BASIS_CHOICES):
-    """``--basis``, ``-k`` and ``--maps`` for a STORE argument that is a source computed in memory.
+    """``--basis``, ``-k``, ``--maps`` and ``--faithful`` for a STORE argument that is a source computed in memory.
 
     The decorated command receives them as one keyword ``source``, a dict of
     the keywords of :func:`shapediffs.opening.open_collection`.
@@ -303,9 +317,11 @@ def source_options(func=None, *, k: int = 64, choices=BASIS_CHOICES):
 
     def decorate(f):
         @functools.wraps(f)
-        def wrapper(*args, basis, k, maps, **kw):
-            return f(*args, source={"basis": basis, "k": k, "maps": maps, "progress": True}, **kw)
+        def wrapper(*args, basis, k, maps, faithful, **kw):
+            source = {"basis": basis, "k": k, "maps": maps, "faithful": faithful, "progress": True}
+            return f(*args, source=source, **kw)
 
+        wrapper = faithful_option("When a STORE argument is a source: " + FAITHFUL_HELP)(wrapper)
         wrapper = maps_option("Maps when a STORE argument is a source: " + MAPS_HELP)(wrapper)
 
         wrapper = k_option("Base eigenfunctions when a STORE argument is a source.", default=k)(wrapper)
@@ -334,16 +350,18 @@ def difference_options(func):
     """The fields of :class:`~shapediffs.collection.DifferenceOptions` as options, declared once.
 
     ``--basis``, ``-k``, ``--k-target``, ``--laplacian``, ``--mass``, ``--solver``,
-    ``--cache-dir`` and ``--kinds``, with the dataclass's defaults; the decorated command receives them
-    as one keyword ``options``, a ``DifferenceOptions``.
+    ``--cache-dir``, ``--kinds`` and ``--faithful/--no-faithful`` (``faithful``: ``FaithfulOptions()`` or
+    None), with the dataclass's defaults; the decorated command receives them as one keyword ``options``, a
+    ``DifferenceOptions``.
     """
     from ..collection import DifferenceOptions
     from ..eigensolve.solve import METHODS
+    from ..matching.faithful import FaithfulOptions
 
     d = DifferenceOptions()
 
     @functools.wraps(func)
-    def wrapper(*args, basis, k, k_target, laplacian, mass, solver, cache_dir, kinds, **kw):
+    def wrapper(*args, basis, k, k_target, laplacian, mass, solver, cache_dir, kinds, faithful, **kw):
         try:
             opts = DifferenceOptions(
                 basis=basis,
@@ -354,6 +372,7 @@ def difference_options(func):
                 solver=solver,
                 cache_dir=cache_dir,
                 kinds=kinds,
+                faithful=FaithfulOptions() if faithful else None,
             )
         except ValueError as exc:
             raise click.UsageError(str(exc)) from None
@@ -407,6 +426,10 @@ def difference_options(func):
             help="Kinds of shape difference to compute and store, comma-separated: area and conformal always, "
             f"and any of {', '.join(STORED_KINDS[2:])} (docs/synthesis.md; synthesize and the explorer's "
             "synthesis panel need extrinsic).",
+        ),
+        faithful_option(
+            FAITHFUL_HELP + " Not used with --base limit (its differences come from the network's "
+            "latent maps, no vertex map)."
         ),
     ]
     for decorate in reversed(declared):

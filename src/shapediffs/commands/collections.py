@@ -72,7 +72,8 @@ __all__ = ["compute", "pca", "pca_summary", "register", "variability", "variabil
     "--network",
     is_flag=True,
     help="With --maps estimate: estimate the maps through a map network over the whole collection "
-    "(Consistent ZoomOut) and store each map's ground-truth-free quality score; bad maps are refused.",
+    "(Consistent ZoomOut; each member's map then through the faithful refinement, --faithful) and store each "
+    "map's ground-truth-free quality score; bad maps are refused.",
 )
 @click.option("--overwrite", is_flag=True, help="Discard an existing store made with other parameters or version.")
 @quiet_option("No progress bar and no messages.")
@@ -84,7 +85,8 @@ def compute(source, store, base, workers, scheduler, options, maps, network, ove
     (.toml/.yaml) naming shapes, base and correspondence (identical, p2p, template, fuzzy,
     estimate). The meshes of a folder are taken as one tessellation (vertex i of every mesh
     corresponds); for meshes that differ, --maps estimate estimates every member's map to the
-    base (in the workers, stored with the differences). Re-running the same command resumes: only shapes without
+    base (in the workers, stored with the differences), ending with the faithful refinement
+    (--no-faithful: the spectral maps). Re-running the same command resumes: only shapes without
     a valid entry (missing, interrupted, corrupted, or whose inputs or options changed) are computed.
     """
     from ..parallel import compute_store, sigterm_as_interrupt

@@ -328,7 +328,7 @@ def _attach_network_maps(plan: _Plan, root, tasks: list, log, n_workers: int) ->
     return name -> quality; bad maps are refused (:func:`_refuse`), naming the members. Each edge's
     pairwise maps are written to ``network/edges`` as soon as matched, and the valid ones read
     instead of matched (:class:`~.edges.NetworkEdges`): a killed run resumes its network."""
-    from ..collection.network import edge_options, network_maps
+    from ..collection.network import network_maps
     from .edges import NetworkEdges, network_basis_keys
 
     src = plan.src
@@ -336,8 +336,8 @@ def _attach_network_maps(plan: _Plan, root, tasks: list, log, n_workers: int) ->
     log(f"map network over {len(names)} shapes: bases, pairwise maps, Consistent ZoomOut")
     meshes = [src.mesh(n) for n in names]
     shas = {n: plan.hashes[src.mesh_files[n]] for n in names}
-    bkeys = network_basis_keys(shas, plan.opts.network_options().basis_size(), plan.opts)
-    edges = NetworkEdges(plan.loc, names, bkeys, edge_options(plan.opts))
+    bkeys = network_basis_keys(shas, plan.opts.network_basis_size(), plan.opts)
+    edges = NetworkEdges(plan.loc, names, bkeys, plan.opts.network)
     net = network_maps(meshes, names.index(src.base), plan.opts, log=log, workers=n_workers, pair_cache=edges)
     log(
         f"map network: {len(net.network.edges)} edges ({edges.read} read from the store, {edges.matched} matched "

@@ -65,6 +65,9 @@ workers of :func:`compute_store` do not apply).
 Pairwise maps of the edges judged bad are not refused: the network's cycle
 weights route around them; their scores are stored.  The members' scores are
 stored and shown (``compute``, ``pca``, ``variability``, the explorer).
+The faithful refinement (``DifferenceOptions.faithful``) does not apply: the
+differences come from the latent maps ``Y_i``, not from a vertex map, so the
+run takes it as None (also in the stored parameters).
 Extrinsic differences are not computed (the limit shape has no coordinates),
 and landmark files are not used (the network matches the meshes alone).
 """
@@ -137,8 +140,11 @@ def _plan(source, store, options, fields) -> _LimitPlan:
             f"base 'limit': the differences are in the latent basis of the map network (Laplace-Beltrami), "
             f"--basis {opts.basis} does not apply; use --basis auto or lb"
         )
-    opts = replace(opts, basis=basis, network=opts.network if opts.network is not None else NetworkOptions())
-    net = opts.network_options()
+    # the differences come from the latent basis, no vertex map to refine: DifferenceOptions.faithful does not apply
+    opts = replace(
+        opts, basis=basis, faithful=None, network=opts.network if opts.network is not None else NetworkOptions()
+    )
+    net = opts.network
     params = opts.parameters(estimate=True)
     src.reset()
     hashes = {p: file_sha256(p) for p in src.files}

@@ -120,7 +120,8 @@ def member_key(
     is_base: bool,
 ) -> str:
     """Key of a member entry: base key, member input files, correspondence kind, options
-    (for ``estimate``: also the matching options, ``params["matching"]``).
+    (for ``estimate``: also the matching options, ``params["matching"]``, the last refinement,
+    ``params["faithful"]``, and the network's, ``params["network"]``).
 
     ``correspondence`` is the collection's correspondence kind (``identical``, ``p2p``,
     ``template``, ``fuzzy``, ``estimate``).
@@ -141,6 +142,7 @@ def member_key(
     }
     if correspondence == "estimate":
         fields["matching"] = params["matching"]
+        fields["faithful"] = params["faithful"]
         fields["match_k"] = params["match_k"]
         if params.get("network") is not None:
             fields["network"] = params["network"]
