@@ -200,7 +200,7 @@ def _blend_estimator(first, second):
 
 #: estimators: name -> function(meshes, base index) -> one correspondence per mesh (to the base)
 ESTIMATORS = {
-    "default": _match_estimator(),
+    "spectral": _match_estimator(),
     "proper": _match_estimator(faithful={"smoothing": 0.0}),
     "faithful": _match_estimator(faithful={}),
     "arap": _match_estimator(align={}),

@@ -1,7 +1,7 @@
 """Estimated maps through the collection pipeline: do they give the shape space of the true maps?
 
     python benchmarks/bench_collection_maps.py [--sets faust,scape] [--workers 2] [-k 64] [--basis lb-hat]
-        [--routes] [--reuse] [--out benchmarks/results/collection_maps.json] [--quick]
+        [--no-faithful] [--routes] [--reuse] [--out benchmarks/results/collection_maps.json] [--quick]
 
 For each collection (FAUST person 0, poses ``tr_reg_000 .. 009``; SCAPE, the 20 test poses
 ``mesh052 .. mesh071``; both in ``../shared/data``) it computes two stores with
@@ -10,7 +10,8 @@ For each collection (FAUST person 0, poses ``tr_reg_000 .. 009``; SCAPE, the 20 
 * ``true``: the maps given by the ``.vts`` templates (a manifest with ``correspondence =
   "template"``), and
 * ``estimate``: the same meshes with ``--maps estimate`` (every member's map to the base
-  estimated by :func:`shapediffs.matching.match` in the workers),
+  estimated by :func:`shapediffs.matching.match` in the workers, then the faithful refinement,
+  ``DifferenceOptions.faithful``; ``--no-faithful``: the spectral maps of ``match``),
 
 and reports, side by side:
 
@@ -122,6 +123,7 @@ def _map_errors(src, maps, folder: Path, sym: bool, names):
 
 
 def run_set(name, args, log):
+    from shapediffs.matching.faithful import FaithfulOptions
     from shapediffs.parallel import compute_store
     from shapediffs.sources import load_source
     from shapediffs.store import open_store
@@ -150,6 +152,7 @@ def run_set(name, args, log):
                 progress=False,
                 overwrite=not args.reuse,
                 log=log,
+                faithful=None if args.no_faithful else FaithfulOptions(),
             )
             log(f"{name} {kind}: {len(rep.computed)} shapes computed")
             if rep.computed != rep.names and not args.reuse:
@@ -274,6 +277,7 @@ def main(argv=None):
     p.add_argument("--quick", action="store_true")
     p.add_argument("--routes", action="store_true", help="also route the maps through neighbours (shapediffs.routes)")
     p.add_argument("--reuse", action="store_true", help="reuse the stores of a previous run (resume, no overwrite)")
+    p.add_argument("--no-faithful", action="store_true", help="the spectral maps of match (compute --no-faithful)")
     args = p.parse_args(argv)
     out_path = Path(
         args.out or (HERE / "results" / ("collection_maps_quick.json" if args.quick else "collection_maps.json"))

@@ -1,7 +1,7 @@
 """Estimated against true maps on shuffled collections: are the differences faithful to the true ones?
 
     python benchmarks/bench_estimated_collections.py [--sets faust,scape,tosca,horse] [--members 5]
-        [--estimators default,proper,faithful] [-k 64] [--basis lb]
+        [--estimators spectral,proper,faithful] [-k 64] [--basis lb]
         [--out benchmarks/results/estimated_collections.json] [--save-maps DIR] [--maps-from DIR]
         [--truth-floor] [--quick]
 
@@ -33,10 +33,13 @@ and the mean Euclidean distance between each estimated and true image (percent o
 **Estimators** (:data:`ESTIMATORS`, in ``_collection_estimators.py``): a name -> function ``(meshes, base) ->
 maps`` taking the list of meshes and the base's index and returning one correspondence per mesh to the base
 (``N_i -> base``: an ``(n_i,)`` int array or an ``(n_i, n_base)`` row-stochastic sparse matrix; the base's own
-entry is ignored). Another estimator plugs in by adding an entry. Those here: ``default`` (``match``),
-``proper`` and ``faithful`` (``MatchOptions.faithful``, without and with its smoothing), ``arap`` (the default
+entry is ignored). Another estimator plugs in by adding an entry. Those here: ``spectral`` (``match`` with
+its defaults, the maps of ``shapediffs match`` and of ``compute --maps estimate --no-faithful``),
+``proper`` and ``faithful`` (``MatchOptions.faithful``, without and with its smoothing; ``faithful`` is what
+``compute --maps estimate`` stores by default, ``DifferenceOptions.faithful``), ``arap`` (the default
 matching, then ``arap_align`` from its map: ``MatchOptions.align``), ``network`` (the refined maps of the
-collection's map network), ``network-faithful`` (those maps through ``faithful_refine``), ``network-arap``
+collection's map network: ``compute --network --no-faithful``), ``network-faithful`` (those maps through
+``faithful_refine``: what ``compute --maps estimate --network`` stores by default), ``network-arap``
 (the network's maps through ``arap_align``), ``network-gated`` and ``network-gated-doubtful`` (``arap_align``
 only for the maps whose quality score is at least ``BAD_SCORE`` / ``DOUBTFUL_SCORE``, the others
 ``network-faithful``'s) and ``network-fuzzy-S`` / ``network-faithful-fuzzy-S`` (the paper's Figure 5 soft
@@ -346,7 +349,7 @@ def main(argv=None):
     p.add_argument("--sets", default="faust,scape,tosca,horse")
     p.add_argument("--members", type=int, default=5, help="shapes per collection, the base included")
     p.add_argument(
-        "--estimators", default="default,proper,faithful", help=f"comma-separated, of {', '.join(ESTIMATORS)}"
+        "--estimators", default="spectral,proper,faithful", help=f"comma-separated, of {', '.join(ESTIMATORS)}"
     )
     p.add_argument("-k", "--k", type=int, default=64)
     p.add_argument("--basis", choices=("lb", "lb-hat"), default="lb", help="basis of the differences")
