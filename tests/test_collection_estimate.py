@@ -332,7 +332,9 @@ def test_cli_compute_maps_estimate_resumes(collection, tmp_path):
     import json
 
     assert json.loads(r.stdout)["computed"] == ["a0", "a1", "a2", "a3"]
-    np.testing.assert_array_equal(open_store(store).correspondence("a1"), truth["a1"])
+    P = open_store(store).correspondence("a1")  # the default: the faithful refinement's vertex-to-point map
+    assert P.shape == (truth["a1"].size, truth["a1"].size)
+    assert np.mean(np.asarray(P.argmax(axis=1)).ravel() == truth["a1"]) > 0.99
     r = CliRunner().invoke(main, args)
     assert r.exit_code == 0 and json.loads(r.stdout)["computed"] == []
     # a store's maps are fixed: --maps estimate applies to sources only
