@@ -19,12 +19,14 @@ from click.testing import CliRunner
 from test_collection_estimate import SMALL, K, blob, shuffled_collection
 
 from shapediffs import save_mesh
+from shapediffs.analysis.shape_space import DifferencePCA
 from shapediffs.bases import lb_basis
 from shapediffs.cli import main
 from shapediffs.collection import DifferenceOptions
 from shapediffs.matching.faithful import FaithfulOptions
 from shapediffs.matching.network import NetworkOptions
 from shapediffs.matching.pipeline import MatchOptions, match
+from shapediffs.opening import open_collection
 from shapediffs.operators import laplacian_operators
 from shapediffs.parallel import compute_store
 from shapediffs.sources import load_source
@@ -160,3 +162,20 @@ def test_no_faithful_with_a_store_is_a_one_line_error(tmp_path):
     assert "Traceback" not in r.output
     r = CliRunner().invoke(main, ["pca", str(tmp_path / "st")])
     assert r.exit_code == 0, r.output
+
+
+@pytest.mark.slow
+def test_a_source_computed_in_memory_takes_the_choice(collection):
+    """``--maps estimate`` on a source read by ``pca`` (``open_collection``): vertex-to-point maps by default,
+    the spectral maps with ``--no-faithful``; the PCA of each is that of its own maps."""
+    folder, truth = collection
+    faithful = open_collection(str(folder), maps="estimate")
+    _check_soft(faithful.correspondence("a1"), truth["a1"].size, truth["a1"].size, truth["a1"])
+    spectral = open_collection(str(folder), maps="estimate", faithful=False)
+    np.testing.assert_array_equal(spectral.correspondence("a1"), truth["a1"])
+    for coll, flag in ((faithful, []), (spectral, ["--no-faithful"])):
+        r = CliRunner().invoke(main, ["pca", str(folder), "--maps", "estimate", *flag, "--json"])
+        assert r.exit_code == 0, r.output
+        got = json.loads(r.stdout)["coords"]
+        ref = DifferencePCA().fit(coll.differences().arrays("area")).coords_
+        np.testing.assert_allclose(np.abs([got[n][0] for n in coll.names]), np.abs(ref[:, 0]), atol=1e-8)

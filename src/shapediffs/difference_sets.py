@@ -68,7 +68,7 @@ class DifferenceSet:
     params : dict
     maps : dict
         Name -> estimated map ``T: name -> base`` (``(n_name,)`` int array, or the
-        ``(n_name, n_base)`` sparse vertex-to-point map with ``MatchOptions.faithful``) of
+        ``(n_name, n_base)`` sparse vertex-to-point map with ``DifferenceOptions.faithful``, the default) of
         the shapes whose correspondence was a :class:`~shapediffs.collection.Estimate` (and the base,
         the identity); empty when every map was given.
     extrinsic : list of ShapeDifference or None
