@@ -5,7 +5,8 @@
 
 Ours is ``shapediffs.matching.match`` with its defaults (``--competing`` with no value: with
 ``MatchOptions(competing=())``, the first stage of Discrete Optimization alone; ``--refine-for all``: with
-``MatchOptions(refine_for=None)``, ``orient5`` through Discrete Optimization's first stage too); pyfmaps runs its
+``MatchOptions(refine_for=None)``, ``orient5`` through Discrete Optimization's first stage too; ``--sampled-last``:
+with ``MatchOptions(sampled_last=True)``, the competing ZoomOut first stage all on samples); pyfmaps runs its
 README pipeline (``_matching_run.py`` says call for call). Both maps are
 scored by ``shapediffs.matching.evaluate`` with the same geodesics (default:
 edge-flip geodesics, exact for nearby points) against the ``.vts`` ground
@@ -426,6 +427,11 @@ def parse_args(argv=None):
         help="ours with MatchOptions(refine_for=...): the candidates (fit, orient5) that also go through refine's "
         "first stage; 'all': every candidate (refine_for=None); with no value: none (default: the library default)",
     )
+    p.add_argument(
+        "--sampled-last",
+        action="store_true",
+        help="ours with MatchOptions(sampled_last=True): the competing ZoomOut first stage all on samples",
+    )
     p.add_argument("--child", help=argparse.SUPPRESS)
     return p.parse_args(argv)
 
@@ -454,7 +460,8 @@ def run_jobs(args, cases, work):
         )
         if getattr(args, name) is not None
     ]
-    keep += [flag for flag, on in (("--quick", args.quick), ("--no-pyfmaps", args.no_pyfmaps)) if on]
+    flags = (("--quick", args.quick), ("--no-pyfmaps", args.no_pyfmaps), ("--sampled-last", args.sampled_last))
+    keep += [flag for flag, on in flags if on]
     keep += ["--competing", *args.competing] if args.competing is not None else []
     keep += ["--refine-for", *args.refine_for] if args.refine_for is not None else []
     procs = []
@@ -492,6 +499,8 @@ def main(argv=None):
         mr.OURS_OPTIONS["competing"] = tuple(args.competing)
     if args.refine_for is not None:
         mr.OURS_OPTIONS["refine_for"] = None if args.refine_for == ["all"] else tuple(args.refine_for)
+    if args.sampled_last:
+        mr.OURS_OPTIONS["sampled_last"] = True
     if args.child:
         child_main(args.child)
         return 0

@@ -145,6 +145,37 @@ def test_refine_for_restricts_the_first_stages_of_refine(refine_for, left_out):
         assert np.array_equal(res.p2p, four.p2p) and np.array_equal(res.fmap, four.fmap)
 
 
+@pytest.mark.parametrize("sampled_last", [False, True])
+def test_the_competing_zoomout_stage_and_its_continuation(sampled_last):
+    """With one candidate through the competing ZoomOut stage alone, ``match`` is that first stage (its last
+    iteration on the samples with ``sampled_last``, over every vertex without), scored on its conversion, then
+    the continuation to ``k_final`` from that conversion, unchanged by the flag: the same maps as the two
+    ZoomOuts called by hand on the unit-area bases; the Discrete Optimization stage's scores do not depend on
+    the flag; a flag that is not a bool is refused."""
+    from shapediffs.matching.refine import zoomout
+    from shapediffs.matching.sampling import sample_pair
+
+    M, N = sphere_bumps(2, subdivisions=3).meshes[:2]
+    BM, BN = lb_basis(M, 50), lb_basis(N, 50)
+    small = {"descriptor_k": 40, "k_discrete": 40, "k_final": 50, "samples": 300, "sampled_last": sampled_last}
+    one = {"candidate_orient": None, "refine_for": ()}
+    res = match(M, N, options=MatchOptions(**small, **one), source_basis=BM, target_basis=BN)
+    assert set(res.candidates) == {"fit/zoomout"} and res.chosen == "fit/zoomout"
+    fit = match(M, N, options=MatchOptions(**small, **one, refine="none"), source_basis=BM, target_basis=BN)
+    UM, UN = unit_area_basis(BM), unit_area_basis(BN)
+    ratio = np.sqrt(BM.operators.mass_diagonal.sum() / BN.operators.mass_diagonal.sum())  # to unit-area bases
+    smp = sample_pair(UM, UN, 300, "test")
+    C, _ = zoomout(fit.fmap * ratio, UM, UN, 40, step=5, samples=smp, final_map=False, sampled_last=sampled_last)
+    T = fmap_to_p2p(C, UM, UN)
+    C, T = zoomout(C, UM, UN, 50, step=5, p2p=T)
+    assert np.array_equal(res.p2p, T)
+    both = match(M, N, options=MatchOptions(**small), source_basis=BM, target_basis=BN)
+    default = match(M, N, options=MatchOptions(**{**small, "sampled_last": False}), source_basis=BM, target_basis=BN)
+    assert both.candidates["fit/discrete"] == default.candidates["fit/discrete"]
+    with pytest.raises(TypeError, match="MatchOptions.sampled_last must be True or False"):
+        MatchOptions(sampled_last="yes")
+
+
 def test_refine_for_names_candidates_the_options_make():
     """A name that is not a candidate (``orient5`` without ``candidate_orient``, a typo) or a list is refused
     with the field's name; ``competing=()`` sends every candidate through ``refine``'s stage whatever it says."""

@@ -195,6 +195,39 @@ def test_zoomout_started_from_the_callers_conversion(bunny):
             zoomout(noisy, BM, BN, 40, step=10, p2p=bad)
 
 
+def test_zoomout_with_its_last_iteration_on_the_samples():
+    """``sampled_last``: the last iteration too matches samples to samples, so the returned ``C`` is the
+    mass-weighted least-squares fit on the target's samples of the sampled map of the ``C`` one size before
+    (nearest samples found here by brute force); without it the last iteration projects that ``C``'s map over
+    every vertex; the final conversion searches every vertex either way, and without samples the flag changes
+    nothing."""
+    from shapediffs.datasets import sphere_bumps
+
+    M, N = sphere_bumps(2, subdivisions=3).meshes[:2]
+    BM, BN = lb_basis(M, 40), lb_basis(N, 40)
+    C0 = p2p_to_fmap(np.arange(N.n_vertices), BM, BN, 10, 10) + 0.05 * np.random.default_rng(0).normal(size=(10, 10))
+    sub_M, sub_N = farthest_point_samples(M.vertices, 200), farthest_point_samples(N.vertices, 200)
+    kw = {"step": 10, "samples": (sub_M, sub_N), "final_map": False}
+    C30, _ = zoomout(C0, BM, BN, 30, sampled_last=True, **kw)
+    C40, T = zoomout(C0, BM, BN, 40, sampled_last=True, **kw)
+    assert T is None and C40.shape == (40, 40)
+    emb_M, emb_N = BM.eigenvectors[sub_M, :30] @ C30.T, BN.eigenvectors[sub_N, :30]
+    T_sub = sub_M[((emb_N[:, None, :] - emb_M[None, :, :]) ** 2).sum(-1).argmin(1)]
+    A = BN.eigenvectors[sub_N, :40]
+    W = A * BN.operators.mass_diagonal[sub_N, None]
+    assert np.allclose(C40, np.linalg.solve(W.T @ A, W.T @ BM.eigenvectors[T_sub, :40]), atol=1e-10)
+    C40_full, _ = zoomout(C0, BM, BN, 40, **kw)  # the default: the last iteration over every vertex
+    assert np.allclose(C40_full, p2p_to_fmap(fmap_to_p2p(C30, BM, BN), BM, BN, 40, 40), atol=1e-12)
+    assert not np.allclose(C40_full, C40, atol=1e-3)
+    C, T = zoomout(C0, BM, BN, 40, step=10, samples=(sub_M, sub_N), sampled_last=True)
+    assert np.array_equal(C, C40) and np.array_equal(T, fmap_to_p2p(C40, BM, BN))
+    plain = zoomout(C0, BM, BN, 40, step=10)
+    every = zoomout(C0, BM, BN, 40, step=10, sampled_last=True)
+    assert np.array_equal(plain[0], every[0]) and np.array_equal(plain[1], every[1])
+    with pytest.raises(TypeError, match="sampled_last must be True or False"):
+        zoomout(C0, BM, BN, 40, step=10, sampled_last=1)
+
+
 def test_vertex_rings_and_the_search_in_them():
     """Ring 1 is each vertex with its edge neighbours, ring 2 the neighbours of those; a search in rings that
     hold every vertex is the full nearest-neighbour search, in smaller rings the nearest of the ring."""

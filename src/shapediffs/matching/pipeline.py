@@ -113,7 +113,14 @@ class MatchOptions:
         Functions added per Discrete Optimization iteration.
     samples : int or None
         ``discrete``, and ``zoomout`` among ``competing``: farthest-point samples per mesh the first stage's
-        iterations run on (None: all vertices). The final pointwise map always searches all vertices.
+        iterations run on (None: all vertices; ZoomOut's last one on all vertices unless ``sampled_last``).
+        The final pointwise map always searches all vertices.
+    sampled_last : bool
+        ``zoomout`` among ``competing``, opt-in: the last iteration of its first stage (to ``k_discrete``) runs
+        on the ``samples`` too, as Discrete Optimization's do (:func:`~shapediffs.matching.refine.zoomout`
+        ``sampled_last``): two searches over every vertex fewer per match, and less accurate on some pairs
+        (its maps cover less of the source and lose the choice more often: docs/matching_speed.md). Default
+        False: that iteration searches every vertex.
     discrete : DiscreteWeights
         ``discrete`` only: weights of its energies.
     icp_max_iter : int
@@ -174,6 +181,7 @@ class MatchOptions:
     continuation_ring: int | None = None
     discrete_step: int = 2
     samples: int | None = 1000
+    sampled_last: bool = False
     zoomout_samples: int | None = 10000
     discrete: DiscreteWeights = field(default_factory=DiscreteWeights)
     icp_max_iter: int = 10
@@ -208,8 +216,9 @@ class MatchOptions:
             k0 = max(self.fit.k_source, self.fit.k_target)
             if self.k_final < k0:
                 raise ValueError(f"MatchOptions.k_final ({self.k_final}) is smaller than the fitted map ({k0})")
-        if not isinstance(self.mirror, bool):
-            raise TypeError(f"MatchOptions.mirror must be True or False, got {self.mirror!r}")
+        for name in ("mirror", "sampled_last"):
+            if not isinstance(getattr(self, name), bool):
+                raise TypeError(f"MatchOptions.{name} must be True or False, got {getattr(self, name)!r}")
         f = self.candidate_orient
         if f is not None and (isinstance(f, bool) or not isinstance(f, (int, float)) or not np.isfinite(f) or f < 0):
             raise ValueError(f"MatchOptions.candidate_orient must be a factor >= 0 or None, got {f!r}")

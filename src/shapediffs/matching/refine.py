@@ -148,6 +148,7 @@ def zoomout(
     final_map: bool = True,
     p2p=None,
     ring: int | None = None,
+    sampled_last: bool = False,
 ):
     """Refine ``C`` by spectral upsampling (ZoomOut).
 
@@ -161,7 +162,11 @@ def zoomout(
     ``N`` are matched to samples of ``M`` and each ``C`` is fitted to its
     sampled pointwise map by mass-weighted least squares (the sampled ZoomOut
     of Melzi et al. 2019); their cost does not grow with the mesh size. The
-    last iteration and the final conversion search every vertex.
+    last iteration and the final conversion search every vertex; with
+    ``sampled_last`` the last iteration runs on the samples too (the returned
+    ``C`` is then the fit on the samples' map, like every other iteration's:
+    for a first stage whose ``C`` another refinement continues, as the first
+    stage of Discrete Optimization does).
 
     With ``ring`` (and no ``samples``), the iterations between the first and
     the last search, for each vertex of ``N``, only the vertices of ``M``
@@ -198,6 +203,9 @@ def zoomout(
     ring : int, optional
         Edges around the previous match searched by the intermediate iterations
         over every vertex (above); None: every vertex of ``M``.
+    sampled_last : bool
+        With ``samples``: the last iteration too runs on the samples (above);
+        the final conversion (``final_map``) still searches every vertex.
 
     Returns
     -------
@@ -213,6 +221,8 @@ def zoomout(
     T = None if p2p is None else _check_p2p(p2p, source_basis, target_basis)
     if ring is not None:
         _check_ring(ring)
+    if not isinstance(sampled_last, bool):
+        raise TypeError(f"zoomout: sampled_last must be True or False, got {sampled_last!r}")
     rings = None if ring is None or sub_M is not None else vertex_rings(source_basis.mesh, ring)
     # the sampled iterations are many small dense products: one BLAS thread is faster
     with threadpool_limits(1) if sub_M is not None else contextlib.nullcontext():
@@ -226,7 +236,7 @@ def zoomout(
                 T = nearest_in_rings(*conversion_embeddings(C, phi_M, phi_N, conversion=conversion), T, rings)
                 C = p2p_to_fmap(T, source_basis, target_basis, k_M, k_N)
                 continue
-            if sub_M is None or i == len(sizes) - 1:  # the last iteration runs on every vertex
+            if sub_M is None or (not sampled_last and i == len(sizes) - 1):  # the last one over every vertex
                 T = fmap_to_p2p(C, source_basis, target_basis, conversion=conversion)
                 C = p2p_to_fmap(T, source_basis, target_basis, k_M, k_N)
                 continue

@@ -79,7 +79,8 @@ def _first_stage(C, BM, BN, options, how: str, samples, several: bool):
             C, BM, BN, k, step=options.discrete_step, weights=options.discrete, samples=smp, final_map=last
         )
     if how == "zoomout" and several:
-        return zoomout(C, BM, BN, k, step=options.step, conversion=options.conversion, samples=smp, final_map=last)
+        zo = {"conversion": options.conversion, "samples": smp, "final_map": last, "sampled_last": options.sampled_last}
+        return zoomout(C, BM, BN, k, step=options.step, **zo)
     return C, None
 
 
