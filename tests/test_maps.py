@@ -92,6 +92,23 @@ def test_nearest_neighbors_matches_bruteforce():
     assert np.array_equal(nearest_neighbors(Q2, P2), ref2)
 
 
+def test_the_float64_recheck_ranks_candidates_the_float32_scores_cannot_tell_apart():
+    """Points in groups of three a float32 score cannot separate (an exact copy and one moved by 1e-9, which
+    float64 ranks): every query's float32 least is ambiguous, and the re-check returns the float64 brute-force
+    index, the lowest on exact ties, for queries at a point and near one, in blocks of any size."""
+    rng = np.random.default_rng(3)
+    P = rng.normal(size=(200, 20))
+    moved = P + 1e-9 * rng.normal(size=P.shape)
+    P3 = np.vstack([moved, P, P])  # a point's exact copies at i + 200 and i + 400, the moved one at i
+    at = rng.integers(0, 200, 300)
+    Q = np.vstack([P[at], moved[at], P[at] + 1e-10 * rng.normal(size=(300, 20))])
+    d64 = ((Q[:, None, :] - P3[None]) ** 2).sum(-1)
+    ref = np.argmin(d64, axis=1)  # the first of the least (ties: the lowest index)
+    assert (ref[:300] == at + 200).all() and (ref[300:600] == at).all()
+    for block in (None, 7, 64):
+        assert np.array_equal(nearest_neighbors(Q, P3, block=block), ref)
+
+
 @pytest.mark.slow
 def test_faust_ground_truth_map_round_trip():
     """A real map (FAUST, from the .vts template files) survives p2p -> F -> p2p

@@ -199,8 +199,8 @@ def test_zoomout_with_its_last_iteration_on_the_samples():
     """``sampled_last``: the last iteration too matches samples to samples, so the returned ``C`` is the
     mass-weighted least-squares fit on the target's samples of the sampled map of the ``C`` one size before
     (nearest samples found here by brute force); without it the last iteration projects that ``C``'s map over
-    every vertex; the final conversion searches every vertex either way, and without samples the flag changes
-    nothing."""
+    every vertex (``p2p_to_fmap`` bit for bit); the final conversion searches every vertex either way; without
+    samples ZoomOut is the loop of ``fmap_to_p2p`` and ``p2p_to_fmap`` bit for bit, the flag changing nothing."""
     from shapediffs.datasets import sphere_bumps
 
     M, N = sphere_bumps(2, subdivisions=3).meshes[:2]
@@ -217,11 +217,15 @@ def test_zoomout_with_its_last_iteration_on_the_samples():
     W = A * BN.operators.mass_diagonal[sub_N, None]
     assert np.allclose(C40, np.linalg.solve(W.T @ A, W.T @ BM.eigenvectors[T_sub, :40]), atol=1e-10)
     C40_full, _ = zoomout(C0, BM, BN, 40, **kw)  # the default: the last iteration over every vertex
-    assert np.allclose(C40_full, p2p_to_fmap(fmap_to_p2p(C30, BM, BN), BM, BN, 40, 40), atol=1e-12)
+    assert np.array_equal(C40_full, p2p_to_fmap(fmap_to_p2p(C30, BM, BN), BM, BN, 40, 40))
     assert not np.allclose(C40_full, C40, atol=1e-3)
     C, T = zoomout(C0, BM, BN, 40, step=10, samples=(sub_M, sub_N), sampled_last=True)
     assert np.array_equal(C, C40) and np.array_equal(T, fmap_to_p2p(C40, BM, BN))
     plain = zoomout(C0, BM, BN, 40, step=10)
+    C_ref = C0  # plain ZoomOut, bit for bit: convert, project with 10 more functions, ...; convert the last
+    for k in (20, 30, 40):
+        C_ref = p2p_to_fmap(fmap_to_p2p(C_ref, BM, BN), BM, BN, k, k)
+    assert np.array_equal(plain[0], C_ref) and np.array_equal(plain[1], fmap_to_p2p(C_ref, BM, BN))
     every = zoomout(C0, BM, BN, 40, step=10, sampled_last=True)
     assert np.array_equal(plain[0], every[0]) and np.array_equal(plain[1], every[1])
     with pytest.raises(TypeError, match="sampled_last must be True or False"):

@@ -150,14 +150,15 @@ def _least_scores(Q64, P64, offsets, max_norm: float, exact, block: int | None) 
     out = np.empty(Q.shape[0], dtype=np.int64)
     if block is None:
         block = int(np.clip(2**20 // P.shape[0], 32, 2048))
-    buffer = np.empty((min(block, Q.shape[0]), P.shape[0]), dtype=np.float32)  # one allocation for every block
+    n_p = P.shape[0]
+    buffer = np.empty((min(block, Q.shape[0]), n_p), dtype=np.float32)  # one allocation for every block
     for s in range(0, Q.shape[0], block):
         scores = buffer[: min(block, Q.shape[0] - s)]
         np.matmul(Q[s : s + block], P.T, out=scores)  # P.T a view: BLAS reads the transpose in place
         rows = np.arange(scores.shape[0])
         best = np.argmin(scores, axis=1)
         low = scores[rows, best]
-        if scores.shape[1] > 1:  # the runner-up decides which rows are ambiguous
+        if n_p > 1:  # the runner-up decides which rows are ambiguous
             scores[rows, best] = np.inf
             ambiguous = np.flatnonzero(scores.min(axis=1) <= low + tol[s : s + block])
             scores[rows, best] = low
@@ -165,11 +166,12 @@ def _least_scores(Q64, P64, offsets, max_norm: float, exact, block: int | None) 
             ambiguous = np.empty(0, dtype=np.int64)
         for c in range(0, ambiguous.size, 256):  # chunks bound the memory of the float64 re-check
             rows_c = ambiguous[c : c + 256]
-            near = scores[rows_c] <= (low[rows_c] + tol[s + rows_c])[:, None]
-            r, cols = np.nonzero(near)
+            # (row, column) of the candidates in row-major order, from flat indices (faster than a 2-D nonzero)
+            r, cols = np.divmod(np.flatnonzero(scores[rows_c] <= (low[rows_c] + tol[s + rows_c])[:, None]), n_p)
             values = exact(s + rows_c[r], cols)
             order = np.lexsort((values, r))  # by row, then value (stable: lowest index on ties)
-            first = order[np.r_[0, np.flatnonzero(np.diff(r[order])) + 1]]
+            by_row = r[order]
+            first = order[np.concatenate(([True], by_row[1:] != by_row[:-1]))]  # each row's least
             best[rows_c[r[first]]] = cols[first]
         out[s : s + block] = best
     return out
