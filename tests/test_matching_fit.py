@@ -166,6 +166,30 @@ def test_cg_is_the_default_beyond_the_direct_size(faust):
     assert np.linalg.norm(energy.gradient(C)[:, 1:]) < 1e-9 * g0
 
 
+def test_hessian_is_the_kronecker_formula_bit_for_bit():
+    """``FmapEnergy.hessian`` (non-square map, both operator terms) equals, entry for entry, the sum of
+    Kronecker products it writes out: ``I (x) mu_d a a^T`` plus ``mu_l mask`` on the diagonal plus, per term,
+    ``mu (I (x) X X^T + Y^T Y (x) I - Y (x) X - Y^T (x) X^T)`` summed over the stack."""
+    from shapediffs.matching.energy import FmapEnergy
+
+    rng = np.random.default_rng(5)
+    k_m, k_n, d = 7, 9, 4
+    a, b, mask = rng.normal(size=(k_m, 6)), rng.normal(size=(k_n, 6)), rng.random((k_n, k_m))
+    ops = [(rng.normal(size=(d, k_m, k_m)), rng.normal(size=(d, k_n, k_n))) for _ in range(2)]
+    mu = (0.3, 0.2, 0.7, 1.3)
+    H, _ = FmapEnergy(a, b, mask, mu, dcomm=ops[0], orient=ops[1]).hessian()
+    ref = np.kron(np.eye(k_n), mu[0] * (a @ a.T))
+    ref[np.diag_indices_from(ref)] += mu[1] * mask.ravel()
+    for m, (x, y) in zip(mu[2:], ops, strict=True):
+        xx = np.einsum("sab,scb->ac", x, x)
+        yy = np.einsum("sba,sbc->ac", y, y)
+        kron = (y.reshape(d, k_n * k_n).T @ x.reshape(d, k_m * k_m)).reshape(k_n, k_n, k_m, k_m)
+        kron = kron.transpose(0, 2, 1, 3).reshape(k_n * k_m, k_n * k_m)
+        assert np.allclose(kron, sum(np.kron(y[s], x[s]) for s in range(d)))  # sum_s Y_s (x) X_s
+        ref += m * (np.kron(np.eye(k_n), xx) + np.kron(yy, np.eye(k_m)) - kron - kron.T)
+    assert np.array_equal(H, ref)
+
+
 @pytest.mark.slow
 def test_hessian_is_the_energy(faust):
     opts = FitOptions(k_source=12, k_target=15)

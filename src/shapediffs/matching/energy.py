@@ -253,6 +253,16 @@ def canonical_scales(a, b, mask, dcomm=None, orient=None) -> tuple[float, float,
     return tau_descr, tau_lap, ops_tau(dcomm, False), ops_tau(orient, True)
 
 
+def _block_diagonal(block: np.ndarray, count: int) -> np.ndarray:
+    """``I_count (x) block``, ``(count k, count k)`` for a ``(k, k)`` block: ``np.kron(np.eye(count), block)``'s
+    values without its ``count^2`` block products."""
+    k = block.shape[0]
+    out = np.zeros((count * k, count * k))
+    for i in range(count):
+        out[i * k : (i + 1) * k, i * k : (i + 1) * k] = block
+    return out
+
+
 @dataclass(frozen=True, eq=False)
 class _OperatorTerm:
     """``mu / 2 sum_s ||C X_s - Y_s C||^2`` with the operator stacks laid out for single products."""
@@ -307,7 +317,11 @@ class _OperatorTerm:
         yy = np.einsum("sba,sbc->ac", self.y, self.y)
         kron = (self.y.reshape(d, k_n * k_n).T @ self.x.reshape(d, k_m * k_m)).reshape(k_n, k_n, k_m, k_m)
         kron = kron.transpose(0, 2, 1, 3).reshape(k_n * k_m, k_n * k_m)
-        h = np.kron(np.eye(k_n), xx) + np.kron(yy, np.eye(k_m)) - kron - kron.T
+        h = _block_diagonal(xx, k_n)  # I (x) X X^T
+        for a in range(k_m):  # + Y^T Y (x) I: Y^T Y on the a-th diagonal of every block
+            h[a::k_m, a::k_m] += yy
+        h -= kron
+        h -= kron.T
         return self.mu * h
 
 
@@ -440,7 +454,7 @@ class FmapEnergy:
         """
         k_n = self.shape[0]
         mu_d, mu_l = self.mu[0], self.mu[1]
-        h = np.kron(np.eye(k_n), mu_d * (self.a @ self.a.T))
+        h = _block_diagonal(mu_d * (self.a @ self.a.T), k_n)
         h[np.diag_indices_from(h)] += mu_l * self.mask.ravel()
         for term in self._ops.values():
             h += term.hessian()
