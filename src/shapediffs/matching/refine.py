@@ -136,17 +136,6 @@ def nearest_in_rings(queries, points, T, rings) -> np.ndarray:
     return out
 
 
-def _projector(source_basis, target_basis, k_N: int):
-    """``project(T, k_M, k_n)``, :func:`~shapediffs.matching.convert.p2p_to_fmap` bit for bit for ``k_n <= k_N``,
-    with ``Phi_N A_N`` (``(n_N, k_N)``) formed once for every iteration instead of once per call."""
-    weighted = target_basis.eigenvectors[:, :k_N] * target_basis.operators.mass_diagonal[:, None]
-
-    def project(T, k_m: int, k_n: int) -> np.ndarray:
-        return weighted[:, :k_n].T @ source_basis.eigenvectors[T, :k_m]
-
-    return project
-
-
 def zoomout(
     C,
     source_basis,
@@ -235,22 +224,21 @@ def zoomout(
     if not isinstance(sampled_last, bool):
         raise TypeError(f"zoomout: sampled_last must be True or False, got {sampled_last!r}")
     rings = None if ring is None or sub_M is not None else vertex_rings(source_basis.mesh, ring)
-    project = _projector(source_basis, target_basis, k_N)  # the projections Phi_N^T A_N Phi_M[T] over every vertex
     # the sampled iterations are many small dense products: one BLAS thread is faster
     with threadpool_limits(1) if sub_M is not None else contextlib.nullcontext():
         for i, (k_N, k_M) in enumerate(sizes):
             if i == 0 and T is not None:  # the caller's conversion of the initial C, over every vertex
-                C = project(T, k_M, k_N)
+                C = p2p_to_fmap(T, source_basis, target_basis, k_M, k_N)
                 continue
             if rings is not None and T is not None and i < len(sizes) - 1:  # around the previous matches
                 k_n, k_m = C.shape
                 phi_M, phi_N = source_basis.eigenvectors[:, :k_m], target_basis.eigenvectors[:, :k_n]
                 T = nearest_in_rings(*conversion_embeddings(C, phi_M, phi_N, conversion=conversion), T, rings)
-                C = project(T, k_M, k_N)
+                C = p2p_to_fmap(T, source_basis, target_basis, k_M, k_N)
                 continue
             if sub_M is None or (not sampled_last and i == len(sizes) - 1):  # the last one over every vertex
                 T = fmap_to_p2p(C, source_basis, target_basis, conversion=conversion)
-                C = project(T, k_M, k_N)
+                C = p2p_to_fmap(T, source_basis, target_basis, k_M, k_N)
                 continue
             k_n, k_m = C.shape
             phi_M = source_basis.eigenvectors[sub_M, :k_m]
