@@ -118,9 +118,8 @@ class MatchOptions:
     sampled_last : bool
         ``zoomout`` among ``competing``, opt-in: the last iteration of its first stage (to ``k_discrete``) runs
         on the ``samples`` too, as Discrete Optimization's do (:func:`~shapediffs.matching.refine.zoomout`
-        ``sampled_last``): two searches over every vertex fewer per match, and less accurate on some pairs
-        (its maps cover less of the source and lose the choice more often: docs/matching_speed.md). Default
-        False: that iteration searches every vertex.
+        ``sampled_last``): two searches over every vertex fewer per match, and less accurate on every data
+        set measured (docs/matching_speed.md). Default False: that iteration searches every vertex.
     discrete : DiscreteWeights
         ``discrete`` only: weights of its energies.
     icp_max_iter : int
