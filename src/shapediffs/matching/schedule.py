@@ -96,17 +96,8 @@ def _first_stage(C, BM, BN, options, how: str, samples, several: bool, landmarks
             landmarks=landmarks,
         )
     if how == "zoomout" and several:
-        return zoomout(
-            C,
-            BM,
-            BN,
-            k,
-            step=options.step,
-            conversion=options.conversion,
-            samples=smp,
-            final_map=last,
-            landmarks=landmarks,
-        )
+        zo = {"conversion": options.conversion, "samples": smp, "final_map": last, "sampled_last": options.sampled_last}
+        return zoomout(C, BM, BN, k, step=options.step, landmarks=landmarks, **zo)
     return C, None
 
 
