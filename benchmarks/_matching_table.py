@@ -105,7 +105,7 @@ def speed_table(c) -> list[str]:
     lines.append(
         f"| **end to end** | **{_f(c['ours']['total_s'], 2)}** | {_f(c['floor']['total_s'], 3)} | "
         f"{_f(c['ours']['total_s'] / c['floor']['total_s'], 1)} | {_f(pt, 2)} | "
-        f"**{_f(c.get('speedup_pyfmaps_over_ours'), 1)}x** | sum of the floors |"
+        f"**{_f(c.get('speedup_pyfmaps_over_ours'), 2)}x** | sum of the floors |"
     )
     return lines
 

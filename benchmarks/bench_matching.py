@@ -21,7 +21,8 @@ Cases (``--only`` takes any of them; default: all):
 ``large``   larger near-isometric pairs: ``--large-faust-pairs`` (2) FAUST pairs refined to >= 20K vertices, a
             horse-pose pair (8.4K, the target's vertices shuffled) and the 35K bunny scan against a perturbed,
             shuffled copy (pyfmaps only up to ``--large-pyfmaps-max`` = 30000 vertices);
-``speed``   one FAUST pair end to end, per stage (best of ``--speed-repeat`` runs per tool), beside each stage's floor;
+``speed``   one FAUST pair end to end, per stage (best of ``--speed-repeat`` runs per tool, the tools in turn, each
+            run in a fresh process after an untimed one; every run's seconds in ``runs_s``), beside each stage's floor;
 ``scale``   a FAUST pair refined to >= 50K vertices, ours only, in a fresh process: time and peak memory;
 ``refinements`` ours with each refinement / conversion (``_matching_run.REFINEMENT_VARIANTS``) on the first
             ``--refine-pairs`` (5) FAUST_r pairs, from shared bases;
@@ -185,6 +186,32 @@ def case_large(args, work):
     return out
 
 
+def speed_run(spec: dict) -> dict:
+    """One timed run of ``spec["tool"]`` on the speed pair in a fresh process, after one untimed run there: each
+    run starts from the same state, whichever tool ran before it (in one process the other tool's arrays and
+    heap slow the next run down)."""
+    proc = subprocess.run(
+        [sys.executable, str(Path(__file__).resolve()), "--speed-child", json.dumps(spec, default=list)],
+        check=True,
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def speed_child_main(spec_json):
+    """Child process of ``case_speed``: the tool's warm-up run, then the timed one, as JSON on stdout."""
+    spec = json.loads(spec_json)
+    pair = data.Pair("speed", Path(spec["source"]), Path(spec["target"]), None, None, None, "speed")
+    options = spec["ours_options"]
+    mr.OURS_OPTIONS.update({k: tuple(v) if isinstance(v, list) else v for k, v in options.items()})
+    fn = mr.run_ours if spec["tool"] == "ours" else lambda p: mr.run_pyfmaps(p, spec["pyfmaps"])
+    fn(pair)
+    r = fn(pair)
+    print(json.dumps({"total_s": r["total_s"], "stages_s": r["stages_s"], "k": r["k"]}))
+
+
 def case_speed(args, work):
     if args.quick:
         pair = data.generated_pair(362, work)
@@ -192,16 +219,17 @@ def case_speed(args, work):
         return {"skipped": msg}
     else:
         pair = data.faust_pairs(1)[0]
-    runs = {}
-    for tool, fn in (("ours", mr.run_ours), ("pyfmaps", lambda p: mr.run_pyfmaps(p, pyfmaps_params(args)))):
-        if tool == "pyfmaps" and args.no_pyfmaps:
-            continue
-        best = None
-        for _ in range(args.speed_repeat):
-            r = fn(pair)
-            if best is None or r["total_s"] < best["total_s"]:
-                best = r
-        runs[tool] = best
+    tools = ["ours"] + ([] if args.no_pyfmaps else ["pyfmaps"])
+    spec = {"source": str(pair.source), "target": str(pair.target), "ours_options": mr.OURS_OPTIONS}
+    spec["pyfmaps"] = pyfmaps_params(args)
+    runs, totals = {}, {tool: [] for tool in tools}
+    for _ in range(args.speed_repeat):  # the tools in turn, so that a change of load reaches both
+        for tool in tools:
+            r = speed_run(dict(spec, tool=tool))
+            totals[tool].append(mrec.rounded(r["total_s"], 3))
+            if tool not in runs or r["total_s"] < runs[tool]["total_s"]:
+                runs[tool] = r
+    for tool, best in runs.items():
         log(f"  speed {tool}: {best['total_s']:.2f} s {', '.join(f'{k} {v:.2f}' for k, v in best['stages_s'].items())}")
     k_final = int(max(runs["ours"]["k"]))
     k_basis = k_final
@@ -221,6 +249,7 @@ def case_speed(args, work):
         out[tool] = {
             "total_s": mrec.rounded(r["total_s"], 3),
             "stages_s": {k: mrec.rounded(v, 4) for k, v in r["stages_s"].items()},
+            "runs_s": totals[tool],
         }
     if "pyfmaps" in runs:
         out["speedup_pyfmaps_over_ours"] = mrec.rounded(runs["pyfmaps"]["total_s"] / runs["ours"]["total_s"], 2)
@@ -433,6 +462,7 @@ def parse_args(argv=None):
         help="ours with MatchOptions(sampled_last=True): the competing ZoomOut first stage all on samples",
     )
     p.add_argument("--child", help=argparse.SUPPRESS)
+    p.add_argument("--speed-child", help=argparse.SUPPRESS)
     return p.parse_args(argv)
 
 
@@ -503,6 +533,9 @@ def main(argv=None):
         mr.OURS_OPTIONS["sampled_last"] = True
     if args.child:
         child_main(args.child)
+        return 0
+    if args.speed_child:
+        speed_child_main(args.speed_child)
         return 0
     import _matching_table
 
