@@ -11,12 +11,18 @@
   ``preprocess`` runs), so that bases and descriptors are timed apart.
 
 Both maps are ``T: N -> M`` (pyfmaps' ``p2p_21``: mesh2 -> mesh1, mesh1 = source).
+:func:`speed_run` times one tool in a fresh process (this file run as a script).
 """
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 import time
 import traceback
+from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -321,3 +327,33 @@ def sampled_errors(pair, maps: dict, *, geodesics: str = "flip", count: int = 10
     q = dataclasses.replace(pair, target_vertices=pair.target_vertices[sub], truth=pair.truth[sub], sym=None)
     ev = score(q, maps, geodesics=geodesics)
     return {k: round(float(100 * ev[k]["errors"].mean()), 3) for k in maps}
+
+
+def speed_run(spec: dict) -> dict:
+    """One timed run of ``spec["tool"]`` on the speed pair in a fresh process, after one untimed run there: each
+    run starts from the same state, whichever tool ran before it (in one process the other tool's arrays and
+    heap slow the next run down)."""
+    proc = subprocess.run(
+        [sys.executable, str(Path(__file__).resolve()), json.dumps(spec, default=list)],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def speed_child_main(spec_json):
+    """Child process of :func:`speed_run` (this file run with the spec as its argument): the tool's untimed run,
+    then the timed one, as one JSON line on stdout."""
+    spec = json.loads(spec_json)
+    pair = SimpleNamespace(source=Path(spec["source"]), target=Path(spec["target"]))  # all the runs read
+    options = spec["ours_options"]
+    OURS_OPTIONS.update({k: tuple(v) if isinstance(v, list) else v for k, v in options.items()})
+    fn = run_ours if spec["tool"] == "ours" else lambda p: run_pyfmaps(p, spec["pyfmaps"])
+    fn(pair)
+    r = fn(pair)
+    print(json.dumps({"total_s": r["total_s"], "stages_s": r["stages_s"], "k": r["k"]}))
+
+
+if __name__ == "__main__":
+    speed_child_main(sys.argv[1])

@@ -186,32 +186,6 @@ def case_large(args, work):
     return out
 
 
-def speed_run(spec: dict) -> dict:
-    """One timed run of ``spec["tool"]`` on the speed pair in a fresh process, after one untimed run there: each
-    run starts from the same state, whichever tool ran before it (in one process the other tool's arrays and
-    heap slow the next run down)."""
-    proc = subprocess.run(
-        [sys.executable, str(Path(__file__).resolve()), "--speed-child", json.dumps(spec, default=list)],
-        check=True,
-        capture_output=True,
-        text=True,
-        cwd=REPO,
-    )
-    return json.loads(proc.stdout.strip().splitlines()[-1])
-
-
-def speed_child_main(spec_json):
-    """Child process of ``case_speed``: the tool's warm-up run, then the timed one, as JSON on stdout."""
-    spec = json.loads(spec_json)
-    pair = data.Pair("speed", Path(spec["source"]), Path(spec["target"]), None, None, None, "speed")
-    options = spec["ours_options"]
-    mr.OURS_OPTIONS.update({k: tuple(v) if isinstance(v, list) else v for k, v in options.items()})
-    fn = mr.run_ours if spec["tool"] == "ours" else lambda p: mr.run_pyfmaps(p, spec["pyfmaps"])
-    fn(pair)
-    r = fn(pair)
-    print(json.dumps({"total_s": r["total_s"], "stages_s": r["stages_s"], "k": r["k"]}))
-
-
 def case_speed(args, work):
     if args.quick:
         pair = data.generated_pair(362, work)
@@ -225,7 +199,7 @@ def case_speed(args, work):
     runs, totals = {}, {tool: [] for tool in tools}
     for _ in range(args.speed_repeat):  # the tools in turn, so that a change of load reaches both
         for tool in tools:
-            r = speed_run(dict(spec, tool=tool))
+            r = mr.speed_run(dict(spec, tool=tool))
             totals[tool].append(mrec.rounded(r["total_s"], 3))
             if tool not in runs or r["total_s"] < runs[tool]["total_s"]:
                 runs[tool] = r
@@ -462,7 +436,6 @@ def parse_args(argv=None):
         help="ours with MatchOptions(sampled_last=True): the competing ZoomOut first stage all on samples",
     )
     p.add_argument("--child", help=argparse.SUPPRESS)
-    p.add_argument("--speed-child", help=argparse.SUPPRESS)
     return p.parse_args(argv)
 
 
@@ -533,9 +506,6 @@ def main(argv=None):
         mr.OURS_OPTIONS["sampled_last"] = True
     if args.child:
         child_main(args.child)
-        return 0
-    if args.speed_child:
-        speed_child_main(args.speed_child)
         return 0
     import _matching_table
 
