@@ -19,7 +19,7 @@ from click.testing import CliRunner
 from shapediffs import Mesh, save_mesh
 from shapediffs.bases import lb_basis
 from shapediffs.cli import main
-from shapediffs.collection import DifferenceOptions, Estimate, compute_differences, match_sizes
+from shapediffs.collection import DifferenceOptions, Estimate, compute_differences
 from shapediffs.datasets import icosphere
 from shapediffs.matching.fit import FitOptions
 from shapediffs.matching.pipeline import MatchOptions, match
@@ -123,7 +123,7 @@ def test_store_maps_equal_match_run_directly(collection, tmp_path):
     st = open_store(store)
     src = load_source(folder)
     base, member = src.mesh("a0"), src.mesh("a3")
-    ks, kt = match_sizes(SMALL)
+    ks, kt = SMALL.basis_sizes()
     o = DifferenceOptions()
     B = lb_basis(base, max(K, ks), operators=laplacian_operators(base, laplacian=o.laplacian, mass=o.mass))
     L = lb_basis(member, kt, operators=laplacian_operators(member, laplacian=o.laplacian, mass=o.mass))

@@ -44,7 +44,6 @@ from .options import (  # noqa: F401
     basis_note,
     check_k_target,
     limit_note,
-    match_sizes,
     mesh_fault,
     mesh_warning_summary,
     resolve_basis,

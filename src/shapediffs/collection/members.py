@@ -12,7 +12,7 @@ from ..maps import FunctionalMap
 from ..mesh import Mesh
 from ..offset import INTRINSIC, OFFSET_KINDS
 from ..operators import laplacian_operators
-from .options import DifferenceOptions, match_sizes, resolve_basis, too_few_vertices
+from .options import DifferenceOptions, resolve_basis, too_few_vertices
 
 
 @dataclass(frozen=True, eq=False)
@@ -36,7 +36,7 @@ def base_bases(mesh: Mesh, options: DifferenceOptions | None = None, *, estimate
 
     With ``estimate`` the base's eigenproblem is solved once with
     ``max(k, k_source)`` eigenpairs (``k_source``: what the members' matching
-    needs, :func:`match_sizes` of :meth:`DifferenceOptions.member_matching`): the differences use its first ``k`` (basis
+    needs, ``basis_sizes()`` of :meth:`DifferenceOptions.member_matching`): the differences use its first ``k`` (basis
     ``"hat"``: the hat basis), matching all of them.
 
     Returns
@@ -52,7 +52,8 @@ def base_bases(mesh: Mesh, options: DifferenceOptions | None = None, *, estimate
             else lb_basis(mesh, o.k, operators=ops, solver=o.solver, cache_dir=o.cache_dir)
         )
         return B, None
-    ks = _check_match_size(mesh, match_sizes(o.member_matching())[0], o.member_matching())
+    matching = o.member_matching()
+    ks = _check_match_size(mesh, matching.basis_sizes()[0], matching)
     kk = ks if o.basis == "hat" else max(o.k, ks)
     L = lb_basis(mesh, min(kk, mesh.n_vertices - 1), operators=ops, solver=o.solver, cache_dir=o.cache_dir)
     if o.basis == "hat":
@@ -161,7 +162,8 @@ def member_map(base, mesh, correspondence, o, match_basis):
     o = basis_for(base, o, correspondence)
     ops = laplacian_operators(mesh, laplacian=o.laplacian, mass=o.mass)
     if isinstance(correspondence, Estimate):  # before the basis sizes: a mesh too small to match says so
-        km = _check_match_size(mesh, match_sizes(o.member_matching())[1], o.member_matching())
+        matching = o.member_matching()
+        km = _check_match_size(mesh, matching.basis_sizes()[1], matching)
     try:
         kt = o.member_k(base.size, mesh.n_vertices) if o.basis == "lb" else None
     except ValueError as exc:
@@ -176,7 +178,7 @@ def member_map(base, mesh, correspondence, o, match_basis):
         L = lb_basis(
             mesh, min(max(km, kt or 0), mesh.n_vertices - 1), operators=ops, solver=o.solver, cache_dir=o.cache_dir
         )
-        est = estimate_map(match_basis, L, o.member_matching(), correspondence.landmarks)
+        est = estimate_map(match_basis, L, matching, correspondence.landmarks)
         # a vertex-to-point map with the faithful refinement (DifferenceOptions.faithful), else T
         correspondence, seconds, quality = est.correspondence, est.seconds, est.quality
         if kt is not None:

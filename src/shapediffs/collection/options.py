@@ -222,7 +222,7 @@ class DifferenceOptions:
 
             p["matching"] = as_json(self.matching)
             p["faithful"] = as_json(self.faithful)
-            p["match_k"] = [int(x) for x in match_sizes(self.member_matching())]
+            p["match_k"] = [int(x) for x in self.member_matching().basis_sizes()]
             if self.network is not None:
                 p["network"] = as_json(self.network)
         return p
@@ -281,13 +281,6 @@ def too_few_vertices(mesh, k: int, what: str, fewer: str, matching=None, remedy:
         f"{head}: a mesh this small cannot be matched by spectral methods (the fitted functional map alone has "
         f"{fit} functions); {remedy}"
     )
-
-
-def match_sizes(matching) -> tuple:
-    """``(k_source, k_target)``: the LB basis sizes that :func:`shapediffs.matching.match`
-    needs with these :class:`~shapediffs.matching.MatchOptions` (for a collection's members:
-    :meth:`DifferenceOptions.member_matching`)."""
-    return matching.basis_sizes()
 
 
 def mesh_fault(message: str) -> str:
